@@ -1,0 +1,181 @@
+"""The `tugswarm` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+class CliError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def _finite_positive(name):
+    def conv(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name} must be a positive finite number, got {s!r}")
+        return v
+    return conv
+
+
+def _parser() -> argparse.ArgumentParser:
+    from engine import ALLOCATORS, list_scenarios
+
+    p = argparse.ArgumentParser(
+        prog="tugswarm",
+        description="Tugswarm: cooperative manipulation of a barge by a swarm of one-way-pushing tugboats "
+                    "(Esposito, Feemster, Smith, ICRA 2008).",
+    )
+    p.add_argument("--version", action="version", version="tugswarm 0.1.0")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    s = sub.add_parser("simulate", help="run a scenario headless, faster than real time, and record it to MCAP",
+                       description="Run a scenario headless (faster than real time, with a progress bar on "
+                                   "stderr), record it to MCAP and print a summary.")
+    s.add_argument("--scenario", default="paper-sim", metavar="NAME|FILE",
+                   help=f"built-in scenario ({', '.join(list_scenarios())}) or a TOML file (default: paper-sim)")
+    s.add_argument("--allocator", choices=sorted(ALLOCATORS), metavar="NAME",
+                   help=f"thrust allocator: {', '.join(sorted(ALLOCATORS))} (default: the scenario's)")
+    s.add_argument("--duration", type=_finite_positive("--duration"), metavar="S",
+                   help="simulated seconds (default: the scenario's)")
+    s.add_argument("--rate", type=_finite_positive("--rate"), metavar="HZ",
+                   help="control and integration rate (default: the scenario's)")
+    s.add_argument("--out", metavar="FILE.mcap",
+                   help="recording path (default: recordings/<scenario>-<timestamp>.mcap)")
+    s.add_argument("--no-record", action="store_true", help="do not write a recording")
+    s.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
+                       description="Benchmarks measured side by side in one run: allocation median latency "
+                                   "(daqp, osqp, scipy bvls) at several swarm sizes, one full control step, "
+                                   "and the headless simulation's real-time factor with recording on.")
+    b.add_argument("--sizes", default="6,24,100,1000", help="swarm sizes for the allocation table")
+    b.add_argument("--json", action="store_true", help="print the results as JSON")
+    b.add_argument("--quick", action="store_true", help="fewer repetitions (for a smoke run)")
+    return p
+
+
+def _simulate(a) -> int:
+    from engine import ScenarioError, Simulation, Unreachable, load_scenario
+
+    from .recording import Recorder, RecordingError, default_recording_path, open_output
+
+    try:
+        sc = load_scenario(a.scenario)
+    except ScenarioError as e:
+        raise CliError(str(e)) from None
+    out = None
+    if not a.no_record:
+        try:
+            out = open_output(Path(a.out)) if a.out else default_recording_path("recordings", prefix=sc.name)
+        except RecordingError as e:
+            raise CliError(str(e)) from None
+    try:
+        sim = Simulation(sc, allocator=a.allocator, rate_hz=a.rate, duration=a.duration)
+    except Unreachable as e:
+        raise CliError(f"scenario {sc.name}: goal refused: {e}") from None
+    except ValueError as e:
+        raise CliError(str(e)) from None
+
+    rec = None
+    if out is not None:
+        cfg = sc.to_dict() | {"allocator": sim.autopilot.allocator_name, "rate_hz": sim.rate_hz,
+                              "duration_s": sim.duration}
+        try:
+            rec = Recorder(out, cfg)
+        except RecordingError as e:
+            raise CliError(str(e)) from None
+
+    bar = None
+    if not a.quiet:
+        from tqdm import tqdm
+        bar = tqdm(total=sim.steps + 1, unit="tick", desc=f"simulate {sc.name}", file=sys.stderr,
+                   dynamic_ncols=True, mininterval=0.2, disable=None)
+    n_events = 0
+
+    def on_block(i, j):
+        nonlocal n_events
+        L = sim.log
+        if rec is not None:
+            rec.control_block(L.t[i:j], L.pose[i:j], L.pose_desired[i:j], L.velocity[i:j], L.wrench_command[i:j],
+                              L.wrench_allocated[i:j], L.thrust[i:j], L.drag_estimate[i:j])
+            for ev in sim.events[n_events:]:
+                rec.event(ev.t, ev.message, kind=ev.kind, level=ev.level)
+            n_events = len(sim.events)
+        if bar is not None:
+            bar.update(j - i)
+
+    try:
+        sim.run(on_block=on_block, block=200)
+    finally:
+        if bar is not None:
+            bar.close()
+        if rec is not None:
+            rec.close()
+    summ = sim.summary()
+    summ["recording"] = None if out is None else str(out)
+    if a.json:
+        print(json.dumps(summ))
+    else:
+        _print_summary(summ)
+    return 0
+
+
+def _print_summary(s: dict) -> None:
+    print(f"scenario {s['scenario']}  allocator {s['allocator']}  {s['duration_s']:.1f} s at {s['rate_hz']:g} Hz")
+    p = s["final_pose"]
+    print(f"final pose            x {p[0]:.4f} m  y {p[1]:.4f} m  psi {math.degrees(p[2]):.3f} deg")
+    print(f"final error           {s['final_position_error_m'] * 1000:.3f} mm, {s['final_heading_error_deg']:.4f} deg")
+    print(f"peak tracking error   {s['peak_tracking_error_m'] * 1000:.3f} mm, {s['peak_heading_tracking_error_deg']:.4f} deg")
+    print("peak thrust (N)       " + "  ".join(f"{u:.2f}" for u in s["peak_thrust_n"]))
+    print("time saturated (s)    " + "  ".join(f"{u:.2f}" for u in s["time_saturated_s"]))
+    print(f"peak residual |Bu-u_net|  {s['peak_residual']:.3g} (where attainable: {s['peak_residual_attainable']:.3g})")
+    d = s["final_drag_estimate"]
+    print(f"final drag estimate   Xu {d[0]:.3f}  Yv {d[1]:.3f}  Nr {d[2]:.3f}")
+    print(f"effort sum(u) dt      {s['effort_ns']:.1f} N s")
+    if s.get("recording"):
+        print(f"recording             {s['recording']}")
+
+
+def _bench(a) -> int:
+    from .bench import run_bench
+    try:
+        sizes = [int(x) for x in a.sizes.split(",") if x.strip()]
+    except ValueError:
+        raise CliError(f"--sizes must be comma-separated integers, got {a.sizes!r}") from None
+    if not sizes or any(n < 4 for n in sizes):
+        raise CliError("--sizes: every swarm size must be at least 4")
+    res = run_bench(sizes, quick=a.quick, progress=not a.json)
+    if a.json:
+        print(json.dumps(res))
+    return 0
+
+
+def main(argv=None) -> int:
+    p = _parser()
+    a = p.parse_args(argv)
+    if a.command is None:
+        p.print_help()
+        return 2
+    try:
+        return {"simulate": _simulate, "bench": _bench}[a.command](a)
+    except CliError as e:
+        print(f"tugswarm: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tugswarm: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,85 @@
+"""Commands: the only way anything outside the loop asks for a change. Each is immutable and validated on
+the loop thread, which answers with a result or `Refused` (an HTTP-like status and a reason)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["Command", "Refused", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
+           "RemoveTug", "ResetSim"]
+
+
+class Refused(Exception):
+    def __init__(self, status: int, reason: str) -> None:
+        super().__init__(reason)
+        self.status = status
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Command:
+    source: str = "api"
+
+
+@dataclass(frozen=True)
+class SetGoal(Command):
+    x: float = 0.0
+    y: float = 0.0
+    psi: float = 0.0          # rad
+    regulate: bool = False    # True: regulate at the goal (Section VI) instead of planning a trapezoid
+
+
+@dataclass(frozen=True)
+class Hold(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class EStop(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class EStopReset(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class SetGains(Command):
+    kp: float | None = None
+    kr: float | None = None
+    gamma: tuple | None = None
+
+
+@dataclass(frozen=True)
+class SetTug(Command):
+    id: int = 0
+    theta: float | None = None   # rad: on the hull boundary at this angle
+    x: float | None = None       # m, body frame (instead of theta)
+    y: float | None = None
+    alpha: float | None = None   # rad
+    u_max: float | None = None
+    enabled: bool | None = None
+    force: bool = False
+    snap_normal: bool = False    # with theta and no alpha: push along the inward normal
+
+
+@dataclass(frozen=True)
+class AddTug(Command):
+    theta: float | None = None
+    x: float | None = None
+    y: float | None = None
+    alpha: float | None = None
+    u_max: float = 1.0
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class RemoveTug(Command):
+    id: int = 0
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class ResetSim(Command):
+    pass

@@ -1,0 +1,465 @@
+"""The control loop: the one thread that owns all mutable mission state.
+
+Everything else (REST handlers, the Viser scene, live links) talks to the loop in two ways only:
+  * `submit(command)` puts a command on a thread-safe queue and returns a Future; the loop applies queued
+    commands at the start of its next tick and resolves the Future with a result or a `Refused` error;
+  * `snapshot` is the latest immutable `Snapshot`, replaced (never mutated) once per tick.
+
+The loop ticks at a fixed rate on absolute deadlines (so it never drifts); a tick that starts late or overruns
+its period is counted as late, and a loop that falls a whole period behind re-anchors its schedule (also counted).
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from engine import (Autopilot, ClosureLost, Layout, Scenario, Unreachable, build_autopilot, closure_margin,
+                    force_closure, wrap_angle)
+
+from .commands import (AddTug, Command, EStop, EStopReset, Hold, RemoveTug, ResetSim, SetGains, SetGoal,
+                       SetTug, Refused)
+from .plant import Plant, SimPlant
+
+__all__ = ["ControlLoop", "Snapshot", "TugState", "LoopStats"]
+
+
+@dataclass(frozen=True)
+class TugState:
+    id: int
+    x: float
+    y: float
+    theta_deg: float
+    alpha_deg: float
+    u_max: float
+    thrust: float
+    saturated: bool
+    enabled: bool
+    link: str        # "sim", or for live tugs "OK" / "STALE" / "LOST"
+    available: bool  # enabled and link healthy: in the allocation
+
+    def as_dict(self) -> dict:
+        return self.__dict__.copy()
+
+
+@dataclass(frozen=True)
+class LoopStats:
+    rate_hz: float
+    ticks: int
+    late_ticks: int
+    tick_ms_p50: float
+    tick_ms_p99: float
+    queue_depth: int
+
+    def as_dict(self) -> dict:
+        return self.__dict__.copy()
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The loop's state after one tick. Immutable; angles in rad except where a name says _deg."""
+
+    t: float
+    pose: tuple
+    velocity: tuple
+    pose_desired: tuple
+    goal: tuple | None
+    mode: str               # "hold", "track", "regulate", "estop"
+    estop: bool
+    wrench_command: tuple
+    wrench_allocated: tuple
+    drag_estimate: tuple
+    tugs: tuple[TugState, ...]
+    closure: bool
+    closure_margin: float
+    alarms: tuple[str, ...]
+    plan: dict | None
+    stats: LoopStats
+    events: tuple[dict, ...]
+    hull: tuple
+    gains: dict
+    plant: str
+    seq: int = 0
+
+    def as_dict(self) -> dict:
+        return {
+            "t": self.t, "pose": list(self.pose), "velocity": list(self.velocity),
+            "pose_desired": list(self.pose_desired), "goal": None if self.goal is None else list(self.goal),
+            "mode": self.mode, "estop": self.estop,
+            "wrench_command": list(self.wrench_command), "wrench_allocated": list(self.wrench_allocated),
+            "drag_estimate": list(self.drag_estimate), "tugs": [t.as_dict() for t in self.tugs],
+            "closure": {"ok": self.closure, "margin": self.closure_margin},
+            "alarms": list(self.alarms), "plan": self.plan, "loop": self.stats.as_dict(),
+            "gains": self.gains, "plant": self.plant, "seq": self.seq,
+        }
+
+
+@dataclass
+class _Tug:
+    id: int
+    point: tuple[float, float]
+    alpha: float
+    u_max: float
+    enabled: bool = True
+
+
+class ControlLoop:
+    """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
+
+    def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
+                 recorder=None, allocator: str | None = None) -> None:
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 200.0):
+            raise ValueError(f"rate: must be between 1 and 200 Hz, got {rate_hz!r}")
+        self.scenario = scenario
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.allocator_name = allocator or scenario.allocator
+        self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
+        self.recorder = recorder
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._tick_times = np.zeros(1000)
+        self._late = 0
+        self._events: deque = deque(maxlen=100)
+        self._p50 = self._p99 = 0.0
+        self._seq = 0
+        self._init_state()
+        self._snapshot = self._make_snapshot(None, np.zeros(len(self._tugs)))
+
+    # Public, thread-safe -----------------------------------------------------------------------------
+    @property
+    def snapshot(self) -> Snapshot:
+        return self._snapshot
+
+    def submit(self, cmd: Command) -> Future:
+        fut: Future = Future()
+        self._q.put((cmd, fut))
+        return fut
+
+    def call(self, cmd: Command, timeout: float = 2.0) -> Any:
+        """Submit and wait (for callers that are not on an event loop). Raises Refused."""
+        return self.submit(cmd).result(timeout)
+
+    def start(self) -> "ControlLoop":
+        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # State (loop thread only) -------------------------------------------------------------------------
+    def _init_state(self) -> None:
+        sc = self.scenario
+        L = sc.layout
+        self._tugs = [_Tug(i, (float(L.points[i, 0]), float(L.points[i, 1])), float(L.alpha[i]), float(L.u_max[i]))
+                      for i in range(L.n)]
+        self._next_id = L.n
+        self.autopilot: Autopilot = build_autopilot(sc, allocator=self.allocator_name, dt=self.dt)
+        self.t = 0.0
+        self.k = 0
+        self.estop = False
+        self.mode = "hold"
+        self.goal = None
+        self.plan = None
+        self._closure_alarm = False
+        self._link = np.ones(L.n, dtype=bool)
+        self._last_u = np.zeros(L.n)
+
+    def _layout(self, tugs=None) -> Layout:
+        tugs = self._tugs if tugs is None else tugs
+        return Layout(np.array([t.point for t in tugs]).reshape(-1, 2), np.array([t.alpha for t in tugs]),
+                      np.array([t.u_max for t in tugs]))
+
+    def _mask(self, tugs=None, link=None) -> np.ndarray:
+        tugs = self._tugs if tugs is None else tugs
+        link = self._link if link is None else link
+        return np.array([t.enabled for t in tugs], dtype=bool) & link
+
+    def event(self, kind: str, message: str, level: int = 2) -> None:
+        ev = {"t": self.t, "kind": kind, "level": level, "message": message}
+        self._events.append(ev)
+        if self.recorder is not None:
+            self.recorder.event(self.t, message, kind=kind, level=level)
+
+    # Commands ------------------------------------------------------------------------------------------
+    def _apply(self, cmd: Command):
+        h = getattr(self, "_cmd_" + type(cmd).__name__, None)
+        if h is None:
+            raise Refused(400, f"unknown command {type(cmd).__name__}")
+        return h(cmd)
+
+    def _pose(self):
+        return self._snapshot.pose
+
+    def _cmd_SetGoal(self, c: SetGoal):
+        goal = (c.x, c.y, c.psi)
+        try:
+            if c.regulate:
+                self.autopilot.regulate(self.t, goal)
+                plan = {"duration_s": 0.0, "regulate": True, "goal": list(goal), "slowed": False}
+            else:
+                plan = self.autopilot.set_goal(self.t, self._meas_pose, goal).as_dict()
+        except Unreachable as e:
+            self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {e}", 3)
+            raise Refused(422, str(e)) from None
+        self.goal, self.plan = goal, plan
+        self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
+        self.event("goal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) from {c.source}: "
+                           f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
+        return plan
+
+    def _cmd_Hold(self, c: Hold):
+        p = self._meas_pose
+        self.autopilot.regulate(self.t, p)
+        self.goal, self.plan = tuple(p), None
+        if not self.estop:
+            self.mode = "hold"
+        self.event("hold", f"hold at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) from {c.source}")
+        return {"goal": list(p)}
+
+    def _cmd_EStop(self, c: EStop):
+        if not self.estop:
+            self.estop = True
+            self.mode = "estop"
+            self.event("estop", f"E-STOP from {c.source}: all thrust zero until reset", 4)
+        return {"estop": True}
+
+    def _cmd_EStopReset(self, c: EStopReset):
+        if self.estop:
+            self.estop = False
+            p = self._meas_pose
+            self.autopilot.regulate(self.t, p)  # resume by holding where we are, never the old path
+            if self.autopilot.estimator is not None:
+                self.autopilot.estimator.reset(p)
+            self.goal, self.plan, self.mode = tuple(p), None, "hold"
+            self.event("estop", f"e-stop reset from {c.source}: holding position", 2)
+        return {"estop": False}
+
+    def _cmd_SetGains(self, c: SetGains):
+        try:
+            self.autopilot.controller.set_gains(kp=c.kp, kr=c.kr, gamma=c.gamma)
+        except ValueError as e:
+            raise Refused(422, str(e)) from None
+        ctl = self.autopilot.controller
+        self.event("gains", f"gains kp {ctl.kp:g}, kr {ctl.kr:g}, gamma {list(ctl.gamma)} from {c.source}")
+        return self._gains()
+
+    def _gains(self) -> dict:
+        ctl = self.autopilot.controller
+        return {"kp": ctl.kp, "kr": ctl.kr, "gamma": list(ctl.gamma)}
+
+    def _tug_index(self, tug_id: int) -> int:
+        for i, t in enumerate(self._tugs):
+            if t.id == tug_id:
+                return i
+        raise Refused(404, f"no tug with id {tug_id}")
+
+    def _commit_tugs(self, tugs, link, force: bool, what: str):
+        """Install a new tug list if it keeps force closure (or if forced, raising the alarm)."""
+        if len(tugs) < 1:
+            raise Refused(409, "at least one tug is needed")
+        layout = self._layout(tugs)
+        mask = self._mask(tugs, link)
+        ok = bool(mask.sum() >= 1 and force_closure(layout.B[:, mask]))
+        if not ok and not force:
+            self.event("refusal", f"{what} refused: it would break force closure", 3)
+            raise Refused(409, f"{what} would leave the swarm without force closure (send force=true to override)")
+        self._tugs, self._link = tugs, link
+        self.autopilot.set_layout(layout, force=True)
+        self.autopilot.set_mask(mask)
+        self.plant.set_layout(layout)
+        self.event("layout", f"{what} from layout change: " + ("closure kept" if ok else "FORCED without closure"),
+                   2 if ok else 4)
+        return [self._tug_public(i) for i in range(len(self._tugs))]
+
+    def _resolve_point(self, theta, x, y, old=None):
+        hull = self.scenario.hull
+        if theta is not None:
+            return tuple(hull.boundary_point(theta)), theta
+        if x is not None or y is not None:
+            px = x if x is not None else old[0]
+            py = y if y is not None else old[1]
+            return (px, py), math.atan2(py, px)
+        return old, math.atan2(old[1], old[0])
+
+    def _cmd_SetTug(self, c: SetTug):
+        i = self._tug_index(c.id)
+        old = self._tugs[i]
+        point, th = self._resolve_point(c.theta, c.x, c.y, old.point)
+        alpha = c.alpha
+        if alpha is None and c.theta is not None and c.snap_normal:
+            alpha = self.scenario.hull.inward_normal(th)
+        new = replace(old, point=point, alpha=old.alpha if alpha is None else alpha,
+                      u_max=old.u_max if c.u_max is None else c.u_max,
+                      enabled=old.enabled if c.enabled is None else c.enabled)
+        tugs = list(self._tugs)
+        tugs[i] = new
+        return self._commit_tugs(tugs, self._link.copy(), c.force, f"tug {c.id} change ({c.source})")[i]
+
+    def _cmd_AddTug(self, c: AddTug):
+        hull = self.scenario.hull
+        point, th = self._resolve_point(c.theta, c.x, c.y, (0.0, 0.0))
+        alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
+        t = _Tug(self._next_id, point, alpha, c.u_max, True)
+        res = self._commit_tugs(self._tugs + [t], np.append(self._link, True), c.force, f"tug {t.id} added ({c.source})")
+        self._next_id += 1
+        return res[-1]
+
+    def _cmd_RemoveTug(self, c: RemoveTug):
+        i = self._tug_index(c.id)
+        tugs = self._tugs[:i] + self._tugs[i + 1:]
+        self._commit_tugs(tugs, np.delete(self._link, i), c.force, f"tug {c.id} removed ({c.source})")
+        return {"removed": c.id}
+
+    def _cmd_ResetSim(self, c: ResetSim):
+        if not isinstance(self.plant, SimPlant):
+            raise Refused(409, "reset is only for the simulated plant")
+        self.plant.reset()
+        self.plant.set_layout(self.scenario.layout)
+        self._init_state()
+        self.event("reset", f"simulation reset to the scenario's start from {c.source}")
+        return {"t": self.t}
+
+    # The tick ------------------------------------------------------------------------------------------
+    def step(self) -> Snapshot:
+        """One tick (also callable directly, without the thread, e.g. in tests)."""
+        t_start = time.perf_counter()
+        meas = self.plant.read()
+        self._meas_pose = meas.pose
+        # Commands see this tick's measurement.
+        while True:
+            try:
+                cmd, fut = self._q.get_nowait()
+            except queue.Empty:
+                break
+            if fut.set_running_or_notify_cancel():
+                try:
+                    fut.set_result(self._apply(cmd))
+                except Refused as e:
+                    fut.set_exception(e)
+                except Exception as e:  # a bug must not kill the loop
+                    fut.set_exception(Refused(500, f"internal error: {type(e).__name__}: {e}"))
+        if meas.tug_available is not None and not np.array_equal(meas.tug_available, self._link):
+            self._link_change(np.asarray(meas.tug_available, dtype=bool))
+        ap = self.autopilot
+        n = len(self._tugs)
+        if self.estop:
+            u = np.zeros(n)
+            if ap.estimator is not None:
+                ap.estimator.update(meas.pose)
+            tick = None
+        else:
+            tick = ap.tick(self.t, meas.pose, meas.velocity)
+            u = tick.thrust
+        self.plant.write(u, self.dt)
+        self._last_u = u
+        snap = self._make_snapshot(tick, u, meas)
+        self._snapshot = snap
+        if self.recorder is not None:
+            self.recorder.control(snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
+                                  snap.wrench_allocated, u, snap.drag_estimate,
+                                  available=[bool(a) for a in ap.mask], estop=self.estop)
+        self.t = (self.k + 1) * self.dt
+        self.k += 1
+        el = time.perf_counter() - t_start
+        self._tick_times[self.k % self._tick_times.size] = el
+        if self.k % max(1, int(self.rate_hz)) == 0:
+            w = self._tick_times[: min(self.k, self._tick_times.size)]
+            self._p50, self._p99 = (float(a) * 1e3 for a in np.percentile(w, [50, 99]))
+        return snap
+
+    def _link_change(self, link: np.ndarray) -> None:
+        lost = np.flatnonzero(self._link & ~link).tolist()
+        back = np.flatnonzero(~self._link & link).tolist()
+        self._link = link
+        self.autopilot.set_mask(self._mask())
+        ids = [self._tugs[i].id for i in lost]
+        if ids:
+            self.event("fault", f"tug(s) {ids} lost: out of the allocation", 4)
+        if back:
+            self.event("fault", f"tug(s) {[self._tugs[i].id for i in back]} back", 2)
+
+    def _tug_public(self, i: int, u=None) -> TugState:
+        t = self._tugs[i]
+        th = math.degrees(math.atan2(t.point[1], t.point[0]))
+        ui = float(self._last_u[i]) if u is None and i < len(self._last_u) else (0.0 if u is None else float(u[i]))
+        avail = bool(t.enabled and self._link[i])
+        link = "sim" if self.plant.kind == "sim" else ("OK" if self._link[i] else "LOST")
+        return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
+                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail)
+
+    def _make_snapshot(self, tick, u, meas=None) -> Snapshot:
+        ap = self.autopilot
+        sc = self.scenario
+        if meas is not None:
+            pose = meas.true_pose if meas.true_pose is not None else meas.pose
+            vel = meas.true_velocity if meas.true_velocity is not None else (tick.velocity if tick else (0.0,) * 3)
+        else:
+            pose, vel = tuple(sc.mission.start), (0.0, 0.0, 0.0)
+        if tick is not None:
+            pd, wc, wa = tick.pose_desired, tick.wrench_command, tick.wrench_allocated
+        else:
+            pd = ap.trajectory.sample(self.t)[0] if ap.trajectory is not None else tuple(pose)
+            wc = wa = (0.0, 0.0, 0.0)
+        closure = ap.closure
+        if not closure and not self._closure_alarm:
+            self._closure_alarm = True
+            self.event("closure", "force closure lost: some wrench directions cannot be produced", 4)
+        elif closure and self._closure_alarm:
+            self._closure_alarm = False
+            self.event("closure", "force closure restored", 2)
+        alarms = []
+        if self.estop:
+            alarms.append("E-STOP latched")
+        if not closure:
+            alarms.append("no force closure")
+        n = len(self._tugs)
+        tugs = tuple(self._tug_public(i, u) for i in range(n))
+        if any(t.saturated for t in tugs):
+            alarms.append("thrust saturated: " + ", ".join(str(t.id) for t in tugs if t.saturated))
+        margin = closure_margin(ap.layout.B[:, ap.mask]) if ap.mask.any() else 0.0
+        self._seq += 1
+        return Snapshot(
+            t=self.t, pose=tuple(float(a) for a in pose), velocity=tuple(float(a) for a in vel),
+            pose_desired=tuple(float(a) for a in pd), goal=self.goal, mode=self.mode, estop=self.estop,
+            wrench_command=tuple(float(a) for a in wc), wrench_allocated=tuple(float(a) for a in wa),
+            drag_estimate=tuple(ap.controller.th_hat), tugs=tugs, closure=closure, closure_margin=float(margin),
+            alarms=tuple(alarms), plan=self.plan,
+            stats=LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize()),
+            events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
+            plant=self.plant.kind, seq=self._seq,
+        )
+
+    def _run(self) -> None:
+        pc = time.perf_counter
+        dt = self.dt
+        t0 = pc()
+        k = 0
+        while not self._stop.is_set():
+            deadline = t0 + k * dt
+            now = pc()
+            if now < deadline:
+                time.sleep(deadline - now)
+            elif now > deadline + 0.5 * dt:
+                self._late += 1  # started late
+            self.step()
+            k += 1
+            if pc() > t0 + (k + 1) * dt:  # a whole period behind: re-anchor and count it, never absorb silently
+                self._late += 1
+                t0, k = pc(), 0

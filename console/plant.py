@@ -1,0 +1,77 @@
+"""Plants behind one interface: what the loop reads measurements from and writes thrusts to.
+
+`SimPlant` is the vessel model with the camera model; the live-mode MAVLink plant implements the same interface.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine import PoseSensor, Scenario, wrap_angle
+
+__all__ = ["Plant", "Measurement", "SimPlant"]
+
+
+@dataclass(frozen=True)
+class Measurement:
+    pose: tuple[float, float, float]             # what the controller sees (measured)
+    velocity: tuple[float, float, float] | None  # body velocity, or None to estimate it from poses
+    true_pose: tuple[float, float, float] | None = None  # the simulator's truth, for display and recording
+    true_velocity: tuple[float, float, float] | None = None
+    tug_available: np.ndarray | None = None      # per tug link health (None: all fine)
+
+
+class Plant(ABC):
+    """The barge and its tugs as the loop sees them. Called only from the loop thread."""
+
+    kind: str = "plant"
+
+    @abstractmethod
+    def read(self) -> Measurement: ...
+
+    @abstractmethod
+    def write(self, thrust: np.ndarray, dt: float) -> None:
+        """Apply tug thrusts (N) for the next period dt (s); a simulator advances its time by dt."""
+
+    def reset(self) -> None:  # pragma: no cover - optional
+        pass
+
+    def set_layout(self, layout) -> None:
+        """The tug layout changed (a simulator needs the new B to turn thrusts into a wrench)."""
+
+    def close(self) -> None:
+        pass
+
+
+class SimPlant(Plant):
+    kind = "sim"
+
+    def __init__(self, scenario: Scenario, dt: float) -> None:
+        self.scenario = scenario
+        self.dt = dt
+        self._B = scenario.layout.B
+        self.reset()
+
+    def reset(self, pose=None) -> None:
+        sc = self.scenario
+        p = sc.mission.start if pose is None else tuple(float(a) for a in pose)
+        self.state = tuple(p) + (0.0, 0.0, 0.0)
+        s = sc.sensor
+        self.sensor = PoseSensor(self.dt, s.quantization, s.noise_std, s.latency_s, s.seed)
+        self._estimate = s.velocity == "estimated"
+
+    def set_layout(self, layout) -> None:
+        self._B = layout.B
+
+    def read(self) -> Measurement:
+        st = self.state
+        pose = (st[0], st[1], wrap_angle(st[2]))
+        meas = self.sensor.measure(pose)
+        return Measurement(meas, None if self._estimate else st[3:], pose, st[3:])
+
+    def write(self, thrust: np.ndarray, dt: float) -> None:
+        w = self._B @ thrust
+        self.state = self.scenario.vessel.step_tuple(self.state, (float(w[0]), float(w[1]), float(w[2])), dt)

@@ -1,0 +1,35 @@
+"""Tugswarm's numerical engine: pure numerics, importable in a notebook (numpy, scipy, osqp, daqp only).
+
+    from engine import allocate, force_closure, wrench_bound, load_scenario, Simulation
+
+Modules: vessel (eq 1-3), hull (contacts and B, eq 4-5), grasp (force closure, eq 6, attainable set and
+capability), allocation (eq 20-21, one class per method), controller (eq 7-16), trajectory (eq 24 and the
+capability check of Remark 3.2), estimation (Section VI), scenario (TOML scenarios), autopilot (one control
+step), sim (headless runs).
+"""
+
+from .allocation import ALLOCATORS, AllocationError, Allocator, allocate, make_allocator
+from .autopilot import Autopilot, ClosureLost, Tick
+from .controller import AdaptiveController, feedforward_wrench
+from .estimation import PoseSensor, VelocityEstimator
+from .grasp import (AttainableSet, CapabilityCurve, ConsequenceAnalysis, capability_curve, closure_margin,
+                    consequence_analysis, force_closure, wrench_bound)
+from .hull import PAPER_LAYOUT, Hull, Layout, effectiveness_matrix
+from .scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
+from .sim import Simulation, build_autopilot
+from .trajectory import Plan, Trajectory, Trapezoid, Unreachable, plan_trajectory
+from .vessel import Vessel, rotation, wrap_angle
+
+__all__ = [
+    "allocate", "force_closure", "wrench_bound",
+    "ALLOCATORS", "AllocationError", "Allocator", "make_allocator",
+    "Autopilot", "ClosureLost", "Tick", "AdaptiveController", "feedforward_wrench",
+    "PoseSensor", "VelocityEstimator",
+    "AttainableSet", "CapabilityCurve", "ConsequenceAnalysis", "capability_curve", "closure_margin",
+    "consequence_analysis",
+    "PAPER_LAYOUT", "Hull", "Layout", "effectiveness_matrix",
+    "Scenario", "ScenarioError", "list_scenarios", "load_scenario", "parse_scenario",
+    "Simulation", "build_autopilot",
+    "Plan", "Trajectory", "Trapezoid", "Unreachable", "plan_trajectory",
+    "Vessel", "rotation", "wrap_angle",
+]

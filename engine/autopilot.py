@@ -1,0 +1,140 @@
+"""One control step, shared by the headless simulation and the console's live loop.
+
+The autopilot holds the numerical state of the mission: the tug layout and availability mask, the attainable
+set, the reference trajectory, the velocity estimator, the adaptive controller and the allocator. `tick`
+turns one pose measurement into tug thrusts. It does no I/O and keeps no clock: time is an argument.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .allocation import Allocator, make_allocator
+from .controller import AdaptiveController
+from .estimation import VelocityEstimator
+from .grasp import AttainableSet, force_closure
+from .hull import Layout
+from .trajectory import Plan, Trajectory, Unreachable, plan_trajectory
+
+__all__ = ["Autopilot", "Tick", "ClosureLost"]
+
+
+class ClosureLost(ValueError):
+    """A layout or mask change that would leave the swarm without force closure."""
+
+
+@dataclass(frozen=True)
+class Tick:
+    """The outputs of one control step (body-frame wrenches in N, N, N m; thrusts in N)."""
+
+    t: float
+    pose_desired: tuple
+    velocity: tuple          # the body velocity the controller used (true or estimated)
+    wrench_command: tuple    # u_net of eq (14)
+    wrench_allocated: tuple  # B u
+    thrust: np.ndarray       # (N,)
+
+
+class Autopilot:
+    def __init__(
+        self,
+        layout: Layout,
+        controller: AdaptiveController,
+        *,
+        dt: float,
+        allocator: str = "daqp",
+        vmax=(1.0, 1.0, 0.1),
+        amax=(0.1, 0.1, 0.0175),
+        margin: float = 0.2,
+        workspace=None,
+        estimator: VelocityEstimator | None = None,
+    ) -> None:
+        self.dt = float(dt)
+        self.controller = controller
+        self.vmax = tuple(float(a) for a in vmax)
+        self.amax = tuple(float(a) for a in amax)
+        self.margin = float(margin)
+        self.workspace = workspace
+        self.estimator = estimator
+        self.allocator_name = allocator
+        self.layout = layout
+        self.mask = np.ones(layout.n, dtype=bool)
+        self.allocator: Allocator = make_allocator(allocator, layout.B, layout.u_max)
+        self._B = layout.B
+        self._refresh()
+        self.trajectory: Trajectory | None = None
+
+    # Layout and availability ------------------------------------------------------------------------
+    def _refresh(self) -> None:
+        self.attainable = AttainableSet(self._B, self.layout.u_max, mask=self.mask)
+        self.closure = bool(self.attainable.closure)
+
+    def set_layout(self, layout: Layout, *, force: bool = False) -> None:
+        """Replace the layout; refused with ClosureLost (state unchanged) if it has no force closure, unless forced."""
+        mask = self.mask if layout.n == self.layout.n else np.ones(layout.n, dtype=bool)
+        B = layout.B
+        if not force and not force_closure(B[:, mask]):
+            raise ClosureLost("the new layout has no force closure: some wrench directions could not be produced")
+        alloc = make_allocator(self.allocator_name, B, layout.u_max)
+        self.layout, self._B, self.mask, self.allocator = layout, B, mask, alloc
+        self._refresh()
+
+    def set_mask(self, mask, *, force: bool = True) -> None:
+        """Set tug availability (True = available). A lost tug must leave the allocation even if closure goes,
+        so force defaults to True here; the caller reads `closure` and decides on a safe state."""
+        m = np.asarray(mask, dtype=bool).reshape(-1)
+        if m.size != self.layout.n:
+            raise ValueError(f"mask: expected {self.layout.n} entries, got {m.size}")
+        if not force and not force_closure(self._B[:, m]):
+            raise ClosureLost("without these tugs the swarm has no force closure")
+        self.mask = m.copy()
+        self._refresh()
+
+    def set_allocator(self, name: str) -> None:
+        alloc = make_allocator(name, self._B, self.layout.u_max)
+        self.allocator, self.allocator_name = alloc, name
+
+    # Missions ----------------------------------------------------------------------------------------
+    def plan(self, t: float, pose, goal) -> Plan:
+        """Plan from `pose` (at rest) to `goal` [x, y, psi] without changing anything (raises Unreachable)."""
+        return plan_trajectory(
+            pose, goal, self.vmax, self.amax,
+            mass=self.controller.mass, drag=self.controller.drag_max, attainable=self.attainable,
+            t0=t, margin=self.margin, workspace=self.workspace,
+        )
+
+    def set_goal(self, t: float, pose, goal) -> Plan:
+        plan = self.plan(t, pose, goal)
+        self.trajectory = plan.trajectory
+        return plan
+
+    def regulate(self, t: float, goal) -> None:
+        """Regulate at `goal` (Section VI: dP_d = ddP_d = 0)."""
+        g = np.asarray(goal, dtype=float).reshape(-1)
+        if g.size != 3 or not np.all(np.isfinite(g)):
+            raise Unreachable(f"goal: expected three finite numbers [x, y, psi], got {g.tolist()}")
+        if self.workspace is not None:
+            xmin, xmax, ymin, ymax = self.workspace
+            if not (xmin <= g[0] <= xmax and ymin <= g[1] <= ymax):
+                raise Unreachable(f"goal ({g[0]:g}, {g[1]:g}) m is outside the workspace")
+        self.trajectory = Trajectory.hold(g, t)
+
+    # The step -----------------------------------------------------------------------------------------
+    def tick(self, t: float, pose, velocity=None) -> Tick:
+        """One step: estimate (if no velocity is given), control (14), adapt (15), allocate (20)."""
+        if velocity is None:
+            if self.estimator is None:
+                raise ValueError("tick: no velocity measurement and no estimator")
+            velocity = self.estimator.update(pose)
+        if self.trajectory is None:
+            self.trajectory = Trajectory.hold(pose, t)
+        pd, dpd, ddpd = self.trajectory.sample(t)
+        ctl = self.controller
+        w = ctl.control(pose, velocity, pd, dpd, ddpd)
+        ctl.adapt(self.dt)
+        u = self.allocator.solve(np.array(w), self.mask)
+        wa = self._B @ u
+        return Tick(t, pd, tuple(velocity), w, (float(wa[0]), float(wa[1]), float(wa[2])), u)

@@ -1,0 +1,96 @@
+"""Measurement and estimation as in Section VI: an overhead camera gives the pose (quantized to about
+0.02 m/pixel, noisy, late); velocities come from a backward difference and a first-order low-pass filter.
+
+Everything here is deterministic given its seed, and steps at the control period `dt` (no clocks).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .vessel import _vec, wrap_angle
+
+__all__ = ["PoseSensor", "VelocityEstimator"]
+
+
+class PoseSensor:
+    """Pose measurements [x, y, psi]: quantization (m), Gaussian noise (m, m, rad), latency (s, whole ticks)."""
+
+    def __init__(self, dt: float, quantization: float = 0.0, noise_std=(0.0, 0.0, 0.0), latency_s: float = 0.0,
+                 seed: int = 0) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"sensor: dt must be positive, got {dt!r}")
+        if not (quantization >= 0 and math.isfinite(quantization)):
+            raise ValueError(f"sensor.quantization: must be >= 0, got {quantization!r}")
+        if not (latency_s >= 0 and math.isfinite(latency_s)):
+            raise ValueError(f"sensor.latency_s: must be >= 0, got {latency_s!r}")
+        self.quantization = float(quantization)
+        self.noise_std = _vec("sensor.noise_std", noise_std, 3, nonneg=True)
+        self.delay = int(round(latency_s / dt))
+        self._buf = np.zeros((self.delay + 1, 3))  # ring buffer of true poses, preallocated
+        self._k = 0
+        self._rng = np.random.default_rng(seed)
+        self._noisy = any(self.noise_std)
+
+    @property
+    def ideal(self) -> bool:
+        return self.delay == 0 and self.quantization == 0.0 and not self._noisy
+
+    def measure(self, pose) -> tuple[float, float, float]:
+        """Feed the true pose of this tick; returns the measurement the controller sees this tick."""
+        n = self._buf.shape[0]
+        if self._k == 0:
+            self._buf[:] = pose  # before any history exists, the sensor reports the first pose
+        self._buf[self._k % n] = pose
+        x, y, p = self._buf[(self._k - self.delay) % n] if self._k >= self.delay else self._buf[0]
+        self._k += 1
+        if self._noisy:
+            e = self._rng.standard_normal(3)
+            x += self.noise_std[0] * e[0]
+            y += self.noise_std[1] * e[1]
+            p += self.noise_std[2] * e[2]
+        q = self.quantization
+        if q > 0.0:
+            x = q * round(x / q)
+            y = q * round(y / q)
+        return float(x), float(y), wrap_angle(float(p))
+
+
+class VelocityEstimator:
+    """Body velocity from measured poses: backward difference (heading unwrapped), then a first-order
+    low-pass with time constant tau (s), then rotated into the body frame by the measured heading."""
+
+    def __init__(self, dt: float, tau: float = 0.5) -> None:
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"estimator: dt must be positive, got {dt!r}")
+        if not (tau >= 0 and math.isfinite(tau)):
+            raise ValueError(f"estimator.tau: must be >= 0, got {tau!r}")
+        self.dt = float(dt)
+        self.tau = float(tau)
+        self._a = self.dt / (self.tau + self.dt)
+        self.reset()
+
+    def reset(self, pose=None) -> None:
+        self._prev = None if pose is None else tuple(float(a) for a in pose)
+        self._vw = [0.0, 0.0, 0.0]  # filtered world-frame velocity dP/dt
+
+    def update(self, pose) -> tuple[float, float, float]:
+        """Feed this tick's measured pose; returns the estimated body velocity [u, v, r]."""
+        x, y, p = pose
+        if self._prev is not None:
+            px, py, pp = self._prev
+            raw = ((x - px) / self.dt, (y - py) / self.dt, wrap_angle(p - pp) / self.dt)
+            a = self._a
+            vw = self._vw
+            for i in range(3):
+                vw[i] += a * (raw[i] - vw[i])
+        self._prev = (x, y, p)
+        c, s = math.cos(p), math.sin(p)
+        vx, vy, r = self._vw
+        return c * vx + s * vy, -s * vx + c * vy, r
+
+    @property
+    def world_velocity(self) -> tuple[float, float, float]:
+        return tuple(self._vw)

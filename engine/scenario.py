@@ -1,0 +1,350 @@
+"""Scenarios as data: TOML files, validated with errors that name the field.
+
+Built-in scenarios live in `engine/scenarios/*.toml` (`paper-sim`, `paper-experiment`); users write their own
+in the same format (see the built-ins, which document every field). Angles in files are in degrees (fields
+ending in `_deg`, and the heading of `start` / `goal`); in the engine they are radians.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from .grasp import force_closure
+from .hull import Hull, Layout
+from .vessel import Vessel
+
+__all__ = ["Scenario", "ScenarioError", "load_scenario", "list_scenarios", "parse_scenario",
+           "ControllerConfig", "MissionConfig", "SensorConfig", "Fault"]
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be used; the message names the file and the field."""
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    kp: float
+    kr: float
+    gamma: tuple[float, float, float]
+    drag_initial: tuple[float, float, float]
+    drag_max: tuple[float, float, float]
+    mass: tuple[float, float, float]  # the controller's model of M (defaults to the vessel's)
+
+
+@dataclass(frozen=True)
+class MissionConfig:
+    mode: str                     # "track" (trapezoid of (24)) or "regulate" (Section VI)
+    start: tuple[float, float, float]  # x m, y m, psi rad
+    goal: tuple[float, float, float]
+    max_velocity: tuple[float, float, float]
+    max_acceleration: tuple[float, float, float]
+    duration: float
+    margin: float = 0.2
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    velocity: str = "true"        # "true" or "estimated" (backward difference + low-pass)
+    quantization: float = 0.0     # m
+    noise_std: tuple[float, float, float] = (0.0, 0.0, 0.0)  # m, m, rad
+    latency_s: float = 0.0
+    filter_tau: float = 0.5       # s
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class Fault:
+    tug: int      # 0-based index
+    at_s: float   # sim time the tug is lost
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    vessel: Vessel
+    hull: Hull
+    layout: Layout
+    controller: ControllerConfig
+    mission: MissionConfig
+    sensor: SensorConfig
+    rate_hz: float
+    allocator: str
+    workspace: tuple[float, float, float, float] | None = None
+    faults: tuple[Fault, ...] = ()
+    source: str = "built-in"
+
+    def with_(self, **changes) -> "Scenario":
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """JSON-ready description (the recording's /config)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": self.source,
+            "vessel": {"mass": list(self.vessel.mass), "drag": list(self.vessel.drag),
+                       "current": list(self.vessel.current), "wind": list(self.vessel.wind)},
+            "hull": {"name": self.hull.name, "polygon": self.hull.vertices.tolist()},
+            "tugs": self.layout.as_dict(),
+            "controller": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.controller).items()},
+            "mission": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.mission).items()},
+            "sensor": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self.sensor).items()},
+            "rate_hz": self.rate_hz,
+            "allocator": self.allocator,
+            "workspace": None if self.workspace is None else list(self.workspace),
+            "faults": [asdict(f) for f in self.faults],
+        }
+
+
+class _Table:
+    """A TOML table being read: every read names its path, and unknown keys are refused."""
+
+    def __init__(self, data, path: str, where: str) -> None:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{where}: {path or 'scenario'}: expected a table")
+        self.data, self.path, self.where, self.used = data, path, where, set()
+
+    def _name(self, key) -> str:
+        return f"{self.path}.{key}" if self.path else str(key)
+
+    def err(self, key, msg) -> ScenarioError:
+        return ScenarioError(f"{self.where}: {self._name(key)}: {msg}")
+
+    def has(self, key) -> bool:
+        return key in self.data
+
+    def get(self, key, default=..., *, required=False):
+        self.used.add(key)
+        if key not in self.data:
+            if default is ... or required:
+                raise self.err(key, "missing")
+            return default
+        return self.data[key]
+
+    def num(self, key, default=..., *, positive=False, nonneg=False) -> float:
+        v = self.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.err(key, f"must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise self.err(key, f"must be > 0, got {v!r}")
+        if nonneg and v < 0:
+            raise self.err(key, f"must be >= 0, got {v!r}")
+        return float(v)
+
+    def vec(self, key, n, default=..., *, positive=False, nonneg=False) -> tuple[float, ...]:
+        v = self.get(key, default)
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            raise self.err(key, f"expected a list of {n} numbers, got {v!r}")
+        out = []
+        for i, a in enumerate(v):
+            if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
+                raise self.err(f"{key}[{i}]", f"must be a finite number, got {a!r}")
+            if positive and a <= 0:
+                raise self.err(f"{key}[{i}]", f"must be > 0, got {a!r}")
+            if nonneg and a < 0:
+                raise self.err(f"{key}[{i}]", f"must be >= 0, got {a!r}")
+            out.append(float(a))
+        return tuple(out)
+
+    def text(self, key, default=..., choices=None) -> str:
+        v = self.get(key, default)
+        if not isinstance(v, str):
+            raise self.err(key, f"must be a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.err(key, f"must be one of {', '.join(choices)}; got {v!r}")
+        return v
+
+    def table(self, key, *, optional=False) -> "_Table | None":
+        if optional and key not in self.data:
+            self.used.add(key)
+            return None
+        return _Table(self.get(key), self._name(key), self.where)
+
+    def done(self) -> None:
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise self.err(extra[0], "unknown field (check the spelling against the built-in scenarios)")
+
+
+def _hull(t: _Table) -> Hull:
+    kind = t.text("kind", choices=("paper-sim", "yard-patrol", "rectangle", "polygon"))
+    try:
+        if kind == "paper-sim":
+            h = Hull.paper_sim()
+        elif kind == "yard-patrol":
+            h = Hull.yard_patrol()
+        elif kind == "rectangle":
+            h = Hull.rectangle(t.num("length", positive=True), t.num("width", positive=True))
+        else:
+            v = t.get("vertices")
+            if not isinstance(v, list) or len(v) < 3:
+                raise t.err("vertices", "expected a list of at least 3 [x, y] points")
+            h = Hull([list(_Table({"p": p}, t._name(f"vertices[{i}]"), t.where).vec("p", 2)) for i, p in enumerate(v)])
+    except ValueError as e:
+        if isinstance(e, ScenarioError):
+            raise
+        raise ScenarioError(f"{t.where}: hull: {e}") from None
+    t.done()
+    return h
+
+
+def _layout(t: _Table, hull: Hull) -> Layout:
+    u_default = t.num("u_max", positive=True) if t.has("u_max") else None
+    tugs = t.get("tugs")
+    if not isinstance(tugs, list):
+        raise t.err("tugs", "expected a list of tug tables")
+    if len(tugs) < 4:
+        raise t.err("tugs", f"force closure needs at least 4 tugs (the paper's N >= 4), got {len(tugs)}")
+    pts, al, um = [], [], []
+    for i, raw in enumerate(tugs):
+        g = _Table(raw, f"{t._name('tugs')}[{i}]", t.where)
+        if g.has("r"):
+            r = g.num("r", positive=True)
+            th = math.radians(g.num("theta_deg"))
+            p = (r * math.cos(th), r * math.sin(th))
+        elif g.has("x") or g.has("y"):
+            p = (g.num("x"), g.num("y"))
+            th = math.atan2(p[1], p[0])
+        else:
+            th = math.radians(g.num("theta_deg"))
+            p = tuple(hull.boundary_point(th))
+        a = math.radians(g.num("alpha_deg")) if g.has("alpha_deg") else hull.inward_normal(th)
+        if g.has("u_max"):
+            u = g.num("u_max", positive=True)
+        elif u_default is not None:
+            u = u_default
+        else:
+            raise g.err("u_max", "missing (set it per tug or as swarm.u_max)")
+        g.done()
+        pts.append(p)
+        al.append(a)
+        um.append(u)
+    t.done()
+    layout = Layout(np.array(pts), np.array(al), np.array(um))
+    if not force_closure(layout.B):
+        raise ScenarioError(f"{t.where}: swarm.tugs: the layout has no force closure (its pushes do not positively span "
+                            f"every wrench direction)")
+    return layout
+
+
+def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
+    """Build a Scenario from parsed TOML (`where` names the source in error messages)."""
+    root = _Table(data, "", where)
+    name = root.text("name")
+    description = root.text("description", "")
+    v = root.table("vessel")
+    try:
+        vessel = Vessel(v.vec("mass", 3, positive=True), v.vec("drag", 3, nonneg=True),
+                        v.vec("current", 2, (0.0, 0.0)), v.vec("wind", 3, (0.0, 0.0, 0.0)))
+    except ValueError as e:
+        raise ScenarioError(f"{where}: {e}") from None
+    v.done()
+    hull = _hull(root.table("hull"))
+    layout = _layout(root.table("swarm"), hull)
+
+    c = root.table("controller")
+    dmax = c.vec("drag_max", 3, nonneg=True)
+    dinit = c.vec("drag_initial", 3, nonneg=True)
+    for i in range(3):
+        if dinit[i] > dmax[i]:
+            raise c.err(f"drag_initial[{i}]", f"{dinit[i]:g} exceeds drag_max[{i}] = {dmax[i]:g}")
+    ctl = ControllerConfig(c.num("kp", positive=True), c.num("kr", positive=True),
+                           c.vec("gamma", 3, (1.0, 1.0, 1.0), nonneg=True), dinit, dmax,
+                           c.vec("mass", 3, vessel.mass, positive=True))
+    c.done()
+
+    m = root.table("mission")
+    st = m.vec("start", 3, (0.0, 0.0, 0.0))
+    gl = m.vec("goal", 3)
+    margin = m.num("margin", 0.2, nonneg=True)
+    if margin >= 1:
+        raise m.err("margin", f"must be below 1, got {margin:g}")
+    mission = MissionConfig(
+        m.text("mode", "track", choices=("track", "regulate")),
+        (st[0], st[1], math.radians(st[2])), (gl[0], gl[1], math.radians(gl[2])),
+        m.vec("max_velocity", 3, positive=True), m.vec("max_acceleration", 3, positive=True),
+        m.num("duration", positive=True), margin,
+    )
+    m.done()
+
+    s = root.table("sensor", optional=True)
+    if s is None:
+        sensor = SensorConfig()
+    else:
+        ns = s.vec("noise_std", 3, (0.0, 0.0, 0.0), nonneg=True)
+        seed = s.get("seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise s.err("seed", f"must be a non-negative integer, got {seed!r}")
+        sensor = SensorConfig(s.text("velocity", "true", choices=("true", "estimated")),
+                              s.num("quantization", 0.0, nonneg=True), (ns[0], ns[1], math.radians(ns[2])),
+                              s.num("latency_s", 0.0, nonneg=True), s.num("filter_tau", 0.5, nonneg=True), seed)
+        s.done()
+
+    sim = root.table("sim", optional=True)
+    rate, alloc = 100.0, "daqp"
+    if sim is not None:
+        rate = sim.num("rate_hz", 100.0, positive=True)
+        alloc = sim.text("allocator", "daqp")
+        sim.done()
+    from .allocation import ALLOCATORS
+    if alloc not in ALLOCATORS:
+        raise ScenarioError(f"{where}: sim.allocator: unknown allocator {alloc!r}; choose from {', '.join(ALLOCATORS)}")
+
+    ws = root.table("workspace", optional=True)
+    workspace = None
+    if ws is not None:
+        wx, wy = ws.vec("x", 2), ws.vec("y", 2)
+        if wx[0] >= wx[1] or wy[0] >= wy[1]:
+            raise ScenarioError(f"{where}: workspace: need x = [min, max] and y = [min, max] with min < max")
+        workspace = (wx[0], wx[1], wy[0], wy[1])
+        ws.done()
+
+    faults = []
+    raw_faults = root.get("faults", [])
+    if not isinstance(raw_faults, list):
+        raise root.err("faults", "expected a list of {tug, at_s} tables")
+    for i, f in enumerate(raw_faults):
+        ft = _Table(f, f"faults[{i}]", where)
+        tug = ft.get("tug")
+        if isinstance(tug, bool) or not isinstance(tug, int) or not 0 <= tug < layout.n:
+            raise ft.err("tug", f"must be a tug index 0..{layout.n - 1}, got {tug!r}")
+        faults.append(Fault(tug, ft.num("at_s", nonneg=True)))
+        ft.done()
+    root.done()
+    return Scenario(name, description, vessel, hull, layout, ctl, mission, sensor, rate, alloc, workspace,
+                    tuple(faults), where)
+
+
+def list_scenarios() -> list[str]:
+    """Names of the built-in scenarios."""
+    d = resources.files("engine") / "scenarios"
+    return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path."""
+    s = str(name_or_path)
+    if s in list_scenarios():
+        text = (resources.files("engine") / "scenarios" / f"{s}.toml").read_text()
+        where = f"{s}.toml"
+    else:
+        p = Path(s)
+        if not p.is_file():
+            raise ScenarioError(f"scenario {s!r}: no such built-in scenario ({', '.join(list_scenarios())}) or file")
+        try:
+            text = p.read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            raise ScenarioError(f"scenario {s}: cannot read it ({e})") from None
+        where = str(p)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{where}: not valid TOML: {e}") from None
+    return parse_scenario(data, where)

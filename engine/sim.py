@@ -1,0 +1,201 @@
+"""Headless simulation of a scenario: the vessel model as the plant, the sensor model, and the autopilot.
+
+Arrays for the whole run are allocated up front (one row per tick); `run` fills them and hands finished
+blocks to an optional callback (the console records and draws progress from it). No I/O, no clock.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .autopilot import Autopilot
+from .controller import AdaptiveController
+from .estimation import PoseSensor, VelocityEstimator
+from .grasp import AttainableSet
+from .scenario import Scenario
+from .trajectory import Unreachable
+from .vessel import wrap_angle
+
+__all__ = ["Simulation", "SimLog", "Event", "build_autopilot"]
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    kind: str      # "goal", "refusal", "saturation", "closure", "fault", "info"
+    level: int     # foxglove.Log levels: 1 debug, 2 info, 3 warning, 4 error
+    message: str
+
+
+@dataclass
+class SimLog:
+    """One row per tick k (t = k dt). Row k holds the pose at t_k and the command applied over [t_k, t_k+1)."""
+
+    t: np.ndarray
+    pose: np.ndarray              # (K, 3) true pose [x, y, psi]
+    pose_desired: np.ndarray      # (K, 3)
+    velocity: np.ndarray          # (K, 3) true body velocity [u, v, r]
+    velocity_used: np.ndarray     # (K, 3) what the controller used (true or estimated)
+    wrench_command: np.ndarray    # (K, 3) u_net of (14)
+    wrench_allocated: np.ndarray  # (K, 3) B u
+    thrust: np.ndarray            # (K, N)
+    drag_estimate: np.ndarray     # (K, 3)
+    available: np.ndarray         # (K, N) bool mask
+    n: int = 0                    # rows filled
+
+    @classmethod
+    def allocate(cls, k: int, n_tugs: int) -> "SimLog":
+        z3 = lambda: np.zeros((k, 3))
+        return cls(np.zeros(k), z3(), z3(), z3(), z3(), z3(), z3(), np.zeros((k, n_tugs)), z3(),
+                   np.ones((k, n_tugs), dtype=bool))
+
+    def view(self, a: int = 0, b: int | None = None) -> dict[str, np.ndarray]:
+        b = self.n if b is None else b
+        return {k: getattr(self, k)[a:b] for k in ("t", "pose", "pose_desired", "velocity", "velocity_used",
+                                                     "wrench_command", "wrench_allocated", "thrust",
+                                                     "drag_estimate", "available")}
+
+
+def build_autopilot(sc: Scenario, *, allocator: str | None = None, dt: float | None = None) -> Autopilot:
+    """The autopilot a scenario describes (shared by the simulation and the console's loop)."""
+    dt = 1.0 / sc.rate_hz if dt is None else dt
+    c = sc.controller
+    ctl = AdaptiveController(c.mass, c.kp, c.kr, c.drag_initial, c.drag_max, c.gamma)
+    est = VelocityEstimator(dt, sc.sensor.filter_tau) if sc.sensor.velocity == "estimated" else None
+    return Autopilot(sc.layout, ctl, dt=dt, allocator=allocator or sc.allocator, vmax=sc.mission.max_velocity,
+                     amax=sc.mission.max_acceleration, margin=sc.mission.margin, workspace=sc.workspace,
+                     estimator=est)
+
+
+class Simulation:
+    def __init__(self, scenario: Scenario, *, allocator: str | None = None, rate_hz: float | None = None,
+                 duration: float | None = None) -> None:
+        sc = scenario
+        self.scenario = sc
+        self.rate_hz = float(rate_hz or sc.rate_hz)
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"rate: must be a positive number of Hz, got {rate_hz!r}")
+        self.dt = 1.0 / self.rate_hz
+        self.duration = float(duration if duration is not None else sc.mission.duration)
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise ValueError(f"duration: must be a positive number of seconds, got {duration!r}")
+        self.steps = int(round(self.duration * self.rate_hz))
+        self.autopilot = build_autopilot(sc, allocator=allocator, dt=self.dt)
+        self.sensor = PoseSensor(self.dt, sc.sensor.quantization, sc.sensor.noise_std, sc.sensor.latency_s,
+                                 sc.sensor.seed)
+        self.log = SimLog.allocate(self.steps + 1, sc.layout.n)
+        self.events: list[Event] = []
+        self.state = tuple(sc.mission.start) + (0.0, 0.0, 0.0)
+        self.k = 0
+        self.plan = None
+        m = sc.mission
+        if m.mode == "track":
+            try:
+                self.plan = self.autopilot.set_goal(0.0, m.start, m.goal)
+            except Unreachable as e:
+                self.events.append(Event(0.0, "refusal", 4, f"goal refused: {e}"))
+                raise
+            p = self.plan
+            self.events.append(Event(0.0, "goal", 2, (
+                f"goal ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg): trapezoid of "
+                f"{p.duration:.1f} s, V = {p.velocity[0]:g}/{p.velocity[1]:g} m/s, "
+                f"{'slowed x%.3f for capability' % p.scale if p.slowed else 'as asked'}")))
+        else:
+            self.autopilot.regulate(0.0, m.goal)
+            self.events.append(Event(0.0, "goal", 2, (
+                f"regulating at ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg)")))
+        self._faults = sorted(sc.faults, key=lambda f: f.at_s)
+        self._saturated = np.zeros(sc.layout.n, dtype=bool)
+
+    def step(self) -> None:
+        """Advance one tick: measure, control, allocate, log row k, integrate to t_{k+1}."""
+        k, dt, ap = self.k, self.dt, self.autopilot
+        if k > self.steps:
+            raise RuntimeError(f"the simulation has ended ({self.steps} steps, {self.duration:g} s)")
+        t = k * dt
+        while self._faults and self._faults[0].at_s <= t + 1e-12:
+            f = self._faults.pop(0)
+            mask = ap.mask.copy()
+            mask[f.tug] = False
+            ap.set_mask(mask)
+            self.events.append(Event(t, "fault", 4, f"tug {f.tug} lost"))
+            if not ap.closure:
+                self.events.append(Event(t, "closure", 4, "force closure lost: some wrenches cannot be produced"))
+        st = self.state
+        pose = (st[0], st[1], wrap_angle(st[2]))
+        nu = st[3:]
+        meas = self.sensor.measure(pose)
+        tick = ap.tick(t, meas, None if ap.estimator is not None else nu)
+        L = self.log
+        L.t[k] = t
+        L.pose[k] = pose
+        L.pose_desired[k] = tick.pose_desired
+        L.velocity[k] = nu
+        L.velocity_used[k] = tick.velocity
+        L.wrench_command[k] = tick.wrench_command
+        L.wrench_allocated[k] = tick.wrench_allocated
+        L.thrust[k] = tick.thrust
+        L.drag_estimate[k] = ap.controller.th_hat
+        L.available[k] = ap.mask
+        L.n = k + 1
+        sat = tick.thrust >= ap.layout.u_max * (1.0 - 1e-9)
+        if np.any(sat & ~self._saturated):
+            idx = np.flatnonzero(sat & ~self._saturated).tolist()
+            self.events.append(Event(t, "saturation", 3, f"tug(s) {idx} saturated at u_max"))
+        self._saturated = sat
+        if k < self.steps:
+            self.state = self.scenario.vessel.step_tuple(st, tick.wrench_allocated, dt)
+        self.k = k + 1
+
+    def run(self, on_block=None, block: int = 100) -> SimLog:
+        """Run to the end; after each `block` ticks call on_block(a, b) with the filled row range [a, b)."""
+        a = self.k
+        while self.k <= self.steps:
+            self.step()
+            if on_block is not None and (self.k - a >= block or self.k > self.steps):
+                on_block(a, self.k)
+                a = self.k
+        return self.log
+
+    # Summary -------------------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        """The run's figures (JSON-ready): errors in m and deg, thrusts in N, times in s."""
+        L, sc = self.log, self.scenario
+        n = L.n
+        pose, pd = L.pose[:n], L.pose_desired[:n]
+        goal = np.array(sc.mission.goal)
+        track = np.hypot(pose[:, 0] - pd[:, 0], pose[:, 1] - pd[:, 1])
+        head = np.abs([wrap_angle(a) for a in pose[:, 2] - pd[:, 2]])
+        resid = np.linalg.norm(L.wrench_allocated[:n] - L.wrench_command[:n], axis=1)
+        u_max = sc.layout.u_max
+        sat = L.thrust[:n] >= u_max * (1.0 - 1e-9)
+        # Residual where the command was attainable by the tugs available at that tick.
+        att = np.zeros(n, dtype=bool)
+        for m in np.unique(L.available[:n], axis=0):
+            rows = np.all(L.available[:n] == m, axis=1)
+            att[rows] = AttainableSet(sc.layout.B, u_max, mask=m).scale_limit(L.wrench_command[:n][rows]) >= 1.0
+        effort = float(np.sum(L.thrust[:n]) * self.dt)
+        return {
+            "scenario": sc.name,
+            "allocator": self.autopilot.allocator_name,
+            "duration_s": float(L.t[n - 1]) if n else 0.0,
+            "rate_hz": self.rate_hz,
+            "ticks": int(n),
+            "final_pose": pose[-1].tolist(),
+            "final_position_error_m": float(np.hypot(*(pose[-1, :2] - goal[:2]))),
+            "final_heading_error_deg": float(abs(math.degrees(wrap_angle(pose[-1, 2] - goal[2])))),
+            "peak_tracking_error_m": float(track.max()),
+            "peak_heading_tracking_error_deg": float(np.degrees(head.max())),
+            "peak_thrust_n": L.thrust[:n].max(axis=0).tolist(),
+            "time_saturated_s": (sat.sum(axis=0) * self.dt).tolist(),
+            "peak_residual": float(resid.max()),
+            "peak_residual_attainable": float(resid[att].max()) if att.any() else 0.0,
+            "attainable_fraction": float(att.mean()),
+            "effort_ns": effort,
+            "final_drag_estimate": L.drag_estimate[n - 1].tolist(),
+            "plan": None if self.plan is None else self.plan.as_dict(),
+            "events": len(self.events),
+        }

@@ -1,0 +1,119 @@
+"""Planar 3-DOF low-speed vessel model, eq (1)-(3) of the paper.
+
+    dP/dt = R(psi) nu,        M dnu/dt + D (nu - nu_c) = tau + R(psi)^T tau_wind
+
+P = [x, y, psi] in the world (inertial) frame, nu = [u, v, r] in the body frame. M (rigid body plus added
+mass) and D (linear drag) are diagonal as in the paper. The optional disturbances are a constant current
+(world-frame water velocity, so drag acts on the velocity relative to the water) and a constant wind wrench
+(world-frame force, moment about the centroid).
+
+The state update is scalar Python on purpose: for three degrees of freedom it is several times faster than
+NumPy calls on length-3 arrays, and one control step must stay within tens of microseconds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Vessel", "rotation", "wrap_angle"]
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle (rad) to (-pi, pi]."""
+    a = math.fmod(a + math.pi, 2.0 * math.pi)
+    if a <= 0.0:
+        a += 2.0 * math.pi
+    return a - math.pi
+
+
+def rotation(psi: float) -> np.ndarray:
+    """R(psi) of eq (3): body frame -> world frame."""
+    c, s = math.cos(psi), math.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _vec(name: str, value, n: int, *, positive: bool = False, nonneg: bool = False) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected {n} numbers, got {value!r}") from None
+    if arr.size != n:
+        raise ValueError(f"{name}: expected {n} numbers, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: must be finite, got {arr.tolist()}")
+    if positive and np.any(arr <= 0):
+        raise ValueError(f"{name}: must be > 0, got {arr.tolist()}")
+    if nonneg and np.any(arr < 0):
+        raise ValueError(f"{name}: must be >= 0, got {arr.tolist()}")
+    return tuple(float(a) for a in arr)
+
+
+@dataclass(frozen=True)
+class Vessel:
+    """The barge: M = diag(mass) (kg, kg, kg m^2), D = diag(drag) (N s/m, N s/m, N m s)."""
+
+    mass: tuple[float, float, float]
+    drag: tuple[float, float, float]
+    current: tuple[float, float] = (0.0, 0.0)
+    wind: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    _k: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", _vec("vessel.mass", self.mass, 3, positive=True))
+        object.__setattr__(self, "drag", _vec("vessel.drag", self.drag, 3, nonneg=True))
+        object.__setattr__(self, "current", _vec("vessel.current", self.current, 2))
+        object.__setattr__(self, "wind", _vec("vessel.wind", self.wind, 3))
+        object.__setattr__(self, "_k", self.mass + self.drag + self.current + self.wind)
+
+    @property
+    def M(self) -> np.ndarray:
+        return np.diag(self.mass)
+
+    @property
+    def D(self) -> np.ndarray:
+        return np.diag(self.drag)
+
+    def _deriv(self, x, y, psi, u, v, r, tx, ty, tn):
+        m0, m1, m2, d0, d1, d2, cx, cy, wx, wy, wn = self._k
+        c, s = math.cos(psi), math.sin(psi)
+        # Body-frame water velocity and wind force.
+        ur = u - (c * cx + s * cy)
+        vr = v - (-s * cx + c * cy)
+        fx = tx + c * wx + s * wy
+        fy = ty - s * wx + c * wy
+        return (
+            c * u - s * v,
+            s * u + c * v,
+            r,
+            (fx - d0 * ur) / m0,
+            (fy - d1 * vr) / m1,
+            (tn + wn - d2 * r) / m2,
+        )
+
+    def dynamics(self, pose, nu, tau) -> tuple[np.ndarray, np.ndarray]:
+        """(dP/dt, dnu/dt) for pose [x, y, psi], body velocity nu and body wrench tau = [Fx, Fy, Mz]."""
+        d = self._deriv(*map(float, pose), *map(float, nu), *map(float, tau))
+        return np.array(d[:3]), np.array(d[3:])
+
+    def step(self, pose, nu, tau, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """One classical RK4 step of length dt (s) with tau held constant (zero-order hold)."""
+        x = self.step_tuple(tuple(map(float, pose)) + tuple(map(float, nu)), tuple(map(float, tau)), dt)
+        return np.array(x[:3]), np.array(x[3:])
+
+    def step_tuple(self, state: tuple, tau: tuple, dt: float) -> tuple:
+        """RK4 on a plain 6-tuple (x, y, psi, u, v, r): the allocation-free form the loops use."""
+        f = self._deriv
+        tx, ty, tn = tau
+        h = 0.5 * dt
+        k1 = f(*state, tx, ty, tn)
+        s2 = tuple(a + h * b for a, b in zip(state, k1))
+        k2 = f(*s2, tx, ty, tn)
+        s3 = tuple(a + h * b for a, b in zip(state, k2))
+        k3 = f(*s3, tx, ty, tn)
+        s4 = tuple(a + dt * b for a, b in zip(state, k3))
+        k4 = f(*s4, tx, ty, tn)
+        w = dt / 6.0
+        return tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4))
