@@ -55,6 +55,26 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print the summary as one JSON object on stdout")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    v = sub.add_parser("serve", help="run the live console: control loop, REST API and 3D viewer",
+                       description="Run the control loop (the simulated barge by default) with the REST API "
+                                   "(uvicorn) and the Viser 3D operator scene. Prints the URLs and the API token "
+                                   "(from $TUGSWARM_TOKEN, --token-file, or generated). Records to recordings/.")
+    v.add_argument("--scenario", default="paper-sim", metavar="NAME|FILE",
+                   help=f"built-in scenario ({', '.join(list_scenarios())}) or a TOML file (default: paper-sim)")
+    v.add_argument("--rate", type=_finite_positive("--rate"), default=50.0, metavar="HZ",
+                   help="control loop rate, 1-200 Hz (default: 50)")
+    v.add_argument("--allocator", choices=sorted(ALLOCATORS), metavar="NAME",
+                   help=f"thrust allocator: {', '.join(sorted(ALLOCATORS))} (default: the scenario's)")
+    v.add_argument("--host", default="127.0.0.1", help="bind address (default: 127.0.0.1, loopback only)")
+    v.add_argument("--allow-remote", action="store_true",
+                   help="allow binding beyond loopback (then reads need the token too)")
+    v.add_argument("--api-port", type=int, default=8000, metavar="PORT", help="REST API and dashboard (default: 8000)")
+    v.add_argument("--viewer-port", type=int, default=8080, metavar="PORT", help="Viser 3D viewer (default: 8080)")
+    v.add_argument("--token-file", metavar="FILE", help="read the API token from FILE (unless $TUGSWARM_TOKEN is set)")
+    v.add_argument("--recordings", default="recordings", metavar="DIR", help="where runs are recorded (default: recordings)")
+    v.add_argument("--no-record", action="store_true", help="do not record")
+    v.add_argument("--no-viewer", action="store_true", help="do not start the 3D viewer")
+
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
                                    "(daqp, osqp, scipy bvls) at several swarm sizes, one full control step, "
@@ -161,6 +181,19 @@ def _bench(a) -> int:
     return 0
 
 
+def _serve(a) -> int:
+    from .server import ServeError, serve
+    if not 1.0 <= a.rate <= 200.0:
+        raise CliError(f"--rate must be between 1 and 200 Hz, got {a.rate:g}")
+    for name in ("api_port", "viewer_port"):
+        if not 0 <= getattr(a, name) <= 65535:
+            raise CliError(f"--{name.replace('_', '-')} must be a port number 0-65535")
+    try:
+        return serve(a)
+    except ServeError as e:
+        raise CliError(str(e)) from None
+
+
 def main(argv=None) -> int:
     p = _parser()
     a = p.parse_args(argv)
@@ -168,7 +201,7 @@ def main(argv=None) -> int:
         p.print_help()
         return 2
     try:
-        return {"simulate": _simulate, "bench": _bench}[a.command](a)
+        return {"simulate": _simulate, "bench": _bench, "serve": _serve}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)
         return 2

@@ -433,7 +433,7 @@ class ControlLoop:
         tugs = tuple(self._tug_public(i, u) for i in range(n))
         if any(t.saturated for t in tugs):
             alarms.append("thrust saturated: " + ", ".join(str(t.id) for t in tugs if t.saturated))
-        margin = closure_margin(ap.layout.B[:, ap.mask]) if ap.mask.any() else 0.0
+        margin = ap.closure_margin
         self._seq += 1
         return Snapshot(
             t=self.t, pose=tuple(float(a) for a in pose), velocity=tuple(float(a) for a in vel),

@@ -15,7 +15,7 @@ import numpy as np
 from .allocation import Allocator, make_allocator
 from .controller import AdaptiveController
 from .estimation import VelocityEstimator
-from .grasp import AttainableSet, force_closure
+from .grasp import AttainableSet, closure_margin, force_closure
 from .hull import Layout
 from .trajectory import Plan, Trajectory, Unreachable, plan_trajectory
 
@@ -71,6 +71,7 @@ class Autopilot:
     def _refresh(self) -> None:
         self.attainable = AttainableSet(self._B, self.layout.u_max, mask=self.mask)
         self.closure = bool(self.attainable.closure)
+        self.closure_margin = closure_margin(self._B[:, self.mask]) if self.mask.any() else 0.0
 
     def set_layout(self, layout: Layout, *, force: bool = False) -> None:
         """Replace the layout; refused with ClosureLost (state unchanged) if it has no force closure, unless forced."""

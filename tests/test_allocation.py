@@ -179,17 +179,20 @@ def test_minimum_effort_saturated_rank_deficient(cls):
     # No moment authority and an unreachable demand: the dual point grows like
     # residual / eps, the case where naive t = B^T mu loses digits to cancellation.
     rng = np.random.default_rng(31)
-    for _ in range(20):
-        n = int(rng.integers(4, 30))
+    with_free_tugs = 0
+    for _ in range(40):
+        n = int(rng.integers(4, 60))
         B = random_layout(rng, n)
         B[2] = 0.0
         u_max = rng.uniform(5, 50, n)
-        w = rng.normal(size=3) * u_max.sum()
+        w = rng.normal(size=3) * u_max.sum() * rng.uniform(0.1, 3)
         u = cls(B, u_max).solve(w)
         u_b = bvls_ref(B, w, u_max)
         assert obj(B, u, w) == pytest.approx(obj(B, u_b, w), abs=1e-6 * (w @ w))
         u_mn = min_norm_ref(B[:2], u_b, u_max)  # the zero row is no constraint
-        assert np.abs(u - u_mn).max() <= 1e-5 * u_max.max()
+        assert np.abs(u - u_mn).max() <= 1e-6 * u_max.max()
+        with_free_tugs += bool(((u > 0) & (u < u_max)).any())
+    assert with_free_tugs >= 10  # the hard case: some tugs strictly inside their limits
 
 
 @pytest.mark.parametrize("cls", OPTIMIZERS)

@@ -22,8 +22,8 @@ unique minimizer of ||u||^2. They do so through the Tikhonov problem
     min ||B u - w||^2 + eps ||u||^2,   eps = EPS_REL * max_i ||b_i||^2,
 
 whose unique solution converges to that minimum-norm optimum as eps -> 0. With
-EPS_REL = 1e-9 the bias is about 1e-9 of u_max in u and below 1e-12 relative in the
-objective, far under any actuator's resolution.
+EPS_REL = 1e-9 the bias measured below 1e-7 of u_max in u and 1e-10 (relative to
+max(1, ||w||^2)) in the objective, far under any actuator's resolution.
 """
 
 from __future__ import annotations

@@ -16,9 +16,9 @@ class _DaqpQP:
 
     The residual is a variable: z = [u; s], min eps ||u||^2 + ||s||^2 s.t. B u - s = w,
     0 <= u <= h. Its Hessian is diagonal. The textbook form H = B^T B + eps I has
-    condition number ~1/eps, and measured it lost up to 1e-4 of u_max in the
-    minimum-effort selection; this form is exact to the Tikhonov bias and just as
-    fast (3.5 us at N = 6, 8 us at N = 64, warm).
+    condition number ~1/eps, and measured it lost up to 3e-5 of u_max in the
+    minimum-effort selection; this form is exact to the Tikhonov bias and as fast or
+    faster (warm: 3.5 us at N = 6, 8 us at N = 64, against 3.5 and 14 us).
     """
 
     def __init__(self, B: FloatArray, h: FloatArray, eps: float) -> None:

@@ -24,12 +24,16 @@ class OsqpAllocator(Allocator):
     directions weighted by eps, which ADMM's termination test does not see. Measured
     with eps_abs = eps_rel = 1e-9 and polishing on a slowly varying demand: up to 25 %
     of u_max away from the minimum-effort u, at 0.25 ms (N = 6) to 56 ms (N = 1000)
-    per call, the objective itself right to 1e-6. So every answer is finished by the exact Newton method on the
-    problem's 3-variable dual (see dual_newton): it is tried first from the last
-    dual point, which on a slowly varying demand usually verifies optimality in one
-    or two O(N) steps, and OSQP runs only when it does not (cold starts, jumps);
-    the Newton method then restarts from OSQP's active set. Only if that also fails
-    is OSQP's own (polished, clipped) answer returned.
+    per call, though the objective itself was right to 1e-6.
+
+    So each call first runs the exact Newton method on the problem's 3-variable dual
+    (see dual_newton), warm-started from the last dual point: on a slowly varying
+    demand it verifies optimality in one to three O(N) steps, and from a cold start
+    in three to six. OSQP is the safety net: it runs only if 25 Newton steps do not
+    suffice, and the Newton method then restarts from OSQP's active set; only if that
+    also fails is OSQP's own (polished, clipped) answer returned. In 3000 random cold
+    problems (N = 1 to 60, degenerate layouts included) and the benchmark sequences
+    the net was never needed.
     """
 
     name = "osqp"

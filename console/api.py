@@ -1,0 +1,206 @@
+"""The REST API (FastAPI). Handlers never touch loop state: they read `loop.snapshot` and submit commands.
+
+Every error is a JSON body `{"error": reason, ...}`. Mutating endpoints need `Authorization: Bearer <token>`;
+reads need it too when the server is bound beyond loopback (`require_token_for_reads`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import hmac
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
+import numpy as np
+from fastapi import Depends, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import BaseModel, ConfigDict, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from engine import consequence_analysis, effectiveness_matrix
+
+from .commands import (AddTug, EStop, EStopReset, Hold, Refused, RemoveTug, ResetSim, SetGains, SetGoal, SetTug)
+
+__all__ = ["create_app"]
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class GoalIn(_Strict):
+    x: Finite = Field(description="m, world frame")
+    y: Finite = Field(description="m, world frame")
+    psi_deg: Finite = Field(0.0, description="heading, degrees")
+    regulate: bool = Field(False, description="regulate at the goal (Section VI) instead of planning a trapezoid")
+
+
+class TugIn(_Strict):
+    theta_deg: Finite | None = Field(None, description="contact on the hull boundary at this angle from the centroid")
+    x: Finite | None = Field(None, description="contact x, m, body frame (instead of theta_deg)")
+    y: Finite | None = Field(None, description="contact y, m, body frame")
+    alpha_deg: Finite | None = Field(None, description="push direction, degrees (default: inward normal)")
+    u_max: Annotated[float, Field(gt=0, le=1e7, allow_inf_nan=False)] = Field(..., description="N")
+    force: bool = Field(False, description="accept a layout without force closure (the alarm stays up)")
+
+
+class TugPatch(_Strict):
+    theta_deg: Finite | None = None
+    x: Finite | None = None
+    y: Finite | None = None
+    alpha_deg: Finite | None = None
+    u_max: Annotated[float, Field(gt=0, le=1e7, allow_inf_nan=False)] | None = None
+    enabled: bool | None = None
+    force: bool = False
+
+
+class GainsIn(_Strict):
+    kp: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
+    kr: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
+    gamma: Annotated[list[Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]],
+                     Field(min_length=3, max_length=3)] | None = None
+
+
+def _err(status: int, reason: str, **extra) -> JSONResponse:
+    return JSONResponse({"error": reason, **extra}, status_code=status)
+
+
+def create_app(loop, *, token: str, require_token_for_reads: bool = False, recordings_dir: Path | None = None,
+               command_timeout_s: float = 2.0) -> FastAPI:
+    app = FastAPI(title="Tugswarm console API", version="0.1.0",
+                  description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
+                              "deg as named, s, N, N m. Mutating endpoints need a bearer token.")
+    bearer = HTTPBearer(auto_error=False)
+
+    def _check(cred: HTTPAuthorizationCredentials | None) -> None:
+        if cred is None or cred.scheme.lower() != "bearer":
+            raise _Unauthorized("missing bearer token (Authorization: Bearer <token>)")
+        if not hmac.compare_digest(cred.credentials.encode(), token.encode()):
+            raise _Unauthorized("wrong token")
+
+    def need_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+        _check(cred)
+
+    def read_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+        if require_token_for_reads:
+            _check(cred)
+
+    @app.exception_handler(_Unauthorized)
+    async def _unauth(request: Request, exc: "_Unauthorized"):
+        return JSONResponse({"error": str(exc)}, status_code=401, headers={"WWW-Authenticate": "Bearer"})
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError):
+        errs = exc.errors()
+        parts = []
+        for e in errs:
+            loc = ".".join(str(p) for p in e.get("loc", ()) if p not in ("body",))
+            parts.append(f"{loc or 'body'}: {e.get('msg', 'invalid')}")
+        detail = [{"loc": list(e.get("loc", ())), "msg": e.get("msg"), "type": e.get("type")} for e in errs]
+        return JSONResponse({"error": "; ".join(parts) or "invalid request", "detail": detail}, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        return JSONResponse({"error": str(exc.detail)}, status_code=exc.status_code, headers=exc.headers)
+
+    @app.exception_handler(Refused)
+    async def _refused(request: Request, exc: Refused):
+        return _err(exc.status, exc.reason)
+
+    async def run(cmd) -> Any:
+        fut = loop.submit(cmd)
+        try:
+            return await asyncio.wait_for(asyncio.wrap_future(fut), command_timeout_s)
+        except asyncio.TimeoutError:
+            fut.cancel()
+            raise Refused(503, "the control loop did not answer in time") from None
+
+    # Reads -------------------------------------------------------------------------------------------
+    @app.get("/api/state", dependencies=[Depends(read_token)], summary="The loop's latest snapshot")
+    async def state() -> dict:
+        return loop.snapshot.as_dict()
+
+    @app.get("/api/tugs", dependencies=[Depends(read_token)], summary="The tug set")
+    async def tugs() -> list[dict]:
+        return [t.as_dict() for t in loop.snapshot.tugs]
+
+    @app.get("/api/capability", dependencies=[Depends(read_token)],
+             summary="Capability curves of the current layout: intact and each single-tug loss")
+    async def capability() -> dict:
+        s = loop.snapshot
+        pts = np.array([[t.x, t.y] for t in s.tugs]).reshape(-1, 2)
+        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in s.tugs]))
+        u = np.array([t.u_max for t in s.tugs])
+        mask = np.array([t.available for t in s.tugs], dtype=bool)
+        ca = await asyncio.to_thread(consequence_analysis, B, u, mask)
+        d = ca.as_dict()
+        d["tug_ids"] = [t.id for t in s.tugs]
+        if ca.worst is not None:
+            d["worst_tug_id"] = s.tugs[ca.worst].id
+        return d
+
+    @app.get("/api/scenario", dependencies=[Depends(read_token)], summary="The scenario the loop runs")
+    async def scenario() -> dict:
+        return loop.scenario.to_dict()
+
+    # Commands ----------------------------------------------------------------------------------------
+    @app.post("/api/goal", dependencies=[Depends(need_token)],
+              summary="Plan from the current state to a goal; 422 with the reason if refused")
+    async def goal(g: GoalIn) -> dict:
+        return await run(SetGoal(x=g.x, y=g.y, psi=math.radians(g.psi_deg), regulate=g.regulate))
+
+    @app.post("/api/hold", dependencies=[Depends(need_token)], summary="Regulate at the current pose")
+    async def hold() -> dict:
+        return await run(Hold())
+
+    @app.post("/api/estop", dependencies=[Depends(need_token)], summary="Zero every thrust next tick; latches")
+    async def estop() -> dict:
+        return await run(EStop())
+
+    @app.post("/api/estop/reset", dependencies=[Depends(need_token)], summary="Release the e-stop and hold")
+    async def estop_reset() -> dict:
+        return await run(EStopReset())
+
+    @app.post("/api/gains", dependencies=[Depends(need_token)], summary="Set controller gains")
+    async def gains(g: GainsIn) -> dict:
+        return await run(SetGains(kp=g.kp, kr=g.kr, gamma=None if g.gamma is None else tuple(g.gamma)))
+
+    def _rad(v):
+        return None if v is None else math.radians(v)
+
+    @app.post("/api/tugs", dependencies=[Depends(need_token)], status_code=201,
+              summary="Add a tug; 409 if the layout would lose force closure (unless force)")
+    async def add_tug(t: TugIn) -> dict:
+        if t.theta_deg is None and (t.x is None or t.y is None):
+            raise Refused(422, "give theta_deg, or both x and y")
+        r = await run(AddTug(theta=_rad(t.theta_deg), x=t.x, y=t.y, alpha=_rad(t.alpha_deg), u_max=t.u_max,
+                             force=t.force))
+        return r.as_dict()
+
+    @app.put("/api/tugs/{tug_id}", dependencies=[Depends(need_token)],
+             summary="Change a tug; 409 if the layout would lose force closure (unless force)")
+    async def put_tug(tug_id: int, t: TugPatch) -> dict:
+        r = await run(SetTug(id=tug_id, theta=_rad(t.theta_deg), x=t.x, y=t.y, alpha=_rad(t.alpha_deg),
+                             u_max=t.u_max, enabled=t.enabled, force=t.force,
+                             snap_normal=t.theta_deg is not None and t.alpha_deg is None))
+        return r.as_dict()
+
+    @app.delete("/api/tugs/{tug_id}", dependencies=[Depends(need_token)],
+                summary="Remove a tug; 409 if the layout would lose force closure (unless force)")
+    async def delete_tug(tug_id: int, force: bool = False) -> dict:
+        return await run(RemoveTug(id=tug_id, force=force))
+
+    @app.post("/api/sim/reset", dependencies=[Depends(need_token)], summary="Reset the simulation")
+    async def sim_reset() -> dict:
+        return await run(ResetSim())
+
+    return app
+
+
+class _Unauthorized(Exception):
+    pass

@@ -1,0 +1,144 @@
+"""`tugswarm serve`: the control loop, the REST API (uvicorn) and the Viser scene in one process."""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+import secrets
+import socket
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["resolve_token", "is_loopback", "ServeError", "serve"]
+
+
+class ServeError(Exception):
+    """A start-up problem (busy port, bad token file, ...): printed as one line."""
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def resolve_token(token_file: str | None = None) -> tuple[str, str]:
+    """The API token and where it came from: $TUGSWARM_TOKEN, else a file, else a fresh random one."""
+    env = os.environ.get("TUGSWARM_TOKEN")
+    if env:
+        if len(env) < 8:
+            raise ServeError("TUGSWARM_TOKEN must be at least 8 characters")
+        return env, "TUGSWARM_TOKEN"
+    if token_file:
+        try:
+            tok = Path(token_file).read_text().strip()
+        except OSError as e:
+            raise ServeError(f"--token-file {token_file}: {e.strerror or e}") from None
+        if len(tok) < 8:
+            raise ServeError(f"--token-file {token_file}: the token must be at least 8 characters")
+        return tok, token_file
+    return secrets.token_urlsafe(24), "generated"
+
+
+def check_port_free(host: str, port: int, what: str) -> None:
+    if port == 0:
+        return
+    s = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        s.bind((host, port))
+    except OSError as e:
+        raise ServeError(f"{what} port {port} on {host} is not available ({e.strerror}); choose another with "
+                         f"--{what}-port") from None
+    finally:
+        s.close()
+
+
+@dataclass
+class Services:
+    loop: object
+    recorder: object | None
+    scene: object | None
+    app: object
+    token: str
+
+
+def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
+          allocator=None):
+    """Start the loop (and recorder, scene); return the pieces. The caller runs uvicorn and closes them."""
+    from .api import create_app
+    from .loop import ControlLoop
+    from .recording import Recorder, RecordingError, default_recording_path
+
+    rec = None
+    if record:
+        try:
+            path = default_recording_path(recordings_dir, prefix=f"serve-{scenario.name}")
+            rec = Recorder(path, scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"})
+        except RecordingError as e:
+            raise ServeError(str(e)) from None
+    loop = ControlLoop(scenario, rate_hz=rate_hz, recorder=rec, allocator=allocator)
+    scene = None
+    try:
+        if viewer:
+            from .scene import LiveScene, SceneError
+            try:
+                scene = LiveScene(loop, host=host, port=viewer_port)
+            except SceneError as e:
+                raise ServeError(str(e)) from None
+        loop.start()
+        if scene is not None:
+            scene.start()
+    except BaseException:
+        loop.stop()
+        if rec is not None:
+            rec.close()
+        raise
+    app = create_app(loop, token=token, require_token_for_reads=not is_loopback(host),
+                     recordings_dir=Path(recordings_dir))
+    return Services(loop, rec, scene, app, token)
+
+
+def serve(a) -> int:
+    import uvicorn
+
+    from engine import ScenarioError, load_scenario
+
+    if not is_loopback(a.host) and not a.allow_remote:
+        raise ServeError(f"--host {a.host} is beyond loopback: add --allow-remote to expose the console "
+                         f"(reads then need the token too)")
+    try:
+        sc = load_scenario(a.scenario)
+    except ScenarioError as e:
+        raise ServeError(str(e)) from None
+    token, source = resolve_token(a.token_file)
+    check_port_free(a.host, a.api_port, "api")
+    if not a.no_viewer:
+        check_port_free(a.host, a.viewer_port, "viewer")
+    svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
+                record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator)
+    try:
+        cfg = uvicorn.Config(svc.app, host=a.host, port=a.api_port, log_level="warning", access_log=False)
+        server = uvicorn.Server(cfg)
+        h = f"[{a.host}]" if ":" in a.host else a.host
+        print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, simulated plant", flush=True)
+        print(f"  dashboard & API   http://{h}:{a.api_port}/        (OpenAPI: http://{h}:{a.api_port}/docs)")
+        if svc.scene is not None:
+            print(f"  3D viewer         http://{h}:{svc.scene.port}/")
+        print(f"  token ({source}): {token}")
+        print(f"  e.g. curl -X POST -H 'Authorization: Bearer {token}' -H 'Content-Type: application/json' "
+              f"-d '{{\"x\": 10, \"y\": 5, \"psi_deg\": 0}}' http://{h}:{a.api_port}/api/goal")
+        if svc.recorder is not None:
+            print(f"  recording         {svc.recorder.path}")
+        print("Ctrl-C to stop.", flush=True)
+        server.run()
+    finally:
+        if svc.scene is not None:
+            svc.scene.stop()
+        svc.loop.stop()
+        if svc.recorder is not None:
+            svc.recorder.close()
+    return 0
