@@ -71,7 +71,8 @@ def _err(status: int, reason: str, **extra) -> JSONResponse:
 
 
 def create_app(loop, *, token: str, require_token_for_reads: bool = False, recordings_dir: Path | None = None,
-               command_timeout_s: float = 2.0) -> FastAPI:
+               command_timeout_s: float = 2.0, replay=None) -> FastAPI:
+    """The API app. `replay(path) -> dict` loads a recording into the viewer (None: no viewer)."""
     app = FastAPI(title="Tugswarm console API", version="0.1.0",
                   description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
                               "deg as named, s, N, N m. Mutating endpoints need a bearer token.")
@@ -199,6 +200,16 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
     async def sim_reset() -> dict:
         return await run(ResetSim())
 
+    if recordings_dir is not None:
+        from .recordings_api import recordings_router
+        from .store import RecordingStore
+
+        def active() -> set[str]:
+            rec = getattr(loop, "recorder", None)
+            return {rec.path.name} if rec is not None and not rec.closed else set()
+
+        app.include_router(recordings_router(RecordingStore(recordings_dir), need_token=need_token,
+                                             read_token=read_token, active=active, replay=replay))
     return app
 
 

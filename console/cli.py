@@ -75,6 +75,28 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--no-record", action="store_true", help="do not record")
     v.add_argument("--no-viewer", action="store_true", help="do not start the 3D viewer")
 
+    r = sub.add_parser("recover", help="copy every readable message of a broken recording into a valid file",
+                       description="Copy every readable message of a truncated or unfinished MCAP recording "
+                                   "(e.g. from a killed process) into a valid, indexed file.")
+    r.add_argument("file", metavar="BROKEN.mcap")
+    r.add_argument("-o", "--out", metavar="FIXED.mcap", help="output (default: BROKEN-recovered.mcap)")
+
+    rp = sub.add_parser("report", help="write the paper's figures (PNG) and a summary for a recording",
+                        description="Write PNG plots of a recorded run (pose vs desired, commanded vs allocated "
+                                    "wrench, drag estimates, thrust per tug) and summary.json / summary.md.")
+    rp.add_argument("file", metavar="FILE.mcap")
+    rp.add_argument("-o", "--out", metavar="DIR", help="output folder (default: next to the file, its name)")
+    rp.add_argument("--json", action="store_true", help="print the summary as JSON")
+
+    ra = sub.add_parser("reallocate", help="re-run allocation on a recording's commanded wrenches",
+                        description="Allocate every recorded commanded wrench again with another allocator "
+                                    "and/or tug layout, and compare residual, effort and saturation.")
+    ra.add_argument("file", metavar="FILE.mcap")
+    ra.add_argument("--allocator", required=True, choices=sorted(ALLOCATORS), metavar="NAME",
+                    help=f"{', '.join(sorted(ALLOCATORS))}")
+    ra.add_argument("--layout", metavar="FILE", help="a scenario (name or TOML file) whose tug layout to use")
+    ra.add_argument("--json", action="store_true")
+
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
                                    "(daqp, osqp, scipy bvls) at several swarm sizes, one full control step, "
@@ -181,6 +203,59 @@ def _bench(a) -> int:
     return 0
 
 
+def _recover(a) -> int:
+    from .recording import RecordingError, recover
+    src = Path(a.file)
+    dst = Path(a.out) if a.out else src.with_name(src.stem + "-recovered.mcap")
+    try:
+        res = recover(src, dst)
+    except RecordingError as e:
+        raise CliError(str(e)) from None
+    state = "was damaged" if res["damaged"] else "was intact"
+    end = "" if res["end_s"] is None else f", up to t = {res['end_s']:.2f} s"
+    print(f"{src} {state}: kept {res['kept']} messages{end} -> {dst}")
+    for topic, n in sorted(res["topics"].items()):
+        print(f"  {topic:10} {n}")
+    return 0
+
+
+def _report(a) -> int:
+    from .recording import RecordingError
+    from .report import write_report
+    try:
+        s = write_report(a.file, a.out)
+    except RecordingError as e:
+        raise CliError(str(e)) from None
+    if a.json:
+        print(json.dumps(s))
+    else:
+        print(f"report of {a.file} -> {s['out_dir']}/ ({', '.join(s['figures'])}, summary.md, summary.json)")
+        print(f"  peak tracking error {s['peak_tracking_error_m']:.4g} m, rms {s['rms_tracking_error_m']:.4g} m; "
+              f"effort {s['effort_ns']:.1f} N s; saturated " + ", ".join(f"{x:.1f}" for x in s["time_saturated_s"]) + " s")
+    return 0
+
+
+def _reallocate(a) -> int:
+    from engine import AllocationError, ScenarioError
+    from .reallocate import reallocate
+    from .recording import RecordingError
+    try:
+        res = reallocate(a.file, a.allocator, a.layout)
+    except (RecordingError, ScenarioError, AllocationError) as e:
+        raise CliError(str(e)) from None
+    if a.json:
+        print(json.dumps(res))
+        return 0
+    print(f"{res['ticks']} recorded wrench commands re-allocated with {res['allocator']} on the {res['layout']} layout")
+    keys = [("peak_residual", "peak |Bu - u_net|"), ("rms_residual", "rms |Bu - u_net|"),
+            ("effort_ns", "effort sum(u) dt (N s)"), ("time_saturated_s", "time saturated (s)")]
+    rec = res.get("recorded")
+    print(f"  {'':26} {'recorded':>14} {'new':>14}")
+    for k, lab in keys:
+        print(f"  {lab:26} {rec[k] if rec else float('nan'):>14.6g} {res['new'][k]:>14.6g}")
+    return 0
+
+
 def _serve(a) -> int:
     from .server import ServeError, serve
     if not 1.0 <= a.rate <= 200.0:
@@ -201,7 +276,8 @@ def main(argv=None) -> int:
         p.print_help()
         return 2
     try:
-        return {"simulate": _simulate, "bench": _bench, "serve": _serve}[a.command](a)
+        return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report,
+                "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)
         return 2

@@ -71,6 +71,10 @@ __all__ = [
     "TOPIC_TF",
     "TOPIC_CONTROL",
     "TOPIC_EVENTS",
+    "TOPIC_SCENE",
+    "SCENE_UPDATE_SCHEMA",
+    "scene_update",
+    "recover",
     "CONTROL_FIELDS",
     "FRAME_TRANSFORM_SCHEMA",
     "LOG_SCHEMA",
@@ -86,6 +90,7 @@ TOPIC_CONFIG = "/config"
 TOPIC_TF = "/tf"
 TOPIC_CONTROL = "/control"
 TOPIC_EVENTS = "/events"
+TOPIC_SCENE = "/scene"
 
 WORLD_FRAME = "world"
 BARGE_FRAME = "barge"
@@ -211,6 +216,94 @@ CONTROL_SCHEMA: dict[str, Any] = {
     "additionalProperties": True,
 }
 
+_COLOR = {"title": "foxglove.Color", "type": "object",
+          "properties": {k: {"type": "number", "minimum": 0, "maximum": 1} for k in ("r", "g", "b", "a")}}
+_VEC3 = {"title": "foxglove.Vector3", "type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_POINT3 = {"title": "foxglove.Point3", "type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"title": "foxglove.Quaternion", "type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_POSE = {"title": "foxglove.Pose", "type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}}
+
+#: Foxglove's foxglove.SceneUpdate, restricted to the primitives written here (arrows, cubes, lines, texts)
+SCENE_UPDATE_SCHEMA: dict[str, Any] = {
+    "title": "foxglove.SceneUpdate",
+    "description": "An update to the entities displayed in a 3D scene",
+    "type": "object",
+    "properties": {
+        "deletions": {"type": "array", "items": {"title": "foxglove.SceneEntityDeletion", "type": "object",
+                                                   "properties": {"timestamp": _TIME_SCHEMA,
+                                                                  "type": {"type": "integer"},
+                                                                  "id": {"type": "string"}}}},
+        "entities": {"type": "array", "items": {
+            "title": "foxglove.SceneEntity", "type": "object",
+            "properties": {
+                "timestamp": _TIME_SCHEMA, "frame_id": {"type": "string"}, "id": {"type": "string"},
+                "lifetime": {"title": "duration", "type": "object",
+                             "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+                "frame_locked": {"type": "boolean"},
+                "metadata": {"type": "array", "items": {"type": "object", "properties": {
+                    "key": {"type": "string"}, "value": {"type": "string"}}}},
+                "arrows": {"type": "array", "items": {"title": "foxglove.ArrowPrimitive", "type": "object",
+                                                       "properties": {"pose": _POSE, "shaft_length": {"type": "number"},
+                                                                      "shaft_diameter": {"type": "number"},
+                                                                      "head_length": {"type": "number"},
+                                                                      "head_diameter": {"type": "number"},
+                                                                      "color": _COLOR}}},
+                "cubes": {"type": "array", "items": {"title": "foxglove.CubePrimitive", "type": "object",
+                                                      "properties": {"pose": _POSE, "size": _VEC3, "color": _COLOR}}},
+                "lines": {"type": "array", "items": {"title": "foxglove.LinePrimitive", "type": "object",
+                                                      "properties": {"type": {"type": "integer"}, "pose": _POSE,
+                                                                     "thickness": {"type": "number"},
+                                                                     "scale_invisible": {"type": "boolean"},
+                                                                     "points": {"type": "array", "items": _POINT3},
+                                                                     "color": _COLOR,
+                                                                     "colors": {"type": "array", "items": _COLOR},
+                                                                     "indices": {"type": "array",
+                                                                                 "items": {"type": "integer"}}}}},
+                "texts": {"type": "array", "items": {"title": "foxglove.TextPrimitive", "type": "object",
+                                                      "properties": {"pose": _POSE, "billboard": {"type": "boolean"},
+                                                                     "font_size": {"type": "number"},
+                                                                     "scale_invisible": {"type": "boolean"},
+                                                                     "color": _COLOR, "text": {"type": "string"}}}},
+                "spheres": {"type": "array"}, "cylinders": {"type": "array"}, "triangles": {"type": "array"},
+                "models": {"type": "array"},
+            }}},
+    },
+}
+
+
+def scene_update(t: float, hull, tugs) -> dict:
+    """A foxglove.SceneUpdate drawing the hull (a line loop) and each tug (an arrow ending at its contact,
+    along its push) in the barge frame. `hull`: [[x, y], ...] body frame; `tugs`: dicts with x, y, alpha_deg,
+    and optionally id, u_max."""
+    ns = _ns(t)
+    ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+    pts = [[float(a) for a in p] for p in hull]
+    size = max(max(abs(p[0]) for p in pts), max(abs(p[1]) for p in pts), 1e-3)
+    length = 0.5 * size
+    base = {"timestamp": ts, "frame_id": BARGE_FRAME, "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": True,
+            "metadata": [], "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "lines": [],
+            "triangles": [], "texts": [], "models": []}
+    hull_e = base | {"id": "hull", "lines": [{
+        "type": 1, "pose": ident, "thickness": 0.02 * size, "scale_invisible": False,
+        "points": [{"x": p[0], "y": p[1], "z": 0.0} for p in pts],
+        "color": {"r": 0.85, "g": 0.65, "b": 0.2, "a": 1.0}, "colors": [], "indices": []}]}
+    arrows, texts = [], []
+    for i, tg in enumerate(tugs):
+        a = math.radians(float(tg["alpha_deg"]))
+        x0, y0 = float(tg["x"]) - length * math.cos(a), float(tg["y"]) - length * math.sin(a)
+        q = {"x": 0.0, "y": 0.0, "z": math.sin(a / 2), "w": math.cos(a / 2)}
+        arrows.append({"pose": {"position": {"x": x0, "y": y0, "z": 0.0}, "orientation": q},
+                       "shaft_length": 0.7 * length, "shaft_diameter": 0.08 * length,
+                       "head_length": 0.3 * length, "head_diameter": 0.2 * length,
+                       "color": {"r": 0.2, "g": 0.5, "b": 0.95, "a": 1.0}})
+        texts.append({"pose": {"position": {"x": x0, "y": y0, "z": 0.1 * size}, "orientation": q},
+                      "billboard": True, "font_size": 14.0, "scale_invisible": True,
+                      "color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "text": f"tug {tg.get('id', i)}"})
+    tugs_e = base | {"id": "tugs", "arrows": arrows, "texts": texts}
+    return {"deletions": [], "entities": [hull_e, tugs_e]}
+
+
 CONFIG_SCHEMA: dict[str, Any] = {
     "title": "tugswarm.Config",
     "description": "Run configuration: scenario, hull polygon, tug contacts, limits, gains",
@@ -316,7 +409,19 @@ def default_recording_path(directory: str | os.PathLike = "recordings", prefix: 
 
 # --------------------------------------------------------------------------- writer
 
-_CONTROL, _BLOCK, _EVENT = 0, 1, 2
+_CONTROL, _BLOCK, _EVENT, _SCENE = 0, 1, 2, 3
+
+
+def _scene_from_config(config: dict, t: float) -> dict | None:
+    """The initial /scene from a /config that carries hull.polygon and tugs (points, alpha_deg)."""
+    try:
+        hull = config["hull"]["polygon"]
+        tg = config["tugs"]
+        tugs = [{"id": i, "x": p[0], "y": p[1], "alpha_deg": a}
+                for i, (p, a) in enumerate(zip(tg["points"], tg["alpha_deg"]))]
+        return scene_update(t, hull, tugs)
+    except (KeyError, TypeError, IndexError, ValueError):
+        return None
 
 _live_recorders: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
 
@@ -388,8 +493,13 @@ class Recorder:
             self._ch_control = w.register_channel(TOPIC_CONTROL, "json", sid)
             sid = w.register_schema(LOG_SCHEMA["title"], "jsonschema", _encoder.encode(LOG_SCHEMA))
             self._ch_events = w.register_channel(TOPIC_EVENTS, "json", sid)
+            sid = w.register_schema(SCENE_UPDATE_SCHEMA["title"], "jsonschema", _encoder.encode(SCENE_UPDATE_SCHEMA))
+            self._ch_scene = w.register_channel(TOPIC_SCENE, "json", sid)
             ns = _ns(config_time_s)
             w.add_message(self._ch_config, ns, config_bytes, ns, 0)
+            scene0 = _scene_from_config(config, config_time_s)
+            if scene0 is not None:
+                w.add_message(self._ch_scene, ns, _encoder.encode(scene0), ns, 0)
             w.flush()  # schemas, channels and config reach disk in a chunk of their own
             self._bytes = self._file.tell()
         except OSError as e:
@@ -478,6 +588,13 @@ class Recorder:
             raise ValueError(f"sim time must be finite and >= 0, got {t!r}")
         self._q.append((_EVENT, float(t), str(message), str(kind), level))
 
+    def scene(self, t, hull, tugs) -> None:
+        """Record the hull and tug layout on /scene (foxglove.SceneUpdate); call when the layout changes.
+        `tugs`: dicts with x, y, alpha_deg (body frame), optionally id."""
+        if self._error is not None or self._closed:
+            self._raise_state()
+        self._q.append((_SCENE, float(t), scene_update(t, hull, [dict(x) for x in tugs])))
+
     def stats(self) -> dict[str, int]:
         """Counters: messages written to the writer, ticks, events, bytes on disk
         (as of the last flush), items still queued."""
@@ -560,6 +677,10 @@ class Recorder:
                         self._write_control(*item[1:])
                     elif kind == _BLOCK:
                         self._write_block(*item[1:])
+                    elif kind == _SCENE:
+                        ns = _ns(item[1])
+                        w.add_message(self._ch_scene, ns, _encoder.encode(item[2]), ns, 0)
+                        self._messages += 1
                     else:
                         self._write_event(*item[1:])
                     n += 1
@@ -823,7 +944,15 @@ class Recording:
         msgs = _decode(b"[" + b",".join(datas) + b"]") if datas else []
         out: dict[str, np.ndarray] = {"t": np.array([m["t"] for m in msgs], dtype=float)}
         for name, width in CONTROL_FIELDS.items():
-            if msgs:
+            if msgs and width is None:
+                # The tug count can change during a live run: pad shorter rows with NaN.
+                n = max(len(m[name]) for m in msgs)
+                a = np.full((len(msgs), n), np.nan)
+                for i, m in enumerate(msgs):
+                    row = m[name]
+                    a[i, :len(row)] = row
+                out[name] = a
+            elif msgs:
                 out[name] = np.array([m[name] for m in msgs], dtype=float)
             else:
                 out[name] = np.zeros((0, width if width is not None else 0))
@@ -853,3 +982,63 @@ class Recording:
     def __repr__(self) -> str:
         flag = " damaged" if self.damaged else ""
         return f"<Recording {self.path}{flag} {self.message_count} messages {self.start_s}..{self.end_s} s>"
+
+
+# --------------------------------------------------------------------------- recovery
+
+def recover(src: str | os.PathLike, dst: str | os.PathLike) -> dict:
+    """Copy every readable message of a truncated or unfinished MCAP file into a valid, indexed one.
+
+    Reads record by record up to the first incomplete record (the messages of every complete chunk) and writes
+    them, with their schemas and channels, to `dst`. Returns {"kept": messages, "topics": {topic: count},
+    "damaged": whether `src` was damaged, "end_s": last message time}.
+    """
+    src_p = Path(os.fspath(src)).expanduser()
+    dst_p = open_output(Path(os.fspath(dst)).expanduser())
+    if src_p.resolve() == dst_p.resolve():
+        raise RecordingError(f"recover: the output {dst_p} must differ from the input")
+    try:
+        with open(src_p, "rb") as f:
+            if f.read(8) != MCAP_MAGIC:
+                raise RecordingError(f"{src_p} is not an MCAP file")
+    except OSError as e:
+        raise RecordingError(f"cannot read recording {src_p}: {_one_line(e)}") from None
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    msgs: list[Message] = []
+    finished = False
+    library = ""
+    try:
+        with open(src_p, "rb") as f:
+            for record in StreamReader(f).records:
+                if isinstance(record, Message):
+                    if record.channel_id in channels:
+                        msgs.append(record)
+                elif isinstance(record, Channel):
+                    channels.setdefault(record.id, record)
+                elif isinstance(record, Schema):
+                    schemas.setdefault(record.id, record)
+                elif isinstance(record, Header):
+                    library = record.library
+                elif isinstance(record, Footer):
+                    finished = True
+    except Exception:
+        finished = False
+    msgs.sort(key=lambda m: m.log_time)
+    counts: dict[str, int] = {}
+    try:
+        with open(dst_p, "wb") as out:
+            w = Writer(out, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD, index_types=IndexType.ALL)
+            w.start(profile="", library=library or f"{FORMAT_ID}; {LIBRARY_IDENTIFIER}")
+            sid_map = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in schemas.items()}
+            cid_map = {cid: w.register_channel(c.topic, c.message_encoding, sid_map.get(c.schema_id, 0),
+                                               dict(c.metadata)) for cid, c in channels.items()}
+            for m in msgs:
+                w.add_message(cid_map[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+                topic = channels[m.channel_id].topic
+                counts[topic] = counts.get(topic, 0) + 1
+            w.finish()
+    except OSError as e:
+        raise RecordingError(f"cannot write recording to {dst_p}: {_one_line(e)}") from None
+    return {"kept": len(msgs), "topics": counts, "damaged": not finished,
+            "end_s": msgs[-1].log_time / 1e9 if msgs else None}

@@ -128,7 +128,8 @@ def test_mcap_library_reads_it(small):
         assert reader.get_header().profile == ""
         summary = reader.get_summary()
         schemas = {s.name: s for s in summary.schemas.values()}
-        assert set(schemas) == {"tugswarm.Config", "foxglove.FrameTransform", "tugswarm.Control", "foxglove.Log"}
+        assert set(schemas) == {"tugswarm.Config", "foxglove.FrameTransform", "tugswarm.Control", "foxglove.Log",
+                                "foxglove.SceneUpdate"}
         assert all(s.encoding == "jsonschema" for s in schemas.values())
         assert json.loads(schemas["foxglove.FrameTransform"].data)["title"] == "foxglove.FrameTransform"
         log_schema = json.loads(schemas["foxglove.Log"].data)
@@ -137,7 +138,7 @@ def test_mcap_library_reads_it(small):
         assert control_schema["properties"]["thrust"]["type"] == "array"
         assert control_schema["additionalProperties"] is True
         by_topic = {c.topic: c for c in summary.channels.values()}
-        assert set(by_topic) == {"/config", "/tf", "/control", "/events"}
+        assert set(by_topic) == {"/config", "/tf", "/control", "/events", "/scene"}
         for topic, name in [("/config", "tugswarm.Config"), ("/tf", "foxglove.FrameTransform"),
                             ("/control", "tugswarm.Control"), ("/events", "foxglove.Log")]:
             assert by_topic[topic].message_encoding == "json"
