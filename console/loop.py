@@ -284,6 +284,10 @@ class ControlLoop:
         self.autopilot.set_layout(layout, force=True)
         self.autopilot.set_mask(mask)
         self.plant.set_layout(layout)
+        if self.recorder is not None:
+            self.recorder.scene(self.t, self.scenario.hull.vertices.tolist(),
+                                [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha)}
+                                 for t in tugs])
         self.event("layout", f"{what} from layout change: " + ("closure kept" if ok else "FORCED without closure"),
                    2 if ok else 4)
         return [self._tug_public(i) for i in range(len(self._tugs))]
