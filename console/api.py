@@ -8,14 +8,16 @@ from __future__ import annotations
 
 import asyncio
 import hmac
+import json
 import math
 from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
-from fastapi import Depends, FastAPI, Request
+from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, StreamingResponse
+from fastapi.staticfiles import StaticFiles
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -30,7 +32,7 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", strict=True)  # no "1.5" or true for a number: the schema is the contract
 
 
 class GoalIn(_Strict):
@@ -71,8 +73,9 @@ def _err(status: int, reason: str, **extra) -> JSONResponse:
 
 
 def create_app(loop, *, token: str, require_token_for_reads: bool = False, recordings_dir: Path | None = None,
-               command_timeout_s: float = 2.0, replay=None) -> FastAPI:
-    """The API app. `replay(path) -> dict` loads a recording into the viewer (None: no viewer)."""
+               command_timeout_s: float = 2.0, replay=None, viewer_port=None, web_dir: Path | None = None) -> FastAPI:
+    """The API app. `replay(path) -> dict` loads a recording into the viewer (None: no viewer);
+    `viewer_port()` tells where the Viser viewer listens; `web_dir` is served at / (the dashboard)."""
     app = FastAPI(title="Tugswarm console API", version="0.1.0",
                   description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
                               "deg as named, s, N, N m. Mutating endpoints need a bearer token.")
@@ -200,6 +203,55 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
     async def sim_reset() -> dict:
         return await run(ResetSim())
 
+    @app.get("/api/stream", summary="Server-sent events: the state at `hz` (default 10) per second",
+             response_class=StreamingResponse)
+    async def stream(request: Request, hz: float = 10.0, token_q: str | None = Query(None, alias="token"),
+                     cred: HTTPAuthorizationCredentials | None = Depends(bearer)):
+        # EventSource cannot send headers: the token may come as ?token= (needed only beyond loopback).
+        if require_token_for_reads:
+            if token_q is not None:
+                if not hmac.compare_digest(token_q.encode(), token.encode()):
+                    raise _Unauthorized("wrong token")
+            else:
+                _check(cred)
+        if not (math.isfinite(hz) and 0.5 <= hz <= 50.0):
+            raise Refused(422, "hz: must be between 0.5 and 50")
+        period = 1.0 / hz
+
+        async def gen():
+            last = -1
+            yield "retry: 1000\n\n"
+            while not await request.is_disconnected():
+                snap = loop.snapshot
+                if snap.seq != last:
+                    last = snap.seq
+                    yield encoded(snap)
+                await asyncio.sleep(period)
+
+        return StreamingResponse(gen(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    _enc_cache: dict = {"seq": None, "data": ""}
+
+    def encoded(snap) -> str:
+        # One encoding per snapshot, shared by every connected dashboard.
+        if _enc_cache["seq"] != snap.seq:
+            _enc_cache["data"] = "data: " + json.dumps(snap.as_dict(), separators=(",", ":")) + "\n\n"
+            _enc_cache["seq"] = snap.seq
+        return _enc_cache["data"]
+
+    @app.get("/api/session", dependencies=[Depends(need_token)], summary="Check a token (200 if it is right)")
+    async def session() -> dict:
+        return {"ok": True}
+
+    @app.get("/api/viewer", dependencies=[Depends(read_token)], summary="Where the 3D viewer runs")
+    async def viewer(request: Request) -> dict:
+        port = viewer_port() if viewer_port is not None else None
+        if port is None:
+            return {"url": None}
+        host = request.url.hostname or "127.0.0.1"
+        return {"url": f"http://{host}:{port}/", "port": port}
+
     if recordings_dir is not None:
         from .recordings_api import recordings_router
         from .store import RecordingStore
@@ -210,6 +262,8 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
 
         app.include_router(recordings_router(RecordingStore(recordings_dir), need_token=need_token,
                                              read_token=read_token, active=active, replay=replay))
+    if web_dir is not None and Path(web_dir).is_dir():
+        app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")
     return app
 
 

@@ -98,7 +98,8 @@ class Snapshot:
             "drag_estimate": list(self.drag_estimate), "tugs": [t.as_dict() for t in self.tugs],
             "closure": {"ok": self.closure, "margin": self.closure_margin},
             "alarms": list(self.alarms), "plan": self.plan, "loop": self.stats.as_dict(),
-            "gains": self.gains, "plant": self.plant, "seq": self.seq,
+            "gains": self.gains, "plant": self.plant, "seq": self.seq, "events": list(self.events),
+            "hull": [list(p) for p in self.hull],
         }
 
 
@@ -288,7 +289,7 @@ class ControlLoop:
             self.recorder.scene(self.t, self.scenario.hull.vertices.tolist(),
                                 [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha)}
                                  for t in tugs])
-        self.event("layout", f"{what} from layout change: " + ("closure kept" if ok else "FORCED without closure"),
+        self.event("layout", f"{what}: " + ("force closure kept" if ok else "FORCED without force closure"),
                    2 if ok else 4)
         return [self._tug_public(i) for i in range(len(self._tugs))]
 

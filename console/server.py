@@ -10,7 +10,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["resolve_token", "is_loopback", "ServeError", "serve"]
+__all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR"]
+
+#: The dashboard's assets: web/ beside the packages (a source checkout or an editable install).
+WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 
 
 class ServeError(Exception):
@@ -98,7 +101,9 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             rec.close()
         raise
     app = create_app(loop, token=token, require_token_for_reads=not is_loopback(host),
-                     recordings_dir=Path(recordings_dir))
+                     recordings_dir=Path(recordings_dir),
+                     replay=None if scene is None or not hasattr(scene, "replay") else scene.replay,
+                     viewer_port=None if scene is None else (lambda: scene.port), web_dir=WEB_DIR)
     return Services(loop, rec, scene, app, token)
 
 
@@ -121,7 +126,9 @@ def serve(a) -> int:
     svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
                 record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator)
     try:
-        cfg = uvicorn.Config(svc.app, host=a.host, port=a.api_port, log_level="warning", access_log=False)
+        # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
+        cfg = uvicorn.Config(svc.app, host=a.host, port=a.api_port, log_level="warning", access_log=False,
+                             timeout_graceful_shutdown=2)
         server = uvicorn.Server(cfg)
         h = f"[{a.host}]" if ":" in a.host else a.host
         print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, simulated plant", flush=True)

@@ -33,7 +33,8 @@ def running_console(tmp_path: Path, *, scenario="paper-sim", rate_hz=50.0, viewe
     svc = build(sc, rate_hz=rate_hz, host=host, viewer_port=0, recordings_dir=tmp_path / "recordings",
                 record=record, viewer=viewer, token=TOKEN)
     port = free_port()
-    server = uvicorn.Server(uvicorn.Config(svc.app, host=host, port=port, log_level="warning"))
+    server = uvicorn.Server(uvicorn.Config(svc.app, host=host, port=port, log_level="warning",
+                                           timeout_graceful_shutdown=1))
     th = threading.Thread(target=server.run, daemon=True)
     th.start()
     t0 = time.time()
