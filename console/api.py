@@ -262,6 +262,12 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
 
         app.include_router(recordings_router(RecordingStore(recordings_dir), need_token=need_token,
                                              read_token=read_token, active=active, replay=replay))
+    @app.api_route("/api", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
+    @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
+    async def api_not_found(rest: str = ""):
+        # Unknown /api paths (including ones with decoded separators) answer 404 JSON, never the static files.
+        return _err(404, f"no such endpoint: /api/{rest}")
+
     if web_dir is not None and Path(web_dir).is_dir():
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")
     return app
