@@ -59,8 +59,12 @@ def _parser() -> argparse.ArgumentParser:
                        description="Run the control loop (the simulated barge by default) with the REST API "
                                    "(uvicorn) and the Viser 3D operator scene. Prints the URLs and the API token "
                                    "(from $TUGSWARM_TOKEN, --token-file, or generated). Records to recordings/.")
-    v.add_argument("--scenario", default="paper-sim", metavar="NAME|FILE",
-                   help=f"built-in scenario ({', '.join(list_scenarios())}) or a TOML file (default: paper-sim)")
+    v.add_argument("--scenario", default=None, metavar="NAME|FILE",
+                   help=f"built-in scenario ({', '.join(list_scenarios())}) or a TOML file (default: paper-sim, "
+                        f"or with --live the fleet's scenario)")
+    v.add_argument("--live", metavar="FLEET.toml",
+                   help="drive real tugs over MAVLink (or `tugswarm tugsim`): the fleet file names each tug's "
+                        "system id, endpoint, contact, u_max, thrust curve and profile, and the tracker")
     v.add_argument("--rate", type=_finite_positive("--rate"), default=50.0, metavar="HZ",
                    help="control loop rate, 1-200 Hz (default: 50)")
     v.add_argument("--allocator", choices=sorted(ALLOCATORS), metavar="NAME",
@@ -80,6 +84,15 @@ def _parser() -> argparse.ArgumentParser:
                                    "(e.g. from a killed process) into a valid, indexed file.")
     r.add_argument("file", metavar="BROKEN.mcap")
     r.add_argument("-o", "--out", metavar="FIXED.mcap", help="output (default: BROKEN-recovered.mcap)")
+
+    rl = sub.add_parser("replay", help="play a recording back in the 3D operator scene",
+                        description="Play a recording back in the Viser operator scene (the same drawing as the "
+                                    "live console): timeline slider, play/pause, speed 0.1x-20x, jumps to events. "
+                                    "Damaged (truncated) files replay what is readable.")
+    rl.add_argument("file", metavar="FILE.mcap")
+    rl.add_argument("--host", default="127.0.0.1", help="bind address (default: 127.0.0.1)")
+    rl.add_argument("--viewer-port", type=int, default=8080, metavar="PORT", help="viewer port (default: 8080)")
+    rl.add_argument("--play", action="store_true", help="start playing at once")
 
     rp = sub.add_parser("report", help="write the paper's figures (PNG) and a summary for a recording",
                         description="Write PNG plots of a recorded run (pose vs desired, commanded vs allocated "
@@ -219,6 +232,34 @@ def _recover(a) -> int:
     return 0
 
 
+def _replay(a) -> int:
+    import time as _time
+    from .recording import RecordingError
+    from .scene import SceneError
+    from .replay import serve_replay
+    from .server import is_loopback
+    if not is_loopback(a.host):
+        raise CliError(f"--host {a.host}: replay binds to loopback only")
+    try:
+        server, view, rp = serve_replay(a.file, a.host, a.viewer_port)
+    except (RecordingError, SceneError, ValueError) as e:
+        raise CliError(str(e)) from None
+    src = rp.source
+    print(f"replaying {a.file} ({src.end_s - src.start_s:.1f} s{', damaged' if src.damaged else ''}) at "
+          f"http://{a.host}:{server.get_port()}/  (Ctrl-C to stop)", flush=True)
+    if a.play:
+        rp.toggle()
+    try:
+        while True:
+            _time.sleep(1.0)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        rp.stop()
+        server.stop()
+    return 0
+
+
 def _report(a) -> int:
     from .recording import RecordingError
     from .report import write_report
@@ -276,7 +317,7 @@ def main(argv=None) -> int:
         p.print_help()
         return 2
     try:
-        return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report,
+        return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)
