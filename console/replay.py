@@ -259,9 +259,8 @@ class Replayer:
             seeked = getattr(self, "_seeked", False)
             self._seeked = False
         state = self.source.state_at(t)
-        if seeked:  # a jump: restart the trail from the file rather than drawing a line across the jump
-            self.view._trail.clear()
-            self.view._last_t = -math.inf
+        if seeked:  # a jump: restart the trail rather than drawing a line across the jump
+            self.view.reset_history()
         with self.view.server.atomic():
             self.view.draw(state)
         return state

@@ -8,20 +8,22 @@ import httpx
 import pytest
 import uvicorn
 
-from browserutil import artifact, chromium
 from console.server import build
 from engine import load_scenario
 from serverutil import TOKEN, free_port, running_console, wait_until
 
 
-@pytest.fixture(scope="module")
-def browser():
-    with chromium() as b:
-        yield b
+@pytest.fixture()
+def browser(chromium):
+    """A fresh context of the session browser (conftest.py: Debian's chromium), closed after the test."""
+    ctx = chromium.new_context()
+    yield ctx
+    ctx.close()
 
 
 def _open(browser, base, width=1280, height=800):
-    page = browser.new_page(viewport={"width": width, "height": height})
+    page = browser.new_page()
+    page.set_viewport_size({"width": width, "height": height})
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(base + "/")
@@ -35,7 +37,7 @@ def _sign_in(page):
     page.wait_for_selector("#signin-state.yes", timeout=5000)
 
 
-def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser):
+def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, artifacts):
     with running_console(tmp_path, rate_hz=50) as (svc, c, base):
         page, errors = _open(browser, base)
         _sign_in(page)
@@ -49,7 +51,7 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser):
         wait_until(lambda: c.get("/api/state").json()["t"] > plan["duration_s"] + 3, timeout=plan["duration_s"] + 20)
         s = c.get("/api/state").json()
         assert math.hypot(s["pose"][0] - 2, s["pose"][1] - 1) < 0.02 and abs(math.degrees(s["pose"][2]) - 15) < 1
-        page.screenshot(path=str(artifact("dashboard-1280x800.png")), full_page=True)
+        page.screenshot(path=str(artifacts / "dashboard-1280x800.png"), full_page=True)
         # A goal outside the workspace: the page shows the API's reason.
         page.fill("#goal-x", "100000")
         page.click("#go")
@@ -79,7 +81,7 @@ def test_estop_button_and_key_zero_thrust(tmp_path, browser):
         assert not errors, errors
 
 
-def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser):
+def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser, artifacts):
     with running_console(tmp_path, rate_hz=50) as (svc, c, base):
         page, errors = _open(browser, base)
         page.wait_for_selector("#fleet tbody tr[data-tug='3']")
@@ -93,7 +95,7 @@ def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser):
         page.wait_for_function("document.querySelector(\"#fleet tbody tr[data-tug='0']\").innerText.includes('%')")
         assert "closure LOST" in page.inner_text("#fleet tbody tr[data-tug='0']")
         page.set_viewport_size({"width": 768, "height": 1024})
-        page.screenshot(path=str(artifact("dashboard-tablet-768.png")), full_page=True)
+        page.screenshot(path=str(artifacts / "dashboard-tablet-768.png"), full_page=True)
         # At tablet width nothing spills sideways.
         assert page.evaluate("document.documentElement.scrollWidth") <= 768
         assert not errors, errors

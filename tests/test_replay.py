@@ -9,7 +9,6 @@ import pytest
 from console.recording import Recorder, Recording
 from console.replay import ReplaySource, serve_replay
 from engine import Simulation, load_scenario
-from browserutil import artifact
 from serverutil import wait_until
 
 
@@ -90,7 +89,7 @@ def test_cut_recording_replays(recording, tmp_path, frac):
         np.testing.assert_allclose(s.pose, pose, atol=1e-9)
 
 
-def test_replay_in_headless_browser(recording, page):
+def test_replay_in_headless_browser(recording, page, artifacts):
     p, sim = recording
     server, view, rp = serve_replay(str(p), port=0)
     try:
@@ -111,7 +110,36 @@ def test_replay_in_headless_browser(recording, page):
         rp.seek(5.0)
         pose, _ = _expected(sim, 5.0)
         assert wait_until(barge, timeout=10.0)
-        page.screenshot(path=str(artifact("replay.png")))
+        page.screenshot(path=str(artifacts / "replay.png"))
     finally:
         rp.stop()
         server.stop()
+
+
+def test_replay_in_the_live_console_over_rest(recording, tmp_path):
+    import shutil
+
+    from serverutil import running_console
+    p, sim = recording
+    with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
+        shutil.copy(p, tmp_path / "recordings" / "old.mcap")
+        r = c.post("/api/replay/old.mcap")
+        assert r.status_code == 200, r.text
+        assert r.json()["replaying"] == "old.mcap" and r.json()["end_s"] == pytest.approx(30.0)
+        scene = svc.scene
+        assert scene.replaying == "old.mcap"
+        rp = scene._replayer
+        rp.seek(15.0)
+        rp.draw_once()
+        pose, _ = _expected(sim, 15.0)
+        np.testing.assert_allclose(scene.view.barge.position[:2], pose[:2], atol=1e-4)
+        # Commands from the viewer are refused while replaying; the live loop runs on.
+        t_live = svc.loop.snapshot.t
+        fut = scene.submit_goal(1.0, 1.0, 0.0)
+        with pytest.raises(Exception, match="replayed"):
+            fut.result(2)
+        scene.end_replay()
+        assert scene.replaying is None
+        wait_until(lambda: svc.loop.snapshot.t > t_live + 0.2)
+        wait_until(lambda: abs(scene.view.barge.position[0] - svc.loop.snapshot.pose[0]) < 1e-3, timeout=5)
+        assert c.post("/api/replay/missing.mcap").status_code == 404

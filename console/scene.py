@@ -1,0 +1,1057 @@
+"""The operator's 3-D view (Viser): the barge, its tugs, the goal, the plan, capability and live charts.
+
+Two layers, so that the drawing does not care where the state comes from:
+
+  * `SceneView` draws any Snapshot-like state (attributes as in `console.loop.Snapshot`: t, pose, pose_desired,
+    goal, mode, wrench_command, wrench_allocated, drag_estimate, tugs, closure, closure_margin, alarms, plan,
+    hull, ...; optional ones may be missing) onto a `viser.ViserServer`. It keeps the last drawn value of
+    every handle and touches a handle only when its value changed (about 45 us per handle update), and it
+    computes capability curves only when the layout or the availability mask changes. Recording replay feeds
+    it recorded states through the same `draw`.
+  * `LiveScene` wires a `ControlLoop` to a SceneView: an update thread (25 Hz by default) reads
+    `loop.snapshot` and draws it inside `server.atomic()`, and every callback only *enqueues* a command
+    (`loop.submit`, never a blocking wait): futures resolve on the loop thread, whose done-callback only puts
+    the result on a queue; the update thread then notifies the operator of a refusal and snaps the gizmo back
+    to the loop's state. Gizmo callbacks are `async def`, so viser runs them in order on its event loop.
+
+Frames (z up, metres, angles rad unless _deg):
+  /barge                     the barge at the measured pose; hull mesh, capability curves and wrench arrows
+  /barge/tug<id>             each tug at its contact, rotated to its push direction (a transform gizmo when
+                             interactive: drag in the plane, turn with the yaw ring; applied on release)
+  /barge/tug<id>/boat, /bar  the tug and its thrust bar (length thrust/u_max, behind the tug along the push axis)
+  /goal                      the goal pose (a gizmo in the world frame when interactive)
+  /desired                   the reference pose P_d(t) (an outline)
+  /path, /trail              the planned path (from snapshot.plan) and the actual trail (ring buffer)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import queue
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass
+from types import SimpleNamespace
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["SceneError", "SceneView", "LiveScene", "yaw_quat", "quat_yaw", "planned_path"]
+
+# Drawing constants (m) -------------------------------------------------------------------------------------
+DECK_Z = 0.08          # hull height above the water
+TUG_Z = 0.05           # tug gizmos / tug frames sit at this height (children are placed relative to it)
+BOAT_LEN, BOAT_W, BOAT_H = 0.14, 0.07, 0.05
+BAR_MAX = 0.35         # thrust bar length at u_max
+BAR_W = 0.03
+CAP_Z = DECK_Z + 0.01  # capability curves and wrench arrows float just above the deck
+
+COL_HULL = (150, 110, 70)
+COL_OUTLINE = (60, 40, 20)
+COL_BOAT = (245, 200, 40)
+COL_GREY = (150, 150, 150)
+COL_BAR = (0, 240, 255)
+COL_SAT = (230, 30, 30)
+COL_PATH = (40, 90, 220)
+COL_TRAIL = (250, 250, 250)
+COL_GOAL = (40, 200, 90)
+COL_DESIRED = (120, 120, 255)
+COL_CAP = (40, 200, 90)
+COL_WORST = (255, 165, 0)
+COL_WORST_BAD = (230, 30, 30)
+COL_WCMD = (255, 60, 200)
+COL_WALLOC = (255, 255, 255)
+
+
+class SceneError(RuntimeError):
+    """The viewer cannot start as asked (e.g. its port is busy)."""
+
+
+def yaw_quat(psi: float) -> tuple[float, float, float, float]:
+    """wxyz of a rotation by psi (rad) about +z."""
+    return (math.cos(psi / 2.0), 0.0, 0.0, math.sin(psi / 2.0))
+
+
+def quat_yaw(wxyz) -> float:
+    """The yaw (rad, about +z) of a wxyz quaternion."""
+    w, x, y, z = (float(a) for a in wxyz)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def planned_path(plan: dict | None, n: int = 200) -> np.ndarray | None:
+    """(n, 3) poses of the trapezoid described by a snapshot's `plan` dict, or None (no plan, or regulation).
+
+    Pure: rebuilds the synchronized axes from start, goal, velocity and acceleration (what the planner used),
+    so it is safe from any thread and never reads the autopilot."""
+    if not plan or plan.get("regulate") or "start" not in plan or "velocity" not in plan:
+        return None
+    from engine.trajectory import synchronized_axes
+
+    axes = synchronized_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"])
+    T = max(ax.tf for ax in axes)
+    if T <= 0.0:
+        return None
+    t = np.linspace(0.0, T, n)
+    return np.column_stack([ax.sample_array(t)[0] for ax in axes])
+
+
+def _segments(points: np.ndarray, z: float | None = None, closed: bool = False) -> np.ndarray:
+    """(k, 2, 3) float32 segments of a polyline through points (m, 2 or 3)."""
+    p = np.asarray(points, dtype=np.float32)
+    if p.shape[1] == 2 or z is not None:
+        p = np.column_stack([p[:, :2], np.full(len(p), 0.0 if z is None else z, np.float32)])
+    if closed:
+        p = np.vstack([p, p[:1]])
+    if len(p) < 2:
+        p = np.vstack([p, p]) if len(p) else np.zeros((2, 3), np.float32)
+    return np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
+
+
+def _prism(vertices: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of a convex polygon (CCW) extruded from z = 0 to `height`."""
+    v = np.asarray(vertices, dtype=np.float32)
+    n = len(v)
+    bottom = np.column_stack([v, np.zeros(n, np.float32)])
+    top = np.column_stack([v, np.full(n, height, np.float32)])
+    verts = np.vstack([bottom, top]).astype(np.float32)
+    faces = [(n, n + i, n + i + 1) for i in range(1, n - 1)]          # deck (fan, CCW from above)
+    faces += [(0, i + 1, i) for i in range(1, n - 1)]                 # bottom
+    for i in range(n):
+        j = (i + 1) % n
+        faces += [(i, j, n + j), (i, n + j, n + i)]                   # sides, outward for CCW
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+def _tug_list(state) -> tuple:
+    """The state's tugs as attribute objects (TugState, or dicts with the same keys, e.g. from JSON)."""
+    tugs = tuple(getattr(state, "tugs", ()) or ())
+    if tugs and isinstance(tugs[0], dict):
+        tugs = tuple(SimpleNamespace(**{"available": True, "saturated": False, **t}) for t in tugs)
+    return tugs
+
+
+def _rgb(c) -> np.ndarray:
+    return np.array(c, dtype=np.uint8)
+
+
+@dataclass(frozen=True)
+class _CapInfo:
+    key: tuple
+    intact: np.ndarray        # (k, 2) curve points, m (barge frame)
+    worst: np.ndarray | None  # (k, 2) or None
+    worst_id: int | None
+    redundant: bool
+    scale: float              # m per N
+    intact_set: Any
+    worst_set: Any
+    text: str
+
+
+class SceneView:
+    """Draws Snapshot-like states onto a viser server. Not thread-safe by itself: call `draw` from one thread
+    (LiveScene's update thread, or a replay thread); `hold`/`release`/`preview_snap` may come from callbacks.
+
+    interactive=True makes the tugs and the goal transform gizmos; `tug_callback(tug_id)` and `goal_callback`
+    (set by the owner before the first draw) return the `async def` update callbacks to attach to them.
+    """
+
+    def __init__(self, server, *, hull_vertices=None, extent=None, workspace=None, interactive: bool = False,
+                 tug_callback: Callable[[int], Callable] | None = None, goal_callback: Callable | None = None,
+                 history_s: float = 15.0, trail_len: int = 2000, chart_hz: float = 5.0, text_hz: float = 4.0,
+                 trail_hz: float = 4.0) -> None:
+        self.server = server
+        self.scene = server.scene
+        self.gui = server.gui
+        self.interactive = interactive
+        self.tug_callback = tug_callback
+        self.goal_callback = goal_callback
+        self.history_s = float(history_s)
+        self._chart_dt = 1.0 / chart_hz
+        self._text_dt = 1.0 / text_hz
+        self._trail_dt = 1.0 / trail_hz
+        self._lock = threading.RLock()
+        self.updates = 0                      # handle updates sent (cumulative)
+        self._hold: set[str] = set()          # gizmo keys the update must not move (being dragged / pending)
+        self._resync: dict[str, int] = {}     # gizmo key -> redraw once state.seq exceeds this
+        self._last: dict[str, Any] = {}       # last drawn value per handle key
+        self._tugs: dict[int, dict] = {}      # tug id -> {"node", "boat", "bar", "label"}
+        self._hull_key = None
+        self._cap: _CapInfo | None = None
+        self._cap_tugs = None
+        self._wkey = None
+        self._plan_key = None
+        self._trail = deque(maxlen=int(trail_len))
+        self._trail_sent = 0.0
+        self._trail_dirty = False
+        self._hist = deque()
+        self._hist_t = -math.inf
+        self._hist_new = False
+        self._chart_sent = 0.0
+        self._text_sent = 0.0
+        self._last_t = -math.inf
+        self.warning = ""                     # the capability warning currently shown ("" = none)
+        self._build_static(hull_vertices, extent, workspace)
+        self._build_gui()
+
+    # Construction -------------------------------------------------------------------------------------------
+    def _build_static(self, hull_vertices, extent, workspace) -> None:
+        sc = self.scene
+        x0, x1, y0, y1 = extent if extent is not None else (-20.0, 20.0, -20.0, 20.0)
+        w, h = x1 - x0, y1 - y0
+        wv = np.array([[x0, y0, -0.02], [x1, y0, -0.02], [x1, y1, -0.02], [x0, y1, -0.02]], np.float32)
+        # Kept cheap for software WebGL (measured at 1280 x 800 on 2 cores, full frame about 0.6 s -> 0.2 s):
+        # no shadows (a shadow pass every frame the barge moves: 0.3-1 s), toon water (a standard-material plane
+        # filling the screen: about 350 ms a frame; toon about 60 ms; a transparent one about 500 ms). viser's
+        # shader grid still costs about 150 ms a frame there (nothing on a GPU); a grid of long fat-line
+        # segments would be cheaper but is drawn wrongly where a segment passes behind the camera.
+        sc.configure_default_lights(True, cast_shadow=False)
+        sc.add_mesh_simple("/water", wv, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), color=(25, 80, 140),
+                           material="toon3", side="double", cast_shadow=False, receive_shadow=False)
+        cell = 1.0 if max(w, h) <= 500 else 10.0
+        sc.add_grid("/grid", width=w, height=h, plane="xy", position=((x0 + x1) / 2, (y0 + y1) / 2, -0.01),
+                    cell_size=cell, section_size=cell * 10, cell_color=(60, 125, 190), section_color=(140, 200, 240),
+                    cell_thickness=1.2, section_thickness=2.0,
+                    fade_distance=max(w, h) * 2, shadow_opacity=0.0)
+        if workspace is not None:
+            a, b, c, d = workspace
+            sc.add_line_segments("/workspace", _segments(np.array([[a, c], [b, c], [b, d], [a, d]]), 0.0, True),
+                                 (255, 220, 0), thickness=3.0, thickness_units="screen")
+        self.path = sc.add_line_segments("/path", _segments(np.zeros((2, 2)), 0.005), COL_PATH, thickness=3.0,
+                                         thickness_units="screen", visible=False)
+        self.trail = sc.add_line_segments("/trail", _segments(np.zeros((2, 2)), 0.01), COL_TRAIL, thickness=2.0,
+                                          thickness_units="screen", visible=False)
+        self.barge = sc.add_frame("/barge", show_axes=True, axes_length=0.25, axes_radius=0.008,
+                                  origin_radius=0.02)
+        self.desired = sc.add_frame("/desired", show_axes=False, origin_radius=0.0, visible=False)
+        if self.interactive:
+            self.goal = sc.add_transform_controls("/goal", scale=1.0, active_axes=(True, True, False),
+                                                  depth_test=False, line_width=3.0, visible=True)
+            if self.goal_callback is not None:
+                self.goal.on_update(self.goal_callback)
+        else:
+            self.goal = sc.add_frame("/goal", show_axes=False, origin_radius=0.0, visible=False)
+        self.snap_marker = sc.add_icosphere("/barge/snap", radius=0.03, color=(255, 255, 255),
+                                            position=(0.0, 0.0, TUG_Z), visible=False, cast_shadow=False)
+        self.cap_intact = sc.add_line_segments("/barge/cap_intact", _segments(np.zeros((2, 2)), CAP_Z), COL_CAP,
+                                               thickness=2.0, thickness_units="screen", visible=False)
+        self.cap_worst = sc.add_line_segments("/barge/cap_worst", _segments(np.zeros((2, 2)), CAP_Z), COL_WORST,
+                                              thickness=2.0, thickness_units="screen", visible=False)
+        self.wcmd = sc.add_line_segments("/barge/wrench_cmd", _segments(np.zeros((2, 2)), CAP_Z + 0.005),
+                                         COL_WCMD, thickness=4.0, thickness_units="screen")
+        self.walloc = sc.add_line_segments("/barge/wrench_alloc", _segments(np.zeros((2, 2)), CAP_Z + 0.01),
+                                           COL_WALLOC, thickness=2.0, thickness_units="screen")
+        if hull_vertices is not None:
+            self._draw_hull(hull_vertices)
+
+    def _build_gui(self) -> None:
+        gui = self.gui
+        with gui.add_folder("Status", order=10):
+            self.status_md = gui.add_markdown("waiting for the first state...")
+        with gui.add_folder("Capability", order=30):
+            self.cap_md = gui.add_markdown("")
+            self.warn_md = gui.add_markdown("")
+        with gui.add_folder("Charts", order=40):
+            z = np.zeros(2)
+            x_scale = {"x": {"time": False, "auto": True}}
+            self.charts = {}
+            for key, title, unit in (("Fx", "Fx (N): commanded vs allocated", "N"),
+                                     ("Fy", "Fy (N): commanded vs allocated", "N"),
+                                     ("Mz", "Mz (N m): commanded vs allocated", "N m")):
+                self.charts[key] = gui.add_uplot(
+                    (z, z, z), ({"label": "t (s)"}, {"label": f"{key} cmd", "stroke": "#e040c0", "width": 2},
+                                {"label": f"{key} alloc", "stroke": "#2090e0", "width": 2, "dash": [6, 4]}),
+                    title=title, scales=x_scale, legend={"show": True}, aspect=2.0)
+            self.charts["drag"] = gui.add_uplot(
+                (z, z, z, z), ({"label": "t (s)"}, {"label": "X_u", "stroke": "#e04040", "width": 2},
+                               {"label": "Y_v", "stroke": "#40b040", "width": 2},
+                               {"label": "N_r", "stroke": "#4060e0", "width": 2}),
+                title="Drag estimates (Fig. 6)", scales=x_scale, legend={"show": True}, aspect=2.0)
+
+    # Helpers ------------------------------------------------------------------------------------------------
+    def _set(self, key: str, handle, attr: str, value, same: Callable[[Any, Any], bool] | None = None) -> bool:
+        """Assign handle.attr = value unless the last value drawn under key equals it."""
+        old = self._last.get(key, _MISSING)
+        if old is not _MISSING:
+            if same is not None:
+                if same(old, value):
+                    return False
+            elif isinstance(value, np.ndarray):
+                if isinstance(old, np.ndarray) and old.shape == value.shape and np.array_equal(old, value):
+                    return False
+            elif old == value:
+                return False
+        setattr(handle, attr, value)
+        self._last[key] = value
+        self.updates += 1
+        return True
+
+    def hold(self, key: str) -> None:
+        """Stop moving gizmo `key` ("goal" or "tug:<id>") from the state, e.g. while it is dragged."""
+        with self._lock:
+            self._hold.add(key)
+            self._resync.pop(key, None)
+
+    def release(self, key: str, after_seq: int = -1) -> None:
+        """Let gizmo `key` follow the state again, redrawing it from the first state with seq > after_seq."""
+        with self._lock:
+            self._hold.discard(key)
+            self._resync[key] = after_seq
+
+    def held(self, key: str) -> bool:
+        return key in self._hold
+
+    def preview_snap(self, point_body) -> None:
+        """Show where a dragged tug would land on the hull (None hides the marker)."""
+        if point_body is None:
+            self.snap_marker.visible = False
+        else:
+            self.snap_marker.position = (float(point_body[0]), float(point_body[1]), TUG_Z)
+            self.snap_marker.visible = True
+
+    def _draw_hull(self, hull) -> None:
+        if hull is self._hull_key or (self._hull_key is not None and hull == self._hull_key):
+            self._hull_key = hull
+            return
+        self._hull_key = hull
+        v = np.asarray(hull, dtype=float).reshape(-1, 2)
+        self._hull = v
+        verts, faces = _prism(v, DECK_Z)
+        sc = self.scene
+        sc.add_mesh_simple("/barge/hull", verts, faces, color=COL_HULL, flat_shading=True, side="double",
+                           cast_shadow=False, receive_shadow=False)
+        sc.add_line_segments("/barge/deck", _segments(v, DECK_Z + 0.002, True), COL_OUTLINE, thickness=2.0,
+                             thickness_units="screen")
+        bow = float(np.max(v[:, 0]))
+        sc.add_box("/barge/bow", color=(220, 60, 40), dimensions=(0.05, 0.05, 0.02),
+                   position=(bow - 0.08, 0.0, DECK_Z + 0.01), cast_shadow=False, receive_shadow=False)
+        ghost = _segments(v, 0.01, True)
+        sc.add_line_segments("/goal/outline", ghost, COL_GOAL, thickness=2.0, thickness_units="screen")
+        sc.add_line_segments("/desired/outline", ghost, COL_DESIRED, thickness=1.5, thickness_units="screen")
+        self.updates += 5
+
+    # The tug set ---------------------------------------------------------------------------------------------
+    def _tug_nodes(self, tug_id: int) -> dict:
+        d = self._tugs.get(tug_id)
+        if d is not None:
+            return d
+        sc = self.scene
+        name = f"/barge/tug{tug_id}"
+        if self.interactive:
+            node = sc.add_transform_controls(name, scale=0.22, active_axes=(True, True, False), depth_test=False,
+                                             line_width=2.5, position=(0.0, 0.0, TUG_Z))
+            if self.tug_callback is not None:
+                node.on_update(self.tug_callback(tug_id))
+        else:
+            node = sc.add_frame(name, show_axes=False, origin_radius=0.0, position=(0.0, 0.0, TUG_Z))
+        boat = sc.add_box(f"{name}/boat", color=COL_BOAT, dimensions=(BOAT_LEN, BOAT_W, BOAT_H),
+                          position=(-BOAT_LEN / 2 - 0.005, 0.0, 0.0), cast_shadow=False, receive_shadow=False)
+        bar = sc.add_line_segments(f"{name}/bar", np.zeros((1, 2, 3), np.float32), COL_BAR, thickness=BAR_W)
+        label = sc.add_label(f"{name}/label", f"T{tug_id}", position=(-BOAT_LEN / 2, 0.0, BOAT_H),
+                             font_screen_scale=0.7, anchor="bottom-center")
+        d = {"node": node, "boat": boat, "bar": bar, "label": label}
+        self._tugs[tug_id] = d
+        self.updates += 4
+        return d
+
+    def _drop_tug(self, tug_id: int) -> None:
+        d = self._tugs.pop(tug_id, None)
+        if d is None:
+            return
+        d["node"].remove()  # removes the children too
+        self._hold.discard(f"tug:{tug_id}")
+        self._resync.pop(f"tug:{tug_id}", None)
+        for k in [k for k in self._last if k.startswith(f"tug{tug_id}.")]:
+            del self._last[k]
+        self.updates += 1
+
+    def reset_history(self) -> None:
+        """Forget the trail, chart histories and last-drawn values (the state source changed: replay <-> live)."""
+        with self._lock:
+            self._trail.clear()
+            self._hist.clear()
+            self._hist_t = -math.inf
+            self._last_t = -math.inf
+            self._last.clear()
+
+    def tug_node(self, tug_id: int):
+        """The scene handle of a tug (a TransformControlsHandle when interactive)."""
+        return self._tugs[tug_id]["node"]
+
+    def bar_length(self, tug_id: int) -> float:
+        """The drawn thrust bar length (m) of a tug (BAR_MAX * thrust / u_max)."""
+        p = self._last.get(f"tug{tug_id}.bar")
+        return 0.0 if p is None else float(abs(p[0, 1, 0] - p[0, 0, 0]))
+
+    def bar_color(self, tug_id: int) -> tuple:
+        return self._last.get(f"tug{tug_id}.barcol")
+
+    def _gizmo_free(self, key: str, seq: int) -> tuple[bool, bool]:
+        """(may move, must redraw) for a gizmo key at state seq."""
+        if key in self._hold:
+            return False, False
+        after = self._resync.get(key)
+        if after is not None and seq > after:
+            del self._resync[key]
+            return True, True
+        return True, False
+
+    def _draw_tugs(self, state, seq: int) -> None:
+        tugs = _tug_list(state)
+        ids = {t.id for t in tugs}
+        for tid in list(self._tugs):
+            if tid not in ids:
+                self._drop_tug(tid)
+        for t in tugs:
+            d = self._tug_nodes(t.id)
+            k = f"tug{t.id}"
+            free, force = self._gizmo_free(f"tug:{t.id}", seq)
+            if free:
+                alpha = math.radians(t.alpha_deg)
+                pos = (round(float(t.x), 5), round(float(t.y), 5), TUG_Z)
+                q = tuple(round(a, 7) for a in yaw_quat(alpha))
+                if force:
+                    self._last.pop(k + ".pos", None)
+                    self._last.pop(k + ".q", None)
+                self._set(k + ".pos", d["node"], "position", pos)
+                self._set(k + ".q", d["node"], "wxyz", q)
+            ok = bool(getattr(t, "available", True))
+            frac = 0.0 if t.u_max <= 0 else min(max(float(t.thrust) / float(t.u_max), 0.0), 1.0)
+            frac = round(frac * 200.0) / 200.0
+            if self._last.get(k + ".frac") != frac:
+                self._last[k + ".frac"] = frac
+                x0 = -BOAT_LEN - 0.01
+                seg = np.array([[[x0, 0.0, 0.0], [x0 - BAR_MAX * frac, 0.0, 0.0]]], np.float32)
+                self._set(k + ".bar", d["bar"], "points", seg)
+            col = COL_GREY if not ok else (COL_SAT if t.saturated else COL_BAR)
+            if self._last.get(k + ".barcol") != col:
+                d["bar"].colors = _rgb(col)
+                self._last[k + ".barcol"] = col
+                self.updates += 1
+            self._set(k + ".boat", d["boat"], "color", COL_BOAT if ok else COL_GREY)
+
+    # Capability ---------------------------------------------------------------------------------------------
+    def _capability(self, state) -> _CapInfo | None:
+        raw = getattr(state, "tugs", None)
+        if self._cap is not None and raw is self._cap_tugs:
+            return self._cap
+        tugs = _tug_list(state)
+        key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(getattr(t, "available", True))) for t in tugs)
+        self._cap_tugs = raw
+        if self._cap is not None and self._cap.key == key:
+            return self._cap
+        from engine.grasp import AttainableSet, consequence_analysis
+        from engine.hull import effectiveness_matrix
+
+        if not tugs:
+            self._cap = _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
+            return self._cap
+        pts = np.array([[t.x, t.y] for t in tugs])
+        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
+        u = np.array([t.u_max for t in tugs], dtype=float)
+        mask = np.array([bool(getattr(t, "available", True)) for t in tugs])
+        ca = consequence_analysis(B, u, mask)
+        hull = getattr(self, "_hull", None)
+        R = 1.5 * (float(np.max(np.hypot(hull[:, 0], hull[:, 1]))) if hull is not None else 0.6)
+        fmax = float(np.max(ca.intact.force)) if ca.intact.force.size else 0.0
+        scale = R / fmax if fmax > 0 else 0.0
+
+        def curve(c):
+            th = np.radians(c.headings_deg)
+            r = c.force * scale
+            return np.column_stack([r * np.cos(th), r * np.sin(th)])
+
+        intact_set = AttainableSet(B, u, mask)
+        worst = worst_set = worst_id = None
+        if ca.worst is not None:
+            c = ca.losses[ca.worst]
+            worst, worst_id = curve(c), tugs[ca.worst].id
+            m2 = mask.copy()
+            m2[ca.worst] = False
+            worst_set = AttainableSet(B, u, m2)
+        lines = [f"Intact: min force **{ca.intact.min_force():.1f} N**, moment "
+                 f"+{ca.intact.moment_pos:.1f} / -{ca.intact.moment_neg:.1f} N m "
+                 f"({'closure' if ca.intact.closure else 'NO closure'})"]
+        if worst_id is not None:
+            c = ca.losses[ca.worst]
+            lines.append(f"Worst single loss: tug {worst_id}, min force {c.min_force():.1f} N"
+                         + ("" if c.closure else " - closure lost"))
+        lines.append(f"Redundant: **{'yes' if ca.redundant else 'no'}** · curve scale 1 m = "
+                     f"{(1 / scale if scale else 0):.1f} N")
+        self._cap = _CapInfo(key, curve(ca.intact), worst, worst_id, ca.redundant, scale, intact_set, worst_set,
+                             "  \n".join(lines))
+        return self._cap
+
+    def _draw_capability(self, state) -> None:
+        cap = self._capability(state)
+        if cap is None:
+            return
+        if self._last.get("cap.drawn") != cap.key:
+            self._last["cap.drawn"] = cap.key
+            self.cap_intact.points = _segments(cap.intact, CAP_Z, True)
+            self.updates += 1
+            if cap.worst is not None:
+                self.cap_worst.points = _segments(cap.worst, CAP_Z, True)
+                self.updates += 1
+        self._set("cap.iv", self.cap_intact, "visible", bool(cap.scale > 0))
+        self._set("cap.wv", self.cap_worst, "visible", cap.worst is not None and cap.scale > 0)
+        wc = tuple(getattr(state, "wrench_command", (0.0, 0.0, 0.0)))
+        wa = tuple(getattr(state, "wrench_allocated", (0.0, 0.0, 0.0)))
+        sc = cap.scale
+        wkey = (cap.key, round(wc[0] * sc, 3), round(wc[1] * sc, 3), round(wa[0] * sc, 3), round(wa[1] * sc, 3),
+                round(wc[2], 2))
+        if wkey == self._wkey:
+            return
+        self._wkey = wkey
+        for key, h, f, z in (("wcmd", self.wcmd, wkey[1:3], CAP_Z + 0.005),
+                             ("walloc", self.walloc, wkey[3:5], CAP_Z + 0.01)):
+            if self._last.get(key) != f:
+                h.points = np.array([[[0.0, 0.0, z], [f[0], f[1], z]]], np.float32)
+                self._last[key] = f
+                self.updates += 1
+        warn = ""
+        w = np.array(wc, dtype=float)
+        if cap.intact_set is not None and float(np.max(np.abs(w))) > 1e-3:  # not for rounding-noise wrenches
+            if not cap.intact_set.contains(w):
+                warn = "**Commanded wrench exceeds the intact capability (saturating)**"
+            elif cap.worst_set is not None and not cap.worst_set.contains(w):
+                warn = (f"**Warning:** the commanded wrench is outside the attainable set if tug {cap.worst_id} "
+                        f"is lost (worst single loss)")
+        self.warning = warn
+        col = COL_WORST_BAD if warn else COL_WORST
+        if self._last.get("cap.wcol") != col:
+            self.cap_worst.colors = _rgb(col)
+            self._last["cap.wcol"] = col
+            self.updates += 1
+        self._set("cap.md", self.cap_md, "content", cap.text)
+        self._set("cap.warn", self.warn_md, "content", warn)
+
+    # Plan, trail, charts, text -----------------------------------------------------------------------------
+    def _draw_plan(self, state) -> None:
+        plan = getattr(state, "plan", None)
+        key = None if not plan else (tuple(plan.get("start", ())), tuple(plan.get("goal", ())),
+                                     plan.get("duration_s"), tuple(plan.get("velocity", ())))
+        if key == self._plan_key:
+            return
+        self._plan_key = key
+        p = planned_path(plan)
+        if p is None:
+            self._set("path.v", self.path, "visible", False)
+            return
+        self.path.points = _segments(p[:, :2], 0.005)
+        self.updates += 1
+        self._set("path.v", self.path, "visible", True)
+
+    def _draw_trail(self, state, now: float) -> None:
+        x, y = float(state.pose[0]), float(state.pose[1])
+        if not self._trail or math.hypot(x - self._trail[-1][0], y - self._trail[-1][1]) > 0.02:
+            self._trail.append((x, y))
+            self._trail_dirty = True
+        if self._trail_dirty and len(self._trail) >= 2 and now - self._trail_sent >= self._trail_dt:
+            self.trail.points = _segments(np.array(self._trail), 0.01)
+            self.updates += 1
+            self._trail_sent = now
+            self._trail_dirty = False
+            self._set("trail.v", self.trail, "visible", True)
+
+    def _draw_charts(self, state, now: float) -> None:
+        t = float(state.t)
+        if t - self._hist_t >= 0.1:
+            wc = getattr(state, "wrench_command", (0.0,) * 3)
+            wa = getattr(state, "wrench_allocated", (0.0,) * 3)
+            d = getattr(state, "drag_estimate", (0.0,) * 3)
+            self._hist.append((t, wc[0], wa[0], wc[1], wa[1], wc[2], wa[2], d[0], d[1], d[2]))
+            self._hist_t = t
+            while self._hist and self._hist[0][0] < t - self.history_s:
+                self._hist.popleft()
+            self._hist_new = True
+        if self._hist_new and len(self._hist) >= 2 and now - self._chart_sent >= self._chart_dt:
+            h = np.array(self._hist, dtype=np.float64).T
+            self.charts["Fx"].data = (h[0], h[1], h[2])
+            self.charts["Fy"].data = (h[0], h[3], h[4])
+            self.charts["Mz"].data = (h[0], h[5], h[6])
+            self.charts["drag"].data = (h[0], h[7], h[8], h[9])
+            self.updates += 4
+            self._chart_sent = now
+            self._hist_new = False
+
+    def status_text(self, state) -> str:
+        x, y, psi = state.pose
+        goal = getattr(state, "goal", None)
+        g = "none" if goal is None else f"({goal[0]:.2f} m, {goal[1]:.2f} m, {math.degrees(goal[2]):.1f}°)"
+        alarms = tuple(getattr(state, "alarms", ()) or ())
+        margin = getattr(state, "closure_margin", 0.0)
+        lines = [
+            f"**Mode** {getattr(state, 'mode', '?')} · t = {state.t:.1f} s · plant {getattr(state, 'plant', '?')}",
+            f"**Pose** x {x:.2f} m, y {y:.2f} m, ψ {math.degrees(psi):.1f}°",
+            f"**Goal** {g}",
+            f"**Closure** {'yes' if getattr(state, 'closure', False) else '**NO**'} (margin {margin:.3f})",
+            "**Alarms** " + ("none" if not alarms else " · ".join(f"⚠ {a}" for a in alarms)),
+        ]
+        st = getattr(state, "stats", None)
+        if st is not None:
+            lines.append(f"**Loop** {st.rate_hz:g} Hz · tick p50 {st.tick_ms_p50:.2f} ms, p99 {st.tick_ms_p99:.2f} ms"
+                         f" · late {st.late_ticks} · queue {st.queue_depth}")
+        return "  \n".join(lines)
+
+    # The frame ----------------------------------------------------------------------------------------------
+    def draw(self, state, now: float | None = None) -> int:
+        """Draw one state; returns the number of handle updates it made."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            n0 = self.updates
+            seq = int(getattr(state, "seq", 0) or 0)
+            t = float(state.t)
+            if t < self._last_t:  # time went backwards (reset or a replay seek): start the histories over
+                self._trail.clear()
+                self._hist.clear()
+                self._hist_t = -math.inf
+            self._last_t = t
+            hull = getattr(state, "hull", None)
+            if hull is not None:
+                self._draw_hull(hull)
+            x, y, psi = (float(a) for a in state.pose)
+            self._set("barge.pos", self.barge, "position", (round(x, 4), round(y, 4), 0.0))
+            self._set("barge.q", self.barge, "wxyz", tuple(round(a, 5) for a in yaw_quat(psi)))
+            pd = getattr(state, "pose_desired", None)
+            mode = getattr(state, "mode", "")
+            if pd is not None:
+                self._set("des.pos", self.desired, "position", (round(pd[0], 4), round(pd[1], 4), 0.0))
+                self._set("des.q", self.desired, "wxyz", tuple(round(a, 5) for a in yaw_quat(pd[2])))
+                self._set("des.v", self.desired, "visible", mode in ("track", "regulate"))
+            self._draw_goal(state, seq)
+            self._draw_tugs(state, seq)
+            self._draw_capability(state)
+            self._draw_plan(state)
+            self._draw_trail(state, now)
+            self._draw_charts(state, now)
+            if now - self._text_sent >= self._text_dt:
+                self._text_sent = now
+                self._set("status", self.status_md, "content", self.status_text(state))
+            return self.updates - n0
+
+    def _draw_goal(self, state, seq: int) -> None:
+        free, force = self._gizmo_free("goal", seq)
+        if not free:
+            return
+        goal = getattr(state, "goal", None)
+        g = goal if goal is not None else state.pose
+        if force:
+            self._last.pop("goal.pos", None)
+            self._last.pop("goal.q", None)
+        pos = (round(float(g[0]), 3), round(float(g[1]), 3), 0.0)
+        self._set("goal.pos", self.goal, "position", pos,
+                  same=lambda a, b: math.hypot(a[0] - b[0], a[1] - b[1]) < (1e-9 if goal is not None else 0.01))
+        self._set("goal.q", self.goal, "wxyz", tuple(round(a, 5) for a in yaw_quat(float(g[2]))))
+        if not self.interactive:
+            self._set("goal.v", self.goal, "visible", goal is not None)
+
+
+_MISSING = object()
+
+
+class LiveScene:
+    """The live console view of a ControlLoop. Construct (binds the port), `start()` the update thread,
+    `stop()` both. Callbacks only enqueue commands; refusals come back as notifications."""
+
+    def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
+                 label: str = "Tugswarm", follow: bool = True) -> None:
+        import viser
+
+        self.loop = loop
+        self.rate_hz = float(rate_hz)
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.notices: deque = deque(maxlen=50)  # (title, body) of notifications sent, newest last
+        self._draw_us = deque(maxlen=2000)
+        self._draw_n = deque(maxlen=2000)
+        self._follow_at = None
+        self._follow_sent = 0.0
+        self._replayer = None                   # a console.replay.Replayer while a recording is shown
+        self._replay_lock = threading.Lock()
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: the console prints the URL itself
+            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        actual = server.get_port()
+        if port != 0 and actual != port:
+            server.stop()
+            raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
+                             f"free it or choose another viewer port")
+        self.server = server
+        self.port = actual
+        try:
+            sc = loop.scenario
+            snap = loop.snapshot
+            ext = self._extent(sc, snap)
+            try:
+                server.initial_camera.position = (float(snap.pose[0]) + 0.3, float(snap.pose[1]) - 1.3, 2.4)
+                server.initial_camera.look_at = (float(snap.pose[0]) + 0.3, float(snap.pose[1]), 0.0)
+            except Exception:  # a viser without initial_camera: keep the client's default
+                pass
+            self._build_controls(snap, follow)
+            self.view = SceneView(server, hull_vertices=snap.hull, extent=ext, workspace=sc.workspace,
+                                  interactive=True, tug_callback=self._tug_cb, goal_callback=self._goal_cb)
+            self.update_once()
+        except BaseException:
+            server.stop()
+            raise
+
+    @staticmethod
+    def _extent(sc, snap) -> tuple[float, float, float, float]:
+        if sc.workspace is not None:
+            a, b, c, d = sc.workspace
+            m = 0.1 * max(b - a, d - c)
+            return (a - m, b + m, c - m, d + m)
+        pts = [tuple(sc.mission.start[:2]), tuple(snap.pose[:2])]
+        if getattr(sc.mission, "goal", None) is not None:
+            pts.append(tuple(sc.mission.goal[:2]))
+        p = np.array(pts, dtype=float)
+        lo, hi = p.min(axis=0) - 20.0, p.max(axis=0) + 20.0
+        return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+
+    # GUI controls (live only) ------------------------------------------------------------------------------
+    def _build_controls(self, snap, follow: bool) -> None:
+        gui = self.server.gui
+        with gui.add_folder("Mission", order=20):
+            g = snap.goal if snap.goal is not None else snap.pose
+            self.gx = gui.add_number("goal x (m)", float(round(g[0], 3)), step=0.1)
+            self.gy = gui.add_number("goal y (m)", float(round(g[1], 3)), step=0.1)
+            self.gpsi = gui.add_number("heading (deg)", float(round(math.degrees(g[2]), 2)), step=1.0)
+            self.regulate = gui.add_checkbox("regulate (no trapezoid)", False)
+            self.go = gui.add_button("Go", color="green", icon=None)
+            self.hold_btn = gui.add_button("Hold")
+            self.estop_btn = gui.add_button("E-STOP", color="red")
+            self.reset_btn = gui.add_button("E-stop reset", color="gray")
+            self.follow = gui.add_checkbox("camera follows barge", follow)
+        with gui.add_folder("Gains", order=25):
+            kp, kr = float(snap.gains["kp"]), float(snap.gains["kr"])
+            self.kp = gui.add_slider("kp", 0.0, max(20.0, 2 * kp), 0.01, kp)
+            self.kr = gui.add_slider("kr", 0.0, max(10.0, 2 * kr), 0.01, kr)
+        with gui.add_folder("Selected tug", order=27):
+            ids = [str(t.id) for t in snap.tugs] or ["-"]
+            self.tug_sel = gui.add_dropdown("tug", ids, initial_value=ids[0])
+            a0 = snap.tugs[0].alpha_deg if snap.tugs else 0.0
+            self.tug_alpha = gui.add_slider("push direction (deg)", -180.0, 180.0, 1.0,
+                                            float(round(math.degrees(_wrap(math.radians(a0))))))
+            self.tug_apply = gui.add_button("Apply push direction")
+            self.tug_enabled = gui.add_checkbox("enabled", bool(snap.tugs[0].enabled) if snap.tugs else True)
+        self._tug_ids = tuple(ids)
+
+        from .commands import EStop, EStopReset, Hold, SetGains, SetTug
+
+        async def on_go(ev):
+            self.submit_goal(float(self.gx.value), float(self.gy.value), math.radians(float(self.gpsi.value)),
+                             bool(self.regulate.value), ev.client)
+
+        async def on_hold(ev):
+            self._submit(Hold(source="viewer"), "hold", None, ev.client, "Hold")
+
+        async def on_estop(ev):
+            self._submit(EStop(source="viewer"), "estop", None, ev.client, "E-stop")
+
+        async def on_reset(ev):
+            self._submit(EStopReset(source="viewer"), "estop", None, ev.client, "E-stop reset")
+
+        async def on_gain(ev):
+            if ev.client is None:  # our own sync from the snapshot
+                return
+            self._submit(SetGains(kp=float(self.kp.value), kr=float(self.kr.value), source="viewer"), "gains",
+                         None, ev.client, "Gains")
+
+        async def on_sel(ev):
+            self._sync_selected(force=True)
+
+        async def on_apply(ev):
+            tid = self._selected_id()
+            if tid is not None:
+                self._submit(SetTug(id=tid, alpha=math.radians(float(self.tug_alpha.value)), source="viewer"),
+                             "tug", f"tug:{tid}", ev.client, f"Tug {tid} push direction")
+
+        async def on_enabled(ev):
+            tid = self._selected_id()
+            if ev.client is None or tid is None:
+                return
+            self._submit(SetTug(id=tid, enabled=bool(self.tug_enabled.value), source="viewer"), "tug",
+                         f"tug:{tid}", ev.client, f"Tug {tid} {'enable' if self.tug_enabled.value else 'disable'}")
+
+        self.go.on_click(on_go)
+        self.hold_btn.on_click(on_hold)
+        self.estop_btn.on_click(on_estop)
+        self.reset_btn.on_click(on_reset)
+        self.kp.on_update(on_gain)
+        self.kr.on_update(on_gain)
+        self.tug_sel.on_update(on_sel)
+        self.tug_apply.on_click(on_apply)
+        self.tug_enabled.on_update(on_enabled)
+
+    def _selected_id(self) -> int | None:
+        try:
+            return int(self.tug_sel.value)
+        except (TypeError, ValueError):
+            return None
+
+    def _sync_selected(self, force: bool = False) -> None:
+        snap = self.loop.snapshot
+        ids = tuple(str(t.id) for t in snap.tugs) or ("-",)
+        if ids != self._tug_ids:
+            self._tug_ids = ids
+            self.tug_sel.options = ids
+            if self.tug_sel.value not in ids:
+                self.tug_sel.value = ids[0]
+            force = True
+        tid = self._selected_id()
+        t = next((t for t in snap.tugs if t.id == tid), None)
+        if t is None:
+            return
+        key = (t.id, round(t.alpha_deg, 3), t.enabled)
+        if force or key != getattr(self, "_sel_key", None):
+            self._sel_key = key
+            self.tug_alpha.value = float(round(math.degrees(_wrap(math.radians(t.alpha_deg)))))
+            self.tug_enabled.value = bool(t.enabled)
+
+    # Commands -----------------------------------------------------------------------------------------------
+    def _submit(self, cmd, kind: str, key: str | None, client, what: str) -> Future:
+        """Enqueue a command; its result comes back through the results queue (never blocks)."""
+        if self._replayer is not None:
+            from .commands import Refused
+            return self._resolved(key, client, what, exc=Refused(409, "a recording is being replayed here: press "
+                                                                      "'Back to live' before commanding"))
+        fut = self.loop.submit(cmd)
+        fut.add_done_callback(lambda f: self._results.put((kind, key, f, client, what)))
+        return fut
+
+    def _resolved(self, key, client, what, exc=None, result=None) -> Future:
+        fut: Future = Future()
+        if exc is not None:
+            fut.set_exception(exc)
+        else:
+            fut.set_result(result)
+        self._results.put(("local", key, fut, client, what))
+        return fut
+
+    def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False, client=None) -> Future:
+        from .commands import SetGoal
+
+        return self._submit(SetGoal(x=x, y=y, psi=psi, regulate=regulate, source="viewer"), "goal", "goal",
+                            client, f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
+
+    def _tug_cb(self, tug_id: int):
+        key = f"tug:{tug_id}"
+
+        async def cb(event) -> None:
+            h = event.target
+            if event.phase == "start":
+                self.view.hold(key)
+            elif event.phase == "update":
+                if key not in self.view._hold:
+                    self.view.hold(key)
+                p = np.asarray(h.position, dtype=float)
+                if p[:2].any():
+                    self.view.preview_snap(self.loop.scenario.hull.project(p[:2])[1])
+            elif event.phase == "end":
+                self.view.preview_snap(None)
+                self._on_tug_released(tug_id, tuple(h.position), tuple(h.wxyz), event.client)
+        return cb
+
+    async def _goal_cb(self, event) -> None:
+        h = event.target
+        if event.phase in ("start", "update"):
+            if "goal" not in self.view._hold:
+                self.view.hold("goal")
+        elif event.phase == "end":
+            self._on_goal_released(tuple(h.position), tuple(h.wxyz), event.client)
+
+    def _on_tug_released(self, tug_id: int, position, wxyz=None, client=None) -> Future:
+        """A tug gizmo was released at `position` (barge frame): snap it to the hull along its ray and ask for
+        that contact with the inward-normal push direction; a yaw-ring turn (wxyz) asks for that push direction.
+        Returns the command's Future; the gizmo follows the loop's answer (snaps back on refusal)."""
+        from .commands import Refused, SetTug
+
+        key = f"tug:{tug_id}"
+        self.view.hold(key)
+        snap = self.loop.snapshot
+        t = next((t for t in snap.tugs if t.id == tug_id), None)
+        if t is None:
+            return self._resolved(key, client, f"Tug {tug_id}", Refused(404, f"no tug with id {tug_id}"))
+        p = np.asarray(position, dtype=float).reshape(-1)
+        moved = math.hypot(p[0] - t.x, p[1] - t.y) > 1e-3
+        yaw = None if wxyz is None else quat_yaw(wxyz)
+        turned = yaw is not None and abs(_wrap(yaw - math.radians(t.alpha_deg))) > math.radians(0.5)
+        if moved:
+            if math.hypot(p[0], p[1]) < 1e-6:
+                return self._resolved(key, client, f"Tug {tug_id}",
+                                      Refused(422, "the tug was dropped on the barge's centre: no ray to the hull"))
+            theta, _ = self.loop.scenario.hull.project(p[:2])
+            cmd = SetTug(id=tug_id, theta=float(theta), snap_normal=not turned, alpha=yaw if turned else None,
+                         source="viewer")
+            what = f"Tug {tug_id} move to {math.degrees(theta):.0f} deg"
+        elif turned:
+            cmd = SetTug(id=tug_id, alpha=float(yaw), source="viewer")
+            what = f"Tug {tug_id} push direction {math.degrees(yaw):.0f} deg"
+        else:
+            return self._resolved(key, client, f"Tug {tug_id}", result=None)
+        return self._submit(cmd, "tug", key, client, what)
+
+    def _on_goal_released(self, position, wxyz=None, client=None, regulate: bool | None = None) -> Future:
+        """The goal gizmo was released at `position` (world): ask for that goal (the loop validates it, as
+        for REST); on refusal the gizmo goes back to the current goal."""
+        self.view.hold("goal")
+        p = np.asarray(position, dtype=float).reshape(-1)
+        snap = self.loop.snapshot
+        psi = quat_yaw(wxyz) if wxyz is not None else (snap.goal[2] if snap.goal is not None else snap.pose[2])
+        reg = bool(self.regulate.value) if regulate is None else regulate
+        self.gx.value, self.gy.value = float(round(p[0], 3)), float(round(p[1], 3))
+        self.gpsi.value = float(round(math.degrees(psi), 2))
+        return self.submit_goal(float(p[0]), float(p[1]), float(psi), reg, client)
+
+    def _drain_results(self) -> None:
+        from .commands import Refused
+
+        while True:
+            try:
+                kind, key, fut, client, what = self._results.get_nowait()
+            except queue.Empty:
+                return
+            exc = fut.exception()
+            if exc is not None:
+                status = getattr(exc, "status", 500)
+                reason = getattr(exc, "reason", str(exc)) if isinstance(exc, Refused) else f"{type(exc).__name__}: {exc}"
+                self.notify(f"{what}: refused ({status})", reason, color="red", client=client)
+            if key is not None:
+                self.view.release(key, after_seq=self.loop.snapshot.seq)
+
+    def notify(self, title: str, body: str, *, color: str = "red", client=None) -> None:
+        """A notification to one client (or every client when None); also kept in `notices`."""
+        self.notices.append((title, body))
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        for c in clients:
+            try:
+                c.add_notification(title, body, auto_close_seconds=8.0, color=color)
+            except Exception:  # a client that just left
+                pass
+
+    # The update thread --------------------------------------------------------------------------------------
+    def update_once(self) -> int:
+        """Process results and draw the latest snapshot once (the update thread's step; tests call it)."""
+        self._drain_results()
+        if self._replayer is not None:  # the replay thread draws meanwhile
+            return 0
+        snap = self.loop.snapshot
+        t0 = time.perf_counter()
+        with self.server.atomic():
+            n = self.view.draw(snap)
+            self._sync_gui(snap)
+        dt = (time.perf_counter() - t0) * 1e6
+        if n:
+            self._draw_us.append(dt)
+            self._draw_n.append(n)
+        self._follow(snap)
+        return n
+
+    def _sync_gui(self, snap) -> None:
+        g = snap.gains
+        if abs(self.kp.value - g["kp"]) > 1e-9 and self.kp.update_timestamp < time.time() - 1.0:
+            self.kp.value = float(g["kp"])
+        if abs(self.kr.value - g["kr"]) > 1e-9 and self.kr.update_timestamp < time.time() - 1.0:
+            self.kr.value = float(g["kr"])
+        self._sync_selected()
+
+    def _follow(self, snap) -> None:
+        """Shift the cameras of clients with `follow` on by the barge's displacement (at most 5 Hz)."""
+        now = time.monotonic()
+        if not self.follow.value or now - self._follow_sent < 0.2 or self.view._hold:
+            return
+        p = np.array([snap.pose[0], snap.pose[1], 0.0])
+        if self._follow_at is None:
+            self._follow_at = p
+            return
+        d = p - self._follow_at
+        if math.hypot(d[0], d[1]) < 0.05:
+            return
+        self._follow_at = p
+        self._follow_sent = now
+        for c in self.server.get_clients().values():
+            try:
+                c.camera.position = c.camera.position + d
+            except (AssertionError, ValueError):  # this client has not reported its camera yet
+                pass
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        nxt = time.perf_counter()
+        last_seq = -1
+        while not self._stop.is_set():
+            try:
+                seq = self.loop.snapshot.seq
+                if seq != last_seq or not self._results.empty():
+                    last_seq = seq
+                    self.update_once()
+            except Exception as e:  # the view must not die on one bad state
+                import traceback
+                traceback.print_exc()
+                self.notices.append(("scene update error", f"{type(e).__name__}: {e}"))
+            nxt += period
+            d = nxt - time.perf_counter()
+            if d > 0:
+                self._stop.wait(d)
+            else:
+                nxt = time.perf_counter()
+
+    # Replay in the live viewer ------------------------------------------------------------------------------
+    def replay(self, path) -> dict:
+        """Show a recording in this viewer through the same drawing code; the live loop keeps running, and the
+        Replay panel's 'Back to live' (or `end_replay`) returns to it. Commands are refused meanwhile."""
+        from .replay import Replayer, ReplaySource
+
+        src = ReplaySource(path)
+        with self._replay_lock:
+            if self._replayer is not None:
+                self._replayer.stop()
+            self.view.reset_history()
+            self._replayer = Replayer(src, self.view, on_exit=self.end_replay).start()
+        self.notify("Replay", f"showing {src.name}: press 'Back to live' to return", color="blue")
+        return {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged}
+
+    def end_replay(self) -> None:
+        with self._replay_lock:
+            rp, self._replayer = self._replayer, None
+        if rp is not None:
+            rp.stop()
+            self.view.reset_history()
+            self.view.release("goal", after_seq=-1)
+
+    @property
+    def replaying(self) -> str | None:
+        rp = self._replayer
+        return None if rp is None else rp.source.name
+
+    def start(self) -> "LiveScene":
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="scene-update", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        if self._replayer is not None:
+            self._replayer.stop()
+        self.server.stop()
+
+    def stats(self) -> dict:
+        """Cost of the scene updates that changed something: per update (us) and per handle update (us)."""
+        if not self._draw_us:
+            return {"updates": 0}
+        a = np.array(self._draw_us)
+        n = np.array(self._draw_n, dtype=float)
+        return {"updates": int(a.size), "update_us_p50": float(np.percentile(a, 50)),
+                "update_us_p99": float(np.percentile(a, 99)), "update_us_mean": float(a.mean()),
+                "handles_per_update": float(n.mean()), "us_per_handle": float(a.sum() / n.sum())}

@@ -1,0 +1,74 @@
+"""Shared test fixtures.
+
+Browser fixtures (for tests that drive a real page, e.g. tests/test_scene.py):
+
+  * `chromium` (session): Debian's /usr/bin/chromium (override with $TUGSWARM_CHROMIUM) launched headless by
+    playwright's sync API with the flags in CHROMIUM_ARGS. Never `playwright install` (it downloads, and fails
+    offline). A missing chromium or playwright FAILS the test with a clear message, it never skips: CI installs
+    them (apt-get install chromium; pip install playwright).
+  * `page` (function): a fresh 1280 x 800 page in its own browser context, closed afterwards.
+
+Software WebGL renders viser's scene (the page shows a "Software WebGL rendering detected" notice).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import pytest
+
+CHROMIUM_PATH = os.environ.get("TUGSWARM_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
+]
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    if not (os.path.isfile(CHROMIUM_PATH) and os.access(CHROMIUM_PATH, os.X_OK)):
+        found = shutil.which("chromium")
+        pytest.fail(f"browser tests need Chromium at {CHROMIUM_PATH} (found on PATH: {found}); install Debian's "
+                    f"package with `apt-get install chromium` or set $TUGSWARM_CHROMIUM", pytrace=False)
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as e:
+        pytest.fail(f"browser tests need playwright (pip install playwright; never `playwright install`): {e}",
+                    pytrace=False)
+    pw = sync_playwright().start()
+    try:
+        browser = pw.chromium.launch(executable_path=CHROMIUM_PATH, args=CHROMIUM_ARGS, headless=True)
+    except Exception as e:
+        pw.stop()
+        pytest.fail(f"could not launch {CHROMIUM_PATH}: {e}", pytrace=False)
+    try:
+        yield browser
+    finally:
+        browser.close()
+        pw.stop()
+
+
+@pytest.fixture
+def page(chromium):
+    ctx = chromium.new_context(viewport={"width": 1280, "height": 800})
+    pg = ctx.new_page()
+    try:
+        yield pg
+    finally:
+        ctx.close()
+
+
+@pytest.fixture(scope="session")
+def artifacts():
+    """The folder for screenshots and other test artifacts (git-ignored)."""
+    from pathlib import Path
+
+    d = Path(__file__).resolve().parent.parent / "test-artifacts"
+    d.mkdir(exist_ok=True)
+    return d
