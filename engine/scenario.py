@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .fields import FieldReader
 from .grasp import force_closure
 from .hull import Hull, Layout
 from .vessel import Vessel
@@ -103,74 +104,16 @@ class Scenario:
         }
 
 
-class _Table:
-    """A TOML table being read: every read names its path, and unknown keys are refused."""
+class _Table(FieldReader):
+    """A scenario table: FieldReader raising ScenarioError."""
 
-    def __init__(self, data, path: str, where: str) -> None:
-        if not isinstance(data, dict):
-            raise ScenarioError(f"{where}: {path or 'scenario'}: expected a table")
-        self.data, self.path, self.where, self.used = data, path, where, set()
+    def __init__(self, data, path: str, where: str, error: type[Exception] = None) -> None:
+        super().__init__(data, path, where, ScenarioError)
 
-    def _name(self, key) -> str:
-        return f"{self.path}.{key}" if self.path else str(key)
+    _name = FieldReader.name
 
-    def err(self, key, msg) -> ScenarioError:
-        return ScenarioError(f"{self.where}: {self._name(key)}: {msg}")
-
-    def has(self, key) -> bool:
-        return key in self.data
-
-    def get(self, key, default=..., *, required=False):
-        self.used.add(key)
-        if key not in self.data:
-            if default is ... or required:
-                raise self.err(key, "missing")
-            return default
-        return self.data[key]
-
-    def num(self, key, default=..., *, positive=False, nonneg=False) -> float:
-        v = self.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise self.err(key, f"must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            raise self.err(key, f"must be > 0, got {v!r}")
-        if nonneg and v < 0:
-            raise self.err(key, f"must be >= 0, got {v!r}")
-        return float(v)
-
-    def vec(self, key, n, default=..., *, positive=False, nonneg=False) -> tuple[float, ...]:
-        v = self.get(key, default)
-        if not isinstance(v, (list, tuple)) or len(v) != n:
-            raise self.err(key, f"expected a list of {n} numbers, got {v!r}")
-        out = []
-        for i, a in enumerate(v):
-            if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
-                raise self.err(f"{key}[{i}]", f"must be a finite number, got {a!r}")
-            if positive and a <= 0:
-                raise self.err(f"{key}[{i}]", f"must be > 0, got {a!r}")
-            if nonneg and a < 0:
-                raise self.err(f"{key}[{i}]", f"must be >= 0, got {a!r}")
-            out.append(float(a))
-        return tuple(out)
-
-    def text(self, key, default=..., choices=None) -> str:
-        v = self.get(key, default)
-        if not isinstance(v, str):
-            raise self.err(key, f"must be a string, got {v!r}")
-        if choices is not None and v not in choices:
-            raise self.err(key, f"must be one of {', '.join(choices)}; got {v!r}")
-        return v
-
-    def table(self, key, *, optional=False) -> "_Table | None":
-        if optional and key not in self.data:
-            self.used.add(key)
-            return None
-        return _Table(self.get(key), self._name(key), self.where)
-
-    def done(self) -> None:
-        extra = sorted(set(self.data) - self.used)
-        if extra:
-            raise self.err(extra[0], "unknown field (check the spelling against the built-in scenarios)")
+    def done(self, hint: str = "check the spelling against the built-in scenarios") -> None:
+        super().done(hint)
 
 
 def _hull(t: _Table) -> Hull:

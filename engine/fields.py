@@ -1,0 +1,88 @@
+"""Reading validated TOML tables: every error names the file and the field, unknown keys are refused.
+
+One reader serves every data file of the project (scenarios, campaigns, fleets); each passes its own error
+class so callers can tell a bad scenario from a bad fleet.
+"""
+
+from __future__ import annotations
+
+import math
+
+__all__ = ["FieldReader"]
+
+
+class FieldReader:
+    """A TOML table being read. `path` is its dotted name in the file, `where` the file (for messages)."""
+
+    def __init__(self, data, path: str, where: str, error: type[Exception] = ValueError) -> None:
+        if not isinstance(data, dict):
+            raise error(f"{where}: {path or 'file'}: expected a table")
+        self.data, self.path, self.where, self.error, self.used = data, path, where, error, set()
+
+    def name(self, key) -> str:
+        return f"{self.path}.{key}" if self.path else str(key)
+
+    def err(self, key, msg) -> Exception:
+        return self.error(f"{self.where}: {self.name(key)}: {msg}")
+
+    def has(self, key) -> bool:
+        return key in self.data
+
+    def get(self, key, default=...):
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.err(key, "missing")
+            return default
+        return self.data[key]
+
+    def num(self, key, default=..., *, positive=False, nonneg=False) -> float:
+        v = self.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise self.err(key, f"must be a finite number, got {v!r}")
+        if positive and v <= 0:
+            raise self.err(key, f"must be > 0, got {v!r}")
+        if nonneg and v < 0:
+            raise self.err(key, f"must be >= 0, got {v!r}")
+        return float(v)
+
+    def int(self, key, default=..., *, lo=None) -> int:
+        v = self.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
+            raise self.err(key, f"must be an integer{'' if lo is None else f' >= {lo}'}, got {v!r}")
+        return v
+
+    def vec(self, key, n, default=..., *, positive=False, nonneg=False) -> tuple[float, ...]:
+        v = self.get(key, default)
+        if not isinstance(v, (list, tuple)) or len(v) != n:
+            raise self.err(key, f"expected a list of {n} numbers, got {v!r}")
+        out = []
+        for i, a in enumerate(v):
+            if isinstance(a, bool) or not isinstance(a, (int, float)) or not math.isfinite(a):
+                raise self.err(f"{key}[{i}]", f"must be a finite number, got {a!r}")
+            if positive and a <= 0:
+                raise self.err(f"{key}[{i}]", f"must be > 0, got {a!r}")
+            if nonneg and a < 0:
+                raise self.err(f"{key}[{i}]", f"must be >= 0, got {a!r}")
+            out.append(float(a))
+        return tuple(out)
+
+    def text(self, key, default=..., choices=None) -> str:
+        v = self.get(key, default)
+        if not isinstance(v, str):
+            raise self.err(key, f"must be a string, got {v!r}")
+        if choices is not None and v not in choices:
+            raise self.err(key, f"must be one of {', '.join(choices)}; got {v!r}")
+        return v
+
+    def table(self, key, *, optional=False):
+        """A sub-table (None if optional and absent), read with the same error class."""
+        if optional and key not in self.data:
+            self.used.add(key)
+            return None
+        return type(self)(self.get(key), self.name(key), self.where, self.error)
+
+    def done(self, hint: str = "") -> None:
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise self.err(extra[0], "unknown field" + (f" ({hint})" if hint else ""))
