@@ -110,6 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     ra.add_argument("--layout", metavar="FILE", help="a scenario (name or TOML file) whose tug layout to use")
     ra.add_argument("--json", action="store_true")
 
+    from .campaign import add_campaign_parser
+    add_campaign_parser(sub)
+
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
                                    "(daqp, osqp, scipy bvls) at several swarm sizes, one full control step, "
@@ -232,6 +235,11 @@ def _recover(a) -> int:
     return 0
 
 
+def _campaign(a) -> int:
+    from .campaign import run_campaign_command
+    return run_campaign_command(a)
+
+
 def _replay(a) -> int:
     import time as _time
     from .recording import RecordingError
@@ -318,6 +326,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
+                "campaign": _campaign,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)
