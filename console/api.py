@@ -7,6 +7,7 @@ reads need it too when the server is bound beyond loopback (`require_token_for_r
 from __future__ import annotations
 
 import asyncio
+from concurrent.futures import Future as ConcurrentFuture
 import hmac
 import json
 import math
@@ -25,6 +26,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from engine import consequence_analysis, effectiveness_matrix
 
 from .commands import (AddTug, EStop, EStopReset, Hold, Refused, RemoveTug, ResetSim, SetGains, SetGoal, SetTug)
+from .commands import AcceptTug, ArmAll, DisarmAll
 
 __all__ = ["create_app"]
 
@@ -73,7 +75,8 @@ def _err(status: int, reason: str, **extra) -> JSONResponse:
 
 
 def create_app(loop, *, token: str, require_token_for_reads: bool = False, recordings_dir: Path | None = None,
-               command_timeout_s: float = 2.0, replay=None, viewer_port=None, web_dir: Path | None = None) -> FastAPI:
+               command_timeout_s: float = 2.0, replay=None, viewer_port=None, web_dir: Path | None = None,
+               slow_command_timeout_s: float = 10.0) -> FastAPI:
     """The API app. `replay(path) -> dict` loads a recording into the viewer (None: no viewer);
     `viewer_port()` tells where the Viser viewer listens; `web_dir` is served at / (the dashboard)."""
     app = FastAPI(title="Tugswarm console API", version="0.1.0",
@@ -87,10 +90,10 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
         if not hmac.compare_digest(cred.credentials.encode(), token.encode()):
             raise _Unauthorized("wrong token")
 
-    def need_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+    async def need_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:  # async: no threadpool hop
         _check(cred)
 
-    def read_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+    async def read_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
         if require_token_for_reads:
             _check(cred)
 
@@ -119,10 +122,16 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
     async def run(cmd) -> Any:
         fut = loop.submit(cmd)
         try:
-            return await asyncio.wait_for(asyncio.wrap_future(fut), command_timeout_s)
+            res = await asyncio.wait_for(asyncio.wrap_future(fut), command_timeout_s)
         except asyncio.TimeoutError:
             fut.cancel()
             raise Refused(503, "the control loop did not answer in time") from None
+        if isinstance(res, ConcurrentFuture):  # slow work started by the loop (arming waits for COMMAND_ACKs)
+            try:
+                return await asyncio.wait_for(asyncio.wrap_future(res), slow_command_timeout_s)
+            except asyncio.TimeoutError:
+                raise Refused(504, "the tugs did not answer in time (see /api/state for their last ACK)") from None
+        return res
 
     # Reads -------------------------------------------------------------------------------------------
     @app.get("/api/state", dependencies=[Depends(read_token)], summary="The loop's latest snapshot")
@@ -202,6 +211,22 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
     @app.post("/api/sim/reset", dependencies=[Depends(need_token)], summary="Reset the simulation")
     async def sim_reset() -> dict:
         return await run(ResetSim())
+
+    # Live tugs (serve --live): 409 on the simulated plant ------------------------------------------------------
+    @app.post("/api/arm", dependencies=[Depends(need_token)],
+              summary="Arm every tug (MAV_CMD_COMPONENT_ARM_DISARM, COMMAND_ACK with retries); LOST tugs skipped")
+    async def arm_all() -> dict:
+        return await run(ArmAll())
+
+    @app.post("/api/disarm", dependencies=[Depends(need_token)],
+              summary="Disarm every tug (force=true: even if a tug objects); LOST tugs skipped")
+    async def disarm_all(force: bool = False) -> dict:
+        return await run(DisarmAll(force=force))
+
+    @app.post("/api/tugs/{tug_id}/accept", dependencies=[Depends(need_token)],
+              summary="Let a tug whose link came back rejoin the allocation (re-armed if the fleet is armed)")
+    async def accept_tug(tug_id: int) -> dict:
+        return await run(AcceptTug(id=tug_id))
 
     @app.get("/api/stream", summary="Server-sent events: the state at `hz` (default 10) per second",
              response_class=StreamingResponse)

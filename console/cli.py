@@ -112,6 +112,8 @@ def _parser() -> argparse.ArgumentParser:
 
     from .campaign import add_campaign_parser
     add_campaign_parser(sub)
+    from .tugsim import add_tugsim_parser
+    add_tugsim_parser(sub)
 
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
@@ -235,6 +237,11 @@ def _recover(a) -> int:
     return 0
 
 
+def _tugsim(a) -> int:
+    from .tugsim import run_tugsim
+    return run_tugsim(a)
+
+
 def _campaign(a) -> int:
     from .campaign import run_campaign_command
     return run_campaign_command(a)
@@ -326,7 +333,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
-                "campaign": _campaign,
+                "campaign": _campaign, "tugsim": _tugsim,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)

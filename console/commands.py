@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["Command", "Refused", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
-           "RemoveTug", "ResetSim"]
+           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug"]
 
 
 class Refused(Exception):
@@ -83,3 +83,20 @@ class RemoveTug(Command):
 @dataclass(frozen=True)
 class ResetSim(Command):
     pass
+
+
+# Live tugs (tugswarm serve --live): answered with a Future that resolves once the tugs' COMMAND_ACKs are in.
+@dataclass(frozen=True)
+class ArmAll(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class DisarmAll(Command):
+    force: bool = False       # MAV_CMD_COMPONENT_ARM_DISARM param2 = 21196: disarm even if the tug objects
+
+
+@dataclass(frozen=True)
+class AcceptTug(Command):
+    """Let a tug that was lost (or disarmed itself) rejoin the allocation; re-arms it if the fleet is armed."""
+    id: int = 0

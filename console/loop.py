@@ -25,8 +25,8 @@ import numpy as np
 from engine import (Autopilot, ClosureLost, Layout, Scenario, Unreachable, build_autopilot, closure_margin,
                     force_closure, wrap_angle)
 
-from .commands import (AddTug, Command, EStop, EStopReset, Hold, RemoveTug, ResetSim, SetGains, SetGoal,
-                       SetTug, Refused)
+from .commands import (AcceptTug, AddTug, ArmAll, Command, DisarmAll, EStop, EStopReset, Hold, RemoveTug, ResetSim,
+                       SetGains, SetGoal, SetTug, Refused)
 from .plant import Plant, SimPlant
 
 __all__ = ["ControlLoop", "Snapshot", "TugState", "LoopStats"]
@@ -45,6 +45,14 @@ class TugState:
     enabled: bool
     link: str        # "sim", or for live tugs "OK" / "STALE" / "LOST"
     available: bool  # enabled and link healthy: in the allocation
+    # Live tugs only (None for the simulated plant):
+    system_id: int | None = None
+    armed: bool | None = None
+    mode: str | None = None
+    packet_loss: float | None = None
+    last_ack: str | None = None
+    heartbeat_age_s: float | None = None
+    accepted: bool = True            # False after a loss until the operator accepts the tug back
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -88,6 +96,7 @@ class Snapshot:
     gains: dict
     plant: str
     seq: int = 0
+    live: dict | None = None  # live plants: link counters, signing, tracker, safe state
 
     def as_dict(self) -> dict:
         return {
@@ -99,7 +108,7 @@ class Snapshot:
             "closure": {"ok": self.closure, "margin": self.closure_margin},
             "alarms": list(self.alarms), "plan": self.plan, "loop": self.stats.as_dict(),
             "gains": self.gains, "plant": self.plant, "seq": self.seq, "events": list(self.events),
-            "hull": [list(p) for p in self.hull],
+            "hull": [list(p) for p in self.hull], "live": self.live,
         }
 
 
@@ -181,6 +190,13 @@ class ControlLoop:
         self._closure_alarm = False
         self._link = np.ones(L.n, dtype=bool)
         self._last_u = np.zeros(L.n)
+        # Live plants: per-tug link status, operator acceptance after a loss, safe state, tracker freshness.
+        self._live_status = None
+        self._accepted = np.ones(L.n, dtype=bool)
+        self.safe = False
+        self._safe_zero = False
+        self._blind = False
+        self._live_info = None
 
     def _layout(self, tugs=None) -> Layout:
         tugs = self._tugs if tugs is None else tugs
@@ -210,6 +226,11 @@ class ControlLoop:
 
     def _cmd_SetGoal(self, c: SetGoal):
         goal = (c.x, c.y, c.psi)
+        if self.safe:
+            raise Refused(409, "safe state: the remaining tugs have no force closure; accept returning tugs "
+                               "(POST /api/tugs/{id}/accept) first")
+        if self._blind:
+            raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
         try:
             if c.regulate:
                 self.autopilot.regulate(self.t, goal)
@@ -230,7 +251,7 @@ class ControlLoop:
         self.autopilot.regulate(self.t, p)
         self.goal, self.plan = tuple(p), None
         if not self.estop:
-            self.mode = "hold"
+            self.mode = "safe" if self.safe else "hold"
         self.event("hold", f"hold at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) from {c.source}")
         return {"goal": list(p)}
 
@@ -248,7 +269,7 @@ class ControlLoop:
             self.autopilot.regulate(self.t, p)  # resume by holding where we are, never the old path
             if self.autopilot.estimator is not None:
                 self.autopilot.estimator.reset(p)
-            self.goal, self.plan, self.mode = tuple(p), None, "hold"
+            self.goal, self.plan, self.mode = tuple(p), None, "safe" if self.safe else "hold"
             self.event("estop", f"e-stop reset from {c.source}: holding position", 2)
         return {"estop": False}
 
@@ -287,8 +308,8 @@ class ControlLoop:
         self.plant.set_layout(layout)
         if self.recorder is not None:
             self.recorder.scene(self.t, self.scenario.hull.vertices.tolist(),
-                                [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha)}
-                                 for t in tugs])
+                                [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha),
+                                  "u_max": t.u_max, "enabled": t.enabled} for t in tugs])
         self.event("layout", f"{what}: " + ("force closure kept" if ok else "FORCED without force closure"),
                    2 if ok else 4)
         return [self._tug_public(i) for i in range(len(self._tugs))]
@@ -318,6 +339,7 @@ class ControlLoop:
         return self._commit_tugs(tugs, self._link.copy(), c.force, f"tug {c.id} change ({c.source})")[i]
 
     def _cmd_AddTug(self, c: AddTug):
+        self._fixed_tugs("add")
         hull = self.scenario.hull
         point, th = self._resolve_point(c.theta, c.x, c.y, (0.0, 0.0))
         alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
@@ -327,6 +349,7 @@ class ControlLoop:
         return res[-1]
 
     def _cmd_RemoveTug(self, c: RemoveTug):
+        self._fixed_tugs("remove")
         i = self._tug_index(c.id)
         tugs = self._tugs[:i] + self._tugs[i + 1:]
         self._commit_tugs(tugs, np.delete(self._link, i), c.force, f"tug {c.id} removed ({c.source})")
@@ -347,6 +370,9 @@ class ControlLoop:
         t_start = time.perf_counter()
         meas = self.plant.read()
         self._meas_pose = meas.pose
+        live = getattr(meas, "tug_status", None)
+        if live is not None and len(live) == len(self._tugs):
+            self._live_update(meas)
         # Commands see this tick's measurement.
         while True:
             try:
@@ -360,11 +386,12 @@ class ControlLoop:
                     fut.set_exception(e)
                 except Exception as e:  # a bug must not kill the loop
                     fut.set_exception(Refused(500, f"internal error: {type(e).__name__}: {e}"))
-        if meas.tug_available is not None and not np.array_equal(meas.tug_available, self._link):
+        if (live is None and meas.tug_available is not None
+                and not np.array_equal(meas.tug_available, self._link)):
             self._link_change(np.asarray(meas.tug_available, dtype=bool))
         ap = self.autopilot
         n = len(self._tugs)
-        if self.estop:
+        if self.estop or self._blind or (self.safe and (self._safe_zero or not ap.mask.any())):
             u = np.zeros(n)
             if ap.estimator is not None:
                 ap.estimator.update(meas.pose)
@@ -379,7 +406,8 @@ class ControlLoop:
         if self.recorder is not None:
             self.recorder.control(snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
                                   snap.wrench_allocated, u, snap.drag_estimate,
-                                  available=[bool(a) for a in ap.mask], estop=self.estop)
+                                  available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
+                                  goal=None if self.goal is None else list(self.goal), **self._live_record())
         self.t = (self.k + 1) * self.dt
         self.k += 1
         el = time.perf_counter() - t_start
@@ -405,6 +433,12 @@ class ControlLoop:
         th = math.degrees(math.atan2(t.point[1], t.point[0]))
         ui = float(self._last_u[i]) if u is None and i < len(self._last_u) else (0.0 if u is None else float(u[i]))
         avail = bool(t.enabled and self._link[i])
+        st = self._live_status
+        if st is not None and i < len(st):
+            s = st[i]
+            return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
+                            bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
+                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]))
         link = "sim" if self.plant.kind == "sim" else ("OK" if self._link[i] else "LOST")
         return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
                         bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail)
@@ -438,6 +472,8 @@ class ControlLoop:
         tugs = tuple(self._tug_public(i, u) for i in range(n))
         if any(t.saturated for t in tugs):
             alarms.append("thrust saturated: " + ", ".join(str(t.id) for t in tugs if t.saturated))
+        if self._live_status is not None:
+            alarms.extend(self._live_alarms(tugs))
         margin = ap.closure_margin
         self._seq += 1
         return Snapshot(
@@ -448,8 +484,170 @@ class ControlLoop:
             alarms=tuple(alarms), plan=self.plan,
             stats=LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize()),
             events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
-            plant=self.plant.kind, seq=self._seq,
+            plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
         )
+
+    # Live tugs ---------------------------------------------------------------------------------------------
+    # A live plant's measurement carries per-tug link status (`tug_status`), tracker freshness and link events.
+    # A tug leaves the allocation when its link is LOST or it is disarmed; after a loss (LOST, or disarmed while
+    # the operator wants it armed) it rejoins only when the operator accepts it (AcceptTug). A loss that leaves
+    # no force closure engages the safe state: hold at the current pose with what remains (or zero thrust, by
+    # the plant's `safe_action`, and zero when nothing remains), goals refused, an alarm, until closure is back.
+    # With no fresh tracker pose the thrust is zero; when the pose returns the loop holds where the barge is.
+    def _fixed_tugs(self, what: str) -> None:
+        if getattr(self.plant, "fixed_tugs", False):
+            raise Refused(409, f"the live fleet's tugs come from its fleet file: {what} them there")
+
+    def _live_update(self, meas) -> None:
+        st = meas.tug_status
+        prev = self._live_status
+        for kind, level, message in meas.events:
+            self.event(kind, message, level)
+        had_closure = bool(self.autopilot.closure)
+        faults = []
+        for i, s in enumerate(st):
+            p = prev[i] if prev is not None else None
+            tid = self._tugs[i].id
+            if p is None:
+                continue
+            if p.link != s.link:
+                if s.link == "LOST":
+                    age = "never heard" if s.heartbeat_age_s is None else f"no heartbeat for {s.heartbeat_age_s:.2f} s"
+                    self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) LOST: {age}; out of the "
+                                       f"allocation, no commands", 4)
+                    if self._accepted[i] and p.seen:
+                        self._accepted[i] = False
+                        faults.append(tid)
+                elif p.link == "LOST" and not p.seen:
+                    self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) heard: link {s.link}", 2)
+                elif p.link == "LOST":
+                    self.event("link", f"tug {tid} ({s.name}) link {s.link} again" + (
+                        "" if self._accepted[i] else
+                        f": it rejoins when the operator accepts it (POST /api/tugs/{tid}/accept)"), 3)
+                elif s.link == "STALE":
+                    self.event("link", f"tug {tid} ({s.name}) STALE: heartbeat {s.heartbeat_age_s:.2f} s old", 3)
+                else:
+                    self.event("link", f"tug {tid} ({s.name}) link OK", 2)
+            if (p.armed and not s.armed and s.want_armed and s.link != "LOST" and p.link != "LOST"
+                    and self._accepted[i]):
+                self._accepted[i] = False
+                faults.append(tid)
+                self.event("fault", f"tug {tid} ({s.name}) disarmed itself: out of the allocation until accepted", 4)
+        self._live_status = st
+        up = np.asarray(meas.tug_available, dtype=bool) & self._accepted
+        if not np.array_equal(up, self._link):
+            self._link = up
+            self.autopilot.set_mask(self._mask())
+        if faults and had_closure and not self.autopilot.closure and not self.safe:
+            self._enter_safe(faults)
+        elif self.safe and self.autopilot.closure:
+            self.safe = False
+            if self.mode == "safe":
+                self.mode = "hold"
+            self.event("safe", "force closure restored: safe state cleared, holding; send a new goal", 2)
+        ok = bool(getattr(meas, "tracker_ok", True))
+        if not ok and not self._blind:
+            self._blind = True
+            self.event("tracker", "tracker: no fresh barge pose: all thrust zero until it is back", 4)
+        elif ok and self._blind:
+            self._blind = False
+            p = meas.pose
+            self.autopilot.regulate(self.t, p)
+            if self.autopilot.estimator is not None:
+                self.autopilot.estimator.reset(p)
+            self.goal, self.plan = tuple(p), None
+            if not self.estop:
+                self.mode = "safe" if self.safe else "hold"
+            self.event("tracker", f"tracker: pose fresh again; holding at ({p[0]:.2f} m, {p[1]:.2f} m, "
+                                  f"{math.degrees(p[2]):.1f} deg)", 2)
+        self._live_info = getattr(meas, "live", None)
+
+    def _enter_safe(self, faults) -> None:
+        self.safe = True
+        self._safe_zero = getattr(self.plant, "safe_action", "hold") == "zero"
+        p = self._meas_pose
+        self.autopilot.regulate(self.t, p)
+        self.goal, self.plan = tuple(p), None
+        if not self.estop:
+            self.mode = "safe"
+        what = ("all thrust zero" if self._safe_zero or not self.autopilot.mask.any() else
+                f"holding at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) with the remaining tugs")
+        self.event("safe", f"SAFE STATE: tug(s) {faults} lost and the remaining tugs have no force closure: {what}", 4)
+
+    def _live_alarms(self, tugs) -> list[str]:
+        out = []
+        if self.safe:
+            out.append("SAFE STATE: no force closure after a tug loss: " +
+                       ("all thrust zero" if self._safe_zero or not self.autopilot.mask.any() else
+                        "holding with the remaining tugs"))
+        if self._blind:
+            out.append("tracker: no fresh pose, thrust zero")
+        lost = [t.id for t in tugs if t.link == "LOST"]
+        if lost:
+            out.append("tug(s) LOST: " + ", ".join(map(str, lost)))
+        stale = [t.id for t in tugs if t.link == "STALE"]
+        if stale:
+            out.append("tug(s) STALE: " + ", ".join(map(str, stale)))
+        pend = [t.id for t in tugs if not t.accepted and t.link != "LOST"]
+        if pend:
+            out.append("tug(s) back, waiting for acceptance: " + ", ".join(map(str, pend)))
+        dis = [t.id for t in tugs if t.link != "LOST" and t.armed is False]
+        if dis:
+            out.append("tug(s) disarmed: " + ", ".join(map(str, dis)))
+        return out
+
+    def _live_snapshot(self) -> dict | None:
+        if self._live_status is None:
+            return None
+        d = dict(self._live_info or {})
+        d["safe"] = self.safe
+        d["tracker_ok"] = not self._blind
+        return d
+
+    def _live_record(self) -> dict:
+        st = self._live_status
+        if st is None:
+            return {}
+        return {"link": [s.link for s in st], "armed": [bool(s.armed) for s in st], "safe": self.safe}
+
+    def _cmd_ArmAll(self, c: ArmAll):
+        return self._arm(True, c.source)
+
+    def _cmd_DisarmAll(self, c: DisarmAll):
+        return self._arm(False, c.source, force=c.force)
+
+    def _arm(self, arm: bool, source: str, indices=None, force: bool = False):
+        fn = getattr(self.plant, "arm", None)
+        if fn is None:
+            raise Refused(409, "arming is for live tugs (tugswarm serve --live FLEET.toml)")
+        what = "arm" if arm else ("force disarm" if force else "disarm")
+        self.event("command", f"{what} {'all' if indices is None else [self._tugs[i].id for i in indices]} "
+                              f"from {source}")
+        return fn(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
+
+    def _cmd_AcceptTug(self, c: AcceptTug):
+        i = self._tug_index(c.id)
+        st = self._live_status
+        if st is None:
+            raise Refused(409, "accepting a tug back is for live tugs (tugswarm serve --live FLEET.toml)")
+        s = st[i]
+        if s.link == "LOST":
+            raise Refused(409, f"tug {c.id} is LOST: it can be accepted once its link is back")
+        if self._accepted[i]:
+            return {"id": c.id, "accepted": True, "changed": False}
+        self._accepted[i] = True
+        self.event("accept", f"tug {c.id} ({s.name}) accepted back by {c.source}", 2)
+        up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & self._accepted
+        if not np.array_equal(up, self._link):
+            self._link = up
+            self.autopilot.set_mask(self._mask())
+        res = {"id": c.id, "accepted": True, "changed": True, "armed": bool(s.armed)}
+        if s.armed or not s.want_armed:
+            return res
+        inner = self._arm(True, c.source, indices=[i])  # it rebooted disarmed: arm it again
+        out: Future = Future()
+        inner.add_done_callback(lambda f: out.set_result(res | {"arm": f.result()["tugs"][0]}))
+        return out
 
     def _run(self) -> None:
         pc = time.perf_counter

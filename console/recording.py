@@ -43,6 +43,7 @@ import atexit
 import collections
 import datetime as _dt
 import io
+import json
 import math
 import os
 import sys
@@ -300,7 +301,10 @@ def scene_update(t: float, hull, tugs) -> dict:
         texts.append({"pose": {"position": {"x": x0, "y": y0, "z": 0.1 * size}, "orientation": q},
                       "billboard": True, "font_size": 14.0, "scale_invisible": True,
                       "color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "text": f"tug {tg.get('id', i)}"})
-    tugs_e = base | {"id": "tugs", "arrows": arrows, "texts": texts}
+    # The layout itself rides along as metadata, so a replay can redraw the tugs exactly.
+    layout = [{k: tg[k] for k in ("id", "x", "y", "alpha_deg", "u_max", "enabled") if k in tg} for tg in tugs]
+    tugs_e = base | {"id": "tugs", "arrows": arrows, "texts": texts,
+                     "metadata": [{"key": "layout", "value": json.dumps(layout)}]}
     return {"deletions": [], "entities": [hull_e, tugs_e]}
 
 
@@ -417,8 +421,9 @@ def _scene_from_config(config: dict, t: float) -> dict | None:
     try:
         hull = config["hull"]["polygon"]
         tg = config["tugs"]
-        tugs = [{"id": i, "x": p[0], "y": p[1], "alpha_deg": a}
-                for i, (p, a) in enumerate(zip(tg["points"], tg["alpha_deg"]))]
+        um = tg.get("u_max") or [None] * len(tg["points"])
+        tugs = [{"id": i, "x": p[0], "y": p[1], "alpha_deg": a, "u_max": u, "enabled": True}
+                for i, (p, a, u) in enumerate(zip(tg["points"], tg["alpha_deg"], um))]
         return scene_update(t, hull, tugs)
     except (KeyError, TypeError, IndexError, ValueError):
         return None

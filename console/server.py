@@ -5,6 +5,7 @@ from __future__ import annotations
 import ipaddress
 import os
 import secrets
+import signal
 import socket
 import sys
 from dataclasses import dataclass
@@ -70,20 +71,34 @@ class Services:
 
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
-          allocator=None):
-    """Start the loop (and recorder, scene); return the pieces. The caller runs uvicorn and closes them."""
+          allocator=None, live=None):
+    """Start the loop (and recorder, scene); return the pieces. The caller runs uvicorn and closes them
+    (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant: close it with `loop.plant.close()`)."""
     from .api import create_app
     from .loop import ControlLoop
     from .recording import Recorder, RecordingError, default_recording_path
 
+    plant = None
+    if live is not None:
+        from .live.fleet import FleetError
+        from .live.plant import MavlinkPlant
+        from .live.wire import EndpointError
+        try:
+            scenario = live.apply(scenario)
+            plant = MavlinkPlant(live, scenario)
+        except (FleetError, EndpointError) as e:
+            raise ServeError(str(e)) from None
     rec = None
     if record:
         try:
             path = default_recording_path(recordings_dir, prefix=f"serve-{scenario.name}")
-            rec = Recorder(path, scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"})
+            rec = Recorder(path, scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"} | (
+                {} if live is None else {"mode": "serve-live", "fleet": live.name, "fleet_file": live.source}))
         except RecordingError as e:
+            if plant is not None:
+                plant.close()
             raise ServeError(str(e)) from None
-    loop = ControlLoop(scenario, rate_hz=rate_hz, recorder=rec, allocator=allocator)
+    loop = ControlLoop(scenario, rate_hz=rate_hz, recorder=rec, allocator=allocator, plant=plant)
     scene = None
     try:
         if viewer:
@@ -97,6 +112,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             scene.start()
     except BaseException:
         loop.stop()
+        loop.plant.close()
         if rec is not None:
             rec.close()
         raise
@@ -115,8 +131,15 @@ def serve(a) -> int:
     if not is_loopback(a.host) and not a.allow_remote:
         raise ServeError(f"--host {a.host} is beyond loopback: add --allow-remote to expose the console "
                          f"(reads then need the token too)")
+    fleet = None
+    if getattr(a, "live", None):
+        from .live.fleet import FleetError, load_fleet
+        try:
+            fleet = load_fleet(a.live)
+        except FleetError as e:
+            raise ServeError(str(e)) from None
     try:
-        sc = load_scenario(a.scenario)
+        sc = load_scenario(a.scenario or (fleet.scenario if fleet is not None else None) or "paper-sim")
     except ScenarioError as e:
         raise ServeError(str(e)) from None
     token, source = resolve_token(a.token_file)
@@ -124,14 +147,17 @@ def serve(a) -> int:
     if not a.no_viewer:
         check_port_free(a.host, a.viewer_port, "viewer")
     svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
-                record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator)
+                record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet)
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn.Config(svc.app, host=a.host, port=a.api_port, log_level="warning", access_log=False,
                              timeout_graceful_shutdown=2)
         server = uvicorn.Server(cfg)
         h = f"[{a.host}]" if ":" in a.host else a.host
-        print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, simulated plant", flush=True)
+        plant = "simulated plant" if fleet is None else (
+            f"live fleet {fleet.name}: {fleet.n} tugs over MAVLink, tracker {fleet.tracker.endpoint}"
+            + (", signed" if fleet.signing_key is not None else ""))
+        print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, {plant}", flush=True)
         print(f"  dashboard & API   http://{h}:{a.api_port}/        (OpenAPI: http://{h}:{a.api_port}/docs)")
         if svc.scene is not None:
             print(f"  3D viewer         http://{h}:{svc.scene.port}/")
@@ -141,11 +167,14 @@ def serve(a) -> int:
         if svc.recorder is not None:
             print(f"  recording         {svc.recorder.path}")
         print("Ctrl-C to stop.", flush=True)
+        # uvicorn re-raises SIGTERM after its graceful shutdown; exit through the `finally` (closing the recording)
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
         server.run()
     finally:
         if svc.scene is not None:
             svc.scene.stop()
         svc.loop.stop()
+        svc.loop.plant.close()
         if svc.recorder is not None:
             svc.recorder.close()
     return 0

@@ -36,7 +36,7 @@ class FieldReader:
             return default
         return self.data[key]
 
-    def num(self, key, default=..., *, positive=False, nonneg=False) -> float:
+    def num(self, key, default=..., *, positive=False, nonneg=False, lo=None, hi=None) -> float:
         v = self.get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise self.err(key, f"must be a finite number, got {v!r}")
@@ -44,12 +44,17 @@ class FieldReader:
             raise self.err(key, f"must be > 0, got {v!r}")
         if nonneg and v < 0:
             raise self.err(key, f"must be >= 0, got {v!r}")
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise self.err(key, f"must be between {lo:g} and {hi:g}, got {v!r}" if lo is not None and hi is not None
+                           else f"must be {'>= %g' % lo if lo is not None else '<= %g' % hi}, got {v!r}")
         return float(v)
 
-    def int(self, key, default=..., *, lo=None) -> int:
+    def int(self, key, default=..., *, lo=None, hi=None) -> int:
         v = self.get(key, default)
-        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo):
-            raise self.err(key, f"must be an integer{'' if lo is None else f' >= {lo}'}, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo) or (hi is not None and v > hi):
+            rng = (f" {lo}-{hi}" if lo is not None and hi is not None else
+                   f" >= {lo}" if lo is not None else f" <= {hi}" if hi is not None else "")
+            raise self.err(key, f"must be an integer{rng}, got {v!r}")
         return v
 
     def vec(self, key, n, default=..., *, positive=False, nonneg=False) -> tuple[float, ...]:

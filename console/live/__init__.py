@@ -1,0 +1,20 @@
+"""Live mode: the console as a MAVLink ground station for real tugs (and for `tugswarm tugsim`).
+
+    fleet.py    FLEET.toml: tugs (system id, endpoint, contact, u_max, thrust curve, profile), tracker, signing
+    signing.py  MAVLink 2 signing with the HMAC verified before the replay window is touched
+    wire.py     UDP endpoints (udpin / udpout), framing, codecs: the one place that touches sockets
+    link.py     the fleet link: heartbeats, link state OK / STALE / LOST, arming with COMMAND_ACK and retries,
+                setpoint streaming (custom firmware or stock ArduPilot Rover), STATUSTEXT, the tracker
+    plant.py    MavlinkPlant: the loop's Plant over the fleet link
+
+pymavlink is used for its generated MAVLink 2 codec only (`pymavlink.dialects.v20.common`), never through
+`mavutil`, so nothing here switches the process to MAVLink 1. MAVLINK20=1 is set for anyone who imports mavutil
+later in the same process (MAVProxy runs as its own process).
+"""
+
+import os as _os
+import sys as _sys
+
+if "pymavlink.mavutil" not in _sys.modules:
+    _os.environ.setdefault("MAVLINK20", "1")
+    _os.environ.setdefault("MAVLINK_DIALECT", "common")

@@ -1,0 +1,501 @@
+"""The fleet link: the console's side of MAVLink to every tug and to the tracker.
+
+One I/O thread (`mavlink-io`) owns the receive side and the timers: it decodes what arrives, keeps per-tug
+heartbeat age, armed state, mode, packet loss and the last COMMAND_ACK, runs arming / mode commands with
+retries, sends the GCS heartbeat and keeps the latest tracker sample. The control loop's thread calls
+`send_setpoints` (the stream; sent at once, so setpoint latency is one UDP hop) and reads `status()` /
+`tracker()` (immutable values) and `drain_events()`. Nothing is ever sent to a LOST tug except the GCS
+heartbeat, which is not a command and is what lets a restarted tug find the console again.
+
+Link state from heartbeat age (or any packet's, with `liveness = "any"`): OK below stale_s, STALE below lost_s,
+LOST beyond (and before the first heartbeat).
+
+Profiles:
+  * "actuator" (custom tug firmware): SET_ACTUATOR_CONTROL_TARGET, group 0, controls[0] = normalized command
+    (u / u_max with the default linear thrust curve), time_usec = the sender's CLOCK_MONOTONIC in us.
+  * "rover" (stock ArduPilot Rover, boat frame): MANUAL mode (MAV_CMD_DO_SET_MODE, custom mode 0) before
+    arming, then MANUAL_CONTROL with z = 1000 * command (x = y = r = 0), sent from the GCS system id; the Rover
+    accepts it only from MAV_GCS_SYSID (formerly SYSID_MYGCS) and times it out after RC_OVERRIDE_TIME.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import selectors
+import socket
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass
+
+from .fleet import Fleet, TugSpec
+from .signing import Signing
+from .wire import Endpoint, mavlink
+
+__all__ = ["FleetLink", "TugStatus", "TrackerSample", "OK", "STALE", "LOST", "ROVER_MODES"]
+
+OK, STALE, LOST = "OK", "STALE", "LOST"
+M = mavlink
+ROVER_MODES = {0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER", 6: "FOLLOW", 7: "SIMPLE",
+               10: "AUTO", 11: "RTL", 12: "SMART_RTL", 15: "GUIDED", 16: "INITIALISING"}
+RESULTS = {M.MAV_RESULT_ACCEPTED: "ACCEPTED", M.MAV_RESULT_TEMPORARILY_REJECTED: "TEMPORARILY_REJECTED",
+           M.MAV_RESULT_DENIED: "DENIED", M.MAV_RESULT_UNSUPPORTED: "UNSUPPORTED", M.MAV_RESULT_FAILED: "FAILED",
+           M.MAV_RESULT_IN_PROGRESS: "IN_PROGRESS"}
+CMD_NAMES = {M.MAV_CMD_COMPONENT_ARM_DISARM: "ARM_DISARM", M.MAV_CMD_DO_SET_MODE: "SET_MODE"}
+_WORLD_FRAMES = {M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_LOCAL_FLU, M.MAV_FRAME_LOCAL_ENU}
+SEVERITY_LEVEL = {0: 4, 1: 4, 2: 4, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}  # MAV_SEVERITY -> foxglove.Log level
+FORCE_DISARM = 21196.0
+
+
+@dataclass(frozen=True)
+class TugStatus:
+    index: int
+    system_id: int
+    name: str
+    profile: str
+    link: str                      # OK / STALE / LOST
+    heartbeat_age_s: float | None  # None: never heard
+    armed: bool
+    want_armed: bool               # what the operator last asked for
+    mode: str
+    packet_loss: float             # fraction lost over the last 5 s (gaps in the tug's sequence numbers)
+    packets: int
+    packets_lost: int              # since start, from sequence gaps
+    last_ack: str | None
+    setpoints: int
+    command: float                 # last normalized command sent
+    seen: bool                     # ever heard
+
+
+@dataclass(frozen=True)
+class TrackerSample:
+    t: float                       # time.monotonic() when this sample (a new timestamp) arrived
+    time_usec: int
+    pose: tuple[float, float, float]
+    velocity: tuple[float, float, float] | None  # body frame, None if the message has none
+    count: int
+
+
+class _Step:
+    __slots__ = ("cmd", "params", "label", "attempts", "deadline", "started")
+
+    def __init__(self, cmd, params, label):
+        self.cmd, self.params, self.label = cmd, params, label
+        self.attempts = 0
+        self.deadline = 0.0
+        self.started = 0.0
+
+
+class _Job:
+    """A chain of commands to one tug (e.g. set MANUAL, then arm) and the Future it resolves."""
+
+    __slots__ = ("steps", "future", "what", "t0")
+
+    def __init__(self, steps, what):
+        self.steps = deque(steps)
+        self.future: Future = Future()
+        self.what = what
+        self.t0 = time.monotonic()
+
+
+class _Tug:
+    def __init__(self, spec: TugSpec, ep: Endpoint):
+        self.spec = spec
+        self.ep = ep
+        self.last_hb: float | None = None
+        self.last_rx: float | None = None
+        self.armed = False
+        self.want_armed = False
+        self.custom_mode: int | None = None
+        self.base_mode = 0
+        self.seq: int | None = None
+        self.rx = 0
+        self.lost = 0
+        self.win: deque = deque([(0, 0)], maxlen=6)   # (rx, lost) at each of the last seconds
+        self.loss = 0.0
+        self.last_ack: str | None = None
+        self.setpoints = 0
+        self.command = 0.0
+        self.jobs: deque[_Job] = deque()
+
+
+class FleetLink:
+    def __init__(self, fleet: Fleet, *, clock=time.monotonic) -> None:
+        self.fleet = fleet
+        self.clock = clock
+        con = fleet.console
+        self.signing = (Signing(fleet.signing_key, fleet.signing_link_id)
+                        if fleet.signing_key is not None else None)
+        self.endpoints: dict[str, Endpoint] = {}
+        for url in [t.endpoint for t in fleet.tugs] + [fleet.tracker.endpoint]:
+            if url not in self.endpoints:
+                self.endpoints[url] = Endpoint(url, system_id=con.system_id, component_id=con.component_id,
+                                               signing=self.signing)
+        self.tugs = [_Tug(t, self.endpoints[t.endpoint]) for t in fleet.tugs]
+        self._route = {(t.spec.endpoint, t.spec.system_id): t for t in self.tugs}
+        self.tracker_ep = self.endpoints[fleet.tracker.endpoint]
+        self._tracker: TrackerSample | None = None
+        self._tracker_count = 0
+        self._tracker_last_usec = None
+        self.events: deque = deque(maxlen=1000)
+        self.unknown_packets = 0
+        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._wake_r, self._wake_w = socket.socketpair()
+        self._wake_r.setblocking(False)
+        self._wake_w.setblocking(False)
+        self._sp_period = 1.0 / con.setpoint_hz
+        self._next_sp = 0.0
+        self._stale, self._lost = con.stale_s, con.lost_s
+        self._any = con.liveness == "any"
+        self.setpoints_skipped_lost = 0
+
+    # Life cycle -------------------------------------------------------------------------------------------
+    def start(self) -> "FleetLink":
+        opened = []
+        try:
+            for ep in self.endpoints.values():
+                ep.open()
+                opened.append(ep)
+        except Exception:
+            for ep in opened:
+                ep.close()
+            raise
+        self._thread = threading.Thread(target=self._run, name="mavlink-io", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        self._stop.set()
+        self._wake()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        for ep in self.endpoints.values():
+            ep.close()
+        self._wake_r.close()
+        self._wake_w.close()
+
+    def _wake(self) -> None:
+        try:
+            self._wake_w.send(b"x")
+        except OSError:
+            pass
+
+    # Link state ---------------------------------------------------------------------------------------------
+    def link_state(self, tug: _Tug, now: float) -> str:
+        last = tug.last_rx if self._any else tug.last_hb
+        if last is None:
+            return LOST
+        age = now - last
+        return OK if age < self._stale else (STALE if age < self._lost else LOST)
+
+    def status(self) -> tuple[TugStatus, ...]:
+        now = self.clock()
+        out = []
+        for t in self.tugs:
+            s = t.spec
+            out.append(TugStatus(
+                s.index, s.system_id, s.name, s.profile, self.link_state(t, now),
+                None if t.last_hb is None else now - t.last_hb, t.armed, t.want_armed, self._mode(t),
+                t.loss, t.rx, t.lost, t.last_ack, t.setpoints, t.command, t.last_hb is not None))
+        return tuple(out)
+
+    def _mode(self, t: _Tug) -> str:
+        if t.custom_mode is None:
+            return "?"
+        if t.spec.profile == "rover":
+            return ROVER_MODES.get(t.custom_mode, str(t.custom_mode))
+        return str(t.custom_mode)
+
+    def tracker(self) -> TrackerSample | None:
+        return self._tracker
+
+    def drain_events(self) -> list[tuple[str, int, str]]:
+        out = []
+        ev = self.events
+        while ev:
+            out.append(ev.popleft())
+        return out
+
+    def stats(self) -> dict:
+        keys = ("rx_packets", "tx_packets", "rejected", "bad_crc", "tx_no_peer", "tx_errors")
+        total = {k: 0 for k in keys}
+        eps = {}
+        for url, ep in self.endpoints.items():
+            st = ep.stats
+            for k in keys:
+                total[k] += st[k]
+            eps[url] = {"rx": st["rx_packets"], "tx": st["tx_packets"], "rejected": st["rejected"],
+                        "peers": len(ep.peers)}
+        d = {"packets": total, "endpoints": eps, "unknown_packets": self.unknown_packets,
+             "setpoints_skipped_lost": self.setpoints_skipped_lost,
+             "signing": None if self.signing is None else self.signing.counters()}
+        return d
+
+    # Setpoints (the loop's thread) ----------------------------------------------------------------------------
+    def send_setpoints(self, thrust, *, force: bool = False) -> bool:
+        """Send each tug its thrust (N) as a setpoint, at most at setpoint_hz (force: now). LOST tugs get none."""
+        now = self.clock()
+        if not force and now < self._next_sp:
+            return False
+        nxt = self._next_sp + self._sp_period
+        self._next_sp = nxt if nxt > now - self._sp_period else now + self._sp_period
+        t_us = time.monotonic_ns() // 1000
+        for t, u in zip(self.tugs, thrust):
+            if self.link_state(t, now) == LOST:
+                self.setpoints_skipped_lost += 1
+                continue
+            s = t.spec
+            c = s.command(float(u))
+            if s.profile == "actuator":
+                msg = M.MAVLink_set_actuator_control_target_message(t_us, 0, s.system_id, s.component_id,
+                                                                    [c, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+            else:
+                msg = M.MAVLink_manual_control_message(s.system_id, 0, 0, int(round(1000.0 * c)), 0, 0)
+            if t.ep.send(msg, s.system_id):
+                t.setpoints += 1
+                t.command = c
+        return True
+
+    # Commands (any thread) -------------------------------------------------------------------------------------
+    def arm(self, indices=None, arm: bool = True, *, force: bool = False) -> Future:
+        """Arm (or disarm) tugs; the Future gives {"tugs": [...per-tug result...]}. LOST tugs are skipped."""
+        idx = range(len(self.tugs)) if indices is None else list(indices)
+        now = self.clock()
+        futures, out = [], []
+        for i in idx:
+            t = self.tugs[i]
+            s = t.spec
+            if self.link_state(t, now) == LOST:
+                out.append({"id": i, "system_id": s.system_id, "result": "SKIPPED", "reason": "link LOST"})
+                continue
+            t.want_armed = bool(arm)
+            steps = []
+            if arm and s.profile == "rover" and t.custom_mode != 0:
+                steps.append(_Step(M.MAV_CMD_DO_SET_MODE, (float(M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), 0.0),
+                                   "set MANUAL"))
+            steps.append(_Step(M.MAV_CMD_COMPONENT_ARM_DISARM,
+                               (1.0 if arm else 0.0, FORCE_DISARM if (force and not arm) else 0.0),
+                               "arm" if arm else "disarm"))
+            job = _Job(steps, "arm" if arm else "disarm")
+            futures.append((i, job.future))
+            self._requests.put((t, job))
+        self._wake()
+        result: Future = Future()
+        if not futures:
+            result.set_result({"tugs": out})
+            return result
+        pending = [len(futures)]
+        lock = threading.Lock()
+
+        def done(_f):
+            with lock:
+                pending[0] -= 1
+                if pending[0]:
+                    return
+            res = list(out) + [f.result() for _, f in futures]
+            result.set_result({"tugs": sorted(res, key=lambda r: r["id"])})
+
+        for _, f in futures:
+            f.add_done_callback(done)
+        return result
+
+    # The I/O thread -------------------------------------------------------------------------------------------
+    def _run(self) -> None:
+        sel = selectors.DefaultSelector()
+        sel.register(self._wake_r, selectors.EVENT_READ, None)
+        for ep in self.endpoints.values():
+            sel.register(ep.sock, selectors.EVENT_READ, ep)
+        hb_period = 1.0 / self.fleet.console.heartbeat_hz
+        clock = self.clock
+        next_hb = clock()
+        next_house = next_hb + 1.0
+        try:
+            while not self._stop.is_set():
+                now = clock()
+                deadline = min(next_hb, next_house, self._next_deadline(now))
+                for key, _ in sel.select(max(0.0, deadline - now)):
+                    ep = key.data
+                    if ep is None:
+                        try:
+                            while self._wake_r.recv(4096):
+                                pass
+                        except BlockingIOError:
+                            pass
+                        continue
+                    for r in ep.receive():
+                        self._dispatch(ep, r)
+                now = clock()
+                self._take_requests(now)
+                self._service_jobs(now)
+                if now >= next_hb:
+                    self._heartbeat()
+                    next_hb += hb_period
+                    if next_hb < now:
+                        next_hb = now + hb_period
+                if now >= next_house:
+                    self._housekeeping()
+                    next_house = now + 1.0
+        except Exception as e:  # pragma: no cover - must never die silently
+            self.events.append(("fault", 4, f"MAVLink I/O thread failed: {type(e).__name__}: {e}"))
+            raise
+        finally:
+            sel.close()
+
+    def _heartbeat(self) -> None:
+        msg = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, M.MAV_STATE_ACTIVE, 3)
+        for ep in self.endpoints.values():
+            ep.send(msg)
+
+    def _housekeeping(self) -> None:
+        for t in self.tugs:  # loss over the last 5 s, from gaps in the tug's MAVLink sequence numbers
+            t.win.append((t.rx, t.lost))
+            r0, l0 = t.win[0]
+            dr, dl = t.rx - r0, t.lost - l0
+            t.loss = dl / (dr + dl) if dr + dl > 0 else t.loss
+
+    def _dispatch(self, ep: Endpoint, r) -> None:
+        msg = r.msg
+        sid = msg.get_srcSystem()
+        tug = self._route.get((ep.url, sid))
+        mt = msg.get_msgId()
+        if tug is not None:
+            if msg.get_srcComponent() != tug.spec.component_id:
+                return  # another component of the tug (a camera, a companion): not its autopilot
+            self._seq(tug, msg.get_seq())
+            tug.last_rx = r.t
+            if mt == M.MAVLINK_MSG_ID_HEARTBEAT:
+                if msg.type == M.MAV_TYPE_GCS:
+                    return
+                tug.last_hb = r.t
+                was = tug.armed
+                tug.base_mode = msg.base_mode
+                tug.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+                tug.custom_mode = msg.custom_mode
+                if was != tug.armed:
+                    self.events.append(("tug", 2, f"tug {tug.spec.index} ({tug.spec.name}) "
+                                                  f"{'armed' if tug.armed else 'disarmed'}"))
+            elif mt == M.MAVLINK_MSG_ID_COMMAND_ACK:
+                self._ack(tug, msg, r.t)
+            elif mt == M.MAVLINK_MSG_ID_STATUSTEXT:
+                text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
+                self.events.append(("statustext", SEVERITY_LEVEL.get(msg.severity, 2),
+                                    f"tug {tug.spec.index} ({tug.spec.name}): {text}"))
+            return
+        if ep is self.tracker_ep and (mt == M.MAVLINK_MSG_ID_ODOMETRY or mt == M.MAVLINK_MSG_ID_ATT_POS_MOCAP):
+            tsid = self.fleet.tracker.system_id
+            if tsid is None or tsid == sid:
+                self._track(msg, mt, r.t)
+                return
+        self.unknown_packets += 1
+
+    @staticmethod
+    def _seq(t: _Tug, seq: int) -> None:
+        if t.seq is not None:
+            gap = (seq - t.seq - 1) % 256
+            if gap < 128:
+                t.lost += gap
+        t.seq = seq
+        t.rx += 1
+
+    def _track(self, msg, mt, now) -> None:
+        tu = int(msg.time_usec)
+        if tu == self._tracker_last_usec and tu != 0:
+            return  # the same sample again (a frozen tracker): not news
+        self._tracker_last_usec = tu
+        w, qx, qy, qz = msg.q
+        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        vel = None
+        if mt == M.MAVLINK_MSG_ID_ODOMETRY:
+            vx, vy, r = msg.vx, msg.vy, msg.yawspeed
+            if math.isfinite(vx) and math.isfinite(vy) and math.isfinite(r):
+                if msg.child_frame_id in _WORLD_FRAMES:
+                    c, s = math.cos(yaw), math.sin(yaw)
+                    vx, vy = c * vx + s * vy, -s * vx + c * vy
+                vel = (float(vx), float(vy), float(r))
+        self._tracker_count += 1
+        self._tracker = TrackerSample(now, tu, (float(msg.x), float(msg.y), yaw), vel, self._tracker_count)
+
+    # Commands with COMMAND_ACK ----------------------------------------------------------------------------------
+    def _take_requests(self, now) -> None:
+        while True:
+            try:
+                t, job = self._requests.get_nowait()
+            except queue.Empty:
+                return
+            t.jobs.append(job)
+
+    def _next_deadline(self, now) -> float:
+        d = now + 1.0
+        for t in self.tugs:
+            if t.jobs:
+                st = t.jobs[0].steps[0] if t.jobs[0].steps else None
+                d = min(d, st.deadline if st is not None and st.attempts else now)
+        return d
+
+    def _service_jobs(self, now) -> None:
+        retries = self.fleet.console.retries
+        timeout = self.fleet.console.ack_timeout_s
+        for t in self.tugs:
+            while t.jobs:
+                job = t.jobs[0]
+                if not job.steps:
+                    self._finish(t, job, "ACCEPTED")
+                    continue
+                st = job.steps[0]
+                if self.link_state(t, now) == LOST:
+                    self._finish(t, job, "FAILED", f"link LOST during {st.label}")
+                    continue
+                if st.attempts == 0 or now >= st.deadline:
+                    if st.attempts > retries:
+                        self._finish(t, job, "TIMEOUT", f"no COMMAND_ACK to {st.label} after {st.attempts} attempts")
+                        continue
+                    p = st.params + (0.0,) * (7 - len(st.params))
+                    s = t.spec
+                    msg = M.MAVLink_command_long_message(s.system_id, s.component_id, st.cmd, st.attempts, *p)
+                    if st.attempts == 0:
+                        st.started = now
+                    st.attempts += 1
+                    st.deadline = now + timeout
+                    t.ep.send(msg, s.system_id)
+                break
+
+    def _ack(self, t: _Tug, msg, now) -> None:
+        name = CMD_NAMES.get(msg.command, str(msg.command))
+        res = RESULTS.get(msg.result, str(msg.result))
+        t.last_ack = f"{name} {res}"
+        if not t.jobs or not t.jobs[0].steps:
+            return
+        job = t.jobs[0]
+        st = job.steps[0]
+        if msg.command != st.cmd or msg.target_system not in (0, self.fleet.console.system_id):
+            return
+        if msg.result == M.MAV_RESULT_IN_PROGRESS:
+            st.deadline = now + self.fleet.console.ack_timeout_s * 4
+            return
+        if msg.result == M.MAV_RESULT_ACCEPTED:
+            job.steps.popleft()
+            if job.steps:
+                return
+            self._finish(t, job, "ACCEPTED", attempts=st.attempts)
+        else:
+            self._finish(t, job, res, f"{st.label} refused: {res}", attempts=st.attempts)
+        self._service_jobs(now)
+
+    def _finish(self, t: _Tug, job: _Job, result: str, reason: str | None = None, attempts: int | None = None):
+        t.jobs.popleft()
+        s = t.spec
+        d = {"id": s.index, "system_id": s.system_id, "result": result,
+             "attempts": attempts, "seconds": round(self.clock() - job.t0, 3)}
+        if reason:
+            d["reason"] = reason
+        if result == "ACCEPTED":
+            self.events.append(("command", 2, f"tug {s.index} ({s.name}): {job.what} accepted"
+                                              + (f" after {attempts} attempts" if attempts and attempts > 1 else "")))
+        else:
+            self.events.append(("command", 3, f"tug {s.index} ({s.name}): {job.what} failed: {reason or result}"))
+        if not job.future.done():
+            job.future.set_result(d)

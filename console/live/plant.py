@@ -1,0 +1,124 @@
+"""MavlinkPlant: the control loop's Plant over the fleet link (real tugs, or `tugswarm tugsim`).
+
+`read()` gives the tracker's latest pose and a body velocity (ODOMETRY's, or estimated here from the tracker's
+timestamped poses: backward difference over the real sample interval and a first-order low-pass), plus the per-tug
+link status, whether the tracker is fresh, the link's events (STATUSTEXT, ACK results) and counters. `write()`
+streams the thrusts as setpoints. All of it runs on the loop's thread; the I/O runs on the link's thread.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from engine import wrap_angle
+
+from ..plant import Measurement, Plant
+from .fleet import Fleet
+from .link import LOST, FleetLink, TugStatus
+
+__all__ = ["MavlinkPlant", "LiveMeasurement"]
+
+
+@dataclass(frozen=True)
+class LiveMeasurement(Measurement):
+    tug_status: tuple[TugStatus, ...] = ()
+    tracker_ok: bool = True
+    tracker_age_s: float | None = None
+    events: tuple = ()
+    live: dict | None = None
+
+
+class _Estimator:
+    """Body velocity from timestamped poses (world-frame difference, low-pass, rotated by the heading)."""
+
+    def __init__(self, tau: float) -> None:
+        self.tau = tau
+        self.prev = None
+        self.vw = [0.0, 0.0, 0.0]
+
+    def update(self, time_usec: int, pose) -> None:
+        if self.prev is not None:
+            t0, p0 = self.prev
+            dt = (time_usec - t0) * 1e-6
+            if not 0.0 < dt < 1.0:
+                self.prev = (time_usec, pose)
+                if dt >= 1.0:
+                    self.vw = [0.0, 0.0, 0.0]
+                return
+            raw = ((pose[0] - p0[0]) / dt, (pose[1] - p0[1]) / dt, wrap_angle(pose[2] - p0[2]) / dt)
+            a = dt / (self.tau + dt)
+            for i in range(3):
+                self.vw[i] += a * (raw[i] - self.vw[i])
+        self.prev = (time_usec, pose)
+
+    def body(self, psi: float) -> tuple[float, float, float]:
+        c, s = math.cos(psi), math.sin(psi)
+        vx, vy, r = self.vw
+        return (c * vx + s * vy, -s * vx + c * vy, r)
+
+
+class MavlinkPlant(Plant):
+    kind = "live"
+    fixed_tugs = True   # the tug set is the fleet file's: no adding or removing from the console
+
+    def __init__(self, fleet: Fleet, scenario=None, *, start: bool = True, stats_every: int = 10) -> None:
+        self.fleet = fleet
+        self.link = FleetLink(fleet)
+        self.safe_action = fleet.console.safe_action
+        self._pose = tuple(scenario.mission.start) if scenario is not None else (0.0, 0.0, 0.0)
+        self._est = _Estimator(fleet.tracker.filter_tau)
+        self._est_count = -1
+        self._use_tracker_vel = fleet.tracker.velocity == "tracker"
+        self._stats_every = max(1, int(stats_every))
+        self._reads = 0
+        self._live: dict | None = None
+        if start:
+            self.link.start()
+
+    def start(self) -> "MavlinkPlant":
+        self.link.start()
+        return self
+
+    def read(self) -> LiveMeasurement:
+        link = self.link
+        now = link.clock()
+        smp = link.tracker()
+        tr = self.fleet.tracker
+        age = None if smp is None else now - smp.t
+        ok = smp is not None and age < tr.timeout_s
+        if smp is not None:
+            self._pose = smp.pose
+            if smp.count != self._est_count:
+                self._est.update(smp.time_usec, smp.pose)
+                self._est_count = smp.count
+        if self._use_tracker_vel and smp is not None and smp.velocity is not None:
+            vel = smp.velocity
+        else:
+            vel = self._est.body(self._pose[2])
+        st = link.status()
+        avail = np.array([s.link != LOST and s.armed for s in st], dtype=bool)
+        if self._reads % self._stats_every == 0:
+            self._live = self._stats(smp, age, ok)
+        self._reads += 1
+        return LiveMeasurement(self._pose, vel, None, None, avail, st, ok, age, tuple(link.drain_events()),
+                               self._live)
+
+    def _stats(self, smp, age, ok) -> dict:
+        d = self.link.stats()
+        d["tracker"] = {"ok": ok, "age_s": age, "samples": 0 if smp is None else smp.count,
+                        "endpoint": self.fleet.tracker.endpoint, "message": self.fleet.tracker.message}
+        d["fleet"] = self.fleet.name
+        return d
+
+    def write(self, thrust: np.ndarray, dt: float) -> None:
+        self.link.send_setpoints(thrust)
+
+    def arm(self, indices=None, arm: bool = True, *, force: bool = False):
+        """Future -> {"tugs": [...]} with each tug's COMMAND_ACK outcome (LOST tugs are skipped)."""
+        return self.link.arm(indices, arm, force=force)
+
+    def close(self) -> None:
+        self.link.close()

@@ -1,0 +1,145 @@
+"""FLEET.toml: the example fleets parse and keep closure, bad files give one error naming the field, thrust curves."""
+
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from console.live.fleet import FleetError, load_fleet, parse_fleet
+from console.live.harness import TANK6, TANK12, fleet_toml, write_fleet
+from console.live.wire import mirror_url, parse_url, split_frames
+from engine import effectiveness_matrix, force_closure, load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted(p for p in (ROOT / "fleets").glob("*.toml") if not p.name.endswith("-scenario.toml"))
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
+def test_example_fleets_parse_with_closure(path):
+    f = load_fleet(path)
+    sc = load_scenario(f.scenario or "paper-sim")
+    lay = f.apply(sc).layout
+    assert lay.n == f.n >= 6 and force_closure(lay.B)
+    assert len(set(f.sysids())) == f.n
+
+
+def test_redundant_example_survives_every_single_loss_and_paper_layout_does_not():
+    f = load_fleet(ROOT / "fleets/tank-redundant-loopback.toml")
+    B = f.apply(load_scenario(f.scenario)).layout.B
+    assert B.shape == (3, 12)
+    assert all(force_closure(np.delete(B, i, axis=1)) for i in range(12))
+    f6 = load_fleet(ROOT / "fleets/tank-loopback.toml")
+    B6 = f6.apply(load_scenario(f6.scenario)).layout.B
+    assert not any(force_closure(np.delete(B6, i, axis=1)) for i in range(6))   # NOTES: no redundancy
+
+
+def test_harness_layouts_match_the_examples():
+    B12 = effectiveness_matrix([(t["x"], t["y"]) for t in TANK12], np.radians([t["alpha_deg"] for t in TANK12]))
+    assert all(force_closure(np.delete(B12, i, axis=1)) for i in range(12))
+    assert len(TANK6) == 6
+
+
+def _base(tmp_path) -> dict:
+    p = write_fleet(tmp_path / "f.toml")["path"]
+    return tomllib.loads(p.read_text())
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda d: d.pop("name"), "name: missing"),
+    (lambda d: d.update(colour="red"), "colour: unknown field"),
+    (lambda d: d["tug"][2].update(endpoint="tcp:127.0.0.1:5760"), "tug[2].endpoint: 'tcp:127.0.0.1:5760': unsupported kind"),
+    (lambda d: d["tug"][1].update(endpoint="udpout:127.0.0.1:99999"), "tug[1].endpoint"),
+    (lambda d: d["tug"][3].update(system_id=1), "tug[3].system_id: 1 is also tug[0]'s"),
+    (lambda d: d["tug"][0].update(system_id=255), "tug[0].system_id: must be an integer 1-254"),
+    (lambda d: d["tug"][4].update(system_id=200), "tug[4].system_id: 200 is the tracker's"),
+    (lambda d: d["tug"][0].update(u_max=-1.0), "tug[0].u_max: must be > 0"),
+    (lambda d: d["tug"][0].update(u_max=float("nan")), "tug[0].u_max: must be a finite number"),
+    (lambda d: d["tug"][5].update(profile="px4"), "tug[5].profile: must be one of actuator, rover"),
+    (lambda d: d["tug"][0].update(thrust_curve=[[0, 0], [3, 1]]), "tug[0].thrust_curve: must reach u_max = 5"),
+    (lambda d: d["tug"][0].update(thrust_curve=[[0, 0], [2, 0.5], [1, 0.6], [5, 1]]),
+     "tug[0].thrust_curve[2]: newtons must increase"),
+    (lambda d: d["tug"][0].update(thrust_curve=[[0, 0], [5, 1.5]]), "tug[0].thrust_curve[1]: a normalized command"),
+    (lambda d: d["tug"][0].update(thrust_curve=[[1, 0], [5, 1]]), "tug[0].thrust_curve[0]: must start at 0 N"),
+    (lambda d: [d["tug"][0].pop(k) for k in ("r", "theta_deg")], "tug[0].theta_deg: missing contact"),
+    (lambda d: d["tug"][0].update(wheels=4), "tug[0].wheels: unknown field"),
+    (lambda d: d.pop("tracker"), "tracker: missing"),
+    (lambda d: d["tracker"].update(message="VISION_POSITION_ESTIMATE"), "tracker.message: must be one of"),
+    (lambda d: d["tracker"].update(message="ATT_POS_MOCAP"), "tracker.velocity: ATT_POS_MOCAP carries no velocity"),
+    (lambda d: d["console"].update(stale_s=0.9), "console.stale_s: must be below lost_s"),
+    (lambda d: d["console"].update(setpoint_hz=100.0), "console.setpoint_hz: must be between 10 and 50"),
+    (lambda d: d["console"].update(heartbeat_hz=1.0), "console.heartbeat_hz: must be between 2 and 10"),
+    (lambda d: d["console"].update(safe_action="drift"), "console.safe_action: must be one of hold, zero"),
+    (lambda d: d.update(tug=d["tug"][:3]), "force closure needs at least 4 tugs"),
+    (lambda d: d.update(signing={"key_file": "/nonexistent/key"}), "signing.key_file: /nonexistent/key: cannot read"),
+    (lambda d: d["tug"][0].update(endpoint=d["tracker"]["endpoint"]) or d["tracker"].pop("system_id"),
+     "tracker.system_id: required, the tracker shares its endpoint"),
+])
+def test_bad_fleet_names_the_field(tmp_path, edit, needle):
+    d = _base(tmp_path)
+    edit(d)
+    with pytest.raises(FleetError) as e:
+        parse_fleet(d, "fleet.toml", tmp_path)
+    assert needle in str(e.value) and str(e.value).startswith("fleet.toml: "), str(e.value)
+
+
+def test_layout_without_closure_is_refused(tmp_path):
+    d = _base(tmp_path)
+    for t in d["tug"]:
+        t["alpha_deg"] = 0.0
+    f = parse_fleet(d, "fleet.toml", tmp_path)
+    with pytest.raises(FleetError, match="no force closure"):
+        f.layout(load_scenario(f.scenario).hull)
+
+
+def test_key_file_forms(tmp_path):
+    d = _base(tmp_path)
+    (tmp_path / "hex.key").write_text("ab" * 32 + "\n")
+    (tmp_path / "raw.key").write_bytes(bytes(range(32)))
+    (tmp_path / "bad.key").write_text("too short")
+    d["signing"] = {"key_file": "hex.key"}
+    assert parse_fleet(d, "f", tmp_path).signing_key == b"\xab" * 32
+    d["signing"] = {"key_file": "raw.key", "link_id": 3}
+    f = parse_fleet(d, "f", tmp_path)
+    assert f.signing_key == bytes(range(32)) and f.signing_link_id == 3
+    d["signing"] = {"key_file": "bad.key"}
+    with pytest.raises(FleetError, match="signing.key_file: .*64 hexadecimal characters or 32 raw bytes"):
+        parse_fleet(d, "f", tmp_path)
+
+
+def test_thrust_curve_maps_and_inverts(tmp_path):
+    d = _base(tmp_path)
+    d["tug"][0]["thrust_curve"] = [[0.0, 0.08], [1.0, 0.35], [2.5, 0.6], [5.0, 1.0]]
+    f = parse_fleet(d, "f", tmp_path)
+    t, lin = f.tugs[0], f.tugs[1]
+    assert t.command(0.0) == 0.0 and t.command(-1.0) == 0.0      # 0 N is exactly 0, never the deadband's 8 %
+    assert t.command(1.0) == pytest.approx(0.35) and t.command(5.0) == pytest.approx(1.0)
+    assert t.command(9.0) == 1.0
+    for u in (0.3, 1.0, 2.0, 4.9):
+        assert t.thrust(t.command(u)) == pytest.approx(u)
+    assert t.thrust(0.05) == 0.0                                 # below the deadband: no thrust
+    assert lin.command(2.5) == pytest.approx(0.5)                # the default: u / u_max
+    assert lin.thrust(0.5) == pytest.approx(2.5)
+
+
+def test_urls_and_framing():
+    assert parse_url("udpin:0.0.0.0:14550") == ("udpin", "0.0.0.0", 14550)
+    assert parse_url("udp:127.0.0.1:1") == ("udpin", "127.0.0.1", 1)
+    assert mirror_url("udpin:0.0.0.0:14550") == "udpout:127.0.0.1:14550"
+    assert mirror_url("udpout:10.0.0.2:14551") == "udpin:10.0.0.2:14551"
+    for bad in ("udpout:127.0.0.1", "serial:/dev/ttyUSB0:57600", "udpout::5", 14550):
+        with pytest.raises(ValueError):
+            parse_url(bad)
+    from console.live.wire import mavlink
+    mav = mavlink.MAVLink(None, 1, 1)
+    a = mavlink.MAVLink_heartbeat_message(11, 0, 0, 0, 3, 3).pack(mav)
+    b = mavlink.MAVLink_statustext_message(6, b"hello").pack(mav)
+    frames, junk = split_frames(b"\x00\x01" + a + b + a[:5])
+    assert frames == [a, b] and junk == 2 + 5
+
+
+def test_fleet_toml_round_trip(tmp_path):
+    d = _base(tmp_path)
+    assert tomllib.loads(fleet_toml(d)) == d
+    assert math.isclose(d["tug"][0]["r"], 0.6)
