@@ -436,6 +436,17 @@ class SceneView:
                 self._last[k + ".barcol"] = col
                 self.updates += 1
             self._set(k + ".boat", d["boat"], "color", COL_BOAT if ok else COL_GREY)
+            # Live tugs: the label carries the link state and arming, so a lost or stale tug reads at a glance.
+            link = getattr(t, "link", "sim")
+            text = f"T{t.id}"
+            if link not in ("sim", "replay"):
+                armed = getattr(t, "armed", None)
+                text += f" {link}" + ("" if armed is None else (" armed" if armed else " disarmed"))
+                if not getattr(t, "accepted", True):
+                    text += " (accept?)"
+            elif not getattr(t, "enabled", True):
+                text += " off"
+            self._set(k + ".label", d["label"], "text", text)
 
     # Capability ---------------------------------------------------------------------------------------------
     def _capability(self, state) -> _CapInfo | None:

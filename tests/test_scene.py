@@ -432,3 +432,22 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     finally:
         scene.stop()
         loop.stop()
+
+
+def test_tug_labels_show_link_state():
+    """Live tugs: the label reads the link state and arming; a sim tug shows just its name."""
+    import viser
+    server = viser.ViserServer(port=0, verbose=False)
+    try:
+        view = SceneView(server, hull_vertices=[[-1, -0.5], [1, -0.5], [1, 0.5], [-1, 0.5]])
+        base = dict(x=1.0, y=0.0, theta_deg=0.0, alpha_deg=180.0, u_max=5.0, thrust=1.0, saturated=False,
+                    enabled=True, available=True)
+        state = SimpleNamespace(t=0.0, pose=(0.0, 0.0, 0.0), tugs=[
+            SimpleNamespace(id=0, link="sim", **base),
+            SimpleNamespace(id=1, link="LOST", armed=False, accepted=False, **(base | {"available": False})),
+            SimpleNamespace(id=2, link="OK", armed=True, accepted=True, **base)])
+        view.draw(state)
+        texts = {i: view._tugs[i]["label"].text for i in range(3)}
+        assert texts == {0: "T0", 1: "T1 LOST disarmed (accept?)", 2: "T2 OK armed"}
+    finally:
+        server.stop()
