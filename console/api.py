@@ -31,6 +31,8 @@ from .commands import AcceptTug, ArmAll, DisarmAll
 __all__ = ["create_app"]
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+# Angles in degrees: bounded so a huge number cannot become a meaningless heading (ten turns either way).
+Degrees = Annotated[float, Field(allow_inf_nan=False, ge=-3600.0, le=3600.0)]
 
 
 class _Strict(BaseModel):
@@ -40,24 +42,24 @@ class _Strict(BaseModel):
 class GoalIn(_Strict):
     x: Finite = Field(description="m, world frame")
     y: Finite = Field(description="m, world frame")
-    psi_deg: Finite = Field(0.0, description="heading, degrees")
+    psi_deg: Degrees = Field(0.0, description="heading, degrees")
     regulate: bool = Field(False, description="regulate at the goal (Section VI) instead of planning a trapezoid")
 
 
 class TugIn(_Strict):
-    theta_deg: Finite | None = Field(None, description="contact on the hull boundary at this angle from the centroid")
+    theta_deg: Degrees | None = Field(None, description="contact on the hull boundary at this angle from the centroid")
     x: Finite | None = Field(None, description="contact x, m, body frame (instead of theta_deg)")
     y: Finite | None = Field(None, description="contact y, m, body frame")
-    alpha_deg: Finite | None = Field(None, description="push direction, degrees (default: inward normal)")
+    alpha_deg: Degrees | None = Field(None, description="push direction, degrees (default: inward normal)")
     u_max: Annotated[float, Field(gt=0, le=1e7, allow_inf_nan=False)] = Field(..., description="N")
     force: bool = Field(False, description="accept a layout without force closure (the alarm stays up)")
 
 
 class TugPatch(_Strict):
-    theta_deg: Finite | None = None
+    theta_deg: Degrees | None = None
     x: Finite | None = None
     y: Finite | None = None
-    alpha_deg: Finite | None = None
+    alpha_deg: Degrees | None = None
     u_max: Annotated[float, Field(gt=0, le=1e7, allow_inf_nan=False)] | None = None
     enabled: bool | None = None
     force: bool = False

@@ -373,7 +373,9 @@ class ControlLoop:
         live = getattr(meas, "tug_status", None)
         if live is not None and len(live) == len(self._tugs):
             self._live_update(meas)
-        # Commands see this tick's measurement.
+        # Commands see this tick's measurement; their answers are released only once this tick's snapshot is
+        # published, so a caller that reads the state after an answer sees the command's effect (e-stop: zero).
+        answers = []
         while True:
             try:
                 cmd, fut = self._q.get_nowait()
@@ -381,11 +383,21 @@ class ControlLoop:
                 break
             if fut.set_running_or_notify_cancel():
                 try:
-                    fut.set_result(self._apply(cmd))
+                    answers.append((fut, self._apply(cmd), None))
                 except Refused as e:
-                    fut.set_exception(e)
+                    answers.append((fut, None, e))
                 except Exception as e:  # a bug must not kill the loop
-                    fut.set_exception(Refused(500, f"internal error: {type(e).__name__}: {e}"))
+                    answers.append((fut, None, Refused(500, f"internal error: {type(e).__name__}: {e}")))
+        try:
+            return self._step_rest(t_start, meas, live)
+        finally:
+            for fut, value, exc in answers:
+                if exc is not None:
+                    fut.set_exception(exc)
+                else:
+                    fut.set_result(value)
+
+    def _step_rest(self, t_start: float, meas, live) -> Snapshot:
         if (live is None and meas.tug_available is not None
                 and not np.array_equal(meas.tug_available, self._link)):
             self._link_change(np.asarray(meas.tug_available, dtype=bool))

@@ -169,6 +169,10 @@ def serve(a) -> int:
         print("Ctrl-C to stop.", flush=True)
         # uvicorn re-raises SIGTERM after its graceful shutdown; exit through the `finally` (closing the recording)
         signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+        # The loop, the viewer and the API share one interpreter: a 1 ms GIL switch interval (default 5 ms)
+        # lets the loop thread start its tick on time while requests are served (measured: late ticks and
+        # POST /api/goal p99 both lower, see console/bench_serve.py).
+        sys.setswitchinterval(0.001)
         server.run()
     finally:
         if svc.scene is not None:
