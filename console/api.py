@@ -248,12 +248,19 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
         async def gen():
             last = -1
             yield "retry: 1000\n\n"
+            clock = asyncio.get_running_loop().time
+            nxt = clock()
             while not await request.is_disconnected():
                 snap = loop.snapshot
                 if snap.seq != last:
                     last = snap.seq
                     yield encoded(snap)
-                await asyncio.sleep(period)
+                # Absolute deadlines: the rate is `hz`, not 1 / (period + the time spent sending).
+                nxt += period
+                delay = nxt - clock()
+                if delay < -period:
+                    nxt = clock()
+                await asyncio.sleep(max(0.0, delay))
 
         return StreamingResponse(gen(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
