@@ -26,6 +26,7 @@ Frames (z up, metres, angles rad unless _deg):
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import io
 import math
@@ -673,7 +674,7 @@ class LiveScene:
     `stop()` both. Callbacks only enqueue commands; refusals come back as notifications."""
 
     def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
-                 label: str = "Tugswarm", follow: bool = True) -> None:
+                 label: str = "Tugswarm", follow: bool = True, recordings_dir=None) -> None:
         import viser
 
         self.loop = loop
@@ -707,6 +708,7 @@ class LiveScene:
             except Exception:  # a viser without initial_camera: keep the client's default
                 pass
             self._build_controls(snap, follow)
+            self._build_recordings(recordings_dir)
             self.view = SceneView(server, hull_vertices=snap.hull, extent=ext, workspace=sc.workspace,
                                   interactive=True, tug_callback=self._tug_cb, goal_callback=self._goal_cb)
             self.update_once()
@@ -1014,6 +1016,45 @@ class LiveScene:
                 self._stop.wait(d)
             else:
                 nxt = time.perf_counter()
+
+    def _build_recordings(self, recordings_dir) -> None:
+        """A Recordings panel: pick a recording of the folder and replay it here (the same as POST /api/replay)."""
+        self.rec_store = None
+        if recordings_dir is None:
+            return
+        from .store import RecordingStore
+
+        self.rec_store = RecordingStore(recordings_dir)
+        gui = self.server.gui
+        with gui.add_folder("Recordings", order=35, expand_by_default=False):
+            self.rec_dd = gui.add_dropdown("recording", ["(none yet)"], initial_value="(none yet)")
+            self.rec_refresh = gui.add_button("Refresh list")
+            self.rec_play = gui.add_button("Replay here")
+
+        def names():
+            return [i.name for i in self.rec_store.list() if not i.damaged or i.message_count > 0] or ["(none yet)"]
+
+        async def on_refresh(ev):
+            opts = await asyncio.to_thread(names)
+            self.rec_dd.options = opts
+            if self.rec_dd.value not in opts:
+                self.rec_dd.value = opts[-1]
+
+        async def on_play(ev):
+            name = self.rec_dd.value
+            try:
+                path = self.rec_store.resolve(name)
+                await asyncio.to_thread(self.replay, str(path))
+            except Exception as e:  # a bad or vanished file: tell the operator, keep the live view
+                self.notify("Replay refused", f"{name}: {e}", client=ev.client)
+
+        self.rec_refresh.on_click(on_refresh)
+        self.rec_play.on_click(on_play)
+        try:
+            self.rec_dd.options = names()
+            self.rec_dd.value = self.rec_dd.options[-1]
+        except OSError:
+            pass
 
     # Replay in the live viewer ------------------------------------------------------------------------------
     def replay(self, path) -> dict:

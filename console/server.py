@@ -104,7 +104,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
         if viewer:
             from .scene import LiveScene, SceneError
             try:
-                scene = LiveScene(loop, host=host, port=viewer_port)
+                scene = LiveScene(loop, host=host, port=viewer_port, recordings_dir=recordings_dir)
             except SceneError as e:
                 raise ServeError(str(e)) from None
         loop.start()

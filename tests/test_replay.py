@@ -143,3 +143,29 @@ def test_replay_in_the_live_console_over_rest(recording, tmp_path):
         wait_until(lambda: svc.loop.snapshot.t > t_live + 0.2)
         wait_until(lambda: abs(scene.view.barge.position[0] - svc.loop.snapshot.pose[0]) < 1e-3, timeout=5)
         assert c.post("/api/replay/missing.mcap").status_code == 404
+
+
+def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
+    import shutil
+
+    from serverutil import running_console
+    p, sim = recording
+    with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
+        shutil.copy(p, tmp_path / "recordings" / "older.mcap")
+        scene = svc.scene
+        import asyncio
+        import threading
+        from types import SimpleNamespace
+
+        def click(handle):
+            ev = SimpleNamespace(client=None, client_id=None, target=handle)
+            th = threading.Thread(target=lambda: [asyncio.run(cb(ev)) for cb in handle._impl.update_cb])
+            th.start()
+            th.join()
+
+        click(scene.rec_refresh)
+        assert "older.mcap" in scene.rec_dd.options
+        scene.rec_dd.value = "older.mcap"
+        click(scene.rec_play)
+        assert scene.replaying == "older.mcap"
+        scene.end_replay()
