@@ -79,7 +79,7 @@ def bench_simulate(scenario: str = "paper-sim", repeats: int = 3) -> dict:
 
 
 def run_bench(sizes=(6, 24, 100, 1000), quick: bool = False, progress: bool = True) -> dict:
-    from engine.allocation.bench import bench_allocators
+    from .bench_allocation import bench_allocators
 
     say = (lambda *a: print(*a, flush=True)) if progress else (lambda *a: None)
     say(f"machine: {machine()}")

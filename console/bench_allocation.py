@@ -11,10 +11,10 @@ import time
 import numpy as np
 from scipy.optimize import nnls
 
-from .base import Allocator, FloatArray
-from .bvls_alloc import BvlsAllocator
-from .daqp_alloc import DaqpAllocator
-from .osqp_alloc import OsqpAllocator
+from engine.allocation.base import Allocator, FloatArray
+from engine.allocation.bvls_alloc import BvlsAllocator
+from engine.allocation.daqp_alloc import DaqpAllocator
+from engine.allocation.osqp_alloc import OsqpAllocator
 
 DAQP_BENCH_MAX_N = 100  # DAQP's dense workspace makes larger N pointless
 
