@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -30,7 +29,7 @@ def bench_control_step(repeats: int = 20000) -> dict:
     """One full control step of paper-sim (sense, control (14), adapt (15), allocate (20), RK4), median us.
 
     Also with estimated velocities (backward difference + low-pass), the Section VI path."""
-    from engine import PoseSensor, Simulation, load_scenario
+    from engine import Simulation, load_scenario
 
     out = {}
     for label, sc in (("paper-sim", load_scenario("paper-sim")),

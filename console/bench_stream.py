@@ -15,7 +15,6 @@ import json
 import multiprocessing as mp
 import os
 import tempfile
-import threading
 import time
 
 __all__ = ["run_stream_bench"]
@@ -46,37 +45,21 @@ def _clients_main(base: str, n: int, hz: float, seconds: float, out) -> None:
     out.put(asyncio.run(main()))
 
 
-def _free_port() -> int:
-    import socket
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
-
-
 def run_stream_bench(dashboards: int = 20, duration_s: float = 60.0, rate_hz: float = 100.0,
                      hz: float = 10.0) -> dict:
     import sys
 
-    import uvicorn
-
     from engine import load_scenario
 
-    from .server import build
+    from .server import ApiThread, build
 
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.001)  # as `serve` runs
     with tempfile.TemporaryDirectory() as d:
         svc = build(load_scenario("paper-sim"), rate_hz=rate_hz, host="127.0.0.1", viewer_port=0,
                     recordings_dir=d, record=True, viewer=False, token="bench-token-0123")
-        port = _free_port()
-        srv = uvicorn.Server(uvicorn.Config(svc.app, host="127.0.0.1", port=port, log_level="warning",
-                                            timeout_graceful_shutdown=1))
-        th = threading.Thread(target=srv.run, daemon=True)
-        th.start()
-        while not srv.started:
-            time.sleep(0.02)
+        api = ApiThread(svc.app)
+        port = api.port
         try:
             # A moving barge, so every snapshot differs.
             import httpx
@@ -94,8 +77,7 @@ def run_stream_bench(dashboards: int = 20, duration_s: float = 60.0, rate_hz: fl
             wall = time.monotonic() - t0
             proc.join(10)
         finally:
-            srv.should_exit = True
-            th.join(5)
+            api.stop()
             svc.loop.stop()
             if svc.recorder is not None:
                 svc.recorder.close()

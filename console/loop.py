@@ -17,13 +17,12 @@ import threading
 import time
 from collections import deque
 from concurrent.futures import Future
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
-from engine import (Autopilot, ClosureLost, Layout, Scenario, Unreachable, build_autopilot, closure_margin,
-                    force_closure, wrap_angle)
+from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
 
 from .commands import (AcceptTug, AddTug, ArmAll, Command, DisarmAll, EStop, EStopReset, Hold, RemoveTug, ResetSim,
                        SetGains, SetGoal, SetTug, Refused)

@@ -11,7 +11,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR"]
+__all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread"]
 
 #: The dashboard's assets: web/ beside the packages (a source checkout or an editable install).
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
@@ -46,6 +46,50 @@ def resolve_token(token_file: str | None = None) -> tuple[str, str]:
             raise ServeError(f"--token-file {token_file}: the token must be at least 8 characters")
         return tok, token_file
     return secrets.token_urlsafe(24), "generated"
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    """A TCP port free on `host` right now (for tests, benchmarks and harnesses)."""
+    s = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+    finally:
+        s.close()
+
+
+class ApiThread:
+    """An ASGI app under a real uvicorn server in a background thread: `with ApiThread(app) as api: api.base`.
+    For tests, benchmarks and hardware-in-the-loop harnesses; `serve` runs uvicorn in its main thread instead."""
+
+    def __init__(self, app, host: str = "127.0.0.1", port: int | None = None, *, start_timeout_s: float = 10.0,
+                 graceful_s: float = 1.0) -> None:
+        import threading
+
+        import uvicorn
+
+        self.port = free_port(host) if port is None else port
+        self.base = f"http://{host}:{self.port}"
+        self.server = uvicorn.Server(uvicorn.Config(app, host=host, port=self.port, log_level="warning",
+                                                    timeout_graceful_shutdown=graceful_s))
+        self.thread = threading.Thread(target=self.server.run, name="uvicorn", daemon=True)
+        self.thread.start()
+        import time
+        t0 = time.monotonic()
+        while not self.server.started:
+            if time.monotonic() - t0 > start_timeout_s or not self.thread.is_alive():
+                raise ServeError(f"the API server on {host}:{self.port} did not start")
+            time.sleep(0.02)
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self.server.should_exit = True
+        self.thread.join(timeout)
+
+    def __enter__(self) -> "ApiThread":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
 
 
 def check_port_free(host: str, port: int, what: str) -> None:

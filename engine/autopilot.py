@@ -7,7 +7,6 @@ turns one pose measurement into tug thrusts. It does no I/O and keeps no clock: 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np

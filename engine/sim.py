@@ -7,7 +7,7 @@ blocks to an optional callback (the console records and draws progress from it).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -2,27 +2,16 @@
 
 from __future__ import annotations
 
-import socket
-import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
-import uvicorn
 
-from console.server import build
+from console.server import ApiThread, build
 from engine import load_scenario
 
 TOKEN = "test-token-0123456789"
-
-
-def free_port() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 @contextmanager
@@ -32,24 +21,16 @@ def running_console(tmp_path: Path, *, scenario="paper-sim", rate_hz=50.0, viewe
     sc = load_scenario(scenario)
     svc = build(sc, rate_hz=rate_hz, host=host, viewer_port=0, recordings_dir=tmp_path / "recordings",
                 record=record, viewer=viewer, token=TOKEN)
-    port = free_port()
-    server = uvicorn.Server(uvicorn.Config(svc.app, host=host, port=port, log_level="warning",
-                                           timeout_graceful_shutdown=1))
-    th = threading.Thread(target=server.run, daemon=True)
-    th.start()
-    t0 = time.time()
-    while not server.started:
-        if time.time() - t0 > 10:
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.02)
-    base = f"http://{host}:{port}"
-    client = httpx.Client(base_url=base, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=10)
+    api = client = None
     try:
-        yield svc, client, base
+        api = ApiThread(svc.app, host)
+        client = httpx.Client(base_url=api.base, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=10)
+        yield svc, client, api.base
     finally:
-        client.close()
-        server.should_exit = True
-        th.join(5)
+        if client is not None:
+            client.close()
+        if api is not None:
+            api.stop()
         if svc.scene is not None:
             svc.scene.stop()
         svc.loop.stop()

@@ -129,25 +129,15 @@ def test_missing_or_wrong_token_401(console, headers):
 def test_reads_need_token_beyond_loopback(tmp_path):
     from console.api import create_app
     from console.loop import ControlLoop
+    from console.server import ApiThread
     from engine import load_scenario
-    import threading, uvicorn
-    from serverutil import free_port
     loop = ControlLoop(load_scenario("paper-sim"), rate_hz=20).start()
-    app = create_app(loop, token=TOKEN, require_token_for_reads=True)
-    port = free_port()
-    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    th = threading.Thread(target=srv.run, daemon=True)
-    th.start()
-    wait_until(lambda: srv.started)
     try:
-        assert httpx.get(f"http://127.0.0.1:{port}/api/state").status_code == 401
-        assert httpx.get(f"http://127.0.0.1:{port}/api/state",
-                         headers={"Authorization": f"Bearer {TOKEN}"}).status_code == 200
+        with ApiThread(create_app(loop, token=TOKEN, require_token_for_reads=True)) as api:
+            assert httpx.get(f"{api.base}/api/state").status_code == 401
+            assert httpx.get(f"{api.base}/api/state", headers={"Authorization": f"Bearer {TOKEN}"}).status_code == 200
     finally:
-        srv.should_exit = True
-        th.join(5)
         loop.stop()
-
 
 def test_state_fields(console):
     _, c, _ = console

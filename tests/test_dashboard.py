@@ -1,16 +1,13 @@
 """The operator dashboard (web/) in a real headless Chromium against a real console."""
 
 import math
-import threading
 import time
 
-import httpx
 import pytest
-import uvicorn
 
-from console.server import build
+from console.server import ApiThread, build
 from engine import load_scenario
-from serverutil import TOKEN, free_port, running_console, wait_until
+from serverutil import TOKEN, running_console, wait_until
 
 
 @pytest.fixture()
@@ -105,29 +102,17 @@ def test_reconnects_after_server_restart(tmp_path, browser):
     sc = load_scenario("paper-sim")
     svc = build(sc, rate_hz=50, host="127.0.0.1", viewer_port=0, recordings_dir=tmp_path / "rec", record=False,
                 viewer=False, token=TOKEN)
-    port = free_port()
-
-    def start():
-        srv = uvicorn.Server(uvicorn.Config(svc.app, host="127.0.0.1", port=port, log_level="warning",
-                                            timeout_graceful_shutdown=1))
-        th = threading.Thread(target=srv.run, daemon=True)
-        th.start()
-        wait_until(lambda: srv.started)
-        return srv, th
-
-    srv, th = start()
+    api = ApiThread(svc.app)
     try:
-        page, errors = _open(browser, f"http://127.0.0.1:{port}")
-        srv.should_exit = True
-        th.join(10)
+        page, errors = _open(browser, api.base)
+        api.stop(10)
         page.wait_for_selector("#conn.bad", timeout=5000)
         assert "disconnected" in page.inner_text("#conn")
-        srv, th = start()
+        api = ApiThread(svc.app, port=api.port)  # the server is back on the same port
         page.wait_for_selector("#conn.ok", timeout=10000)
         assert not errors, errors
     finally:
-        srv.should_exit = True
-        th.join(10)
+        api.stop(10)
         svc.loop.stop()
 
 

@@ -3,7 +3,6 @@ the console drives the fleet, and tugsim's command-line fault injection (--kill 
 
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -11,6 +10,7 @@ from pathlib import Path
 
 import httpx
 
+from console.server import free_port
 from console.live.harness import Tugsim, wait_until, write_fleet
 
 REPO = Path(__file__).resolve().parents[1]
@@ -24,11 +24,7 @@ def _env():
 
 
 def _free_tcp() -> int:
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    p = s.getsockname()[1]
-    s.close()
-    return p
+    return free_port()
 
 
 def _run(*args, timeout=60):

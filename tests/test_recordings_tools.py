@@ -3,7 +3,6 @@
 import json
 import math
 import os
-from pathlib import Path
 
 import httpx
 import numpy as np

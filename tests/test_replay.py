@@ -1,12 +1,11 @@
 """Replay in the operator scene: the drawn state is the recorded state at the scrubbed time."""
 
-import math
 import time
 
 import numpy as np
 import pytest
 
-from console.recording import Recorder, Recording
+from console.recording import Recorder
 from console.replay import ReplaySource, serve_replay
 from engine import Simulation, load_scenario
 from serverutil import wait_until

@@ -22,7 +22,7 @@ from console.scene import BAR_MAX, COL_BAR, COL_GREY, COL_SAT, TUG_Z, LiveScene,
     planned_path, quat_yaw, yaw_quat
 from engine import load_scenario
 
-from serverutil import free_port, wait_until  # noqa: E402
+from serverutil import wait_until  # noqa: E402
 
 
 def run_coroutine(coro):
@@ -363,27 +363,18 @@ def mouse_drag_arrow(page, name, parent, direction, dist):
 @pytest.fixture
 def rest_api():
     """The REST API on a free port (uvicorn in a thread) for a loop given by the test."""
-    import uvicorn
-
     from console.api import create_app
+    from console.server import ApiThread
 
     servers = []
 
     def run(loop, token):
-        port = free_port()
-        srv = uvicorn.Server(uvicorn.Config(create_app(loop, token=token), host="127.0.0.1", port=port,
-                                            log_level="warning"))
-        th = threading.Thread(target=srv.run, daemon=True)
-        th.start()
-        servers.append((srv, th))
-        wait_until(lambda: srv.started, timeout=10.0)
-        return f"http://127.0.0.1:{port}"
+        servers.append(ApiThread(create_app(loop, token=token)))
+        return servers[-1].base
 
     yield run
-    for srv, th in servers:
-        srv.should_exit = True
-        th.join(5)
-
+    for api in servers:
+        api.stop()
 
 def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     import httpx

@@ -15,7 +15,8 @@ import httpx
 import pytest
 
 from console.recording import Recording
-from serverutil import TOKEN, free_port
+from console.server import free_port
+from serverutil import TOKEN
 
 REPO = Path(__file__).resolve().parent.parent
 

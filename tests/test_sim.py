@@ -1,11 +1,10 @@
 """End-to-end runs of the paper's scenarios against the paper's and NOTES' figures."""
 
-import math
 
 import numpy as np
 import pytest
 
-from engine import AttainableSet, Simulation, load_scenario
+from engine import Simulation, load_scenario
 
 
 @pytest.fixture(scope="module")

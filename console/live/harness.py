@@ -244,37 +244,24 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
     """The console with a MavlinkPlant (server.build(live=...)) and uvicorn on a free port, in this process.
     Yields (services, httpx client with the token, base URL)."""
     import httpx
-    import uvicorn
 
     from engine import load_scenario
 
-    from ..server import build
+    from ..server import ApiThread, build
     from .fleet import load_fleet
 
     fleet = load_fleet(fleet_path)
     sc = load_scenario(scenario or fleet.scenario or "paper-sim")
     svc = build(sc, rate_hz=rate_hz, host="127.0.0.1", viewer_port=0, recordings_dir=tmp / "recordings",
                 record=True, viewer=False, token=token, live=fleet)
-    s = socket.socket()
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    server = uvicorn.Server(uvicorn.Config(svc.app, host="127.0.0.1", port=port, log_level="warning"))
-    th = threading.Thread(target=server.run, daemon=True)
-    th.start()
-    t0 = time.time()
-    while not server.started:
-        if time.time() - t0 > 10:
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.02)
-    base = f"http://127.0.0.1:{port}"
+    api = ApiThread(svc.app)
+    base = api.base
     client = httpx.Client(base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=15)
     try:
         yield svc, client, base
     finally:
         client.close()
-        server.should_exit = True
-        th.join(5)
+        api.stop()
         svc.loop.stop()
         svc.loop.plant.close()
         if svc.recorder is not None:
