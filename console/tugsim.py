@@ -38,7 +38,6 @@ import math
 import queue
 import random
 import selectors
-import socket
 import sys
 import threading
 import time
@@ -121,7 +120,7 @@ class TugSim:
                  start_pose=None, quiet: bool = True, schedule=(), drop: float = 0.0, latency_ms: float = 0.0,
                  refuse_arm=()) -> None:
         from engine import PoseSensor, VelocityEstimator
-        from .live.wire import Endpoint, mavlink as M
+        from .live.wire import Endpoint, Waker, mavlink as M
 
         self.M = M
         self.fleet = fleet
@@ -170,8 +169,7 @@ class TugSim:
         self._heap: list = []
         self._hseq = 0
         self._stop = threading.Event()
-        self._wake_r, self._wake_w = socket.socketpair()
-        self._wake_r.setblocking(False)
+        self._waker = Waker()
         self._http = None
         self.t0 = None
         self.sim_t = 0.0
@@ -197,19 +195,13 @@ class TugSim:
 
     def stop(self) -> None:
         self._stop.set()
-        try:
-            self._wake_w.send(b"x")
-        except OSError:
-            pass
+        self._waker.wake()
 
     def call(self, fn, timeout=5.0):
         """Run fn() on the sim thread; return its result (for the control endpoint)."""
         fut: Future = Future()
         self._cmds.put((fn, fut))
-        try:
-            self._wake_w.send(b"x")
-        except OSError:
-            pass
+        self._waker.wake()
         return fut.result(timeout)
 
     def close(self) -> None:
@@ -219,13 +211,12 @@ class TugSim:
         for ep in self.endpoints.values():
             ep.close()
         self.tracker_ep.close()
-        self._wake_r.close()
-        self._wake_w.close()
+        self._waker.close()
 
     # The sim thread ------------------------------------------------------------------------------------------
     def run(self) -> None:
         sel = selectors.DefaultSelector()
-        sel.register(self._wake_r, selectors.EVENT_READ, None)
+        sel.register(self._waker.r, selectors.EVENT_READ, None)
         registered = {}
 
         def reg(ep):
@@ -259,11 +250,7 @@ class TugSim:
                 for key, _ in sel.select(max(0.0, due - now)):
                     ep = key.data
                     if ep is None:
-                        try:
-                            while self._wake_r.recv(4096):
-                                pass
-                        except BlockingIOError:
-                            pass
+                        self._waker.drain()
                         continue
                     self._receive(ep)
                 now = clock()

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 import queue
 import selectors
-import socket
 import threading
 import time
 from collections import deque
@@ -32,7 +31,7 @@ from dataclasses import dataclass
 
 from .fleet import Fleet, TugSpec
 from .signing import Signing
-from .wire import Endpoint, mavlink
+from .wire import Endpoint, Waker, mavlink
 
 __all__ = ["FleetLink", "TugStatus", "TrackerSample", "OK", "STALE", "LOST", "ROVER_MODES"]
 
@@ -144,9 +143,7 @@ class FleetLink:
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._wake_r, self._wake_w = socket.socketpair()
-        self._wake_r.setblocking(False)
-        self._wake_w.setblocking(False)
+        self._waker = Waker()
         self._sp_period = 1.0 / con.setpoint_hz
         self._next_sp = 0.0
         self._stale, self._lost = con.stale_s, con.lost_s
@@ -175,14 +172,10 @@ class FleetLink:
             self._thread.join(2.0)
         for ep in self.endpoints.values():
             ep.close()
-        self._wake_r.close()
-        self._wake_w.close()
+        self._waker.close()
 
     def _wake(self) -> None:
-        try:
-            self._wake_w.send(b"x")
-        except OSError:
-            pass
+        self._waker.wake()
 
     # Link state ---------------------------------------------------------------------------------------------
     def link_state(self, tug: _Tug, now: float) -> str:
@@ -306,7 +299,7 @@ class FleetLink:
     # The I/O thread -------------------------------------------------------------------------------------------
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
-        sel.register(self._wake_r, selectors.EVENT_READ, None)
+        sel.register(self._waker.r, selectors.EVENT_READ, None)
         for ep in self.endpoints.values():
             sel.register(ep.sock, selectors.EVENT_READ, ep)
         hb_period = 1.0 / self.fleet.console.heartbeat_hz
@@ -320,11 +313,7 @@ class FleetLink:
                 for key, _ in sel.select(max(0.0, deadline - now)):
                     ep = key.data
                     if ep is None:
-                        try:
-                            while self._wake_r.recv(4096):
-                                pass
-                        except BlockingIOError:
-                            pass
+                        self._waker.drain()
                         continue
                     for r in ep.receive():
                         self._dispatch(ep, r)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["mavlink", "parse_url", "mirror_url", "split_frames", "Endpoint", "EndpointError", "frame_crc",
+__all__ = ["Waker", "mavlink", "parse_url", "mirror_url", "split_frames", "Endpoint", "EndpointError", "frame_crc",
            "refresh_crc"]
 
 KINDS = ("udpin", "udpout")
@@ -290,3 +290,31 @@ class Endpoint:
             for a in old[: len(self.peers) - 1]:
                 del self.peers[a]
         return out
+
+
+class Waker:
+    """A socket pair that wakes a selector loop from another thread (register `.r` with data None)."""
+
+    def __init__(self) -> None:
+        import socket
+
+        self.r, self._w = socket.socketpair()
+        self.r.setblocking(False)
+        self._w.setblocking(False)
+
+    def wake(self) -> None:
+        try:
+            self._w.send(b"x")
+        except OSError:  # full (already woken) or closed
+            pass
+
+    def drain(self) -> None:
+        try:
+            while self.r.recv(4096):
+                pass
+        except BlockingIOError:
+            pass
+
+    def close(self) -> None:
+        self.r.close()
+        self._w.close()
