@@ -54,7 +54,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.fields import FieldReader
+from engine.fields import FieldReader, read_toml_file
 
 __all__ = ["Campaign", "CampaignError", "load_campaign", "run_campaign", "run_chunk", "export_row", "read_results",
            "summarize", "add_campaign_parser", "run_campaign_command", "main", "PARAMETERS"]
@@ -569,14 +569,7 @@ def load_campaign(path: str | Path) -> Campaign:
     p = Path(path)
     if not p.is_file():
         raise CampaignError(f"{p}: no such campaign file")
-    try:
-        text = p.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise CampaignError(f"{p}: cannot read it ({e})") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise CampaignError(f"{p}: not valid TOML: {e}") from None
+    data, text = read_toml_file(p, CampaignError, str(p))
     return parse_campaign(data, str(p), rel_to=p.parent, text=text)
 
 

@@ -7,8 +7,28 @@ class so callers can tell a bad scenario from a bad fleet.
 from __future__ import annotations
 
 import math
+import tomllib
+from pathlib import Path
 
-__all__ = ["FieldReader"]
+__all__ = ["FieldReader", "read_toml_file", "parse_toml"]
+
+
+def read_toml_file(path, error: type[Exception], label: str) -> tuple[dict, str]:
+    """(parsed data, text) of a TOML file; `error` names `label` when it cannot be read, the path when it
+    is not TOML."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(f"{label}: cannot read it ({e})") from None
+    return parse_toml(text, str(p), error), text
+
+
+def parse_toml(text: str, where: str, error: type[Exception]) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{where}: not valid TOML: {e}") from None
 
 
 class FieldReader:

@@ -8,14 +8,13 @@ ending in `_deg`, and the heading of `start` / `goal`); in the engine they are r
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from .fields import FieldReader
+from .fields import FieldReader, parse_toml, read_toml_file
 from .grasp import force_closure
 from .hull import Hull, Layout
 from .vessel import Vessel
@@ -281,13 +280,6 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         p = Path(s)
         if not p.is_file():
             raise ScenarioError(f"scenario {s!r}: no such built-in scenario ({', '.join(list_scenarios())}) or file")
-        try:
-            text = p.read_text()
-        except (OSError, UnicodeDecodeError) as e:
-            raise ScenarioError(f"scenario {s}: cannot read it ({e})") from None
-        where = str(p)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{where}: not valid TOML: {e}") from None
-    return parse_scenario(data, where)
+        data, _ = read_toml_file(p, ScenarioError, f"scenario {s}")
+        return parse_scenario(data, str(p))
+    return parse_scenario(parse_toml(text, where, ScenarioError), where)

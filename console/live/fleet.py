@@ -53,13 +53,12 @@ A commented example: fleets/paper-sim-loopback.toml. The fields:
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from engine.fields import FieldReader
+from engine.fields import FieldReader, read_toml_file
 
 from .signing import SigningError, load_key
 from .wire import EndpointError, mirror_url, parse_url
@@ -374,10 +373,5 @@ def load_fleet(path: str | Path) -> Fleet:
     p = Path(path)
     if not p.is_file():
         raise FleetError(f"fleet {str(path)!r}: no such file")
-    try:
-        data = tomllib.loads(p.read_text())
-    except (OSError, UnicodeDecodeError) as e:
-        raise FleetError(f"fleet {p}: cannot read it ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise FleetError(f"{p}: not valid TOML: {e}") from None
+    data, _ = read_toml_file(p, FleetError, f"fleet {p}")
     return parse_fleet(data, str(p), p.resolve().parent)
