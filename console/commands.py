@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Command", "Refused", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
+__all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
            "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug"]
 
 
@@ -18,7 +18,13 @@ class Refused(Exception):
 
 @dataclass(frozen=True)
 class Command:
-    source: str = "api"
+    source: str = "api"     # for display ("api", "viewer", "dashboard", ...)
+    station: str = "api"    # who sent it, for command authority: "api", "api-<name>", "dashboard-<8 hex>"
+
+
+@dataclass(frozen=True)
+class TakeCommand(Command):
+    """Make the sending station the one in command (the one whose goals, holds, layout and gain changes count)."""
 
 
 @dataclass(frozen=True)

@@ -5,30 +5,69 @@ Everything else (REST handlers, the Viser scene, live links) talks to the loop i
     commands at the start of its next tick and resolves the Future with a result or a `Refused` error;
   * `snapshot` is the latest immutable `Snapshot`, replaced (never mutated) once per tick.
 
-The loop ticks at a fixed rate on absolute deadlines (so it never drifts); a tick that starts late or overruns
-its period is counted as late, and a loop that falls a whole period behind re-anchors its schedule (also counted).
+The loop ticks at a fixed rate on absolute deadlines (so it never drifts); a tick that starts late is counted as
+late, and a loop that falls a whole period behind re-anchors its schedule and counts every period it missed.
+
+Command authority: exactly one station (`Command.station`) is in command. `TakeCommand` makes its sender the one;
+any other command from a station when nobody is in command takes command implicitly; from another station it is
+refused (409). `EStop` is accepted from every station, always. While the e-stop is latched, goals, holds and sim
+resets are refused (409 "e-stop latched: reset first").
+
+Commands are coalesced per tick: of the `SetGoal`s one station queued between two other commands only the newest
+is planned, the older ones are answered `Refused(409, "superseded by a newer goal")`; `SetTug`s for the same tug
+and `SetGains` with the same fields set (a drag or a slider stream) are applied once, the newest, and every one of
+them is answered with its result. A flood of goals therefore costs at most one plan per tick.
+
+The loop never dies silently: every call a tick makes into the plant, the recorder or the autopilot is contained.
+A failure raises an alarm in the snapshot (and an event) and the loop goes on: plant read failure -> zero thrust
+that tick; recorder failure (e.g. disk full) or a recordings folder that disappears or turns unwritable ->
+"recording stopped: <reason>", the loop goes on without recording and, given a `recorder_factory`, tries a new
+recording file every `RECORDER_RETRY_S` seconds (the alarm clears when that works).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import queue
 import threading
 import time
 from collections import deque
 from concurrent.futures import Future
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
 
 from .commands import (AcceptTug, AddTug, ArmAll, Command, DisarmAll, EStop, EStopReset, Hold, RemoveTug, ResetSim,
-                       SetGains, SetGoal, SetTug, Refused)
+                       SetGains, SetGoal, SetTug, Refused, TakeCommand)
 from .plant import Plant, SimPlant
 
-__all__ = ["ControlLoop", "Snapshot", "TugState", "LoopStats"]
+__all__ = ["ControlLoop", "Snapshot", "TugState", "LoopStats", "RECORDER_RETRY_S", "FOLDER_CHECK_S"]
+
+RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
+FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
+FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
+LATCHED = "e-stop latched: reset first"
+SUPERSEDED = "superseded by a newer goal"
+
+
+def _reason(e: BaseException) -> str:
+    """One line for an alarm: the OS's words for an OSError (also behind a RecordingError), else the message."""
+    for x in (e, e.__cause__, e.__context__):
+        if isinstance(x, OSError) and x.strerror:
+            return x.strerror
+    text = " ".join(str(e).split())
+    return text or type(e).__name__
+
+
+def _close_quietly(rec) -> None:
+    try:
+        rec.close()
+    except Exception:
+        pass
 
 
 @dataclass(frozen=True)
@@ -65,6 +104,7 @@ class LoopStats:
     tick_ms_p50: float
     tick_ms_p99: float
     queue_depth: int
+    missed_ticks: int = 0    # periods skipped when the schedule re-anchored (included in late_ticks)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -96,6 +136,8 @@ class Snapshot:
     plant: str
     seq: int = 0
     live: dict | None = None  # live plants: link counters, signing, tracker, safe state
+    command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
+    wall_time: float = 0.0       # time.time() when this snapshot was published
 
     def as_dict(self) -> dict:
         return {
@@ -108,6 +150,9 @@ class Snapshot:
             "alarms": list(self.alarms), "plan": self.plan, "loop": self.stats.as_dict(),
             "gains": self.gains, "plant": self.plant, "seq": self.seq, "events": list(self.events),
             "hull": [list(p) for p in self.hull], "live": self.live,
+            "command": dict(self.command) if self.command is not None else
+            {"station": None, "previous": None, "since_t": None},
+            "wall_time": self.wall_time,
         }
 
 
@@ -124,7 +169,12 @@ class ControlLoop:
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
-                 recorder=None, allocator: str | None = None) -> None:
+                 recorder=None, allocator: str | None = None,
+                 recorder_factory: Callable[[], Any] | None = None) -> None:
+        """`recorder`: a Recorder to write to (the caller's); `recorder_factory`: opens a new Recorder (a new
+        file) whenever the loop needs one: at start if `recorder` is None, after a sim reset, and to resume after
+        a recording failure. Recorders the loop replaces are closed by the loop; `self.recorder` is the current
+        one (None while recording is stopped) and `close_recorder()` closes it at shutdown."""
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 200.0):
             raise ValueError(f"rate: must be between 1 and 200 Hz, got {rate_hz!r}")
         self.scenario = scenario
@@ -132,16 +182,36 @@ class ControlLoop:
         self.dt = 1.0 / self.rate_hz
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
+        self.recorder_factory = recorder_factory
         self.recorder = recorder
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._tick_times = np.zeros(1000)
         self._late = 0
+        self._missed = 0
         self._events: deque = deque(maxlen=100)
         self._p50 = self._p99 = 0.0
         self._seq = 0
+        self.t = 0.0
+        # Command authority (kept across sim resets).
+        self._in_command: str | None = None
+        self._previous: str | None = None
+        self._since_t: float | None = None
+        # Faults the loop contains: latched or condition alarms by key -> text.
+        self._alarm: dict[str, str] = {}
+        self._rec_retry_at = 0.0      # time.monotonic() of the next recorder_factory() attempt
+        self._rec_check_at = 0.0      # ... of the next recordings-folder check
+        self._rec_where = None        # (folder, st_dev, st_ino) of the current recording's folder
+        self._fault_until = 0.0
+        self._faults = 0
+        self._reset_meas = None
+        self._answers: list = []
+        self._last_meas = None
         self._init_state()
+        self._meas_pose = tuple(scenario.mission.start)
+        if self.recorder is None and recorder_factory is not None:
+            self._open_recorder("start")
         self._snapshot = self._make_snapshot(None, np.zeros(len(self._tugs)))
 
     # Public, thread-safe -----------------------------------------------------------------------------
@@ -167,6 +237,12 @@ class ControlLoop:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout)
+
+    def close_recorder(self) -> None:
+        """Close the current recording (after `stop()`; errors are swallowed: they were alarms already)."""
+        rec, self.recorder = self.recorder, None
+        if rec is not None:
+            _close_quietly(rec)
 
     @property
     def running(self) -> bool:
@@ -210,21 +286,179 @@ class ControlLoop:
     def event(self, kind: str, message: str, level: int = 2) -> None:
         ev = {"t": self.t, "kind": kind, "level": level, "message": message}
         self._events.append(ev)
-        if self.recorder is not None:
-            self.recorder.event(self.t, message, kind=kind, level=level)
+        self._record("event", self.t, message, kind=kind, level=level)
+
+    # Recording (every call contained) --------------------------------------------------------------------
+    def _record(self, method: str, *args, **kw) -> None:
+        rec = self.recorder
+        if rec is None:
+            return
+        try:
+            getattr(rec, method)(*args, **kw)
+        except Exception as e:
+            self._recording_failed(_reason(e))
+
+    def _recording_failed(self, reason: str) -> None:
+        rec, self.recorder = self.recorder, None
+        self._rec_where = None
+        alarm = f"recording stopped: {reason}"
+        self._alarm["recording"] = alarm
+        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        path = getattr(rec, "path", None)
+        retry = (f"; trying a new recording file every {RECORDER_RETRY_S:g} s" if self.recorder_factory is not None
+                 else "; the console goes on without recording")
+        self.event("recording", f"{alarm}" + (f" ({path})" if path is not None else "") + retry, 4)
+        if rec is not None:  # the writer may be stuck on a sick disk: never wait for it on this thread
+            threading.Thread(target=_close_quietly, args=(rec,), name="recorder-close", daemon=True).start()
+
+    def _open_recorder(self, why: str) -> bool:
+        """A new recording from the factory (loop thread). False (alarm kept or raised) if it cannot be opened."""
+        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        try:
+            rec = self.recorder_factory()
+        except Exception as e:
+            reason = _reason(e)
+            alarm = f"recording stopped: {reason}"
+            if self._alarm.get("recording") != alarm:
+                self._alarm["recording"] = alarm
+                self.event("recording", f"{alarm}: cannot open a new recording file", 4)
+            return False
+        self.recorder = rec
+        self._rec_where = None
+        self._rec_check_at = 0.0
+        if why != "start":
+            self._record_scene()
+        if self.recorder is not rec:  # failed at once
+            return False
+        was = self._alarm.pop("recording", None)
+        path = getattr(rec, "path", None)
+        if was is not None:
+            self.event("recording", f"recording resumed in {path} (after: {was})", 2)
+        elif why == "reset":
+            self.event("recording", f"recording continues in a new file: {path}", 2)
+        return True
+
+    def _record_scene(self) -> None:
+        self._record("scene", self.t, self.scenario.hull.vertices.tolist(),
+                     [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha),
+                       "u_max": t.u_max, "enabled": t.enabled} for t in self._tugs])
+
+    def _check_recording(self) -> None:
+        """Once a tick: retry a stopped recording; about once a second, check the recording's folder (a deleted
+        folder's open file takes writes silently, so the writer would never notice)."""
+        now = time.monotonic()
+        rec = self.recorder
+        if rec is None:
+            if self.recorder_factory is not None and "recording" in self._alarm and now >= self._rec_retry_at:
+                self._open_recorder("retry")
+            return
+        if now < self._rec_check_at:
+            return
+        self._rec_check_at = now + FOLDER_CHECK_S
+        path = getattr(rec, "path", None)
+        if path is None:
+            return
+        folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+        try:
+            st = os.stat(folder)
+            fst = os.stat(path)
+        except FileNotFoundError:
+            return self._recording_failed(f"the recordings folder {folder} or the file in it was deleted")
+        except OSError as e:
+            return self._recording_failed(f"recordings folder {folder}: {_reason(e)}")
+        where = (st.st_dev, st.st_ino, fst.st_dev, fst.st_ino)
+        if self._rec_where is None:
+            self._rec_where = where
+        elif where != self._rec_where:
+            return self._recording_failed(f"the recordings folder {folder} was replaced or the file was moved")
+        if not os.access(folder, os.W_OK):
+            return self._recording_failed(f"the recordings folder {folder} is not writable")
+
+    # Plant (every call contained) -------------------------------------------------------------------------
+    def _condition(self, key: str, alarm: str | None, kind: str, ok_message: str) -> None:
+        """Raise (alarm text) or clear (None) a condition alarm, with an event on each change."""
+        was = self._alarm.get(key)
+        if alarm is not None:
+            if was is None:
+                self.event(kind, alarm, 4)
+            self._alarm[key] = alarm
+        elif was is not None:
+            del self._alarm[key]
+            self.event(kind, ok_message, 2)
+
+    def _read(self):
+        try:
+            meas = self.plant.read()
+        except Exception as e:
+            self._condition("plant_read", f"plant read failed: {type(e).__name__}: {_reason(e)}: thrust zero",
+                            "plant", "")
+            return None
+        self._condition("plant_read", None, "plant", "plant read works again")
+        return meas
+
+    def _write(self, u) -> None:
+        try:
+            self.plant.write(u, self.dt)
+        except Exception as e:
+            self._condition("plant_write", f"plant write failed: {type(e).__name__}: {_reason(e)}", "plant", "")
+            return
+        self._condition("plant_write", None, "plant", "plant write works again")
+
+    def _internal_fault(self, where: str, e: BaseException) -> None:
+        self._faults += 1
+        alarm = f"control loop fault in {where}: {type(e).__name__}: {_reason(e)}"
+        if "fault" not in self._alarm:
+            try:
+                self.event("fault", alarm + " (contained; the loop goes on)", 4)
+            except Exception:
+                pass
+        self._alarm["fault"] = alarm
+        self._fault_until = time.monotonic() + FAULT_HOLD_S
 
     # Commands ------------------------------------------------------------------------------------------
-    def _apply(self, cmd: Command):
+    def _command_dict(self) -> dict:
+        return {"station": self._in_command, "previous": self._previous, "since_t": self._since_t}
+
+    def _take(self, station: str, how: str) -> None:
+        prev = self._in_command
+        self._previous, self._in_command, self._since_t = prev, station, self.t
+        if prev is None:
+            self.event("command", f"command taken by {station} ({how}; nobody was in command)", 3)
+        else:
+            self.event("command", f"command taken by {station} from {prev}: {prev} is no longer in command", 3)
+
+    def _apply(self, cmd: Command, superseded: bool = False):
         h = getattr(self, "_cmd_" + type(cmd).__name__, None)
         if h is None:
             raise Refused(400, f"unknown command {type(cmd).__name__}")
-        return h(cmd)
+        if isinstance(cmd, EStop):            # the e-stop always wins: any station, in command or not
+            return h(cmd)
+        station = str(getattr(cmd, "station", "api") or "api")
+        if isinstance(cmd, TakeCommand):
+            return h(cmd)
+        holder = self._in_command
+        if holder is not None and holder != station:
+            raise Refused(409, f"station {holder} is in command: take command first (POST /api/command/take)")
+        if superseded:
+            raise Refused(409, SUPERSEDED)
+        res = h(cmd)
+        if holder is None:                    # the first accepted command takes command implicitly
+            self._take(station, f"first command, {type(cmd).__name__}")
+        return res
+
+    def _cmd_TakeCommand(self, c: TakeCommand):
+        station = str(c.station or "api")
+        if self._in_command != station:
+            self._take(station, "take command")
+        return self._command_dict()
 
     def _pose(self):
         return self._snapshot.pose
 
     def _cmd_SetGoal(self, c: SetGoal):
         goal = (c.x, c.y, c.psi)
+        if self.estop:
+            raise Refused(409, LATCHED)
         if self.safe:
             raise Refused(409, "safe state: the remaining tugs have no force closure; accept returning tugs "
                                "(POST /api/tugs/{id}/accept) first")
@@ -232,7 +466,7 @@ class ControlLoop:
             raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
         try:
             if c.regulate:
-                self.autopilot.regulate(self.t, goal)
+                self.autopilot.regulate(self.t, goal, start=self._meas_pose)
                 plan = {"duration_s": 0.0, "regulate": True, "goal": list(goal), "slowed": False}
             else:
                 plan = self.autopilot.set_goal(self.t, self._meas_pose, goal).as_dict()
@@ -246,6 +480,8 @@ class ControlLoop:
         return plan
 
     def _cmd_Hold(self, c: Hold):
+        if self.estop:
+            raise Refused(409, LATCHED)
         p = self._meas_pose
         self.autopilot.regulate(self.t, p)
         self.goal, self.plan = tuple(p), None
@@ -305,10 +541,7 @@ class ControlLoop:
         self.autopilot.set_layout(layout, force=True)
         self.autopilot.set_mask(mask)
         self.plant.set_layout(layout)
-        if self.recorder is not None:
-            self.recorder.scene(self.t, self.scenario.hull.vertices.tolist(),
-                                [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha),
-                                  "u_max": t.u_max, "enabled": t.enabled} for t in tugs])
+        self._record_scene()
         self.event("layout", f"{what}: " + ("force closure kept" if ok else "FORCED without force closure"),
                    2 if ok else 4)
         return [self._tug_public(i) for i in range(len(self._tugs))]
@@ -355,70 +588,209 @@ class ControlLoop:
         return {"removed": c.id}
 
     def _cmd_ResetSim(self, c: ResetSim):
+        """Back to the scenario's start: a new timeline (t = 0) in a new recording file, the hold setpoint,
+        trajectory, velocity estimator and adaptive estimates re-initialised at the NEW pose (the measurement this
+        tick started with is the old pose: it is replaced by a fresh read). The latch and the commander stay."""
         if not isinstance(self.plant, SimPlant):
             raise Refused(409, "reset is only for the simulated plant")
+        if self.estop:
+            raise Refused(409, LATCHED)
+        self.event("reset", f"simulation reset to the scenario's start from {c.source}"
+                            + ("; this recording ends here" if self.recorder is not None else ""))
+        old = self.recorder
         self.plant.reset()
         self.plant.set_layout(self.scenario.layout)
         self._init_state()
-        self.event("reset", f"simulation reset to the scenario's start from {c.source}")
+        meas = self.plant.read()
+        p = tuple(float(a) for a in meas.pose)
+        self._meas_pose = p
+        self._reset_meas = meas           # this tick goes on with the new pose, not the one it read before
+        ap = self.autopilot
+        ap.regulate(self.t, p)            # hold where the barge now is
+        if ap.estimator is not None:
+            ap.estimator.reset(p)
+        if self.recorder_factory is not None:
+            self.recorder = None
+            if old is not None:
+                try:
+                    old.close()
+                except Exception as e:
+                    self.event("recording", f"closing the recording before the reset: {_reason(e)}", 3)
+            self._open_recorder("reset")
+        elif old is not None:             # no factory: one file, so stop recording rather than mix timelines
+            self.recorder = None
+            _close_quietly(old)
+            self._alarm["recording"] = "recording stopped: sim reset (no recorder factory to open a new file)"
+        self.event("reset", f"simulation reset to the scenario's start from {c.source}: holding at "
+                            f"({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg)")
         return {"t": self.t}
 
     # The tick ------------------------------------------------------------------------------------------
     def step(self) -> Snapshot:
-        """One tick (also callable directly, without the thread, e.g. in tests)."""
+        """One tick (also callable directly, without the thread, e.g. in tests). Never raises: a fault in any
+        part is contained (an alarm and an event) and a snapshot is published anyway."""
         t_start = time.perf_counter()
-        meas = self.plant.read()
-        self._meas_pose = meas.pose
-        live = getattr(meas, "tug_status", None)
-        if live is not None and len(live) == len(self._tugs):
-            self._live_update(meas)
-        # Commands see this tick's measurement; their answers are released only once this tick's snapshot is
-        # published, so a caller that reads the state after an answer sees the command's effect (e-stop: zero).
-        answers = []
+        self._answers = []
+        self._wrote = False
+        self._cmds_done = False
+        k0 = self.k
+        try:
+            snap = self._tick(t_start)
+        except Exception as e:
+            self._internal_fault("the tick", e)
+            snap = self._fallback(k0)
+        finally:
+            # Commands see this tick's measurement; their answers are released only once this tick's snapshot is
+            # published, so a caller that reads the state after an answer sees the command's effect (e-stop: zero).
+            answers, self._answers = self._answers, []
+            for fut, value, exc in answers:
+                try:
+                    if exc is not None:
+                        fut.set_exception(exc)
+                    else:
+                        fut.set_result(value)
+                except Exception:  # an already-resolved or cancelled future
+                    pass
+        return snap
+
+    def _fallback(self, k0: int) -> Snapshot:
+        """After a fault in the tick: zero thrust if nothing was written, time advanced, a snapshot published."""
+        if not self._cmds_done:  # the e-stop must get through even if the tick cannot
+            self._cmds_done = True
+            try:
+                self._commands()
+            except Exception as e:
+                self._internal_fault("the commands", e)
+        n = len(self._tugs)
+        if not self._wrote:
+            self._last_u = np.zeros(n)
+            self._write(self._last_u)
+        if self.k == k0:
+            self.t = (self.k + 1) * self.dt
+            self.k += 1
+        try:
+            snap = self._make_snapshot(None, self._last_u, self._last_meas)
+        except Exception as e:
+            self._internal_fault("the snapshot", e)
+            self._seq += 1
+            snap = replace(self._snapshot, t=self.t, seq=self._seq, wall_time=time.time(), mode=self.mode,
+                           estop=self.estop, alarms=tuple(self._alarms_now()), events=tuple(self._events),
+                           command=self._command_dict(), stats=self._stats())
+        self._snapshot = snap
+        return snap
+
+    def _take_batch(self) -> list:
+        batch = []
         while True:
             try:
-                cmd, fut = self._q.get_nowait()
+                batch.append(self._q.get_nowait())
             except queue.Empty:
-                break
-            if fut.set_running_or_notify_cancel():
-                try:
-                    answers.append((fut, self._apply(cmd), None))
-                except Refused as e:
-                    answers.append((fut, None, e))
-                except Exception as e:  # a bug must not kill the loop
-                    answers.append((fut, None, Refused(500, f"internal error: {type(e).__name__}: {e}")))
-        try:
-            return self._step_rest(t_start, meas, live)
-        finally:
-            for fut, value, exc in answers:
-                if exc is not None:
-                    fut.set_exception(exc)
-                else:
-                    fut.set_result(value)
+                return batch
 
-    def _step_rest(self, t_start: float, meas, live) -> Snapshot:
-        if (live is None and meas.tug_available is not None
-                and not np.array_equal(meas.tug_available, self._link)):
+    @staticmethod
+    def _coalesce_key(cmd):
+        st = getattr(cmd, "station", None)
+        if type(cmd) is SetGoal:
+            return ("goal", st)
+        if type(cmd) is SetTug:
+            return ("tug", st, cmd.id, cmd.force, cmd.snap_normal,
+                    tuple(getattr(cmd, f) is None for f in ("theta", "x", "y", "alpha", "u_max", "enabled")))
+        if type(cmd) is SetGains:
+            return ("gains", st, tuple(getattr(cmd, f) is None for f in ("kp", "kr", "gamma")))
+        return None
+
+    def _commands(self) -> None:
+        """Apply the queued commands, coalesced (see the module docstring). Between two other commands, only
+        the newest SetGoal per station is planned and only the newest SetTug (per tug, same fields) / SetGains
+        (same fields) is applied; the older SetTug / SetGains get the newest one's answer."""
+        batch = self._take_batch()
+        if not batch:
+            return
+        newest: dict = {}     # key -> index of the newest command with that key in the current segment
+        follow: dict = {}     # index -> the index whose answer it shares (SetTug / SetGains)
+        seg_start = 0
+        for i, (cmd, _) in enumerate(batch):
+            key = self._coalesce_key(cmd)
+            if key is None:
+                newest.clear()
+                seg_start = i
+                continue
+            j = newest.get(key)
+            if j is not None and j >= seg_start:
+                follow[j] = i
+            newest[key] = i
+        results: dict = {}    # index -> futures waiting for that command's outcome
+        answers = self._answers
+        for i, (cmd, fut) in enumerate(batch):
+            wanted = fut.set_running_or_notify_cancel()
+            j = follow.get(i)
+            if j is not None and type(cmd) is not SetGoal:
+                waiting = results.setdefault(j, [])   # answered with the newest one's outcome
+                if wanted:
+                    waiting.append(fut)
+                waiting.extend(results.pop(i, ()))
+                continue
+            waiting = results.pop(i, [])
+            if not wanted and not waiting:
+                continue
+            try:
+                value, exc = self._apply(cmd, superseded=j is not None), None
+            except Refused as e:
+                value, exc = None, e
+            except Exception as e:  # a bug must not kill the loop
+                value, exc = None, Refused(500, f"internal error: {type(e).__name__}: {e}")
+            if wanted:
+                answers.append((fut, value, exc))
+            for f in waiting:
+                answers.append((f, value, exc))
+
+    def _tick(self, t_start: float) -> Snapshot:
+        self._reset_meas = None
+        meas = self._read()
+        if meas is not None:
+            self._meas_pose = meas.pose
+            self._last_meas = meas
+        live = getattr(meas, "tug_status", None) if meas is not None else None
+        if live is not None and len(live) == len(self._tugs):
+            try:
+                self._live_update(meas)
+            except Exception as e:
+                self._internal_fault("the live link update", e)
+        self._cmds_done = True
+        self._commands()
+        if self._reset_meas is not None:  # a sim reset this tick: go on with the new pose
+            meas, live = self._reset_meas, None
+            self._last_meas = meas
+        self._check_recording()
+        if meas is not None and (live is None and meas.tug_available is not None
+                                 and not np.array_equal(meas.tug_available, self._link)):
             self._link_change(np.asarray(meas.tug_available, dtype=bool))
         ap = self.autopilot
         n = len(self._tugs)
-        if self.estop or self._blind or (self.safe and (self._safe_zero or not ap.mask.any())):
+        tick = None
+        if meas is None or self.estop or self._blind or (self.safe and (self._safe_zero or not ap.mask.any())):
             u = np.zeros(n)
-            if ap.estimator is not None:
+            if meas is not None and ap.estimator is not None:
                 ap.estimator.update(meas.pose)
-            tick = None
         else:
-            tick = ap.tick(self.t, meas.pose, meas.velocity)
-            u = tick.thrust
-        self.plant.write(u, self.dt)
+            try:
+                tick = ap.tick(self.t, meas.pose, meas.velocity)
+                u = np.asarray(tick.thrust, dtype=float)
+                if u.shape != (n,) or not np.all(np.isfinite(u)):
+                    raise ValueError(f"thrust {u.tolist()} is not {n} finite numbers")
+            except Exception as e:
+                self._internal_fault("the autopilot", e)
+                tick, u = None, np.zeros(n)
+        self._write(u)
+        self._wrote = True
         self._last_u = u
-        snap = self._make_snapshot(tick, u, meas)
+        snap = self._make_snapshot(tick, u, meas if meas is not None else self._last_meas)
         self._snapshot = snap
         if self.recorder is not None:
-            self.recorder.control(snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
-                                  snap.wrench_allocated, u, snap.drag_estimate,
-                                  available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
-                                  goal=None if self.goal is None else list(self.goal), **self._live_record())
+            self._record("control", snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
+                         snap.wrench_allocated, u, snap.drag_estimate,
+                         available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
+                         goal=None if self.goal is None else list(self.goal), **self._live_record())
         self.t = (self.k + 1) * self.dt
         self.k += 1
         el = time.perf_counter() - t_start
@@ -427,6 +799,14 @@ class ControlLoop:
             w = self._tick_times[: min(self.k, self._tick_times.size)]
             self._p50, self._p99 = (float(a) * 1e3 for a in np.percentile(w, [50, 99]))
         return snap
+
+    def _stats(self) -> LoopStats:
+        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize(), self._missed)
+
+    def _alarms_now(self) -> list[str]:
+        if "fault" in self._alarm and time.monotonic() > self._fault_until:
+            del self._alarm["fault"]
+        return list(self._alarm.values())
 
     def _link_change(self, link: np.ndarray) -> None:
         lost = np.flatnonzero(self._link & ~link).tolist()
@@ -485,6 +865,7 @@ class ControlLoop:
             alarms.append("thrust saturated: " + ", ".join(str(t.id) for t in tugs if t.saturated))
         if self._live_status is not None:
             alarms.extend(self._live_alarms(tugs))
+        alarms.extend(self._alarms_now())
         margin = ap.closure_margin
         self._seq += 1
         return Snapshot(
@@ -493,9 +874,10 @@ class ControlLoop:
             wrench_command=tuple(float(a) for a in wc), wrench_allocated=tuple(float(a) for a in wa),
             drag_estimate=tuple(ap.controller.th_hat), tugs=tugs, closure=closure, closure_margin=float(margin),
             alarms=tuple(alarms), plan=self.plan,
-            stats=LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize()),
+            stats=self._stats(),
             events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
             plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
+            command=self._command_dict(), wall_time=time.time(),
         )
 
     # Live tugs ---------------------------------------------------------------------------------------------
@@ -661,19 +1043,36 @@ class ControlLoop:
         return out
 
     def _run(self) -> None:
+        """Tick on absolute deadlines. Never exits on an exception (only on stop())."""
         pc = time.perf_counter
         dt = self.dt
         t0 = pc()
         k = 0
         while not self._stop.is_set():
-            deadline = t0 + k * dt
-            now = pc()
-            if now < deadline:
-                time.sleep(deadline - now)
-            elif now > deadline + 0.5 * dt:
-                self._late += 1  # started late
-            self.step()
-            k += 1
-            if pc() > t0 + (k + 1) * dt:  # a whole period behind: re-anchor and count it, never absorb silently
-                self._late += 1
+            try:
+                deadline = t0 + k * dt
+                now = pc()
+                if now < deadline:
+                    time.sleep(deadline - now)
+                elif now > deadline + 0.5 * dt:
+                    self._late += 1  # started late
+                self.step()
+                k += 1
+                now = pc()
+                if now > t0 + (k + 1) * dt:
+                    # A whole period behind: every deadline from t0 + k dt up to now passed without its tick
+                    # starting on time. Count each of them, then re-anchor (the next tick starts now).
+                    missed = int((now - t0) / dt) - k + 1
+                    self._late += missed
+                    self._missed += missed
+                    if missed >= 10:
+                        self.event("loop", f"control loop fell {missed} periods ({missed * dt:.2f} s) behind: "
+                                           f"schedule re-anchored", 3)
+                    t0, k = now, 0
+            except Exception as e:  # pragma: no cover - step() contains its own faults; this is the last net
+                try:
+                    self._internal_fault("the schedule", e)
+                except Exception:
+                    pass
+                time.sleep(dt)
                 t0, k = pc(), 0

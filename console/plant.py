@@ -45,6 +45,12 @@ class Plant(ABC):
     def close(self) -> None:
         pass
 
+    def fail_safe(self) -> None:
+        """Put the vessel in its safe state now (live tugs: zero thrust setpoints, kept up until the loop writes
+        again). Called from ANOTHER thread (the watchdog) when the loop has stalled or died, so it must be
+        thread-safe and must not wait for the loop. The default does nothing (a simulator just stops moving
+        when the loop stops writing)."""
+
 
 class SimPlant(Plant):
     kind = "sim"

@@ -111,8 +111,13 @@ class Autopilot:
         self.trajectory = plan.trajectory
         return plan
 
-    def regulate(self, t: float, goal) -> None:
-        """Regulate at `goal` (Section VI: dP_d = ddP_d = 0)."""
+    def regulate(self, t: float, goal, *, start=None) -> None:
+        """Regulate at `goal` (Section VI: dP_d = ddP_d = 0).
+
+        With `start` (the pose the barge is at, at rest) the goal is checked against the swarm's capability like
+        a planned goal: the wrench the regulator demands at the start (eq (14) with the goal error,
+        `regulation_demand`) must lie in the attainable set, else Unreachable with the reason. Without `start`
+        (holding where the barge is) there is nothing to check."""
         g = np.asarray(goal, dtype=float).reshape(-1)
         if g.size != 3 or not np.all(np.isfinite(g)):
             raise Unreachable(f"goal: expected three finite numbers [x, y, psi], got {g.tolist()}")
@@ -120,7 +125,36 @@ class Autopilot:
             xmin, xmax, ymin, ymax = self.workspace
             if not (xmin <= g[0] <= xmax and ymin <= g[1] <= ymax):
                 raise Unreachable(f"goal ({g[0]:g}, {g[1]:g}) m is outside the workspace")
+        if start is not None:
+            self.check_regulation(start, g)
         self.trajectory = Trajectory.hold(g, t)
+
+    def regulation_demand(self, pose, goal) -> np.ndarray:
+        """The body-frame wrench (14) asks for when regulating at `goal` from `pose` at rest:
+        u_net = -(1 + k_r k_p) e_p (nu = 0, dP_d = ddP_d = 0). No controller state changes."""
+        ctl = self.controller
+        x, y, psi = (float(a) for a in np.asarray(pose, dtype=float).reshape(3))
+        xd, yd, psid = (float(a) for a in np.asarray(goal, dtype=float).reshape(3))
+        c, s = np.cos(psi), np.sin(psi)
+        ex, ey = x - xd, y - yd
+        ep = np.array([c * ex + s * ey, -s * ex + c * ey, float(np.angle(np.exp(1j * (psi - psid))))])
+        return -(1.0 + ctl.kr * ctl.kp) * ep
+
+    def check_regulation(self, pose, goal) -> float:
+        """Raise Unreachable unless the regulator's demand at the start lies in the attainable set; returns the
+        fraction of capability it needs (1.0 = on the boundary)."""
+        if not self.attainable.closure:
+            raise Unreachable("the swarm has no force closure: some wrench directions cannot be produced at all")
+        w = self.regulation_demand(pose, goal)
+        lim = float(self.attainable.scale_limit(w))
+        util = 0.0 if np.isinf(lim) else (np.inf if lim <= 0.0 else 1.0 / lim)
+        if util > 1.0 + 1e-12:
+            raise Unreachable(
+                f"the swarm cannot regulate to this goal from here: the regulator would demand "
+                f"{util:.0%} of capability at the start ({float(np.hypot(w[0], w[1])):.0f} N, {abs(w[2]):.0f} N m); "
+                f"plan a trajectory (regulate false) or choose a nearer goal"
+            )
+        return util
 
     # The step -----------------------------------------------------------------------------------------
     def tick(self, t: float, pose, velocity=None) -> Tick:
