@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import asyncio
 from concurrent.futures import Future as ConcurrentFuture
-import hmac
 import json
 import math
+import time
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -25,8 +25,10 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from engine import consequence_analysis, effectiveness_matrix
 
-from .commands import (AddTug, EStop, EStopReset, Hold, Refused, RemoveTug, ResetSim, SetGains, SetGoal, SetTug)
-from .commands import AcceptTug, ArmAll, DisarmAll
+from .auth import COOKIE, Auth
+from .commands import (AcceptTug, AddTug, ArmAll, DisarmAll, EStop, EStopReset, Hold, Refused, RemoveTug, ResetSim,
+                       SetGains, SetGoal, SetTug, TakeCommand)
+from .guard import FrontDoor
 
 __all__ = ["create_app"]
 
@@ -76,28 +78,39 @@ def _err(status: int, reason: str, **extra) -> JSONResponse:
     return JSONResponse({"error": reason, **extra}, status_code=status)
 
 
-def create_app(loop, *, token: str, require_token_for_reads: bool = False, recordings_dir: Path | None = None,
-               command_timeout_s: float = 2.0, replay=None, viewer_port=None, web_dir: Path | None = None,
-               slow_command_timeout_s: float = 10.0) -> FastAPI:
-    """The API app. `replay(path) -> dict` loads a recording into the viewer (None: no viewer);
-    `viewer_port()` tells where the Viser viewer listens; `web_dir` is served at / (the dashboard)."""
+def create_app(loop, *, token: str | None = None, auth: Auth | None = None, require_token_for_reads: bool = False,
+               recordings_dir: Path | None = None, command_timeout_s: float = 2.0, replay=None, viewer_port=None,
+               web_dir: Path | None = None, slow_command_timeout_s: float = 10.0, watchdog=None, scene=None,
+               front_door: dict | None = None) -> FastAPI:
+    """The API app, behind the `FrontDoor` (Host, credentials before bodies, body size, rates, stream bounds).
+    `auth` (or just `token`) says who is asking; `replay(path, station) -> dict` loads a recording into that
+    station's viewer clients (None: no viewer); `viewer_port()` tells where viser listens internally; `scene`
+    (a LiveScene) is relayed at /viewer/; `watchdog` (console.watchdog.Watchdog) turns a stalled loop into 503s;
+    `web_dir` is served at / (the dashboard)."""
+    if auth is None:
+        if token is None:
+            raise ValueError("create_app needs auth= or token=")
+        auth = Auth(token)
     app = FastAPI(title="Tugswarm console API", version="0.1.0",
                   description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
-                              "deg as named, s, N, N m. Mutating endpoints need a bearer token.")
-    bearer = HTTPBearer(auto_error=False)
+                              "deg as named, s, N, N m. Mutating endpoints need the operator's credential "
+                              "(Authorization: Bearer <token>, or the dashboard's session cookie) and command "
+                              "authority (POST /api/command/take); the e-stop needs only the credential.")
+    bearer = HTTPBearer(auto_error=False)  # declared for the OpenAPI's security scheme; Auth does the checking
 
-    def _check(cred: HTTPAuthorizationCredentials | None) -> None:
-        if cred is None or cred.scheme.lower() != "bearer":
-            raise _Unauthorized("missing bearer token (Authorization: Bearer <token>)")
-        if not hmac.compare_digest(cred.credentials.encode(), token.encode()):
-            raise _Unauthorized("wrong token")
+    def _station(request) -> str:
+        st = auth.station_of(request)
+        if st is None:
+            raise _Unauthorized(auth.credential_problem(request) or "not signed in")
+        return st
 
-    async def need_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:  # async: no threadpool hop
-        _check(cred)
+    async def need_token(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> str:
+        return _station(request)  # async: no threadpool hop
 
-    async def read_token(cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+    async def read_token(request: Request, cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
         if require_token_for_reads:
-            _check(cred)
+            _station(request)
+
 
     @app.exception_handler(_Unauthorized)
     async def _unauth(request: Request, exc: "_Unauthorized"):
@@ -122,6 +135,10 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
         return _err(exc.status, exc.reason)
 
     async def run(cmd) -> Any:
+        if watchdog is not None and not isinstance(cmd, EStop):
+            ws = watchdog.status()
+            if not ws.ok:
+                raise Refused(503, f"control loop stalled: {ws.reason}")
         fut = loop.submit(cmd)
         try:
             res = await asyncio.wait_for(asyncio.wrap_future(fut), command_timeout_s)
@@ -135,10 +152,25 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
                 raise Refused(504, "the tugs did not answer in time (see /api/state for their last ACK)") from None
         return res
 
+    def _watch() -> dict:
+        if watchdog is None:
+            return {"ok": True, "reason": None, "age_s": max(0.0, time.time() - loop.snapshot.wall_time)}
+        ws = watchdog.status()
+        return {"ok": ws.ok, "reason": ws.reason, "age_s": ws.age_s}
+
+    def state_dict() -> dict:
+        return loop.snapshot.as_dict() | {"watchdog": _watch()}
+
     # Reads -------------------------------------------------------------------------------------------
-    @app.get("/api/state", dependencies=[Depends(read_token)], summary="The loop's latest snapshot")
-    async def state() -> dict:
-        return loop.snapshot.as_dict()
+    @app.get("/api/state", dependencies=[Depends(read_token)],
+             summary="The loop's latest snapshot; 503 (with the last snapshot and its age) if the loop stalled")
+    async def state():
+        d = state_dict()
+        if not d["watchdog"]["ok"]:
+            w = d["watchdog"]
+            return JSONResponse({"error": f"control loop stalled: {w['reason']}", "stalled": True,
+                                 "age_s": w["age_s"], "state": d}, status_code=503)
+        return d
 
     @app.get("/api/tugs", dependencies=[Depends(read_token)], summary="The tug set")
     async def tugs() -> list[dict]:
@@ -163,84 +195,96 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
     async def scenario() -> dict:
         return loop.scenario.to_dict()
 
+    # Command authority -------------------------------------------------------------------------------
+    @app.get("/api/command", dependencies=[Depends(read_token)],
+             summary="Which station is in command (and `you`: the caller's station, if signed in)")
+    async def command(request: Request) -> dict:
+        return dict(loop.snapshot.command) | {"you": auth.station_of(request)}
+
+    @app.post("/api/command/take", summary="Take command from whichever station has it (an event and an alarm "
+                                           "on the station that lost it)")
+    async def take_command(st: str = Depends(need_token)) -> dict:
+        return await run(TakeCommand(station=st, source=st))
+
     # Commands ----------------------------------------------------------------------------------------
-    @app.post("/api/goal", dependencies=[Depends(need_token)],
-              summary="Plan from the current state to a goal; 422 with the reason if refused")
-    async def goal(g: GoalIn) -> dict:
-        return await run(SetGoal(x=g.x, y=g.y, psi=math.radians(g.psi_deg), regulate=g.regulate))
+    @app.post("/api/goal", summary="Plan from the current state to a goal; 422 with the reason if refused, "
+                                   "409 if another station is in command or the e-stop is latched")
+    async def goal(g: GoalIn, st: str = Depends(need_token)) -> dict:
+        return await run(SetGoal(x=g.x, y=g.y, psi=math.radians(g.psi_deg), regulate=g.regulate, station=st,
+                                 source=st))
 
-    @app.post("/api/hold", dependencies=[Depends(need_token)], summary="Regulate at the current pose")
-    async def hold() -> dict:
-        return await run(Hold())
+    @app.post("/api/hold", summary="Regulate at the current pose")
+    async def hold(st: str = Depends(need_token)) -> dict:
+        return await run(Hold(station=st, source=st))
 
-    @app.post("/api/estop", dependencies=[Depends(need_token)], summary="Zero every thrust next tick; latches")
-    async def estop() -> dict:
-        return await run(EStop())
+    @app.post("/api/estop", summary="Zero every thrust next tick; latches. Any signed-in station, always")
+    async def estop(st: str = Depends(need_token)) -> dict:
+        return await run(EStop(station=st, source=st))
 
-    @app.post("/api/estop/reset", dependencies=[Depends(need_token)], summary="Release the e-stop and hold")
-    async def estop_reset() -> dict:
-        return await run(EStopReset())
+    @app.post("/api/estop/reset", summary="Release the e-stop and hold (the station in command)")
+    async def estop_reset(st: str = Depends(need_token)) -> dict:
+        return await run(EStopReset(station=st, source=st))
 
-    @app.post("/api/gains", dependencies=[Depends(need_token)], summary="Set controller gains")
-    async def gains(g: GainsIn) -> dict:
-        return await run(SetGains(kp=g.kp, kr=g.kr, gamma=None if g.gamma is None else tuple(g.gamma)))
+    @app.post("/api/gains", summary="Set controller gains")
+    async def gains(g: GainsIn, st: str = Depends(need_token)) -> dict:
+        return await run(SetGains(kp=g.kp, kr=g.kr, gamma=None if g.gamma is None else tuple(g.gamma),
+                                  station=st, source=st))
 
     def _rad(v):
         return None if v is None else math.radians(v)
 
-    @app.post("/api/tugs", dependencies=[Depends(need_token)], status_code=201,
+    @app.post("/api/tugs", status_code=201,
               summary="Add a tug; 409 if the layout would lose force closure (unless force)")
-    async def add_tug(t: TugIn) -> dict:
+    async def add_tug(t: TugIn, st: str = Depends(need_token)) -> dict:
         if t.theta_deg is None and (t.x is None or t.y is None):
             raise Refused(422, "give theta_deg, or both x and y")
         r = await run(AddTug(theta=_rad(t.theta_deg), x=t.x, y=t.y, alpha=_rad(t.alpha_deg), u_max=t.u_max,
-                             force=t.force))
+                             force=t.force, station=st, source=st))
         return r.as_dict()
 
-    @app.put("/api/tugs/{tug_id}", dependencies=[Depends(need_token)],
-             summary="Change a tug; 409 if the layout would lose force closure (unless force)")
-    async def put_tug(tug_id: int, t: TugPatch) -> dict:
+    @app.put("/api/tugs/{tug_id}", summary="Change a tug; 409 if the layout would lose force closure (unless force)")
+    async def put_tug(tug_id: int, t: TugPatch, st: str = Depends(need_token)) -> dict:
         r = await run(SetTug(id=tug_id, theta=_rad(t.theta_deg), x=t.x, y=t.y, alpha=_rad(t.alpha_deg),
                              u_max=t.u_max, enabled=t.enabled, force=t.force,
-                             snap_normal=t.theta_deg is not None and t.alpha_deg is None))
+                             snap_normal=t.theta_deg is not None and t.alpha_deg is None, station=st, source=st))
         return r.as_dict()
 
-    @app.delete("/api/tugs/{tug_id}", dependencies=[Depends(need_token)],
+    @app.delete("/api/tugs/{tug_id}",
                 summary="Remove a tug; 409 if the layout would lose force closure (unless force)")
-    async def delete_tug(tug_id: int, force: bool = False) -> dict:
-        return await run(RemoveTug(id=tug_id, force=force))
+    async def delete_tug(tug_id: int, st: str = Depends(need_token), force: bool = False) -> dict:
+        return await run(RemoveTug(id=tug_id, force=force, station=st, source=st))
 
-    @app.post("/api/sim/reset", dependencies=[Depends(need_token)], summary="Reset the simulation")
-    async def sim_reset() -> dict:
-        return await run(ResetSim())
+    @app.post("/api/sim/reset", summary="Reset the simulation to the scenario's start (refused while the e-stop "
+                                        "is latched); starts a new recording file")
+    async def sim_reset(st: str = Depends(need_token)) -> dict:
+        return await run(ResetSim(station=st, source=st))
 
     # Live tugs (serve --live): 409 on the simulated plant ------------------------------------------------------
-    @app.post("/api/arm", dependencies=[Depends(need_token)],
+    @app.post("/api/arm",
               summary="Arm every tug (MAV_CMD_COMPONENT_ARM_DISARM, COMMAND_ACK with retries); LOST tugs skipped")
-    async def arm_all() -> dict:
-        return await run(ArmAll())
+    async def arm_all(st: str = Depends(need_token)) -> dict:
+        return await run(ArmAll(station=st, source=st))
 
-    @app.post("/api/disarm", dependencies=[Depends(need_token)],
-              summary="Disarm every tug (force=true: even if a tug objects); LOST tugs skipped")
-    async def disarm_all(force: bool = False) -> dict:
-        return await run(DisarmAll(force=force))
+    @app.post("/api/disarm", summary="Disarm every tug (force=true: even if a tug objects); LOST tugs skipped")
+    async def disarm_all(st: str = Depends(need_token), force: bool = False) -> dict:
+        return await run(DisarmAll(force=force, station=st, source=st))
 
-    @app.post("/api/tugs/{tug_id}/accept", dependencies=[Depends(need_token)],
+    @app.post("/api/tugs/{tug_id}/accept",
               summary="Let a tug whose link came back rejoin the allocation (re-armed if the fleet is armed)")
-    async def accept_tug(tug_id: int) -> dict:
-        return await run(AcceptTug(id=tug_id))
+    async def accept_tug(tug_id: int, st: str = Depends(need_token)) -> dict:
+        return await run(AcceptTug(id=tug_id, station=st, source=st))
 
-    @app.get("/api/stream", summary="Server-sent events: the state at `hz` (default 10) per second",
+    @app.get("/api/stream", summary="Server-sent events: the state at `hz` (default 10) per second; while the "
+                                    "loop is stalled, its last state with watchdog.ok false, at 1 Hz",
              response_class=StreamingResponse)
-    async def stream(request: Request, hz: float = 10.0, token_q: str | None = Query(None, alias="token"),
-                     cred: HTTPAuthorizationCredentials | None = Depends(bearer)):
-        # EventSource cannot send headers: the token may come as ?token= (needed only beyond loopback).
+    async def stream(request: Request, hz: float = 10.0, token_q: str | None = Query(None, alias="token")):
+        # EventSource cannot send headers: the dashboard's cookie, or ?token= (needed only beyond loopback).
         if require_token_for_reads:
             if token_q is not None:
-                if not hmac.compare_digest(token_q.encode(), token.encode()):
+                if not auth.token_ok(token_q):
                     raise _Unauthorized("wrong token")
             else:
-                _check(cred)
+                _station(request)
         if not (math.isfinite(hz) and 0.5 <= hz <= 50.0):
             raise Refused(422, "hz: must be between 0.5 and 50")
         period = 1.0 / hz
@@ -250,11 +294,16 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
             yield "retry: 1000\n\n"
             clock = asyncio.get_running_loop().time
             nxt = clock()
+            stale_sent = -math.inf
             while not await request.is_disconnected():
                 snap = loop.snapshot
+                w = _watch()
                 if snap.seq != last:
                     last = snap.seq
-                    yield encoded(snap)
+                    yield encoded(snap, w)
+                elif not w["ok"] and clock() - stale_sent >= 1.0:  # a stalled loop is said, not silent
+                    stale_sent = clock()
+                    yield "data: " + json.dumps(snap.as_dict() | {"watchdog": w}, separators=(",", ":")) + "\n\n"
                 # Absolute deadlines: the rate is `hz`, not 1 / (period + the time spent sending).
                 nxt += period
                 delay = nxt - clock()
@@ -267,24 +316,49 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
 
     _enc_cache: dict = {"seq": None, "data": ""}
 
-    def encoded(snap) -> str:
+    def encoded(snap, w) -> str:
         # One encoding per snapshot, shared by every connected dashboard.
         if _enc_cache["seq"] != snap.seq:
-            _enc_cache["data"] = "data: " + json.dumps(snap.as_dict(), separators=(",", ":")) + "\n\n"
+            _enc_cache["data"] = "data: " + json.dumps(snap.as_dict() | {"watchdog": w},
+                                                       separators=(",", ":")) + "\n\n"
             _enc_cache["seq"] = snap.seq
         return _enc_cache["data"]
 
-    @app.get("/api/session", dependencies=[Depends(need_token)], summary="Check a token (200 if it is right)")
-    async def session() -> dict:
-        return {"ok": True}
+    # Sign-in -------------------------------------------------------------------------------------------
+    @app.post("/api/session", summary="Sign in with the token (Authorization: Bearer): sets the dashboard's "
+                                      "session cookie (HttpOnly, SameSite=Strict); the session is a station")
+    async def sign_in(request: Request) -> JSONResponse:
+        cred = auth.bearer(request)
+        if not auth.token_ok(cred):
+            raise _Unauthorized("wrong token" if cred else "missing bearer token (Authorization: Bearer <token>)")
+        auth.end_session(request.cookies.get(COOKIE))
+        s = auth.new_session()
+        r = JSONResponse({"ok": True, "station": s.station})
+        r.set_cookie(COOKIE, s.sid, httponly=True, samesite="strict", path="/")
+        return r
+
+    @app.get("/api/session", summary="Who am I: 200 with the station when signed in (cookie or token), else 401")
+    async def session(st: str = Depends(need_token)) -> dict:
+        return {"ok": True, "station": st}
+
+    @app.delete("/api/session", summary="Sign out (the session cookie is cleared)")
+    async def sign_out(request: Request) -> JSONResponse:
+        auth.end_session(request.cookies.get(COOKIE))
+        r = JSONResponse({"ok": True})
+        r.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict")
+        return r
 
     @app.get("/api/viewer", dependencies=[Depends(read_token)], summary="Where the 3D viewer runs")
     async def viewer(request: Request) -> dict:
         port = viewer_port() if viewer_port is not None else None
         if port is None:
             return {"url": None}
-        host = request.url.hostname or "127.0.0.1"
-        return {"url": f"http://{host}:{port}/", "port": port}
+        host = request.headers.get("host") or f"127.0.0.1:{request.url.port}"
+        return {"url": f"http://{host}/viewer/", "port": request.url.port, "internal_port": port}
+
+    if scene is not None:
+        from .viewer_proxy import viewer_router
+        app.include_router(viewer_router(scene, auth))
 
     if recordings_dir is not None:
         from .recordings_api import recordings_router
@@ -304,7 +378,10 @@ def create_app(loop, *, token: str, require_token_for_reads: bool = False, recor
 
     if web_dir is not None and Path(web_dir).is_dir():
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")
-    return app
+    app.state.auth = auth
+    guarded = FrontDoor(app, auth, **(front_door or {}))
+    guarded.api = app  # the FastAPI app inside (routes, OpenAPI)
+    return guarded
 
 
 class _Unauthorized(Exception):

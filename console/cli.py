@@ -71,9 +71,14 @@ def _parser() -> argparse.ArgumentParser:
                    help=f"thrust allocator: {', '.join(sorted(ALLOCATORS))} (default: the scenario's)")
     v.add_argument("--host", default="127.0.0.1", help="bind address (default: 127.0.0.1, loopback only)")
     v.add_argument("--allow-remote", action="store_true",
-                   help="allow binding beyond loopback (then reads need the token too)")
+                   help="allow binding beyond loopback (then reads and the viewer need the credential too)")
     v.add_argument("--api-port", type=int, default=8000, metavar="PORT", help="REST API and dashboard (default: 8000)")
-    v.add_argument("--viewer-port", type=int, default=8080, metavar="PORT", help="Viser 3D viewer (default: 8080)")
+    v.add_argument("--viewer-port", type=int, default=0, metavar="PORT",
+                   help="the Viser 3D viewer's internal port, on 127.0.0.1 only (default: 0, any free port); "
+                        "browsers open it at http://HOST:API_PORT/viewer/, where the credential is checked")
+    v.add_argument("--allow-host", action="append", metavar="NAME",
+                   help="also accept this Host name (e.g. the DNS name operators use with --allow-remote); "
+                        "requests naming any other host are refused (DNS rebinding). Repeatable")
     v.add_argument("--token-file", metavar="FILE", help="read the API token from FILE (unless $TUGSWARM_TOKEN is set)")
     v.add_argument("--recordings", default="recordings", metavar="DIR", help="where runs are recorded (default: recordings)")
     v.add_argument("--no-record", action="store_true", help="do not record")

@@ -14,7 +14,8 @@ __all__ = ["recordings_router"]
 
 
 def recordings_router(store: RecordingStore, *, need_token, read_token, active: Callable[[], set[str]] = set,
-                      replay: Callable[[str], dict] | None = None) -> APIRouter:
+                      replay: Callable[[str, str], dict] | None = None) -> APIRouter:
+    """`replay(path, station)` shows a recording in that station's viewer clients only."""
     r = APIRouter()
 
     def _resolve(name: str):
@@ -49,12 +50,12 @@ def recordings_router(store: RecordingStore, *, need_token, read_token, active: 
             raise HTTPException(400 if isinstance(e, BadName) else 404, str(e)) from None
         return {"deleted": name}
 
-    @r.post("/api/replay/{name}", dependencies=[Depends(need_token)],
-            summary="Load a recording into the 3D viewer for replay")
-    async def replay_endpoint(name: str) -> dict:
+    @r.post("/api/replay/{name}",
+            summary="Replay a recording in the caller's own viewer clients (other viewers stay live)")
+    async def replay_endpoint(name: str, station: str = Depends(need_token)) -> dict:
         p = _resolve(name)
         if replay is None:
             raise HTTPException(409, "no viewer is running (serve was started with --no-viewer)")
-        return await asyncio.to_thread(replay, str(p))
+        return await asyncio.to_thread(replay, str(p), station)
 
     return r

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ipaddress
 import os
 import secrets
 import signal
@@ -11,7 +10,10 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread"]
+from .auth import is_loopback
+
+__all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
+           "close_services", "uvicorn_config"]
 
 #: The dashboard's assets: web/ beside the packages (a source checkout or an editable install).
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
@@ -19,15 +21,6 @@ WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 
 class ServeError(Exception):
     """A start-up problem (busy port, bad token file, ...): printed as one line."""
-
-
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
 
 
 def resolve_token(token_file: str | None = None) -> tuple[str, str]:
@@ -70,7 +63,7 @@ class ApiThread:
 
         self.port = free_port(host) if port is None else port
         self.base = f"http://{host}:{self.port}"
-        self.server = uvicorn.Server(uvicorn.Config(app, host=host, port=self.port, log_level="warning",
+        self.server = uvicorn.Server(uvicorn_config(app, host, self.port, log_level="warning",
                                                     timeout_graceful_shutdown=graceful_s))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn", daemon=True)
         self.thread.start()
@@ -108,19 +101,26 @@ def check_port_free(host: str, port: int, what: str) -> None:
 @dataclass
 class Services:
     loop: object
-    recorder: object | None
+    recorder: object | None   # the first recording (the loop may have moved on to a new file: loop.recorder)
     scene: object | None
     app: object
     token: str
+    watchdog: object | None = None
+    auth: object | None = None
 
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
-          allocator=None, live=None):
-    """Start the loop (and recorder, scene); return the pieces. The caller runs uvicorn and closes them
-    (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant: close it with `loop.plant.close()`)."""
+          allocator=None, live=None, api_port=None, allow_hosts=(), front_door=None):
+    """Start the loop (and recorder, scene, watchdog); return the pieces. The caller runs uvicorn and closes them
+    with `close_services` (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant).
+
+    The viewer's viser server listens on loopback only (`viewer_port`, 0 = any free port); browsers and
+    websocket clients reach it through the API's `/viewer/`, where the credential and Origin are checked."""
     from .api import create_app
+    from .auth import Auth, console_hosts
     from .loop import ControlLoop
     from .recording import Recorder, RecordingError, default_recording_path
+    from .watchdog import Watchdog
 
     plant = None
     if live is not None:
@@ -132,39 +132,76 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             plant = MavlinkPlant(live, scenario)
         except (FleetError, EndpointError) as e:
             raise ServeError(str(e)) from None
+    config = scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"} | (
+        {} if live is None else {"mode": "serve-live", "fleet": live.name, "fleet_file": live.source})
+
+    def new_recorder():
+        # A fresh file each time: at start, after a sim reset, and when recording resumes after a failure.
+        return Recorder(default_recording_path(recordings_dir, prefix=f"serve-{scenario.name}"), config)
+
     rec = None
     if record:
         try:
-            path = default_recording_path(recordings_dir, prefix=f"serve-{scenario.name}")
-            rec = Recorder(path, scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"} | (
-                {} if live is None else {"mode": "serve-live", "fleet": live.name, "fleet_file": live.source}))
+            rec = new_recorder()
         except RecordingError as e:
             if plant is not None:
                 plant.close()
             raise ServeError(str(e)) from None
-    loop = ControlLoop(scenario, rate_hz=rate_hz, recorder=rec, allocator=allocator, plant=plant)
+    loop = ControlLoop(scenario, rate_hz=rate_hz, recorder=rec, allocator=allocator, plant=plant,
+                       recorder_factory=new_recorder if record else None)
     scene = None
+    watchdog = None
     try:
         if viewer:
             from .scene import LiveScene, SceneError
             try:
-                scene = LiveScene(loop, host=host, port=viewer_port, recordings_dir=recordings_dir)
+                scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir)
             except SceneError as e:
                 raise ServeError(str(e)) from None
         loop.start()
+        watchdog = Watchdog(loop).start()
         if scene is not None:
             scene.start()
     except BaseException:
+        if watchdog is not None:
+            watchdog.stop()
         loop.stop()
         loop.plant.close()
-        if rec is not None:
-            rec.close()
+        if loop.recorder is not None:
+            loop.recorder.close()
         raise
-    app = create_app(loop, token=token, require_token_for_reads=not is_loopback(host),
-                     recordings_dir=Path(recordings_dir),
-                     replay=None if scene is None or not hasattr(scene, "replay") else scene.replay,
-                     viewer_port=None if scene is None else (lambda: scene.port), web_dir=WEB_DIR)
-    return Services(loop, rec, scene, app, token)
+    auth = Auth(token, hosts=console_hosts(host, tuple(allow_hosts)), ports=None if not api_port else {api_port},
+                loopback_bind=is_loopback(host))
+    app = create_app(loop, auth=auth, require_token_for_reads=not is_loopback(host),
+                     recordings_dir=Path(recordings_dir), watchdog=watchdog, scene=scene,
+                     replay=None if scene is None else (lambda path, station: scene.replay(path, station=station)),
+                     viewer_port=None if scene is None else (lambda: scene.port), web_dir=WEB_DIR,
+                     front_door=front_door)
+    return Services(loop, loop.recorder, scene, app, token, watchdog, auth)
+
+
+def close_services(svc: "Services") -> None:
+    """Stop what `build` started, in order: viewer, watchdog, loop, plant, recording."""
+    if svc.scene is not None:
+        svc.scene.stop()
+    if svc.watchdog is not None:
+        svc.watchdog.stop()
+    svc.loop.stop()
+    svc.loop.plant.close()
+    rec = svc.loop.recorder
+    if rec is not None:
+        rec.close()
+
+
+def uvicorn_config(app, host: str, port: int, **kw):
+    """uvicorn with the console's connection limits: request headers within 10 s (slowloris), idle keep-alive
+    connections closed after 5 s, at most 128 connections at once (503 beyond)."""
+    import uvicorn
+
+    from .guard import GuardedH11Protocol
+
+    return uvicorn.Config(app, host=host, port=port, http=GuardedH11Protocol, ws="websockets-sansio",
+                          timeout_keep_alive=5, limit_concurrency=128, **kw)
 
 
 def serve(a) -> int:
@@ -189,12 +226,13 @@ def serve(a) -> int:
     token, source = resolve_token(a.token_file)
     check_port_free(a.host, a.api_port, "api")
     if not a.no_viewer:
-        check_port_free(a.host, a.viewer_port, "viewer")
+        check_port_free("127.0.0.1", a.viewer_port, "viewer")
     svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
-                record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet)
+                record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet,
+                api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()))
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
-        cfg = uvicorn.Config(svc.app, host=a.host, port=a.api_port, log_level="warning", access_log=False,
+        cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,
                              timeout_graceful_shutdown=2)
         server = uvicorn.Server(cfg)
         h = f"[{a.host}]" if ":" in a.host else a.host
@@ -204,12 +242,12 @@ def serve(a) -> int:
         print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, {plant}", flush=True)
         print(f"  dashboard & API   http://{h}:{a.api_port}/        (OpenAPI: http://{h}:{a.api_port}/docs)")
         if svc.scene is not None:
-            print(f"  3D viewer         http://{h}:{svc.scene.port}/")
+            print(f"  3D viewer         http://{h}:{a.api_port}/viewer/   (viser inside on 127.0.0.1:{svc.scene.port})")
         print(f"  token ({source}): {token}")
         print(f"  e.g. curl -X POST -H 'Authorization: Bearer {token}' -H 'Content-Type: application/json' "
               f"-d '{{\"x\": 10, \"y\": 5, \"psi_deg\": 0}}' http://{h}:{a.api_port}/api/goal")
-        if svc.recorder is not None:
-            print(f"  recording         {svc.recorder.path}")
+        if svc.loop.recorder is not None:
+            print(f"  recording         {svc.loop.recorder.path}")
         print("Ctrl-C to stop.", flush=True)
         # uvicorn re-raises SIGTERM after its graceful shutdown; exit through the `finally` (closing the recording)
         signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
@@ -219,10 +257,5 @@ def serve(a) -> int:
         sys.setswitchinterval(0.001)
         server.run()
     finally:
-        if svc.scene is not None:
-            svc.scene.stop()
-        svc.loop.stop()
-        svc.loop.plant.close()
-        if svc.recorder is not None:
-            svc.recorder.close()
+        close_services(svc)
     return 0

@@ -72,3 +72,22 @@ def artifacts():
     d = Path(__file__).resolve().parent.parent / "test-artifacts"
     d.mkdir(exist_ok=True)
     return d
+
+
+@pytest.fixture()
+def serve(tmp_path):
+    """`serve(*args, **kw)` starts a real `tugswarm serve` process (tests/serverutil.Serve); all are killed after."""
+    from serverutil import Serve
+
+    started = []
+
+    def start(*args, **kw):
+        d = tmp_path / f"run{len(started)}"
+        d.mkdir()
+        s = Serve(d, *args, **kw)
+        started.append(s)
+        return s
+
+    yield start
+    for s in started:
+        s.close()

@@ -2,16 +2,22 @@
 
 from __future__ import annotations
 
+import os
+import signal
+import subprocess
+import sys
 import time
 from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
+import pytest
 
-from console.server import ApiThread, build
+from console.server import ApiThread, build, close_services, free_port
 from engine import load_scenario
 
 TOKEN = "test-token-0123456789"
+REPO = Path(__file__).resolve().parent.parent
 
 
 @contextmanager
@@ -31,11 +37,7 @@ def running_console(tmp_path: Path, *, scenario="paper-sim", rate_hz=50.0, viewe
             client.close()
         if api is not None:
             api.stop()
-        if svc.scene is not None:
-            svc.scene.stop()
-        svc.loop.stop()
-        if svc.recorder is not None:
-            svc.recorder.close()
+        close_services(svc)
 
 
 def wait_until(pred, timeout=10.0, interval=0.02):
@@ -46,3 +48,73 @@ def wait_until(pred, timeout=10.0, interval=0.02):
             return v
         time.sleep(interval)
     raise AssertionError(f"condition not met within {timeout} s")
+
+
+class Serve:
+    """One `python -m console.cli serve ...` child process on a free API port (no viewer unless viewer=True)."""
+
+    def __init__(self, tmp: Path, *args: str, token: str | None = TOKEN, port: int | None = None,
+                 viewer: bool = False, recordings: Path | None = None, rate: float = 100.0):
+        self.tmp = tmp
+        self.port = free_port() if port is None else port
+        self.recordings = tmp / "recordings" if recordings is None else recordings
+        self.base = f"http://127.0.0.1:{self.port}"
+        env = {k: v for k, v in os.environ.items() if k != "TUGSWARM_TOKEN"}
+        env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        if token is not None:
+            env["TUGSWARM_TOKEN"] = token
+        self.out_path, self.err_path = tmp / "stdout.txt", tmp / "stderr.txt"
+        self._out, self._err = open(self.out_path, "wb"), open(self.err_path, "wb")
+        cmd = [sys.executable, "-m", "console.cli", "serve", "--api-port", str(self.port),
+               "--recordings", str(self.recordings), "--rate", f"{rate:g}", *([] if viewer else ["--no-viewer"]),
+               *args]
+        self.t_start = time.monotonic()
+        # SIGINT at its default disposition in the child, whatever the runner's (a shell's `&` ignores it).
+        self.proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=self._out, stderr=self._err,
+                                     stdin=subprocess.DEVNULL,
+                                     preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        self.client = httpx.Client(base_url=self.base, headers={"Authorization": f"Bearer {token or TOKEN}"},
+                                   timeout=5)
+
+    def wait_ready(self, timeout: float = 30.0) -> dict:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < timeout:
+            if self.proc.poll() is not None:
+                pytest.fail(f"serve exited with {self.proc.returncode} before answering:\n{self.stderr()}")
+            try:
+                r = self.client.get("/api/state")
+                if r.status_code == 200:
+                    return r.json()
+            except httpx.TransportError:
+                pass
+            time.sleep(0.05)
+        pytest.fail(f"serve did not answer GET /api/state within {timeout} s:\n{self.stderr()}")
+
+    def wait(self, timeout: float = 15.0) -> int:
+        try:
+            return self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            pytest.fail(f"serve did not exit within {timeout} s:\n{self.stderr()}")
+
+    def stdout(self) -> str:
+        self._out.flush()
+        return self.out_path.read_text(errors="replace")
+
+    def stderr(self) -> str:
+        self._err.flush()
+        return self.err_path.read_text(errors="replace")
+
+    def recording(self) -> Path:
+        files = sorted(self.recordings.glob("*.mcap"))
+        assert len(files) == 1, f"expected one recording in {self.recordings}, found {files}"
+        return files[0]
+
+    def close(self) -> None:
+        self.client.close()
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        self._out.close()
+        self._err.close()

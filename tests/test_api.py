@@ -102,9 +102,13 @@ def test_estop_zeroes_thrust_within_one_tick(console):
     time.sleep(0.2)
     s = c.get("/api/state").json()
     assert s["estop"] and s["mode"] == "estop" and all(t["thrust"] == 0.0 for t in s["tugs"])
-    assert c.post("/api/goal", json={"x": 5.0, "y": 0.0}).status_code == 200  # goals accepted, thrust stays 0
+    # Goals and holds while latched are refused with the reason (never planned and dropped at reset).
+    for path, body in (("/api/goal", {"x": 5.0, "y": 0.0}), ("/api/hold", None)):
+        r = c.post(path, json=body)
+        assert r.status_code == 409 and r.json()["error"] == "e-stop latched: reset first", r.text
     time.sleep(0.1)
     assert all(t.thrust == 0.0 for t in svc.loop.snapshot.tugs)
+    assert svc.loop.snapshot.goal[:2] == (20.0, 0.0)
     assert c.post("/api/estop/reset").status_code == 200
     s = c.get("/api/state").json()
     assert not s["estop"] and s["mode"] == "hold"

@@ -247,7 +247,7 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
 
     from engine import load_scenario
 
-    from ..server import ApiThread, build
+    from ..server import ApiThread, build, close_services
     from .fleet import load_fleet
 
     fleet = load_fleet(fleet_path)
@@ -262,10 +262,7 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
     finally:
         client.close()
         api.stop()
-        svc.loop.stop()
-        svc.loop.plant.close()
-        if svc.recorder is not None:
-            svc.recorder.close()
+        close_services(svc)
 
 
 def wait_until(pred, timeout=10.0, interval=0.01, what="condition"):

@@ -1,0 +1,1 @@
+"""Benchmarks: measured, reported, never asserted (run each with `python -m benchmarks.<name>`)."""
