@@ -784,13 +784,17 @@ class ControlLoop:
         self._write(u)
         self._wrote = True
         self._last_u = u
-        snap = self._make_snapshot(tick, u, meas if meas is not None else self._last_meas)
-        self._snapshot = snap
+        shown = meas if meas is not None else self._last_meas
+        snap = self._make_snapshot(tick, u, shown)
         if self.recorder is not None:
             self._record("control", snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
                          snap.wrench_allocated, u, snap.drag_estimate,
                          available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
                          goal=None if self.goal is None else list(self.goal), **self._live_record())
+            if self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
+                self._seq -= 1
+                snap = self._make_snapshot(tick, u, shown)
+        self._snapshot = snap
         self.t = (self.k + 1) * self.dt
         self.k += 1
         el = time.perf_counter() - t_start

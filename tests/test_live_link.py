@@ -108,7 +108,7 @@ def test_deadman_zeroes_thrust_without_setpoints_or_gcs_heartbeat(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml")
     fl = load_fleet(f["path"])
     with Tugsim(f["path"]) as ts:
-        link = FleetLink(fl).start()
+        link = FleetLink(fl, deadman_s=None).start()   # the console's own dead-man off: the tugs' is tested
         try:
             wait_until(lambda: all(s.link == "OK" for s in link.status()), 5)
             link.arm().result(5)

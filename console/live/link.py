@@ -7,6 +7,11 @@ retries, sends the GCS heartbeat and keeps the latest tracker sample. The contro
 `tracker()` (immutable values) and `drain_events()`. Nothing is ever sent to a LOST tug except the GCS
 heartbeat, which is not a command and is what lets a restarted tug find the console again.
 
+Fail-safe: `fail_safe()` (any thread; the loop's watchdog calls it when the loop stalls) sends every tug a zero
+setpoint at once and has the I/O thread keep sending zeros at setpoint_hz until the loop sends setpoints again.
+The I/O thread does the same by itself when no setpoint came from the loop for `deadman_s` (0.5 s; the console's
+own dead-man, quicker than the tugs' 1 s one, and it keeps working when the loop thread is gone).
+
 Link state from heartbeat age (or any packet's, with `liveness = "any"`): OK below stale_s, STALE below lost_s,
 LOST beyond (and before the first heartbeat).
 
@@ -120,8 +125,12 @@ class _Tug:
         self.jobs: deque[_Job] = deque()
 
 
+DEADMAN_S = 0.5
+
+
 class FleetLink:
-    def __init__(self, fleet: Fleet, *, clock=time.monotonic) -> None:
+    def __init__(self, fleet: Fleet, *, clock=time.monotonic, deadman_s: float | None = DEADMAN_S) -> None:
+        """`deadman_s`: zero setpoints from the I/O thread when the loop sent none for this long (None: off)."""
         self.fleet = fleet
         self.clock = clock
         con = fleet.console
@@ -149,6 +158,13 @@ class FleetLink:
         self._stale, self._lost = con.stale_s, con.lost_s
         self._any = con.liveness == "any"
         self.setpoints_skipped_lost = 0
+        self.deadman_s = None if deadman_s is None else float(deadman_s)
+        self._sp_lock = threading.Lock()   # the loop's setpoints and the I/O thread's zeros
+        self._last_loop_sp: float | None = None   # clock() of the loop's last send_setpoints call
+        self._failsafe = False             # fail_safe() asked for zeros until the loop sends again
+        self._zeroing = False              # the I/O thread is sending zeros (fail-safe or dead-man)
+        self._next_zero = 0.0
+        self.zero_setpoints = 0            # zero setpoint rounds sent by the fail-safe / dead-man
 
     # Life cycle -------------------------------------------------------------------------------------------
     def start(self) -> "FleetLink":
@@ -230,12 +246,66 @@ class FleetLink:
 
     # Setpoints (the loop's thread) ----------------------------------------------------------------------------
     def send_setpoints(self, thrust, *, force: bool = False) -> bool:
-        """Send each tug its thrust (N) as a setpoint, at most at setpoint_hz (force: now). LOST tugs get none."""
+        """Send each tug its thrust (N) as a setpoint, at most at setpoint_hz (force: now). LOST tugs get none.
+        Called by the loop: it also ends a fail-safe and feeds the console's dead-man."""
         now = self.clock()
+        self._last_loop_sp = now
+        self._failsafe = False
         if not force and now < self._next_sp:
             return False
         nxt = self._next_sp + self._sp_period
         self._next_sp = nxt if nxt > now - self._sp_period else now + self._sp_period
+        with self._sp_lock:
+            self._send(thrust, now)
+        return True
+
+    def fail_safe(self) -> None:
+        """Zero thrust to every tug now, and from the I/O thread at setpoint_hz until the loop sends setpoints
+        again (any thread; never waits for the loop)."""
+        if not self._failsafe:
+            self.events.append(("link", 4, "FAIL-SAFE: the control loop stalled: zero thrust to every tug until "
+                                           "it sends setpoints again"))
+        self._failsafe = True
+        with self._sp_lock:
+            self._send([0.0] * len(self.tugs), self.clock())
+            self.zero_setpoints += 1
+        self._wake()
+
+    def _zero_due(self, now) -> bool:
+        if self._failsafe:
+            return True
+        last = self._last_loop_sp
+        return self.deadman_s is not None and last is not None and now - last > self.deadman_s
+
+    def _zero_deadline(self, now) -> float:
+        if self._zeroing or self._failsafe:
+            return self._next_zero
+        last = self._last_loop_sp
+        if self.deadman_s is not None and last is not None:
+            return last + self.deadman_s + 1e-3
+        return now + 1.0
+
+    def _service_zero(self, now) -> None:
+        """I/O thread: zero setpoints at setpoint_hz while the fail-safe or the dead-man is on."""
+        due = self._zero_due(now)
+        if due and not self._zeroing:
+            self._zeroing = True
+            self._next_zero = now
+            if not self._failsafe:
+                self.events.append(("link", 4, f"console dead-man: no setpoint from the control loop for "
+                                               f"{self.deadman_s:g} s: zero thrust to every tug"))
+        elif not due and self._zeroing:
+            self._zeroing = False
+            self.events.append(("link", 2, "setpoints from the control loop again: zero thrust from the console "
+                                           "link ended"))
+        if self._zeroing and now >= self._next_zero:
+            with self._sp_lock:
+                if self._zero_due(self.clock()):   # the loop may have just written
+                    self._send([0.0] * len(self.tugs), now)
+                    self.zero_setpoints += 1
+            self._next_zero = max(self._next_zero + self._sp_period, now)
+
+    def _send(self, thrust, now) -> None:
         t_us = time.monotonic_ns() // 1000
         for t, u in zip(self.tugs, thrust):
             if self.link_state(t, now) == LOST:
@@ -251,7 +321,6 @@ class FleetLink:
             if t.ep.send(msg, s.system_id):
                 t.setpoints += 1
                 t.command = c
-        return True
 
     # Commands (any thread) -------------------------------------------------------------------------------------
     def arm(self, indices=None, arm: bool = True, *, force: bool = False) -> Future:
@@ -309,7 +378,7 @@ class FleetLink:
         try:
             while not self._stop.is_set():
                 now = clock()
-                deadline = min(next_hb, next_house, self._next_deadline(now))
+                deadline = min(next_hb, next_house, self._next_deadline(now), self._zero_deadline(now))
                 for key, _ in sel.select(max(0.0, deadline - now)):
                     ep = key.data
                     if ep is None:
@@ -320,6 +389,7 @@ class FleetLink:
                 now = clock()
                 self._take_requests(now)
                 self._service_jobs(now)
+                self._service_zero(now)
                 if now >= next_hb:
                     self._heartbeat()
                     next_hb += hb_period

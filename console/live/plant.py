@@ -17,7 +17,7 @@ from engine import wrap_angle
 
 from ..plant import Measurement, Plant
 from .fleet import Fleet
-from .link import LOST, FleetLink, TugStatus
+from .link import DEADMAN_S, LOST, FleetLink, TugStatus
 
 __all__ = ["MavlinkPlant", "LiveMeasurement"]
 
@@ -64,9 +64,10 @@ class MavlinkPlant(Plant):
     kind = "live"
     fixed_tugs = True   # the tug set is the fleet file's: no adding or removing from the console
 
-    def __init__(self, fleet: Fleet, scenario=None, *, start: bool = True, stats_every: int = 10) -> None:
+    def __init__(self, fleet: Fleet, scenario=None, *, start: bool = True, stats_every: int = 10,
+                 deadman_s: float | None = DEADMAN_S) -> None:
         self.fleet = fleet
-        self.link = FleetLink(fleet)
+        self.link = FleetLink(fleet, deadman_s=deadman_s)
         self.safe_action = fleet.console.safe_action
         self._pose = tuple(scenario.mission.start) if scenario is not None else (0.0, 0.0, 0.0)
         self._est = _Estimator(fleet.tracker.filter_tau)
@@ -119,6 +120,10 @@ class MavlinkPlant(Plant):
     def arm(self, indices=None, arm: bool = True, *, force: bool = False):
         """Future -> {"tugs": [...]} with each tug's COMMAND_ACK outcome (LOST tugs are skipped)."""
         return self.link.arm(indices, arm, force=force)
+
+    def fail_safe(self) -> None:
+        """Zero thrust to every tug, kept up by the link's I/O thread until the loop writes again (any thread)."""
+        self.link.fail_safe()
 
     def close(self) -> None:
         self.link.close()
