@@ -49,6 +49,7 @@ __all__ = ["ControlLoop", "Snapshot", "TugState", "LoopStats", "RECORDER_RETRY_S
 
 RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
 FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
+WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
 LATCHED = "e-stop latched: reset first"
 SUPERSEDED = "superseded by a newer goal"
@@ -207,6 +208,7 @@ class ControlLoop:
         self._faults = 0
         self._reset_meas = None
         self._answers: list = []
+        self._closers: list = []
         self._last_meas = None
         self._init_state()
         self._meas_pose = tuple(scenario.mission.start)
@@ -238,11 +240,15 @@ class ControlLoop:
         if self._thread is not None:
             self._thread.join(timeout)
 
-    def close_recorder(self) -> None:
-        """Close the current recording (after `stop()`; errors are swallowed: they were alarms already)."""
+    def close_recorder(self, timeout: float = 10.0) -> None:
+        """Close the current recording and wait (up to `timeout`) for recordings the loop let go of to be closed
+        (call after `stop()`; errors are swallowed: they were alarms already)."""
         rec, self.recorder = self.recorder, None
         if rec is not None:
             _close_quietly(rec)
+        end = time.monotonic() + timeout
+        for th in self._closers:
+            th.join(max(0.0, end - time.monotonic()))
 
     @property
     def running(self) -> bool:
@@ -308,8 +314,15 @@ class ControlLoop:
         retry = (f"; trying a new recording file every {RECORDER_RETRY_S:g} s" if self.recorder_factory is not None
                  else "; the console goes on without recording")
         self.event("recording", f"{alarm}" + (f" ({path})" if path is not None else "") + retry, 4)
-        if rec is not None:  # the writer may be stuck on a sick disk: never wait for it on this thread
-            threading.Thread(target=_close_quietly, args=(rec,), name="recorder-close", daemon=True).start()
+        if rec is not None:
+            self._close_later(rec)
+
+    def _close_later(self, rec) -> None:
+        """Close a recorder on a thread of its own: its writer may be stuck on a sick disk, and the loop never
+        waits for it. `close_recorder()` waits for these (bounded)."""
+        th = threading.Thread(target=_close_quietly, args=(rec,), name="recorder-close", daemon=True)
+        th.start()
+        self._closers = [t for t in self._closers if t.is_alive()] + [th]
 
     def _open_recorder(self, why: str) -> bool:
         """A new recording from the factory (loop thread). False (alarm kept or raised) if it cannot be opened."""
@@ -355,6 +368,12 @@ class ControlLoop:
         if now < self._rec_check_at:
             return
         self._rec_check_at = now + FOLDER_CHECK_S
+        try:  # a writer that stopped draining would soon block the loop in the recorder's backpressure
+            queued = int(rec.stats()["queued"]) if hasattr(rec, "stats") else 0
+        except Exception:
+            queued = 0
+        if queued > WRITER_BACKLOG_S * self.rate_hz * 2:
+            return self._recording_failed(f"the recording's writer is stuck ({queued} messages queued)")
         path = getattr(rec, "path", None)
         if path is None:
             return
@@ -609,17 +628,12 @@ class ControlLoop:
         ap.regulate(self.t, p)            # hold where the barge now is
         if ap.estimator is not None:
             ap.estimator.reset(p)
-        if self.recorder_factory is not None:
+        if old is not None:
             self.recorder = None
-            if old is not None:
-                try:
-                    old.close()
-                except Exception as e:
-                    self.event("recording", f"closing the recording before the reset: {_reason(e)}", 3)
+            self._close_later(old)
+        if self.recorder_factory is not None:
             self._open_recorder("reset")
         elif old is not None:             # no factory: one file, so stop recording rather than mix timelines
-            self.recorder = None
-            _close_quietly(old)
             self._alarm["recording"] = "recording stopped: sim reset (no recorder factory to open a new file)"
         self.event("reset", f"simulation reset to the scenario's start from {c.source}: holding at "
                             f"({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg)")

@@ -131,8 +131,9 @@ def test_reset_after_a_goal_holds_at_the_new_pose_in_a_new_recording(tmp_path):
         assert max(t.thrust for t in s.tugs) < 1e-6                 # holding where it is: no drive back
         assert s.pose == pytest.approx(start, abs=1e-6)
     # A new file: the old one ends with the reset, the new one starts at t = 0; no file has two timelines.
-    assert len(made) == 2 and made[0].closed and loop.recorder is made[1]
+    assert len(made) == 2 and loop.recorder is made[1]
     loop.close_recorder()
+    assert made[0].closed and made[1].closed
     for r in made:
         t = Recording.open(r.path).control_arrays()["t"]
         assert t.size and np.all(np.diff(t) > 0), r.path
@@ -149,7 +150,9 @@ def test_reset_with_a_plain_recorder_stops_recording_rather_than_mixing_timeline
     _do(loop, ResetSim())
     for _ in range(5):
         loop.step()
-    assert loop.recorder is None and rec.closed
+    assert loop.recorder is None
+    loop.close_recorder()
+    assert rec.closed
     assert any(a.startswith("recording stopped") for a in loop.snapshot.alarms)
     t = Recording.open(rec.path).control_arrays()["t"]
     assert np.all(np.diff(t) > 0)
@@ -564,3 +567,17 @@ def test_link_deadman_zeroes_the_fleet_when_the_loop_stops_sending(tmp_path):
             wait_until(lambda: ts.state()["tugs"][0]["thrust"] == pytest.approx(1.0), 2)
         finally:
             link.close()
+
+
+def test_a_stuck_recording_writer_is_let_go_before_it_can_block_the_loop(monkeypatch):
+    monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
+
+    class Stuck(FakeRecorder):
+        def stats(self):
+            return {"queued": 10_000}
+
+    loop = _loop(recorder=Stuck())
+    s = loop.step()
+    s = loop.step()
+    assert any(a.startswith("recording stopped: the recording's writer is stuck") for a in s.alarms), s.alarms
+    assert loop.recorder is None
