@@ -184,11 +184,16 @@ class Replayer:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._dirty = True
+        self._seeked = False
+        # One draw at a time, reading the time inside: a draw that read an older seek can no longer land after
+        # the draw of a newer one (the replay thread and a caller of draw_once both draw; ReplaySource's window
+        # cache is not thread-safe either).
+        self._draw_lock = threading.Lock()
         self._build_gui(on_exit)
 
     # GUI --------------------------------------------------------------------------------------------------
     def _build_gui(self, on_exit) -> None:
-        gui = self.view.server.gui
+        gui = self.view.gui  # the view's target: the whole server, or one client (replay in that client only)
         src = self.source
         self._handles = []
         with gui.add_folder("Replay", order=5) as folder:
@@ -254,16 +259,19 @@ class Replayer:
 
     # Drawing ------------------------------------------------------------------------------------------------
     def draw_once(self) -> ReplayState:
-        with self._lock:
-            t = self.t
-            seeked = getattr(self, "_seeked", False)
-            self._seeked = False
-        state = self.source.state_at(t)
-        if seeked:  # a jump: restart the trail rather than drawing a line across the jump
-            self.view.reset_history()
-        with self.view.server.atomic():
-            self.view.draw(state)
-        return state
+        """Draw the state at the current playback time (the latest seek wins; any thread)."""
+        with self._draw_lock:
+            with self._lock:
+                t = self.t
+                seeked = self._seeked
+                self._seeked = False
+                self._dirty = False
+            state = self.source.state_at(t)
+            if seeked:  # a jump: restart the trail rather than drawing a line across the jump
+                self.view.reset_history()
+            with self.view.atomic():
+                self.view.draw(state)
+            return state
 
     def _run(self) -> None:
         period = 1.0 / self.rate_hz

@@ -4,15 +4,26 @@ Two layers, so that the drawing does not care where the state comes from:
 
   * `SceneView` draws any Snapshot-like state (attributes as in `console.loop.Snapshot`: t, pose, pose_desired,
     goal, mode, wrench_command, wrench_allocated, drag_estimate, tugs, closure, closure_margin, alarms, plan,
-    hull, ...; optional ones may be missing) onto a `viser.ViserServer`. It keeps the last drawn value of
-    every handle and touches a handle only when its value changed (about 45 us per handle update), and it
-    computes capability curves only when the layout or the availability mask changes. Recording replay feeds
-    it recorded states through the same `draw`.
-  * `LiveScene` wires a `ControlLoop` to a SceneView: an update thread (25 Hz by default) reads
-    `loop.snapshot` and draws it inside `server.atomic()`, and every callback only *enqueues* a command
+    hull, ...; optional ones may be missing) onto a viser target: a `viser.ViserServer` (every client: the
+    standalone `tugswarm replay`, tests) or one `viser.ClientHandle` (that client only: its scene and GUI
+    are client-scoped). It keeps the last drawn value of every handle and touches a handle only when its
+    value changed (about 45 us per handle update), and it computes capability curves only when the layout or
+    the availability mask changes (through a `SceneCache` shared by the views of one scene, keyed by layout).
+    Recording replay feeds it recorded states through the same `draw`.
+  * `LiveScene` wires a `ControlLoop` to one `ClientView` per connected viewer client, built on connect and
+    dropped on disconnect. The server scope holds no interactive element at all (any websocket client could
+    write to it); each client's view lives in its own scope, whose handlers only receive that client's
+    messages. A client that presented a valid one-time ticket (`issue_ticket(station)`, handed out by the
+    authenticating front door in `console.viewer_proxy`) is *authorized*: gizmos, the Mission / Gains /
+    Selected tug / Recordings panels and the E-STOP (button and the Escape hotkey), every command carrying its
+    station. Any other client (straight to the internal port, no or a spent ticket) is a *watcher*: the same
+    scene without gizmos or command controls. An update thread (25 Hz by default) reads `loop.snapshot` and
+    draws it into every live view inside that client's `atomic()`; every callback only *enqueues* a command
     (`loop.submit`, never a blocking wait): futures resolve on the loop thread, whose done-callback only puts
-    the result on a queue; the update thread then notifies the operator of a refusal and snaps the gizmo back
+    the result on a queue; the update thread then notifies that client of a refusal and snaps its gizmo back
     to the loop's state. Gizmo callbacks are `async def`, so viser runs them in order on its event loop.
+    Replay is per client (`replay(path, station)`): those clients' views draw the recording, the others stay
+    live, and a replaying client's E-STOP still latches the live loop's e-stop.
 
 Frames (z up, metres, angles rad unless _deg):
   /barge                     the barge at the measured pose; hull mesh, capability curves and wrench arrows
@@ -32,16 +43,22 @@ import io
 import math
 import queue
 import threading
+import secrets
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from types import SimpleNamespace
 from typing import Any, Callable
+from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-__all__ = ["SceneError", "SceneView", "LiveScene", "yaw_quat", "quat_yaw", "planned_path"]
+__all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "yaw_quat", "quat_yaw",
+           "planned_path", "REPLAY_REFUSAL"]
+
+#: Why a replaying client's commands (other than E-STOP) are refused.
+REPLAY_REFUSAL = "replaying: press 'Back to live' before commanding"
 
 # Drawing constants (m) -------------------------------------------------------------------------------------
 DECK_Z = 0.08          # hull height above the water
@@ -143,6 +160,35 @@ def _rgb(c) -> np.ndarray:
     return np.array(c, dtype=np.uint8)
 
 
+class SceneCache:
+    """Computations shared by the views of one scene, keyed by what they depend on (layout, hull, plan):
+    N viewer clients cost one capability analysis per layout, not N. Bounded (least recently used out);
+    safe from any thread (two threads missing the same key at once both compute; the results are equal)."""
+
+    def __init__(self, size: int = 32) -> None:
+        self.size = int(size)
+        self.misses = 0                     # computations made (for tests and stats)
+        self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key, compute: Callable[[], Any]):
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                return self._d[key]
+        value = compute()
+        with self._lock:
+            self.misses += 1
+            self._d[key] = value
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+
+
 @dataclass(frozen=True)
 class _CapInfo:
     key: tuple
@@ -157,20 +203,25 @@ class _CapInfo:
 
 
 class SceneView:
-    """Draws Snapshot-like states onto a viser server. Not thread-safe by itself: call `draw` from one thread
-    (LiveScene's update thread, or a replay thread); `hold`/`release`/`preview_snap` may come from callbacks.
+    """Draws Snapshot-like states onto a viser target: a `ViserServer` (all clients) or a `ClientHandle` (one
+    client; both have `.scene`, `.gui` and `.atomic()`). `draw` is serialized by a lock (the live update thread
+    and a replay thread may both draw into a view); `hold`/`release`/`preview_snap` may come from callbacks.
 
     interactive=True makes the tugs and the goal transform gizmos; `tug_callback(tug_id)` and `goal_callback`
     (set by the owner before the first draw) return the `async def` update callbacks to attach to them.
+    `cache` (a SceneCache) shares capability and path computations with other views.
     """
 
     def __init__(self, server, *, hull_vertices=None, extent=None, workspace=None, interactive: bool = False,
                  tug_callback: Callable[[int], Callable] | None = None, goal_callback: Callable | None = None,
                  history_s: float = 15.0, trail_len: int = 2000, chart_hz: float = 5.0, text_hz: float = 4.0,
-                 trail_hz: float = 4.0) -> None:
-        self.server = server
+                 trail_hz: float = 4.0, cache: SceneCache | None = None) -> None:
+        self.target = server
+        self.server = server                  # the target (kept under its old name for callers)
         self.scene = server.scene
         self.gui = server.gui
+        self.cache = cache if cache is not None else SceneCache()
+        self._hull_t: tuple = ()
         self.interactive = interactive
         self.tug_callback = tug_callback
         self.goal_callback = goal_callback
@@ -201,6 +252,10 @@ class SceneView:
         self.warning = ""                     # the capability warning currently shown ("" = none)
         self._build_static(hull_vertices, extent, workspace)
         self._build_gui()
+
+    def atomic(self):
+        """Group this view's updates (the target's `atomic()`)."""
+        return self.target.atomic()
 
     # Construction -------------------------------------------------------------------------------------------
     def _build_static(self, hull_vertices, extent, workspace) -> None:
@@ -324,6 +379,7 @@ class SceneView:
         self._hull_key = hull
         v = np.asarray(hull, dtype=float).reshape(-1, 2)
         self._hull = v
+        self._hull_t = tuple(map(tuple, np.round(v, 9).tolist()))
         verts, faces = _prism(v, DECK_Z)
         sc = self.scene
         sc.add_mesh_simple("/barge/hull", verts, faces, color=COL_HULL, flat_shading=True, side="double",
@@ -459,12 +515,15 @@ class SceneView:
         self._cap_tugs = raw
         if self._cap is not None and self._cap.key == key:
             return self._cap
+        self._cap = self.cache.get(("capability", self._hull_t, key), lambda: self._compute_capability(tugs, key))
+        return self._cap
+
+    def _compute_capability(self, tugs, key) -> _CapInfo:
         from engine.grasp import AttainableSet, consequence_analysis
         from engine.hull import effectiveness_matrix
 
         if not tugs:
-            self._cap = _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
-            return self._cap
+            return _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
         pts = np.array([[t.x, t.y] for t in tugs])
         B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
         u = np.array([t.u_max for t in tugs], dtype=float)
@@ -497,9 +556,8 @@ class SceneView:
                          + ("" if c.closure else " - closure lost"))
         lines.append(f"Redundant: **{'yes' if ca.redundant else 'no'}** · curve scale 1 m = "
                      f"{(1 / scale if scale else 0):.1f} N")
-        self._cap = _CapInfo(key, curve(ca.intact), worst, worst_id, ca.redundant, scale, intact_set, worst_set,
-                             "  \n".join(lines))
-        return self._cap
+        return _CapInfo(key, curve(ca.intact), worst, worst_id, ca.redundant, scale, intact_set, worst_set,
+                        "  \n".join(lines))
 
     def _draw_capability(self, state) -> None:
         cap = self._capability(state)
@@ -553,7 +611,7 @@ class SceneView:
         if key == self._plan_key:
             return
         self._plan_key = key
-        p = planned_path(plan)
+        p = None if key is None else self.cache.get(("path", repr(sorted(plan.items()))), lambda: planned_path(plan))
         if p is None:
             self._set("path.v", self.path, "visible", False)
             return
@@ -669,69 +727,79 @@ class SceneView:
 _MISSING = object()
 
 
-class LiveScene:
-    """The live console view of a ControlLoop. Construct (binds the port), `start()` the update thread,
-    `stop()` both. Callbacks only enqueue commands; refusals come back as notifications."""
+def _request_path(server, client_id: int) -> str | None:
+    """The request path (with query) of a viewer client's websocket upgrade, or None.
 
-    def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
-                 label: str = "Tugswarm", follow: bool = True, recordings_dir=None) -> None:
-        import viser
+    viser 1.1.1 exposes no public way to read it: the only place is the websockets `ServerConnection` that its
+    internal `WebsockServer` keeps per live client (`_live_connections[client_id].request.path`). Kept in this
+    one function so that a viser upgrade breaks one place; any failure returns None, which makes the client
+    an anonymous watcher (fail closed)."""
+    try:
+        path = server._websock_server._live_connections[client_id].request.path
+    except Exception:
+        return None
+    return path if isinstance(path, str) else None
 
-        self.loop = loop
-        self.rate_hz = float(rate_hz)
-        self._results: queue.SimpleQueue = queue.SimpleQueue()
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self.notices: deque = deque(maxlen=50)  # (title, body) of notifications sent, newest last
-        self._draw_us = deque(maxlen=2000)
-        self._draw_n = deque(maxlen=2000)
+
+def _ticket_of(path: str | None) -> str | None:
+    if not path:
+        return None
+    try:
+        vals = parse_qs(urlsplit(path).query).get("ticket") or []
+    except ValueError:
+        return None
+    return vals[0] if len(vals) == 1 and vals[0] else None
+
+
+_STATION_FIELD: dict[type, bool] = {}
+
+
+def _with_station(cls, station: str | None, **kw):
+    """cls(**kw), with station=<station> when the command dataclass has that field (console.commands.Command
+    gains it with command authority; until then commands carry no station)."""
+    has = _STATION_FIELD.get(cls)
+    if has is None:
+        has = _STATION_FIELD[cls] = any(f.name == "station" for f in fields(cls))
+    if has and station is not None:
+        kw["station"] = station
+    return cls(**kw)
+
+
+class ClientView:
+    """One viewer client's view of a LiveScene: its own SceneView in the client's scope, and for an authorized
+    client (station not None) the gizmos and command controls. Built by LiveScene when the client connects."""
+
+    def __init__(self, live: "LiveScene", client, station: str | None, *, follow: bool = True) -> None:
+        self.live = live
+        self.loop = live.loop
+        self.client = client
+        self.client_id = client.client_id
+        self.station = station
+        self.authorized = station is not None
+        self.notices: deque = deque(maxlen=50)   # (title, body) sent to this client, newest last
+        self.replayer = None                      # a console.replay.Replayer while this client replays
+        self.lock = threading.RLock()             # a live draw vs a switch to or from replay
+        self.closed = False
         self._follow_at = None
         self._follow_sent = 0.0
-        self._replayer = None                   # a console.replay.Replayer while a recording is shown
-        self._replay_lock = threading.Lock()
-        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: the console prints the URL itself
-            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
-        actual = server.get_port()
-        if port != 0 and actual != port:
-            server.stop()
-            raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
-                             f"free it or choose another viewer port")
-        self.server = server
-        self.port = actual
-        try:
-            sc = loop.scenario
-            snap = loop.snapshot
-            ext = self._extent(sc, snap)
-            try:
-                server.initial_camera.position = (float(snap.pose[0]) + 0.3, float(snap.pose[1]) - 1.3, 2.4)
-                server.initial_camera.look_at = (float(snap.pose[0]) + 0.3, float(snap.pose[1]), 0.0)
-            except Exception:  # a viser without initial_camera: keep the client's default
-                pass
-            self._build_controls(snap, follow)
-            self._build_recordings(recordings_dir)
-            self.view = SceneView(server, hull_vertices=snap.hull, extent=ext, workspace=sc.workspace,
-                                  interactive=True, tug_callback=self._tug_cb, goal_callback=self._goal_cb)
-            self.update_once()
-        except BaseException:
-            server.stop()
-            raise
+        self._tug_ids: tuple = ()
+        self._sel_key = None
+        snap = self.loop.snapshot
+        gui = client.gui
+        with gui.add_folder("View", order=60, expand_by_default=False):
+            self.follow = gui.add_checkbox("camera follows barge", follow)
+        if self.authorized:
+            self._build_controls(snap)
+            self._build_recordings()
+        sc = self.loop.scenario
+        self.view = SceneView(client, hull_vertices=snap.hull, extent=live.extent, workspace=sc.workspace,
+                              interactive=self.authorized,
+                              tug_callback=self._tug_cb if self.authorized else None,
+                              goal_callback=self._goal_cb if self.authorized else None, cache=live.cache)
 
-    @staticmethod
-    def _extent(sc, snap) -> tuple[float, float, float, float]:
-        if sc.workspace is not None:
-            a, b, c, d = sc.workspace
-            m = 0.1 * max(b - a, d - c)
-            return (a - m, b + m, c - m, d + m)
-        pts = [tuple(sc.mission.start[:2]), tuple(snap.pose[:2])]
-        if getattr(sc.mission, "goal", None) is not None:
-            pts.append(tuple(sc.mission.goal[:2]))
-        p = np.array(pts, dtype=float)
-        lo, hi = p.min(axis=0) - 20.0, p.max(axis=0) + 20.0
-        return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-
-    # GUI controls (live only) ------------------------------------------------------------------------------
-    def _build_controls(self, snap, follow: bool) -> None:
-        gui = self.server.gui
+    # GUI controls (authorized clients only) ---------------------------------------------------------------
+    def _build_controls(self, snap) -> None:
+        gui = self.client.gui
         with gui.add_folder("Mission", order=20):
             g = snap.goal if snap.goal is not None else snap.pose
             self.gx = gui.add_number("goal x (m)", float(round(g[0], 3)), step=0.1)
@@ -740,9 +808,8 @@ class LiveScene:
             self.regulate = gui.add_checkbox("regulate (no trapezoid)", False)
             self.go = gui.add_button("Go", color="green", icon=None)
             self.hold_btn = gui.add_button("Hold")
-            self.estop_btn = gui.add_button("E-STOP", color="red")
+            self.estop_btn = gui.add_button("E-STOP", color="red", hint="Latch the e-stop (also: Escape)")
             self.reset_btn = gui.add_button("E-stop reset", color="gray")
-            self.follow = gui.add_checkbox("camera follows barge", follow)
         with gui.add_folder("Gains", order=25):
             kp, kr = float(snap.gains["kp"]), float(snap.gains["kr"])
             self.kp = gui.add_slider("kp", 0.0, max(20.0, 2 * kp), 0.01, kp)
@@ -756,27 +823,29 @@ class LiveScene:
             self.tug_apply = gui.add_button("Apply push direction")
             self.tug_enabled = gui.add_checkbox("enabled", bool(snap.tugs[0].enabled) if snap.tugs else True)
         self._tug_ids = tuple(ids)
+        # Escape anywhere in the viewer page (outside text inputs: viser's hotkeys skip those) latches the e-stop.
+        self.estop_key = gui.add_command("E-STOP", description="Latch the e-stop", hotkey="escape")
 
         from .commands import EStop, EStopReset, Hold, SetGains, SetTug
 
         async def on_go(ev):
             self.submit_goal(float(self.gx.value), float(self.gy.value), math.radians(float(self.gpsi.value)),
-                             bool(self.regulate.value), ev.client)
+                             bool(self.regulate.value))
 
         async def on_hold(ev):
-            self._submit(Hold(source="viewer"), "hold", None, ev.client, "Hold")
+            self._submit(self._cmd(Hold), "hold", None, "Hold")
 
         async def on_estop(ev):
-            self._submit(EStop(source="viewer"), "estop", None, ev.client, "E-stop")
+            self.estop()
 
         async def on_reset(ev):
-            self._submit(EStopReset(source="viewer"), "estop", None, ev.client, "E-stop reset")
+            self._submit(self._cmd(EStopReset), "estop", None, "E-stop reset")
 
         async def on_gain(ev):
             if ev.client is None:  # our own sync from the snapshot
                 return
-            self._submit(SetGains(kp=float(self.kp.value), kr=float(self.kr.value), source="viewer"), "gains",
-                         None, ev.client, "Gains")
+            self._submit(self._cmd(SetGains, kp=float(self.kp.value), kr=float(self.kr.value)), "gains", None,
+                         "Gains")
 
         async def on_sel(ev):
             self._sync_selected(force=True)
@@ -784,25 +853,63 @@ class LiveScene:
         async def on_apply(ev):
             tid = self._selected_id()
             if tid is not None:
-                self._submit(SetTug(id=tid, alpha=math.radians(float(self.tug_alpha.value)), source="viewer"),
-                             "tug", f"tug:{tid}", ev.client, f"Tug {tid} push direction")
+                self._submit(self._cmd(SetTug, id=tid, alpha=math.radians(float(self.tug_alpha.value))), "tug",
+                             f"tug:{tid}", f"Tug {tid} push direction")
 
         async def on_enabled(ev):
             tid = self._selected_id()
             if ev.client is None or tid is None:
                 return
-            self._submit(SetTug(id=tid, enabled=bool(self.tug_enabled.value), source="viewer"), "tug",
-                         f"tug:{tid}", ev.client, f"Tug {tid} {'enable' if self.tug_enabled.value else 'disable'}")
+            self._submit(self._cmd(SetTug, id=tid, enabled=bool(self.tug_enabled.value)), "tug", f"tug:{tid}",
+                         f"Tug {tid} {'enable' if self.tug_enabled.value else 'disable'}")
 
+        self._EStop = EStop
         self.go.on_click(on_go)
         self.hold_btn.on_click(on_hold)
         self.estop_btn.on_click(on_estop)
+        self.estop_key.on_trigger(on_estop)
         self.reset_btn.on_click(on_reset)
         self.kp.on_update(on_gain)
         self.kr.on_update(on_gain)
         self.tug_sel.on_update(on_sel)
         self.tug_apply.on_click(on_apply)
         self.tug_enabled.on_update(on_enabled)
+
+    def _build_recordings(self) -> None:
+        """A Recordings panel: pick a recording of the folder and replay it in this client's view."""
+        store = self.live.rec_store
+        if store is None:
+            return
+        gui = self.client.gui
+        with gui.add_folder("Recordings", order=35, expand_by_default=False):
+            self.rec_dd = gui.add_dropdown("recording", ["(none yet)"], initial_value="(none yet)")
+            self.rec_refresh = gui.add_button("Refresh list")
+            self.rec_play = gui.add_button("Replay here")
+
+        def names():
+            return [i.name for i in store.list() if not i.damaged or i.message_count > 0] or ["(none yet)"]
+
+        async def on_refresh(ev):
+            opts = await asyncio.to_thread(names)
+            self.rec_dd.options = opts
+            if self.rec_dd.value not in opts:
+                self.rec_dd.value = opts[-1]
+
+        async def on_play(ev):
+            name = self.rec_dd.value
+            try:
+                path = store.resolve(name)
+                await asyncio.to_thread(self.replay, str(path))
+            except Exception as e:  # a bad or vanished file: tell the operator, keep the live view
+                self.notify("Replay refused", f"{name}: {e}")
+
+        self.rec_refresh.on_click(on_refresh)
+        self.rec_play.on_click(on_play)
+        try:
+            self.rec_dd.options = names()
+            self.rec_dd.value = self.rec_dd.options[-1]
+        except OSError:
+            pass
 
     def _selected_id(self) -> int | None:
         try:
@@ -824,36 +931,48 @@ class LiveScene:
         if t is None:
             return
         key = (t.id, round(t.alpha_deg, 3), t.enabled)
-        if force or key != getattr(self, "_sel_key", None):
+        if force or key != self._sel_key:
             self._sel_key = key
             self.tug_alpha.value = float(round(math.degrees(_wrap(math.radians(t.alpha_deg)))))
             self.tug_enabled.value = bool(t.enabled)
 
     # Commands -----------------------------------------------------------------------------------------------
-    def _submit(self, cmd, kind: str, key: str | None, client, what: str) -> Future:
-        """Enqueue a command; its result comes back through the results queue (never blocks)."""
-        if self._replayer is not None:
-            from .commands import Refused
-            return self._resolved(key, client, what, exc=Refused(409, "a recording is being replayed here: press "
-                                                                      "'Back to live' before commanding"))
+    def _cmd(self, cls, **kw):
+        return _with_station(cls, self.station, source="viewer", **kw)
+
+    def _submit(self, cmd, kind: str, key: str | None, what: str) -> Future:
+        """Enqueue a command; its result comes back through the scene's results queue (never blocks).
+        Watchers command nothing; a replaying client only its E-STOP (the e-stop always wins)."""
+        from .commands import EStop, Refused
+
+        if not self.authorized or self.closed:
+            return self._resolved(key, what, exc=Refused(403, "this viewer is watching only: sign in to command"))
+        if self.replayer is not None and not isinstance(cmd, EStop):
+            return self._resolved(key, what, exc=Refused(409, REPLAY_REFUSAL))
         fut = self.loop.submit(cmd)
-        fut.add_done_callback(lambda f: self._results.put((kind, key, f, client, what)))
+        fut.add_done_callback(lambda f: self.live._results.put((self, kind, key, f, what)))
         return fut
 
-    def _resolved(self, key, client, what, exc=None, result=None) -> Future:
+    def _resolved(self, key, what, exc=None, result=None) -> Future:
         fut: Future = Future()
         if exc is not None:
             fut.set_exception(exc)
         else:
             fut.set_result(result)
-        self._results.put(("local", key, fut, client, what))
+        self.live._results.put((self, "local", key, fut, what))
         return fut
 
-    def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False, client=None) -> Future:
+    def estop(self) -> Future:
+        """Latch the live loop's e-stop (also while this client replays a recording)."""
+        from .commands import EStop
+
+        return self._submit(self._cmd(EStop), "estop", None, "E-stop")
+
+    def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False) -> Future:
         from .commands import SetGoal
 
-        return self._submit(SetGoal(x=x, y=y, psi=psi, regulate=regulate, source="viewer"), "goal", "goal",
-                            client, f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
+        return self._submit(self._cmd(SetGoal, x=x, y=y, psi=psi, regulate=regulate), "goal", "goal",
+                            f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
 
     def _tug_cb(self, tug_id: int):
         key = f"tug:{tug_id}"
@@ -870,7 +989,7 @@ class LiveScene:
                     self.view.preview_snap(self.loop.scenario.hull.project(p[:2])[1])
             elif event.phase == "end":
                 self.view.preview_snap(None)
-                self._on_tug_released(tug_id, tuple(h.position), tuple(h.wxyz), event.client)
+                self._on_tug_released(tug_id, tuple(h.position), tuple(h.wxyz))
         return cb
 
     async def _goal_cb(self, event) -> None:
@@ -879,9 +998,9 @@ class LiveScene:
             if "goal" not in self.view._hold:
                 self.view.hold("goal")
         elif event.phase == "end":
-            self._on_goal_released(tuple(h.position), tuple(h.wxyz), event.client)
+            self._on_goal_released(tuple(h.position), tuple(h.wxyz))
 
-    def _on_tug_released(self, tug_id: int, position, wxyz=None, client=None) -> Future:
+    def _on_tug_released(self, tug_id: int, position, wxyz=None) -> Future:
         """A tug gizmo was released at `position` (barge frame): snap it to the hull along its ray and ask for
         that contact with the inward-normal push direction; a yaw-ring turn (wxyz) asks for that push direction.
         Returns the command's Future; the gizmo follows the loop's answer (snaps back on refusal)."""
@@ -892,27 +1011,27 @@ class LiveScene:
         snap = self.loop.snapshot
         t = next((t for t in snap.tugs if t.id == tug_id), None)
         if t is None:
-            return self._resolved(key, client, f"Tug {tug_id}", Refused(404, f"no tug with id {tug_id}"))
+            return self._resolved(key, f"Tug {tug_id}", Refused(404, f"no tug with id {tug_id}"))
         p = np.asarray(position, dtype=float).reshape(-1)
         moved = math.hypot(p[0] - t.x, p[1] - t.y) > 1e-3
         yaw = None if wxyz is None else quat_yaw(wxyz)
         turned = yaw is not None and abs(_wrap(yaw - math.radians(t.alpha_deg))) > math.radians(0.5)
         if moved:
             if math.hypot(p[0], p[1]) < 1e-6:
-                return self._resolved(key, client, f"Tug {tug_id}",
+                return self._resolved(key, f"Tug {tug_id}",
                                       Refused(422, "the tug was dropped on the barge's centre: no ray to the hull"))
             theta, _ = self.loop.scenario.hull.project(p[:2])
-            cmd = SetTug(id=tug_id, theta=float(theta), snap_normal=not turned, alpha=yaw if turned else None,
-                         source="viewer")
+            cmd = self._cmd(SetTug, id=tug_id, theta=float(theta), snap_normal=not turned,
+                            alpha=yaw if turned else None)
             what = f"Tug {tug_id} move to {math.degrees(theta):.0f} deg"
         elif turned:
-            cmd = SetTug(id=tug_id, alpha=float(yaw), source="viewer")
+            cmd = self._cmd(SetTug, id=tug_id, alpha=float(yaw))
             what = f"Tug {tug_id} push direction {math.degrees(yaw):.0f} deg"
         else:
-            return self._resolved(key, client, f"Tug {tug_id}", result=None)
-        return self._submit(cmd, "tug", key, client, what)
+            return self._resolved(key, f"Tug {tug_id}", result=None)
+        return self._submit(cmd, "tug", key, what)
 
-    def _on_goal_released(self, position, wxyz=None, client=None, regulate: bool | None = None) -> Future:
+    def _on_goal_released(self, position, wxyz=None, regulate: bool | None = None) -> Future:
         """The goal gizmo was released at `position` (world): ask for that goal (the loop validates it, as
         for REST); on refusal the gizmo goes back to the current goal."""
         self.view.hold("goal")
@@ -922,49 +1041,26 @@ class LiveScene:
         reg = bool(self.regulate.value) if regulate is None else regulate
         self.gx.value, self.gy.value = float(round(p[0], 3)), float(round(p[1], 3))
         self.gpsi.value = float(round(math.degrees(psi), 2))
-        return self.submit_goal(float(p[0]), float(p[1]), float(psi), reg, client)
+        return self.submit_goal(float(p[0]), float(p[1]), float(psi), reg)
 
-    def _drain_results(self) -> None:
-        from .commands import Refused
-
-        while True:
-            try:
-                kind, key, fut, client, what = self._results.get_nowait()
-            except queue.Empty:
-                return
-            exc = fut.exception()
-            if exc is not None:
-                status = getattr(exc, "status", 500)
-                reason = getattr(exc, "reason", str(exc)) if isinstance(exc, Refused) else f"{type(exc).__name__}: {exc}"
-                self.notify(f"{what}: refused ({status})", reason, color="red", client=client)
-            if key is not None:
-                self.view.release(key, after_seq=self.loop.snapshot.seq)
-
-    def notify(self, title: str, body: str, *, color: str = "red", client=None) -> None:
-        """A notification to one client (or every client when None); also kept in `notices`."""
+    def notify(self, title: str, body: str, *, color: str = "red") -> None:
         self.notices.append((title, body))
-        clients = [client] if client is not None else list(self.server.get_clients().values())
-        for c in clients:
-            try:
-                c.add_notification(title, body, auto_close_seconds=8.0, color=color)
-            except Exception:  # a client that just left
-                pass
+        self.live.notices.append((title, body))
+        try:
+            self.client.add_notification(title, body, auto_close_seconds=8.0, color=color)
+        except Exception:  # a client that just left
+            pass
 
-    # The update thread --------------------------------------------------------------------------------------
-    def update_once(self) -> int:
-        """Process results and draw the latest snapshot once (the update thread's step; tests call it)."""
-        self._drain_results()
-        if self._replayer is not None:  # the replay thread draws meanwhile
-            return 0
-        snap = self.loop.snapshot
-        t0 = time.perf_counter()
-        with self.server.atomic():
-            n = self.view.draw(snap)
-            self._sync_gui(snap)
-        dt = (time.perf_counter() - t0) * 1e6
-        if n:
-            self._draw_us.append(dt)
-            self._draw_n.append(n)
+    # Drawing (the scene's update thread) ------------------------------------------------------------------
+    def draw_live(self, snap) -> int:
+        """Draw the live snapshot unless this client replays (then its replay thread draws)."""
+        with self.lock:
+            if self.replayer is not None or self.closed:
+                return 0
+            with self.client.atomic():
+                n = self.view.draw(snap)
+                if self.authorized:
+                    self._sync_gui(snap)
         self._follow(snap)
         return n
 
@@ -977,7 +1073,7 @@ class LiveScene:
         self._sync_selected()
 
     def _follow(self, snap) -> None:
-        """Shift the cameras of clients with `follow` on by the barge's displacement (at most 5 Hz)."""
+        """Shift this client's camera by the barge's displacement when `follow` is on (at most 5 Hz)."""
         now = time.monotonic()
         if not self.follow.value or now - self._follow_sent < 0.2 or self.view._hold:
             return
@@ -990,21 +1086,268 @@ class LiveScene:
             return
         self._follow_at = p
         self._follow_sent = now
-        for c in self.server.get_clients().values():
+        try:
+            self.client.camera.position = self.client.camera.position + d
+        except (AssertionError, ValueError, AttributeError):  # no camera reported yet, or the client left
+            pass
+
+    # Replay in this client ----------------------------------------------------------------------------------
+    def replay(self, path=None, source=None) -> dict:
+        """Show a recording in this client's view through the same drawing code; the live loop keeps running
+        and the other clients stay live. 'Back to live' (or `end_replay`) returns. Only E-STOP is honoured
+        meanwhile."""
+        from .replay import Replayer, ReplaySource
+
+        src = source if source is not None else ReplaySource(path)
+        with self.lock:
+            if self.closed:
+                raise SceneError("the viewer client has left")
+            old, self.replayer = self.replayer, None
+            if old is not None:
+                old.stop()
+            self.view.reset_history()
+            self.replayer = Replayer(src, self.view, on_exit=self.end_replay)
+        self.replayer.start()
+        self.notify("Replay", f"showing {src.name}: press 'Back to live' to return", color="blue")
+        return {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged}
+
+    def end_replay(self) -> None:
+        with self.lock:
+            rp, self.replayer = self.replayer, None
+            if rp is not None:
+                rp.stop()
+                self.view.reset_history()
+                self.view.release("goal", after_seq=-1)
+
+    @property
+    def replaying(self) -> str | None:
+        rp = self.replayer
+        return None if rp is None else rp.source.name
+
+    def close(self) -> None:
+        with self.lock:
+            self.closed = True
+            rp, self.replayer = self.replayer, None
+        if rp is not None:
+            rp.stop()
+
+
+class LiveScene:
+    """The live console view of a ControlLoop: one ClientView per connected viewer client. Construct (binds
+    viser to `host`:`port`, 0 = any free port; keep it on loopback behind `console.viewer_proxy`), `start()`
+    the update thread, `stop()` both. Callbacks only enqueue commands; refusals come back as notifications."""
+
+    def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
+                 label: str = "Tugswarm", follow: bool = True, recordings_dir=None,
+                 ticket_ttl_s: float = 10.0) -> None:
+        import viser
+
+        self.loop = loop
+        self.rate_hz = float(rate_hz)
+        self.host = host
+        self.ticket_ttl_s = float(ticket_ttl_s)
+        self.cache = SceneCache()
+        self._follow = bool(follow)
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.notices: deque = deque(maxlen=50)  # (title, body) of notifications sent to any client, newest last
+        self._draw_us = deque(maxlen=2000)
+        self._draw_n = deque(maxlen=2000)
+        self._tickets: dict[str, tuple[str, float]] = {}
+        self._lock = threading.Lock()            # views, tickets
+        self._views: dict[int, ClientView] = {}
+        self._gone: set[int] = set()             # clients that left while their view was being built
+        self.rec_store = None
+        if recordings_dir is not None:
+            from .store import RecordingStore
+            self.rec_store = RecordingStore(recordings_dir)
+        sc = loop.scenario
+        snap = loop.snapshot
+        self.extent = self._extent(sc, snap)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: the console prints the URL itself
+            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        actual = server.get_port()
+        if port != 0 and actual != port:
+            server.stop()
+            raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
+                             f"free it or choose another viewer port")
+        self.server = server
+        self.port = actual
+        try:
             try:
-                c.camera.position = c.camera.position + d
-            except (AssertionError, ValueError):  # this client has not reported its camera yet
+                server.initial_camera.position = (float(snap.pose[0]) + 0.3, float(snap.pose[1]) - 1.3, 2.4)
+                server.initial_camera.look_at = (float(snap.pose[0]) + 0.3, float(snap.pose[1]), 0.0)
+            except Exception:  # a viser without initial_camera: keep the client's default
                 pass
+            # Plain `def`: viser runs them in its thread pool, so building a view never blocks its event loop.
+            server.on_client_connect(self._on_connect)
+            server.on_client_disconnect(self._on_disconnect)
+        except BaseException:
+            server.stop()
+            raise
+
+    @staticmethod
+    def _extent(sc, snap) -> tuple[float, float, float, float]:
+        if sc.workspace is not None:
+            a, b, c, d = sc.workspace
+            m = 0.1 * max(b - a, d - c)
+            return (a - m, b + m, c - m, d + m)
+        pts = [tuple(sc.mission.start[:2]), tuple(snap.pose[:2])]
+        if getattr(sc.mission, "goal", None) is not None:
+            pts.append(tuple(sc.mission.goal[:2]))
+        p = np.array(pts, dtype=float)
+        lo, hi = p.min(axis=0) - 20.0, p.max(axis=0) + 20.0
+        return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+
+    # Tickets and clients ------------------------------------------------------------------------------------
+    def issue_ticket(self, station: str) -> str:
+        """A one-time ticket for a viewer connection of `station` (the front door checked the credential):
+        random, single use, valid for `ticket_ttl_s` (about 10 s)."""
+        if not isinstance(station, str) or not station:
+            raise ValueError("a ticket needs a station")
+        t = secrets.token_urlsafe(24)
+        now = time.monotonic()
+        with self._lock:
+            for k in [k for k, (_, exp) in self._tickets.items() if exp < now]:
+                del self._tickets[k]
+            if len(self._tickets) > 1000:  # a flood of unredeemed tickets: drop the oldest
+                for k in list(self._tickets)[:500]:
+                    del self._tickets[k]
+            self._tickets[t] = (station, now + self.ticket_ttl_s)
+        return t
+
+    def _redeem(self, ticket: str | None) -> str | None:
+        if not ticket:
+            return None
+        with self._lock:
+            entry = self._tickets.pop(ticket, None)
+        if entry is None or entry[1] < time.monotonic():
+            return None
+        return entry[0]
+
+    def _on_connect(self, client) -> None:
+        station = self._redeem(_ticket_of(_request_path(self.server, client.client_id)))
+        try:
+            cv = ClientView(self, client, station, follow=self._follow)
+            cv.draw_live(self.loop.snapshot)  # the first frame now, not at the next snapshot
+        except Exception as e:  # e.g. the client left half way: nothing to show it
+            self.notices.append(("viewer client error", f"{type(e).__name__}: {e}"))
+            return
+        with self._lock:
+            gone = client.client_id in self._gone
+            self._gone.discard(client.client_id)
+            if not gone:
+                self._views[client.client_id] = cv
+        if gone:
+            cv.close()
+
+    def _on_disconnect(self, client) -> None:
+        with self._lock:
+            cv = self._views.pop(client.client_id, None)
+            if cv is None:
+                self._gone.add(client.client_id)
+                if len(self._gone) > 10_000:
+                    self._gone.clear()
+        if cv is not None:
+            cv.close()
+
+    def views(self, station: str | None = _MISSING) -> list[ClientView]:
+        """The live client views (of one station when given; station=None: the watchers)."""
+        with self._lock:
+            vs = list(self._views.values())
+        return vs if station is _MISSING else [v for v in vs if v.station == station]
+
+    def view_of(self, client_id: int) -> ClientView | None:
+        with self._lock:
+            return self._views.get(client_id)
+
+    # Replay (per client) ------------------------------------------------------------------------------------
+    def replay(self, path, station: str | None = None) -> dict:
+        """Replay a recording in the viewer clients of `station` (every client when None); the others stay
+        live. Opens the file first (a bad one raises before any view changes). Returns what is replayed and
+        the client ids showing it."""
+        from .replay import ReplaySource
+
+        src = ReplaySource(path)
+        targets = [v for v in self.views() if station is None or v.station == station]
+        out = {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged,
+               "clients": []}
+        for i, v in enumerate(targets):
+            try:  # a source per client: each has its own timeline (and ReplaySource's cache is not shared)
+                v.replay(source=src if i == 0 else ReplaySource(path))
+                out["clients"].append(v.client_id)
+            except SceneError:  # that client left meanwhile
+                pass
+        return out
+
+    def end_replay(self, station: str | None = None) -> None:
+        for v in self.views():
+            if station is None or v.station == station:
+                v.end_replay()
+
+    @property
+    def replaying(self) -> dict[int, str]:
+        """client id -> the recording it replays (empty: every client is live)."""
+        return {v.client_id: v.replaying for v in self.views() if v.replaying is not None}
+
+    # The update thread --------------------------------------------------------------------------------------
+    def _drain_results(self) -> None:
+        from .commands import Refused
+
+        while True:
+            try:
+                cv, kind, key, fut, what = self._results.get_nowait()
+            except queue.Empty:
+                return
+            exc = fut.exception()
+            if exc is not None:
+                status = getattr(exc, "status", 500)
+                reason = getattr(exc, "reason", str(exc)) if isinstance(exc, Refused) else f"{type(exc).__name__}: {exc}"
+                cv.notify(f"{what}: refused ({status})", reason, color="red")
+            if key is not None:
+                cv.view.release(key, after_seq=self.loop.snapshot.seq)
+
+    def notify(self, title: str, body: str, *, color: str = "red", station: str | None = _MISSING) -> None:
+        """A notification to every client (or those of one station)."""
+        self.notices.append((title, body))
+        for v in self.views(station):
+            try:
+                v.client.add_notification(title, body, auto_close_seconds=8.0, color=color)
+            except Exception:  # a client that just left
+                pass
+
+    def update_once(self) -> int:
+        """Process results and draw the latest snapshot into every live client view once (the update thread's
+        step; tests call it). Returns the handle updates made."""
+        self._drain_results()
+        snap = self.loop.snapshot
+        total = 0
+        t0 = time.perf_counter()
+        for v in self.views():
+            try:
+                total += v.draw_live(snap)
+            except Exception as e:  # one client (e.g. just leaving) must not stop the others' updates
+                if not v.closed:
+                    self.notices.append(("scene update error", f"client {v.client_id}: {type(e).__name__}: {e}"))
+        dt = (time.perf_counter() - t0) * 1e6
+        if total:
+            self._draw_us.append(dt)
+            self._draw_n.append(total)
+        return total
 
     def _run(self) -> None:
         period = 1.0 / self.rate_hz
         nxt = time.perf_counter()
         last_seq = -1
+        last_n = -1
         while not self._stop.is_set():
             try:
                 seq = self.loop.snapshot.seq
-                if seq != last_seq or not self._results.empty():
-                    last_seq = seq
+                with self._lock:
+                    n = len(self._views)
+                if seq != last_seq or n != last_n or not self._results.empty():
+                    last_seq, last_n = seq, n
                     self.update_once()
             except Exception as e:  # the view must not die on one bad state
                 import traceback
@@ -1017,73 +1360,6 @@ class LiveScene:
             else:
                 nxt = time.perf_counter()
 
-    def _build_recordings(self, recordings_dir) -> None:
-        """A Recordings panel: pick a recording of the folder and replay it here (the same as POST /api/replay)."""
-        self.rec_store = None
-        if recordings_dir is None:
-            return
-        from .store import RecordingStore
-
-        self.rec_store = RecordingStore(recordings_dir)
-        gui = self.server.gui
-        with gui.add_folder("Recordings", order=35, expand_by_default=False):
-            self.rec_dd = gui.add_dropdown("recording", ["(none yet)"], initial_value="(none yet)")
-            self.rec_refresh = gui.add_button("Refresh list")
-            self.rec_play = gui.add_button("Replay here")
-
-        def names():
-            return [i.name for i in self.rec_store.list() if not i.damaged or i.message_count > 0] or ["(none yet)"]
-
-        async def on_refresh(ev):
-            opts = await asyncio.to_thread(names)
-            self.rec_dd.options = opts
-            if self.rec_dd.value not in opts:
-                self.rec_dd.value = opts[-1]
-
-        async def on_play(ev):
-            name = self.rec_dd.value
-            try:
-                path = self.rec_store.resolve(name)
-                await asyncio.to_thread(self.replay, str(path))
-            except Exception as e:  # a bad or vanished file: tell the operator, keep the live view
-                self.notify("Replay refused", f"{name}: {e}", client=ev.client)
-
-        self.rec_refresh.on_click(on_refresh)
-        self.rec_play.on_click(on_play)
-        try:
-            self.rec_dd.options = names()
-            self.rec_dd.value = self.rec_dd.options[-1]
-        except OSError:
-            pass
-
-    # Replay in the live viewer ------------------------------------------------------------------------------
-    def replay(self, path) -> dict:
-        """Show a recording in this viewer through the same drawing code; the live loop keeps running, and the
-        Replay panel's 'Back to live' (or `end_replay`) returns to it. Commands are refused meanwhile."""
-        from .replay import Replayer, ReplaySource
-
-        src = ReplaySource(path)
-        with self._replay_lock:
-            if self._replayer is not None:
-                self._replayer.stop()
-            self.view.reset_history()
-            self._replayer = Replayer(src, self.view, on_exit=self.end_replay).start()
-        self.notify("Replay", f"showing {src.name}: press 'Back to live' to return", color="blue")
-        return {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged}
-
-    def end_replay(self) -> None:
-        with self._replay_lock:
-            rp, self._replayer = self._replayer, None
-        if rp is not None:
-            rp.stop()
-            self.view.reset_history()
-            self.view.release("goal", after_seq=-1)
-
-    @property
-    def replaying(self) -> str | None:
-        rp = self._replayer
-        return None if rp is None else rp.source.name
-
     def start(self) -> "LiveScene":
         if self._thread is None:
             self._thread = threading.Thread(target=self._run, name="scene-update", daemon=True)
@@ -1094,16 +1370,19 @@ class LiveScene:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(2.0)
-        if self._replayer is not None:
-            self._replayer.stop()
+        for v in self.views():
+            v.close()
         self.server.stop()
 
     def stats(self) -> dict:
-        """Cost of the scene updates that changed something: per update (us) and per handle update (us)."""
+        """Cost of the scene updates that changed something (all clients): per update (us) and per handle
+        update (us), and how many clients are connected."""
+        clients = len(self.views())
         if not self._draw_us:
-            return {"updates": 0}
+            return {"updates": 0, "clients": clients}
         a = np.array(self._draw_us)
         n = np.array(self._draw_n, dtype=float)
         return {"updates": int(a.size), "update_us_p50": float(np.percentile(a, 50)),
                 "update_us_p99": float(np.percentile(a, 99)), "update_us_mean": float(a.mean()),
-                "handles_per_update": float(n.mean()), "us_per_handle": float(a.sum() / n.sum())}
+                "handles_per_update": float(n.mean()), "us_per_handle": float(a.sum() / n.sum()),
+                "clients": clients}

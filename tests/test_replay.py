@@ -9,6 +9,15 @@ from console.recording import Recorder
 from console.replay import ReplaySource, serve_replay
 from engine import Simulation, load_scenario
 from serverutil import wait_until
+from viserclient import ViserTestClient
+
+
+def connect(scene, station="api"):
+    """An authorized viewer client of the live scene (a one-time ticket for `station`) and its ClientView."""
+    before = {v.client_id for v in scene.views()}
+    c = ViserTestClient(f"ws://127.0.0.1:{scene.port}/?ticket={scene.issue_ticket(station)}").wait_connected()
+    cv = wait_until(lambda: next((v for v in scene.views() if v.client_id not in before), None), timeout=20.0)
+    return c, cv
 
 
 @pytest.fixture(scope="module")
@@ -122,26 +131,30 @@ def test_replay_in_the_live_console_over_rest(recording, tmp_path):
     p, sim = recording
     with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
         shutil.copy(p, tmp_path / "recordings" / "old.mcap")
-        r = c.post("/api/replay/old.mcap")
-        assert r.status_code == 200, r.text
-        assert r.json()["replaying"] == "old.mcap" and r.json()["end_s"] == pytest.approx(30.0)
         scene = svc.scene
-        assert scene.replaying == "old.mcap"
-        rp = scene._replayer
-        rp.seek(15.0)
-        rp.draw_once()
-        pose, _ = _expected(sim, 15.0)
-        np.testing.assert_allclose(scene.view.barge.position[:2], pose[:2], atol=1e-4)
-        # Commands from the viewer are refused while replaying; the live loop runs on.
-        t_live = svc.loop.snapshot.t
-        fut = scene.submit_goal(1.0, 1.0, 0.0)
-        with pytest.raises(Exception, match="replayed"):
-            fut.result(2)
-        scene.end_replay()
-        assert scene.replaying is None
-        wait_until(lambda: svc.loop.snapshot.t > t_live + 0.2)
-        wait_until(lambda: abs(scene.view.barge.position[0] - svc.loop.snapshot.pose[0]) < 1e-3, timeout=5)
-        assert c.post("/api/replay/missing.mcap").status_code == 404
+        viewer, cv = connect(scene)
+        try:
+            r = c.post("/api/replay/old.mcap")
+            assert r.status_code == 200, r.text
+            assert r.json()["replaying"] == "old.mcap" and r.json()["end_s"] == pytest.approx(30.0)
+            assert scene.replaying == {cv.client_id: "old.mcap"} and cv.replaying == "old.mcap"
+            rp = cv.replayer
+            rp.seek(15.0)
+            rp.draw_once()
+            pose, _ = _expected(sim, 15.0)
+            np.testing.assert_allclose(cv.view.barge.position[:2], pose[:2], atol=1e-4)
+            # Commands from the viewer are refused while replaying; the live loop runs on.
+            t_live = svc.loop.snapshot.t
+            fut = cv.submit_goal(1.0, 1.0, 0.0)
+            with pytest.raises(Exception, match="replaying: press 'Back to live'"):
+                fut.result(2)
+            cv.end_replay()
+            assert cv.replaying is None and scene.replaying == {}
+            wait_until(lambda: svc.loop.snapshot.t > t_live + 0.2)
+            wait_until(lambda: abs(cv.view.barge.position[0] - svc.loop.snapshot.pose[0]) < 1e-3, timeout=5)
+            assert c.post("/api/replay/missing.mcap").status_code == 404
+        finally:
+            viewer.close()
 
 
 def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
@@ -151,7 +164,7 @@ def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
     p, sim = recording
     with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
         shutil.copy(p, tmp_path / "recordings" / "older.mcap")
-        scene = svc.scene
+        viewer, scene = connect(svc.scene)  # the Recordings panel is this client's (an authorized one)
         import asyncio
         import threading
         from types import SimpleNamespace
@@ -166,5 +179,6 @@ def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
         assert "older.mcap" in scene.rec_dd.options
         scene.rec_dd.value = "older.mcap"
         click(scene.rec_play)
-        assert scene.replaying == "older.mcap"
+        assert scene.replaying == "older.mcap" and svc.scene.replaying == {scene.client_id: "older.mcap"}
         scene.end_replay()
+        viewer.close()

@@ -23,6 +23,7 @@ from console.scene import BAR_MAX, COL_BAR, COL_GREY, COL_SAT, TUG_Z, LiveScene,
 from engine import load_scenario
 
 from serverutil import wait_until  # noqa: E402
+from viserclient import ViserTestClient  # noqa: E402
 
 
 def run_coroutine(coro):
@@ -40,16 +41,32 @@ def run_coroutine(coro):
 ARTIFACTS = Path(__file__).resolve().parent.parent / "test-artifacts"
 
 
+def connect(scene, station=None):
+    """A websocket client on the scene's (internal) viser port, with a one-time ticket for `station` (None: an
+    anonymous watcher); returns (client, its ClientView) once the scene has built that view."""
+    before = {v.client_id for v in scene.views()}
+    q = "" if station is None else f"?ticket={scene.issue_ticket(station)}"
+    c = ViserTestClient(f"ws://127.0.0.1:{scene.port}/{q}").wait_connected()
+    cv = wait_until(lambda: next((v for v in scene.views() if v.client_id not in before), None), timeout=20.0)
+    assert cv.station == station and cv.authorized == (station is not None)
+    return c, cv
+
+
 @pytest.fixture
 def live():
-    """A running 50 Hz paper-sim loop (with a workspace, to test refusals) and a LiveScene on a free port whose
-    update thread is NOT started: tests call `scene.update_once()` to step it deterministically."""
+    """A running 50 Hz paper-sim loop (with a workspace, to test refusals), a LiveScene on a free port whose
+    update thread is NOT started (tests call `scene.update_once()` to step it deterministically) and one
+    authorized viewer client (station "api"): yields (loop, scene, that client's ClientView)."""
     sc = load_scenario("paper-sim").with_(workspace=(-20.0, 120.0, -20.0, 120.0))
     loop = ControlLoop(sc, rate_hz=50).start()
     scene = LiveScene(loop, port=0)
+    client = None
     try:
-        yield loop, scene
+        client, cv = connect(scene, "api")
+        yield loop, scene, cv
     finally:
+        if client is not None:
+            client.close()
         scene.stop()
         loop.stop()
 
@@ -68,12 +85,12 @@ def tug(snap, tid):
 
 # Handles follow the snapshot ---------------------------------------------------------------------------------
 def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
-    loop, scene = live
+    loop, scene, cv = live
     loop.call(SetGoal(x=5.0, y=3.0, psi=0.4, source="test"))
     wait_until(lambda: math.hypot(*loop.snapshot.pose[:2]) > 1e-3 and max(t.thrust for t in loop.snapshot.tugs) > 0)
     snap = loop.snapshot
-    scene.view.draw(snap)
-    v = scene.view
+    cv.view.draw(snap)
+    v = cv.view
     assert np.allclose(v.barge.position, (snap.pose[0], snap.pose[1], 0.0), atol=1e-4)
     assert abs(quat_yaw(v.barge.wxyz) - snap.pose[2]) < 1e-4
     for t in snap.tugs:
@@ -87,14 +104,14 @@ def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
 
 
 def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(live):
-    loop, scene = live
+    loop, scene, cv = live
     snap = loop.snapshot
     tugs = list(snap.tugs)
     tugs[0] = replace(tugs[0], thrust=tugs[0].u_max, saturated=True)
     tugs[1] = replace(tugs[1], thrust=0.5 * tugs[1].u_max)
     tugs[2] = replace(tugs[2], available=False, enabled=False, thrust=0.0)
     fake = replace(snap, tugs=tuple(tugs), seq=snap.seq + 10_000)
-    v = scene.view
+    v = cv.view
     v.draw(fake)
     assert v.bar_color(tugs[0].id) == COL_SAT and abs(v.bar_length(tugs[0].id) - BAR_MAX) < 1e-6
     assert v.bar_color(tugs[1].id) == COL_BAR and abs(v.bar_length(tugs[1].id) - 0.5 * BAR_MAX) < 1e-6
@@ -118,15 +135,24 @@ def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(
 
 def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, monkeypatch):
     import engine.grasp as grasp
-    loop, scene = live
+    loop, scene, cv = live
     calls = []
     real = grasp.consequence_analysis
     monkeypatch.setattr(grasp, "consequence_analysis", lambda *a, **k: calls.append(1) or real(*a, **k))
-    scene.view._cap = None
+    cv.view._cap = None
+    scene.cache.clear()
     snap = loop.snapshot
     for i in range(20):
-        scene.view.draw(replace(snap, seq=snap.seq + i, wrench_command=(0.1 * i, 0.0, 0.0)))
+        cv.view.draw(replace(snap, seq=snap.seq + i, wrench_command=(0.1 * i, 0.0, 0.0)))
     assert len(calls) == 1
+    # A second client's view (a watcher) draws the same layout from the scene's shared cache: no new analysis.
+    watcher, wv = connect(scene, None)
+    try:
+        for i in range(5):
+            wv.view.draw(replace(snap, seq=snap.seq + i, wrench_command=(0.1 * i, 0.0, 0.0)))
+        assert len(calls) == 1 and wv.view._cap is cv.view._cap
+    finally:
+        watcher.close()
     # The paper's layout has no redundancy: a force in a heading the worst single loss cannot produce at all,
     # at half what the intact swarm can, is attainable now but not after that loss.
     from engine.hull import effectiveness_matrix
@@ -135,18 +161,18 @@ def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, m
     k = int(np.flatnonzero((ca.losses[ca.worst].force < 1e-9) & (ca.intact.force > 1.0))[0])
     h = math.radians(ca.intact.headings_deg[k])
     f = 0.5 * ca.intact.force[k]
-    scene.view.draw(replace(snap, seq=snap.seq + 100, wrench_command=(f * math.cos(h), f * math.sin(h), 0.0)))
-    assert "worst single loss" in scene.view.warning
-    scene.view.draw(replace(snap, seq=snap.seq + 101, wrench_command=(0.0, 0.0, 0.0)))
-    assert scene.view.warning == ""
+    cv.view.draw(replace(snap, seq=snap.seq + 100, wrench_command=(f * math.cos(h), f * math.sin(h), 0.0)))
+    assert "worst single loss" in cv.view.warning
+    cv.view.draw(replace(snap, seq=snap.seq + 101, wrench_command=(0.0, 0.0, 0.0)))
+    assert cv.view.warning == ""
     tugs = list(snap.tugs)
     tugs[0] = replace(tugs[0], available=False)
-    scene.view.draw(replace(snap, seq=snap.seq + 102, tugs=tuple(tugs)))
+    cv.view.draw(replace(snap, seq=snap.seq + 102, tugs=tuple(tugs)))
     assert len(calls) == 2
 
 
 def test_planned_path_matches_the_autopilot_trajectory(live):
-    loop, scene = live
+    loop, scene, cv = live
     plan = loop.call(SetGoal(x=30.0, y=-10.0, psi=1.0, source="test"))
     p = planned_path(plan, n=50)
     traj = loop.autopilot.trajectory
@@ -156,28 +182,28 @@ def test_planned_path_matches_the_autopilot_trajectory(live):
 
 # Gizmo releases ------------------------------------------------------------------------------------------------
 def test_tug_release_snaps_to_the_hull_with_the_inward_normal(live):
-    loop, scene = live
+    loop, scene, cv = live
     hull = loop.scenario.hull
     dropped = (0.3, 0.5, TUG_Z)  # outside the hull: snapped back along the ray from the centroid
-    fut = scene._on_tug_released(2, dropped)
-    assert scene.view.held("tug:2")  # the update does not move the gizmo while the command is pending
+    fut = cv._on_tug_released(2, dropped)
+    assert cv.view.held("tug:2")  # the update does not move the gizmo while the command is pending
     fut.result(2.0)
     th = math.atan2(0.5, 0.3)
     bx, by = hull.boundary_point(th)
     t = wait_until(lambda: (lambda t: t if abs(t.x - bx) < 1e-9 else None)(tug(loop.snapshot, 2)))
     assert abs(t.y - by) < 1e-9 and abs(math.radians(t.theta_deg) - th) < 1e-9
     assert abs(math.remainder(math.radians(t.alpha_deg) - hull.inward_normal(th), 2 * math.pi)) < 1e-9
-    node = scene.view.tug_node(2)
+    node = cv.view.tug_node(2)
     step_until(scene, lambda: np.allclose(node.position, (bx, by, TUG_Z), atol=1e-4))
-    assert not scene.view.held("tug:2")
-    assert not scene.notices
+    assert not cv.view.held("tug:2")
+    assert not cv.notices
 
 
 def test_tug_drag_through_the_registered_callback_and_yaw_ring(live):
     """The same path a browser takes: the handle's on_update callbacks with phases start, update, end."""
     import viser
-    loop, scene = live
-    node = scene.view.tug_node(1)
+    loop, scene, cv = live
+    node = cv.view.tug_node(1)
     t1 = tug(loop.snapshot, 1)
     new_alpha = math.radians(t1.alpha_deg - 10.0)
 
@@ -198,44 +224,44 @@ def test_tug_drag_through_the_registered_callback_and_yaw_ring(live):
 
 
 def test_closure_breaking_drag_is_refused_and_the_gizmo_snaps_back(live):
-    loop, scene = live
+    loop, scene, cv = live
     before = tug(loop.snapshot, 3)  # the only tug pushing +x
-    node = scene.view.tug_node(3)
+    node = cv.view.tug_node(3)
     node._impl.position = np.array((0.7, 0.05, TUG_Z))  # where the browser left it
-    fut = scene._on_tug_released(3, (0.7, 0.05, TUG_Z))
+    fut = cv._on_tug_released(3, (0.7, 0.05, TUG_Z))
     with pytest.raises(Refused) as e:
         fut.result(2.0)
     assert e.value.status == 409 and "closure" in e.value.reason
     step_until(scene, lambda: np.allclose(node.position, (before.x, before.y, TUG_Z), atol=1e-6))
-    assert any("409" in title and "closure" in body for title, body in scene.notices)
+    assert any("409" in title and "closure" in body for title, body in cv.notices)
     assert tug(loop.snapshot, 3) == replace(before, thrust=tug(loop.snapshot, 3).thrust,
                                             saturated=tug(loop.snapshot, 3).saturated)
 
 
 def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
-    loop, scene = live
-    fut = scene._on_goal_released((3.0, 2.0, 0.0), yaw_quat(0.3))
+    loop, scene, cv = live
+    fut = cv._on_goal_released((3.0, 2.0, 0.0), yaw_quat(0.3))
     plan = fut.result(2.0)
     assert plan["goal"][:2] == [3.0, 2.0]
     wait_until(lambda: loop.snapshot.goal is not None)
     assert np.allclose(loop.snapshot.goal, (3.0, 2.0, 0.3)) and loop.snapshot.mode == "track"
-    step_until(scene, lambda: np.allclose(scene.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
-    assert (scene.gx.value, scene.gy.value) == (3.0, 2.0)  # the numeric entry shows the gizmo's goal
+    step_until(scene, lambda: np.allclose(cv.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
+    assert (cv.gx.value, cv.gy.value) == (3.0, 2.0)  # the numeric entry shows the gizmo's goal
 
-    scene.view.goal._impl.position = np.array((500.0, 0.0, 0.0))
-    bad = scene._on_goal_released((500.0, 0.0, 0.0), yaw_quat(0.0))
+    cv.view.goal._impl.position = np.array((500.0, 0.0, 0.0))
+    bad = cv._on_goal_released((500.0, 0.0, 0.0), yaw_quat(0.0))
     with pytest.raises(Refused) as e:
         bad.result(2.0)
     assert e.value.status == 422 and "workspace" in e.value.reason
-    step_until(scene, lambda: np.allclose(scene.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
+    step_until(scene, lambda: np.allclose(cv.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
     assert np.allclose(loop.snapshot.goal, (3.0, 2.0, 0.3))
-    assert any("422" in title for title, _ in scene.notices)
+    assert any("422" in title for title, _ in cv.notices)
 
 
 def test_gui_buttons_only_enqueue_commands(live):
     """Go (numeric goal entry), E-stop, E-stop reset, Hold and the gain sliders, through their callbacks."""
     import viser
-    loop, scene = live
+    loop, scene, cv = live
 
     def press(handle):
         async def run():
@@ -243,26 +269,26 @@ def test_gui_buttons_only_enqueue_commands(live):
                 await cb(viser.GuiEvent(client=None, client_id=None, target=handle))
         run_coroutine(run())
 
-    scene.gx.value, scene.gy.value, scene.gpsi.value = 4.0, -2.0, 30.0
-    press(scene.go)
+    cv.gx.value, cv.gy.value, cv.gpsi.value = 4.0, -2.0, 30.0
+    press(cv.go)
     wait_until(lambda: loop.snapshot.goal is not None and np.allclose(loop.snapshot.goal,
                                                                       (4.0, -2.0, math.radians(30.0))))
-    press(scene.estop_btn)
+    press(cv.estop_btn)
     wait_until(lambda: loop.snapshot.estop and loop.snapshot.mode == "estop")
-    press(scene.reset_btn)
+    press(cv.reset_btn)
     wait_until(lambda: not loop.snapshot.estop and loop.snapshot.mode == "hold")
-    scene.gx.value = 500.0  # outside the workspace: refused, reported
-    press(scene.go)
-    step_until(scene, lambda: any("422" in title for title, _ in scene.notices))
+    cv.gx.value = 500.0  # outside the workspace: refused, reported
+    press(cv.go)
+    step_until(scene, lambda: any("422" in title for title, _ in cv.notices))
     # Slider moves made by the server itself (syncing from the snapshot) send nothing; an operator's do.
-    scene.kp.value = 7.5
+    cv.kp.value = 7.5
     time.sleep(0.1)
     assert loop.snapshot.gains["kp"] == 10.0
 
     async def operator_moves_kp():
-        for cb in scene.kp._impl.update_cb:
+        for cb in cv.kp._impl.update_cb:
             await cb(viser.GuiEvent(client=SimpleNamespace(add_notification=lambda *a, **k: None), client_id=1,
-                                    target=scene.kp))
+                                    target=cv.kp))
     run_coroutine(operator_moves_kp())
     wait_until(lambda: loop.snapshot.gains["kp"] == 7.5)
 
@@ -270,11 +296,23 @@ def test_gui_buttons_only_enqueue_commands(live):
 def test_update_thread_runs_and_stops():
     loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50).start()
     scene = LiveScene(loop, port=0).start()
+    clients = []
     try:
+        c1, watcher = connect(scene, None)
+        c2, operator = connect(scene, "api")
+        clients += [c1, c2]
         loop.call(SetGoal(x=2.0, y=0.0, psi=0.0, source="test"))
-        wait_until(lambda: scene.view.barge.position[0] > 0.01, timeout=10.0)
-        assert scene.stats()["updates"] > 0
+        for v in (watcher, operator):  # the update thread draws into every client's view
+            wait_until(lambda: v.view.barge.position[0] > 0.01, timeout=10.0)
+        assert scene.stats()["updates"] > 0 and scene.stats()["clients"] == 2
+        c1.close()  # a client that leaves loses its view; the others go on
+        wait_until(lambda: scene.view_of(watcher.client_id) is None, timeout=10.0)
+        assert watcher.closed and scene.views() == [operator]
+        x = operator.view.barge.position[0]
+        wait_until(lambda: operator.view.barge.position[0] > x + 0.01, timeout=10.0)
     finally:
+        for c in clients:
+            c.close()
         scene.stop()
         loop.stop()
     assert not scene._thread.is_alive()
@@ -379,12 +417,26 @@ def rest_api():
 def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     import httpx
 
+    from fastapi import FastAPI
+
+    from console.server import ApiThread
+    from console.viewer_proxy import viewer_router
+    from fakeauth import COOKIE, FakeAuth
+
     loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50).start()
-    scene = LiveScene(loop, port=0).start()
+    # follow=False: a camera following the barge (which drifts when a tug moves) would move the gizmos under the
+    # mouse between computing where to press and pressing.
+    scene = LiveScene(loop, port=0, follow=False).start()
     token = "scene-test-token-123"
     base = rest_api(loop, token)
+    # The viewer through its front door (the API's port), signed in with a session cookie as the dashboard does.
+    app = FastAPI()
+    front = ApiThread(app)
+    app.include_router(viewer_router(scene, FakeAuth(cookies={"sess-1": "dashboard-0000abcd"},
+                                                     origins={front.base})))
+    page.context.add_cookies([{"name": COOKIE, "value": "sess-1", "url": front.base}])
     try:
-        page.goto(f"http://127.0.0.1:{scene.port}/")
+        page.goto(f"{front.base}/viewer/")
         page.wait_for_function("() => window.__viserMutable != null && "
                                "!document.body.innerText.includes('Connecting...')", timeout=20_000)
         page.wait_for_function("() => ['/barge', '/goal', '/barge/tug2'].every("
@@ -411,6 +463,7 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
         assert abs(rt2["x"] - t2.x) < 1e-9 and abs(rt2["alpha_deg"] + 90.0) < 1e-9
         assert np.allclose(st["goal"], goal)
         assert not scene.notices  # nothing was refused
+        assert [v.station for v in scene.views()] == ["dashboard-0000abcd"]
 
         # Cost with one browser connected, the barge moving: the loop's tick and the scene's update.
         time.sleep(2.0)
@@ -421,6 +474,7 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
         print("\nscene perf:", json.dumps(perf))
         assert perf["loop"]["tick_ms_p99"] < 20.0  # 50 Hz = 20 ms: the loop keeps its period
     finally:
+        front.stop()
         scene.stop()
         loop.stop()
 
