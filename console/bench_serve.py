@@ -468,7 +468,8 @@ def run_serve_bench(rate_hz: float = 100.0, viewers: int = 5, duration_s: float 
             episodes = int((np.diff(slow) > 1.0).sum() + 1) if slow.size else 0
             res["goals"].update(timed.take(), slow_requests=int(slow.size), slow_episodes=episodes)
             p50, p99 = np.percentile(lat_ms, [50, 99])
-            res["goals"].update(requests=len(lat), ok=int(codes.get(200, 0)), status={str(k): v for k, v in codes.items()},
+            res["goals"].update(requests=len(lat), ok=int(codes.get(200, 0)), coalesced=int(codes.get(409, 0)),
+                                status={str(k): v for k, v in codes.items()},
                                 rps_achieved=len(lat) / wall, sent_behind_schedule=behind,
                                 latency_ms_p50=float(p50), latency_ms_p99=float(p99),
                                 latency_ms_max=float(lat_ms.max()), latency_ms_mean=float(lat_ms.mean()))

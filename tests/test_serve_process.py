@@ -119,7 +119,8 @@ def test_serve_bench_smoke():
         assert p["late_pct"] == pytest.approx(100.0 * p["late_ticks"] / p["ticks"])
         assert 0 < p["tick_ms_p50"] <= p["tick_ms_p99"]
     g = res["goals"]
-    assert g["requests"] == 100 and g["ok"] == 100, g
+    # Goals that land in the same tick are coalesced: the older ones answered 409 "superseded by a newer goal".
+    assert g["requests"] == 100 and g["ok"] + g["coalesced"] == 100 and g["ok"] >= 50, g
     assert 0 < g["latency_ms_p50"] <= g["latency_ms_p99"]
     if res["scene"]["available"]:
         assert len(res["viewer_stats"]) == 2 and all(v["frames"] > 0 for v in res["viewer_stats"]), res
