@@ -138,7 +138,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         if watchdog is not None and not isinstance(cmd, EStop):
             ws = watchdog.status()
             if not ws.ok:
-                raise Refused(503, f"control loop stalled: {ws.reason}")
+                raise Refused(503, ws.reason or "control loop stalled")
         fut = loop.submit(cmd)
         try:
             res = await asyncio.wait_for(asyncio.wrap_future(fut), command_timeout_s)
@@ -168,7 +168,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         d = state_dict()
         if not d["watchdog"]["ok"]:
             w = d["watchdog"]
-            return JSONResponse({"error": f"control loop stalled: {w['reason']}", "stalled": True,
+            return JSONResponse({"error": w["reason"] or "control loop stalled", "stalled": True,
                                  "age_s": w["age_s"], "state": d}, status_code=503)
         return d
 

@@ -167,8 +167,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             watchdog.stop()
         loop.stop()
         loop.plant.close()
-        if loop.recorder is not None:
-            loop.recorder.close()
+        loop.close_recorder()
         raise
     auth = Auth(token, hosts=console_hosts(host, tuple(allow_hosts)), ports=None if not api_port else {api_port},
                 loopback_bind=is_loopback(host))
@@ -188,9 +187,7 @@ def close_services(svc: "Services") -> None:
         svc.watchdog.stop()
     svc.loop.stop()
     svc.loop.plant.close()
-    rec = svc.loop.recorder
-    if rec is not None:
-        rec.close()
+    svc.loop.close_recorder()
 
 
 def uvicorn_config(app, host: str, port: int, **kw):

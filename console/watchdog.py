@@ -2,7 +2,8 @@
 
 The loop publishes one snapshot per tick (`snapshot.seq` goes up). The watchdog polls that counter; the loop is
 *stalled* when its thread is not running or no new snapshot came for `stall_s` (default: 10 periods, at least
-0.25 s). On the transition to stalled it calls `loop.plant.fail_safe()` (a live plant sends the fleet its safe
+0.5 s: a busy 2-core machine can pause a thread for a few hundred ms with nothing wrong). On the transition to
+stalled it calls `loop.plant.fail_safe()` (a live plant sends the fleet its safe
 setpoint, zero thrust), and again once a second while the stall lasts (it is idempotent). `status()` answers
 from any thread, for the API's 503 and every state dict's "watchdog" field.
 """
@@ -32,7 +33,7 @@ class Watchdog:
     def __init__(self, loop, *, stall_s: float | None = None, poll_s: float | None = None,
                  clock=time.monotonic) -> None:
         self.loop = loop
-        self.stall_s = float(stall_s) if stall_s is not None else max(0.25, 10.0 / float(loop.rate_hz))
+        self.stall_s = float(stall_s) if stall_s is not None else max(0.5, 10.0 / float(loop.rate_hz))
         self.poll_s = float(poll_s) if poll_s is not None else min(0.05, self.stall_s / 5.0)
         self.clock = clock
         self._lock = threading.Lock()
