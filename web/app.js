@@ -6,53 +6,93 @@ const deg = (r) => (r * 180) / Math.PI;
 const fmt = (v, d = 2) => (Number.isFinite(v) ? v.toFixed(d) : "—");
 const esc = (s) => String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 
-let token = localStorage.getItem("tugswarm-token") || "";
 let last = null; // latest state
 let capability = null; // {byId: {id: percent kept}}
 let layoutKey = "";
+let me = null; // this dashboard's station ("dashboard-xxxxxxxx") while signed in, else null
+let viewerUrl = null;
+
+// The token is typed once and exchanged for the console's HttpOnly session cookie (POST /api/session): it is
+// never stored (an older dashboard kept it in localStorage: that copy is removed) nor sent again.
+try { localStorage.removeItem("tugswarm-token"); } catch (_) { /* storage disabled */ }
 
 // Sign-in -----------------------------------------------------------------------------------------------
-function setSignedIn(ok, text) {
+function setSignedIn(station, text) {
+  if (station !== me) lastInCommand = undefined; // a new station: judge its command from the next snapshot
+  me = station;
   $("signin-state").textContent = text;
-  $("signin-state").className = ok ? "yes" : "muted";
+  $("signin-state").className = station ? "yes" : "muted";
+  $("signout").hidden = !station;
+  $("token-label").hidden = !!station;
+  $("signin-button").hidden = !!station;
+  renderCommand(last && last.command);
 }
-$("token").value = token;
+function clearStaleMessages() {
+  // A "refused: ..." or "wrong token" left over from before the sign-in no longer says anything true.
+  for (const el of document.querySelectorAll(".msg.error")) { el.textContent = ""; el.className = "msg"; }
+}
 $("signin").addEventListener("submit", async (e) => {
   e.preventDefault();
-  token = $("token").value.trim();
-  localStorage.setItem("tugswarm-token", token);
-  await checkToken();
-  connect();
+  const tok = $("token").value.trim();
+  if (!tok) { setSignedIn(null, "type the API token"); return; }
+  let r;
+  try {
+    r = await fetch("/api/session", { method: "POST", credentials: "same-origin",
+                                       headers: { Authorization: `Bearer ${tok}` } });
+  } catch (_) { setSignedIn(null, "the console is not reachable"); return; }
+  let data = null;
+  try { data = await r.json(); } catch (_) { data = null; }
+  if (!r.ok) {
+    setSignedIn(null, r.status === 401 ? "wrong token" : `sign-in failed: ${(data && data.error) || `HTTP ${r.status}`}`);
+    return;
+  }
+  $("token").value = "";
+  clearStaleMessages();
+  setSignedIn(data.station, `signed in as ${data.station}`);
+  signedInChanged();
 });
+$("signout").addEventListener("click", async () => {
+  await api("DELETE", "/api/session", undefined, { quiet: true });
+  setSignedIn(null, "signed out");
+  hideCommandAlarm();
+  signedInChanged();
+});
+function signedInChanged() {
+  // The stream, the viewer's websocket and the recordings list all go with the cookie: start them afresh.
+  connect();
+  reloadViewer();
+  refreshRecordings();
+}
 
-async function checkToken() {
-  if (!token) { setSignedIn(false, "signed out"); return false; }
+async function checkSession() {
   const r = await api("GET", "/api/session", undefined, { quiet: true });
-  const ok = r.ok;
-  setSignedIn(ok, ok ? "signed in" : "wrong token");
-  return ok;
+  if (r.ok) setSignedIn(r.data.station, `signed in as ${r.data.station}`);
+  else setSignedIn(null, "signed out");
+  return r.ok;
 }
 
 async function api(method, path, body, { quiet = false } = {}) {
+  // Same-origin requests: the session cookie is the credential; no token header.
   const headers = {};
-  if (token) headers.Authorization = `Bearer ${token}`;
   if (body !== undefined) headers["Content-Type"] = "application/json";
   let r;
   try {
-    r = await fetch(path, { method, headers, body: body === undefined ? undefined : JSON.stringify(body) });
+    r = await fetch(path, { method, headers, credentials: "same-origin",
+                            body: body === undefined ? undefined : JSON.stringify(body) });
   } catch (err) {
     return { ok: false, status: 0, error: "the console is not reachable" };
   }
   let data = null;
   try { data = await r.json(); } catch (_) { data = null; }
   const error = !r.ok ? (data && data.error) || `HTTP ${r.status}` : null;
-  if (r.status === 401 && !quiet) setSignedIn(false, "sign in with the token to command");
+  if (r.status === 401 && !quiet) setSignedIn(null, "sign in with the token to command");
   return { ok: r.ok, status: r.status, data, error };
 }
 
-function say(el, text, ok) {
+function say(el, text, kind) {
+  // kind: true / "ok" (green), false / "error" (red text), "alarm" (an alarm state: red/amber, never green)
   el.textContent = text;
-  el.className = "msg " + (ok ? "ok" : "error");
+  el.className = "msg " + (kind === true ? "ok" : kind === "alarm" ? "alarm" : "error");
 }
 
 // Commands ------------------------------------------------------------------------------------------------
@@ -71,15 +111,79 @@ $("hold").addEventListener("click", async () => {
   const r = await api("POST", "/api/hold");
   say($("goal-msg"), r.ok ? "holding the current pose" : `refused: ${r.error}`, r.ok);
 });
+
+// E-stop: the button, and Escape anywhere on the page or inside the embedded 3D view (a same-origin iframe:
+// its window gets the same capture-phase listener after every load). It always wins; its confirmation is an
+// alarm (red), never green. Releasing it is a separate, deliberate action (the Reset e-stop button, no key).
+let estopInFlight = null;
 async function estop() {
-  const r = await api("POST", "/api/estop");
-  say($("goal-msg"), r.ok ? "E-STOP: all thrust zero until reset" : `E-STOP failed: ${r.error}`, r.ok);
+  if (estopInFlight) return estopInFlight; // one request at a time (a held key repeats)
+  estopInFlight = (async () => {
+    const r = await api("POST", "/api/estop");
+    say($("goal-msg"), r.ok ? "E-STOP latched: all thrust zero until reset"
+      : `E-STOP FAILED: ${r.error}` + (r.status === 401 ? " (sign in first)" : ""), "alarm");
+    $("estop").classList.toggle("latched", r.ok);
+    return r;
+  })();
+  try { return await estopInFlight; } finally { estopInFlight = null; }
+}
+function onKey(e) {
+  if (e.key === "Escape" || e.key === "Esc") {
+    e.preventDefault();
+    e.stopPropagation();
+    estop();
+  }
 }
 $("estop").addEventListener("click", estop);
-document.addEventListener("keydown", (e) => { if (e.key === "Escape") { e.preventDefault(); estop(); } });
+window.addEventListener("keydown", onKey, { capture: true });
 $("estop-reset").addEventListener("click", async () => {
   const r = await api("POST", "/api/estop/reset");
   say($("goal-msg"), r.ok ? "e-stop released: holding position" : `refused: ${r.error}`, r.ok);
+  if (r.ok) $("estop").classList.remove("latched");
+});
+
+// Command authority -------------------------------------------------------------------------------------------
+let lastInCommand; // the station in command in the previous snapshot (undefined before the first)
+let lostAcked = null; // the loss the operator acknowledged ("station@since_t")
+function renderCommand(c) {
+  const b = $("command");
+  const st = c ? c.station : null;
+  const mine = !!me && st === me;
+  b.textContent = "in command: " + (st ? st + (mine ? " (you)" : "") : "nobody");
+  b.className = "badge " + (mine ? "ok" : st ? "warn" : "");
+  // Take command is offered when signed in and not in command (nobody in command: the first command takes it).
+  $("take-command").hidden = !me || mine;
+  if (!c) return;
+  const key = `${st}@${c.since_t}`;
+  if (me && st !== me && (lastInCommand === me || (lastInCommand === undefined && c.previous === me))
+      && lostAcked !== key) {
+    showCommandAlarm(st, key);
+  } else if (mine) {
+    hideCommandAlarm();
+  }
+  lastInCommand = st;
+}
+let alarmKey = null;
+function showCommandAlarm(st, key) {
+  alarmKey = key;
+  $("command-alarm-text").textContent = `COMMAND TAKEN BY ${st || "nobody"}: this dashboard (${me}) is no longer in command`;
+  $("command-alarm").hidden = false;
+  document.body.classList.add("lost-command");
+}
+function hideCommandAlarm() {
+  $("command-alarm").hidden = true;
+  document.body.classList.remove("lost-command");
+}
+$("command-alarm-ack").addEventListener("click", () => { lostAcked = alarmKey; hideCommandAlarm(); });
+$("take-command").addEventListener("click", async () => {
+  const r = await api("POST", "/api/command/take");
+  if (r.ok) {
+    hideCommandAlarm();
+    clearStaleMessages();
+    say($("goal-msg"), `in command: ${r.data.station}` + (r.data.previous && r.data.previous !== r.data.station ? ` (taken from ${r.data.previous})` : ""), true);
+    lastInCommand = r.data.station;
+    renderCommand({ station: r.data.station, previous: r.data.previous, since_t: last && last.command ? last.command.since_t : null });
+  } else say($("goal-msg"), `take command refused: ${r.error}`, false);
 });
 
 // Live state ------------------------------------------------------------------------------------------------
@@ -94,10 +198,11 @@ const dragChart = new StripChart($("chart-drag"), [
 
 let es = null;
 let lastMessage = 0;
+let connected = false;
 function connect() {
   if (es) es.close();
-  const q = token ? `&token=${encodeURIComponent(token)}` : "";
-  es = new EventSource(`/api/stream?hz=10${q}`);
+  // Same-origin EventSource: the session cookie goes with it (no token in the URL).
+  es = new EventSource("/api/stream?hz=10");
   es.onmessage = (ev) => {
     lastMessage = performance.now();
     setConn(true);
@@ -106,18 +211,47 @@ function connect() {
   es.onerror = () => setConn(false); // EventSource reconnects by itself (retry: 1000)
 }
 function setConn(ok) {
+  connected = ok;
   const b = $("conn");
   b.textContent = ok ? "live" : "disconnected: reconnecting…";
   b.className = "badge " + (ok ? "ok" : "bad");
   document.body.classList.toggle("offline", !ok);
+  markStale();
 }
+// A stalled loop still streams (1 Hz, watchdog.ok false); a silent stream for 2.5 s is a lost connection.
 setInterval(() => { if (performance.now() - lastMessage > 2500) setConn(false); }, 1000);
+
+function markStale() {
+  const stalled = !!(last && last.watchdog && last.watchdog.ok === false);
+  const stale = stalled || !connected;
+  document.body.classList.toggle("stale", stale);
+  $("stale-tag").hidden = !stale;
+  $("stale-tag").textContent = stalled ? "STALE: loop stalled" : "STALE: no live data";
+}
+
+function renderWatchdog(s) {
+  const w = s.watchdog;
+  const banner = $("stall-banner");
+  if (w && w.ok === false) {
+    banner.textContent = `CONTROL LOOP STALLED: ${w.reason || "no tick"} (${fmt(w.age_s, 1)} s)`;
+    banner.hidden = false;
+  } else {
+    banner.hidden = true;
+  }
+  markStale();
+}
 
 function render(s) {
   last = s;
+  renderWatchdog(s);
+  renderCommand(s.command);
+  $("estop-banner").hidden = !s.estop;
+  $("estop").classList.toggle("latched", !!s.estop);
   $("mode").textContent = `mode ${s.mode}`;
   $("mode").className = "badge " + (s.estop ? "bad" : s.mode === "track" ? "ok" : "");
-  $("alarms").textContent = s.alarms.join(" · ");
+  const alarms = s.alarms || [];
+  $("alarms").innerHTML = alarms.map((a) => `<span class="alarm">${esc(a)}</span>`).join("");
+  $("alarms").title = alarms.join("\n");
   const st = [
     ["time", `${fmt(s.t, 1)} s`],
     ["pose", `x ${fmt(s.pose[0])} m, y ${fmt(s.pose[1])} m, ψ ${fmt(deg(s.pose[2]), 1)} deg`],
@@ -222,14 +356,39 @@ function drawMap(s) {
 }
 
 // Viewer and recordings ----------------------------------------------------------------------------------
+// The viewer is same-origin (the API serves it at /viewer/), so Escape inside it reaches the e-stop: after every
+// load, the iframe's window gets the page's capture-phase key listener.
+function hookViewerKeys() {
+  const f = $("viewer");
+  if (!f || f.tagName !== "IFRAME") return;
+  try {
+    const w = f.contentWindow;
+    if (!w || w.__tugswarmEstop) return;
+    w.addEventListener("keydown", onKey, { capture: true });
+    w.document.addEventListener("keydown", onKey, { capture: true });
+    w.__tugswarmEstop = true;
+  } catch (err) {
+    // Another origin (an old console with viser on its own port): Escape works only outside the 3D view.
+    console.warn("3D view is not same-origin: Escape inside it cannot reach the e-stop", err);
+  }
+}
 async function setupViewer() {
+  const f = $("viewer");
+  f.addEventListener("load", hookViewerKeys);
   const r = await api("GET", "/api/viewer", undefined, { quiet: true });
   if (r.ok && r.data.url) {
-    $("viewer").src = r.data.url;
-    $("viewer-link").href = r.data.url;
+    viewerUrl = r.data.url;
+    f.src = viewerUrl;
+    $("viewer-link").href = viewerUrl;
   } else {
-    $("viewer").replaceWith(Object.assign(document.createElement("p"), { className: "muted", textContent: "no 3D viewer running (serve --no-viewer)" }));
+    f.replaceWith(Object.assign(document.createElement("p"), { className: "muted", textContent: "no 3D viewer running (serve --no-viewer)" }));
   }
+}
+function reloadViewer() {
+  // The viewer's websocket carries the cookie of its load: after a sign-in or sign-out it connects again.
+  const f = $("viewer");
+  if (!viewerUrl || !f || f.tagName !== "IFRAME") return;
+  try { f.contentWindow.location.replace(viewerUrl); } catch (_) { f.src = viewerUrl; }
 }
 
 async function refreshRecordings() {
@@ -247,7 +406,7 @@ $("recordings").addEventListener("click", async (e) => {
   if (!b) return;
   const name = b.closest("tr").dataset.rec, path = `/api/recordings/${encodeURIComponent(name)}`;
   if (b.dataset.act === "download") {
-    const r = await fetch(path, { headers: token ? { Authorization: `Bearer ${token}` } : {} });
+    const r = await fetch(path, { credentials: "same-origin" });
     if (!r.ok) { say($("rec-msg"), `download failed: HTTP ${r.status}`, false); return; }
     const a = Object.assign(document.createElement("a"), { href: URL.createObjectURL(await r.blob()), download: name });
     a.click();
@@ -265,7 +424,7 @@ $("recordings").addEventListener("click", async (e) => {
 
 function frame() { wrenchChart.draw(); dragChart.draw(); requestAnimationFrame(frame); }
 requestAnimationFrame(frame);
-checkToken();
+checkSession();
 setupViewer();
 refreshRecordings();
 setInterval(refreshRecordings, 10000);
