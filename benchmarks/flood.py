@@ -126,6 +126,60 @@ async def _estop_probe(c: Console, after_s: float) -> dict:
     return {"status": r.status_code, "answer_ms": round(took, 2), "latched_next_state": latched}
 
 
+async def _rest_flood(port: int, headers: dict, rate: float, seconds: float, conns: int = 16) -> dict:
+    """POST /api/goal `rate` times a second over `conns` keep-alive connections, with raw asyncio streams (an
+    HTTP client library in Python tops out near 400 requests/s here; the point is the server's side)."""
+    extra = "".join(f"{k}: {v}\r\n" for k, v in headers.items())
+    counts: dict = {}
+    q: asyncio.Queue = asyncio.Queue()
+
+    async def worker():
+        r, w = await asyncio.open_connection("127.0.0.1", port)
+        try:
+            while True:
+                i = await q.get()
+                if i is None:
+                    return
+                body = b'{"x": %.1f, "y": 0.5}' % (1.0 + (i % 7) * 0.1)
+                w.write((f"POST /api/goal HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n{extra}Content-Type: "
+                         f"application/json\r\nContent-Length: {len(body)}\r\n\r\n").encode() + body)
+                await w.drain()
+                status = int((await r.readline()).split()[1])
+                length = 0
+                close = False
+                while True:
+                    line = await r.readline()
+                    if line in (b"\r\n", b""):
+                        break
+                    k, _, v = line.decode().partition(":")
+                    if k.lower() == "content-length":
+                        length = int(v)
+                    elif k.lower() == "connection" and "close" in v.lower():
+                        close = True
+                await r.readexactly(length)
+                counts[status] = counts.get(status, 0) + 1
+                if close:  # the front door closes after refusing: reconnect
+                    w.close()
+                    r, w = await asyncio.open_connection("127.0.0.1", port)
+        finally:
+            w.close()
+
+    workers = [asyncio.create_task(worker()) for _ in range(conns)]
+    t0 = time.perf_counter()
+    n = int(rate * seconds)
+    for i in range(n):
+        d = t0 + i / rate - time.perf_counter()
+        if d > 0:
+            await asyncio.sleep(d)
+        q.put_nowait(i)
+    for _ in workers:
+        q.put_nowait(None)
+    res = await asyncio.gather(*workers, return_exceptions=True)
+    errs = [f"{type(e).__name__}: {e}" for e in res if isinstance(e, BaseException)]
+    return {"sent": n, "answers": counts, "achieved_per_s": sum(counts.values()) / (time.perf_counter() - t0),
+            "errors": errs[:3]}
+
+
 def _frames(raw: bytes):
     import msgspec
     import zstandard
@@ -194,11 +248,7 @@ async def _phase(c: Console, name: str, seconds: float, rate: float) -> dict:
         await asyncio.sleep(seconds)
     elif name.startswith("rest"):
         headers = c.h if name == "rest-token" else {}
-        async with httpx.AsyncClient(base_url=c.base, headers=headers, timeout=10,
-                                     limits=httpx.Limits(max_connections=32)) as cl:
-            async def fire(i):
-                return (await cl.post("/api/goal", json={"x": 1.0 + (i % 7) * 0.1, "y": 0.5})).status_code
-            flood, estop = await asyncio.gather(_paced(rate, seconds, fire), _estop_probe(c, seconds / 2))
+        flood, estop = await asyncio.gather(_rest_flood(c.port, headers, rate, seconds), _estop_probe(c, seconds / 2))
     else:
         if name == "viewer-drags":
             url, hd, origin = f"ws://127.0.0.1:{c.port}/viewer", c.h, None
