@@ -87,13 +87,27 @@ def _median_us(alloc: Allocator, ws: list[FloatArray]) -> float:
     return float(np.median(times) * 1e6)
 
 
+def _median_us_fn(fn, ws: list[FloatArray]) -> float:
+    fn(ws[0])
+    times = np.empty(len(ws))
+    for k, w in enumerate(ws):
+        t0 = time.perf_counter()
+        fn(w)
+        times[k] = time.perf_counter() - t0
+    return float(np.median(times) * 1e6)
+
+
 def bench_allocators(sizes: tuple[int, ...] = (6, 24, 100, 1000), repeats: int = 300, u_max: float = 50.0) -> list[dict]:
     """Median per-solve latency (us) of daqp (N <= 100), osqp and bvls, one dict per N.
 
     Each method is warm-started along the same slowly varying sequence of ``repeats``
     wrenches on a seeded random layout with force closure. Keys: "N", "daqp_us"
-    (None above DAQP_BENCH_MAX_N), "osqp_us", "bvls_us".
+    (None above DAQP_BENCH_MAX_N), "osqp_us", "bvls_us"; and the default method three ways:
+    "held_us" (make_allocator once, then solve), "oneshot_us" (engine.allocate per call, which keeps the set-up
+    solvers of recent geometries), "fresh_us" (a new allocator per call: what a one-shot cost before that cache).
     """
+    from engine.allocation import allocate, default_allocator_name, make_allocator
+
     rows = []
     for n in sizes:
         B = rectangle_layout(n, seed=n)
@@ -104,6 +118,10 @@ def bench_allocators(sizes: tuple[int, ...] = (6, 24, 100, 1000), repeats: int =
                 "daqp_us": _median_us(DaqpAllocator(B, u_max), ws) if n <= DAQP_BENCH_MAX_N else None,
                 "osqp_us": _median_us(OsqpAllocator(B, u_max), ws),
                 "bvls_us": _median_us(BvlsAllocator(B, u_max), ws),
+                "held_us": _median_us(make_allocator(default_allocator_name(n), B, u_max), ws),
+                "oneshot_us": _median_us_fn(lambda w: allocate(B, w, u_max), ws),
+                "fresh_us": _median_us_fn(lambda w: make_allocator(default_allocator_name(n), B, u_max).solve(w),
+                                          ws[: max(20, len(ws) // 10)]),
             }
         )
     return rows

@@ -388,3 +388,37 @@ def test_bench_layout_and_smoke():
     assert [r["N"] for r in rows] == [6, 120]
     assert rows[1]["daqp_us"] is None
     assert all(r["osqp_us"] > 0 and r["bvls_us"] > 0 for r in rows)
+
+
+def test_one_shot_allocate_is_history_free_and_still_validates():
+    """allocate() keeps set-up solvers per geometry: its answers equal a fresh allocator's whatever came before,
+    a geometry changed in place is a new geometry, and bad input is refused even for a cached layout."""
+    from engine.allocation import allocate, default_allocator_name, make_allocator
+
+    for n in (6, 100):
+        B = rectangle_layout(n, seed=n)
+        ws = wrench_sequence(B, 50.0, 40, seed=n)
+        for w in ws[::-1]:  # warm the cache along another path first
+            allocate(B, w, 50.0)
+        for w in ws:
+            fresh = make_allocator(default_allocator_name(n), B, 50.0).solve(w)
+            got = allocate(B, w, 50.0)
+            # Same optimum: the methods are exact up to the Tikhonov bias.
+            assert np.allclose(got, fresh, atol=1e-6 * 50.0), (n, np.abs(got - fresh).max())
+            ref = lsq_linear(B, w, bounds=(0.0, 50.0), method="bvls", tol=1e-12).x
+            assert np.linalg.norm(B @ got - w) <= np.linalg.norm(B @ ref - w) + 1e-6 * max(1.0, np.linalg.norm(w))
+    B = rectangle_layout(6, seed=1)
+    w = B @ np.full(6, 10.0)
+    u1 = allocate(B, w, 50.0)
+    B2 = B.copy()
+    B2[:, 0] *= 0.5  # changed in place: must not be answered from the old layout's solver
+    u2 = allocate(B2, B2 @ np.full(6, 10.0), 50.0)
+    assert np.allclose(B2 @ u2, B2 @ np.full(6, 10.0), atol=1e-6) and not np.allclose(u1, u2)
+    with pytest.raises(AllocationError, match="wrench"):
+        allocate(B, [1.0, float("nan"), 0.0], 50.0)
+    with pytest.raises(AllocationError, match="mask"):
+        allocate(B, w, 50.0, mask=np.ones(5, bool))
+    bad = B.copy()
+    bad[0, 0] = np.inf
+    with pytest.raises(AllocationError, match="NaN or infinite"):
+        allocate(bad, w, 50.0)

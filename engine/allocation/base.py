@@ -152,6 +152,10 @@ class Allocator(abc.ABC):
         """Return tug thrusts u (N,) for wrench w; ``mask`` (N,) bool, True = available."""
         wf = check_wrench(w)
         m = None if mask is None else check_mask(mask, self._B.shape[1])
+        return self.solve_checked(wf, m)
+
+    def solve_checked(self, wf: FloatArray, m: BoolArray | None) -> FloatArray:
+        """`solve` for inputs already validated by check_wrench / check_mask (m None = all available)."""
         # np.maximum allocates, so the caller never aliases solver memory (and is
         # cheaper than np.clip).
         u = np.maximum(self._solve(wf, m), 0.0)

@@ -18,7 +18,8 @@ class OsqpAllocator(Allocator):
     OSQP works on z = [u; s] with s = B u - w as a variable, so nothing N x N is ever
     formed: P = diag(eps, ..., eps, 1, 1, 1), A = [[B, -I3], [I_N, 0]],
     l = [w; 0], u = [w; u_max]. It is set up once per geometry; a call only updates
-    l and u (a masked-out tug gets upper bound 0) and starts from the last solution.
+    l and u (a masked-out tug gets upper bound 0) and starts from the last solution. The
+    set-up is deferred to the first call that needs OSQP (see below: almost none do).
 
     OSQP alone cannot deliver the minimum-effort selection: that choice lives in
     directions weighted by eps, which ADMM's termination test does not see. Measured
@@ -52,6 +53,16 @@ class OsqpAllocator(Allocator):
         n = B.shape[1]
         self._eps = tikhonov_eps(B)
         self._abs_B = np.abs(B)
+        self._osqp = None  # set up on first need: the Newton method answers nearly every call
+        self._u_last = np.zeros(n)  # last answer and its wrench: OSQP's warm start
+        self._w_last = np.zeros(3)
+        self._mu = np.zeros(3)  # last dual point, the Newton method's warm start
+
+    def _ensure_osqp(self) -> osqp.OSQP:
+        if self._osqp is not None:
+            return self._osqp
+        B = self._B
+        n = B.shape[1]
         P = sp.diags(np.concatenate([np.full(n, self._eps), np.ones(3)]), format="csc")
         A = sp.bmat(
             [[sp.csc_matrix(B), -sp.identity(3, format="csc")], [sp.identity(n, format="csc"), None]],
@@ -59,11 +70,10 @@ class OsqpAllocator(Allocator):
         )
         self._l = np.zeros(n + 3)
         self._ub = np.concatenate([np.zeros(3), self._u_max])
-        self._osqp = osqp.OSQP()
-        self._osqp.setup(P, np.zeros(n + 3), A, self._l, self._ub, **self.OSQP_SETTINGS)
-        self._u_last = np.zeros(n)  # last answer and its wrench: OSQP's warm start
-        self._w_last = np.zeros(3)
-        self._mu = np.zeros(3)  # last dual point, the Newton method's warm start
+        solver = osqp.OSQP()
+        solver.setup(P, np.zeros(n + 3), A, self._l, self._ub, **self.OSQP_SETTINGS)
+        self._osqp = solver
+        return solver
 
     def _solve(self, w: FloatArray, mask: BoolArray | None) -> FloatArray:
         B, eps = self._B, self._eps
@@ -89,13 +99,14 @@ class OsqpAllocator(Allocator):
     def _run_osqp(self, w: FloatArray, h: FloatArray) -> FloatArray | None:
         B = self._B
         n = B.shape[1]
+        solver = self._ensure_osqp()
         self._l[:3] = w
         self._ub[:3] = w
         self._ub[3:] = h
-        self._osqp.update(l=self._l, u=self._ub)
+        solver.update(l=self._l, u=self._ub)
         # OSQP's own iterate may be many calls old when the Newton path answered them.
-        self._osqp.warm_start(x=np.concatenate([self._u_last, B @ self._u_last - self._w_last]))
-        res = self._osqp.solve(raise_error=False)
+        solver.warm_start(x=np.concatenate([self._u_last, B @ self._u_last - self._w_last]))
+        res = solver.solve(raise_error=False)
         if res.info.status_val not in _OSQP_OK or not np.isfinite(res.x).all():
             return None
         return np.clip(res.x[:n], 0.0, h)
