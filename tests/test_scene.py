@@ -417,11 +417,7 @@ def rest_api():
 def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     import httpx
 
-    from fastapi import FastAPI
-
-    from console.server import ApiThread
-    from console.viewer_proxy import viewer_router
-    from fakeauth import COOKIE, FakeAuth
+    import urllib.parse
 
     loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50).start()
     # follow=False: a camera following the barge (which drifts when a tug moves) would move the gizmos under the
@@ -429,14 +425,11 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     scene = LiveScene(loop, port=0, follow=False).start()
     token = "scene-test-token-123"
     base = rest_api(loop, token)
-    # The viewer through its front door (the API's port), signed in with a session cookie as the dashboard does.
-    app = FastAPI()
-    front = ApiThread(app)
-    app.include_router(viewer_router(scene, FakeAuth(cookies={"sess-1": "dashboard-0000abcd"},
-                                                     origins={front.base})))
-    page.context.add_cookies([{"name": COOKIE, "value": "sess-1", "url": front.base}])
+    # An authorized client: viser's page told (its `websocket` parameter) to connect with a one-time ticket, as
+    # the front door (console/viewer_proxy.py, tested in test_viewer_security.py) does upstream.
+    ws = f"ws://127.0.0.1:{scene.port}/?ticket={scene.issue_ticket('dashboard-0000abcd')}"
     try:
-        page.goto(f"{front.base}/viewer/")
+        page.goto(f"http://127.0.0.1:{scene.port}/?websocket={urllib.parse.quote(ws, safe='')}")
         page.wait_for_function("() => window.__viserMutable != null && "
                                "!document.body.innerText.includes('Connecting...')", timeout=20_000)
         page.wait_for_function("() => ['/barge', '/goal', '/barge/tug2'].every("
@@ -474,7 +467,6 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
         print("\nscene perf:", json.dumps(perf))
         assert perf["loop"]["tick_ms_p99"] < 20.0  # 50 Hz = 20 ms: the loop keeps its period
     finally:
-        front.stop()
         scene.stop()
         loop.stop()
 
