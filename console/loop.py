@@ -278,6 +278,7 @@ class ControlLoop:
         self._safe_zero = False
         self._blind = False
         self._live_info = None
+        self._live_plant_alarms = ()
 
     def _layout(self, tugs=None) -> Layout:
         tugs = self._tugs if tugs is None else tugs
@@ -483,6 +484,10 @@ class ControlLoop:
                                "(POST /api/tugs/{id}/accept) first")
         if self._blind:
             raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
+        if self._live_status is not None and not self.autopilot.closure:
+            why = self._unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
+            self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {why}", 3)
+            raise Refused(409, f"{why}: the swarm has no force closure without them")
         try:
             if c.regulate:
                 self.autopilot.regulate(self.t, goal, start=self._meas_pose)
@@ -972,6 +977,20 @@ class ControlLoop:
             self.event("tracker", f"tracker: pose fresh again; holding at ({p[0]:.2f} m, {p[1]:.2f} m, "
                                   f"{math.degrees(p[2]):.1f} deg)", 2)
         self._live_info = getattr(meas, "live", None)
+        self._live_plant_alarms = tuple(getattr(meas, "alarms", ()))
+
+    def _unavailable_tugs(self) -> str:
+        """Why tugs are out of the allocation, by cause: "tugs 2 (tug-3), 3 (tug-4) not armed; tug 4 (tug-5)
+        link LOST" (ids as everywhere else, names beside them)."""
+        groups: dict[str, list[str]] = {}
+        for i, s in enumerate(self._live_status):
+            if self._link[i] and self._tugs[i].enabled:
+                continue
+            why = ("link LOST" if s.link == "LOST" else "not armed" if not s.armed else
+                   "back, waiting for acceptance" if not self._accepted[i] else "disabled")
+            groups.setdefault(why, []).append(f"{self._tugs[i].id} ({s.name})")
+        parts = [f"tug{'s' if len(v) > 1 else ''} {', '.join(v)} {why}" for why, v in groups.items()]
+        return "; ".join(parts) or "no tug is out of the allocation"
 
     def _enter_safe(self, faults) -> None:
         self.safe = True
@@ -1005,6 +1024,7 @@ class ControlLoop:
         dis = [t.id for t in tugs if t.link != "LOST" and t.armed is False]
         if dis:
             out.append("tug(s) disarmed: " + ", ".join(map(str, dis)))
+        out.extend(self._live_plant_alarms)   # the plant's standing alarms (radios, unsigned links)
         return out
 
     def _live_snapshot(self) -> dict | None:

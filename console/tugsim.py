@@ -3,10 +3,13 @@
 One process stands in for the real fleet described by a FLEET.toml:
   * the barge: the scenario's vessel (engine.Vessel, RK4 at --physics-hz) driven by the thrust the tugs
     actually produce: B u with u_i = the tug's bollard-pull curve inverted at the command it received;
-  * per tug one MAVLink endpoint (the mirror of the console's, or the tug's `sim_endpoint`): HEARTBEAT at 5 Hz
-    (MAV_TYPE_SURFACE_BOAT, armed in base_mode, the mode in custom_mode), COMMAND_LONG arm/disarm and set-mode
-    answered by COMMAND_ACK, STATUSTEXT on arming, disarming and the dead-man; a tug-side dead-man that zeroes
-    the thrust when no setpoint or no GCS heartbeat arrived for 1 s. Profile "actuator" takes
+  * per tug one MAVLink endpoint (the mirror of the console's, or the tug's `sim_endpoint`: UDP, a serial
+    device, or `pty:PATH`, a simulated radio whose far end the console opens as `serial:PATH`; tugs sharing
+    one are told apart by system id): HEARTBEAT at the tug's heartbeat_hz (default 5 Hz; MAV_TYPE_SURFACE_BOAT,
+    armed in base_mode, the mode in custom_mode), COMMAND_LONG arm/disarm and set-mode answered by COMMAND_ACK,
+    STATUSTEXT on arming, disarming and the dead-man; a tug-side dead-man (the tug's deadman_s, default 1 s)
+    that zeroes the thrust when no setpoint, or nothing at all from the console, arrived for that long: the
+    keep-alive is the setpoint stream itself plus the GCS heartbeat (trips are counted). Profile "actuator" takes
     SET_ACTUATOR_CONTROL_TARGET controls[0]; profile "rover" behaves like a stock ArduPilot Rover: boots in
     HOLD, takes MANUAL_CONTROL z only in MANUAL mode and only from the GCS system id (MAV_GCS_SYSID);
   * a tracker endpoint publishing the barge pose as ODOMETRY (or ATT_POS_MOCAP) at the fleet's tracker rate,
@@ -22,6 +25,8 @@ One process stands in for the real fleet described by a FLEET.toml:
         POST /tugs/SYSID/refuse_arm      {"on": true} answers arming with DENIED
         POST /faults                     {"drop": 0.2, "latency_ms": 30, "tugs": [SYSID, ...] or null (all)}
         POST /tracker/freeze | /tracker/unfreeze   the camera repeats its last frame (stale timestamp)
+        POST /serial/unplug | /serial/replug       {"endpoint": "pty:PATH" or null (all)}: the simulated radio
+                                         goes away (its pty closed: the console's device fails) / comes back
         POST /stop
     Every POST answers with "mono": the CLOCK_MONOTONIC time it took effect (shared with the console on one
     machine, so detection latencies can be measured).
@@ -48,7 +53,7 @@ import numpy as np
 
 __all__ = ["TugSim", "add_tugsim_parser", "run_tugsim", "main"]
 
-HEARTBEAT_HZ = 5.0
+HEARTBEAT_HZ = 5.0     # the defaults of a fleet file's tug heartbeat_hz and deadman_s
 DEADMAN_S = 1.0
 ROVER_MANUAL, ROVER_HOLD = 0, 4
 
@@ -72,7 +77,9 @@ class _SimTug:
         self.latencies: list[float] = []      # console send -> the tug's socket (kernel receive stamp)
         self.latencies_handler: list[float] = []  # console send -> this simulator's handler (user space)
         self.counters = {"rx": 0, "accepted": 0, "setpoints": 0, "commands": 0, "acks": 0, "ignored_not_gcs": 0,
-                         "ignored_mode": 0, "dropped_in": 0, "dropped_out": 0, "tx": 0}
+                         "ignored_mode": 0, "dropped_in": 0, "dropped_out": 0, "tx": 0, "deadman_trips": 0}
+        self.deadman_s = float(getattr(spec, "deadman_s", DEADMAN_S))
+        self.hb_period = 1.0 / float(getattr(spec, "heartbeat_hz", HEARTBEAT_HZ))
         self.rejected_total = {"unsigned": 0, "bad_signature": 0, "replay": 0, "stale_stream": 0}
         self.boot()
 
@@ -120,7 +127,7 @@ class TugSim:
                  start_pose=None, quiet: bool = True, schedule=(), drop: float = 0.0, latency_ms: float = 0.0,
                  refuse_arm=()) -> None:
         from engine import PoseSensor, VelocityEstimator
-        from .live.wire import Endpoint, Waker, mavlink as M
+        from .live.wire import Waker, make_endpoint, mavlink as M
 
         self.M = M
         self.fleet = fleet
@@ -138,19 +145,27 @@ class TugSim:
         self.endpoints: dict = {}
         self.tugs: list[_SimTug] = []
         for spec in fleet.tugs:
+            if spec.sim_endpoint is None:
+                raise TugsimError(f"tug[{spec.index}] (system {spec.system_id}) is on {spec.endpoint}: give it a "
+                                 f"sim_endpoint (e.g. \"pty:PATH\" for a simulated radio the console opens as "
+                                 f"serial:PATH)")
             kind = spec.sim_endpoint.split(":")[0]
             k = (spec.sim_endpoint, spec.system_id) if kind == "udpout" else (spec.sim_endpoint,)
             ep = self.endpoints.get(k)
             if ep is None:
-                ep = self.endpoints[k] = Endpoint(spec.sim_endpoint, system_id=spec.system_id,
-                                                  component_id=spec.component_id, kernel_timestamps=True)
+                ep = self.endpoints[k] = make_endpoint(spec.sim_endpoint, system_id=spec.system_id,
+                                                       component_id=spec.component_id, kernel_timestamps=True)
             self.tugs.append(_SimTug(spec, ep, key, M, fleet.console.system_id))
         self.by_sysid = {t.spec.system_id: t for t in self.tugs}
         self.ep_tugs: dict[int, list[_SimTug]] = {}
         for t in self.tugs:
             self.ep_tugs.setdefault(id(t.ep), []).append(t)
         tr = fleet.tracker
-        self.tracker_ep = Endpoint(tr.sim_endpoint, system_id=tr.system_id or 200, component_id=tr.component_id)
+        if tr.sim_endpoint is None:
+            raise TugsimError(f"tracker is on {tr.endpoint}: give it a sim_endpoint")
+        shared = next((e for k, e in self.endpoints.items() if k[0] == tr.sim_endpoint and len(k) == 1), None)
+        self.tracker_ep = shared or make_endpoint(tr.sim_endpoint, system_id=tr.system_id or 200,
+                                                  component_id=tr.component_id)
         self.tracker_tx = M.MAVLink(None, tr.system_id or 200, tr.component_id)
         self.tracker_signing = None
         if key is not None:
@@ -182,7 +197,8 @@ class TugSim:
     def open(self) -> "TugSim":
         for ep in self.endpoints.values():
             ep.open()
-        self.tracker_ep.open()
+        if self.tracker_ep not in self.endpoints.values():
+            self.tracker_ep.open()
         if self.control_addr is not None:
             self._http = _ControlServer(self, *self.control_addr)
             threading.Thread(target=self._http.serve_forever, kwargs={"poll_interval": 0.05},
@@ -213,6 +229,24 @@ class TugSim:
         self.tracker_ep.close()
         self._waker.close()
 
+    def _serial(self, action: str, url) -> dict:
+        """Unplug / replug simulated radios (pty endpoints): all, or the one at `url`."""
+        eps = [ep for ep in dict.fromkeys(list(self.endpoints.values()) + [self.tracker_ep])
+               if ep.kind == "pty" and (url is None or ep.url == url)]
+        if not eps:
+            raise _Bad(f"no simulated radio (pty endpoint) {url or ''}".strip())
+        now = time.monotonic()
+        for ep in eps:
+            if action == "unplug" and ep.sock is not None:
+                self._unreg(ep)
+                ep.unplug()
+                self._log(f"radio {ep.url} unplugged")
+            elif action == "replug" and ep.sock is None:
+                ep.replug()
+                self._reg(ep)
+                self._log(f"radio {ep.url} plugged in again")
+        return {"ok": True, "mono": now, "endpoints": [ep.url for ep in eps]}
+
     # The sim thread ------------------------------------------------------------------------------------------
     def run(self) -> None:
         sel = selectors.DefaultSelector()
@@ -236,9 +270,9 @@ class TugSim:
         clock = time.monotonic
         self.t0 = t0 = clock()
         next_phys = t0 + self.dt
-        next_hb = t0
-        hb_step = 1.0 / HEARTBEAT_HZ / len(self.tugs)
-        hb_slot = 0
+        n_tugs = len(self.tugs)
+        hb_next = [t0 + t.hb_period * i / n_tugs for i, t in enumerate(self.tugs)]   # spread over the period
+        next_hb = min(hb_next)
         next_tr = t0
         k = 0
         try:
@@ -270,12 +304,14 @@ class TugSim:
                         n += 1
                     if next_phys <= now:  # far behind (suspended): do not try to catch up
                         next_phys = now + self.dt
-                if now >= next_hb:  # one tug at a time, spread over the period (tugs are independent)
-                    self._heartbeat(self.tugs[hb_slot])
-                    hb_slot = (hb_slot + 1) % len(self.tugs)
-                    next_hb += hb_step
-                    if next_hb < now:
-                        next_hb = now + hb_step
+                if now >= next_hb:  # each tug at its own rate, spread over the period (tugs are independent)
+                    for i, t in enumerate(self.tugs):
+                        if hb_next[i] <= now:
+                            self._heartbeat(t)
+                            hb_next[i] += t.hb_period
+                            if hb_next[i] < now:
+                                hb_next[i] = now + t.hb_period
+                    next_hb = min(hb_next)
                 if now >= next_tr:
                     self._publish_tracker(now)
                     next_tr += self.tracker_period
@@ -304,13 +340,15 @@ class TugSim:
         u = np.zeros(len(tugs))
         for i, t in enumerate(tugs):
             if t.armed and t.alive:
-                dead = (t.last_sp is None or t_now - t.last_sp > DEADMAN_S or
-                        t.last_gcs is None or t_now - t.last_gcs > DEADMAN_S)
+                dm = t.deadman_s
+                dead = (t.last_sp is None or t_now - t.last_sp > dm or
+                        t.last_gcs is None or t_now - t.last_gcs > dm)
                 if dead != t.deadman:
                     t.deadman = dead
                     if dead:
-                        why = "setpoint" if (t.last_sp is None or t_now - t.last_sp > DEADMAN_S) else "GCS heartbeat"
-                        self._statustext(t, self.M.MAV_SEVERITY_WARNING, f"Dead-man: no {why} for 1 s, thrust 0")
+                        t.counters["deadman_trips"] += 1
+                        why = "setpoint" if (t.last_sp is None or t_now - t.last_sp > dm) else "GCS packet"
+                        self._statustext(t, self.M.MAV_SEVERITY_WARNING, f"Dead-man: no {why} for {dm:g} s, thrust 0")
                     else:
                         self._statustext(t, self.M.MAV_SEVERITY_INFO, "Setpoint stream OK")
                 u[i] = t.thrust(t_now)
@@ -385,7 +423,7 @@ class TugSim:
 
     # MAVLink in ---------------------------------------------------------------------------------------------------
     def _receive(self, ep) -> None:
-        if ep is self.tracker_ep:
+        if ep is self.tracker_ep and id(ep) not in self.ep_tugs:
             for r in ep.receive(learn=False):
                 if self.tracker_signing is None or self.tracker_signing.verify(r.frame).ok:
                     ep.learn(r)
@@ -415,6 +453,8 @@ class TugSim:
         mid = msg.get_msgId()
         now = time.monotonic()
         src = msg.get_srcSystem()
+        if src == t.gcs_sysid:
+            t.last_gcs = now    # the keep-alive: anything from the console (setpoints, heartbeats, commands)
         if mid == M.MAVLINK_MSG_ID_HEARTBEAT:
             if msg.type == M.MAV_TYPE_GCS and (t.spec.profile != "rover" or src == t.gcs_sysid):
                 t.last_gcs = now
@@ -613,6 +653,11 @@ class _Handler(BaseHTTPRequestHandler):
                         return {"ok": True, "mono": time.monotonic()}
                     return self._reply(200, sim.call(f))
                 return self._reply(200, sim.call(lambda: sim._fault(parts[2], sid)))
+            if parts in (["serial", "unplug"], ["serial", "replug"]):
+                url = body.get("endpoint")
+                if url is not None and not isinstance(url, str):
+                    raise _Bad("endpoint: a pty:PATH endpoint or null (all)")
+                return self._reply(200, sim.call(lambda: sim._serial(parts[1], url)))
             if parts == ["tracker", "freeze"] or parts == ["tracker", "unfreeze"]:
                 return self._reply(200, sim.call(lambda: sim._fault(parts[1], None)))
             if parts == ["faults"]:

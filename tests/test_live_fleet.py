@@ -128,7 +128,11 @@ def test_urls_and_framing():
     assert parse_url("udp:127.0.0.1:1") == ("udpin", "127.0.0.1", 1)
     assert mirror_url("udpin:0.0.0.0:14550") == "udpout:127.0.0.1:14550"
     assert mirror_url("udpout:10.0.0.2:14551") == "udpin:10.0.0.2:14551"
-    for bad in ("udpout:127.0.0.1", "serial:/dev/ttyUSB0:57600", "udpout::5", 14550):
+    assert parse_url("serial:/dev/ttyUSB0:57600") == ("serial", "/dev/ttyUSB0", 57600)
+    assert parse_url("serial:/dev/serial/by-id/usb-radio") == ("serial", "/dev/serial/by-id/usb-radio", 57600)
+    assert mirror_url("serial:/dev/ttyUSB0:57600") is None
+    for bad in ("udpout:127.0.0.1", "serial:ttyUSB0:57600", "serial:/dev/ttyUSB0:12345", "pty:/tmp/a:9600",
+                "udpout::5", 14550):
         with pytest.raises(ValueError):
             parse_url(bad)
     from console.live.wire import mavlink

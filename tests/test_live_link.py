@@ -124,23 +124,24 @@ def test_deadman_zeroes_thrust_without_setpoints_or_gcs_heartbeat(tmp_path):
             assert len(_events(link, "Dead-man: no setpoint")) == 6
         finally:
             link.close()
-        # Setpoints without any GCS heartbeat: a raw sender that never sends one.
-        ep = Endpoint(fl.tugs[0].endpoint, system_id=255, component_id=190).open()
-        try:
-            m = M.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, [0.6] + [0.0] * 7)
-            t0 = time.monotonic()
-            armed_sent = False
-            while time.monotonic() - t0 < 1.6:
-                if not armed_sent:
-                    ep.send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-                    armed_sent = True
-                ep.send(m)
-                ep.receive()
-                time.sleep(0.05)
-            st = ts.state()["tugs"][0]
-            assert st["armed"] and st["command"] == pytest.approx(0.6) and st["thrust"] == 0.0 and st["deadman"]
-        finally:
-            ep.close()
+        # The keep-alive is the setpoint stream itself: setpoints from the console's system id without any GCS
+        # heartbeat keep the thrust; the same stream from another system id (not the console) does not.
+        for sysid, alive in ((255, True), (254, False)):
+            ep = Endpoint(fl.tugs[0].endpoint, system_id=sysid, component_id=190).open()
+            try:
+                m = M.MAVLink_set_actuator_control_target_message(0, 0, 1, 1, [0.6] + [0.0] * 7)
+                ep.send(M.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+                t0 = time.monotonic()
+                while time.monotonic() - t0 < 1.6:
+                    ep.send(m)
+                    ep.receive()
+                    time.sleep(0.05)
+                st = ts.state()["tugs"][0]
+                assert st["armed"] and st["command"] == pytest.approx(0.6, abs=1e-6), st
+                assert (st["thrust"] > 0.0 and not st["deadman"]) if alive else (st["thrust"] == 0.0 and st["deadman"])
+            finally:
+                ep.close()
+            time.sleep(1.1)   # the tug's dead-man between the two
 
 
 def test_rover_profile_manual_mode_manual_control_from_gcs_only(tmp_path):

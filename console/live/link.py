@@ -15,6 +15,15 @@ own dead-man, quicker than the tugs' 1 s one, and it keeps working when the loop
 Link state from heartbeat age (or any packet's, with `liveness = "any"`): OK below stale_s, STALE below lost_s,
 LOST beyond (and before the first heartbeat).
 
+Arming: a COMMAND_ACK ACCEPTED to an arm (disarm) command marks the tug armed (disarmed) at once, so a goal
+sent right after `arm()` answers is planned; the tug's next heartbeat confirms it or revokes it (an event).
+
+Trust: a tug's packets are taken only from its configured peer: on a `udpout` link, the tug's address and port
+(wire.py drops the rest); behind a router (`udpin`) or on a shared radio (`serial`), its system and component id.
+Everything else is counted per reason (`stats()["dropped"]`: wrong_peer, unknown_system, wrong_component, bad_crc
+and the signing rejections) and dropped, and only accepted packets teach an endpoint where a system is.
+Serial radios that go away are reopened by the I/O thread until they are back (`alarms()` says so meanwhile).
+
 Profiles:
   * "actuator" (custom tug firmware): SET_ACTUATOR_CONTROL_TARGET, group 0, controls[0] = normalized command
     (u / u_max with the default linear thrust curve), time_usec = the sender's CLOCK_MONOTONIC in us.
@@ -36,7 +45,7 @@ from dataclasses import dataclass
 
 from .fleet import Fleet, TugSpec
 from .signing import Signing
-from .wire import Endpoint, Waker, mavlink
+from .wire import Waker, make_endpoint, mavlink
 
 __all__ = ["FleetLink", "TugStatus", "TrackerSample", "OK", "STALE", "LOST", "ROVER_MODES"]
 
@@ -105,7 +114,7 @@ class _Job:
 
 
 class _Tug:
-    def __init__(self, spec: TugSpec, ep: Endpoint):
+    def __init__(self, spec: TugSpec, ep):
         self.spec = spec
         self.ep = ep
         self.last_hb: float | None = None
@@ -123,6 +132,7 @@ class _Tug:
         self.setpoints = 0
         self.command = 0.0
         self.jobs: deque[_Job] = deque()
+        self.unconfirmed: bool | None = None    # armed state set by a COMMAND_ACK, not yet seen in a heartbeat
 
 
 DEADMAN_S = 0.5
@@ -136,11 +146,14 @@ class FleetLink:
         con = fleet.console
         self.signing = (Signing(fleet.signing_key, fleet.signing_link_id)
                         if fleet.signing_key is not None else None)
-        self.endpoints: dict[str, Endpoint] = {}
+        self.endpoints: dict = {}
         for url in [t.endpoint for t in fleet.tugs] + [fleet.tracker.endpoint]:
             if url not in self.endpoints:
-                self.endpoints[url] = Endpoint(url, system_id=con.system_id, component_id=con.component_id,
-                                               signing=self.signing)
+                self.endpoints[url] = make_endpoint(url, system_id=con.system_id, component_id=con.component_id,
+                                                    signing=self.signing)
+        self._streams = [ep for ep in self.endpoints.values() if ep.kind == "serial"]
+        self._sysids = {url: {t.system_id for t in fleet.tugs if t.endpoint == url} for url in self.endpoints}
+        self.dropped = {"unknown_system": 0, "wrong_component": 0}
         self.tugs = [_Tug(t, self.endpoints[t.endpoint]) for t in fleet.tugs]
         self._route = {(t.spec.endpoint, t.spec.system_id): t for t in self.tugs}
         self.tracker_ep = self.endpoints[fleet.tracker.endpoint]
@@ -190,6 +203,15 @@ class FleetLink:
             ep.close()
         self._waker.close()
 
+    def alarms(self) -> list[str]:
+        """Standing conditions for the operator: radios not connected, the fleet file's warnings."""
+        out = list(self.fleet.warnings)
+        for ep in self._streams:
+            if not ep.connected:
+                out.append(f"radio {ep.url} not connected: {ep.error or 'closed'} (reopening every "
+                           f"{ep.reopen_s:g} s); its tugs go LOST")
+        return out
+
     def _wake(self) -> None:
         self._waker.wake()
 
@@ -230,18 +252,28 @@ class FleetLink:
         return out
 
     def stats(self) -> dict:
-        keys = ("rx_packets", "tx_packets", "rejected", "bad_crc", "tx_no_peer", "tx_errors")
+        keys = ("rx_packets", "tx_packets", "rejected", "bad_crc", "tx_no_peer", "tx_errors", "wrong_peer")
         total = {k: 0 for k in keys}
         eps = {}
         for url, ep in self.endpoints.items():
             st = ep.stats
             for k in keys:
                 total[k] += st[k]
-            eps[url] = {"rx": st["rx_packets"], "tx": st["tx_packets"], "rejected": st["rejected"],
-                        "peers": len(ep.peers)}
+            e = {"rx": st["rx_packets"], "tx": st["tx_packets"], "rejected": st["rejected"],
+                 "wrong_peer": st["wrong_peer"], "bad_crc": st["bad_crc"], "peers": len(ep.peers)}
+            if ep.kind == "serial":
+                e |= {"connected": ep.connected, "error": ep.error, "opens": st["opens"],
+                      "disconnects": st["disconnects"], "tx_overflow": st["tx_overflow"]}
+            elif ep.bound is not None:
+                e["bound"] = f"{ep.bound[0]}:{ep.bound[1]}"
+            eps[url] = e
+        sig = None if self.signing is None else self.signing.counters()
+        dropped = {"wrong_peer": total["wrong_peer"], **self.dropped, "bad_crc": total["bad_crc"]}
+        if sig is not None:
+            dropped |= sig["rejected"]
         d = {"packets": total, "endpoints": eps, "unknown_packets": self.unknown_packets,
-             "setpoints_skipped_lost": self.setpoints_skipped_lost,
-             "signing": None if self.signing is None else self.signing.counters()}
+             "dropped": dropped, "dropped_total": sum(dropped.values()),
+             "setpoints_skipped_lost": self.setpoints_skipped_lost, "signing": sig, "t": self.clock()}
         return d
 
     # Setpoints (the loop's thread) ----------------------------------------------------------------------------
@@ -369,23 +401,49 @@ class FleetLink:
     def _run(self) -> None:
         sel = selectors.DefaultSelector()
         sel.register(self._waker.r, selectors.EVENT_READ, None)
+        registered: dict = {}      # endpoint -> the descriptor registered for it
         for ep in self.endpoints.values():
-            sel.register(ep.sock, selectors.EVENT_READ, ep)
+            if ep.sock is not None:
+                sel.register(ep.sock, selectors.EVENT_READ, ep)
+                registered[ep] = ep.sock
         hb_period = 1.0 / self.fleet.console.heartbeat_hz
         clock = self.clock
         next_hb = clock()
         next_house = next_hb + 1.0
+        streams = self._streams
+        next_stream = next_hb if streams else float("inf")
+        events = self.events
+        for ep in streams:
+            events.extend(ep.take_events())
         try:
             while not self._stop.is_set():
                 now = clock()
-                deadline = min(next_hb, next_house, self._next_deadline(now), self._zero_deadline(now))
+                deadline = min(next_hb, next_house, self._next_deadline(now), self._zero_deadline(now), next_stream)
                 for key, _ in sel.select(max(0.0, deadline - now)):
                     ep = key.data
                     if ep is None:
                         self._waker.drain()
                         continue
-                    for r in ep.receive():
-                        self._dispatch(ep, r)
+                    for r in ep.receive(learn=False):
+                        if self._dispatch(ep, r):
+                            ep.learn(r)
+                now = clock()
+                if streams:   # serial radios: close what failed, reopen what is due, write what was held back
+                    next_stream = now + 1.0
+                    for ep in streams:
+                        if ep.due(now):
+                            fd = registered.pop(ep, None)
+                            if fd is not None:
+                                sel.unregister(fd)
+                            next_stream = min(next_stream, ep.service(now))
+                            if ep.sock is not None:
+                                sel.register(ep.sock, selectors.EVENT_READ, ep)
+                                registered[ep] = ep.sock
+                            events.extend(ep.take_events())
+                        elif ep.sock is None:
+                            next_stream = min(next_stream, ep._next_open)
+                        else:
+                            ep.flush()
                 now = clock()
                 self._take_requests(now)
                 self._service_jobs(now)
@@ -416,14 +474,16 @@ class FleetLink:
             dr, dl = t.rx - r0, t.lost - l0
             t.loss = dl / (dr + dl) if dr + dl > 0 else t.loss
 
-    def _dispatch(self, ep: Endpoint, r) -> None:
+    def _dispatch(self, ep, r) -> bool:
+        """Take one packet; False (counted in `dropped`) if it is not from a system this endpoint serves."""
         msg = r.msg
         sid = msg.get_srcSystem()
         tug = self._route.get((ep.url, sid))
         mt = msg.get_msgId()
         if tug is not None:
             if msg.get_srcComponent() != tug.spec.component_id:
-                return  # another component of the tug (a camera, a companion): not its autopilot
+                self.dropped["wrong_component"] += 1   # another component of the tug's system: not its autopilot
+                return False
             self._seq(tug, msg.get_seq())
             tug.last_rx = r.t
             if mt == M.MAVLINK_MSG_ID_HEARTBEAT:
@@ -434,22 +494,31 @@ class FleetLink:
                 tug.base_mode = msg.base_mode
                 tug.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
                 tug.custom_mode = msg.custom_mode
-                if was != tug.armed:
+                if tug.unconfirmed is not None and tug.unconfirmed != tug.armed and not tug.jobs:
+                    self.events.append(("tug", 4, f"tug {tug.spec.index} ({tug.spec.name}): its heartbeat says "
+                                                  f"{'armed' if tug.armed else 'disarmed'} although the "
+                                                  f"{'arm' if tug.unconfirmed else 'disarm'} command was ACCEPTED"))
+                elif was != tug.armed:
                     self.events.append(("tug", 2, f"tug {tug.spec.index} ({tug.spec.name}) "
                                                   f"{'armed' if tug.armed else 'disarmed'}"))
+                if not tug.jobs:
+                    tug.unconfirmed = None
             elif mt == M.MAVLINK_MSG_ID_COMMAND_ACK:
                 self._ack(tug, msg, r.t)
             elif mt == M.MAVLINK_MSG_ID_STATUSTEXT:
                 text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
                 self.events.append(("statustext", SEVERITY_LEVEL.get(msg.severity, 2),
                                     f"tug {tug.spec.index} ({tug.spec.name}): {text}"))
-            return
-        if ep is self.tracker_ep and (mt == M.MAVLINK_MSG_ID_ODOMETRY or mt == M.MAVLINK_MSG_ID_ATT_POS_MOCAP):
+            return True
+        if ep is self.tracker_ep:
             tsid = self.fleet.tracker.system_id
-            if tsid is None or tsid == sid:
-                self._track(msg, mt, r.t)
-                return
+            if tsid == sid or (tsid is None and sid not in self._sysids[ep.url]):
+                if mt == M.MAVLINK_MSG_ID_ODOMETRY or mt == M.MAVLINK_MSG_ID_ATT_POS_MOCAP:
+                    self._track(msg, mt, r.t)
+                return True   # the tracker's (its heartbeat too): its address may be learnt
         self.unknown_packets += 1
+        self.dropped["unknown_system"] += 1
+        return False
 
     @staticmethod
     def _seq(t: _Tug, seq: int) -> None:
@@ -496,9 +565,8 @@ class FleetLink:
         return d
 
     def _service_jobs(self, now) -> None:
-        retries = self.fleet.console.retries
-        timeout = self.fleet.console.ack_timeout_s
         for t in self.tugs:
+            retries, timeout = t.spec.retries, t.spec.ack_timeout_s
             while t.jobs:
                 job = t.jobs[0]
                 if not job.steps:
@@ -533,10 +601,16 @@ class FleetLink:
         if msg.command != st.cmd or msg.target_system not in (0, self.fleet.console.system_id):
             return
         if msg.result == M.MAV_RESULT_IN_PROGRESS:
-            st.deadline = now + self.fleet.console.ack_timeout_s * 4
+            st.deadline = now + t.spec.ack_timeout_s * 4
             return
         if msg.result == M.MAV_RESULT_ACCEPTED:
             job.steps.popleft()
+            if st.cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+                # The tug said yes: armed (disarmed) from now; its next heartbeat confirms or revokes it.
+                t.armed = st.params[0] >= 0.5
+                t.unconfirmed = t.armed
+            elif st.cmd == M.MAV_CMD_DO_SET_MODE:
+                t.custom_mode = int(st.params[1])
             if job.steps:
                 return
             self._finish(t, job, "ACCEPTED", attempts=st.attempts)

@@ -2,13 +2,20 @@
 
 `read()` gives the tracker's latest pose and a body velocity (ODOMETRY's, or estimated here from the tracker's
 timestamped poses: backward difference over the real sample interval and a first-order low-pass), plus the per-tug
-link status, whether the tracker is fresh, the link's events (STATUSTEXT, ACK results) and counters. `write()`
-streams the thrusts as setpoints. All of it runs on the loop's thread; the I/O runs on the link's thread.
+link status, whether the tracker is fresh, the link's events (STATUSTEXT, ACK results), its standing alarms
+(radios not connected, unsigned links beyond loopback) and counters (fresh every read, with the link's clock
+`t`). `write()` streams the thrusts as setpoints. All of it runs on the loop's thread; the I/O on the link's.
+
+`arm()` answers once the loop has read a status that includes the tugs' COMMAND_ACKs (a goal sent after the
+answer is planned with them armed), or after 0.5 s if the loop is not reading.
 """
 
 from __future__ import annotations
 
 import math
+import threading
+from collections import deque
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +36,7 @@ class LiveMeasurement(Measurement):
     tracker_age_s: float | None = None
     events: tuple = ()
     live: dict | None = None
+    alarms: tuple = ()
 
 
 class _Estimator:
@@ -64,7 +72,7 @@ class MavlinkPlant(Plant):
     kind = "live"
     fixed_tugs = True   # the tug set is the fleet file's: no adding or removing from the console
 
-    def __init__(self, fleet: Fleet, scenario=None, *, start: bool = True, stats_every: int = 10,
+    def __init__(self, fleet: Fleet, scenario=None, *, start: bool = True, stats_every: int = 1,
                  deadman_s: float | None = DEADMAN_S) -> None:
         self.fleet = fleet
         self.link = FleetLink(fleet, deadman_s=deadman_s)
@@ -76,6 +84,8 @@ class MavlinkPlant(Plant):
         self._stats_every = max(1, int(stats_every))
         self._reads = 0
         self._live: dict | None = None
+        self._answers: deque = deque()     # (link future, answer future): released by the next read()
+        self._answers_lock = threading.Lock()
         if start:
             self.link.start()
 
@@ -99,13 +109,29 @@ class MavlinkPlant(Plant):
             vel = smp.velocity
         else:
             vel = self._est.body(self._pose[2])
+        ready = [a for a in self._answers if a[0].done()] if self._answers else ()
         st = link.status()
         avail = np.array([s.link != LOST and s.armed for s in st], dtype=bool)
         if self._reads % self._stats_every == 0:
             self._live = self._stats(smp, age, ok)
         self._reads += 1
-        return LiveMeasurement(self._pose, vel, None, None, avail, st, ok, age, tuple(link.drain_events()),
-                               self._live)
+        m = LiveMeasurement(self._pose, vel, None, None, avail, st, ok, age, tuple(link.drain_events()),
+                            self._live, tuple(link.alarms()))
+        for a in ready:                    # this status includes their COMMAND_ACKs: answer now
+            self._release(a)
+        return m
+
+    def _release(self, a) -> None:
+        inner, outer = a
+        with self._answers_lock:
+            try:
+                self._answers.remove(a)
+            except ValueError:
+                return
+            try:
+                outer.set_result(inner.result())
+            except Exception as e:
+                outer.set_exception(e)
 
     def _stats(self, smp, age, ok) -> dict:
         d = self.link.stats()
@@ -118,8 +144,19 @@ class MavlinkPlant(Plant):
         self.link.send_setpoints(thrust)
 
     def arm(self, indices=None, arm: bool = True, *, force: bool = False):
-        """Future -> {"tugs": [...]} with each tug's COMMAND_ACK outcome (LOST tugs are skipped)."""
-        return self.link.arm(indices, arm, force=force)
+        """Future -> {"tugs": [...]} with each tug's COMMAND_ACK outcome (LOST tugs are skipped), answered by the
+        loop's next read() after the last ACK (so what the loop acts on next includes them)."""
+        inner = self.link.arm(indices, arm, force=force)
+        outer: Future = Future()
+        a = (inner, outer)
+        self._answers.append(a)
+
+        def late(_f):   # the loop is not reading (stalled, or a test without it): answer anyway
+            t = threading.Timer(0.5, lambda: self._release(a) if a in self._answers else None)
+            t.daemon = True
+            t.start()
+        inner.add_done_callback(late)
+        return outer
 
     def fail_safe(self) -> None:
         """Zero thrust to every tug, kept up by the link's I/O thread until the loop writes again (any thread)."""

@@ -1,20 +1,34 @@
-"""MAVLink over UDP: endpoints, framing and codecs (the only module here that touches sockets).
+"""MAVLink over UDP and serial lines: endpoints, framing and codecs (the only module here that touches sockets
+and devices).
 
 Endpoint URLs follow pymavlink's spelling:
-  * `udpin:HOST:PORT`  bind HOST:PORT and answer whoever sends (a peer must send first: until then nothing
-    can be sent, as with pymavlink). Replies go to the address each system was last heard from, so one
-    endpoint can serve several systems behind a router; peers are learnt only from ACCEPTED packets, so an
-    injected (rejected) packet cannot divert the traffic.
-  * `udpout:HOST:PORT` send to HOST:PORT from an ephemeral port and take the replies there.
+  * `udpin:HOST:PORT`  bind HOST:PORT (a loopback HOST binds loopback only) and answer whoever sends (a peer
+    must send first: until then nothing can be sent, as with pymavlink). Replies go to the address each system
+    was last heard from, so one endpoint can serve several systems behind a router; peers are learnt only from
+    packets the caller ACCEPTED (`learn`), so an injected or unknown packet cannot divert the traffic.
+  * `udpout:HOST:PORT` send to HOST:PORT from an ephemeral port on the local address that routes to HOST
+    (127.0.0.1 for a loopback peer), and take datagrams only from HOST:PORT: anything else is counted
+    (`dropped["wrong_peer"]`) and dropped.
   (`udp:` is accepted as `udpin:`.)
+  * `serial:PATH[:BAUD]` a serial device (a telemetry radio, default 57600 baud, 8N1, raw, locked for this
+    process) through pyserial. A device that goes away (unplugged: EIO or hang-up) is closed and reopened
+    every `reopen_s` until it is back, without anyone restarting anything; what it had buffered is flushed
+    on each open. Several systems on one radio are told apart by system id by the caller.
+  * `pty:PATH` (tugsim only: the far end of a simulated radio) a pseudo-terminal whose slave is linked at PATH,
+    for a console's `serial:PATH`; `unplug()` closes it (the console sees its device go), `replug()` makes a new
+    one behind the same PATH.
 
 Each endpoint has two pymavlink codecs: `tx` packs (and signs, if signing is on) and `rx` only decodes and is
 never given the key; signatures are checked on the raw frame by `Signing.verify` (HMAC first, see signing.py).
+Byte streams (serial, pty) are reframed here: a frame split across reads is kept until complete, and a bad CRC
+resynchronises one byte on (so a corrupted frame cannot swallow the good one after it).
 """
 
 from __future__ import annotations
 
 import errno
+import ipaddress
+import os
 import socket
 import struct
 import threading
@@ -24,9 +38,12 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink
 
 __all__ = ["Waker", "mavlink", "parse_url", "mirror_url", "split_frames", "Endpoint", "EndpointError", "frame_crc",
-           "refresh_crc"]
+           "refresh_crc", "make_endpoint", "SerialEndpoint", "PtyEndpoint", "is_loopback", "DEFAULT_BAUD"]
 
-KINDS = ("udpin", "udpout")
+KINDS = ("udpin", "udpout", "serial", "pty")
+DEFAULT_BAUD = 57600
+BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000,
+         1500000, 2000000)
 _SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive time of each datagram
 
 
@@ -35,17 +52,21 @@ class EndpointError(ValueError):
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
-    """`udpin:HOST:PORT` / `udpout:HOST:PORT` (and `udp:` = udpin) -> (kind, host, port); ValueError if not."""
+    """`udpin:HOST:PORT` / `udpout:HOST:PORT` (and `udp:` = udpin) -> (kind, host, port); `serial:PATH[:BAUD]`
+    -> ("serial", path, baud); `pty:PATH` -> ("pty", path, 0). EndpointError (a ValueError) if not."""
     if not isinstance(url, str):
         raise EndpointError(f"expected a string like 'udpin:127.0.0.1:14550', got {url!r}")
+    kind, _, rest = url.partition(":")
+    if kind in ("serial", "pty"):
+        return _parse_device(url, kind, rest)
     parts = url.split(":")
     if len(parts) != 3:
         raise EndpointError(f"{url!r}: expected KIND:HOST:PORT with KIND udpin or udpout "
-                            f"(e.g. 'udpout:127.0.0.1:14551')")
+                            f"(e.g. 'udpout:127.0.0.1:14551'), or serial:PATH:BAUD")
     kind, host, port_s = parts
     kind = {"udp": "udpin"}.get(kind, kind)
-    if kind not in KINDS:
-        raise EndpointError(f"{url!r}: unsupported kind {parts[0]!r}; use udpin or udpout")
+    if kind not in ("udpin", "udpout"):
+        raise EndpointError(f"{url!r}: unsupported kind {parts[0]!r}; use udpin, udpout or serial")
     if not host:
         raise EndpointError(f"{url!r}: missing host")
     try:
@@ -57,12 +78,43 @@ def parse_url(url: str) -> tuple[str, str, int]:
     return kind, host, port
 
 
-def mirror_url(url: str) -> str:
-    """The other side of an endpoint on the same machine: udpin:H:P <-> udpout:H:P (0.0.0.0 -> 127.0.0.1)."""
+def _parse_device(url: str, kind: str, rest: str) -> tuple[str, str, int]:
+    path, baud = rest, DEFAULT_BAUD
+    head, sep, tail = rest.rpartition(":")
+    if sep and tail.isdigit():
+        path, baud = head, int(tail)
+        if kind == "pty":
+            raise EndpointError(f"{url!r}: a pty has no baud rate: pty:PATH")
+    if not path.startswith("/"):
+        raise EndpointError(f"{url!r}: expected {kind}:/absolute/path" + (":BAUD" if kind == "serial" else "") +
+                            " (e.g. 'serial:/dev/ttyUSB0:57600')")
+    if kind == "serial" and baud not in BAUDS:
+        raise EndpointError(f"{url!r}: unsupported baud rate {baud} (one of {', '.join(map(str, BAUDS))})")
+    return kind, path, baud if kind == "serial" else 0
+
+
+def is_loopback(url: str) -> bool:
+    """True for a UDP endpoint on this machine only (127.0.0.0/8, ::1, localhost); never for serial radios."""
+    kind, host, _ = parse_url(url)
+    if kind not in ("udpin", "udpout"):
+        return False
+    if host in ("localhost", "::1"):
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def mirror_url(url: str) -> str | None:
+    """The other side of an endpoint on the same machine: udpin:H:P <-> udpout:H:P (0.0.0.0 -> 127.0.0.1).
+    None for a serial device: its far end is another device (tugsim: a `pty:` at the same path, if asked)."""
     kind, host, port = parse_url(url)
     if kind == "udpin":
         return f"udpout:{'127.0.0.1' if host in ('0.0.0.0', '') else host}:{port}"
-    return f"udpin:{host}:{port}"
+    if kind == "udpout":
+        return f"udpin:{host}:{port}"
+    return None
 
 
 def split_frames(data: bytes) -> tuple[list[bytes], int]:
@@ -141,7 +193,18 @@ class Endpoint:
         self.sock: socket.socket | None = None
         self.kernel_timestamps = bool(kernel_timestamps) and hasattr(socket.socket, "recvmsg")
         self.stats = {"rx_packets": 0, "rx_bytes": 0, "tx_packets": 0, "tx_bytes": 0, "tx_no_peer": 0,
-                      "tx_errors": 0, "bad_crc": 0, "junk_bytes": 0, "rejected": 0}
+                      "tx_errors": 0, "bad_crc": 0, "junk_bytes": 0, "rejected": 0, "wrong_peer": 0}
+        self.peer: tuple | None = None      # udpout: the only address datagrams are taken from
+        self.bound: tuple | None = None     # the local address the socket is bound to
+
+    connected = True                        # (a datagram endpoint is always "plugged in")
+
+    def take_events(self) -> list:
+        return []
+
+    def service(self, now: float) -> float:
+        """Periodic work (serial endpoints reopen here); returns when it wants to be called again."""
+        return now + 1.0
 
     def open(self) -> "Endpoint":
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -151,8 +214,11 @@ class Endpoint:
                 s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
                 s.bind((self.host, self.port))
             else:
-                s.bind(("", 0))
-                self.peers[(socket.gethostbyname(self.host), self.port)] = float("inf")
+                ip = socket.gethostbyname(self.host)
+                self.peer = (ip, self.port)
+                s.bind((_source_address(ip, self.port), 0))   # loopback peers: bound to loopback only
+                self.peers[self.peer] = float("inf")
+            self.bound = s.getsockname()
         except OSError as e:
             s.close()
             raise EndpointError(f"{self.url}: cannot open ({e.strerror or e})") from None
@@ -267,6 +333,9 @@ class Endpoint:
                 if e.errno in (errno.ECONNREFUSED, errno.EHOSTUNREACH, errno.ENETUNREACH):
                     continue
                 break
+            if self.peer is not None and addr != self.peer:
+                st["wrong_peer"] += 1     # udpout: only the configured peer (address and port) is listened to
+                continue
             st["rx_bytes"] += len(data)
             frames, junk = split_frames(data)
             st["junk_bytes"] += junk
@@ -290,6 +359,389 @@ class Endpoint:
             for a in old[: len(self.peers) - 1]:
                 del self.peers[a]
         return out
+
+
+
+class _StreamEndpoint:
+    """MAVLink over a byte stream (a serial device, a pty): the interface of Endpoint. `send*` from any thread;
+    `receive` and `service` from one (the I/O thread), which also does every close and reopen: a fault seen
+    while sending is only noted (`due` turns true) so a descriptor is never closed under a selector's feet."""
+
+    MAX_RX_BUF = 1 << 16
+    MAX_TX_BACKLOG = 1 << 14
+    auto_reopen = True
+
+    def __init__(self, url: str, *, system_id: int, component_id: int, signing=None, name: str = "",
+                 reopen_s: float = 0.5, **_udp_only) -> None:
+        self.url = url
+        self.kind, self.path, self.baud = parse_url(url)
+        self.name = name or url
+        self.signing = signing
+        self.tx = mavlink.MAVLink(None, system_id, component_id)
+        if signing is not None:
+            signing.attach(self.tx)
+        self.rx = mavlink.MAVLink(None)
+        self.rx.robust_parsing = True
+        self._lock = threading.Lock()
+        self.peers: dict = {}
+        self.sys_addr: dict[int, str] = {}
+        self.peer = None
+        self.bound = None
+        self.sock: int | None = None        # the open file descriptor (what a selector waits on), else None
+        self.reopen_s = float(reopen_s)
+        self.connected = False
+        self.error: str | None = None       # why it is not connected
+        self.since = time.monotonic()       # when `connected` last changed
+        self._want = False
+        self._fault: str | None = None
+        self._next_open = 0.0
+        self._rbuf = bytearray()
+        self._tbuf = bytearray()
+        self._events: list = []
+        self.stats = {"rx_packets": 0, "rx_bytes": 0, "tx_packets": 0, "tx_bytes": 0, "tx_no_peer": 0,
+                      "tx_errors": 0, "bad_crc": 0, "junk_bytes": 0, "rejected": 0, "wrong_peer": 0,
+                      "opens": 0, "disconnects": 0, "tx_overflow": 0}
+
+    # Device life cycle (subclasses: _open_device / _close_device) -----------------------------------------
+    def open(self) -> "_StreamEndpoint":
+        self._want = True
+        self._try_open(time.monotonic(), first=True)
+        return self
+
+    def close(self) -> None:
+        self._want = False
+        with self._lock:
+            self._shut()
+
+    def fileno(self) -> int:
+        return self.sock
+
+    @property
+    def local_port(self) -> int:
+        return 0
+
+    def take_events(self) -> list:
+        ev, self._events = self._events, []
+        return ev
+
+    def due(self, now: float) -> bool:
+        """True when `service` has work: a fault to close on, or a reopen that is due."""
+        return self._fault is not None or (self._want and self.sock is None and self.auto_reopen
+                                           and now >= self._next_open)
+
+    def service(self, now: float) -> float:
+        """I/O thread: close a faulted device, reopen a missing one (every reopen_s). Returns the next due time.
+        A caller with the descriptor in a selector unregisters it first (when `due`) and registers `sock` after."""
+        if self._fault is not None:
+            reason, self._fault = self._fault, None
+            with self._lock:
+                self._shut()
+            self.stats["disconnects"] += 1
+            self.error = reason
+            self._next_open = now + self.reopen_s
+            self._events.append(("link", 4, f"radio {self.url} disconnected: {reason}"
+                                 + (f"; reopening every {self.reopen_s:g} s" if self.auto_reopen else "")))
+        if self._want and self.sock is None and self.auto_reopen and now >= self._next_open:
+            self._try_open(now)
+        if self.sock is None and self._want and self.auto_reopen:
+            return self._next_open
+        return now + 1.0
+
+    def _try_open(self, now: float, first: bool = False) -> None:
+        try:
+            with self._lock:
+                self._open_device()
+        except (OSError, ValueError) as e:   # pyserial's SerialException is an OSError
+            self._next_open = now + self.reopen_s
+            reason = _reason(e)
+            if first or reason != self.error:
+                self._events.append(("link", 4, f"radio {self.url} not connected: {reason}"
+                                     + (f"; retrying every {self.reopen_s:g} s" if self.auto_reopen else "")))
+            self.error = reason
+            if not self.auto_reopen:
+                raise EndpointError(f"{self.url}: cannot open ({reason})") from None
+            return
+        self.stats["opens"] += 1
+        self.connected, self.error = True, None
+        was = now - self.since
+        self.since = now
+        self._rbuf.clear()
+        self._tbuf.clear()
+        if self.stats["opens"] > 1 or not first:
+            self._events.append(("link", 2, f"radio {self.url} connected again after {was:.1f} s"))
+
+    def _shut(self) -> None:
+        if self.sock is not None:
+            try:
+                self._close_device()
+            except OSError:
+                pass
+            self.sock = None
+            if self.connected:
+                self.since = time.monotonic()
+            self.connected = False
+        self._rbuf.clear()
+        self._tbuf.clear()
+
+    def _broken(self, e) -> None:
+        if self._fault is None:
+            self._fault = _reason(e)
+
+    # Sending -----------------------------------------------------------------------------------------------
+    def pack(self, msg) -> bytes:
+        with self._lock:
+            return self._pack_locked(msg)
+
+    def _pack_locked(self, msg) -> bytes:
+        tx = self.tx
+        if self.signing is not None:
+            self.signing.stamp(tx)
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) % 256
+        return buf
+
+    def send(self, msg, system_id: int | None = None) -> bool:
+        """Pack (sign) and write (a radio is a broadcast medium: every system on it hears it)."""
+        with self._lock:
+            if self.sock is None or self._fault is not None:
+                self.stats["tx_no_peer"] += 1
+                return False
+            return self._write(self._pack_locked(msg))
+
+    def send_raw(self, buf: bytes, system_id: int | None = None) -> bool:
+        with self._lock:
+            if self.sock is None or self._fault is not None:
+                self.stats["tx_no_peer"] += 1
+                return False
+            return self._write(buf)
+
+    def _write(self, buf: bytes) -> bool:
+        st = self.stats
+        fd = self.sock
+        try:
+            if self._tbuf:                      # a backlog first: frames go out whole and in order
+                n = os.write(fd, self._tbuf)
+                del self._tbuf[:n]
+            if self._tbuf:
+                if len(self._tbuf) + len(buf) > self.MAX_TX_BACKLOG:
+                    st["tx_overflow"] += 1
+                    return False
+                self._tbuf += buf
+            else:
+                n = os.write(fd, buf)
+                if n < len(buf):
+                    self._tbuf += buf[n:]
+        except BlockingIOError:
+            if len(self._tbuf) + len(buf) > self.MAX_TX_BACKLOG:
+                st["tx_overflow"] += 1
+                return False
+            self._tbuf += buf
+        except OSError as e:                    # EIO: the device went away
+            st["tx_errors"] += 1
+            self._broken(e)
+            return False
+        st["tx_packets"] += 1
+        st["tx_bytes"] += len(buf)
+        return True
+
+    def flush(self) -> None:
+        """Write what a full output buffer held back (the I/O thread calls it on each pass)."""
+        if self._tbuf:
+            with self._lock:
+                if self._tbuf and self.sock is not None:
+                    try:
+                        n = os.write(self.sock, self._tbuf)
+                        del self._tbuf[:n]
+                    except BlockingIOError:
+                        pass
+                    except OSError as e:
+                        self._broken(e)
+
+    # Receiving ---------------------------------------------------------------------------------------------
+    def learn(self, r: Received) -> None:
+        self.peers[self.path] = r.t
+        self.sys_addr[r.msg.get_srcSystem()] = self.path
+
+    def receive(self, max_reads: int = 64, *, learn: bool = True) -> list[Received]:
+        out: list[Received] = []
+        fd = self.sock
+        if fd is None or self._fault is not None:
+            return out
+        st = self.stats
+        buf = self._rbuf
+        for _ in range(max_reads):
+            try:
+                data = os.read(fd, 65536)
+            except BlockingIOError:
+                break
+            except InterruptedError:
+                continue
+            except OSError as e:                # EIO: unplugged (a pty whose other side closed)
+                self._broken(e)
+                break
+            if not data:
+                self._broken("hang-up (end of file)")
+                break
+            st["rx_bytes"] += len(data)
+            buf += data
+        if len(buf) > self.MAX_RX_BUF:          # a stream of garbage: keep the newest part
+            st["junk_bytes"] += len(buf) - self.MAX_RX_BUF
+            del buf[: len(buf) - self.MAX_RX_BUF]
+        now = time.monotonic()
+        i, n = 0, len(buf)
+        while i < n:
+            b = buf[i]
+            if b == 0xFD:
+                if i + 10 > n:
+                    break
+                end = i + 12 + buf[i + 1] + (13 if buf[i + 2] & 1 else 0)
+            elif b == 0xFE:
+                if i + 6 > n:
+                    break
+                end = i + 8 + buf[i + 1]
+            else:
+                i += 1
+                st["junk_bytes"] += 1
+                continue
+            if end > n:
+                break
+            fr = bytes(buf[i:end])
+            try:
+                msg = self.rx.decode(bytearray(fr))
+            except Exception:                   # a bad CRC: this magic byte was not a frame's start
+                st["bad_crc"] += 1
+                i += 1
+                continue
+            i = end
+            if self.signing is not None and not self.signing.verify(fr).ok:
+                st["rejected"] += 1
+                continue
+            st["rx_packets"] += 1
+            r = Received(msg, fr, self.path, now)
+            if learn:
+                self.learn(r)
+            out.append(r)
+        del buf[:i]
+        return out
+
+
+def _reason(e) -> str:
+    if isinstance(e, str):
+        return e
+    if isinstance(e, OSError) and e.strerror:
+        return f"[Errno {e.errno}] {e.strerror}" if e.errno else e.strerror
+    return str(e) or type(e).__name__
+
+
+class SerialEndpoint(_StreamEndpoint):
+    """`serial:PATH[:BAUD]` through pyserial: 8N1, raw, no flow control, an exclusive lock on the device."""
+
+    def _open_device(self) -> None:
+        import serial   # pyserial
+
+        ser = serial.Serial()
+        ser.port = self.path
+        ser.baudrate = self.baud
+        ser.bytesize, ser.parity, ser.stopbits = serial.EIGHTBITS, serial.PARITY_NONE, serial.STOPBITS_ONE
+        ser.timeout, ser.write_timeout = 0, 0
+        ser.xonxoff = ser.rtscts = ser.dsrdtr = False
+        ser.exclusive = True
+        try:
+            ser.open()
+        except serial.SerialException as e:
+            raise OSError(getattr(e, "errno", None) or 0, _serial_reason(e)) from None
+        import termios
+
+        attrs = termios.tcgetattr(ser.fd)       # VMIN 1: an empty read means hang-up, not "no data yet"
+        attrs[6][termios.VMIN], attrs[6][termios.VTIME] = 1, 0
+        termios.tcsetattr(ser.fd, termios.TCSANOW, attrs)
+        ser.reset_input_buffer()                # what the device held from before is old news
+        self._ser = ser
+        self.sock = ser.fileno()
+
+    def _close_device(self) -> None:
+        ser, self._ser = getattr(self, "_ser", None), None
+        if ser is not None:
+            ser.close()
+
+
+def _serial_reason(e) -> str:
+    inner = e.args[1] if len(e.args) > 1 else str(e)
+    if isinstance(inner, str) and ": [Errno" in inner:   # "could not open port X: [Errno 2] No such file ..."
+        inner = inner.split(": [Errno", 1)[1].split("] ", 1)[-1]
+    return str(inner)
+
+
+class PtyEndpoint(_StreamEndpoint):
+    """`pty:PATH` (tugsim): the far end of a simulated radio. A pseudo-terminal, raw, its slave linked at PATH
+    (the console opens `serial:PATH`). The slave stays open here too, so writes queue until the console reads.
+    `unplug()` closes both ends and removes PATH (the console's reads fail: EIO); `replug()` makes a new pty."""
+
+    auto_reopen = False
+
+    def _open_device(self) -> None:
+        import tty
+
+        m, sl = os.openpty()
+        try:
+            tty.setraw(sl)
+            os.set_blocking(m, False)
+            tmp = f"{self.path}.{os.getpid()}.tmp"
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            os.symlink(os.ttyname(sl), tmp)
+            os.replace(tmp, self.path)
+        except OSError:
+            os.close(m)
+            os.close(sl)
+            raise
+        self._slave = sl
+        self.sock = m
+
+    def _close_device(self) -> None:
+        os.close(self.sock)
+        sl, self._slave = getattr(self, "_slave", None), None
+        if sl is not None:
+            try:
+                target = os.ttyname(sl)
+            except OSError:
+                target = None
+            os.close(sl)
+            try:
+                if target is not None and os.readlink(self.path) == target:
+                    os.unlink(self.path)
+            except OSError:
+                pass
+
+    def unplug(self) -> None:
+        self.close()
+        self.stats["disconnects"] += 1
+
+    def replug(self) -> None:
+        self.open()
+
+
+def make_endpoint(url: str, **kw):
+    """The endpoint for a URL: UDP (Endpoint), serial (SerialEndpoint) or pty (PtyEndpoint)."""
+    kind = parse_url(url)[0]
+    if kind == "serial":
+        return SerialEndpoint(url, **kw)
+    if kind == "pty":
+        return PtyEndpoint(url, **kw)
+    return Endpoint(url, **kw)
+
+def _source_address(ip: str, port: int) -> str:
+    """The local address the kernel sends from towards ip (127.0.0.1 for a loopback peer)."""
+    if ipaddress.ip_address(ip).is_loopback:
+        return "127.0.0.1"
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect((ip, port))      # no packet is sent: this only asks the routing table
+        return probe.getsockname()[0]
+    except OSError:
+        return ""
+    finally:
+        probe.close()
 
 
 class Waker:
