@@ -5,7 +5,7 @@
 Modules: vessel (eq 1-3), hull (contacts and B, eq 4-5), grasp (force closure, eq 6, attainable set and
 capability), allocation (eq 20-21, one class per method), controller (eq 7-16), trajectory (eq 24 and the
 capability check of Remark 3.2), estimation (Section VI), scenario (TOML scenarios), autopilot (one control
-step), sim (headless runs).
+step), sim (headless runs, with re-grasp after a loss), placement (layout design and re-grasp plans).
 """
 
 from .allocation import ALLOCATORS, AllocationError, Allocator, allocate, make_allocator
@@ -15,6 +15,8 @@ from .estimation import PoseSensor, VelocityEstimator
 from .grasp import (AttainableSet, CapabilityCurve, ConsequenceAnalysis, capability_curve, closure_margin,
                     consequence_analysis, force_closure, wrench_bound)
 from .hull import PAPER_LAYOUT, Hull, Layout, effectiveness_matrix
+from .placement import (LayoutQuality, Perimeter, Placement, PlacementError, RegraspPlan, design_wrenches,
+                        layout_quality, place, plan_regrasp)
 from .scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
 from .sim import Simulation, build_autopilot
 from .trajectory import Plan, Trajectory, Trapezoid, Unreachable, plan_trajectory
@@ -28,6 +30,8 @@ __all__ = [
     "AttainableSet", "CapabilityCurve", "ConsequenceAnalysis", "capability_curve", "closure_margin",
     "consequence_analysis",
     "PAPER_LAYOUT", "Hull", "Layout", "effectiveness_matrix",
+    "LayoutQuality", "Perimeter", "Placement", "PlacementError", "RegraspPlan", "design_wrenches", "layout_quality",
+    "place", "plan_regrasp",
     "Scenario", "ScenarioError", "list_scenarios", "load_scenario", "parse_scenario",
     "Simulation", "build_autopilot",
     "Plan", "Trajectory", "Trapezoid", "Unreachable", "plan_trajectory",

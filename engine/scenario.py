@@ -20,7 +20,7 @@ from .hull import Hull, Layout
 from .vessel import Vessel
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "list_scenarios", "parse_scenario",
-           "ControllerConfig", "MissionConfig", "SensorConfig", "Fault"]
+           "ControllerConfig", "MissionConfig", "SensorConfig", "Fault", "RegraspConfig"]
 
 
 class ScenarioError(ValueError):
@@ -65,6 +65,16 @@ class Fault:
 
 
 @dataclass(frozen=True)
+class RegraspConfig:
+    """`[faults] regrasp = true`: after a loss that breaks force closure the survivors move to a new layout."""
+
+    speed: float = 0.5            # m/s, a tug's transit speed along the hull
+    quality: float = 0.5          # accept the least-transit layout within this fraction of the best capability
+    spacing: float | None = None  # m between contacts (None: engine.placement.default_spacing)
+    cone_deg: float = 0.0         # allowed push angle from the inward normal
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     description: str
@@ -79,6 +89,7 @@ class Scenario:
     workspace: tuple[float, float, float, float] | None = None
     faults: tuple[Fault, ...] = ()
     source: str = "built-in"
+    regrasp: RegraspConfig | None = None
 
     def with_(self, **changes) -> "Scenario":
         return replace(self, **changes)
@@ -100,6 +111,7 @@ class Scenario:
             "allocator": self.allocator,
             "workspace": None if self.workspace is None else list(self.workspace),
             "faults": [asdict(f) for f in self.faults],
+            "regrasp": None if self.regrasp is None else asdict(self.regrasp),
         }
 
 
@@ -249,11 +261,30 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
         ws.done()
 
     faults = []
+    regrasp = None
     raw_faults = root.get("faults", [])
+    fpath = "faults"
+    if isinstance(raw_faults, dict):
+        # The table form: [faults] regrasp = true, tug_speed, regrasp_quality, spacing, cone_deg, lost = [...]
+        ftab = _Table(raw_faults, "faults", where)
+        rg = ftab.get("regrasp", False)
+        if not isinstance(rg, bool):
+            raise ftab.err("regrasp", f"must be true or false, got {rg!r}")
+        speed = ftab.num("tug_speed", 0.5, positive=True)
+        quality = ftab.num("regrasp_quality", 0.5, positive=True, hi=1.0)
+        spacing = ftab.num("spacing", nonneg=True) if ftab.has("spacing") else None
+        cone = ftab.num("cone_deg", 0.0, nonneg=True)
+        if cone >= 90.0:
+            raise ftab.err("cone_deg", f"must be below 90, got {cone:g}")
+        raw_faults = ftab.get("lost", [])
+        fpath = "faults.lost"
+        ftab.done()
+        if rg:
+            regrasp = RegraspConfig(speed, quality, spacing, cone)
     if not isinstance(raw_faults, list):
-        raise root.err("faults", "expected a list of {tug, at_s} tables")
+        raise root.err("faults", "expected a list of {tug, at_s} tables (or a [faults] table with lost = [...])")
     for i, f in enumerate(raw_faults):
-        ft = _Table(f, f"faults[{i}]", where)
+        ft = _Table(f, f"{fpath}[{i}]", where)
         tug = ft.get("tug")
         if isinstance(tug, bool) or not isinstance(tug, int) or not 0 <= tug < layout.n:
             raise ft.err("tug", f"must be a tug index 0..{layout.n - 1}, got {tug!r}")
@@ -261,7 +292,7 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
         ft.done()
     root.done()
     return Scenario(name, description, vessel, hull, layout, ctl, mission, sensor, rate, alloc, workspace,
-                    tuple(faults), where)
+                    tuple(faults), where, regrasp)
 
 
 def list_scenarios() -> list[str]:

@@ -15,8 +15,9 @@ from .autopilot import Autopilot
 from .controller import AdaptiveController
 from .estimation import PoseSensor, VelocityEstimator
 from .grasp import AttainableSet
+from .placement import PlacementError, RegraspPlan, plan_regrasp
 from .scenario import Scenario
-from .trajectory import Unreachable
+from .trajectory import Trajectory, Unreachable
 from .vessel import wrap_angle
 
 __all__ = ["Simulation", "SimLog", "Event", "build_autopilot"]
@@ -25,7 +26,7 @@ __all__ = ["Simulation", "SimLog", "Event", "build_autopilot"]
 @dataclass(frozen=True)
 class Event:
     t: float
-    kind: str      # "goal", "refusal", "saturation", "closure", "fault", "info"
+    kind: str      # "goal", "refusal", "saturation", "closure", "fault", "regrasp", "info"
     level: int     # foxglove.Log levels: 1 debug, 2 info, 3 warning, 4 error
     message: str
 
@@ -109,6 +110,12 @@ class Simulation:
                 f"regulating at ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg)")))
         self._faults = sorted(sc.faults, key=lambda f: f.at_s)
         self._saturated = np.zeros(sc.layout.n, dtype=bool)
+        self._lost = np.zeros(sc.layout.n, dtype=bool)
+        self.layouts: list[tuple[int, object]] = [(0, sc.layout)]  # (first tick, layout) segments
+        self.regrasps: list[RegraspPlan] = []  # every re-grasp planned, in order
+        self.regrasp_done: list[float] = []    # when each finished (s)
+        self._regrasp: RegraspPlan | None = None
+        self._rg_arrived = np.zeros(0, dtype=bool)
 
     def step(self) -> None:
         """Advance one tick: measure, control, allocate, log row k, integrate to t_{k+1}."""
@@ -116,17 +123,22 @@ class Simulation:
         if k > self.steps:
             raise RuntimeError(f"the simulation has ended ({self.steps} steps, {self.duration:g} s)")
         t = k * dt
+        st = self.state
+        pose = (st[0], st[1], wrap_angle(st[2]))
+        nu = st[3:]
         while self._faults and self._faults[0].at_s <= t + 1e-12:
             f = self._faults.pop(0)
             mask = ap.mask.copy()
             mask[f.tug] = False
+            self._lost[f.tug] = True
             ap.set_mask(mask)
             self.events.append(Event(t, "fault", 4, f"tug {f.tug} lost"))
             if not ap.closure:
                 self.events.append(Event(t, "closure", 4, "force closure lost: some wrenches cannot be produced"))
-        st = self.state
-        pose = (st[0], st[1], wrap_angle(st[2]))
-        nu = st[3:]
+                if self.scenario.regrasp is not None:
+                    self._start_regrasp(t, pose)
+        if self._regrasp is not None:
+            self._advance_regrasp(t, pose)
         meas = self.sensor.measure(pose)
         tick = ap.tick(t, meas, None if ap.estimator is not None else nu)
         L = self.log
@@ -149,6 +161,71 @@ class Simulation:
         if k < self.steps:
             self.state = self.scenario.vessel.step_tuple(st, tick.wrench_allocated, dt)
         self.k = k + 1
+
+    # Re-grasp ------------------------------------------------------------------------------------------
+    def _start_regrasp(self, t: float, pose) -> None:
+        """Plan new stations for the surviving tugs; hold the barge where it is with what closure remains."""
+        ap, rc, sc = self.autopilot, self.scenario.regrasp, self.scenario
+        if self._regrasp is not None:  # a loss during a re-grasp: every tug stops where it is, then replan
+            rg = self._regrasp
+            s = rg.s_at(t)
+            from .placement import Perimeter
+            per = Perimeter(sc.hull)
+            lay = ap.layout
+            for j, i in enumerate(rg.tugs):
+                if not self._rg_arrived[j]:
+                    lo, hi = per.allowed(s[j], math.radians(rc.cone_deg))
+                    lay = lay.replace(int(i), point=per.point(s[j]), alpha=0.5 * (lo + hi))
+            ap.set_layout(lay, force=True)
+            self._regrasp = None
+        avail = ~self._lost
+        try:
+            plan = plan_regrasp(sc.hull, ap.layout, avail, t0=t, speed=rc.speed, spacing=rc.spacing,
+                                cone_deg=rc.cone_deg, quality=rc.quality, seed=sc.sensor.seed)
+        except PlacementError as e:
+            self.events.append(Event(t, "regrasp", 4, f"no re-grasp: {e}"))
+            return
+        self._regrasp, self.regrasps = plan, self.regrasps + [plan]
+        self._rg_arrived = np.zeros(plan.tugs.size, dtype=bool)
+        ap.trajectory = Trajectory.hold(pose, t)
+        mask = avail.copy()
+        mask[plan.tugs[plan.moving(t)]] = False
+        ap.set_mask(mask)
+        moving = plan.tugs[plan.moving(t)].tolist()
+        self.events.append(Event(t, "regrasp", 3, (
+            f"re-grasp: tugs {moving} move {plan.transit_m:.2f} m in all along the hull (longest "
+            f"{plan.duration:.1f} s at {plan.speed:g} m/s); capability {plan.capability_before:.1f} N -> "
+            f"{plan.capability_after:.1f} N; holding with what closure remains")))
+
+    def _advance_regrasp(self, t: float, pose) -> None:
+        ap, rg = self.autopilot, self._regrasp
+        arrived = ~rg.moving(t)
+        new = arrived & ~self._rg_arrived
+        if new.any():
+            lay = rg.apply(ap.layout, arrived)
+            ap.set_layout(lay, force=True)
+            mask = ~self._lost
+            mask[rg.tugs[~arrived]] = False
+            ap.set_mask(mask)
+            self._rg_arrived = arrived
+            self.layouts.append((self.k, lay))
+            if t > rg.t0 + 1e-12:
+                self.events.append(Event(t, "regrasp", 2, f"tug(s) {rg.tugs[new].tolist()} on station"))
+        if arrived.all():
+            self._regrasp = None
+            self.regrasp_done.append(t)
+            m = self.scenario.mission
+            msg = f"re-grasp complete after {t - rg.t0:.1f} s: capability {rg.capability_after:.1f} N; "
+            try:
+                if m.mode == "track":
+                    p = ap.set_goal(t, pose, m.goal)
+                    msg += f"mission resumed, {p.duration:.1f} s to the goal"
+                else:
+                    ap.regulate(t, m.goal)
+                    msg += "regulating at the goal again"
+                self.events.append(Event(t, "regrasp", 2, msg))
+            except Unreachable as e:
+                self.events.append(Event(t, "regrasp", 4, msg + f"the goal is refused ({e}); holding"))
 
     def run(self, on_block=None, block: int = 100) -> SimLog:
         """Run to the end; after each `block` ticks call on_block(a, b) with the filled row range [a, b)."""
@@ -174,9 +251,13 @@ class Simulation:
         sat = L.thrust[:n] >= u_max * (1.0 - 1e-9)
         # Residual where the command was attainable by the tugs available at that tick.
         att = np.zeros(n, dtype=bool)
-        for m in np.unique(L.available[:n], axis=0):
-            rows = np.all(L.available[:n] == m, axis=1)
-            att[rows] = AttainableSet(sc.layout.B, u_max, mask=m).scale_limit(L.wrench_command[:n][rows]) >= 1.0
+        seg = np.zeros(n, dtype=int)
+        for j, (k0, _) in enumerate(self.layouts):
+            seg[k0:] = j
+        for j, (_, lay) in enumerate(self.layouts):
+            for m in np.unique(L.available[:n][seg == j], axis=0):
+                rows = np.all(L.available[:n] == m, axis=1) & (seg == j)
+                att[rows] = AttainableSet(lay.B, u_max, mask=m).scale_limit(L.wrench_command[:n][rows]) >= 1.0
         effort = float(np.sum(L.thrust[:n]) * self.dt)
         return {
             "scenario": sc.name,
@@ -198,4 +279,6 @@ class Simulation:
             "final_drag_estimate": L.drag_estimate[n - 1].tolist(),
             "plan": None if self.plan is None else self.plan.as_dict(),
             "events": len(self.events),
+            "regrasp": [p.as_dict() | {"done_s": self.regrasp_done[i] if i < len(self.regrasp_done) else None}
+                        for i, p in enumerate(self.regrasps)],
         }
