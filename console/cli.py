@@ -119,6 +119,8 @@ def _parser() -> argparse.ArgumentParser:
     add_campaign_parser(sub)
     from .tugsim import add_tugsim_parser
     add_tugsim_parser(sub)
+    from .place import add_place_parser
+    add_place_parser(sub)
 
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
@@ -247,6 +249,14 @@ def _tugsim(a) -> int:
     return run_tugsim(a)
 
 
+def _place(a) -> int:
+    from .place import PlaceError, run_place
+    try:
+        return run_place(a)
+    except PlaceError as e:
+        raise CliError(str(e)) from None
+
+
 def _campaign(a) -> int:
     from .campaign import run_campaign_command
     return run_campaign_command(a)
@@ -338,7 +348,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
-                "campaign": _campaign, "tugsim": _tugsim,
+                "campaign": _campaign, "tugsim": _tugsim, "place": _place,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)
