@@ -147,3 +147,94 @@ def test_fleet_toml_round_trip(tmp_path):
     d = _base(tmp_path)
     assert tomllib.loads(fleet_toml(d)) == d
     assert math.isclose(d["tug"][0]["r"], 0.6)
+
+
+# Margins, signing and radios (issue 12) -------------------------------------------------------------------------
+def _radio(d, url="serial:/dev/ttyUSB0:57600", tugs=None):
+    for k in ("ack_timeout_s", "retries"):      # per-link defaults (the harness sets loopback's 0.3 s)
+        d["console"].pop(k, None)
+    for t in (d["tug"] if tugs is None else [d["tug"][i] for i in tugs]):
+        t["endpoint"] = url
+    d["signing"] = {"key_file": "k.key", "create_key": True}
+    return d
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda d: d["console"].update(stale_s=0.3),
+     "console.stale_s: 0.3 s: a single lost heartbeat from tug[0] (heartbeat_hz = 5, one every 0.2 s) leaves a "
+     "0.4 s gap; stale_s needs at least 0.5 s"),
+    (lambda d: d["tug"][3].update(heartbeat_hz=1.0),
+     "console.stale_s: 0.5 s: a single lost heartbeat from tug[3] (heartbeat_hz = 1"),
+    (lambda d: d["defaults"].update(heartbeat_hz=2.0), "needs at least 1.25 s"),
+    (lambda d: d["tug"][2].update(deadman_s=0.1),
+     "tug[2].deadman_s: 0.1 s: a single lost setpoint (console.setpoint_hz = 20, one every 0.05 s) leaves a 0.1 s "
+     "gap; the tug's dead-man needs at least 0.125 s"),
+    (lambda d: d["console"].update(setpoint_hz=10.0) or d["defaults"].update(deadman_s=0.2),
+     "defaults.deadman_s (for tug[0]): 0.2 s: a single lost setpoint (console.setpoint_hz = 10"),
+    (lambda d: d["tracker"].update(timeout_s=0.04), "tracker.timeout_s: 0.04 s: a single lost sample (rate_hz = 50)"),
+    (lambda d: _radio(d), "tug[0].endpoint: serial:/dev/ttyUSB0:57600 carries 6 tug(s): about 8"),
+    (lambda d: d["tug"][0].update(endpoint="pty:/tmp/x"), "tug[0].endpoint: 'pty:/tmp/x': a pty is tugsim's end"),
+    (lambda d: d["tug"][0].update(endpoint="udpout:10.1.2.3:14550"),
+     "signing: missing, and udpout:10.1.2.3:14550 reaches beyond loopback"),
+    (lambda d: d["tug"][0].update(endpoint="serial:/dev/ttyUSB0:57600"),
+     "signing: missing, and serial:/dev/ttyUSB0:57600 reaches beyond loopback"),
+    (lambda d: d.update(allow_unsigned="yes"), "allow_unsigned: must be true or false"),
+    (lambda d: d["tug"][1].update(endpoint="serial:/dev/ttyUSB0:57600") or
+     d["tug"][2].update(endpoint="serial:/dev/ttyUSB0:115200") or d.update(allow_unsigned=True),
+     "open the same device /dev/ttyUSB0"),
+])
+def test_margins_radios_and_signing_refusals_name_the_field(tmp_path, edit, needle):
+    d = _base(tmp_path)
+    edit(d)
+    with pytest.raises(FleetError) as e:
+        parse_fleet(d, "fleet.toml", tmp_path)
+    assert needle in str(e.value) and str(e.value).startswith("fleet.toml: "), str(e.value)
+
+
+def test_radio_budget_per_link_acks_and_unsigned_alarm(tmp_path):
+    d = _radio(_base(tmp_path), "serial:/dev/ttyUSB0:115200")   # 6 tugs at 20 Hz signed: about 8.4 kB/s: fits
+    f = parse_fleet(d, "f", tmp_path)
+    assert all(t.ack_timeout_s == 1.0 and t.retries == 4 for t in f.tugs)      # radio links: 1 s
+    assert f.beyond_loopback == ["serial:/dev/ttyUSB0:115200"] and f.signing_key is not None
+    d["console"]["setpoint_hz"] = 10.0                                           # 57600 at 10 Hz fits too
+    for t in d["tug"]:
+        t["endpoint"] = "serial:/dev/ttyUSB0:57600"
+    parse_fleet(d, "f", tmp_path)
+    d = _base(tmp_path)
+    d["console"].pop("ack_timeout_s")
+    assert all(t.ack_timeout_s == 0.3 for t in parse_fleet(d, "f", tmp_path).tugs)   # loopback UDP: 0.3 s
+    d["tug"][0].update(ack_timeout_s=2.0, retries=7)
+    d["tug"][1].update(endpoint="udpout:192.0.2.7:14550")
+    d["allow_unsigned"] = True
+    f = parse_fleet(d, "f", tmp_path)
+    assert (f.tugs[0].ack_timeout_s, f.tugs[0].retries) == (2.0, 7) and f.tugs[1].ack_timeout_s == 1.0
+    assert f.warnings and f.warnings[0].startswith("UNSIGNED MAVLink beyond loopback (udpout:192.0.2.7:14550)")
+    d["console"]["ack_timeout_s"] = 0.5                                          # [console] sets every link's
+    assert parse_fleet(d, "f", tmp_path).tugs[1].ack_timeout_s == 0.5
+
+
+def test_key_created_on_first_use_with_mode_0600_once(tmp_path):
+    import os
+    import stat
+    d = _base(tmp_path)
+    d["signing"] = {"key_file": "new.key", "create_key": True}
+    f1 = parse_fleet(d, "f", tmp_path)
+    p = tmp_path / "new.key"
+    assert stat.S_IMODE(os.stat(p).st_mode) == 0o600 and len(p.read_text().strip()) == 64
+    assert parse_fleet(d, "f", tmp_path).signing_key == f1.signing_key          # the second user reads it
+    assert not [x for x in tmp_path.iterdir() if x.name.endswith(".tmp")] and not f1.warnings
+    os.chmod(p, 0o644)
+    assert "readable by other users (mode 0644)" in parse_fleet(d, "f", tmp_path).warnings[0]
+    d["signing"] = {"key_file": "absent.key"}                                    # without create_key: refused
+    with pytest.raises(FleetError, match="signing.key_file: .*absent.key: cannot read"):
+        parse_fleet(d, "f", tmp_path)
+
+
+def test_examples_sign_and_their_key_is_ignored_by_git():
+    import subprocess
+    for p in EXAMPLES:
+        text = p.read_text()
+        assert 'key_file = "fleet.key"' in text and "create_key = true" in text, p.name
+        load_fleet(p)
+    r = subprocess.run(["git", "check-ignore", "-q", str(ROOT / "fleets" / "fleet.key")], cwd=ROOT)
+    assert r.returncode == 0, "fleets/fleet.key must be git-ignored"

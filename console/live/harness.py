@@ -96,9 +96,13 @@ def fleet_toml(d: dict) -> str:
 
 def write_fleet(path: Path, *, layout=TANK6, name="hil", scenario: str | Path = TANK_SCENARIO, profile="actuator",
                 u_max=5.0, key_file: str | Path | None = None, router: tuple[int, int] | None = None,
-                console: dict | None = None, tracker: dict | None = None, ports=None, thrust_curve=None) -> dict:
+                console: dict | None = None, tracker: dict | None = None, ports=None, thrust_curve=None,
+                radios: dict | None = None, baud: int = 921600, create_key: bool = False, tug: dict | None = None,
+                allow_unsigned: bool | None = None) -> dict:
     """Write a loopback fleet; returns {"path", "ports": {...}}. router=(console_port, master_port) routes every tug
     and the tracker through one router (MAVProxy): the console listens on console_port, tugsim sends to master_port.
+    radios={PATH: [tug indices]} puts those tugs on a serial radio at PATH (`serial:PATH:baud`), whose far end
+    tugsim makes as a pty (`pty:PATH`); several tugs on one radio share it. `tug`: extra fields for every tug.
     """
     n = len(layout)
     ports = ports or free_udp_ports(n + 1)
@@ -106,12 +110,17 @@ def write_fleet(path: Path, *, layout=TANK6, name="hil", scenario: str | Path = 
     tugs = []
     for i, c in enumerate(layout):
         t = {"system_id": i + 1}
-        if router is None:
+        radio = next((p for p, idx in (radios or {}).items() if i in idx), None)
+        if radio is not None:
+            t["endpoint"] = f"serial:{radio}:{baud}"
+            t["sim_endpoint"] = f"pty:{radio}"
+        elif router is None:
             t["endpoint"] = f"udpout:127.0.0.1:{tug_ports[i]}"
         else:
             t["endpoint"] = f"udpin:127.0.0.1:{router[0]}"
             t["sim_endpoint"] = f"udpout:127.0.0.1:{router[1]}"
         t.update(c)
+        t.update(tug or {})
         tugs.append(t)
     trk = {"endpoint": f"udpin:127.0.0.1:{tr_port if router is None else router[0]}", "system_id": 200,
            "message": "ODOMETRY", "velocity": "tracker", "timeout_s": 0.5, "rate_hz": 50.0}
@@ -126,7 +135,9 @@ def write_fleet(path: Path, *, layout=TANK6, name="hil", scenario: str | Path = 
              {} if thrust_curve is None else {"thrust_curve": [list(p) for p in thrust_curve]}),
          "tug": tugs}
     if key_file is not None:
-        d["signing"] = {"key_file": str(key_file)}
+        d["signing"] = {"key_file": str(key_file)} | ({"create_key": True} if create_key else {})
+    if allow_unsigned is not None:
+        d = {"allow_unsigned": allow_unsigned} | d
     Path(path).write_text(fleet_toml(d))
     return {"path": Path(path), "ports": {"tracker": tr_port, "tugs": tug_ports}}
 
@@ -169,6 +180,13 @@ class Tugsim:
 
     def restart(self, sysid: int) -> float:
         return self.post(f"/tugs/{sysid}/restart")["mono"]
+
+    def unplug(self, endpoint: str | None = None) -> float:
+        """A simulated radio (pty) goes away: all, or the one at `endpoint` ("pty:PATH")."""
+        return self.post("/serial/unplug", {"endpoint": endpoint})["mono"]
+
+    def replug(self, endpoint: str | None = None) -> float:
+        return self.post("/serial/replug", {"endpoint": endpoint})["mono"]
 
     def cpu_seconds(self) -> float:
         with open(f"/proc/{self.proc.pid}/stat") as f:

@@ -1,0 +1,72 @@
+"""Serial telemetry radios end to end: the console (`serial:PATH`, pyserial) and tugsim (`pty:PATH`, a
+pseudo-terminal pair made with os.openpty whose slave is linked at PATH) as the radio's two ends. Four tugs share
+one radio (told apart by system id), two have a radio each; signed as every link beyond loopback must be. Then a
+radio is unplugged (its pty closed: the console's reads fail) and plugged in again behind the same path, and the
+console takes its tugs back without a restart."""
+
+import math
+import time
+
+from console.live.harness import Tugsim, running_live_console, wait_until, write_fleet
+
+GOAL = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
+
+
+def _state(c):
+    return c.get("/api/state").json()
+
+
+def _reach(c, ts, goal, timeout=20.0):
+    r = c.post("/api/goal", json=goal)
+    assert r.status_code == 200, r.text
+    want = (goal["x"], goal["y"])
+
+    def there():
+        p = ts.state()["pose"]
+        return math.hypot(p[0] - want[0], p[1] - want[1]) < 0.05 and abs(math.degrees(p[2]) - goal["psi_deg"]) < 3
+    wait_until(there, timeout, interval=0.1, what=f"barge at {goal}")
+
+
+def test_serial_radios_shared_and_own_unplug_replug(tmp_path):
+    shared, own5, own6 = (str(tmp_path / n) for n in ("radio-a", "radio-b", "radio-c"))
+    f = write_fleet(tmp_path / "fleet.toml", radios={shared: [0, 1, 2, 3], own5: [4], own6: [5]},
+                    key_file=tmp_path / "fleet.key", create_key=True, console={"ack_timeout_s": 1.0})
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+        s = wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
+                       and all(t["link"] == "OK" for t in st["tugs"]) and st, 15, what="every radio link OK")
+        eps = s["live"]["endpoints"]
+        for p in (shared, own5, own6):
+            e = eps[f"serial:{p}:921600"]
+            assert e["connected"] and e["opens"] == 1 and e["rx"] > 0, e
+        r = c.post("/api/arm")
+        assert r.status_code == 200 and all(t["result"] == "ACCEPTED" for t in r.json()["tugs"]), r.text
+        _reach(c, ts, GOAL)
+
+        # The shared radio is unplugged: its four tugs go LOST (the two others stay), an alarm names it.
+        t0 = ts.unplug(f"pty:{shared}")
+        s = wait_until(lambda: (st := _state(c))["tugs"][3]["link"] == "LOST" and st, 5, what="LOST after unplug")
+        assert time.monotonic() - t0 < 2.0
+        assert [t["link"] for t in s["tugs"]][:4] == ["LOST"] * 4 and s["tugs"][4]["link"] == "OK"
+        assert any(a.startswith(f"radio serial:{shared}:921600 not connected") for a in s["alarms"]), s["alarms"]
+        assert s["mode"] == "safe" and not s["closure"]["ok"]
+        assert c.post("/api/goal", json=GOAL).status_code == 409
+        time.sleep(1.5)                                     # the console keeps trying to reopen it meanwhile
+        assert _state(c)["live"]["endpoints"][f"serial:{shared}:921600"]["connected"] is False
+
+        # Plugged in again (a new pty behind the same path): heard again, waiting for the operator.
+        ts.replug(f"pty:{shared}")
+        s = wait_until(lambda: (st := _state(c))["tugs"][0]["link"] == "OK" and all(
+            t["link"] == "OK" for t in st["tugs"]) and st, 8, what="links back after replug")
+        e = s["live"]["endpoints"][f"serial:{shared}:921600"]
+        assert e["connected"] and e["opens"] == 2 and e["disconnects"] == 1, e
+        assert not any(a.startswith("radio ") for a in s["alarms"])
+        msgs = [ev["message"] for ev in s["events"]]
+        assert any("disconnected" in m for m in msgs) and any("connected again" in m for m in msgs), msgs
+        for i in range(4):
+            r = c.post(f"/api/tugs/{i}/accept")
+            assert r.status_code == 200, r.text
+        wait_until(lambda: (st := _state(c))["closure"]["ok"] and st["mode"] == "hold", 5, what="closure back")
+        _reach(c, ts, {"x": 2.3, "y": 3.1, "psi_deg": 0.0})
+        sig = _state(c)["live"]["signing"]
+        assert sig["accepted"] > 500 and sig["rejected_total"] == 0, sig
+        assert all(sum(t["rejected"].values()) == 0 for t in ts.state()["tugs"])
