@@ -24,6 +24,8 @@ def _open(browser, base, width=1280, height=800):
     page.set_viewport_size({"width": width, "height": height})
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
+    page.console_seen = logs = []
+    page.on("console", lambda m: logs.append(m.text))
     # Every request the page makes: the token may travel once, in the sign-in's POST /api/session, never again.
     page.requests_seen = seen = []
     page.on("request", lambda r: seen.append((r.method, r.url, r.headers.get("authorization"))))
@@ -223,7 +225,9 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
             wait_until(lambda: station in [x.station for x in svc.scene.views()], timeout=20)
         except AssertionError:
             raise AssertionError(f"the embedded viewer is not {station}'s: {[x.station for x in svc.scene.views()]}, "
-                                 f"iframe at {page.wait_for_selector('#viewer').content_frame().url}") from None
+                                 f"iframe at {page.wait_for_selector('#viewer').content_frame().url}; page console: "
+                                 f"{[m for m in page.console_seen if 'GL Driver' not in m]}; scene notices: "
+                                 f"{list(getattr(svc.scene, 'notices', []))}") from None
         c.post("/api/goal", json={"x": 30.0, "y": 0.0})
         wait_until(lambda: sum(t["thrust"] for t in c.get("/api/state").json()["tugs"]) > 0.5)
         # Focus inside the 3D view: a click in the middle of its scene.
@@ -241,8 +245,12 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
         assert c.post("/api/estop/reset").status_code == 200
         # Focus in a text field of the viewer's GUI (where viser's hotkeys do not fire): Escape still stops.
         n = len(_estop_sources(c))
-        f.locator("input[type=text]:visible").first.focus()
-        assert f.evaluate("document.activeElement.tagName") == "INPUT"
+        field = f.locator("input[type=text]:visible").first
+
+        def focused():
+            field.click()
+            return f.evaluate("document.activeElement.tagName") == "INPUT"
+        wait_until(focused, timeout=10, interval=0.2)  # the GUI re-renders as the state changes: retry
         page.keyboard.press("Escape")
         wait_until(lambda: c.get("/api/state").json()["estop"], timeout=3)
         assert _estop_sources(c)[n:] == [station], _estop_sources(c)
@@ -331,24 +339,39 @@ def test_stalled_loop_shows_red_banner(tmp_path, browser, artifacts):
         r, g, b = (int(v) for v in color[color.index("(") + 1:color.index(")")].split(",")[:3])
         assert r > 150 and g < 100 and b < 100, color  # red
         # The stream keeps coming (1 Hz) with the age growing; the numbers are marked stale.
-        assert page.is_visible("#conn.ok") or page.wait_for_selector("#conn.ok", timeout=3000)
+        page.wait_for_selector("#conn.warn", timeout=3000)
+        assert "loop stalled" in page.inner_text("#conn") and not page.query_selector("body.offline")
         page.wait_for_selector("body.stale #stale-tag:not([hidden])", timeout=3000)
         assert "loop stalled" in page.inner_text("#stale-tag")
         age0 = float(text.rsplit("(", 1)[1].split(" ")[0])
         page.wait_for_function(f"parseFloat(document.querySelector('#stall-banner').innerText.split('(').pop()) "
                                f">= {age0 + 1.5}", timeout=8000)
-        assert page.is_visible("#conn.ok")  # still connected: stale because stalled, not because offline
+        # Still connected: stale because stalled, not because offline.
+        assert page.is_visible("#conn.warn") and not page.query_selector("body.offline")
         page.screenshot(path=str(artifacts / "dashboard-stalled.png"))
         assert not errors, errors
 
 
 def test_latched_alarms_shown(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    """Every alarm of the snapshot is on the page, the loop's latched ones too (a recording that failed)."""
+    with running_console(tmp_path, rate_hz=50, record=True) as (svc, c, base):
         page, errors = _open(browser, base)
+        rec = svc.loop.recorder
+        assert rec is not None
+
+        def full(*a, **kw):
+            raise OSError(28, "No space left on device")
+        rec.control = full  # the next write of the tick fails as on a full disk
+        page.wait_for_function("document.querySelector('#alarms').innerText"
+                               ".includes('recording stopped: No space left on device')", timeout=10000)
         c.post("/api/estop")
         page.wait_for_function("document.querySelector('#alarms').innerText.includes('E-STOP latched')",
                                timeout=5000)
-        assert page.query_selector_all("#alarms .alarm")
+        texts = [e.inner_text() for e in page.query_selector_all("#alarms .alarm")]
+        assert "E-STOP latched" in texts, texts
+        # The page shows what the snapshot says (all of it, however many alarms there are).
+        wait_until(lambda: set(c.get("/api/state").json()["alarms"])
+                   <= {e.inner_text() for e in page.query_selector_all("#alarms .alarm")}, timeout=5)
         assert not errors, errors
 
 

@@ -205,16 +205,19 @@ function connect() {
   es = new EventSource("/api/stream?hz=10");
   es.onmessage = (ev) => {
     lastMessage = performance.now();
+    const s = JSON.parse(ev.data);
+    last = s;
     setConn(true);
-    render(JSON.parse(ev.data));
+    render(s);
   };
   es.onerror = () => setConn(false); // EventSource reconnects by itself (retry: 1000)
 }
 function setConn(ok) {
   connected = ok;
   const b = $("conn");
-  b.textContent = ok ? "live" : "disconnected: reconnecting…";
-  b.className = "badge " + (ok ? "ok" : "bad");
+  const stalled = ok && !!(last && last.watchdog && last.watchdog.ok === false);
+  b.textContent = !ok ? "disconnected: reconnecting…" : stalled ? "connected: loop stalled" : "live";
+  b.className = "badge " + (!ok ? "bad" : stalled ? "warn" : "ok");
   document.body.classList.toggle("offline", !ok);
   markStale();
 }
@@ -424,8 +427,8 @@ $("recordings").addEventListener("click", async (e) => {
 
 function frame() { wrenchChart.draw(); dragChart.draw(); requestAnimationFrame(frame); }
 requestAnimationFrame(frame);
-checkSession();
-setupViewer();
+// The viewer after the session check: its websocket then carries the cookie at once (no reload needed).
+checkSession().finally(setupViewer);
 refreshRecordings();
 setInterval(refreshRecordings, 10000);
 connect();
