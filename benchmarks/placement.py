@@ -1,0 +1,115 @@
+"""`python -m benchmarks.placement`: placement design and re-grasp planning, timed; the layouts found on the
+paper's hull beside the paper's layout (23). Reports, never asserts.
+
+Figures: wall and CPU time (process time, which is what a busy shared machine does not inflate) of
+  * placement for N = 12 with tolerate = 1 (target <= 2 s),
+  * a re-grasp plan: the paper layout with tug 3 lost, five survivors (target <= 100 ms),
+and, on the paper-sim hull (capability objective, moments / 0.6 m, 50 N tugs, default spacing), the layouts for
+N = 6, 8, 12 intact and with tolerate = 1 (capability, eq (6), worst single loss), over several seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import numpy as np
+
+from engine import PAPER_LAYOUT, Hull, Layout
+from engine.placement import default_length, layout_quality, place, plan_regrasp
+
+
+def _machine() -> dict:
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"nproc": os.cpu_count(), "cpu": cpu, "loadavg": list(os.getloadavg()), "python": platform.python_version(),
+            "numpy": np.__version__}
+
+
+def _timed(fn, reps: int):
+    wall, cpu, out = [], [], None
+    for _ in range(reps):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return out, float(np.median(wall)), float(np.median(cpu))
+
+
+def paper_layout() -> Layout:
+    r, th, al = np.array(PAPER_LAYOUT).T
+    return Layout.polar(r, np.radians(th), np.radians(al), 50.0)
+
+
+def run(reps: int = 3, seeds=(0, 1, 2)) -> dict:
+    hull = Hull.paper_sim()
+    L = default_length(hull)
+    res = {"machine": _machine()}
+    pl, w, c = _timed(lambda: place(hull, [50.0] * 12, tolerate=1, seed=0), reps)
+    res["place_n12_tolerate1"] = {"wall_s": w, "cpu_s": c, "value_n": pl.value, "target_s": 2.0}
+    mask = np.ones(6, bool)
+    mask[3] = False
+    rg, w, c = _timed(lambda: plan_regrasp(hull, paper_layout(), mask, speed=0.5), max(reps, 5))
+    res["regrasp_plan"] = {"wall_ms": 1e3 * w, "cpu_ms": 1e3 * c, "target_ms": 100.0,
+                           "capability_after_n": rg.capability_after, "transit_m": rg.transit_m,
+                           "duration_s_at_0.5_m_s": rg.duration}
+    q = layout_quality(paper_layout(), L)
+    res["paper"] = {"n": 6, "capability_n": q.capability, "eq6": q.eq6,
+                    "worst_loss_capability_n": min(q.loss_capability)}
+    rows = []
+    for n in (5, 6, 8, 12):
+        for k in (0, 1):
+            if n == 5 and k == 0:
+                continue
+            vals, best = [], None
+            for s in seeds:
+                p = place(hull, [50.0] * n, tolerate=k, seed=s)
+                vals.append(p.value)
+                if best is None or p.value > best.value:
+                    best = p
+            bq = best.quality
+            rows.append({"n": n, "tolerate": k, "values_by_seed": vals, "best": best.value,
+                         "capability_n": bq.capability, "eq6": bq.eq6,
+                         "worst_loss_capability_n": min(bq.loss_capability), "worst_tug": bq.worst,
+                         "theta_deg": np.degrees(best.layout.theta).round(2).tolist(),
+                         "alpha_deg": np.degrees(best.layout.alpha).round(2).tolist(), "spacing_m": best.spacing})
+    res["layouts"] = rows
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.placement", description=__doc__.split("\n")[0])
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--reps", type=int, default=3)
+    a = ap.parse_args(argv)
+    r = run(a.reps)
+    if a.json:
+        print(json.dumps(r))
+        return 0
+    m = r["machine"]
+    print(f"machine: {m['nproc']} x {m['cpu']}, load average {', '.join(f'{x:.2f}' for x in m['loadavg'])}")
+    p = r["place_n12_tolerate1"]
+    print(f"place N=12 tolerate=1     wall {p['wall_s']:.2f} s  cpu {p['cpu_s']:.2f} s  (target <= 2 s)  "
+          f"objective {p['value_n']:.2f} N")
+    g = r["regrasp_plan"]
+    print(f"re-grasp plan (5 of 6)    wall {g['wall_ms']:.0f} ms  cpu {g['cpu_ms']:.0f} ms  (target <= 100 ms)  "
+          f"capability 0 -> {g['capability_after_n']:.1f} N, transit {g['transit_m']:.2f} m")
+    pp = r["paper"]
+    print(f"paper layout (23), N=6    capability {pp['capability_n']:.2f} N  eq (6) {pp['eq6']:.2f}  "
+          f"worst single loss {pp['worst_loss_capability_n']:.2f} N")
+    print("N  tolerate  objective (N) by seed          capability  eq (6)  worst loss (N)")
+    for row in r["layouts"]:
+        print(f"{row['n']:<3d}{row['tolerate']:<10d}{' '.join(f'{v:7.2f}' for v in row['values_by_seed']):32}"
+              f"{row['capability_n']:9.2f}  {row['eq6']:6.2f}  {row['worst_loss_capability_n']:8.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
