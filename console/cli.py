@@ -210,6 +210,10 @@ def _print_summary(s: dict) -> None:
     d = s["final_drag_estimate"]
     print(f"final drag estimate   Xu {d[0]:.3f}  Yv {d[1]:.3f}  Nr {d[2]:.3f}")
     print(f"effort sum(u) dt      {s['effort_ns']:.1f} N s")
+    for r in s.get("regrasp") or []:
+        done = "not finished" if r.get("done_s") is None else f"on station at {r['done_s']:.1f} s"
+        print(f"re-grasp at {r['t0']:.1f} s   tugs {r['tugs']} moved {r['transit_m']:.2f} m, {done}; capability "
+              f"{r['capability_before_n']:.1f} -> {r['capability_after_n']:.1f} N")
     if s.get("recording"):
         print(f"recording             {s['recording']}")
 
