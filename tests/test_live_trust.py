@@ -183,3 +183,14 @@ def test_unsigned_beyond_loopback_refused_or_alarmed(tmp_path, unsigned_ok):
     with Tugsim(f) as ts, running_live_console(f, tmp_path) as (svc, c, _):
         s = wait_until(lambda: (st := c.get("/api/state").json())["live"] is not None and st, 8)
         assert any(a.startswith("UNSIGNED MAVLink beyond loopback (udpin:0.0.0.0:") for a in s["alarms"]), s["alarms"]
+
+
+def test_serve_live_and_tugsim_refuse_a_fleet_whose_margins_one_lost_packet_can_trip(tmp_path):
+    f = write_fleet(tmp_path / "fleet.toml", console={"stale_s": 0.3}, tug={"deadman_s": 0.5})["path"]
+    env = {**os.environ, "TUGSWARM_TOKEN": TOKEN}
+    for cmd in (["console.cli", "serve", "--live", str(f), "--no-viewer", "--no-record", "--api-port",
+                 str(free_port())], ["console.tugsim", str(f)]):
+        p = subprocess.run([sys.executable, "-m", *cmd], capture_output=True, text=True, cwd=REPO, timeout=60,
+                           env=env)
+        assert p.returncode == 2 and p.stderr.strip().count("\n") == 0, p.stderr
+        assert "console.stale_s: 0.3 s: a single lost heartbeat from tug[0]" in p.stderr, p.stderr

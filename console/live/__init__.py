@@ -1,11 +1,15 @@
 """Live mode: the console as a MAVLink ground station for real tugs (and for `tugswarm tugsim`).
 
-    fleet.py    FLEET.toml: tugs (system id, endpoint, contact, u_max, thrust curve, profile), tracker, signing
+    fleet.py    FLEET.toml: tugs (system id, endpoint, contact, u_max, thrust curve, profile, heartbeat rate,
+                dead-man, ACK timeout), tracker, signing (key created on first use), margins and radio budget
+                checked on load, unsigned links beyond loopback refused unless allow_unsigned
     signing.py  MAVLink 2 signing with the HMAC verified before the replay window is touched
-    wire.py     UDP endpoints (udpin / udpout), framing, codecs: the one place that touches sockets
-    link.py     the fleet link: heartbeats, link state OK / STALE / LOST, arming with COMMAND_ACK and retries,
+    wire.py     endpoints: UDP (udpin / udpout, bound and peer-filtered), serial radios (pyserial, reopened
+                after an unplug), tugsim's pty radios; framing, codecs: the one place that touches sockets
+    link.py     the fleet link: heartbeats, link state OK / STALE / LOST, arming with COMMAND_ACK and retries
+                (ACCEPTED marks armed at once), packets taken only from configured peers (drops counted),
                 setpoint streaming (custom firmware or stock ArduPilot Rover), STATUSTEXT, the tracker
-    plant.py    MavlinkPlant: the loop's Plant over the fleet link
+    plant.py    MavlinkPlant: the loop's Plant over the fleet link (counters every tick, standing alarms)
 
 pymavlink is used for its generated MAVLink 2 codec only (`pymavlink.dialects.v20.common`), never through
 `mavutil`, so nothing here switches the process to MAVLink 1. MAVLINK20=1 is set for anyone who imports mavutil
