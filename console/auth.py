@@ -62,6 +62,15 @@ def console_hosts(bind_host: str, extra: tuple[str, ...] = ()) -> set[str]:
                 hosts.add(info[4][0])
         except OSError:
             pass
+        # The address of the default route's interface (connecting a UDP socket sends nothing).
+        for fam, probe in ((socket.AF_INET, ("10.255.255.255", 1)), (socket.AF_INET6, ("fd00::1", 1))):
+            try:
+                with socket.socket(fam, socket.SOCK_DGRAM) as u:
+                    u.connect(probe)
+                    ip = u.getsockname()[0]
+                    hosts.add(ip if fam == socket.AF_INET else f"[{ip}]")
+            except OSError:
+                pass
     hosts.update(h.strip() for h in extra if h.strip())
     return hosts
 

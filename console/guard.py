@@ -168,21 +168,28 @@ class GuardedH11Protocol(H11Protocol):
     def _arm_header_timer(self) -> None:
         self._header_timer = self.loop.call_later(self.header_timeout_s, self._header_deadline)
 
+    def _upgraded(self) -> bool:
+        # A websocket upgrade hands the transport to another protocol: its lifetime is no longer ours to time.
+        return self.transport.get_protocol() is not self
+
     def _header_deadline(self) -> None:
+        self._header_timer = None
         cycle = self.cycle
-        if (cycle is None or cycle.response_complete) and not self.transport.is_closing():
+        if self._upgraded() or self.transport.is_closing():
+            return
+        if cycle is None or cycle.response_complete:
             self.transport.close()
 
     def handle_events(self) -> None:
         before = self.cycle
         super().handle_events()
-        if self.cycle is not before and self._header_timer is not None:
+        if (self.cycle is not before or self._upgraded()) and self._header_timer is not None:
             self._header_timer.cancel()
             self._header_timer = None
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
-        if not self.transport.is_closing():
+        if not self.transport.is_closing() and not self._upgraded():
             if self._header_timer is not None:
                 self._header_timer.cancel()
             self._arm_header_timer()

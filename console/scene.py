@@ -59,6 +59,8 @@ __all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "
 
 #: Why a replaying client's commands (other than E-STOP) are refused.
 REPLAY_REFUSAL = "replaying: press 'Back to live' before commanding"
+#: After a gizmo's release, the browser's last throttled position update may still be on its way (s).
+RELEASE_SETTLE_S = 0.2
 
 # Drawing constants (m) -------------------------------------------------------------------------------------
 DECK_Z = 0.08          # hull height above the water
@@ -784,6 +786,7 @@ class ClientView:
         self._follow_sent = 0.0
         self._tug_ids: tuple = ()
         self._sel_key = None
+        self._drag_gen: dict[str, int] = {}       # gizmo key -> drags begun (a release waits, then checks)
         snap = self.loop.snapshot
         gui = client.gui
         with gui.add_folder("View", order=60, expand_by_default=False):
@@ -980,6 +983,7 @@ class ClientView:
         async def cb(event) -> None:
             h = event.target
             if event.phase == "start":
+                self._drag_gen[key] = self._drag_gen.get(key, 0) + 1
                 self.view.hold(key)
             elif event.phase == "update":
                 if key not in self.view._hold:
@@ -988,17 +992,30 @@ class ClientView:
                 if p[:2].any():
                     self.view.preview_snap(self.loop.scenario.hull.project(p[:2])[1])
             elif event.phase == "end":
+                if not await self._settled(key):
+                    return
                 self.view.preview_snap(None)
                 self._on_tug_released(tug_id, tuple(h.position), tuple(h.wxyz))
         return cb
 
     async def _goal_cb(self, event) -> None:
         h = event.target
+        if event.phase == "start":
+            self._drag_gen["goal"] = self._drag_gen.get("goal", 0) + 1
         if event.phase in ("start", "update"):
             if "goal" not in self.view._hold:
                 self.view.hold("goal")
         elif event.phase == "end":
-            self._on_goal_released(tuple(h.position), tuple(h.wxyz))
+            if await self._settled("goal"):
+                self._on_goal_released(tuple(h.position), tuple(h.wxyz))
+
+    async def _settled(self, key: str) -> bool:
+        """After a gizmo's release, wait RELEASE_SETTLE_S for the browser's last throttled position update (it
+        can arrive after the drag-end message, most of all through the relay on a busy machine); False if a new
+        drag of the same gizmo began meanwhile (that drag's release decides)."""
+        gen = self._drag_gen.get(key, 0)
+        await asyncio.sleep(RELEASE_SETTLE_S)
+        return self._drag_gen.get(key, 0) == gen
 
     def _on_tug_released(self, tug_id: int, position, wxyz=None) -> Future:
         """A tug gizmo was released at `position` (barge frame): snap it to the hull along its ray and ask for

@@ -306,3 +306,183 @@ def test_full_disk_keeps_the_loop_alive(serve, tmp_path):
         s.close()
     finally:
         subprocess.run(["umount", "-l", str(mnt)], check=False)
+
+
+# The viewer, against the real process -------------------------------------------------------------------------
+def _ws(s, path="/viewer"):
+    return s.base.replace("http://", "ws://") + path
+
+
+def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
+    from viserclient import ViserTestClient, message
+
+    s = serve(viewer=True)
+    s.wait_ready()
+    v = s.client.get("/api/viewer").json()
+    assert v["url"] == f"{s.base}/viewer/" and v["internal_port"] != s.port
+    assert s.client.post("/api/estop").status_code == 200  # the operator latched it; nobody else may reset it
+    before = _mission(s)
+    clients = []
+    try:
+        # Every path of the API port: a hostile Origin never gets an upgrade.
+        for path in ("/viewer", "/viewer/", "/", "/api/stream", "/api/state", "/docs", "/ws"):
+            for headers in ({}, {"Authorization": f"Bearer {TOKEN}"}):
+                c = ViserTestClient(_ws(s, path), origin=EVIL, headers=headers)
+                clients.append(c)
+                assert c.connected.wait(20) and c.error is not None, (path, headers)
+        # viser's own port listens on loopback only, and what connects there without the front door's ticket is
+        # a watcher: no gizmo, no control; its crafted messages (the controls' names are public) do nothing.
+        op = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
+        clients.append(op)
+        reset_uuid = op.gui_uuid("E-stop reset")
+        owner = op.scene_owner("/goal")
+        for url, origin in ((f"ws://127.0.0.1:{v['internal_port']}/", EVIL), (_ws(s), None)):
+            w = ViserTestClient(url, origin=origin).wait_connected()
+            clients.append(w)
+            w.wait_for("FrameMessage", lambda m: m.get("name") == "/barge")
+            assert not w.find("TransformControlsMessage")
+            w.send(message("GuiUpdateMessage", uuid=reset_uuid, updates={"value": True}))
+            for o in ("", owner):
+                w.send(message("TransformControlsDragStartMessage", name="/goal", owner=o))
+                w.send(message("TransformControlsUpdateMessage", name="/goal", owner=o, wxyz=[1.0, 0, 0, 0],
+                               position=[5.0, 3.0, 0.0]))
+                w.send(message("TransformControlsDragEndMessage", name="/goal", owner=o))
+        t_end = time.monotonic() + 1.5
+        while time.monotonic() < t_end:
+            assert _mission(s) == before
+            time.sleep(0.1)
+        with pytest.raises(OSError):  # not reachable beyond loopback (it is bound to 127.0.0.1)
+            ip = _non_loopback_ip()
+            if ip is None:
+                raise OSError("no other interface: nothing to reach")
+            socket.create_connection((ip, v["internal_port"]), timeout=2)
+    finally:
+        for c in clients:
+            c.close()
+
+
+def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve):
+    from viserclient import ViserTestClient, message
+
+    s = serve(viewer=True)
+    s.wait_ready()
+    # A finished recording to replay: the sim reset closes the first file and starts a second.
+    _poll(lambda: s.client.get("/api/state").json()["t"] > 1.0)
+    assert s.client.post("/api/sim/reset").status_code == 200
+    name = _poll(lambda: next((r["name"] for r in s.client.get("/api/recordings").json()
+                               if not r["recording_now"] and r["message_count"] > 0), None))
+    op = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
+    other = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}",
+                                             "X-Tugswarm-Station": "wing"}).wait_connected()
+    try:
+        owner = op.scene_owner("/goal")
+        op.send(message("TransformControlsDragStartMessage", name="/goal", owner=owner))
+        op.send(message("TransformControlsUpdateMessage", name="/goal", owner=owner, wxyz=[1.0, 0, 0, 0],
+                        position=[2.0, -1.0, 0.0]))
+        op.send(message("TransformControlsDragEndMessage", name="/goal", owner=owner))
+        st = _poll(lambda: (lambda d: d if d["goal"] else None)(s.client.get("/api/state").json()))
+        assert abs(st["goal"][0] - 2.0) < 1e-6 and abs(st["goal"][1] + 1.0) < 1e-6
+        assert s.client.get("/api/command").json()["station"] == "api"
+        # Replay in this station's viewer only; the e-stop from the replaying client still latches.
+        r = s.client.post(f"/api/replay/{name}")
+        assert r.status_code == 200 and len(r.json()["clients"]) == 1, r.text
+        op.wait_for("GuiFolderMessage", lambda m: m["props"].get("label") == "Replay")
+        assert not other.find("GuiFolderMessage", lambda m: m["props"].get("label") == "Replay")
+        op.send(message("GuiUpdateMessage", uuid=op.gui_uuid("E-STOP"), updates={"value": True}))
+        _poll(lambda: s.client.get("/api/state").json()["estop"], what="the e-stop from the replaying viewer")
+    finally:
+        op.close()
+        other.close()
+
+
+def test_cross_origin_page_in_chromium_cannot_command(serve, chromium):
+    """A hostile page on another origin, in the browser where the operator is signed in: its websocket to the
+    viewer and its fetches riding the session cookie are refused, and the mission does not change."""
+    import http.server
+
+    s = serve(viewer=True)
+    s.wait_ready()
+    evil_html = f"""<!doctype html><script>
+    window.results = {{}};
+    const ws = new WebSocket("ws://127.0.0.1:{s.port}/viewer", ["viser-v1.1.1"]);
+    ws.onopen = () => window.results.ws = "open";
+    ws.onerror = () => window.results.ws = "error";
+    ws.onclose = () => window.results.ws = window.results.ws || "closed";
+    fetch("http://127.0.0.1:{s.port}/api/goal", {{method: "POST", credentials: "include",
+      headers: {{"Content-Type": "text/plain"}}, body: JSON.stringify({{x: 9, y: 9}})}})
+      .then(r => window.results.goal = r.status).catch(e => window.results.goal = "blocked");
+    fetch("http://127.0.0.1:{s.port}/api/estop/reset", {{method: "POST", credentials: "include"}})
+      .then(r => window.results.reset = r.status).catch(e => window.results.reset = "blocked");
+    </script>"""
+
+    class H(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = evil_html.encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *a):
+            pass
+
+    evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), H)
+    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    ctx = chromium.new_context()
+    try:
+        page = ctx.new_page()
+        page.goto(s.base + "/")  # the operator signs in on the console: the session cookie is in this browser
+        r = page.request.post(s.base + "/api/session", headers={"Authorization": f"Bearer {TOKEN}"})
+        assert r.status == 200
+        assert s.client.post("/api/estop").status_code == 200
+        before = _mission(s)
+        page.goto(f"http://localhost:{evil.server_address[1]}/")  # same site (ports differ): cookie is sent
+        page.wait_for_function("() => window.results.ws && window.results.goal && window.results.reset",
+                               timeout=20_000)
+        res = page.evaluate("window.results")
+        assert res["ws"] in ("error", "closed"), res
+        assert res["goal"] in (401, 403, "blocked") and res["reset"] in (401, 403, "blocked"), res
+        time.sleep(0.5)
+        assert _mission(s) == before
+    finally:
+        ctx.close()
+        evil.shutdown()
+
+
+def _non_loopback_ip():
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.connect(("10.255.255.255", 1))  # no packet is sent: this only picks the outgoing interface
+        ip = s.getsockname()[0]
+        return None if ip.startswith("127.") else ip
+    except OSError:
+        return None
+    finally:
+        s.close()
+
+
+def test_allow_remote_viewer_needs_the_credential_beyond_loopback(serve):
+    from viserclient import ViserTestClient
+
+    ip = _non_loopback_ip()
+    assert ip is not None, "this test needs a non-loopback interface"
+    s = serve("--host", "0.0.0.0", "--allow-remote", viewer=True)
+    s.wait_ready()
+    remote = f"http://{ip}:{s.port}"
+    assert httpx.get(remote + "/api/state").status_code == 401  # reads need the credential beyond loopback
+    assert httpx.get(remote + "/api/state", headers={"Authorization": f"Bearer {TOKEN}"}).status_code == 200
+    ws = remote.replace("http://", "ws://") + "/viewer"
+    anon = ViserTestClient(ws)
+    try:
+        assert anon.connected.wait(20) and anon.error is not None, "an anonymous remote viewer was let in"
+    finally:
+        anon.close()
+    op = ViserTestClient(ws, headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
+    try:
+        op.wait_for("TransformControlsMessage", lambda m: m.get("name") == "/goal")
+    finally:
+        op.close()
+    v = httpx.get(remote + "/api/viewer", headers={"Authorization": f"Bearer {TOKEN}"}).json()
+    with pytest.raises(OSError):  # viser itself is on 127.0.0.1 only
+        socket.create_connection((ip, v["internal_port"]), timeout=2)

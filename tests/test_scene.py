@@ -395,6 +395,11 @@ def mouse_drag_arrow(page, name, parent, direction, dist):
     page.mouse.move(sx, sy)
     page.mouse.down()
     page.mouse.move(ex, ey, steps=15)
+    # As a hand does: rest at the end before letting go, so the gizmo (moved on the page's animation frames,
+    # slow in software WebGL) has reached the pointer when the release is sent.
+    for _ in range(3):
+        page.evaluate(JS_FRAME_MS)
+        page.mouse.move(ex, ey)
     page.mouse.up()
 
 
@@ -488,3 +493,33 @@ def test_tug_labels_show_link_state():
         assert texts == {0: "T0", 1: "T1 LOST disarmed (accept?)", 2: "T2 OK armed"}
     finally:
         server.stop()
+
+
+def test_browser_drag_through_the_front_door(page, tmp_path):
+    """The operator's real path: sign in (session cookie), open /viewer/ on the API port (the relay), drag the goal
+    gizmo. The release waits for the browser's last throttled update, so the goal is where the mouse let go."""
+    from console.server import ApiThread, build, close_services
+
+    token = "scene-front-door-token"
+    svc = build(load_scenario("paper-sim"), rate_hz=50, host="127.0.0.1", viewer_port=0, recordings_dir=tmp_path,
+                record=False, viewer=True, token=token)
+    api = ApiThread(svc.app)
+    try:
+        r = page.context.request.post(api.base + "/api/session", headers={"Authorization": f"Bearer {token}"})
+        assert r.status == 200
+        station = r.json()["station"]
+        page.goto(api.base + "/viewer/")
+        page.wait_for_function("() => window.__viserMutable != null && "
+                               "!document.body.innerText.includes('Connecting...')", timeout=30_000)
+        page.wait_for_function("() => ['/barge', '/goal'].every("
+                               "(n) => window.__viserMutable.nodeRefFromName[n] != null)", timeout=30_000)
+        wait_for_frames(page)
+        view = wait_until(lambda: (svc.scene.views(station) or [None])[0], timeout=10.0)
+        view.follow.value = False  # the camera must not move the gizmo under the mouse
+        mouse_drag_arrow(page, "/goal", "", (1.0, 0.0), 1.0)
+        goal = wait_until(lambda: svc.loop.snapshot.goal, timeout=15.0)
+        assert abs(goal[0] - 1.0) < 0.25 and abs(goal[1]) < 1e-6, goal
+        assert svc.loop.snapshot.command["station"] == station
+    finally:
+        api.stop()
+        close_services(svc)
