@@ -25,6 +25,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from engine import consequence_analysis, effectiveness_matrix
 
+from . import __version__
 from .auth import COOKIE, Auth
 from .commands import (AcceptTug, AddTug, ArmAll, DisarmAll, EStop, EStopReset, Hold, Refused, RemoveTug, ResetSim,
                        SetGains, SetGoal, SetTug, TakeCommand)
@@ -91,7 +92,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         if token is None:
             raise ValueError("create_app needs auth= or token=")
         auth = Auth(token)
-    app = FastAPI(title="Tugswarm console API", version="0.1.0",
+    app = FastAPI(title="Tugswarm console API", version=__version__,
                   description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
                               "deg as named, s, N, N m. Mutating endpoints need the operator's credential "
                               "(Authorization: Bearer <token>, or the dashboard's session cookie) and command "

@@ -55,6 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from engine.fields import FieldReader, read_toml_file
+from . import data_dir
 
 __all__ = ["Campaign", "CampaignError", "load_campaign", "run_campaign", "run_chunk", "export_row", "read_results",
            "summarize", "add_campaign_parser", "run_campaign_command", "main", "PARAMETERS"]
@@ -1231,7 +1232,7 @@ def _bench_scenarios(n: int):
 
 
 def _builtin_campaign(name: str) -> Path:
-    p = Path(__file__).resolve().parents[1] / "campaigns" / f"{name}.toml"
+    p = data_dir("campaigns") / f"{name}.toml"
     if not p.is_file():
         raise CampaignError(f"{p}: the example campaign is missing")
     return p

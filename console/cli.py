@@ -7,6 +7,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from . import __version__
 
 __all__ = ["main"]
 
@@ -35,7 +36,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Tugswarm: cooperative manipulation of a barge by a swarm of one-way-pushing tugboats "
                     "(Esposito, Feemster, Smith, ICRA 2008).",
     )
-    p.add_argument("--version", action="version", version="tugswarm 0.1.0")
+    p.add_argument("--version", action="version", version=f"tugswarm {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     s = sub.add_parser("simulate", help="run a scenario headless, faster than real time, and record it to MCAP",

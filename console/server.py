@@ -10,13 +10,14 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import data_dir
 from .auth import is_loopback
 
 __all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
            "close_services", "uvicorn_config"]
 
-#: The dashboard's assets: web/ beside the packages (a source checkout or an editable install).
-WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+#: The dashboard's assets (package data when installed, the repository's web/ in a checkout).
+WEB_DIR = data_dir("web")
 
 
 class ServeError(Exception):
