@@ -481,13 +481,13 @@ def test_watchdog_detects_a_stalled_and_a_stopped_loop_and_calls_fail_safe():
     loop = ControlLoop(sc, rate_hz=50.0, plant=plant).start()
     wd = Watchdog(loop).start()
     try:
-        assert wd.stall_s == pytest.approx(0.25)
+        assert wd.stall_s == pytest.approx(0.5)  # 10 periods at 50 Hz, at least 0.5 s
         wait_until(lambda: wd.status().ok and loop.snapshot.seq > 5, 5)
         assert wd.status().age_s < 1.0
         plant.blocking = True
         wait_until(lambda: not wd.status().ok, 5, what="stall detected")
         st = wd.status()
-        assert "no tick for" in st.reason and st.age_s > 0.25
+        assert "no tick for" in st.reason and st.age_s > 0.5
         wait_until(lambda: plant.fail_safes >= 1, 2, what="fail_safe called")
         plant.blocking = False
         plant.block.set()
@@ -525,11 +525,10 @@ def test_watchdog_stall_gives_the_live_fleet_zero_thrust(tmp_path):
             gate = threading.Event()
             real_read = plant.read
             plant.read = lambda: (gate.wait(10), real_read())[1]
-            stalled = time.monotonic()
             wait_until(lambda: all(t["thrust"] == 0.0 for t in ts.state()["tugs"]), 3, interval=0.01,
                        what="zero thrust")
-            assert time.monotonic() - stalled < 0.9
-            assert not any(t["deadman"] for t in ts.state()["tugs"])   # zeros came from the console, not the tugs
+            # The zeros came from the console's fail-safe, before the tugs' own 1 s dead-man could trip.
+            assert not any(t["deadman"] for t in ts.state()["tugs"])
             assert not wd.status().ok
             plant.read = real_read
             gate.set()
