@@ -65,7 +65,8 @@ def _parser() -> argparse.ArgumentParser:
                         f"or with --live the fleet's scenario)")
     v.add_argument("--live", metavar="FLEET.toml",
                    help="drive real tugs over MAVLink (or `tugswarm tugsim`): the fleet file names each tug's "
-                        "system id, endpoint, contact, u_max, thrust curve and profile, and the tracker")
+                        "system id, endpoint, contact, u_max, thrust curve and profile, and the tracker; or the "
+                        "name of an example fleet (e.g. tank-loopback: fleets/tank-loopback.toml)")
     v.add_argument("--rate", type=_finite_positive("--rate"), default=50.0, metavar="HZ",
                    help="control loop rate, 1-200 Hz (default: 50)")
     v.add_argument("--allocator", choices=sorted(ALLOCATORS), metavar="NAME",

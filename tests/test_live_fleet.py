@@ -238,3 +238,35 @@ def test_examples_sign_and_their_key_is_ignored_by_git():
         load_fleet(p)
     r = subprocess.run(["git", "check-ignore", "-q", str(ROOT / "fleets" / "fleet.key")], cwd=ROOT)
     assert r.returncode == 0, "fleets/fleet.key must be git-ignored"
+
+
+def test_example_fleet_by_name_and_a_read_only_fleet_folder(tmp_path, monkeypatch):
+    """`serve --live tank-loopback` finds the example (also when installed); an example inside a read-only package
+    keeps its created key in the user's config folder, where tugsim loading the same file finds the same key."""
+    import os
+    import shutil
+    import stat
+
+    from console.live.fleet import load_fleet
+
+    fl = load_fleet("tank-loopback")
+    assert fl.source.endswith("tank-loopback.toml")
+    ro = tmp_path / "site" / "fleets"
+    ro.mkdir(parents=True)
+    shutil.copy(fl.source, ro / "tank-loopback.toml")
+    for sib in ("tank-hil-scenario.toml",):
+        src = os.path.join(os.path.dirname(fl.source), sib)
+        if os.path.exists(src):
+            shutil.copy(src, ro / sib)
+    ro.chmod(stat.S_IRUSR | stat.S_IXUSR)
+    monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "cfg"))
+    try:
+        if os.access(ro, os.W_OK):  # root ignores the mode bits: make the folder look read-only the portable way
+            monkeypatch.setattr(os, "access", lambda p, m, *a, **k: False if str(p) == str(ro) else True)
+        a = load_fleet(ro / "tank-loopback.toml")
+        b = load_fleet(ro / "tank-loopback.toml")
+    finally:
+        ro.chmod(stat.S_IRWXU)
+    assert a.signing_key is not None and a.signing_key == b.signing_key
+    assert a.signing_key_file.startswith(str(tmp_path / "cfg" / "tugswarm" / "keys"))
+    assert not (ro / "fleet.key").exists()

@@ -316,6 +316,11 @@ def parse_fleet(data: dict, where: str = "fleet", base_dir: Path | None = None) 
         p = Path(kf)
         if not p.is_absolute() and base_dir is not None:
             p = base_dir / p
+        if create and not p.exists() and not os.access(p.parent, os.W_OK):
+            # An example fleet inside an installed package (read-only): its key goes to the user's config folder,
+            # where the console and tugsim, loading the same fleet file, both find it.
+            p = user_key_dir() / f"{Path(where).stem}-{p.name}"
+            p.parent.mkdir(mode=0o700, parents=True, exist_ok=True)
         if create and not p.exists():
             try:
                 create_key_file(p)
@@ -527,8 +532,21 @@ def _check_sharing(where, tracker, tugs) -> None:
             ports[host] = url
 
 
+def user_key_dir() -> Path:
+    """Where keys of read-only fleet files are kept: $XDG_CONFIG_HOME/tugswarm/keys (default ~/.config)."""
+    base = os.environ.get("XDG_CONFIG_HOME") or str(Path.home() / ".config")
+    return Path(base) / "tugswarm" / "keys"
+
+
 def load_fleet(path: str | Path) -> Fleet:
+    """A fleet file by path, or an example fleet by name (`tank-loopback`: fleets/tank-loopback.toml, also when
+    installed with pip)."""
     p = Path(path)
+    if not p.is_file() and p.parent == Path(".") and p.suffix in ("", ".toml"):
+        from .. import data_dir
+        example = data_dir("fleets") / (p.name if p.suffix else p.name + ".toml")
+        if example.is_file():
+            p = example
     if not p.is_file():
         raise FleetError(f"fleet {str(path)!r}: no such file")
     data, _ = read_toml_file(p, FleetError, f"fleet {p}")
