@@ -14,7 +14,7 @@ serves, on the API app:
     the same `viser-v<version>` subprotocol it offered (viser closes 1002 otherwise), and relays binary frames
     both ways until either side closes, then closes the other. Frames from the browser are bounded
     (`max_message_bytes`, closed 1009 beyond), upstream frames by `max_upstream_bytes`; at most
-    `max_clients` relays at once (1013 beyond).
+    `max_clients` relays at once (1013 beyond); a browser's messages are paced to `max_messages_per_s` (200).
 
 `auth` is anything with `origin_ok(conn) -> bool`, `station_of(conn) -> str | None` and `may_watch(conn) -> bool`
 (`console.auth.Auth`); `scene` anything with `port` and `issue_ticket(station) -> str` (a LiveScene).
@@ -31,6 +31,8 @@ import websockets
 from fastapi import APIRouter, WebSocket
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
+
+from .guard import TokenBucket
 
 __all__ = ["viewer_router", "viser_client_page", "VISER_SUBPROTOCOL"]
 
@@ -57,7 +59,7 @@ def viser_client_page() -> bytes:
 
 def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: int = 1 << 20,
                   max_upstream_bytes: int = 64 << 20, max_clients: int = 32,
-                  upstream_host: str = "127.0.0.1") -> APIRouter:
+                  upstream_host: str = "127.0.0.1", max_messages_per_s: float = 200.0) -> APIRouter:
     """The `/viewer` routes (page and websocket relay) for `scene` behind `auth` (see the module doc)."""
     r = APIRouter()
     page: dict[str, bytes] = {}
@@ -101,7 +103,7 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
                 return
             try:
                 await ws.accept(subprotocol=VISER_SUBPROTOCOL)
-                await _pump(ws, up, max_message_bytes)
+                await _pump(ws, up, max_message_bytes, max_messages_per_s)
             finally:
                 with contextlib.suppress(Exception):
                     await up.close()
@@ -117,7 +119,7 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
     return r
 
 
-async def _pump(ws: WebSocket, up, max_bytes: int) -> None:
+async def _pump(ws: WebSocket, up, max_bytes: int, max_rate: float = 200.0) -> None:
     """Relay frames both ways until either side closes (then the caller closes the other)."""
 
     async def down() -> None:  # viser -> browser
@@ -127,8 +129,14 @@ async def _pump(ws: WebSocket, up, max_bytes: int) -> None:
             else:
                 await ws.send_text(msg)
 
+    bucket = TokenBucket(max_rate, max_rate)
+
     async def upward() -> None:  # browser -> viser
         while True:
+            # A browser sends a few dozen messages a second (camera, gizmo drags, GUI); a flood is slowed to
+            # `max_rate`, never dropped (a dropped drag end would lose the drag): its socket fills, not our CPU.
+            while not bucket.take():
+                await asyncio.sleep(1.0 / max_rate)
             m = await ws.receive()
             if m["type"] == "websocket.disconnect":
                 return

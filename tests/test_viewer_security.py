@@ -176,7 +176,8 @@ def test_authenticated_websocket_drag_moves_the_goal_and_carries_its_station(con
     loop, scene, base, auth, submitted, clients = console
     op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
     v = view_of(scene, "api-a", 0)
-    assert v.authorized and op.find("TransformControlsMessage", lambda m: m.get("name") == "/goal")
+    assert v.authorized
+    op.wait_for("TransformControlsMessage", lambda m: m.get("name") == "/goal")
     drag(op, "/goal", op.scene_owner("/goal"), (4.0, -2.0, 0.0), 0.3)
     goal = wait_until(lambda: loop.snapshot.goal, 10.0)
     assert np.allclose(goal, (4.0, -2.0, 0.3), atol=1e-6) and loop.snapshot.mode == "track"
@@ -256,3 +257,21 @@ def test_tickets_are_single_use_and_expire(console):
     assert len({scene.issue_ticket("api") for _ in range(50)}) == 50
     with pytest.raises(ValueError):
         scene.issue_ticket("")
+
+
+def test_a_message_flood_through_the_front_door_is_paced(console):
+    """1,000 drags a second from one authenticated client reach viser at the relay's pace (200 messages/s), in
+    order, none dropped: the last drag still decides the goal."""
+    loop, scene, base, auth, submitted, clients = console
+    op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
+    view_of(scene, "api-a", 0)
+    op.wait_for("TransformControlsMessage", lambda m: m.get("name") == "/goal")
+    owner = op.scene_owner("/goal")
+    t0 = time.monotonic()
+    for i in range(200):  # 600 messages
+        drag(op, "/goal", owner, (1.0 + 0.01 * i, 0.5, 0.0))
+    goal = wait_until(lambda: (lambda g: g if g and abs(g[0] - 2.99) < 1e-6 else None)(loop.snapshot.goal), 30.0)
+    took = time.monotonic() - t0
+    assert abs(goal[1] - 0.5) < 1e-6
+    # 600 messages at 200/s after a burst of 200: about 2 s, not the few ms they took to send.
+    assert took > 1.5, took
