@@ -285,7 +285,7 @@ class Campaign:
     random: list                       # [(name, spec)]
     samples: int
     layouts: dict                      # {name: {"swarm": {...}, "hull": {...}?}}
-    criteria: object                   # engine.batch.SuccessCriteria
+    criteria: object                   # engine.metrics.SuccessCriteria
     chunk_size: int | None = None
     text: str = ""                     # the file as read
     _shape: tuple = field(default=(), repr=False)
@@ -304,7 +304,7 @@ class Campaign:
 
     @property
     def columns(self) -> list[str]:
-        from engine.batch import RUN_METRICS
+        from engine.metrics import RUN_METRICS
         seed = [] if "sensor.seed" in self.param_names else ["sensor.seed"]
         return ["run", *self.param_names, *seed, "status", "error", *RUN_METRICS]
 
@@ -338,7 +338,7 @@ class Campaign:
     # Identity -----------------------------------------------------------------------------------------------
     def fingerprint(self) -> str:
         """A hash of everything that decides the table (not the chunk size, nor the file's comments)."""
-        from engine.batch import RUN_METRICS
+        from engine.metrics import RUN_METRICS
         c = self.criteria
         doc = {"v": FORMAT_VERSION, "name": self.name, "base": self.base_data, "seed": self.seed,
                "grid": self.grid, "fixed": self.fixed, "random": [(n, list(map(list, [s[1], s[2]])) + [s[0]])
@@ -435,7 +435,7 @@ def _builtin_or_file(base: str, rel_to: Path, where: str) -> tuple[dict, str]:
 def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("."), text: str = "") -> Campaign:
     """A Campaign from parsed TOML (`where` names the source in errors; `rel_to` resolves a base file path)."""
     from engine import ScenarioError, parse_scenario
-    from engine.batch import SuccessCriteria
+    from engine.metrics import SuccessCriteria
 
     r = _Reader(data, "", where)
     name = r.text("name")
@@ -592,7 +592,8 @@ def run_chunk(c: Campaign, runs, progress=None) -> tuple[list[dict], dict]:
     run's sake: a run whose scenario is invalid, whose goal is refused or that raises while stepping is a row
     with status "error" / "refused" and the message (a batch that raises is re-run one run at a time to find
     the run at fault). progress(fraction) is called as the batch steps (in this process only)."""
-    from engine.batch import empty_metrics, simulate_batch
+    from engine.batch import simulate_batch
+    from engine.metrics import empty_metrics
 
     t0 = time.perf_counter()
     runs = [int(i) for i in runs]
@@ -629,7 +630,7 @@ def run_chunk(c: Campaign, runs, progress=None) -> tuple[list[dict], dict]:
 
 def _schema(c: Campaign):
     import pyarrow as pa
-    from engine.batch import RUN_METRICS
+    from engine.metrics import RUN_METRICS
 
     types = {"float": pa.float64(), "int": pa.int64(), "str": pa.string()}
     fields = [pa.field("run", pa.int64())]
@@ -891,7 +892,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, cl
             for h, out_, err in ex.results(list(handles)):
                 ch = handles[h]
                 if err is not None:  # the whole task failed (a worker died): its runs are errors
-                    from engine.batch import empty_metrics
+                    from engine.metrics import empty_metrics
                     rows = [_row(c, i, c.params(i), dict(status="error", error=f"task failed: "
                                                           f"{type(err).__name__}: {err}", **empty_metrics()))
                             for i in ch]

@@ -194,7 +194,8 @@ def _simulate(a) -> int:
     summ = sim.summary()
     summ["recording"] = None if out is None else str(out)
     if a.json:
-        print(json.dumps(summ))
+        from engine.metrics import json_ready  # the engine loads only for the commands that need it
+        print(json.dumps(json_ready(summ)))
     else:
         _print_summary(summ)
     return 0
@@ -204,10 +205,23 @@ def _print_summary(s: dict) -> None:
     print(f"scenario {s['scenario']}  allocator {s['allocator']}  {s['duration_s']:.1f} s at {s['rate_hz']:g} Hz")
     p = s["final_pose"]
     print(f"final pose            x {p[0]:.4f} m  y {p[1]:.4f} m  psi {math.degrees(p[2]):.3f} deg")
+    pl = s.get("plan")
+    if pl is not None:
+        v, acc = pl["velocity"], pl["acceleration"]
+        axes = "synchronized axes" if pl.get("synchronized", True) else "axes on their own (eq 24 per axis)"
+        used = (f"V = {v[0]:.4g}/{v[1]:.4g} m/s, {v[2]:.4g} rad/s; a = {acc[0]:.4g}/{acc[1]:.4g} m/s^2, "
+                f"{acc[2]:.4g} rad/s^2")
+        if pl["slowed"]:
+            print(f"plan                  {pl['duration_s']:.1f} s, {axes}; SLOWED for capability: scale "
+                  f"{pl['scale']:.3f} (V x{pl['scale']:.3f}, a x{pl['scale'] ** 2:.3f}), {used}")
+        else:
+            print(f"plan                  {pl['duration_s']:.1f} s, {axes}; as asked: {used}")
+        print(f"                      peak {pl['peak_utilization']:.0%} of capability")
     print(f"final error           {s['final_position_error_m'] * 1000:.3f} mm, {s['final_heading_error_deg']:.4f} deg")
     print(f"peak tracking error   {s['peak_tracking_error_m'] * 1000:.3f} mm, {s['peak_heading_tracking_error_deg']:.4f} deg")
-    print("peak thrust (N)       " + "  ".join(f"{u:.2f}" for u in s["peak_thrust_n"]))
-    print("time saturated (s)    " + "  ".join(f"{u:.2f}" for u in s["time_saturated_s"]))
+    print("peak thrust (N)       " + "  ".join(f"{u:.2f}" for u in s["peak_thrust_per_tug_n"]))
+    print("time saturated (s)    " + "  ".join(f"{u:.2f}" for u in s["saturation_time_per_tug_s"])
+          + f"   (any tug: {s['saturation_time_s']:.2f})")
     print(f"peak residual |Bu-u_net|  {s['peak_residual']:.3g} (where attainable: {s['peak_residual_attainable']:.3g})")
     d = s["final_drag_estimate"]
     print(f"final drag estimate   Xu {d[0]:.3f}  Yv {d[1]:.3f}  Nr {d[2]:.3f}")
@@ -308,7 +322,7 @@ def _report(a) -> int:
     else:
         print(f"report of {a.file} -> {s['out_dir']}/ ({', '.join(s['figures'])}, summary.md, summary.json)")
         print(f"  peak tracking error {s['peak_tracking_error_m']:.4g} m, rms {s['rms_tracking_error_m']:.4g} m; "
-              f"effort {s['effort_ns']:.1f} N s; saturated " + ", ".join(f"{x:.1f}" for x in s["time_saturated_s"]) + " s")
+              f"effort {s['effort_ns']:.1f} N s; saturated " + ", ".join(f"{x:.1f}" for x in s["saturation_time_per_tug_s"]) + " s")
     return 0
 
 
@@ -325,7 +339,8 @@ def _reallocate(a) -> int:
         return 0
     print(f"{res['ticks']} recorded wrench commands re-allocated with {res['allocator']} on the {res['layout']} layout")
     keys = [("peak_residual", "peak |Bu - u_net|"), ("rms_residual", "rms |Bu - u_net|"),
-            ("effort_ns", "effort sum(u) dt (N s)"), ("time_saturated_s", "time saturated (s)")]
+            ("effort_ns", "effort sum(u) dt (N s)"), ("saturation_time_s", "time saturated (s)"),
+            ("peak_thrust_n", "peak thrust (N)")]
     rec = res.get("recorded")
     print(f"  {'':26} {'recorded':>14} {'new':>14}")
     for k, lab in keys:

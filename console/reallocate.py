@@ -1,11 +1,13 @@
 """`tugswarm reallocate`: re-run allocation on a recording's commanded wrenches with another allocator or tug
-layout, and compare with what was recorded (residual ||Bu - u_net||, effort sum(u) dt, saturation)."""
+layout, and compare with what was recorded (engine.metrics' ALLOCATION_METRICS: residual ||Bu - u_net||, effort
+sum(u) dt, saturation, peak thrust)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from engine import Layout, load_scenario, make_allocator
+from engine.metrics import add_deprecated_aliases, allocation_metrics
 
 from .recording import Recording, RecordingError
 
@@ -18,13 +20,10 @@ def _layout_from_config(cfg: dict) -> Layout:
 
 
 def _figures(W, U, B, u_max, dt) -> dict:
-    resid = np.linalg.norm(U @ B.T - W, axis=1)
-    sat = U >= u_max * (1 - 1e-9)
-    return {
-        "peak_residual": float(resid.max()), "rms_residual": float(np.sqrt(np.mean(resid**2))),
-        "effort_ns": float(U.sum() * dt), "time_saturated_s": float(sat.any(axis=1).sum() * dt),
-        "time_saturated_per_tug_s": (sat.sum(axis=0) * dt).tolist(), "peak_thrust_n": float(U.max()),
-    }
+    """engine.metrics' ALLOCATION_METRICS, and the deprecated aliases (time_saturated_s: the scalar here)."""
+    m = allocation_metrics(dt, W, U @ B.T, U, u_max)
+    m["time_saturated_per_tug_s"] = m["saturation_time_per_tug_s"]  # deprecated alias
+    return add_deprecated_aliases(m, per_tug_saturation=False)
 
 
 def reallocate(path, allocator: str, layout_source: str | None = None) -> dict:
@@ -53,5 +52,7 @@ def reallocate(path, allocator: str, layout_source: str | None = None) -> dict:
         out["recorded"] = _figures(W, R, recorded_layout.B, recorded_layout.u_max, dt)
         out["recorded"]["allocator"] = rec.config.get("allocator")
         out["difference"] = {k: out["new"][k] - out["recorded"][k]
-                             for k in ("peak_residual", "rms_residual", "effort_ns", "time_saturated_s")}
+                             for k in ("peak_residual", "rms_residual", "effort_ns", "saturation_time_s",
+                                       "peak_thrust_n")}
+        out["difference"]["time_saturated_s"] = out["difference"]["saturation_time_s"]  # deprecated alias
     return out

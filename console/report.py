@@ -1,7 +1,8 @@
 """`tugswarm report`: the paper's figures for one recorded run, as PNG files, and a summary.
 
 Figures: x, y, psi vs desired (the paper's Fig. 3 and 5), commanded vs allocated forces and torque (Fig. 2), drag
-estimates (Fig. 6), thrust per tug with saturation. Summary: tracking error, saturation time, effort sum(u) dt.
+estimates (Fig. 6), thrust per tug with saturation. Summary: engine.metrics' figures (the names and shapes of
+`simulate --json` and of a campaign's table).
 """
 
 from __future__ import annotations
@@ -11,6 +12,8 @@ import math
 from pathlib import Path
 
 import numpy as np
+
+from engine.metrics import add_deprecated_aliases, json_ready, series_metrics
 
 from .recording import Recording, RecordingError
 
@@ -24,36 +27,27 @@ def _wrap(a):
 
 
 def summarize(a: dict, config: dict) -> dict:
-    """Figures of a run from its /control arrays (see Recording.control_arrays)."""
+    """Figures of a run from its /control arrays (see Recording.control_arrays), by engine.metrics: RUN_METRICS
+    and SERIES_METRICS (null where a recording cannot tell: capability, closure, plan; the goal figures when the
+    recording names no goal), plus the deprecated aliases."""
     t = a["t"]
     if t.size == 0:
         return {"ticks": 0}
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
-    err = np.hypot(a["pose"][:, 0] - a["pose_desired"][:, 0], a["pose"][:, 1] - a["pose_desired"][:, 1])
-    herr = np.abs(_wrap(a["pose"][:, 2] - a["pose_desired"][:, 2]))
     thrust = np.nan_to_num(a["thrust"], nan=0.0)
     u_max = np.asarray(config.get("tugs", {}).get("u_max", []), dtype=float)
     n = thrust.shape[1]
     if u_max.size != n:
         u_max = np.full(n, np.nanmax(thrust) if thrust.size else 1.0)
-    sat = thrust >= u_max * (1 - 1e-9)
-    resid = np.linalg.norm(a["wrench_allocated"] - a["wrench_command"], axis=1)
     goal = config.get("mission", {}).get("goal")
-    out = {
-        "ticks": int(t.size), "start_s": float(t[0]), "end_s": float(t[-1]), "dt_s": dt,
-        "peak_tracking_error_m": float(err.max()), "rms_tracking_error_m": float(np.sqrt(np.mean(err**2))),
-        "final_tracking_error_m": float(err[-1]),
-        "peak_heading_error_deg": float(np.degrees(herr.max())),
-        "time_saturated_s": (sat.sum(axis=0) * dt).tolist(),
-        "effort_ns": float(thrust.sum() * dt),
-        "peak_thrust_n": thrust.max(axis=0).tolist(),
-        "peak_residual": float(resid.max()),
-        "final_drag_estimate": a["drag_estimate"][-1].tolist(),
-        "final_pose": a["pose"][-1].tolist(),
-    }
+    m = series_metrics(dt, a["pose"], a["pose_desired"], a["wrench_command"], a["wrench_allocated"], thrust,
+                       a["drag_estimate"], u_max, goal if goal is not None else (math.nan,) * 3)
+    out = {"ticks": int(t.size), "start_s": float(t[0]), "end_s": float(t[-1]), "dt_s": dt,
+           "final_drag_estimate": a["drag_estimate"][-1].tolist(), "final_pose": a["pose"][-1].tolist()} | m
+    out["peak_heading_error_deg"] = out["peak_heading_tracking_error_deg"]  # deprecated alias
     if goal is not None:
-        out["final_goal_error_m"] = float(math.hypot(a["pose"][-1, 0] - goal[0], a["pose"][-1, 1] - goal[1]))
-    return out
+        out["final_goal_error_m"] = out["final_position_error_m"]  # deprecated alias
+    return json_ready(add_deprecated_aliases(out))
 
 
 def _decimate(t, *ys):
@@ -173,11 +167,14 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     lines = [f"# Report: {name}", "", f"recording `{path}`" + (" (damaged: recovered what was readable)" if rec.damaged else ""),
              "", "| figure | value |", "| --- | --- |"]
     for k in ("ticks", "end_s", "peak_tracking_error_m", "rms_tracking_error_m", "final_tracking_error_m",
-              "peak_heading_error_deg", "effort_ns", "peak_residual", "final_goal_error_m"):
+              "peak_heading_tracking_error_deg", "effort_ns", "peak_thrust_n", "peak_residual", "rms_residual",
+              "saturation_time_s", "final_position_error_m", "final_heading_error_deg", "reached",
+              "time_to_goal_s"):
         if k in summ:
             v = summ[k]
             lines.append(f"| {k} | {v:.6g} |" if isinstance(v, float) else f"| {k} | {v} |")
-    lines.append(f"| time_saturated_s | {', '.join(f'{x:.2f}' for x in summ['time_saturated_s'])} |")
+    lines.append(f"| saturation_time_per_tug_s | {', '.join(f'{x:.2f}' for x in summ['saturation_time_per_tug_s'])} |")
+    lines.append(f"| peak_thrust_per_tug_n | {', '.join(f'{x:.2f}' for x in summ['peak_thrust_per_tug_n'])} |")
     lines.append(f"| final_drag_estimate | {', '.join(f'{x:.4g}' for x in summ['final_drag_estimate'])} |")
     lines += [""] + [f"![{f}]({f})" for f in files]
     (out / "summary.md").write_text("\n".join(lines) + "\n")

@@ -16,7 +16,7 @@ from .controller import AdaptiveController
 from .estimation import VelocityEstimator
 from .grasp import AttainableSet, closure_margin, force_closure
 from .hull import Layout
-from .trajectory import Plan, Trajectory, Unreachable, plan_trajectory
+from .trajectory import Plan, Trajectory, Unreachable, check_workspace, plan_trajectory
 
 __all__ = ["Autopilot", "Tick", "ClosureLost"]
 
@@ -50,6 +50,7 @@ class Autopilot:
         margin: float = 0.2,
         workspace=None,
         estimator: VelocityEstimator | None = None,
+        sync: bool = True,
     ) -> None:
         self.dt = float(dt)
         self.controller = controller
@@ -57,6 +58,7 @@ class Autopilot:
         self.amax = tuple(float(a) for a in amax)
         self.margin = float(margin)
         self.workspace = workspace
+        self.sync = bool(sync)  # trapezoid axes arrive together (False: eq (24) per axis)
         self.estimator = estimator
         self.allocator_name = allocator
         self.layout = layout
@@ -103,7 +105,7 @@ class Autopilot:
         return plan_trajectory(
             pose, goal, self.vmax, self.amax,
             mass=self.controller.mass, drag=self.controller.drag_max, attainable=self.attainable,
-            t0=t, margin=self.margin, workspace=self.workspace,
+            t0=t, margin=self.margin, workspace=self.workspace, sync=self.sync,
         )
 
     def set_goal(self, t: float, pose, goal) -> Plan:
@@ -121,10 +123,7 @@ class Autopilot:
         g = np.asarray(goal, dtype=float).reshape(-1)
         if g.size != 3 or not np.all(np.isfinite(g)):
             raise Unreachable(f"goal: expected three finite numbers [x, y, psi], got {g.tolist()}")
-        if self.workspace is not None:
-            xmin, xmax, ymin, ymax = self.workspace
-            if not (xmin <= g[0] <= xmax and ymin <= g[1] <= ymax):
-                raise Unreachable(f"goal ({g[0]:g}, {g[1]:g}) m is outside the workspace")
+        check_workspace(g, self.workspace)
         if start is not None:
             self.check_regulation(start, g)
         self.trajectory = Trajectory.hold(g, t)

@@ -18,9 +18,42 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .vessel import _vec, wrap_angle
+from .ops import SCALAR, Ops
+from .vessel import _vec
 
-__all__ = ["AdaptiveController", "ControllerOutput", "feedforward_wrench"]
+__all__ = ["AdaptiveController", "ControllerOutput", "feedforward_wrench", "control_law", "adaptation_law"]
+
+
+def control_law(pose, nu, pose_d, dpose_d, ddpose_d, mass, kp, kr, th, ops: Ops = SCALAR):
+    """Eq (14): (u_net, r, e_p), each three components, for floats (`ops.SCALAR`) or ndarrays of runs
+    (`ops.ARRAY`, any parameter a per-run array or a float)."""
+    x, y, psi = pose
+    u, v, w = nu
+    xd, yd, psid = pose_d
+    dxd, dyd, dpsid = dpose_d
+    axd, ayd, apsid = ddpose_d
+    m0, m1, m2 = mass
+    c, s = ops.cos(psi), ops.sin(psi)
+    ex, ey = x - xd, y - yd
+    ep0, ep1, ep2 = c * ex + s * ey, -s * ex + c * ey, ops.wrap(psi - psid)
+    vd0, vd1, vd2 = c * dxd + s * dyd, -s * dxd + c * dyd, dpsid   # R^T dP_d
+    ad0, ad1, ad2 = c * axd + s * ayd, -s * axd + c * ayd, apsid   # R^T ddP_d
+    en0, en1, en2 = u - vd0, v - vd1, w - vd2
+    r0, r1, r2 = en0 + kp * ep0, en1 + kp * ep1, en2 + kp * ep2
+    a0, a1 = vd0 - kp * ep0, vd1 - kp * ep1                          # S(nu) a = [-w a1, w a0, 0]
+    f0 = u * th[0] + m0 * w * a1 + m0 * ad0 - kp * m0 * en0 - ep0 - kr * r0
+    f1 = v * th[1] - m1 * w * a0 + m1 * ad1 - kp * m1 * en1 - ep1 - kr * r1
+    f2 = w * th[2] + m2 * ad2 - kp * m2 * en2 - ep2 - kr * r2
+    return (f0, f1, f2), (r0, r1, r2), (ep0, ep1, ep2)
+
+
+def adaptation_law(th, nu, r, gamma, th_max, dt: float, ops: Ops = SCALAR) -> tuple:
+    """Eq (15) over one control period (explicit Euler); clipping is the projection onto [0, Th_bar].
+    Returns the new three components of Th_hat."""
+    clip = ops.clip
+    return (clip(th[0] - dt * gamma[0] * nu[0] * r[0], 0.0, th_max[0]),
+            clip(th[1] - dt * gamma[1] * nu[1] * r[1], 0.0, th_max[1]),
+            clip(th[2] - dt * gamma[2] * nu[2] * r[2], 0.0, th_max[2]))
 
 
 @dataclass(frozen=True)
@@ -31,7 +64,7 @@ class ControllerOutput:
 
 
 class AdaptiveController:
-    """Eq (14)-(15). Scalar arithmetic throughout: it runs once per tick in the loop's hot path."""
+    """Eq (14)-(15) (`control_law`, `adaptation_law`) on floats: it runs once per tick in the loop's hot path."""
 
     def __init__(self, mass, kp: float, kr: float, drag_initial, drag_max, gamma=(1.0, 1.0, 1.0)) -> None:
         self.mass = _vec("controller.mass", mass, 3, positive=True)
@@ -60,36 +93,14 @@ class AdaptiveController:
 
     def control(self, pose, nu, pose_d, dpose_d, ddpose_d) -> tuple[float, float, float]:
         """u_net of eq (14) (body-frame wrench [Fx, Fy, Mz]); remembers r and nu for `adapt`."""
-        x, y, psi = pose
-        u, v, w = nu
-        xd, yd, psid = pose_d
-        dxd, dyd, dpsid = dpose_d
-        axd, ayd, apsid = ddpose_d
-        m0, m1, m2 = self.mass
-        kp, kr = self.kp, self.kr
-        th = self.th_hat
-        c, s = math.cos(psi), math.sin(psi)
-        ex, ey = x - xd, y - yd
-        ep0, ep1, ep2 = c * ex + s * ey, -s * ex + c * ey, wrap_angle(psi - psid)
-        vd0, vd1, vd2 = c * dxd + s * dyd, -s * dxd + c * dyd, dpsid   # R^T dP_d
-        ad0, ad1, ad2 = c * axd + s * ayd, -s * axd + c * ayd, apsid   # R^T ddP_d
-        en0, en1, en2 = u - vd0, v - vd1, w - vd2
-        r0, r1, r2 = en0 + kp * ep0, en1 + kp * ep1, en2 + kp * ep2
-        a0, a1 = vd0 - kp * ep0, vd1 - kp * ep1                          # S(nu) a = [-w a1, w a0, 0]
-        f0 = u * th[0] + m0 * w * a1 + m0 * ad0 - kp * m0 * en0 - ep0 - kr * r0
-        f1 = v * th[1] - m1 * w * a0 + m1 * ad1 - kp * m1 * en1 - ep1 - kr * r1
-        f2 = w * th[2] + m2 * ad2 - kp * m2 * en2 - ep2 - kr * r2
-        self._r = (r0, r1, r2)
-        self._nu = (u, v, w)
-        self._ep = (ep0, ep1, ep2)
-        return f0, f1, f2
+        f, self._r, self._ep = control_law(pose, nu, pose_d, dpose_d, ddpose_d, self.mass, self.kp, self.kr,
+                                           self.th_hat)
+        self._nu = tuple(nu)
+        return f
 
     def adapt(self, dt: float) -> None:
         """Eq (15) over one control period (explicit Euler); clipping is the projection onto [0, Th_bar]."""
-        th, g, hi = self.th_hat, self.gamma, self.drag_max
-        for i in range(3):
-            t = th[i] - dt * g[i] * self._nu[i] * self._r[i]
-            th[i] = 0.0 if t < 0.0 else (hi[i] if t > hi[i] else t)
+        self.th_hat[:] = adaptation_law(self.th_hat, self._nu, self._r, self.gamma, self.drag_max, dt)
 
     @property
     def last_error(self) -> tuple[float, float, float]:

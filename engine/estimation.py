@@ -10,9 +10,42 @@ import math
 
 import numpy as np
 
-from .vessel import _vec, wrap_angle
+from .ops import SCALAR, Ops
+from .vessel import _vec
 
-__all__ = ["PoseSensor", "VelocityEstimator"]
+__all__ = ["PoseSensor", "VelocityEstimator", "measurement_law", "velocity_filter_law"]
+
+
+def measurement_law(pose, noise, noise_std, quantization, ops: Ops = SCALAR) -> tuple:
+    """What the camera reports for the (delayed) true pose: plus noise_std * noise (noise ~ N(0, 1) per
+    component, or None for none), x and y quantized to multiples of `quantization` (0: none), heading wrapped.
+    Floats (`ops.SCALAR`) or ndarrays of runs (`ops.ARRAY`, quantization per run)."""
+    x, y, p = pose
+    if noise is not None:
+        x = x + noise_std[0] * noise[0]
+        y = y + noise_std[1] * noise[1]
+        p = p + noise_std[2] * noise[2]
+    q = quantization
+    on = q > 0.0
+    qd = ops.select(on, q, 1.0)
+    x = ops.select(on, q * ops.round(x / qd), x)
+    y = ops.select(on, q * ops.round(y / qd), y)
+    return x, y, ops.wrap(p)
+
+
+def velocity_filter_law(prev, pose, vw, a, dt: float, ops: Ops = SCALAR) -> tuple:
+    """One step of Section VI's estimator from the previous and this measured pose: backward difference
+    (heading unwrapped), first-order low-pass vw += a (raw - vw), a = dt / (tau + dt), rotated into the body frame
+    by the measured heading. Returns (new world-frame vw, body velocity [u, v, r]); `prev` None: no difference
+    yet (vw unchanged)."""
+    x, y, p = pose
+    if prev is not None:
+        px, py, pp = prev
+        r0, r1, r2 = (x - px) / dt, (y - py) / dt, ops.wrap(p - pp) / dt
+        vw = (vw[0] + a * (r0 - vw[0]), vw[1] + a * (r1 - vw[1]), vw[2] + a * (r2 - vw[2]))
+    c, s = ops.cos(p), ops.sin(p)
+    vx, vy, r = vw
+    return vw, (c * vx + s * vy, -s * vx + c * vy, r)
 
 
 class PoseSensor:
@@ -46,16 +79,9 @@ class PoseSensor:
         self._buf[self._k % n] = pose
         x, y, p = self._buf[(self._k - self.delay) % n] if self._k >= self.delay else self._buf[0]
         self._k += 1
-        if self._noisy:
-            e = self._rng.standard_normal(3)
-            x += self.noise_std[0] * e[0]
-            y += self.noise_std[1] * e[1]
-            p += self.noise_std[2] * e[2]
-        q = self.quantization
-        if q > 0.0:
-            x = q * round(x / q)
-            y = q * round(y / q)
-        return float(x), float(y), wrap_angle(float(p))
+        e = self._rng.standard_normal(3) if self._noisy else None
+        x, y, p = measurement_law((float(x), float(y), float(p)), e, self.noise_std, self.quantization)
+        return float(x), float(y), p
 
 
 class VelocityEstimator:
@@ -79,17 +105,10 @@ class VelocityEstimator:
     def update(self, pose) -> tuple[float, float, float]:
         """Feed this tick's measured pose; returns the estimated body velocity [u, v, r]."""
         x, y, p = pose
-        if self._prev is not None:
-            px, py, pp = self._prev
-            raw = ((x - px) / self.dt, (y - py) / self.dt, wrap_angle(p - pp) / self.dt)
-            a = self._a
-            vw = self._vw
-            for i in range(3):
-                vw[i] += a * (raw[i] - vw[i])
+        vw, body = velocity_filter_law(self._prev, (x, y, p), self._vw, self._a, self.dt)
+        self._vw = list(vw)
         self._prev = (x, y, p)
-        c, s = math.cos(p), math.sin(p)
-        vx, vy, r = self._vw
-        return c * vx + s * vy, -s * vx + c * vy, r
+        return body
 
     @property
     def world_velocity(self) -> tuple[float, float, float]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -25,6 +26,9 @@ __all__ = [
     "closure_margin",
     "wrench_bound",
     "AttainableSet",
+    "Facets",
+    "AttainableStack",
+    "UTILIZATION_CAP",
     "CapabilityCurve",
     "capability_curve",
     "ConsequenceAnalysis",
@@ -35,6 +39,7 @@ _PAR = 1e-9  # sin(angle) at or below which two columns count as parallel
 _FLAT = 1e-9  # relative out-of-plane (out-of-span) component at or below which it counts as zero
 _SNAP = 1e-12  # |n . b| / |b| below which a column counts as lying in the facet plane (makes h exactly 0)
 _CLOSURE_TOL = 1e-9
+UTILIZATION_CAP = 100.0  # |w| / capability is capped here (a margin 1 - utilization >= -99, not -inf)
 _RANK_GUARD = 1e-12  # Gram eigenvalue ratio under which a loss is re-solved exactly (possibly flat remainder)
 
 
@@ -323,6 +328,96 @@ class AttainableSet:
         w = np.asarray(w, dtype=float)
         ok = self._limit(np.atleast_2d(w)) >= (1.0 - 1e-12) / (1.0 - margin)
         return bool(ok[0]) if w.ndim == 1 else ok
+
+
+    def utilization(self, W) -> np.ndarray:
+        """|w| over the capability along w (1 / scale_limit), capped at UTILIZATION_CAP: 0 for w = 0, > 1 for
+        an unattainable w. W (k, 3) -> (k,), one (3,) -> float array of shape ()."""
+        s = self.scale_limit(W)
+        with np.errstate(divide="ignore"):
+            return np.minimum(np.where(np.isinf(s), 0.0, 1.0 / s), UTILIZATION_CAP)
+
+    def facets(self) -> "Facets":
+        """The set's inequalities in its scaled coordinates, duplicate normals merged (the tighter offset
+        kept): what `AttainableStack` needs to evaluate many sets at once."""
+        n, h = np.asarray(self._nin), np.asarray(self._hin)
+        if n.shape[0]:
+            _, first = np.unique(np.round(n, 12), axis=0, return_index=True)
+            first = np.sort(first)
+            # Duplicates have the same support value up to rounding; keep the smallest (the tighter) one.
+            keep, hk = [], []
+            for i in first:
+                same = np.all(np.abs(n - n[i]) <= 1e-12, axis=1)
+                keep.append(i)
+                hk.append(float(h[same].min()))
+            n, h = n[keep], np.array(hk)
+        return Facets(np.asarray(self._s), n, h, np.asarray(self._comp), bool(self.closure))
+
+
+class Facets(NamedTuple):
+    """An attainable set's inequalities in scaled coordinates S w, S = diag(scale): in-span unit normals
+    (K, 3) with their offsets (K,), an orthonormal basis (3, c) of the complement of the span (c = 3 - rank),
+    and closure."""
+
+    scale: np.ndarray
+    normals: np.ndarray
+    offsets: np.ndarray
+    complement: np.ndarray
+    closure: bool
+
+
+class AttainableStack:
+    """R attainable sets side by side (one per run of a batch, engine.batch), each replaceable, evaluated at one
+    wrench per set at once: `utilization` is `AttainableSet.utilization` with the batch on the last axis.
+
+    Sets are held as their `Facets`, zero-padded to the largest facet count (a zero row never binds)."""
+
+    def __init__(self, R: int) -> None:
+        self.R = int(R)
+        self.scale = np.ones((3, R))
+        self._q = np.zeros((3, 1, R))   # facet normals over their (positive) offsets
+        self._z = np.zeros((3, 0, R))   # facet normals with offset 0 (closure lost)
+        self._c = np.zeros((3, 3, R))   # complement basis of a flat set's span
+        self._any_comp = False
+        self.closure = np.ones(R, dtype=bool)
+
+    def set(self, j: int, f: Facets) -> None:
+        """Set j becomes the one `f` describes."""
+        self.scale[:, j] = f.scale
+        n, h = f.normals, f.offsets
+        zero = h <= 1e-12 * max(float(h.max(initial=0.0)), 1e-300)
+        for name, a in (("_q", (n[~zero] / h[~zero, None]).T), ("_z", n[zero].T)):
+            arr = getattr(self, name)
+            if a.shape[1] > arr.shape[1]:  # grow the padding
+                arr = np.concatenate([arr, np.zeros((3, a.shape[1] - arr.shape[1], self.R))], axis=1)
+                setattr(self, name, arr)
+            arr[:, :, j] = 0.0
+            arr[:, : a.shape[1], j] = a
+        self._c[:, :, j] = 0.0
+        if f.complement.shape[1]:
+            self._c[:, : f.complement.shape[1], j] = f.complement
+            self._any_comp = True
+        self.closure[j] = f.closure
+
+    def utilization(self, W: np.ndarray) -> np.ndarray:
+        """W (3, R), one wrench per set: |w| / capability along w per set (R,), capped at UTILIZATION_CAP."""
+        Ws = W * self.scale
+        nrm = np.sqrt(Ws[0] * Ws[0] + Ws[1] * Ws[1] + Ws[2] * Ws[2])
+        outside = None
+        if self._any_comp:
+            fc = self._c
+            c = np.array([fc[0, i] * Ws[0] + fc[1, i] * Ws[1] + fc[2, i] * Ws[2] for i in range(3)])
+            outside = np.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]) > _FLAT * nrm
+            Ws = Ws - np.array([fc[j, 0] * c[0] + fc[j, 1] * c[1] + fc[j, 2] * c[2] for j in range(3)])
+        q = self._q
+        util = np.maximum((q[0] * Ws[0] + q[1] * Ws[1] + q[2] * Ws[2]).max(axis=0), 0.0)  # max_k n_k.w / h_k
+        if self._z.shape[1]:
+            z = self._z
+            hit = ((z[0] * Ws[0] + z[1] * Ws[1] + z[2] * Ws[2]) > 1e-12 * nrm).any(axis=0)
+            util = np.where(hit, UTILIZATION_CAP, util)
+        if outside is not None:
+            util = np.where(outside, UTILIZATION_CAP, util)
+        return np.minimum(util, UTILIZATION_CAP)
 
 
 # ----------------------------------------------------------------------------------------------------------

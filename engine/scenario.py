@@ -46,6 +46,7 @@ class MissionConfig:
     max_acceleration: tuple[float, float, float]
     duration: float
     margin: float = 0.2
+    sync: bool = True             # trapezoid axes timed to arrive together; False: eq (24) per axis
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,13 @@ class _Table(FieldReader):
 
     def done(self, hint: str = "check the spelling against the built-in scenarios") -> None:
         super().done(hint)
+
+
+def _flag(t: _Table, key: str, default: bool) -> bool:
+    v = t.get(key, default)
+    if not isinstance(v, bool):
+        raise t.err(key, f"must be true or false, got {v!r}")
+    return v
 
 
 def _hull(t: _Table) -> Hull:
@@ -224,7 +232,7 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
         m.text("mode", "track", choices=("track", "regulate")),
         (st[0], st[1], math.radians(st[2])), (gl[0], gl[1], math.radians(gl[2])),
         m.vec("max_velocity", 3, positive=True), m.vec("max_acceleration", 3, positive=True),
-        m.num("duration", positive=True), margin,
+        m.num("duration", positive=True), margin, _flag(m, "sync", True),
     )
     m.done()
 

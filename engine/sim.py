@@ -15,6 +15,7 @@ from .autopilot import Autopilot
 from .controller import AdaptiveController
 from .estimation import PoseSensor, VelocityEstimator
 from .grasp import AttainableSet
+from .metrics import add_deprecated_aliases, series_metrics
 from .placement import PlacementError, RegraspPlan, plan_regrasp
 from .scenario import Scenario
 from .trajectory import Trajectory, Unreachable
@@ -68,7 +69,7 @@ def build_autopilot(sc: Scenario, *, allocator: str | None = None, dt: float | N
     est = VelocityEstimator(dt, sc.sensor.filter_tau) if sc.sensor.velocity == "estimated" else None
     return Autopilot(sc.layout, ctl, dt=dt, allocator=allocator or sc.allocator, vmax=sc.mission.max_velocity,
                      amax=sc.mission.max_acceleration, margin=sc.mission.margin, workspace=sc.workspace,
-                     estimator=est)
+                     estimator=est, sync=sc.mission.sync)
 
 
 class Simulation:
@@ -101,9 +102,7 @@ class Simulation:
                 raise
             p = self.plan
             self.events.append(Event(0.0, "goal", 2, (
-                f"goal ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg): trapezoid of "
-                f"{p.duration:.1f} s, V = {p.velocity[0]:g}/{p.velocity[1]:g} m/s, "
-                f"{'slowed x%.3f for capability' % p.scale if p.slowed else 'as asked'}")))
+                f"goal ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg): {p.describe()}")))
         else:
             self.autopilot.regulate(0.0, m.goal)
             self.events.append(Event(0.0, "goal", 2, (
@@ -238,47 +237,62 @@ class Simulation:
         return self.log
 
     # Summary -------------------------------------------------------------------------------------------
-    def summary(self) -> dict:
-        """The run's figures (JSON-ready): errors in m and deg, thrusts in N, times in s."""
-        L, sc = self.log, self.scenario
+    def utilization(self) -> np.ndarray:
+        """Per logged tick, |u_net| / capability along it for the tugs then available, on the layout then in
+        force (engine.grasp.AttainableSet.utilization; > 1: unattainable)."""
+        L = self.log
         n = L.n
-        pose, pd = L.pose[:n], L.pose_desired[:n]
-        goal = np.array(sc.mission.goal)
-        track = np.hypot(pose[:, 0] - pd[:, 0], pose[:, 1] - pd[:, 1])
-        head = np.abs([wrap_angle(a) for a in pose[:, 2] - pd[:, 2]])
-        resid = np.linalg.norm(L.wrench_allocated[:n] - L.wrench_command[:n], axis=1)
-        u_max = sc.layout.u_max
-        sat = L.thrust[:n] >= u_max * (1.0 - 1e-9)
-        # Residual where the command was attainable by the tugs available at that tick.
-        att = np.zeros(n, dtype=bool)
+        util = np.zeros(n)
         seg = np.zeros(n, dtype=int)
         for j, (k0, _) in enumerate(self.layouts):
             seg[k0:] = j
+        avail, W = L.available[:n], L.wrench_command[:n]
         for j, (_, lay) in enumerate(self.layouts):
-            for m in np.unique(L.available[:n][seg == j], axis=0):
-                rows = np.all(L.available[:n] == m, axis=1) & (seg == j)
-                att[rows] = AttainableSet(lay.B, u_max, mask=m).scale_limit(L.wrench_command[:n][rows]) >= 1.0
-        effort = float(np.sum(L.thrust[:n]) * self.dt)
-        return {
+            for m in np.unique(avail[seg == j], axis=0):
+                rows = np.all(avail == m, axis=1) & (seg == j)
+                util[rows] = AttainableSet(lay.B, self.scenario.layout.u_max, mask=m).utilization(W[rows])
+        return util
+
+    def closure_lost_at(self) -> float:
+        """The first logged time (s) the tugs available had no force closure; NaN if never."""
+        L = self.log
+        n = L.n
+        lost = math.nan
+        for m in np.unique(L.available[:n], axis=0):
+            if not AttainableSet(self.scenario.layout.B, self.scenario.layout.u_max, mask=m).closure:
+                t0 = float(L.t[np.flatnonzero(np.all(L.available[:n] == m, axis=1))[0]])
+                lost = t0 if math.isnan(lost) else min(lost, t0)
+        return lost
+
+    def metrics(self, criteria=None) -> dict:
+        """RUN_METRICS and SERIES_METRICS of the run so far (engine.metrics; criteria: a SuccessCriteria)."""
+        L, sc = self.log, self.scenario
+        n = L.n
+        return series_metrics(self.dt, L.pose[:n], L.pose_desired[:n], L.wrench_command[:n], L.wrench_allocated[:n],
+                              L.thrust[:n], L.drag_estimate[:n], sc.layout.u_max, sc.mission.goal,
+                              utilization=self.utilization(), closure_lost_at=self.closure_lost_at(),
+                              plan=self.plan, criteria=criteria)
+
+    def summary(self) -> dict:
+        """The run's figures (JSON-ready): engine.metrics' RUN_METRICS and SERIES_METRICS (errors in m and deg,
+        thrusts in N, times in s; NaN for never / unknown), with the run's description, the plan and re-grasps,
+        and the deprecated aliases (see engine.metrics)."""
+        L, sc = self.log, self.scenario
+        n = L.n
+        out = {
             "scenario": sc.name,
             "allocator": self.autopilot.allocator_name,
             "duration_s": float(L.t[n - 1]) if n else 0.0,
             "rate_hz": self.rate_hz,
             "ticks": int(n),
-            "final_pose": pose[-1].tolist(),
-            "final_position_error_m": float(np.hypot(*(pose[-1, :2] - goal[:2]))),
-            "final_heading_error_deg": float(abs(math.degrees(wrap_angle(pose[-1, 2] - goal[2])))),
-            "peak_tracking_error_m": float(track.max()),
-            "peak_heading_tracking_error_deg": float(np.degrees(head.max())),
-            "peak_thrust_n": L.thrust[:n].max(axis=0).tolist(),
-            "time_saturated_s": (sat.sum(axis=0) * self.dt).tolist(),
-            "peak_residual": float(resid.max()),
-            "peak_residual_attainable": float(resid[att].max()) if att.any() else 0.0,
-            "attainable_fraction": float(att.mean()),
-            "effort_ns": effort,
+            "final_pose": L.pose[n - 1].tolist(),
             "final_drag_estimate": L.drag_estimate[n - 1].tolist(),
+        }
+        out.update(self.metrics())
+        out.update({
             "plan": None if self.plan is None else self.plan.as_dict(),
             "events": len(self.events),
             "regrasp": [p.as_dict() | {"done_s": self.regrasp_done[i] if i < len(self.regrasp_done) else None}
                         for i, p in enumerate(self.regrasps)],
-        }
+        })
+        return add_deprecated_aliases(out)

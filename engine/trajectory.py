@@ -1,5 +1,16 @@
-"""Reference trajectories: the trapezoidal velocity profile of eq (24), per axis, timed to arrive together,
-and the capability check of Remark 3.2 against the exact attainable wrench set.
+"""Reference trajectories: the trapezoidal velocity profile of eq (24) per axis, and the capability check of
+Remark 3.2 against the exact attainable wrench set.
+
+Two ways to combine the axes (a scenario's `[mission] sync`):
+
+- synchronized (`sync = true`, the default): the slowest axis sets the duration T; the others keep their
+  acceleration and cruise slower (`Trapezoid.timed`), so x, y and psi start and arrive together and the barge
+  moves along the straight line in (x, y, psi).
+- per axis, as the paper writes eq (24) (`sync = false`): every axis is its own trapezoid with the asked V and a
+  (triangular when short), so the axes arrive at different times; the plan's duration is the latest arrival.
+
+Either way a profile the swarm cannot follow (its feedforward wrench leaves the attainable set with the margin)
+is slowed by time scaling V -> kV, a -> k^2 a (the same k on every axis), and the Plan says so (scale, V, a).
 
 Units: x, y in m, psi in rad; velocities m/s and rad/s, accelerations m/s^2 and rad/s^2.
 """
@@ -14,11 +25,43 @@ import numpy as np
 from .controller import feedforward_wrench
 from .vessel import wrap_angle
 
-__all__ = ["Trapezoid", "Trajectory", "Plan", "Unreachable", "plan_trajectory", "synchronized_axes"]
+__all__ = ["Trapezoid", "Trajectory", "Plan", "Unreachable", "plan_trajectory", "synchronized_axes",
+           "independent_axes", "sample_trapezoids", "check_workspace"]
 
 
 class Unreachable(ValueError):
     """A goal that no profile can reach with this swarm; the message says why."""
+
+
+def check_workspace(goal, workspace) -> None:
+    """Raise Unreachable if goal (x, y, ...) lies outside workspace (xmin, xmax, ymin, ymax) (m); None: no limit."""
+    if workspace is None:
+        return
+    xmin, xmax, ymin, ymax = workspace
+    x, y = float(goal[0]), float(goal[1])
+    if not (xmin <= x <= xmax and ymin <= y <= ymax):
+        raise Unreachable(
+            f"goal ({x:g}, {y:g}) m is outside the workspace x in [{xmin:g}, {xmax:g}], y in [{ymin:g}, {ymax:g}]"
+        )
+
+
+def sample_trapezoids(t, q0, qf, v, a, tb, tf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`Trapezoid.sample` in array form, broadcasting over t and the trapezoids' numbers (engine.batch samples
+    one time on many trapezoids, `Trapezoid.sample_array` many times on one): (q, dq, ddq), with the scalar
+    form's arithmetic in the same order, so both agree bit for bit."""
+    t = np.asarray(t, dtype=float)
+    sg = np.where(qf >= q0, 1.0, -1.0)
+    T = tf - t
+    acc = t < tb
+    cru = t <= tf - tb
+    q = np.where(acc, q0 + sg * 0.5 * a * t * t,
+                 np.where(cru, q0 + sg * (v * t - 0.5 * v * tb), qf - sg * 0.5 * a * T * T))
+    dq = np.where(acc, sg * a * t, np.where(cru, sg * v, sg * a * T))
+    ddq = np.where(acc, sg * a, np.where(cru, 0.0, -sg * a))
+    done = (tf == 0.0) | (t >= tf)
+    rest = done | (t <= 0.0)
+    q = np.where(done, qf, np.where(rest, q0, q))
+    return q, np.where(rest, 0.0, dq), np.where(rest, 0.0, ddq)
 
 
 @dataclass(frozen=True)
@@ -69,22 +112,8 @@ class Trapezoid:
         return (qf - sg * 0.5 * a * T * T, sg * a * T, -sg * a)
 
     def sample_array(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float)
-        if self.tf == 0.0:
-            return np.full_like(t, self.qf), np.zeros_like(t), np.zeros_like(t)
-        sg = 1.0 if self.qf >= self.q0 else -1.0
-        a, v, tb, tf = self.a, self.v, self.tb, self.tf
-        tc = np.clip(t, 0.0, tf)
-        T = tf - tc
-        acc = tc < tb
-        dec = tc > tf - tb
-        q = np.where(acc, 0.5 * a * tc**2, np.where(dec, abs(self.qf - self.q0) - 0.5 * a * T**2, v * tc - 0.5 * v * tb))
-        dq = np.where(acc, a * tc, np.where(dec, a * T, v))
-        ddq = np.where(acc, a, np.where(dec, -a, 0.0))
-        outside = (t <= 0) | (t >= tf)
-        dq = np.where(outside, 0.0, dq)
-        ddq = np.where(outside, 0.0, ddq)
-        return self.q0 + sg * q, sg * dq, sg * ddq
+        """`sample` at many times t (array): the same numbers, by `sample_trapezoids`."""
+        return sample_trapezoids(t, self.q0, self.qf, self.v, self.a, self.tb, self.tf)
 
 
 def synchronized_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
@@ -97,9 +126,18 @@ def synchronized_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tr
     return tuple(Trapezoid.timed(p0[i], pf[i], float(amax[i]), T) if own[i].tf < T else own[i] for i in range(3))
 
 
+def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+    """Three trapezoids (x, y, psi), each with its own V and a as eq (24) writes them: each axis arrives when
+    its own profile ends. The heading goes the short way round."""
+    p0 = [float(a) for a in start]
+    pf = [float(goal[0]), float(goal[1]), p0[2] + wrap_angle(float(goal[2]) - p0[2])]
+    return tuple(Trapezoid(p0[i], pf[i], float(vmax[i]), float(amax[i])) for i in range(3))
+
+
 @dataclass(frozen=True)
 class Trajectory:
-    """P_d(t) for t from t0 (s, sim time): a synchronized trapezoid per axis, or a hold (regulation) at `goal`."""
+    """P_d(t) for t from t0 (s, sim time): a trapezoid per axis (synchronized or not, see the module), or a hold
+    (regulation) at `goal`. Each axis holds its goal from its own end on."""
 
     t0: float
     start: tuple[float, float, float]
@@ -147,6 +185,19 @@ class Plan:
     scale: float          # time-scale factor k: V -> k V, a -> k^2 a (1 = as asked)
     slowed: bool
     peak_utilization: float  # max over the path of |u_ff| / capability in its direction (<= 1 - margin)
+    synchronized: bool = True  # axes timed to arrive together (False: eq (24) per axis)
+
+    def describe(self) -> str:
+        """One line: duration, axes, and whether the goal was slowed and to what (scale, V and a used)."""
+        v, a = self.velocity, self.acceleration
+        how = "synchronized axes" if self.synchronized else "axes on their own (eq 24 per axis)"
+        used = (f"V = {v[0]:.4g}/{v[1]:.4g} m/s, {v[2]:.4g} rad/s; a = {a[0]:.4g}/{a[1]:.4g} m/s^2, "
+                f"{a[2]:.4g} rad/s^2")
+        if self.slowed:
+            return (f"trapezoid of {self.duration:.1f} s ({how}), slowed for capability: scale {self.scale:.3f} "
+                    f"(V x{self.scale:.3f}, a x{self.scale * self.scale:.3f}), {used}, peak "
+                    f"{self.peak_utilization:.0%} of capability")
+        return f"trapezoid of {self.duration:.1f} s ({how}), as asked: {used}, peak {self.peak_utilization:.0%} of capability"
 
     @property
     def duration(self) -> float:
@@ -160,6 +211,7 @@ class Plan:
             "scale": self.scale,
             "slowed": self.slowed,
             "peak_utilization": self.peak_utilization,
+            "synchronized": self.synchronized,
             "start": list(self.trajectory.start),
             "goal": list(self.trajectory.goal),
         }
@@ -198,6 +250,7 @@ def plan_trajectory(
     max_duration: float = 3600.0,
     workspace=None,
     n_samples: int = 200,
+    sync: bool = True,
 ) -> Plan:
     """Plan start -> goal (poses [x, y, psi], psi in rad) with the trapezoid of eq (24).
 
@@ -206,7 +259,8 @@ def plan_trajectory(
     `engine.grasp.AttainableSet`) with relative `margin` to spare for feedback. A feasible profile is returned as
     asked; an infeasible one is slowed by time scaling (V -> kV, a -> k^2 a, bisection on k); a goal that needs
     longer than `max_duration`, lies outside `workspace` ((xmin, xmax, ymin, ymax), m), or a swarm without force
-    closure, raises Unreachable with the reason.
+    closure, raises Unreachable with the reason. `sync` True times the axes to arrive together, False plans each
+    axis on its own as eq (24) writes it (see the module).
     """
     g = np.asarray(goal, dtype=float).reshape(-1)
     s = np.asarray(start, dtype=float).reshape(-1)
@@ -218,18 +272,15 @@ def plan_trajectory(
     amax = tuple(float(a) for a in amax)
     if any(not (math.isfinite(a) and a > 0) for a in vmax + amax):
         raise Unreachable(f"velocity/acceleration limits must be positive: V = {list(vmax)}, a = {list(amax)}")
-    if workspace is not None:
-        xmin, xmax, ymin, ymax = workspace
-        if not (xmin <= g[0] <= xmax and ymin <= g[1] <= ymax):
-            raise Unreachable(
-                f"goal ({g[0]:g}, {g[1]:g}) m is outside the workspace x in [{xmin:g}, {xmax:g}], y in [{ymin:g}, {ymax:g}]"
-            )
+    check_workspace(g, workspace)
     if not attainable.closure:
         raise Unreachable("the swarm has no force closure: some wrench directions cannot be produced at all")
     limit = 1.0 - margin
 
+    combine = synchronized_axes if sync else independent_axes
+
     def axes_for(k: float):
-        return synchronized_axes(s, g, [k * v for v in vmax], [k * k * a for a in amax])
+        return combine(s, g, [k * v for v in vmax], [k * k * a for a in amax])
 
     axes = axes_for(1.0)
     util = _utilization(axes, mass, drag, attainable, n_samples)
@@ -255,4 +306,4 @@ def plan_trajectory(
     if max(ax.tf for ax in axes) > max_duration:
         raise Unreachable(f"the profile takes {max(ax.tf for ax in axes):.0f} s, longer than {max_duration:g} s")
     traj = Trajectory(float(t0), tuple(s.tolist()), (float(g[0]), float(g[1]), axes[2].qf), axes)
-    return Plan(traj, tuple(k * v for v in vmax), tuple(k * k * a for a in amax), k, k < 1.0, util)
+    return Plan(traj, tuple(k * v for v in vmax), tuple(k * k * a for a in amax), k, k < 1.0, util, bool(sync))

@@ -7,8 +7,10 @@ mass) and D (linear drag) are diagonal as in the paper. The optional disturbance
 (world-frame water velocity, so drag acts on the velocity relative to the water) and a constant wind wrench
 (world-frame force, moment about the centroid).
 
-The state update is scalar Python on purpose: for three degrees of freedom it is several times faster than
-NumPy calls on length-3 arrays, and one control step must stay within tens of microseconds.
+The law is written once (`vessel_rates`, `rk4_step`) over the components of the state: floats for a single run
+(scalar Python on purpose: for three degrees of freedom it is several times faster than NumPy calls on length-3
+arrays, and one control step must stay within tens of microseconds), ndarrays of runs for engine.batch (see
+engine.ops).
 """
 
 from __future__ import annotations
@@ -18,15 +20,55 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Vessel", "rotation", "wrap_angle"]
+from .ops import SCALAR, Ops, wrap_angle
+
+__all__ = ["Vessel", "rotation", "wrap_angle", "vessel_rates", "rk4_step"]
 
 
-def wrap_angle(a: float) -> float:
-    """Wrap an angle (rad) to (-pi, pi]."""
-    a = math.fmod(a + math.pi, 2.0 * math.pi)
-    if a <= 0.0:
-        a += 2.0 * math.pi
-    return a - math.pi
+def vessel_rates(x, y, psi, u, v, r, tx, ty, tn, k, ops: Ops = SCALAR) -> tuple:
+    """Eq (1)-(3): (dx, dy, dpsi, du, dv, dr) for the state, the body wrench tau = (tx, ty, tn) and the
+    parameters k = (m0, m1, m2, d0, d1, d2, cx, cy, wx, wy, wn, has_current, has_wind) (mass, drag, world
+    current, world wind force and moment; the flags False when those are exactly zero, which skips adding exact
+    zeros). Floats with `ops.SCALAR`, ndarrays (one entry per run) with `ops.ARRAY`."""
+    m0, m1, m2, d0, d1, d2, cx, cy, wx, wy, wn, has_current, has_wind = k
+    c, s = ops.cos(psi), ops.sin(psi)
+    # Body-frame water velocity and wind force.
+    if has_current:
+        ur = u - (c * cx + s * cy)
+        vr = v - (-s * cx + c * cy)
+    else:
+        ur, vr = u, v
+    if has_wind:
+        fx = tx + c * wx + s * wy
+        fy = ty - s * wx + c * wy
+        fn = tn + wn
+    else:
+        fx, fy, fn = tx, ty, tn
+    return (
+        c * u - s * v,
+        s * u + c * v,
+        r,
+        (fx - d0 * ur) / m0,
+        (fy - d1 * vr) / m1,
+        (fn - d2 * r) / m2,
+    )
+
+
+def rk4_step(state, tau, dt: float, k, ops: Ops = SCALAR) -> tuple:
+    """One classical RK4 step of `vessel_rates` with tau held (zero-order hold): state and tau are sequences of
+    6 and 3 components (floats, or ndarrays of runs), returns the new 6 components as a tuple."""
+    f = vessel_rates
+    tx, ty, tn = tau
+    h = 0.5 * dt
+    k1 = f(*state, tx, ty, tn, k, ops)
+    s2 = tuple(a + h * b for a, b in zip(state, k1))
+    k2 = f(*s2, tx, ty, tn, k, ops)
+    s3 = tuple(a + h * b for a, b in zip(state, k2))
+    k3 = f(*s3, tx, ty, tn, k, ops)
+    s4 = tuple(a + dt * b for a, b in zip(state, k3))
+    k4 = f(*s4, tx, ty, tn, k, ops)
+    w = dt / 6.0
+    return tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4))
 
 
 def rotation(psi: float) -> np.ndarray:
@@ -66,7 +108,8 @@ class Vessel:
         object.__setattr__(self, "drag", _vec("vessel.drag", self.drag, 3, nonneg=True))
         object.__setattr__(self, "current", _vec("vessel.current", self.current, 2))
         object.__setattr__(self, "wind", _vec("vessel.wind", self.wind, 3))
-        object.__setattr__(self, "_k", self.mass + self.drag + self.current + self.wind)
+        object.__setattr__(self, "_k", self.mass + self.drag + self.current + self.wind
+                           + (any(self.current), any(self.wind)))
 
     @property
     def M(self) -> np.ndarray:
@@ -76,26 +119,9 @@ class Vessel:
     def D(self) -> np.ndarray:
         return np.diag(self.drag)
 
-    def _deriv(self, x, y, psi, u, v, r, tx, ty, tn):
-        m0, m1, m2, d0, d1, d2, cx, cy, wx, wy, wn = self._k
-        c, s = math.cos(psi), math.sin(psi)
-        # Body-frame water velocity and wind force.
-        ur = u - (c * cx + s * cy)
-        vr = v - (-s * cx + c * cy)
-        fx = tx + c * wx + s * wy
-        fy = ty - s * wx + c * wy
-        return (
-            c * u - s * v,
-            s * u + c * v,
-            r,
-            (fx - d0 * ur) / m0,
-            (fy - d1 * vr) / m1,
-            (tn + wn - d2 * r) / m2,
-        )
-
     def dynamics(self, pose, nu, tau) -> tuple[np.ndarray, np.ndarray]:
         """(dP/dt, dnu/dt) for pose [x, y, psi], body velocity nu and body wrench tau = [Fx, Fy, Mz]."""
-        d = self._deriv(*map(float, pose), *map(float, nu), *map(float, tau))
+        d = vessel_rates(*map(float, pose), *map(float, nu), *map(float, tau), self._k)
         return np.array(d[:3]), np.array(d[3:])
 
     def step(self, pose, nu, tau, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -105,15 +131,9 @@ class Vessel:
 
     def step_tuple(self, state: tuple, tau: tuple, dt: float) -> tuple:
         """RK4 on a plain 6-tuple (x, y, psi, u, v, r): the allocation-free form the loops use."""
-        f = self._deriv
-        tx, ty, tn = tau
-        h = 0.5 * dt
-        k1 = f(*state, tx, ty, tn)
-        s2 = tuple(a + h * b for a, b in zip(state, k1))
-        k2 = f(*s2, tx, ty, tn)
-        s3 = tuple(a + h * b for a, b in zip(state, k2))
-        k3 = f(*s3, tx, ty, tn)
-        s4 = tuple(a + dt * b for a, b in zip(state, k3))
-        k4 = f(*s4, tx, ty, tn)
-        w = dt / 6.0
-        return tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4))
+        return rk4_step(state, tau, dt, self._k)
+
+    @property
+    def params(self) -> tuple:
+        """The parameter tuple k of `vessel_rates`: mass, drag, current, wind."""
+        return self._k

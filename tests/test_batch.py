@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+import engine.allocation.dual_newton as dn
 import engine.batch as eb
 from engine import Hull, Layout, Simulation, allocate, load_scenario
 from engine.batch import RUN_METRICS, BatchSimulation, allocate_batch, metrics_from_log, simulate_batch
@@ -69,13 +70,13 @@ def compared():
         sc = CASES[n]
         groups.setdefault((sc.rate_hz, sc.layout.n), []).append(n)
     calls = {"face": 0}
-    orig = eb._face_eval
+    orig = dn._face_eval
 
     def counting(geo, *a):
         calls["face"] += int(geo["kind"].size)
         return orig(geo, *a)
 
-    eb._face_eval = counting
+    dn._face_eval = counting
     try:
         out = {}
         for key, ns in groups.items():
@@ -84,7 +85,7 @@ def compared():
             for j, n in enumerate(ns):
                 out[n] = {"batch": res[j], "log": b.run_log(j)}
     finally:
-        eb._face_eval = orig
+        dn._face_eval = orig
     for n in names:
         sim = Simulation(CASES[n])
         sim.run()

@@ -23,8 +23,10 @@ def test_paper_sim_tracks_within_1cm_and_ends_within_1mm(paper_sim):
     L = paper_sim.log
     assert np.max(np.abs(L.wrench_command[:, 0])) == pytest.approx(5.9, abs=0.1)
     assert np.max(np.abs(L.wrench_command[:, 1])) == pytest.approx(13.5, abs=0.1)
-    assert max(s["peak_thrust_n"]) == pytest.approx(13.5, abs=0.1)
-    assert sum(s["time_saturated_s"]) == 0.0
+    assert s["peak_thrust_n"] == pytest.approx(13.5, abs=0.1)
+    assert max(s["peak_thrust_per_tug_n"]) == s["peak_thrust_n"]
+    assert s["saturation_time_s"] == 0.0 and sum(s["saturation_time_per_tug_s"]) == 0.0
+    assert s["time_saturated_s"] == s["saturation_time_per_tug_s"]  # the deprecated alias, per tug as before
 
 
 def test_paper_sim_thrust_bounds_and_residual(paper_sim):

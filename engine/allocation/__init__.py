@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 
 from .base import AllocationError, Allocator, FloatArray, check_geometry, check_mask, check_wrench
 from .bvls_alloc import BvlsAllocator
-from .commutation import CommutationAllocator
+from .commutation import CommutationAllocator, commutation_thrusts
 from .daqp_alloc import DaqpAllocator
 from .osqp_alloc import OsqpAllocator
 
@@ -109,6 +109,7 @@ __all__ = [
     "DaqpAllocator",
     "OsqpAllocator",
     "allocate",
+    "commutation_thrusts",
     "default_allocator_name",
     "make_allocator",
 ]

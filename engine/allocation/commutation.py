@@ -38,6 +38,19 @@ def find_opposing_pairs(B: FloatArray, tol: float = PAIR_TOL) -> list[tuple[int,
     return pairs
 
 
+def commutation_thrusts(f, positive, negative, n: int):
+    """Split signed pair forces f into thrusts: f+ to each pair's `positive` tug, f- to its `negative` one.
+
+    One allocation: f, positive, negative (3,), returns u (n,). Many (engine.batch): (3, C) each, one column per
+    problem, returns (n, C). Tugs in no pair get 0; clipping to u_max and masks are the caller's (as for every
+    Allocator)."""
+    f = np.asarray(f, dtype=float)
+    u = np.zeros((n,) + f.shape[1:])
+    np.put_along_axis(u, np.asarray(positive), np.maximum(f, 0.0), axis=0)
+    np.put_along_axis(u, np.asarray(negative), np.maximum(-f, 0.0), axis=0)
+    return u
+
+
 class CommutationAllocator(Allocator):
     """Commutation over three opposing pairs (paper ref [2]); raises AllocationError on other layouts.
 
@@ -78,9 +91,20 @@ class CommutationAllocator(Allocator):
         """The three (positive, negative) tug index pairs in use."""
         return self._pairs
 
+    @property
+    def positive(self) -> np.ndarray:
+        """(3,) the tug of each pair that takes a positive pair force (a copy)."""
+        return self._rep.copy()
+
+    @property
+    def negative(self) -> np.ndarray:
+        """(3,) the tug of each pair that takes a negative pair force (a copy)."""
+        return self._partner.copy()
+
+    @property
+    def pair_inverse(self) -> np.ndarray:
+        """P^-1 (3, 3): the signed pair forces f = P^-1 w of a wrench (a copy)."""
+        return self._P_inv.copy()
+
     def _solve(self, w: FloatArray, mask: BoolArray | None) -> FloatArray:
-        f = self._P_inv @ w
-        u = np.zeros(self._B.shape[1])
-        u[self._rep] = np.maximum(f, 0.0)
-        u[self._partner] = np.maximum(-f, 0.0)
-        return u
+        return commutation_thrusts(self._P_inv @ w, self._rep, self._partner, self._B.shape[1])

@@ -1,0 +1,63 @@
+"""The elementary operations the engine's laws are written with, for a float and for a batch axis.
+
+Each law of the paper (the vessel model (1)-(3) and its RK4, the controller (14)-(15), the sensor and velocity
+estimator of Section VI) is written once, as a function of its inputs' components and of an `Ops` bundle. With
+`SCALAR` the components are Python floats: the single run's hot path (one control step must stay within tens of
+microseconds, and plain float arithmetic is several times faster than NumPy calls on length-3 arrays). With
+`ARRAY` every component is an ndarray with the batch on its axes (engine.batch: one column per run): the very same
+arithmetic, in the same order, so a batched run reproduces a single one to rounding (only `cos`, `sin` may differ
+in the last bit between libm and NumPy).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, NamedTuple
+
+import numpy as np
+
+__all__ = ["Ops", "SCALAR", "ARRAY", "wrap_angle", "wrap_angles"]
+
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a: float) -> float:
+    """Wrap an angle (rad) to (-pi, pi]."""
+    a = math.fmod(a + math.pi, _TWO_PI)
+    if a <= 0.0:
+        a += _TWO_PI
+    return a - math.pi
+
+
+def wrap_angles(a):
+    """wrap_angle elementwise (ndarray in, ndarray out), bit for bit the same arithmetic."""
+    a = np.fmod(a + math.pi, _TWO_PI)
+    a = np.where(a <= 0.0, a + _TWO_PI, a)
+    return a - math.pi
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+def _clip_array(x, lo, hi):
+    return np.where(x < lo, lo, np.where(x > hi, hi, x))
+
+
+def _select(cond, a, b):
+    return a if cond else b
+
+
+class Ops(NamedTuple):
+    """cos, sin, wrap to (-pi, pi], clip(x, lo, hi), round half to even, select(cond, a, b)."""
+
+    cos: Callable
+    sin: Callable
+    wrap: Callable
+    clip: Callable
+    round: Callable
+    select: Callable
+
+
+SCALAR = Ops(math.cos, math.sin, wrap_angle, _clip, round, _select)
+ARRAY = Ops(np.cos, np.sin, wrap_angles, _clip_array, np.round, np.where)
