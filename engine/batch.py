@@ -39,8 +39,8 @@ from .allocation.dual_newton import BatchedDualNewton, allocate_batch
 from .controller import adaptation_law, control_law
 from .estimation import measurement_law, velocity_filter_law
 from .grasp import AttainableSet, AttainableStack, Facets
-from .metrics import RUN_METRICS, MetricsAccumulator, SuccessCriteria, empty_metrics, series_metrics
-from .ops import ARRAY, wrap_angles
+from .metrics import RUN_METRICS, MetricsAccumulator, SuccessCriteria, empty_metrics
+from .ops import ARRAY, fixed_order_sum, wrap_angles
 from .scenario import Scenario
 from .trajectory import Unreachable, check_workspace, plan_trajectory, sample_trapezoids
 from .vessel import rk4_step
@@ -337,7 +337,7 @@ class BatchSimulation:
         w = self._control(meas, vel, pd, dpd, ddpd)
         u = self._allocate(w)
         B = self.B
-        wa = np.array([_tsum(B[j] * u) for j in range(3)])
+        wa = np.array([fixed_order_sum(B[j] * u) for j in range(3)])
         live = None if self._uniform else (k <= self.steps)[None, :]
         self._acc.add(k, pose[None], pd[None], w[None], wa[None], u[None], self._sets.utilization(w)[None], live)
         if self.record:
@@ -415,14 +415,6 @@ class BatchSimulation:
         out = {k: np.ascontiguousarray(v[:n, :, j]) for k, v in self.log.items()}
         out["t"] = np.arange(n) * self.dt
         return out
-
-
-def _tsum(x: np.ndarray) -> np.ndarray:
-    """Sum over axis 0 (the tugs) in a fixed order, so a run's sums do not depend on the batch's width."""
-    acc = x[0].copy()
-    for i in range(1, x.shape[0]):
-        acc += x[i]
-    return acc
 
 
 # ------------------------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
-__all__ = ["Ops", "SCALAR", "ARRAY", "wrap_angle", "wrap_angles"]
+__all__ = ["Ops", "SCALAR", "ARRAY", "wrap_angle", "wrap_angles", "fixed_order_sum"]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -34,6 +34,15 @@ def wrap_angles(a):
     a = np.fmod(a + math.pi, _TWO_PI)
     a = np.where(a <= 0.0, a + _TWO_PI, a)
     return a - math.pi
+
+
+def fixed_order_sum(x: np.ndarray) -> np.ndarray:
+    """Sum over axis 0 (the tugs) in a fixed order, so a run's sums do not depend on the batch's width (NumPy's
+    pairwise reductions group by the array's shape)."""
+    acc = x[0].copy()
+    for i in range(1, x.shape[0]):
+        acc += x[i]
+    return acc
 
 
 def _clip(x: float, lo: float, hi: float) -> float:

@@ -19,6 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from ..ops import fixed_order_sum
 from .base import FloatArray, tikhonov_eps
 from .bvls_alloc import bvls_solve
 
@@ -126,17 +127,9 @@ def solve_dual_newton(
 # each problem's 3 x 3 system (B_F B_F^T + eps I) mu = w - B_U h_U in closed form (Cholesky), stop the problems
 # whose classes are confirmed (the same test as solve_dual_newton, with the same rounding allowance), and move
 # the others by the exact line search (_line_search_columns: _line_search with sorted breakpoints along the
-# batch). Sums over tugs run along axis 0 in a fixed order (_tsum), so a problem's result does not depend on
-# which others share its batch. The saturated-face correction is face_solution's, by the closed form of the
+# batch). Sums over tugs run along axis 0 in a fixed order (ops.fixed_order_sum), so a problem's result does not
+# depend on which others share its batch. The saturated-face correction is face_solution's, by the closed form of the
 # plane or line the free columns span (_face_geometry / _face_eval), face_solution itself when they span R^3.
-
-
-def _tsum(x: np.ndarray) -> np.ndarray:
-    """Sum over axis 0 (the tugs) in a fixed order, so a problem's sums do not depend on the batch's width."""
-    acc = x[0].copy()
-    for i in range(1, x.shape[0]):
-        acc += x[i]
-    return acc
 
 
 class BatchedDualNewton:
@@ -303,12 +296,12 @@ def _factor(B, h, eps, free, up) -> tuple[np.ndarray, np.ndarray]:
     f = free.astype(float)
     hu = np.where(up, h, 0.0)
     F0, F1, F2 = B0 * f, B1 * f, B2 * f
-    g00 = _tsum(F0 * B0) + eps
-    g10 = _tsum(F1 * B0)
-    g20 = _tsum(F2 * B0)
-    g11 = _tsum(F1 * B1) + eps
-    g21 = _tsum(F2 * B1)
-    g22 = _tsum(F2 * B2) + eps
+    g00 = fixed_order_sum(F0 * B0) + eps
+    g10 = fixed_order_sum(F1 * B0)
+    g20 = fixed_order_sum(F2 * B0)
+    g11 = fixed_order_sum(F1 * B1) + eps
+    g21 = fixed_order_sum(F2 * B1)
+    g22 = fixed_order_sum(F2 * B2) + eps
     l00 = np.sqrt(g00)
     l10 = g10 / l00
     l20 = g20 / l00
@@ -316,7 +309,7 @@ def _factor(B, h, eps, free, up) -> tuple[np.ndarray, np.ndarray]:
     l11 = np.sqrt(np.maximum(g11 - l10 * l10, eps))
     l21 = (g21 - l20 * l10) / l11
     l22 = np.sqrt(np.maximum(g22 - l20 * l20 - l21 * l21, eps))
-    return np.array([l00, l10, l20, l11, l21, l22]), np.array([_tsum(B0 * hu), _tsum(B1 * hu), _tsum(B2 * hu)])
+    return np.array([l00, l10, l20, l11, l21, l22]), np.array([fixed_order_sum(B0 * hu), fixed_order_sum(B1 * hu), fixed_order_sum(B2 * hu)])
 
 
 def _chol_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -418,9 +411,9 @@ def _face_geometry(B, free, eps) -> dict:
         e2 = [nrm[1] * e1[2] - nrm[2] * e1[1], nrm[2] * e1[0] - nrm[0] * e1[2], nrm[0] * e1[1] - nrm[1] * e1[0]]
         a = Bf[0][:, q] * e1[0] + Bf[1][:, q] * e1[1] + Bf[2][:, q] * e1[2]
         c = Bf[0][:, q] * e2[0] + Bf[1][:, q] * e2[1] + Bf[2][:, q] * e2[2]
-        g00 = _tsum(a * a) + eps[q]
-        g01 = _tsum(a * c)
-        g11 = _tsum(c * c) + eps[q]
+        g00 = fixed_order_sum(a * a) + eps[q]
+        g01 = fixed_order_sum(a * c)
+        g11 = fixed_order_sum(c * c) + eps[q]
         out["e1"][:, q], out["e2"][:, q], out["a"][:, q], out["c"][:, q] = e1, e2, a, c
         out["g"][:, q] = [g00, g01, g11, g00 * g11 - g01 * g01]
         out["kind"][q[full]] = 3
@@ -431,7 +424,7 @@ def _face_geometry(B, free, eps) -> dict:
         e1 = [Bf[j][bb, q] / l1 for j in range(3)]
         a = Bf[0][:, q] * e1[0] + Bf[1][:, q] * e1[1] + Bf[2][:, q] * e1[2]
         out["e1"][:, q], out["a"][:, q] = e1, a
-        out["g"][0, q] = _tsum(a * a) + eps[q]
+        out["g"][0, q] = fixed_order_sum(a * a) + eps[q]
     return out
 
 
@@ -463,7 +456,7 @@ def _line_search_columns(B, w, h, eps, mu, t, d) -> np.ndarray:
     B0, B1, B2 = B
     dl = d[0] * B0 + d[1] * B1 + d[2] * B2
     ut = np.minimum(np.maximum(t, 0.0), h)
-    F = np.array([_tsum(b * ut) for b in B]) + eps * mu - w
+    F = np.array([fixed_order_sum(b * ut) for b in B]) + eps * mu - w
     g0 = d[0] * F[0] + d[1] * F[1] + d[2] * F[2]
     nz = dl != 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
