@@ -729,18 +729,49 @@ class SceneView:
 _MISSING = object()
 
 
-def _request_path(server, client_id: int) -> str | None:
-    """The request path (with query) of a viewer client's websocket upgrade, or None.
+def _connection(server, client_id: int):
+    """The websockets `ServerConnection` of a viewer client, or None.
 
-    viser 1.1.1 exposes no public way to read it: the only place is the websockets `ServerConnection` that its
-    internal `WebsockServer` keeps per live client (`_live_connections[client_id].request.path`). Kept in this
-    one function so that a viser upgrade breaks one place; any failure returns None, which makes the client
-    an anonymous watcher (fail closed)."""
+    viser 1.1.1 exposes no public way to read a client's upgrade request (path, headers) or to close one client:
+    the only place is the connection its internal `WebsockServer` keeps per live client
+    (`_live_connections[client_id]`). Kept in this one function (and its two users below) so that a viser
+    upgrade breaks one place; any failure returns None, which makes the client an anonymous watcher (fail
+    closed)."""
     try:
-        path = server._websock_server._live_connections[client_id].request.path
+        return server._websock_server._live_connections[client_id]
+    except Exception:
+        return None
+
+
+def _request_path(server, client_id: int) -> str | None:
+    """The request path (with query) of a viewer client's websocket upgrade, or None."""
+    try:
+        path = _connection(server, client_id).request.path
     except Exception:
         return None
     return path if isinstance(path, str) else None
+
+
+def _browser_bypass(server, client_id: int) -> bool:
+    """A browser straight at viser's internal port (it sent an `Origin`; the front door's relay sends none):
+    a page of any site could read the mission there, so such clients are closed. True if it was closed."""
+    conn = _connection(server, client_id)
+    try:
+        if conn is None or conn.request.headers.get("Origin") is None:
+            return False
+        loop = conn.loop  # viser's event loop (this callback may run in its thread pool)
+        coro = conn.close(1008, "open the viewer through the console: /viewer/ on the API port")
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            running = None
+        if running is loop:
+            asyncio.ensure_future(coro)
+        else:
+            asyncio.run_coroutine_threadsafe(coro, loop)
+        return True
+    except Exception:
+        return False
 
 
 def _ticket_of(path: str | None) -> str | None:
@@ -1245,6 +1276,9 @@ class LiveScene:
 
     def _on_connect(self, client) -> None:
         station = self._redeem(_ticket_of(_request_path(self.server, client.client_id)))
+        if station is None and _browser_bypass(self.server, client.client_id):
+            self.notices.append(("viewer client refused", "a browser connected to viser's internal port"))
+            return
         try:
             cv = ClientView(self, client, station, follow=self._follow)
             cv.draw_live(self.loop.snapshot)  # the first frame now, not at the next snapshot

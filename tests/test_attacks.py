@@ -336,7 +336,13 @@ def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
         clients.append(op)
         reset_uuid = op.gui_uuid("E-stop reset")
         owner = op.scene_owner("/goal")
-        for url, origin in ((f"ws://127.0.0.1:{v['internal_port']}/", EVIL), (_ws(s), None)):
+        # A browser page (it sends an Origin) straight at viser's internal port is closed at once: any site's
+        # page could otherwise read the mission there.
+        b = ViserTestClient(f"ws://127.0.0.1:{v['internal_port']}/", origin=EVIL)
+        clients.append(b)
+        assert b.done.wait(20), "a browser at viser's internal port was kept"
+        assert not [m for m in b.snapshot() if m.get("name") == "/barge"], "it was shown the mission"
+        for url, origin in ((f"ws://127.0.0.1:{v['internal_port']}/", None), (_ws(s), None)):
             w = ViserTestClient(url, origin=origin).wait_connected()
             clients.append(w)
             w.wait_for("FrameMessage", lambda m: m.get("name") == "/barge")
