@@ -1,0 +1,210 @@
+"""Response models of the REST API: the one source of truth for the field names the API answers with.
+
+`console.client` parses every answer into these; the API can declare them as `response_model=` (see the table
+below), so the OpenAPI schema, the server's answers and the client's attributes all come from one place.
+Models allow extra fields: a newer console may add fields without breaking an older client.
+
+Route -> model (what the API answers with 200):
+
+    GET  /api/state                 State          (503: StalledError {error, stalled, age_s, state})
+    GET  /api/stream                State, one per server-sent event (`data: {...}`)
+    GET  /api/tugs                  list[Tug]
+    GET  /api/command               CommandInfo
+    POST /api/command/take          CommandInfo    (without `you`)
+    POST /api/goal                  Plan
+    POST /api/hold                  HoldResult
+    POST /api/estop                 EStopResult
+    POST /api/estop/reset           EStopResult
+    POST /api/arm, /api/disarm      ArmResult
+    GET  /api/recordings            list[RecordingInfo]
+    POST /api/session, GET          SessionInfo
+    any error                       ApiError       ({"error": reason, ...})
+
+Units: m, rad (degrees where a name says _deg), s, N, N m.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+__all__ = ["ApiModel", "ApiError", "StalledError", "Tug", "Closure", "LoopStats", "Event", "CommandInfo",
+           "Watchdog", "Gains", "State", "Plan", "HoldResult", "EStopResult", "ArmResult", "RecordingInfo",
+           "SessionInfo", "ROUTE_MODELS"]
+
+
+class ApiModel(BaseModel):
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+
+class ApiError(ApiModel):
+    error: str = Field(description="the reason, one line")
+
+
+class Tug(ApiModel):
+    id: int
+    x: float = Field(description="contact x, m, body frame")
+    y: float = Field(description="contact y, m, body frame")
+    theta_deg: float = Field(description="contact direction from the centroid, degrees")
+    alpha_deg: float = Field(description="push direction, degrees")
+    u_max: float = Field(description="thrust limit, N")
+    thrust: float = Field(description="thrust this tick, N")
+    saturated: bool
+    enabled: bool
+    link: str = Field(description='"sim", or for live tugs "OK" / "STALE" / "LOST"')
+    available: bool = Field(description="enabled and link healthy: in the allocation")
+    system_id: int | None = None
+    armed: bool | None = None
+    mode: str | None = None
+    packet_loss: float | None = None
+    last_ack: str | None = None
+    heartbeat_age_s: float | None = None
+    accepted: bool = True
+    name: str | None = Field(None, description="the tug's name (fleet file, or tug-<id>)")
+
+
+class Closure(ApiModel):
+    ok: bool
+    margin: float
+
+
+class LoopStats(ApiModel):
+    rate_hz: float
+    ticks: int
+    late_ticks: int
+    tick_ms_p50: float
+    tick_ms_p99: float
+    queue_depth: int
+    missed_ticks: int = 0
+
+
+class Event(ApiModel):
+    t: float
+    kind: str
+    level: int = Field(description="1 DEBUG, 2 INFO, 3 WARNING, 4 ERROR, 5 FATAL")
+    message: str
+
+
+class CommandInfo(ApiModel):
+    station: str | None = Field(None, description="the station in command (None: nobody)")
+    previous: str | None = None
+    since_t: float | None = None
+    you: str | None = Field(None, description="the caller's station (GET /api/command only)")
+
+
+class Watchdog(ApiModel):
+    ok: bool
+    reason: str | None = None
+    age_s: float
+
+
+class Gains(ApiModel):
+    kp: float
+    kr: float
+    gamma: list[float]
+
+
+class State(ApiModel):
+    """GET /api/state: the loop's latest snapshot (`Snapshot.as_dict()` and the watchdog's status)."""
+    t: float = Field(description="sim time, s")
+    pose: list[float] = Field(description="[x m, y m, psi rad], world frame")
+    velocity: list[float] = Field(description="[u m/s, v m/s, r rad/s], body frame")
+    pose_desired: list[float]
+    goal: list[float] | None = None
+    mode: str = Field(description='"hold", "track", "regulate", "estop", "safe"')
+    estop: bool
+    wrench_command: list[float]
+    wrench_allocated: list[float]
+    drag_estimate: list[float]
+    tugs: list[Tug]
+    closure: Closure
+    alarms: list[str]
+    plan: dict[str, Any] | None = None
+    loop: LoopStats
+    gains: Gains
+    plant: str
+    seq: int
+    events: list[Event]
+    hull: list[list[float]]
+    live: dict[str, Any] | None = None
+    command: CommandInfo
+    wall_time: float
+    watchdog: Watchdog
+
+    # Derived, for scripts (not fields of the answer) --------------------------------------------------
+    def distance_to(self, x: float, y: float) -> float:
+        return ((self.pose[0] - x) ** 2 + (self.pose[1] - y) ** 2) ** 0.5
+
+    @property
+    def speed(self) -> float:
+        """|(u, v)|, m/s."""
+        return (self.velocity[0] ** 2 + self.velocity[1] ** 2) ** 0.5
+
+
+class StalledError(ApiModel):
+    error: str
+    stalled: bool
+    age_s: float
+    state: dict[str, Any]
+
+
+class Plan(ApiModel):
+    """POST /api/goal: the plan (a trapezoid), or for `regulate` goals {duration_s 0, regulate, goal, slowed}."""
+    duration_s: float
+    goal: list[float]
+    slowed: bool = False
+    regulate: bool = False
+    velocity: list[float] | None = None
+    acceleration: list[float] | None = None
+    scale: float | None = None
+    peak_utilization: float | None = None
+    synchronized: bool | None = None
+    start: list[float] | None = None
+
+
+class HoldResult(ApiModel):
+    goal: list[float]
+
+
+class EStopResult(ApiModel):
+    estop: bool
+
+
+class ArmResult(ApiModel):
+    tugs: list[dict[str, Any]] = Field(default_factory=list, description="each tug's COMMAND_ACK outcome")
+
+
+class RecordingInfo(ApiModel):
+    name: str
+    size_bytes: int
+    start_s: float | None = None
+    end_s: float | None = None
+    duration_s: float | None = None
+    scenario: str | None = None
+    message_count: int
+    damaged: bool
+    modified: float = Field(description="POSIX time of the last write")
+    recording_now: bool = False
+
+
+class SessionInfo(ApiModel):
+    ok: bool
+    station: str | None = None
+
+
+#: (method, path) -> the model of a 200 answer (a list of it where the route answers a list)
+ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
+    ("get", "/api/state"): (State, False),
+    ("get", "/api/tugs"): (Tug, True),
+    ("get", "/api/command"): (CommandInfo, False),
+    ("post", "/api/command/take"): (CommandInfo, False),
+    ("post", "/api/goal"): (Plan, False),
+    ("post", "/api/hold"): (HoldResult, False),
+    ("post", "/api/estop"): (EStopResult, False),
+    ("post", "/api/estop/reset"): (EStopResult, False),
+    ("post", "/api/arm"): (ArmResult, False),
+    ("post", "/api/disarm"): (ArmResult, False),
+    ("get", "/api/recordings"): (RecordingInfo, True),
+    ("get", "/api/session"): (SessionInfo, False),
+}
