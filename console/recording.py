@@ -21,6 +21,10 @@ Recording contract (public; other modules and later tools rely on it)
                 ``drag_estimate`` [Xu, Yv, Nr]; extra fields are allowed (e.g.
                 saturation flags, contact mask). Plot in Foxglove as
                 ``/control.thrust[0]``. Non-finite floats are written as ``null``.
+  ``/scene``    schema ``foxglove.SceneUpdate``: the hull and the tugs, at the start and on every layout
+                change. Its ``tugs`` entity's metadata says which tug each per-tick column is:
+                ``layout`` (JSON: one {id, name, x, y, alpha_deg, u_max, enabled} per column, in
+                column order) and ``tug_ids`` (JSON: the ids in column order).
   ``/events``   schema ``foxglove.Log``: timestamp, level (1 DEBUG, 2 INFO,
                 3 WARNING, 4 ERROR, 5 FATAL), message, ``name`` = machine-readable
                 kind ("goal", "refusal", "saturation", "closure", "info", ...),
@@ -81,6 +85,11 @@ __all__ = [
     "LOG_SCHEMA",
     "CONTROL_SCHEMA",
     "CONFIG_SCHEMA",
+    "encode_json",
+    "control_message",
+    "tf_message",
+    "log_message",
+    "scene_from_config",
 ]
 
 FORMAT_ID = "tugswarm-recording/1"
@@ -275,7 +284,7 @@ SCENE_UPDATE_SCHEMA: dict[str, Any] = {
 def scene_update(t: float, hull, tugs) -> dict:
     """A foxglove.SceneUpdate drawing the hull (a line loop) and each tug (an arrow ending at its contact,
     along its push) in the barge frame. `hull`: [[x, y], ...] body frame; `tugs`: dicts with x, y, alpha_deg,
-    and optionally id, u_max."""
+    and optionally id, name, u_max (in the /control arrays' column order)."""
     ns = _ns(t)
     ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
     ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
@@ -300,11 +309,15 @@ def scene_update(t: float, hull, tugs) -> dict:
                        "color": {"r": 0.2, "g": 0.5, "b": 0.95, "a": 1.0}})
         texts.append({"pose": {"position": {"x": x0, "y": y0, "z": 0.1 * size}, "orientation": q},
                       "billboard": True, "font_size": 14.0, "scale_invisible": True,
-                      "color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "text": f"tug {tg.get('id', i)}"})
-    # The layout itself rides along as metadata, so a replay can redraw the tugs exactly.
-    layout = [{k: tg[k] for k in ("id", "x", "y", "alpha_deg", "u_max", "enabled") if k in tg} for tg in tugs]
+                      "color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0}, "text": tug_label(tg, i)})
+    # The layout itself rides along as metadata, so a replay can redraw the tugs exactly; tug_ids says which
+    # tug each per-tick column (/control thrust, available, link, ...) is.
+    layout = [{k: tg[k] for k in ("id", "name", "x", "y", "alpha_deg", "u_max", "enabled") if k in tg}
+              for tg in tugs]
+    ids = [tg.get("id", i + 1) for i, tg in enumerate(tugs)]
     tugs_e = base | {"id": "tugs", "arrows": arrows, "texts": texts,
-                     "metadata": [{"key": "layout", "value": json.dumps(layout)}]}
+                     "metadata": [{"key": "layout", "value": json.dumps(layout)},
+                                  {"key": "tug_ids", "value": json.dumps(ids)}]}
     return {"deletions": [], "entities": [hull_e, tugs_e]}
 
 
@@ -333,6 +346,55 @@ def _enc_hook(obj: Any) -> Any:
 _encoder = msgspec.json.Encoder(enc_hook=_enc_hook)
 _decode = msgspec.json.decode
 _ndarray = np.ndarray
+
+
+# --------------------------------------------------------------------------- messages
+# The one definition of each topic's message, for the file (Recorder) and the live feed (console.foxglove_live).
+
+#: JSON bytes of a message, as the recording writes them (msgspec; numpy arrays and scalars, paths, sets)
+encode_json = _encoder.encode
+
+
+def control_message(t, pose, pose_desired, velocity, wrench_command, wrench_allocated, thrust, drag_estimate,
+                    extra: dict | None = None) -> dict:
+    """/control (tugswarm.Control) for one tick: lists of floats, `extra` fields appended."""
+    d = {
+        "t": float(t),
+        "pose": pose,
+        "pose_desired": pose_desired,
+        "velocity": velocity,
+        "wrench_command": wrench_command,
+        "wrench_allocated": wrench_allocated,
+        "thrust": thrust,
+        "drag_estimate": drag_estimate,
+    }
+    if extra:
+        d.update(extra)
+    return d
+
+
+def tf_message(ns: int, pose) -> dict:
+    """/tf (foxglove.FrameTransform) world -> barge at `ns` nanoseconds of sim time: yaw as a quaternion."""
+    half = 0.5 * float(pose[2])
+    return {
+        "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+        "parent_frame_id": WORLD_FRAME,
+        "child_frame_id": BARGE_FRAME,
+        "translation": {"x": float(pose[0]), "y": float(pose[1]), "z": 0.0},
+        "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
+    }
+
+
+def log_message(ns: int, message: str, kind: str, level: int) -> dict:
+    """/events (foxglove.Log): `kind` goes to `name`."""
+    return {
+        "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+        "level": int(level),
+        "message": str(message),
+        "name": str(kind),
+        "file": "",
+        "line": 0,
+    }
 
 
 def _first(item):
@@ -416,17 +478,52 @@ def default_recording_path(directory: str | os.PathLike = "recordings", prefix: 
 _CONTROL, _BLOCK, _EVENT, _SCENE = 0, 1, 2, 3
 
 
-def _scene_from_config(config: dict, t: float) -> dict | None:
-    """The initial /scene from a /config that carries hull.polygon and tugs (points, alpha_deg)."""
+def scene_from_config(config: dict, t: float) -> dict | None:
+    """The initial /scene from a /config that carries hull.polygon and tugs (points, alpha_deg, ids, names)."""
     try:
         hull = config["hull"]["polygon"]
         tg = config["tugs"]
-        um = tg.get("u_max") or [None] * len(tg["points"])
-        tugs = [{"id": i, "x": p[0], "y": p[1], "alpha_deg": a, "u_max": u, "enabled": True}
-                for i, (p, a, u) in enumerate(zip(tg["points"], tg["alpha_deg"], um))]
+        n = len(tg["points"])
+        um = tg.get("u_max") or [None] * n
+        ids, names = config_tug_ids(config) or (list(range(1, n + 1)), [f"tug-{i}" for i in range(1, n + 1)])
+        tugs = [{"id": ids[i], "name": names[i], "x": p[0], "y": p[1], "alpha_deg": a, "u_max": u,
+                 "enabled": True} for i, (p, a, u) in enumerate(zip(tg["points"], tg["alpha_deg"], um))]
         return scene_update(t, hull, tugs)
     except (KeyError, TypeError, IndexError, ValueError):
         return None
+
+
+# --------------------------------------------------------------------------- tug identities
+# Every tug has one id (1-based in a scenario's order for simulated tugs, the MAVLink system id for a live
+# fleet's) and a name. A recording says which id each per-tick column is: /config `tugs.ids` / `tugs.names`
+# for the starting layout, /scene `tug_ids` (and `layout`) from each layout change on. Recordings made before
+# this (no `tugs.ids` in /config) named tugs by their 0-based layout index on /scene; `Recording.layouts()`
+# reads those as id = index + 1 (what the same scenario or a fleet numbered 1..N gets now).
+
+def tug_label(tg: dict, i: int = 0) -> str:
+    """ "tug 2", or "tug 2 (bow)" when the name is not just tug-<id>."""
+    tid = tg.get("id", i + 1)
+    name = tg.get("name")
+    return f"tug {tid}" if not name or name == f"tug-{tid}" else f"tug {tid} ({name})"
+
+
+def config_tug_ids(config: dict) -> tuple[list[int], list[str]] | None:
+    """(ids, names) of the starting layout from a /config, or None (a recording made before tug ids)."""
+    tg = config.get("tugs") if isinstance(config, dict) else None
+    if not isinstance(tg, dict) or not isinstance(tg.get("ids"), list):
+        return None
+    ids = [int(i) for i in tg["ids"]]
+    names = tg.get("names") if isinstance(tg.get("names"), list) and len(tg["names"]) == len(ids) else None
+    return ids, [str(x) for x in names] if names is not None else [f"tug-{i}" for i in ids]
+
+
+def with_tug_ids(config: dict) -> dict:
+    """`config` with `tugs.ids` and `tugs.names` (1..N, tug-<id>, in the layout's order) unless it has them."""
+    tg = config.get("tugs")
+    if not isinstance(tg, dict) or "ids" in tg or not isinstance(tg.get("points"), list):
+        return config
+    n = len(tg["points"])
+    return config | {"tugs": tg | {"ids": list(range(1, n + 1)), "names": [f"tug-{i}" for i in range(1, n + 1)]}}
 
 _live_recorders: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
 
@@ -466,6 +563,7 @@ class Recorder:
         if not isinstance(config, dict):
             raise TypeError(f"config must be a dict, not {type(config).__name__}")
         p = Path(os.fspath(path)).expanduser()
+        config = with_tug_ids(config)   # which tug each per-tick column is (see config_tug_ids)
         try:
             config_bytes = _encoder.encode(config)
         except (TypeError, NotImplementedError, ValueError, OverflowError) as e:
@@ -502,7 +600,7 @@ class Recorder:
             self._ch_scene = w.register_channel(TOPIC_SCENE, "json", sid)
             ns = _ns(config_time_s)
             w.add_message(self._ch_config, ns, config_bytes, ns, 0)
-            scene0 = _scene_from_config(config, config_time_s)
+            scene0 = scene_from_config(config, config_time_s)
             if scene0 is not None:
                 w.add_message(self._ch_scene, ns, _encoder.encode(scene0), ns, 0)
             w.flush()  # schemas, channels and config reach disk in a chunk of their own
@@ -722,30 +820,13 @@ class Recorder:
                        thrust, drag_estimate, extra) -> None:
         t = float(t)
         ns = int(round(t * 1e9))
-        d = {
-            "t": t,
-            "pose": pose,
-            "pose_desired": pose_desired,
-            "velocity": velocity,
-            "wrench_command": wrench_command,
-            "wrench_allocated": wrench_allocated,
-            "thrust": thrust,
-            "drag_estimate": drag_estimate,
-        }
-        if extra:
-            d.update(extra)
         enc = _encoder.encode
         seq = self._seq = self._seq + 1
         w = self._writer
-        w.add_message(self._ch_control, ns, enc(d), ns, seq)
-        half = 0.5 * float(pose[2])
-        w.add_message(self._ch_tf, ns, enc({
-            "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-            "parent_frame_id": WORLD_FRAME,
-            "child_frame_id": BARGE_FRAME,
-            "translation": {"x": float(pose[0]), "y": float(pose[1]), "z": 0.0},
-            "rotation": {"x": 0.0, "y": 0.0, "z": math.sin(half), "w": math.cos(half)},
-        }), ns, seq)
+        w.add_message(self._ch_control, ns, enc(control_message(t, pose, pose_desired, velocity, wrench_command,
+                                                                wrench_allocated, thrust, drag_estimate, extra)),
+                      ns, seq)
+        w.add_message(self._ch_tf, ns, enc(tf_message(ns, pose)), ns, seq)
         self._messages += 2
         self._ticks += 1
 
@@ -761,14 +842,7 @@ class Recorder:
 
     def _write_event(self, t, message, kind, level) -> None:
         ns = int(round(t * 1e9))
-        self._writer.add_message(self._ch_events, ns, _encoder.encode({
-            "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-            "level": level,
-            "message": message,
-            "name": kind,
-            "file": "",
-            "line": 0,
-        }), ns, 0)
+        self._writer.add_message(self._ch_events, ns, _encoder.encode(log_message(ns, message, kind, level)), ns, 0)
         self._messages += 1
         self._events += 1
 
@@ -975,6 +1049,50 @@ class Recording:
                 if arr.dtype != object:
                     out[key] = arr
         return out
+
+    def layouts(self) -> list[tuple[float, list[dict]]]:
+        """The tug layouts over time: ``(t, [{id, name, x, y, alpha_deg, u_max, enabled}, ...])`` from /scene (in
+        the per-tick arrays' column order), else the /config's starting layout. Ids are the tugs' ids (see "tug
+        identities" above); a recording made before them (0-based layout indices on /scene) reads as index + 1."""
+        legacy = config_tug_ids(self.config) is None
+        out = []
+        for t, m in self.messages(TOPIC_SCENE):
+            for e in m.get("entities", []) or []:
+                for kv in e.get("metadata", []) or []:
+                    if kv.get("key") != "layout":
+                        continue
+                    try:
+                        tugs = [dict(x) for x in json.loads(kv["value"])]
+                    except (ValueError, TypeError, KeyError):
+                        continue
+                    for i, tg in enumerate(tugs):
+                        tid = int(tg["id"]) + 1 if legacy and "id" in tg else int(tg.get("id", i + 1))
+                        tg["id"] = tid
+                        tg.setdefault("name", f"tug-{tid}")
+                    out.append((t, tugs))
+        if not out:
+            tg = self.config.get("tugs") or {}
+            pts = tg.get("points") or []
+            um = tg.get("u_max") or [1.0] * len(pts)
+            ids, names = config_tug_ids(self.config) or (list(range(1, len(pts) + 1)),
+                                                         [f"tug-{i}" for i in range(1, len(pts) + 1)])
+            out.append((0.0, [{"id": ids[i], "name": names[i], "x": p[0], "y": p[1], "alpha_deg": a, "u_max": u,
+                               "enabled": True}
+                              for i, (p, a, u) in enumerate(zip(pts, tg.get("alpha_deg") or [], um))]))
+        out.sort(key=lambda x: x[0])
+        return out
+
+    def tug_ids(self, t: float | None = None) -> list[int]:
+        """The tug id of each per-tick column (/control thrust, available, ...) at sim time t (default: the
+        start)."""
+        lay = self.layouts()
+        if t is None:
+            return [tg["id"] for tg in lay[0][1]]
+        cur = lay[0][1]
+        for ta, tugs in lay:
+            if ta <= t + 1e-9:
+                cur = tugs
+        return [tg["id"] for tg in cur]
 
     def events(self) -> list[dict]:
         """/events as dicts ``{t, level, kind, message}`` in time order."""
