@@ -91,3 +91,27 @@ def serve(tmp_path):
     yield start
     for s in started:
         s.close()
+
+
+# Test tiers (markers; `./dev test -m unit` runs the fast ones):
+#   unit     in-process logic: numerics, the loop stepped by hand, files, parsers (seconds)
+#   process  real servers and processes: uvicorn, viser, `tugswarm serve`, the CLI, a wheel
+#   browser  a real page in Debian's chromium (any test using the page/chromium/browser fixtures)
+#   hil      hardware-in-the-loop stand-ins: MAVLink links to tugsim, MAVProxy, ptys
+_PROCESS = {"test_api", "test_api_fuzz", "test_attacks", "test_cli", "test_guard", "test_packaging",
+            "test_recordings_tools", "test_replay", "test_scene", "test_serve_process", "test_stall",
+            "test_viewer_security", "test_dashboard", "test_campaign"}
+_HIL = {"test_live_cli", "test_live_drop", "test_live_link", "test_live_mission", "test_live_radio", "test_live_trust"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        mod = item.module.__name__.rsplit(".", 1)[-1]
+        if {"page", "chromium", "browser"} & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.browser)
+        elif mod in _HIL or "tugsim" in item.name or "fleet_zero_thrust" in item.name:
+            item.add_marker(pytest.mark.hil)
+        elif mod in _PROCESS or "serve" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.process)
+        else:
+            item.add_marker(pytest.mark.unit)
