@@ -1,0 +1,90 @@
+"""`python -m console.ctl` end to end against a real `tugswarm serve` process."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+from serverutil import REPO, TOKEN
+
+
+def ctl(s, *args, token=TOKEN, timeout=60):
+    env = {k: v for k, v in os.environ.items() if k != "TUGSWARM_TOKEN"}
+    env["PYTHONPATH"] = str(REPO)
+    if token is not None:
+        env["TUGSWARM_TOKEN"] = token
+    r = subprocess.run([sys.executable, "-m", "console.ctl", "--url", s.base, *args], env=env, cwd=s.tmp,
+                       capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    return r.returncode, r.stdout, r.stderr
+
+
+def test_ctl_end_to_end(serve):
+    s = serve()
+    s.wait_ready()
+    rc, out, err = ctl(s, "state")
+    assert rc == 0 and "mode hold" in out, err
+    # goal --wait: exit 0 on station
+    rc, out, err = ctl(s, "goal", "0.5", "-0.3", "0", "--wait", "--timeout", "40", "--station", "tow")
+    assert rc == 0, err
+    assert "on station" in out
+    st = s.client.get("/api/state").json()
+    assert abs(st["pose"][0] - 0.5) < 0.25 and abs(st["pose"][1] + 0.3) < 0.25
+    assert st["command"]["station"] == "api-tow"
+    # a refused goal: non-zero, the API's reason on one line of stderr
+    rc, out, err = ctl(s, "goal", "1e6", "0", "0", "--station", "tow")
+    assert rc == 1 and err.count("\n") == 1 and "422" in err and "outside the workspace" in err
+    # another station: refused with who is in command
+    rc, out, err = ctl(s, "goal", "1", "1", "0", "--station", "intruder")
+    assert rc == 1 and "api-tow is in command" in err
+    # e-stop from any station latches within one tick: the very next state read shows it
+    rc, out, err = ctl(s, "estop", "--station", "intruder")
+    assert rc == 0 and "E-STOP latched" in out
+    st = s.client.get("/api/state").json()
+    assert st["estop"] is True and st["mode"] == "estop" and all(t["thrust"] == 0.0 for t in st["tugs"])
+    rc, out, err = ctl(s, "goal", "1", "1", "0", "--station", "tow", "--wait")
+    assert rc == 1 and "e-stop latched: reset first" in err
+    rc, out, err = ctl(s, "estop", "--reset", "--station", "tow")
+    assert rc == 0 and "released" in out
+    # the other reads
+    rc, out, err = ctl(s, "tugs")
+    assert rc == 0 and len(out.strip().splitlines()) == 1 + len(st["tugs"])
+    rc, out, err = ctl(s, "recordings", "--json")
+    assert rc == 0 and any(r["recording_now"] for r in json.loads(out))
+    rc, out, err = ctl(s, "command", "take", "--station", "ops")
+    assert rc == 0 and "in command: api-ops" in out
+    rc, out, err = ctl(s, "watch", "--count", "3")
+    lines = out.strip().splitlines()
+    assert rc == 0 and len(lines) == 3 and all("mode hold" in ln and "cmd api-ops" in ln for ln in lines)
+    rc, out, err = ctl(s, "arm", "--station", "ops")
+    assert rc == 1 and "live tugs" in err
+    rc, out, err = ctl(s, "hold", token=None)                     # no token: 401, said in one line
+    assert rc == 1 and "401" in err and "bearer" in err
+
+
+def test_ctl_goal_wait_ended_by_estop_and_unreachable(serve, tmp_path):
+    s = serve()
+    s.wait_ready()
+    env = {k: v for k, v in os.environ.items() if k != "TUGSWARM_TOKEN"} | {"PYTHONPATH": str(REPO),
+                                                                           "TUGSWARM_TOKEN": TOKEN}
+    p = subprocess.Popen([sys.executable, "-m", "console.ctl", "--url", s.base, "goal", "20", "0", "0", "--wait"],
+                         env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
+    try:
+        import time
+        t0 = time.monotonic()
+        while s.client.get("/api/state").json()["mode"] != "track":
+            assert time.monotonic() - t0 < 20 and p.poll() is None
+            time.sleep(0.05)
+        assert s.client.post("/api/estop").status_code == 200
+        out, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 4 and "e-stopped" in err and "E-STOP from api" in err
+    rc, out, err = ctl(s, "goal", "1", "1", "0", "--timeout", "1", "--wait", "--url", "http://127.0.0.1:9")
+    assert rc == 3 and "cannot reach the console" in err
+    tf = tmp_path / "tok"
+    tf.write_text("short")
+    rc, out, err = ctl(s, "hold", "--token-file", str(tf), token=None)
+    assert rc == 2 and "at least 8 characters" in err
