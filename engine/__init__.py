@@ -12,11 +12,28 @@ from .allocation import ALLOCATORS, AllocationError, Allocator, allocate, make_a
 from .autopilot import Autopilot, ClosureLost, Tick
 from .controller import AdaptiveController, feedforward_wrench
 from .estimation import PoseSensor, VelocityEstimator
-from .grasp import (AttainableSet, CapabilityCurve, ConsequenceAnalysis, capability_curve, closure_margin,
-                    consequence_analysis, force_closure, wrench_bound)
+from .grasp import (
+    AttainableSet,
+    CapabilityCurve,
+    ConsequenceAnalysis,
+    capability_curve,
+    closure_margin,
+    consequence_analysis,
+    force_closure,
+    wrench_bound,
+)
 from .hull import PAPER_LAYOUT, Hull, Layout, effectiveness_matrix
-from .placement import (LayoutQuality, Perimeter, Placement, PlacementError, RegraspPlan, design_wrenches,
-                        layout_quality, place, plan_regrasp)
+from .placement import (
+    LayoutQuality,
+    Perimeter,
+    Placement,
+    PlacementError,
+    RegraspPlan,
+    design_wrenches,
+    layout_quality,
+    place,
+    plan_regrasp,
+)
 from .scenario import Scenario, ScenarioError, list_scenarios, load_scenario, parse_scenario
 from .sim import Simulation, build_autopilot
 from .trajectory import Plan, Trajectory, Trapezoid, Unreachable, plan_trajectory

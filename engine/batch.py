@@ -223,7 +223,7 @@ class BatchSimulation:
         self.est = np.array([s.velocity == "estimated" for s in sens])
         self._any_est = bool(self.est.any())
         self._est_a = np.array([dt / (s.filter_tau + dt) for s in sens])
-        self._prev = None
+        self._prev: np.ndarray | None = None
         self._vw = (np.zeros(R), np.zeros(R), np.zeros(R))
         # Allocation: tugs-major (N, R).
         Bs = np.array([r.B for r in runs])  # (R, 3, N)
@@ -236,7 +236,11 @@ class BatchSimulation:
         self._com = np.flatnonzero(~self._lsq)
         self._alloc = BatchedDualNewton(np.array(self.B), self.h, np.array([r.eps for r in runs]), self.max_iter)
         if self._com.size:
-            coms = [runs[j].commutation for j in self._com]
+            coms = []
+            for i in self._com.tolist():
+                c = runs[i].commutation
+                assert c is not None  # set for every run whose method is "commutation", which _com lists
+                coms.append(c)
             self._P_inv = np.array([c.pair_inverse for c in coms])  # (C, 3, 3)
             self._pos = np.array([c.positive for c in coms]).T  # (3, C)
             self._neg = np.array([c.negative for c in coms]).T
@@ -264,7 +268,7 @@ class BatchSimulation:
 
     # Faults -------------------------------------------------------------------------------------------------
     def _apply_faults(self, t: float) -> None:
-        for j in np.flatnonzero(self._next_fault <= t + 1e-12):
+        for j in np.flatnonzero(self._next_fault <= t + 1e-12).tolist():
             r = self.runs[j]
             while self._fault_i[j] < len(r.faults) and r.faults[self._fault_i[j]][0] <= t + 1e-12:
                 self.mask[r.faults[self._fault_i[j]][1], j] = False
@@ -412,7 +416,7 @@ class BatchSimulation:
             raise RuntimeError("run_log: the batch was not recorded (record=True)")
         j = self.index.index(i)
         n = int(self.steps[j]) + 1
-        out = {k: np.ascontiguousarray(v[:n, :, j]) for k, v in self.log.items()}
+        out: dict[str, np.ndarray] = {k: np.ascontiguousarray(v[:n, :, j]) for k, v in self.log.items()}
         out["t"] = np.arange(n) * self.dt
         return out
 
@@ -432,7 +436,7 @@ def simulate_batch(scenarios, *, allocator: str | None = None, criteria: Success
     out: list = [None] * len(scs)
     total = sum(max(int(round(scs[i].mission.duration * key[0])) for i in ix) + 1 for key, ix in groups.items())
     done = 0
-    for key, ix in groups.items():
+    for ix in groups.values():
         b = BatchSimulation([scs[i] for i in ix], allocator=allocator, criteria=criteria)
         res = b.run(on_block=None if on_block is None else (lambda k, n, _d=done: on_block(_d + k, total)))
         done += b.max_steps + 1

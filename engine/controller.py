@@ -66,6 +66,10 @@ class ControllerOutput:
 class AdaptiveController:
     """Eq (14)-(15) (`control_law`, `adaptation_law`) on floats: it runs once per tick in the loop's hot path."""
 
+    kp: float
+    kr: float
+    gamma: tuple[float, ...]
+
     def __init__(self, mass, kp: float, kr: float, drag_initial, drag_max, gamma=(1.0, 1.0, 1.0)) -> None:
         self.mass = _vec("controller.mass", mass, 3, positive=True)
         self.set_gains(kp=kp, kr=kr, gamma=gamma)

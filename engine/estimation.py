@@ -112,4 +112,5 @@ class VelocityEstimator:
 
     @property
     def world_velocity(self) -> tuple[float, float, float]:
-        return tuple(self._vw)
+        vx, vy, vpsi = self._vw
+        return (vx, vy, vpsi)

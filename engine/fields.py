@@ -37,7 +37,8 @@ class FieldReader:
     def __init__(self, data, path: str, where: str, error: type[Exception] = ValueError) -> None:
         if not isinstance(data, dict):
             raise error(f"{where}: {path or 'file'}: expected a table")
-        self.data, self.path, self.where, self.error, self.used = data, path, where, error, set()
+        self.data, self.path, self.where, self.error = data, path, where, error
+        self.used: set = set()
 
     def name(self, key) -> str:
         return f"{self.path}.{key}" if self.path else str(key)

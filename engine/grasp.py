@@ -255,28 +255,27 @@ class AttainableSet:
         for x in (B, u, active, self._nin, h, h1, q, qm, comp):
             x.flags.writeable = False
 
-    def _physical(self) -> None:
-        # n_s . (S w) <= h_s  <=>  (S n_s) . w <= h_s, with S = diag(1, 1, 1/L).
-        ns = np.vstack((self._nin, self._comp.T, -self._comp.T)) * self._s
-        hs = np.concatenate((self._hin, np.zeros(2 * self._comp.shape[1])))
-        k = np.sqrt(np.einsum("ij,ij->i", ns, ns))
-        self._normals, self._offsets = ns / k[:, None], hs / k
-        self._normals.flags.writeable = False
-        self._offsets.flags.writeable = False
+    def _physical(self) -> tuple[np.ndarray, np.ndarray]:
+        """(normals, offsets), computed on first use."""
+        if self._normals is None or self._offsets is None:
+            # n_s . (S w) <= h_s  <=>  (S n_s) . w <= h_s, with S = diag(1, 1, 1/L).
+            ns = np.vstack((self._nin, self._comp.T, -self._comp.T)) * self._s
+            hs = np.concatenate((self._hin, np.zeros(2 * self._comp.shape[1])))
+            k = np.sqrt(np.einsum("ij,ij->i", ns, ns))
+            self._normals, self._offsets = ns / k[:, None], hs / k
+            self._normals.flags.writeable = False
+            self._offsets.flags.writeable = False
+        return self._normals, self._offsets
 
     @property
     def normals(self) -> np.ndarray:
         """Unit facet normals (K, 3) in physical coordinates (a superset of the facets; duplicates possible)."""
-        if self._normals is None:
-            self._physical()
-        return self._normals
+        return self._physical()[0]
 
     @property
     def offsets(self) -> np.ndarray:
         """Support values h(n) (K,) of `normals`: n . w <= h for every attainable w (units of n . w)."""
-        if self._offsets is None:
-            self._physical()
-        return self._offsets
+        return self._physical()[1]
 
     def support(self, d):
         """h(d) = sum_i u_max_i max(0, d . b_i) for a direction (3,) -> float, or directions (k, 3) -> (k,)."""

@@ -135,7 +135,8 @@ class Hull:
 
     def size(self) -> tuple[float, float]:
         """Extent (m) along body x and y."""
-        return tuple(float(a) for a in np.ptp(self.vertices, axis=0))
+        dx, dy = np.ptp(self.vertices, axis=0)
+        return float(dx), float(dy)
 
 
 @dataclass(frozen=True)

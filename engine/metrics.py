@@ -268,7 +268,10 @@ def series_metrics(dt: float, pose, pose_desired, wrench_command, wrench_allocat
     (regulating) or ... (unknown)."""
     thrust = np.asarray(thrust, dtype=float)
     K, N = thrust.shape
-    col = lambda a, n=3: np.asarray(a, dtype=float).reshape(K, n, 1)
+
+    def col(a, n: int = 3) -> np.ndarray:
+        return np.asarray(a, dtype=float).reshape(K, n, 1)
+
     acc = MetricsAccumulator(N, 1, np.asarray(u_max, dtype=float).reshape(N, 1),
                              np.asarray(goal, dtype=float).reshape(3, 1), criteria)
     acc.add(0, col(pose), col(pose_desired), col(wrench_command), col(wrench_allocated), col(thrust, N),

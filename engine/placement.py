@@ -486,7 +486,7 @@ class _Search:
                 S.append(np.full(cand.size, x))
                 A.append(cand)
             # the vertices within reach, with their fans
-            for kv, sv in enumerate(self.per.start):
+            for sv in self.per.start:
                 if self.per.arc_distance(sv, si) <= h:
                     lo, hi = self.per.allowed(sv, self.cone)
                     cand = np.clip(ai + np.linspace(-dth, dth, 5), lo, hi)
@@ -590,7 +590,7 @@ def place(hull: Hull, u_max, *, cone_deg: float = 0.0, spacing: float | None = N
     total = n_starts + len(inits)
     taus = [c * float(np.mean(u)) for c in soften]
 
-    def descend(s, a, cands, schedule):
+    def descend(s, a, cands: tuple[np.ndarray, np.ndarray], schedule):
         for tau in schedule:
             s, a, best = srch.ascend(s, a, *cands, rng=rng, tau=tau)
         s, a, best = srch.ascend(s, a, *cands, rng=rng)
@@ -771,6 +771,8 @@ def plan_regrasp(hull: Hull, layout: Layout, available, *, t0: float = 0.0, spee
         key = (round(cost, 9), -val)
         if chosen is None or key < chosen[0]:
             chosen = (key, val, s1, a1, tgt_of, d, lsa)
+    if chosen is None:  # every optimum's order-preserving matching mixes tugs of different thrust limits
+        raise PlacementError("re-grasp: no new layout keeps each tug's thrust limit and the tugs' order on the hull")
     _, val, s1, a1, tgt_of, d, lsa = chosen
     d = np.where(np.abs(d) < 1e-9, 0.0, d)
     pts = per.point(s1[tgt_of])

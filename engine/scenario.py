@@ -119,7 +119,7 @@ class Scenario:
 class _Table(FieldReader):
     """A scenario table: FieldReader raising ScenarioError."""
 
-    def __init__(self, data, path: str, where: str, error: type[Exception] = None) -> None:
+    def __init__(self, data, path: str, where: str, error: type[Exception] | None = None) -> None:
         super().__init__(data, path, where, ScenarioError)
 
     _name = FieldReader.name

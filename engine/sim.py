@@ -15,9 +15,10 @@ from .autopilot import Autopilot
 from .controller import AdaptiveController
 from .estimation import PoseSensor, VelocityEstimator
 from .grasp import AttainableSet
+from .hull import Layout
 from .metrics import add_deprecated_aliases, series_metrics
 from .placement import PlacementError, RegraspPlan, plan_regrasp
-from .scenario import Scenario
+from .scenario import RegraspConfig, Scenario
 from .trajectory import Trajectory, Unreachable
 from .vessel import wrap_angle
 
@@ -50,7 +51,9 @@ class SimLog:
 
     @classmethod
     def allocate(cls, k: int, n_tugs: int) -> "SimLog":
-        z3 = lambda: np.zeros((k, 3))
+        def z3() -> np.ndarray:
+            return np.zeros((k, 3))
+
         return cls(np.zeros(k), z3(), z3(), z3(), z3(), z3(), z3(), np.zeros((k, n_tugs)), z3(),
                    np.ones((k, n_tugs), dtype=bool))
 
@@ -110,7 +113,7 @@ class Simulation:
         self._faults = sorted(sc.faults, key=lambda f: f.at_s)
         self._saturated = np.zeros(sc.layout.n, dtype=bool)
         self._lost = np.zeros(sc.layout.n, dtype=bool)
-        self.layouts: list[tuple[int, object]] = [(0, sc.layout)]  # (first tick, layout) segments
+        self.layouts: list[tuple[int, Layout]] = [(0, sc.layout)]  # (first tick, layout) segments
         self.regrasps: list[RegraspPlan] = []  # every re-grasp planned, in order
         self.regrasp_done: list[float] = []    # when each finished (s)
         self._regrasp: RegraspPlan | None = None
@@ -135,9 +138,9 @@ class Simulation:
             if not ap.closure:
                 self.events.append(Event(t, "closure", 4, "force closure lost: some wrenches cannot be produced"))
                 if self.scenario.regrasp is not None:
-                    self._start_regrasp(t, pose)
+                    self._start_regrasp(t, pose, self.scenario.regrasp)
         if self._regrasp is not None:
-            self._advance_regrasp(t, pose)
+            self._advance_regrasp(t, pose, self._regrasp)
         meas = self.sensor.measure(pose)
         tick = ap.tick(t, meas, None if ap.estimator is not None else nu)
         L = self.log
@@ -162,9 +165,10 @@ class Simulation:
         self.k = k + 1
 
     # Re-grasp ------------------------------------------------------------------------------------------
-    def _start_regrasp(self, t: float, pose) -> None:
-        """Plan new stations for the surviving tugs; hold the barge where it is with what closure remains."""
-        ap, rc, sc = self.autopilot, self.scenario.regrasp, self.scenario
+    def _start_regrasp(self, t: float, pose, rc: RegraspConfig) -> None:
+        """Plan new stations for the surviving tugs (re-grasp settings rc); hold the barge where it is with what
+        closure remains."""
+        ap, sc = self.autopilot, self.scenario
         if self._regrasp is not None:  # a loss during a re-grasp: every tug stops where it is, then replan
             rg = self._regrasp
             s = rg.s_at(t)
@@ -196,8 +200,9 @@ class Simulation:
             f"{plan.duration:.1f} s at {plan.speed:g} m/s); capability {plan.capability_before:.1f} N -> "
             f"{plan.capability_after:.1f} N; holding with what closure remains")))
 
-    def _advance_regrasp(self, t: float, pose) -> None:
-        ap, rg = self.autopilot, self._regrasp
+    def _advance_regrasp(self, t: float, pose, rg: RegraspPlan) -> None:
+        """Advance the re-grasp in progress, rg (self._regrasp)."""
+        ap = self.autopilot
         arrived = ~rg.moving(t)
         new = arrived & ~self._rg_arrived
         if new.any():

@@ -123,7 +123,8 @@ def synchronized_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tr
     pf = [float(goal[0]), float(goal[1]), p0[2] + wrap_angle(float(goal[2]) - p0[2])]
     own = [Trapezoid(p0[i], pf[i], float(vmax[i]), float(amax[i])) for i in range(3)]
     T = max(ax.tf for ax in own)
-    return tuple(Trapezoid.timed(p0[i], pf[i], float(amax[i]), T) if own[i].tf < T else own[i] for i in range(3))
+    x, y, p = (Trapezoid.timed(p0[i], pf[i], float(amax[i]), T) if own[i].tf < T else own[i] for i in range(3))
+    return x, y, p
 
 
 def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
@@ -131,7 +132,8 @@ def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tra
     its own profile ends. The heading goes the short way round."""
     p0 = [float(a) for a in start]
     pf = [float(goal[0]), float(goal[1]), p0[2] + wrap_angle(float(goal[2]) - p0[2])]
-    return tuple(Trapezoid(p0[i], pf[i], float(vmax[i]), float(amax[i])) for i in range(3))
+    x, y, p = (Trapezoid(p0[i], pf[i], float(vmax[i]), float(amax[i])) for i in range(3))
+    return x, y, p
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,8 @@ class Trajectory:
 
     @classmethod
     def hold(cls, pose, t0: float = 0.0) -> "Trajectory":
-        p = tuple(float(a) for a in pose)
+        x, y, psi = (float(a) for a in pose)
+        p = (x, y, psi)
         return cls(t0, p, p, None)
 
     @property
@@ -172,7 +175,8 @@ class Trajectory:
             k = t.size
             return np.tile(self.goal, (k, 1)), np.zeros((k, 3)), np.zeros((k, 3))
         cols = [ax.sample_array(t - self.t0) for ax in self.axes]
-        return tuple(np.column_stack([c[j] for c in cols]) for j in range(3))
+        P, dP, ddP = (np.column_stack([c[j] for c in cols]) for j in range(3))
+        return P, dP, ddP
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -24,8 +25,11 @@ from .ops import SCALAR, Ops, wrap_angle
 
 __all__ = ["Vessel", "rotation", "wrap_angle", "vessel_rates", "rk4_step"]
 
+State = tuple[Any, Any, Any, Any, Any, Any]
+"""Six components (x, y, psi, u, v, r): floats, or ndarrays of runs."""
 
-def vessel_rates(x, y, psi, u, v, r, tx, ty, tn, k, ops: Ops = SCALAR) -> tuple:
+
+def vessel_rates(x, y, psi, u, v, r, tx, ty, tn, k, ops: Ops = SCALAR) -> State:
     """Eq (1)-(3): (dx, dy, dpsi, du, dv, dr) for the state, the body wrench tau = (tx, ty, tn) and the
     parameters k = (m0, m1, m2, d0, d1, d2, cx, cy, wx, wy, wn, has_current, has_wind) (mass, drag, world
     current, world wind force and moment; the flags False when those are exactly zero, which skips adding exact
@@ -54,18 +58,19 @@ def vessel_rates(x, y, psi, u, v, r, tx, ty, tn, k, ops: Ops = SCALAR) -> tuple:
     )
 
 
-def rk4_step(state, tau, dt: float, k, ops: Ops = SCALAR) -> tuple:
+def rk4_step(state: State | np.ndarray, tau, dt: float, k, ops: Ops = SCALAR) -> State:
     """One classical RK4 step of `vessel_rates` with tau held (zero-order hold): state and tau are sequences of
     6 and 3 components (floats, or ndarrays of runs), returns the new 6 components as a tuple."""
     f = vessel_rates
     tx, ty, tn = tau
     h = 0.5 * dt
-    k1 = f(*state, tx, ty, tn, k, ops)
-    s2 = tuple(a + h * b for a, b in zip(state, k1))
+    x, y, psi, u, v, r = state
+    k1 = f(x, y, psi, u, v, r, tx, ty, tn, k, ops)
+    s2: State = tuple(a + h * b for a, b in zip(state, k1))
     k2 = f(*s2, tx, ty, tn, k, ops)
-    s3 = tuple(a + h * b for a, b in zip(state, k2))
+    s3: State = tuple(a + h * b for a, b in zip(state, k2))
     k3 = f(*s3, tx, ty, tn, k, ops)
-    s4 = tuple(a + dt * b for a, b in zip(state, k3))
+    s4: State = tuple(a + dt * b for a, b in zip(state, k3))
     k4 = f(*s4, tx, ty, tn, k, ops)
     w = dt / 6.0
     return tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4))
@@ -121,7 +126,10 @@ class Vessel:
 
     def dynamics(self, pose, nu, tau) -> tuple[np.ndarray, np.ndarray]:
         """(dP/dt, dnu/dt) for pose [x, y, psi], body velocity nu and body wrench tau = [Fx, Fy, Mz]."""
-        d = vessel_rates(*map(float, pose), *map(float, nu), *map(float, tau), self._k)
+        x, y, psi = map(float, pose)
+        u, v, r = map(float, nu)
+        tx, ty, tn = map(float, tau)
+        d = vessel_rates(x, y, psi, u, v, r, tx, ty, tn, self._k)
         return np.array(d[:3]), np.array(d[3:])
 
     def step(self, pose, nu, tau, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -12,7 +12,6 @@ import threading
 from collections import OrderedDict
 
 import numpy as np
-
 from numpy.typing import ArrayLike
 
 from .base import AllocationError, Allocator, FloatArray, check_geometry, check_mask, check_wrench
@@ -88,14 +87,14 @@ def allocate(B: ArrayLike, wrench: ArrayLike, u_max: float | ArrayLike, mask: Ar
         alloc._B, alloc._u_max = Bf, um
         alloc._setup()
         hit = (alloc, threading.Lock())
-        with _cache_lock:
-            _cache[key] = hit
-            while len(_cache) > _CACHE_SIZE:
-                _cache.popitem(last=False)
+        if key is not None:  # always, for the float64 copies check_geometry returns
+            with _cache_lock:
+                _cache[key] = hit
+                while len(_cache) > _CACHE_SIZE:
+                    _cache.popitem(last=False)
     alloc, lock = hit
     w = check_wrench(wrench, "wrench")
     m = None if mask is None else check_mask(mask, alloc.n)
-    alloc, lock = hit
     with lock:  # allocators keep warm-start state: one caller at a time per geometry
         return alloc.solve_checked(w, m)
 

@@ -36,7 +36,8 @@ class _DaqpQP:
         self.sense = np.concatenate([np.zeros(n), np.full(3, _EQUALITY)]).astype(np.int32)
         self.model: daqp.Model | None = None
 
-    def _build(self) -> bool:
+    def _build(self) -> daqp.Model | None:
+        """Set up a new workspace (also kept in self.model); None if DAQP refuses the problem."""
         model = daqp.Model()
         # Automatic proximal regularization would pick some other optimum; H is definite.
         # primal_tol is absolute: the bound violation that clipping later turns into
@@ -44,18 +45,19 @@ class _DaqpQP:
         model.settings = {"eps_prox": 0.0, "primal_tol": 1e-12 * max(1.0, float(self.h.max(initial=0.0)))}
         ok = model.setup(self.H, self.f, self.A, self.bu, self.bl, self.sense)[0] >= 0
         self.model = model if ok else None
-        return ok
+        return self.model
 
     def solve(self, w: FloatArray) -> FloatArray:
         """Return u (n,) for wrench w; falls back to (regularized) bvls if DAQP fails."""
         self.bu[-3:] = w
         self.bl[-3:] = w
-        if self.model is None:
-            ok = self._build()
-        else:
-            ok = self.model.update(bupper=self.bu, blower=self.bl) >= 0
-        if ok:
-            x, _, exitflag, _ = self.model.solve()
+        model = self.model
+        if model is None:
+            model = self._build()
+        elif model.update(bupper=self.bu, blower=self.bl) < 0:
+            model = None
+        if model is not None:
+            x, _, exitflag, _ = model.solve()
             if exitflag >= 1:
                 return x[: self.n]
         # A failed workspace may hold a bad active set: rebuild it on the next call.

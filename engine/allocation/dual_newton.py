@@ -332,40 +332,47 @@ class _FactorCache:
     computation would give, so caching changes no result."""
 
     def __init__(self) -> None:
-        self.free = self.up = self.L = self.buh = None
+        self.free: np.ndarray | None = None
+        self.up: np.ndarray | None = None
+        self.L: np.ndarray | None = None
+        self.buh: np.ndarray | None = None
         self.dirty: np.ndarray | None = None
         self.geo: dict | None = None
         self.geo_ok: np.ndarray | None = None
 
     def get(self, B, h, eps, free, up):
-        if self.L is None:
+        cL, cbuh, cfree, cup, dirty, geo_ok = self.L, self.buh, self.free, self.up, self.dirty, self.geo_ok
+        if cL is None or cbuh is None or cfree is None or cup is None or dirty is None or geo_ok is None:
+            # first call (all of them are set together)
             self.L, self.buh = _factor(B, h, eps, free, up)
             self.free, self.up = free, up
             self.dirty = np.zeros(free.shape[1], dtype=bool)
             self.geo_ok = np.zeros(free.shape[1], dtype=bool)
             return self.L, self.buh
-        ch = (free != self.free).any(axis=0) | (up != self.up).any(axis=0) | self.dirty
+        ch = (free != cfree).any(axis=0) | (up != cup).any(axis=0) | dirty
         if ch.any():
             j = np.flatnonzero(ch)
             L, buh = _factor([b[:, j] for b in B], h[:, j], eps[j], free[:, j], up[:, j])
-            self.L[:, j], self.buh[:, j] = L, buh
-            self.free[:, j], self.up[:, j] = free[:, j], up[:, j]
-            self.dirty[j] = False
-            self.geo_ok[j] = False
-        return self.L, self.buh
+            cL[:, j], cbuh[:, j] = L, buh
+            cfree[:, j], cup[:, j] = free[:, j], up[:, j]
+            dirty[j] = False
+            geo_ok[j] = False
+        return cL, cbuh
 
     def face(self, B, free, eps, cols):
         """_face_geometry for the runs `cols` (classes as of the last `get`)."""
         N, R = free.shape
+        geo_ok = self.geo_ok
+        assert geo_ok is not None, "_FactorCache.face before get"
         if self.geo is None:
             self.geo = {"kind": np.zeros(R, dtype=np.int8), "e1": np.zeros((3, R)), "e2": np.zeros((3, R)),
                         "a": np.zeros((N, R)), "c": np.zeros((N, R)), "g": np.zeros((4, R))}
-        need = cols[~self.geo_ok[cols]]
+        need = cols[~geo_ok[cols]]
         if need.size:
             g = _face_geometry([b[:, need] for b in B], free[:, need], eps[need])
             for k in _GEO:
                 self.geo[k][..., need] = g[k]
-            self.geo_ok[need] = True
+            geo_ok[need] = True
         return {k: self.geo[k][..., cols] for k in _GEO}
 
 
