@@ -24,8 +24,7 @@ from typing import Any, AsyncIterator, Iterator
 
 import httpx
 
-from .api_models import (ArmResult, CommandInfo, EStopResult, HoldResult, Plan, RecordingInfo, SessionInfo, State,
-                         Tug)
+from .api_models import ArmResult, CommandInfo, EStopResult, HoldResult, Plan, RecordingInfo, SessionInfo, State, Tug
 
 __all__ = ["Console", "AsyncConsole", "ConsoleError", "DEFAULT_URL", "resolve_client_token", "OnStation",
            "STATION_HEADER"]

@@ -35,9 +35,23 @@ import threading
 from typing import Any
 
 from .auth import is_loopback
-from .recording import (CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA,
-                        TOPIC_CONFIG, TOPIC_CONTROL, TOPIC_EVENTS, TOPIC_SCENE, TOPIC_TF, control_message,
-                        encode_json, log_message, scene_update, tf_message)
+from .recording import (
+    CONFIG_SCHEMA,
+    CONTROL_SCHEMA,
+    FRAME_TRANSFORM_SCHEMA,
+    LOG_SCHEMA,
+    SCENE_UPDATE_SCHEMA,
+    TOPIC_CONFIG,
+    TOPIC_CONTROL,
+    TOPIC_EVENTS,
+    TOPIC_SCENE,
+    TOPIC_TF,
+    control_message,
+    encode_json,
+    log_message,
+    scene_update,
+    tf_message,
+)
 
 __all__ = ["FoxgloveLive", "LiveSink", "TeeRecorder", "FoxgloveError", "DEFAULT_PORT", "SUBPROTOCOL"]
 

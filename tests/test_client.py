@@ -8,10 +8,10 @@ import threading
 import time
 
 import pytest
+from serverutil import TOKEN, running_console
 
 from console.api_models import ROUTE_MODELS, State, Tug
 from console.client import AsyncConsole, Console, ConsoleError
-from serverutil import TOKEN, running_console
 
 
 @pytest.fixture

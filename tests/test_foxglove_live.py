@@ -9,12 +9,11 @@ import time
 
 import jsonschema_rs
 import pytest
-
-from console.foxglove_live import FoxgloveError, FoxgloveLive
-from console.recording import (CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA,
-                               SCENE_UPDATE_SCHEMA)
 from foxgloveclient import FoxgloveClient
 from serverutil import running_console
+
+from console.foxglove_live import FoxgloveError, FoxgloveLive
+from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
 
 SCHEMAS = {"/control": CONTROL_SCHEMA, "/tf": FRAME_TRANSFORM_SCHEMA, "/events": LOG_SCHEMA,
            "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA}
@@ -60,7 +59,7 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
     assert abs(n_ctl - n_tf) <= 2
     for topic, msgs in got.items():
         v = jsonschema_rs.validator_for(SCHEMAS[topic])
-        for ns, data, _ in msgs:
+        for _ns, data, _ in msgs:
             assert v.is_valid(json.loads(data)), (topic, data[:200])
     ctl = [json.loads(d) for _, d, _ in got["/control"]]
     ts = [m["t"] for m in ctl]
