@@ -177,6 +177,16 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     async def tugs() -> list[dict]:
         return [t.as_dict() for t in loop.snapshot.tugs]
 
+    @app.get("/api/tugs/{tug_id}", dependencies=[Depends(read_token)],
+             summary="One tug by its id (simulated: 1..N in the scenario's order; live: its MAVLink system id)")
+    async def tug(tug_id: int) -> dict:
+        s = loop.snapshot
+        for t in s.tugs:
+            if t.id == tug_id:
+                return t.as_dict()
+        raise Refused(404, f"no tug with id {tug_id} (the tugs: "
+                           f"{', '.join(f'{t.id} ({t.name})' for t in s.tugs) or 'none'})")
+
     @app.get("/api/capability", dependencies=[Depends(read_token)],
              summary="Capability curves of the current layout: intact and each single-tug loss")
     async def capability() -> dict:
@@ -188,6 +198,9 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         ca = await asyncio.to_thread(consequence_analysis, B, u, mask)
         d = ca.as_dict()
         d["tug_ids"] = [t.id for t in s.tugs]
+        d["tug_names"] = [t.name for t in s.tugs]
+        # `losses` is keyed by layout position (kept for old clients); `losses_by_id` by the tugs' ids.
+        d["losses_by_id"] = {str(s.tugs[int(k)].id): v for k, v in d["losses"].items()}
         if ca.worst is not None:
             d["worst_tug_id"] = s.tugs[ca.worst].id
         return d

@@ -92,6 +92,7 @@ class TugState:
     last_ack: str | None = None
     heartbeat_age_s: float | None = None
     accepted: bool = True            # False after a loss until the operator accepts the tug back
+    name: str = ""                   # shown beside the id: the fleet file's name, `tug-<id>` for simulated tugs
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -159,11 +160,32 @@ class Snapshot:
 
 @dataclass
 class _Tug:
-    id: int
+    id: int                      # the tug's one identity (see ControlLoop._init_state); never its index
     point: tuple[float, float]
     alpha: float
     u_max: float
     enabled: bool = True
+    name: str = ""
+
+    @property
+    def who(self) -> str:
+        """The id with the name beside it, as events and refusals show a tug: "2 (tug-2)"."""
+        return f"{self.id} ({self.name})" if self.name else str(self.id)
+
+
+def _ids_text(tugs) -> str:
+    """ "2 (tug-2), 5 (tug-5)": ids with names, for events, alarms and refusals."""
+    return ", ".join(t.who for t in tugs)
+
+
+def _identities(plant, n: int) -> list[tuple[int, str]]:
+    """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
+    from .plant import sim_identities
+    fn = getattr(plant, "tug_identities", None)
+    ids = list(fn(n)) if fn is not None else []
+    if len(ids) != n or len({int(i) for i, _ in ids}) != n:
+        ids = sim_identities(n)
+    return [(int(i), str(name)) for i, name in ids]
 
 
 class ControlLoop:
@@ -258,9 +280,13 @@ class ControlLoop:
     def _init_state(self) -> None:
         sc = self.scenario
         L = sc.layout
-        self._tugs = [_Tug(i, (float(L.points[i, 0]), float(L.points[i, 1])), float(L.alpha[i]), float(L.u_max[i]))
-                      for i in range(L.n)]
-        self._next_id = L.n
+        # One identity per tug: the plant's (a live fleet: each tug's system id and name), else a stable 1-based id
+        # in the scenario's order named tug-<id>. Tugs added later get the next free id; ids are never reused
+        # within a run (a sim reset starts a new run, and a new recording, with the scenario's ids).
+        ids = _identities(self.plant, L.n)
+        self._tugs = [_Tug(ids[i][0], (float(L.points[i, 0]), float(L.points[i, 1])), float(L.alpha[i]),
+                           float(L.u_max[i]), True, ids[i][1]) for i in range(L.n)]
+        self._next_id = max([t.id for t in self._tugs], default=0) + 1
         self.autopilot: Autopilot = build_autopilot(sc, allocator=self.allocator_name, dt=self.dt)
         self.t = 0.0
         self.k = 0
@@ -354,8 +380,9 @@ class ControlLoop:
 
     def _record_scene(self) -> None:
         self._record("scene", self.t, self.scenario.hull.vertices.tolist(),
-                     [{"id": t.id, "x": t.point[0], "y": t.point[1], "alpha_deg": math.degrees(t.alpha),
-                       "u_max": t.u_max, "enabled": t.enabled} for t in self._tugs])
+                     [{"id": t.id, "name": t.name, "x": t.point[0], "y": t.point[1],
+                       "alpha_deg": math.degrees(t.alpha), "u_max": t.u_max, "enabled": t.enabled}
+                      for t in self._tugs])
 
     def _check_recording(self) -> None:
         """Once a tick: retry a stopped recording; about once a second, check the recording's folder (a deleted
@@ -549,7 +576,7 @@ class ControlLoop:
         for i, t in enumerate(self._tugs):
             if t.id == tug_id:
                 return i
-        raise Refused(404, f"no tug with id {tug_id}")
+        raise Refused(404, f"no tug with id {tug_id} (the tugs: {_ids_text(self._tugs) or 'none'})")
 
     def _commit_tugs(self, tugs, link, force: bool, what: str):
         """Install a new tug list if it keeps force closure (or if forced, raising the alarm)."""
@@ -592,15 +619,15 @@ class ControlLoop:
                       enabled=old.enabled if c.enabled is None else c.enabled)
         tugs = list(self._tugs)
         tugs[i] = new
-        return self._commit_tugs(tugs, self._link.copy(), c.force, f"tug {c.id} change ({c.source})")[i]
+        return self._commit_tugs(tugs, self._link.copy(), c.force, f"tug {old.who} change ({c.source})")[i]
 
     def _cmd_AddTug(self, c: AddTug):
         self._fixed_tugs("add")
         hull = self.scenario.hull
         point, th = self._resolve_point(c.theta, c.x, c.y, (0.0, 0.0))
         alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
-        t = _Tug(self._next_id, point, alpha, c.u_max, True)
-        res = self._commit_tugs(self._tugs + [t], np.append(self._link, True), c.force, f"tug {t.id} added ({c.source})")
+        t = _Tug(self._next_id, point, alpha, c.u_max, True, f"tug-{self._next_id}")
+        res = self._commit_tugs(self._tugs + [t], np.append(self._link, True), c.force, f"tug {t.who} added ({c.source})")
         self._next_id += 1
         return res[-1]
 
@@ -608,7 +635,7 @@ class ControlLoop:
         self._fixed_tugs("remove")
         i = self._tug_index(c.id)
         tugs = self._tugs[:i] + self._tugs[i + 1:]
-        self._commit_tugs(tugs, np.delete(self._link, i), c.force, f"tug {c.id} removed ({c.source})")
+        self._commit_tugs(tugs, np.delete(self._link, i), c.force, f"tug {self._tugs[i].who} removed ({c.source})")
         return {"removed": c.id}
 
     def _cmd_ResetSim(self, c: ResetSim):
@@ -836,11 +863,10 @@ class ControlLoop:
         back = np.flatnonzero(~self._link & link).tolist()
         self._link = link
         self.autopilot.set_mask(self._mask())
-        ids = [self._tugs[i].id for i in lost]
-        if ids:
-            self.event("fault", f"tug(s) {ids} lost: out of the allocation", 4)
+        if lost:
+            self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in lost)} lost: out of the allocation", 4)
         if back:
-            self.event("fault", f"tug(s) {[self._tugs[i].id for i in back]} back", 2)
+            self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in back)} back", 2)
 
     def _tug_public(self, i: int, u=None) -> TugState:
         t = self._tugs[i]
@@ -852,10 +878,10 @@ class ControlLoop:
             s = st[i]
             return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
                             bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
-                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]))
+                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]), t.name)
         link = "sim" if self.plant.kind == "sim" else ("OK" if self._link[i] else "LOST")
         return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
-                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail)
+                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name)
 
     def _make_snapshot(self, tick, u, meas=None) -> Snapshot:
         ap = self.autopilot
@@ -923,7 +949,8 @@ class ControlLoop:
         faults = []
         for i, s in enumerate(st):
             p = prev[i] if prev is not None else None
-            tid = self._tugs[i].id
+            tug = self._tugs[i]
+            tid = tug.id
             if p is None:
                 continue
             if p.link != s.link:
@@ -933,7 +960,7 @@ class ControlLoop:
                                        f"allocation, no commands", 4)
                     if self._accepted[i] and p.seen:
                         self._accepted[i] = False
-                        faults.append(tid)
+                        faults.append(tug)
                 elif p.link == "LOST" and not p.seen:
                     self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) heard: link {s.link}", 2)
                 elif p.link == "LOST":
@@ -947,7 +974,7 @@ class ControlLoop:
             if (p.armed and not s.armed and s.want_armed and s.link != "LOST" and p.link != "LOST"
                     and self._accepted[i]):
                 self._accepted[i] = False
-                faults.append(tid)
+                faults.append(tug)
                 self.event("fault", f"tug {tid} ({s.name}) disarmed itself: out of the allocation until accepted", 4)
         self._live_status = st
         up = np.asarray(meas.tug_available, dtype=bool) & self._accepted
@@ -980,7 +1007,7 @@ class ControlLoop:
         self._live_plant_alarms = tuple(getattr(meas, "alarms", ()))
 
     def _unavailable_tugs(self) -> str:
-        """Why tugs are out of the allocation, by cause: "tugs 2 (tug-3), 3 (tug-4) not armed; tug 4 (tug-5)
+        """Why tugs are out of the allocation, by cause: "tugs 3 (tug-3), 4 (tug-4) not armed; tug 5 (tug-5)
         link LOST" (ids as everywhere else, names beside them)."""
         groups: dict[str, list[str]] = {}
         for i, s in enumerate(self._live_status):
@@ -988,7 +1015,7 @@ class ControlLoop:
                 continue
             why = ("link LOST" if s.link == "LOST" else "not armed" if not s.armed else
                    "back, waiting for acceptance" if not self._accepted[i] else "disabled")
-            groups.setdefault(why, []).append(f"{self._tugs[i].id} ({s.name})")
+            groups.setdefault(why, []).append(self._tugs[i].who)
         parts = [f"tug{'s' if len(v) > 1 else ''} {', '.join(v)} {why}" for why, v in groups.items()]
         return "; ".join(parts) or "no tug is out of the allocation"
 
@@ -1002,7 +1029,7 @@ class ControlLoop:
             self.mode = "safe"
         what = ("all thrust zero" if self._safe_zero or not self.autopilot.mask.any() else
                 f"holding at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) with the remaining tugs")
-        self.event("safe", f"SAFE STATE: tug(s) {faults} lost and the remaining tugs have no force closure: {what}", 4)
+        self.event("safe", f"SAFE STATE: tug(s) {_ids_text(faults)} lost and the remaining tugs have no force closure: {what}", 4)
 
     def _live_alarms(self, tugs) -> list[str]:
         out = []
@@ -1012,18 +1039,20 @@ class ControlLoop:
                         "holding with the remaining tugs"))
         if self._blind:
             out.append("tracker: no fresh pose, thrust zero")
-        lost = [t.id for t in tugs if t.link == "LOST"]
+        def who(ts) -> str:   # "2 (tug-2), 5 (tug-5)": the ids, names beside them
+            return ", ".join(f"{t.id} ({t.name})" if t.name else str(t.id) for t in ts)
+        lost = [t for t in tugs if t.link == "LOST"]
         if lost:
-            out.append("tug(s) LOST: " + ", ".join(map(str, lost)))
-        stale = [t.id for t in tugs if t.link == "STALE"]
+            out.append("tug(s) LOST: " + who(lost))
+        stale = [t for t in tugs if t.link == "STALE"]
         if stale:
-            out.append("tug(s) STALE: " + ", ".join(map(str, stale)))
-        pend = [t.id for t in tugs if not t.accepted and t.link != "LOST"]
+            out.append("tug(s) STALE: " + who(stale))
+        pend = [t for t in tugs if not t.accepted and t.link != "LOST"]
         if pend:
-            out.append("tug(s) back, waiting for acceptance: " + ", ".join(map(str, pend)))
-        dis = [t.id for t in tugs if t.link != "LOST" and t.armed is False]
+            out.append("tug(s) back, waiting for acceptance: " + who(pend))
+        dis = [t for t in tugs if t.link != "LOST" and t.armed is False]
         if dis:
-            out.append("tug(s) disarmed: " + ", ".join(map(str, dis)))
+            out.append("tug(s) disarmed: " + who(dis))
         out.extend(self._live_plant_alarms)   # the plant's standing alarms (radios, unsigned links)
         return out
 
@@ -1052,7 +1081,7 @@ class ControlLoop:
         if fn is None:
             raise Refused(409, "arming is for live tugs (tugswarm serve --live FLEET.toml)")
         what = "arm" if arm else ("force disarm" if force else "disarm")
-        self.event("command", f"{what} {'all' if indices is None else [self._tugs[i].id for i in indices]} "
+        self.event("command", f"{what} {'all' if indices is None else 'tug(s) ' + _ids_text(self._tugs[i] for i in indices)} "
                               f"from {source}")
         return fn(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
 
@@ -1063,16 +1092,17 @@ class ControlLoop:
             raise Refused(409, "accepting a tug back is for live tugs (tugswarm serve --live FLEET.toml)")
         s = st[i]
         if s.link == "LOST":
-            raise Refused(409, f"tug {c.id} is LOST: it can be accepted once its link is back")
+            raise Refused(409, f"tug {self._tugs[i].who} is LOST: it can be accepted once its link is back")
+        name = self._tugs[i].name
         if self._accepted[i]:
-            return {"id": c.id, "accepted": True, "changed": False}
+            return {"id": c.id, "name": name, "accepted": True, "changed": False}
         self._accepted[i] = True
         self.event("accept", f"tug {c.id} ({s.name}) accepted back by {c.source}", 2)
         up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & self._accepted
         if not np.array_equal(up, self._link):
             self._link = up
             self.autopilot.set_mask(self._mask())
-        res = {"id": c.id, "accepted": True, "changed": True, "armed": bool(s.armed)}
+        res = {"id": c.id, "name": name, "accepted": True, "changed": True, "armed": bool(s.armed)}
         if s.armed or not s.want_armed:
             return res
         inner = self._arm(True, c.source, indices=[i])  # it rebooted disarmed: arm it again

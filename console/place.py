@@ -82,10 +82,11 @@ def _quality_line(label: str, q, value: float, objective: str, tolerate: int) ->
     obj = (f"capability {q.capability:.2f} N" if objective == "capability" else f"demand factor {q.demand:.3f}")
     out = [f"{label:7} {obj}" + (f", after the worst loss of {tolerate}: {value:.2f}" if tolerate else "")
            + f"   eq (6) {q.eq6:.2f}   closure {'yes' if q.closure else 'NO'}"]
+    # Tugs by their ids: 1..N in the layout's order (as the console numbers a scenario's tugs).
     loss = "  ".join(f"{i}:{'ok' if c else 'LOST'}({v:.1f})" for i, (c, v) in
-                     enumerate(zip(q.loss_closure, q.loss_capability)))
-    out.append(f"        after a single loss (closure, capability N): {loss}")
-    out.append(f"        worst tug {q.worst} (capability {min(q.loss_capability, default=0.0):.2f} N without it)"
+                     enumerate(zip(q.loss_closure, q.loss_capability), start=1))
+    out.append(f"        after losing tug (closure, capability N): {loss}")
+    out.append(f"        worst tug {'-' if q.worst is None else q.worst + 1} (capability {min(q.loss_capability, default=0.0):.2f} N without it)"
                + ("; tolerates any single loss" if q.redundant else "; some single loss breaks closure"))
     return out
 

@@ -12,7 +12,12 @@ import numpy as np
 
 from engine import PoseSensor, Scenario, wrap_angle
 
-__all__ = ["Plant", "Measurement", "SimPlant"]
+__all__ = ["Plant", "Measurement", "SimPlant", "sim_identities"]
+
+
+def sim_identities(n: int, start: int = 1) -> list[tuple[int, str]]:
+    """The identities of simulated tugs: ids start, start + 1, ... in the scenario's order, named `tug-<id>`."""
+    return [(i, f"tug-{i}") for i in range(start, start + n)]
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,12 @@ class Plant(ABC):
 
     def reset(self) -> None:  # pragma: no cover - optional
         pass
+
+    def tug_identities(self, n: int) -> list[tuple[int, str]]:
+        """(id, name) of each of the n tugs, in layout order: the one id a tug has everywhere (REST paths, state,
+        events, alarms, viewer, recording). Simulated tugs: 1..n in the scenario's order, `tug-<id>`; a live fleet
+        gives its own (MavlinkPlant: each tug's MAVLink system id and the fleet file's name)."""
+        return sim_identities(n)
 
     def set_layout(self, layout) -> None:
         """The tug layout changed (a simulator needs the new B to turn thrusts into a wrench)."""

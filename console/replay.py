@@ -10,7 +10,6 @@ POST /api/replay/{name}.
 from __future__ import annotations
 
 import bisect
-import json
 import math
 import threading
 import time
@@ -91,23 +90,8 @@ class ReplaySource:
             self.end_s = float(last)
 
     def _read_layouts(self) -> list[tuple[float, list[dict]]]:
-        out = []
-        for t, m in self.rec.messages(TOPIC_SCENE):
-            for e in m.get("entities", []):
-                for kv in e.get("metadata", []) or []:
-                    if kv.get("key") == "layout":
-                        try:
-                            out.append((t, json.loads(kv["value"])))
-                        except (ValueError, TypeError):
-                            pass
-        if not out:
-            tg = self.config.get("tugs") or {}
-            pts = tg.get("points") or []
-            um = tg.get("u_max") or [1.0] * len(pts)
-            out.append((0.0, [{"id": i, "x": p[0], "y": p[1], "alpha_deg": a, "u_max": u, "enabled": True}
-                              for i, (p, a, u) in enumerate(zip(pts, tg.get("alpha_deg") or [], um))]))
-        out.sort(key=lambda x: x[0])
-        return out
+        # Ids and names per column (a recording made before tug ids reads its layout indices as index + 1).
+        return self.rec.layouts()
 
     def layout_at(self, t: float) -> list[dict]:
         i = bisect.bisect_right([a for a, _ in self._layouts], t + 1e-9) - 1
@@ -145,10 +129,11 @@ class ReplaySource:
         for i, tg in enumerate(tugs_cfg):
             u = float(thrust[i]) if i < len(thrust) and thrust[i] is not None else 0.0
             u_max = float(tg.get("u_max") or max(thrust + [1.0]))
-            tugs.append(TugState(int(tg.get("id", i)), float(tg["x"]), float(tg["y"]),
+            tid = int(tg.get("id", i + 1))
+            tugs.append(TugState(tid, float(tg["x"]), float(tg["y"]),
                                  math.degrees(math.atan2(tg["y"], tg["x"])), float(tg["alpha_deg"]), u_max, u,
                                  bool(u >= u_max * (1 - 1e-9)), bool(tg.get("enabled", True)), "replay",
-                                 bool(avail[i])))
+                                 bool(avail[i]), name=str(tg.get("name") or f"tug-{tid}")))
         key = tuple((t_.x, t_.y, t_.alpha_deg, t_.available) for t_ in tugs)
         if key not in self._closure_cache:
             pts = np.array([[t_.x, t_.y] for t_ in tugs]).reshape(-1, 2)

@@ -497,7 +497,7 @@ class SceneView:
             self._set(k + ".boat", d["boat"], "color", COL_BOAT if ok else COL_GREY)
             # Live tugs: the label carries the link state and arming, so a lost or stale tug reads at a glance.
             link = getattr(t, "link", "sim")
-            text = f"T{t.id}"
+            text = _tug_text(t)
             if link not in ("sim", "replay"):
                 armed = getattr(t, "armed", None)
                 text += f" {link}" + ("" if armed is None else (" armed" if armed else " disarmed"))
@@ -729,6 +729,18 @@ class SceneView:
 _MISSING = object()
 
 
+def _tug_text(t) -> str:
+    """A tug's label in the 3D view: "T2" (its id), with its name beside it when that says more than tug-<id>."""
+    name = getattr(t, "name", "") or ""
+    return f"T{t.id}" if not name or name == f"tug-{t.id}" else f"T{t.id} {name}"
+
+
+def _tug_option(t) -> str:
+    """The tug's entry in the viewer's "Selected tug" dropdown: "2 (tug-2)" (the id first)."""
+    name = getattr(t, "name", "") or ""
+    return f"{t.id} ({name})" if name else str(t.id)
+
+
 def _connection(server, client_id: int):
     """The websockets `ServerConnection` of a viewer client, or None.
 
@@ -849,7 +861,7 @@ class ClientView:
             self.kp = gui.add_slider("kp", 0.0, max(20.0, 2 * kp), 0.01, kp)
             self.kr = gui.add_slider("kr", 0.0, max(10.0, 2 * kr), 0.01, kr)
         with gui.add_folder("Selected tug", order=27):
-            ids = [str(t.id) for t in snap.tugs] or ["-"]
+            ids = [_tug_option(t) for t in snap.tugs] or ["-"]
             self.tug_sel = gui.add_dropdown("tug", ids, initial_value=ids[0])
             a0 = snap.tugs[0].alpha_deg if snap.tugs else 0.0
             self.tug_alpha = gui.add_slider("push direction (deg)", -180.0, 180.0, 1.0,
@@ -947,13 +959,13 @@ class ClientView:
 
     def _selected_id(self) -> int | None:
         try:
-            return int(self.tug_sel.value)
-        except (TypeError, ValueError):
+            return int(str(self.tug_sel.value).split()[0])   # "2 (tug-2)": the id first
+        except (TypeError, ValueError, IndexError):
             return None
 
     def _sync_selected(self, force: bool = False) -> None:
         snap = self.loop.snapshot
-        ids = tuple(str(t.id) for t in snap.tugs) or ("-",)
+        ids = tuple(_tug_option(t) for t in snap.tugs) or ("-",)
         if ids != self._tug_ids:
             self._tug_ids = ids
             self.tug_sel.options = ids

@@ -135,6 +135,10 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             raise ServeError(str(e)) from None
     config = scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"} | (
         {} if live is None else {"mode": "serve-live", "fleet": live.name, "fleet_file": live.source})
+    if plant is not None and isinstance(config.get("tugs"), dict):   # the fleet's ids: which tug each column is
+        ids = plant.tug_identities(scenario.layout.n)
+        config["tugs"] = config["tugs"] | {"ids": [i for i, _ in ids], "names": [n for _, n in ids],
+                                           "system_ids": [t.system_id for t in live.tugs]}
 
     def new_recorder():
         # A fresh file each time: at start, after a sim reset, and when recording resumes after a failure.

@@ -20,7 +20,8 @@ One process stands in for the real fleet described by a FLEET.toml:
   * faults from the command line or the control endpoint (HTTP on loopback, JSON):
         GET  /state                      truth pose and velocity, per-tug state and counters
         GET  /latency[?reset=1]          setpoint latency (console send -> tug receipt) p50 / p99 / max
-        POST /tugs/SYSID/kill            the tug goes dark (thrust zero, socket closed)
+        POST /tugs/SYSID/kill            the tug goes dark (thrust zero, socket closed); SYSID is the tug's id,
+                                         the same as the console's (POST /api/tugs/SYSID/accept)
         POST /tugs/SYSID/restart         it boots again: disarmed, fresh replay window
         POST /tugs/SYSID/refuse_arm      {"on": true} answers arming with DENIED
         POST /faults                     {"drop": 0.2, "latency_ms": 30, "tugs": [SYSID, ...] or null (all)}
@@ -532,7 +533,7 @@ class TugSim:
                 if not shared:
                     self._unreg(t.ep)
                     t.ep.close()
-                self._log(f"tug {sid} killed")
+                self._log(f"tug {sid} ({t.spec.name}, system {sid}) killed")
             elif action == "restart" and not t.alive:
                 if t.ep.sock is None:
                     t.ep.open()
@@ -540,7 +541,7 @@ class TugSim:
                 t.boot()
                 t.alive = True
                 t.boot_pending = True  # said once the link has a peer again (a udpin endpoint must hear first)
-                self._log(f"tug {sid} restarted")
+                self._log(f"tug {sid} ({t.spec.name}, system {sid}) restarted")
         elif action == "freeze":
             self.frozen = True
             self._log("tracker frozen")
@@ -557,7 +558,7 @@ class TugSim:
         x, y, psi, u, v, r = self.state
         tugs = []
         for t in self.tugs:
-            tugs.append({"system_id": t.spec.system_id, "name": t.spec.name, "profile": t.spec.profile,
+            tugs.append({"id": t.spec.id, "system_id": t.spec.system_id, "name": t.spec.name, "profile": t.spec.profile,
                          "alive": t.alive, "armed": t.armed, "mode": t.mode, "command": t.command,
                          "thrust": t.thrust(time.monotonic()), "deadman": t.deadman, "refuse_arm": t.refuse_arm,
                          "drop": t.drop, "latency_ms": t.latency * 1e3, "counters": dict(t.counters),

@@ -59,17 +59,19 @@ def test_nan_goal_422(console):
 def test_closure_breaking_tug_edit_409_then_forced(console):
     svc, c, _ = console
     before = c.get("/api/tugs").json()
-    r = c.put("/api/tugs/2", json={"alpha_deg": 0.0})
+    # Ids are 1-based in the scenario's order: tug 3 is the third (contact at 90 deg, pushing -y).
+    r = c.put("/api/tugs/3", json={"alpha_deg": 0.0})
     assert r.status_code == 409 and "force closure" in r.json()["error"]
     assert c.get("/api/tugs").json() == [dict(t, thrust=t2["thrust"], saturated=t2["saturated"]) for t, t2 in
                                          zip(before, c.get("/api/tugs").json())]
-    r = c.delete("/api/tugs/0")
+    r = c.delete("/api/tugs/1")
     assert r.status_code == 409
-    r = c.put("/api/tugs/2", json={"alpha_deg": 0.0, "force": True})
+    r = c.put("/api/tugs/3", json={"alpha_deg": 0.0, "force": True})
     assert r.status_code == 200 and r.json()["alpha_deg"] == pytest.approx(0.0)
     s = wait_until(lambda: (st := c.get("/api/state").json())["closure"]["ok"] is False and st)
     assert "no force closure" in s["alarms"]
-    r = c.put("/api/tugs/2", json={"alpha_deg": 270.0})
+    assert r.json()["id"] == 3 and r.json()["name"] == "tug-3"
+    r = c.put("/api/tugs/3", json={"alpha_deg": 270.0})
     assert r.status_code == 200
     s = wait_until(lambda: (st := c.get("/api/state").json())["closure"]["ok"] and st)
     assert "no force closure" not in s["alarms"]
@@ -80,14 +82,23 @@ def test_add_move_disable_remove_tug(console):
     r = c.post("/api/tugs", json={"theta_deg": 150.0, "u_max": 20.0})
     assert r.status_code == 201
     t = r.json()
-    assert t["id"] == 6 and t["u_max"] == 20.0
+    assert t["id"] == 7 and t["name"] == "tug-7" and t["u_max"] == 20.0   # the next free id
     r = c.put(f"/api/tugs/{t['id']}", json={"theta_deg": 200.0})
     assert r.status_code == 200 and r.json()["theta_deg"] % 360 == pytest.approx(200.0)
     r = c.put(f"/api/tugs/{t['id']}", json={"enabled": False})
     assert r.status_code == 200 and r.json()["available"] is False
     assert c.delete(f"/api/tugs/{t['id']}").status_code == 200
-    assert [x["id"] for x in c.get("/api/tugs").json()] == [0, 1, 2, 3, 4, 5]
-    assert c.put("/api/tugs/42", json={"enabled": False}).status_code == 404
+    assert [x["id"] for x in c.get("/api/tugs").json()] == [1, 2, 3, 4, 5, 6]
+    assert [x["name"] for x in c.get("/api/tugs").json()] == [f"tug-{i}" for i in range(1, 7)]
+    assert c.get("/api/tugs/7").status_code == 404
+    # Ids are never reused within a run: the next tug added is 8, not 7 again.
+    r = c.post("/api/tugs", json={"theta_deg": 150.0, "u_max": 20.0})
+    assert r.status_code == 201 and r.json()["id"] == 8
+    assert c.get("/api/tugs/8").json()["name"] == "tug-8" and c.get("/api/tugs/1").json()["id"] == 1
+    assert c.delete("/api/tugs/8").status_code == 200
+    r = c.put("/api/tugs/42", json={"enabled": False})
+    assert r.status_code == 404 and "1 (tug-1)" in r.json()["error"]
+    assert c.put("/api/tugs/0", json={"enabled": False}).status_code == 404   # no tug 0: the index never counts
 
 
 def test_estop_zeroes_thrust_within_one_tick(console):
@@ -119,7 +130,7 @@ def test_missing_or_wrong_token_401(console, headers):
     _, _, base = console
     with httpx.Client(base_url=base) as anon:
         for method, path, body in [("POST", "/api/goal", {"x": 1, "y": 1}), ("POST", "/api/estop", None),
-                                   ("PUT", "/api/tugs/0", {"enabled": False}), ("DELETE", "/api/tugs/0", None),
+                                   ("PUT", "/api/tugs/1", {"enabled": False}), ("DELETE", "/api/tugs/1", None),
                                    ("POST", "/api/sim/reset", None), ("POST", "/api/tugs", {"theta_deg": 1, "u_max": 1})]:
             r = anon.request(method, path, json=body, headers=headers)
             assert r.status_code == 401, (method, path)
@@ -161,7 +172,11 @@ def test_capability_endpoint_matches_engine(console):
     sc = load_scenario("paper-sim")
     ref = capability_curve(sc.layout.B, sc.layout.u_max)
     np.testing.assert_allclose(d["intact"]["force"], ref.force, rtol=1e-9)
-    assert d["redundant"] is False and len(d["losses"]) == 6 and d["worst_tug_id"] in range(6)
+    assert d["redundant"] is False and len(d["losses"]) == 6 and d["worst_tug_id"] in range(1, 7)
+    # losses by layout position (kept) and by id: the same curves
+    assert d["tug_ids"] == [1, 2, 3, 4, 5, 6] and d["tug_names"] == [f"tug-{i}" for i in range(1, 7)]
+    assert d["losses_by_id"] == {str(i + 1): d["losses"][str(i)] for i in range(6)}
+    assert d["worst_tug_id"] == d["worst"] + 1
 
 
 def test_gains_and_reset(console):

@@ -169,7 +169,7 @@ def test_command_authority_and_estop_from_anyone(serve):
         assert cmd["station"] == "api-bridge" and cmd["you"] == "api-bridge"
         for call in (lambda: b.post("/api/goal", json={"x": 5.0, "y": 5.0}), lambda: b.post("/api/hold"),
                      lambda: b.post("/api/gains", json={"kp": 3.0}),
-                     lambda: b.put("/api/tugs/0", json={"alpha_deg": 10.0})):
+                     lambda: b.put("/api/tugs/1", json={"alpha_deg": 10.0})):
             r = call()
             assert r.status_code == 409 and "api-bridge" in r.json()["error"], r.text
         st = s.client.get("/api/state").json()

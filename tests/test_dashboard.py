@@ -120,9 +120,13 @@ def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser, artifacts):
         assert time.monotonic() - t0 < 1.0
         row = page.inner_text("#fleet tbody tr[data-tug='3']")
         assert "no" in row
+        # One identity: the table shows the tug's id (1-based in the scenario's order) with its name beside it.
+        assert page.inner_text("#fleet tbody tr[data-tug='3'] td").split() == ["3", "tug-3"]
+        assert page.eval_on_selector_all("#fleet tbody tr", "rs => rs.map(r => r.dataset.tug)") == \
+            ["1", "2", "3", "4", "5", "6"]
         # The capability column names what a loss costs (every loss of the paper's layout breaks closure).
-        page.wait_for_function("document.querySelector(\"#fleet tbody tr[data-tug='0']\").innerText.includes('%')")
-        assert "closure LOST" in page.inner_text("#fleet tbody tr[data-tug='0']")
+        page.wait_for_function("document.querySelector(\"#fleet tbody tr[data-tug='1']\").innerText.includes('%')")
+        assert "closure LOST" in page.inner_text("#fleet tbody tr[data-tug='1']")
         page.set_viewport_size({"width": 768, "height": 1024})
         page.screenshot(path=str(artifacts / "dashboard-tablet-768.png"), full_page=True)
         # At tablet width nothing spills sideways.

@@ -107,10 +107,12 @@ def test_six_tugs_goal_as_simulated_then_loss_safe_state_then_accept(tmp_path):
         # The paper's layout has no redundancy: one loss leaves no closure -> the safe state.
         dt, snap = _kill_and_detect(ts, loop, 1)
         assert snap.mode == "safe" and not snap.closure
-        assert any(a.startswith("SAFE STATE") for a in snap.alarms) and "tug(s) LOST: 1" in snap.alarms
+        # System 2 was killed: it is tug 2 everywhere (its system id), named beside it.
+        assert any(a.startswith("SAFE STATE") for a in snap.alarms) and "tug(s) LOST: 2 (tug-2)" in snap.alarms
         r = c.post("/api/goal", json={"x": 3.0, "y": 3.0, "psi_deg": 0.0})
         assert r.status_code == 409 and "safe state" in r.json()["error"]
-        assert c.post("/api/tugs/1/accept").status_code == 409           # still LOST
+        r = c.post("/api/tugs/2/accept")
+        assert r.status_code == 409 and r.json()["error"].startswith("tug 2 (tug-2) is LOST"), r.text  # still LOST
         time.sleep(1.0)
         held = np.array(ts.state()["pose"])
         assert math.hypot(*(held[:2] - truth[:2])) < 0.05                # held with what remains
@@ -120,9 +122,10 @@ def test_six_tugs_goal_as_simulated_then_loss_safe_state_then_accept(tmp_path):
         wait_until(lambda: (t := c.get("/api/state").json()["tugs"][1])["link"] == "OK" and not t["accepted"], 3)
         s = c.get("/api/state").json()
         assert not s["tugs"][1]["available"] and s["mode"] == "safe"
-        assert any("waiting for acceptance: 1" in a for a in s["alarms"])
-        r = c.post("/api/tugs/1/accept")
+        assert "tug(s) back, waiting for acceptance: 2 (tug-2)" in s["alarms"]
+        r = c.post("/api/tugs/2/accept")
         assert r.status_code == 200 and r.json()["accepted"] and r.json()["arm"]["result"] == "ACCEPTED", r.text
+        assert r.json()["id"] == 2 and r.json()["arm"]["id"] == 2 and r.json()["arm"]["system_id"] == 2
         s = wait_until(lambda: (st := c.get("/api/state").json())["closure"]["ok"] and st, 3)
         assert s["tugs"][1]["available"] and s["mode"] == "hold" and not s["live"]["safe"]
         assert not any(a.startswith("SAFE STATE") for a in s["alarms"])
@@ -130,11 +133,13 @@ def test_six_tugs_goal_as_simulated_then_loss_safe_state_then_accept(tmp_path):
         kinds = [e["message"] for e in s["events"]]
         assert any("LOST" in m for m in kinds) and any("SAFE STATE" in m for m in kinds)
         assert any("accepted back" in m for m in kinds)
+        assert any(m.startswith("tug 2 (tug-2, system 2) LOST") for m in kinds), kinds
+        assert any(m.startswith("tug 2 (tug-2) accepted back") for m in kinds), kinds
         rec_path = svc.recorder.path
     rec = Recording.open(rec_path)
     a = rec.control_arrays()
     assert "link" in a and (a["link"][:, 1] == "LOST").any() and a["link"][-1, 1] == "OK"
-    assert rec.config["mode"] == "serve-live"
+    assert rec.config["mode"] == "serve-live" and rec.tug_ids() == [1, 2, 3, 4, 5, 6]   # column 1 is tug 2
     msgs = [e["message"] for e in rec.events()]
     assert any("Arming motors" in m for m in msgs)                       # STATUSTEXT reaches /events
     print(f"six tugs: live vs simulated {gap * 100:.2f} cm; loss detected in {dt * 1000:.0f} ms")

@@ -62,9 +62,10 @@ def test_serial_radios_shared_and_own_unplug_replug(tmp_path):
         assert not any(a.startswith("radio ") for a in s["alarms"])
         msgs = [ev["message"] for ev in s["events"]]
         assert any("disconnected" in m for m in msgs) and any("connected again" in m for m in msgs), msgs
-        for i in range(4):
-            r = c.post(f"/api/tugs/{i}/accept")
-            assert r.status_code == 200, r.text
+        for t in s["tugs"][:4]:                             # by their ids: the system ids 1..4 on the shared radio
+            assert t["id"] == t["system_id"] and not t["accepted"]
+            r = c.post(f"/api/tugs/{t['id']}/accept")
+            assert r.status_code == 200 and r.json()["id"] == t["id"] and r.json()["changed"], r.text
         wait_until(lambda: (st := _state(c))["closure"]["ok"] and st["mode"] == "hold", 5, what="closure back")
         _reach(c, ts, {"x": 2.3, "y": 3.1, "psi_deg": 0.0})
         sig = _state(c)["live"]["signing"]

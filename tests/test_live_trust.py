@@ -80,7 +80,7 @@ def test_goal_right_after_arm_is_planned_and_refusals_name_the_cause(tmp_path):
         s = wait_until(lambda: (st := srv.state())["closure"]["ok"] is False and st, 3)
         r = c.post("/api/goal", json=GOAL)
         assert r.status_code == 409 and r.json()["error"].startswith(
-            "tugs 0 (tug-1), 1 (tug-2), 2 (tug-3), 3 (tug-4), 4 (tug-5), 5 (tug-6) not armed: "), r.text
+            "tugs 1 (tug-1), 2 (tug-2), 3 (tug-3), 4 (tug-4), 5 (tug-5), 6 (tug-6) not armed: "), r.text
 
         # Two tugs refuse to arm and one is dead: the refusal says exactly that, before any closure message.
         ts.post("/tugs/3/refuse_arm", {"on": True})
@@ -91,10 +91,11 @@ def test_goal_right_after_arm_is_planned_and_refusals_name_the_cause(tmp_path):
         assert res[3]["result"] == "DENIED" and res[5]["result"] == "SKIPPED" and res[1]["result"] == "ACCEPTED"
         r = c.post("/api/goal", json=GOAL)
         assert r.status_code == 409, r.text
-        assert r.json()["error"] == ("tugs 2 (tug-3), 3 (tug-4) not armed; tug 4 (tug-5) link LOST: the swarm has "
+        # The tugs by their one id (the system id tugsim was told), names beside them.
+        assert r.json()["error"] == ("tugs 3 (tug-3), 4 (tug-4) not armed; tug 5 (tug-5) link LOST: the swarm has "
                                      "no force closure without them"), r.text
         s = srv.state()
-        assert any("refused: tugs 2 (tug-3), 3 (tug-4) not armed" in e["message"] for e in s["events"])
+        assert any("refused: tugs 3 (tug-3), 4 (tug-4) not armed" in e["message"] for e in s["events"])
 
 
 def _stranger_heartbeats(port: int, sysid: int, n: int, *, compid: int = 1, src_sysid=None) -> None:

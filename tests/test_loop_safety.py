@@ -55,7 +55,7 @@ def test_implicit_take_then_other_stations_refused_estop_from_anyone():
     assert loop.snapshot.command["station"] == "dashboard-0badc0de"
     assert any("command taken by dashboard-0badc0de" in e["message"] for e in _events(loop, "command"))
     for cmd in (SetGoal(x=1.0, station="api"), Hold(station="api"), SetGains(kp=2.0, station="api"),
-                SetTug(id=0, u_max=10.0, station="api"), ResetSim(station="api")):
+                SetTug(id=1, u_max=10.0, station="api"), ResetSim(station="api")):
         e = _refused(loop, cmd)
         assert e.status == 409
         assert e.reason == "station dashboard-0badc0de is in command: take command first (POST /api/command/take)"
@@ -406,7 +406,7 @@ def test_goals_are_not_coalesced_across_other_commands_and_tug_drags_coalesce():
     commits = []
     real = loop._commit_tugs
     loop._commit_tugs = lambda *a, **k: commits.append(1) or real(*a, **k)
-    drags = [loop.submit(SetTug(id=0, theta=0.1 + i * 1e-4)) for i in range(500)]
+    drags = [loop.submit(SetTug(id=1, theta=0.1 + i * 1e-4)) for i in range(500)]
     gains = [loop.submit(SetGains(kp=5.0 + i * 0.01)) for i in range(100)]
     loop.step()
     assert len(commits) == 1

@@ -52,8 +52,8 @@ def test_scrubbing_draws_recorded_pose_and_thrust(recording):
             from console.scene import quat_yaw
             assert quat_yaw(view.barge.wxyz) == pytest.approx(pose[2], abs=1e-4)
             for i in range(6):
-                # Bars are drawn in steps of 0.5 % of u_max.
-                assert view.bar_length(i) == pytest.approx(thrust[i] / 50.0 * 0.35, abs=0.35 * 0.0025 + 1e-9)
+                # Bars are drawn in steps of 0.5 % of u_max; column i is tug i + 1 (ids are 1-based).
+                assert view.bar_length(i + 1) == pytest.approx(thrust[i] / 50.0 * 0.35, abs=0.35 * 0.0025 + 1e-9)
         # Beyond the end clamps to the last tick.
         rp.seek(1e6)
         st = rp.draw_once()
@@ -182,3 +182,78 @@ def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
         assert scene.replaying == "older.mcap" and svc.scene.replaying == {scene.client_id: "older.mcap"}
         scene.end_replay()
         viewer.close()
+
+
+# One identity per tug (issue 12): recordings say which id each column is; older ones still replay and report.
+DATA = __import__("pathlib").Path(__file__).parent / "data"
+
+
+def test_recording_names_each_column_by_tug_id(tmp_path):
+    """A console run: ids 1..N in the scenario's order, an added tug gets the next free id, a removed one's id is
+    not reused; /config and /scene say which id each per-tick column is; replay shows ids and names."""
+    import json
+    import math
+
+    from console.commands import AddTug, RemoveTug
+    from console.loop import ControlLoop
+    from console.recording import Recording
+    sc = load_scenario("paper-sim")
+    p = tmp_path / "ids.mcap"
+    loop = ControlLoop(sc, rate_hz=50.0, recorder=Recorder(p, sc.to_dict()))
+    for _ in range(5):
+        loop.step()
+    f = loop.submit(AddTug(theta=math.radians(200.0), u_max=20.0, force=True))
+    loop.step()
+    assert (f.result(0).id, f.result(0).name) == (7, "tug-7")
+    f = loop.submit(RemoveTug(id=2, force=True))
+    loop.step()
+    f.result(0)
+    for _ in range(5):
+        loop.step()
+    t_end = loop.snapshot.t
+    loop.close_recorder()
+    rec = Recording.open(p)
+    assert rec.config["tugs"]["ids"] == [1, 2, 3, 4, 5, 6]
+    assert rec.config["tugs"]["names"] == [f"tug-{i}" for i in range(1, 7)]
+    scenes = list(rec.messages("/scene"))
+    meta = [{kv["key"]: json.loads(kv["value"]) for kv in e["metadata"]}
+            for _, m in scenes for e in m["entities"] if e["id"] == "tugs"]
+    assert [m["tug_ids"] for m in meta] == [[1, 2, 3, 4, 5, 6], [1, 2, 3, 4, 5, 6, 7], [1, 3, 4, 5, 6, 7]]
+    assert [tg["name"] for tg in meta[-1]["layout"]] == ["tug-1", "tug-3", "tug-4", "tug-5", "tug-6", "tug-7"]
+    texts = [x["text"] for _, m in scenes[-1:] for e in m["entities"] if e["id"] == "tugs" for x in e["texts"]]
+    assert texts == ["tug 1", "tug 3", "tug 4", "tug 5", "tug 6", "tug 7"]
+    assert rec.tug_ids() == [1, 2, 3, 4, 5, 6] and rec.tug_ids(t_end) == [1, 3, 4, 5, 6, 7]
+    assert rec.control_arrays()["thrust"].shape[1] == 7
+    src = ReplaySource(p)
+    assert [(t.id, t.name) for t in src.state_at(0.0).tugs] == [(i, f"tug-{i}") for i in range(1, 7)]
+    assert [t.id for t in src.state_at(src.end_s).tugs] == [1, 3, 4, 5, 6, 7]
+
+
+@pytest.mark.parametrize("name", ["legacy-serve-index-ids.mcap", "legacy-simulate.mcap"])
+def test_recording_made_before_tug_ids_replays_and_reports(name, tmp_path):
+    """Files written by the code before one identity per tug (0-based layout indices on /scene, no tugs.ids in
+    /config): the layout reads as id = index + 1, the ids the same run gets now; replay and report work."""
+    from console.recording import Recording
+    from console.report import write_report
+    p = DATA / name
+    rec = Recording.open(p)
+    assert "ids" not in rec.config["tugs"]
+    assert rec.tug_ids() == [1, 2, 3, 4, 5, 6]
+    src = ReplaySource(p)
+    first = src.state_at(src.start_s)
+    assert [(t.id, t.name) for t in first.tugs] == [(i, f"tug-{i}") for i in range(1, 7)]
+    if name.startswith("legacy-serve"):
+        # That run added a tug (old id 6) and removed old id 1: now tug 7 added, tug 2 removed.
+        assert rec.tug_ids(src.end_s) == [1, 3, 4, 5, 6, 7]
+        assert [t.id for t in src.state_at(src.end_s).tugs] == [1, 3, 4, 5, 6, 7]
+    server, view, rp = serve_replay(str(p), port=0)
+    try:
+        rp.seek(src.end_s)
+        rp.draw_once()
+        assert {t.id for t in src.state_at(src.end_s).tugs} <= set(view._tugs)
+        assert 0 not in view._tugs                     # the index never shows
+    finally:
+        rp.stop()
+        server.stop()
+    out = write_report(p, tmp_path / "report")
+    assert (tmp_path / "report" / "summary.json").exists() and out

@@ -185,17 +185,17 @@ def test_tug_release_snaps_to_the_hull_with_the_inward_normal(live):
     loop, scene, cv = live
     hull = loop.scenario.hull
     dropped = (0.3, 0.5, TUG_Z)  # outside the hull: snapped back along the ray from the centroid
-    fut = cv._on_tug_released(2, dropped)
-    assert cv.view.held("tug:2")  # the update does not move the gizmo while the command is pending
+    fut = cv._on_tug_released(3, dropped)
+    assert cv.view.held("tug:3")  # the update does not move the gizmo while the command is pending
     fut.result(2.0)
     th = math.atan2(0.5, 0.3)
     bx, by = hull.boundary_point(th)
-    t = wait_until(lambda: (lambda t: t if abs(t.x - bx) < 1e-9 else None)(tug(loop.snapshot, 2)))
+    t = wait_until(lambda: (lambda t: t if abs(t.x - bx) < 1e-9 else None)(tug(loop.snapshot, 3)))
     assert abs(t.y - by) < 1e-9 and abs(math.radians(t.theta_deg) - th) < 1e-9
     assert abs(math.remainder(math.radians(t.alpha_deg) - hull.inward_normal(th), 2 * math.pi)) < 1e-9
-    node = cv.view.tug_node(2)
+    node = cv.view.tug_node(3)
     step_until(scene, lambda: np.allclose(node.position, (bx, by, TUG_Z), atol=1e-4))
-    assert not cv.view.held("tug:2")
+    assert not cv.view.held("tug:3")
     assert not cv.notices
 
 
@@ -203,8 +203,8 @@ def test_tug_drag_through_the_registered_callback_and_yaw_ring(live):
     """The same path a browser takes: the handle's on_update callbacks with phases start, update, end."""
     import viser
     loop, scene, cv = live
-    node = cv.view.tug_node(1)
-    t1 = tug(loop.snapshot, 1)
+    node = cv.view.tug_node(2)
+    t1 = tug(loop.snapshot, 2)
     new_alpha = math.radians(t1.alpha_deg - 10.0)
 
     async def drag():
@@ -219,23 +219,23 @@ def test_tug_drag_through_the_registered_callback_and_yaw_ring(live):
 
     run_coroutine(drag())
     t = wait_until(lambda: (lambda t: t if abs(math.remainder(t.alpha_deg - (t1.alpha_deg - 10.0), 360.0)) < 1e-6
-                                      else None)(tug(loop.snapshot, 1)))
+                                      else None)(tug(loop.snapshot, 2)))
     assert (t.x, t.y) == (t1.x, t1.y)  # a turn keeps the contact
 
 
 def test_closure_breaking_drag_is_refused_and_the_gizmo_snaps_back(live):
     loop, scene, cv = live
-    before = tug(loop.snapshot, 3)  # the only tug pushing +x
-    node = cv.view.tug_node(3)
+    before = tug(loop.snapshot, 4)  # the only tug pushing +x (ids 1..6 in the scenario's order)
+    node = cv.view.tug_node(4)
     node._impl.position = np.array((0.7, 0.05, TUG_Z))  # where the browser left it
-    fut = cv._on_tug_released(3, (0.7, 0.05, TUG_Z))
+    fut = cv._on_tug_released(4, (0.7, 0.05, TUG_Z))
     with pytest.raises(Refused) as e:
         fut.result(2.0)
     assert e.value.status == 409 and "closure" in e.value.reason
     step_until(scene, lambda: np.allclose(node.position, (before.x, before.y, TUG_Z), atol=1e-6))
     assert any("409" in title and "closure" in body for title, body in cv.notices)
-    assert tug(loop.snapshot, 3) == replace(before, thrust=tug(loop.snapshot, 3).thrust,
-                                            saturated=tug(loop.snapshot, 3).saturated)
+    assert tug(loop.snapshot, 4) == replace(before, thrust=tug(loop.snapshot, 4).thrust,
+                                            saturated=tug(loop.snapshot, 4).saturated)
 
 
 def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
@@ -437,13 +437,13 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
         page.goto(f"http://127.0.0.1:{scene.port}/?websocket={urllib.parse.quote(ws, safe='')}")
         page.wait_for_function("() => window.__viserMutable != null && "
                                "!document.body.innerText.includes('Connecting...')", timeout=20_000)
-        page.wait_for_function("() => ['/barge', '/goal', '/barge/tug2'].every("
+        page.wait_for_function("() => ['/barge', '/goal', '/barge/tug3'].every("
                                "(n) => window.__viserMutable.nodeRefFromName[n] != null)", timeout=20_000)
         wait_for_frames(page)
 
         # Tug 2 (at (0, 0.19), pushing -y) dragged 0.15 m along the barge's +x: its local y arrow.
-        mouse_drag_arrow(page, "/barge/tug2", "/barge", (1.0, 0.0), 0.15)
-        t2 = wait_until(lambda: (lambda t: t if t.x > 0.05 else None)(tug(loop.snapshot, 2)), timeout=5.0)
+        mouse_drag_arrow(page, "/barge/tug3", "/barge", (1.0, 0.0), 0.15)   # tug 3: the gizmo node carries its id
+        t2 = wait_until(lambda: (lambda t: t if t.x > 0.05 else None)(tug(loop.snapshot, 3)), timeout=5.0)
         assert abs(t2.x - 0.15) < 0.04 and abs(t2.y - 0.19) < 1e-9, t2  # on the top edge, snapped
         assert abs(t2.theta_deg - math.degrees(math.atan2(t2.y, t2.x))) < 1e-9
         assert abs(t2.alpha_deg - (-90.0)) < 1e-9  # the inward normal of that edge
@@ -457,7 +457,7 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
         r = httpx.get(f"{base}/api/state", headers={"Authorization": f"Bearer {token}"}, timeout=5.0)
         assert r.status_code == 200, r.text
         st = r.json()
-        rt2 = next(t for t in st["tugs"] if t["id"] == 2)
+        rt2 = next(t for t in st["tugs"] if t["id"] == 3)
         assert abs(rt2["x"] - t2.x) < 1e-9 and abs(rt2["alpha_deg"] + 90.0) < 1e-9
         assert np.allclose(st["goal"], goal)
         assert not scene.notices  # nothing was refused
@@ -485,12 +485,14 @@ def test_tug_labels_show_link_state():
         base = dict(x=1.0, y=0.0, theta_deg=0.0, alpha_deg=180.0, u_max=5.0, thrust=1.0, saturated=False,
                     enabled=True, available=True)
         state = SimpleNamespace(t=0.0, pose=(0.0, 0.0, 0.0), tugs=[
-            SimpleNamespace(id=0, link="sim", **base),
-            SimpleNamespace(id=1, link="LOST", armed=False, accepted=False, **(base | {"available": False})),
-            SimpleNamespace(id=2, link="OK", armed=True, accepted=True, **base)])
+            SimpleNamespace(id=1, name="tug-1", link="sim", **base),
+            SimpleNamespace(id=2, name="tug-2", link="LOST", armed=False, accepted=False,
+                            **(base | {"available": False})),
+            SimpleNamespace(id=7, name="bow", link="OK", armed=True, accepted=True, **base)])
         view.draw(state)
-        texts = {i: view._tugs[i]["label"].text for i in range(3)}
-        assert texts == {0: "T0", 1: "T1 LOST disarmed (accept?)", 2: "T2 OK armed"}
+        texts = {i: view._tugs[i]["label"].text for i in (1, 2, 7)}
+        # The id (a live tug's system id); the name beside it when it says more than tug-<id>.
+        assert texts == {1: "T1", 2: "T2 LOST disarmed (accept?)", 7: "T7 bow OK armed"}
     finally:
         server.stop()
 

@@ -285,7 +285,7 @@ async function refreshCapability() {
   const dirs = (c) => [...c.force, c.moment_pos, c.moment_neg];
   const ref = dirs(intact);
   d.tug_ids.forEach((id, i) => {
-    const loss = d.losses[String(i)];
+    const loss = d.losses_by_id ? d.losses_by_id[String(id)] : d.losses[String(i)];
     if (!loss) return;
     const kept = dirs(loss).map((v, k) => (ref[k] > 0 ? v / ref[k] : 1));
     byId[id] = { mean: (100 * kept.reduce((a, b) => a + b, 0)) / kept.length, worst: 100 * Math.min(...kept),
@@ -303,17 +303,24 @@ function renderFleet(s) {
     const capText = cap ? `${fmt(cap.mean, 0)} % avg, ${fmt(cap.worst, 0)} % weakest dir.`
       + (cap.closure ? "" : ", closure LOST") + (capability.worst === t.id ? " (worst loss)" : "") : "—";
     return `<tr class="${t.available ? "" : "off"}" data-tug="${t.id}">
-      <td>${t.id}</td><td>${esc(t.link)}</td><td>${t.armed === undefined ? "—" : t.armed ? "yes" : "no"}</td>
+      <td>${t.id}${t.name ? ` <small class="name">${esc(t.name)}</small>` : ""}</td><td>${esc(t.link)}</td><td>${t.armed === undefined ? "—" : t.armed ? "yes" : "no"}</td>
       <td>${fmt(t.theta_deg, 1)}</td><td>${fmt(t.alpha_deg, 1)}</td>
       <td><span class="bar ${cls}"><i style="width:${(100 * frac).toFixed(1)}%"></i></span> ${fmt(t.thrust, 2)} / ${fmt(t.u_max, 1)}</td>
       <td class="${t.saturated ? "no" : ""}">${t.saturated ? "SAT" : "—"}</td>
       <td class="${t.available ? "yes" : "no"}">${t.available ? "yes" : "no"}</td>
       <td>${esc(capText)}</td>
-      <td><button type="button" data-toggle="${t.id}" data-enabled="${t.enabled}">${t.enabled ? "Disable" : "Enable"}</button></td></tr>`;
+      <td><button type="button" data-toggle="${t.id}" data-enabled="${t.enabled}">${t.enabled ? "Disable" : "Enable"}</button>${
+        t.accepted === false && t.link !== "LOST" ? ` <button type="button" data-accept="${t.id}">Accept</button>` : ""}</td></tr>`;
   });
   $("fleet").tBodies[0].innerHTML = rows.join("");
 }
 $("fleet").addEventListener("click", async (e) => {
+  const a = e.target.closest("button[data-accept]");
+  if (a) {  // a live tug whose link came back: the operator lets it rejoin the allocation (by its id)
+    const id = a.dataset.accept, r = await api("POST", `/api/tugs/${id}/accept`);
+    say($("fleet-msg"), r.ok ? `tug ${id} accepted back` : `accept refused: ${r.error}`, r.ok);
+    return;
+  }
   const b = e.target.closest("button[data-toggle]");
   if (!b) return;
   const id = b.dataset.toggle, enable = b.dataset.enabled !== "true";

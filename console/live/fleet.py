@@ -41,7 +41,8 @@ A commented example: fleets/paper-sim-loopback.toml. The fields:
     u_max = 50.0
 
     [[tug]]                        # one per tug, in allocation order
-    system_id = 1
+    system_id = 1                  # also the tug's id everywhere in the console (REST /api/tugs/{id}, state,
+                                   # events, alarms, viewer, recording) and in tugsim (/tugs/{id}/kill)
     endpoint = "udpout:127.0.0.1:15101"   # or "udpin:HOST:PORT" (a router), "serial:/dev/ttyUSB0:57600" (a radio;
                                    # several tugs on one radio are told apart by system id)
     r = 1.2; theta_deg = 0.0       # contact: polar (r, theta_deg), body (x, y), or theta_deg on the hull
@@ -171,6 +172,12 @@ class TugSpec:
     deadman_s: float = 1.0                   # the tug's own dead-man (tugsim honours it)
     ack_timeout_s: float = LOOPBACK_ACK_S    # this link's COMMAND_ACK wait per attempt
     retries: int = 4
+
+    @property
+    def id(self) -> int:
+        """The tug's one identity in the console (REST paths, state, events, alarms, viewer, recording): its
+        MAVLink system id, the number the fleet file, tugsim's endpoints and the tug itself use."""
+        return self.system_id
 
     def command(self, u: float) -> float:
         """Normalized command in [0, 1] for u newtons (0 N -> exactly 0, whatever the curve's deadband)."""

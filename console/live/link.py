@@ -64,7 +64,7 @@ FORCE_DISARM = 21196.0
 
 @dataclass(frozen=True)
 class TugStatus:
-    index: int
+    index: int                     # position in the fleet file (layout order; never shown to an operator)
     system_id: int
     name: str
     profile: str
@@ -80,6 +80,11 @@ class TugStatus:
     setpoints: int
     command: float                 # last normalized command sent
     seen: bool                     # ever heard
+
+    @property
+    def id(self) -> int:
+        """The tug's id everywhere in the console: its system id (TugSpec.id)."""
+        return self.system_id
 
 
 @dataclass(frozen=True)
@@ -364,7 +369,8 @@ class FleetLink:
             t = self.tugs[i]
             s = t.spec
             if self.link_state(t, now) == LOST:
-                out.append({"id": i, "system_id": s.system_id, "result": "SKIPPED", "reason": "link LOST"})
+                out.append({"id": s.id, "name": s.name, "system_id": s.system_id, "result": "SKIPPED",
+                            "reason": "link LOST"})
                 continue
             t.want_armed = bool(arm)
             steps = []
@@ -382,6 +388,7 @@ class FleetLink:
         if not futures:
             result.set_result({"tugs": out})
             return result
+        order = {t.spec.id: k for k, t in enumerate(self.tugs)}   # answers in layout order
         pending = [len(futures)]
         lock = threading.Lock()
 
@@ -391,7 +398,7 @@ class FleetLink:
                 if pending[0]:
                     return
             res = list(out) + [f.result() for _, f in futures]
-            result.set_result({"tugs": sorted(res, key=lambda r: r["id"])})
+            result.set_result({"tugs": sorted(res, key=lambda r: order[r["id"]])})
 
         for _, f in futures:
             f.add_done_callback(done)
@@ -495,11 +502,11 @@ class FleetLink:
                 tug.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
                 tug.custom_mode = msg.custom_mode
                 if tug.unconfirmed is not None and tug.unconfirmed != tug.armed and not tug.jobs:
-                    self.events.append(("tug", 4, f"tug {tug.spec.index} ({tug.spec.name}): its heartbeat says "
+                    self.events.append(("tug", 4, f"tug {tug.spec.id} ({tug.spec.name}): its heartbeat says "
                                                   f"{'armed' if tug.armed else 'disarmed'} although the "
                                                   f"{'arm' if tug.unconfirmed else 'disarm'} command was ACCEPTED"))
                 elif was != tug.armed:
-                    self.events.append(("tug", 2, f"tug {tug.spec.index} ({tug.spec.name}) "
+                    self.events.append(("tug", 2, f"tug {tug.spec.id} ({tug.spec.name}) "
                                                   f"{'armed' if tug.armed else 'disarmed'}"))
                 if not tug.jobs:
                     tug.unconfirmed = None
@@ -508,7 +515,7 @@ class FleetLink:
             elif mt == M.MAVLINK_MSG_ID_STATUSTEXT:
                 text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
                 self.events.append(("statustext", SEVERITY_LEVEL.get(msg.severity, 2),
-                                    f"tug {tug.spec.index} ({tug.spec.name}): {text}"))
+                                    f"tug {tug.spec.id} ({tug.spec.name}): {text}"))
             return True
         if ep is self.tracker_ep:
             tsid = self.fleet.tracker.system_id
@@ -621,14 +628,14 @@ class FleetLink:
     def _finish(self, t: _Tug, job: _Job, result: str, reason: str | None = None, attempts: int | None = None):
         t.jobs.popleft()
         s = t.spec
-        d = {"id": s.index, "system_id": s.system_id, "result": result,
+        d = {"id": s.id, "name": s.name, "system_id": s.system_id, "result": result,
              "attempts": attempts, "seconds": round(self.clock() - job.t0, 3)}
         if reason:
             d["reason"] = reason
         if result == "ACCEPTED":
-            self.events.append(("command", 2, f"tug {s.index} ({s.name}): {job.what} accepted"
+            self.events.append(("command", 2, f"tug {s.id} ({s.name}): {job.what} accepted"
                                               + (f" after {attempts} attempts" if attempts and attempts > 1 else "")))
         else:
-            self.events.append(("command", 3, f"tug {s.index} ({s.name}): {job.what} failed: {reason or result}"))
+            self.events.append(("command", 3, f"tug {s.id} ({s.name}): {job.what} failed: {reason or result}"))
         if not job.future.done():
             job.future.set_result(d)

@@ -89,6 +89,11 @@ class MavlinkPlant(Plant):
         if start:
             self.link.start()
 
+    def tug_identities(self, n: int) -> list[tuple[int, str]]:
+        """The fleet file's identities: each tug's MAVLink system id (the id tugsim's endpoints, the fleet file
+        and the tug itself use) and its name (default `tug-<system id>`)."""
+        return [(t.id, t.name) for t in self.fleet.tugs]
+
     def start(self) -> "MavlinkPlant":
         self.link.start()
         return self
