@@ -21,7 +21,7 @@ import numpy as np
 from engine import closure_margin, effectiveness_matrix, force_closure
 
 from .loop import TugState
-from .recording import TOPIC_CONTROL, TOPIC_SCENE, Recording
+from .recording import TOPIC_CONTROL, Recording
 
 __all__ = ["ReplaySource", "ReplayState", "Replayer", "SPEEDS"]
 
