@@ -26,6 +26,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from engine import consequence_analysis, effectiveness_matrix
 
 from . import __version__
+from . import api_models as m
 from .auth import COOKIE, Auth
 from .commands import (AcceptTug, AddTug, ArmAll, DisarmAll, EStop, EStopReset, Hold, Refused, RemoveTug, ResetSim,
                        SetGains, SetGoal, SetTug, TakeCommand)
@@ -163,7 +164,8 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         return loop.snapshot.as_dict() | {"watchdog": _watch()}
 
     # Reads -------------------------------------------------------------------------------------------
-    @app.get("/api/state", dependencies=[Depends(read_token)],
+    @app.get("/api/state", dependencies=[Depends(read_token)], response_model=m.State,
+             responses={503: {"model": m.StalledError, "description": "the control loop stopped or stalled"}},
              summary="The loop's latest snapshot; 503 (with the last snapshot and its age) if the loop stalled")
     async def state():
         d = state_dict()
@@ -173,7 +175,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
                                  "age_s": w["age_s"], "state": d}, status_code=503)
         return d
 
-    @app.get("/api/tugs", dependencies=[Depends(read_token)], summary="The tug set")
+    @app.get("/api/tugs", dependencies=[Depends(read_token)], summary="The tug set", response_model=list[m.Tug])
     async def tugs() -> list[dict]:
         return [t.as_dict() for t in loop.snapshot.tugs]
 
@@ -210,32 +212,36 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         return loop.scenario.to_dict()
 
     # Command authority -------------------------------------------------------------------------------
-    @app.get("/api/command", dependencies=[Depends(read_token)],
+    @app.get("/api/command", dependencies=[Depends(read_token)], response_model=m.CommandInfo,
              summary="Which station is in command (and `you`: the caller's station, if signed in)")
     async def command(request: Request) -> dict:
         return dict(loop.snapshot.command) | {"you": auth.station_of(request)}
 
-    @app.post("/api/command/take", summary="Take command from whichever station has it (an event and an alarm "
+    @app.post("/api/command/take", response_model=m.CommandInfo,
+              summary="Take command from whichever station has it (an event and an alarm "
                                            "on the station that lost it)")
     async def take_command(st: str = Depends(need_token)) -> dict:
         return await run(TakeCommand(station=st, source=st))
 
     # Commands ----------------------------------------------------------------------------------------
-    @app.post("/api/goal", summary="Plan from the current state to a goal; 422 with the reason if refused, "
+    @app.post("/api/goal", response_model=m.Plan,
+              summary="Plan from the current state to a goal; 422 with the reason if refused, "
                                    "409 if another station is in command or the e-stop is latched")
     async def goal(g: GoalIn, st: str = Depends(need_token)) -> dict:
         return await run(SetGoal(x=g.x, y=g.y, psi=math.radians(g.psi_deg), regulate=g.regulate, station=st,
                                  source=st))
 
-    @app.post("/api/hold", summary="Regulate at the current pose")
+    @app.post("/api/hold", response_model=m.HoldResult, summary="Regulate at the current pose")
     async def hold(st: str = Depends(need_token)) -> dict:
         return await run(Hold(station=st, source=st))
 
-    @app.post("/api/estop", summary="Zero every thrust next tick; latches. Any signed-in station, always")
+    @app.post("/api/estop", response_model=m.EStopResult,
+              summary="Zero every thrust next tick; latches. Any signed-in station, always")
     async def estop(st: str = Depends(need_token)) -> dict:
         return await run(EStop(station=st, source=st))
 
-    @app.post("/api/estop/reset", summary="Release the e-stop and hold (the station in command)")
+    @app.post("/api/estop/reset", response_model=m.EStopResult,
+              summary="Release the e-stop and hold (the station in command)")
     async def estop_reset(st: str = Depends(need_token)) -> dict:
         return await run(EStopReset(station=st, source=st))
 
@@ -274,12 +280,13 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         return await run(ResetSim(station=st, source=st))
 
     # Live tugs (serve --live): 409 on the simulated plant ------------------------------------------------------
-    @app.post("/api/arm",
+    @app.post("/api/arm", response_model=m.ArmResult,
               summary="Arm every tug (MAV_CMD_COMPONENT_ARM_DISARM, COMMAND_ACK with retries); LOST tugs skipped")
     async def arm_all(st: str = Depends(need_token)) -> dict:
         return await run(ArmAll(station=st, source=st))
 
-    @app.post("/api/disarm", summary="Disarm every tug (force=true: even if a tug objects); LOST tugs skipped")
+    @app.post("/api/disarm", response_model=m.ArmResult,
+              summary="Disarm every tug (force=true: even if a tug objects); LOST tugs skipped")
     async def disarm_all(st: str = Depends(need_token), force: bool = False) -> dict:
         return await run(DisarmAll(force=force, station=st, source=st))
 
@@ -351,7 +358,8 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         r.set_cookie(COOKIE, s.sid, httponly=True, samesite="strict", path="/")
         return r
 
-    @app.get("/api/session", summary="Who am I: 200 with the station when signed in (cookie or token), else 401")
+    @app.get("/api/session", response_model=m.SessionInfo,
+             summary="Who am I: 200 with the station when signed in (cookie or token), else 401")
     async def session(st: str = Depends(need_token)) -> dict:
         return {"ok": True, "station": st}
 

@@ -1244,7 +1244,7 @@ def run_bench(quick: bool = False, out=print) -> dict:
     from engine import Simulation
     from engine.batch import BatchSimulation
 
-    from .bench import machine
+    from .machine import machine
 
     n_batch = 200 if quick else 1000
     n_single = 3 if quick else 10

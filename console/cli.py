@@ -78,6 +78,10 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--viewer-port", type=int, default=0, metavar="PORT",
                    help="the Viser 3D viewer's internal port, on 127.0.0.1 only (default: 0, any free port); "
                         "browsers open it at http://HOST:API_PORT/viewer/, where the credential is checked")
+    v.add_argument("--foxglove", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="publish the mission live to Foxglove (ws://127.0.0.1:PORT, default 8765): the recording's "
+                        "topics and schemas, read-only; beyond loopback only with --allow-remote, and then every "
+                        "client that reaches it sees the whole mission (the Foxglove protocol has no credential)")
     v.add_argument("--allow-host", action="append", metavar="NAME",
                    help="also accept this Host name (e.g. the DNS name operators use with --allow-remote); "
                         "requests naming any other host are refused (DNS rebinding). Repeatable")
@@ -123,6 +127,8 @@ def _parser() -> argparse.ArgumentParser:
     add_tugsim_parser(sub)
     from .place import add_place_parser
     add_place_parser(sub)
+    from .ctl import add_parser as add_ctl_parser
+    add_ctl_parser(sub)
 
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
@@ -235,7 +241,11 @@ def _print_summary(s: dict) -> None:
 
 
 def _bench(a) -> int:
-    from .bench import run_bench
+    try:
+        from benchmarks.engine import run_bench  # the repository's benchmarks/ (not installed with the package)
+    except ImportError:
+        raise CliError("the benchmarks live in the repository's benchmarks/ folder: run `./dev bench engine` (or "
+                       "`tugswarm bench` from a checkout)") from None
     try:
         sizes = [int(x) for x in a.sizes.split(",") if x.strip()]
     except ValueError:
@@ -267,6 +277,11 @@ def _recover(a) -> int:
 def _tugsim(a) -> int:
     from .tugsim import run_tugsim
     return run_tugsim(a)
+
+
+def _ctl(a) -> int:
+    from .ctl import run
+    return run(a)
 
 
 def _place(a) -> int:
@@ -369,7 +384,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
-                "campaign": _campaign, "tugsim": _tugsim, "place": _place,
+                "campaign": _campaign, "tugsim": _tugsim, "place": _place, "ctl": _ctl,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)

@@ -206,6 +206,7 @@ class ControlLoop:
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
         self.recorder_factory = recorder_factory
+        self.taps: list = []          # live feeds with the Recorder's control/event/scene methods (Foxglove)
         self.recorder = recorder
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -323,6 +324,11 @@ class ControlLoop:
 
     # Recording (every call contained) --------------------------------------------------------------------
     def _record(self, method: str, *args, **kw) -> None:
+        for tap in self.taps:  # live feeds (Foxglove): O(1) appends that never block; a fault in one is dropped
+            try:
+                getattr(tap, method)(*args, **kw)
+            except Exception:
+                pass
         rec = self.recorder
         if rec is None:
             return
@@ -832,12 +838,13 @@ class ControlLoop:
         self._last_u = u
         shown = meas if meas is not None else self._last_meas
         snap = self._make_snapshot(tick, u, shown)
-        if self.recorder is not None:
+        had = self.recorder is not None
+        if had or self.taps:
             self._record("control", snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
                          snap.wrench_allocated, u, snap.drag_estimate,
                          available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
                          goal=None if self.goal is None else list(self.goal), **self._live_record())
-            if self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
+            if had and self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
                 self._seq -= 1
                 snap = self._make_snapshot(tick, u, shown)
         self._snapshot = snap

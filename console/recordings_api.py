@@ -8,6 +8,7 @@ from typing import Callable
 from fastapi import APIRouter, Depends, HTTPException
 from fastapi.responses import FileResponse
 
+from .api_models import RecordingInfo
 from .store import BadName, NotFound, RecordingStore
 
 __all__ = ["recordings_router"]
@@ -26,7 +27,7 @@ def recordings_router(store: RecordingStore, *, need_token, read_token, active: 
         except NotFound as e:
             raise HTTPException(404, str(e)) from None
 
-    @r.get("/api/recordings", dependencies=[Depends(read_token)],
+    @r.get("/api/recordings", dependencies=[Depends(read_token)], response_model=list[RecordingInfo],
            summary="Recordings: name, start, duration, size, scenario, message count, damaged")
     async def list_recordings() -> list[dict]:
         infos = await asyncio.to_thread(store.list)

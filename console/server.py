@@ -108,15 +108,19 @@ class Services:
     token: str
     watchdog: object | None = None
     auth: object | None = None
+    foxglove: object | None = None
 
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
-          allocator=None, live=None, api_port=None, allow_hosts=(), front_door=None):
+          allocator=None, live=None, api_port=None, allow_hosts=(), front_door=None, foxglove_port=None,
+          allow_remote=False):
     """Start the loop (and recorder, scene, watchdog); return the pieces. The caller runs uvicorn and closes them
     with `close_services` (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant).
 
     The viewer's viser server listens on loopback only (`viewer_port`, 0 = any free port); browsers and
-    websocket clients reach it through the API's `/viewer/`, where the credential and Origin are checked."""
+    websocket clients reach it through the API's `/viewer/`, where the credential and Origin are checked.
+    `foxglove_port` (None: off) publishes the recording's topics live to Foxglove (read-only; on loopback
+    unless `host` is beyond it and `allow_remote`)."""
     from .api import create_app
     from .auth import Auth, console_hosts
     from .loop import ControlLoop
@@ -156,7 +160,16 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                        recorder_factory=new_recorder if record else None)
     scene = None
     watchdog = None
+    fox = None
     try:
+        if foxglove_port is not None:
+            from .foxglove_live import FoxgloveError, FoxgloveLive
+            fox_host = host if (allow_remote and not is_loopback(host)) else "127.0.0.1"
+            try:
+                fox = FoxgloveLive(loop, foxglove_port, host=fox_host, config=config, allow_remote=allow_remote)
+            except FoxgloveError as e:
+                raise ServeError(str(e)) from None
+            loop.taps.append(fox.sink)  # fed with what the recorder gets, from the loop's side, never blocking
         if viewer:
             from .scene import LiveScene, SceneError
             try:
@@ -167,7 +180,16 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
         watchdog = Watchdog(loop).start()
         if scene is not None:
             scene.start()
+        if fox is not None:
+            try:
+                fox.start()
+            except FoxgloveError as e:
+                raise ServeError(str(e)) from None
     except BaseException:
+        if fox is not None:
+            fox.stop()
+        if scene is not None:
+            scene.stop()
         if watchdog is not None:
             watchdog.stop()
         loop.stop()
@@ -181,11 +203,13 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                      replay=None if scene is None else (lambda path, station: scene.replay(path, station=station)),
                      viewer_port=None if scene is None else (lambda: scene.port), web_dir=WEB_DIR,
                      front_door=front_door)
-    return Services(loop, loop.recorder, scene, app, token, watchdog, auth)
+    return Services(loop, loop.recorder, scene, app, token, watchdog, auth, fox)
 
 
 def close_services(svc: "Services") -> None:
-    """Stop what `build` started, in order: viewer, watchdog, loop, plant, recording."""
+    """Stop what `build` started, in order: Foxglove, viewer, watchdog, loop, plant, recording."""
+    if svc.foxglove is not None:
+        svc.foxglove.stop()
     if svc.scene is not None:
         svc.scene.stop()
     if svc.watchdog is not None:
@@ -231,7 +255,8 @@ def serve(a) -> int:
         check_port_free("127.0.0.1", a.viewer_port, "viewer")
     svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
                 record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet,
-                api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()))
+                api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()),
+                foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote)
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,
@@ -245,6 +270,8 @@ def serve(a) -> int:
         print(f"  dashboard & API   http://{h}:{a.api_port}/        (OpenAPI: http://{h}:{a.api_port}/docs)")
         if svc.scene is not None:
             print(f"  3D viewer         http://{h}:{a.api_port}/viewer/   (viser inside on 127.0.0.1:{svc.scene.port})")
+        if svc.foxglove is not None:
+            print(f"  Foxglove live     {svc.foxglove.url}   (read-only, no credential: open it in Foxglove)")
         print(f"  token ({source}): {token}")
         print(f"  e.g. curl -X POST -H 'Authorization: Bearer {token}' -H 'Content-Type: application/json' "
               f"-d '{{\"x\": 10, \"y\": 5, \"psi_deg\": 0}}' http://{h}:{a.api_port}/api/goal")
@@ -255,7 +282,7 @@ def serve(a) -> int:
         signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
         # The loop, the viewer and the API share one interpreter: a 1 ms GIL switch interval (default 5 ms)
         # lets the loop thread start its tick on time while requests are served (measured: late ticks and
-        # POST /api/goal p99 both lower, see console/bench_serve.py).
+        # POST /api/goal p99 both lower, see benchmarks/serve.py).
         sys.setswitchinterval(0.001)
         server.run()
     finally:

@@ -19,7 +19,7 @@ from engine.allocation import (
     default_allocator_name,
     make_allocator,
 )
-from console.bench_allocation import bench_allocators, has_force_closure, rectangle_layout, wrench_sequence
+from benchmarks.allocation import bench_allocators, has_force_closure, rectangle_layout, wrench_sequence
 
 PAPER_B = np.array(
     [

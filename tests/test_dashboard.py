@@ -399,7 +399,7 @@ def test_recordings_list_on_page(tmp_path, browser):
 
 def test_stream_benchmark_smoke():
     """The /api/stream benchmark runs end to end (its figures are reported, not asserted: not a timed test)."""
-    from console.bench_stream import run_stream_bench
+    from benchmarks.stream import run_stream_bench
     r = run_stream_bench(dashboards=3, duration_s=2.0, rate_hz=50.0)
     assert r["dashboards"] == 3 and r["ticks"] > 0 and r["msgs_per_s_min"] > 0
     assert {"late_pct", "tick_ms_p99", "msgs_per_s_median"} <= set(r)

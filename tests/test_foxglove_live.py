@@ -119,3 +119,18 @@ def test_the_sink_never_blocks_and_drops_oldest():
     assert len(live.sink._ticks) == 8 and live.stats()["dropped"] == 10_000 - 8
     assert live.sink._ticks[-1][0] == pytest.approx(99.99)         # the newest kept
     assert per_call < 50e-6
+
+
+def test_serve_foxglove_publishes_live_from_the_real_process(serve):
+    """`tugswarm serve --foxglove PORT`: the loop's tap feeds the live topics; also with --no-record."""
+    from console.server import free_port
+
+    port = free_port()
+    s = serve("--foxglove", str(port), "--no-record")
+    s.wait_ready()
+    assert f"ws://127.0.0.1:{port}" in s.stdout()
+    c, got, elapsed = asyncio.run(_collect(f"ws://127.0.0.1:{port}", 2.0))
+    assert c.server_info["capabilities"] == []
+    assert len(got["/control"]) >= 0.5 * 100 * elapsed, (len(got["/control"]), elapsed)  # serve runs at 100 Hz
+    assert len(got["/config"]) >= 1 and len(got["/scene"]) >= 1
+    assert json.loads(got["/tf"][-1][1])["child_frame_id"] == "barge"

@@ -11,7 +11,7 @@ from pathlib import Path
 import httpx
 
 from console.server import free_port
-from console.live.harness import Tugsim, wait_until, write_fleet
+from live_harness import Tugsim, wait_until, write_fleet
 
 REPO = Path(__file__).resolve().parents[1]
 TOKEN = "live-cli-token-0123456789"

@@ -8,7 +8,7 @@ import math
 import os
 import time
 
-from console.live.harness import Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import Tugsim, running_live_console, wait_until, write_fleet
 
 A = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 B = {"x": 2.2, "y": 3.0, "psi_deg": 0.0}

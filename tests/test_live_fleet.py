@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from console.live.fleet import FleetError, load_fleet, parse_fleet
-from console.live.harness import TANK6, TANK12, fleet_toml, write_fleet
+from live_harness import TANK6, TANK12, fleet_toml, write_fleet
 from console.live.wire import mirror_url, parse_url, split_frames
 from engine import effectiveness_matrix, force_closure, load_scenario
 

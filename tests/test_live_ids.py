@@ -8,7 +8,7 @@ out of layout order, so an id that were the layout index (or index + 1) would na
 
 import time
 
-from console.live.harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
 from console.recording import Recording
 
 SYSIDS = [5, 7, 9, 2, 11, 13]       # system 2 is the fourth tug: index 3

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from console.live.fleet import load_fleet
-from console.live.harness import TANK6, Tugsim, wait_until, write_fleet
+from live_harness import TANK6, Tugsim, wait_until, write_fleet
 from console.live.link import FleetLink
 from console.live.plant import MavlinkPlant
 from console.live.wire import Endpoint, mavlink as M
@@ -208,9 +208,9 @@ def test_tracker_messages_and_plant_velocity(tmp_path, message):
 
 
 def test_link_benchmark_smoke():
-    """console.bench_link end to end (short): 32 tugs at 20 Hz. The CPU budget is checked here; the latency
+    """benchmarks.link end to end (short): 32 tugs at 20 Hz. The CPU budget is checked here; the latency
     figures are printed (their tails depend on what else the machine runs)."""
-    from console.bench_link import run_bench_link
+    from benchmarks.link import run_bench_link
     r = run_bench_link(tugs=32, rate_hz=20.0, seconds=1.5)
     assert r["links_ok"] == 32 and r["latency_ms"]["n"] >= 32 * 20
     assert r["console_cpu_percent_of_one_core"] <= 10.0, r

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from console.live.fleet import load_fleet
-from console.live.harness import (TANK12, TANK_SCENARIO, Mavproxy, Tugsim, free_udp_ports, mavproxy_path,
+from live_harness import (TANK12, TANK_SCENARIO, Mavproxy, Tugsim, free_udp_ports, mavproxy_path,
                                   running_live_console, wait_until, write_fleet)
 from console.recording import Recording
 from engine import Simulation, load_scenario

@@ -7,7 +7,7 @@ console takes its tugs back without a restart."""
 import math
 import time
 
-from console.live.harness import Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import Tugsim, running_live_console, wait_until, write_fleet
 
 GOAL = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 

@@ -12,7 +12,7 @@ import tomllib
 import pytest
 
 from console.live.fleet import load_fleet
-from console.live.harness import Tugsim, UdpRelay, fleet_toml, free_udp_ports, wait_until, write_fleet
+from live_harness import Tugsim, UdpRelay, fleet_toml, free_udp_ports, wait_until, write_fleet
 from console.live.link import FleetLink
 from console.live.signing import Signing, now_units
 from console.live.wire import mavlink as M, refresh_crc, split_frames

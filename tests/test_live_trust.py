@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from console.live.harness import Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import Tugsim, running_live_console, wait_until, write_fleet
 from console.live.wire import mavlink as M
 from console.server import free_port
 

@@ -15,7 +15,7 @@ import pytest
 import console.loop as loop_mod
 from console.commands import (EStop, EStopReset, Hold, Refused, ResetSim, SetGains, SetGoal, SetTug, TakeCommand,
                               ArmAll)
-from console.live.harness import TANK_SCENARIO, Tugsim, wait_until, write_fleet
+from live_harness import TANK_SCENARIO, Tugsim, wait_until, write_fleet
 from console.loop import ControlLoop
 from console.plant import SimPlant
 from console.recording import Recorder, Recording, default_recording_path

@@ -1,5 +1,5 @@
 """`tugswarm serve` as a real process: crash safety of its recording, clean shutdown on signals, start-up refusals,
-the token; and a smoke run of the serve benchmark (console.bench_serve)."""
+the token; and a smoke run of the serve benchmark (benchmarks.serve)."""
 
 from __future__ import annotations
 
@@ -108,7 +108,7 @@ def test_token_from_the_environment_is_printed_and_enforced(serve):
 
 def test_serve_bench_smoke():
     """A 3 s run of the serve benchmark: the result has every figure (not a timed test: no targets asserted)."""
-    from console.bench_serve import run_serve_bench
+    from benchmarks.serve import run_serve_bench
 
     res = run_serve_bench(rate_hz=100, viewers=2, duration_s=3, goal_rps=50, goal_requests=100)
     for k in ("machine", "rate_hz", "viewers", "scene", "idle", "goals"):

@@ -1,4 +1,4 @@
-"""`python -m console.bench_serve`: the live console under load, measured on this machine.
+"""`python -m benchmarks.serve`: the live console under load, measured on this machine.
 
 A real console runs in this process, as `tugswarm serve` runs it: the control loop at `rate_hz` recording to
 MCAP, the REST API under uvicorn, and the Viser scene (`console.scene.LiveScene`) when that module is there.
@@ -368,7 +368,7 @@ def scene_available() -> tuple[bool, str]:
     if importlib.util.find_spec("console.scene") is None:
         return False, "console/scene.py is not there yet: NO Viser scene, the viewers connect to nothing"
     try:
-        from .scene import LiveScene  # noqa: F401
+        from console.scene import LiveScene  # noqa: F401
     except Exception as e:
         return False, f"console.scene does not import ({type(e).__name__}: {e}): NO Viser scene, no viewers"
     return True, "Viser scene (console.scene.LiveScene) running"
@@ -385,8 +385,8 @@ def run_serve_bench(rate_hz: float = 100.0, viewers: int = 5, duration_s: float 
 
     from engine import load_scenario
 
-    from .bench import machine
-    from .server import build
+    from console.machine import machine
+    from console.server import build
 
     say = progress or (lambda *a: None)
     if goal_requests is None:
@@ -608,7 +608,7 @@ def format_table(res: dict) -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m console.bench_serve",
+    p = argparse.ArgumentParser(prog="python -m benchmarks.serve",
                                 description="The live console (loop, REST API, Viser scene) under N viewers and "
                                             "a paced stream of POST /api/goal; prints a table.")
     p.add_argument("--viewers", type=int, default=5, help="websocket viewers of the Viser scene (default 5)")

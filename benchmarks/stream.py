@@ -1,6 +1,6 @@
 """Benchmark: N dashboards on /api/stream at 10 Hz while the loop ticks (the dashboard issue's figure).
 
-    python -m console.bench_stream [--dashboards 20] [--duration 60] [--rate 100]
+    python -m benchmarks.stream [--dashboards 20] [--duration 60] [--rate 100]
 
 The console (loop, recorder, REST API, no viewer) runs in this process as `serve` builds it; the dashboards are
 server-sent-event clients in a separate process (so they do not share the console's GIL), each counting the
@@ -51,7 +51,7 @@ def run_stream_bench(dashboards: int = 20, duration_s: float = 60.0, rate_hz: fl
 
     from engine import load_scenario
 
-    from .server import ApiThread, build
+    from console.server import ApiThread, build
 
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.001)  # as `serve` runs
@@ -92,9 +92,9 @@ def run_stream_bench(dashboards: int = 20, duration_s: float = 60.0, rate_hz: fl
 
 
 def main(argv=None) -> int:
-    from .bench import machine
+    from console.machine import machine
 
-    ap = argparse.ArgumentParser(prog="python -m console.bench_stream", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.stream", description=__doc__.split("\n")[0])
     ap.add_argument("--dashboards", type=int, default=20)
     ap.add_argument("--duration", type=float, default=60.0, metavar="S")
     ap.add_argument("--rate", type=float, default=100.0, metavar="HZ")

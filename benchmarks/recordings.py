@@ -1,6 +1,6 @@
 """Benchmark for recordings: write a one-hour 100 Hz recording, open it, seek to random times, and report on it.
 
-    python -m console.bench_recordings [--hours 1] [--rate 100]
+    python -m benchmarks.recordings [--hours 1] [--rate 100]
 
 Targets (issue: recordings): seek to any time within 100 ms; `report` within 30 s.
 """
@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .recording import Recorder, Recording
-from .report import write_report
+from console.recording import Recorder, Recording
+from console.report import write_report
 
 __all__ = ["make_long_recording", "run_recordings_bench"]
 
@@ -70,9 +70,9 @@ def run_recordings_bench(hours: float = 1.0, rate_hz: float = 100.0, seeks: int 
 
 
 def main(argv=None) -> int:
-    from .bench import machine
+    from console.machine import machine
 
-    ap = argparse.ArgumentParser(prog="python -m console.bench_recordings", description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.recordings", description=__doc__.split("\n")[0])
     ap.add_argument("--hours", type=float, default=1.0)
     ap.add_argument("--rate", type=float, default=100.0)
     a = ap.parse_args(argv)

@@ -15,7 +15,7 @@ Measured side by side in one run:
     simulator's own scheduling (a tug's firmware would not have it);
   * tugsim's own CPU, for scale (it is the fleet, not the console).
 
-    python -m console.bench_link [--tugs 32] [--rate 20] [--seconds 10] [--signing] [--transport udp|serial]
+    python -m benchmarks.link [--tugs 32] [--rate 20] [--seconds 10] [--signing] [--transport udp|serial]
                                  [--radios shared|own] [--json]
 """
 
@@ -29,6 +29,9 @@ import tempfile
 import threading
 import time
 from pathlib import Path
+
+# The fleet simulator's harness is a test helper (tests/live_harness.py), not part of the product.
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
 __all__ = ["run_bench_link", "main"]
 
@@ -47,9 +50,9 @@ def _thread_cpu(tid: int) -> float:
 
 def run_bench_link(tugs: int = 32, rate_hz: float = 20.0, seconds: float = 10.0, signing: bool = False,
                    progress: bool = False, transport: str = "udp", radios: str = "shared") -> dict:
-    from .live.fleet import load_fleet
-    from .live.harness import Tugsim, wait_until, write_fleet
-    from .live.link import FleetLink
+    from console.live.fleet import load_fleet
+    from live_harness import Tugsim, wait_until, write_fleet  # tests/ (put on the path below)
+    from console.live.link import FleetLink
 
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
@@ -187,7 +190,7 @@ def _print(r: dict) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m console.bench_link", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m benchmarks.link", description=__doc__.split("\n\n")[0])
     p.add_argument("--tugs", type=int, default=32)
     p.add_argument("--rate", type=float, default=20.0, help="setpoints per tug per second")
     p.add_argument("--seconds", type=float, default=10.0)

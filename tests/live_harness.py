@@ -1,5 +1,5 @@
 """Hardware-in-the-loop harness on one machine: fleet files on free loopback ports, tugsim and MAVProxy as real
-processes, the console (loop + REST API) in-process. Used by tests/test_live_*.py and console/bench_link.py.
+processes, the console (loop + REST API) in-process. Used by tests/test_live_*.py and benchmarks/link.py.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 __all__ = ["free_udp_ports", "fleet_toml", "write_fleet", "TANK6", "TANK12", "Tugsim", "Mavproxy", "mavproxy_path",
            "running_live_console", "wait_until", "REPO", "UdpRelay"]
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[1]
 FLEETS = REPO / "fleets"
 TANK_SCENARIO = FLEETS / "tank-hil-scenario.toml"
 
@@ -127,7 +127,7 @@ def write_fleet(path: Path, *, layout=TANK6, name="hil", scenario: str | Path = 
     if router is not None:
         trk["sim_endpoint"] = f"udpout:127.0.0.1:{router[1]}"
     trk.update(tracker or {})
-    d = {"name": name, "description": "written by console.live.harness", "scenario": str(scenario),
+    d = {"name": name, "description": "written by live_harness", "scenario": str(scenario),
          "console": {"system_id": 255, "heartbeat_hz": 2.0, "setpoint_hz": 20.0, "stale_s": 0.5, "lost_s": 0.8,
                      "ack_timeout_s": 0.3, "retries": 4, "safe_action": "hold"} | (console or {}),
          "tracker": trk,
@@ -265,8 +265,8 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
 
     from engine import load_scenario
 
-    from ..server import ApiThread, build, close_services
-    from .fleet import load_fleet
+    from console.server import ApiThread, build, close_services
+    from console.live.fleet import load_fleet
 
     fleet = load_fleet(fleet_path)
     sc = load_scenario(scenario or fleet.scenario or "paper-sim")

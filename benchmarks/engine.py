@@ -6,23 +6,15 @@ the columns of one run, not runs on different days).
 
 from __future__ import annotations
 
-import os
-import platform
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_bench", "bench_control_step", "bench_simulate"]
+from console.machine import machine
 
-
-def machine() -> str:
-    try:
-        cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), "")
-    except OSError:
-        cpu = platform.processor()
-    return f"{cpu or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
+__all__ = ["run_bench", "bench_control_step", "bench_simulate", "machine"]
 
 
 def bench_control_step(repeats: int = 20000) -> dict:
@@ -53,7 +45,7 @@ def bench_simulate(scenario: str = "paper-sim", repeats: int = 3) -> dict:
     """Wall time of a whole `simulate` run with recording on (the best of `repeats`), and the real-time factor."""
     from engine import Simulation, load_scenario
 
-    from .recording import Recorder
+    from console.recording import Recorder
 
     sc = load_scenario(scenario)
     walls = []
@@ -78,7 +70,7 @@ def bench_simulate(scenario: str = "paper-sim", repeats: int = 3) -> dict:
 
 
 def run_bench(sizes=(6, 24, 100, 1000), quick: bool = False, progress: bool = True) -> dict:
-    from .bench_allocation import bench_allocators
+    from benchmarks.allocation import bench_allocators
 
     say = (lambda *a: print(*a, flush=True)) if progress else (lambda *a: None)
     say(f"machine: {machine()}")
