@@ -1,4 +1,4 @@
-"""The adaptive tracking controller of Section III, eq (7)-(16), with the sign corrections of NOTES.md.
+"""The adaptive tracking controller of Section III, eq (7)-(16), with the sign corrections of docs/paper-notes.md.
 
     e_p  = R(psi)^T (P - P_d)              (heading error wrapped to (-pi, pi])
     e_nu = nu - R(psi)^T dP_d

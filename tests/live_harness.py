@@ -222,7 +222,7 @@ def mavproxy_path() -> str | None:
 
 
 class Mavproxy:
-    """MAVProxy as a plain router, exactly as NOTES.md gives it: master udpin:A (the fleet sends there), out
+    """MAVProxy as a plain router, exactly as docs/paper-notes.md gives it: master udpin:A (the fleet sends there), out
     udpout:B (the console listens there), no heartbeat of its own."""
 
     def __init__(self, master_port: int, out_port: int, cwd: Path | None = None):

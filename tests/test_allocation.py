@@ -383,7 +383,7 @@ def test_registry():
 def test_bench_layout_and_smoke():
     for n in (4, 6, 24):
         assert has_force_closure(rectangle_layout(n, seed=n))
-    assert not has_force_closure(PAPER_B[:, :5])  # the paper's layout has no redundancy (NOTES)
+    assert not has_force_closure(PAPER_B[:, :5])  # the paper's layout has no redundancy (docs/paper-notes.md)
     rows = bench_allocators(sizes=(6, 120), repeats=5)
     assert [r["N"] for r in rows] == [6, 120]
     assert rows[1]["daqp_us"] is None

@@ -96,7 +96,7 @@ def test_closure_named_layouts():
     rect = columns([(a, 0), (-a, 0), (0, b), (0, -b)], [np.pi, 0.0, -np.pi / 2, np.pi / 2])
     assert not force_closure(rect) and not lp_closure(rect)
     assert closure_margin(rect) == 0.0
-    # NOTES: the paper layout has no redundancy.
+    # docs/paper-notes.md: the paper layout has no redundancy.
     for i in range(6):
         Bi = np.delete(PAPER, i, axis=1)
         assert not force_closure(Bi) and not lp_closure(Bi)

@@ -32,7 +32,7 @@ def test_redundant_example_survives_every_single_loss_and_paper_layout_does_not(
     assert all(force_closure(np.delete(B, i, axis=1)) for i in range(12))
     f6 = load_fleet(ROOT / "fleets/tank-loopback.toml")
     B6 = f6.apply(load_scenario(f6.scenario)).layout.B
-    assert not any(force_closure(np.delete(B6, i, axis=1)) for i in range(6))   # NOTES: no redundancy
+    assert not any(force_closure(np.delete(B6, i, axis=1)) for i in range(6))   # docs/paper-notes.md: no redundancy
 
 
 def test_harness_layouts_match_the_examples():

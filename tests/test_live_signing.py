@@ -44,7 +44,7 @@ def _future(frame: bytes, seconds: float = 3600.0) -> bytes:
 
 
 def test_pymavlink_flaw_and_our_verifier():
-    """pymavlink 2.4.50 records the stream timestamp before the HMAC check (NOTES.md): after one forged packet
+    """pymavlink 2.4.50 records the stream timestamp before the HMAC check (docs/paper-notes.md): after one forged packet
     with a future timestamp it rejects the legitimate packets that follow. Signing.verify does not."""
     tx, txs = _signed_codec(KEY, 255, 190)
     hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)

@@ -81,7 +81,7 @@ def test_bad_tug_field_named():
 def test_layout_without_closure_refused():
     d = _builtin("paper-sim")
     d["hull"] = {"kind": "rectangle", "length": 10.0, "width": 3.0}
-    # Four tugs at the middles of the four sides pushing inward: no force closure (NOTES).
+    # Four tugs at the middles of the four sides pushing inward: no force closure (docs/paper-notes.md).
     d["swarm"]["tugs"] = [{"theta_deg": t} for t in (0.0, 90.0, 180.0, 270.0)]
     with pytest.raises(ScenarioError, match="force closure"):
         parse_scenario(d, "x.toml")

@@ -1,4 +1,4 @@
-"""End-to-end runs of the paper's scenarios against the paper's and NOTES' figures."""
+"""End-to-end runs of the paper's scenarios against the paper's and the figures of docs/paper-notes.md."""
 
 
 import numpy as np
@@ -19,7 +19,7 @@ def test_paper_sim_tracks_within_1cm_and_ends_within_1mm(paper_sim):
     assert s["peak_tracking_error_m"] < 0.01
     assert s["final_position_error_m"] < 1e-3 and s["final_heading_error_deg"] < 0.06
     assert s["plan"]["slowed"] is False and s["plan"]["duration_s"] == pytest.approx(110.0)
-    # NOTES: peak |Fx| 5.9 N, |Fy| 13.5 N, peak thrust 13.5 N, no saturation.
+    # docs/paper-notes.md: peak |Fx| 5.9 N, |Fy| 13.5 N, peak thrust 13.5 N, no saturation.
     L = paper_sim.log
     assert np.max(np.abs(L.wrench_command[:, 0])) == pytest.approx(5.9, abs=0.1)
     assert np.max(np.abs(L.wrench_command[:, 1])) == pytest.approx(13.5, abs=0.1)
@@ -55,7 +55,7 @@ def test_paper_sim_converges_with_zero_initial_estimate():
     sim.run()
     s = sim.summary()
     assert s["final_position_error_m"] < 0.01
-    assert 0.05 < s["peak_tracking_error_m"] < 0.3  # NOTES: about 0.14 m
+    assert 0.05 < s["peak_tracking_error_m"] < 0.3  # docs/paper-notes.md: about 0.14 m
     assert s["final_drag_estimate"][0] == pytest.approx(4.0, abs=0.5)
     assert s["final_drag_estimate"][1] == pytest.approx(10.4, abs=1.0)
     assert sim.log.thrust.min() >= 0 and sim.log.thrust.max() <= 50

@@ -11,7 +11,7 @@ from engine.trajectory import synchronized_axes
 
 def test_paper_trapezoid_times():
     ax = Trapezoid(0.0, 100.0, 1.0, 0.1)
-    assert ax.tb == pytest.approx(10.0) and ax.tf == pytest.approx(110.0)  # NOTES: t_b = 10 s, t_f = 110 s
+    assert ax.tb == pytest.approx(10.0) and ax.tf == pytest.approx(110.0)  # docs/paper-notes.md: t_b = 10 s, t_f = 110 s
     # Eq (24) piecewise, written out independently.
     for t in np.linspace(0, 110, 221):
         if t <= 10:
