@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import os
 import signal
 import subprocess
@@ -118,3 +119,26 @@ class Serve:
             self.proc.wait()
         self._out.close()
         self._err.close()
+
+
+def run_async(coro, timeout: float = 120.0):
+    """asyncio.run(coro) on a thread of its own: playwright's sync API (the session's browser fixture) keeps an
+    event loop running in the main thread, where asyncio.run refuses to start."""
+    import threading
+
+    box: dict = {}
+
+    def target():
+        try:
+            box["value"] = asyncio.run(coro)
+        except BaseException as e:  # handed to the caller
+            box["error"] = e
+
+    th = threading.Thread(target=target, daemon=True)
+    th.start()
+    th.join(timeout)
+    if th.is_alive():
+        raise AssertionError(f"the coroutine did not finish within {timeout} s")
+    if "error" in box:
+        raise box["error"]
+    return box.get("value")

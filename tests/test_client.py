@@ -8,7 +8,7 @@ import threading
 import time
 
 import pytest
-from serverutil import TOKEN, running_console
+from serverutil import TOKEN, run_async, running_console
 
 from console.api_models import ROUTE_MODELS, State, Tug
 from console.client import AsyncConsole, Console, ConsoleError
@@ -135,7 +135,7 @@ def test_async_client(console):
                 await a.goal(1e6, 0, 0)
             return plan, s, states, e.value
 
-    plan, s, states, err = asyncio.run(main())
+    plan, s, states, err = run_async(main())
     assert s.distance_to(0.3, 0.0) <= 0.25 and len(states) == 3 and err.status == 422
 
 

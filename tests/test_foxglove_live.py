@@ -10,7 +10,7 @@ import time
 import jsonschema_rs
 import pytest
 from foxgloveclient import FoxgloveClient
-from serverutil import running_console
+from serverutil import run_async, running_console
 
 from console.foxglove_live import FoxgloveError, FoxgloveLive
 from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
@@ -43,7 +43,7 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
         live = FoxgloveLive(svc.loop, port=0).attach(svc.loop).start()
         try:
             posted = []
-            c, got, elapsed = asyncio.run(_collect(
+            c, got, elapsed = run_async(_collect(
                 live.url, 3.0, lambda: posted.append(client.post("/api/goal", json={"x": 2, "y": 1, "psi_deg": 10}))))
             stats = live.stats()
         finally:
@@ -86,7 +86,7 @@ def test_layout_change_and_reset_reach_live_clients(tmp_path):
                 assert client.put("/api/tugs/1", json={"u_max": 40.0}).status_code == 200
                 time.sleep(0.3)
                 assert client.post("/api/sim/reset").status_code == 200
-            c, got, _ = asyncio.run(_collect(live.url, 2.0, act))
+            c, got, _ = run_async(_collect(live.url, 2.0, act))
         finally:
             live.stop()
     layouts = [json.loads(json.loads(d)["entities"][1]["metadata"][0]["value"]) for _, d, _ in got["/scene"]]
@@ -129,7 +129,7 @@ def test_serve_foxglove_publishes_live_from_the_real_process(serve):
     s = serve("--foxglove", str(port), "--no-record")
     s.wait_ready()
     assert f"ws://127.0.0.1:{port}" in s.stdout()
-    c, got, elapsed = asyncio.run(_collect(f"ws://127.0.0.1:{port}", 2.0))
+    c, got, elapsed = run_async(_collect(f"ws://127.0.0.1:{port}", 2.0))
     assert c.server_info["capabilities"] == []
     assert len(got["/control"]) >= 0.5 * 100 * elapsed, (len(got["/control"]), elapsed)  # serve runs at 100 Hz
     assert len(got["/config"]) >= 1 and len(got["/scene"]) >= 1
