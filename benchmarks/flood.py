@@ -23,7 +23,6 @@ import argparse
 import asyncio
 import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,8 @@ import time
 from pathlib import Path
 
 import httpx
+
+from console.machine import machine
 
 TOKEN = "flood-bench-token-0123456789"
 REPO = Path(__file__).resolve().parent.parent
@@ -44,14 +45,6 @@ def _free_port() -> int:
     p = s.getsockname()[1]
     s.close()
     return p
-
-
-def _machine() -> str:
-    try:
-        model = next(l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name"))
-    except (OSError, StopIteration):
-        model = platform.processor() or "?"
-    return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, load {os.getloadavg()[0]:.2f}"
 
 
 async def _paced(rate: float, seconds: float, fire, concurrency: int = 32) -> dict:
@@ -270,7 +263,7 @@ def run(seconds: float = 10.0, rate: float = 1000.0, rate_hz: float = 100.0, pha
             res = [asyncio.run(_phase(c, p, seconds, rate)) for p in phases]
         finally:
             c.close()
-    return {"machine": _machine(), "rate_hz": rate_hz, "flood_per_s": rate, "seconds": seconds, "phases": res}
+    return {"machine": machine(), "rate_hz": rate_hz, "flood_per_s": rate, "seconds": seconds, "phases": res}
 
 
 def format_table(r: dict) -> str:
