@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import random
 import secrets
 import signal
 import socket
@@ -42,14 +43,35 @@ def resolve_token(token_file: str | None = None) -> tuple[str, str]:
     return secrets.token_urlsafe(24), "generated"
 
 
-def free_port(host: str = "127.0.0.1") -> int:
-    """A TCP port free on `host` right now (for tests, benchmarks and harnesses)."""
-    s = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
-    try:
-        s.bind((host, 0))
-        return s.getsockname()[1]
-    finally:
-        s.close()
+#: Test ports come from below the kernel's ephemeral range (32768-60999 on Linux): a port picked by binding to 0
+#: can be handed out again to any socket that binds to 0 (tugsim's outbound links, a client's connect) before
+#: the test binds it, which made "Address already in use" flakes.
+_TEST_PORTS = (20000, 32700)
+
+
+def free_port(host: str = "127.0.0.1", *, udp: bool = False, exclude: frozenset[int] | set[int] = frozenset()) -> int:
+    """A port free on `host` right now for TCP (and UDP too with `udp=True`), picked at random outside the
+    ephemeral range so no other socket is given it meanwhile (for tests, benchmarks and harnesses)."""
+    fam = socket.AF_INET6 if ":" in host else socket.AF_INET
+    rng = random.SystemRandom()
+    for _ in range(2000):
+        p = rng.randrange(*_TEST_PORTS)
+        if p in exclude:
+            continue
+        kinds = (socket.SOCK_STREAM, socket.SOCK_DGRAM) if udp else (socket.SOCK_STREAM,)
+        socks = []
+        try:
+            for k in kinds:
+                s = socket.socket(fam, k)
+                socks.append(s)
+                s.bind((host, p))
+            return p
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError(f"no free port on {host} in {_TEST_PORTS}")
 
 
 class ApiThread:

@@ -17,6 +17,8 @@ import time
 import urllib.request
 from pathlib import Path
 
+from console.server import free_port
+
 __all__ = ["free_udp_ports", "fleet_toml", "write_fleet", "TANK6", "TANK12", "Tugsim", "Mavproxy", "mavproxy_path",
            "running_live_console", "wait_until", "REPO", "UdpRelay"]
 
@@ -45,24 +47,11 @@ TANK12 = _twins()
 
 
 def free_udp_ports(n: int) -> list[int]:
-    socks, ports = [], []
-    try:
-        while len(ports) < n:
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", 0))
-            socks.append(s)
-            p = s.getsockname()[1]
-            t = socket.socket(socket.AF_INET, socket.SOCK_STREAM)  # the control endpoint may want it too
-            try:
-                t.bind(("127.0.0.1", p))
-                ports.append(p)
-            except OSError:
-                pass
-            finally:
-                t.close()
-    finally:
-        for s in socks:
-            s.close()
+    """n distinct ports free for UDP and TCP (the control endpoint may want the same number), outside the
+    ephemeral range (see console.server.free_port)."""
+    ports: list[int] = []
+    while len(ports) < n:
+        ports.append(free_port(udp=True, exclude=set(ports)))
     return ports
 
 

@@ -44,9 +44,11 @@ def test_serial_radios_shared_and_own_unplug_replug(tmp_path):
 
         # The shared radio is unplugged: its four tugs go LOST (the two others stay), an alarm names it.
         t0 = ts.unplug(f"pty:{shared}")
-        s = wait_until(lambda: (st := _state(c))["tugs"][3]["link"] == "LOST" and st, 5, what="LOST after unplug")
-        assert time.monotonic() - t0 < 2.0
-        assert [t["link"] for t in s["tugs"]][:4] == ["LOST"] * 4 and s["tugs"][4]["link"] == "OK"
+        # Each tug's link goes LOST on its own timer (its last packet), so wait for all four, not the last one.
+        s = wait_until(lambda: (st := _state(c)) and all(t["link"] == "LOST" for t in st["tugs"][:4]) and st, 5,
+                       what="all four LOST after unplug")
+        assert time.monotonic() - t0 < 2.5
+        assert s["tugs"][4]["link"] == "OK" and s["tugs"][5]["link"] == "OK"
         assert any(a.startswith(f"radio serial:{shared}:921600 not connected") for a in s["alarms"]), s["alarms"]
         assert s["mode"] == "safe" and not s["closure"]["ok"]
         assert c.post("/api/goal", json=GOAL).status_code == 409
