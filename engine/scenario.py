@@ -61,8 +61,15 @@ class SensorConfig:
 
 @dataclass(frozen=True)
 class Fault:
-    tug: int      # 0-based index
+    """A tug lost at a sim time. Files name the tug by its id (`id = 1..N`, the scenario's order, as every
+    event, alarm and recording does); `tug` is the 0-based layout index the engine masks by."""
+
+    tug: int      # 0-based layout index (= id - 1)
     at_s: float   # sim time the tug is lost
+
+    @property
+    def id(self) -> int:
+        return self.tug + 1
 
 
 @dataclass(frozen=True)
@@ -111,7 +118,7 @@ class Scenario:
             "rate_hz": self.rate_hz,
             "allocator": self.allocator,
             "workspace": None if self.workspace is None else list(self.workspace),
-            "faults": [asdict(f) for f in self.faults],
+            "faults": [{"id": f.id, "at_s": f.at_s} for f in self.faults],
             "regrasp": None if self.regrasp is None else asdict(self.regrasp),
         }
 
@@ -290,17 +297,32 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
         if rg:
             regrasp = RegraspConfig(speed, quality, spacing, cone)
     if not isinstance(raw_faults, list):
-        raise root.err("faults", "expected a list of {tug, at_s} tables (or a [faults] table with lost = [...])")
+        raise root.err("faults", "expected a list of {id, at_s} tables (or a [faults] table with lost = [...])")
     for i, f in enumerate(raw_faults):
         ft = _Table(f, f"{fpath}[{i}]", where)
-        tug = ft.get("tug")
-        if isinstance(tug, bool) or not isinstance(tug, int) or not 0 <= tug < layout.n:
-            raise ft.err("tug", f"must be a tug index 0..{layout.n - 1}, got {tug!r}")
-        faults.append(Fault(tug, ft.num("at_s", nonneg=True)))
+        faults.append(Fault(_fault_index(ft, layout.n), ft.num("at_s", nonneg=True)))
         ft.done()
     root.done()
     return Scenario(name, description, vessel, hull, layout, ctl, mission, sensor, rate, alloc, workspace,
                     tuple(faults), where, regrasp)
+
+
+def _fault_index(ft: _Table, n: int) -> int:
+    """The 0-based layout index of a fault entry's tug: `id = 1..n` (the tug's id), or the legacy `tug = 0..n-1`
+    (a 0-based index, what files written before tug ids used; still read, never both)."""
+    if ft.has("id") and ft.has("tug"):
+        raise ft.err("id", "give the tug's id (id = 1..N) or the legacy 0-based index (tug = 0..N-1), not both")
+    if ft.has("id"):
+        v = ft.get("id")
+        if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= n:
+            raise ft.err("id", f"must be a tug id 1..{n} (the scenario's order), got {v!r}")
+        return v - 1
+    v = ft.get("tug", None)
+    if v is None:
+        raise ft.err("id", f"missing: the tug lost, by id 1..{n}")
+    if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v < n:
+        raise ft.err("tug", f"must be a legacy 0-based tug index 0..{n - 1} (or give id = 1..{n}), got {v!r}")
+    return v
 
 
 def list_scenarios() -> list[str]:

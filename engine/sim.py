@@ -25,6 +25,11 @@ from .vessel import wrap_angle
 __all__ = ["Simulation", "SimLog", "Event", "build_autopilot"]
 
 
+def _ids(idx) -> str:
+    """Tug ids (1..N, the scenario's order) of 0-based layout indices, as events name them: "2, 5"."""
+    return ", ".join(str(int(i) + 1) for i in idx)
+
+
 @dataclass(frozen=True)
 class Event:
     t: float
@@ -134,7 +139,7 @@ class Simulation:
             mask[f.tug] = False
             self._lost[f.tug] = True
             ap.set_mask(mask)
-            self.events.append(Event(t, "fault", 4, f"tug {f.tug} lost"))
+            self.events.append(Event(t, "fault", 4, f"tug {f.id} lost"))
             if not ap.closure:
                 self.events.append(Event(t, "closure", 4, "force closure lost: some wrenches cannot be produced"))
                 if self.scenario.regrasp is not None:
@@ -157,8 +162,8 @@ class Simulation:
         L.n = k + 1
         sat = tick.thrust >= ap.layout.u_max * (1.0 - 1e-9)
         if np.any(sat & ~self._saturated):
-            idx = np.flatnonzero(sat & ~self._saturated).tolist()
-            self.events.append(Event(t, "saturation", 3, f"tug(s) {idx} saturated at u_max"))
+            idx = np.flatnonzero(sat & ~self._saturated)
+            self.events.append(Event(t, "saturation", 3, f"tug(s) {_ids(idx)} saturated at u_max"))
         self._saturated = sat
         if k < self.steps:
             self.state = self.scenario.vessel.step_tuple(st, tick.wrench_allocated, dt)
@@ -194,9 +199,9 @@ class Simulation:
         mask = avail.copy()
         mask[plan.tugs[plan.moving(t)]] = False
         ap.set_mask(mask)
-        moving = plan.tugs[plan.moving(t)].tolist()
+        moving = plan.tugs[plan.moving(t)]
         self.events.append(Event(t, "regrasp", 3, (
-            f"re-grasp: tugs {moving} move {plan.transit_m:.2f} m in all along the hull (longest "
+            f"re-grasp: tug(s) {_ids(moving)} move {plan.transit_m:.2f} m in all along the hull (longest "
             f"{plan.duration:.1f} s at {plan.speed:g} m/s); capability {plan.capability_before:.1f} N -> "
             f"{plan.capability_after:.1f} N; holding with what closure remains")))
 
@@ -214,7 +219,7 @@ class Simulation:
             self._rg_arrived = arrived
             self.layouts.append((self.k, lay))
             if t > rg.t0 + 1e-12:
-                self.events.append(Event(t, "regrasp", 2, f"tug(s) {rg.tugs[new].tolist()} on station"))
+                self.events.append(Event(t, "regrasp", 2, f"tug(s) {_ids(rg.tugs[new])} on station"))
         if arrived.all():
             self._regrasp = None
             self.regrasp_done.append(t)
@@ -297,7 +302,8 @@ class Simulation:
         out.update({
             "plan": None if self.plan is None else self.plan.as_dict(),
             "events": len(self.events),
-            "regrasp": [p.as_dict() | {"done_s": self.regrasp_done[i] if i < len(self.regrasp_done) else None}
+            "regrasp": [p.as_dict() | {"ids": (p.tugs + 1).tolist(),
+                                       "done_s": self.regrasp_done[i] if i < len(self.regrasp_done) else None}
                         for i, p in enumerate(self.regrasps)],
         })
         return add_deprecated_aliases(out)

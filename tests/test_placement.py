@@ -199,22 +199,26 @@ def test_regrasp_plan_least_transit_no_passing():
 
 @pytest.fixture(scope="module")
 def lost_tug_runs(tmp_path_factory):
+    """paper-sim with tug 3 (id 3 = layout index 2, the issue's) or tug 4 (index 3: the worst loss) lost at 40 s,
+    with and without re-grasp."""
     base = (ROOT / "engine" / "scenarios" / "paper-sim.toml").read_text().replace(
         "duration = 130.0", "duration = 250.0")
     out = {}
     d = tmp_path_factory.mktemp("regrasp")
-    for rg in (True, False):
-        p = d / f"rg-{rg}.toml"
-        p.write_text(base + f"\n[faults]\nregrasp = {'true' if rg else 'false'}\ntug_speed = 0.5\n"
-                            "lost = [{ tug = 3, at_s = 40.0 }]\n")
-        sim = Simulation(load_scenario(p))
-        sim.run()
-        out[rg] = sim
+    for tid in (3, 4):
+        for rg in (True, False):
+            p = d / f"rg-{tid}-{rg}.toml"
+            p.write_text(base + f"\n[faults]\nregrasp = {'true' if rg else 'false'}\ntug_speed = 0.5\n"
+                                f"lost = [{{ id = {tid}, at_s = 40.0 }}]\n")
+            sim = Simulation(load_scenario(p))
+            sim.run()
+            out[tid, rg] = sim
     return out
 
 
-def test_regrasp_mission_reaches_goal(lost_tug_runs):
-    sim = lost_tug_runs[True]
+@pytest.mark.parametrize("tid", [3, 4])
+def test_regrasp_mission_reaches_goal(lost_tug_runs, tid):
+    sim = lost_tug_runs[tid, True]
     s = sim.summary()
     assert s["final_position_error_m"] < 0.05
     assert len(s["regrasp"]) == 1 and s["regrasp"][0]["done_s"] is not None
@@ -225,14 +229,21 @@ def test_regrasp_mission_reaches_goal(lost_tug_runs):
     for j, i in enumerate(plan.tugs):
         during = (t > plan.t0 + 1e-9) & (t < plan.arrival[j] - 1e-9)
         assert np.all(L_.thrust[: L_.n][during, i] == 0.0)
-    assert np.all(L_.thrust[: L_.n][t >= 40.0, 3] == 0.0)
+    assert np.all(L_.thrust[: L_.n][t >= 40.0, tid - 1] == 0.0)
     kinds = [e.kind for e in sim.events]
     assert "regrasp" in kinds and any("mission resumed" in e.message for e in sim.events)
+    # events name tugs by id (1..N in the scenario's order), like the console's
+    msgs = [e.message for e in sim.events]
+    assert f"tug {tid} lost" in msgs, msgs
+    moved = [i + 1 for i in plan.tugs[np.abs(plan.d) > 1e-9]]
+    assert any(m.startswith(f"re-grasp: tug(s) {', '.join(map(str, moved))} move") for m in msgs), msgs
+    assert s["regrasp"][0]["ids"] == [i + 1 for i in plan.tugs] and tid not in s["regrasp"][0]["ids"]
 
 
-def test_without_regrasp_the_goal_is_not_reached(lost_tug_runs):
-    s = lost_tug_runs[False].summary()
-    assert s["final_position_error_m"] > 1.0 and s["regrasp"] == []
+@pytest.mark.parametrize("tid, off_m", [(3, 0.1), (4, 10.0)])
+def test_without_regrasp_the_goal_is_not_reached(lost_tug_runs, tid, off_m):
+    s = lost_tug_runs[tid, False].summary()
+    assert s["final_position_error_m"] > off_m and s["regrasp"] == []
 
 
 # ---------------------------------------------------------------------------------------------------------

@@ -113,3 +113,32 @@ def test_user_file_roundtrip(tmp_path):
     assert sc.name == "mine" and sc.source == str(f)
     d = sc.to_dict()
     assert d["tugs"]["u_max"] == [50.0] * 6 and len(d["hull"]["polygon"]) == 6
+
+
+@pytest.mark.parametrize("faults, index", [
+    ({"lost": [{"id": 3, "at_s": 4.0}]}, 2),          # [faults] table: the tug's id (1..N, scenario order)
+    ([{"id": 6, "at_s": 4.0}], 5),                    # [[faults]] list, by id
+    ([{"tug": 3, "at_s": 4.0}], 3),                   # legacy files: `tug` is the 0-based index, still read
+    ({"regrasp": True, "lost": [{"tug": 0, "at_s": 4.0}]}, 0),
+])
+def test_faults_name_the_tug_by_id(faults, index):
+    d = _builtin("paper-sim")
+    d["faults"] = faults
+    sc = parse_scenario(d, "x.toml")
+    assert [(f.tug, f.id, f.at_s) for f in sc.faults] == [(index, index + 1, 4.0)]
+    assert sc.to_dict()["faults"] == [{"id": index + 1, "at_s": 4.0}]
+
+
+@pytest.mark.parametrize("faults, field, words", [
+    ({"lost": [{"id": 0, "at_s": 1.0}]}, r"faults\.lost\[0\]\.id", "tug id 1..6"),
+    ([{"id": 7, "at_s": 1.0}], r"faults\[0\]\.id", "tug id 1..6"),
+    ([{"tug": 6, "at_s": 1.0}], r"faults\[0\]\.tug", "0-based tug index 0..5"),
+    ([{"id": 2, "tug": 1, "at_s": 1.0}], r"faults\[0\]\.id", "not both"),
+    ({"lost": [{"at_s": 1.0}]}, r"faults\.lost\[0\]\.id", "missing"),
+])
+def test_bad_fault_tug_named(faults, field, words):
+    d = _builtin("paper-sim")
+    d["faults"] = faults
+    with pytest.raises(ScenarioError, match=field) as ei:
+        parse_scenario(d, "x.toml")
+    assert words in str(ei.value)
