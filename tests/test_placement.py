@@ -283,3 +283,53 @@ def test_place_cli_writes_a_loadable_scenario(tmp_path):
                                                 rel=1e-7)
     h = run("place", "--tugs", "8")
     assert h.returncode == 0 and "eq (6)" in h.stdout and "worst tug" in h.stdout and "before" in h.stdout
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the heat map: one more tug
+
+
+@pytest.mark.parametrize("lost, tolerate", [(None, 0), (2, 0), (None, 1)])
+def test_heat_map_against_lp(lost, tolerate):
+    from engine.placement import heat_map
+    lay = paper_layout()
+    avail = np.ones(6, bool)
+    if lost is not None:
+        avail[lost] = False
+    hm = heat_map(HULL, lay, avail, tolerate=tolerate)
+    assert hm.s.size >= 200 and np.all(np.diff(hm.s) > 0) and hm.u_add == 50.0
+    B0 = lay.B[:, avail]
+
+    def lp_value(B):
+        if tolerate == 0:
+            return lp_inradius(B, 50.0)
+        return min(lp_inradius(np.delete(B, i, axis=1), 50.0) for i in range(B.shape[1]))
+
+    assert hm.base == pytest.approx(lp_value(B0), abs=1e-9)
+    per = Perimeter(HULL)
+    rng = np.random.default_rng(1)
+    picks = {hm.best, int(np.argmin(hm.gain)), *rng.choice(hm.s.size, 5, replace=False).tolist()}
+    for j in picks:
+        col = Layout(hm.points[j:j + 1], hm.alpha[j:j + 1], 50.0).B
+        assert hm.value[j] == pytest.approx(lp_value(np.hstack([B0, col])), rel=1e-7, abs=1e-7)
+        assert hm.gain[j] == pytest.approx(max(0.0, hm.value[j] - hm.base), abs=1e-12)
+    # at a corner the best of its normal cone is taken: no direction there does better (LP over a fan)
+    k = next(j for j in range(hm.s.size) if per.vertex_at(hm.s[j]) >= 0)
+    lo, hi = per.allowed(hm.s[k], 0.0)
+    fan = [lp_value(np.hstack([B0, Layout(hm.points[k:k + 1], [a], 50.0).B])) for a in np.linspace(lo, hi, 7)]
+    assert hm.value[k] >= max(fan) - 1e-7
+    if lost is None:
+        # the paper's layout is point-symmetric (h(n) = h(-n) on its binding directions): one more tug anywhere
+        # adds exactly nothing to the capability (checked by LP above); the soft gain still ranks the stations
+        assert hm.gain.max() < 1e-9 and hm.soft_gain.max() > 2 * hm.soft_gain.min() > 0
+    else:
+        assert hm.gain.max() > 10.0 and hm.gain[hm.best] == hm.gain.max()
+    assert np.all(hm.soft_gain >= 0)
+
+
+def test_heat_map_bad_input():
+    from engine.placement import heat_map
+    with pytest.raises(PlacementError, match="available"):
+        heat_map(HULL, paper_layout(), [True] * 5)
+    with pytest.raises(PlacementError, match="u_add"):
+        heat_map(HULL, paper_layout(), u_add=-1.0)
