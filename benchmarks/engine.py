@@ -43,9 +43,8 @@ def bench_control_step(repeats: int = 20000) -> dict:
 
 def bench_simulate(scenario: str = "paper-sim", repeats: int = 3) -> dict:
     """Wall time of a whole `simulate` run with recording on (the best of `repeats`), and the real-time factor."""
-    from engine import Simulation, load_scenario
-
     from console.recording import Recorder
+    from engine import Simulation, load_scenario
 
     sc = load_scenario(scenario)
     walls = []

@@ -39,7 +39,7 @@ def _machine() -> str:
 
 def _child(rate: float, recordings: str) -> None:
     """The console side: loop + API + Foxglove live in one interpreter, as serve runs them."""
-    from console.foxglove_live import FoxgloveLive
+    from console.recording.foxglove_live import FoxgloveLive
     from console.server import ApiThread, build, close_services
     from engine import load_scenario
 

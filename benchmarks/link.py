@@ -50,8 +50,9 @@ def _thread_cpu(tid: int) -> float:
 
 def run_bench_link(tugs: int = 32, rate_hz: float = 20.0, seconds: float = 10.0, signing: bool = False,
                    progress: bool = False, transport: str = "udp", radios: str = "shared") -> dict:
-    from console.live.fleet import load_fleet
     from live_harness import Tugsim, wait_until, write_fleet  # tests/ (put on the path below)
+
+    from console.live.fleet import load_fleet
     from console.live.link import FleetLink
 
     with tempfile.TemporaryDirectory() as d:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from console.recording import Recorder, Recording
-from console.report import write_report
+from console.recording.report import write_report
 
 __all__ = ["make_long_recording", "run_recordings_bench"]
 

@@ -365,12 +365,12 @@ def _phase(loop, seconds_or_wait, ctx, tick_cpu: _TickCpu) -> dict:
 
 
 def scene_available() -> tuple[bool, str]:
-    if importlib.util.find_spec("console.scene") is None:
-        return False, "console/scene.py is not there yet: NO Viser scene, the viewers connect to nothing"
+    if importlib.util.find_spec("console.viewer.scene") is None:
+        return False, "console/viewer/scene.py is not there yet: NO Viser scene, the viewers connect to nothing"
     try:
-        from console.scene import LiveScene  # noqa: F401
+        from console.viewer.scene import LiveScene  # noqa: F401
     except Exception as e:
-        return False, f"console.scene does not import ({type(e).__name__}: {e}): NO Viser scene, no viewers"
+        return False, f"console.viewer.scene does not import ({type(e).__name__}: {e}): NO Viser scene, no viewers"
     return True, "Viser scene (console.scene.LiveScene) running"
 
 
@@ -383,10 +383,9 @@ def run_serve_bench(rate_hz: float = 100.0, viewers: int = 5, duration_s: float 
     (`sys.setswitchinterval`; None leaves it, 5 ms by default). Returns the figures (see `format_table`)."""
     import uvicorn
 
-    from engine import load_scenario
-
     from console.machine import machine
     from console.server import build
+    from engine import load_scenario
 
     say = progress or (lambda *a: None)
     if goal_requests is None:

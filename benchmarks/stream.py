@@ -49,9 +49,8 @@ def run_stream_bench(dashboards: int = 20, duration_s: float = 60.0, rate_hz: fl
                      hz: float = 10.0) -> dict:
     import sys
 
-    from engine import load_scenario
-
     from console.server import ApiThread, build
+    from engine import load_scenario
 
     old = sys.getswitchinterval()
     sys.setswitchinterval(0.001)  # as `serve` runs

@@ -1,22 +1,20 @@
-"""Tugswarm application: the mission console around the pure numerics of `engine`.
+"""Tugswarm application: the mission console around the pure numerics of `engine`. One folder per part, each
+with its own package map; who may import whom is written down in tests/test_imports.py and checked.
 
-    cli.py           the `tugswarm` command
-    server.py        `serve`: wires loop, recorder, watchdog, API, viewer
-    loop.py          the control loop: the only writer of mission state (commands in, snapshots out)
-    commands.py      the commands other threads may submit
-    plant.py         the Plant contract and the simulated plant
-    watchdog.py      stall detection outside the loop; the live fail-safe
-    auth.py          credentials, sessions, stations, Host/Origin checks
-    guard.py         limits before work: body, rates, streams, connections, header deadline
-    api.py           the REST API; recordings_api.py its recordings routes
-    scene.py         the Viser operator scene (per client; replay); viewer_proxy.py its front door at /viewer/
-    recording.py     MCAP writer and reader; store.py the recordings folder; report.py, reallocate.py tools
-    replay.py        recorded states through the scene's drawing code
-    campaign.py      batched campaigns (Dask); place.py `tugswarm place`
-    live/            MAVLink ground station (fleet files, links, signing, plant)
-    tugsim.py        a simulated MAVLink fleet
+    state/       the snapshots the loop publishes (Snapshot, TugState, LoopStats)
+    loop/        the control loop, the only writer (commands in, snapshots out); the Plant contract; the watchdog
+    live/        MAVLink ground station (fleet files, links, signing, the live plant)
+    api/         the REST API: routes, request and response models, the front door (auth, guard)
+    viewer/      the Viser 3D operator scene (per client), replay, its front door at /viewer/
+    recording/   MCAP recording contract, writer, reader, recovery, the recordings folder, reports, Foxglove live
+    campaign/    batched campaigns (Dask)
+    tugsim/      a simulated MAVLink fleet
+    client/      the typed Python client and `tugswarm ctl`
+    cli/         the `tugswarm` command and `tugswarm place`
+    server.py    `serve`: wires loop, recorder, watchdog, API, viewer, Foxglove live
+    machine.py   the machine line benchmarks and campaigns print
     web/, fleets/, campaigns/   the dashboard and the example fleets and campaigns (the repository's top-level
-                     folders, installed here as package data: `data_dir`)
+                 folders, installed here as package data: `data_dir`)
 """
 
 from __future__ import annotations

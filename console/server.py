@@ -11,8 +11,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from console.api.auth import is_loopback
+
 from . import data_dir
-from .auth import is_loopback
 
 __all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
            "close_services", "uvicorn_config"]
@@ -143,17 +144,18 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
     websocket clients reach it through the API's `/viewer/`, where the credential and Origin are checked.
     `foxglove_port` (None: off) publishes the recording's topics live to Foxglove (read-only; on loopback
     unless `host` is beyond it and `allow_remote`)."""
-    from .api import create_app
-    from .auth import Auth, console_hosts
-    from .loop import ControlLoop
+    from console.api.app import create_app
+    from console.api.auth import Auth, console_hosts
+    from console.loop.control import ControlLoop
+    from console.loop.watchdog import Watchdog
+
     from .recording import Recorder, RecordingError, default_recording_path
-    from .watchdog import Watchdog
 
     plant = None
     if live is not None:
-        from .live.fleet import FleetError
-        from .live.plant import MavlinkPlant
-        from .live.wire import EndpointError
+        from console.live.fleet import FleetError
+        from console.live.plant import MavlinkPlant
+        from console.live.wire import EndpointError
         try:
             scenario = live.apply(scenario)
             plant = MavlinkPlant(live, scenario)
@@ -185,7 +187,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
     fox = None
     try:
         if foxglove_port is not None:
-            from .foxglove_live import FoxgloveError, FoxgloveLive
+            from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
             fox_host = host if (allow_remote and not is_loopback(host)) else "127.0.0.1"
             try:
                 fox = FoxgloveLive(loop, foxglove_port, host=fox_host, config=config, allow_remote=allow_remote)
@@ -193,7 +195,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                 raise ServeError(str(e)) from None
             loop.taps.append(fox.sink)  # fed with what the recorder gets, from the loop's side, never blocking
         if viewer:
-            from .scene import LiveScene, SceneError
+            from console.viewer.scene import LiveScene, SceneError
             try:
                 scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir)
             except SceneError as e:
@@ -246,7 +248,7 @@ def uvicorn_config(app, host: str, port: int, **kw):
     connections closed after 5 s, at most 128 connections at once (503 beyond)."""
     import uvicorn
 
-    from .guard import GuardedH11Protocol
+    from console.api.guard import GuardedH11Protocol
 
     return uvicorn.Config(app, host=host, port=port, http=GuardedH11Protocol, ws="websockets-sansio",
                           timeout_keep_alive=5, limit_concurrency=128, **kw)
@@ -262,7 +264,7 @@ def serve(a) -> int:
                          f"(reads then need the token too)")
     fleet = None
     if getattr(a, "live", None):
-        from .live.fleet import FleetError, load_fleet
+        from console.live.fleet import FleetError, load_fleet
         try:
             fleet = load_fleet(a.live)
         except FleetError as e:

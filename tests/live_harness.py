@@ -252,10 +252,9 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
     Yields (services, httpx client with the token, base URL)."""
     import httpx
 
-    from engine import load_scenario
-
-    from console.server import ApiThread, build, close_services
     from console.live.fleet import load_fleet
+    from console.server import ApiThread, build, close_services
+    from engine import load_scenario
 
     fleet = load_fleet(fleet_path)
     sc = load_scenario(scenario or fleet.scenario or "paper-sim")

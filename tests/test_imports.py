@@ -1,13 +1,19 @@
 """Who may import whom, checked from the source (every import, also those inside functions).
 
+Each part of the console is a package; the table below is the whole list of what each part may import from the
+others (besides the package root `console`: __version__, data_dir). Anything else is a failure.
+
     engine              pure numerics: no console, no servers, sockets, threads or clocks
-    console.loop ...    the loop and its contract (loop, commands, plant, watchdog, state of the mission):
-                        nothing of the API, the viewer, the CLI or the server wiring
-    console.live        the MAVLink ground station: the loop's Plant contract, never the API or the viewer
-    api                 (api, recordings_api, auth, guard, api_models): the loop's commands and snapshots,
-                        the viewer only through its front door (viewer_proxy)
-    viewer              (scene, replay, viewer_proxy): the loop's commands and snapshots, never the API
-    server, cli         may wire everything
+    console.state       the snapshots: nothing of the console
+    console.loop        the loop and its contract: the state only
+    console.live        the MAVLink ground station: the loop's Plant contract
+    console.recording   writer, reader, tools, Foxglove live: the front door's loopback check only
+    console.api         the loop's commands, the state, the recordings folder, the viewer's front door (proxy)
+    console.viewer      the loop, the state, recordings, and the front door's rate bucket (api.guard)
+    console.client      the API's response models only (it talks HTTP, nothing in-process)
+    console.campaign    console.machine (the machine line) only
+    console.tugsim      the live wire, fleet files and signing (it is a fleet, speaking the same MAVLink)
+    console.server, console.cli   may wire everything
 And no import cycle among the console's modules at module level.
 """
 
@@ -20,10 +26,19 @@ REPO = Path(__file__).resolve().parent.parent
 
 FORBIDDEN_IN_ENGINE = {"console", "fastapi", "uvicorn", "viser", "mcap", "pymavlink", "websockets", "httpx",
                        "socket", "asyncio", "time", "subprocess", "concurrent"}
-LOOP = {"console.loop", "console.commands", "console.plant", "console.watchdog"}
-API = {"console.api", "console.recordings_api", "console.auth", "console.guard", "console.api_models"}
-VIEWER = {"console.scene", "console.replay", "console.viewer_proxy"}
-WIRING = {"console.server", "console.cli"}
+#: part -> the other parts (or single modules) it may import
+ALLOWED: dict[str, set[str]] = {
+    "console.state": set(),
+    "console.loop": {"console.state"},
+    "console.live": {"console.loop", "console.state"},
+    "console.recording": {"console.api.auth"},
+    "console.api": {"console.loop", "console.state", "console.recording.store", "console.viewer.proxy"},
+    "console.viewer": {"console.loop", "console.state", "console.recording", "console.api.guard", "console.api.auth"},
+    "console.client": {"console.api.models"},
+    "console.campaign": {"console.machine"},
+    "console.tugsim": {"console.live.wire", "console.live.fleet", "console.live.signing"},
+}
+WIRING = {"console.server", "console.cli", "console.machine"}
 
 
 def _modules():
@@ -67,21 +82,37 @@ def test_engine_is_pure():
     assert not starts, starts
 
 
+def _part(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
 def test_console_layers():
-    rules = [
-        (LOOP, API | VIEWER | WIRING | {"console.live"}),
-        ({"console.live"}, API | VIEWER | WIRING),
-        (API, {"console.scene", "console.replay"} | WIRING | {"console.live"}),
-        (VIEWER, API - {"console.auth", "console.guard"} | WIRING),
-    ]
     problems = {}
     for name, path in _modules():
-        for who, banned in rules:
-            if any(name == w or name.startswith(w + ".") for w in who):
-                hits = _hits(_imports(name, path), banned)
-                if hits:
-                    problems[name] = sorted(hits)
+        part = _part(name)
+        if not name.startswith("console.") or part in WIRING:
+            continue
+        assert part in ALLOWED, f"{name}: a new part of the console: add it to ALLOWED with what it may import"
+        bad = set()
+        for m in _imports(name, path):
+            if not m.startswith("console.") or _part(m) == part or m.startswith(("console.__version__",
+                                                                                 "console.data_dir")):
+                continue
+            if not any(m == a or m.startswith(a + ".") for a in ALLOWED[part]):
+                bad.add(m)
+        if bad:
+            problems[name] = sorted(bad)
     assert not problems, problems
+
+
+def test_every_part_has_a_package_map():
+    for part in ALLOWED:
+        init = REPO / part.replace(".", "/") / "__init__.py"
+        doc = ast.get_docstring(ast.parse(init.read_text()))
+        assert doc, f"{init}: no package map"
+        for mod in (init.parent).glob("*.py"):
+            if mod.stem not in ("__init__", "__main__"):
+                assert f"{mod.stem}.py" in doc, f"{init}: the package map does not name {mod.name}"
 
 
 def test_no_import_cycles_in_the_console():

@@ -15,7 +15,6 @@ import msgspec
 import viser
 import websockets
 import zstandard
-
 from serverutil import wait_until
 
 CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.3, -1.3, 2.4], "fov": 1.0,

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from console.loop.plant import Measurement, Plant
 from engine import wrap_angle
 
-from ..plant import Measurement, Plant
 from .fleet import Fleet
 from .link import DEADMAN_S, LOST, FleetLink, TugStatus
 

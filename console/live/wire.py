@@ -637,7 +637,7 @@ class SerialEndpoint(_StreamEndpoint):
     """`serial:PATH[:BAUD]` through pyserial: 8N1, raw, no flow control, an exclusive lock on the device."""
 
     def _open_device(self) -> None:
-        import serial   # pyserial
+        import serial  # pyserial
 
         ser = serial.Serial()
         ser.port = self.path

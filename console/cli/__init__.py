@@ -1,0 +1,9 @@
+"""The `tugswarm` command.
+
+    main.py    the parser and the subcommands (simulate, serve, report, replay, campaign, bench, ...)
+    place.py   `tugswarm place`: design a layout (engine.placement) and write a scenario file
+"""
+
+from .main import main
+
+__all__ = ["main"]

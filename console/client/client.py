@@ -1,0 +1,398 @@
+"""A typed Python client for the console's REST API (httpx): `Console` (sync) and `AsyncConsole` (asyncio).
+
+    from console.client import Console
+    with Console("http://127.0.0.1:8000", station="tow") as c:     # token: $TUGSWARM_TOKEN (or token=, token_file=)
+        c.take_command()
+        c.goal(20, 5, 0, wait=True)          # returns when on station; ConsoleError if refused / e-stopped / timed out
+        print(c.state().pose)
+
+Answers are parsed into the models of `console.api_models` (the API's own response models), so attribute names
+are the API's field names. Every failure is a `ConsoleError` with `.status` (the HTTP status, or None when the
+console could not be reached or a wait ended without an HTTP error) and `.error` (the API's `error` text).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import re
+import time
+from pathlib import Path
+from typing import Any, AsyncIterator, Iterator
+
+import httpx
+
+from console.api.models import (
+    ArmResult,
+    CommandInfo,
+    EStopResult,
+    HoldResult,
+    Plan,
+    RecordingInfo,
+    SessionInfo,
+    State,
+    Tug,
+)
+
+__all__ = ["Console", "AsyncConsole", "ConsoleError", "DEFAULT_URL", "resolve_client_token", "OnStation",
+           "STATION_HEADER"]
+
+DEFAULT_URL = "http://127.0.0.1:8000"
+STATION_HEADER = "X-Tugswarm-Station"
+_STATION = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
+
+
+class ConsoleError(Exception):
+    """One failure of a console call. `status`: HTTP status (None: not an HTTP answer); `error`: the API's reason;
+    `kind`: "http", "unreachable", "estop", "superseded", "safe", "timeout"; `body`: the parsed error body."""
+
+    def __init__(self, status: int | None, error: str, *, kind: str = "http", body: Any = None) -> None:
+        super().__init__(f"{status}: {error}" if status is not None else error)
+        self.status = status
+        self.error = error
+        self.kind = kind
+        self.body = body
+
+
+def resolve_client_token(token: str | None = None, token_file: str | os.PathLike | None = None) -> str | None:
+    """The bearer token: `token`, else $TUGSWARM_TOKEN, else the first line of `token_file` (serve's
+    `--token-file`), else None (reads only, from loopback)."""
+    if token:
+        return token
+    env = os.environ.get("TUGSWARM_TOKEN")
+    if env:
+        return env
+    if token_file:
+        try:
+            tok = Path(token_file).expanduser().read_text().strip()
+        except OSError as e:
+            raise ConsoleError(None, f"token file {token_file}: {e.strerror or e}", kind="token") from None
+        if len(tok) < 8:
+            raise ConsoleError(None, f"token file {token_file}: the token must be at least 8 characters", kind="token")
+        return tok
+    return None
+
+
+class OnStation:
+    """When is a goal reached: position within `position_m`, heading within `heading_deg`, speed below
+    `speed_m_s` and turn rate below `rate_deg_s`, with the reference at the goal (the trajectory finished)."""
+
+    def __init__(self, position_m: float = 0.25, heading_deg: float = 3.0, speed_m_s: float = 0.05,
+                 rate_deg_s: float = 1.0) -> None:
+        self.position_m, self.heading_deg = position_m, heading_deg
+        self.speed_m_s, self.rate_deg_s = speed_m_s, rate_deg_s
+
+    def errors(self, s: State, goal: tuple[float, float, float]) -> tuple[float, float]:
+        """(distance m, heading error deg) from the pose to the goal."""
+        return s.distance_to(goal[0], goal[1]), abs(math.degrees(_wrap(s.pose[2] - goal[2])))
+
+    def reached(self, s: State, goal: tuple[float, float, float]) -> bool:
+        d, h = self.errors(s, goal)
+        ref = math.hypot(s.pose_desired[0] - goal[0], s.pose_desired[1] - goal[1])
+        return (d <= self.position_m and h <= self.heading_deg and s.speed <= self.speed_m_s
+                and abs(math.degrees(s.velocity[2])) <= self.rate_deg_s and ref <= 1e-3
+                and abs(_wrap(s.pose_desired[2] - goal[2])) <= 1e-3)
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+def _same_goal(a, b) -> bool:
+    return a is not None and b is not None and abs(a[0] - b[0]) < 1e-6 and abs(a[1] - b[1]) < 1e-6 and \
+        abs(_wrap(a[2] - b[2])) < 1e-6
+
+
+def _last_event(s: State, *kinds: str) -> str | None:
+    for e in reversed(s.events):
+        if e.kind in kinds:
+            return e.message
+    return None
+
+
+def _wait_verdict(s: State, goal, plan: Plan, criteria: OnStation) -> ConsoleError | bool:
+    """True: on station; False: keep waiting; a ConsoleError: the wait is over without reaching it."""
+    g = f"({goal[0]:g} m, {goal[1]:g} m, {math.degrees(goal[2]):g} deg)"
+    if s.estop:
+        why = _last_event(s, "estop") or "E-STOP latched"
+        return ConsoleError(None, f"e-stopped on the way to {g}: {why}", kind="estop")
+    if s.mode == "safe":
+        alarm = next((a for a in s.alarms if a.startswith("SAFE")), "safe state")
+        return ConsoleError(None, f"safe state on the way to {g}: {alarm}", kind="safe")
+    if not _same_goal(s.goal, goal) or s.mode not in ("track", "regulate"):
+        why = _last_event(s, "goal", "hold", "reset") or f"mode {s.mode}"
+        return ConsoleError(None, f"goal {g} was replaced: {why}", kind="superseded")
+    return criteria.reached(s, goal)
+
+
+def _error_from(r: httpx.Response) -> ConsoleError:
+    try:
+        body = r.json()
+    except ValueError:
+        body = None
+    if isinstance(body, dict) and isinstance(body.get("error"), str):
+        msg = body["error"]
+    else:
+        text = (r.text or "").strip()
+        msg = text.splitlines()[0][:300] if text else (r.reason_phrase or f"HTTP {r.status_code}")
+    return ConsoleError(r.status_code, msg, body=body)
+
+
+def _headers(token: str | None, station: str | None) -> dict[str, str]:
+    h = {"Accept": "application/json"}
+    if token:
+        h["Authorization"] = f"Bearer {token}"
+    if station is not None:
+        if not _STATION.match(station):
+            raise ValueError(f"station name {station!r}: 1 to 32 letters, digits, '-' or '_'")
+        h[STATION_HEADER] = station
+    return h
+
+
+def _parse_sse(lines) -> Iterator[dict]:
+    """Server-sent events -> the JSON of each `data:` event."""
+    data: list[str] = []
+    for line in lines:
+        if line == "":
+            if data:
+                yield json.loads("\n".join(data))
+                data = []
+        elif line.startswith("data:"):
+            data.append(line[5:].lstrip(" "))
+    if data:
+        yield json.loads("\n".join(data))
+
+
+class _Base:
+    def __init__(self, url: str = DEFAULT_URL, *, token: str | None = None, token_file=None,
+                 station: str | None = None, timeout: float = 10.0) -> None:
+        self.url = url.rstrip("/")
+        self.token = resolve_client_token(token, token_file)
+        self.station = station
+        self.timeout = timeout
+        self._headers = _headers(self.token, station)
+
+    def _unreachable(self, e: Exception) -> ConsoleError:
+        return ConsoleError(None, f"cannot reach the console at {self.url}: {type(e).__name__}: {e}".rstrip(": "),
+                            kind="unreachable")
+
+    @staticmethod
+    def _goal_body(x, y, psi_deg, regulate) -> dict:
+        return {"x": float(x), "y": float(y), "psi_deg": float(psi_deg), "regulate": bool(regulate)}
+
+    @staticmethod
+    def _wait_timeout(plan: Plan, timeout: float | None) -> float:
+        return float(timeout) if timeout is not None else plan.duration_s + 60.0
+
+
+class Console(_Base):
+    """Synchronous client. `url` of the console; token from `token`, $TUGSWARM_TOKEN or `token_file`;
+    `station` names this client's station (`api-<station>`) via the X-Tugswarm-Station header."""
+
+    def __init__(self, url: str = DEFAULT_URL, *, token: str | None = None, token_file=None,
+                 station: str | None = None, timeout: float = 10.0) -> None:
+        super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
+        self._http = httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout)
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> "Console":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _call(self, method: str, path: str, **kw) -> Any:
+        try:
+            r = self._http.request(method, path, **kw)
+        except httpx.TransportError as e:
+            raise self._unreachable(e) from None
+        if r.status_code >= 400:
+            raise _error_from(r)
+        return r.json()
+
+    # Reads ---------------------------------------------------------------------------------------------
+    def state(self) -> State:
+        """GET /api/state (503 with the reason while the loop is stalled)."""
+        return State.model_validate(self._call("GET", "/api/state"))
+
+    def tugs(self) -> list[Tug]:
+        return [Tug.model_validate(t) for t in self._call("GET", "/api/tugs")]
+
+    def command(self) -> CommandInfo:
+        """Which station is in command, and `you` (this client's station)."""
+        return CommandInfo.model_validate(self._call("GET", "/api/command"))
+
+    def session(self) -> SessionInfo:
+        return SessionInfo.model_validate(self._call("GET", "/api/session"))
+
+    def recordings(self) -> list[RecordingInfo]:
+        return [RecordingInfo.model_validate(r) for r in self._call("GET", "/api/recordings")]
+
+    def stream(self, hz: float = 10.0) -> Iterator[State]:
+        """GET /api/stream: the state, `hz` times a second (while stalled: the last state at 1 Hz, with
+        watchdog.ok false). Ends when the console closes the stream."""
+        try:
+            with self._http.stream("GET", "/api/stream", params={"hz": hz},
+                                   headers={"Accept": "text/event-stream"},
+                                   timeout=httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
+                if r.status_code >= 400:
+                    r.read()
+                    raise _error_from(r)
+                for d in _parse_sse(r.iter_lines()):
+                    yield State.model_validate(d)
+        except httpx.TransportError as e:
+            raise self._unreachable(e) from None
+
+    # Commands -------------------------------------------------------------------------------------------
+    def take_command(self) -> CommandInfo:
+        return CommandInfo.model_validate(self._call("POST", "/api/command/take"))
+
+    def goal(self, x: float, y: float, psi_deg: float = 0.0, *, regulate: bool = False, wait: bool = False,
+             timeout: float | None = None, on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
+        """POST /api/goal. With `wait`, return only once on station (see `OnStation`); a refusal (422 with the
+        reason, 409 e-stop latched / another station in command), an e-stop, a replaced goal or `timeout`
+        (default: the plan's duration + 60 s) raise ConsoleError."""
+        plan = Plan.model_validate(self._call("POST", "/api/goal", json=self._goal_body(x, y, psi_deg, regulate)))
+        if wait:
+            self.wait_on_station(plan, timeout=timeout, on_station=on_station, poll_s=poll_s)
+        return plan
+
+    def wait_on_station(self, plan: Plan, *, timeout: float | None = None, on_station: OnStation | None = None,
+                        poll_s: float = 0.1) -> State:
+        goal = tuple(plan.goal)
+        crit = on_station or OnStation()
+        end = time.monotonic() + self._wait_timeout(plan, timeout)
+        while True:
+            s = self.state()
+            v = _wait_verdict(s, goal, plan, crit)
+            if isinstance(v, ConsoleError):
+                raise v
+            if v:
+                return s
+            if time.monotonic() >= end:
+                d, h = crit.errors(s, goal)
+                raise ConsoleError(None, f"timed out: not on station after {self._wait_timeout(plan, timeout):g} s "
+                                         f"({d:.2f} m, {h:.1f} deg, {s.speed:.2f} m/s from it)", kind="timeout")
+            time.sleep(poll_s)
+
+    def hold(self) -> HoldResult:
+        return HoldResult.model_validate(self._call("POST", "/api/hold"))
+
+    def estop(self, reset: bool = False) -> EStopResult:
+        """POST /api/estop (any signed-in station, always): zero thrust next tick, latched; `reset`: release
+        it (the station in command), then hold."""
+        return EStopResult.model_validate(self._call("POST", "/api/estop/reset" if reset else "/api/estop"))
+
+    def arm(self) -> ArmResult:
+        return ArmResult.model_validate(self._call("POST", "/api/arm"))
+
+    def disarm(self, force: bool = False) -> ArmResult:
+        return ArmResult.model_validate(self._call("POST", "/api/disarm", params={"force": "true"} if force else None))
+
+
+class AsyncConsole(_Base):
+    """The same client for asyncio: every method is a coroutine, `stream()` an async iterator."""
+
+    def __init__(self, url: str = DEFAULT_URL, *, token: str | None = None, token_file=None,
+                 station: str | None = None, timeout: float = 10.0) -> None:
+        super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
+        self._http = httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout)
+
+    async def aclose(self) -> None:
+        await self._http.aclose()
+
+    async def __aenter__(self) -> "AsyncConsole":
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.aclose()
+
+    async def _call(self, method: str, path: str, **kw) -> Any:
+        try:
+            r = await self._http.request(method, path, **kw)
+        except httpx.TransportError as e:
+            raise self._unreachable(e) from None
+        if r.status_code >= 400:
+            raise _error_from(r)
+        return r.json()
+
+    async def state(self) -> State:
+        return State.model_validate(await self._call("GET", "/api/state"))
+
+    async def tugs(self) -> list[Tug]:
+        return [Tug.model_validate(t) for t in await self._call("GET", "/api/tugs")]
+
+    async def command(self) -> CommandInfo:
+        return CommandInfo.model_validate(await self._call("GET", "/api/command"))
+
+    async def session(self) -> SessionInfo:
+        return SessionInfo.model_validate(await self._call("GET", "/api/session"))
+
+    async def recordings(self) -> list[RecordingInfo]:
+        return [RecordingInfo.model_validate(r) for r in await self._call("GET", "/api/recordings")]
+
+    async def stream(self, hz: float = 10.0) -> AsyncIterator[State]:
+        try:
+            async with self._http.stream("GET", "/api/stream", params={"hz": hz},
+                                         headers={"Accept": "text/event-stream"},
+                                         timeout=httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
+                if r.status_code >= 400:
+                    await r.aread()
+                    raise _error_from(r)
+                data: list[str] = []
+                async for line in r.aiter_lines():
+                    if line == "":
+                        if data:
+                            yield State.model_validate(json.loads("\n".join(data)))
+                            data = []
+                    elif line.startswith("data:"):
+                        data.append(line[5:].lstrip(" "))
+        except httpx.TransportError as e:
+            raise self._unreachable(e) from None
+
+    async def take_command(self) -> CommandInfo:
+        return CommandInfo.model_validate(await self._call("POST", "/api/command/take"))
+
+    async def goal(self, x: float, y: float, psi_deg: float = 0.0, *, regulate: bool = False, wait: bool = False,
+                   timeout: float | None = None, on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
+        plan = Plan.model_validate(await self._call("POST", "/api/goal",
+                                                    json=self._goal_body(x, y, psi_deg, regulate)))
+        if wait:
+            await self.wait_on_station(plan, timeout=timeout, on_station=on_station, poll_s=poll_s)
+        return plan
+
+    async def wait_on_station(self, plan: Plan, *, timeout: float | None = None,
+                              on_station: OnStation | None = None, poll_s: float = 0.1) -> State:
+        goal = tuple(plan.goal)
+        crit = on_station or OnStation()
+        limit = self._wait_timeout(plan, timeout)
+        end = time.monotonic() + limit
+        while True:
+            s = await self.state()
+            v = _wait_verdict(s, goal, plan, crit)
+            if isinstance(v, ConsoleError):
+                raise v
+            if v:
+                return s
+            if time.monotonic() >= end:
+                d, h = crit.errors(s, goal)
+                raise ConsoleError(None, f"timed out: not on station after {limit:g} s "
+                                         f"({d:.2f} m, {h:.1f} deg, {s.speed:.2f} m/s from it)", kind="timeout")
+            await asyncio.sleep(poll_s)
+
+    async def hold(self) -> HoldResult:
+        return HoldResult.model_validate(await self._call("POST", "/api/hold"))
+
+    async def estop(self, reset: bool = False) -> EStopResult:
+        return EStopResult.model_validate(await self._call("POST", "/api/estop/reset" if reset else "/api/estop"))
+
+    async def arm(self) -> ArmResult:
+        return ArmResult.model_validate(await self._call("POST", "/api/arm"))
+
+    async def disarm(self, force: bool = False) -> ArmResult:
+        return ArmResult.model_validate(await self._call("POST", "/api/disarm",
+                                                         params={"force": "true"} if force else None))

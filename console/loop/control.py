@@ -1,0 +1,1082 @@
+"""The control loop: the one thread that owns all mutable mission state.
+
+Everything else (REST handlers, the Viser scene, live links) talks to the loop in two ways only:
+  * `submit(command)` puts a command on a thread-safe queue and returns a Future; the loop applies queued
+    commands at the start of its next tick and resolves the Future with a result or a `Refused` error;
+  * `snapshot` is the latest immutable `Snapshot`, replaced (never mutated) once per tick.
+
+The loop ticks at a fixed rate on absolute deadlines (so it never drifts); a tick that starts late is counted as
+late, and a loop that falls a whole period behind re-anchors its schedule and counts every period it missed.
+
+Command authority: exactly one station (`Command.station`) is in command. `TakeCommand` makes its sender the one;
+any other command from a station when nobody is in command takes command implicitly; from another station it is
+refused (409). `EStop` is accepted from every station, always. While the e-stop is latched, goals, holds and sim
+resets are refused (409 "e-stop latched: reset first").
+
+Commands are coalesced per tick: of the `SetGoal`s one station queued between two other commands only the newest
+is planned, the older ones are answered `Refused(409, "superseded by a newer goal")`; `SetTug`s for the same tug
+and `SetGains` with the same fields set (a drag or a slider stream) are applied once, the newest, and every one of
+them is answered with its result. A flood of goals therefore costs at most one plan per tick.
+
+The loop never dies silently: every call a tick makes into the plant, the recorder or the autopilot is contained.
+A failure raises an alarm in the snapshot (and an event) and the loop goes on: plant read failure -> zero thrust
+that tick; recorder failure (e.g. disk full) or a recordings folder that disappears or turns unwritable ->
+"recording stopped: <reason>", the loop goes on without recording and, given a `recorder_factory`, tries a new
+recording file every `RECORDER_RETRY_S` seconds (the alarm clears when that works).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue
+import threading
+import time
+from collections import deque
+from concurrent.futures import Future
+from dataclasses import dataclass, replace
+from typing import Any, Callable
+
+import numpy as np
+
+from console.state import LoopStats, Snapshot, TugState
+from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
+
+from .commands import (
+    AcceptTug,
+    AddTug,
+    ArmAll,
+    Command,
+    DisarmAll,
+    EStop,
+    EStopReset,
+    Hold,
+    Refused,
+    RemoveTug,
+    ResetSim,
+    SetGains,
+    SetGoal,
+    SetTug,
+    TakeCommand,
+)
+from .plant import Plant, SimPlant
+
+__all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S"]
+
+RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
+FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
+WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
+FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
+LATCHED = "e-stop latched: reset first"
+SUPERSEDED = "superseded by a newer goal"
+
+
+def _reason(e: BaseException) -> str:
+    """One line for an alarm: the OS's words for an OSError (also behind a RecordingError), else the message."""
+    for x in (e, e.__cause__, e.__context__):
+        if isinstance(x, OSError) and x.strerror:
+            return x.strerror
+    text = " ".join(str(e).split())
+    return text or type(e).__name__
+
+
+def _close_quietly(rec) -> None:
+    try:
+        rec.close()
+    except Exception:
+        pass
+
+
+@dataclass
+class _Tug:
+    id: int                      # the tug's one identity (see ControlLoop._init_state); never its index
+    point: tuple[float, float]
+    alpha: float
+    u_max: float
+    enabled: bool = True
+    name: str = ""
+
+    @property
+    def who(self) -> str:
+        """The id with the name beside it, as events and refusals show a tug: "2 (tug-2)"."""
+        return f"{self.id} ({self.name})" if self.name else str(self.id)
+
+
+def _ids_text(tugs) -> str:
+    """ "2 (tug-2), 5 (tug-5)": ids with names, for events, alarms and refusals."""
+    return ", ".join(t.who for t in tugs)
+
+
+def _identities(plant, n: int) -> list[tuple[int, str]]:
+    """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
+    from .plant import sim_identities
+    fn = getattr(plant, "tug_identities", None)
+    ids = list(fn(n)) if fn is not None else []
+    if len(ids) != n or len({int(i) for i, _ in ids}) != n:
+        ids = sim_identities(n)
+    return [(int(i), str(name)) for i, name in ids]
+
+
+class ControlLoop:
+    """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
+
+    def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
+                 recorder=None, allocator: str | None = None,
+                 recorder_factory: Callable[[], Any] | None = None) -> None:
+        """`recorder`: a Recorder to write to (the caller's); `recorder_factory`: opens a new Recorder (a new
+        file) whenever the loop needs one: at start if `recorder` is None, after a sim reset, and to resume after
+        a recording failure. Recorders the loop replaces are closed by the loop; `self.recorder` is the current
+        one (None while recording is stopped) and `close_recorder()` closes it at shutdown."""
+        if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 200.0):
+            raise ValueError(f"rate: must be between 1 and 200 Hz, got {rate_hz!r}")
+        self.scenario = scenario
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.allocator_name = allocator or scenario.allocator
+        self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
+        self.recorder_factory = recorder_factory
+        self.taps: list = []          # live feeds with the Recorder's control/event/scene methods (Foxglove)
+        self.recorder = recorder
+        self._q: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._tick_times = np.zeros(1000)
+        self._late = 0
+        self._missed = 0
+        self._events: deque = deque(maxlen=100)
+        self._p50 = self._p99 = 0.0
+        self._seq = 0
+        self.t = 0.0
+        # Command authority (kept across sim resets).
+        self._in_command: str | None = None
+        self._previous: str | None = None
+        self._since_t: float | None = None
+        # Faults the loop contains: latched or condition alarms by key -> text.
+        self._alarm: dict[str, str] = {}
+        self._rec_retry_at = 0.0      # time.monotonic() of the next recorder_factory() attempt
+        self._rec_check_at = 0.0      # ... of the next recordings-folder check
+        self._rec_where = None        # (folder, st_dev, st_ino) of the current recording's folder
+        self._fault_until = 0.0
+        self._faults = 0
+        self._reset_meas = None
+        self._answers: list = []
+        self._closers: list = []
+        self._last_meas = None
+        self._init_state()
+        self._meas_pose = tuple(scenario.mission.start)
+        if self.recorder is None and recorder_factory is not None:
+            self._open_recorder("start")
+        self._snapshot = self._make_snapshot(None, np.zeros(len(self._tugs)))
+
+    # Public, thread-safe -----------------------------------------------------------------------------
+    @property
+    def snapshot(self) -> Snapshot:
+        return self._snapshot
+
+    def submit(self, cmd: Command) -> Future:
+        fut: Future = Future()
+        self._q.put((cmd, fut))
+        return fut
+
+    def call(self, cmd: Command, timeout: float = 2.0) -> Any:
+        """Submit and wait (for callers that are not on an event loop). Raises Refused."""
+        return self.submit(cmd).result(timeout)
+
+    def start(self) -> "ControlLoop":
+        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self, timeout: float = 2.0) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout)
+
+    def close_recorder(self, timeout: float = 10.0) -> None:
+        """Close the current recording and wait (up to `timeout`) for recordings the loop let go of to be closed
+        (call after `stop()`; errors are swallowed: they were alarms already)."""
+        rec, self.recorder = self.recorder, None
+        if rec is not None:
+            _close_quietly(rec)
+        end = time.monotonic() + timeout
+        for th in self._closers:
+            th.join(max(0.0, end - time.monotonic()))
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    # State (loop thread only) -------------------------------------------------------------------------
+    def _init_state(self) -> None:
+        sc = self.scenario
+        L = sc.layout
+        # One identity per tug: the plant's (a live fleet: each tug's system id and name), else a stable 1-based id
+        # in the scenario's order named tug-<id>. Tugs added later get the next free id; ids are never reused
+        # within a run (a sim reset starts a new run, and a new recording, with the scenario's ids).
+        ids = _identities(self.plant, L.n)
+        self._tugs = [_Tug(ids[i][0], (float(L.points[i, 0]), float(L.points[i, 1])), float(L.alpha[i]),
+                           float(L.u_max[i]), True, ids[i][1]) for i in range(L.n)]
+        self._next_id = max([t.id for t in self._tugs], default=0) + 1
+        self.autopilot: Autopilot = build_autopilot(sc, allocator=self.allocator_name, dt=self.dt)
+        self.t = 0.0
+        self.k = 0
+        self.estop = False
+        self.mode = "hold"
+        self.goal = None
+        self.plan = None
+        self._closure_alarm = False
+        self._link = np.ones(L.n, dtype=bool)
+        self._last_u = np.zeros(L.n)
+        # Live plants: per-tug link status, operator acceptance after a loss, safe state, tracker freshness.
+        self._live_status = None
+        self._accepted = np.ones(L.n, dtype=bool)
+        self.safe = False
+        self._safe_zero = False
+        self._blind = False
+        self._live_info = None
+        self._live_plant_alarms = ()
+
+    def _layout(self, tugs=None) -> Layout:
+        tugs = self._tugs if tugs is None else tugs
+        return Layout(np.array([t.point for t in tugs]).reshape(-1, 2), np.array([t.alpha for t in tugs]),
+                      np.array([t.u_max for t in tugs]))
+
+    def _mask(self, tugs=None, link=None) -> np.ndarray:
+        tugs = self._tugs if tugs is None else tugs
+        link = self._link if link is None else link
+        return np.array([t.enabled for t in tugs], dtype=bool) & link
+
+    def event(self, kind: str, message: str, level: int = 2) -> None:
+        ev = {"t": self.t, "kind": kind, "level": level, "message": message}
+        self._events.append(ev)
+        self._record("event", self.t, message, kind=kind, level=level)
+
+    # Recording (every call contained) --------------------------------------------------------------------
+    def _record(self, method: str, *args, **kw) -> None:
+        for tap in self.taps:  # live feeds (Foxglove): O(1) appends that never block; a fault in one is dropped
+            try:
+                getattr(tap, method)(*args, **kw)
+            except Exception:
+                pass
+        rec = self.recorder
+        if rec is None:
+            return
+        try:
+            getattr(rec, method)(*args, **kw)
+        except Exception as e:
+            self._recording_failed(_reason(e))
+
+    def _recording_failed(self, reason: str) -> None:
+        rec, self.recorder = self.recorder, None
+        self._rec_where = None
+        alarm = f"recording stopped: {reason}"
+        self._alarm["recording"] = alarm
+        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        path = getattr(rec, "path", None)
+        retry = (f"; trying a new recording file every {RECORDER_RETRY_S:g} s" if self.recorder_factory is not None
+                 else "; the console goes on without recording")
+        self.event("recording", f"{alarm}" + (f" ({path})" if path is not None else "") + retry, 4)
+        if rec is not None:
+            self._close_later(rec)
+
+    def _close_later(self, rec) -> None:
+        """Close a recorder on a thread of its own: its writer may be stuck on a sick disk, and the loop never
+        waits for it. `close_recorder()` waits for these (bounded)."""
+        th = threading.Thread(target=_close_quietly, args=(rec,), name="recorder-close", daemon=True)
+        th.start()
+        self._closers = [t for t in self._closers if t.is_alive()] + [th]
+
+    def _open_recorder(self, why: str) -> bool:
+        """A new recording from the factory (loop thread). False (alarm kept or raised) if it cannot be opened."""
+        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        try:
+            rec = self.recorder_factory()
+        except Exception as e:
+            reason = _reason(e)
+            alarm = f"recording stopped: {reason}"
+            if self._alarm.get("recording") != alarm:
+                self._alarm["recording"] = alarm
+                self.event("recording", f"{alarm}: cannot open a new recording file", 4)
+            return False
+        self.recorder = rec
+        self._rec_where = None
+        self._rec_check_at = 0.0
+        if why != "start":
+            self._record_scene()
+        if self.recorder is not rec:  # failed at once
+            return False
+        was = self._alarm.pop("recording", None)
+        path = getattr(rec, "path", None)
+        if was is not None:
+            self.event("recording", f"recording resumed in {path} (after: {was})", 2)
+        elif why == "reset":
+            self.event("recording", f"recording continues in a new file: {path}", 2)
+        return True
+
+    def _record_scene(self) -> None:
+        self._record("scene", self.t, self.scenario.hull.vertices.tolist(),
+                     [{"id": t.id, "name": t.name, "x": t.point[0], "y": t.point[1],
+                       "alpha_deg": math.degrees(t.alpha), "u_max": t.u_max, "enabled": t.enabled}
+                      for t in self._tugs])
+
+    def _check_recording(self) -> None:
+        """Once a tick: retry a stopped recording; about once a second, check the recording's folder (a deleted
+        folder's open file takes writes silently, so the writer would never notice)."""
+        now = time.monotonic()
+        rec = self.recorder
+        if rec is None:
+            if self.recorder_factory is not None and "recording" in self._alarm and now >= self._rec_retry_at:
+                self._open_recorder("retry")
+            return
+        if now < self._rec_check_at:
+            return
+        self._rec_check_at = now + FOLDER_CHECK_S
+        try:  # a writer that stopped draining would soon block the loop in the recorder's backpressure
+            queued = int(rec.stats()["queued"]) if hasattr(rec, "stats") else 0
+        except Exception:
+            queued = 0
+        if queued > WRITER_BACKLOG_S * self.rate_hz * 2:
+            return self._recording_failed(f"the recording's writer is stuck ({queued} messages queued)")
+        path = getattr(rec, "path", None)
+        if path is None:
+            return
+        folder = os.path.dirname(os.path.abspath(os.fspath(path)))
+        try:
+            st = os.stat(folder)
+            fst = os.stat(path)
+        except FileNotFoundError:
+            return self._recording_failed(f"the recordings folder {folder} or the file in it was deleted")
+        except OSError as e:
+            return self._recording_failed(f"recordings folder {folder}: {_reason(e)}")
+        where = (st.st_dev, st.st_ino, fst.st_dev, fst.st_ino)
+        if self._rec_where is None:
+            self._rec_where = where
+        elif where != self._rec_where:
+            return self._recording_failed(f"the recordings folder {folder} was replaced or the file was moved")
+        if not os.access(folder, os.W_OK):
+            return self._recording_failed(f"the recordings folder {folder} is not writable")
+
+    # Plant (every call contained) -------------------------------------------------------------------------
+    def _condition(self, key: str, alarm: str | None, kind: str, ok_message: str) -> None:
+        """Raise (alarm text) or clear (None) a condition alarm, with an event on each change."""
+        was = self._alarm.get(key)
+        if alarm is not None:
+            if was is None:
+                self.event(kind, alarm, 4)
+            self._alarm[key] = alarm
+        elif was is not None:
+            del self._alarm[key]
+            self.event(kind, ok_message, 2)
+
+    def _read(self):
+        try:
+            meas = self.plant.read()
+        except Exception as e:
+            self._condition("plant_read", f"plant read failed: {type(e).__name__}: {_reason(e)}: thrust zero",
+                            "plant", "")
+            return None
+        self._condition("plant_read", None, "plant", "plant read works again")
+        return meas
+
+    def _write(self, u) -> None:
+        try:
+            self.plant.write(u, self.dt)
+        except Exception as e:
+            self._condition("plant_write", f"plant write failed: {type(e).__name__}: {_reason(e)}", "plant", "")
+            return
+        self._condition("plant_write", None, "plant", "plant write works again")
+
+    def _internal_fault(self, where: str, e: BaseException) -> None:
+        self._faults += 1
+        alarm = f"control loop fault in {where}: {type(e).__name__}: {_reason(e)}"
+        if "fault" not in self._alarm:
+            try:
+                self.event("fault", alarm + " (contained; the loop goes on)", 4)
+            except Exception:
+                pass
+        self._alarm["fault"] = alarm
+        self._fault_until = time.monotonic() + FAULT_HOLD_S
+
+    # Commands ------------------------------------------------------------------------------------------
+    def _command_dict(self) -> dict:
+        return {"station": self._in_command, "previous": self._previous, "since_t": self._since_t}
+
+    def _take(self, station: str, how: str) -> None:
+        prev = self._in_command
+        self._previous, self._in_command, self._since_t = prev, station, self.t
+        if prev is None:
+            self.event("command", f"command taken by {station} ({how}; nobody was in command)", 3)
+        else:
+            self.event("command", f"command taken by {station} from {prev}: {prev} is no longer in command", 3)
+
+    def _apply(self, cmd: Command, superseded: bool = False):
+        h = getattr(self, "_cmd_" + type(cmd).__name__, None)
+        if h is None:
+            raise Refused(400, f"unknown command {type(cmd).__name__}")
+        if isinstance(cmd, EStop):            # the e-stop always wins: any station, in command or not
+            return h(cmd)
+        station = str(getattr(cmd, "station", "api") or "api")
+        if isinstance(cmd, TakeCommand):
+            return h(cmd)
+        holder = self._in_command
+        if holder is not None and holder != station:
+            raise Refused(409, f"station {holder} is in command: take command first (POST /api/command/take)")
+        if superseded:
+            raise Refused(409, SUPERSEDED)
+        res = h(cmd)
+        if holder is None:                    # the first accepted command takes command implicitly
+            self._take(station, f"first command, {type(cmd).__name__}")
+        return res
+
+    def _cmd_TakeCommand(self, c: TakeCommand):
+        station = str(c.station or "api")
+        if self._in_command != station:
+            self._take(station, "take command")
+        return self._command_dict()
+
+    def _pose(self):
+        return self._snapshot.pose
+
+    def _cmd_SetGoal(self, c: SetGoal):
+        goal = (c.x, c.y, c.psi)
+        if self.estop:
+            raise Refused(409, LATCHED)
+        if self.safe:
+            raise Refused(409, "safe state: the remaining tugs have no force closure; accept returning tugs "
+                               "(POST /api/tugs/{id}/accept) first")
+        if self._blind:
+            raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
+        if self._live_status is not None and not self.autopilot.closure:
+            why = self._unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
+            self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {why}", 3)
+            raise Refused(409, f"{why}: the swarm has no force closure without them")
+        try:
+            if c.regulate:
+                self.autopilot.regulate(self.t, goal, start=self._meas_pose)
+                plan = {"duration_s": 0.0, "regulate": True, "goal": list(goal), "slowed": False}
+            else:
+                plan = self.autopilot.set_goal(self.t, self._meas_pose, goal).as_dict()
+        except Unreachable as e:
+            self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {e}", 3)
+            raise Refused(422, str(e)) from None
+        self.goal, self.plan = goal, plan
+        self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
+        self.event("goal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) from {c.source}: "
+                           f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
+        return plan
+
+    def _cmd_Hold(self, c: Hold):
+        if self.estop:
+            raise Refused(409, LATCHED)
+        p = self._meas_pose
+        self.autopilot.regulate(self.t, p)
+        self.goal, self.plan = tuple(p), None
+        if not self.estop:
+            self.mode = "safe" if self.safe else "hold"
+        self.event("hold", f"hold at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) from {c.source}")
+        return {"goal": list(p)}
+
+    def _cmd_EStop(self, c: EStop):
+        if not self.estop:
+            self.estop = True
+            self.mode = "estop"
+            self.event("estop", f"E-STOP from {c.source}: all thrust zero until reset", 4)
+        return {"estop": True}
+
+    def _cmd_EStopReset(self, c: EStopReset):
+        if self.estop:
+            self.estop = False
+            p = self._meas_pose
+            self.autopilot.regulate(self.t, p)  # resume by holding where we are, never the old path
+            if self.autopilot.estimator is not None:
+                self.autopilot.estimator.reset(p)
+            self.goal, self.plan, self.mode = tuple(p), None, "safe" if self.safe else "hold"
+            self.event("estop", f"e-stop reset from {c.source}: holding position", 2)
+        return {"estop": False}
+
+    def _cmd_SetGains(self, c: SetGains):
+        try:
+            self.autopilot.controller.set_gains(kp=c.kp, kr=c.kr, gamma=c.gamma)
+        except ValueError as e:
+            raise Refused(422, str(e)) from None
+        ctl = self.autopilot.controller
+        self.event("gains", f"gains kp {ctl.kp:g}, kr {ctl.kr:g}, gamma {list(ctl.gamma)} from {c.source}")
+        return self._gains()
+
+    def _gains(self) -> dict:
+        ctl = self.autopilot.controller
+        return {"kp": ctl.kp, "kr": ctl.kr, "gamma": list(ctl.gamma)}
+
+    def _tug_index(self, tug_id: int) -> int:
+        for i, t in enumerate(self._tugs):
+            if t.id == tug_id:
+                return i
+        raise Refused(404, f"no tug with id {tug_id} (the tugs: {_ids_text(self._tugs) or 'none'})")
+
+    def _commit_tugs(self, tugs, link, force: bool, what: str):
+        """Install a new tug list if it keeps force closure (or if forced, raising the alarm)."""
+        if len(tugs) < 1:
+            raise Refused(409, "at least one tug is needed")
+        layout = self._layout(tugs)
+        mask = self._mask(tugs, link)
+        ok = bool(mask.sum() >= 1 and force_closure(layout.B[:, mask]))
+        if not ok and not force:
+            self.event("refusal", f"{what} refused: it would break force closure", 3)
+            raise Refused(409, f"{what} would leave the swarm without force closure (send force=true to override)")
+        self._tugs, self._link = tugs, link
+        self.autopilot.set_layout(layout, force=True)
+        self.autopilot.set_mask(mask)
+        self.plant.set_layout(layout)
+        self._record_scene()
+        self.event("layout", f"{what}: " + ("force closure kept" if ok else "FORCED without force closure"),
+                   2 if ok else 4)
+        return [self._tug_public(i) for i in range(len(self._tugs))]
+
+    def _resolve_point(self, theta, x, y, old=None):
+        hull = self.scenario.hull
+        if theta is not None:
+            return tuple(hull.boundary_point(theta)), theta
+        if x is not None or y is not None:
+            px = x if x is not None else old[0]
+            py = y if y is not None else old[1]
+            return (px, py), math.atan2(py, px)
+        return old, math.atan2(old[1], old[0])
+
+    def _cmd_SetTug(self, c: SetTug):
+        i = self._tug_index(c.id)
+        old = self._tugs[i]
+        point, th = self._resolve_point(c.theta, c.x, c.y, old.point)
+        alpha = c.alpha
+        if alpha is None and c.theta is not None and c.snap_normal:
+            alpha = self.scenario.hull.inward_normal(th)
+        new = replace(old, point=point, alpha=old.alpha if alpha is None else alpha,
+                      u_max=old.u_max if c.u_max is None else c.u_max,
+                      enabled=old.enabled if c.enabled is None else c.enabled)
+        tugs = list(self._tugs)
+        tugs[i] = new
+        return self._commit_tugs(tugs, self._link.copy(), c.force, f"tug {old.who} change ({c.source})")[i]
+
+    def _cmd_AddTug(self, c: AddTug):
+        self._fixed_tugs("add")
+        hull = self.scenario.hull
+        point, th = self._resolve_point(c.theta, c.x, c.y, (0.0, 0.0))
+        alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
+        t = _Tug(self._next_id, point, alpha, c.u_max, True, f"tug-{self._next_id}")
+        res = self._commit_tugs(self._tugs + [t], np.append(self._link, True), c.force, f"tug {t.who} added ({c.source})")
+        self._next_id += 1
+        return res[-1]
+
+    def _cmd_RemoveTug(self, c: RemoveTug):
+        self._fixed_tugs("remove")
+        i = self._tug_index(c.id)
+        tugs = self._tugs[:i] + self._tugs[i + 1:]
+        self._commit_tugs(tugs, np.delete(self._link, i), c.force, f"tug {self._tugs[i].who} removed ({c.source})")
+        return {"removed": c.id}
+
+    def _cmd_ResetSim(self, c: ResetSim):
+        """Back to the scenario's start: a new timeline (t = 0) in a new recording file, the hold setpoint,
+        trajectory, velocity estimator and adaptive estimates re-initialised at the NEW pose (the measurement this
+        tick started with is the old pose: it is replaced by a fresh read). The latch and the commander stay."""
+        if not isinstance(self.plant, SimPlant):
+            raise Refused(409, "reset is only for the simulated plant")
+        if self.estop:
+            raise Refused(409, LATCHED)
+        self.event("reset", f"simulation reset to the scenario's start from {c.source}"
+                            + ("; this recording ends here" if self.recorder is not None else ""))
+        old = self.recorder
+        self.plant.reset()
+        self.plant.set_layout(self.scenario.layout)
+        self._init_state()
+        meas = self.plant.read()
+        p = tuple(float(a) for a in meas.pose)
+        self._meas_pose = p
+        self._reset_meas = meas           # this tick goes on with the new pose, not the one it read before
+        ap = self.autopilot
+        ap.regulate(self.t, p)            # hold where the barge now is
+        if ap.estimator is not None:
+            ap.estimator.reset(p)
+        if old is not None:
+            self.recorder = None
+            self._close_later(old)
+        if self.recorder_factory is not None:
+            self._open_recorder("reset")
+        elif old is not None:             # no factory: one file, so stop recording rather than mix timelines
+            self._alarm["recording"] = "recording stopped: sim reset (no recorder factory to open a new file)"
+        self.event("reset", f"simulation reset to the scenario's start from {c.source}: holding at "
+                            f"({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg)")
+        return {"t": self.t}
+
+    # The tick ------------------------------------------------------------------------------------------
+    def step(self) -> Snapshot:
+        """One tick (also callable directly, without the thread, e.g. in tests). Never raises: a fault in any
+        part is contained (an alarm and an event) and a snapshot is published anyway."""
+        t_start = time.perf_counter()
+        self._answers = []
+        self._wrote = False
+        self._cmds_done = False
+        k0 = self.k
+        try:
+            snap = self._tick(t_start)
+        except Exception as e:
+            self._internal_fault("the tick", e)
+            snap = self._fallback(k0)
+        finally:
+            # Commands see this tick's measurement; their answers are released only once this tick's snapshot is
+            # published, so a caller that reads the state after an answer sees the command's effect (e-stop: zero).
+            answers, self._answers = self._answers, []
+            for fut, value, exc in answers:
+                try:
+                    if exc is not None:
+                        fut.set_exception(exc)
+                    else:
+                        fut.set_result(value)
+                except Exception:  # an already-resolved or cancelled future
+                    pass
+        return snap
+
+    def _fallback(self, k0: int) -> Snapshot:
+        """After a fault in the tick: zero thrust if nothing was written, time advanced, a snapshot published."""
+        if not self._cmds_done:  # the e-stop must get through even if the tick cannot
+            self._cmds_done = True
+            try:
+                self._commands()
+            except Exception as e:
+                self._internal_fault("the commands", e)
+        n = len(self._tugs)
+        if not self._wrote:
+            self._last_u = np.zeros(n)
+            self._write(self._last_u)
+        if self.k == k0:
+            self.t = (self.k + 1) * self.dt
+            self.k += 1
+        try:
+            snap = self._make_snapshot(None, self._last_u, self._last_meas)
+        except Exception as e:
+            self._internal_fault("the snapshot", e)
+            self._seq += 1
+            snap = replace(self._snapshot, t=self.t, seq=self._seq, wall_time=time.time(), mode=self.mode,
+                           estop=self.estop, alarms=tuple(self._alarms_now()), events=tuple(self._events),
+                           command=self._command_dict(), stats=self._stats())
+        self._snapshot = snap
+        return snap
+
+    def _take_batch(self) -> list:
+        batch = []
+        while True:
+            try:
+                batch.append(self._q.get_nowait())
+            except queue.Empty:
+                return batch
+
+    @staticmethod
+    def _coalesce_key(cmd):
+        st = getattr(cmd, "station", None)
+        if type(cmd) is SetGoal:
+            return ("goal", st)
+        if type(cmd) is SetTug:
+            return ("tug", st, cmd.id, cmd.force, cmd.snap_normal,
+                    tuple(getattr(cmd, f) is None for f in ("theta", "x", "y", "alpha", "u_max", "enabled")))
+        if type(cmd) is SetGains:
+            return ("gains", st, tuple(getattr(cmd, f) is None for f in ("kp", "kr", "gamma")))
+        return None
+
+    def _commands(self) -> None:
+        """Apply the queued commands, coalesced (see the module docstring). Between two other commands, only
+        the newest SetGoal per station is planned and only the newest SetTug (per tug, same fields) / SetGains
+        (same fields) is applied; the older SetTug / SetGains get the newest one's answer."""
+        batch = self._take_batch()
+        if not batch:
+            return
+        newest: dict = {}     # key -> index of the newest command with that key in the current segment
+        follow: dict = {}     # index -> the index whose answer it shares (SetTug / SetGains)
+        seg_start = 0
+        for i, (cmd, _) in enumerate(batch):
+            key = self._coalesce_key(cmd)
+            if key is None:
+                newest.clear()
+                seg_start = i
+                continue
+            j = newest.get(key)
+            if j is not None and j >= seg_start:
+                follow[j] = i
+            newest[key] = i
+        results: dict = {}    # index -> futures waiting for that command's outcome
+        answers = self._answers
+        for i, (cmd, fut) in enumerate(batch):
+            wanted = fut.set_running_or_notify_cancel()
+            j = follow.get(i)
+            if j is not None and type(cmd) is not SetGoal:
+                waiting = results.setdefault(j, [])   # answered with the newest one's outcome
+                if wanted:
+                    waiting.append(fut)
+                waiting.extend(results.pop(i, ()))
+                continue
+            waiting = results.pop(i, [])
+            if not wanted and not waiting:
+                continue
+            try:
+                value, exc = self._apply(cmd, superseded=j is not None), None
+            except Refused as e:
+                value, exc = None, e
+            except Exception as e:  # a bug must not kill the loop
+                value, exc = None, Refused(500, f"internal error: {type(e).__name__}: {e}")
+            if wanted:
+                answers.append((fut, value, exc))
+            for f in waiting:
+                answers.append((f, value, exc))
+
+    def _tick(self, t_start: float) -> Snapshot:
+        self._reset_meas = None
+        meas = self._read()
+        if meas is not None:
+            self._meas_pose = meas.pose
+            self._last_meas = meas
+        live = getattr(meas, "tug_status", None) if meas is not None else None
+        if live is not None and len(live) == len(self._tugs):
+            try:
+                self._live_update(meas)
+            except Exception as e:
+                self._internal_fault("the live link update", e)
+        self._cmds_done = True
+        self._commands()
+        if self._reset_meas is not None:  # a sim reset this tick: go on with the new pose
+            meas, live = self._reset_meas, None
+            self._last_meas = meas
+        self._check_recording()
+        if meas is not None and (live is None and meas.tug_available is not None
+                                 and not np.array_equal(meas.tug_available, self._link)):
+            self._link_change(np.asarray(meas.tug_available, dtype=bool))
+        ap = self.autopilot
+        n = len(self._tugs)
+        tick = None
+        if meas is None or self.estop or self._blind or (self.safe and (self._safe_zero or not ap.mask.any())):
+            u = np.zeros(n)
+            if meas is not None and ap.estimator is not None:
+                ap.estimator.update(meas.pose)
+        else:
+            try:
+                tick = ap.tick(self.t, meas.pose, meas.velocity)
+                u = np.asarray(tick.thrust, dtype=float)
+                if u.shape != (n,) or not np.all(np.isfinite(u)):
+                    raise ValueError(f"thrust {u.tolist()} is not {n} finite numbers")
+            except Exception as e:
+                self._internal_fault("the autopilot", e)
+                tick, u = None, np.zeros(n)
+        self._write(u)
+        self._wrote = True
+        self._last_u = u
+        shown = meas if meas is not None else self._last_meas
+        snap = self._make_snapshot(tick, u, shown)
+        had = self.recorder is not None
+        if had or self.taps:
+            self._record("control", snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
+                         snap.wrench_allocated, u, snap.drag_estimate,
+                         available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
+                         goal=None if self.goal is None else list(self.goal), **self._live_record())
+            if had and self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
+                self._seq -= 1
+                snap = self._make_snapshot(tick, u, shown)
+        self._snapshot = snap
+        self.t = (self.k + 1) * self.dt
+        self.k += 1
+        el = time.perf_counter() - t_start
+        self._tick_times[self.k % self._tick_times.size] = el
+        if self.k % max(1, int(self.rate_hz)) == 0:
+            w = self._tick_times[: min(self.k, self._tick_times.size)]
+            self._p50, self._p99 = (float(a) * 1e3 for a in np.percentile(w, [50, 99]))
+        return snap
+
+    def _stats(self) -> LoopStats:
+        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize(), self._missed)
+
+    def _alarms_now(self) -> list[str]:
+        if "fault" in self._alarm and time.monotonic() > self._fault_until:
+            del self._alarm["fault"]
+        return list(self._alarm.values())
+
+    def _link_change(self, link: np.ndarray) -> None:
+        lost = np.flatnonzero(self._link & ~link).tolist()
+        back = np.flatnonzero(~self._link & link).tolist()
+        self._link = link
+        self.autopilot.set_mask(self._mask())
+        if lost:
+            self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in lost)} lost: out of the allocation", 4)
+        if back:
+            self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in back)} back", 2)
+
+    def _tug_public(self, i: int, u=None) -> TugState:
+        t = self._tugs[i]
+        th = math.degrees(math.atan2(t.point[1], t.point[0]))
+        ui = float(self._last_u[i]) if u is None and i < len(self._last_u) else (0.0 if u is None else float(u[i]))
+        avail = bool(t.enabled and self._link[i])
+        st = self._live_status
+        if st is not None and i < len(st):
+            s = st[i]
+            return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
+                            bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
+                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]), t.name)
+        link = "sim" if self.plant.kind == "sim" else ("OK" if self._link[i] else "LOST")
+        return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
+                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name)
+
+    def _make_snapshot(self, tick, u, meas=None) -> Snapshot:
+        ap = self.autopilot
+        sc = self.scenario
+        if meas is not None:
+            pose = meas.true_pose if meas.true_pose is not None else meas.pose
+            vel = meas.true_velocity if meas.true_velocity is not None else (tick.velocity if tick else (0.0,) * 3)
+        else:
+            pose, vel = tuple(sc.mission.start), (0.0, 0.0, 0.0)
+        if tick is not None:
+            pd, wc, wa = tick.pose_desired, tick.wrench_command, tick.wrench_allocated
+        else:
+            pd = ap.trajectory.sample(self.t)[0] if ap.trajectory is not None else tuple(pose)
+            wc = wa = (0.0, 0.0, 0.0)
+        closure = ap.closure
+        if not closure and not self._closure_alarm:
+            self._closure_alarm = True
+            self.event("closure", "force closure lost: some wrench directions cannot be produced", 4)
+        elif closure and self._closure_alarm:
+            self._closure_alarm = False
+            self.event("closure", "force closure restored", 2)
+        alarms = []
+        if self.estop:
+            alarms.append("E-STOP latched")
+        if not closure:
+            alarms.append("no force closure")
+        n = len(self._tugs)
+        tugs = tuple(self._tug_public(i, u) for i in range(n))
+        if any(t.saturated for t in tugs):
+            alarms.append("thrust saturated: " + ", ".join(str(t.id) for t in tugs if t.saturated))
+        if self._live_status is not None:
+            alarms.extend(self._live_alarms(tugs))
+        alarms.extend(self._alarms_now())
+        margin = ap.closure_margin
+        self._seq += 1
+        return Snapshot(
+            t=self.t, pose=tuple(float(a) for a in pose), velocity=tuple(float(a) for a in vel),
+            pose_desired=tuple(float(a) for a in pd), goal=self.goal, mode=self.mode, estop=self.estop,
+            wrench_command=tuple(float(a) for a in wc), wrench_allocated=tuple(float(a) for a in wa),
+            drag_estimate=tuple(ap.controller.th_hat), tugs=tugs, closure=closure, closure_margin=float(margin),
+            alarms=tuple(alarms), plan=self.plan,
+            stats=self._stats(),
+            events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
+            plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
+            command=self._command_dict(), wall_time=time.time(),
+        )
+
+    # Live tugs ---------------------------------------------------------------------------------------------
+    # A live plant's measurement carries per-tug link status (`tug_status`), tracker freshness and link events.
+    # A tug leaves the allocation when its link is LOST or it is disarmed; after a loss (LOST, or disarmed while
+    # the operator wants it armed) it rejoins only when the operator accepts it (AcceptTug). A loss that leaves
+    # no force closure engages the safe state: hold at the current pose with what remains (or zero thrust, by
+    # the plant's `safe_action`, and zero when nothing remains), goals refused, an alarm, until closure is back.
+    # With no fresh tracker pose the thrust is zero; when the pose returns the loop holds where the barge is.
+    def _fixed_tugs(self, what: str) -> None:
+        if getattr(self.plant, "fixed_tugs", False):
+            raise Refused(409, f"the live fleet's tugs come from its fleet file: {what} them there")
+
+    def _live_update(self, meas) -> None:
+        st = meas.tug_status
+        prev = self._live_status
+        for kind, level, message in meas.events:
+            self.event(kind, message, level)
+        had_closure = bool(self.autopilot.closure)
+        faults = []
+        for i, s in enumerate(st):
+            p = prev[i] if prev is not None else None
+            tug = self._tugs[i]
+            tid = tug.id
+            if p is None:
+                continue
+            if p.link != s.link:
+                if s.link == "LOST":
+                    age = "never heard" if s.heartbeat_age_s is None else f"no heartbeat for {s.heartbeat_age_s:.2f} s"
+                    self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) LOST: {age}; out of the "
+                                       f"allocation, no commands", 4)
+                    if self._accepted[i] and p.seen:
+                        self._accepted[i] = False
+                        faults.append(tug)
+                elif p.link == "LOST" and not p.seen:
+                    self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) heard: link {s.link}", 2)
+                elif p.link == "LOST":
+                    self.event("link", f"tug {tid} ({s.name}) link {s.link} again" + (
+                        "" if self._accepted[i] else
+                        f": it rejoins when the operator accepts it (POST /api/tugs/{tid}/accept)"), 3)
+                elif s.link == "STALE":
+                    self.event("link", f"tug {tid} ({s.name}) STALE: heartbeat {s.heartbeat_age_s:.2f} s old", 3)
+                else:
+                    self.event("link", f"tug {tid} ({s.name}) link OK", 2)
+            if (p.armed and not s.armed and s.want_armed and s.link != "LOST" and p.link != "LOST"
+                    and self._accepted[i]):
+                self._accepted[i] = False
+                faults.append(tug)
+                self.event("fault", f"tug {tid} ({s.name}) disarmed itself: out of the allocation until accepted", 4)
+        self._live_status = st
+        up = np.asarray(meas.tug_available, dtype=bool) & self._accepted
+        if not np.array_equal(up, self._link):
+            self._link = up
+            self.autopilot.set_mask(self._mask())
+        if faults and had_closure and not self.autopilot.closure and not self.safe:
+            self._enter_safe(faults)
+        elif self.safe and self.autopilot.closure:
+            self.safe = False
+            if self.mode == "safe":
+                self.mode = "hold"
+            self.event("safe", "force closure restored: safe state cleared, holding; send a new goal", 2)
+        ok = bool(getattr(meas, "tracker_ok", True))
+        if not ok and not self._blind:
+            self._blind = True
+            self.event("tracker", "tracker: no fresh barge pose: all thrust zero until it is back", 4)
+        elif ok and self._blind:
+            self._blind = False
+            p = meas.pose
+            self.autopilot.regulate(self.t, p)
+            if self.autopilot.estimator is not None:
+                self.autopilot.estimator.reset(p)
+            self.goal, self.plan = tuple(p), None
+            if not self.estop:
+                self.mode = "safe" if self.safe else "hold"
+            self.event("tracker", f"tracker: pose fresh again; holding at ({p[0]:.2f} m, {p[1]:.2f} m, "
+                                  f"{math.degrees(p[2]):.1f} deg)", 2)
+        self._live_info = getattr(meas, "live", None)
+        self._live_plant_alarms = tuple(getattr(meas, "alarms", ()))
+
+    def _unavailable_tugs(self) -> str:
+        """Why tugs are out of the allocation, by cause: "tugs 3 (tug-3), 4 (tug-4) not armed; tug 5 (tug-5)
+        link LOST" (ids as everywhere else, names beside them)."""
+        groups: dict[str, list[str]] = {}
+        for i, s in enumerate(self._live_status):
+            if self._link[i] and self._tugs[i].enabled:
+                continue
+            why = ("link LOST" if s.link == "LOST" else "not armed" if not s.armed else
+                   "back, waiting for acceptance" if not self._accepted[i] else "disabled")
+            groups.setdefault(why, []).append(self._tugs[i].who)
+        parts = [f"tug{'s' if len(v) > 1 else ''} {', '.join(v)} {why}" for why, v in groups.items()]
+        return "; ".join(parts) or "no tug is out of the allocation"
+
+    def _enter_safe(self, faults) -> None:
+        self.safe = True
+        self._safe_zero = getattr(self.plant, "safe_action", "hold") == "zero"
+        p = self._meas_pose
+        self.autopilot.regulate(self.t, p)
+        self.goal, self.plan = tuple(p), None
+        if not self.estop:
+            self.mode = "safe"
+        what = ("all thrust zero" if self._safe_zero or not self.autopilot.mask.any() else
+                f"holding at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) with the remaining tugs")
+        self.event("safe", f"SAFE STATE: tug(s) {_ids_text(faults)} lost and the remaining tugs have no force closure: {what}", 4)
+
+    def _live_alarms(self, tugs) -> list[str]:
+        out = []
+        if self.safe:
+            out.append("SAFE STATE: no force closure after a tug loss: " +
+                       ("all thrust zero" if self._safe_zero or not self.autopilot.mask.any() else
+                        "holding with the remaining tugs"))
+        if self._blind:
+            out.append("tracker: no fresh pose, thrust zero")
+        def who(ts) -> str:   # "2 (tug-2), 5 (tug-5)": the ids, names beside them
+            return ", ".join(f"{t.id} ({t.name})" if t.name else str(t.id) for t in ts)
+        lost = [t for t in tugs if t.link == "LOST"]
+        if lost:
+            out.append("tug(s) LOST: " + who(lost))
+        stale = [t for t in tugs if t.link == "STALE"]
+        if stale:
+            out.append("tug(s) STALE: " + who(stale))
+        pend = [t for t in tugs if not t.accepted and t.link != "LOST"]
+        if pend:
+            out.append("tug(s) back, waiting for acceptance: " + who(pend))
+        dis = [t for t in tugs if t.link != "LOST" and t.armed is False]
+        if dis:
+            out.append("tug(s) disarmed: " + who(dis))
+        out.extend(self._live_plant_alarms)   # the plant's standing alarms (radios, unsigned links)
+        return out
+
+    def _live_snapshot(self) -> dict | None:
+        if self._live_status is None:
+            return None
+        d = dict(self._live_info or {})
+        d["safe"] = self.safe
+        d["tracker_ok"] = not self._blind
+        return d
+
+    def _live_record(self) -> dict:
+        st = self._live_status
+        if st is None:
+            return {}
+        return {"link": [s.link for s in st], "armed": [bool(s.armed) for s in st], "safe": self.safe}
+
+    def _cmd_ArmAll(self, c: ArmAll):
+        return self._arm(True, c.source)
+
+    def _cmd_DisarmAll(self, c: DisarmAll):
+        return self._arm(False, c.source, force=c.force)
+
+    def _arm(self, arm: bool, source: str, indices=None, force: bool = False):
+        fn = getattr(self.plant, "arm", None)
+        if fn is None:
+            raise Refused(409, "arming is for live tugs (tugswarm serve --live FLEET.toml)")
+        what = "arm" if arm else ("force disarm" if force else "disarm")
+        self.event("command", f"{what} {'all' if indices is None else 'tug(s) ' + _ids_text(self._tugs[i] for i in indices)} "
+                              f"from {source}")
+        return fn(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
+
+    def _cmd_AcceptTug(self, c: AcceptTug):
+        i = self._tug_index(c.id)
+        st = self._live_status
+        if st is None:
+            raise Refused(409, "accepting a tug back is for live tugs (tugswarm serve --live FLEET.toml)")
+        s = st[i]
+        if s.link == "LOST":
+            raise Refused(409, f"tug {self._tugs[i].who} is LOST: it can be accepted once its link is back")
+        name = self._tugs[i].name
+        if self._accepted[i]:
+            return {"id": c.id, "name": name, "accepted": True, "changed": False}
+        self._accepted[i] = True
+        self.event("accept", f"tug {c.id} ({s.name}) accepted back by {c.source}", 2)
+        up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & self._accepted
+        if not np.array_equal(up, self._link):
+            self._link = up
+            self.autopilot.set_mask(self._mask())
+        res = {"id": c.id, "name": name, "accepted": True, "changed": True, "armed": bool(s.armed)}
+        if s.armed or not s.want_armed:
+            return res
+        inner = self._arm(True, c.source, indices=[i])  # it rebooted disarmed: arm it again
+        out: Future = Future()
+        inner.add_done_callback(lambda f: out.set_result(res | {"arm": f.result()["tugs"][0]}))
+        return out
+
+    def _run(self) -> None:
+        """Tick on absolute deadlines. Never exits on an exception (only on stop())."""
+        pc = time.perf_counter
+        dt = self.dt
+        t0 = pc()
+        k = 0
+        while not self._stop.is_set():
+            try:
+                deadline = t0 + k * dt
+                now = pc()
+                if now < deadline:
+                    time.sleep(deadline - now)
+                elif now > deadline + 0.5 * dt:
+                    self._late += 1  # started late
+                self.step()
+                k += 1
+                now = pc()
+                if now > t0 + (k + 1) * dt:
+                    # A whole period behind: every deadline from t0 + k dt up to now passed without its tick
+                    # starting on time. Count each of them, then re-anchor (the next tick starts now).
+                    missed = int((now - t0) / dt) - k + 1
+                    self._late += missed
+                    self._missed += missed
+                    if missed >= 10:
+                        self.event("loop", f"control loop fell {missed} periods ({missed * dt:.2f} s) behind: "
+                                           f"schedule re-anchored", 3)
+                    t0, k = now, 0
+            except Exception as e:  # pragma: no cover - step() contains its own faults; this is the last net
+                try:
+                    self._internal_fault("the schedule", e)
+                except Exception:
+                    pass
+                time.sleep(dt)
+                t0, k = pc(), 0

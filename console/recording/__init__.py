@@ -1,0 +1,43 @@
+"""Recordings: every run to MCAP, read back, kept in a folder, turned into reports.
+
+    schema.py         the recording contract: topics, JSON schemas, message builders (shared by writer, reader
+                      and the live Foxglove server)
+    writer.py         Recorder: one writer thread owns the mcap Writer; flushes at least every second
+    reader.py         Recording: reads a whole or an unfinished (killed) file
+    recover.py        rewrites an unfinished file into a whole one
+    store.py          the recordings folder: names checked, nothing outside it ever served
+    report.py         `tugswarm report`: figures and metrics of a recording
+    reallocate.py     re-run a recording's demands through another allocator
+    foxglove_live.py  `serve --foxglove`: the recording's topics live over the Foxglove WebSocket protocol
+"""
+
+from .reader import Recording
+from .recover import recover
+from .schema import (
+                     CHUNK_SIZE,
+                     CONFIG_SCHEMA,
+                     CONTROL_FIELDS,
+                     CONTROL_SCHEMA,
+                     FRAME_TRANSFORM_SCHEMA,
+                     LOG_SCHEMA,
+                     SCENE_UPDATE_SCHEMA,
+                     TOPIC_CONFIG,
+                     TOPIC_CONTROL,
+                     TOPIC_EVENTS,
+                     TOPIC_SCENE,
+                     TOPIC_TF,
+                     RecordingError,
+                     control_message,
+                     encode_json,
+                     log_message,
+                     scene_from_config,
+                     scene_update,
+                     tf_message,
+)
+from .writer import Recorder, default_recording_path, open_output
+
+__all__ = ["Recorder", "Recording", "RecordingError", "recover", "open_output", "default_recording_path",
+           "CHUNK_SIZE", "TOPIC_CONFIG", "TOPIC_TF", "TOPIC_CONTROL", "TOPIC_EVENTS", "TOPIC_SCENE",
+           "CONTROL_FIELDS", "FRAME_TRANSFORM_SCHEMA", "LOG_SCHEMA", "CONTROL_SCHEMA", "CONFIG_SCHEMA",
+           "SCENE_UPDATE_SCHEMA", "scene_update", "encode_json", "control_message", "tf_message", "log_message",
+           "scene_from_config"]

@@ -1,0 +1,95 @@
+"""What the loop publishes after every tick: immutable snapshots, read by the API, the viewer, the recorder and
+the live taps without locks (the loop is their only writer)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["TugState", "LoopStats", "Snapshot"]
+
+
+@dataclass(frozen=True)
+class TugState:
+    id: int
+    x: float
+    y: float
+    theta_deg: float
+    alpha_deg: float
+    u_max: float
+    thrust: float
+    saturated: bool
+    enabled: bool
+    link: str        # "sim", or for live tugs "OK" / "STALE" / "LOST"
+    available: bool  # enabled and link healthy: in the allocation
+    # Live tugs only (None for the simulated plant):
+    system_id: int | None = None
+    armed: bool | None = None
+    mode: str | None = None
+    packet_loss: float | None = None
+    last_ack: str | None = None
+    heartbeat_age_s: float | None = None
+    accepted: bool = True            # False after a loss until the operator accepts the tug back
+    name: str = ""                   # shown beside the id: the fleet file's name, `tug-<id>` for simulated tugs
+
+    def as_dict(self) -> dict:
+        return self.__dict__.copy()
+
+
+@dataclass(frozen=True)
+class LoopStats:
+    rate_hz: float
+    ticks: int
+    late_ticks: int
+    tick_ms_p50: float
+    tick_ms_p99: float
+    queue_depth: int
+    missed_ticks: int = 0    # periods skipped when the schedule re-anchored (included in late_ticks)
+
+    def as_dict(self) -> dict:
+        return self.__dict__.copy()
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The loop's state after one tick. Immutable; angles in rad except where a name says _deg."""
+
+    t: float
+    pose: tuple
+    velocity: tuple
+    pose_desired: tuple
+    goal: tuple | None
+    mode: str               # "hold", "track", "regulate", "estop"
+    estop: bool
+    wrench_command: tuple
+    wrench_allocated: tuple
+    drag_estimate: tuple
+    tugs: tuple[TugState, ...]
+    closure: bool
+    closure_margin: float
+    alarms: tuple[str, ...]
+    plan: dict | None
+    stats: LoopStats
+    events: tuple[dict, ...]
+    hull: tuple
+    gains: dict
+    plant: str
+    seq: int = 0
+    live: dict | None = None  # live plants: link counters, signing, tracker, safe state
+    command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
+    wall_time: float = 0.0       # time.time() when this snapshot was published
+
+    def as_dict(self) -> dict:
+        return {
+            "t": self.t, "pose": list(self.pose), "velocity": list(self.velocity),
+            "pose_desired": list(self.pose_desired), "goal": None if self.goal is None else list(self.goal),
+            "mode": self.mode, "estop": self.estop,
+            "wrench_command": list(self.wrench_command), "wrench_allocated": list(self.wrench_allocated),
+            "drag_estimate": list(self.drag_estimate), "tugs": [t.as_dict() for t in self.tugs],
+            "closure": {"ok": self.closure, "margin": self.closure_margin},
+            "alarms": list(self.alarms), "plan": self.plan, "loop": self.stats.as_dict(),
+            "gains": self.gains, "plant": self.plant, "seq": self.seq, "events": list(self.events),
+            "hull": [list(p) for p in self.hull], "live": self.live,
+            "command": dict(self.command) if self.command is not None else
+            {"station": None, "previous": None, "since_t": None},
+            "wall_time": self.wall_time,
+        }

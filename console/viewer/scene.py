@@ -1,0 +1,1451 @@
+"""The operator's 3-D view (Viser): the barge, its tugs, the goal, the plan, capability and live charts.
+
+Two layers, so that the drawing does not care where the state comes from:
+
+  * `SceneView` draws any Snapshot-like state (attributes as in `console.loop.Snapshot`: t, pose, pose_desired,
+    goal, mode, wrench_command, wrench_allocated, drag_estimate, tugs, closure, closure_margin, alarms, plan,
+    hull, ...; optional ones may be missing) onto a viser target: a `viser.ViserServer` (every client: the
+    standalone `tugswarm replay`, tests) or one `viser.ClientHandle` (that client only: its scene and GUI
+    are client-scoped). It keeps the last drawn value of every handle and touches a handle only when its
+    value changed (about 45 us per handle update), and it computes capability curves only when the layout or
+    the availability mask changes (through a `SceneCache` shared by the views of one scene, keyed by layout).
+    Recording replay feeds it recorded states through the same `draw`.
+  * `LiveScene` wires a `ControlLoop` to one `ClientView` per connected viewer client, built on connect and
+    dropped on disconnect. The server scope holds no interactive element at all (any websocket client could
+    write to it); each client's view lives in its own scope, whose handlers only receive that client's
+    messages. A client that presented a valid one-time ticket (`issue_ticket(station)`, handed out by the
+    authenticating front door in `console.viewer_proxy`) is *authorized*: gizmos, the Mission / Gains /
+    Selected tug / Recordings panels and the E-STOP (button and the Escape hotkey), every command carrying its
+    station. Any other client (straight to the internal port, no or a spent ticket) is a *watcher*: the same
+    scene without gizmos or command controls. An update thread (25 Hz by default) reads `loop.snapshot` and
+    draws it into every live view inside that client's `atomic()`; every callback only *enqueues* a command
+    (`loop.submit`, never a blocking wait): futures resolve on the loop thread, whose done-callback only puts
+    the result on a queue; the update thread then notifies that client of a refusal and snaps its gizmo back
+    to the loop's state. Gizmo callbacks are `async def`, so viser runs them in order on its event loop.
+    Replay is per client (`replay(path, station)`): those clients' views draw the recording, the others stay
+    live, and a replaying client's E-STOP still latches the live loop's e-stop.
+
+Frames (z up, metres, angles rad unless _deg):
+  /barge                     the barge at the measured pose; hull mesh, capability curves and wrench arrows
+  /barge/tug<id>             each tug at its contact, rotated to its push direction (a transform gizmo when
+                             interactive: drag in the plane, turn with the yaw ring; applied on release)
+  /barge/tug<id>/boat, /bar  the tug and its thrust bar (length thrust/u_max, behind the tug along the push axis)
+  /goal                      the goal pose (a gizmo in the world frame when interactive)
+  /desired                   the reference pose P_d(t) (an outline)
+  /path, /trail              the planned path (from snapshot.plan) and the actual trail (ring buffer)
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import io
+import math
+import queue
+import secrets
+import threading
+import time
+from collections import OrderedDict, deque
+from concurrent.futures import Future
+from dataclasses import dataclass, fields
+from types import SimpleNamespace
+from typing import Any, Callable
+from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
+
+__all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "yaw_quat", "quat_yaw",
+           "planned_path", "REPLAY_REFUSAL"]
+
+#: Why a replaying client's commands (other than E-STOP) are refused.
+REPLAY_REFUSAL = "replaying: press 'Back to live' before commanding"
+#: After a gizmo's release, the browser's last throttled position update may still be on its way (s).
+RELEASE_SETTLE_S = 0.2
+
+# Drawing constants (m) -------------------------------------------------------------------------------------
+DECK_Z = 0.08          # hull height above the water
+TUG_Z = 0.05           # tug gizmos / tug frames sit at this height (children are placed relative to it)
+BOAT_LEN, BOAT_W, BOAT_H = 0.14, 0.07, 0.05
+BAR_MAX = 0.35         # thrust bar length at u_max
+BAR_W = 0.03
+CAP_Z = DECK_Z + 0.01  # capability curves and wrench arrows float just above the deck
+
+COL_HULL = (150, 110, 70)
+COL_OUTLINE = (60, 40, 20)
+COL_BOAT = (245, 200, 40)
+COL_GREY = (150, 150, 150)
+COL_BAR = (0, 240, 255)
+COL_SAT = (230, 30, 30)
+COL_PATH = (40, 90, 220)
+COL_TRAIL = (250, 250, 250)
+COL_GOAL = (40, 200, 90)
+COL_DESIRED = (120, 120, 255)
+COL_CAP = (40, 200, 90)
+COL_WORST = (255, 165, 0)
+COL_WORST_BAD = (230, 30, 30)
+COL_WCMD = (255, 60, 200)
+COL_WALLOC = (255, 255, 255)
+
+
+class SceneError(RuntimeError):
+    """The viewer cannot start as asked (e.g. its port is busy)."""
+
+
+def yaw_quat(psi: float) -> tuple[float, float, float, float]:
+    """wxyz of a rotation by psi (rad) about +z."""
+    return (math.cos(psi / 2.0), 0.0, 0.0, math.sin(psi / 2.0))
+
+
+def quat_yaw(wxyz) -> float:
+    """The yaw (rad, about +z) of a wxyz quaternion."""
+    w, x, y, z = (float(a) for a in wxyz)
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def planned_path(plan: dict | None, n: int = 200) -> np.ndarray | None:
+    """(n, 3) poses of the trapezoid described by a snapshot's `plan` dict, or None (no plan, or regulation).
+
+    Pure: rebuilds the synchronized axes from start, goal, velocity and acceleration (what the planner used),
+    so it is safe from any thread and never reads the autopilot."""
+    if not plan or plan.get("regulate") or "start" not in plan or "velocity" not in plan:
+        return None
+    from engine.trajectory import synchronized_axes
+
+    axes = synchronized_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"])
+    T = max(ax.tf for ax in axes)
+    if T <= 0.0:
+        return None
+    t = np.linspace(0.0, T, n)
+    return np.column_stack([ax.sample_array(t)[0] for ax in axes])
+
+
+def _segments(points: np.ndarray, z: float | None = None, closed: bool = False) -> np.ndarray:
+    """(k, 2, 3) float32 segments of a polyline through points (m, 2 or 3)."""
+    p = np.asarray(points, dtype=np.float32)
+    if p.shape[1] == 2 or z is not None:
+        p = np.column_stack([p[:, :2], np.full(len(p), 0.0 if z is None else z, np.float32)])
+    if closed:
+        p = np.vstack([p, p[:1]])
+    if len(p) < 2:
+        p = np.vstack([p, p]) if len(p) else np.zeros((2, 3), np.float32)
+    return np.stack([p[:-1], p[1:]], axis=1).astype(np.float32)
+
+
+def _prism(vertices: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and faces of a convex polygon (CCW) extruded from z = 0 to `height`."""
+    v = np.asarray(vertices, dtype=np.float32)
+    n = len(v)
+    bottom = np.column_stack([v, np.zeros(n, np.float32)])
+    top = np.column_stack([v, np.full(n, height, np.float32)])
+    verts = np.vstack([bottom, top]).astype(np.float32)
+    faces = [(n, n + i, n + i + 1) for i in range(1, n - 1)]          # deck (fan, CCW from above)
+    faces += [(0, i + 1, i) for i in range(1, n - 1)]                 # bottom
+    for i in range(n):
+        j = (i + 1) % n
+        faces += [(i, j, n + j), (i, n + j, n + i)]                   # sides, outward for CCW
+    return verts, np.array(faces, dtype=np.uint32)
+
+
+def _tug_list(state) -> tuple:
+    """The state's tugs as attribute objects (TugState, or dicts with the same keys, e.g. from JSON)."""
+    tugs = tuple(getattr(state, "tugs", ()) or ())
+    if tugs and isinstance(tugs[0], dict):
+        tugs = tuple(SimpleNamespace(**{"available": True, "saturated": False, **t}) for t in tugs)
+    return tugs
+
+
+def _rgb(c) -> np.ndarray:
+    return np.array(c, dtype=np.uint8)
+
+
+class SceneCache:
+    """Computations shared by the views of one scene, keyed by what they depend on (layout, hull, plan):
+    N viewer clients cost one capability analysis per layout, not N. Bounded (least recently used out);
+    safe from any thread (two threads missing the same key at once both compute; the results are equal)."""
+
+    def __init__(self, size: int = 32) -> None:
+        self.size = int(size)
+        self.misses = 0                     # computations made (for tests and stats)
+        self._d: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def get(self, key, compute: Callable[[], Any]):
+        with self._lock:
+            if key in self._d:
+                self._d.move_to_end(key)
+                return self._d[key]
+        value = compute()
+        with self._lock:
+            self.misses += 1
+            self._d[key] = value
+            while len(self._d) > self.size:
+                self._d.popitem(last=False)
+        return value
+
+    def clear(self) -> None:
+        with self._lock:
+            self._d.clear()
+
+
+@dataclass(frozen=True)
+class _CapInfo:
+    key: tuple
+    intact: np.ndarray        # (k, 2) curve points, m (barge frame)
+    worst: np.ndarray | None  # (k, 2) or None
+    worst_id: int | None
+    redundant: bool
+    scale: float              # m per N
+    intact_set: Any
+    worst_set: Any
+    text: str
+
+
+class SceneView:
+    """Draws Snapshot-like states onto a viser target: a `ViserServer` (all clients) or a `ClientHandle` (one
+    client; both have `.scene`, `.gui` and `.atomic()`). `draw` is serialized by a lock (the live update thread
+    and a replay thread may both draw into a view); `hold`/`release`/`preview_snap` may come from callbacks.
+
+    interactive=True makes the tugs and the goal transform gizmos; `tug_callback(tug_id)` and `goal_callback`
+    (set by the owner before the first draw) return the `async def` update callbacks to attach to them.
+    `cache` (a SceneCache) shares capability and path computations with other views.
+    """
+
+    def __init__(self, server, *, hull_vertices=None, extent=None, workspace=None, interactive: bool = False,
+                 tug_callback: Callable[[int], Callable] | None = None, goal_callback: Callable | None = None,
+                 history_s: float = 15.0, trail_len: int = 2000, chart_hz: float = 5.0, text_hz: float = 4.0,
+                 trail_hz: float = 4.0, cache: SceneCache | None = None) -> None:
+        self.target = server
+        self.server = server                  # the target (kept under its old name for callers)
+        self.scene = server.scene
+        self.gui = server.gui
+        self.cache = cache if cache is not None else SceneCache()
+        self._hull_t: tuple = ()
+        self.interactive = interactive
+        self.tug_callback = tug_callback
+        self.goal_callback = goal_callback
+        self.history_s = float(history_s)
+        self._chart_dt = 1.0 / chart_hz
+        self._text_dt = 1.0 / text_hz
+        self._trail_dt = 1.0 / trail_hz
+        self._lock = threading.RLock()
+        self.updates = 0                      # handle updates sent (cumulative)
+        self._hold: set[str] = set()          # gizmo keys the update must not move (being dragged / pending)
+        self._resync: dict[str, int] = {}     # gizmo key -> redraw once state.seq exceeds this
+        self._last: dict[str, Any] = {}       # last drawn value per handle key
+        self._tugs: dict[int, dict] = {}      # tug id -> {"node", "boat", "bar", "label"}
+        self._hull_key = None
+        self._cap: _CapInfo | None = None
+        self._cap_tugs = None
+        self._wkey = None
+        self._plan_key = None
+        self._trail = deque(maxlen=int(trail_len))
+        self._trail_sent = 0.0
+        self._trail_dirty = False
+        self._hist = deque()
+        self._hist_t = -math.inf
+        self._hist_new = False
+        self._chart_sent = 0.0
+        self._text_sent = 0.0
+        self._last_t = -math.inf
+        self.warning = ""                     # the capability warning currently shown ("" = none)
+        self._build_static(hull_vertices, extent, workspace)
+        self._build_gui()
+
+    def atomic(self):
+        """Group this view's updates (the target's `atomic()`)."""
+        return self.target.atomic()
+
+    # Construction -------------------------------------------------------------------------------------------
+    def _build_static(self, hull_vertices, extent, workspace) -> None:
+        sc = self.scene
+        x0, x1, y0, y1 = extent if extent is not None else (-20.0, 20.0, -20.0, 20.0)
+        w, h = x1 - x0, y1 - y0
+        wv = np.array([[x0, y0, -0.02], [x1, y0, -0.02], [x1, y1, -0.02], [x0, y1, -0.02]], np.float32)
+        # Kept cheap for software WebGL (measured at 1280 x 800 on 2 cores, full frame about 0.6 s -> 0.2 s):
+        # no shadows (a shadow pass every frame the barge moves: 0.3-1 s), toon water (a standard-material plane
+        # filling the screen: about 350 ms a frame; toon about 60 ms; a transparent one about 500 ms). viser's
+        # shader grid still costs about 150 ms a frame there (nothing on a GPU); a grid of long fat-line
+        # segments would be cheaper but is drawn wrongly where a segment passes behind the camera.
+        sc.configure_default_lights(True, cast_shadow=False)
+        sc.add_mesh_simple("/water", wv, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), color=(25, 80, 140),
+                           material="toon3", side="double", cast_shadow=False, receive_shadow=False)
+        cell = 1.0 if max(w, h) <= 500 else 10.0
+        sc.add_grid("/grid", width=w, height=h, plane="xy", position=((x0 + x1) / 2, (y0 + y1) / 2, -0.01),
+                    cell_size=cell, section_size=cell * 10, cell_color=(60, 125, 190), section_color=(140, 200, 240),
+                    cell_thickness=1.2, section_thickness=2.0,
+                    fade_distance=max(w, h) * 2, shadow_opacity=0.0)
+        if workspace is not None:
+            a, b, c, d = workspace
+            sc.add_line_segments("/workspace", _segments(np.array([[a, c], [b, c], [b, d], [a, d]]), 0.0, True),
+                                 (255, 220, 0), thickness=3.0, thickness_units="screen")
+        self.path = sc.add_line_segments("/path", _segments(np.zeros((2, 2)), 0.005), COL_PATH, thickness=3.0,
+                                         thickness_units="screen", visible=False)
+        self.trail = sc.add_line_segments("/trail", _segments(np.zeros((2, 2)), 0.01), COL_TRAIL, thickness=2.0,
+                                          thickness_units="screen", visible=False)
+        self.barge = sc.add_frame("/barge", show_axes=True, axes_length=0.25, axes_radius=0.008,
+                                  origin_radius=0.02)
+        self.desired = sc.add_frame("/desired", show_axes=False, origin_radius=0.0, visible=False)
+        if self.interactive:
+            self.goal = sc.add_transform_controls("/goal", scale=1.0, active_axes=(True, True, False),
+                                                  depth_test=False, line_width=3.0, visible=True)
+            if self.goal_callback is not None:
+                self.goal.on_update(self.goal_callback)
+        else:
+            self.goal = sc.add_frame("/goal", show_axes=False, origin_radius=0.0, visible=False)
+        self.snap_marker = sc.add_icosphere("/barge/snap", radius=0.03, color=(255, 255, 255),
+                                            position=(0.0, 0.0, TUG_Z), visible=False, cast_shadow=False)
+        self.cap_intact = sc.add_line_segments("/barge/cap_intact", _segments(np.zeros((2, 2)), CAP_Z), COL_CAP,
+                                               thickness=2.0, thickness_units="screen", visible=False)
+        self.cap_worst = sc.add_line_segments("/barge/cap_worst", _segments(np.zeros((2, 2)), CAP_Z), COL_WORST,
+                                              thickness=2.0, thickness_units="screen", visible=False)
+        self.wcmd = sc.add_line_segments("/barge/wrench_cmd", _segments(np.zeros((2, 2)), CAP_Z + 0.005),
+                                         COL_WCMD, thickness=4.0, thickness_units="screen")
+        self.walloc = sc.add_line_segments("/barge/wrench_alloc", _segments(np.zeros((2, 2)), CAP_Z + 0.01),
+                                           COL_WALLOC, thickness=2.0, thickness_units="screen")
+        if hull_vertices is not None:
+            self._draw_hull(hull_vertices)
+
+    def _build_gui(self) -> None:
+        gui = self.gui
+        with gui.add_folder("Status", order=10):
+            self.status_md = gui.add_markdown("waiting for the first state...")
+        with gui.add_folder("Capability", order=30):
+            self.cap_md = gui.add_markdown("")
+            self.warn_md = gui.add_markdown("")
+        with gui.add_folder("Charts", order=40):
+            z = np.zeros(2)
+            x_scale = {"x": {"time": False, "auto": True}}
+            self.charts = {}
+            for key, title, unit in (("Fx", "Fx (N): commanded vs allocated", "N"),
+                                     ("Fy", "Fy (N): commanded vs allocated", "N"),
+                                     ("Mz", "Mz (N m): commanded vs allocated", "N m")):
+                self.charts[key] = gui.add_uplot(
+                    (z, z, z), ({"label": "t (s)"}, {"label": f"{key} cmd", "stroke": "#e040c0", "width": 2},
+                                {"label": f"{key} alloc", "stroke": "#2090e0", "width": 2, "dash": [6, 4]}),
+                    title=title, scales=x_scale, legend={"show": True}, aspect=2.0)
+            self.charts["drag"] = gui.add_uplot(
+                (z, z, z, z), ({"label": "t (s)"}, {"label": "X_u", "stroke": "#e04040", "width": 2},
+                               {"label": "Y_v", "stroke": "#40b040", "width": 2},
+                               {"label": "N_r", "stroke": "#4060e0", "width": 2}),
+                title="Drag estimates (Fig. 6)", scales=x_scale, legend={"show": True}, aspect=2.0)
+
+    # Helpers ------------------------------------------------------------------------------------------------
+    def _set(self, key: str, handle, attr: str, value, same: Callable[[Any, Any], bool] | None = None) -> bool:
+        """Assign handle.attr = value unless the last value drawn under key equals it."""
+        old = self._last.get(key, _MISSING)
+        if old is not _MISSING:
+            if same is not None:
+                if same(old, value):
+                    return False
+            elif isinstance(value, np.ndarray):
+                if isinstance(old, np.ndarray) and old.shape == value.shape and np.array_equal(old, value):
+                    return False
+            elif old == value:
+                return False
+        setattr(handle, attr, value)
+        self._last[key] = value
+        self.updates += 1
+        return True
+
+    def hold(self, key: str) -> None:
+        """Stop moving gizmo `key` ("goal" or "tug:<id>") from the state, e.g. while it is dragged."""
+        with self._lock:
+            self._hold.add(key)
+            self._resync.pop(key, None)
+
+    def release(self, key: str, after_seq: int = -1) -> None:
+        """Let gizmo `key` follow the state again, redrawing it from the first state with seq > after_seq."""
+        with self._lock:
+            self._hold.discard(key)
+            self._resync[key] = after_seq
+
+    def held(self, key: str) -> bool:
+        return key in self._hold
+
+    def preview_snap(self, point_body) -> None:
+        """Show where a dragged tug would land on the hull (None hides the marker)."""
+        if point_body is None:
+            self.snap_marker.visible = False
+        else:
+            self.snap_marker.position = (float(point_body[0]), float(point_body[1]), TUG_Z)
+            self.snap_marker.visible = True
+
+    def _draw_hull(self, hull) -> None:
+        if hull is self._hull_key or (self._hull_key is not None and hull == self._hull_key):
+            self._hull_key = hull
+            return
+        self._hull_key = hull
+        v = np.asarray(hull, dtype=float).reshape(-1, 2)
+        self._hull = v
+        self._hull_t = tuple(map(tuple, np.round(v, 9).tolist()))
+        verts, faces = _prism(v, DECK_Z)
+        sc = self.scene
+        sc.add_mesh_simple("/barge/hull", verts, faces, color=COL_HULL, flat_shading=True, side="double",
+                           cast_shadow=False, receive_shadow=False)
+        sc.add_line_segments("/barge/deck", _segments(v, DECK_Z + 0.002, True), COL_OUTLINE, thickness=2.0,
+                             thickness_units="screen")
+        bow = float(np.max(v[:, 0]))
+        sc.add_box("/barge/bow", color=(220, 60, 40), dimensions=(0.05, 0.05, 0.02),
+                   position=(bow - 0.08, 0.0, DECK_Z + 0.01), cast_shadow=False, receive_shadow=False)
+        ghost = _segments(v, 0.01, True)
+        sc.add_line_segments("/goal/outline", ghost, COL_GOAL, thickness=2.0, thickness_units="screen")
+        sc.add_line_segments("/desired/outline", ghost, COL_DESIRED, thickness=1.5, thickness_units="screen")
+        self.updates += 5
+
+    # The tug set ---------------------------------------------------------------------------------------------
+    def _tug_nodes(self, tug_id: int) -> dict:
+        d = self._tugs.get(tug_id)
+        if d is not None:
+            return d
+        sc = self.scene
+        name = f"/barge/tug{tug_id}"
+        if self.interactive:
+            node = sc.add_transform_controls(name, scale=0.22, active_axes=(True, True, False), depth_test=False,
+                                             line_width=2.5, position=(0.0, 0.0, TUG_Z))
+            if self.tug_callback is not None:
+                node.on_update(self.tug_callback(tug_id))
+        else:
+            node = sc.add_frame(name, show_axes=False, origin_radius=0.0, position=(0.0, 0.0, TUG_Z))
+        boat = sc.add_box(f"{name}/boat", color=COL_BOAT, dimensions=(BOAT_LEN, BOAT_W, BOAT_H),
+                          position=(-BOAT_LEN / 2 - 0.005, 0.0, 0.0), cast_shadow=False, receive_shadow=False)
+        bar = sc.add_line_segments(f"{name}/bar", np.zeros((1, 2, 3), np.float32), COL_BAR, thickness=BAR_W)
+        label = sc.add_label(f"{name}/label", f"T{tug_id}", position=(-BOAT_LEN / 2, 0.0, BOAT_H),
+                             font_screen_scale=0.7, anchor="bottom-center")
+        d = {"node": node, "boat": boat, "bar": bar, "label": label}
+        self._tugs[tug_id] = d
+        self.updates += 4
+        return d
+
+    def _drop_tug(self, tug_id: int) -> None:
+        d = self._tugs.pop(tug_id, None)
+        if d is None:
+            return
+        d["node"].remove()  # removes the children too
+        self._hold.discard(f"tug:{tug_id}")
+        self._resync.pop(f"tug:{tug_id}", None)
+        for k in [k for k in self._last if k.startswith(f"tug{tug_id}.")]:
+            del self._last[k]
+        self.updates += 1
+
+    def reset_history(self) -> None:
+        """Forget the trail, chart histories and last-drawn values (the state source changed: replay <-> live)."""
+        with self._lock:
+            self._trail.clear()
+            self._hist.clear()
+            self._hist_t = -math.inf
+            self._last_t = -math.inf
+            self._last.clear()
+
+    def tug_node(self, tug_id: int):
+        """The scene handle of a tug (a TransformControlsHandle when interactive)."""
+        return self._tugs[tug_id]["node"]
+
+    def bar_length(self, tug_id: int) -> float:
+        """The drawn thrust bar length (m) of a tug (BAR_MAX * thrust / u_max)."""
+        p = self._last.get(f"tug{tug_id}.bar")
+        return 0.0 if p is None else float(abs(p[0, 1, 0] - p[0, 0, 0]))
+
+    def bar_color(self, tug_id: int) -> tuple:
+        return self._last.get(f"tug{tug_id}.barcol")
+
+    def _gizmo_free(self, key: str, seq: int) -> tuple[bool, bool]:
+        """(may move, must redraw) for a gizmo key at state seq."""
+        if key in self._hold:
+            return False, False
+        after = self._resync.get(key)
+        if after is not None and seq > after:
+            del self._resync[key]
+            return True, True
+        return True, False
+
+    def _draw_tugs(self, state, seq: int) -> None:
+        tugs = _tug_list(state)
+        ids = {t.id for t in tugs}
+        for tid in list(self._tugs):
+            if tid not in ids:
+                self._drop_tug(tid)
+        for t in tugs:
+            d = self._tug_nodes(t.id)
+            k = f"tug{t.id}"
+            free, force = self._gizmo_free(f"tug:{t.id}", seq)
+            if free:
+                alpha = math.radians(t.alpha_deg)
+                pos = (round(float(t.x), 5), round(float(t.y), 5), TUG_Z)
+                q = tuple(round(a, 7) for a in yaw_quat(alpha))
+                if force:
+                    self._last.pop(k + ".pos", None)
+                    self._last.pop(k + ".q", None)
+                self._set(k + ".pos", d["node"], "position", pos)
+                self._set(k + ".q", d["node"], "wxyz", q)
+            ok = bool(getattr(t, "available", True))
+            frac = 0.0 if t.u_max <= 0 else min(max(float(t.thrust) / float(t.u_max), 0.0), 1.0)
+            frac = round(frac * 200.0) / 200.0
+            if self._last.get(k + ".frac") != frac:
+                self._last[k + ".frac"] = frac
+                x0 = -BOAT_LEN - 0.01
+                seg = np.array([[[x0, 0.0, 0.0], [x0 - BAR_MAX * frac, 0.0, 0.0]]], np.float32)
+                self._set(k + ".bar", d["bar"], "points", seg)
+            col = COL_GREY if not ok else (COL_SAT if t.saturated else COL_BAR)
+            if self._last.get(k + ".barcol") != col:
+                d["bar"].colors = _rgb(col)
+                self._last[k + ".barcol"] = col
+                self.updates += 1
+            self._set(k + ".boat", d["boat"], "color", COL_BOAT if ok else COL_GREY)
+            # Live tugs: the label carries the link state and arming, so a lost or stale tug reads at a glance.
+            link = getattr(t, "link", "sim")
+            text = _tug_text(t)
+            if link not in ("sim", "replay"):
+                armed = getattr(t, "armed", None)
+                text += f" {link}" + ("" if armed is None else (" armed" if armed else " disarmed"))
+                if not getattr(t, "accepted", True):
+                    text += " (accept?)"
+            elif not getattr(t, "enabled", True):
+                text += " off"
+            self._set(k + ".label", d["label"], "text", text)
+
+    # Capability ---------------------------------------------------------------------------------------------
+    def _capability(self, state) -> _CapInfo | None:
+        raw = getattr(state, "tugs", None)
+        if self._cap is not None and raw is self._cap_tugs:
+            return self._cap
+        tugs = _tug_list(state)
+        key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(getattr(t, "available", True))) for t in tugs)
+        self._cap_tugs = raw
+        if self._cap is not None and self._cap.key == key:
+            return self._cap
+        self._cap = self.cache.get(("capability", self._hull_t, key), lambda: self._compute_capability(tugs, key))
+        return self._cap
+
+    def _compute_capability(self, tugs, key) -> _CapInfo:
+        from engine.grasp import AttainableSet, consequence_analysis
+        from engine.hull import effectiveness_matrix
+
+        if not tugs:
+            return _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
+        pts = np.array([[t.x, t.y] for t in tugs])
+        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
+        u = np.array([t.u_max for t in tugs], dtype=float)
+        mask = np.array([bool(getattr(t, "available", True)) for t in tugs])
+        ca = consequence_analysis(B, u, mask)
+        hull = getattr(self, "_hull", None)
+        R = 1.5 * (float(np.max(np.hypot(hull[:, 0], hull[:, 1]))) if hull is not None else 0.6)
+        fmax = float(np.max(ca.intact.force)) if ca.intact.force.size else 0.0
+        scale = R / fmax if fmax > 0 else 0.0
+
+        def curve(c):
+            th = np.radians(c.headings_deg)
+            r = c.force * scale
+            return np.column_stack([r * np.cos(th), r * np.sin(th)])
+
+        intact_set = AttainableSet(B, u, mask)
+        worst = worst_set = worst_id = None
+        if ca.worst is not None:
+            c = ca.losses[ca.worst]
+            worst, worst_id = curve(c), tugs[ca.worst].id
+            m2 = mask.copy()
+            m2[ca.worst] = False
+            worst_set = AttainableSet(B, u, m2)
+        lines = [f"Intact: min force **{ca.intact.min_force():.1f} N**, moment "
+                 f"+{ca.intact.moment_pos:.1f} / -{ca.intact.moment_neg:.1f} N m "
+                 f"({'closure' if ca.intact.closure else 'NO closure'})"]
+        if worst_id is not None:
+            c = ca.losses[ca.worst]
+            lines.append(f"Worst single loss: tug {worst_id}, min force {c.min_force():.1f} N"
+                         + ("" if c.closure else " - closure lost"))
+        lines.append(f"Redundant: **{'yes' if ca.redundant else 'no'}** · curve scale 1 m = "
+                     f"{(1 / scale if scale else 0):.1f} N")
+        return _CapInfo(key, curve(ca.intact), worst, worst_id, ca.redundant, scale, intact_set, worst_set,
+                        "  \n".join(lines))
+
+    def _draw_capability(self, state) -> None:
+        cap = self._capability(state)
+        if cap is None:
+            return
+        if self._last.get("cap.drawn") != cap.key:
+            self._last["cap.drawn"] = cap.key
+            self.cap_intact.points = _segments(cap.intact, CAP_Z, True)
+            self.updates += 1
+            if cap.worst is not None:
+                self.cap_worst.points = _segments(cap.worst, CAP_Z, True)
+                self.updates += 1
+        self._set("cap.iv", self.cap_intact, "visible", bool(cap.scale > 0))
+        self._set("cap.wv", self.cap_worst, "visible", cap.worst is not None and cap.scale > 0)
+        wc = tuple(getattr(state, "wrench_command", (0.0, 0.0, 0.0)))
+        wa = tuple(getattr(state, "wrench_allocated", (0.0, 0.0, 0.0)))
+        sc = cap.scale
+        wkey = (cap.key, round(wc[0] * sc, 3), round(wc[1] * sc, 3), round(wa[0] * sc, 3), round(wa[1] * sc, 3),
+                round(wc[2], 2))
+        if wkey == self._wkey:
+            return
+        self._wkey = wkey
+        for key, h, f, z in (("wcmd", self.wcmd, wkey[1:3], CAP_Z + 0.005),
+                             ("walloc", self.walloc, wkey[3:5], CAP_Z + 0.01)):
+            if self._last.get(key) != f:
+                h.points = np.array([[[0.0, 0.0, z], [f[0], f[1], z]]], np.float32)
+                self._last[key] = f
+                self.updates += 1
+        warn = ""
+        w = np.array(wc, dtype=float)
+        if cap.intact_set is not None and float(np.max(np.abs(w))) > 1e-3:  # not for rounding-noise wrenches
+            if not cap.intact_set.contains(w):
+                warn = "**Commanded wrench exceeds the intact capability (saturating)**"
+            elif cap.worst_set is not None and not cap.worst_set.contains(w):
+                warn = (f"**Warning:** the commanded wrench is outside the attainable set if tug {cap.worst_id} "
+                        f"is lost (worst single loss)")
+        self.warning = warn
+        col = COL_WORST_BAD if warn else COL_WORST
+        if self._last.get("cap.wcol") != col:
+            self.cap_worst.colors = _rgb(col)
+            self._last["cap.wcol"] = col
+            self.updates += 1
+        self._set("cap.md", self.cap_md, "content", cap.text)
+        self._set("cap.warn", self.warn_md, "content", warn)
+
+    # Plan, trail, charts, text -----------------------------------------------------------------------------
+    def _draw_plan(self, state) -> None:
+        plan = getattr(state, "plan", None)
+        key = None if not plan else (tuple(plan.get("start", ())), tuple(plan.get("goal", ())),
+                                     plan.get("duration_s"), tuple(plan.get("velocity", ())))
+        if key == self._plan_key:
+            return
+        self._plan_key = key
+        p = None if key is None else self.cache.get(("path", repr(sorted(plan.items()))), lambda: planned_path(plan))
+        if p is None:
+            self._set("path.v", self.path, "visible", False)
+            return
+        self.path.points = _segments(p[:, :2], 0.005)
+        self.updates += 1
+        self._set("path.v", self.path, "visible", True)
+
+    def _draw_trail(self, state, now: float) -> None:
+        x, y = float(state.pose[0]), float(state.pose[1])
+        if not self._trail or math.hypot(x - self._trail[-1][0], y - self._trail[-1][1]) > 0.02:
+            self._trail.append((x, y))
+            self._trail_dirty = True
+        if self._trail_dirty and len(self._trail) >= 2 and now - self._trail_sent >= self._trail_dt:
+            self.trail.points = _segments(np.array(self._trail), 0.01)
+            self.updates += 1
+            self._trail_sent = now
+            self._trail_dirty = False
+            self._set("trail.v", self.trail, "visible", True)
+
+    def _draw_charts(self, state, now: float) -> None:
+        t = float(state.t)
+        if t - self._hist_t >= 0.1:
+            wc = getattr(state, "wrench_command", (0.0,) * 3)
+            wa = getattr(state, "wrench_allocated", (0.0,) * 3)
+            d = getattr(state, "drag_estimate", (0.0,) * 3)
+            self._hist.append((t, wc[0], wa[0], wc[1], wa[1], wc[2], wa[2], d[0], d[1], d[2]))
+            self._hist_t = t
+            while self._hist and self._hist[0][0] < t - self.history_s:
+                self._hist.popleft()
+            self._hist_new = True
+        if self._hist_new and len(self._hist) >= 2 and now - self._chart_sent >= self._chart_dt:
+            h = np.array(self._hist, dtype=np.float64).T
+            self.charts["Fx"].data = (h[0], h[1], h[2])
+            self.charts["Fy"].data = (h[0], h[3], h[4])
+            self.charts["Mz"].data = (h[0], h[5], h[6])
+            self.charts["drag"].data = (h[0], h[7], h[8], h[9])
+            self.updates += 4
+            self._chart_sent = now
+            self._hist_new = False
+
+    def status_text(self, state) -> str:
+        x, y, psi = state.pose
+        goal = getattr(state, "goal", None)
+        g = "none" if goal is None else f"({goal[0]:.2f} m, {goal[1]:.2f} m, {math.degrees(goal[2]):.1f}°)"
+        alarms = tuple(getattr(state, "alarms", ()) or ())
+        margin = getattr(state, "closure_margin", 0.0)
+        lines = [
+            f"**Mode** {getattr(state, 'mode', '?')} · t = {state.t:.1f} s · plant {getattr(state, 'plant', '?')}",
+            f"**Pose** x {x:.2f} m, y {y:.2f} m, ψ {math.degrees(psi):.1f}°",
+            f"**Goal** {g}",
+            f"**Closure** {'yes' if getattr(state, 'closure', False) else '**NO**'} (margin {margin:.3f})",
+            "**Alarms** " + ("none" if not alarms else " · ".join(f"⚠ {a}" for a in alarms)),
+        ]
+        st = getattr(state, "stats", None)
+        if st is not None:
+            lines.append(f"**Loop** {st.rate_hz:g} Hz · tick p50 {st.tick_ms_p50:.2f} ms, p99 {st.tick_ms_p99:.2f} ms"
+                         f" · late {st.late_ticks} · queue {st.queue_depth}")
+        return "  \n".join(lines)
+
+    # The frame ----------------------------------------------------------------------------------------------
+    def draw(self, state, now: float | None = None) -> int:
+        """Draw one state; returns the number of handle updates it made."""
+        now = time.monotonic() if now is None else now
+        with self._lock:
+            n0 = self.updates
+            seq = int(getattr(state, "seq", 0) or 0)
+            t = float(state.t)
+            if t < self._last_t:  # time went backwards (reset or a replay seek): start the histories over
+                self._trail.clear()
+                self._hist.clear()
+                self._hist_t = -math.inf
+            self._last_t = t
+            hull = getattr(state, "hull", None)
+            if hull is not None:
+                self._draw_hull(hull)
+            x, y, psi = (float(a) for a in state.pose)
+            self._set("barge.pos", self.barge, "position", (round(x, 4), round(y, 4), 0.0))
+            self._set("barge.q", self.barge, "wxyz", tuple(round(a, 5) for a in yaw_quat(psi)))
+            pd = getattr(state, "pose_desired", None)
+            mode = getattr(state, "mode", "")
+            if pd is not None:
+                self._set("des.pos", self.desired, "position", (round(pd[0], 4), round(pd[1], 4), 0.0))
+                self._set("des.q", self.desired, "wxyz", tuple(round(a, 5) for a in yaw_quat(pd[2])))
+                self._set("des.v", self.desired, "visible", mode in ("track", "regulate"))
+            self._draw_goal(state, seq)
+            self._draw_tugs(state, seq)
+            self._draw_capability(state)
+            self._draw_plan(state)
+            self._draw_trail(state, now)
+            self._draw_charts(state, now)
+            if now - self._text_sent >= self._text_dt:
+                self._text_sent = now
+                self._set("status", self.status_md, "content", self.status_text(state))
+            return self.updates - n0
+
+    def _draw_goal(self, state, seq: int) -> None:
+        free, force = self._gizmo_free("goal", seq)
+        if not free:
+            return
+        goal = getattr(state, "goal", None)
+        g = goal if goal is not None else state.pose
+        if force:
+            self._last.pop("goal.pos", None)
+            self._last.pop("goal.q", None)
+        pos = (round(float(g[0]), 3), round(float(g[1]), 3), 0.0)
+        self._set("goal.pos", self.goal, "position", pos,
+                  same=lambda a, b: math.hypot(a[0] - b[0], a[1] - b[1]) < (1e-9 if goal is not None else 0.01))
+        self._set("goal.q", self.goal, "wxyz", tuple(round(a, 5) for a in yaw_quat(float(g[2]))))
+        if not self.interactive:
+            self._set("goal.v", self.goal, "visible", goal is not None)
+
+
+_MISSING = object()
+
+
+def _tug_text(t) -> str:
+    """A tug's label in the 3D view: "T2" (its id), with its name beside it when that says more than tug-<id>."""
+    name = getattr(t, "name", "") or ""
+    return f"T{t.id}" if not name or name == f"tug-{t.id}" else f"T{t.id} {name}"
+
+
+def _tug_option(t) -> str:
+    """The tug's entry in the viewer's "Selected tug" dropdown: "2 (tug-2)" (the id first)."""
+    name = getattr(t, "name", "") or ""
+    return f"{t.id} ({name})" if name else str(t.id)
+
+
+def _connection(server, client_id: int):
+    """The websockets `ServerConnection` of a viewer client, or None.
+
+    viser 1.1.1 exposes no public way to read a client's upgrade request (path, headers) or to close one client:
+    the only place is the connection its internal `WebsockServer` keeps per live client
+    (`_live_connections[client_id]`). Kept in this one function (and its two users below) so that a viser
+    upgrade breaks one place; any failure returns None, which makes the client an anonymous watcher (fail
+    closed)."""
+    try:
+        return server._websock_server._live_connections[client_id]
+    except Exception:
+        return None
+
+
+def _request_path(server, client_id: int) -> str | None:
+    """The request path (with query) of a viewer client's websocket upgrade, or None."""
+    try:
+        path = _connection(server, client_id).request.path
+    except Exception:
+        return None
+    return path if isinstance(path, str) else None
+
+
+def _browser_bypass(server, client_id: int) -> bool:
+    """A browser straight at viser's internal port (it sent an `Origin`; the front door's relay sends none):
+    a page of any site could read the mission there, so such clients are closed. True if it was closed."""
+    conn = _connection(server, client_id)
+    try:
+        if conn is None or conn.request.headers.get("Origin") is None:
+            return False
+        loop = conn.loop  # viser's event loop (this callback may run in its thread pool)
+        coro = conn.close(1008, "open the viewer through the console: /viewer/ on the API port")
+        try:
+            running = asyncio.get_running_loop()
+        except RuntimeError:
+            running = None
+        if running is loop:
+            asyncio.ensure_future(coro)
+        else:
+            asyncio.run_coroutine_threadsafe(coro, loop)
+        return True
+    except Exception:
+        return False
+
+
+def _ticket_of(path: str | None) -> str | None:
+    if not path:
+        return None
+    try:
+        vals = parse_qs(urlsplit(path).query).get("ticket") or []
+    except ValueError:
+        return None
+    return vals[0] if len(vals) == 1 and vals[0] else None
+
+
+_STATION_FIELD: dict[type, bool] = {}
+
+
+def _with_station(cls, station: str | None, **kw):
+    """cls(**kw), with station=<station> when the command dataclass has that field (console.commands.Command
+    gains it with command authority; until then commands carry no station)."""
+    has = _STATION_FIELD.get(cls)
+    if has is None:
+        has = _STATION_FIELD[cls] = any(f.name == "station" for f in fields(cls))
+    if has and station is not None:
+        kw["station"] = station
+    return cls(**kw)
+
+
+class ClientView:
+    """One viewer client's view of a LiveScene: its own SceneView in the client's scope, and for an authorized
+    client (station not None) the gizmos and command controls. Built by LiveScene when the client connects."""
+
+    def __init__(self, live: "LiveScene", client, station: str | None, *, follow: bool = True) -> None:
+        self.live = live
+        self.loop = live.loop
+        self.client = client
+        self.client_id = client.client_id
+        self.station = station
+        self.authorized = station is not None
+        self.notices: deque = deque(maxlen=50)   # (title, body) sent to this client, newest last
+        self.replayer = None                      # a console.replay.Replayer while this client replays
+        self.lock = threading.RLock()             # a live draw vs a switch to or from replay
+        self.closed = False
+        self._follow_at = None
+        self._follow_sent = 0.0
+        self._tug_ids: tuple = ()
+        self._sel_key = None
+        self._drag_gen: dict[str, int] = {}       # gizmo key -> drags begun (a release waits, then checks)
+        snap = self.loop.snapshot
+        gui = client.gui
+        with gui.add_folder("View", order=60, expand_by_default=False):
+            self.follow = gui.add_checkbox("camera follows barge", follow)
+        if self.authorized:
+            self._build_controls(snap)
+            self._build_recordings()
+        sc = self.loop.scenario
+        self.view = SceneView(client, hull_vertices=snap.hull, extent=live.extent, workspace=sc.workspace,
+                              interactive=self.authorized,
+                              tug_callback=self._tug_cb if self.authorized else None,
+                              goal_callback=self._goal_cb if self.authorized else None, cache=live.cache)
+
+    # GUI controls (authorized clients only) ---------------------------------------------------------------
+    def _build_controls(self, snap) -> None:
+        gui = self.client.gui
+        with gui.add_folder("Mission", order=20):
+            g = snap.goal if snap.goal is not None else snap.pose
+            self.gx = gui.add_number("goal x (m)", float(round(g[0], 3)), step=0.1)
+            self.gy = gui.add_number("goal y (m)", float(round(g[1], 3)), step=0.1)
+            self.gpsi = gui.add_number("heading (deg)", float(round(math.degrees(g[2]), 2)), step=1.0)
+            self.regulate = gui.add_checkbox("regulate (no trapezoid)", False)
+            self.go = gui.add_button("Go", color="green", icon=None)
+            self.hold_btn = gui.add_button("Hold")
+            self.estop_btn = gui.add_button("E-STOP", color="red", hint="Latch the e-stop (also: Escape)")
+            self.reset_btn = gui.add_button("E-stop reset", color="gray")
+        with gui.add_folder("Gains", order=25):
+            kp, kr = float(snap.gains["kp"]), float(snap.gains["kr"])
+            self.kp = gui.add_slider("kp", 0.0, max(20.0, 2 * kp), 0.01, kp)
+            self.kr = gui.add_slider("kr", 0.0, max(10.0, 2 * kr), 0.01, kr)
+        with gui.add_folder("Selected tug", order=27):
+            ids = [_tug_option(t) for t in snap.tugs] or ["-"]
+            self.tug_sel = gui.add_dropdown("tug", ids, initial_value=ids[0])
+            a0 = snap.tugs[0].alpha_deg if snap.tugs else 0.0
+            self.tug_alpha = gui.add_slider("push direction (deg)", -180.0, 180.0, 1.0,
+                                            float(round(math.degrees(_wrap(math.radians(a0))))))
+            self.tug_apply = gui.add_button("Apply push direction")
+            self.tug_enabled = gui.add_checkbox("enabled", bool(snap.tugs[0].enabled) if snap.tugs else True)
+        self._tug_ids = tuple(ids)
+        # Escape anywhere in the viewer page (outside text inputs: viser's hotkeys skip those) latches the e-stop.
+        self.estop_key = gui.add_command("E-STOP", description="Latch the e-stop", hotkey="escape")
+
+        from console.loop.commands import EStop, EStopReset, Hold, SetGains, SetTug
+
+        async def on_go(ev):
+            self.submit_goal(float(self.gx.value), float(self.gy.value), math.radians(float(self.gpsi.value)),
+                             bool(self.regulate.value))
+
+        async def on_hold(ev):
+            self._submit(self._cmd(Hold), "hold", None, "Hold")
+
+        async def on_estop(ev):
+            self.estop()
+
+        async def on_reset(ev):
+            self._submit(self._cmd(EStopReset), "estop", None, "E-stop reset")
+
+        async def on_gain(ev):
+            if ev.client is None:  # our own sync from the snapshot
+                return
+            self._submit(self._cmd(SetGains, kp=float(self.kp.value), kr=float(self.kr.value)), "gains", None,
+                         "Gains")
+
+        async def on_sel(ev):
+            self._sync_selected(force=True)
+
+        async def on_apply(ev):
+            tid = self._selected_id()
+            if tid is not None:
+                self._submit(self._cmd(SetTug, id=tid, alpha=math.radians(float(self.tug_alpha.value))), "tug",
+                             f"tug:{tid}", f"Tug {tid} push direction")
+
+        async def on_enabled(ev):
+            tid = self._selected_id()
+            if ev.client is None or tid is None:
+                return
+            self._submit(self._cmd(SetTug, id=tid, enabled=bool(self.tug_enabled.value)), "tug", f"tug:{tid}",
+                         f"Tug {tid} {'enable' if self.tug_enabled.value else 'disable'}")
+
+        self._EStop = EStop
+        self.go.on_click(on_go)
+        self.hold_btn.on_click(on_hold)
+        self.estop_btn.on_click(on_estop)
+        self.estop_key.on_trigger(on_estop)
+        self.reset_btn.on_click(on_reset)
+        self.kp.on_update(on_gain)
+        self.kr.on_update(on_gain)
+        self.tug_sel.on_update(on_sel)
+        self.tug_apply.on_click(on_apply)
+        self.tug_enabled.on_update(on_enabled)
+
+    def _build_recordings(self) -> None:
+        """A Recordings panel: pick a recording of the folder and replay it in this client's view."""
+        store = self.live.rec_store
+        if store is None:
+            return
+        gui = self.client.gui
+        with gui.add_folder("Recordings", order=35, expand_by_default=False):
+            self.rec_dd = gui.add_dropdown("recording", ["(none yet)"], initial_value="(none yet)")
+            self.rec_refresh = gui.add_button("Refresh list")
+            self.rec_play = gui.add_button("Replay here")
+
+        def names():
+            return [i.name for i in store.list() if not i.damaged or i.message_count > 0] or ["(none yet)"]
+
+        async def on_refresh(ev):
+            opts = await asyncio.to_thread(names)
+            self.rec_dd.options = opts
+            if self.rec_dd.value not in opts:
+                self.rec_dd.value = opts[-1]
+
+        async def on_play(ev):
+            name = self.rec_dd.value
+            try:
+                path = store.resolve(name)
+                await asyncio.to_thread(self.replay, str(path))
+            except Exception as e:  # a bad or vanished file: tell the operator, keep the live view
+                self.notify("Replay refused", f"{name}: {e}")
+
+        self.rec_refresh.on_click(on_refresh)
+        self.rec_play.on_click(on_play)
+        try:
+            self.rec_dd.options = names()
+            self.rec_dd.value = self.rec_dd.options[-1]
+        except OSError:
+            pass
+
+    def _selected_id(self) -> int | None:
+        try:
+            return int(str(self.tug_sel.value).split()[0])   # "2 (tug-2)": the id first
+        except (TypeError, ValueError, IndexError):
+            return None
+
+    def _sync_selected(self, force: bool = False) -> None:
+        snap = self.loop.snapshot
+        ids = tuple(_tug_option(t) for t in snap.tugs) or ("-",)
+        if ids != self._tug_ids:
+            self._tug_ids = ids
+            self.tug_sel.options = ids
+            if self.tug_sel.value not in ids:
+                self.tug_sel.value = ids[0]
+            force = True
+        tid = self._selected_id()
+        t = next((t for t in snap.tugs if t.id == tid), None)
+        if t is None:
+            return
+        key = (t.id, round(t.alpha_deg, 3), t.enabled)
+        if force or key != self._sel_key:
+            self._sel_key = key
+            self.tug_alpha.value = float(round(math.degrees(_wrap(math.radians(t.alpha_deg)))))
+            self.tug_enabled.value = bool(t.enabled)
+
+    # Commands -----------------------------------------------------------------------------------------------
+    def _cmd(self, cls, **kw):
+        return _with_station(cls, self.station, source="viewer", **kw)
+
+    def _submit(self, cmd, kind: str, key: str | None, what: str) -> Future:
+        """Enqueue a command; its result comes back through the scene's results queue (never blocks).
+        Watchers command nothing; a replaying client only its E-STOP (the e-stop always wins)."""
+        from console.loop.commands import EStop, Refused
+
+        if not self.authorized or self.closed:
+            return self._resolved(key, what, exc=Refused(403, "this viewer is watching only: sign in to command"))
+        if self.replayer is not None and not isinstance(cmd, EStop):
+            return self._resolved(key, what, exc=Refused(409, REPLAY_REFUSAL))
+        fut = self.loop.submit(cmd)
+        fut.add_done_callback(lambda f: self.live._results.put((self, kind, key, f, what)))
+        return fut
+
+    def _resolved(self, key, what, exc=None, result=None) -> Future:
+        fut: Future = Future()
+        if exc is not None:
+            fut.set_exception(exc)
+        else:
+            fut.set_result(result)
+        self.live._results.put((self, "local", key, fut, what))
+        return fut
+
+    def estop(self) -> Future:
+        """Latch the live loop's e-stop (also while this client replays a recording)."""
+        from console.loop.commands import EStop
+
+        return self._submit(self._cmd(EStop), "estop", None, "E-stop")
+
+    def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False) -> Future:
+        from console.loop.commands import SetGoal
+
+        return self._submit(self._cmd(SetGoal, x=x, y=y, psi=psi, regulate=regulate), "goal", "goal",
+                            f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
+
+    def _tug_cb(self, tug_id: int):
+        key = f"tug:{tug_id}"
+
+        async def cb(event) -> None:
+            h = event.target
+            if event.phase == "start":
+                self._drag_gen[key] = self._drag_gen.get(key, 0) + 1
+                self.view.hold(key)
+            elif event.phase == "update":
+                if key not in self.view._hold:
+                    self.view.hold(key)
+                p = np.asarray(h.position, dtype=float)
+                if p[:2].any():
+                    self.view.preview_snap(self.loop.scenario.hull.project(p[:2])[1])
+            elif event.phase == "end":
+                if not await self._settled(key):
+                    return
+                self.view.preview_snap(None)
+                self._on_tug_released(tug_id, tuple(h.position), tuple(h.wxyz))
+        return cb
+
+    async def _goal_cb(self, event) -> None:
+        h = event.target
+        if event.phase == "start":
+            self._drag_gen["goal"] = self._drag_gen.get("goal", 0) + 1
+        if event.phase in ("start", "update"):
+            if "goal" not in self.view._hold:
+                self.view.hold("goal")
+        elif event.phase == "end":
+            if await self._settled("goal"):
+                self._on_goal_released(tuple(h.position), tuple(h.wxyz))
+
+    async def _settled(self, key: str) -> bool:
+        """After a gizmo's release, wait RELEASE_SETTLE_S for the browser's last throttled position update (it
+        can arrive after the drag-end message, most of all through the relay on a busy machine); False if a new
+        drag of the same gizmo began meanwhile (that drag's release decides)."""
+        gen = self._drag_gen.get(key, 0)
+        await asyncio.sleep(RELEASE_SETTLE_S)
+        return self._drag_gen.get(key, 0) == gen
+
+    def _on_tug_released(self, tug_id: int, position, wxyz=None) -> Future:
+        """A tug gizmo was released at `position` (barge frame): snap it to the hull along its ray and ask for
+        that contact with the inward-normal push direction; a yaw-ring turn (wxyz) asks for that push direction.
+        Returns the command's Future; the gizmo follows the loop's answer (snaps back on refusal)."""
+        from console.loop.commands import Refused, SetTug
+
+        key = f"tug:{tug_id}"
+        self.view.hold(key)
+        snap = self.loop.snapshot
+        t = next((t for t in snap.tugs if t.id == tug_id), None)
+        if t is None:
+            return self._resolved(key, f"Tug {tug_id}", Refused(404, f"no tug with id {tug_id}"))
+        p = np.asarray(position, dtype=float).reshape(-1)
+        moved = math.hypot(p[0] - t.x, p[1] - t.y) > 1e-3
+        yaw = None if wxyz is None else quat_yaw(wxyz)
+        turned = yaw is not None and abs(_wrap(yaw - math.radians(t.alpha_deg))) > math.radians(0.5)
+        if moved:
+            if math.hypot(p[0], p[1]) < 1e-6:
+                return self._resolved(key, f"Tug {tug_id}",
+                                      Refused(422, "the tug was dropped on the barge's centre: no ray to the hull"))
+            theta, _ = self.loop.scenario.hull.project(p[:2])
+            cmd = self._cmd(SetTug, id=tug_id, theta=float(theta), snap_normal=not turned,
+                            alpha=yaw if turned else None)
+            what = f"Tug {tug_id} move to {math.degrees(theta):.0f} deg"
+        elif turned:
+            cmd = self._cmd(SetTug, id=tug_id, alpha=float(yaw))
+            what = f"Tug {tug_id} push direction {math.degrees(yaw):.0f} deg"
+        else:
+            return self._resolved(key, f"Tug {tug_id}", result=None)
+        return self._submit(cmd, "tug", key, what)
+
+    def _on_goal_released(self, position, wxyz=None, regulate: bool | None = None) -> Future:
+        """The goal gizmo was released at `position` (world): ask for that goal (the loop validates it, as
+        for REST); on refusal the gizmo goes back to the current goal."""
+        self.view.hold("goal")
+        p = np.asarray(position, dtype=float).reshape(-1)
+        snap = self.loop.snapshot
+        psi = quat_yaw(wxyz) if wxyz is not None else (snap.goal[2] if snap.goal is not None else snap.pose[2])
+        reg = bool(self.regulate.value) if regulate is None else regulate
+        self.gx.value, self.gy.value = float(round(p[0], 3)), float(round(p[1], 3))
+        self.gpsi.value = float(round(math.degrees(psi), 2))
+        return self.submit_goal(float(p[0]), float(p[1]), float(psi), reg)
+
+    def notify(self, title: str, body: str, *, color: str = "red") -> None:
+        self.notices.append((title, body))
+        self.live.notices.append((title, body))
+        try:
+            self.client.add_notification(title, body, auto_close_seconds=8.0, color=color)
+        except Exception:  # a client that just left
+            pass
+
+    # Drawing (the scene's update thread) ------------------------------------------------------------------
+    def draw_live(self, snap) -> int:
+        """Draw the live snapshot unless this client replays (then its replay thread draws)."""
+        with self.lock:
+            if self.replayer is not None or self.closed:
+                return 0
+            with self.client.atomic():
+                n = self.view.draw(snap)
+                if self.authorized:
+                    self._sync_gui(snap)
+        self._follow(snap)
+        return n
+
+    def _sync_gui(self, snap) -> None:
+        g = snap.gains
+        if abs(self.kp.value - g["kp"]) > 1e-9 and self.kp.update_timestamp < time.time() - 1.0:
+            self.kp.value = float(g["kp"])
+        if abs(self.kr.value - g["kr"]) > 1e-9 and self.kr.update_timestamp < time.time() - 1.0:
+            self.kr.value = float(g["kr"])
+        self._sync_selected()
+
+    def _follow(self, snap) -> None:
+        """Shift this client's camera by the barge's displacement when `follow` is on (at most 5 Hz)."""
+        now = time.monotonic()
+        if not self.follow.value or now - self._follow_sent < 0.2 or self.view._hold:
+            return
+        p = np.array([snap.pose[0], snap.pose[1], 0.0])
+        if self._follow_at is None:
+            self._follow_at = p
+            return
+        d = p - self._follow_at
+        if math.hypot(d[0], d[1]) < 0.05:
+            return
+        self._follow_at = p
+        self._follow_sent = now
+        try:
+            self.client.camera.position = self.client.camera.position + d
+        except (AssertionError, ValueError, AttributeError):  # no camera reported yet, or the client left
+            pass
+
+    # Replay in this client ----------------------------------------------------------------------------------
+    def replay(self, path=None, source=None) -> dict:
+        """Show a recording in this client's view through the same drawing code; the live loop keeps running
+        and the other clients stay live. 'Back to live' (or `end_replay`) returns. Only E-STOP is honoured
+        meanwhile."""
+        from .replay import Replayer, ReplaySource
+
+        src = source if source is not None else ReplaySource(path)
+        with self.lock:
+            if self.closed:
+                raise SceneError("the viewer client has left")
+            old, self.replayer = self.replayer, None
+            if old is not None:
+                old.stop()
+            self.view.reset_history()
+            self.replayer = Replayer(src, self.view, on_exit=self.end_replay)
+        self.replayer.start()
+        self.notify("Replay", f"showing {src.name}: press 'Back to live' to return", color="blue")
+        return {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged}
+
+    def end_replay(self) -> None:
+        with self.lock:
+            rp, self.replayer = self.replayer, None
+            if rp is not None:
+                rp.stop()
+                self.view.reset_history()
+                self.view.release("goal", after_seq=-1)
+
+    @property
+    def replaying(self) -> str | None:
+        rp = self.replayer
+        return None if rp is None else rp.source.name
+
+    def close(self) -> None:
+        with self.lock:
+            self.closed = True
+            rp, self.replayer = self.replayer, None
+        if rp is not None:
+            rp.stop()
+
+
+class LiveScene:
+    """The live console view of a ControlLoop: one ClientView per connected viewer client. Construct (binds
+    viser to `host`:`port`, 0 = any free port; keep it on loopback behind `console.viewer_proxy`), `start()`
+    the update thread, `stop()` both. Callbacks only enqueue commands; refusals come back as notifications."""
+
+    def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
+                 label: str = "Tugswarm", follow: bool = True, recordings_dir=None,
+                 ticket_ttl_s: float = 10.0) -> None:
+        import viser
+
+        self.loop = loop
+        self.rate_hz = float(rate_hz)
+        self.host = host
+        self.ticket_ttl_s = float(ticket_ttl_s)
+        self.cache = SceneCache()
+        self._follow = bool(follow)
+        self._results: queue.SimpleQueue = queue.SimpleQueue()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.notices: deque = deque(maxlen=50)  # (title, body) of notifications sent to any client, newest last
+        self._draw_us = deque(maxlen=2000)
+        self._draw_n = deque(maxlen=2000)
+        self._tickets: dict[str, tuple[str, float]] = {}
+        self._lock = threading.Lock()            # views, tickets
+        self._views: dict[int, ClientView] = {}
+        self._gone: set[int] = set()             # clients that left while their view was being built
+        self.rec_store = None
+        if recordings_dir is not None:
+            from console.recording.store import RecordingStore
+            self.rec_store = RecordingStore(recordings_dir)
+        sc = loop.scenario
+        snap = loop.snapshot
+        self.extent = self._extent(sc, snap)
+        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: the console prints the URL itself
+            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+        actual = server.get_port()
+        if port != 0 and actual != port:
+            server.stop()
+            raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
+                             f"free it or choose another viewer port")
+        self.server = server
+        self.port = actual
+        try:
+            try:
+                server.initial_camera.position = (float(snap.pose[0]) + 0.3, float(snap.pose[1]) - 1.3, 2.4)
+                server.initial_camera.look_at = (float(snap.pose[0]) + 0.3, float(snap.pose[1]), 0.0)
+            except Exception:  # a viser without initial_camera: keep the client's default
+                pass
+            # Plain `def`: viser runs them in its thread pool, so building a view never blocks its event loop.
+            server.on_client_connect(self._on_connect)
+            server.on_client_disconnect(self._on_disconnect)
+        except BaseException:
+            server.stop()
+            raise
+
+    @staticmethod
+    def _extent(sc, snap) -> tuple[float, float, float, float]:
+        if sc.workspace is not None:
+            a, b, c, d = sc.workspace
+            m = 0.1 * max(b - a, d - c)
+            return (a - m, b + m, c - m, d + m)
+        pts = [tuple(sc.mission.start[:2]), tuple(snap.pose[:2])]
+        if getattr(sc.mission, "goal", None) is not None:
+            pts.append(tuple(sc.mission.goal[:2]))
+        p = np.array(pts, dtype=float)
+        lo, hi = p.min(axis=0) - 20.0, p.max(axis=0) + 20.0
+        return (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+
+    # Tickets and clients ------------------------------------------------------------------------------------
+    def issue_ticket(self, station: str) -> str:
+        """A one-time ticket for a viewer connection of `station` (the front door checked the credential):
+        random, single use, valid for `ticket_ttl_s` (about 10 s)."""
+        if not isinstance(station, str) or not station:
+            raise ValueError("a ticket needs a station")
+        t = secrets.token_urlsafe(24)
+        now = time.monotonic()
+        with self._lock:
+            for k in [k for k, (_, exp) in self._tickets.items() if exp < now]:
+                del self._tickets[k]
+            if len(self._tickets) > 1000:  # a flood of unredeemed tickets: drop the oldest
+                for k in list(self._tickets)[:500]:
+                    del self._tickets[k]
+            self._tickets[t] = (station, now + self.ticket_ttl_s)
+        return t
+
+    def _redeem(self, ticket: str | None) -> str | None:
+        if not ticket:
+            return None
+        with self._lock:
+            entry = self._tickets.pop(ticket, None)
+        if entry is None or entry[1] < time.monotonic():
+            return None
+        return entry[0]
+
+    def _on_connect(self, client) -> None:
+        station = self._redeem(_ticket_of(_request_path(self.server, client.client_id)))
+        if station is None and _browser_bypass(self.server, client.client_id):
+            self.notices.append(("viewer client refused", "a browser connected to viser's internal port"))
+            return
+        try:
+            cv = ClientView(self, client, station, follow=self._follow)
+            cv.draw_live(self.loop.snapshot)  # the first frame now, not at the next snapshot
+        except Exception as e:  # e.g. the client left half way: nothing to show it
+            self.notices.append(("viewer client error", f"{type(e).__name__}: {e}"))
+            return
+        with self._lock:
+            gone = client.client_id in self._gone
+            self._gone.discard(client.client_id)
+            if not gone:
+                self._views[client.client_id] = cv
+        if gone:
+            cv.close()
+
+    def _on_disconnect(self, client) -> None:
+        with self._lock:
+            cv = self._views.pop(client.client_id, None)
+            if cv is None:
+                self._gone.add(client.client_id)
+                if len(self._gone) > 10_000:
+                    self._gone.clear()
+        if cv is not None:
+            cv.close()
+
+    def views(self, station: str | None = _MISSING) -> list[ClientView]:
+        """The live client views (of one station when given; station=None: the watchers)."""
+        with self._lock:
+            vs = list(self._views.values())
+        return vs if station is _MISSING else [v for v in vs if v.station == station]
+
+    def view_of(self, client_id: int) -> ClientView | None:
+        with self._lock:
+            return self._views.get(client_id)
+
+    # Replay (per client) ------------------------------------------------------------------------------------
+    def replay(self, path, station: str | None = None) -> dict:
+        """Replay a recording in the viewer clients of `station` (every client when None); the others stay
+        live. Opens the file first (a bad one raises before any view changes). Returns what is replayed and
+        the client ids showing it."""
+        from .replay import ReplaySource
+
+        src = ReplaySource(path)
+        targets = [v for v in self.views() if station is None or v.station == station]
+        out = {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged,
+               "clients": []}
+        for i, v in enumerate(targets):
+            try:  # a source per client: each has its own timeline (and ReplaySource's cache is not shared)
+                v.replay(source=src if i == 0 else ReplaySource(path))
+                out["clients"].append(v.client_id)
+            except SceneError:  # that client left meanwhile
+                pass
+        return out
+
+    def end_replay(self, station: str | None = None) -> None:
+        for v in self.views():
+            if station is None or v.station == station:
+                v.end_replay()
+
+    @property
+    def replaying(self) -> dict[int, str]:
+        """client id -> the recording it replays (empty: every client is live)."""
+        return {v.client_id: v.replaying for v in self.views() if v.replaying is not None}
+
+    # The update thread --------------------------------------------------------------------------------------
+    def _drain_results(self) -> None:
+        from console.loop.commands import Refused
+
+        while True:
+            try:
+                cv, kind, key, fut, what = self._results.get_nowait()
+            except queue.Empty:
+                return
+            exc = fut.exception()
+            if exc is not None:
+                status = getattr(exc, "status", 500)
+                reason = getattr(exc, "reason", str(exc)) if isinstance(exc, Refused) else f"{type(exc).__name__}: {exc}"
+                cv.notify(f"{what}: refused ({status})", reason, color="red")
+            if key is not None:
+                cv.view.release(key, after_seq=self.loop.snapshot.seq)
+
+    def notify(self, title: str, body: str, *, color: str = "red", station: str | None = _MISSING) -> None:
+        """A notification to every client (or those of one station)."""
+        self.notices.append((title, body))
+        for v in self.views(station):
+            try:
+                v.client.add_notification(title, body, auto_close_seconds=8.0, color=color)
+            except Exception:  # a client that just left
+                pass
+
+    def update_once(self) -> int:
+        """Process results and draw the latest snapshot into every live client view once (the update thread's
+        step; tests call it). Returns the handle updates made."""
+        self._drain_results()
+        snap = self.loop.snapshot
+        total = 0
+        t0 = time.perf_counter()
+        for v in self.views():
+            try:
+                total += v.draw_live(snap)
+            except Exception as e:  # one client (e.g. just leaving) must not stop the others' updates
+                if not v.closed:
+                    self.notices.append(("scene update error", f"client {v.client_id}: {type(e).__name__}: {e}"))
+        dt = (time.perf_counter() - t0) * 1e6
+        if total:
+            self._draw_us.append(dt)
+            self._draw_n.append(total)
+        return total
+
+    def _run(self) -> None:
+        period = 1.0 / self.rate_hz
+        nxt = time.perf_counter()
+        last_seq = -1
+        last_n = -1
+        while not self._stop.is_set():
+            try:
+                seq = self.loop.snapshot.seq
+                with self._lock:
+                    n = len(self._views)
+                if seq != last_seq or n != last_n or not self._results.empty():
+                    last_seq, last_n = seq, n
+                    self.update_once()
+            except Exception as e:  # the view must not die on one bad state
+                import traceback
+                traceback.print_exc()
+                self.notices.append(("scene update error", f"{type(e).__name__}: {e}"))
+            nxt += period
+            d = nxt - time.perf_counter()
+            if d > 0:
+                self._stop.wait(d)
+            else:
+                nxt = time.perf_counter()
+
+    def start(self) -> "LiveScene":
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="scene-update", daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(2.0)
+        for v in self.views():
+            v.close()
+        self.server.stop()
+
+    def stats(self) -> dict:
+        """Cost of the scene updates that changed something (all clients): per update (us) and per handle
+        update (us), and how many clients are connected."""
+        clients = len(self.views())
+        if not self._draw_us:
+            return {"updates": 0, "clients": clients}
+        a = np.array(self._draw_us)
+        n = np.array(self._draw_n, dtype=float)
+        return {"updates": int(a.size), "update_us_p50": float(np.percentile(a, 50)),
+                "update_us_p99": float(np.percentile(a, 99)), "update_us_mean": float(a.mean()),
+                "handles_per_update": float(n.mean()), "us_per_handle": float(a.sum() / n.sum()),
+                "clients": clients}
