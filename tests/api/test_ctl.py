@@ -15,7 +15,7 @@ def ctl(s, *args, token=TOKEN, timeout=60):
     env["PYTHONPATH"] = str(REPO)
     if token is not None:
         env["TUGSWARM_TOKEN"] = token
-    r = subprocess.run([sys.executable, "-m", "console.ctl", "--url", s.base, *args], env=env, cwd=s.tmp,
+    r = subprocess.run([sys.executable, "-m", "console.client.ctl", "--url", s.base, *args], env=env, cwd=s.tmp,
                        capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
     return r.returncode, r.stdout, r.stderr
 
@@ -68,7 +68,7 @@ def test_ctl_goal_wait_ended_by_estop_and_unreachable(serve, tmp_path):
     s.wait_ready()
     env = {k: v for k, v in os.environ.items() if k != "TUGSWARM_TOKEN"} | {"PYTHONPATH": str(REPO),
                                                                            "TUGSWARM_TOKEN": TOKEN}
-    p = subprocess.Popen([sys.executable, "-m", "console.ctl", "--url", s.base, "goal", "20", "0", "0", "--wait"],
+    p = subprocess.Popen([sys.executable, "-m", "console.client.ctl", "--url", s.base, "goal", "20", "0", "0", "--wait"],
                          env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
         import time
