@@ -177,13 +177,21 @@ def _simulate(a) -> int:
         bar = tqdm(total=sim.steps + 1, unit="tick", desc=f"simulate {sc.name}", file=sys.stderr,
                    dynamic_ncols=True, mininterval=0.2, disable=None)
     n_events = 0
+    n_layouts = 1   # sim.layouts[0] is the /config's layout, drawn by the Recorder itself
 
     def on_block(i, j):
-        nonlocal n_events
+        nonlocal n_events, n_layouts
         L = sim.log
         if rec is not None:
+            # Layout changes (each tug arriving on its re-grasp station) go on /scene at the tick they take effect,
+            # before that tick's /control row, so replay and report draw each layout from then on.
+            for k0, lay in sim.layouts[n_layouts:]:
+                if k0 < j:
+                    rec.scene(float(L.t[k0]), sc.hull.vertices.tolist(), _sim_tugs(lay, L.available[k0]))
+                    n_layouts += 1
             rec.control_block(L.t[i:j], L.pose[i:j], L.pose_desired[i:j], L.velocity[i:j], L.wrench_command[i:j],
-                              L.wrench_allocated[i:j], L.thrust[i:j], L.drag_estimate[i:j])
+                              L.wrench_allocated[i:j], L.thrust[i:j], L.drag_estimate[i:j],
+                              available=L.available[i:j])
             for ev in sim.events[n_events:]:
                 rec.event(ev.t, ev.message, kind=ev.kind, level=ev.level)
             n_events = len(sim.events)
@@ -205,6 +213,13 @@ def _simulate(a) -> int:
     else:
         _print_summary(summ)
     return 0
+
+
+def _sim_tugs(lay, available) -> list[dict]:
+    """A simulated layout as /scene tugs: ids 1..N in the scenario's order (the /config's), `enabled` = pushing."""
+    return [{"id": i + 1, "name": f"tug-{i + 1}", "x": float(p[0]), "y": float(p[1]),
+             "alpha_deg": math.degrees(float(al)), "u_max": float(u), "enabled": bool(av)}
+            for i, (p, al, u, av) in enumerate(zip(lay.points, lay.alpha, lay.u_max, available))]
 
 
 def _print_summary(s: dict) -> None:
@@ -234,7 +249,7 @@ def _print_summary(s: dict) -> None:
     print(f"effort sum(u) dt      {s['effort_ns']:.1f} N s")
     for r in s.get("regrasp") or []:
         done = "not finished" if r.get("done_s") is None else f"on station at {r['done_s']:.1f} s"
-        print(f"re-grasp at {r['t0']:.1f} s   tugs {r['tugs']} moved {r['transit_m']:.2f} m, {done}; capability "
+        print(f"re-grasp at {r['t0']:.1f} s   tugs {', '.join(map(str, r['ids']))} moved {r['transit_m']:.2f} m, {done}; capability "
               f"{r['capability_before_n']:.1f} -> {r['capability_after_n']:.1f} N")
     if s.get("recording"):
         print(f"recording             {s['recording']}")

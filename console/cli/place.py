@@ -217,7 +217,10 @@ def _write(a, sc, pl, N: int) -> str:
     f = data.get("faults")
     if N != sc.layout.n and f:
         lst = f.get("lost", []) if isinstance(f, dict) else f
-        keep = [x for x in lst if isinstance(x, dict) and isinstance(x.get("tug"), int) and x["tug"] < N]
+        def index(x):   # id = 1..N, or the legacy 0-based tug = K (engine.scenario reads both)
+            v = x.get("id", None if "tug" not in x else x["tug"] + 1) if isinstance(x, dict) else None
+            return v - 1 if isinstance(v, int) and not isinstance(v, bool) else None
+        keep = [x for x in lst if index(x) is not None and index(x) < N]
         dropped = [x for x in lst if x not in keep]
         if isinstance(f, dict):
             f["lost"] = keep

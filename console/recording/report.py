@@ -1,7 +1,8 @@
 """`tugswarm report`: the paper's figures for one recorded run, as PNG files, and a summary.
 
 Figures: x, y, psi vs desired (the paper's Fig. 3 and 5), commanded vs allocated forces and torque (Fig. 2), drag
-estimates (Fig. 6), thrust per tug with saturation. Summary: engine.metrics' figures (the names and shapes of
+estimates (Fig. 6), thrust per tug with saturation, and the tug layouts on the hull (every layout change the
+recording's /scene holds: a re-grasp's tugs moving to their new stations). Summary: engine.metrics' figures (the names and shapes of
 `simulate --json` and of a campaign's table).
 """
 
@@ -146,6 +147,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     thrust = a["thrust"]
     n = thrust.shape[1]
     u_max = np.asarray(rec.config.get("tugs", {}).get("u_max", []), dtype=float)
+    ids = rec.tug_ids()
     fig, ax = plt.subplots(n, 1, figsize=(8, 1.3 * n + 1), sharex=True, squeeze=False)
     for i in range(n):
         y = np.nan_to_num(thrust[:, i], nan=0.0)
@@ -156,14 +158,48 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
             sat = y >= u_max[i] * (1 - 1e-9)
             if sat.any():
                 ax[i, 0].fill_between(t, 0, u_max[i], where=sat, color="r", alpha=0.2, step="mid")
-        ax[i, 0].set_ylabel(f"u{i} (N)")
+        ax[i, 0].set_ylabel(f"tug {ids[i]} (N)" if i < len(ids) else f"u{i} (N)")
         ax[i, 0].grid(alpha=0.3)
     ax[-1, 0].set_xlabel("time (s)")
     ax[0, 0].set_title(f"{name}: thrust per tug (red: u_max, shaded: saturated)")
     save(fig, "thrust.png")
 
+    # The layouts over time: the first solid, every later one (a re-grasp, a tug moved) after it.
+    lays = rec.layouts()
+    hull = (rec.config.get("hull") or {}).get("polygon")
+    if hull:
+        fig, ax = plt.subplots(figsize=(6, 6))
+        hp = np.array(hull + hull[:1], dtype=float)
+        ax.plot(hp[:, 0], hp[:, 1], "-", color="0.3", lw=1.5)
+        size = float(np.abs(hp).max())
+        cmap = plt.get_cmap("viridis")
+        prev = {}
+        for j, (tl, tugs) in enumerate(lays):
+            col = cmap(j / max(1, len(lays) - 1))
+            for tg in tugs:
+                x, y, al = float(tg["x"]), float(tg["y"]), math.radians(float(tg["alpha_deg"]))
+                L_ = 0.25 * size
+                ax.annotate("", (x, y), (x - L_ * math.cos(al), y - L_ * math.sin(al)),
+                            arrowprops={"arrowstyle": "->", "color": col, "lw": 1.5 if j == 0 else 1.0})
+                old = prev.get(tg["id"])
+                if old is not None and math.hypot(old[0] - x, old[1] - y) > 1e-6:
+                    ax.plot([old[0], x], [old[1], y], ":", color=col)
+                if old is None or math.hypot(old[0] - x, old[1] - y) > 1e-6:
+                    ax.text(x, y, f" {tg['id']}", color=col, fontsize=8)
+                prev[tg["id"]] = (x, y)
+            ax.plot([], [], "-", color=col, label=f"{tl:.1f} s")
+        ax.axis("equal")
+        ax.legend(title="layout from", fontsize=7, loc="best")
+        ax.set_xlabel("x body (m)")
+        ax.set_ylabel("y body (m)")
+        ax.set_title(f"{name}: tug layouts ({len(lays)})")
+        save(fig, "layouts.png")
+
     summ = summarize(a, rec.config) | {"recording": str(path), "damaged": rec.damaged, "scenario": name,
-                                       "figures": files}
+                                       "figures": files,
+                                       "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
+                                                    "pushing": [tg["id"] for tg in tugs if tg.get("enabled", True)]}
+                                                   for tl, tugs in lays]}
     (out / "summary.json").write_text(json.dumps(summ, indent=2))
     lines = [f"# Report: {name}", "", f"recording `{path}`" + (" (damaged: recovered what was readable)" if rec.damaged else ""),
              "", "| figure | value |", "| --- | --- |"]
@@ -177,6 +213,8 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     lines.append(f"| saturation_time_per_tug_s | {', '.join(f'{x:.2f}' for x in summ['saturation_time_per_tug_s'])} |")
     lines.append(f"| peak_thrust_per_tug_n | {', '.join(f'{x:.2f}' for x in summ['peak_thrust_per_tug_n'])} |")
     lines.append(f"| final_drag_estimate | {', '.join(f'{x:.4g}' for x in summ['final_drag_estimate'])} |")
+    if len(lays) > 1:
+        lines.append(f"| layout changes | {len(lays) - 1}, at {', '.join(f'{tl:.2f} s' for tl, _ in lays[1:])} |")
     lines += [""] + [f"![{f}]({f})" for f in files]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     summ["out_dir"] = str(out)
