@@ -218,7 +218,9 @@ def _write(a, sc, pl, N: int) -> str:
     if N != sc.layout.n and f:
         lst = f.get("lost", []) if isinstance(f, dict) else f
         def index(x):   # id = 1..N, or the legacy 0-based tug = K (engine.scenario reads both)
-            v = x.get("id", None if "tug" not in x else x["tug"] + 1) if isinstance(x, dict) else None
+            if not isinstance(x, dict):
+                return None
+            v = x.get("id") if "id" in x else (x["tug"] + 1 if isinstance(x.get("tug"), int) else None)
             return v - 1 if isinstance(v, int) and not isinstance(v, bool) else None
         keep = [x for x in lst if index(x) is not None and index(x) < N]
         dropped = [x for x in lst if x not in keep]
