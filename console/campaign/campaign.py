@@ -89,7 +89,9 @@ def _p(name, kind, doc, lo=None, hi=None, lo_open=False, choices=()):
 
 #: What a campaign can vary, in the order they are applied to the base scenario.
 PARAMETERS: dict[str, Param] = {p.name: p for p in (
-    _p("swarm.layout", "str", "tug layout: 'base' (the base scenario's) or the name of a [layouts.NAME] table"),
+    _p("swarm.layout", "str", "tug layout by name: 'base' (the base scenario's), 'paper' (the paper's layout (23) on "
+       "its hull), 'place:N' / 'place:N:tolerateK' (N tugs designed by engine.placement on the base's hull, once per "
+       "campaign, seeded by the campaign seed) or a [layouts.NAME] table"),
     _p("swarm.u_max", "float", "every tug's thrust limit (N)", 0.0, lo_open=True),
     _p("vessel.mass_factor", "float", "true mass and inertia = factor x the base's (the controller keeps the base's "
        "model)", 0.0, lo_open=True),
@@ -112,7 +114,8 @@ PARAMETERS: dict[str, Param] = {p.name: p for p in (
     _p("mission.goal_heading_deg", "float", "goal heading (deg)"),
     _p("mission.duration", "float", "simulated time (s)", 0.0, lo_open=True),
     _p("mission.margin", "float", "capability margin of the planner", 0.0, 0.999),
-    _p("fault.tug", "int", "the tug lost (0-based index; -1: none)", -1),
+    _p("fault.id", "int", "the tug lost, by id (1..N, the scenario's order; 0: none)", 0),
+    _p("fault.tug", "int", "the tug lost, by 0-based index (-1: none; the older form of fault.id)", -1),
     _p("fault.at_s", "float", "when it is lost (s)", 0.0),
 )}
 
@@ -407,13 +410,61 @@ def _apply(base: dict, p: dict, layouts: dict, name: str, description: str) -> d
     for key in ("duration", "margin"):
         if f"mission.{key}" in p:
             m[key] = p[f"mission.{key}"]
-    if "fault.tug" in p:
-        tug = p["fault.tug"]
-        d["faults"] = [] if tug < 0 else [{"tug": tug, "at_s": p["fault.at_s"]}]
+    # Faults: the base's [[faults]] list, or its [faults] table (regrasp settings and a `lost` list) kept as is.
+    f = d.get("faults")
+    lost = f.setdefault("lost", []) if isinstance(f, dict) else (f if isinstance(f, list) else [])
+    if "fault.id" in p or "fault.tug" in p:
+        tid = p["fault.id"] if "fault.id" in p else p["fault.tug"] + 1
+        lost[:] = [] if tid <= 0 else [{"id": tid, "at_s": p["fault.at_s"]}]
+        if not isinstance(f, dict):
+            d["faults"] = lost
     elif "fault.at_s" in p:
-        for f in d.get("faults", []):
-            f["at_s"] = p["fault.at_s"]
+        for x in lost:
+            if isinstance(x, dict):
+                x["at_s"] = p["fault.at_s"]
     return d
+
+
+#: layouts computed once per process: (hull, u_max, N, tolerate, seed) -> the [swarm] table of the design
+_PLACED: dict = {}
+
+
+def _named_layout(name: str, base_sc, seed: int, where: str) -> dict | None:
+    """A layout by name: 'paper' (the built-in paper-sim's [swarm] and [hull]: the paper's layout (23)) or
+    'place:N[:tolerateK]' (designed on the base scenario's hull by engine.placement, capability objective, each
+    tug with the base's mean u_max, seeded by the campaign seed); None for other names."""
+    if name == "paper":
+        d = tomllib.loads((resources.files("engine") / "scenarios" / "paper-sim.toml").read_text())
+        return {"swarm": d["swarm"], "hull": d["hull"], "generated": {"name": "paper", "source": "paper-sim"}}
+    if not name.startswith("place:"):
+        return None
+    from engine.placement import PlacementError, place
+    bad = CampaignError(f"{where}: layout {name!r}: expected place:N or place:N:tolerateK (N tugs designed on the base "
+                        f"scenario's hull, e.g. place:8:tolerate1)")
+    parts = name.split(":")
+    if len(parts) not in (2, 3) or not parts[1].isdigit():
+        raise bad
+    n = int(parts[1])
+    k = 0
+    if len(parts) == 3:
+        if not (parts[2].startswith("tolerate") and parts[2][8:].isdigit()):
+            raise bad
+        k = int(parts[2][8:])
+    u = float(np.mean(base_sc.layout.u_max))
+    key = (tuple(map(tuple, base_sc.hull.vertices.round(12).tolist())), u, n, k, int(seed))
+    if key not in _PLACED:
+        try:
+            pl = place(base_sc.hull, [u] * n, tolerate=k, seed=int(seed))
+        except PlacementError as e:
+            raise CampaignError(f"{where}: layout {name!r}: {e}") from None
+        q = pl.quality
+        _PLACED[key] = {"swarm": {"tugs": [{"x": float(p[0]), "y": float(p[1]), "alpha_deg": math.degrees(float(a)),
+                                            "u_max": u} for p, a in zip(pl.layout.points, pl.layout.alpha)]},
+                        "generated": {"name": name, "tugs": n, "tolerate": k, "seed": int(seed),
+                                      "capability_n": q.capability, "eq6": q.eq6, "objective_n": pl.value,
+                                      "worst_loss_capability_n": min(q.loss_capability, default=0.0),
+                                      "redundant": q.redundant}}
+    return copy.deepcopy(_PLACED[key])
 
 
 def _builtin_or_file(base: str, rel_to: Path, where: str) -> tuple[dict, str]:
@@ -451,12 +502,22 @@ def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("
     seed = r.int("seed", 0, lo=0)
 
     layouts = {}
-    lt = r.table("layouts")
+    layout_list = None
+    if isinstance(data.get("layouts"), list):
+        # layouts = ["paper", "place:8:tolerate1", ...]: a grid over swarm.layout (first), by name
+        r.used.add("layouts")
+        layout_list = data["layouts"]
+        if not layout_list or not all(isinstance(x, str) and x for x in layout_list):
+            raise r.err("layouts", f"expected a list of layout names, got {layout_list!r}")
+        if len(set(layout_list)) != len(layout_list):
+            raise r.err("layouts", f"a layout is named twice in {layout_list!r}")
+    lt = None if layout_list is not None else r.table("layouts")
     if lt is not None:
         for lname, raw in lt.data.items():
             lt.used.add(lname)
-            if lname == "base":
-                raise lt.err(lname, "'base' names the base scenario's layout; choose another name")
+            if lname in ("base", "paper") or lname.startswith("place:"):
+                raise lt.err(lname, f"{lname!r} is a layout name the campaign defines itself ('base', 'paper', "
+                                    f"'place:N[:tolerateK]'); choose another name")
             if not isinstance(raw, dict):
                 raise lt.err(lname, "expected a table with the fields of a scenario's [swarm] (u_max, tugs) "
                                     "and optionally hull")
@@ -504,6 +565,19 @@ def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("
                     raise CampaignError(f"{loc}: expected a distribution such as {{ uniform = [lo, hi] }}, got {raw!r}")
                 rand.append((pname, _dist(p, raw, loc)))
 
+    if layout_list is not None:
+        if "swarm.layout" in seen:
+            raise CampaignError(f"{where}: {seen['swarm.layout']}.swarm.layout: the layouts are given by the top-level "
+                                f"list layouts = [...] already; give one or the other")
+        grid.insert(0, ("swarm.layout", list(layout_list)))
+        seen["swarm.layout"] = "grid"
+    if "fault.id" in seen and "fault.tug" in seen:
+        raise CampaignError(f"{where}: {seen['fault.tug']}.fault.tug: give the lost tug by id (fault.id) or by "
+                            f"0-based index (fault.tug), not both")
+    if base_sc.regrasp is not None:
+        raise CampaignError(f"{where}: base: {base_src} has [faults] regrasp = true; campaigns run on the batch "
+                            f"simulator, which has no re-grasp (simulate one run with it: --export-row, then simulate)")
+
     # Cross-checks: layouts named, fault tugs that exist, a fault time with a fault tug.
     def values(pname):
         if pname in fixed:
@@ -518,23 +592,39 @@ def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("
         return None
 
     lay_vals = values("swarm.layout") or ["base"]
+    lay_where = f"{where}: {'layouts' if layout_list is not None else seen.get('swarm.layout', 'fixed') + '.swarm.layout'}"
     for v in lay_vals:
         if v != "base" and v not in layouts:
-            raise CampaignError(f"{where}: {seen.get('swarm.layout', 'fixed')}.swarm.layout: no layout {v!r} "
-                                f"(define it as [layouts.{v}]; defined: {', '.join(['base', *layouts])})")
+            gen = _named_layout(v, base_sc, seed, lay_where)
+            if gen is None:
+                raise CampaignError(f"{lay_where}: no layout {v!r} (define it as [layouts.{v}], or use 'base', 'paper' "
+                                    f"or 'place:N[:tolerateK]'; defined: {', '.join(['base', *layouts])})")
+            trial = copy.deepcopy(base_data)
+            trial["swarm"] = copy.deepcopy(gen["swarm"])
+            if "hull" in gen:
+                trial["hull"] = copy.deepcopy(gen["hull"])
+            trial.pop("faults", None)   # the layout alone (the runs' faults are checked below)
+            try:
+                gen["n"] = parse_scenario(trial, where=f"{lay_where}: {v}").layout.n
+            except ScenarioError as e:
+                raise CampaignError(str(e)) from None
+            layouts[v] = gen
     n_min = min(base_sc.layout.n if v == "base" else layouts[v]["n"] for v in lay_vals)
-    tugs = values("fault.tug")
+    fkey = "fault.id" if "fault.id" in seen else "fault.tug"
+    tugs = values(fkey)
     if tugs is not None:
-        bad = [t for t in tugs if t >= n_min]
+        ids = [t if fkey == "fault.id" else t + 1 for t in tugs]
+        bad = [t for t, i in zip(tugs, ids) if i > n_min]
         if bad:
-            raise CampaignError(f"{where}: {seen['fault.tug']}.fault.tug: tug {bad[0]} does not exist in every layout "
-                                f"(the smallest has {n_min} tugs: 0..{n_min - 1})")
-        if "fault.at_s" not in seen and any(t >= 0 for t in tugs):
-            raise CampaignError(f"{where}: fault.at_s: missing (fault.tug needs the time the tug is lost; "
+            rng_ = f"1..{n_min}" if fkey == "fault.id" else f"0..{n_min - 1}"
+            raise CampaignError(f"{where}: {seen[fkey]}.{fkey}: tug {bad[0]} does not exist in every layout "
+                                f"(the smallest has {n_min} tugs: {rng_})")
+        if "fault.at_s" not in seen and any(i > 0 for i in ids):
+            raise CampaignError(f"{where}: fault.at_s: missing ({fkey} needs the time the tug is lost; "
                                 f"give it in [fixed], [grid] or [random])")
     elif "fault.at_s" in seen and not base_sc.faults:
         raise CampaignError(f"{where}: {seen['fault.at_s']}.fault.at_s: the base scenario has no fault to time; "
-                            f"vary fault.tug too")
+                            f"vary fault.id too")
 
     st = r.table("success")
     try:
@@ -980,7 +1070,52 @@ def summarize(table, c: Campaign, worst: int = 10) -> dict:
                      **{k: d[k][i] for k in c.param_names}, "error": d["error"][i]} for i in order[:worst]]
     errs = [(d["run"][i], d["error"][i]) for i in range(n) if status[i] != "ok"]
     out["errors"] = [{"run": r, "error": e} for r, e in errs[:20]]
+    if "swarm.layout" in c.param_names:
+        col = np.array(d["swarm.layout"], dtype=object)
+        figs = layout_figures(c)
+        out["layouts"] = {v: figs.get(v, {}) | {"runs": int((col == v).sum()),
+                                                "success_rate": float(succ[col == v].mean()) if (col == v).any() else 0.0}
+                          for v in sorted(set(col))}
     return out
+
+
+def layout_figures(c: Campaign) -> dict:
+    """What each layout the campaign varies can do, for the summary: tugs, capability (N, moments / half the
+    hull's largest dimension), eq (6), the capability after the worst single loss, redundancy; generated layouts
+    also say how they were designed."""
+    from engine import parse_scenario
+    from engine.placement import default_length, layout_quality
+    out = {}
+    vals = next((v for n, v in c.grid if n == "swarm.layout"), None) or (
+        [c.fixed["swarm.layout"]] if "swarm.layout" in c.fixed else [])
+    for v in vals:
+        d = copy.deepcopy(c.base_data)
+        d.pop("faults", None)
+        if v != "base":
+            d["swarm"] = copy.deepcopy(c.layouts[v]["swarm"])
+            if "hull" in c.layouts[v]:
+                d["hull"] = copy.deepcopy(c.layouts[v]["hull"])
+        sc = parse_scenario(d, where=f"layout {v}")
+        q = layout_quality(sc.layout, default_length(sc.hull))
+        out[v] = {"tugs": sc.layout.n, "capability_n": q.capability, "eq6": q.eq6,
+                  "worst_loss_capability_n": min(q.loss_capability, default=0.0), "redundant": q.redundant}
+        g = (c.layouts.get(v) or {}).get("generated")
+        if g:
+            out[v]["generated"] = g
+    return out
+
+
+def _facet_label(c: Campaign, facet: str, v) -> str:
+    """A polar panel's title: "tug 3 lost" (by id), "no fault", "place:8:tolerate1 (8 tugs, 88.1 N)", ..."""
+    if facet in ("fault.id", "fault.tug"):
+        tid = v if facet == "fault.id" else v + 1
+        return f"tug {tid} lost" if tid > 0 else "no fault"
+    if facet == "swarm.layout":
+        g = (c.layouts.get(v) or {}).get("generated") or {}
+        if "capability_n" in g:
+            return f"{v} ({g['tugs']} tugs, {g['capability_n']:.0f} N)"
+        return str(v)
+    return f"{facet} = {v}"
 
 
 def _fmt(v) -> str:
@@ -997,6 +1132,16 @@ def summary_text(s: dict) -> str:
         lines.append("| value | runs | success |")
         lines.append("| --- | --- | --- |")
         lines += [f"| {_fmt(r['value'])} | {r['runs']} | {r['success_rate']:.0%} |" for r in rows]
+        lines.append("")
+    if s.get("layouts"):
+        lines.append("## layouts compared")
+        lines.append("| layout | tugs | capability (N) | eq (6) | after the worst single loss (N) | runs | success |")
+        lines.append("| --- | --- | --- | --- | --- | --- | --- |")
+        for v, f in s["layouts"].items():
+            cap = f"{f['capability_n']:.1f}" if "capability_n" in f else "-"
+            eq6 = f"{f['eq6']:.2f}" if "eq6" in f else "-"
+            wl = f"{f['worst_loss_capability_n']:.1f}" if "worst_loss_capability_n" in f else "-"
+            lines.append(f"| {v} | {f.get('tugs', '-')} | {cap} | {eq6} | {wl} | {f['runs']} | {f['success_rate']:.0%} |")
         lines.append("")
     lines.append("## metrics (runs that ran)")
     lines.append("| metric | min | median | p90 | max |")
@@ -1105,7 +1250,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
         fig.savefig(p, dpi=120, bbox_inches="tight")
         plt.close(fig)
         made.append(p)
-        for facet in ("fault.tug", "swarm.layout", "vessel.drag_factor", "sensor.latency_s"):
+        for facet in ("fault.id", "fault.tug", "swarm.layout", "vessel.drag_factor", "sensor.latency_s"):
             if facet not in others:
                 continue
             vals = sorted(set(d[facet]), key=lambda x: (isinstance(x, str), x))
@@ -1119,8 +1264,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
                 m = fv == v
                 ax = fig.add_subplot(nrow, ncol, k + 1, projection="polar")
                 rate = ok[m].mean()
-                label = f"tug {v} lost" if facet == "fault.tug" and v >= 0 else (
-                    "no fault" if facet == "fault.tug" else f"{facet} = {v}")
+                label = _facet_label(c, facet, v)
                 mesh = _polar(ax, hd[m], sp[m], ok[m], cmap=cmap, title=f"{label}: {rate:.0%}", labels=labels)
             fig.subplots_adjust(wspace=0.45, hspace=0.45)
             fig.suptitle(f"{c.name}: success rate over the current, by {facet}\nangle: direction the water flows "

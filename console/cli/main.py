@@ -134,10 +134,13 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
                                    "(daqp, osqp, scipy bvls) at several swarm sizes, one full control step, "
-                                   "and the headless simulation's real-time factor with recording on.")
+                                   "and the headless simulation's real-time factor with recording on; then "
+                                   "placement (benchmarks/placement.py): N = 12 tolerating one loss, a re-grasp "
+                                   "plan, the heat map, and the layouts found on the paper's hull.")
     b.add_argument("--sizes", default="6,24,100,1000", help="swarm sizes for the allocation table")
     b.add_argument("--json", action="store_true", help="print the results as JSON")
     b.add_argument("--quick", action="store_true", help="fewer repetitions (for a smoke run)")
+    b.add_argument("--no-placement", action="store_true", help="skip the placement benchmark")
     return p
 
 
@@ -268,6 +271,13 @@ def _bench(a) -> int:
     if not sizes or any(n < 4 for n in sizes):
         raise CliError("--sizes: every swarm size must be at least 4")
     res = run_bench(sizes, quick=a.quick, progress=not a.json)
+    if not a.no_placement:
+        from benchmarks import placement as bp
+        if a.json:
+            res = res | {"placement": bp.run(1 if a.quick else 3, seeds=(0,) if a.quick else (0, 1, 2))}
+        else:
+            print()
+            bp.main(["--reps", "1"] + (["--quick"] if a.quick else []))
     if a.json:
         print(json.dumps(res))
     return 0

@@ -143,7 +143,7 @@ def test_every_documented_parameter_is_listed_in_the_example():
 
 def test_the_done_means_campaign_has_1080_runs():
     c = load_campaign(ROOT / "campaigns" / "paper-sim-current.toml")
-    assert c.n_runs == 1080 and dict(c.grid)["fault.tug"] == [0, 1, 2, 3, 4, 5]
+    assert c.n_runs == 1080 and dict(c.grid)["fault.id"] == [1, 2, 3, 4, 5, 6]
     assert len(dict(c.grid)["current.heading_deg"]) == 36 and len(dict(c.grid)["current.speed"]) == 5
     r = load_campaign(ROOT / "campaigns" / "paper-sim-current-redundant.toml")
     assert r.n_runs == 1080 and r.scenario(0).layout.n == 12
