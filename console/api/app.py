@@ -25,8 +25,10 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from console import __version__
 from console.loop.commands import (
+    AcceptRegrasp,
     AcceptTug,
     AddTug,
+    ApplyPlacement,
     ArmAll,
     DisarmAll,
     EStop,
@@ -38,6 +40,7 @@ from console.loop.commands import (
     SetGains,
     SetGoal,
     SetTug,
+    SuggestPlacement,
     TakeCommand,
 )
 from engine import consequence_analysis, effectiveness_matrix
@@ -88,6 +91,19 @@ class GainsIn(_Strict):
     kr: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
     gamma: Annotated[list[Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]],
                      Field(min_length=3, max_length=3)] | None = None
+
+
+class SuggestIn(_Strict):
+    tolerate: Annotated[int, Field(ge=0, le=2)] | None = Field(
+        None, description="design for the worst loss of this many tugs (default: 1 with 6 or more tugs, else 0)")
+
+
+class ApplyIn(_Strict):
+    proposal: Annotated[int, Field(ge=1)] = Field(..., description="the suggestion's id (GET /api/placement)")
+
+
+class AcceptRegraspIn(_Strict):
+    plan: Annotated[int, Field(ge=1)] = Field(..., description="the re-grasp plan's id (GET /api/regrasp)")
 
 
 def _err(status: int, reason: str, **extra) -> JSONResponse:
@@ -303,6 +319,49 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
               summary="Disarm every tug (force=true: even if a tug objects); LOST tugs skipped")
     async def disarm_all(st: str = Depends(need_token), force: bool = False) -> dict:
         return await run(DisarmAll(force=force, station=st, source=st))
+
+    # Placement and re-grasp (console/loop/placement.py) ---------------------------------------------------
+    _heat: dict = {"key": None, "value": None}
+
+    async def heat_now() -> dict:
+        from console.loop.placement import heat_of
+        s = loop.snapshot
+        key = (s.hull, tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, t.available) for t in s.tugs))
+        if _heat["key"] != key:
+            _heat["value"] = await asyncio.to_thread(heat_of, s.hull, s.tugs)
+            _heat["key"] = key
+        return _heat["value"]
+
+    @app.get("/api/placement", dependencies=[Depends(read_token)],
+             summary="The heat map along the hull (what one more tug at each station would add to the capability, "
+                     "after the worst single loss once the swarm could tolerate one) and the suggested layout on "
+                     "show, if any")
+    async def placement() -> dict:
+        return {"proposal": loop.snapshot.proposal, "heat": await heat_now()}
+
+    @app.post("/api/placement/suggest",
+              summary="Design a layout for the tugs in the allocation (ghost tugs, capability before and after); "
+                      "the station in command; applied only by POST /api/placement/apply")
+    async def suggest(body: SuggestIn | None = None, st: str = Depends(need_token)) -> dict:
+        return await run(SuggestPlacement(tolerate=None if body is None else body.tolerate, station=st, source=st))
+
+    @app.post("/api/placement/apply",
+              summary="Apply the suggestion shown (by its id; the station in command; 409 if it is stale). "
+                      "Simulated tugs take it at once")
+    async def apply_placement(body: ApplyIn, st: str = Depends(need_token)) -> dict:
+        return await run(ApplyPlacement(proposal=body.proposal, station=st, source=st))
+
+    @app.get("/api/regrasp", dependencies=[Depends(read_token)],
+             summary="The re-grasp proposed after a live tug was lost (state proposed / moving), or the last one "
+                     "done; {state: none} if there never was one")
+    async def regrasp() -> dict:
+        return loop.snapshot.regrasp or {"state": "none"}
+
+    @app.post("/api/regrasp/accept",
+              summary="Accept the proposed re-grasp (by its id; the station in command): the moving tugs are sent "
+                      "their stations, the barge holds with the rest, the mission resumes when they are on station")
+    async def accept_regrasp(body: AcceptRegraspIn, st: str = Depends(need_token)) -> dict:
+        return await run(AcceptRegrasp(plan=body.plan, station=st, source=st))
 
     @app.post("/api/tugs/{tug_id}/accept",
               summary="Let a tug whose link came back rejoin the allocation (re-armed if the fleet is armed)")

@@ -130,6 +130,10 @@ class State(ApiModel):
     live: dict[str, Any] | None = None
     command: CommandInfo
     wall_time: float
+    proposal: dict[str, Any] | None = Field(None, description="a suggested layout on show: ghost tugs (id, x, y, "
+                                            "alpha_deg, moved_m), capability before and after")
+    regrasp: dict[str, Any] | None = Field(None, description="the re-grasp proposed, under way or last done: "
+                                           "state, each tug's station, transit and progress")
     watchdog: Watchdog
 
     # Derived, for scripts (not fields of the answer) --------------------------------------------------

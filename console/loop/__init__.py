@@ -3,7 +3,9 @@
     control.py    ControlLoop: owns the plant, the controller, the estimator and the allocation; runs each tick,
                   answers each command's Future after the snapshot that shows its effect is published
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command
-                  authority), and `Refused` (HTTP status and reason)
+                  authority, placement suggestions, re-grasp), and `Refused` (HTTP status and reason)
+    placement.py  the loop's placement part: suggestions (ghost layouts), the live re-grasp after a tug is LOST
+                  (plan proposed, accepted by the station in command, tugs sent to their stations, resumed)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
 
@@ -12,8 +14,10 @@ Imports engine and console.state only; never the API, the viewer, the CLI or the
 """
 
 from .commands import (
+                       AcceptRegrasp,
                        AcceptTug,
                        AddTug,
+                       ApplyPlacement,
                        ArmAll,
                        Command,
                        DisarmAll,
@@ -26,6 +30,7 @@ from .commands import (
                        SetGains,
                        SetGoal,
                        SetTug,
+                       SuggestPlacement,
                        TakeCommand,
 )
 from .control import ControlLoop
@@ -34,4 +39,5 @@ from .watchdog import Watchdog, WatchdogStatus
 
 __all__ = ["ControlLoop", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
-           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug"]
+           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug",
+           "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp"]

@@ -106,3 +106,30 @@ class DisarmAll(Command):
 class AcceptTug(Command):
     """Let a tug that was lost (or disarmed itself) rejoin the allocation; re-arms it if the fleet is armed."""
     id: int = 0
+
+
+@dataclass(frozen=True)
+class SuggestPlacement(Command):
+    """Design a layout for the tugs in the allocation (engine.placement, starting from where they are): shown as
+    ghost tugs with the capability before and after, applied only by ApplyPlacement. tolerate None: 1 when the
+    swarm is big enough to tolerate a loss (6 or more tugs), else 0."""
+    tolerate: int | None = None
+
+
+@dataclass(frozen=True)
+class ApplyPlacement(Command):
+    """Move the tugs to the suggestion `proposal` (its id, so the layout applied is the one the operator saw)."""
+    proposal: int = 0
+
+
+@dataclass(frozen=True)
+class AcceptRegrasp(Command):
+    """Start the re-grasp plan `plan` (its id) the console proposed after a loss."""
+    plan: int = 0
+
+
+@dataclass(frozen=True)
+class Install(Command):
+    """Internal: a worker thread hands the loop a finished computation (a suggestion, a re-grasp plan)."""
+    what: str = ""
+    value: object = None

@@ -44,6 +44,7 @@ from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, fo
 
 from .commands import (
     AcceptTug,
+    Install,
     AddTug,
     ArmAll,
     Command,
@@ -59,6 +60,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
+from .placement import PlacementMixin
 from .plant import Plant, SimPlant
 
 __all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S"]
@@ -117,7 +119,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop:
+class ControlLoop(PlacementMixin):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -235,6 +237,7 @@ class ControlLoop:
         self._blind = False
         self._live_info = None
         self._live_plant_alarms = ()
+        self._placement_init()
 
     def _layout(self, tugs=None) -> Layout:
         tugs = self._tugs if tugs is None else tugs
@@ -413,8 +416,8 @@ class ControlLoop:
         h = getattr(self, "_cmd_" + type(cmd).__name__, None)
         if h is None:
             raise Refused(400, f"unknown command {type(cmd).__name__}")
-        if isinstance(cmd, EStop):            # the e-stop always wins: any station, in command or not
-            return h(cmd)
+        if isinstance(cmd, (EStop, Install)):  # the e-stop always wins: any station, in command or not
+            return h(cmd)                       # (Install: the loop's own workers handing back a result)
         station = str(getattr(cmd, "station", "api") or "api")
         if isinstance(cmd, TakeCommand):
             return h(cmd)
@@ -446,6 +449,9 @@ class ControlLoop:
                                "(POST /api/tugs/{id}/accept) first")
         if self._blind:
             raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
+        if self._rg is not None and self._rg["state"] == "moving":
+            raise Refused(409, f"re-grasp {self._rg['id']} under way: tugs are moving to new stations; the "
+                               f"mission resumes when they are on station")
         if self._live_status is not None and not self.autopilot.closure:
             why = self._unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
             self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {why}", 3)
@@ -739,6 +745,10 @@ class ControlLoop:
                 self._internal_fault("the live link update", e)
         self._cmds_done = True
         self._commands()
+        try:
+            self._placement_tick(live if live is not None and len(live) == len(self._tugs) else None)
+        except Exception as e:
+            self._internal_fault("the re-grasp", e)
         if self._reset_meas is not None:  # a sim reset this tick: go on with the new pose
             meas, live = self._reset_meas, None
             self._last_meas = meas
@@ -852,6 +862,7 @@ class ControlLoop:
             alarms.extend(self._live_alarms(tugs))
         alarms.extend(self._alarms_now())
         margin = ap.closure_margin
+        proposal, regrasp = self._placement_public()
         self._seq += 1
         return Snapshot(
             t=self.t, pose=tuple(float(a) for a in pose), velocity=tuple(float(a) for a in vel),
@@ -862,7 +873,7 @@ class ControlLoop:
             stats=self._stats(),
             events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
             plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
-            command=self._command_dict(), wall_time=time.time(),
+            command=self._command_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
         )
 
     # Live tugs ---------------------------------------------------------------------------------------------
@@ -882,6 +893,9 @@ class ControlLoop:
         for kind, level, message in meas.events:
             self.event(kind, message, level)
         had_closure = bool(self.autopilot.closure)
+        before = (self.mode, self.goal)           # the mission, should a loss lead to a re-grasp
+        had_tolerance = None                      # computed only when a tug is lost
+        lost_now = []
         faults = []
         for i, s in enumerate(st):
             p = prev[i] if prev is not None else None
@@ -895,8 +909,12 @@ class ControlLoop:
                     self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) LOST: {age}; out of the "
                                        f"allocation, no commands", 4)
                     if self._accepted[i] and p.seen:
+                        if had_tolerance is None:
+                            from .placement import _tolerant
+                            had_tolerance = _tolerant(self._layout().B, self._mask())
                         self._accepted[i] = False
                         faults.append(tug)
+                        lost_now.append(tug)
                 elif p.link == "LOST" and not p.seen:
                     self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) heard: link {s.link}", 2)
                 elif p.link == "LOST":
@@ -919,6 +937,8 @@ class ControlLoop:
             self.autopilot.set_mask(self._mask())
         if faults and had_closure and not self.autopilot.closure and not self.safe:
             self._enter_safe(faults)
+        if lost_now:
+            self._regrasp_check(lost_now, bool(had_tolerance), before)
         elif self.safe and self.autopilot.closure:
             self.safe = False
             if self.mode == "safe":

@@ -77,6 +77,8 @@ class Snapshot:
     live: dict | None = None  # live plants: link counters, signing, tracker, safe state
     command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
     wall_time: float = 0.0       # time.time() when this snapshot was published
+    proposal: dict | None = None  # a suggested layout on show (ghost tugs, capability before and after)
+    regrasp: dict | None = None   # the re-grasp proposed, under way, or the last one done (stations, progress)
 
     def as_dict(self) -> dict:
         return {
@@ -91,5 +93,5 @@ class Snapshot:
             "hull": [list(p) for p in self.hull], "live": self.live,
             "command": dict(self.command) if self.command is not None else
             {"station": None, "previous": None, "since_t": None},
-            "wall_time": self.wall_time,
+            "wall_time": self.wall_time, "proposal": self.proposal, "regrasp": self.regrasp,
         }

@@ -1,0 +1,412 @@
+"""The loop's placement part (a mixin of ControlLoop, loop thread only unless said otherwise).
+
+Suggestions: `SuggestPlacement` designs a layout for the tugs in the allocation with engine.placement (on a
+worker thread: a design takes up to a second or two and the loop must keep ticking), starting from where they
+are; the result is a *proposal* (ghost tugs, the capability before and after) in every snapshot until it is
+applied (`ApplyPlacement`, the station in command), replaced, or made stale by a layout change. A simulated
+swarm takes the new layout at once; live tugs move to it along the hull as a re-grasp does.
+
+Re-grasp (live): when a tug's link goes LOST and the tugs that remain have no force closure, or lost the
+single-loss tolerance they had, the loop has engine.plan_regrasp design new stations for them (worker thread,
+~70 ms) and *proposes* the plan: an event, an alarm, `snapshot.regrasp` (GET /api/regrasp). The station in
+command accepts it (`AcceptRegrasp`, POST /api/regrasp/accept). Then every moving tug leaves the allocation
+(it pushes nothing; the barge holds with what remains) and is sent its station (`plant.send_station`: MAVLink
+SET_POSITION_TARGET_LOCAL_NED in the barge frame, repeated until the tug reports it is there); the loop follows
+the tugs' reported positions (`TugStatus.station`) and, once every moving tug is within `ARRIVE_M` of its
+station, installs the new layout, puts the tugs back in the allocation and resumes the mission (the goal it had
+before the loss, planned from where the barge is; else it holds).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from concurrent.futures import Future
+from dataclasses import replace
+
+import numpy as np
+
+from engine import Layout, Unreachable, force_closure
+
+from .commands import AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
+
+ARRIVE_M = 0.02      # a moving tug is on station when it reports a position this close (m) to its station
+RESEND_S = 0.5       # a station not yet confirmed is sent again this often (s): lossy links lose some
+TUG_SPEED = 0.5      # m/s along the hull, when the plant does not say (live fleets: console.tug_speed)
+
+
+def _layout_key(tugs, mask) -> tuple:
+    return tuple((t.id, round(t.point[0], 9), round(t.point[1], 9), round(t.alpha, 9), t.u_max, bool(m))
+                 for t, m in zip(tugs, mask))
+
+
+def _ids(tugs) -> str:
+    return ", ".join(t.who for t in tugs)
+
+
+def suggest_layout(hull, layout: Layout, mask: np.ndarray, tolerate: int, seed: int = 0) -> dict:
+    """A layout designed for the tugs in `mask` (the others stay), starting from where they are: the new stations
+    and the capability before and after (intact and after the worst loss of up to `tolerate` tugs). Any thread."""
+    from engine.grasp import wrench_bound
+    from engine.placement import Perimeter, default_length, inradius, place
+
+    idx = np.flatnonzero(mask)
+    L = default_length(hull)
+    u = layout.u_max[idx]
+    per = Perimeter(hull)
+    pl = place(hull, u, tolerate=tolerate, seed=seed, initial=[(per.project(layout.points[idx]), layout.alpha[idx])])
+    B0 = layout.B[:, idx]
+    B1 = pl.layout.B
+    return {"tolerate": tolerate, "index": idx.tolist(), "points": pl.layout.points.tolist(),
+            "alpha": pl.layout.alpha.tolist(),
+            "before": {"capability_n": inradius(B0, u, L), "objective_n": inradius(B0, u, L, tolerate),
+                       "eq6": wrench_bound(B0, u)},
+            "after": {"capability_n": inradius(B1, u, L), "objective_n": pl.value, "eq6": wrench_bound(B1, u)},
+            "length_m": L, "seed": seed}
+
+
+class PlacementMixin:
+    """Suggestions and the live re-grasp; see the module docstring. ControlLoop calls `_placement_init` from
+    `_init_state`, `_placement_tick` once a tick after the live update, and reads `_placement_public()`."""
+
+    def _placement_init(self) -> None:
+        self._proposal: dict | None = None     # the suggestion on show (public dict), or None
+        self._proposal_key = None               # the layout it was designed from
+        self._proposal_n = 0
+        self._suggesting = False
+        self._rg: dict | None = None            # the re-grasp proposed or under way, or None
+        self._rg_n = 0
+        self._rg_pending = False                # a plan being computed
+        self._resume = None                     # (mode, goal) to resume after a re-grasp
+
+    # Suggestions ------------------------------------------------------------------------------------------
+    def _cmd_SuggestPlacement(self, c: SuggestPlacement):
+        if self._suggesting:
+            raise Refused(409, "a suggestion is being computed: wait for it")
+        mask = self._mask()
+        n = int(mask.sum())
+        k = (1 if n >= 6 else 0) if c.tolerate is None else int(c.tolerate)
+        if k < 0 or k > 2:
+            raise Refused(422, f"tolerate: must be 0, 1 or 2, got {k}")
+        if n < 4 + 2 * k:
+            raise Refused(409, f"{n} tug(s) in the allocation: a layout needs at least {4 + 2 * k} "
+                               f"{'to tolerate losing ' + str(k) if k else 'for force closure'}")
+        layout, tugs, key = self._layout(), list(self._tugs), _layout_key(self._tugs, mask)
+        hull, seed = self.scenario.hull, int(self.scenario.sensor.seed)
+        self._suggesting = True
+        out: Future = Future()
+
+        def work():
+            try:
+                r = suggest_layout(hull, layout, mask, k, seed)
+            except Exception as e:  # noqa: BLE001 - reported to the caller, the loop goes on
+                r = e
+            inner = self.submit(Install(what="proposal", value=(r, tugs, key, c.source), station=c.station))
+            inner.add_done_callback(lambda f: out.set_exception(f.exception()) if f.exception() is not None
+                                    else out.set_result(f.result()))
+
+        threading.Thread(target=work, name="placement-suggest", daemon=True).start()
+        return out
+
+    def _install_proposal(self, value) -> dict:
+        r, tugs, key, source = value
+        self._suggesting = False
+        if isinstance(r, Exception):
+            raise Refused(422, f"no suggestion: {r}")
+        self._proposal_n += 1
+        moved = []
+        out_tugs = []
+        for j, i in enumerate(r["index"]):
+            t = tugs[i]
+            x, y = r["points"][j]
+            d = math.hypot(x - t.point[0], y - t.point[1])
+            out_tugs.append({"id": t.id, "name": t.name, "x": x, "y": y, "alpha_deg": math.degrees(r["alpha"][j]),
+                             "from_x": t.point[0], "from_y": t.point[1], "moved_m": d})
+            if d > 1e-6:
+                moved.append(t)
+        b, a = r["before"], r["after"]
+        self._proposal = {"id": self._proposal_n, "t": self.t, "source": source, "tolerate": r["tolerate"],
+                          "tugs": out_tugs, "before": b, "after": a, "length_m": r["length_m"],
+                          "applies": "at once (simulated tugs)" if self.plant.kind == "sim" else
+                          "by moving the tugs along the hull (a re-grasp)"}
+        self._proposal_key = key
+        what = "capability" if r["tolerate"] == 0 else f"capability after the worst loss of {r['tolerate']}"
+        self.event("placement", f"suggested layout {self._proposal_n} (from {source}): {what} "
+                                f"{b['objective_n']:.1f} N -> {a['objective_n']:.1f} N (intact {b['capability_n']:.1f} "
+                                f"-> {a['capability_n']:.1f} N); moves tug(s) {_ids(moved) or 'none'}", 2)
+        return self._proposal
+
+    def _cmd_ApplyPlacement(self, c: ApplyPlacement):
+        from .control import LATCHED
+
+        p = self._proposal
+        if p is None or p["id"] != c.proposal:
+            raise Refused(409, f"no suggestion {c.proposal} on show" + (
+                f" (the current one is {p['id']})" if p is not None else " (suggest one first)"))
+        if self._proposal_key != _layout_key(self._tugs, self._mask()):
+            self._drop_proposal("the layout changed since")
+            raise Refused(409, f"suggestion {c.proposal} is stale: the layout changed since; suggest again")
+        if self.estop:
+            raise Refused(409, LATCHED)
+        if self._rg is not None:
+            raise Refused(409, "a re-grasp is proposed or under way: accept it or let it finish first")
+        if self.plant.kind != "sim":
+            return self._regrasp_from_proposal(p, c)
+        tugs = list(self._tugs)
+        for g in p["tugs"]:
+            i = self._tug_index(g["id"])
+            tugs[i] = replace(tugs[i], point=(g["x"], g["y"]), alpha=math.radians(g["alpha_deg"]))
+        self._proposal = None
+        res = self._commit_tugs(tugs, self._link.copy(), False, f"suggested layout {p['id']} applied ({c.source})")
+        return {"applied": p["id"], "tugs": [t.as_dict() for t in res], "after": p["after"]}
+
+    def _drop_proposal(self, why: str) -> None:
+        if self._proposal is not None:
+            self.event("placement", f"suggested layout {self._proposal['id']} withdrawn: {why}", 2)
+        self._proposal = None
+
+    def _cmd_Install(self, c: Install):
+        if c.what == "proposal":
+            return self._install_proposal(c.value)
+        if c.what == "regrasp":
+            return self._install_regrasp(c.value)
+        raise Refused(400, f"unknown install {c.what!r}")
+
+    # Re-grasp (live) ---------------------------------------------------------------------------------------
+    def _tug_speed(self) -> float:
+        return float(getattr(self.plant, "tug_speed", None) or TUG_SPEED)
+
+    def _regrasp_check(self, lost, had_tolerance: bool, before=None) -> None:
+        """After tugs `lost` (their _Tug entries) went LOST this tick: propose a re-grasp if the remaining swarm
+        lost closure, or the single-loss tolerance it had."""
+        if self._rg is not None or self._rg_pending or not hasattr(self.plant, "send_station"):
+            return
+        mask = self._mask()
+        B = self._layout().B
+        closure = bool(mask.sum() >= 3 and force_closure(B[:, mask]))
+        tolerant = closure and _tolerant(B, mask)
+        if closure and (tolerant or not had_tolerance):
+            return
+        why = "no force closure" if not closure else "no longer tolerates a single loss"
+        self._rg_pending = True
+        layout, tugs, hull = self._layout(), list(self._tugs), self.scenario.hull
+        speed, seed = self._tug_speed(), int(self.scenario.sensor.seed)
+        t0 = self.t
+
+        def work():
+            from engine import plan_regrasp
+            try:
+                r = plan_regrasp(hull, layout, mask, t0=t0, speed=speed, seed=seed)
+            except Exception as e:  # noqa: BLE001 - no plan: said, the safe state stands
+                r = e
+            self.submit(Install(what="regrasp", value=(r, tugs, _layout_key(tugs, mask), why, lost, before)))
+
+        threading.Thread(target=work, name="regrasp-plan", daemon=True).start()
+
+    def _install_regrasp(self, value) -> dict | None:
+        r, tugs, key, why, lost, before = value
+        self._rg_pending = False
+        if isinstance(r, Exception):
+            self.event("regrasp", f"no re-grasp after losing tug(s) {_ids(lost)}: {r}", 4)
+            return None
+        if key != _layout_key(self._tugs, self._mask()):
+            self.event("regrasp", "re-grasp plan dropped: the tugs changed while it was computed", 3)
+            return None
+        moving = [j for j in range(r.tugs.size) if abs(r.d[j]) > 1e-9]
+        self._rg_n += 1
+        self._rg = {"id": self._rg_n, "state": "proposed", "t": self.t, "why": why,
+                    "lost": [t.id for t in lost], "speed_m_s": r.speed, "transit_m": r.transit_m,
+                    "duration_s": r.duration, "capability_before_n": r.capability_before,
+                    "capability_after_n": r.capability_after,
+                    "tugs": [{"id": tugs[i].id, "name": tugs[i].name, "from_x": tugs[i].point[0],
+                              "from_y": tugs[i].point[1], "x": float(r.points[j][0]), "y": float(r.points[j][1]),
+                              "alpha_deg": math.degrees(float(r.alpha[j])), "s0_m": float(r.s0[j]),
+                              "d_m": float(r.d[j]), "moving": j in moving, "arrived": j not in moving,
+                              "progress": 0.0 if j in moving else 1.0, "at_x": tugs[i].point[0],
+                              "at_y": tugs[i].point[1]}
+                             for j, i in enumerate(r.tugs)],
+                    "perimeter_m": r.perimeter, "resume": before}
+        self._rg_plan = r
+        mv = [tugs[r.tugs[j]] for j in moving]
+        self._alarm["regrasp"] = (f"re-grasp proposed after losing tug(s) {_ids(lost)} ({why}): tug(s) {_ids(mv)} "
+                                  f"to move; accept it (POST /api/regrasp/accept)")
+        self.event("regrasp", f"re-grasp {self._rg_n} proposed ({why} after losing tug(s) {_ids(lost)}): tug(s) "
+                              f"{_ids(mv)} move {r.transit_m:.2f} m in all along the hull (longest {r.duration:.1f} s "
+                              f"at {r.speed:g} m/s); capability {r.capability_before:.1f} N -> "
+                              f"{r.capability_after:.1f} N. The station in command accepts it.", 4)
+        return self._rg
+
+    def _regrasp_from_proposal(self, p: dict, c: ApplyPlacement):
+        raise Refused(409, "live tugs move to a suggested layout through a re-grasp: not available for "
+                           "suggestions yet (re-grasp plans after a loss are)")
+
+    def _cmd_AcceptRegrasp(self, c: AcceptRegrasp):
+        from .control import LATCHED
+
+        rg = self._rg
+        if rg is None or rg["id"] != c.plan:
+            raise Refused(409, f"no re-grasp plan {c.plan} proposed" + (
+                f" (the current one is {rg['id']}, {rg['state']})" if rg is not None else ""))
+        if rg["state"] != "proposed":
+            return {"id": rg["id"], "state": rg["state"], "changed": False}
+        if self.estop:
+            raise Refused(409, LATCHED)
+        rg["state"] = "moving"
+        rg["accepted_t"] = self.t
+        rg["accepted_by"] = c.source
+        self._rg_sent = {}
+        self._alarm.pop("regrasp", None)
+        if self._resume is None:   # the mission before the loss (a safe state replaced it by a hold)
+            mode, goal = rg.get("resume") or (self.mode, self.goal)
+            self._resume = (mode, goal) if mode in ("track", "regulate") else None
+        p = self._meas_pose
+        self.autopilot.regulate(self.t, p)          # hold where the barge is with what remains
+        self.goal, self.plan = tuple(p), None
+        if not self.estop:
+            self.mode = "safe" if self.safe else "hold"
+        self._regrasp_mask()
+        mv = [g for g in rg["tugs"] if g["moving"]]
+        self._send_stations(force=True)
+        self.event("regrasp", f"re-grasp {rg['id']} accepted by {c.source}: tug(s) "
+                              f"{', '.join(str(g['id']) for g in mv)} sent to their stations (pushing nothing on "
+                              f"the way); holding with the others", 3)
+        return {"id": rg["id"], "state": "moving", "changed": True}
+
+    def _regrasp_mask(self) -> None:
+        """The allocation without the tugs in transit."""
+        rg = self._rg
+        moving = {g["id"] for g in rg["tugs"]} if rg is not None and rg["state"] == "moving" else set()
+        moving = {g["id"] for g in rg["tugs"] if g["moving"] and not g["arrived"]} if moving else set()
+        m = self._mask()
+        for i, t in enumerate(self._tugs):
+            if t.id in moving:
+                m[i] = False
+        self.autopilot.set_mask(m)
+
+    def _send_stations(self, force: bool = False) -> None:
+        rg = self._rg
+        now = self.t
+        for g in rg["tugs"]:
+            if not g["moving"] or g["arrived"]:
+                continue
+            last = self._rg_sent.get(g["id"], -math.inf)
+            if force or now - last >= RESEND_S:
+                self._rg_sent[g["id"]] = now
+                try:
+                    self.plant.send_station(self._tug_index(g["id"]), g["x"], g["y"], math.radians(g["alpha_deg"]))
+                except Exception as e:  # noqa: BLE001 - a link fault is the link's alarm; resent next time
+                    self._internal_fault("sending a re-grasp station", e)
+
+    def _placement_tick(self, status) -> None:
+        """Once a tick (live plants, after the live update): follow the tugs in transit, finish the re-grasp."""
+        rg = self._rg
+        if rg is None or rg["state"] != "moving":
+            if self._proposal is not None and self._proposal_key != _layout_key(self._tugs, self._mask()):
+                self._drop_proposal("the layout changed")
+            return
+        done = True
+        for g in rg["tugs"]:
+            if not g["moving"] or g["arrived"]:
+                continue
+            i = self._tug_index(g["id"])
+            st = getattr(status[i], "station", None) if status is not None else None
+            if st is not None:
+                g["at_x"], g["at_y"] = float(st[0]), float(st[1])
+                left = math.hypot(g["x"] - g["at_x"], g["y"] - g["at_y"])
+                total = max(abs(g["d_m"]), 1e-9)
+                g["progress"] = max(0.0, min(1.0, 1.0 - left / total)) if left > ARRIVE_M else 1.0
+                if left <= ARRIVE_M:
+                    g["arrived"] = True
+                    g["arrived_t"] = self.t
+                    self.event("regrasp", f"tug {self._tugs[i].who} on station "
+                                          f"({g['x']:.3f} m, {g['y']:.3f} m, {g['alpha_deg']:.0f} deg)", 2)
+                    continue
+            done = False
+        if not done:
+            self._send_stations()
+            self._regrasp_mask()
+            return
+        self._finish_regrasp()
+
+    def _finish_regrasp(self) -> None:
+        rg = self._rg
+        tugs = list(self._tugs)
+        for g in rg["tugs"]:
+            i = self._tug_index(g["id"])
+            tugs[i] = replace(tugs[i], point=(g["x"], g["y"]), alpha=math.radians(g["alpha_deg"]))
+        rg["state"] = "done"
+        rg["done_t"] = self.t
+        self._rg = None
+        self._last_rg = rg
+        self._tugs = tugs
+        layout = self._layout()
+        self.autopilot.set_layout(layout, force=True)
+        self.autopilot.set_mask(self._mask())
+        self.plant.set_layout(layout)
+        self._record_scene()
+        msg = f"re-grasp {rg['id']} complete after {self.t - rg['accepted_t']:.1f} s: capability " \
+              f"{rg['capability_after_n']:.1f} N"
+        if self.safe and self.autopilot.closure:
+            self.safe = False
+        mode, goal = self._resume or ("hold", None)
+        self._resume = None
+        p = self._meas_pose
+        try:
+            if goal is not None and mode == "track":
+                self.plan = self.autopilot.set_goal(self.t, p, goal).as_dict()
+                self.goal, self.mode = tuple(goal), "track"
+                msg += f"; mission resumed, {self.plan['duration_s']:.1f} s to the goal"
+            elif goal is not None and mode == "regulate":
+                self.autopilot.regulate(self.t, goal, start=p)
+                self.goal, self.plan, self.mode = tuple(goal), None, "regulate"
+                msg += "; regulating at the goal again"
+            else:
+                self.autopilot.regulate(self.t, p)
+                self.goal, self.plan, self.mode = tuple(p), None, "hold"
+                msg += "; holding"
+        except Unreachable as e:
+            self.autopilot.regulate(self.t, p)
+            self.goal, self.plan, self.mode = tuple(p), None, "hold"
+            msg += f"; the goal is refused ({e}): holding"
+        if self.estop:
+            self.mode = "estop"
+        self.event("regrasp", msg, 2)
+
+    def _placement_public(self) -> tuple[dict | None, dict | None]:
+        rg = self._rg if self._rg is not None else getattr(self, "_last_rg", None)
+        return self._proposal, (None if rg is None else {k: (v if k != "tugs" else [dict(g) for g in v])
+                                                         for k, v in rg.items()})
+
+
+def _tolerant(B: np.ndarray, mask: np.ndarray) -> bool:
+    """Force closure after any single loss among the tugs in mask."""
+    idx = np.flatnonzero(mask)
+    return bool(idx.size >= 4 and all(force_closure(B[:, np.delete(idx, j)]) for j in range(idx.size)))
+
+
+def heat_tolerate(n_available: int) -> int:
+    """The loss tolerance the heat map measures against: 1 once one more tug makes a swarm that can tolerate a
+    loss (6 or more tugs, engine.placement.min_tugs(1)), else 0 (plain capability)."""
+    return 1 if n_available + 1 >= 6 else 0
+
+
+def heat_of(hull_vertices, tugs) -> dict:
+    """The heat map (engine.placement.heat_map) of Snapshot-like tugs on a hull, as a JSON-ready dict: per station
+    s_m, points, gain_n (exact), soft_gain_n, with `shown` ("gain" or "soft_gain": what to colour by, the exact
+    gain unless it is flat) and `tolerate`. Any thread; a few ms."""
+    from engine import Hull
+    from engine.placement import heat_map
+
+    hull = Hull(np.asarray(hull_vertices, dtype=float), "hull", recenter=False)
+    pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
+    avail = np.array([bool(getattr(t, "available", True)) for t in tugs], dtype=bool)
+    u = np.array([t.u_max for t in tugs], dtype=float)
+    k = heat_tolerate(int(avail.sum()))
+    if not len(tugs):
+        return {"tolerate": k, "s_m": [], "points": [], "gain_n": [], "soft_gain_n": [], "shown": "gain",
+                "base_n": 0.0, "best": None}
+    hm = heat_map(hull, Layout(pts, np.radians([t.alpha_deg for t in tugs]), u), avail, tolerate=k)
+    d = hm.as_dict()
+    d["shown"] = "gain" if float(hm.gain.max()) > 1e-3 * max(1.0, hm.u_add) else "soft_gain"
+    d["best_point"] = hm.points[hm.best if d["shown"] == "gain" else int(np.argmax(hm.soft_gain))].tolist()
+    return d
