@@ -384,10 +384,11 @@ def _tolerant(B: np.ndarray, mask: np.ndarray) -> bool:
     return bool(idx.size >= 4 and all(force_closure(B[:, np.delete(idx, j)]) for j in range(idx.size)))
 
 
-def heat_tolerate(n_available: int) -> int:
-    """The loss tolerance the heat map measures against: 1 once one more tug makes a swarm that can tolerate a
-    loss (6 or more tugs, engine.placement.min_tugs(1)), else 0 (plain capability)."""
-    return 1 if n_available + 1 >= 6 else 0
+def heat_tolerate(n_available: int, closure: bool = True) -> int:
+    """The loss tolerance the heat map measures against: 1 once one more tug makes a swarm that could tolerate a
+    loss (6 or more tugs, engine.placement.min_tugs(1)) and the tugs have force closure now; else 0 (plain
+    capability: where one more tug restores, or adds, the most)."""
+    return 1 if closure and n_available + 1 >= 6 else 0
 
 
 def heat_of(hull_vertices, tugs) -> dict:
@@ -401,11 +402,13 @@ def heat_of(hull_vertices, tugs) -> dict:
     pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
     avail = np.array([bool(getattr(t, "available", True)) for t in tugs], dtype=bool)
     u = np.array([t.u_max for t in tugs], dtype=float)
-    k = heat_tolerate(int(avail.sum()))
     if not len(tugs):
+        k = 0
         return {"tolerate": k, "s_m": [], "points": [], "gain_n": [], "soft_gain_n": [], "shown": "gain",
                 "base_n": 0.0, "best": None}
-    hm = heat_map(hull, Layout(pts, np.radians([t.alpha_deg for t in tugs]), u), avail, tolerate=k)
+    lay = Layout(pts, np.radians([t.alpha_deg for t in tugs]), u)
+    k = heat_tolerate(int(avail.sum()), bool(avail.sum() >= 3 and force_closure(lay.B[:, avail])))
+    hm = heat_map(hull, lay, avail, tolerate=k)
     d = hm.as_dict()
     d["shown"] = "gain" if float(hm.gain.max()) > 1e-3 * max(1.0, hm.u_add) else "soft_gain"
     d["best_point"] = hm.points[hm.best if d["shown"] == "gain" else int(np.argmax(hm.soft_gain))].tolist()

@@ -254,6 +254,8 @@ class SceneView:
         self.warning = ""                     # the capability warning currently shown ("" = none)
         self._build_static(hull_vertices, extent, workspace)
         self._build_gui()
+        from .placement import PlacementLayer
+        self.placement = PlacementLayer(self)   # heat map, suggestion ghosts, re-grasp plan (viewer/placement.py)
 
     def atomic(self):
         """Group this view's updates (the target's `atomic()`)."""
@@ -621,6 +623,13 @@ class SceneView:
         self.updates += 1
         self._set("path.v", self.path, "visible", True)
 
+    def _draw_placement(self, state) -> None:
+        """The placement layer (console/viewer/placement.py); a fault there never stops the rest of the frame."""
+        try:
+            self.placement.draw(state)
+        except Exception as e:  # noqa: BLE001 - drawn again on the next change
+            self.placement.text = f"placement layer: {type(e).__name__}: {e}"
+
     def _draw_trail(self, state, now: float) -> None:
         x, y = float(state.pose[0]), float(state.pose[1])
         if not self._trail or math.hypot(x - self._trail[-1][0], y - self._trail[-1][1]) > 0.02:
@@ -702,6 +711,7 @@ class SceneView:
             self._draw_tugs(state, seq)
             self._draw_capability(state)
             self._draw_plan(state)
+            self._draw_placement(state)
             self._draw_trail(state, now)
             self._draw_charts(state, now)
             if now - self._text_sent >= self._text_dt:
@@ -837,6 +847,8 @@ class ClientView:
         if self.authorized:
             self._build_controls(snap)
             self._build_recordings()
+            from .placement import build_placement_controls
+            build_placement_controls(self)
         sc = self.loop.scenario
         self.view = SceneView(client, hull_vertices=snap.hull, extent=live.extent, workspace=sc.workspace,
                               interactive=self.authorized,
