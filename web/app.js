@@ -209,6 +209,7 @@ function connect() {
     last = s;
     setConn(true);
     render(s);
+    window.dispatchEvent(new CustomEvent("tugswarm-state", { detail: s })); // other panels (placement.js)
   };
   es.onerror = () => setConn(false); // EventSource reconnects by itself (retry: 1000)
 }
