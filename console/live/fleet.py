@@ -18,6 +18,7 @@ A commented example: fleets/paper-sim-loopback.toml. The fields:
     ack_timeout_s = 0.3            # every link's default (else 0.3 s on loopback UDP, 1 s on radio links)
     retries = 4                    # resends after the first attempt (every link's default)
     safe_action = "hold"           # when a loss leaves no force closure: "hold" with what remains, or "zero"
+    tug_speed = 0.5                # m/s: a tug's transit speed along the hull in a re-grasp (tugsim moves at it)
 
     allow_unsigned = false         # (top level) an unsigned fleet with any link beyond loopback (a radio, a
                                    # network) is refused unless this is true; then a standing alarm says so
@@ -140,6 +141,7 @@ class ConsoleSpec:
     ack_timeout_s: float | None = None   # None: per link (0.3 s loopback UDP, 1 s radio)
     retries: int | None = None           # None: 4
     safe_action: str = "hold"
+    tug_speed: float = 0.5               # m/s along the hull: a re-grasp's transits (planned and simulated)
 
 
 @dataclass(frozen=True)
@@ -307,7 +309,8 @@ def parse_fleet(data: dict, where: str = "fleet", base_dir: Path | None = None) 
             c.text("liveness", "heartbeat", ("heartbeat", "any")),
             c.num("ack_timeout_s", None, lo=0.01, hi=10.0) if c.has("ack_timeout_s") else None,
             c.int("retries", None, lo=0, hi=20) if c.has("retries") else None,
-            c.text("safe_action", "hold", ("hold", "zero")))
+            c.text("safe_action", "hold", ("hold", "zero")),
+            c.num("tug_speed", 0.5, positive=True, hi=20.0))
         if con.stale_s >= con.lost_s:
             raise c.err("stale_s", f"must be below lost_s = {con.lost_s:g} s, got {con.stale_s:g}")
         c.done()

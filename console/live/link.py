@@ -80,6 +80,9 @@ class TugStatus:
     setpoints: int
     command: float                 # last normalized command sent
     seen: bool                     # ever heard
+    station: tuple | None = None   # (x, y, vx, vy) m, m/s, barge frame: where the tug last said its contact
+                                   # point is and how fast it moves (LOCAL_POSITION_NED, during and after a
+                                   # re-grasp transit); None: never
 
     @property
     def id(self) -> int:
@@ -138,9 +141,13 @@ class _Tug:
         self.command = 0.0
         self.jobs: deque[_Job] = deque()
         self.unconfirmed: bool | None = None    # armed state set by a COMMAND_ACK, not yet seen in a heartbeat
+        self.station: tuple | None = None       # (x, y, vx, vy) from its last LOCAL_POSITION_NED (barge frame)
 
 
 DEADMAN_S = 0.5
+# SET_POSITION_TARGET_LOCAL_NED type_mask of a re-grasp station: use x, y, z and yaw; ignore velocity (bits
+# 3-5), acceleration (6-8) and yaw rate (11).
+STATION_TYPE_MASK = 0b0000_1001_1111_1000
 
 
 class FleetLink:
@@ -236,7 +243,7 @@ class FleetLink:
             out.append(TugStatus(
                 s.index, s.system_id, s.name, s.profile, self.link_state(t, now),
                 None if t.last_hb is None else now - t.last_hb, t.armed, t.want_armed, self._mode(t),
-                t.loss, t.rx, t.lost, t.last_ack, t.setpoints, t.command, t.last_hb is not None))
+                t.loss, t.rx, t.lost, t.last_ack, t.setpoints, t.command, t.last_hb is not None, t.station))
         return tuple(out)
 
     def _mode(self, t: _Tug) -> str:
@@ -358,6 +365,24 @@ class FleetLink:
             if t.ep.send(msg, s.system_id):
                 t.setpoints += 1
                 t.command = c
+
+    def send_station(self, index: int, x: float, y: float, yaw: float) -> bool:
+        """Send tug `index` its re-grasp station (the loop's thread): SET_POSITION_TARGET_LOCAL_NED with x, y the
+        contact point in the barge's body frame (m), z 0, yaw the push direction in that frame (rad),
+        coordinate_frame MAV_FRAME_BODY_OFFSET_NED, type_mask STATION_TYPE_MASK (position and yaw only). The
+        tug goes there along the hull (pushing nothing) and reports LOCAL_POSITION_NED (its contact point, the
+        same frame, with its velocity along the hull: 0 once there) on the way and on arrival. False if the tug
+        is LOST (nothing sent)."""
+        t = self.tugs[index]
+        now = self.clock()
+        if self.link_state(t, now) == LOST:
+            return False
+        s = t.spec
+        msg = M.MAVLink_set_position_target_local_ned_message(
+            int(time.monotonic() * 1000) & 0xFFFFFFFF, s.system_id, s.component_id, M.MAV_FRAME_BODY_OFFSET_NED,
+            STATION_TYPE_MASK, float(x), float(y), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, float(yaw), 0.0)
+        with self._sp_lock:
+            return bool(t.ep.send(msg, s.system_id))
 
     # Commands (any thread) -------------------------------------------------------------------------------------
     def arm(self, indices=None, arm: bool = True, *, force: bool = False) -> Future:
@@ -512,6 +537,9 @@ class FleetLink:
                     tug.unconfirmed = None
             elif mt == M.MAVLINK_MSG_ID_COMMAND_ACK:
                 self._ack(tug, msg, r.t)
+            elif mt == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+                if all(math.isfinite(v) for v in (msg.x, msg.y, msg.vx, msg.vy)):
+                    tug.station = (float(msg.x), float(msg.y), float(msg.vx), float(msg.vy))
             elif mt == M.MAVLINK_MSG_ID_STATUSTEXT:
                 text = msg.text.decode("utf-8", "replace") if isinstance(msg.text, bytes) else str(msg.text)
                 self.events.append(("statustext", SEVERITY_LEVEL.get(msg.severity, 2),

@@ -148,6 +148,15 @@ class MavlinkPlant(Plant):
     def write(self, thrust: np.ndarray, dt: float) -> None:
         self.link.send_setpoints(thrust)
 
+    @property
+    def tug_speed(self) -> float:
+        """m/s along the hull, the fleet's console.tug_speed: a re-grasp's transit speed."""
+        return self.fleet.console.tug_speed
+
+    def send_station(self, index: int, x: float, y: float, yaw: float) -> bool:
+        """A re-grasp station for tug `index` (barge frame; see FleetLink.send_station)."""
+        return self.link.send_station(index, x, y, yaw)
+
     def arm(self, indices=None, arm: bool = True, *, force: bool = False):
         """Future -> {"tugs": [...]} with each tug's COMMAND_ACK outcome (LOST tugs are skipped), answered by the
         loop's next read() after the last ACK (so what the loop acts on next includes them)."""

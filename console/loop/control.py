@@ -818,7 +818,7 @@ class ControlLoop(PlacementMixin):
         t = self._tugs[i]
         th = math.degrees(math.atan2(t.point[1], t.point[0]))
         ui = float(self._last_u[i]) if u is None and i < len(self._last_u) else (0.0 if u is None else float(u[i]))
-        avail = bool(t.enabled and self._link[i])
+        avail = bool(t.enabled and self._link[i]) and t.id not in self._moving_ids   # in transit: out
         st = self._live_status
         if st is not None and i < len(st):
             s = st[i]

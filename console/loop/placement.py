@@ -13,7 +13,7 @@ command accepts it (`AcceptRegrasp`, POST /api/regrasp/accept). Then every movin
 (it pushes nothing; the barge holds with what remains) and is sent its station (`plant.send_station`: MAVLink
 SET_POSITION_TARGET_LOCAL_NED in the barge frame, repeated until the tug reports it is there); the loop follows
 the tugs' reported positions (`TugStatus.station`) and, once every moving tug is within `ARRIVE_M` of its
-station, installs the new layout, puts the tugs back in the allocation and resumes the mission (the goal it had
+station and has stopped (reported speed below `ARRIVE_V`), installs the new layout, puts the tugs back in the allocation and resumes the mission (the goal it had
 before the loss, planned from where the barge is; else it holds).
 """
 
@@ -31,6 +31,7 @@ from engine import Layout, Unreachable, force_closure
 from .commands import AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
 
 ARRIVE_M = 0.02      # a moving tug is on station when it reports a position this close (m) to its station
+ARRIVE_V = 0.01      # ... and a speed below this (m/s): it has stopped there
 RESEND_S = 0.5       # a station not yet confirmed is sent again this often (s): lossy links lose some
 TUG_SPEED = 0.5      # m/s along the hull, when the plant does not say (live fleets: console.tug_speed)
 
@@ -78,6 +79,7 @@ class PlacementMixin:
         self._rg_n = 0
         self._rg_pending = False                # a plan being computed
         self._resume = None                     # (mode, goal) to resume after a re-grasp
+        self._moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
 
     # Suggestions ------------------------------------------------------------------------------------------
     def _cmd_SuggestPlacement(self, c: SuggestPlacement):
@@ -212,15 +214,23 @@ class PlacementMixin:
         if key != _layout_key(self._tugs, self._mask()):
             self.event("regrasp", "re-grasp plan dropped: the tugs changed while it was computed", 3)
             return None
-        moving = [j for j in range(r.tugs.size) if abs(r.d[j]) > 1e-9]
+        # Moving: a transit along the hull, or a contact off the hull's outline that the plan puts on it (d = 0).
+        moving = [j for j in range(r.tugs.size) if abs(r.d[j]) > 1e-9 or math.hypot(
+            r.points[j][0] - tugs[r.tugs[j]].point[0], r.points[j][1] - tugs[r.tugs[j]].point[1]) > 1e-6]
+        # Tugs that stay keep their contact as it is.
+        pts = [tuple(map(float, r.points[j])) if j in moving else tugs[i].point for j, i in enumerate(r.tugs)]
+        als = [float(r.alpha[j]) if j in moving else tugs[i].alpha for j, i in enumerate(r.tugs)]
+        from engine.placement import default_length, inradius
+        B = Layout(np.array(pts), np.array(als), np.array([tugs[i].u_max for i in r.tugs])).B
+        cap_after = inradius(B, [tugs[i].u_max for i in r.tugs], default_length(self.scenario.hull))
         self._rg_n += 1
         self._rg = {"id": self._rg_n, "state": "proposed", "t": self.t, "why": why,
                     "lost": [t.id for t in lost], "speed_m_s": r.speed, "transit_m": r.transit_m,
                     "duration_s": r.duration, "capability_before_n": r.capability_before,
-                    "capability_after_n": r.capability_after,
+                    "capability_after_n": cap_after,
                     "tugs": [{"id": tugs[i].id, "name": tugs[i].name, "from_x": tugs[i].point[0],
-                              "from_y": tugs[i].point[1], "x": float(r.points[j][0]), "y": float(r.points[j][1]),
-                              "alpha_deg": math.degrees(float(r.alpha[j])), "s0_m": float(r.s0[j]),
+                              "from_y": tugs[i].point[1], "x": pts[j][0], "y": pts[j][1],
+                              "alpha_deg": math.degrees(als[j]), "s0_m": float(r.s0[j]),
                               "d_m": float(r.d[j]), "moving": j in moving, "arrived": j not in moving,
                               "progress": 0.0 if j in moving else 1.0, "at_x": tugs[i].point[0],
                               "at_y": tugs[i].point[1]}
@@ -233,7 +243,7 @@ class PlacementMixin:
         self.event("regrasp", f"re-grasp {self._rg_n} proposed ({why} after losing tug(s) {_ids(lost)}): tug(s) "
                               f"{_ids(mv)} move {r.transit_m:.2f} m in all along the hull (longest {r.duration:.1f} s "
                               f"at {r.speed:g} m/s); capability {r.capability_before:.1f} N -> "
-                              f"{r.capability_after:.1f} N. The station in command accepts it.", 4)
+                              f"{cap_after:.1f} N. The station in command accepts it.", 4)
         return self._rg
 
     def _regrasp_from_proposal(self, p: dict, c: ApplyPlacement):
@@ -275,8 +285,9 @@ class PlacementMixin:
     def _regrasp_mask(self) -> None:
         """The allocation without the tugs in transit."""
         rg = self._rg
-        moving = {g["id"] for g in rg["tugs"]} if rg is not None and rg["state"] == "moving" else set()
-        moving = {g["id"] for g in rg["tugs"] if g["moving"] and not g["arrived"]} if moving else set()
+        moving = {g["id"] for g in rg["tugs"] if g["moving"] and not g["arrived"]} \
+            if rg is not None and rg["state"] == "moving" else set()
+        self._moving_ids = frozenset(moving)
         m = self._mask()
         for i, t in enumerate(self._tugs):
             if t.id in moving:
@@ -314,8 +325,9 @@ class PlacementMixin:
                 g["at_x"], g["at_y"] = float(st[0]), float(st[1])
                 left = math.hypot(g["x"] - g["at_x"], g["y"] - g["at_y"])
                 total = max(abs(g["d_m"]), 1e-9)
-                g["progress"] = max(0.0, min(1.0, 1.0 - left / total)) if left > ARRIVE_M else 1.0
-                if left <= ARRIVE_M:
+                there = left <= ARRIVE_M and (len(st) < 4 or math.hypot(st[2], st[3]) < ARRIVE_V)
+                g["progress"] = 1.0 if there else max(0.0, min(0.99, 1.0 - left / total))
+                if there:
                     g["arrived"] = True
                     g["arrived_t"] = self.t
                     self.event("regrasp", f"tug {self._tugs[i].who} on station "
@@ -338,6 +350,7 @@ class PlacementMixin:
         rg["done_t"] = self.t
         self._rg = None
         self._last_rg = rg
+        self._moving_ids = frozenset()
         self._tugs = tugs
         layout = self._layout()
         self.autopilot.set_layout(layout, force=True)

@@ -12,6 +12,11 @@ One process stands in for the real fleet described by a FLEET.toml:
     keep-alive is the setpoint stream itself plus the GCS heartbeat (trips are counted). Profile "actuator" takes
     SET_ACTUATOR_CONTROL_TARGET controls[0]; profile "rover" behaves like a stock ArduPilot Rover: boots in
     HOLD, takes MANUAL_CONTROL z only in MANUAL mode and only from the GCS system id (MAV_GCS_SYSID);
+  * re-grasp transits: SET_POSITION_TARGET_LOCAL_NED (x, y the new contact point and yaw the push direction,
+    in the barge's body frame) sends a tug to a new station; it moves there along the hull by the shorter way
+    at the fleet's console.tug_speed pushing nothing, reports LOCAL_POSITION_NED (its contact point, the same
+    frame) at 5 Hz on the way and when it arrives (and again whenever the same station is sent), then pushes
+    from there: the barge's physics use the new contact;
   * a tracker endpoint publishing the barge pose as ODOMETRY (or ATT_POS_MOCAP) at the fleet's tracker rate,
     with the scenario's camera model (quantization, noise, latency) and, for scenarios with estimated
     velocities, velocities by backward difference and low-pass as a camera system would give them;
@@ -82,6 +87,8 @@ class _SimTug:
         self.deadman_s = float(getattr(spec, "deadman_s", DEADMAN_S))
         self.hb_period = 1.0 / float(getattr(spec, "heartbeat_hz", HEARTBEAT_HZ))
         self.rejected_total = {"unsigned": 0, "bad_signature": 0, "replay": 0, "stale_stream": 0}
+        self.transit: dict | None = None      # a re-grasp transit under way (TugSim._station)
+        self.index = 0
         self.boot()
 
     def boot(self):
@@ -137,6 +144,9 @@ class TugSim:
         self.quiet = quiet
         self.layout = fleet.layout(scenario.hull)
         self.B = self.layout.B
+        from engine.placement import Perimeter
+        self.perimeter = Perimeter(scenario.hull)
+        self.tug_speed = float(fleet.console.tug_speed)
         self.vessel = scenario.vessel
         p = tuple(scenario.mission.start) if start_pose is None else tuple(start_pose)
         self.state = (float(p[0]), float(p[1]), float(p[2]), 0.0, 0.0, 0.0)
@@ -158,6 +168,7 @@ class TugSim:
                 ep = self.endpoints[k] = make_endpoint(spec.sim_endpoint, system_id=spec.system_id,
                                                        component_id=spec.component_id, kernel_timestamps=True)
             self.tugs.append(_SimTug(spec, ep, key, M, fleet.console.system_id))
+            self.tugs[-1].index = len(self.tugs) - 1
         self.by_sysid = {t.spec.system_id: t for t in self.tugs}
         self.ep_tugs: dict[int, list[_SimTug]] = {}
         for t in self.tugs:
@@ -354,9 +365,65 @@ class TugSim:
                     else:
                         self._statustext(t, self.M.MAV_SEVERITY_INFO, "Setpoint stream OK")
                 u[i] = t.thrust(t_now)
+            if t.transit is not None:
+                u[i] = 0.0      # in transit: pushes nothing
+                self._advance_transit(t, t_now)
         w = self.B @ u
         self.state = self.vessel.step_tuple(self.state, (float(w[0]), float(w[1]), float(w[2])), self.dt)
         self.sim_t += self.dt
+
+    # Re-grasp transits --------------------------------------------------------------------------------------
+    def _station(self, t: _SimTug, msg) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED: go to the station (x, y, yaw) along the hull (see the module doc)."""
+        if msg.target_component not in (0, t.spec.component_id) or not (
+                math.isfinite(msg.x) and math.isfinite(msg.y) and math.isfinite(msg.yaw)):
+            t.counters["ignored_mode"] += 1
+            return
+        t.counters["stations"] = t.counters.get("stations", 0) + 1
+        per = self.perimeter
+        i = t.index
+        here = self.layout.points[i]
+        s0 = float(per.project([here])[0])
+        s1 = float(per.project([[msg.x, msg.y]])[0])
+        d = (s1 - s0 + per.length / 2) % per.length - per.length / 2   # the shorter way round
+        if t.transit is not None and abs(t.transit["s1"] - s1) < 1e-9:
+            return                                 # the same station again: on the way already
+        if abs(d) < 1e-6 and t.transit is None:
+            self._set_contact(t, per.point(np.array([s1]))[0], float(msg.yaw))
+            self._report_position(t)
+            return
+        t.transit = {"s0": s0, "d": d, "s1": s1, "t0": time.monotonic(), "yaw": float(msg.yaw), "sent": -math.inf}
+        self._log(f"tug {t.spec.id}: to station ({msg.x:.3f}, {msg.y:.3f}) m, {abs(d):.3f} m along the hull")
+
+    def _advance_transit(self, t: _SimTug, t_now: float) -> None:
+        tr = t.transit
+        run = min(abs(tr["d"]), max(0.0, t_now - tr["t0"]) * self.tug_speed)
+        s = tr["s0"] + math.copysign(run, tr["d"])
+        p = self.perimeter.point(np.array([s]))[0]
+        done = run >= abs(tr["d"]) - 1e-12
+        lo, hi = self.perimeter.allowed(s, 0.0)
+        self._set_contact(t, p, tr["yaw"] if done else 0.5 * (lo + hi))
+        if done:
+            t.transit = None
+            t.counters["arrivals"] = t.counters.get("arrivals", 0) + 1
+            self._report_position(t)
+            self._statustext(t, self.M.MAV_SEVERITY_INFO, "on station")
+        elif t_now - tr["sent"] >= 0.2:
+            tr["sent"] = t_now
+            q = self.perimeter.point(np.array([s + math.copysign(1e-3, tr["d"])]))[0]   # the way it goes
+            v = (q - p) / max(1e-12, float(np.hypot(*(q - p)))) * self.tug_speed
+            self._report_position(t, (float(v[0]), float(v[1])))
+
+    def _set_contact(self, t: _SimTug, p, alpha: float) -> None:
+        i = t.index
+        self.layout = self.layout.replace(i, point=(float(p[0]), float(p[1])), alpha=float(alpha))
+        self.B = self.layout.B
+
+    def _report_position(self, t: _SimTug, v=(0.0, 0.0)) -> None:
+        """LOCAL_POSITION_NED: the contact point (barge frame) and the velocity along the hull (0: stopped)."""
+        x, y = (float(a) for a in self.layout.points[t.index])
+        ms = int((time.monotonic() - (self.t0 or 0.0)) * 1000) & 0xFFFFFFFF
+        self._send(t, self.M.MAVLink_local_position_ned_message(ms, x, y, 0.0, v[0], v[1], 0.0))
 
     # MAVLink out ------------------------------------------------------------------------------------------------
     def _send(self, t: _SimTug, msg) -> None:
@@ -494,6 +561,11 @@ class TugSim:
                 return
             t.counters["commands"] += 1
             self._command(t, msg)
+        elif mid == M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
+            if src != t.gcs_sysid:
+                t.counters["ignored_not_gcs"] += 1
+                return
+            self._station(t, msg)
 
     def _command(self, t: _SimTug, msg) -> None:
         M = self.M
@@ -561,9 +633,13 @@ class TugSim:
         for t in self.tugs:
             tugs.append({"id": t.spec.id, "system_id": t.spec.system_id, "name": t.spec.name, "profile": t.spec.profile,
                          "alive": t.alive, "armed": t.armed, "mode": t.mode, "command": t.command,
-                         "thrust": t.thrust(time.monotonic()), "deadman": t.deadman, "refuse_arm": t.refuse_arm,
+                         "thrust": 0.0 if t.transit is not None else t.thrust(time.monotonic()),
+                         "deadman": t.deadman, "refuse_arm": t.refuse_arm,
                          "drop": t.drop, "latency_ms": t.latency * 1e3, "counters": dict(t.counters),
-                         "rejected": t.rejected()})
+                         "rejected": t.rejected(), "x": float(self.layout.points[t.index][0]),
+                         "y": float(self.layout.points[t.index][1]),
+                         "alpha_deg": math.degrees(float(self.layout.alpha[t.index])),
+                         "transit": None if t.transit is None else {k: v for k, v in t.transit.items() if k != "sent"}})
         return {"mono": time.monotonic(), "t": self.sim_t, "pose": [x, y, math.atan2(math.sin(psi), math.cos(psi))],
                 "velocity": [u, v, r], "tugs": tugs,
                 "tracker": {"frozen": self.frozen, "sent": self.tracker_sent,
