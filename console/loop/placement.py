@@ -180,14 +180,15 @@ class PlacementMixin:
 
     def _regrasp_check(self, lost, had_tolerance: bool, before=None) -> None:
         """After tugs `lost` (their _Tug entries) went LOST this tick: propose a re-grasp if the remaining swarm
-        lost closure, or the single-loss tolerance it had."""
+        lost closure, or the single-loss tolerance it had while enough tugs remain to have it again."""
         if self._rg is not None or self._rg_pending or not hasattr(self.plant, "send_station"):
             return
         mask = self._mask()
         B = self._layout().B
         closure = bool(mask.sum() >= 3 and force_closure(B[:, mask]))
         tolerant = closure and _tolerant(B, mask)
-        if closure and (tolerant or not had_tolerance):
+        # Lost tolerance only counts when the survivors could tolerate a loss again (6 or more tugs in the plane).
+        if closure and (tolerant or not had_tolerance or int(mask.sum()) < 6):
             return
         why = "no force closure" if not closure else "no longer tolerates a single loss"
         self._rg_pending = True
@@ -247,8 +248,43 @@ class PlacementMixin:
         return self._rg
 
     def _regrasp_from_proposal(self, p: dict, c: ApplyPlacement):
-        raise Refused(409, "live tugs move to a suggested layout through a re-grasp: not available for "
-                           "suggestions yet (re-grasp plans after a loss are)")
+        """Live tugs move to a suggestion as a re-grasp does (accepted by this very command): the suggested
+        stations are matched to the tugs keeping their order around the hull (least transit, no tug passes
+        another), the movers sent their stations, the barge holds with the rest."""
+        if not hasattr(self.plant, "send_station"):
+            raise Refused(409, "this plant cannot move its tugs (no station messages)")
+        from engine import Hull
+        from engine.placement import Perimeter, _ordered_transit
+
+        per = Perimeter(Hull(self.scenario.hull.vertices, "hull", recenter=False))
+        idx = [self._tug_index(g["id"]) for g in p["tugs"]]
+        tugs = [self._tugs[i] for i in idx]
+        u = np.array([t.u_max for t in tugs])
+        s0 = per.project(np.array([t.point for t in tugs]))
+        gp = np.array([[g["x"], g["y"]] for g in p["tugs"]])
+        s1 = per.project(gp)
+        m = _ordered_transit(per, s0, s1, u, u)
+        if m is None:
+            raise Refused(409, "no order-preserving way to move the tugs to this suggestion (thrust limits differ)")
+        tgt, d = m
+        self._rg_n += 1
+        rows = []
+        for j, t in enumerate(tugs):
+            g = p["tugs"][int(tgt[j])]
+            mv = bool(abs(d[j]) > 1e-9 or math.hypot(g["x"] - t.point[0], g["y"] - t.point[1]) > 1e-6)
+            rows.append({"id": t.id, "name": t.name, "from_x": t.point[0], "from_y": t.point[1], "x": g["x"],
+                         "y": g["y"], "alpha_deg": g["alpha_deg"], "s0_m": float(s0[j]), "d_m": float(d[j]),
+                         "moving": mv, "arrived": not mv, "progress": 0.0 if mv else 1.0, "at_x": t.point[0],
+                         "at_y": t.point[1]})
+        self._rg = {"id": self._rg_n, "state": "proposed", "t": self.t, "why": f"suggested layout {p['id']}",
+                    "lost": [], "speed_m_s": self._tug_speed(), "transit_m": float(np.abs(d).sum()),
+                    "duration_s": float(np.abs(d).max(initial=0.0) / self._tug_speed()),
+                    "capability_before_n": p["before"]["capability_n"],
+                    "capability_after_n": p["after"]["capability_n"], "tugs": rows, "perimeter_m": per.length,
+                    "resume": (self.mode, self.goal)}
+        self._proposal = None
+        res = self._cmd_AcceptRegrasp(AcceptRegrasp(plan=self._rg_n, station=c.station, source=c.source))
+        return {"applied": p["id"], "regrasp": res, "after": p["after"]}
 
     def _cmd_AcceptRegrasp(self, c: AcceptRegrasp):
         from .control import LATCHED

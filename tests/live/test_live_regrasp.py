@@ -102,3 +102,37 @@ def test_killed_tug_regrasp_accepted_tugsim_transits_mission_resumes(tmp_path):
         plan = s["plan"]
         wait_until(lambda: math.hypot(*(np.subtract(_state(c)["pose"][:2], goal[:2]))) < 0.05,
                    plan["duration_s"] + 20, interval=0.1, what="goal reached after the re-grasp")
+
+
+def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
+    """A suggestion applied to a live fleet: the tugs go to the suggested stations along the hull (matched in
+    their order around it), tugsim's physics push from there, the layout tolerates any single loss."""
+    f = write_fleet(tmp_path / "fleet.toml", layout=TANK6, console={"tug_speed": 0.5})
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+        wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
+                   and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
+        assert c.post("/api/arm").status_code == 200
+        wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")
+        r = c.post("/api/placement/suggest")
+        assert r.status_code == 200, r.text
+        p = r.json()
+        assert p["tolerate"] == 1 and p["after"]["objective_n"] > 0 and p["applies"].startswith("by moving")
+        r = c.post("/api/placement/apply", json={"proposal": p["id"]})
+        assert r.status_code == 200 and r.json()["regrasp"]["state"] == "moving", r.text
+        rg = _state(c)["regrasp"]
+        assert rg["why"] == f"suggested layout {p['id']}"
+        longest = max(abs(g["d_m"]) for g in rg["tugs"]) / 0.5
+        s = wait_until(lambda: (st := _state(c))["regrasp"]["state"] == "done" and st, longest + 10,
+                       what="tugs on the suggested stations")
+        ghosts = sorted((round(g["x"], 6), round(g["y"], 6)) for g in p["tugs"])
+        assert sorted((round(t["x"], 6), round(t["y"], 6)) for t in s["tugs"]) == ghosts
+        assert sorted((round(t["x"], 6), round(t["y"], 6)) for t in ts.state()["tugs"]) == ghosts
+        assert s["closure"]["ok"] and all(t["available"] for t in s["tugs"])
+        # now a single loss leaves closure: no safe state; five tugs cannot tolerate another loss whatever their
+        # layout (six at least), so no re-grasp is proposed either
+        ts.kill(4)
+        s = wait_until(lambda: (st := _state(c))["tugs"][3]["link"] == "LOST" and st, 3, what="tug 4 LOST")
+        import time
+        time.sleep(0.5)
+        s = _state(c)
+        assert s["closure"]["ok"] and s["mode"] != "safe" and s["regrasp"]["state"] == "done", s["regrasp"]
