@@ -24,9 +24,9 @@ from .grasp import (
 )
 from .hull import PAPER_LAYOUT, Hull, Layout, effectiveness_matrix
 from .placement import (
+    HeatMap,
     LayoutQuality,
     Perimeter,
-    HeatMap,
     Placement,
     PlacementError,
     RegraspPlan,

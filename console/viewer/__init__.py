@@ -2,6 +2,8 @@
 
     scene.py    LiveScene: one viser server, a ClientView per browser (its own gizmos, replay and authority);
                 SceneView draws a snapshot or a recorded instant
+    placement.py the placement layer: heat map on the hull, suggestion ghosts, re-grasp plan; the Placement
+                buttons (suggest, apply, accept a re-grasp)
     replay.py   ReplaySource / Replayer: a recording's instants through the same drawing code
     proxy.py    the viewer's front door at /viewer/ on the API port: page, credential and Origin checked on the
                 websocket upgrade, one-time tickets, message pacing
