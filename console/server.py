@@ -8,12 +8,27 @@ import secrets
 import signal
 import socket
 import sys
+import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from console.api.auth import is_loopback
+import uvicorn
+
+from console.api.app import create_app
+from console.api.auth import Auth, console_hosts, is_loopback
+from console.api.guard import GuardedH11Protocol
+from console.live.fleet import FleetError, load_fleet
+from console.live.plant import MavlinkPlant
+from console.live.wire import EndpointError
+from console.loop.control import ControlLoop
+from console.loop.watchdog import Watchdog
+from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
+from console.viewer.scene import LiveScene, SceneError
+from engine import ScenarioError, load_scenario
 
 from . import data_dir
+from .recording import Recorder, RecordingError, default_recording_path
 
 __all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
            "close_services", "uvicorn_config"]
@@ -81,9 +96,7 @@ class ApiThread:
 
     def __init__(self, app, host: str = "127.0.0.1", port: int | None = None, *, start_timeout_s: float = 10.0,
                  graceful_s: float = 1.0) -> None:
-        import threading
 
-        import uvicorn
 
         self.port = free_port(host) if port is None else port
         self.base = f"http://{host}:{self.port}"
@@ -91,7 +104,6 @@ class ApiThread:
                                                     timeout_graceful_shutdown=graceful_s))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn", daemon=True)
         self.thread.start()
-        import time
         t0 = time.monotonic()
         while not self.server.started:
             if time.monotonic() - t0 > start_timeout_s or not self.thread.is_alive():
@@ -144,18 +156,10 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
     websocket clients reach it through the API's `/viewer/`, where the credential and Origin are checked.
     `foxglove_port` (None: off) publishes the recording's topics live to Foxglove (read-only; on loopback
     unless `host` is beyond it and `allow_remote`)."""
-    from console.api.app import create_app
-    from console.api.auth import Auth, console_hosts
-    from console.loop.control import ControlLoop
-    from console.loop.watchdog import Watchdog
 
-    from .recording import Recorder, RecordingError, default_recording_path
 
     plant = None
     if live is not None:
-        from console.live.fleet import FleetError
-        from console.live.plant import MavlinkPlant
-        from console.live.wire import EndpointError
         try:
             scenario = live.apply(scenario)
             plant = MavlinkPlant(live, scenario)
@@ -187,7 +191,6 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
     fox = None
     try:
         if foxglove_port is not None:
-            from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
             fox_host = host if (allow_remote and not is_loopback(host)) else "127.0.0.1"
             try:
                 fox = FoxgloveLive(loop, foxglove_port, host=fox_host, config=config, allow_remote=allow_remote)
@@ -195,7 +198,6 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                 raise ServeError(str(e)) from None
             loop.taps.append(fox.sink)  # fed with what the recorder gets, from the loop's side, never blocking
         if viewer:
-            from console.viewer.scene import LiveScene, SceneError
             try:
                 scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir)
             except SceneError as e:
@@ -246,25 +248,20 @@ def close_services(svc: "Services") -> None:
 def uvicorn_config(app, host: str, port: int, **kw):
     """uvicorn with the console's connection limits: request headers within 10 s (slowloris), idle keep-alive
     connections closed after 5 s, at most 128 connections at once (503 beyond)."""
-    import uvicorn
 
-    from console.api.guard import GuardedH11Protocol
 
     return uvicorn.Config(app, host=host, port=port, http=GuardedH11Protocol, ws="websockets-sansio",
                           timeout_keep_alive=5, limit_concurrency=128, **kw)
 
 
 def serve(a) -> int:
-    import uvicorn
 
-    from engine import ScenarioError, load_scenario
 
     if not is_loopback(a.host) and not a.allow_remote:
         raise ServeError(f"--host {a.host} is beyond loopback: add --allow-remote to expose the console "
                          f"(reads then need the token too)")
     fleet = None
     if getattr(a, "live", None):
-        from console.live.fleet import FleetError, load_fleet
         try:
             fleet = load_fleet(a.live)
         except FleetError as e:

@@ -14,12 +14,12 @@ import pytest
 
 REPO = Path(__file__).resolve().parent.parent
 
-PATHS = ["engine"]
-"""The packages held clean (console joins when it is)."""
+#: The packages each tool holds clean.
+PATHS = {"ruff": ["engine", "console"], "mypy": ["engine"]}
 
 TOOLS = {
-    "ruff": ["ruff", "check", "--no-fix", *PATHS],
-    "mypy": ["mypy", *PATHS],
+    "ruff": ["ruff", "check", "--no-fix", *PATHS["ruff"]],
+    "mypy": ["mypy", *PATHS["mypy"]],
 }
 
 
@@ -29,4 +29,4 @@ def test_clean(tool):
         pytest.fail(f"{tool} is not installed in {sys.prefix}: pip install -e '.[test]' (or run ./dev test)")
     r = subprocess.run([sys.executable, "-m", *TOOLS[tool]], cwd=REPO, capture_output=True, text=True,
                        timeout=600)
-    assert r.returncode == 0, f"{tool} over {', '.join(PATHS)} is not clean:\n{r.stdout}{r.stderr}"
+    assert r.returncode == 0, f"{tool} over {', '.join(PATHS[tool])} is not clean:\n{r.stdout}{r.stderr}"

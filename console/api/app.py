@@ -40,11 +40,14 @@ from console.loop.commands import (
     SetTug,
     TakeCommand,
 )
+from console.recording.store import RecordingStore
+from console.viewer.proxy import viewer_router
 from engine import consequence_analysis, effectiveness_matrix
 
 from . import models as m
 from .auth import COOKIE, Auth
 from .guard import FrontDoor
+from .recordings import recordings_router
 
 __all__ = ["create_app"]
 
@@ -393,13 +396,10 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         return {"url": f"http://{host}/viewer/", "port": request.url.port, "internal_port": port}
 
     if scene is not None:
-        from console.viewer.proxy import viewer_router
         app.include_router(viewer_router(scene, auth))
 
     if recordings_dir is not None:
-        from console.recording.store import RecordingStore
 
-        from .recordings import recordings_router
 
         def active() -> set[str]:
             rec = getattr(loop, "recorder", None)

@@ -19,6 +19,7 @@ import hmac
 import ipaddress
 import re
 import secrets
+import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -53,7 +54,6 @@ def console_hosts(bind_host: str, extra: tuple[str, ...] = ()) -> set[str]:
     if ":" in b:
         hosts.add(f"[{b}]")
     if b in ("0.0.0.0", "::"):
-        import socket
         try:
             name = socket.gethostname()
             hosts.add(name)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import time
 
+from starlette.requests import HTTPConnection
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .auth import Auth
@@ -73,7 +74,6 @@ class FrontDoor:
         kind = scope["type"]
         if kind not in ("http", "websocket"):
             return await self.app(scope, receive, send)
-        from starlette.requests import HTTPConnection
 
         conn = HTTPConnection(scope)
         if not self.auth.host_ok(conn.headers.get("host")):

@@ -43,11 +43,16 @@ import argparse
 import copy
 import hashlib
 import json
+import logging
 import math
+import multiprocessing as mp
 import os
+import re
 import sys
+import threading
 import time
 import tomllib
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -55,7 +60,11 @@ from pathlib import Path
 import numpy as np
 
 from console import data_dir
+from console.machine import machine
+from engine import ScenarioError, Simulation, list_scenarios, parse_scenario
+from engine.batch import BatchSimulation, simulate_batch
 from engine.fields import FieldReader, read_toml_file
+from engine.metrics import RUN_METRICS, SuccessCriteria, empty_metrics
 
 __all__ = ["Campaign", "CampaignError", "load_campaign", "run_campaign", "run_chunk", "export_row", "read_results",
            "summarize", "add_campaign_parser", "run_campaign_command", "main", "PARAMETERS"]
@@ -304,7 +313,6 @@ class Campaign:
 
     @property
     def columns(self) -> list[str]:
-        from engine.metrics import RUN_METRICS
         seed = [] if "sensor.seed" in self.param_names else ["sensor.seed"]
         return ["run", *self.param_names, *seed, "status", "error", *RUN_METRICS]
 
@@ -332,13 +340,11 @@ class Campaign:
                       f"Run {i} of campaign {self.name}: " + ", ".join(f"{k} = {v}" for k, v in p.items()))
 
     def scenario(self, i: int, params: dict | None = None):
-        from engine import parse_scenario
         return parse_scenario(self.scenario_data(i, params), where=f"{Path(self.source).name} run {i}")
 
     # Identity -----------------------------------------------------------------------------------------------
     def fingerprint(self) -> str:
         """A hash of everything that decides the table (not the chunk size, nor the file's comments)."""
-        from engine.metrics import RUN_METRICS
         c = self.criteria
         doc = {"v": FORMAT_VERSION, "name": self.name, "base": self.base_data, "seed": self.seed,
                "grid": self.grid, "fixed": self.fixed, "random": [(n, list(map(list, [s[1], s[2]])) + [s[0]])
@@ -417,7 +423,6 @@ def _apply(base: dict, p: dict, layouts: dict, name: str, description: str) -> d
 
 
 def _builtin_or_file(base: str, rel_to: Path, where: str) -> tuple[dict, str]:
-    from engine import list_scenarios
     if base in list_scenarios():
         return tomllib.loads((resources.files("engine") / "scenarios" / f"{base}.toml").read_text()), base
     p = Path(base)
@@ -434,8 +439,6 @@ def _builtin_or_file(base: str, rel_to: Path, where: str) -> tuple[dict, str]:
 
 def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("."), text: str = "") -> Campaign:
     """A Campaign from parsed TOML (`where` names the source in errors; `rel_to` resolves a base file path)."""
-    from engine import ScenarioError, parse_scenario
-    from engine.metrics import SuccessCriteria
 
     r = _Reader(data, "", where)
     name = r.text("name")
@@ -592,8 +595,6 @@ def run_chunk(c: Campaign, runs, progress=None) -> tuple[list[dict], dict]:
     run's sake: a run whose scenario is invalid, whose goal is refused or that raises while stepping is a row
     with status "error" / "refused" and the message (a batch that raises is re-run one run at a time to find
     the run at fault). progress(fraction) is called as the batch steps (in this process only)."""
-    from engine.batch import simulate_batch
-    from engine.metrics import empty_metrics
 
     t0 = time.perf_counter()
     runs = [int(i) for i in runs]
@@ -629,9 +630,8 @@ def run_chunk(c: Campaign, runs, progress=None) -> tuple[list[dict], dict]:
 
 
 def _schema(c: Campaign):
-    import pyarrow as pa
+    import pyarrow as pa  # lazy: heavy, only this step needs it
 
-    from engine.metrics import RUN_METRICS
 
     types = {"float": pa.float64(), "int": pa.int64(), "str": pa.string()}
     fields = [pa.field("run", pa.int64())]
@@ -687,7 +687,7 @@ class Store:
         self.schema = _schema(c)
 
     def finished(self) -> set[int]:
-        import pyarrow.parquet as pq
+        import pyarrow.parquet as pq  # lazy: heavy, only this step needs it
         done: set[int] = set()
         for p in sorted(self.parts.glob("part-*.parquet")):
             try:
@@ -697,8 +697,8 @@ class Store:
         return done
 
     def write(self, rows: list[dict]) -> Path:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # lazy: heavy, only this step needs it
+        import pyarrow.parquet as pq  # lazy: heavy, only this step needs it
         runs = [r["run"] for r in rows]
         name = f"part-{min(runs):08d}-{max(runs):08d}-{len(runs)}.parquet"
         tmp = self.parts / f".{name}.{os.getpid()}.tmp"
@@ -711,9 +711,9 @@ class Store:
             f.write(f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {line}\n")
 
     def assemble(self):
-        import pyarrow as pa
-        import pyarrow.compute as pc
-        import pyarrow.parquet as pq
+        import pyarrow as pa  # lazy: heavy, only this step needs it
+        import pyarrow.compute as pc  # lazy: heavy, only this step needs it
+        import pyarrow.parquet as pq  # lazy: heavy, only this step needs it
         tables = [pq.read_table(p, schema=self.schema) for p in sorted(self.parts.glob("part-*.parquet"))]
         t = pa.concat_tables(tables) if tables else self.schema.empty_table()
         t = t.take(pc.sort_indices(t, sort_keys=[("run", "ascending")]))
@@ -727,7 +727,7 @@ class Store:
 
 def read_results(path: str | Path):
     """The results table of a campaign output directory (or a results.parquet), as a pyarrow Table."""
-    import pyarrow.parquet as pq
+    import pyarrow.parquet as pq  # lazy: heavy, only this step needs it
     p = Path(path)
     return pq.read_table(p / "results.parquet" if p.is_dir() else p)
 
@@ -771,7 +771,6 @@ class _Serial:
 
 def _watch_parent(parent: int) -> None:
     """In a pool worker: exit when the campaign process is gone (killed), instead of computing for nobody."""
-    import threading
 
     def watch():
         while True:
@@ -786,8 +785,6 @@ class _Pool:
     """--workers N: N local processes (spawned, so no state is inherited; they exit if this process dies)."""
 
     def __init__(self, n: int):
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
         self.ex = ProcessPoolExecutor(max_workers=n, mp_context=mp.get_context("spawn"), initializer=_watch_parent,
                                       initargs=(os.getpid(),))
 
@@ -795,7 +792,6 @@ class _Pool:
         return self.ex.submit(fn, *args)
 
     def results(self, handles):
-        from concurrent.futures import as_completed
         for f in as_completed(handles):
             e = f.exception()
             yield f, (None if e else f.result()), e
@@ -811,9 +807,8 @@ class _Dask:
     """--cluster ADDRESS (a running scheduler) or --cluster local (a LocalCluster of --workers processes)."""
 
     def __init__(self, address: str, workers: int):
-        import logging
 
-        from distributed import Client, LocalCluster
+        from distributed import Client, LocalCluster  # lazy: heavy, only this step needs it
         self.cluster = None
         try:
             if address == "local":
@@ -830,7 +825,7 @@ class _Dask:
         return self.client.submit(fn, *args, pure=False)
 
     def results(self, handles):
-        from distributed import as_completed
+        from distributed import as_completed  # lazy: heavy, only this step needs it
         for f in as_completed(handles):
             try:
                 yield f, f.result(), None
@@ -870,7 +865,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, cl
               f"of up to {size} on {'cluster ' + cluster if cluster else f'{nw} local worker(s)'}")
     bar = None
     if progress:
-        from tqdm import tqdm
+        from tqdm import tqdm  # lazy: heavy, only this step needs it
         bar = tqdm(total=c.n_runs, initial=len(done), unit="run", desc=f"campaign {c.name}", file=sys.stderr,
                    dynamic_ncols=True, mininterval=0.5, smoothing=0.1, disable=None,
                    bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} runs [{elapsed}<{remaining}, {rate_fmt}]")
@@ -894,7 +889,6 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, cl
             for h, out_, err in ex.results(list(handles)):
                 ch = handles[h]
                 if err is not None:  # the whole task failed (a worker died): its runs are errors
-                    from engine.metrics import empty_metrics
                     rows = [_row(c, i, c.params(i), dict(status="error", error=f"task failed: "
                                                           f"{type(err).__name__}: {err}", **empty_metrics()))
                             for i in ch]
@@ -1063,9 +1057,9 @@ def _over(names: list[str]) -> str:
 def make_plots(table, c: Campaign, out: Path) -> list[Path]:
     """polar_success.png (success over current heading and speed, if both vary), polar_success_by_<param>.png
     (one polar chart per value of the fault / layout), tracking_error.png (distributions). Agg backend."""
-    import matplotlib
+    import matplotlib  # lazy: heavy, only this step needs it
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: heavy, only this step needs it
 
     d = table.to_pydict()
     ok = np.array(d["success"], dtype=bool)
@@ -1161,7 +1155,6 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
 
 
 def _key(k: str) -> str:
-    import re
     return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
 
 
@@ -1243,9 +1236,6 @@ def _builtin_campaign(name: str) -> Path:
 
 def run_bench(quick: bool = False, out=print) -> dict:
     """Batched vs single-run throughput, and scaling with Dask workers, measured side by side in one run."""
-    from console.machine import machine
-    from engine import Simulation
-    from engine.batch import BatchSimulation
 
     n_batch = 200 if quick else 1000
     n_single = 3 if quick else 10
@@ -1269,9 +1259,8 @@ def run_bench(quick: bool = False, out=print) -> dict:
     res = {"machine": machine(), "runs_batched": len(scs), "single_s_per_run": single, "single_runs_timed": n_single,
            "batch_wall_s": batch, "batch_runs_per_s": len(scs) / batch, "speedup": ratio}
     # Scaling on a real local Dask cluster: the same chunks with 1 and 2 workers.
-    import logging
 
-    from distributed import Client, LocalCluster
+    from distributed import Client, LocalCluster  # lazy: heavy, only this step needs it
     n_chunks, size = (4, 50) if quick else (4, 250)
     chunks = _chunks(list(range(n_chunks * size)), size)
     scal = {}
@@ -1325,7 +1314,6 @@ def add_campaign_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_campaign_command(a) -> int:
     """The `campaign` command: 0 done, 2 bad input (one line on stderr), 130 interrupted."""
-    from engine import ScenarioError
 
     def fail(msg: str) -> int:
         print(f"tugswarm: error: {msg}", file=sys.stderr)

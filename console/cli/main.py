@@ -30,7 +30,7 @@ def _finite_positive(name):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from engine import ALLOCATORS, list_scenarios
+    from engine import ALLOCATORS, list_scenarios  # lazy: a command loads only what it needs
 
     p = argparse.ArgumentParser(
         prog="tugswarm",
@@ -122,13 +122,13 @@ def _parser() -> argparse.ArgumentParser:
     ra.add_argument("--layout", metavar="FILE", help="a scenario (name or TOML file) whose tug layout to use")
     ra.add_argument("--json", action="store_true")
 
-    from console.campaign.campaign import add_campaign_parser
+    from console.campaign.campaign import add_campaign_parser  # lazy: a command loads only what it needs
     add_campaign_parser(sub)
-    from console.tugsim.sim import add_tugsim_parser
+    from console.tugsim.sim import add_tugsim_parser  # lazy: a command loads only what it needs
     add_tugsim_parser(sub)
-    from .place import add_place_parser
+    from .place import add_place_parser  # lazy: a command loads only what it needs
     add_place_parser(sub)
-    from console.client.ctl import add_parser as add_ctl_parser
+    from console.client.ctl import add_parser as add_ctl_parser  # lazy: a command loads only what it needs
     add_ctl_parser(sub)
 
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
@@ -142,8 +142,9 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _simulate(a) -> int:
+    # lazy: a command loads only what it needs
     from console.recording import Recorder, RecordingError, default_recording_path, open_output
-    from engine import ScenarioError, Simulation, Unreachable, load_scenario
+    from engine import ScenarioError, Simulation, Unreachable, load_scenario  # lazy: a command loads only what it needs
 
     try:
         sc = load_scenario(a.scenario)
@@ -173,7 +174,7 @@ def _simulate(a) -> int:
 
     bar = None
     if not a.quiet:
-        from tqdm import tqdm
+        from tqdm import tqdm  # lazy: a command loads only what it needs
         bar = tqdm(total=sim.steps + 1, unit="tick", desc=f"simulate {sc.name}", file=sys.stderr,
                    dynamic_ncols=True, mininterval=0.2, disable=None)
     n_events = 0
@@ -259,7 +260,7 @@ def _bench(a) -> int:
 
 
 def _recover(a) -> int:
-    from console.recording import RecordingError, recover
+    from console.recording import RecordingError, recover  # lazy: a command loads only what it needs
     src = Path(a.file)
     dst = Path(a.out) if a.out else src.with_name(src.stem + "-recovered.mcap")
     try:
@@ -275,17 +276,17 @@ def _recover(a) -> int:
 
 
 def _tugsim(a) -> int:
-    from console.tugsim.sim import run_tugsim
+    from console.tugsim.sim import run_tugsim  # lazy: a command loads only what it needs
     return run_tugsim(a)
 
 
 def _ctl(a) -> int:
-    from console.client.ctl import run
+    from console.client.ctl import run  # lazy: a command loads only what it needs
     return run(a)
 
 
 def _place(a) -> int:
-    from .place import PlaceError, run_place
+    from .place import PlaceError, run_place  # lazy: a command loads only what it needs
     try:
         return run_place(a)
     except PlaceError as e:
@@ -293,17 +294,16 @@ def _place(a) -> int:
 
 
 def _campaign(a) -> int:
-    from console.campaign.campaign import run_campaign_command
+    from console.campaign.campaign import run_campaign_command  # lazy: a command loads only what it needs
     return run_campaign_command(a)
 
 
 def _replay(a) -> int:
-    import time as _time
+    import time as _time  # lazy: a command loads only what it needs
 
-    from console.recording import RecordingError
-    from console.server import is_loopback
-    from console.viewer.replay import serve_replay
-    from console.viewer.scene import SceneError
+    from console.recording import RecordingError  # lazy: a command loads only what it needs
+    from console.server import is_loopback  # lazy: a command loads only what it needs
+    from console.viewer.scene import SceneError, serve_replay  # lazy: a command loads only what it needs
     if not is_loopback(a.host):
         raise CliError(f"--host {a.host}: replay binds to loopback only")
     try:
@@ -327,8 +327,8 @@ def _replay(a) -> int:
 
 
 def _report(a) -> int:
-    from console.recording import RecordingError
-    from console.recording.report import write_report
+    from console.recording import RecordingError  # lazy: a command loads only what it needs
+    from console.recording.report import write_report  # lazy: a command loads only what it needs
     try:
         s = write_report(a.file, a.out)
     except RecordingError as e:
@@ -343,9 +343,9 @@ def _report(a) -> int:
 
 
 def _reallocate(a) -> int:
-    from console.recording import RecordingError
-    from console.recording.reallocate import reallocate
-    from engine import AllocationError, ScenarioError
+    from console.recording import RecordingError  # lazy: a command loads only what it needs
+    from console.recording.reallocate import reallocate  # lazy: a command loads only what it needs
+    from engine import AllocationError, ScenarioError  # lazy: a command loads only what it needs
     try:
         res = reallocate(a.file, a.allocator, a.layout)
     except (RecordingError, ScenarioError, AllocationError) as e:
@@ -365,7 +365,7 @@ def _reallocate(a) -> int:
 
 
 def _serve(a) -> int:
-    from console.server import ServeError, serve
+    from console.server import ServeError, serve  # lazy: a command loads only what it needs
     if not 1.0 <= a.rate <= 200.0:
         raise CliError(f"--rate must be between 1 and 200 Hz, got {a.rate:g}")
     for name in ("api_port", "viewer_port"):

@@ -4,10 +4,29 @@ from __future__ import annotations
 
 import json
 import math
+import math as _m
 import sys
 import tomllib
 from importlib import resources
 from pathlib import Path
+
+import numpy as np
+
+from console.campaign.campaign import toml_dumps
+from engine import ScenarioError, list_scenarios, load_scenario
+from engine.controller import feedforward_wrench
+from engine.placement import (
+    PlacementError,
+    default_length,
+    demand_factor,
+    design_wrenches,
+    inradius,
+    layout_quality,
+    min_tugs,
+    place,
+)
+from engine.sim import build_autopilot
+from engine.trajectory import Trajectory, synchronized_axes
 
 __all__ = ["add_place_parser", "run_place", "design_set"]
 
@@ -17,7 +36,6 @@ class PlaceError(Exception):
 
 
 def add_place_parser(sub) -> None:
-    from engine import list_scenarios
     p = sub.add_parser(
         "place", help="design a tug layout (where each tug pushes) for a scenario's hull",
         description="Design where N tugs push on the scenario's hull: maximise the capability (the largest wrench "
@@ -49,12 +67,7 @@ def add_place_parser(sub) -> None:
 def design_set(sc, current: float | None = None):
     """The design wrenches of a scenario: the feedforward wrench of its mission (the unslowed trapezoid with the
     drag bound, or the regulator's demand at the start) plus the steady current and wind at every heading."""
-    import numpy as np
 
-    from engine.controller import feedforward_wrench
-    from engine.placement import design_wrenches
-    from engine.sim import build_autopilot
-    from engine.trajectory import Trajectory, synchronized_axes
 
     m, c = sc.mission, sc.controller
     if m.mode == "track":
@@ -72,7 +85,6 @@ def design_set(sc, current: float | None = None):
 
 
 def _scenario_data(name: str) -> dict:
-    from engine import list_scenarios
     if name in list_scenarios():
         return tomllib.loads((resources.files("engine") / "scenarios" / f"{name}.toml").read_text())
     return tomllib.loads(Path(name).read_text())
@@ -92,18 +104,7 @@ def _quality_line(label: str, q, value: float, objective: str, tolerate: int) ->
 
 
 def run_place(a) -> int:
-    import numpy as np
 
-    from engine import ScenarioError, load_scenario
-    from engine.placement import (
-        PlacementError,
-        default_length,
-        demand_factor,
-        inradius,
-        layout_quality,
-        min_tugs,
-        place,
-    )
 
     try:
         sc = load_scenario(a.scenario)
@@ -144,7 +145,7 @@ def run_place(a) -> int:
 
     bar = None
     if not a.json:
-        from tqdm import tqdm
+        from tqdm import tqdm  # lazy: only with a progress bar
         bar = tqdm(total=1, unit="start", desc=f"place {N} tugs", file=sys.stderr, dynamic_ncols=True,
                    mininterval=0.2, disable=None, leave=False)
 
@@ -201,10 +202,7 @@ def run_place(a) -> int:
 
 
 def _write(a, sc, pl, N: int) -> str:
-    import math as _m
 
-    from console.campaign.campaign import toml_dumps
-    from engine import ScenarioError, load_scenario
     data = _scenario_data(a.scenario)
     data["name"] = f"{sc.name}-placed-{N}" + (f"-tolerate{a.tolerate}" if a.tolerate else "")
     data["description"] = (f"{sc.description} -- layout designed by tugswarm place ({a.objective}, {N} tugs"

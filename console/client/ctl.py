@@ -21,7 +21,7 @@ import math
 import sys
 import time
 
-from .client import DEFAULT_URL, Console, ConsoleError
+from .client import DEFAULT_URL, Console, ConsoleError, OnStation
 
 __all__ = ["add_parser", "run", "main", "status_line", "EXIT"]
 
@@ -188,7 +188,6 @@ def _watch(c: Console, a) -> int:
 
 
 def _goal(c: Console, a) -> int:
-    from .client import OnStation
     plan = c.goal(a.x, a.y, a.psi_deg, regulate=a.regulate)
     how = "regulating" if plan.regulate else f"plan {plan.duration_s:.1f} s" + (
         f" (slowed for capability: scale {plan.scale:.3g})" if plan.slowed and plan.scale is not None else "")

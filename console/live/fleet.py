@@ -77,8 +77,10 @@ from pathlib import Path
 
 import numpy as np
 
+from engine import Layout, force_closure
 from engine.fields import FieldReader, read_toml_file
 
+from .. import data_dir
 from .signing import SigningError, load_key
 from .wire import EndpointError, is_loopback, mavlink, mirror_url, parse_url
 
@@ -228,7 +230,6 @@ class Fleet:
 
     def layout(self, hull):
         """The tug layout (contacts resolved on `hull`); FleetError if it has no force closure."""
-        from engine import Layout, force_closure
 
         pts, al = [], []
         for t in self.tugs:
@@ -550,7 +551,6 @@ def load_fleet(path: str | Path) -> Fleet:
     installed with pip)."""
     p = Path(path)
     if not p.is_file() and p.parent == Path(".") and p.suffix in ("", ".toml"):
-        from .. import data_dir
         example = data_dir("fleets") / (p.name if p.suffix else p.name + ".toml")
         if example.is_file():
             p = example

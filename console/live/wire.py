@@ -650,7 +650,7 @@ class SerialEndpoint(_StreamEndpoint):
             ser.open()
         except serial.SerialException as e:
             raise OSError(getattr(e, "errno", None) or 0, _serial_reason(e)) from None
-        import termios
+        import termios  # lazy: POSIX ttys only
 
         attrs = termios.tcgetattr(ser.fd)       # VMIN 1: an empty read means hang-up, not "no data yet"
         attrs[6][termios.VMIN], attrs[6][termios.VTIME] = 1, 0
@@ -680,7 +680,7 @@ class PtyEndpoint(_StreamEndpoint):
     auto_reopen = False
 
     def _open_device(self) -> None:
-        import tty
+        import tty  # lazy: POSIX ttys only
 
         m, sl = os.openpty()
         try:
@@ -748,7 +748,6 @@ class Waker:
     """A socket pair that wakes a selector loop from another thread (register `.r` with data None)."""
 
     def __init__(self) -> None:
-        import socket
 
         self.r, self._w = socket.socketpair()
         self.r.setblocking(False)

@@ -59,7 +59,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
-from .plant import Plant, SimPlant
+from .plant import Plant, SimPlant, sim_identities
 
 __all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S"]
 
@@ -109,7 +109,6 @@ def _ids_text(tugs) -> str:
 
 def _identities(plant, n: int) -> list[tuple[int, str]]:
     """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
-    from .plant import sim_identities
     fn = getattr(plant, "tug_identities", None)
     ids = list(fn(n)) if fn is not None else []
     if len(ids) != n or len({int(i) for i, _ in ids}) != n:

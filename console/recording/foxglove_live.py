@@ -208,7 +208,7 @@ class FoxgloveLive:
         return f"ws://{h}:{self.port}"
 
     def start(self) -> "FoxgloveLive":
-        import foxglove
+        import foxglove  # lazy: only with serve --foxglove
 
         self._ctx = foxglove.Context()
         ch = {}

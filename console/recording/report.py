@@ -77,10 +77,10 @@ def _lines(ax, t, series, labels, styles=None):
 
 def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     """Write the PNG figures and summary.json / summary.md of a recording; returns the summary."""
-    import matplotlib
+    import matplotlib  # lazy: matplotlib is slow to import
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: matplotlib is slow to import
 
     rec = Recording.open(path)
     a = rec.control_arrays()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat as _st
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,7 +62,6 @@ class RecordingStore:
             st = os.lstat(p)
         except FileNotFoundError:
             raise NotFound(f"no recording named {name}") from None
-        import stat as _st
         if _st.S_ISLNK(st.st_mode) or not _st.S_ISREG(st.st_mode):
             raise BadName(f"{name} is not a regular file in the recordings folder")
         if p.resolve().parent != root:

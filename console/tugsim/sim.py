@@ -44,6 +44,7 @@ import math
 import queue
 import random
 import selectors
+import signal
 import sys
 import threading
 import time
@@ -51,6 +52,12 @@ from concurrent.futures import Future
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
+
+from console.live.fleet import FleetError, load_fleet
+from console.live.signing import Signing
+from console.live.wire import EndpointError, Waker, make_endpoint
+from console.live.wire import mavlink as M
+from engine import PoseSensor, ScenarioError, VelocityEstimator, load_scenario
 
 __all__ = ["TugSim", "add_tugsim_parser", "run_tugsim", "main"]
 
@@ -61,7 +68,6 @@ ROVER_MANUAL, ROVER_HOLD = 0, 4
 
 class _SimTug:
     def __init__(self, spec, ep, key, M, gcs_sysid):
-        from console.live.signing import Signing
         self.spec = spec
         self.ep = ep
         self.key = key
@@ -127,9 +133,6 @@ class TugSim:
     def __init__(self, fleet, scenario, *, physics_hz: float = 100.0, seed: int = 0, control=None,
                  start_pose=None, quiet: bool = True, schedule=(), drop: float = 0.0, latency_ms: float = 0.0,
                  refuse_arm=()) -> None:
-        from console.live.wire import Waker, make_endpoint
-        from console.live.wire import mavlink as M
-        from engine import PoseSensor, VelocityEstimator
 
         self.M = M
         self.fleet = fleet
@@ -171,7 +174,6 @@ class TugSim:
         self.tracker_tx = M.MAVLink(None, tr.system_id or 200, tr.component_id)
         self.tracker_signing = None
         if key is not None:
-            from console.live.signing import Signing
             self.tracker_signing = Signing(key, 0)
             self.tracker_signing.attach(self.tracker_tx)
         self.tracker_period = 1.0 / tr.rate_hz
@@ -618,7 +620,7 @@ class _Handler(BaseHTTPRequestHandler):
         try:
             d = json.loads(self.rfile.read(n))
         except ValueError:
-            raise _Bad("the body must be JSON")
+            raise _Bad("the body must be JSON") from None
         if not isinstance(d, dict):
             raise _Bad("the body must be a JSON object")
         return d
@@ -644,7 +646,7 @@ class _Handler(BaseHTTPRequestHandler):
                 try:
                     sid = int(parts[1])
                 except ValueError:
-                    raise _Bad(f"tug system id must be a number, got {parts[1]!r}")
+                    raise _Bad(f"tug system id must be a number, got {parts[1]!r}") from None
                 if sid not in sim.by_sysid:
                     return self._reply(404, {"error": f"no tug with system id {sid}"})
                 if parts[2] == "refuse_arm":
@@ -765,8 +767,6 @@ class TugsimError(Exception):
 
 
 def build_tugsim(a) -> TugSim:
-    from console.live.fleet import FleetError, load_fleet
-    from engine import ScenarioError, load_scenario
 
     try:
         fleet = load_fleet(a.fleet)
@@ -815,9 +815,7 @@ def build_tugsim(a) -> TugSim:
 
 def run_tugsim(a) -> int:
     """The `tugswarm tugsim` command. Errors: one line on stderr, exit status 2."""
-    import signal
 
-    from console.live.wire import EndpointError
     try:
         sim = build_tugsim(a)
         sim.open()

@@ -83,7 +83,7 @@ class ReplaySource:
         # end_s spans every topic; the last /control message bounds the timeline.
         lo = max(self.start_s, self.end_s - 2.0)
         last = None
-        for t, m in self.rec.messages(TOPIC_CONTROL, lo, None):
+        for t, _m in self.rec.messages(TOPIC_CONTROL, lo, None):
             last = t
         if last is not None:
             self.end_s = float(last)
@@ -297,39 +297,3 @@ class Replayer:
             self.folder.remove()
         except Exception:
             pass
-
-
-def serve_replay(path: str, host: str = "127.0.0.1", port: int = 8080):
-    """A standalone viewer replaying `path`: returns (server, view, replayer); the caller blocks and stops."""
-    import contextlib
-    import io
-
-    import viser
-
-    from .scene import SceneError, SceneView
-
-    src = ReplaySource(path)
-    with contextlib.redirect_stdout(io.StringIO()):
-        server = viser.ViserServer(host=host, port=port, label="Tugswarm replay", verbose=False)
-    if port != 0 and server.get_port() != port:
-        actual = server.get_port()
-        server.stop()
-        raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual})")
-    a = src.rec.control_arrays() if (src.end_s - src.start_s) < 1200 else None
-    if a is not None and a["t"].size:
-        lo, hi = a["pose"][:, :2].min(axis=0) - 5, a["pose"][:, :2].max(axis=0) + 5
-        extent = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-    else:
-        p = np.array(src.state_at(src.start_s).pose[:2])
-        extent = (p[0] - 50, p[0] + 50, p[1] - 50, p[1] + 50)
-    p0 = src.state_at(src.start_s).pose
-    try:
-        server.initial_camera.position = (float(p0[0]) + 0.3, float(p0[1]) - 1.3, 2.4)
-        server.initial_camera.look_at = (float(p0[0]) + 0.3, float(p0[1]), 0.0)
-    except Exception:
-        pass
-    ws = src.config.get("workspace")
-    view = SceneView(server, hull_vertices=src.config.get("hull", {}).get("polygon"), extent=extent,
-                     workspace=tuple(ws) if ws else None, interactive=False)
-    rp = Replayer(src, view).start()
-    return server, view, rp

@@ -45,6 +45,7 @@ import queue
 import secrets
 import threading
 import time
+import traceback
 from collections import OrderedDict, deque
 from concurrent.futures import Future
 from dataclasses import dataclass, fields
@@ -53,9 +54,18 @@ from typing import Any, Callable
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
+import viser
+
+from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, SetGoal, SetTug
+from console.recording.store import RecordingStore
+from engine.grasp import AttainableSet, consequence_analysis
+from engine.hull import effectiveness_matrix
+from engine.trajectory import synchronized_axes
+
+from .replay import Replayer, ReplaySource
 
 __all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "yaw_quat", "quat_yaw",
-           "planned_path", "REPLAY_REFUSAL"]
+           "planned_path", "REPLAY_REFUSAL", "start_viser", "serve_replay"]
 
 #: Why a replaying client's commands (other than E-STOP) are refused.
 REPLAY_REFUSAL = "replaying: press 'Back to live' before commanding"
@@ -113,7 +123,6 @@ def planned_path(plan: dict | None, n: int = 200) -> np.ndarray | None:
     so it is safe from any thread and never reads the autopilot."""
     if not plan or plan.get("regulate") or "start" not in plan or "velocity" not in plan:
         return None
-    from engine.trajectory import synchronized_axes
 
     axes = synchronized_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"])
     T = max(ax.tf for ax in axes)
@@ -320,7 +329,7 @@ class SceneView:
             z = np.zeros(2)
             x_scale = {"x": {"time": False, "auto": True}}
             self.charts = {}
-            for key, title, unit in (("Fx", "Fx (N): commanded vs allocated", "N"),
+            for key, title, _unit in (("Fx", "Fx (N): commanded vs allocated", "N"),
                                      ("Fy", "Fy (N): commanded vs allocated", "N"),
                                      ("Mz", "Mz (N m): commanded vs allocated", "N m")):
                 self.charts[key] = gui.add_uplot(
@@ -521,8 +530,6 @@ class SceneView:
         return self._cap
 
     def _compute_capability(self, tugs, key) -> _CapInfo:
-        from engine.grasp import AttainableSet, consequence_analysis
-        from engine.hull import effectiveness_matrix
 
         if not tugs:
             return _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
@@ -872,7 +879,6 @@ class ClientView:
         # Escape anywhere in the viewer page (outside text inputs: viser's hotkeys skip those) latches the e-stop.
         self.estop_key = gui.add_command("E-STOP", description="Latch the e-stop", hotkey="escape")
 
-        from console.loop.commands import EStop, EStopReset, Hold, SetGains, SetTug
 
         async def on_go(ev):
             self.submit_goal(float(self.gx.value), float(self.gy.value), math.radians(float(self.gpsi.value)),
@@ -989,7 +995,6 @@ class ClientView:
     def _submit(self, cmd, kind: str, key: str | None, what: str) -> Future:
         """Enqueue a command; its result comes back through the scene's results queue (never blocks).
         Watchers command nothing; a replaying client only its E-STOP (the e-stop always wins)."""
-        from console.loop.commands import EStop, Refused
 
         if not self.authorized or self.closed:
             return self._resolved(key, what, exc=Refused(403, "this viewer is watching only: sign in to command"))
@@ -1010,12 +1015,10 @@ class ClientView:
 
     def estop(self) -> Future:
         """Latch the live loop's e-stop (also while this client replays a recording)."""
-        from console.loop.commands import EStop
 
         return self._submit(self._cmd(EStop), "estop", None, "E-stop")
 
     def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False) -> Future:
-        from console.loop.commands import SetGoal
 
         return self._submit(self._cmd(SetGoal, x=x, y=y, psi=psi, regulate=regulate), "goal", "goal",
                             f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
@@ -1064,7 +1067,6 @@ class ClientView:
         """A tug gizmo was released at `position` (barge frame): snap it to the hull along its ray and ask for
         that contact with the inward-normal push direction; a yaw-ring turn (wxyz) asks for that push direction.
         Returns the command's Future; the gizmo follows the loop's answer (snaps back on refusal)."""
-        from console.loop.commands import Refused, SetTug
 
         key = f"tug:{tug_id}"
         self.view.hold(key)
@@ -1156,7 +1158,6 @@ class ClientView:
         """Show a recording in this client's view through the same drawing code; the live loop keeps running
         and the other clients stay live. 'Back to live' (or `end_replay`) returns. Only E-STOP is honoured
         meanwhile."""
-        from .replay import Replayer, ReplaySource
 
         src = source if source is not None else ReplaySource(path)
         with self.lock:
@@ -1192,6 +1193,42 @@ class ClientView:
             rp.stop()
 
 
+def start_viser(host: str, port: int, label: str, pose) -> "viser.ViserServer":
+    """The one viser start-up (live scene and standalone replay): no banner (the console prints the URL itself),
+    a busy port is an error (viser would silently move to another), the first camera looks at `pose`."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    actual = server.get_port()
+    if port != 0 and actual != port:
+        server.stop()
+        raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
+                         f"free it or choose another viewer port")
+    try:
+        server.initial_camera.position = (float(pose[0]) + 0.3, float(pose[1]) - 1.3, 2.4)
+        server.initial_camera.look_at = (float(pose[0]) + 0.3, float(pose[1]), 0.0)
+    except Exception:  # a viser without initial_camera: keep the client's default
+        pass
+    return server
+
+
+def serve_replay(path: str, host: str = "127.0.0.1", port: int = 8080):
+    """A standalone viewer replaying `path`: returns (server, view, replayer); the caller blocks and stops."""
+    src = ReplaySource(path)
+    server = start_viser(host, port, "Tugswarm replay", src.state_at(src.start_s).pose)
+    a = src.rec.control_arrays() if (src.end_s - src.start_s) < 1200 else None
+    if a is not None and a["t"].size:
+        lo, hi = a["pose"][:, :2].min(axis=0) - 5, a["pose"][:, :2].max(axis=0) + 5
+        extent = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+    else:
+        p = np.array(src.state_at(src.start_s).pose[:2])
+        extent = (p[0] - 50, p[0] + 50, p[1] - 50, p[1] + 50)
+    ws = src.config.get("workspace")
+    view = SceneView(server, hull_vertices=src.config.get("hull", {}).get("polygon"), extent=extent,
+                     workspace=tuple(ws) if ws else None, interactive=False)
+    rp = Replayer(src, view).start()
+    return server, view, rp
+
+
 class LiveScene:
     """The live console view of a ControlLoop: one ClientView per connected viewer client. Construct (binds
     viser to `host`:`port`, 0 = any free port; keep it on loopback behind `console.viewer_proxy`), `start()`
@@ -1200,7 +1237,6 @@ class LiveScene:
     def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
                  label: str = "Tugswarm", follow: bool = True, recordings_dir=None,
                  ticket_ttl_s: float = 10.0) -> None:
-        import viser
 
         self.loop = loop
         self.rate_hz = float(rate_hz)
@@ -1220,26 +1256,14 @@ class LiveScene:
         self._gone: set[int] = set()             # clients that left while their view was being built
         self.rec_store = None
         if recordings_dir is not None:
-            from console.recording.store import RecordingStore
             self.rec_store = RecordingStore(recordings_dir)
         sc = loop.scenario
         snap = loop.snapshot
         self.extent = self._extent(sc, snap)
-        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: the console prints the URL itself
-            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
-        actual = server.get_port()
-        if port != 0 and actual != port:
-            server.stop()
-            raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
-                             f"free it or choose another viewer port")
+        server = start_viser(host, port, label, snap.pose)
         self.server = server
-        self.port = actual
+        self.port = server.get_port()
         try:
-            try:
-                server.initial_camera.position = (float(snap.pose[0]) + 0.3, float(snap.pose[1]) - 1.3, 2.4)
-                server.initial_camera.look_at = (float(snap.pose[0]) + 0.3, float(snap.pose[1]), 0.0)
-            except Exception:  # a viser without initial_camera: keep the client's default
-                pass
             # Plain `def`: viser runs them in its thread pool, so building a view never blocks its event loop.
             server.on_client_connect(self._on_connect)
             server.on_client_disconnect(self._on_disconnect)
@@ -1330,7 +1354,6 @@ class LiveScene:
         """Replay a recording in the viewer clients of `station` (every client when None); the others stay
         live. Opens the file first (a bad one raises before any view changes). Returns what is replayed and
         the client ids showing it."""
-        from .replay import ReplaySource
 
         src = ReplaySource(path)
         targets = [v for v in self.views() if station is None or v.station == station]
@@ -1356,7 +1379,6 @@ class LiveScene:
 
     # The update thread --------------------------------------------------------------------------------------
     def _drain_results(self) -> None:
-        from console.loop.commands import Refused
 
         while True:
             try:
@@ -1413,7 +1435,6 @@ class LiveScene:
                     last_seq, last_n = seq, n
                     self.update_once()
             except Exception as e:  # the view must not die on one bad state
-                import traceback
                 traceback.print_exc()
                 self.notices.append(("scene update error", f"{type(e).__name__}: {e}"))
             nxt += period

@@ -8,7 +8,8 @@ from serverutil import wait_until
 from viserclient import ViserTestClient
 
 from console.recording import Recorder
-from console.viewer.replay import ReplaySource, serve_replay
+from console.viewer.replay import ReplaySource
+from console.viewer.scene import serve_replay
 from engine import Simulation, load_scenario
 
 
