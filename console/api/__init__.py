@@ -1,11 +1,12 @@
 """The REST API and its front door.
 
-    app.py         create_app: the FastAPI application (routes per resource, response_model on each)
+    app.py         create_app: the FastAPI application (exception handlers, routers, the dashboard, FrontDoor)
+    deps.py        what routes depend on: the caller's station, reads' credential, running a command
+    routes/        one router per resource (state, mission, tugs, session, recordings), response_model on each
     models.py      request and response models: the OpenAPI schema and console.client's field names
     auth.py        credentials (Bearer token, session cookie), stations, Host and Origin checks
     guard.py       FrontDoor: limits before any work (Host, credential before body, body size, command rate,
                    streams, websocket connections, header deadline)
-    recordings.py  the /api/recordings routes
 
 May import the loop's commands and snapshots and the viewer's front door (console.viewer.proxy); never the
 scene itself, the live link or the server wiring (tests/test_imports.py).

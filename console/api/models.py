@@ -25,7 +25,7 @@ Units: m, rad (degrees where a name says _deg), s, N, N m.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -208,3 +208,47 @@ ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
     ("get", "/api/recordings"): (RecordingInfo, True),
     ("get", "/api/session"): (SessionInfo, False),
 }
+
+
+# Requests -------------------------------------------------------------------------------------------------
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+# Angles in degrees: bounded so a huge number cannot become a meaningless heading (ten turns either way).
+Degrees = Annotated[float, Field(allow_inf_nan=False, ge=-3600.0, le=3600.0)]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True)  # no "1.5" or true for a number: the schema is the contract
+
+
+class GoalIn(_Strict):
+    x: Finite = Field(description="m, world frame")
+    y: Finite = Field(description="m, world frame")
+    psi_deg: Degrees = Field(0.0, description="heading, degrees")
+    regulate: bool = Field(False, description="regulate at the goal (Section VI) instead of planning a trapezoid")
+
+
+class TugIn(_Strict):
+    theta_deg: Degrees | None = Field(None, description="contact on the hull boundary at this angle from the centroid")
+    x: Finite | None = Field(None, description="contact x, m, body frame (instead of theta_deg)")
+    y: Finite | None = Field(None, description="contact y, m, body frame")
+    alpha_deg: Degrees | None = Field(None, description="push direction, degrees (default: inward normal)")
+    u_max: Annotated[float, Field(gt=0, le=1e7, allow_inf_nan=False)] = Field(..., description="N")
+    force: bool = Field(False, description="accept a layout without force closure (the alarm stays up)")
+
+
+class TugPatch(_Strict):
+    theta_deg: Degrees | None = None
+    x: Finite | None = None
+    y: Finite | None = None
+    alpha_deg: Degrees | None = None
+    u_max: Annotated[float, Field(gt=0, le=1e7, allow_inf_nan=False)] | None = None
+    enabled: bool | None = None
+    force: bool = False
+
+
+class GainsIn(_Strict):
+    kp: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
+    kr: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
+    gamma: Annotated[list[Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]],
+                     Field(min_length=3, max_length=3)] | None = None

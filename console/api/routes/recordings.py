@@ -10,7 +10,7 @@ from fastapi.responses import FileResponse
 
 from console.recording.store import BadName, NotFound, RecordingStore
 
-from .models import RecordingInfo
+from ..models import RecordingInfo
 
 __all__ = ["recordings_router"]
 

@@ -1,0 +1,90 @@
+"""What every route depends on: who is asking (station, credential), and running a command through the loop.
+
+One `ApiDeps` per application, built by `create_app` and handed to each router factory in `routes/`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from concurrent.futures import Future as ConcurrentFuture
+from dataclasses import dataclass
+from typing import Any
+
+from fastapi import Depends, Request
+from fastapi.responses import JSONResponse
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from console.loop.commands import EStop, Refused
+
+from .auth import Auth
+
+__all__ = ["ApiDeps", "Unauthorized", "error", "bearer"]
+
+#: Declared for the OpenAPI's security scheme; `Auth` does the checking.
+bearer = HTTPBearer(auto_error=False)
+
+
+class Unauthorized(Exception):
+    """401 with `WWW-Authenticate: Bearer` (the app's exception handler)."""
+
+
+def error(status: int, reason: str, **extra) -> JSONResponse:
+    """Every error is a JSON body `{"error": reason, ...}`."""
+    return JSONResponse({"error": reason, **extra}, status_code=status)
+
+
+@dataclass
+class ApiDeps:
+    loop: Any
+    auth: Auth
+    require_token_for_reads: bool = False
+    watchdog: Any = None
+    command_timeout_s: float = 2.0
+    slow_command_timeout_s: float = 10.0
+
+    def station(self, request: Request) -> str:
+        st = self.auth.station_of(request)
+        if st is None:
+            raise Unauthorized(self.auth.credential_problem(request) or "not signed in")
+        return st
+
+    async def need_token(self, request: Request,
+                         cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> str:
+        """The caller's station; 401 without a credential (async: no threadpool hop)."""
+        return self.station(request)
+
+    async def read_token(self, request: Request,
+                         cred: HTTPAuthorizationCredentials | None = Depends(bearer)) -> None:
+        """Reads need the credential only when the console is served beyond loopback."""
+        if self.require_token_for_reads:
+            self.station(request)
+
+    async def run(self, cmd) -> Any:
+        """Submit `cmd` to the loop and await its answer (given after the snapshot showing its effect). A stalled
+        loop refuses everything but the e-stop, which the watchdog's fail-safe honours anyway."""
+        if self.watchdog is not None and not isinstance(cmd, EStop):
+            ws = self.watchdog.status()
+            if not ws.ok:
+                raise Refused(503, ws.reason or "control loop stalled")
+        fut = self.loop.submit(cmd)
+        try:
+            res = await asyncio.wait_for(asyncio.wrap_future(fut), self.command_timeout_s)
+        except asyncio.TimeoutError:
+            fut.cancel()
+            raise Refused(503, "the control loop did not answer in time") from None
+        if isinstance(res, ConcurrentFuture):  # slow work started by the loop (arming waits for COMMAND_ACKs)
+            try:
+                return await asyncio.wait_for(asyncio.wrap_future(res), self.slow_command_timeout_s)
+            except asyncio.TimeoutError:
+                raise Refused(504, "the tugs did not answer in time (see /api/state for their last ACK)") from None
+        return res
+
+    def watch(self) -> dict:
+        if self.watchdog is None:
+            return {"ok": True, "reason": None, "age_s": max(0.0, time.time() - self.loop.snapshot.wall_time)}
+        ws = self.watchdog.status()
+        return {"ok": ws.ok, "reason": ws.reason, "age_s": ws.age_s}
+
+    def state_dict(self) -> dict:
+        return self.loop.snapshot.as_dict() | {"watchdog": self.watch()}

@@ -1,0 +1,8 @@
+"""One router per resource; each factory takes the app's `ApiDeps` (console.api.deps).
+
+    state.py       GET /api/state, /api/stream (SSE), /api/scenario, /api/capability
+    mission.py     /api/command (+ take), /api/goal, /api/hold, /api/estop (+ reset), /api/gains, /api/sim/reset
+    tugs.py        /api/tugs (list, add), /api/tugs/{id} (get, change, remove, accept), /api/arm, /api/disarm
+    session.py     /api/session (sign in, who am I, sign out), /api/viewer
+    recordings.py  /api/recordings (list, download, delete), /api/replay/{name}
+"""

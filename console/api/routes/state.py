@@ -1,0 +1,108 @@
+"""Reads of the mission: the state, its stream (SSE), the scenario, the capability of the layout."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+
+import numpy as np
+from fastapi import APIRouter, Depends, Query, Request
+from fastapi.responses import JSONResponse, StreamingResponse
+
+from console.loop.commands import Refused
+from engine import consequence_analysis, effectiveness_matrix
+
+from .. import models as m
+from ..deps import ApiDeps, Unauthorized
+
+__all__ = ["state_router"]
+
+
+def state_router(d: ApiDeps) -> APIRouter:
+    r = APIRouter(tags=["state"])
+
+    @r.get("/api/state", dependencies=[Depends(d.read_token)], response_model=m.State,
+             responses={503: {"model": m.StalledError, "description": "the control loop stopped or stalled"}},
+             summary="The loop's latest snapshot; 503 (with the last snapshot and its age) if the loop stalled")
+    async def state():
+        st = d.state_dict()
+        if not st["watchdog"]["ok"]:
+            w = st["watchdog"]
+            return JSONResponse({"error": w["reason"] or "control loop stalled", "stalled": True,
+                                 "age_s": w["age_s"], "state": st}, status_code=503)
+        return st
+
+    @r.get("/api/capability", dependencies=[Depends(d.read_token)],
+             summary="Capability curves of the current layout: intact and each single-tug loss")
+    async def capability() -> dict:
+        s = d.loop.snapshot
+        pts = np.array([[t.x, t.y] for t in s.tugs]).reshape(-1, 2)
+        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in s.tugs]))
+        u = np.array([t.u_max for t in s.tugs])
+        mask = np.array([t.available for t in s.tugs], dtype=bool)
+        ca = await asyncio.to_thread(consequence_analysis, B, u, mask)
+        out = ca.as_dict()
+        out["tug_ids"] = [t.id for t in s.tugs]
+        out["tug_names"] = [t.name for t in s.tugs]
+        # `losses` is keyed by layout position (kept for old clients); `losses_by_id` by the tugs' ids.
+        out["losses_by_id"] = {str(s.tugs[int(k)].id): v for k, v in out["losses"].items()}
+        if ca.worst is not None:
+            out["worst_tug_id"] = s.tugs[ca.worst].id
+        return out
+
+    @r.get("/api/scenario", dependencies=[Depends(d.read_token)], summary="The scenario the loop runs")
+    async def scenario() -> dict:
+        return d.loop.scenario.to_dict()
+
+    @r.get("/api/stream", summary="Server-sent events: the state at `hz` (default 10) per second; while the "
+                                    "loop is stalled, its last state with watchdog.ok false, at 1 Hz",
+             response_class=StreamingResponse)
+    async def stream(request: Request, hz: float = 10.0, token_q: str | None = Query(None, alias="token")):
+        # EventSource cannot send headers: the dashboard's cookie, or ?token= (needed only beyond loopback).
+        if d.require_token_for_reads:
+            if token_q is not None:
+                if not d.auth.token_ok(token_q):
+                    raise Unauthorized("wrong token")
+            else:
+                d.station(request)
+        if not (math.isfinite(hz) and 0.5 <= hz <= 50.0):
+            raise Refused(422, "hz: must be between 0.5 and 50")
+        period = 1.0 / hz
+
+        async def gen():
+            last = -1
+            yield "retry: 1000\n\n"
+            clock = asyncio.get_running_loop().time
+            nxt = clock()
+            stale_sent = -math.inf
+            while not await request.is_disconnected():
+                snap = d.loop.snapshot
+                w = d.watch()
+                if snap.seq != last:
+                    last = snap.seq
+                    yield encoded(snap, w)
+                elif not w["ok"] and clock() - stale_sent >= 1.0:  # a stalled loop is said, not silent
+                    stale_sent = clock()
+                    yield "data: " + json.dumps(snap.as_dict() | {"watchdog": w}, separators=(",", ":")) + "\n\n"
+                # Absolute deadlines: the rate is `hz`, not 1 / (period + the time spent sending).
+                nxt += period
+                delay = nxt - clock()
+                if delay < -period:
+                    nxt = clock()
+                await asyncio.sleep(max(0.0, delay))
+
+        return StreamingResponse(gen(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    _enc_cache: dict = {"seq": None, "data": ""}
+
+    def encoded(snap, w) -> str:
+        # One encoding per snapshot, shared by every connected dashboard.
+        if _enc_cache["seq"] != snap.seq:
+            _enc_cache["data"] = "data: " + json.dumps(snap.as_dict() | {"watchdog": w},
+                                                       separators=(",", ":")) + "\n\n"
+            _enc_cache["seq"] = snap.seq
+        return _enc_cache["data"]
+
+    return r
