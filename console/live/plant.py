@@ -31,12 +31,9 @@ __all__ = ["MavlinkPlant", "LiveMeasurement"]
 
 @dataclass(frozen=True)
 class LiveMeasurement(Measurement):
+    """The Measurement's live fields filled in (declared, with their meaning, on console.loop.plant.Measurement)."""
     tug_status: tuple[TugStatus, ...] = ()
-    tracker_ok: bool = True
     tracker_age_s: float | None = None
-    events: tuple = ()
-    live: dict | None = None
-    alarms: tuple = ()
 
 
 class _Estimator:
@@ -71,6 +68,7 @@ class _Estimator:
 class MavlinkPlant(Plant):
     kind = "live"
     fixed_tugs = True   # the tug set is the fleet file's: no adding or removing from the console
+    can_arm = True
 
     def __init__(self, fleet: Fleet, scenario=None, *, start: bool = True, stats_every: int = 1,
                  deadman_s: float | None = DEADMAN_S) -> None:
@@ -120,8 +118,8 @@ class MavlinkPlant(Plant):
         if self._reads % self._stats_every == 0:
             self._live = self._stats(smp, age, ok)
         self._reads += 1
-        m = LiveMeasurement(self._pose, vel, None, None, avail, st, ok, age, tuple(link.drain_events()),
-                            self._live, tuple(link.alarms()))
+        m = LiveMeasurement(self._pose, vel, None, None, avail, tug_status=st, tracker_ok=ok, tracker_age_s=age,
+                            events=tuple(link.drain_events()), live=self._live, alarms=tuple(link.alarms()))
         for a in ready:                    # this status includes their COMMAND_ACKs: answer now
             self._release(a)
         return m

@@ -109,8 +109,7 @@ def _ids_text(tugs) -> str:
 
 def _identities(plant, n: int) -> list[tuple[int, str]]:
     """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
-    fn = getattr(plant, "tug_identities", None)
-    ids = list(fn(n)) if fn is not None else []
+    ids = list(plant.tug_identities(n))
     if len(ids) != n or len({int(i) for i, _ in ids}) != n:
         ids = sim_identities(n)
     return [(int(i), str(name)) for i, name in ids]
@@ -730,7 +729,7 @@ class ControlLoop:
         if meas is not None:
             self._meas_pose = meas.pose
             self._last_meas = meas
-        live = getattr(meas, "tug_status", None) if meas is not None else None
+        live = meas.tug_status if meas is not None else None
         if live is not None and len(live) == len(self._tugs):
             try:
                 self._live_update(meas)
@@ -872,7 +871,7 @@ class ControlLoop:
     # the plant's `safe_action`, and zero when nothing remains), goals refused, an alarm, until closure is back.
     # With no fresh tracker pose the thrust is zero; when the pose returns the loop holds where the barge is.
     def _fixed_tugs(self, what: str) -> None:
-        if getattr(self.plant, "fixed_tugs", False):
+        if self.plant.fixed_tugs:
             raise Refused(409, f"the live fleet's tugs come from its fleet file: {what} them there")
 
     def _live_update(self, meas) -> None:
@@ -923,7 +922,7 @@ class ControlLoop:
             if self.mode == "safe":
                 self.mode = "hold"
             self.event("safe", "force closure restored: safe state cleared, holding; send a new goal", 2)
-        ok = bool(getattr(meas, "tracker_ok", True))
+        ok = bool(meas.tracker_ok)
         if not ok and not self._blind:
             self._blind = True
             self.event("tracker", "tracker: no fresh barge pose: all thrust zero until it is back", 4)
@@ -938,8 +937,8 @@ class ControlLoop:
                 self.mode = "safe" if self.safe else "hold"
             self.event("tracker", f"tracker: pose fresh again; holding at ({p[0]:.2f} m, {p[1]:.2f} m, "
                                   f"{math.degrees(p[2]):.1f} deg)", 2)
-        self._live_info = getattr(meas, "live", None)
-        self._live_plant_alarms = tuple(getattr(meas, "alarms", ()))
+        self._live_info = meas.live
+        self._live_plant_alarms = tuple(meas.alarms)
 
     def _unavailable_tugs(self) -> str:
         """Why tugs are out of the allocation, by cause: "tugs 3 (tug-3), 4 (tug-4) not armed; tug 5 (tug-5)
@@ -956,7 +955,7 @@ class ControlLoop:
 
     def _enter_safe(self, faults) -> None:
         self.safe = True
-        self._safe_zero = getattr(self.plant, "safe_action", "hold") == "zero"
+        self._safe_zero = self.plant.safe_action == "zero"
         p = self._meas_pose
         self.autopilot.regulate(self.t, p)
         self.goal, self.plan = tuple(p), None
@@ -1012,13 +1011,12 @@ class ControlLoop:
         return self._arm(False, c.source, force=c.force)
 
     def _arm(self, arm: bool, source: str, indices=None, force: bool = False):
-        fn = getattr(self.plant, "arm", None)
-        if fn is None:
+        if not self.plant.can_arm:
             raise Refused(409, "arming is for live tugs (tugswarm serve --live FLEET.toml)")
         what = "arm" if arm else ("force disarm" if force else "disarm")
         self.event("command", f"{what} {'all' if indices is None else 'tug(s) ' + _ids_text(self._tugs[i] for i in indices)} "
                               f"from {source}")
-        return fn(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
+        return self.plant.arm(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
 
     def _cmd_AcceptTug(self, c: AcceptTug):
         i = self._tug_index(c.id)

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,12 +28,31 @@ class Measurement:
     true_pose: tuple[float, float, float] | None = None  # the simulator's truth, for display and recording
     true_velocity: tuple[float, float, float] | None = None
     tug_available: np.ndarray | None = None      # per tug link health (None: all fine)
+    # Live plants only (a simulator leaves the defaults):
+    tug_status: tuple | None = None              # per tug link status (console.live.link.TugStatus), layout order
+    tracker_ok: bool = True                      # a fresh barge pose (False: thrust zero until it is back)
+    events: tuple = ()                           # (kind, level, message) the link raised since the last read
+    live: dict | None = None                     # link counters for /api/state's `live`
+    alarms: tuple = ()                           # the plant's standing alarms (radios, unsigned links)
 
 
 class Plant(ABC):
-    """The barge and its tugs as the loop sees them. Called only from the loop thread."""
+    """The barge and its tugs as the loop sees them. Called only from the loop thread (except `fail_safe`).
+
+    Optional capabilities are declared here with their defaults, so the loop never probes a plant for them."""
 
     kind: str = "plant"
+    #: The tug set comes from outside the console (a fleet file): adding and removing tugs is refused.
+    fixed_tugs: bool = False
+    #: What the safe state does after a loss that breaks force closure: "hold" with what remains, or "zero".
+    safe_action: str = "hold"
+    #: The tugs are armed and disarmed by command (`arm`).
+    can_arm: bool = False
+
+    def arm(self, indices: list[int] | None, arm: bool = True, *, force: bool = False) -> Future:
+        """Arm (or disarm) the tugs at these layout positions (None: all); a Future with the tugs' answers
+        ({"tugs": [...]}), completed off the loop thread. Only plants with `can_arm`."""
+        raise NotImplementedError(f"{self.kind} plants have no arming")
 
     @abstractmethod
     def read(self) -> Measurement: ...
