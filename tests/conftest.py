@@ -13,6 +13,7 @@ Software WebGL renders viser's scene (the page shows a "Software WebGL rendering
 
 from __future__ import annotations
 
+import inspect
 import os
 import shutil
 
@@ -100,18 +101,38 @@ def serve(tmp_path):
 #   hil      hardware-in-the-loop stand-ins: MAVLink links to tugsim, MAVProxy, ptys
 _PROCESS = {"test_api", "test_api_fuzz", "test_attacks", "test_cli", "test_guard", "test_packaging",
             "test_recordings_tools", "test_replay", "test_scene", "test_serve_process", "test_stall",
-            "test_viewer_security", "test_dashboard", "test_campaign"}
-_HIL = {"test_live_cli", "test_live_drop", "test_live_link", "test_live_mission", "test_live_radio", "test_live_trust"}
+            "test_viewer_security", "test_dashboard", "test_campaign", "test_client", "test_ctl", "test_foxglove_live"}
+_HIL = {"test_live_cli", "test_live_drop", "test_live_link", "test_live_mission", "test_live_radio", "test_live_trust",
+        "test_live_ids", "test_live_signing"}
+
+
+#: What in a test's own source makes it a process or hil test, whatever its module (e.g. the CLI tests of
+#: tests/engine/test_placement.py run `tugswarm place` as a process).
+_HIL_CALLS = ("Tugsim(", "MavlinkPlant(", "Mavproxy(")
+_PROCESS_CALLS = ("subprocess.", "running_console(", "ApiThread(", "build(", "serve_replay(", "LiveScene(",
+                  "FoxgloveLive(", "_cli(", "run_cli(", "ctl(")
+
+
+def _source(item) -> str:
+    try:
+        return inspect.getsource(item.function)
+    except (OSError, TypeError, AttributeError):
+        return ""
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         mod = item.module.__name__.rsplit(".", 1)[-1]
+        if any(item.get_closest_marker(t) for t in ("unit", "process", "browser", "hil")):
+            continue  # the test says its own tier
+        src = _source(item)
         if {"page", "chromium", "browser"} & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.browser)
-        elif mod in _HIL or "tugsim" in item.name or "fleet_zero_thrust" in item.name:
+        elif (mod in _HIL or "tugsim" in item.name or "fleet_zero_thrust" in item.name
+              or any(c in src for c in _HIL_CALLS)):
             item.add_marker(pytest.mark.hil)
-        elif mod in _PROCESS or "serve" in getattr(item, "fixturenames", ()):
+        elif (mod in _PROCESS or "serve" in getattr(item, "fixturenames", ())
+              or any(c in src for c in _PROCESS_CALLS)):
             item.add_marker(pytest.mark.process)
         else:
             item.add_marker(pytest.mark.unit)

@@ -259,6 +259,7 @@ def run(*args, cwd=None):
     (["--tugs", "6", "--spacing", "1.0"], "does not fit"),
     (["--tugs", "6", "--scenario", "no-such-scenario"], "no such built-in scenario"),
 ])
+@pytest.mark.process  # runs `tugswarm place` as a process
 def test_place_cli_errors(args, words):
     p = run("place", *args)
     assert p.returncode == 2
@@ -266,6 +267,7 @@ def test_place_cli_errors(args, words):
     assert len(lines) == 1 and words in lines[0], p.stderr
 
 
+@pytest.mark.process  # runs `tugswarm place` as a process
 def test_place_cli_writes_a_loadable_scenario(tmp_path):
     out = tmp_path / "placed.toml"
     p = run("place", "--tugs", "6", "--tolerate", "1", "--out", str(out), "--json")
