@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["TugState", "LoopStats", "Snapshot"]
+__all__ = ["TugState", "LoopStats", "Snapshot", "IDLE_STATS"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +49,10 @@ class LoopStats:
         return self.__dict__.copy()
 
 
+#: The stats of a state no loop produced (a replayed instant, a drawing test).
+IDLE_STATS = LoopStats(rate_hz=0.0, ticks=0, late_ticks=0, tick_ms_p50=0.0, tick_ms_p99=0.0, queue_depth=0)
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """The loop's state after one tick. Immutable; angles in rad except where a name says _deg."""
@@ -77,6 +81,17 @@ class Snapshot:
     live: dict | None = None  # live plants: link counters, signing, tracker, safe state
     command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
     wall_time: float = 0.0       # time.time() when this snapshot was published
+
+    @classmethod
+    def at(cls, t: float, pose, **fields) -> "Snapshot":
+        """A snapshot with neutral values for every field not given: what a replayed instant is (plant
+        "replay"), and what a drawing test needs. The viewer draws any Snapshot, live or recorded."""
+        z = (0.0, 0.0, 0.0)
+        base = dict(t=float(t), pose=tuple(pose), velocity=z, pose_desired=tuple(pose), goal=None, mode="hold",
+                    estop=False, wrench_command=z, wrench_allocated=z, drag_estimate=z, tugs=(), closure=True,
+                    closure_margin=0.0, alarms=(), plan=None, stats=IDLE_STATS, events=(), hull=(), gains={},
+                    plant="replay")
+        return cls(**(base | fields))
 
     def as_dict(self) -> dict:
         return {

@@ -13,43 +13,18 @@ import bisect
 import math
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from console.recording import TOPIC_CONTROL, Recording
-from console.state import TugState
+from console.state import Snapshot, TugState
 from engine import closure_margin, effectiveness_matrix, force_closure
 
-__all__ = ["ReplaySource", "ReplayState", "Replayer", "SPEEDS"]
+__all__ = ["ReplaySource", "Replayer", "SPEEDS"]
 
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _WINDOW_S = 10.0  # /control read per cache fill
-
-
-@dataclass(frozen=True)
-class ReplayState:
-    """A recorded instant, with the attributes `SceneView.draw` reads (as console.loop.Snapshot)."""
-
-    t: float
-    pose: tuple
-    pose_desired: tuple
-    velocity: tuple
-    goal: tuple | None
-    mode: str
-    estop: bool
-    wrench_command: tuple
-    wrench_allocated: tuple
-    drag_estimate: tuple
-    tugs: tuple
-    closure: bool
-    closure_margin: float
-    alarms: tuple
-    plan: dict | None
-    hull: tuple
-    plant: str = "replay"
-    seq: int = 0
 
 
 class ReplaySource:
@@ -116,7 +91,7 @@ class ReplaySource:
         pts = [m["pose"][:2] for _, m in self.rec.messages(TOPIC_CONTROL, max(self.start_s, t - seconds), t + 1e-9)]
         return np.array(pts[::step] + pts[-1:], dtype=float).reshape(-1, 2)
 
-    def state_at(self, t: float) -> ReplayState:
+    def state_at(self, t: float) -> Snapshot:
         m = self.message_at(t)
         tugs_cfg = self.layout_at(float(m["t"]))
         thrust = list(m.get("thrust") or [])
@@ -145,8 +120,8 @@ class ReplaySource:
         estop = bool(m.get("estop", False))
         alarms = (("E-STOP latched",) if estop else ()) + (() if closure else ("no force closure",))
         self._seq += 1
-        return ReplayState(
-            t=float(m["t"]), pose=tuple(m["pose"]), pose_desired=tuple(m["pose_desired"]),
+        return Snapshot.at(
+            float(m["t"]), tuple(m["pose"]), pose_desired=tuple(m["pose_desired"]),
             velocity=tuple(m["velocity"]), goal=None if goal is None else tuple(goal),
             mode=str(m.get("mode", "replay")), estop=estop, wrench_command=tuple(m["wrench_command"]),
             wrench_allocated=tuple(m["wrench_allocated"]), drag_estimate=tuple(m["drag_estimate"]),
@@ -242,7 +217,7 @@ class Replayer:
             self.speed = float(speed)
 
     # Drawing ------------------------------------------------------------------------------------------------
-    def draw_once(self) -> ReplayState:
+    def draw_once(self) -> Snapshot:
         """Draw the state at the current playback time (the latest seek wins; any thread)."""
         with self._draw_lock:
             with self._lock:

@@ -2,9 +2,8 @@
 
 Two layers, so that the drawing does not care where the state comes from:
 
-  * `SceneView` draws any Snapshot-like state (attributes as in `console.loop.Snapshot`: t, pose, pose_desired,
-    goal, mode, wrench_command, wrench_allocated, drag_estimate, tugs, closure, closure_margin, alarms, plan,
-    hull, ...; optional ones may be missing) onto a viser target: a `viser.ViserServer` (every client: the
+  * `SceneView` draws a `console.state.Snapshot` (the loop's, or a replayed instant made by `Snapshot.at`, the
+    one declaration of what is drawn) onto a viser target: a `viser.ViserServer` (every client: the
     standalone `tugswarm replay`, tests) or one `viser.ClientHandle` (that client only: its scene and GUI
     are client-scoped). It keeps the last drawn value of every handle and touches a handle only when its
     value changed (about 45 us per handle update), and it computes capability curves only when the layout or
@@ -14,7 +13,7 @@ Two layers, so that the drawing does not care where the state comes from:
     dropped on disconnect. The server scope holds no interactive element at all (any websocket client could
     write to it); each client's view lives in its own scope, whose handlers only receive that client's
     messages. A client that presented a valid one-time ticket (`issue_ticket(station)`, handed out by the
-    authenticating front door in `console.viewer_proxy`) is *authorized*: gizmos, the Mission / Gains /
+    authenticating front door in `console.viewer.proxy`) is *authorized*: gizmos, the Mission / Gains /
     Selected tug / Recordings panels and the E-STOP (button and the Escape hotkey), every command carrying its
     station. Any other client (straight to the internal port, no or a spent ticket) is a *watcher*: the same
     scene without gizmos or command controls. An update thread (25 Hz by default) reads `loop.snapshot` and
@@ -49,7 +48,6 @@ import traceback
 from collections import OrderedDict, deque
 from concurrent.futures import Future
 from dataclasses import dataclass, fields
-from types import SimpleNamespace
 from typing import Any, Callable
 from urllib.parse import parse_qs, urlsplit
 
@@ -58,6 +56,7 @@ import viser
 
 from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, SetGoal, SetTug
 from console.recording.store import RecordingStore
+from console.state import Snapshot, TugState
 from engine.grasp import AttainableSet, consequence_analysis
 from engine.hull import effectiveness_matrix
 from engine.trajectory import synchronized_axes
@@ -159,12 +158,9 @@ def _prism(vertices: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]
     return verts, np.array(faces, dtype=np.uint32)
 
 
-def _tug_list(state) -> tuple:
-    """The state's tugs as attribute objects (TugState, or dicts with the same keys, e.g. from JSON)."""
-    tugs = tuple(getattr(state, "tugs", ()) or ())
-    if tugs and isinstance(tugs[0], dict):
-        tugs = tuple(SimpleNamespace(**{"available": True, "saturated": False, **t}) for t in tugs)
-    return tugs
+def _tug_list(state: Snapshot) -> tuple[TugState, ...]:
+    """The state's tugs (TugState; dicts with the same keys, e.g. from JSON, are converted)."""
+    return tuple(TugState(**t) if isinstance(t, dict) else t for t in state.tugs)
 
 
 def _rgb(c) -> np.ndarray:
@@ -490,7 +486,7 @@ class SceneView:
                     self._last.pop(k + ".q", None)
                 self._set(k + ".pos", d["node"], "position", pos)
                 self._set(k + ".q", d["node"], "wxyz", q)
-            ok = bool(getattr(t, "available", True))
+            ok = bool(t.available)
             frac = 0.0 if t.u_max <= 0 else min(max(float(t.thrust) / float(t.u_max), 0.0), 1.0)
             frac = round(frac * 200.0) / 200.0
             if self._last.get(k + ".frac") != frac:
@@ -505,24 +501,24 @@ class SceneView:
                 self.updates += 1
             self._set(k + ".boat", d["boat"], "color", COL_BOAT if ok else COL_GREY)
             # Live tugs: the label carries the link state and arming, so a lost or stale tug reads at a glance.
-            link = getattr(t, "link", "sim")
+            link = t.link
             text = _tug_text(t)
             if link not in ("sim", "replay"):
-                armed = getattr(t, "armed", None)
+                armed = t.armed
                 text += f" {link}" + ("" if armed is None else (" armed" if armed else " disarmed"))
-                if not getattr(t, "accepted", True):
+                if not t.accepted:
                     text += " (accept?)"
-            elif not getattr(t, "enabled", True):
+            elif not t.enabled:
                 text += " off"
             self._set(k + ".label", d["label"], "text", text)
 
     # Capability ---------------------------------------------------------------------------------------------
     def _capability(self, state) -> _CapInfo | None:
-        raw = getattr(state, "tugs", None)
+        raw = state.tugs
         if self._cap is not None and raw is self._cap_tugs:
             return self._cap
         tugs = _tug_list(state)
-        key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(getattr(t, "available", True))) for t in tugs)
+        key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(t.available)) for t in tugs)
         self._cap_tugs = raw
         if self._cap is not None and self._cap.key == key:
             return self._cap
@@ -536,7 +532,7 @@ class SceneView:
         pts = np.array([[t.x, t.y] for t in tugs])
         B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
         u = np.array([t.u_max for t in tugs], dtype=float)
-        mask = np.array([bool(getattr(t, "available", True)) for t in tugs])
+        mask = np.array([bool(t.available) for t in tugs])
         ca = consequence_analysis(B, u, mask)
         hull = getattr(self, "_hull", None)
         R = 1.5 * (float(np.max(np.hypot(hull[:, 0], hull[:, 1]))) if hull is not None else 0.6)
@@ -581,8 +577,8 @@ class SceneView:
                 self.updates += 1
         self._set("cap.iv", self.cap_intact, "visible", bool(cap.scale > 0))
         self._set("cap.wv", self.cap_worst, "visible", cap.worst is not None and cap.scale > 0)
-        wc = tuple(getattr(state, "wrench_command", (0.0, 0.0, 0.0)))
-        wa = tuple(getattr(state, "wrench_allocated", (0.0, 0.0, 0.0)))
+        wc = tuple(state.wrench_command)
+        wa = tuple(state.wrench_allocated)
         sc = cap.scale
         wkey = (cap.key, round(wc[0] * sc, 3), round(wc[1] * sc, 3), round(wa[0] * sc, 3), round(wa[1] * sc, 3),
                 round(wc[2], 2))
@@ -614,7 +610,7 @@ class SceneView:
 
     # Plan, trail, charts, text -----------------------------------------------------------------------------
     def _draw_plan(self, state) -> None:
-        plan = getattr(state, "plan", None)
+        plan = state.plan
         key = None if not plan else (tuple(plan.get("start", ())), tuple(plan.get("goal", ())),
                                      plan.get("duration_s"), tuple(plan.get("velocity", ())))
         if key == self._plan_key:
@@ -643,9 +639,9 @@ class SceneView:
     def _draw_charts(self, state, now: float) -> None:
         t = float(state.t)
         if t - self._hist_t >= 0.1:
-            wc = getattr(state, "wrench_command", (0.0,) * 3)
-            wa = getattr(state, "wrench_allocated", (0.0,) * 3)
-            d = getattr(state, "drag_estimate", (0.0,) * 3)
+            wc = state.wrench_command
+            wa = state.wrench_allocated
+            d = state.drag_estimate
             self._hist.append((t, wc[0], wa[0], wc[1], wa[1], wc[2], wa[2], d[0], d[1], d[2]))
             self._hist_t = t
             while self._hist and self._hist[0][0] < t - self.history_s:
@@ -661,46 +657,46 @@ class SceneView:
             self._chart_sent = now
             self._hist_new = False
 
-    def status_text(self, state) -> str:
+    def status_text(self, state: Snapshot) -> str:
         x, y, psi = state.pose
-        goal = getattr(state, "goal", None)
+        goal = state.goal
         g = "none" if goal is None else f"({goal[0]:.2f} m, {goal[1]:.2f} m, {math.degrees(goal[2]):.1f}°)"
-        alarms = tuple(getattr(state, "alarms", ()) or ())
-        margin = getattr(state, "closure_margin", 0.0)
+        alarms = tuple(state.alarms)
+        margin = state.closure_margin
         lines = [
-            f"**Mode** {getattr(state, 'mode', '?')} · t = {state.t:.1f} s · plant {getattr(state, 'plant', '?')}",
+            f"**Mode** {state.mode} · t = {state.t:.1f} s · plant {state.plant}",
             f"**Pose** x {x:.2f} m, y {y:.2f} m, ψ {math.degrees(psi):.1f}°",
             f"**Goal** {g}",
-            f"**Closure** {'yes' if getattr(state, 'closure', False) else '**NO**'} (margin {margin:.3f})",
+            f"**Closure** {'yes' if state.closure else '**NO**'} (margin {margin:.3f})",
             "**Alarms** " + ("none" if not alarms else " · ".join(f"⚠ {a}" for a in alarms)),
         ]
-        st = getattr(state, "stats", None)
-        if st is not None:
+        st = state.stats
+        if st.rate_hz > 0:  # a replayed instant has no loop
             lines.append(f"**Loop** {st.rate_hz:g} Hz · tick p50 {st.tick_ms_p50:.2f} ms, p99 {st.tick_ms_p99:.2f} ms"
                          f" · late {st.late_ticks} · queue {st.queue_depth}")
         return "  \n".join(lines)
 
     # The frame ----------------------------------------------------------------------------------------------
-    def draw(self, state, now: float | None = None) -> int:
-        """Draw one state; returns the number of handle updates it made."""
+    def draw(self, state: Snapshot, now: float | None = None) -> int:
+        """Draw one state (live, or a replayed instant: `Snapshot.at`); returns the number of handle updates it made."""
         now = time.monotonic() if now is None else now
         with self._lock:
             n0 = self.updates
-            seq = int(getattr(state, "seq", 0) or 0)
+            seq = int(state.seq)
             t = float(state.t)
             if t < self._last_t:  # time went backwards (reset or a replay seek): start the histories over
                 self._trail.clear()
                 self._hist.clear()
                 self._hist_t = -math.inf
             self._last_t = t
-            hull = getattr(state, "hull", None)
-            if hull is not None:
+            hull = state.hull
+            if hull:
                 self._draw_hull(hull)
             x, y, psi = (float(a) for a in state.pose)
             self._set("barge.pos", self.barge, "position", (round(x, 4), round(y, 4), 0.0))
             self._set("barge.q", self.barge, "wxyz", tuple(round(a, 5) for a in yaw_quat(psi)))
-            pd = getattr(state, "pose_desired", None)
-            mode = getattr(state, "mode", "")
+            pd = state.pose_desired
+            mode = state.mode
             if pd is not None:
                 self._set("des.pos", self.desired, "position", (round(pd[0], 4), round(pd[1], 4), 0.0))
                 self._set("des.q", self.desired, "wxyz", tuple(round(a, 5) for a in yaw_quat(pd[2])))
@@ -720,7 +716,7 @@ class SceneView:
         free, force = self._gizmo_free("goal", seq)
         if not free:
             return
-        goal = getattr(state, "goal", None)
+        goal = state.goal
         g = goal if goal is not None else state.pose
         if force:
             self._last.pop("goal.pos", None)
@@ -738,13 +734,13 @@ _MISSING = object()
 
 def _tug_text(t) -> str:
     """A tug's label in the 3D view: "T2" (its id), with its name beside it when that says more than tug-<id>."""
-    name = getattr(t, "name", "") or ""
+    name = t.name
     return f"T{t.id}" if not name or name == f"tug-{t.id}" else f"T{t.id} {name}"
 
 
 def _tug_option(t) -> str:
     """The tug's entry in the viewer's "Selected tug" dropdown: "2 (tug-2)" (the id first)."""
-    name = getattr(t, "name", "") or ""
+    name = t.name
     return f"{t.id} ({name})" if name else str(t.id)
 
 

@@ -20,6 +20,7 @@ from viserclient import ViserTestClient  # noqa: E402
 
 from console.loop.commands import Refused, SetGoal
 from console.loop.control import ControlLoop
+from console.state import Snapshot, TugState
 from console.viewer.scene import (
     BAR_MAX,
     COL_BAR,
@@ -127,15 +128,13 @@ def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(
     assert v.bar_color(tugs[1].id) == COL_BAR and abs(v.bar_length(tugs[1].id) - 0.5 * BAR_MAX) < 1e-6
     assert v.bar_color(tugs[2].id) == COL_GREY
 
-    # A replayed state is just attributes: SceneView draws it through the same code (no loop, no stats).
+    # A replayed instant is a Snapshot too (Snapshot.at: no loop, no stats): SceneView draws it the same way.
     import viser
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     try:
         view = SceneView(server, hull_vertices=snap.hull, interactive=False)
-        rec = SimpleNamespace(t=1.0, pose=(1.0, 2.0, 0.5), pose_desired=(1.0, 2.0, 0.5), goal=None, mode="hold",
-                              wrench_command=(1.0, 0.0, 0.0), wrench_allocated=(1.0, 0.0, 0.0),
-                              drag_estimate=(4.0, 10.0, 1.0), tugs=tuple(tugs), closure=True, closure_margin=0.5,
-                              alarms=(), plan=None, hull=snap.hull)
+        rec = Snapshot.at(1.0, (1.0, 2.0, 0.5), wrench_command=(1.0, 0.0, 0.0), wrench_allocated=(1.0, 0.0, 0.0),
+                          drag_estimate=(4.0, 10.0, 1.0), tugs=tuple(tugs), closure_margin=0.5, hull=snap.hull)
         assert view.draw(rec) > 0
         assert np.allclose(view.barge.position, (1.0, 2.0, 0.0))
         assert view.draw(rec) == 0  # nothing changed: no handle touched
@@ -144,11 +143,11 @@ def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(
 
 
 def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, monkeypatch):
-    import engine.grasp as grasp
+    import console.viewer.scene as scene_mod
     loop, scene, cv = live
     calls = []
-    real = grasp.consequence_analysis
-    monkeypatch.setattr(grasp, "consequence_analysis", lambda *a, **k: calls.append(1) or real(*a, **k))
+    real = scene_mod.consequence_analysis
+    monkeypatch.setattr(scene_mod, "consequence_analysis", lambda *a, **k: calls.append(1) or real(*a, **k))
     cv.view._cap = None
     scene.cache.clear()
     snap = loop.snapshot
@@ -494,11 +493,10 @@ def test_tug_labels_show_link_state():
         view = SceneView(server, hull_vertices=[[-1, -0.5], [1, -0.5], [1, 0.5], [-1, 0.5]])
         base = dict(x=1.0, y=0.0, theta_deg=0.0, alpha_deg=180.0, u_max=5.0, thrust=1.0, saturated=False,
                     enabled=True, available=True)
-        state = SimpleNamespace(t=0.0, pose=(0.0, 0.0, 0.0), tugs=[
-            SimpleNamespace(id=1, name="tug-1", link="sim", **base),
-            SimpleNamespace(id=2, name="tug-2", link="LOST", armed=False, accepted=False,
-                            **(base | {"available": False})),
-            SimpleNamespace(id=7, name="bow", link="OK", armed=True, accepted=True, **base)])
+        state = Snapshot.at(0.0, (0.0, 0.0, 0.0), tugs=(
+            TugState(id=1, name="tug-1", link="sim", **base),
+            TugState(id=2, name="tug-2", link="LOST", armed=False, accepted=False, **(base | {"available": False})),
+            TugState(id=7, name="bow", link="OK", armed=True, accepted=True, **base)))
         view.draw(state)
         texts = {i: view._tugs[i]["label"].text for i in (1, 2, 7)}
         # The id (a live tug's system id); the name beside it when it says more than tug-<id>.
