@@ -105,6 +105,22 @@ class Hull:
         t, _ = self._ray(theta)
         return np.array([t * math.cos(theta), t * math.sin(theta)])
 
+    def contact(self, *, theta: float | None = None, r: float | None = None, x: float | None = None,
+                y: float | None = None) -> tuple[tuple[float, float], float]:
+        """A tug's contact point [m, body frame] and its polar angle from the centroid [rad], given as one of:
+        a point (x, y); polar (r, theta); or theta alone, the hull's boundary on that ray (eq (4)). The one
+        place scenario files, fleet files and the console's tug edits turn a contact into a point."""
+        if x is not None or y is not None:
+            if x is None or y is None:
+                raise ValueError("a contact point needs both x and y")
+            return (float(x), float(y)), math.atan2(y, x)
+        if theta is None:
+            raise ValueError("a contact needs theta, or x and y")
+        if r is not None:
+            return (r * math.cos(theta), r * math.sin(theta)), float(theta)
+        bx, by = self.boundary_point(theta)
+        return (float(bx), float(by)), float(theta)
+
     def inward_normal(self, theta: float) -> float:
         """Push direction alpha (rad) along the inward normal of the edge at angle theta."""
         t, k = self._ray(theta)

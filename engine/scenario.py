@@ -167,16 +167,11 @@ def _layout(t: _Table, hull: Hull) -> Layout:
     pts, al, um = [], [], []
     for i, raw in enumerate(tugs):
         g = _Table(raw, f"{t._name('tugs')}[{i}]", t.where)
-        if g.has("r"):
-            r = g.num("r", positive=True)
-            th = math.radians(g.num("theta_deg"))
-            p = (r * math.cos(th), r * math.sin(th))
-        elif g.has("x") or g.has("y"):
-            p = (g.num("x"), g.num("y"))
-            th = math.atan2(p[1], p[0])
+        if g.has("x") or g.has("y"):
+            p, th = hull.contact(x=g.num("x"), y=g.num("y"))
         else:
-            th = math.radians(g.num("theta_deg"))
-            p = tuple(hull.boundary_point(th))
+            p, th = hull.contact(theta=math.radians(g.num("theta_deg")),
+                                 r=g.num("r", positive=True) if g.has("r") else None)
         a = math.radians(g.num("alpha_deg")) if g.has("alpha_deg") else hull.inward_normal(th)
         if g.has("u_max"):
             u = g.num("u_max", positive=True)

@@ -235,14 +235,11 @@ class Fleet:
         for t in self.tugs:
             kind = t.contact[0]
             if kind == "polar":
-                r, th = t.contact[1], t.contact[2]
-                p = (r * math.cos(th), r * math.sin(th))
+                p, th = hull.contact(r=t.contact[1], theta=t.contact[2])
             elif kind == "point":
-                p = (t.contact[1], t.contact[2])
-                th = math.atan2(p[1], p[0])
+                p, th = hull.contact(x=t.contact[1], y=t.contact[2])
             else:
-                th = t.contact[1]
-                p = tuple(float(a) for a in hull.boundary_point(th))
+                p, th = hull.contact(theta=t.contact[1])
             pts.append(p)
             al.append(hull.inward_normal(th) if t.alpha is None else t.alpha)
         layout = Layout(np.array(pts, dtype=float).reshape(-1, 2), np.array(al), np.array([t.u_max for t in self.tugs]))

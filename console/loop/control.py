@@ -533,12 +533,10 @@ class ControlLoop:
     def _resolve_point(self, theta, x, y, old=None):
         hull = self.scenario.hull
         if theta is not None:
-            return tuple(hull.boundary_point(theta)), theta
-        if x is not None or y is not None:
-            px = x if x is not None else old[0]
-            py = y if y is not None else old[1]
-            return (px, py), math.atan2(py, px)
-        return old, math.atan2(old[1], old[0])
+            return hull.contact(theta=theta)
+        if x is not None or y is not None:  # a partial move keeps the other coordinate
+            return hull.contact(x=x if x is not None else old[0], y=y if y is not None else old[1])
+        return hull.contact(x=old[0], y=old[1])
 
     def _cmd_SetTug(self, c: SetTug):
         i = self._tug_index(c.id)

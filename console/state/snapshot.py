@@ -5,7 +5,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["TugState", "LoopStats", "Snapshot", "IDLE_STATS"]
+import numpy as np
+
+from engine import effectiveness_matrix
+
+__all__ = ["TugState", "LoopStats", "Snapshot", "IDLE_STATS", "tug_arrays"]
 
 
 @dataclass(frozen=True)
@@ -108,3 +112,13 @@ class Snapshot:
             {"station": None, "previous": None, "since_t": None},
             "wall_time": self.wall_time,
         }
+
+
+def tug_arrays(tugs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(B, u_max, available) of a tug list in its order: the effectiveness matrix of eq (5) from the contacts
+    and push directions, each tug's limit (N), and which tugs are in the allocation. The one place a state's
+    tugs become the engine's arrays (API capability, viewer, replay)."""
+    tugs = tuple(tugs)
+    pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
+    B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
+    return B, np.array([t.u_max for t in tugs], dtype=float), np.array([t.available for t in tugs], dtype=bool)

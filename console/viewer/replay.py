@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from console.recording import TOPIC_CONTROL, Recording
-from console.state import Snapshot, TugState
-from engine import closure_margin, effectiveness_matrix, force_closure
+from console.state import Snapshot, TugState, tug_arrays
+from engine import closure_margin, force_closure
 
 __all__ = ["ReplaySource", "Replayer", "SPEEDS"]
 
@@ -110,9 +110,7 @@ class ReplaySource:
                                  bool(avail[i]), name=str(tg.get("name") or f"tug-{tid}")))
         key = tuple((t_.x, t_.y, t_.alpha_deg, t_.available) for t_ in tugs)
         if key not in self._closure_cache:
-            pts = np.array([[t_.x, t_.y] for t_ in tugs]).reshape(-1, 2)
-            B = effectiveness_matrix(pts, np.radians([t_.alpha_deg for t_ in tugs]))
-            mask = np.array([t_.available for t_ in tugs], dtype=bool)
+            B, _, mask = tug_arrays(tugs)
             ok = bool(mask.any() and force_closure(B[:, mask]))
             self._closure_cache[key] = (ok, closure_margin(B[:, mask]) if mask.any() else 0.0)
         closure, margin = self._closure_cache[key]

@@ -56,9 +56,8 @@ import viser
 
 from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, SetGoal, SetTug
 from console.recording.store import RecordingStore
-from console.state import Snapshot, TugState
+from console.state import Snapshot, TugState, tug_arrays
 from engine.grasp import AttainableSet, consequence_analysis
-from engine.hull import effectiveness_matrix
 from engine.trajectory import synchronized_axes
 
 from .replay import Replayer, ReplaySource
@@ -529,10 +528,7 @@ class SceneView:
 
         if not tugs:
             return _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
-        pts = np.array([[t.x, t.y] for t in tugs])
-        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
-        u = np.array([t.u_max for t in tugs], dtype=float)
-        mask = np.array([bool(t.available) for t in tugs])
+        B, u, mask = tug_arrays(tugs)
         ca = consequence_analysis(B, u, mask)
         hull = getattr(self, "_hull", None)
         R = 1.5 * (float(np.max(np.hypot(hull[:, 0], hull[:, 1]))) if hull is not None else 0.6)

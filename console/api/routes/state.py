@@ -6,12 +6,12 @@ import asyncio
 import json
 import math
 
-import numpy as np
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import JSONResponse, StreamingResponse
 
 from console.loop.commands import Refused
-from engine import consequence_analysis, effectiveness_matrix
+from console.state import tug_arrays
+from engine import consequence_analysis
 
 from .. import models as m
 from ..deps import ApiDeps, Unauthorized
@@ -37,10 +37,7 @@ def state_router(d: ApiDeps) -> APIRouter:
              summary="Capability curves of the current layout: intact and each single-tug loss")
     async def capability() -> dict:
         s = d.loop.snapshot
-        pts = np.array([[t.x, t.y] for t in s.tugs]).reshape(-1, 2)
-        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in s.tugs]))
-        u = np.array([t.u_max for t in s.tugs])
-        mask = np.array([t.available for t in s.tugs], dtype=bool)
+        B, u, mask = tug_arrays(s.tugs)
         ca = await asyncio.to_thread(consequence_analysis, B, u, mask)
         out = ca.as_dict()
         out["tug_ids"] = [t.id for t in s.tugs]
