@@ -119,8 +119,8 @@ def bench_allocators(sizes: tuple[int, ...] = (6, 24, 100, 1000), repeats: int =
                 "osqp_us": _median_us(OsqpAllocator(B, u_max), ws),
                 "bvls_us": _median_us(BvlsAllocator(B, u_max), ws),
                 "held_us": _median_us(make_allocator(default_allocator_name(n), B, u_max), ws),
-                "oneshot_us": _median_us_fn(lambda w: allocate(B, w, u_max), ws),
-                "fresh_us": _median_us_fn(lambda w: make_allocator(default_allocator_name(n), B, u_max).solve(w),
+                "oneshot_us": _median_us_fn(lambda w, B=B: allocate(B, w, u_max), ws),
+                "fresh_us": _median_us_fn(lambda w, B=B, n=n: make_allocator(default_allocator_name(n), B, u_max).solve(w),
                                           ws[: max(20, len(ws) // 10)]),
             }
         )

@@ -55,7 +55,7 @@ def bench_simulate(scenario: str = "paper-sim", repeats: int = 3) -> dict:
             rec = Recorder(Path(d) / f"bench{i}.mcap", sc.to_dict())
             L = sim.log
 
-            def on_block(a, b):
+            def on_block(a, b, rec=rec, L=L):
                 rec.control_block(L.t[a:b], L.pose[a:b], L.pose_desired[a:b], L.velocity[a:b],
                                   L.wrench_command[a:b], L.wrench_allocated[a:b], L.thrust[a:b],
                                   L.drag_estimate[a:b])

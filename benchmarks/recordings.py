@@ -49,7 +49,7 @@ def run_recordings_bench(hours: float = 1.0, rate_hz: float = 100.0, seeks: int 
         ticks = make_long_recording(p, hours * 3600, rate_hz)
         t_write = time.perf_counter() - t0
         t0 = time.perf_counter()
-        rec = Recording.open(p)
+        Recording.open(p)  # timed: the first open reads the summary and index
         t_open = time.perf_counter() - t0
         rng = np.random.default_rng(1)
         seek_ms = []

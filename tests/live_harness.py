@@ -18,6 +18,7 @@ import urllib.request
 from pathlib import Path
 
 from console.server import free_port
+from serverutil import wait_until
 
 __all__ = ["free_udp_ports", "fleet_toml", "write_fleet", "TANK6", "TANK12", "Tugsim", "Mavproxy", "mavproxy_path",
            "running_live_console", "wait_until", "REPO", "UdpRelay"]
@@ -269,17 +270,6 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
         client.close()
         api.stop()
         close_services(svc)
-
-
-def wait_until(pred, timeout=10.0, interval=0.01, what="condition"):
-    t0 = time.monotonic()
-    while True:
-        v = pred()
-        if v:
-            return v
-        if time.monotonic() - t0 > timeout:
-            raise AssertionError(f"{what} not met within {timeout} s")
-        time.sleep(interval)
 
 
 class UdpRelay:

@@ -41,12 +41,16 @@ def running_console(tmp_path: Path, *, scenario="paper-sim", rate_hz=50.0, viewe
         close_services(svc)
 
 
-def wait_until(pred, timeout=10.0, interval=0.02):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
+def wait_until(pred, timeout=10.0, interval=0.02, what="condition"):
+    """Poll `pred` until it returns something truthy (returned); AssertionError naming `what` after `timeout` s.
+    The one poller of the suite: nothing races a thread or a deadline, it waits with a timeout."""
+    t0 = time.monotonic()
+    while True:
         v = pred()
         if v:
             return v
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"{what} not met within {timeout} s")
         time.sleep(interval)
     raise AssertionError(f"condition not met within {timeout} s")
 

@@ -4,6 +4,7 @@ something fails."""
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import socket
@@ -13,27 +14,20 @@ import time
 
 import httpx
 import pytest
+import serverutil
 from serverutil import TOKEN
 
 EVIL = "http://evil.example"
 
+
+# Attacks load the machine: a longer default wait than the suite's.
+wait_until = functools.partial(serverutil.wait_until, timeout=15.0, interval=0.05)
 
 def _rss_kb(pid: int) -> int:
     for line in open(f"/proc/{pid}/status"):
         if line.startswith("VmRSS:"):
             return int(line.split()[1])
     raise AssertionError("no VmRSS")
-
-
-def _poll(pred, timeout=15.0, interval=0.05, what="condition"):
-    t0 = time.monotonic()
-    while True:
-        v = pred()
-        if v:
-            return v
-        if time.monotonic() - t0 > timeout:
-            raise AssertionError(f"{what} not met within {timeout} s")
-        time.sleep(interval)
 
 
 def _mission(s) -> dict:
@@ -193,7 +187,7 @@ def test_estop_latch_rules_and_sim_reset(serve):
     s.wait_ready()
     c = s.client
     assert c.post("/api/goal", json={"x": 2.5, "y": 0.0}).status_code == 200
-    _poll(lambda: c.get("/api/state").json()["pose"][0] > 0.5, what="the barge moving toward the goal")
+    wait_until(lambda: c.get("/api/state").json()["pose"][0] > 0.5, what="the barge moving toward the goal")
     assert c.post("/api/estop").status_code == 200
     for path, body in (("/api/goal", {"x": 1.0, "y": 1.0}), ("/api/hold", None), ("/api/sim/reset", None)):
         r = c.post(path, json=body) if body is not None else c.post(path)
@@ -204,18 +198,18 @@ def test_estop_latch_rules_and_sim_reset(serve):
     # After a goal, a reset starts at the scenario's start, holds there (not the stale pre-reset point), keeps
     # the latch rules, and starts a new recording file.
     assert c.post("/api/goal", json={"x": 4.0, "y": 1.0}).status_code == 200
-    _poll(lambda: c.get("/api/state").json()["pose"][0] > 0.3)
+    wait_until(lambda: c.get("/api/state").json()["pose"][0] > 0.3)
     files_before = set(s.recordings.glob("*.mcap"))
     r = c.post("/api/sim/reset")
     assert r.status_code == 200, r.text
-    _poll(lambda: c.get("/api/state").json()["t"] > 1.0, what="ticks after the reset")
+    wait_until(lambda: c.get("/api/state").json()["t"] > 1.0, what="ticks after the reset")
     st = c.get("/api/state").json()
     start = c.get("/api/scenario").json()["mission"]["start"]
     assert abs(st["pose"][0] - start[0]) < 0.05 and abs(st["pose"][1] - start[1]) < 0.05, st["pose"]
     assert st["goal"] is None or abs(st["goal"][0] - start[0]) < 0.05, st["goal"]
     assert max(t["thrust"] for t in st["tugs"]) < 1.0, st["tugs"]
     assert not st["estop"]
-    _poll(lambda: len(set(s.recordings.glob("*.mcap")) - files_before) == 1, what="a new recording file")
+    wait_until(lambda: len(set(s.recordings.glob("*.mcap")) - files_before) == 1, what="a new recording file")
 
 
 def test_regulate_goal_beyond_capability_is_refused(serve):
@@ -267,13 +261,13 @@ def test_goal_flood_leaves_the_estop_on_time(serve):
 def test_recordings_folder_deleted_raises_an_alarm(serve, tmp_path):
     s = serve()
     s.wait_ready()
-    _poll(lambda: list(s.recordings.glob("*.mcap")))
+    wait_until(lambda: list(s.recordings.glob("*.mcap")))
     shutil.rmtree(s.recordings)
-    st = _poll(lambda: (lambda d: d if any("record" in a for a in d["alarms"]) else None)(
+    st = wait_until(lambda: (lambda d: d if any("record" in a for a in d["alarms"]) else None)(
         s.client.get("/api/state").json()), what="a recording alarm")
     assert any("record" in a for a in st["alarms"]), st["alarms"]
     t0 = st["t"]
-    _poll(lambda: s.client.get("/api/state").json()["t"] > t0 + 0.5, what="the loop still ticking")
+    wait_until(lambda: s.client.get("/api/state").json()["t"] > t0 + 0.5, what="the loop still ticking")
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root (CI runs as root)")
@@ -292,11 +286,11 @@ def test_full_disk_keeps_the_loop_alive(serve, tmp_path):
                     f.write(b"\0" * 65536)
         except OSError:
             pass  # No space left on device: full
-        st = _poll(lambda: (lambda d: d if any("recording stopped" in a for a in d["alarms"]) else None)(
+        st = wait_until(lambda: (lambda d: d if any("recording stopped" in a for a in d["alarms"]) else None)(
             s.client.get("/api/state").json()), timeout=20, what="the recording-stopped alarm")
         assert any("No space left" in a for a in st["alarms"]), st["alarms"]
         t0 = st["t"]
-        _poll(lambda: s.client.get("/api/state").json()["t"] > t0 + 0.5, what="the loop still ticking")
+        wait_until(lambda: s.client.get("/api/state").json()["t"] > t0 + 0.5, what="the loop still ticking")
         r = s.client.get("/api/state")
         assert r.status_code == 200 and r.json()["watchdog"]["ok"]
         assert s.client.post("/api/estop").status_code == 200
@@ -372,9 +366,9 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
     s = serve(viewer=True)
     s.wait_ready()
     # A finished recording to replay: the sim reset closes the first file and starts a second.
-    _poll(lambda: s.client.get("/api/state").json()["t"] > 1.0)
+    wait_until(lambda: s.client.get("/api/state").json()["t"] > 1.0)
     assert s.client.post("/api/sim/reset").status_code == 200
-    name = _poll(lambda: next((r["name"] for r in s.client.get("/api/recordings").json()
+    name = wait_until(lambda: next((r["name"] for r in s.client.get("/api/recordings").json()
                                if not r["recording_now"] and r["message_count"] > 0), None))
     op = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
     other = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}",
@@ -385,7 +379,7 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
         op.send(message("TransformControlsUpdateMessage", name="/goal", owner=owner, wxyz=[1.0, 0, 0, 0],
                         position=[2.0, -1.0, 0.0]))
         op.send(message("TransformControlsDragEndMessage", name="/goal", owner=owner))
-        st = _poll(lambda: (lambda d: d if d["goal"] else None)(s.client.get("/api/state").json()))
+        st = wait_until(lambda: (lambda d: d if d["goal"] else None)(s.client.get("/api/state").json()))
         assert abs(st["goal"][0] - 2.0) < 1e-6 and abs(st["goal"][1] + 1.0) < 1e-6
         assert s.client.get("/api/command").json()["station"] == "api"
         # Replay in this station's viewer only; the e-stop from the replaying client still latches.
@@ -394,7 +388,7 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
         op.wait_for("GuiFolderMessage", lambda m: m["props"].get("label") == "Replay")
         assert not other.find("GuiFolderMessage", lambda m: m["props"].get("label") == "Replay")
         op.send(message("GuiUpdateMessage", uuid=op.gui_uuid("E-STOP"), updates={"value": True}))
-        _poll(lambda: s.client.get("/api/state").json()["estop"], what="the e-stop from the replaying viewer")
+        wait_until(lambda: s.client.get("/api/state").json()["estop"], what="the e-stop from the replaying viewer")
     finally:
         op.close()
         other.close()
