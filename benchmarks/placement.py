@@ -66,7 +66,7 @@ def run(reps: int = 3, seeds=(0, 1, 2)) -> dict:
     for label, lay, av in (("paper N=6", paper_layout(), None), ("paper, tug 4 lost", paper_layout(), mask),
                            ("designed N=12", pl.layout, None)):
         for k in (0, 1):
-            h, w, c = _timed(lambda: heat_map(hull, lay, av, tolerate=k), max(reps, 10))
+            h, w, c = _timed(lambda lay=lay, av=av, k=k: heat_map(hull, lay, av, tolerate=k), max(reps, 10))
             hm.append({"layout": label, "tolerate": k, "wall_ms": 1e3 * w, "cpu_ms": 1e3 * c, "stations": int(h.s.size),
                        "base_n": h.base, "max_gain_n": float(h.gain.max()), "max_soft_gain_n": float(h.soft_gain.max()),
                        "best_point": h.points[h.best].round(3).tolist(), "target_ms": 100.0})

@@ -78,8 +78,10 @@ from pathlib import Path
 
 import numpy as np
 
+from engine import Layout, force_closure
 from engine.fields import FieldReader, read_toml_file
 
+from .. import data_dir
 from .signing import SigningError, load_key
 from .wire import EndpointError, is_loopback, mavlink, mirror_url, parse_url
 
@@ -230,20 +232,16 @@ class Fleet:
 
     def layout(self, hull):
         """The tug layout (contacts resolved on `hull`); FleetError if it has no force closure."""
-        from engine import Layout, force_closure
 
         pts, al = [], []
         for t in self.tugs:
             kind = t.contact[0]
             if kind == "polar":
-                r, th = t.contact[1], t.contact[2]
-                p = (r * math.cos(th), r * math.sin(th))
+                p, th = hull.contact(r=t.contact[1], theta=t.contact[2])
             elif kind == "point":
-                p = (t.contact[1], t.contact[2])
-                th = math.atan2(p[1], p[0])
+                p, th = hull.contact(x=t.contact[1], y=t.contact[2])
             else:
-                th = t.contact[1]
-                p = tuple(float(a) for a in hull.boundary_point(th))
+                p, th = hull.contact(theta=t.contact[1])
             pts.append(p)
             al.append(hull.inward_normal(th) if t.alpha is None else t.alpha)
         layout = Layout(np.array(pts, dtype=float).reshape(-1, 2), np.array(al), np.array([t.u_max for t in self.tugs]))
@@ -553,7 +551,6 @@ def load_fleet(path: str | Path) -> Fleet:
     installed with pip)."""
     p = Path(path)
     if not p.is_file() and p.parent == Path(".") and p.suffix in ("", ".toml"):
-        from .. import data_dir
         example = data_dir("fleets") / (p.name if p.suffix else p.name + ".toml")
         if example.is_file():
             p = example

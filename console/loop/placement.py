@@ -78,6 +78,9 @@ class PlacementMixin:
         self._rg: dict | None = None            # the re-grasp proposed or under way, or None
         self._rg_n = 0
         self._rg_pending = False                # a plan being computed
+        self._last_rg: dict | None = None       # the last re-grasp done (shown until the next one)
+        self._rg_plan = None
+        self._rg_sent: dict = {}
         self._resume = None                     # (mode, goal) to resume after a re-grasp
         self._moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
 
@@ -176,12 +179,12 @@ class PlacementMixin:
 
     # Re-grasp (live) ---------------------------------------------------------------------------------------
     def _tug_speed(self) -> float:
-        return float(getattr(self.plant, "tug_speed", None) or TUG_SPEED)
+        return float(self.plant.tug_speed or TUG_SPEED)
 
     def _regrasp_check(self, lost, had_tolerance: bool, before=None) -> None:
         """After tugs `lost` (their _Tug entries) went LOST this tick: propose a re-grasp if the remaining swarm
         lost closure, or the single-loss tolerance it had while enough tugs remain to have it again."""
-        if self._rg is not None or self._rg_pending or not hasattr(self.plant, "send_station"):
+        if self._rg is not None or self._rg_pending or not self.plant.can_move_tugs:
             return
         mask = self._mask()
         B = self._layout().B
@@ -251,8 +254,8 @@ class PlacementMixin:
         """Live tugs move to a suggestion as a re-grasp does (accepted by this very command): the suggested
         stations are matched to the tugs keeping their order around the hull (least transit, no tug passes
         another), the movers sent their stations, the barge holds with the rest."""
-        if not hasattr(self.plant, "send_station"):
-            raise Refused(409, "this plant cannot move its tugs (no station messages)")
+        if not self.plant.can_move_tugs:
+            raise Refused(409, f"the {self.plant.kind} plant cannot move its tugs (no station messages)")
         from engine import Hull
         from engine.placement import Perimeter, _ordered_transit
 
@@ -356,7 +359,7 @@ class PlacementMixin:
             if not g["moving"] or g["arrived"]:
                 continue
             i = self._tug_index(g["id"])
-            st = getattr(status[i], "station", None) if status is not None else None
+            st = status[i].station if status is not None else None
             if st is not None:
                 g["at_x"], g["at_y"] = float(st[0]), float(st[1])
                 left = math.hypot(g["x"] - g["at_x"], g["y"] - g["at_y"])
@@ -422,7 +425,7 @@ class PlacementMixin:
         self.event("regrasp", msg, 2)
 
     def _placement_public(self) -> tuple[dict | None, dict | None]:
-        rg = self._rg if self._rg is not None else getattr(self, "_last_rg", None)
+        rg = self._rg if self._rg is not None else self._last_rg
         return self._proposal, (None if rg is None else {k: (v if k != "tugs" else [dict(g) for g in v])
                                                          for k, v in rg.items()})
 
@@ -449,7 +452,7 @@ def heat_of(hull_vertices, tugs) -> dict:
 
     hull = Hull(np.asarray(hull_vertices, dtype=float), "hull", recenter=False)
     pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
-    avail = np.array([bool(getattr(t, "available", True)) for t in tugs], dtype=bool)
+    avail = np.array([bool(t.available) for t in tugs], dtype=bool)
     u = np.array([t.u_max for t in tugs], dtype=float)
     if not len(tugs):
         k = 0

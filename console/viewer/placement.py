@@ -81,18 +81,18 @@ class PlacementLayer:
     # ----------------------------------------------------------------------------------------------------
     def draw(self, state) -> None:
         self._draw_heat(state)
-        self._draw_proposal(getattr(state, "proposal", None))
-        self._draw_regrasp(getattr(state, "regrasp", None))
+        self._draw_proposal(state.proposal)
+        self._draw_regrasp(state.regrasp)
         self._text(state)
 
     def _draw_heat(self, state) -> None:
         from console.loop.placement import heat_of
         v = self.view
-        tugs = tuple(getattr(state, "tugs", ()) or ())
-        hull = getattr(state, "hull", None)
+        tugs = tuple(state.tugs)
+        hull = state.hull
         if hull is None or not tugs:
             return
-        key = (tuple(map(tuple, hull)), tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(getattr(t, "available", True)))
+        key = (tuple(map(tuple, hull)), tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(t.available))
                                               for t in tugs))
         if key == self._heat_key:
             return
@@ -221,13 +221,13 @@ class PlacementLayer:
                 lines.append(f"**Heat map**: one more tug alone adds nothing to the {what} ({d['base_n']:.1f} N: "
                              f"its weakest directions are opposite pairs); coloured by how much it lifts the weak "
                              f"directions together.")
-        p = getattr(state, "proposal", None)
+        p = state.proposal
         if p is not None:
             b, a = p["before"], p["after"]
             lines.append(f"**Suggested layout {p['id']}** (ghosts G): {'capability' if p['tolerate'] == 0 else 'after the worst loss'} "
                          f"{b['objective_n']:.1f} N -> **{a['objective_n']:.1f} N** (intact {b['capability_n']:.1f} -> "
                          f"{a['capability_n']:.1f} N); applied {p['applies']} by the station in command.")
-        rg = getattr(state, "regrasp", None)
+        rg = state.regrasp
         if rg is not None and rg.get("state") in ("proposed", "moving"):
             mv = [g for g in rg["tugs"] if g["moving"]]
             prog = ", ".join(f"T{g['id']} {100 * g['progress']:.0f} %" for g in mv)

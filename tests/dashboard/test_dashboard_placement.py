@@ -4,7 +4,6 @@ station in command, and a second signed-in dashboard refused."""
 
 import pytest
 from serverutil import running_console, wait_until
-
 from test_dashboard import _open, _sign_in  # noqa: F401 - the same page helpers
 
 
