@@ -56,7 +56,7 @@ class PlacementLayer:
         self.tug_z, self.boat = TUG_Z, (BOAT_LEN, BOAT_W, BOAT_H)
         sc = view.scene
         self.heat = sc.add_line_segments("/barge/placement/heat", np.zeros((1, 2, 3), np.float32),
-                                         np.zeros((1, 2, 3), np.uint8), thickness=6.0, thickness_units="screen",
+                                         np.zeros((1, 2, 3), np.uint8), thickness=4.0, thickness_units="screen",
                                          visible=False)
         self.best = sc.add_icosphere("/barge/placement/best", radius=0.025, color=(230, 40, 30),
                                      position=(0.0, 0.0, self.z), visible=False, cast_shadow=False)
