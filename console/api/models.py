@@ -258,11 +258,6 @@ class GainsIn(_Strict):
                      Field(min_length=3, max_length=3)] | None = None
 
 
-class SuggestIn(_Strict):
-    tolerate: Annotated[int, Field(ge=0, le=2)] | None = Field(
-        None, description="design for the worst loss of this many tugs (default: 1 with 6 or more tugs, else 0)")
-
-
 class ApplyIn(_Strict):
     proposal: Annotated[int, Field(ge=1)] = Field(..., description="the suggestion's id (GET /api/placement)")
 

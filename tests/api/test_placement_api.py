@@ -102,12 +102,12 @@ def test_suggest_apply_with_authority(console):
 
 def test_stale_suggestion_withdrawn(console):
     svc, c, _ = console
-    p = c.post("/api/placement/suggest", json={"tolerate": 0}).json()
+    p = c.post("/api/placement/suggest", params={"tolerate": 0}).json()
     assert p["tolerate"] == 0
     r = c.put("/api/tugs/2", json={"alpha_deg": 265.0})
     assert r.status_code == 200, r.text
     wait_until(lambda: c.get("/api/state").json()["proposal"] is None)
     r = c.post("/api/placement/apply", json={"proposal": p["id"]})
     assert r.status_code == 409
-    r = c.post("/api/placement/suggest", json={"tolerate": 3})
+    r = c.post("/api/placement/suggest", params={"tolerate": 3})
     assert r.status_code == 422 and "tolerate" in r.json()["error"]

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import asyncio
 
-from fastapi import APIRouter, Depends
+from fastapi import APIRouter, Depends, Query
 
 from console.loop.commands import AcceptRegrasp, ApplyPlacement, SuggestPlacement
 
 from ..deps import ApiDeps
-from ..models import AcceptRegraspIn, ApplyIn, SuggestIn
+from ..models import AcceptRegraspIn, ApplyIn
 
 __all__ = ["placement_router"]
 
@@ -38,8 +38,10 @@ def placement_router(d: ApiDeps) -> APIRouter:
     @r.post("/api/placement/suggest",
             summary="Design a layout for the tugs in the allocation (ghost tugs, capability before and after); "
                     "the station in command; applied only by POST /api/placement/apply")
-    async def suggest(body: SuggestIn | None = None, st: str = Depends(d.need_token)) -> dict:
-        return await d.run(SuggestPlacement(tolerate=None if body is None else body.tolerate, station=st, source=st))
+    async def suggest(st: str = Depends(d.need_token), tolerate: int | None = Query(
+            None, ge=0, le=2, description="design for the worst loss of this many tugs (default: 1 with 6 or more "
+                                          "tugs in the allocation, else 0)")) -> dict:
+        return await d.run(SuggestPlacement(tolerate=tolerate, station=st, source=st))
 
     @r.post("/api/placement/apply",
             summary="Apply the suggestion shown (by its id; the station in command; 409 if it is stale). "
