@@ -74,6 +74,7 @@ import os
 import secrets
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import overload
 
 import numpy as np
 
@@ -114,7 +115,12 @@ class _T(FieldReader):
             return f"defaults.{k} (for {self.path})"
         return super().name(k)
 
-    def url(self, k, default=..., *, sim: bool = False) -> str:
+    @overload
+    def url(self, k, *, sim: bool = False) -> str: ...
+    @overload
+    def url(self, k, default: None, *, sim: bool = False) -> str | None: ...
+
+    def url(self, k, default=..., *, sim: bool = False) -> str | None:
         v = self.get(k, default)
         if v is None:
             return None
@@ -126,8 +132,8 @@ class _T(FieldReader):
             raise self.err(k, f"{v!r}: a pty is tugsim's end of a simulated radio; the console opens serial:PATH")
         return v
 
-    def table(self, k) -> "_T | None":
-        return super().table(k, optional=True)
+    def table(self, key, *, optional=True) -> "_T | None":   # None if absent: each caller says what that means
+        return super().table(key, optional=optional)
 
 
 @dataclass(frozen=True)
@@ -236,7 +242,7 @@ class Fleet:
             kind = t.contact[0]
             if kind == "polar":
                 r, th = t.contact[1], t.contact[2]
-                p = (r * math.cos(th), r * math.sin(th))
+                p: tuple[float, ...] = (r * math.cos(th), r * math.sin(th))
             elif kind == "point":
                 p = (t.contact[1], t.contact[2])
                 th = math.atan2(p[1], p[0])
@@ -398,7 +404,7 @@ def parse_fleet(data: dict, where: str = "fleet", base_dir: Path | None = None) 
         radio = not is_loopback(ep)
         u_max = g.num("u_max", positive=True)
         if g.has("r"):
-            contact = ("polar", g.num("r", positive=True), math.radians(g.num("theta_deg")))
+            contact: tuple = ("polar", g.num("r", positive=True), math.radians(g.num("theta_deg")))
         elif g.has("x") or g.has("y"):
             contact = ("point", g.num("x"), g.num("y"))
         elif g.has("theta_deg"):
@@ -525,7 +531,7 @@ def _check_sharing(where, tracker, tugs) -> None:
         raise FleetError(f"{where}: tracker.system_id: required, the tracker shares its endpoint with "
                          f"{by_url[tracker.endpoint][0]}")
     # The same udpin port (or serial device) under two spellings would be two sockets on one port.
-    ports: dict[tuple, str] = {}
+    ports: dict[int | str, str] = {}   # a udpin port, or a serial device's path
     for url in list(by_url) + [tracker.endpoint]:
         kind, host, port = parse_url(url)
         if kind == "udpin":

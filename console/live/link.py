@@ -164,7 +164,7 @@ class FleetLink:
         self.tracker_ep = self.endpoints[fleet.tracker.endpoint]
         self._tracker: TrackerSample | None = None
         self._tracker_count = 0
-        self._tracker_last_usec = None
+        self._tracker_last_usec: int | None = None
         self.events: deque = deque(maxlen=1000)
         self.unknown_packets = 0
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
@@ -495,7 +495,7 @@ class FleetLink:
             tug.last_rx = r.t
             if mt == M.MAVLINK_MSG_ID_HEARTBEAT:
                 if msg.type == M.MAV_TYPE_GCS:
-                    return
+                    return False
                 tug.last_hb = r.t
                 was = tug.armed
                 tug.base_mode = msg.base_mode

@@ -44,7 +44,7 @@ class _Estimator:
 
     def __init__(self, tau: float) -> None:
         self.tau = tau
-        self.prev = None
+        self.prev: tuple[int, tuple] | None = None   # (time_usec, pose) of the last update
         self.vw = [0.0, 0.0, 0.0]
 
     def update(self, time_usec: int, pose) -> None:
@@ -104,7 +104,7 @@ class MavlinkPlant(Plant):
         smp = link.tracker()
         tr = self.fleet.tracker
         age = None if smp is None else now - smp.t
-        ok = smp is not None and age < tr.timeout_s
+        ok = age is not None and age < tr.timeout_s
         if smp is not None:
             self._pose = smp.pose
             if smp.count != self._est_count:

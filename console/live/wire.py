@@ -34,6 +34,7 @@ import struct
 import threading
 import time
 from dataclasses import dataclass
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -165,9 +166,9 @@ def refresh_crc(frame: bytes) -> bytes:
 
 @dataclass
 class Received:
-    msg: object          # a pymavlink message
+    msg: Any             # a pymavlink message (pymavlink is untyped)
     frame: bytes
-    addr: tuple
+    addr: Any            # (host, port) from a UDP endpoint; the device path from a stream
     t: float             # time.monotonic() when it was read from the socket
     t_kernel: float | None = None  # when the kernel queued it (monotonic), with kernel_timestamps=True
 
@@ -240,10 +241,12 @@ class Endpoint:
             self.sys_addr.clear()
 
     def fileno(self) -> int:
+        assert self.sock is not None, f"{self.url}: not open"
         return self.sock.fileno()
 
     @property
     def local_port(self) -> int:
+        assert self.sock is not None, f"{self.url}: not open"
         return self.sock.getsockname()[1]
 
     # Sending ---------------------------------------------------------------------------------------------
@@ -287,9 +290,11 @@ class Endpoint:
 
     def _sendto(self, buf: bytes, addrs) -> bool:
         ok = False
+        sock = self.sock
+        assert sock is not None   # _addrs is empty while closed
         for a in addrs:
             try:
-                self.sock.sendto(buf, a)
+                sock.sendto(buf, a)
                 ok = True
                 self.stats["tx_packets"] += 1
                 self.stats["tx_bytes"] += len(buf)
@@ -403,6 +408,12 @@ class _StreamEndpoint:
                       "opens": 0, "disconnects": 0, "tx_overflow": 0}
 
     # Device life cycle (subclasses: _open_device / _close_device) -----------------------------------------
+    def _open_device(self) -> None:
+        raise NotImplementedError
+
+    def _close_device(self) -> None:
+        raise NotImplementedError
+
     def open(self) -> "_StreamEndpoint":
         self._want = True
         self._try_open(time.monotonic(), first=True)
@@ -413,7 +424,7 @@ class _StreamEndpoint:
         with self._lock:
             self._shut()
 
-    def fileno(self) -> int:
+    def fileno(self) -> int | None:
         return self.sock
 
     @property
@@ -518,6 +529,7 @@ class _StreamEndpoint:
     def _write(self, buf: bytes) -> bool:
         st = self.stats
         fd = self.sock
+        assert fd is not None   # send* check it, under the lock
         try:
             if self._tbuf:                      # a backlog first: frames go out whole and in order
                 n = os.write(fd, self._tbuf)
@@ -678,6 +690,7 @@ class PtyEndpoint(_StreamEndpoint):
     `unplug()` closes both ends and removes PATH (the console's reads fail: EIO); `replug()` makes a new pty."""
 
     auto_reopen = False
+    _slave: int | None = None
 
     def _open_device(self) -> None:
         import tty  # lazy: POSIX ttys only
@@ -699,6 +712,7 @@ class PtyEndpoint(_StreamEndpoint):
         self.sock = m
 
     def _close_device(self) -> None:
+        assert self.sock is not None   # _shut calls it only while open
         os.close(self.sock)
         sl, self._slave = getattr(self, "_slave", None), None
         if sl is not None:
