@@ -59,7 +59,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
-from .plant import Plant, SimPlant, sim_identities
+from .plant import Measurement, Plant, SimPlant, sim_identities
 
 __all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S"]
 
@@ -154,10 +154,11 @@ class ControlLoop:
         self._alarm: dict[str, str] = {}
         self._rec_retry_at = 0.0      # time.monotonic() of the next recorder_factory() attempt
         self._rec_check_at = 0.0      # ... of the next recordings-folder check
-        self._rec_where = None        # (folder, st_dev, st_ino) of the current recording's folder
+        # (st_dev, st_ino) of the current recording's folder, then of its file
+        self._rec_where: tuple[int, int, int, int] | None = None
         self._fault_until = 0.0
         self._faults = 0
-        self._reset_meas = None
+        self._reset_meas: Measurement | None = None
         self._answers: list = []
         self._closers: list = []
         self._last_meas = None
@@ -221,13 +222,13 @@ class ControlLoop:
         self.k = 0
         self.estop = False
         self.mode = "hold"
-        self.goal = None
-        self.plan = None
+        self.goal: tuple | None = None
+        self.plan: dict | None = None
         self._closure_alarm = False
         self._link = np.ones(L.n, dtype=bool)
         self._last_u = np.zeros(L.n)
         # Live plants: per-tug link status, operator acceptance after a loss, safe state, tracker freshness.
-        self._live_status = None
+        self._live_status: tuple | None = None   # the live plant's per-tug TugStatus, from its last read
         self._accepted = np.ones(L.n, dtype=bool)
         self.safe = False
         self._safe_zero = False
@@ -288,6 +289,7 @@ class ControlLoop:
     def _open_recorder(self, why: str) -> bool:
         """A new recording from the factory (loop thread). False (alarm kept or raised) if it cannot be opened."""
         self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        assert self.recorder_factory is not None   # callers check
         try:
             rec = self.recorder_factory()
         except Exception as e:
@@ -881,7 +883,7 @@ class ControlLoop:
         for kind, level, message in meas.events:
             self.event(kind, message, level)
         had_closure = bool(self.autopilot.closure)
-        faults = []
+        faults: list[_Tug] = []
         for i, s in enumerate(st):
             p = prev[i] if prev is not None else None
             tug = self._tugs[i]
@@ -945,6 +947,7 @@ class ControlLoop:
         """Why tugs are out of the allocation, by cause: "tugs 3 (tug-3), 4 (tug-4) not armed; tug 5 (tug-5)
         link LOST" (ids as everywhere else, names beside them)."""
         groups: dict[str, list[str]] = {}
+        assert self._live_status is not None   # live plants only
         for i, s in enumerate(self._live_status):
             if self._link[i] and self._tugs[i].enabled:
                 continue

@@ -87,7 +87,8 @@ class SimPlant(Plant):
         st = self.state
         pose = (st[0], st[1], wrap_angle(st[2]))
         meas = self.sensor.measure(pose)
-        return Measurement(meas, None if self._estimate else st[3:], pose, st[3:])
+        vel = (st[3], st[4], st[5])
+        return Measurement(meas, None if self._estimate else vel, pose, vel)
 
     def write(self, thrust: np.ndarray, dt: float) -> None:
         w = self._B @ thrust
