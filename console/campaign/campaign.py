@@ -56,6 +56,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any, cast
 
 import numpy as np
 
@@ -294,7 +295,7 @@ class Campaign:
     random: list                       # [(name, spec)]
     samples: int
     layouts: dict                      # {name: {"swarm": {...}, "hull": {...}?}}
-    criteria: object                   # engine.metrics.SuccessCriteria
+    criteria: SuccessCriteria
     chunk_size: int | None = None
     text: str = ""                     # the file as read
     _shape: tuple = field(default=(), repr=False)
@@ -464,7 +465,7 @@ def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("
                 raise lt.err(lname, "expected a table with the fields of a scenario's [swarm] (u_max, tugs) "
                                     "and optionally hull")
             sw = {k: v for k, v in raw.items() if k != "hull"}
-            entry = {"swarm": sw}
+            entry: dict[str, Any] = {"swarm": sw}
             if "hull" in raw:
                 entry["hull"] = raw["hull"]
             trial = copy.deepcopy(base_data)
@@ -659,8 +660,8 @@ class Store:
             if fresh and self.out.exists():
                 for p in list(self.parts.glob("*")) if self.parts.exists() else []:
                     p.unlink()
-                for p in ("results.parquet", "manifest.json", "progress.log"):
-                    (self.out / p).unlink(missing_ok=True)
+                for name in ("results.parquet", "manifest.json", "progress.log"):
+                    (self.out / name).unlink(missing_ok=True)
             self.parts.mkdir(parents=True, exist_ok=True)
             if man.exists():
                 try:
@@ -850,7 +851,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, cl
     done = store.finished()
     todo = [i for i in range(c.n_runs) if i not in done]
     nw = workers or os.cpu_count() or 1
-    ex = None
+    ex: _Dask | _Pool | _Serial | None = None
     if todo:
         if cluster:
             ex = _Dask(cluster, nw)
@@ -873,6 +874,7 @@ def run_campaign(c: Campaign, out: str | Path, *, workers: int | None = None, cl
     interrupted = False
     try:
         if chunks:
+            assert ex is not None   # chunks come from todo
             credit = [0.0]  # runs' worth of progress shown for the chunk running in this process
 
             def tick(frac, n):
@@ -940,9 +942,10 @@ def summarize(table, c: Campaign, worst: int = 10) -> dict:
     n = len(d["run"])
     status = np.array(d["status"], dtype=object)
     succ = np.array(d["success"], dtype=bool)
-    out = {"campaign": c.name, "runs": n, "counts": {s: int(np.sum(status == s)) for s in ("ok", "refused", "error")},
-           "success_rate": float(succ.mean()) if n else 0.0,
-           "closure_lost": int(np.sum(np.array(d["closure_lost"], dtype=bool))), "by_parameter": {}, "metrics": {}}
+    out: dict[str, Any] = {
+        "campaign": c.name, "runs": n, "counts": {s: int(np.sum(status == s)) for s in ("ok", "refused", "error")},
+        "success_rate": float(succ.mean()) if n else 0.0,
+        "closure_lost": int(np.sum(np.array(d["closure_lost"], dtype=bool))), "by_parameter": {}, "metrics": {}}
     for name in c.param_names:
         col = d[name]
         vals = sorted(set(col), key=lambda x: (isinstance(x, str), x))
@@ -1060,6 +1063,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
     import matplotlib  # lazy: heavy, only this step needs it
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt  # lazy: heavy, only this step needs it
+    from matplotlib.projections.polar import PolarAxes  # lazy: as pyplot
 
     d = table.to_pydict()
     ok = np.array(d["success"], dtype=bool)
@@ -1085,7 +1089,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
             pass
         others = [n for n in names if n not in ("current.heading_deg", "current.speed")]
         fig = plt.figure(figsize=(7, 6.2))
-        ax = fig.add_subplot(projection="polar")
+        ax = cast(PolarAxes, fig.add_subplot(projection="polar"))  # matplotlib types it Axes (all but "3d")
         mesh = _polar(ax, hd, sp, ok, cmap=cmap, labels=labels)
         if course is not None and "mission.goal_x" not in names and "mission.goal_y" not in names:
             ax.annotate("", xy=(math.radians(course), ax.get_rmax() * 0.95), xytext=(math.radians(course), 0.5),
@@ -1111,7 +1115,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
             fig = plt.figure(figsize=(3.6 * ncol, 3.6 * nrow + 0.6))
             for k, v in enumerate(vals):
                 m = fv == v
-                ax = fig.add_subplot(nrow, ncol, k + 1, projection="polar")
+                ax = cast(PolarAxes, fig.add_subplot(nrow, ncol, k + 1, projection="polar"))
                 rate = ok[m].mean()
                 label = f"tug {v} lost" if facet == "fault.tug" and v >= 0 else (
                     "no fault" if facet == "fault.tug" else f"{facet} = {v}")
