@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import collections
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any, Callable
 
 from console.api.auth import is_loopback
 
@@ -53,6 +53,9 @@ from .schema import (
     scene_update,
     tf_message,
 )
+
+if TYPE_CHECKING:
+    import foxglove  # for annotations only: the SDK is imported when the server starts
 
 __all__ = ["FoxgloveLive", "LiveSink", "TeeRecorder", "FoxgloveError", "DEFAULT_PORT", "SUBPROTOCOL"]
 
@@ -169,7 +172,7 @@ class FoxgloveLive:
         self.config = config
         self.sink = LiveSink(ticks_max=ticks_max)
         self._backlog = int(message_backlog)
-        self._server = None
+        self._server: foxglove.WebSocketServer | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._published = 0
@@ -191,10 +194,7 @@ class FoxgloveLive:
             loop.recorder = self.tee(loop.recorder)
         f = loop.recorder_factory
         if f is not None and not getattr(f, "_foxglove_tee", False):
-            def factory():
-                return self.tee(f())
-            factory._foxglove_tee = True
-            loop.recorder_factory = factory
+            loop.recorder_factory = _TeedFactory(self, f)
         return self
 
     # Life ---------------------------------------------------------------------------------------------------
@@ -222,7 +222,10 @@ class FoxgloveLive:
         listener = _Listener(self)
         try:
             self._server = foxglove.start_server(name=self.name, host=self.host, port=self._port, capabilities=[],
-                                                 server_listener=listener, supported_encodings=[],
+                                                 server_listener=listener,  # type: ignore[arg-type]
+                                                 # (the SDK's ServerListener Protocol lists every callback, but
+                                                 # it calls only those of advertised capabilities: none here)
+                                                 supported_encodings=[],
                                                  context=self._ctx, message_backlog_size=self._backlog)
         except Exception as e:  # the SDK raises RuntimeError/OSError-like errors for a busy port
             raise FoxgloveError(f"--foxglove port {self._port} on {self.host} is not available ({e}); choose "
@@ -338,6 +341,18 @@ class FoxgloveLive:
                     self._stop.wait(poll)
             except Exception:  # a publishing fault never reaches the loop; keep going
                 self._stop.wait(poll)
+
+
+class _TeedFactory:
+    """A loop's recorder factory whose recorders are teed; marked so a second attach() does not tee twice."""
+
+    _foxglove_tee = True
+
+    def __init__(self, live: FoxgloveLive, factory: Callable[[], Any]) -> None:
+        self.live, self.factory = live, factory
+
+    def __call__(self):
+        return self.live.tee(self.factory())
 
 
 class _Listener:

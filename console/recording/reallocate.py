@@ -4,6 +4,8 @@ sum(u) dt, saturation, peak thrust)."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from engine import Layout, load_scenario, make_allocator
@@ -45,7 +47,7 @@ def reallocate(path, allocator: str, layout_source: str | None = None) -> dict:
     U = np.empty((W.shape[0], layout.n))
     for k in range(W.shape[0]):
         U[k] = alloc.solve(W[k])
-    out = {"recording": str(path), "ticks": int(W.shape[0]), "allocator": allocator,
+    out: dict[str, Any] = {"recording": str(path), "ticks": int(W.shape[0]), "allocator": allocator,
            "layout": "recorded" if layout_source is None else layout_source,
            "new": _figures(W, U, layout.B, layout.u_max, dt)}
     R = np.nan_to_num(a["thrust"], nan=0.0)

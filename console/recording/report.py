@@ -65,8 +65,8 @@ def _decimate(t, *ys):
             lo = edges[i] + int(np.argmin(y[seg]))
             hi = edges[i] + int(np.argmax(y[seg]))
             idx += sorted((lo, hi))
-    idx = np.array(idx)
-    return (t[idx], *(y[idx] for y in ys))
+    keep = np.array(idx)
+    return (t[keep], *(y[keep] for y in ys))
 
 
 def _lines(ax, t, series, labels, styles=None):

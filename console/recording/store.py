@@ -81,7 +81,7 @@ class RecordingStore:
             cfg = rec.config
             scen = cfg.get("name") if isinstance(cfg, dict) else None
             info = RecordingInfo(name, st.st_size, rec.start_s, rec.end_s,
-                                 None if rec.start_s is None else rec.end_s - rec.start_s,
+                                 None if rec.start_s is None or rec.end_s is None else rec.end_s - rec.start_s,
                                  scen, rec.message_count, rec.damaged, st.st_mtime)
         except RecordingError:
             info = RecordingInfo(name, st.st_size, None, None, None, None, 0, True, st.st_mtime)
