@@ -59,7 +59,7 @@ def console_hosts(bind_host: str, extra: tuple[str, ...] = ()) -> set[str]:
             hosts.add(name)
             hosts.add(socket.getfqdn())
             for info in socket.getaddrinfo(name, None):
-                hosts.add(info[4][0])
+                hosts.add(str(info[4][0]))   # (an IPv4/IPv6 sockaddr: the address is a str)
         except OSError:
             pass
         # The address of the default route's interface (connecting a UDP socket sends nothing).

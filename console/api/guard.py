@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import time
 
@@ -161,12 +162,12 @@ class GuardedH11Protocol(H11Protocol):
 
     header_timeout_s = 10.0
 
-    def connection_made(self, transport) -> None:  # type: ignore[override]
+    def connection_made(self, transport) -> None:
         super().connection_made(transport)
         self._arm_header_timer()
 
     def _arm_header_timer(self) -> None:
-        self._header_timer = self.loop.call_later(self.header_timeout_s, self._header_deadline)
+        self._header_timer: asyncio.TimerHandle | None = self.loop.call_later(self.header_timeout_s, self._header_deadline)
 
     def _upgraded(self) -> bool:
         # A websocket upgrade hands the transport to another protocol: its lifetime is no longer ours to time.
@@ -195,7 +196,8 @@ class GuardedH11Protocol(H11Protocol):
             self._arm_header_timer()
 
     def connection_lost(self, exc) -> None:
-        if getattr(self, "_header_timer", None) is not None:
-            self._header_timer.cancel()
+        timer = getattr(self, "_header_timer", None)   # (none if the connection never armed one)
+        if timer is not None:
+            timer.cancel()
             self._header_timer = None
         super().connection_lost(exc)
