@@ -20,7 +20,7 @@ import os
 import re
 import time
 from pathlib import Path
-from typing import Any, AsyncIterator, Iterator
+from typing import Any, AsyncIterator, Iterator, Sequence
 
 import httpx
 
@@ -84,11 +84,11 @@ class OnStation:
         self.position_m, self.heading_deg = position_m, heading_deg
         self.speed_m_s, self.rate_deg_s = speed_m_s, rate_deg_s
 
-    def errors(self, s: State, goal: tuple[float, float, float]) -> tuple[float, float]:
+    def errors(self, s: State, goal: Sequence[float]) -> tuple[float, float]:
         """(distance m, heading error deg) from the pose to the goal."""
         return s.distance_to(goal[0], goal[1]), abs(math.degrees(_wrap(s.pose[2] - goal[2])))
 
-    def reached(self, s: State, goal: tuple[float, float, float]) -> bool:
+    def reached(self, s: State, goal: Sequence[float]) -> bool:
         d, h = self.errors(s, goal)
         ref = math.hypot(s.pose_desired[0] - goal[0], s.pose_desired[1] - goal[1])
         return (d <= self.position_m and h <= self.heading_deg and s.speed <= self.speed_m_s

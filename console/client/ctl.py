@@ -233,17 +233,17 @@ def _dispatch(c: Console, a) -> int:
     elif cmd == "goal":
         return _goal(c, a)
     elif cmd == "hold":
-        r = c.hold()
-        g = r.goal
-        _dump(r, j, f"holding at ({g[0]:.3f} m, {g[1]:.3f} m, {_deg(g[2]):.2f} deg)")
+        h = c.hold()
+        g = h.goal
+        _dump(h, j, f"holding at ({g[0]:.3f} m, {g[1]:.3f} m, {_deg(g[2]):.2f} deg)")
     elif cmd == "estop":
-        r = c.estop(reset=a.reset)
-        _dump(r, j, "e-stop released: holding position" if a.reset else "E-STOP latched: all thrust zero "
+        e = c.estop(reset=a.reset)
+        _dump(e, j, "e-stop released: holding position" if a.reset else "E-STOP latched: all thrust zero "
                                                                         "(release with `ctl estop --reset`)")
     elif cmd in ("arm", "disarm"):
-        r = c.arm() if cmd == "arm" else c.disarm(force=a.force)
-        lines = [f"{cmd}: {len(r.tugs)} tug(s)"] + [f"  {t}" for t in r.tugs]
-        _dump(r, j, "\n".join(lines))
+        ar = c.arm() if cmd == "arm" else c.disarm(force=a.force)
+        lines = [f"{cmd}: {len(ar.tugs)} tug(s)"] + [f"  {t}" for t in ar.tugs]
+        _dump(ar, j, "\n".join(lines))
     elif cmd == "tugs":
         ts = c.tugs()
         rows = [f"{'id':>3} {'name':<12} {'x':>8} {'y':>8} {'alpha':>7} {'u_max':>7} {'thrust':>7}  link   avail"]
@@ -255,11 +255,11 @@ def _dispatch(c: Console, a) -> int:
     elif cmd == "recordings":
         rs = c.recordings()
         rows = [f"{'name':<44} {'duration':>9} {'size':>10}  scenario"]
-        for r in rs:
-            dur = f"{r.duration_s:.1f}s" if r.duration_s is not None else "-"
-            rows.append(f"{r.name:<44} {dur:>9} {r.size_bytes:>10}  {r.scenario or '-'}"
-                        + ("  (recording now)" if r.recording_now else "") + ("  DAMAGED" if r.damaged and
-                                                                               not r.recording_now else ""))
+        for rec in rs:
+            dur = f"{rec.duration_s:.1f}s" if rec.duration_s is not None else "-"
+            rows.append(f"{rec.name:<44} {dur:>9} {rec.size_bytes:>10}  {rec.scenario or '-'}"
+                        + ("  (recording now)" if rec.recording_now else "") + ("  DAMAGED" if rec.damaged and
+                                                                                 not rec.recording_now else ""))
         _dump(rs, j, "\n".join(rows) if rs else "no recordings")
     elif cmd == "command":
         if a.action == "take":
