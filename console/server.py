@@ -136,14 +136,14 @@ def check_port_free(host: str, port: int, what: str) -> None:
 
 @dataclass
 class Services:
-    loop: object
-    recorder: object | None   # the first recording (the loop may have moved on to a new file: loop.recorder)
-    scene: object | None
+    loop: ControlLoop
+    recorder: Recorder | None   # the first recording (the loop may have moved on to a new file: loop.recorder)
+    scene: LiveScene | None
     app: object
     token: str
-    watchdog: object | None = None
-    auth: object | None = None
-    foxglove: object | None = None
+    watchdog: Watchdog | None = None
+    auth: Auth | None = None
+    foxglove: FoxgloveLive | None = None
 
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,

@@ -189,8 +189,8 @@ class TugSim:
         self._hseq = 0
         self._stop = threading.Event()
         self._waker = Waker()
-        self._http = None
-        self.t0 = None
+        self._http: _ControlServer | None = None
+        self.t0: float | None = None   # time.monotonic() when run() started
         self.sim_t = 0.0
         self._schedule = sorted(schedule, key=lambda a: a[0])  # (at_s, action, sysid)
         for t in self.tugs:
