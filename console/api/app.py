@@ -35,7 +35,7 @@ __all__ = ["create_app"]
 def create_app(loop, *, token: str | None = None, auth: Auth | None = None, require_token_for_reads: bool = False,
                recordings_dir: Path | None = None, command_timeout_s: float = 2.0, replay=None, viewer_port=None,
                web_dir: Path | None = None, slow_command_timeout_s: float = 10.0, watchdog=None, scene=None,
-               front_door: dict | None = None) -> FastAPI:
+               front_door: dict | None = None) -> FrontDoor:
     """The API app, behind the `FrontDoor` (Host, credentials before bodies, body size, rates, stream bounds).
     `auth` (or just `token`) says who is asking; `replay(path, station) -> dict` loads a recording into that
     station's viewer clients (None: no viewer); `viewer_port()` tells where viser listens internally; `scene`

@@ -18,11 +18,15 @@ from __future__ import annotations
 import asyncio
 import json
 import time
+from typing import TYPE_CHECKING
 
 from starlette.requests import HTTPConnection
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .auth import Auth
+
+if TYPE_CHECKING:
+    from fastapi import FastAPI
 
 __all__ = ["FrontDoor", "GuardedH11Protocol", "TokenBucket", "MAX_BODY"]
 
@@ -57,6 +61,8 @@ async def _json(send, status: int, reason: str, headers: list | None = None) -> 
 
 class FrontDoor:
     """ASGI middleware; see the module docstring. `stats` counts what it turned away."""
+
+    api: FastAPI   # set by create_app: the FastAPI app inside (routes, OpenAPI)
 
     def __init__(self, app, auth: Auth, *, max_body: int = MAX_BODY, command_rate: float = 50.0,
                  command_burst: float = 100.0, max_streams: int = 32, max_websockets: int = 16) -> None:
