@@ -31,6 +31,7 @@ import websockets
 from fastapi import APIRouter, WebSocket
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
+from websockets.typing import Subprotocol
 
 from console.api.guard import TokenBucket
 
@@ -96,8 +97,9 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
             query = "" if station is None else f"?ticket={scene.issue_ticket(station)}"
             try:
                 up = await websockets.connect(f"ws://{upstream_host}:{scene.port}/{query}",
-                                              subprotocols=[VISER_SUBPROTOCOL], max_size=max_upstream_bytes,
-                                              compression=None, open_timeout=10, ping_interval=None)
+                                              subprotocols=[Subprotocol(VISER_SUBPROTOCOL)],
+                                              max_size=max_upstream_bytes, compression=None, open_timeout=10,
+                                              ping_interval=None)
             except (OSError, asyncio.TimeoutError, websockets.InvalidHandshake):
                 await ws.close(code=1011, reason="the viewer is not running")
                 return

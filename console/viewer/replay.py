@@ -179,7 +179,6 @@ class Replayer:
     def _build_gui(self, on_exit) -> None:
         gui = self.view.gui  # the view's target: the whole server, or one client (replay in that client only)
         src = self.source
-        self._handles = []
         with gui.add_folder("Replay", order=5) as folder:
             self.folder = folder
             self.title = gui.add_markdown(f"**Replaying** `{src.name}`" + (" (damaged: recovered what was readable)"

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import enum
 import io
 import math
 import queue
@@ -249,12 +250,12 @@ class SceneView:
         self._hull_key = None
         self._cap: _CapInfo | None = None
         self._cap_tugs = None
-        self._wkey = None
-        self._plan_key = None
-        self._trail = deque(maxlen=int(trail_len))
+        self._wkey: tuple | None = None
+        self._plan_key: tuple | None = None
+        self._trail: deque[tuple[float, float]] = deque(maxlen=int(trail_len))
         self._trail_sent = 0.0
         self._trail_dirty = False
-        self._hist = deque()
+        self._hist: deque[tuple] = deque()     # (t, wrench command/allocated per axis, drag estimate) samples
         self._hist_t = -math.inf
         self._hist_new = False
         self._chart_sent = 0.0
@@ -458,7 +459,7 @@ class SceneView:
         p = self._last.get(f"tug{tug_id}.bar")
         return 0.0 if p is None else float(abs(p[0, 1, 0] - p[0, 0, 0]))
 
-    def bar_color(self, tug_id: int) -> tuple:
+    def bar_color(self, tug_id: int) -> tuple | None:
         return self._last.get(f"tug{tug_id}.barcol")
 
     def _gizmo_free(self, key: str, seq: int) -> tuple[bool, bool]:
@@ -559,7 +560,7 @@ class SceneView:
         lines = [f"Intact: min force **{ca.intact.min_force():.1f} N**, moment "
                  f"+{ca.intact.moment_pos:.1f} / -{ca.intact.moment_neg:.1f} N m "
                  f"({'closure' if ca.intact.closure else 'NO closure'})"]
-        if worst_id is not None:
+        if ca.worst is not None:
             c = ca.losses[ca.worst]
             lines.append(f"Worst single loss: tug {worst_id}, min force {c.min_force():.1f} N"
                          + ("" if c.closure else " - closure lost"))
@@ -620,7 +621,7 @@ class SceneView:
         if key == self._plan_key:
             return
         self._plan_key = key
-        p = None if key is None else self.cache.get(("path", repr(sorted(plan.items()))), lambda: planned_path(plan))
+        p = None if not plan else self.cache.get(("path", repr(sorted(plan.items()))), lambda: planned_path(plan))
         if p is None:
             self._set("path.v", self.path, "visible", False)
             return
@@ -733,7 +734,12 @@ class SceneView:
             self._set("goal.v", self.goal, "visible", goal is not None)
 
 
-_MISSING = object()
+class _Missing(enum.Enum):
+    """The type of _MISSING: "not given", where None means something (a typed sentinel)."""
+    MISSING = enum.auto()
+
+
+_MISSING = _Missing.MISSING
 
 
 def _tug_text(t) -> str:
@@ -829,13 +835,13 @@ class ClientView:
         self.station = station
         self.authorized = station is not None
         self.notices: deque = deque(maxlen=50)   # (title, body) sent to this client, newest last
-        self.replayer = None                      # a console.replay.Replayer while this client replays
+        self.replayer: Replayer | None = None     # while this client replays
         self.lock = threading.RLock()             # a live draw vs a switch to or from replay
         self.closed = False
-        self._follow_at = None
+        self._follow_at: np.ndarray | None = None
         self._follow_sent = 0.0
         self._tug_ids: tuple = ()
-        self._sel_key = None
+        self._sel_key: tuple | None = None
         self._drag_gen: dict[str, int] = {}       # gizmo key -> drags begun (a release waits, then checks)
         snap = self.loop.snapshot
         gui = client.gui
@@ -1087,6 +1093,7 @@ class ClientView:
                             alpha=yaw if turned else None)
             what = f"Tug {tug_id} move to {math.degrees(theta):.0f} deg"
         elif turned:
+            assert yaw is not None   # turned implies a yaw
             cmd = self._cmd(SetTug, id=tug_id, alpha=float(yaw))
             what = f"Tug {tug_id} push direction {math.degrees(yaw):.0f} deg"
         else:
@@ -1248,8 +1255,8 @@ class LiveScene:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.notices: deque = deque(maxlen=50)  # (title, body) of notifications sent to any client, newest last
-        self._draw_us = deque(maxlen=2000)
-        self._draw_n = deque(maxlen=2000)
+        self._draw_us: deque[float] = deque(maxlen=2000)
+        self._draw_n: deque[int] = deque(maxlen=2000)
         self._tickets: dict[str, tuple[str, float]] = {}
         self._lock = threading.Lock()            # views, tickets
         self._views: dict[int, ClientView] = {}
@@ -1339,7 +1346,7 @@ class LiveScene:
         if cv is not None:
             cv.close()
 
-    def views(self, station: str | None = _MISSING) -> list[ClientView]:
+    def views(self, station: str | None | _Missing = _MISSING) -> list[ClientView]:
         """The live client views (of one station when given; station=None: the watchers)."""
         with self._lock:
             vs = list(self._views.values())
@@ -1357,8 +1364,8 @@ class LiveScene:
 
         src = ReplaySource(path)
         targets = [v for v in self.views() if station is None or v.station == station]
-        out = {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged,
-               "clients": []}
+        out: dict[str, Any] = {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s,
+                               "damaged": src.damaged, "clients": []}
         for i, v in enumerate(targets):
             try:  # a source per client: each has its own timeline (and ReplaySource's cache is not shared)
                 v.replay(source=src if i == 0 else ReplaySource(path))
@@ -1393,7 +1400,7 @@ class LiveScene:
             if key is not None:
                 cv.view.release(key, after_seq=self.loop.snapshot.seq)
 
-    def notify(self, title: str, body: str, *, color: str = "red", station: str | None = _MISSING) -> None:
+    def notify(self, title: str, body: str, *, color: str = "red", station: str | None | _Missing = _MISSING) -> None:
         """A notification to every client (or those of one station)."""
         self.notices.append((title, body))
         for v in self.views(station):
