@@ -15,7 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 
 #: The packages each tool holds clean.
-PATHS = {"ruff": ["engine", "console"], "mypy": ["engine"]}
+PATHS = {"ruff": ["engine", "console"], "mypy": ["engine", "console"]}
 
 TOOLS = {
     "ruff": ["ruff", "check", "--no-fix", *PATHS["ruff"]],
