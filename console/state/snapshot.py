@@ -4,6 +4,7 @@ the live taps without locks (the loop is their only writer)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = ["TugState", "LoopStats", "Snapshot", "IDLE_STATS"]
 
@@ -87,6 +88,7 @@ class Snapshot:
         """A snapshot with neutral values for every field not given: what a replayed instant is (plant
         "replay"), and what a drawing test needs. The viewer draws any Snapshot, live or recorded."""
         z = (0.0, 0.0, 0.0)
+        base: dict[str, Any]   # field name -> value, of every field's type
         base = dict(t=float(t), pose=tuple(pose), velocity=z, pose_desired=tuple(pose), goal=None, mode="hold",
                     estop=False, wrench_command=z, wrench_allocated=z, drag_estimate=z, tugs=(), closure=True,
                     closure_margin=0.0, alarms=(), plan=None, stats=IDLE_STATS, events=(), hull=(), gains={},
