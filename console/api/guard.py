@@ -167,13 +167,14 @@ class GuardedH11Protocol(H11Protocol):
     """uvicorn's h11 protocol with a deadline for a request's headers (a slowloris client is disconnected)."""
 
     header_timeout_s = 10.0
+    _header_timer: asyncio.TimerHandle | None   # (unset until connection_made arms it)
 
     def connection_made(self, transport) -> None:
         super().connection_made(transport)
         self._arm_header_timer()
 
     def _arm_header_timer(self) -> None:
-        self._header_timer: asyncio.TimerHandle | None = self.loop.call_later(self.header_timeout_s, self._header_deadline)
+        self._header_timer = self.loop.call_later(self.header_timeout_s, self._header_deadline)
 
     def _upgraded(self) -> bool:
         # A websocket upgrade hands the transport to another protocol: its lifetime is no longer ours to time.
