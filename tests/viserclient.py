@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import math
 import threading
 import time
 
@@ -147,3 +148,17 @@ def message(cls_name: str, **kw):
 
 def wait_quiet(seconds: float) -> None:
     time.sleep(seconds)
+
+
+def drag(client: ViserTestClient, name: str, owner: str, position, psi: float = 0.0) -> None:
+    """A transform-gizmo drag as viser's browser client sends it: start, update at the new pose (position in the
+    node's parent frame, yaw psi), end."""
+    q = [math.cos(psi / 2.0), 0.0, 0.0, math.sin(psi / 2.0)]
+    client.send(message("TransformControlsDragStartMessage", name=name, owner=owner))
+    client.send(message("TransformControlsUpdateMessage", name=name, wxyz=q, position=list(position), owner=owner))
+    client.send(message("TransformControlsDragEndMessage", name=name, owner=owner))
+
+
+def click(client: ViserTestClient, uuid: str, value=True) -> None:
+    """A GUI input as the browser sends it: a button press (value True) or a new value."""
+    client.send(message("GuiUpdateMessage", uuid=uuid, updates={"value": value}))

@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 from serverutil import wait_until
-from viserclient import ViserTestClient
+from viserclient import ViserTestClient, click
 
 from console.recording import Recorder
 from console.viewer.replay import ReplaySource
@@ -166,20 +166,12 @@ def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
     with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
         shutil.copy(p, tmp_path / "recordings" / "older.mcap")
         viewer, scene = connect(svc.scene)  # the Recordings panel is this client's (an authorized one)
-        import asyncio
-        import threading
-        from types import SimpleNamespace
-
-        def click(handle):
-            ev = SimpleNamespace(client=None, client_id=None, target=handle)
-            th = threading.Thread(target=lambda: [asyncio.run(cb(ev)) for cb in handle._impl.update_cb])
-            th.start()
-            th.join()
-
-        click(scene.rec_refresh)
-        assert "older.mcap" in scene.rec_dd.options
-        scene.rec_dd.value = "older.mcap"
-        click(scene.rec_play)
+        click(viewer, viewer.gui_uuid("Refresh list"))      # pressed as the browser does
+        wait_until(lambda: "older.mcap" in scene.rec_dd.options, timeout=10.0)
+        click(viewer, viewer.gui_uuid("recording"), "older.mcap")
+        wait_until(lambda: scene.rec_dd.value == "older.mcap", timeout=10.0)
+        click(viewer, viewer.gui_uuid("Replay here"))
+        wait_until(lambda: scene.replaying == "older.mcap", timeout=20.0)
         assert scene.replaying == "older.mcap" and svc.scene.replaying == {scene.client_id: "older.mcap"}
         scene.end_replay()
         viewer.close()

@@ -11,12 +11,11 @@ import threading
 import time
 from dataclasses import replace
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
 from serverutil import wait_until  # noqa: E402
-from viserclient import ViserTestClient  # noqa: E402
+from viserclient import ViserTestClient, click, drag  # noqa: E402
 
 from console.loop.commands import Refused, SetGoal
 from console.loop.control import ControlLoop
@@ -63,18 +62,28 @@ def connect(scene, station=None):
     return c, cv
 
 
+class _Live(tuple):
+    """(loop, scene, client view), with the websocket client beside it."""
+
+    def __new__(cls, *items, client):
+        obj = super().__new__(cls, items)
+        obj.client = client
+        return obj
+
+
 @pytest.fixture
 def live():
     """A running 50 Hz paper-sim loop (with a workspace, to test refusals), a LiveScene on a free port whose
     update thread is NOT started (tests call `scene.update_once()` to step it deterministically) and one
-    authorized viewer client (station "api"): yields (loop, scene, that client's ClientView)."""
+    authorized viewer client (station "api"): yields (loop, scene, that client's ClientView); `live.client` is
+    that client's websocket, for driving the view as a browser does (gizmo drags, GUI input)."""
     sc = load_scenario("paper-sim").with_(workspace=(-20.0, 120.0, -20.0, 120.0))
     loop = ControlLoop(sc, rate_hz=50).start()
     scene = LiveScene(loop, port=0)
     client = None
     try:
         client, cv = connect(scene, "api")
-        yield loop, scene, cv
+        yield _Live(loop, scene, cv, client=client)
     finally:
         if client is not None:
             client.close()
@@ -208,43 +217,31 @@ def test_tug_release_snaps_to_the_hull_with_the_inward_normal(live):
     assert not cv.notices
 
 
-def test_tug_drag_through_the_registered_callback_and_yaw_ring(live):
-    """The same path a browser takes: the handle's on_update callbacks with phases start, update, end."""
-    import viser
+def test_tug_drag_over_the_wire_and_yaw_ring(live):
+    """The path a browser takes: drag start, update (a turn with the yaw ring), end, as viser messages."""
     loop, scene, cv = live
-    node = cv.view.tug_node(2)
     t1 = tug(loop.snapshot, 2)
-    new_alpha = math.radians(t1.alpha_deg - 10.0)
-
-    async def drag():
-        for phase, pos, q in (("start", (t1.x, t1.y, TUG_Z), yaw_quat(math.radians(t1.alpha_deg))),
-                              ("update", (t1.x, t1.y, TUG_Z), yaw_quat(new_alpha)),
-                              ("end", (t1.x, t1.y, TUG_Z), yaw_quat(new_alpha))):
-            node._impl.position = np.array(pos)
-            node._impl.wxyz = np.array(q)
-            ev = viser.TransformControlsEvent(client=None, client_id=None, target=node, phase=phase)
-            for cb in node._impl_aux.update_cb:
-                await cb(ev)
-
-    run_coroutine(drag())
-    t = wait_until(lambda: (lambda t: t if abs(math.remainder(t.alpha_deg - (t1.alpha_deg - 10.0), 360.0)) < 1e-6
-                                      else None)(tug(loop.snapshot, 2)))
-    assert (t.x, t.y) == (t1.x, t1.y)  # a turn keeps the contact
+    owner = live.client.scene_owner("/barge/tug2")
+    drag(live.client, "/barge/tug2", owner, (t1.x, t1.y, TUG_Z), math.radians(t1.alpha_deg - 10.0))
+    t = step_until(scene, lambda: (lambda t: t if abs(math.remainder(t.alpha_deg - (t1.alpha_deg - 10.0), 360.0))
+                                   < 1e-3 else None)(tug(loop.snapshot, 2)), timeout=10.0)
+    assert (round(t.x, 9), round(t.y, 9)) == (round(t1.x, 9), round(t1.y, 9))  # a turn keeps the contact
 
 
 def test_closure_breaking_drag_is_refused_and_the_gizmo_snaps_back(live):
     loop, scene, cv = live
     before = tug(loop.snapshot, 4)  # the only tug pushing +x (ids 1..6 in the scenario's order)
     node = cv.view.tug_node(4)
-    node._impl.position = np.array((0.7, 0.05, TUG_Z))  # where the browser left it
-    fut = cv._on_tug_released(4, (0.7, 0.05, TUG_Z))
-    with pytest.raises(Refused) as e:
-        fut.result(2.0)
-    assert e.value.status == 409 and "closure" in e.value.reason
+    drag(live.client, "/barge/tug4", live.client.scene_owner("/barge/tug4"), (0.7, 0.05, TUG_Z),
+         math.radians(before.alpha_deg))
+    step_until(scene, lambda: any("409" in title and "closure" in body for title, body in cv.notices), timeout=10.0)
     step_until(scene, lambda: np.allclose(node.position, (before.x, before.y, TUG_Z), atol=1e-6))
-    assert any("409" in title and "closure" in body for title, body in cv.notices)
     assert tug(loop.snapshot, 4) == replace(before, thrust=tug(loop.snapshot, 4).thrust,
                                             saturated=tug(loop.snapshot, 4).saturated)
+    # The release path itself answers the refusal (what the notice above was made from).
+    with pytest.raises(Refused) as e:
+        cv._on_tug_released(4, (0.7, 0.05, TUG_Z)).result(2.0)
+    assert e.value.status == 409 and "closure" in e.value.reason
 
 
 def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
@@ -257,49 +254,38 @@ def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
     step_until(scene, lambda: np.allclose(cv.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
     assert (cv.gx.value, cv.gy.value) == (3.0, 2.0)  # the numeric entry shows the gizmo's goal
 
-    cv.view.goal._impl.position = np.array((500.0, 0.0, 0.0))
-    bad = cv._on_goal_released((500.0, 0.0, 0.0), yaw_quat(0.0))
-    with pytest.raises(Refused) as e:
-        bad.result(2.0)
-    assert e.value.status == 422 and "workspace" in e.value.reason
+    drag(live.client, "/goal", live.client.scene_owner("/goal"), (500.0, 0.0, 0.0), 0.0)
+    step_until(scene, lambda: any("422" in title and "workspace" in body for title, body in cv.notices), timeout=10.0)
     step_until(scene, lambda: np.allclose(cv.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
     assert np.allclose(loop.snapshot.goal, (3.0, 2.0, 0.3))
     assert any("422" in title for title, _ in cv.notices)
 
 
 def test_gui_buttons_only_enqueue_commands(live):
-    """Go (numeric goal entry), E-stop, E-stop reset, Hold and the gain sliders, through their callbacks."""
-    import viser
+    """Go (numeric goal entry), E-stop, E-stop reset, Hold and the gain sliders, pressed as the browser does."""
     loop, scene, cv = live
 
-    def press(handle):
-        async def run():
-            for cb in handle._impl.update_cb:
-                await cb(viser.GuiEvent(client=None, client_id=None, target=handle))
-        run_coroutine(run())
+    def press(label):
+        click(live.client, live.client.gui_uuid(label))
 
     cv.gx.value, cv.gy.value, cv.gpsi.value = 4.0, -2.0, 30.0
-    press(cv.go)
+    press("Go")
     wait_until(lambda: loop.snapshot.goal is not None and np.allclose(loop.snapshot.goal,
                                                                       (4.0, -2.0, math.radians(30.0))))
-    press(cv.estop_btn)
+    press("E-STOP")
     wait_until(lambda: loop.snapshot.estop and loop.snapshot.mode == "estop")
-    press(cv.reset_btn)
+    press("E-stop reset")
     wait_until(lambda: not loop.snapshot.estop and loop.snapshot.mode == "hold")
     cv.gx.value = 500.0  # outside the workspace: refused, reported
-    press(cv.go)
+    press("Go")
     step_until(scene, lambda: any("422" in title for title, _ in cv.notices))
     # Slider moves made by the server itself (syncing from the snapshot) send nothing; an operator's do.
     cv.kp.value = 7.5
     time.sleep(0.1)
     assert loop.snapshot.gains["kp"] == 10.0
 
-    async def operator_moves_kp():
-        for cb in cv.kp._impl.update_cb:
-            await cb(viser.GuiEvent(client=SimpleNamespace(add_notification=lambda *a, **k: None), client_id=1,
-                                    target=cv.kp))
-    run_coroutine(operator_moves_kp())
-    wait_until(lambda: loop.snapshot.gains["kp"] == 7.5)
+    click(live.client, live.client.gui_uuid("kp"), 6.5)  # the operator moves the slider in the browser
+    wait_until(lambda: loop.snapshot.gains["kp"] == 6.5)
 
 
 def test_update_thread_runs_and_stops():

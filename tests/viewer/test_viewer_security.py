@@ -14,14 +14,14 @@ import pytest
 from fakeauth import FakeAuth
 from fastapi import FastAPI
 from serverutil import wait_until
-from viserclient import ViserTestClient, message
+from viserclient import ViserTestClient, click, drag, message
 
 from console.loop.commands import EStop
 from console.loop.control import ControlLoop
 from console.recording import Recorder
 from console.server import ApiThread
 from console.viewer.proxy import viewer_router
-from console.viewer.scene import REPLAY_REFUSAL, LiveScene, yaw_quat
+from console.viewer.scene import REPLAY_REFUSAL, LiveScene
 from engine import Simulation, load_scenario
 
 TOKENS = {"tok-api": "api", "tok-a": "api-a", "tok-b": "api-b"}
@@ -74,18 +74,6 @@ def view_of(scene, station, n_before):
 def state_key(loop):
     s = loop.snapshot
     return (s.goal, s.estop, dict(s.gains), tuple((t.id, t.x, t.y, t.alpha_deg, t.enabled) for t in s.tugs))
-
-
-def drag(client, name, owner, position, psi=0.0):
-    """A transform-gizmo drag as viser's client sends it: start, update at the new pose, end."""
-    q = list(yaw_quat(psi))
-    client.send(message("TransformControlsDragStartMessage", name=name, owner=owner))
-    client.send(message("TransformControlsUpdateMessage", name=name, wxyz=q, position=list(position), owner=owner))
-    client.send(message("TransformControlsDragEndMessage", name=name, owner=owner))
-
-
-def click(client, uuid, value=True):
-    client.send(message("GuiUpdateMessage", uuid=uuid, updates={"value": value}))
 
 
 # (a) -------------------------------------------------------------------------------------------------------------
