@@ -9,26 +9,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.optimize import nnls
 
+from engine import force_closure
 from engine.allocation.base import Allocator, FloatArray
 from engine.allocation.bvls_alloc import BvlsAllocator
 from engine.allocation.daqp_alloc import DaqpAllocator
 from engine.allocation.osqp_alloc import OsqpAllocator
 
 DAQP_BENCH_MAX_N = 100  # DAQP's dense workspace makes larger N pointless
-
-
-def has_force_closure(B: FloatArray) -> bool:
-    """True if nonnegative thrusts reach every wrench: each of +-e_k is in the cone of B's columns."""
-    scale = max(1.0, float(np.abs(B).max()))
-    for k in range(3):
-        for sign in (1.0, -1.0):
-            e = np.zeros(3)
-            e[k] = sign
-            if nnls(B, e)[1] > 1e-9 * scale:
-                return False
-    return True
 
 
 def rectangle_layout(n: int, seed: int = 0, length: float = 10.0, width: float = 3.0) -> FloatArray:
@@ -53,7 +41,7 @@ def rectangle_layout(n: int, seed: int = 0, length: float = 10.0, width: float =
         a = normal + rng.uniform(-np.pi / 3, np.pi / 3, n)
         # Paper eq 5: column i = [cos a, sin a, -y cos a + x sin a].
         B = np.vstack([np.cos(a), np.sin(a), -y * np.cos(a) + x * np.sin(a)])
-        if has_force_closure(B):
+        if force_closure(B):
             return B
 
 

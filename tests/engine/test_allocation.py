@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from oracles import has_force_closure
 from scipy.optimize import lsq_linear, minimize
 
-from benchmarks.allocation import bench_allocators, has_force_closure, rectangle_layout, wrench_sequence
+from benchmarks.allocation import bench_allocators, rectangle_layout, wrench_sequence
 from engine.allocation import (
     ALLOCATORS,
     AllocationError,
