@@ -80,6 +80,7 @@ class AdaptiveController:
         self.th_hat = list(th0)
         self._r = (0.0, 0.0, 0.0)
         self._nu = (0.0, 0.0, 0.0)
+        self.projected: tuple[int, int, int] = (0, 0, 0)
 
     def set_gains(self, kp: float | None = None, kr: float | None = None, gamma=None) -> None:
         """Change gains (validated; nothing changes if any is bad)."""
@@ -94,6 +95,7 @@ class AdaptiveController:
     def reset_estimate(self, drag_initial) -> None:
         th0 = _vec("controller.drag_initial", drag_initial, 3, nonneg=True)
         self.th_hat = [min(a, b) for a, b in zip(th0, self.drag_max)]
+        self.projected = (0, 0, 0)
 
     def control(self, pose, nu, pose_d, dpose_d, ddpose_d) -> tuple[float, float, float]:
         """u_net of eq (14) (body-frame wrench [Fx, Fy, Mz]); remembers r and nu for `adapt`."""
@@ -103,8 +105,14 @@ class AdaptiveController:
         return f
 
     def adapt(self, dt: float) -> None:
-        """Eq (15) over one control period (explicit Euler); clipping is the projection onto [0, Th_bar]."""
-        self.th_hat[:] = adaptation_law(self.th_hat, self._nu, self._r, self.gamma, self.drag_max, dt)
+        """Eq (15) over one control period (explicit Euler); clipping is the projection onto [0, Th_bar].
+        `projected` says, per component, whether the projection held the estimate this period: +1 at Th_bar
+        (the law wanted more), -1 at 0 (it wanted less), 0 free (the console's "estimate at its bound" alarm)."""
+        th, nu, r, g, top = self.th_hat, self._nu, self._r, self.gamma, self.drag_max
+        raw = [th[i] - dt * g[i] * nu[i] * r[i] for i in range(3)]
+        side = [1 if raw[i] > top[i] else -1 if raw[i] < 0.0 else 0 for i in range(3)]
+        self.projected = (side[0], side[1], side[2])
+        self.th_hat[:] = adaptation_law(th, nu, r, g, top, dt)
 
     @property
     def last_error(self) -> tuple[float, float, float]:
