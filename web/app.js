@@ -1,5 +1,6 @@
 // Tugswarm operator dashboard: live state over /api/stream (server-sent events), commands over the REST API.
 import { StripChart } from "./chart.js";
+import { initAlarms, renderAlarms } from "./alarms.js";
 
 const $ = (id) => document.getElementById(id);
 const deg = (r) => (r * 180) / Math.PI;
@@ -269,6 +270,7 @@ function render(s) {
   $("status").innerHTML = st.map(([k, v]) => `<dt>${esc(k)}</dt><dd>${esc(v)}</dd>`).join("");
   renderFleet(s);
   renderEvents(s.events || []);
+  renderAlarms(s);
   wrenchChart.push(s.t, [s.wrench_command[0], s.wrench_allocated[0], s.wrench_command[1], s.wrench_allocated[1],
                          s.wrench_command[2], s.wrench_allocated[2]]);
   dragChart.push(s.t, s.drag_estimate);
@@ -438,4 +440,5 @@ requestAnimationFrame(frame);
 checkSession().finally(setupViewer);
 refreshRecordings();
 setInterval(refreshRecordings, 10000);
+initAlarms(api);
 connect();
