@@ -26,6 +26,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from console import __version__
 from console.loop.commands import (
     AcceptTug,
+    AckAlarms,
     AddTug,
     ArmAll,
     DisarmAll,
@@ -34,6 +35,7 @@ from console.loop.commands import (
     Hold,
     Refused,
     RemoveTug,
+    ResetEstimates,
     ResetSim,
     SetGains,
     SetGoal,
@@ -88,6 +90,12 @@ class GainsIn(_Strict):
     kr: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
     gamma: Annotated[list[Annotated[float, Field(ge=0, le=1e6, allow_inf_nan=False)]],
                      Field(min_length=3, max_length=3)] | None = None
+
+
+class AckIn(_Strict):
+    ids: Annotated[list[int], Field(min_length=1, max_length=1000)] | None = Field(
+        None, description="the alarms to acknowledge (ids from GET /api/alarms)")
+    all: bool = Field(False, description="acknowledge every alarm in the active list")
 
 
 def _err(status: int, reason: str, **extra) -> JSONResponse:
@@ -224,6 +232,46 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     @app.get("/api/scenario", dependencies=[Depends(read_token)], summary="The scenario the loop runs")
     async def scenario() -> dict:
         return loop.scenario.to_dict()
+
+    # Alarms and chart history (issue 13) -----------------------------------------------------------------
+    @app.get("/api/alarms", dependencies=[Depends(read_token)], response_model=m.Alarms,
+             summary="The alarm list (active: unacknowledged, acknowledged, cleared but unacknowledged) and the "
+                     "history (every alarm, newest first)")
+    async def alarms() -> dict:
+        book = loop.alarm_book
+        version = book.version        # the loop thread replaces these tuples whole: each read is consistent
+        return {"active": [a.as_dict() for a in book.active()], "history": [a.as_dict() for a in book.history()],
+                "unacked": book.unacked, "version": version}
+
+    @app.post("/api/alarms/ack", response_model=m.AckResult,
+              summary="Acknowledge alarms ({ids: [...]} or {all: true}); any signed-in station (no command "
+                      "authority needed), recorded with the station; 404 if an id is not in the active list")
+    async def ack_alarms(a: AckIn, st: str = Depends(need_token)) -> dict:
+        if (a.ids is None) == (not a.all):
+            raise Refused(422, "give either ids (a list of alarm ids) or all: true")
+        return await run(AckAlarms(ids=None if a.all else tuple(a.ids or ()), station=st, source=st))
+
+    @app.post("/api/estimates/reset", response_model=m.EstimatesResult,
+              summary="Reset the adaptive drag estimates to the scenario's drag_initial (the station in command; "
+                      "409 while the e-stop is latched)")
+    async def reset_estimates(st: str = Depends(need_token)) -> dict:
+        return await run(ResetEstimates(station=st, source=st))
+
+    @app.get("/api/history", dependencies=[Depends(read_token)], response_model=m.History,
+             summary="The charts' signals over the last `seconds` (at most 600), decimated (rate_hz per second of "
+                     "mission time): wrenches, drag estimates, thrust setpoints and feedback per tug")
+    async def history(seconds: Annotated[float, Query(gt=0, le=600, allow_inf_nan=False,
+                                                       description="how far back, s (0 < seconds <= 600)")] = 600.0
+                      ) -> dict:
+        ring = loop.history
+        smp = ring.samples(seconds)
+        return {"seconds": seconds, "rate_hz": ring.rate_hz, "t": [x.t for x in smp],
+                "wall_time": [x.wall_time for x in smp],
+                "wrench_command": [list(x.wrench_command) for x in smp],
+                "wrench_allocated": [list(x.wrench_allocated) for x in smp],
+                "drag_estimate": [list(x.drag_estimate) for x in smp],
+                "tug_ids": [list(x.tug_ids) for x in smp], "thrust": [list(x.thrust) for x in smp],
+                "thrust_feedback": [None if x.thrust_feedback is None else list(x.thrust_feedback) for x in smp]}
 
     # Command authority -------------------------------------------------------------------------------
     @app.get("/api/command", dependencies=[Depends(read_token)], response_model=m.CommandInfo,

@@ -18,6 +18,10 @@ Route -> model (what the API answers with 200):
     POST /api/arm, /api/disarm      ArmResult
     GET  /api/recordings            list[RecordingInfo]
     POST /api/session, GET          SessionInfo
+    GET  /api/alarms                Alarms         (the active list and the history)
+    POST /api/alarms/ack            AckResult
+    POST /api/estimates/reset       EstimatesResult
+    GET  /api/history               History        (the charts' last minutes, decimated)
     any error                       ApiError       ({"error": reason, ...})
 
 Units: m, rad (degrees where a name says _deg), s, N, N m.
@@ -31,7 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = ["ApiModel", "ApiError", "StalledError", "Tug", "Closure", "LoopStats", "Event", "CommandInfo",
            "Watchdog", "Gains", "State", "Plan", "HoldResult", "EStopResult", "ArmResult", "RecordingInfo",
-           "SessionInfo", "ROUTE_MODELS"]
+           "SessionInfo", "Alarm", "Alarms", "AckResult", "EstimatesResult", "History", "ROUTE_MODELS"]
 
 
 class ApiModel(BaseModel):
@@ -62,6 +66,60 @@ class Tug(ApiModel):
     heartbeat_age_s: float | None = None
     accepted: bool = True
     name: str | None = Field(None, description="the tug's name (fleet file, or tug-<id>)")
+    thrust_feedback: float | None = Field(None, description="N: what the plant says the tug applied over the last "
+                                                            "period (simulated tugs: the setpoint; None: unknown)")
+
+
+class Alarm(ApiModel):
+    """One alarm of the alarm book (console.loop.alarms): *_t in mission time (s; restarts after a sim reset),
+    *_wall in POSIX seconds."""
+    id: int
+    key: str = Field(description='what it is about, stable while it lasts: "estop", "saturation:3", ...')
+    severity: str = Field(description='"alarm", "warning" or "info"')
+    source: str = Field(description='what raised it: "tug 3 (tug-3)", "allocation", "recording", ...')
+    text: str
+    state: str = Field(description='"active_unacked", "active_acked", "cleared_unacked" or "cleared"')
+    active: bool
+    acked: bool
+    raised_t: float
+    raised_wall: float
+    cleared_t: float | None = None
+    cleared_wall: float | None = None
+    acked_t: float | None = None
+    acked_wall: float | None = None
+    acked_by: str | None = Field(None, description="the station that acknowledged it")
+    count: int = Field(1, description="times raised while in the active list")
+
+
+class Alarms(ApiModel):
+    active: list[Alarm] = Field(description="the active list, newest first (every state but cleared)")
+    history: list[Alarm] = Field(description="every alarm (the newest 500), newest first, in its latest state")
+    unacked: int = Field(description="alarms and warnings in the active list nobody acknowledged")
+    version: int = Field(description="changes with every change of the alarm book")
+
+
+class AckResult(ApiModel):
+    acknowledged: list[int]
+    already: list[int] = Field(description="ids that were acknowledged before")
+    station: str = Field(description="the station recorded as acknowledging")
+
+
+class EstimatesResult(ApiModel):
+    drag_estimate: list[float] = Field(description="[Xu N s/m, Yv N s/m, Nr N m s] after the reset")
+
+
+class History(ApiModel):
+    """GET /api/history: samples of the last `seconds` (oldest first) at `rate_hz` of mission time."""
+    seconds: float
+    rate_hz: float
+    t: list[float] = Field(description="mission time, s")
+    wall_time: list[float]
+    wrench_command: list[list[float]] = Field(description="[Fx N, Fy N, Mz N m] per sample")
+    wrench_allocated: list[list[float]]
+    drag_estimate: list[list[float]]
+    tug_ids: list[list[int]] = Field(description="per sample, which tug each thrust column is")
+    thrust: list[list[float]] = Field(description="thrust setpoints, N")
+    thrust_feedback: list[list[float] | None] = Field(description="applied thrust, N (None: the plant cannot tell)")
 
 
 class Closure(ApiModel):
@@ -112,7 +170,8 @@ class State(ApiModel):
     velocity: list[float] = Field(description="[u m/s, v m/s, r rad/s], body frame")
     pose_desired: list[float]
     goal: list[float] | None = None
-    mode: str = Field(description='"hold", "track", "regulate", "estop", "safe"')
+    mode: str = Field(description='"hold", "track", "regulate", "on_station" (a track or regulate goal reached), '
+                                  '"estop", "safe"')
     estop: bool
     wrench_command: list[float]
     wrench_allocated: list[float]
@@ -131,6 +190,9 @@ class State(ApiModel):
     command: CommandInfo
     wall_time: float
     watchdog: Watchdog
+    alarm_list: list[Alarm] = Field(default_factory=list, description="the alarm book's active list, newest first")
+    alarms_unacked: int = 0
+    alarms_version: int = 0
 
     # Derived, for scripts (not fields of the answer) --------------------------------------------------
     def distance_to(self, x: float, y: float) -> float:
@@ -207,4 +269,8 @@ ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
     ("post", "/api/disarm"): (ArmResult, False),
     ("get", "/api/recordings"): (RecordingInfo, True),
     ("get", "/api/session"): (SessionInfo, False),
+    ("get", "/api/alarms"): (Alarms, False),
+    ("post", "/api/alarms/ack"): (AckResult, False),
+    ("post", "/api/estimates/reset"): (EstimatesResult, False),
+    ("get", "/api/history"): (History, False),
 }

@@ -121,7 +121,8 @@ def _wait_verdict(s: State, goal, plan: Plan, criteria: OnStation) -> ConsoleErr
     if s.mode == "safe":
         alarm = next((a for a in s.alarms if a.startswith("SAFE")), "safe state")
         return ConsoleError(None, f"safe state on the way to {g}: {alarm}", kind="safe")
-    if not _same_goal(s.goal, goal) or s.mode not in ("track", "regulate"):
+    # "on_station": the console's own verdict that this goal is reached (the criteria below, checked there too).
+    if not _same_goal(s.goal, goal) or s.mode not in ("track", "regulate", "on_station"):
         why = _last_event(s, "goal", "hold", "reset") or f"mode {s.mode}"
         return ConsoleError(None, f"goal {g} was replaced: {why}", kind="superseded")
     return criteria.reached(s, goal)

@@ -5,6 +5,8 @@
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command
                   authority), and `Refused` (HTTP status and reason)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
+    alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
+    history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
@@ -13,6 +15,7 @@ Imports engine and console.state only; never the API, the viewer, the CLI or the
 
 from .commands import (
                        AcceptTug,
+                       AckAlarms,
                        AddTug,
                        ArmAll,
                        Command,
@@ -22,6 +25,7 @@ from .commands import (
                        Hold,
                        Refused,
                        RemoveTug,
+                       ResetEstimates,
                        ResetSim,
                        SetGains,
                        SetGoal,
@@ -34,4 +38,4 @@ from .watchdog import Watchdog, WatchdogStatus
 
 __all__ = ["ControlLoop", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
-           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug"]
+           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
-           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug"]
+           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates"]
 
 
 class Refused(Exception):
@@ -106,3 +106,16 @@ class DisarmAll(Command):
 class AcceptTug(Command):
     """Let a tug that was lost (or disarmed itself) rejoin the allocation; re-arms it if the fleet is armed."""
     id: int = 0
+
+
+@dataclass(frozen=True)
+class AckAlarms(Command):
+    """Acknowledge alarms of the active list (`ids`; None: all). Any signed-in station, in command or not (as the
+    e-stop: acknowledging changes nothing of the mission); the alarm records which station acknowledged it."""
+    ids: tuple[int, ...] | None = None
+
+
+@dataclass(frozen=True)
+class ResetEstimates(Command):
+    """Reset the adaptive drag estimates (Th_hat) to the scenario's `drag_initial` (the station in command;
+    refused while the e-stop is latched)."""

@@ -18,6 +18,16 @@ is planned, the older ones are answered `Refused(409, "superseded by a newer goa
 and `SetGains` with the same fields set (a drag or a slider stream) are applied once, the newest, and every one of
 them is answered with its result. A flood of goals therefore costs at most one plan per tick.
 
+Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
+reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
+station again beyond twice that, back to track / regulate with a warning), "estop", "safe" (live).
+
+Alarms: every tick the loop states its conditions (e-stop, closure, saturation per tug with hysteresis, live link
+troubles, recording and plant faults, estimates held at a bound of the projection, excursions off station, on
+station as info) to its `alarm_book` (console/loop/alarms.py), which keeps the alarm list with acknowledgement
+(`AckAlarms`, from any station) and records every change on /events. `ResetEstimates` puts the drag estimates
+back to the scenario's `drag_initial`. `history` keeps the charts' signals of the last 10 minutes.
+
 The loop never dies silently: every call a tick makes into the plant, the recorder or the autopilot is contained.
 A failure raises an alarm in the snapshot (and an event) and the loop goes on: plant read failure -> zero thrust
 that tick; recorder failure (e.g. disk full) or a recordings folder that disappears or turns unwritable ->
@@ -41,9 +51,12 @@ import numpy as np
 
 from console.state import LoopStats, Snapshot, TugState
 from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
+from engine import wrap_angle as _wrap
 
+from .alarms import AlarmBook, Condition, Debounce
 from .commands import (
     AcceptTug,
+    AckAlarms,
     AddTug,
     ArmAll,
     Command,
@@ -53,15 +66,18 @@ from .commands import (
     Hold,
     Refused,
     RemoveTug,
+    ResetEstimates,
     ResetSim,
     SetGains,
     SetGoal,
     SetTug,
     TakeCommand,
 )
+from .history import HistoryRing, Sample
 from .plant import Plant, SimPlant
 
-__all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S"]
+__all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
+           "STATION_SPEED_M_S", "STATION_RATE_DEG_S"]
 
 RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
 FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
@@ -69,6 +85,22 @@ WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
 LATCHED = "e-stop latched: reset first"
 SUPERSEDED = "superseded by a newer goal"
+# On station (mode "on_station"): the reference has reached the goal and the barge is within these of it (the
+# same criteria as console.client's OnStation); it is off station again beyond twice the position or heading.
+STATION_POSITION_M = 0.25
+STATION_HEADING_DEG = 3.0
+STATION_SPEED_M_S = 0.05
+STATION_RATE_DEG_S = 1.0
+# Saturation per tug, with hysteresis so a thrust at the limit does not chatter: it starts after SAT_ON_S at
+# u_max, and stops after SAT_OFF_S below SAT_OFF_FRACTION * u_max.
+SAT_ON_S, SAT_OFF_S, SAT_OFF_FRACTION = 0.2, 1.0, 0.95
+# An adaptive estimate held at a bound of its projection (engine AdaptiveController.projected) for ESTIMATE_ON_S
+# is a warning; it clears ESTIMATE_OFF_S after the estimate left the bound.
+ESTIMATE_ON_S, ESTIMATE_OFF_S = 1.0, 2.0
+_ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))
+# The loop's own alarms (self._alarm keys): severity and source in the alarm list.
+_OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "plant"),
+               "plant_write": ("alarm", "plant"), "fault": ("alarm", "control loop")}
 
 
 def _reason(e: BaseException) -> str:
@@ -162,6 +194,9 @@ class ControlLoop:
         self._answers: list = []
         self._closers: list = []
         self._last_meas = None
+        # Alarms and the charts' history outlive a sim reset (the history restarts with the new timeline).
+        self.alarm_book = AlarmBook(lambda kind, level, message: self.event(kind, message, level))
+        self.history = HistoryRing()
         self._init_state()
         self._meas_pose = tuple(scenario.mission.start)
         if self.recorder is None and recorder_factory is not None:
@@ -235,6 +270,12 @@ class ControlLoop:
         self._blind = False
         self._live_info = None
         self._live_plant_alarms = ()
+        # Watched for the alarm list (issue 13): saturation per tug id, estimates at a bound, on / off station.
+        self._sat: dict[int, Debounce] = {}
+        self._est = [Debounce(ESTIMATE_ON_S, ESTIMATE_OFF_S) for _ in range(3)]
+        self._est_side = [0, 0, 0]
+        self._station_from: str | None = None   # the mode before "on_station" (track or regulate)
+        self._excursion: str | None = None      # off station again (a warning until back or a new goal)
 
     def _layout(self, tugs=None) -> Layout:
         tugs = self._tugs if tugs is None else tugs
@@ -416,6 +457,8 @@ class ControlLoop:
         if isinstance(cmd, EStop):            # the e-stop always wins: any station, in command or not
             return h(cmd)
         station = str(getattr(cmd, "station", "api") or "api")
+        if isinstance(cmd, AckAlarms):        # any signed-in station: acknowledging changes nothing of the mission
+            return h(cmd)
         if isinstance(cmd, TakeCommand):
             return h(cmd)
         holder = self._in_command
@@ -461,6 +504,7 @@ class ControlLoop:
             raise Refused(422, str(e)) from None
         self.goal, self.plan = goal, plan
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
+        self._excursion = None
         self.event("goal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) from {c.source}: "
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan
@@ -473,6 +517,7 @@ class ControlLoop:
         self.goal, self.plan = tuple(p), None
         if not self.estop:
             self.mode = "safe" if self.safe else "hold"
+        self._excursion = None
         self.event("hold", f"hold at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) from {c.source}")
         return {"goal": list(p)}
 
@@ -480,6 +525,7 @@ class ControlLoop:
         if not self.estop:
             self.estop = True
             self.mode = "estop"
+            self._excursion = None
             self.event("estop", f"E-STOP from {c.source}: all thrust zero until reset", 4)
         return {"estop": True}
 
@@ -493,6 +539,33 @@ class ControlLoop:
             self.goal, self.plan, self.mode = tuple(p), None, "safe" if self.safe else "hold"
             self.event("estop", f"e-stop reset from {c.source}: holding position", 2)
         return {"estop": False}
+
+    def _cmd_AckAlarms(self, c: AckAlarms):
+        station = str(c.station or "api")
+        try:
+            res = self.alarm_book.acknowledge(c.ids, station, self.t, time.time())
+        except KeyError as e:
+            missing = ", ".join(str(i) for i in e.args[0])
+            raise Refused(404, f"no alarm {missing} in the active list (GET /api/alarms)") from None
+        return res | {"station": station}
+
+    def _cmd_ResetEstimates(self, c: ResetEstimates):
+        if self.estop:
+            raise Refused(409, LATCHED)
+        ctl = self.autopilot.controller
+        was = list(ctl.th_hat)
+        ctl.reset_estimate(self.scenario.controller.drag_initial)
+        for d in self._est:        # the bound alarms clear now: the estimates are off their bounds
+            d.on = False
+            d.feed(False, self.t)
+        self._est_side = [0, 0, 0]
+        now = list(ctl.th_hat)
+        self.event("estimate", f"drag estimates reset from {c.source}: {self._est_text(was)} -> {self._est_text(now)}")
+        return {"drag_estimate": now}
+
+    @staticmethod
+    def _est_text(th) -> str:
+        return ", ".join(f"{n} {v:.3g} {u}" for (n, u), v in zip(_ESTIMATES, th))
 
     def _cmd_SetGains(self, c: SetGains):
         try:
@@ -766,6 +839,10 @@ class ControlLoop:
         self._wrote = True
         self._last_u = u
         shown = meas if meas is not None else self._last_meas
+        try:
+            self._watch(tick, u, shown)
+        except Exception as e:
+            self._internal_fault("the alarm watch", e)
         snap = self._make_snapshot(tick, u, shown)
         had = self.recorder is not None
         if had or self.taps:
@@ -777,6 +854,11 @@ class ControlLoop:
                 self._seq -= 1
                 snap = self._make_snapshot(tick, u, shown)
         self._snapshot = snap
+        if self.history.due(snap.t):
+            fb = None if shown is None else getattr(shown, "thrust_feedback", None)
+            self.history.append(Sample(snap.t, snap.wall_time, snap.wrench_command, snap.wrench_allocated,
+                                       snap.drag_estimate, tuple(t.id for t in snap.tugs), tuple(u.tolist()),
+                                       None if fb is None or len(fb) != n else tuple(float(a) for a in fb)))
         self.t = (self.k + 1) * self.dt
         self.k += 1
         el = time.perf_counter() - t_start
@@ -786,13 +868,144 @@ class ControlLoop:
             self._p50, self._p99 = (float(a) * 1e3 for a in np.percentile(w, [50, 99]))
         return snap
 
+    # Alarm watch (issue 13): saturation per tug, estimates at a bound, on / off station ---------------------
+    def _watch(self, tick, u, meas) -> None:
+        """Once a tick, after the thrust is known: the debounced conditions of the alarm list, with their events."""
+        t = self.t
+        seen = set()
+        for i, tug in enumerate(self._tugs):
+            d = self._sat.get(tug.id)
+            if d is None:
+                d = self._sat[tug.id] = Debounce(SAT_ON_S, SAT_OFF_S)
+            seen.add(tug.id)
+            ui = float(u[i]) if i < len(u) else 0.0
+            was = d.on
+            # At the limit: True; clearly below it: False; between (within SAT_OFF_FRACTION of it): the band.
+            d.feed(True if ui >= tug.u_max * (1 - 1e-9) else False if ui < SAT_OFF_FRACTION * tug.u_max else None, t)
+            if d.on and not was:
+                self.event("saturation", f"tug {tug.who} saturated at {tug.u_max:g} N", 3)
+            elif was and not d.on:
+                self.event("saturation", f"tug {tug.who} out of saturation ({ui:.1f} N of {tug.u_max:g} N)", 2)
+        for gone in set(self._sat) - seen:
+            del self._sat[gone]
+        if tick is not None:   # no adaptation without a control step (e-stop, no pose): the state stays
+            ctl = self.autopilot.controller
+            proj = getattr(ctl, "projected", (0, 0, 0))
+            for i in range(3):
+                top = ctl.drag_max[i]
+                side = proj[i] or (self._est_side[i] if self._est_side[i] and
+                                   abs(ctl.th_hat[i] - (top if self._est_side[i] > 0 else 0.0)) <= 1e-9 * max(1.0, top)
+                                   else 0)
+                if side:
+                    self._est_side[i] = side
+                was = self._est[i].on
+                if self._est[i].feed(bool(side), t) and not was:
+                    self.event("estimate", self._est_alarm(i), 3)
+                elif was and not self._est[i].on:
+                    self.event("estimate", f"drag estimate {_ESTIMATES[i][0]} off its bound again", 2)
+                    self._est_side[i] = 0
+        self._station_check(tick, meas)
+
+    def _est_alarm(self, i: int) -> str:
+        ctl = self.autopilot.controller
+        name, unit = _ESTIMATES[i]
+        upper = self._est_side[i] > 0
+        return (f"drag estimate {name} held at its {'upper' if upper else 'lower'} bound "
+                f"{ctl.drag_max[i] if upper else 0.0:g} {unit}: the true drag may lie outside [0, "
+                f"{ctl.drag_max[i]:g}]; reset estimates or check drag_max")
+
+    def _station_check(self, tick, meas) -> None:
+        g = self.goal
+        if g is None or meas is None or tick is None or self.estop or self.safe:
+            return
+        pose = meas.true_pose if meas.true_pose is not None else meas.pose
+        vel = meas.true_velocity if meas.true_velocity is not None else tick.velocity
+        d = math.hypot(pose[0] - g[0], pose[1] - g[1])
+        h = abs(math.degrees(_wrap(pose[2] - g[2])))
+        where = f"({g[0]:g} m, {g[1]:g} m, {math.degrees(g[2]):g} deg)"
+        if self.mode in ("track", "regulate"):
+            pd = tick.pose_desired
+            done = math.hypot(pd[0] - g[0], pd[1] - g[1]) <= 1e-3 and abs(_wrap(pd[2] - g[2])) <= 1e-3
+            if (done and d <= STATION_POSITION_M and h <= STATION_HEADING_DEG
+                    and math.hypot(vel[0], vel[1]) <= STATION_SPEED_M_S
+                    and abs(math.degrees(vel[2])) <= STATION_RATE_DEG_S):
+                self._station_from, self.mode, self._excursion = self.mode, "on_station", None
+                self.event("station", f"on station at {where}: {d:.2f} m, {h:.1f} deg from the goal", 2)
+        elif self.mode == "on_station" and (d > 2 * STATION_POSITION_M or h > 2 * STATION_HEADING_DEG):
+            self.mode = self._station_from or "regulate"
+            self._excursion = f"off station: {d:.2f} m, {h:.1f} deg from the goal {where}"
+            self.event("station", self._excursion, 3)
+
+    def _conditions(self, closure: bool, tugs) -> tuple[list[str], list[Condition]]:
+        """This tick's alarms: the text list of /api/state's `alarms` (as before: estop, closure, saturation,
+        live, the loop's own; then estimates and excursions) and the conditions of the alarm book."""
+        texts: list[str] = []
+        conds: list[Condition] = []
+        if self.estop:
+            texts.append("E-STOP latched")
+            conds.append(Condition("estop", "alarm", "e-stop", "E-STOP latched: all thrust zero until reset"))
+        if not closure:
+            texts.append("no force closure")
+            conds.append(Condition("closure", "alarm", "allocation",
+                                   "no force closure: some wrench directions cannot be produced"))
+        sat = [tg for tg in self._tugs if (d := self._sat.get(tg.id)) is not None and d.on]
+        if sat:
+            texts.append("thrust saturated: " + ", ".join(str(tg.id) for tg in sat))
+            conds.extend(Condition(f"saturation:{tg.id}", "warning", f"tug {tg.who}",
+                                   f"thrust saturated at {tg.u_max:g} N") for tg in sat)
+        if self._live_status is not None:
+            texts.extend(self._live_alarms(tugs))
+            conds.extend(self._live_conditions(tugs))
+        for key, text in self._alarms_items():
+            texts.append(text)
+            sev, src = _OWN_ALARMS.get(key, ("alarm", "console"))
+            conds.append(Condition(key, sev, src, text))
+        for i, d in enumerate(self._est):
+            if d.on:
+                text = self._est_alarm(i)
+                texts.append(text)
+                conds.append(Condition(f"estimate:{_ESTIMATES[i][0]}", "warning", "adaptive controller", text))
+        if self._excursion is not None and self.mode in ("track", "regulate"):
+            texts.append(self._excursion)
+            conds.append(Condition("excursion", "warning", "position", self._excursion))
+        if self.mode == "on_station" and self.goal is not None:
+            g = self.goal
+            conds.append(Condition("station", "info", "position", f"on station at ({g[0]:g} m, {g[1]:g} m, "
+                                                                  f"{math.degrees(g[2]):g} deg)"))
+        return texts, conds
+
+    def _live_conditions(self, tugs) -> list[Condition]:
+        """The live alarms, one per tug where they name tugs (so a second lost tug is a new alarm)."""
+        out = []
+        if self.safe:
+            out.append(Condition("safe", "alarm", "allocation", self._live_alarms(tugs)[0]))
+        if self._blind:
+            out.append(Condition("tracker", "alarm", "tracker", "no fresh pose from the tracker: thrust zero"))
+        for t in tugs:
+            who = f"tug {t.id} ({t.name})" if t.name else f"tug {t.id}"
+            if t.link == "LOST":
+                out.append(Condition(f"lost:{t.id}", "alarm", who, "link LOST: out of the allocation"))
+                continue
+            if t.link == "STALE":
+                out.append(Condition(f"stale:{t.id}", "warning", who, "link STALE"))
+            if not t.accepted:
+                out.append(Condition(f"accept:{t.id}", "warning", who,
+                                     f"back, waiting for acceptance (POST /api/tugs/{t.id}/accept)"))
+            if t.armed is False:
+                out.append(Condition(f"disarmed:{t.id}", "warning", who, "disarmed"))
+        out.extend(Condition(f"plant:{a}", "warning", "live link", a) for a in self._live_plant_alarms)
+        return out
+
     def _stats(self) -> LoopStats:
         return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize(), self._missed)
 
     def _alarms_now(self) -> list[str]:
+        return [text for _, text in self._alarms_items()]
+
+    def _alarms_items(self) -> list[tuple[str, str]]:
         if "fault" in self._alarm and time.monotonic() > self._fault_until:
             del self._alarm["fault"]
-        return list(self._alarm.values())
+        return list(self._alarm.items())
 
     def _link_change(self, link: np.ndarray) -> None:
         lost = np.flatnonzero(self._link & ~link).tolist()
@@ -804,7 +1017,7 @@ class ControlLoop:
         if back:
             self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in back)} back", 2)
 
-    def _tug_public(self, i: int, u=None) -> TugState:
+    def _tug_public(self, i: int, u=None, fb=None) -> TugState:
         t = self._tugs[i]
         th = math.degrees(math.atan2(t.point[1], t.point[0]))
         ui = float(self._last_u[i]) if u is None and i < len(self._last_u) else (0.0 if u is None else float(u[i]))
@@ -814,10 +1027,12 @@ class ControlLoop:
             s = st[i]
             return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
                             bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
-                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]), t.name)
+                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]), t.name,
+                            None if fb is None else float(fb[i]))
         link = "sim" if self.plant.kind == "sim" else ("OK" if self._link[i] else "LOST")
         return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
-                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name)
+                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name,
+                        thrust_feedback=None if fb is None else float(fb[i]))
 
     def _make_snapshot(self, tick, u, meas=None) -> Snapshot:
         ap = self.autopilot
@@ -839,18 +1054,14 @@ class ControlLoop:
         elif closure and self._closure_alarm:
             self._closure_alarm = False
             self.event("closure", "force closure restored", 2)
-        alarms = []
-        if self.estop:
-            alarms.append("E-STOP latched")
-        if not closure:
-            alarms.append("no force closure")
         n = len(self._tugs)
-        tugs = tuple(self._tug_public(i, u) for i in range(n))
-        if any(t.saturated for t in tugs):
-            alarms.append("thrust saturated: " + ", ".join(str(t.id) for t in tugs if t.saturated))
-        if self._live_status is not None:
-            alarms.extend(self._live_alarms(tugs))
-        alarms.extend(self._alarms_now())
+        fb = getattr(meas, "thrust_feedback", None) if meas is not None else None
+        if fb is not None and len(fb) != n:
+            fb = None
+        tugs = tuple(self._tug_public(i, u, fb) for i in range(n))
+        alarms, conds = self._conditions(closure, tugs)
+        book = self.alarm_book
+        book.update(conds, self.t, time.time())
         margin = ap.closure_margin
         self._seq += 1
         return Snapshot(
@@ -863,6 +1074,7 @@ class ControlLoop:
             events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
             plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
             command=self._command_dict(), wall_time=time.time(),
+            alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
         )
 
     # Live tugs ---------------------------------------------------------------------------------------------

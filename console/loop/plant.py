@@ -6,7 +6,7 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -27,6 +27,9 @@ class Measurement:
     true_pose: tuple[float, float, float] | None = None  # the simulator's truth, for display and recording
     true_velocity: tuple[float, float, float] | None = None
     tug_available: np.ndarray | None = None      # per tug link health (None: all fine)
+    # Per tug, N: the thrust applied over the last period (None: unknown). Keyword-only: subclasses (the live
+    # plant's measurement) add positional fields of their own after tug_available.
+    thrust_feedback: np.ndarray | None = field(default=None, kw_only=True)
 
 
 class Plant(ABC):
@@ -79,6 +82,7 @@ class SimPlant(Plant):
         s = sc.sensor
         self.sensor = PoseSensor(self.dt, s.quantization, s.noise_std, s.latency_s, s.seed)
         self._estimate = s.velocity == "estimated"
+        self._applied = None
 
     def set_layout(self, layout) -> None:
         self._B = layout.B
@@ -87,8 +91,10 @@ class SimPlant(Plant):
         st = self.state
         pose = (st[0], st[1], wrap_angle(st[2]))
         meas = self.sensor.measure(pose)
-        return Measurement(meas, None if self._estimate else st[3:], pose, st[3:])
+        return Measurement(meas, None if self._estimate else st[3:], pose, st[3:], thrust_feedback=self._applied)
 
     def write(self, thrust: np.ndarray, dt: float) -> None:
+        # The simulated tugs are ideal thrusters: what they apply is the setpoint, reported on the next read.
+        self._applied = np.array(thrust, dtype=float)
         w = self._B @ thrust
         self.state = self.scenario.vessel.step_tuple(self.state, (float(w[0]), float(w[1]), float(w[2])), dt)

@@ -30,6 +30,7 @@ class TugState:
     heartbeat_age_s: float | None = None
     accepted: bool = True            # False after a loss until the operator accepts the tug back
     name: str = ""                   # shown beside the id: the fleet file's name, `tug-<id>` for simulated tugs
+    thrust_feedback: float | None = None   # N: what the plant says the tug applied (None: the plant cannot tell)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -58,7 +59,7 @@ class Snapshot:
     velocity: tuple
     pose_desired: tuple
     goal: tuple | None
-    mode: str               # "hold", "track", "regulate", "estop"
+    mode: str               # "hold", "track", "regulate", "on_station", "estop", "safe"
     estop: bool
     wrench_command: tuple
     wrench_allocated: tuple
@@ -77,6 +78,9 @@ class Snapshot:
     live: dict | None = None  # live plants: link counters, signing, tracker, safe state
     command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
     wall_time: float = 0.0       # time.time() when this snapshot was published
+    alarm_list: tuple = ()       # the alarm book's active list (console.loop.alarms.Alarm.as_dict), newest first
+    alarms_unacked: int = 0      # alarms and warnings in it nobody acknowledged
+    alarms_version: int = 0      # changes whenever the alarm book does (a client refetches GET /api/alarms)
 
     def as_dict(self) -> dict:
         return {
@@ -92,4 +96,6 @@ class Snapshot:
             "command": dict(self.command) if self.command is not None else
             {"station": None, "previous": None, "since_t": None},
             "wall_time": self.wall_time,
+            "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
+            "alarms_version": self.alarms_version,
         }

@@ -24,7 +24,7 @@ def test_goal_accepted_and_reached(console):
     # The sim runs in real time here: wait for the trapezoid to finish and the barge to settle.
     wait_until(lambda: c.get("/api/state").json()["t"] > plan["duration_s"] + 3, timeout=plan["duration_s"] + 15)
     s = c.get("/api/state").json()
-    assert s["mode"] == "track" and s["goal"][:2] == [3.0, 2.0]
+    assert s["mode"] == "on_station" and s["goal"][:2] == [3.0, 2.0]   # arrived: no longer "track" forever
     assert math.hypot(s["pose"][0] - 3.0, s["pose"][1] - 2.0) < 0.01
     assert abs(math.degrees(s["pose"][2]) - 10.0) < 0.5
     for t in s["tugs"]:

@@ -27,7 +27,7 @@ def test_goal_with_wait_returns_on_station(console):
     s = c.state()
     assert plan.duration_s > 0 and not plan.regulate
     assert s.distance_to(0.6, 0.3) <= 0.25 and s.speed <= 0.05
-    assert s.mode == "track" and s.command.station == "api-script"
+    assert s.mode in ("track", "on_station") and s.command.station == "api-script"
     assert time.monotonic() - t0 >= plan.duration_s * 0.9   # it waited for the plan, not just the answer
 
 

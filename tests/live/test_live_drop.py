@@ -47,5 +47,5 @@ def test_drop_10_percent_no_deadman_trip_and_the_goal_reached(tmp_path):
               f"{math.hypot(x - A['x'], y - A['y']) * 100:.1f} cm, {math.degrees(psi) - A['psi_deg']:+.2f} deg")
         assert dropped > 100 * DURATION_S / 15
         assert all(v == 0 for v in trips.values()), trips
-        assert not lost and s["mode"] == "track" and not s["live"]["safe"], (lost, s["mode"])
+        assert not lost and s["mode"] in ("track", "on_station") and not s["live"]["safe"], (lost, s["mode"])
         assert math.hypot(x - A["x"], y - A["y"]) < 0.05 and abs(math.degrees(psi) - A["psi_deg"]) < 3.0, st["pose"]

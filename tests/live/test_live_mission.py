@@ -169,7 +169,7 @@ def test_twelve_redundant_signed_tugs_keep_going_after_a_loss(tmp_path):
         truth, gap = _assert_goal_as_simulated(ts, loop, f["path"], t_goal, plan,
                                                faults=[Fault(4, t_kill + dt)])
         s = c.get("/api/state").json()
-        assert s["mode"] == "track" and s["tugs"][4]["link"] == "LOST" and s["closure"]["ok"]
+        assert s["mode"] in ("track", "on_station") and s["tugs"][4]["link"] == "LOST" and s["closure"]["ok"]
         assert s["live"]["signing"]["accepted"] > 500 and s["live"]["signing"]["rejected_total"] == 0
         assert all(sum(t["rejected"].values()) == 0 for t in ts.state()["tugs"])
     print(f"twelve tugs: live vs simulated (same loss) {gap * 100:.2f} cm; loss detected in {dt * 1000:.0f} ms")

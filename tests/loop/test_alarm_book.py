@@ -2,7 +2,7 @@
 
 import pytest
 
-from console.alarms import AlarmBook, Condition, Debounce, parse_alarm_event
+from console.loop.alarms import AlarmBook, Condition, Debounce, parse_alarm_event
 
 SAT = Condition("saturation:3", "warning", "tug 3 (tug-3)", "tug 3 (tug-3) thrust saturated at 50 N")
 ESTOP = Condition("estop", "alarm", "e-stop", "E-STOP latched")
@@ -89,3 +89,23 @@ def test_debounce_hysteresis():
         assert d.feed(k % 2 == 0, 0.5 + 0.05 * k)
     assert d.feed(False, 2.0) and not d.feed(False, 3.0)
     assert d.feed(False, 3.0) is False                         # the same tick twice changes nothing
+
+
+def test_info_needs_no_acknowledgement():
+    b, _ = _book()
+    arrived = Condition("station", "info", "mission", "on station at (2 m, 1 m, 0 deg)")
+    b.update([arrived], 1.0, 0.0)
+    assert b.unacked == 0 and b.active()[0].state == "active_unacked"
+    b.update([], 2.0, 0.0)                            # cleared: straight to the history
+    assert b.active() == () and b.history()[0].state == "cleared"
+    assert b.active_dicts() == ()
+
+
+def test_debounce_band_neither_starts_nor_stops():
+    d = Debounce(on_s=0.2, off_s=1.0)
+    assert not d.feed(None, 0.0) and not d.feed(None, 5.0)     # in the band from off: stays off
+    d.feed(True, 6.0)
+    assert [d.feed(None, 6.1), d.feed(True, 6.2)] == [False, True]   # a dip into the band keeps the timer
+    assert all(d.feed(None, 7.0 + k) for k in range(5))          # in the band from on: stays on
+    d.feed(False, 20.0)
+    assert d.feed(None, 20.5) and not d.feed(None, 21.0)          # the band does not stop a change under way

@@ -8,6 +8,9 @@ text); `AlarmBook.update` turns their comings and goings into alarms with these 
     cleared_unacked  the condition went away before anybody acknowledged it  (stays until acknowledged)
     cleared          went away and acknowledged: out of the active list, kept in the history
 
+An `info` alarm (an arrival "on station") needs no acknowledgement: it never sounds, is not counted as
+unacknowledged, and leaves the list for the history as soon as it clears.
+
 A condition that comes back while its alarm is still in the active list re-arms that alarm (active_unacked again,
 `count` + 1) rather than adding a second row; once the alarm is `cleared`, it comes back as a new alarm (new id).
 Every alarm carries its mission time (`*_t`, the loop's sim time, which restarts at 0 after a sim reset) and wall
@@ -94,6 +97,7 @@ class AlarmBook:
         self._hist_index: dict[int, int] = {}    # id -> position offset (for in-place updates)
         self.version = 0                         # + 1 on every change (clients refetch the history on a change)
         self._active_cache: tuple[Alarm, ...] = ()
+        self._active_dicts: tuple[dict, ...] = ()
         self._history_cache: tuple[Alarm, ...] = ()
 
     # Reads (any thread) ------------------------------------------------------------------------------
@@ -105,9 +109,14 @@ class AlarmBook:
         """Every alarm (up to `history_max`, newest first) in its latest state, cleared ones included."""
         return self._history_cache
 
+    def active_dicts(self) -> tuple[dict, ...]:
+        """`active()` as JSON-ready dicts (made once per change, shared by every snapshot until the next)."""
+        return self._active_dicts
+
     @property
     def unacked(self) -> int:
-        return sum(1 for a in self._active_cache if not a.acked)
+        """Alarms and warnings in the list nobody acknowledged (info needs no acknowledgement)."""
+        return sum(1 for a in self._active_cache if not a.acked and a.severity != "info")
 
     # Loop thread -------------------------------------------------------------------------------------
     def update(self, conditions: Iterable[Condition], t: float, wall: float) -> None:
@@ -142,7 +151,7 @@ class AlarmBook:
             a = self._list[i]
             if not a.active:
                 continue
-            if a.state == "active_acked":
+            if a.state == "active_acked" or a.severity == "info":
                 a = replace(a, state="cleared", cleared_t=t, cleared_wall=wall)
             else:
                 a = replace(a, state="cleared_unacked", cleared_t=t, cleared_wall=wall)
@@ -206,6 +215,7 @@ class AlarmBook:
     def _publish(self) -> None:
         self.version += 1
         self._active_cache = tuple(sorted(self._list.values(), key=lambda a: -a.id))
+        self._active_dicts = tuple(a.as_dict() for a in self._active_cache)
         self._history_cache = tuple(reversed(self._history))
 
 
@@ -226,18 +236,23 @@ def parse_alarm_event(message: str) -> dict | None:
 
 
 class Debounce:
-    """A boolean with hysteresis in time: `on` after the input was true for `on_s`, off again after it was false
-    for `off_s` (so a saturation at the edge does not chatter). Feed it once per tick with the mission time;
-    feeding the same time twice changes nothing."""
+    """A boolean with hysteresis in time and level: `on` after the input was true for `on_s`, off again after it
+    was false for `off_s` (so a saturation at the edge does not chatter). An input of None is "in the band
+    between the levels": it neither starts nor stops a change under way. Feed it once per tick with the mission
+    time; feeding the same time twice changes nothing."""
 
     __slots__ = ("on_s", "off_s", "on", "_since")
 
     def __init__(self, on_s: float, off_s: float) -> None:
         self.on_s, self.off_s = on_s, off_s
         self.on = False
-        self._since: float | None = None   # when the input last disagreed with `on` (None: it agrees)
+        self._since: float | None = None   # when the input last turned against `on` (None: it agrees)
 
-    def feed(self, value: bool, t: float) -> bool:
+    def feed(self, value: bool | None, t: float) -> bool:
+        if value is None:
+            if self._since is None:
+                return self.on
+            value = not self.on            # in the band while a change is under way: it goes on
         if value == self.on:
             self._since = None
         else:

@@ -1,0 +1,96 @@
+"""The alarm and chart routes (issue 13) against a real console over HTTP: GET /api/alarms, POST /api/alarms/ack
+(credential needed, command authority not), POST /api/estimates/reset (credential and command authority, e-stop
+latch), GET /api/history (the span asked for), and the alarm fields of /api/state beside the old text list."""
+
+import httpx
+import pytest
+
+from engine import load_scenario
+from serverutil import TOKEN, running_console, wait_until
+
+
+@pytest.fixture()
+def console(tmp_path):
+    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+        yield svc, c, base
+
+
+def _alarm(c, key):
+    return next((a for a in c.get("/api/alarms").json()["active"] if a["key"] == key), None)
+
+
+def test_ack_needs_the_credential_and_is_recorded_with_the_station(console):
+    svc, c, base = console
+    anon = httpx.Client(base_url=base, timeout=10)
+    try:
+        assert anon.get("/api/alarms").status_code == 200                 # reads on loopback: allowed
+        r = anon.post("/api/alarms/ack", json={"all": True})
+        assert r.status_code == 401 and r.json()["error"]
+        assert anon.post("/api/estimates/reset").status_code == 401
+    finally:
+        anon.close()
+    assert c.post("/api/estop").status_code == 200
+    a = wait_until(lambda: _alarm(c, "estop"), timeout=5)
+    assert (a["severity"], a["source"], a["state"], a["active"], a["acked"]) == \
+        ("alarm", "e-stop", "active_unacked", True, False)
+    assert a["raised_wall"] > 1.7e9 and a["raised_t"] >= 0
+    s = c.get("/api/state").json()
+    assert "E-STOP latched" in s["alarms"]                                  # the text list as before
+    assert [x["id"] for x in s["alarm_list"]] == [a["id"]] and s["alarms_unacked"] == 1
+    # Bad bodies name what is wrong.
+    r = c.post("/api/alarms/ack", json={})
+    assert r.status_code == 422 and "ids" in r.json()["error"]
+    r = c.post("/api/alarms/ack", json={"ids": ["x"]})
+    assert r.status_code == 422 and "ids" in r.json()["error"]
+    assert c.post("/api/alarms/ack", json={"ids": [a["id"] + 100]}).status_code == 404
+    # Another station, not in command (the e-stop takes no command; api takes it now), acknowledges it.
+    c.post("/api/command/take")
+    other = {"X-Tugswarm-Station": "deck"}
+    r = c.post("/api/alarms/ack", json={"ids": [a["id"]]}, headers=other)
+    assert r.status_code == 200, r.text
+    assert r.json() == {"acknowledged": [a["id"]], "already": [], "station": "api-deck"}
+    a2 = _alarm(c, "estop")
+    assert (a2["state"], a2["acked_by"]) == ("active_acked", "api-deck") and a2["acked_wall"] >= a["raised_wall"]
+    assert c.get("/api/command").json()["station"] == "api"                 # acknowledging moved no command
+    # Cleared and acknowledged: out of the active list, in the history.
+    assert c.post("/api/estop/reset").status_code == 200
+    wait_until(lambda: _alarm(c, "estop") is None, timeout=5)
+    h = next(x for x in c.get("/api/alarms").json()["history"] if x["id"] == a["id"])
+    assert h["state"] == "cleared" and h["cleared_t"] >= h["raised_t"]
+    ev = [e["message"] for e in c.get("/api/state").json()["events"] if e["kind"] == "alarm_ack"]
+    assert any(m.startswith(f"alarm {a['id']} acknowledged by api-deck") for m in ev), ev
+
+
+def test_reset_estimates_authority_and_latch(console):
+    svc, c, base = console
+    sc = load_scenario("paper-sim")
+    assert c.post("/api/command/take").status_code == 200
+    r = c.post("/api/estimates/reset", headers={"X-Tugswarm-Station": "deck"})
+    assert r.status_code == 409 and "in command" in r.json()["error"]
+    c.post("/api/estop", headers={"X-Tugswarm-Station": "deck"})
+    r = c.post("/api/estimates/reset")
+    assert r.status_code == 409 and r.json()["error"] == "e-stop latched: reset first"
+    c.post("/api/estop/reset")
+    r = c.post("/api/estimates/reset")
+    assert r.status_code == 200 and r.json()["drag_estimate"] == list(sc.controller.drag_initial)
+
+
+def test_history_returns_the_span_asked_for(console):
+    svc, c, base = console
+    c.post("/api/goal", json={"x": 2.0, "y": 0.0})
+    wait_until(lambda: c.get("/api/state").json()["t"] > 7.0, timeout=30)
+    h = c.get("/api/history", params={"seconds": 5}).json()
+    t = h["t"]
+    assert h["seconds"] == 5 and h["rate_hz"] == 5
+    assert 5.0 - 0.2 - 1e-9 <= t[-1] - t[0] <= 5.0 + 1e-9, (t[0], t[-1])
+    assert all(0.18 <= b - a <= 0.22 for a, b in zip(t, t[1:]))             # 5 Hz of mission time
+    n = len(t)
+    assert all(len(h[k]) == n for k in ("wall_time", "wrench_command", "wrench_allocated", "drag_estimate",
+                                         "tug_ids", "thrust", "thrust_feedback"))
+    assert h["tug_ids"][-1] == [1, 2, 3, 4, 5, 6] and len(h["thrust"][-1]) == 6
+    assert all(len(v) == 3 for v in h["wrench_command"])
+    full = c.get("/api/history").json()                                      # the default: all of 10 minutes
+    assert full["seconds"] == 600 and full["t"][0] <= 0.2 and len(full["t"]) >= n
+    for bad in ("0", "601", "nan", "x"):
+        r = c.get("/api/history", params={"seconds": bad})
+        assert r.status_code == 422 and r.json()["error"].startswith("query.seconds"), (bad, r.text)
