@@ -69,6 +69,7 @@ export function renderAlarms(s) {
     listKey = key;
     $("alarm-list").tBodies[0].innerHTML = active.map((a) => row(a, true)).join("");
     $("alarm-empty").hidden = active.length > 0;
+    $("alarm-list").tHead.hidden = active.length === 0;
     const unacked = active.filter((a) => !a.acked).length;
     const c = $("alarm-count");
     c.textContent = unacked ? `${unacked} unack. / ${active.length}` : `${active.length}`;

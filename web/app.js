@@ -1,5 +1,5 @@
 // Tugswarm operator dashboard: live state over /api/stream (server-sent events), commands over the REST API.
-import { StripChart } from "./chart.js";
+import { drawCharts, initCharts, pushCharts } from "./charts.js";
 import { initAlarms, renderAlarms } from "./alarms.js";
 
 const $ = (id) => document.getElementById(id);
@@ -188,15 +188,6 @@ $("take-command").addEventListener("click", async () => {
 });
 
 // Live state ------------------------------------------------------------------------------------------------
-const wrenchChart = new StripChart($("chart-wrench"), [
-  { label: "Fx cmd", color: "#58a6ff" }, { label: "Fx alloc", color: "#58a6ff", dash: true },
-  { label: "Fy cmd", color: "#3fb950" }, { label: "Fy alloc", color: "#3fb950", dash: true },
-  { label: "Mz cmd", color: "#d29922" }, { label: "Mz alloc", color: "#d29922", dash: true },
-], { unit: "N, N m" });
-const dragChart = new StripChart($("chart-drag"), [
-  { label: "Xu", color: "#58a6ff" }, { label: "Yv", color: "#3fb950" }, { label: "Nr", color: "#d29922" },
-], { unit: "N s/m, N m s" });
-
 let es = null;
 let lastMessage = 0;
 let connected = false;
@@ -251,8 +242,8 @@ function render(s) {
   renderCommand(s.command);
   $("estop-banner").hidden = !s.estop;
   $("estop").classList.toggle("latched", !!s.estop);
-  $("mode").textContent = `mode ${s.mode}`;
-  $("mode").className = "badge " + (s.estop ? "bad" : s.mode === "track" ? "ok" : "");
+  $("mode").textContent = `mode ${s.mode.replace("_", " ")}`;
+  $("mode").className = "badge " + (s.estop ? "bad" : s.mode === "track" || s.mode === "on_station" ? "ok" : "");
   const alarms = s.alarms || [];
   $("alarms").innerHTML = alarms.map((a) => `<span class="alarm">${esc(a)}</span>`).join("");
   $("alarms").title = alarms.join("\n");
@@ -271,9 +262,7 @@ function render(s) {
   renderFleet(s);
   renderEvents(s.events || []);
   renderAlarms(s);
-  wrenchChart.push(s.t, [s.wrench_command[0], s.wrench_allocated[0], s.wrench_command[1], s.wrench_allocated[1],
-                         s.wrench_command[2], s.wrench_allocated[2]]);
-  dragChart.push(s.t, s.drag_estimate);
+  pushCharts(s);
   drawMap(s);
   const key = s.tugs.map((t) => `${t.id}:${t.x.toFixed(4)}:${t.y.toFixed(4)}:${t.alpha_deg.toFixed(2)}:${t.u_max}:${t.available}`).join("|");
   if (key !== layoutKey) { layoutKey = key; refreshCapability(); }
@@ -434,11 +423,12 @@ $("recordings").addEventListener("click", async (e) => {
   }
 });
 
-function frame() { wrenchChart.draw(); dragChart.draw(); requestAnimationFrame(frame); }
+function frame() { drawCharts(); requestAnimationFrame(frame); }
 requestAnimationFrame(frame);
 // The viewer after the session check: its websocket then carries the cookie at once (no reload needed).
 checkSession().finally(setupViewer);
 refreshRecordings();
 setInterval(refreshRecordings, 10000);
 initAlarms(api);
+initCharts(api);
 connect();

@@ -9,17 +9,19 @@
 //   4000 N spike keeps the 50 N allocation readable; clipped points sit on the edge and the legend says
 //   "off scale" with the peak.
 //
-// The tick labels drawn last are in canvas.dataset.ticks (JSON, per axis), for tests and for the curious.
+// The tick labels drawn last are in canvas.dataset.ticks (JSON, per axis), the legend's texts in dataset.legend and
+// the seconds of data held in dataset.span: for tests and for the curious.
 
 const CLIP_RATIO = 3;
 const MAX_WINDOW_S = 600;
 
-/** Tick positions for [lo, hi]: a 1-2-5 step giving about `n` intervals. */
+/** Tick positions for [lo, hi]: the largest 1-2-2.5-5 step that gives at least `n` intervals (so at least n
+ * ticks inside, at most about 2.5 n). */
 export function niceTicks(lo, hi, n = 4) {
   const span = hi - lo;
   const raw = span / Math.max(1, n);
   const mag = 10 ** Math.floor(Math.log10(raw));
-  const step = [1, 2, 2.5, 5, 10].map((k) => k * mag).find((s) => s >= raw) || 10 * mag;
+  const step = [10, 5, 2.5, 2, 1].map((k) => k * mag).find((s) => s <= raw * (1 + 1e-9)) || mag;
   const k0 = Math.ceil(lo / step - 1e-9), k1 = Math.floor(hi / step + 1e-9);
   const ticks = [];
   for (let k = k0; k <= k1 && ticks.length < 50; k++) ticks.push(k === 0 ? 0 : k * step);
@@ -140,6 +142,7 @@ export class StripChart {
     });
     g.textAlign = "left";
     c.dataset.ticks = JSON.stringify(labels);
+    c.dataset.span = this.t.length ? (t1 - this.t[0]).toFixed(2) : "0";   // seconds of data held
     g.fillStyle = "#8b9bab";
     const win = this.window >= 120 ? `${this.window / 60} min` : `${this.window} s`;
     g.fillText(`last ${win}`, left, h - 3);
