@@ -25,9 +25,13 @@ from typing import Any, AsyncIterator, Iterator
 import httpx
 
 from console.api.models import (
+    AckResult,
+    Alarms,
     ArmResult,
     CommandInfo,
+    EstimatesResult,
     EStopResult,
+    History,
     HoldResult,
     Plan,
     RecordingInfo,
@@ -126,6 +130,10 @@ def _wait_verdict(s: State, goal, plan: Plan, criteria: OnStation) -> ConsoleErr
         why = _last_event(s, "goal", "hold", "reset") or f"mode {s.mode}"
         return ConsoleError(None, f"goal {g} was replaced: {why}", kind="superseded")
     return criteria.reached(s, goal)
+
+
+def _ack_body(ids) -> dict:
+    return {"all": True} if ids is None else {"ids": [int(i) for i in ids]}
 
 
 def _error_from(r: httpx.Response) -> ConsoleError:
@@ -233,6 +241,22 @@ class Console(_Base):
     def recordings(self) -> list[RecordingInfo]:
         return [RecordingInfo.model_validate(r) for r in self._call("GET", "/api/recordings")]
 
+    def alarms(self) -> Alarms:
+        """GET /api/alarms: the active list and the history."""
+        return Alarms.model_validate(self._call("GET", "/api/alarms"))
+
+    def ack_alarms(self, ids: list[int] | None = None) -> AckResult:
+        """POST /api/alarms/ack: these alarms (None: all); recorded with this client's station."""
+        return AckResult.model_validate(self._call("POST", "/api/alarms/ack", json=_ack_body(ids)))
+
+    def reset_estimates(self) -> EstimatesResult:
+        """POST /api/estimates/reset: the drag estimates back to the scenario's drag_initial."""
+        return EstimatesResult.model_validate(self._call("POST", "/api/estimates/reset"))
+
+    def history(self, seconds: float = 600.0) -> History:
+        """GET /api/history: the charts' signals of the last `seconds` (at most 600)."""
+        return History.model_validate(self._call("GET", "/api/history", params={"seconds": seconds}))
+
     def stream(self, hz: float = 10.0) -> Iterator[State]:
         """GET /api/stream: the state, `hz` times a second (while stalled: the last state at 1 Hz, with
         watchdog.ok false). Ends when the console closes the stream."""
@@ -335,6 +359,18 @@ class AsyncConsole(_Base):
 
     async def recordings(self) -> list[RecordingInfo]:
         return [RecordingInfo.model_validate(r) for r in await self._call("GET", "/api/recordings")]
+
+    async def alarms(self) -> Alarms:
+        return Alarms.model_validate(await self._call("GET", "/api/alarms"))
+
+    async def ack_alarms(self, ids: list[int] | None = None) -> AckResult:
+        return AckResult.model_validate(await self._call("POST", "/api/alarms/ack", json=_ack_body(ids)))
+
+    async def reset_estimates(self) -> EstimatesResult:
+        return EstimatesResult.model_validate(await self._call("POST", "/api/estimates/reset"))
+
+    async def history(self, seconds: float = 600.0) -> History:
+        return History.model_validate(await self._call("GET", "/api/history", params={"seconds": seconds}))
 
     async def stream(self, hz: float = 10.0) -> AsyncIterator[State]:
         try:

@@ -4,9 +4,9 @@ latch), GET /api/history (the span asked for), and the alarm fields of /api/stat
 
 import httpx
 import pytest
+from serverutil import TOKEN, running_console, wait_until
 
 from engine import load_scenario
-from serverutil import TOKEN, running_console, wait_until
 
 
 @pytest.fixture()
@@ -94,3 +94,23 @@ def test_history_returns_the_span_asked_for(console):
     for bad in ("0", "601", "nan", "x"):
         r = c.get("/api/history", params={"seconds": bad})
         assert r.status_code == 422 and r.json()["error"].startswith("query.seconds"), (bad, r.text)
+
+
+def test_the_python_client_speaks_the_alarm_routes(console):
+    from console.client import Console, ConsoleError
+
+    svc, c, base = console
+    with Console(base, token=TOKEN, station="script") as cl:
+        cl.estop()
+        a = wait_until(lambda: cl.alarms().active, timeout=5)[0]
+        assert a.key == "estop" and a.state == "active_unacked"
+        r = cl.ack_alarms([a.id])
+        assert r.acknowledged == [a.id] and r.station == "api-script"
+        assert cl.ack_alarms().acknowledged == []                   # all: nothing left to acknowledge
+        with pytest.raises(ConsoleError) as e:
+            cl.reset_estimates()                                    # latched
+        assert e.value.status == 409
+        cl.estop(reset=True)
+        assert len(cl.reset_estimates().drag_estimate) == 3
+        h = cl.history(2.0)
+        assert h.t and h.t[-1] - h.t[0] <= 2.0 + 1e-9

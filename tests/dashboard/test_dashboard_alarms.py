@@ -6,11 +6,9 @@ console's history. Screenshots with the alarm list at 1440x900 and 800x600 go to
 
 import json
 import re
-import time
 from pathlib import Path
 
 import pytest
-
 from serverutil import TOKEN, running_console, wait_until
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
@@ -175,7 +173,7 @@ def test_charts_at_rest_plain_ticks_and_history_on_open(tmp_path, browser, artif
         page.wait_for_function("[...document.querySelectorAll('canvas.chart')].every(c => c.dataset.ticks)",
                                timeout=5000)
         page.wait_for_timeout(500)
-        for cid, ticks, legend in _ticks(page):
+        for cid, ticks, _ in _ticks(page):
             for axis in json.loads(ticks):
                 assert len(axis) >= 2, (cid, axis)
                 for label in axis:

@@ -9,7 +9,7 @@ import pytest
 
 from console.loop.alarms import parse_alarm_event
 from console.loop.commands import AckAlarms, EStop, EStopReset, Refused, ResetEstimates, SetGoal, SetTug, TakeCommand
-from console.loop.control import SAT_OFF_S, SAT_ON_S, STATION_POSITION_M, ControlLoop
+from console.loop.control import SAT_ON_S, STATION_POSITION_M, ControlLoop
 from console.loop.history import HISTORY_HZ
 from console.recording import Recorder, Recording
 from engine import load_scenario
