@@ -17,7 +17,7 @@ from typing import Annotated, Any
 import numpy as np
 from fastapi import Depends, FastAPI, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, StreamingResponse
+from fastapi.responses import JSONResponse, Response, StreamingResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from fastapi.staticfiles import StaticFiles
 from pydantic import BaseModel, ConfigDict, Field
@@ -96,6 +96,33 @@ class AckIn(_Strict):
     ids: Annotated[list[int], Field(min_length=1, max_length=1000)] | None = Field(
         None, description="the alarms to acknowledge (ids from GET /api/alarms)")
     all: bool = Field(False, description="acknowledge every alarm in the active list")
+
+
+def _history_json(smp, seconds: float, rate_hz: float) -> bytes:
+    """GET /api/history's body (m.History): numbers rounded to what a chart can show (mN, ms, 1e-5 N s/m), non-finite
+    ones as null; columns of one shape go through numpy (3000 samples in tens of ms)."""
+    def col(rows, d=3):
+        if not rows:
+            return []
+        try:
+            a = np.round(np.asarray(rows, dtype=float), d)
+        except ValueError:            # ragged (the layout changed within the span): row by row
+            return [col([row], d)[0] if row is not None else None for row in rows]
+        out = a.tolist()
+        if not np.isfinite(a).all():
+            out = [[v if math.isfinite(v) else None for v in row] if isinstance(row, list) else
+                   (row if math.isfinite(row) else None) for row in out]
+        return out
+    fb = [x.thrust_feedback for x in smp]
+    return json.dumps({
+        "seconds": seconds, "rate_hz": rate_hz, "t": col([x.t for x in smp]),
+        "wall_time": col([x.wall_time for x in smp]),
+        "wrench_command": col([x.wrench_command for x in smp]), "wrench_allocated": col([x.wrench_allocated for x in smp]),
+        "drag_estimate": col([x.drag_estimate for x in smp], 5), "tug_ids": [list(x.tug_ids) for x in smp],
+        "thrust": col([x.thrust for x in smp]),
+        "thrust_feedback": col(fb) if all(f is not None for f in fb) else
+        [None if f is None else col([f])[0] for f in fb],
+    }, separators=(",", ":"), allow_nan=False).encode()
 
 
 def _err(status: int, reason: str, **extra) -> JSONResponse:
@@ -262,16 +289,11 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
                      "mission time): wrenches, drag estimates, thrust setpoints and feedback per tug")
     async def history(seconds: Annotated[float, Query(gt=0, le=600, allow_inf_nan=False,
                                                        description="how far back, s (0 < seconds <= 600)")] = 600.0
-                      ) -> dict:
+                      ) -> Response:
         ring = loop.history
-        smp = ring.samples(seconds)
-        return {"seconds": seconds, "rate_hz": ring.rate_hz, "t": [x.t for x in smp],
-                "wall_time": [x.wall_time for x in smp],
-                "wrench_command": [list(x.wrench_command) for x in smp],
-                "wrench_allocated": [list(x.wrench_allocated) for x in smp],
-                "drag_estimate": [list(x.drag_estimate) for x in smp],
-                "tug_ids": [list(x.tug_ids) for x in smp], "thrust": [list(x.thrust) for x in smp],
-                "thrust_feedback": [None if x.thrust_feedback is None else list(x.thrust_feedback) for x in smp]}
+        # Up to 3000 samples (about 0.7 MB): built off the event loop, so streams and the e-stop never wait on it.
+        body = await asyncio.to_thread(_history_json, ring.samples(seconds), seconds, ring.rate_hz)
+        return Response(body, media_type="application/json")
 
     # Command authority -------------------------------------------------------------------------------
     @app.get("/api/command", dependencies=[Depends(read_token)], response_model=m.CommandInfo,

@@ -95,6 +95,7 @@ class AlarmBook:
         self._by_key: dict[str, int] = {}        # condition key -> id in the active list
         self._history: deque[Alarm] = deque(maxlen=history_max)   # every alarm, oldest first, latest version
         self._hist_index: dict[int, int] = {}    # id -> position offset (for in-place updates)
+        self._last: tuple[Condition, ...] | None = None   # the conditions of the last update
         self.version = 0                         # + 1 on every change (clients refetch the history on a change)
         self._active_cache: tuple[Alarm, ...] = ()
         self._active_dicts: tuple[dict, ...] = ()
@@ -121,6 +122,10 @@ class AlarmBook:
     # Loop thread -------------------------------------------------------------------------------------
     def update(self, conditions: Iterable[Condition], t: float, wall: float) -> None:
         """The conditions that hold now: raise the new ones, re-arm returning ones, clear those gone."""
+        conditions = tuple(conditions)
+        if conditions == self._last:     # the usual tick: the same conditions as the last one, nothing to do
+            return
+        self._last = conditions
         now: dict[str, Condition] = {}
         for c in conditions:
             if c.severity not in SEVERITIES:

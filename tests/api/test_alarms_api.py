@@ -114,3 +114,20 @@ def test_the_python_client_speaks_the_alarm_routes(console):
         assert len(cl.reset_estimates().drag_estimate) == 3
         h = cl.history(2.0)
         assert h.t and h.t[-1] - h.t[0] <= 2.0 + 1e-9
+
+
+def test_history_body_with_a_layout_change_and_a_non_finite_number():
+    """The history's encoder: ragged thrust columns (a tug added within the span) and NaN as null."""
+    import json
+    import math
+
+    from console.api.app import _history_json
+    from console.loop.history import Sample
+
+    s1 = Sample(0.0, 1.7e9, (1.23456, 0, 0), (1, 0, 0), (4, 10, 1), (1, 2), (0.5, 0.25), None)
+    s2 = Sample(0.2, 1.7e9 + 0.2, (math.nan, 0, 0), (1, 0, 0), (4, 10, 1), (1, 2, 3), (0.5, 0.25, 1.0001),
+                (0.5, 0.25, 1.0))
+    d = json.loads(_history_json([s1, s2], 600, 5.0))
+    assert d["wrench_command"] == [[1.235, 0, 0], [None, 0, 0]]
+    assert d["thrust"] == [[0.5, 0.25], [0.5, 0.25, 1.0]] and d["tug_ids"] == [[1, 2], [1, 2, 3]]
+    assert d["thrust_feedback"] == [None, [0.5, 0.25, 1.0]]
