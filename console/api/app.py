@@ -287,9 +287,14 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     @app.get("/api/history", dependencies=[Depends(read_token)], response_model=m.History,
              summary="The charts' signals over the last `seconds` (at most 600), decimated (rate_hz per second of "
                      "mission time): wrenches, drag estimates, thrust setpoints and feedback per tug")
-    async def history(seconds: Annotated[float, Query(gt=0, le=600, allow_inf_nan=False,
+    async def history(request: Request,
+                      seconds: Annotated[float, Query(gt=0, le=600, allow_inf_nan=False,
                                                        description="how far back, s (0 < seconds <= 600)")] = 600.0
                       ) -> Response:
+        unknown = sorted(set(request.query_params) - {"seconds"})
+        if unknown:   # strict, as the bodies are: a misspelt parameter is an error, not a silent default
+            raise Refused(422, f"query: unknown parameter(s) {', '.join(map(repr, unknown))}; this route takes "
+                               f"seconds")
         ring = loop.history
         # Up to 3000 samples (about 0.7 MB): built off the event loop, so streams and the e-stop never wait on it.
         body = await asyncio.to_thread(_history_json, ring.samples(seconds), seconds, ring.rate_hz)

@@ -3,6 +3,7 @@
     tugswarm ctl state | watch | tugs | recordings | command [take]
     tugswarm ctl goal X Y PSI_DEG [--regulate] [--wait] [--timeout S]
     tugswarm ctl hold | estop [--reset] | arm | disarm [--force]
+    tugswarm ctl alarms [--history] | ack [ID ...]      (no ID: every alarm in the list)
 
 Built on `console.client.Console`. Common options: --url (default http://127.0.0.1:8000), --token-file (the
 token otherwise from $TUGSWARM_TOKEN), --station NAME (this client's station: api-NAME), --json (machine-readable
@@ -96,6 +97,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     d.add_argument("--force", action="store_true", help="even if a tug objects")
     sub.add_parser("tugs", parents=[par], help="the tug set")
     sub.add_parser("recordings", parents=[par], help="the console's recordings")
+    al = sub.add_parser("alarms", parents=[par], help="the alarm list (active, newest first)")
+    al.add_argument("--history", action="store_true", help="every alarm of the history instead")
+    ak = sub.add_parser("ack", parents=[par], help="acknowledge alarms by id (none given: all in the list)")
+    ak.add_argument("ids", nargs="*", type=int, metavar="ID")
     c = sub.add_parser("command", parents=[par], help="who is in command; `command take` takes it")
     c.add_argument("action", nargs="?", choices=["take"], help="take command from whichever station has it")
     return p
@@ -148,6 +153,12 @@ def _print_state(s, as_json: bool) -> None:
                                                           if s.command.since_t is not None else ""))
     for a in s.alarms:
         print(f"ALARM     {a}")
+
+
+def _alarm_line(x) -> str:
+    when = time.strftime("%H:%M:%S", time.localtime(x.raised_wall))
+    by = f"  ack. {x.acked_by}" if x.acked_by else ""
+    return f"{x.id:>4} {when} t {x.raised_t:8.1f} s  {x.severity.upper():<7} {x.state:<15} {x.source}: {x.text}{by}"
 
 
 def _dump(obj, as_json: bool, text: str) -> None:
@@ -262,6 +273,15 @@ def _dispatch(c: Console, a) -> int:
                         + ("  (recording now)" if r.recording_now else "") + ("  DAMAGED" if r.damaged and
                                                                                not r.recording_now else ""))
         _dump(rs, j, "\n".join(rows) if rs else "no recordings")
+    elif cmd == "alarms":
+        al = c.alarms()
+        rows = al.history if a.history else al.active
+        text = "\n".join(_alarm_line(x) for x in rows) or ("no alarms yet" if a.history else "no active alarms")
+        _dump(al, j, text if a.history else f"{al.unacked} unacknowledged\n{text}")
+    elif cmd == "ack":
+        r = c.ack_alarms(a.ids or None)
+        _dump(r, j, f"acknowledged {', '.join(map(str, r.acknowledged)) or 'nothing'} as {r.station}"
+                    + (f" (already: {', '.join(map(str, r.already))})" if r.already else ""))
     elif cmd == "command":
         if a.action == "take":
             r = c.take_command()

@@ -94,6 +94,8 @@ def test_history_returns_the_span_asked_for(console):
     for bad in ("0", "601", "nan", "x"):
         r = c.get("/api/history", params={"seconds": bad})
         assert r.status_code == 422 and r.json()["error"].startswith("query.seconds"), (bad, r.text)
+    r = c.get("/api/history", params={"second": 5})                        # misspelt: named, not ignored
+    assert r.status_code == 422 and "'second'" in r.json()["error"]
 
 
 def test_the_python_client_speaks_the_alarm_routes(console):

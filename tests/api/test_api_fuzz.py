@@ -62,6 +62,10 @@ WRONG_AUTH = [
 ]
 
 STREAMING = {"/api/stream"}  # answers forever: not a request/response to fuzz here
+# Reads with only optional query parameters: schemathesis' negative cases for them include valid requests (an
+# in-range `seconds`), which a read on loopback serves without a token; their validation is tested where they are
+# (tests/api/test_alarms_api.py: bad and misspelt parameters answer 422 naming them).
+OPTIONAL_QUERY_READS = {"/api/history"}
 # Recent FastAPI does not read a body without a Content-Type as JSON (strict_content_type, on by default)
 FASTAPI_STRICT_CONTENT_TYPE = "strict_content_type" in inspect.signature(fastapi.FastAPI.__init__).parameters
 BOOL_QUERY = {"0", "off", "f", "false", "n", "no", "1", "on", "t", "true", "y", "yes"}  # what FastAPI reads as bool
@@ -142,7 +146,9 @@ class Live:
 def mission_state(s: dict) -> dict:
     """The parts of GET /api/state that only a command may change (t, pose, thrust, ... evolve by themselves)."""
     keep = ("id", "x", "y", "theta_deg", "alpha_deg", "u_max", "enabled", "link", "available")
-    return {"goal": s["goal"], "plan": s["plan"], "mode": s["mode"], "estop": s["estop"], "gains": s["gains"],
+    # Arriving turns track / regulate into on_station by itself: one command state (goal and plan tell them apart).
+    mode = "following a goal" if s["mode"] in ("track", "regulate", "on_station") else s["mode"]
+    return {"goal": s["goal"], "plan": s["plan"], "mode": mode, "estop": s["estop"], "gains": s["gains"],
             "closure": s["closure"], "plant": s["plant"],
             "tugs": [{k: t[k] for k in keep} for t in s["tugs"]]}
 
@@ -254,7 +260,7 @@ def _schemathesis_operations(spec):
     schema.config.generation.update(modes=[GenerationMode.NEGATIVE], with_security_parameters=False)
     for result in schema.get_all_operations():
         op = result.ok()
-        if op.path not in STREAMING:
+        if op.path not in STREAMING and op.path not in OPTIONAL_QUERY_READS:
             yield op
 
 
@@ -411,7 +417,9 @@ def _broken_body(draw, model: dict) -> tuple[str, bytes, str]:
     body = draw(_valid_body(model))
     numeric = sorted(k for k, p in props.items() if _types(p) & {"number", "integer"})
     bounded = sorted(k for k, p in props.items() if _out_of_range(p) is not None)
-    kinds = ["wrong type", "extra field", "non-finite", "not an object", "garbage", "truncated", "content type"]
+    kinds = ["wrong type", "extra field", "not an object", "garbage", "truncated", "content type"]
+    if numeric:                  # a model may have no number at all (POST /api/alarms/ack: ids and a flag)
+        kinds.append("non-finite")
     if req:
         kinds.append("missing field")
     if bounded:

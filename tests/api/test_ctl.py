@@ -88,3 +88,21 @@ def test_ctl_goal_wait_ended_by_estop_and_unreachable(serve, tmp_path):
     tf.write_text("short")
     rc, out, err = ctl(s, "hold", "--token-file", str(tf), token=None)
     assert rc == 2 and "at least 8 characters" in err
+
+
+def test_ctl_alarms_and_ack(serve):
+    s = serve()
+    s.wait_ready()
+    rc, out, err = ctl(s, "alarms")
+    assert rc == 0 and "no active alarms" in out, err
+    ctl(s, "estop", "--station", "bridge")
+    rc, out, err = ctl(s, "alarms")
+    assert rc == 0 and "1 unacknowledged" in out and "ALARM" in out and "e-stop: E-STOP latched" in out, out
+    aid = int(out.splitlines()[1].split()[0])
+    rc, out, err = ctl(s, "ack", str(aid + 50))
+    assert rc == 1 and "404" in err and str(aid + 50) in err
+    rc, out, err = ctl(s, "ack", "--station", "deck")
+    assert rc == 0 and out.strip() == f"acknowledged {aid} as api-deck", out
+    rc, out, err = ctl(s, "alarms", "--json")
+    a = json.loads(out)["active"][0]
+    assert (a["state"], a["acked_by"]) == ("active_acked", "api-deck")
