@@ -123,7 +123,7 @@ def test_history_body_with_a_layout_change_and_a_non_finite_number():
     import json
     import math
 
-    from console.api.app import _history_json
+    from console.api.routes.alarms import history_json as _history_json
     from console.loop.history import Sample
 
     s1 = Sample(0.0, 1.7e9, (1.23456, 0, 0), (1, 0, 0), (4, 10, 1), (1, 2), (0.5, 0.25), None)
