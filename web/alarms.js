@@ -45,7 +45,7 @@ const mission = (t) => (Number.isFinite(t) ? `t ${t.toFixed(1)} s` : "");
 
 function row(a, withActions) {
   const action = !withActions ? "" : [
-    a.acked ? "" : `<button type="button" data-ack="${a.id}">Ack</button>`,
+    a.acked || a.severity === "info" ? "" : `<button type="button" data-ack="${a.id}">Ack</button>`,
     a.key.startsWith("estimate:") && a.active ? `<button type="button" data-reset-estimates="1">Reset estimates</button>` : "",
   ].join(" ");
   const cleared = a.cleared_wall != null ? `<br><small class="muted">cleared ${clock(a.cleared_wall)} (${mission(a.cleared_t)})</small>` : "";
@@ -54,7 +54,7 @@ function row(a, withActions) {
     <td class="when">${clock(a.raised_wall)}<br><small class="muted">${mission(a.raised_t)}</small></td>
     <td class="sev"><span class="sev-tag">${esc(a.severity)}</span></td>
     <td class="what"><span class="src">${esc(a.source)}</span> ${esc(a.text)}${a.count > 1 ? ` <small class="muted">(×${a.count})</small>` : ""}${cleared}${acked}</td>
-    <td class="state">${STATE_TEXT[a.state] || esc(a.state)}</td>
+    <td class="state">${a.severity === "info" && a.active ? "active (no ack. needed)" : STATE_TEXT[a.state] || esc(a.state)}</td>
     <td class="act">${action}</td></tr>`;
 }
 
@@ -70,7 +70,7 @@ export function renderAlarms(s) {
     $("alarm-list").tBodies[0].innerHTML = active.map((a) => row(a, true)).join("");
     $("alarm-empty").hidden = active.length > 0;
     $("alarm-list").tHead.hidden = active.length === 0;
-    const unacked = active.filter((a) => !a.acked).length;
+    const unacked = active.filter((a) => !a.acked && a.severity !== "info").length;   // info needs no ack.
     const c = $("alarm-count");
     c.textContent = unacked ? `${unacked} unack. / ${active.length}` : `${active.length}`;
     c.className = "badge " + (active.some((a) => !a.acked && a.severity === "alarm") ? "bad"

@@ -196,3 +196,37 @@ def test_charts_at_rest_plain_ticks_and_history_on_open(tmp_path, browser, artif
             for axis in json.loads(ticks):
                 assert all(re.fullmatch(r"-?\d+(\.\d+)?", x) for x in axis), (cid, axis)
         assert not errors, errors
+
+
+def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
+    """Tugs weakened mid-tow: the drag estimate Xu winds up to its bound (a warning, a softer horn); the alarm
+    row's "Reset estimates" is refused to a dashboard not in command and, once it is, puts the estimates back."""
+    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+        page, errors = _open(browser, base)
+        _sign_in(page)
+        page.click("#take-command")
+        wait_until(lambda: c.get("/api/command").json()["station"] not in (None, "api"), timeout=5)
+        station = c.get("/api/command").json()["station"]
+        hdr = {"X-Tugswarm-Station": "ops"}
+        # The goal and the weaker tugs from the dashboard's station would need its cookie: take command back
+        # for them, then hand it to the dashboard again (the reset is refused from a station not in command).
+        c.post("/api/command/take", headers=hdr)
+        c.post("/api/goal", json={"x": 10.0, "y": 0.0}, headers=hdr)
+        wait_until(lambda: c.get("/api/state").json()["t"] > 3.0, timeout=10)
+        for t in c.get("/api/tugs").json():
+            assert c.put(f"/api/tugs/{t['id']}", json={"u_max": 4.0, "force": True}, headers=hdr).status_code == 200
+        row = "#alarm-list tr:has(button[data-reset-estimates])"
+        page.wait_for_selector(row, timeout=30000)
+        assert "drag estimate Xu held at its upper bound" in page.inner_text(row)
+        page.wait_for_function("window.__horn.some(b => b.type === 'sine')", timeout=5000)   # a warning's tone
+        # From the dashboard while api-ops is in command: refused, and the page says why.
+        page.click(f"{row} button[data-reset-estimates]")
+        page.wait_for_selector("#alarm-msg.error", timeout=3000)
+        assert "in command" in page.inner_text("#alarm-msg")
+        page.click("#take-command")
+        wait_until(lambda: c.get("/api/command").json()["station"] == station, timeout=5)
+        page.click(f"{row} button[data-reset-estimates]")
+        page.wait_for_selector("#alarm-msg.ok", timeout=3000)
+        est = c.get("/api/state").json()["drag_estimate"]
+        assert abs(est[0] - 4.0) < 0.5, est                          # back near drag_initial (4 N s/m)
+        assert not errors, errors
