@@ -41,7 +41,8 @@ def test_drop_10_percent_no_deadman_trip_and_the_goal_reached(tmp_path):
         dropped = sum(t["counters"]["dropped_in"] + t["counters"]["dropped_out"] for t in st["tugs"])
         msgs = [e["message"] for e in svc.loop.snapshot.events]
         stale = sum(" STALE" in m for m in msgs)
-        lost = [m for m in msgs if "LOST" in m]
+        # Link events only (the alarm list's own events name LOST tugs too: every link starts LOST, never heard).
+        lost = [e["message"] for e in svc.loop.snapshot.events if e["kind"] == "link" and "LOST" in e["message"]]
         print(f"drop 0.1 for {elapsed:.0f} s: {dropped} packets dropped, dead-man trips {trips}, STALE events "
               f"{stale}, LOST events {len(lost)}, final error "
               f"{math.hypot(x - A['x'], y - A['y']) * 100:.1f} cm, {math.degrees(psi) - A['psi_deg']:+.2f} deg")
