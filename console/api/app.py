@@ -24,6 +24,7 @@ from console.viewer.proxy import viewer_router
 from .auth import Auth
 from .deps import ApiDeps, Unauthorized, error
 from .guard import FrontDoor
+from .routes.alarms import alarms_router
 from .routes.mission import mission_router
 from .routes.recordings import recordings_router
 from .routes.session import session_router
@@ -75,7 +76,8 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     async def _refused(request: Request, exc: Refused):
         return error(exc.status, exc.reason)
 
-    for router in (state_router(d), mission_router(d), tugs_router(d), session_router(d, viewer_port)):
+    for router in (state_router(d), mission_router(d), tugs_router(d), session_router(d, viewer_port),
+                   alarms_router(d)):
         app.include_router(router)
     if scene is not None:
         app.include_router(viewer_router(scene, auth))
