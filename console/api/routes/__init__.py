@@ -5,4 +5,5 @@
     tugs.py        /api/tugs (list, add), /api/tugs/{id} (get, change, remove, accept), /api/arm, /api/disarm
     session.py     /api/session (sign in, who am I, sign out), /api/viewer
     recordings.py  /api/recordings (list, download, delete), /api/replay/{name}
+    alarms.py      /api/alarms (list, history), /api/alarms/ack, /api/estimates/reset, /api/history (charts)
 """
