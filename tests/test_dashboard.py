@@ -62,7 +62,7 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, art
         _sign_in(page)
         page.fill("#goal-x", "2")
         page.fill("#goal-y", "1")
-        page.fill("#goal-psi", "15")
+        page.fill("#goal-hdg", "75")  # compass 075 = psi 15 deg (math)
         page.click("#go")
         page.wait_for_selector("#goal-msg.ok", timeout=5000)
         assert "planned" in page.inner_text("#goal-msg")

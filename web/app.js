@@ -1,5 +1,6 @@
 // Tugswarm operator dashboard: live state over /api/stream (server-sent events), commands over the REST API.
 import { StripChart } from "./chart.js";
+import { PositionPlot, compassText, mathDeg } from "./plot.js";
 
 const $ = (id) => document.getElementById(id);
 const deg = (r) => (r * 180) / Math.PI;
@@ -98,15 +99,21 @@ function say(el, text, kind) {
 // Commands ------------------------------------------------------------------------------------------------
 $("goal-form").addEventListener("submit", async (e) => {
   e.preventDefault();
+  const hdg = Number($("goal-hdg").value || 0);
   const body = { x: Number($("goal-x").value), y: Number($("goal-y").value),
-                 psi_deg: Number($("goal-psi").value || 0), regulate: $("goal-regulate").checked };
+                 psi_deg: psiFromCompass(hdg), regulate: $("goal-regulate").checked };
   const r = await api("POST", "/api/goal", body);
   if (r.ok) {
     const p = r.data;
-    say($("goal-msg"), p.regulate ? `regulating at (${body.x} m, ${body.y} m, ${body.psi_deg} deg)`
+    say($("goal-msg"), p.regulate ? `regulating at (${body.x} m, ${body.y} m, heading ${compassText(body.psi_deg * Math.PI / 180)})`
       : `planned: ${fmt(p.duration_s, 1)} s at V = ${fmt(p.velocity[0], 2)} m/s` + (p.slowed ? " (slowed for capability)" : ""), true);
   } else say($("goal-msg"), `refused: ${r.error}`, false);
 });
+// The form's heading is a compass heading; the API takes the math angle psi_deg (counter-clockwise from east).
+function psiFromCompass(hdg) { let p = (90 - hdg) % 360; if (p > 180) p -= 360; if (p <= -180) p += 360; return p; }
+function goalPsiNote() { $("goal-psi-note").textContent = `ψ ${+psiFromCompass(Number($("goal-hdg").value || 0)).toFixed(2)}°`; }
+$("goal-hdg").addEventListener("input", goalPsiNote);
+goalPsiNote();
 $("hold").addEventListener("click", async () => {
   const r = await api("POST", "/api/hold");
   say($("goal-msg"), r.ok ? "holding the current pose" : `refused: ${r.error}`, r.ok);
@@ -257,22 +264,23 @@ function render(s) {
   $("alarms").title = alarms.join("\n");
   const st = [
     ["time", `${fmt(s.t, 1)} s`],
-    ["pose", `x ${fmt(s.pose[0])} m, y ${fmt(s.pose[1])} m, ψ ${fmt(deg(s.pose[2]), 1)} deg`],
-    ["desired", `x ${fmt(s.pose_desired[0])} m, y ${fmt(s.pose_desired[1])} m, ψ ${fmt(deg(s.pose_desired[2]), 1)} deg`],
-    ["goal", s.goal ? `x ${fmt(s.goal[0])} m, y ${fmt(s.goal[1])} m, ψ ${fmt(deg(s.goal[2]), 1)} deg` : "—"],
+    ["pose", poseText(s.pose), psiTitle(s.pose[2])],
+    ["desired", poseText(s.pose_desired), psiTitle(s.pose_desired[2])],
+    ["goal", s.goal ? poseText(s.goal) : "—", s.goal ? psiTitle(s.goal[2]) : ""],
     ["velocity", `u ${fmt(s.velocity[0], 3)} m/s, v ${fmt(s.velocity[1], 3)} m/s, r ${fmt(deg(s.velocity[2]), 2)} deg/s`],
     ["force closure", s.closure.ok ? `yes (margin ${fmt(s.closure.margin, 3)})` : "NO"],
     ["drag estimate", `Xu ${fmt(s.drag_estimate[0], 3)} N s/m, Yv ${fmt(s.drag_estimate[1], 3)} N s/m, Nr ${fmt(s.drag_estimate[2], 3)} N m s`],
     ["loop", `${fmt(s.loop.rate_hz, 0)} Hz, tick p50 ${fmt(s.loop.tick_ms_p50, 2)} ms, p99 ${fmt(s.loop.tick_ms_p99, 2)} ms, late ${s.loop.late_ticks}`],
     ["plant", s.plant],
   ];
-  $("status").innerHTML = st.map(([k, v]) => `<dt>${esc(k)}</dt><dd>${esc(v)}</dd>`).join("");
+  $("status").innerHTML = st.map(([k, v, title]) =>
+    `<dt>${esc(k)}</dt><dd${title ? ` title="${esc(title)}"` : ""}>${esc(v)}</dd>`).join("");
   renderFleet(s);
   renderEvents(s.events || []);
   wrenchChart.push(s.t, [s.wrench_command[0], s.wrench_allocated[0], s.wrench_command[1], s.wrench_allocated[1],
                          s.wrench_command[2], s.wrench_allocated[2]]);
   dragChart.push(s.t, s.drag_estimate);
-  drawMap(s);
+  plotUpdate(s);
   const key = s.tugs.map((t) => `${t.id}:${t.x.toFixed(4)}:${t.y.toFixed(4)}:${t.alpha_deg.toFixed(2)}:${t.u_max}:${t.available}`).join("|");
   if (key !== layoutKey) { layoutKey = key; refreshCapability(); }
 }
@@ -337,33 +345,50 @@ function renderEvents(events) {
     `<li class="l${e.level}"><b>${fmt(e.t, 1)} s</b> [${esc(e.kind)}] ${esc(e.message)}</li>`).join("");
 }
 
-function drawMap(s) {
-  const c = $("map"), dpr = window.devicePixelRatio || 1;
-  const w = c.clientWidth, h = c.clientHeight;
-  if (c.width !== Math.round(w * dpr)) { c.width = Math.round(w * dpr); c.height = Math.round(h * dpr); }
-  const g = c.getContext("2d");
-  g.setTransform(dpr, 0, 0, dpr, 0, 0);
-  g.clearRect(0, 0, w, h);
-  const pts = [[s.pose[0], s.pose[1]], [s.pose_desired[0], s.pose_desired[1]]];
-  if (s.goal) pts.push([s.goal[0], s.goal[1]]);
-  const xs = pts.map((p) => p[0]), ys = pts.map((p) => p[1]);
-  const span = Math.max(4, Math.max(...xs) - Math.min(...xs), Math.max(...ys) - Math.min(...ys)) * 1.3;
-  const cx = (Math.max(...xs) + Math.min(...xs)) / 2, cy = (Math.max(...ys) + Math.min(...ys)) / 2;
-  const k = Math.min(w, h) / span;
-  const P = (x, y) => [w / 2 + (x - cx) * k, h / 2 - (y - cy) * k];
-  g.fillStyle = "#8b9bab"; g.font = "11px system-ui";
-  g.fillText(`top view, ${span.toFixed(1)} m across`, 6, 12);
-  if (s.goal) { const [gx, gy] = P(s.goal[0], s.goal[1]); g.strokeStyle = "#3fb950"; g.beginPath(); g.arc(gx, gy, 6, 0, 7); g.stroke(); }
-  const [dx, dy] = P(s.pose_desired[0], s.pose_desired[1]);
-  g.fillStyle = "#d29922"; g.fillRect(dx - 2, dy - 2, 4, 4);
-  const c0 = Math.cos(s.pose[2]), s0 = Math.sin(s.pose[2]);
-  const world = (bx, by) => P(s.pose[0] + c0 * bx - s0 * by, s.pose[1] + s0 * bx + c0 * by);
-  const hull = s.hull || [];
-  const scale = Math.max(1, 8 / (k * Math.max(...hull.map((p) => Math.hypot(p[0], p[1])), 0.1)));
-  g.strokeStyle = "#e3b341"; g.lineWidth = 2; g.beginPath();
-  hull.forEach((p, i) => { const [x, y] = world(p[0] * scale, p[1] * scale); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
-  g.closePath(); g.stroke();
+// Position plot (issue 13 item 2) ---------------------------------------------------------------------------
+// Compass headings (x east, y north; clockwise from north), the math angle psi in the tooltip.
+function poseText(p) { return `x ${fmt(p[0])} m, y ${fmt(p[1])} m, heading ${compassText(p[2])}`; }
+function psiTitle(psi) { return `ψ = ${fmt(mathDeg(psi), 1)}° (math angle: counter-clockwise from +x, east)`; }
+const plot = new PositionPlot($("map"), {
+  scaleLabel: $("plot-scale"), heading: $("plot-hdg"), cursor: $("plot-cursor"),
+  modeButtons: { fit: $("plot-fit"), follow: $("plot-follow") },
+});
+$("plot-fit").addEventListener("click", () => plot.setMode("fit"));
+$("plot-follow").addEventListener("click", () => plot.setMode(plot.mode === "follow" ? "free" : "follow"));
+$("plot-centre").addEventListener("click", () => plot.centre());
+$("plot-in").addEventListener("click", () => plot.zoom(1.5));
+$("plot-out").addEventListener("click", () => plot.zoom(1 / 1.5));
+$("plot-clear").addEventListener("click", () => plot.clearTrail());
+let planKey = null;
+function plotUpdate(s) {
+  plot.update(s);
+  // The planned path: fetched once per plan (GET /api/plan samples it; the stream carries only its ends).
+  const key = s.plan ? JSON.stringify([s.plan.start, s.plan.goal, s.plan.duration_s]) : "";
+  if (key !== planKey) { planKey = key; plot.path = null; if (key) loadPlanPath(key); }
+  $("plot-symbol-note").hidden = !(plot.drawn && plot.drawn.symbol);
 }
+async function loadPlanPath(key) {
+  const r = await api("GET", "/api/plan", undefined, { quiet: true });
+  if (key === planKey && r.ok && r.data && r.data.path) plot.path = r.data.path.map((q) => [q[1], q[2]]);
+}
+async function loadScenario() {
+  // The workspace limits (where goals may be set) come with the scenario.
+  const r = await api("GET", "/api/scenario", undefined, { quiet: true });
+  if (r.ok && r.data) plot.workspace = r.data.workspace || null;
+}
+function plotKey(e) {
+  // View keys of the plot (never in a text field; never a command: only Escape commands, the e-stop).
+  const t = e.target;
+  if (e.ctrlKey || e.metaKey || e.altKey || (t && (t.isContentEditable || /^(INPUT|TEXTAREA|SELECT)$/.test(t.tagName)))) return false;
+  const acts = { r: () => plot.setMode("fit"), f: () => $("plot-follow").click(), c: () => plot.centre(),
+                 "+": () => plot.zoom(1.5), "=": () => plot.zoom(1.5), "-": () => plot.zoom(1 / 1.5) };
+  const a = acts[e.key];
+  if (!a) return false;
+  a();
+  return true;
+}
+window.addEventListener("keydown", (e) => { if (plotKey(e)) e.preventDefault(); });
+loadScenario();
 
 // Viewer and recordings ----------------------------------------------------------------------------------
 // The viewer is same-origin (the API serves it at /viewer/), so Escape inside it reaches the e-stop: after every
@@ -432,7 +457,7 @@ $("recordings").addEventListener("click", async (e) => {
   }
 });
 
-function frame() { wrenchChart.draw(); dragChart.draw(); requestAnimationFrame(frame); }
+function frame() { wrenchChart.draw(); dragChart.draw(); plot.draw(); requestAnimationFrame(frame); }
 requestAnimationFrame(frame);
 // The viewer after the session check: its websocket then carries the cookie at once (no reload needed).
 checkSession().finally(setupViewer);
