@@ -91,9 +91,13 @@ async function api(method, path, body, { quiet = false } = {}) {
 }
 
 function say(el, text, kind) {
-  // kind: true / "ok" (green), false / "error" (red text), "alarm" (an alarm state: red/amber, never green)
+  // kind: true / "ok" (green), false / "error" (red text), "alarm" (an alarm state: red/amber, never green).
+  // A success clears the refusals left on the page (they described an earlier state) and fades after 10 s.
+  if (kind === true || kind === "ok") clearStaleMessages();
   el.textContent = text;
-  el.className = "msg " + (kind === true ? "ok" : kind === "alarm" ? "alarm" : "error");
+  el.className = "msg " + (kind === true || kind === "ok" ? "ok" : kind === "alarm" ? "alarm" : "error");
+  clearTimeout(el._fade);
+  if (el.className === "msg ok") el._fade = setTimeout(() => { if (el.className === "msg ok") { el.textContent = ""; el.className = "msg"; } }, 10000);
 }
 
 // Commands ------------------------------------------------------------------------------------------------
@@ -139,6 +143,7 @@ function onKey(e) {
     e.preventDefault();
     e.stopPropagation();
     estop();
+    $("keymap").hidden = true; // an open keyboard map closes too (the e-stop has gone first)
   }
 }
 $("estop").addEventListener("click", estop);
@@ -226,6 +231,7 @@ function setConn(ok) {
   b.textContent = !ok ? "disconnected: reconnecting…" : stalled ? "connected: loop stalled" : "live";
   b.className = "badge " + (!ok ? "bad" : stalled ? "warn" : "ok");
   document.body.classList.toggle("offline", !ok);
+  offlineChanged(ok);
   markStale();
 }
 // A stalled loop still streams (1 Hz, watchdog.ok false); a silent stream for 2.5 s is a lost connection.
@@ -281,6 +287,7 @@ function render(s) {
                          s.wrench_command[2], s.wrench_allocated[2]]);
   dragChart.push(s.t, s.drag_estimate);
   plotUpdate(s);
+  opsRender(s);
   const key = s.tugs.map((t) => `${t.id}:${t.x.toFixed(4)}:${t.y.toFixed(4)}:${t.alpha_deg.toFixed(2)}:${t.u_max}:${t.available}`).join("|");
   if (key !== layoutKey) { layoutKey = key; refreshCapability(); }
 }
@@ -299,8 +306,9 @@ async function refreshCapability() {
     byId[id] = { mean: (100 * kept.reduce((a, b) => a + b, 0)) / kept.length, worst: 100 * Math.min(...kept),
                  closure: loss.closure };
   });
-  capability = { byId, worst: d.worst_tug_id };
+  capability = { byId, worst: d.worst_tug_id, raw: d };
   if (last) renderFleet(last);
+  drawCapability();
 }
 
 function renderFleet(s) {
@@ -310,14 +318,16 @@ function renderFleet(s) {
     const cap = capability && capability.byId[t.id];
     const capText = cap ? `${fmt(cap.mean, 0)} % avg, ${fmt(cap.worst, 0)} % weakest dir.`
       + (cap.closure ? "" : ", closure LOST") + (capability.worst === t.id ? " (worst loss)" : "") : "—";
+    const pushHdg = s.pose ? compassText(s.pose[2] + (t.alpha_deg * Math.PI) / 180) : "—";
     return `<tr class="${t.available ? "" : "off"}" data-tug="${t.id}">
-      <td>${t.id}${t.name ? ` <small class="name">${esc(t.name)}</small>` : ""}</td><td>${esc(t.link)}</td><td>${t.armed === undefined ? "—" : t.armed ? "yes" : "no"}</td>
-      <td>${fmt(t.theta_deg, 1)}</td><td>${fmt(t.alpha_deg, 1)}</td>
-      <td><span class="bar ${cls}"><i style="width:${(100 * frac).toFixed(1)}%"></i></span> ${fmt(t.thrust, 2)} / ${fmt(t.u_max, 1)}</td>
-      <td class="${t.saturated ? "no" : ""}">${t.saturated ? "SAT" : "—"}</td>
-      <td class="${t.available ? "yes" : "no"}">${t.available ? "yes" : "no"}</td>
-      <td>${esc(capText)}</td>
-      <td><button type="button" data-toggle="${t.id}" data-enabled="${t.enabled}">${t.enabled ? "Disable" : "Enable"}</button>${
+      <td data-label="tug">${t.id}${t.name ? ` <small class="name">${esc(t.name)}</small>` : ""}</td><td data-label="link">${esc(t.link)}</td>${armedCell(t)}
+      <td data-label="θ">${fmt(t.theta_deg, 1)}</td><td data-label="α">${fmt(t.alpha_deg, 1)}</td>
+      <td data-label="push hdg" title="ψ + α = ${fmt(mathDeg(s.pose[2] + (t.alpha_deg * Math.PI) / 180), 1)}° (math angle)">${pushHdg}</td>
+      <td data-label="thrust"><span class="bar ${cls}"><i style="width:${(100 * frac).toFixed(1)}%"></i></span> ${fmt(t.thrust, 2)} / ${fmt(t.u_max, 1)} N</td>
+      <td data-label="sat." class="${t.saturated ? "no" : ""}">${t.saturated ? "SAT" : "—"}</td>
+      <td data-label="available" class="${t.available ? "yes" : "no"}">${t.available ? "yes" : "no"}</td>
+      <td data-label="if lost" title="the share of the present capability the other tugs keep if this one is lost (mean over the directions; the weakest direction)">${esc(capText)}</td>
+      <td class="actions"><button type="button" data-toggle="${t.id}" data-enabled="${t.enabled}">${t.enabled ? "Disable" : "Enable"}</button>${
         t.accepted === false && t.link !== "LOST" ? ` <button type="button" data-accept="${t.id}">Accept</button>` : ""}</td></tr>`;
   });
   $("fleet").tBodies[0].innerHTML = rows.join("");
@@ -430,9 +440,9 @@ async function refreshRecordings() {
   const r = await api("GET", "/api/recordings", undefined, { quiet: true });
   if (!r.ok) { say($("rec-msg"), `recordings: ${r.error}`, false); return; }
   $("recordings").tBodies[0].innerHTML = r.data.map((x) => `<tr data-rec="${esc(x.name)}">
-    <td>${esc(x.name)}</td><td>${esc(x.scenario || "—")}</td><td>${fmt(x.duration_s, 1)}</td><td>${fmt(x.size_bytes / 1e6, 2)}</td>
-    <td>${x.recording_now ? "recording" : x.damaged ? "damaged" : "ok"}</td>
-    <td><button type="button" data-act="download">Download</button> <button type="button" data-act="replay">Replay</button>
+    <td data-label="name" class="recname">${esc(x.name)}</td><td data-label="scenario">${esc(x.scenario || "—")}</td><td data-label="duration (s)">${fmt(x.duration_s, 1)}</td><td data-label="size (MB)">${fmt(x.size_bytes / 1e6, 2)}</td>
+    <td data-label="state">${x.recording_now ? "recording" : x.damaged ? "damaged" : "ok"}</td>
+    <td class="actions"><button type="button" data-act="download">Download</button> <button type="button" data-act="replay">Replay</button>
         <button type="button" data-act="delete" ${x.recording_now ? "disabled" : ""}>Delete</button></td></tr>`).join("");
 }
 $("rec-refresh").addEventListener("click", refreshRecordings);
@@ -449,6 +459,7 @@ $("recordings").addEventListener("click", async (e) => {
   } else if (b.dataset.act === "replay") {
     const r = await api("POST", `/api/replay/${encodeURIComponent(name)}`);
     say($("rec-msg"), r.ok ? `${name} loaded in the 3D view` : `replay refused: ${r.error}`, r.ok);
+    refreshReplay();
   } else if (b.dataset.act === "delete") {
     if (!confirm(`Delete ${name}?`)) return;
     const r = await api("DELETE", path);
@@ -457,10 +468,173 @@ $("recordings").addEventListener("click", async (e) => {
   }
 });
 
+// Dashboard completeness (issue 13 item 5) ------------------------------------------------------------------
+function armedCell(t) {
+  // Simulated tugs have no arming: they push whenever the allocation gives them thrust ("no" would be false).
+  if (t.link === "sim" || t.armed === null || t.armed === undefined)
+    return `<td data-label="armed" class="muted" title="simulated tug: no arming, it pushes whenever allocated">n/a (sim)</td>`;
+  return `<td data-label="armed" class="${t.armed ? "yes" : "no"}">${t.armed ? "yes" : "no"}</td>`;
+}
+
+// Gains: the fields show the loop's gains until the operator edits one; Apply sends them (POST /api/gains).
+let gainsDirty = false;
+const gainIds = ["gain-kp", "gain-kr", "gain-g0", "gain-g1", "gain-g2"];
+for (const id of gainIds) $(id).addEventListener("input", () => { gainsDirty = true; });
+function opsRender(s) {
+  const g = s.gains;
+  if (g && !gainsDirty && !gainIds.includes(document.activeElement && document.activeElement.id)) {
+    const v = [g.kp, g.kr, ...(g.gamma || [])];
+    gainIds.forEach((id, i) => { if (v[i] !== undefined) $(id).value = String(+v[i].toPrecision(6)); });
+  }
+  $("sim-reset").disabled = s.plant !== "sim";
+  $("sim-reset").title = s.plant === "sim" ? "Back to the scenario's start (t = 0, a new recording file); refused while the e-stop is latched"
+    : "reset is only for the simulated plant";
+  const ids = s.tugs.map((t) => `${t.id}:${t.name || ""}`).join(",");
+  const sel = $("tug-pick");
+  if (sel.dataset.ids !== ids) {
+    const keep = sel.value;
+    sel.innerHTML = `<option value="">new</option>` + s.tugs.map((t) => `<option value="${t.id}">${t.id}${t.name ? ` ${esc(t.name)}` : ""}</option>`).join("");
+    sel.value = s.tugs.some((t) => String(t.id) === keep) ? keep : "";
+    sel.dataset.ids = ids;
+    tugPicked();
+  }
+}
+$("gains-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  const num = (id) => Number($(id).value);
+  const body = { kp: num("gain-kp"), kr: num("gain-kr"), gamma: [num("gain-g0"), num("gain-g1"), num("gain-g2")] };
+  const r = await api("POST", "/api/gains", body);
+  if (r.ok) { gainsDirty = false; say($("ops-msg"), `gains set: kp ${r.data.kp}, kr ${r.data.kr}, γ [${r.data.gamma.join(", ")}]`, true); }
+  else say($("ops-msg"), `gains refused: ${r.error}`, false);
+});
+
+// Tugs: pick one to move (fields filled with its contact) or remove; "new" adds one.
+function tugPicked() {
+  const id = $("tug-pick").value, t = last && last.tugs.find((x) => String(x.id) === id);
+  $("tug-move").disabled = $("tug-remove").disabled = !t;
+  if (t) { $("tug-theta").value = fmt(t.theta_deg, 1); $("tug-alpha").value = fmt(t.alpha_deg, 1); $("tug-umax").value = String(t.u_max); }
+}
+$("tug-pick").addEventListener("change", tugPicked);
+function tugBody() {
+  const b = { theta_deg: Number($("tug-theta").value), u_max: Number($("tug-umax").value), force: $("tug-force").checked };
+  if ($("tug-alpha").value.trim() !== "") b.alpha_deg = Number($("tug-alpha").value);
+  return b;
+}
+$("tug-form").addEventListener("submit", async (e) => {
+  e.preventDefault();
+  if ($("tug-theta").value.trim() === "") { say($("ops-msg"), "add tug: give the contact angle θ", false); return; }
+  const r = await api("POST", "/api/tugs", tugBody());
+  say($("ops-msg"), r.ok ? `tug ${r.data.id} added at θ ${fmt(r.data.theta_deg, 1)}°` : `add tug refused: ${r.error}`, r.ok);
+});
+$("tug-move").addEventListener("click", async () => {
+  const id = $("tug-pick").value;
+  const r = await api("PUT", `/api/tugs/${id}`, tugBody());
+  say($("ops-msg"), r.ok ? `tug ${id} moved to θ ${fmt(r.data.theta_deg, 1)}°` : `move tug ${id} refused: ${r.error}`, r.ok);
+});
+$("tug-remove").addEventListener("click", async () => {
+  const id = $("tug-pick").value;
+  if (!confirm(`Remove tug ${id} from the layout?`)) return;
+  const r = await api("DELETE", `/api/tugs/${id}${$("tug-force").checked ? "?force=true" : ""}`);
+  say($("ops-msg"), r.ok ? `tug ${id} removed` : `remove tug ${id} refused: ${r.error}`, r.ok);
+});
+$("sim-reset").addEventListener("click", async () => {
+  if (!confirm("Reset the simulation to the scenario's start? The present recording ends; a new one starts.")) return;
+  const r = await api("POST", "/api/sim/reset");
+  say($("ops-msg"), r.ok ? "simulation reset to the scenario's start" : `reset refused: ${r.error}`, r.ok);
+  if (r.ok) plot.clearTrail();
+});
+
+// Capability polar: per body-frame direction the largest force at zero moment, intact and with each tug lost.
+const LOSS_COLORS = ["#58a6ff", "#f778ba", "#d29922", "#a371f7", "#56d4dd", "#ff7b72", "#e3b341", "#8b949e"];
+function drawCapability() {
+  const c = $("cap-polar"), d = capability && capability.raw;
+  const dpr = window.devicePixelRatio || 1, w = c.clientWidth, h = c.clientHeight || 260;
+  if (!w) return;
+  if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) { c.width = Math.round(w * dpr); c.height = Math.round(h * dpr); }
+  const g = c.getContext("2d");
+  g.setTransform(dpr, 0, 0, dpr, 0, 0);
+  g.clearRect(0, 0, w, h);
+  if (!d) return;
+  const curves = [{ label: "intact", color: "#3fb950", curve: d.intact, width: 2.5, dash: [] }];
+  (d.tug_ids || []).forEach((id, i) => {
+    const loss = d.losses_by_id ? d.losses_by_id[String(id)] : d.losses[String(i)];
+    if (loss) curves.push({ label: `tug ${id} lost`, color: LOSS_COLORS[i % LOSS_COLORS.length], curve: loss,
+                            width: id === d.worst_tug_id ? 2 : 1.2, dash: [5, 3], worst: id === d.worst_tug_id });
+  });
+  const fmax = Math.max(1e-9, ...curves.flatMap((x) => x.curve.force));
+  const R = Math.min(w / 2 - 34, h / 2 - 18), ox = w / 2, oy = h / 2;
+  // Bow up, port left (body y): a direction h (deg, counter-clockwise from the bow) at screen angle h from up.
+  const pt = (hd, f) => { const a = (hd * Math.PI) / 180; return [ox - Math.sin(a) * R * f / fmax, oy - Math.cos(a) * R * f / fmax]; };
+  const ring = Math.pow(10, Math.floor(Math.log10(fmax))), step = fmax / ring > 5 ? 2 * ring : fmax / ring > 2 ? ring : ring / 2;
+  g.strokeStyle = "#2a3846"; g.fillStyle = "#8b9bab"; g.font = "10px system-ui"; g.lineWidth = 1;
+  for (let f = step; f <= fmax * 1.0001; f += step) {
+    g.beginPath(); g.arc(ox, oy, (R * f) / fmax, 0, 2 * Math.PI); g.stroke();
+    g.fillText(`${+f.toPrecision(3)} N`, ox + 3, oy - (R * f) / fmax - 2);
+  }
+  for (const [hd, t] of [[0, "bow"], [90, "port"], [180, "stern"], [270, "stbd"]]) {
+    const [x, y] = pt(hd, fmax * 1.08);
+    g.beginPath(); g.moveTo(ox, oy); g.lineTo(...pt(hd, fmax)); g.stroke();
+    g.textAlign = "center"; g.textBaseline = "middle"; g.fillText(t, x, y); g.textAlign = "left"; g.textBaseline = "alphabetic";
+  }
+  for (const cv of curves.slice(1).concat(curves.slice(0, 1))) { // intact on top
+    const hs = cv.curve.headings_deg, fs = cv.curve.force;
+    g.strokeStyle = cv.color; g.lineWidth = cv.width; g.setLineDash(cv.dash); g.beginPath();
+    hs.forEach((hd, k) => { const [x, y] = pt(hd, fs[k]); if (k) g.lineTo(x, y); else g.moveTo(x, y); });
+    g.closePath(); g.stroke(); g.setLineDash([]);
+  }
+  const m = (cv) => `moment +${fmt(cv.curve.moment_pos, 1)} / −${fmt(cv.curve.moment_neg, 1)} N m`;
+  $("cap-legend").innerHTML = curves.map((cv) => `<span title="${esc(m(cv))}; weakest direction ${fmt(cv.curve.min_force, 1)} N${cv.curve.closure ? "" : "; no force closure"}">` +
+    `<i class="sw" style="border-top: ${cv.width}px ${cv.dash.length ? "dashed" : "solid"} ${cv.color}"></i>${esc(cv.label)}` +
+    `${cv.worst ? " (worst)" : ""}${cv.curve.closure ? "" : " <b class=\"no\">no closure</b>"}: min ${fmt(cv.curve.min_force, 1)} N, ${esc(m(cv))}</span>`).join("");
+}
+window.addEventListener("resize", drawCapability);
+
+// Replay indicator: the embedded 3D view may show a recording while the status is live.
+async function refreshReplay() {
+  const r = await api("GET", "/api/replay", undefined, { quiet: true });
+  const name = r.ok && r.data ? r.data.replaying : null;
+  $("replay-state").hidden = !name;
+  $("replay-name").textContent = name || "";
+  document.body.classList.toggle("replaying", !!name);
+}
+$("replay-live").addEventListener("click", async () => {
+  const r = await api("POST", "/api/replay/live");
+  if (!r.ok) say($("rec-msg"), `back to live refused: ${r.error}`, false);
+  refreshReplay();
+});
+setInterval(refreshReplay, 2000);
+
+// Keyboard map: ? opens and closes it (never while typing in a field).
+function keymap(show) {
+  const k = $("keymap");
+  k.hidden = show === undefined ? !k.hidden : !show;
+  if (!k.hidden) $("keymap-close").focus();
+}
+$("keys-open").addEventListener("click", () => keymap(true));
+$("keymap-close").addEventListener("click", () => keymap(false));
+$("keymap").addEventListener("click", (e) => { if (e.target === $("keymap")) keymap(false); });
+window.addEventListener("keydown", (e) => {
+  const t = e.target;
+  if (t && (t.isContentEditable || /^(INPUT|TEXTAREA|SELECT)$/.test(t.tagName))) return;
+  if (e.key === "?") { e.preventDefault(); keymap(); }
+});
+
+// Offline: every number greyed (CSS body.offline), a banner saying since when the data is old.
+let offlineSince = null;
+function offlineChanged(ok) {
+  if (ok) { if (offlineSince !== null) { offlineSince = null; $("offline-banner").hidden = true; } return; }
+  if (offlineSince === null) {
+    offlineSince = new Date();
+    $("offline-since").textContent = ` at ${offlineSince.toLocaleTimeString()}` + (last ? ` (sim time ${fmt(last.t, 1)} s)` : "");
+  }
+  $("offline-banner").hidden = false;
+}
+
 function frame() { wrenchChart.draw(); dragChart.draw(); plot.draw(); requestAnimationFrame(frame); }
 requestAnimationFrame(frame);
 // The viewer after the session check: its websocket then carries the cookie at once (no reload needed).
 checkSession().finally(setupViewer);
 refreshRecordings();
+refreshReplay();
 setInterval(refreshRecordings, 10000);
 connect();
