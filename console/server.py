@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import random
-import secrets
 import signal
 import socket
 import sys
@@ -26,13 +25,18 @@ class ServeError(Exception):
     """A start-up problem (busy port, bad token file, ...): printed as one line."""
 
 
-def resolve_token(token_file: str | None = None) -> tuple[str, str]:
-    """The API token and where it came from: $TUGSWARM_TOKEN, else a file, else a fresh random one."""
+def resolve_token(token_file: str | None = None, *, new_token: bool = False,
+                  keep_file: str | Path | None = None) -> tuple[str, str]:
+    """The API token and where it came from: $TUGSWARM_TOKEN, else `token_file`, else the token kept in the
+    user's config dir (console.cli.tokenstore: $XDG_CONFIG_HOME/tugswarm/token, mode 0600), generated there on
+    first use and rotated by `new_token` (serve --new-token). `keep_file` overrides where it is kept."""
+    from .cli.tokenstore import TokenFileError, load_or_create
+
     env = os.environ.get("TUGSWARM_TOKEN")
     if env:
         if len(env) < 8:
             raise ServeError("TUGSWARM_TOKEN must be at least 8 characters")
-        return env, "TUGSWARM_TOKEN"
+        return env, "TUGSWARM_TOKEN" + (" (--new-token ignored: the environment's token wins)" if new_token else "")
     if token_file:
         try:
             tok = Path(token_file).read_text().strip()
@@ -40,8 +44,11 @@ def resolve_token(token_file: str | None = None) -> tuple[str, str]:
             raise ServeError(f"--token-file {token_file}: {e.strerror or e}") from None
         if len(tok) < 8:
             raise ServeError(f"--token-file {token_file}: the token must be at least 8 characters")
-        return tok, token_file
-    return secrets.token_urlsafe(24), "generated"
+        return tok, token_file + (" (--new-token ignored: --token-file's token is used)" if new_token else "")
+    try:
+        return load_or_create(None if keep_file is None else Path(keep_file), new=new_token)
+    except TokenFileError as e:
+        raise ServeError(str(e)) from None
 
 
 #: Test ports come from below the kernel's ephemeral range (32768-60999 on Linux): a port picked by binding to 0
@@ -273,7 +280,7 @@ def serve(a) -> int:
         sc = load_scenario(a.scenario or (fleet.scenario if fleet is not None else None) or "paper-sim")
     except ScenarioError as e:
         raise ServeError(str(e)) from None
-    token, source = resolve_token(a.token_file)
+    token, source = resolve_token(a.token_file, new_token=getattr(a, "new_token", False))
     check_port_free(a.host, a.api_port, "api")
     if not a.no_viewer:
         check_port_free("127.0.0.1", a.viewer_port, "viewer")

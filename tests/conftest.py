@@ -30,6 +30,22 @@ CHROMIUM_ARGS = [
 ]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_config_home(tmp_path_factory):
+    """$XDG_CONFIG_HOME (and so the token `serve` keeps, console.cli.tokenstore) in a folder of the session for
+    every test and every process it starts: tests never read or write the real user's ~/.config."""
+    d = tmp_path_factory.mktemp("xdg-config")
+    old = os.environ.get("XDG_CONFIG_HOME")
+    os.environ["XDG_CONFIG_HOME"] = str(d)
+    try:
+        yield d
+    finally:
+        if old is None:
+            os.environ.pop("XDG_CONFIG_HOME", None)
+        else:
+            os.environ["XDG_CONFIG_HOME"] = old
+
+
 @pytest.fixture(scope="session")
 def chromium():
     if not (os.path.isfile(CHROMIUM_PATH) and os.access(CHROMIUM_PATH, os.X_OK)):
@@ -69,7 +85,7 @@ def artifacts():
     """The folder for screenshots and other test artifacts (git-ignored)."""
     from pathlib import Path
 
-    d = Path(__file__).resolve().parent.parent / "test-artifacts"
+    d = Path(__file__).resolve().parent / "artifacts"
     d.mkdir(exist_ok=True)
     return d
 

@@ -55,7 +55,8 @@ class Serve:
     """One `python -m console.cli serve ...` child process on a free API port (no viewer unless viewer=True)."""
 
     def __init__(self, tmp: Path, *args: str, token: str | None = TOKEN, port: int | None = None,
-                 viewer: bool = False, recordings: Path | None = None, rate: float = 100.0):
+                 viewer: bool = False, recordings: Path | None = None, rate: float = 100.0,
+                 config_home: Path | None = None):
         self.tmp = tmp
         self.port = free_port() if port is None else port
         self.recordings = tmp / "recordings" if recordings is None else recordings
@@ -64,6 +65,9 @@ class Serve:
         env["PYTHONPATH"] = os.pathsep.join([str(REPO)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
         if token is not None:
             env["TUGSWARM_TOKEN"] = token
+        # serve keeps a generated token in $XDG_CONFIG_HOME/tugswarm/token: never the real user's config dir.
+        self.config_home = tmp / "config" if config_home is None else config_home
+        env["XDG_CONFIG_HOME"] = str(self.config_home)
         self.out_path, self.err_path = tmp / "stdout.txt", tmp / "stderr.txt"
         self._out, self._err = open(self.out_path, "wb"), open(self.err_path, "wb")
         cmd = [sys.executable, "-m", "console.cli", "serve", "--api-port", str(self.port),

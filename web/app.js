@@ -598,7 +598,7 @@ async function refreshReplay() {
   document.body.classList.toggle("replaying", !!name);
 }
 $("replay-live").addEventListener("click", async () => {
-  const r = await api("POST", "/api/replay/live");
+  const r = await api("DELETE", "/api/replay");
   if (!r.ok) say($("rec-msg"), `back to live refused: ${r.error}`, false);
   refreshReplay();
 });

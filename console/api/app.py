@@ -221,6 +221,15 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
             d["worst_tug_id"] = s.tugs[ca.worst].id
         return d
 
+    @app.get("/api/plan", dependencies=[Depends(read_token)], response_model=m.PlanPath,
+             summary="The active plan and its path, sampled evenly in time ([t, x, y, psi]; empty when holding "
+                     "or regulating)")
+    async def plan_path() -> dict:
+        s = loop.snapshot
+        plan = s.plan
+        return {"plan": plan, "regulate": bool(plan and plan.get("regulate")),
+                "path": [list(p) for p in (s.plan_path or ())]}
+
     @app.get("/api/scenario", dependencies=[Depends(read_token)], summary="The scenario the loop runs")
     async def scenario() -> dict:
         return loop.scenario.to_dict()
@@ -391,6 +400,27 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
             return {"url": None}
         host = request.headers.get("host") or f"127.0.0.1:{request.url.port}"
         return {"url": f"http://{host}/viewer/", "port": request.url.port, "internal_port": port}
+
+    # What the caller's own viewer clients show (the dashboard's embedded view replays while the stream is live).
+    def _replay_state(station: str | None) -> dict:
+        if scene is None:
+            return {"replaying": None, "clients": [], "viewer": False}
+        views = [v for v in scene.views(station) if v.replaying is not None]
+        return {"replaying": views[0].replaying if views else None, "clients": [v.client_id for v in views],
+                "viewer": True}
+
+    @app.get("/api/replay", dependencies=[Depends(read_token)], response_model=m.ReplayState,
+             summary="Whether the caller's viewer clients replay a recording (watchers: the clients signed out)")
+    async def replay_state(request: Request) -> dict:
+        return _replay_state(auth.station_of(request))
+
+    @app.delete("/api/replay", response_model=m.ReplayState,
+                summary="Back to live: the caller's viewer clients stop replaying")
+    async def replay_end(st: str = Depends(need_token)) -> dict:
+        if scene is None:
+            raise Refused(409, "no viewer is running (serve was started with --no-viewer)")
+        await asyncio.to_thread(scene.end_replay, st)
+        return _replay_state(st)
 
     if scene is not None:
         from console.viewer.proxy import viewer_router

@@ -17,6 +17,8 @@ Route -> model (what the API answers with 200):
     POST /api/estop/reset           EStopResult
     POST /api/arm, /api/disarm      ArmResult
     GET  /api/recordings            list[RecordingInfo]
+    GET  /api/plan                  PlanPath       (the active plan sampled: the dashboard's planned path)
+    GET  /api/replay, DELETE        ReplayState    (the caller's viewer clients: replaying what; DELETE: back to live)
     POST /api/session, GET          SessionInfo
     any error                       ApiError       ({"error": reason, ...})
 
@@ -31,7 +33,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 __all__ = ["ApiModel", "ApiError", "StalledError", "Tug", "Closure", "LoopStats", "Event", "CommandInfo",
            "Watchdog", "Gains", "State", "Plan", "HoldResult", "EStopResult", "ArmResult", "RecordingInfo",
-           "SessionInfo", "ROUTE_MODELS"]
+           "SessionInfo", "PlanPath", "ReplayState", "ROUTE_MODELS"]
 
 
 class ApiModel(BaseModel):
@@ -193,6 +195,20 @@ class SessionInfo(ApiModel):
     station: str | None = None
 
 
+class PlanPath(ApiModel):
+    """GET /api/plan: the active plan and its path sampled evenly in time (empty when holding or regulating)."""
+    plan: dict[str, Any] | None = Field(None, description="the plan of /api/state (None: no plan)")
+    regulate: bool = Field(False, description="regulating at the goal: no path")
+    path: list[list[float]] = Field(default_factory=list, description="[[t s, x m, y m, psi rad], ...], world frame")
+
+
+class ReplayState(ApiModel):
+    """GET /api/replay: what the caller's viewer clients show (DELETE /api/replay: they go back to live)."""
+    replaying: str | None = Field(None, description="the recording replayed (None: live)")
+    clients: list[int] = Field(default_factory=list, description="the caller's viewer clients replaying it")
+    viewer: bool = Field(True, description="a 3D viewer is running")
+
+
 #: (method, path) -> the model of a 200 answer (a list of it where the route answers a list)
 ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
     ("get", "/api/state"): (State, False),
@@ -207,4 +223,7 @@ ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
     ("post", "/api/disarm"): (ArmResult, False),
     ("get", "/api/recordings"): (RecordingInfo, True),
     ("get", "/api/session"): (SessionInfo, False),
+    ("get", "/api/plan"): (PlanPath, False),
+    ("get", "/api/replay"): (ReplayState, False),
+    ("delete", "/api/replay"): (ReplayState, False),
 }

@@ -60,7 +60,9 @@ def _parser() -> argparse.ArgumentParser:
     v = sub.add_parser("serve", help="run the live console: control loop, REST API and 3D viewer",
                        description="Run the control loop (the simulated barge by default) with the REST API "
                                    "(uvicorn) and the Viser 3D operator scene. Prints the URLs and the API token "
-                                   "(from $TUGSWARM_TOKEN, --token-file, or generated). Records to recordings/.")
+                                   "(from $TUGSWARM_TOKEN, else --token-file, else the token kept in $XDG_CONFIG_HOME/tugswarm/token "
+                                   "(~/.config/tugswarm/token), generated there on first use, mode 0600). Records "
+                                   "to recordings/.")
     v.add_argument("--scenario", default=None, metavar="NAME|FILE",
                    help=f"built-in scenario ({', '.join(list_scenarios())}) or a TOML file (default: paper-sim, "
                         f"or with --live the fleet's scenario)")
@@ -87,6 +89,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="also accept this Host name (e.g. the DNS name operators use with --allow-remote); "
                         "requests naming any other host are refused (DNS rebinding). Repeatable")
     v.add_argument("--token-file", metavar="FILE", help="read the API token from FILE (unless $TUGSWARM_TOKEN is set)")
+    v.add_argument("--new-token", action="store_true",
+                   help="generate a new kept token (the old one stops working: browsers sign in again); without "
+                        "$TUGSWARM_TOKEN or --token-file, serve keeps its generated token across restarts in "
+                        "$XDG_CONFIG_HOME/tugswarm/token (default ~/.config/tugswarm/token, mode 0600)")
     v.add_argument("--recordings", default="recordings", metavar="DIR", help="where runs are recorded (default: recordings)")
     v.add_argument("--no-record", action="store_true", help="do not record")
     v.add_argument("--no-viewer", action="store_true", help="do not start the 3D viewer")

@@ -224,6 +224,7 @@ class ControlLoop:
         self.mode = "hold"
         self.goal = None
         self.plan = None
+        self._plan_path = None   # (the plan dict it belongs to, its samples): valid while that dict is self.plan
         self._closure_alarm = False
         self._link = np.ones(L.n, dtype=bool)
         self._last_u = np.zeros(L.n)
@@ -460,10 +461,22 @@ class ControlLoop:
             self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {e}", 3)
             raise Refused(422, str(e)) from None
         self.goal, self.plan = goal, plan
+        self._plan_path = None if c.regulate else (plan, self._sample_path())
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
         self.event("goal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) from {c.source}: "
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan
+
+    PLAN_PATH_SAMPLES = 121
+
+    def _sample_path(self) -> tuple:
+        """The trajectory just planned, sampled evenly in time: ((t, x, y, psi), ...) for the dashboard's plot."""
+        tr = self.autopilot.trajectory
+        if tr is None or tr.axes is None:
+            return ()
+        ts = tr.t0 + np.linspace(0.0, tr.duration, self.PLAN_PATH_SAMPLES)
+        P, _, _ = tr.sample_array(ts)
+        return tuple((float(t), float(p[0]), float(p[1]), float(p[2])) for t, p in zip(ts, P))
 
     def _cmd_Hold(self, c: Hold):
         if self.estop:
@@ -863,6 +876,7 @@ class ControlLoop:
             events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
             plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
             command=self._command_dict(), wall_time=time.time(),
+            plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
         )
 
     # Live tugs ---------------------------------------------------------------------------------------------

@@ -77,6 +77,9 @@ class Snapshot:
     live: dict | None = None  # live plants: link counters, signing, tracker, safe state
     command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
     wall_time: float = 0.0       # time.time() when this snapshot was published
+    # The planned path of `plan`, ((t s, x m, y m, psi rad), ...) sampled at planning time: served by GET /api/plan,
+    # not in as_dict (the stream would carry it ten times a second for nothing).
+    plan_path: tuple | None = None
 
     def as_dict(self) -> dict:
         return {

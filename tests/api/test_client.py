@@ -166,11 +166,13 @@ def test_client_field_names_match_the_served_api(console):
             ("get", "/api/command"): c._http.get("/api/command").json(),
             ("get", "/api/recordings"): c._http.get("/api/recordings").json(),
             ("get", "/api/session"): c._http.get("/api/session").json(),
+            ("get", "/api/replay"): c._http.get("/api/replay").json(),
             ("post", "/api/goal"): c._http.post("/api/goal", json={"x": 0.1, "y": 0, "psi_deg": 0}).json(),
             ("post", "/api/hold"): c._http.post("/api/hold").json(),
             ("post", "/api/estop"): c._http.post("/api/estop").json(),
             ("post", "/api/estop/reset"): c._http.post("/api/estop/reset").json(),
             ("post", "/api/command/take"): c._http.post("/api/command/take").json()}
+    live[("get", "/api/plan")] = c._http.get("/api/plan").json()   # after the goal: a plan with its path
     checked = 0
     for (method, path), (model, is_list) in ROUTE_MODELS.items():
         op = spec["paths"].get(path, {}).get(method)
