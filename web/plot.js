@@ -10,7 +10,7 @@ export const TUG_LEN = 0.14, TUG_W = 0.07; // m, the tug boxes of the 3D view (c
 export const COLORS = {
   bg: "#0b1118", grid: "#1c2a38", gridMajor: "#2a3c4f", text: "#c9d6e3",
   hull: "rgb(227, 179, 65)",      // the hull fill: a colour nothing else on the plot uses (tests measure it)
-  hullEdge: "#6b4f12",
+  hullEdge: "#6b4f12", symbol: "#ffd866",  // the own-ship symbol when the hull is below scale (not the hull's colour)
   scale: "rgb(255, 255, 255)",    // the scale bar: the only pure white on the plot (tests measure it)
   tug: "#58a6ff", tugOff: "#5a6470", thrust: "#00e5ff", thrustSat: "#ff5a52",
   trail: "#8b9bab", path: "#3d7bff", desired: "#b39dff", goal: "#3fb950", workspace: "#da3633",
@@ -196,7 +196,10 @@ export class PositionPlot {
       g.beginPath(); g.moveTo(gx - 7, gy); g.lineTo(gx + 7, gy); g.moveTo(gx, gy - 7); g.lineTo(gx, gy + 7); g.stroke();
       g.beginPath(); g.arc(gx, gy, 5, 0, 2 * Math.PI); g.stroke();
     }
-    if (!symbol) this._outline(g, hull, s.pose_desired, P, COLORS.desired, [2, 3]);
+    // The desired pose's outline, unless it sits on the hull (within a pixel and a degree): nothing to show then.
+    const dd = s.pose_desired, off = Math.hypot(dd[0] - s.pose[0], dd[1] - s.pose[1]) * this.k;
+    const dpsi = Math.abs(Math.atan2(Math.sin(dd[2] - s.pose[2]), Math.cos(dd[2] - s.pose[2])));
+    if (!symbol && (off > 1 || dpsi > 0.0175)) this._outline(g, hull, dd, P, COLORS.desired, [2, 3]);
     else { const [dx, dy] = P(s.pose_desired[0], s.pose_desired[1]); g.fillStyle = COLORS.desired; g.fillRect(dx - 2, dy - 2, 4, 4); }
     this._barge(g, s, hull, P, symbol);
     this._scaleBar(g, w, h);
@@ -220,13 +223,13 @@ export class PositionPlot {
       const [px] = this.toPx(x, 0);
       g.strokeStyle = Math.abs(x) < step / 2 ? COLORS.gridMajor : COLORS.grid;
       g.beginPath(); g.moveTo(Math.round(px) + 0.5, 0); g.lineTo(Math.round(px) + 0.5, h); g.stroke();
-      g.fillText(`${x.toFixed(decimals)}`, px + 2, h - 3);
+      g.fillText(`${(Math.abs(x) < step / 2 ? 0 : x).toFixed(decimals)}`, px + 2, h - 3);
     }
     for (let y = Math.ceil(y0 / step) * step; y <= y1; y += step) {
       const [, py] = this.toPx(0, y);
       g.strokeStyle = Math.abs(y) < step / 2 ? COLORS.gridMajor : COLORS.grid;
       g.beginPath(); g.moveTo(0, Math.round(py) + 0.5); g.lineTo(w, Math.round(py) + 0.5); g.stroke();
-      g.fillText(`${y.toFixed(decimals)}`, 2, py - 2);
+      g.fillText(`${(Math.abs(y) < step / 2 ? 0 : y).toFixed(decimals)}`, 2, py - 2);
     }
     this.gridStep = step;
   }
@@ -260,7 +263,7 @@ export class PositionPlot {
       // Below scale: a fixed-size chevron pointing along the heading (a symbol, like a chart's own-ship mark).
       const [px, py] = P(x, y), a = -psi; // screen y points down
       const pt = (r, ang) => [px + r * Math.cos(a + ang), py + r * Math.sin(a + ang)];
-      g.strokeStyle = COLORS.hull; g.lineWidth = 2; g.beginPath();
+      g.strokeStyle = COLORS.symbol; g.lineWidth = 2; g.beginPath();
       const [ax, ay] = pt(9, 0), [bx, by] = pt(7, 2.5), [cx, cy] = pt(7, -2.5);
       g.moveTo(ax, ay); g.lineTo(bx, by); g.lineTo(px, py); g.lineTo(cx, cy); g.closePath(); g.stroke();
       return;
