@@ -4,7 +4,6 @@ console; the path is checked against the loop's own desired pose at the same ins
 import math
 
 import numpy as np
-
 from serverutil import running_console, wait_until
 
 
@@ -26,7 +25,7 @@ def test_plan_path_is_the_trajectory_the_loop_follows(tmp_path):
         seen = 0
         for k in range(1, 6):
             due = t[0] + k * (t[-1] - t[0]) / 6
-            wait_until(lambda: c.get("/api/state").json()["t"] > due, timeout=30)
+            wait_until(lambda due=due: c.get("/api/state").json()["t"] > due, timeout=30)
             s = c.get("/api/state").json()
             if s["t"] >= t[-1]:
                 break

@@ -10,10 +10,10 @@ import sys
 
 import httpx
 import pytest
+from serverutil import REPO
 
 from console.cli.tokenstore import load_or_create, token_path
 from console.server import ServeError, resolve_token
-from serverutil import REPO
 
 LINE = re.compile(r"^\s*token \((?P<source>.*)\): (?P<token>\S+)\s*$", re.M)
 

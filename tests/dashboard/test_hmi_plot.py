@@ -8,11 +8,11 @@ import time
 
 import numpy as np
 import pytest
+from serverutil import TOKEN, running_console, wait_until
+from test_dashboard import _open, _sign_in
 
 from console.server import ApiThread, build
 from engine import load_scenario
-from serverutil import TOKEN, running_console, wait_until
-from test_dashboard import _open, _sign_in
 
 
 @pytest.fixture()
