@@ -374,17 +374,21 @@ function plotUpdate(s) {
   plot.update(s);
   // The planned path: fetched once per plan (GET /api/plan samples it; the stream carries only its ends).
   const key = s.plan ? JSON.stringify([s.plan.start, s.plan.goal, s.plan.duration_s]) : "";
-  if (key !== planKey) { planKey = key; plot.path = null; if (key) loadPlanPath(key); }
+  if (key !== planKey) { planKey = key; plot.setPath(null); if (key) loadPlanPath(key); }
   $("plot-symbol-note").hidden = !(plot.drawn && plot.drawn.symbol);
+  if (!scenarioLoaded && performance.now() - scenarioTried > 5000) loadScenario();
 }
 async function loadPlanPath(key) {
   const r = await api("GET", "/api/plan", undefined, { quiet: true });
-  if (key === planKey && r.ok && r.data && r.data.path) plot.path = r.data.path.map((q) => [q[1], q[2]]);
+  if (key === planKey && r.ok && r.data && r.data.path) plot.setPath(r.data.path.map((q) => [q[1], q[2]]));
 }
+let scenarioTried = -Infinity, scenarioLoaded = false;
 async function loadScenario() {
-  // The workspace limits (where goals may be set) come with the scenario.
+  // The workspace limits (where goals may be set) come with the scenario; retried (at most every 5 s) until read,
+  // e.g. after signing in to a console bound beyond loopback, where reads need the credential.
+  scenarioTried = performance.now();
   const r = await api("GET", "/api/scenario", undefined, { quiet: true });
-  if (r.ok && r.data) plot.workspace = r.data.workspace || null;
+  if (r.ok && r.data) { plot.setWorkspace(r.data.workspace || null); scenarioLoaded = true; }
 }
 function plotKey(e) {
   // View keys of the plot (never in a text field; never a command: only Escape commands, the e-stop).
@@ -398,7 +402,6 @@ function plotKey(e) {
   return true;
 }
 window.addEventListener("keydown", (e) => { if (plotKey(e)) e.preventDefault(); });
-loadScenario();
 
 // Viewer and recordings ----------------------------------------------------------------------------------
 // The viewer is same-origin (the API serves it at /viewer/), so Escape inside it reaches the e-stop: after every
@@ -630,7 +633,7 @@ function offlineChanged(ok) {
   $("offline-banner").hidden = false;
 }
 
-function frame() { wrenchChart.draw(); dragChart.draw(); plot.draw(); requestAnimationFrame(frame); }
+function frame() { wrenchChart.draw(); dragChart.draw(); plot.drawIfDirty(); requestAnimationFrame(frame); }
 requestAnimationFrame(frame);
 // The viewer after the session check: its websocket then carries the cookie at once (no reload needed).
 checkSession().finally(setupViewer);

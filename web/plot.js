@@ -3,7 +3,7 @@
 // compass degrees (clockwise from north), the math angle psi (counter-clockwise from +x) on hover.
 //
 // Views: "fit" (default) frames the route (plan start, goal, path, barge) and re-frames only when the content
-// leaves the view or shrinks well inside it (hysteresis), at scales from a 1-2-5 ladder, so the zoom does not
+// leaves the view or shrinks well inside it (hysteresis), at scales from a fixed ladder, so the zoom does not
 // jump as the barge moves; "follow" keeps the barge centred at the operator's zoom; "free" after a drag or wheel.
 
 export const TUG_LEN = 0.14, TUG_W = 0.07; // m, the tug boxes of the 3D view (console scene.py BOAT_LEN, BOAT_W)
@@ -41,11 +41,13 @@ function niceBelow(v) {
   for (const m of [5, 2, 1]) if (m * e <= v) return m * e;
   return e;
 }
-// The 1-2-5 ladder of scales (pixels per metre), the next one at or below k.
+// A ladder of scales (metres per pixel 1, 1.25, 1.6, 2, 2.5, 3.2, 4, 5, 6.3, 8 x 10^n: each 25 % from the next),
+// the next one at or below k (pixels per metre): a fit is at most 25 % looser than it could be.
+const LADDER = [1, 1.25, 1.6, 2, 2.5, 3.2, 4, 5, 6.3, 8, 10];
 function ladderBelow(k) {
   const mpp = 1 / k; // metres per pixel: round up to the ladder
   const e = Math.pow(10, Math.floor(Math.log10(mpp)));
-  for (const m of [1, 2, 5, 10]) if (m * e >= mpp * (1 - 1e-9)) return 1 / (m * e);
+  for (const m of LADDER) if (m * e >= mpp * (1 - 1e-9)) return 1 / (m * e);
   return 1 / (10 * e);
 }
 
@@ -98,6 +100,13 @@ export class PositionPlot {
     this.draw();
   }
   clearTrail() { this.trail = []; this.draw(); }
+  setPath(path) { this.path = path; this.dirty = true; }
+  setWorkspace(ws) { this.workspace = ws; this.dirty = true; }
+  /** Redraw only when something changed (a new state, the view, the canvas size): the page calls it per frame. */
+  drawIfDirty() {
+    const c = this.c, dpr = window.devicePixelRatio || 1;
+    if (this.dirty || c.width !== Math.round(c.clientWidth * dpr) || c.height !== Math.round(c.clientHeight * dpr)) this.draw();
+  }
 
   toWorld(px, py) {
     const w = this.c.clientWidth, h = this.c.clientHeight;
@@ -111,6 +120,7 @@ export class PositionPlot {
   update(s) {
     const prev = this.s;
     this.s = s;
+    this.dirty = true;
     if (prev && s.t < prev.t - 1e-6) this.trail = []; // time went back: a sim reset
     const p = [s.pose[0], s.pose[1]], lastP = this.trail[this.trail.length - 1];
     const hr = this._hullRadius();
@@ -155,6 +165,7 @@ export class PositionPlot {
   }
 
   draw() {
+    this.dirty = false;
     const c = this.c, dpr = window.devicePixelRatio || 1;
     const w = c.clientWidth, h = c.clientHeight;
     if (!w || !h) return;
@@ -174,17 +185,18 @@ export class PositionPlot {
     const P = (x, y) => this.toPx(x, y);
     this._grid(g, w, h);
     this._workspace(g, w, h, P);
-    // Trail, planned path, goal and desired pose under the hull (the hull is drawn last, opaque).
-    if (this.trail.length > 1) {
-      g.strokeStyle = COLORS.trail; g.lineWidth = 1.2; g.setLineDash([]); g.beginPath();
-      this.trail.forEach((q, i) => { const [x, y] = P(q[0], q[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
-      const [x, y] = P(s.pose[0], s.pose[1]); g.lineTo(x, y); g.stroke();
-    }
+    // Planned path, then the trail over it (where the barge went), goal and desired pose, all under the hull
+    // (drawn last, opaque).
     const path = this.path || (s.plan && s.plan.start && !s.plan.regulate ? [s.plan.start, s.plan.goal] : null);
     if (path && path.length > 1) {
       g.strokeStyle = COLORS.path; g.lineWidth = 1.5; g.setLineDash([6, 4]); g.beginPath();
       path.forEach((q, i) => { const [x, y] = P(q[0], q[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
       g.stroke(); g.setLineDash([]);
+    }
+    if (this.trail.length > 1) {
+      g.strokeStyle = COLORS.trail; g.lineWidth = 1.2; g.setLineDash([]); g.beginPath();
+      this.trail.forEach((q, i) => { const [x, y] = P(q[0], q[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
+      const [x, y] = P(s.pose[0], s.pose[1]); g.lineTo(x, y); g.stroke();
     }
     const hull = s.hull || [];
     const hullPx = 2 * this._hullRadius() * this.k;

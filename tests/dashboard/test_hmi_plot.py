@@ -119,8 +119,13 @@ def test_position_plot_to_scale_against_the_scale_bar(tmp_path, browser, artifac
         m = _measure(page)
         assert m["hull"]["n"] == 0, "the hull must not be enlarged: below scale it is a symbol, not the hull"
         page.locator(".plot").screenshot(path=str(artifacts / "plot-route-1440x900.png"))
-        # The workspace limit comes from the scenario (paper-sim: x, y in [-50, 250]).
-        assert page.evaluate("document.querySelector('#map') && true")
+        # The workspace limit comes from the scenario (paper-sim: x, y in [-50, 250]): its red dashed line is drawn.
+        red = page.evaluate("""() => { const c = document.getElementById('map');
+            const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; let n = 0;
+            for (let i = 0; i < d.length; i += 4) if (Math.abs(d[i] - 218) < 6 && Math.abs(d[i + 1] - 54) < 6
+                && Math.abs(d[i + 2] - 51) < 6) n++;
+            return n; }""")
+        assert red > 100, red
         assert not errors, errors
 
 
@@ -294,3 +299,45 @@ def test_offline_greyed_and_main_screens(tmp_path, browser, artifacts):
     finally:
         api.stop(10)
         svc.loop.stop()
+
+
+def test_replay_indicator_and_back_to_live(tmp_path, browser, artifacts):
+    """The embedded 3D view replays a recording while the status stays live: the header says so, and Back to live
+    returns the dashboard's own viewer clients (the loop's state is untouched)."""
+    with running_console(tmp_path, rate_hz=50, record=True, viewer=True) as (svc, c, base):
+        page, errors = _open(browser, base, 1440, 900)
+        station = _sign_in(page)
+        wait_until(lambda: station in [v.station for v in svc.scene.views()], timeout=30)
+        # The main screen with the 3D view embedded, at both sizes (nothing cut or sideways at 800 x 600 either).
+        c.post("/api/goal", json={"x": 6.0, "y": 3.0, "psi_deg": 30.0})
+        time.sleep(3)
+        page.screenshot(path=str(artifacts / "dashboard-viewer-1440x900.png"))
+        page.set_viewport_size({"width": 800, "height": 600})
+        _no_sideways(page)
+        page.screenshot(path=str(artifacts / "dashboard-viewer-800x600.png"))
+        page.screenshot(path=str(artifacts / "dashboard-viewer-800x600-full.png"), full_page=True)
+        page.set_viewport_size({"width": 1440, "height": 900})
+        # A finished recording: a sim reset closes the first file and starts a new one.
+        first = svc.loop.recorder.path.name
+        assert c.post("/api/sim/reset").status_code == 200
+        wait_until(lambda: any(r["name"] == first and not r["recording_now"]
+                               for r in c.get("/api/recordings").json()), timeout=15)
+        assert page.is_hidden("#replay-state")
+        page.click("#rec-refresh")
+        row = page.locator(f"#recordings tbody tr[data-rec='{first}']")
+        row.wait_for(timeout=5000)
+        row.locator("button[data-act=replay]").click()
+        page.wait_for_selector("#replay-state:not([hidden])", timeout=5000)
+        assert page.inner_text("#replay-name") == first
+        assert [v.replaying for v in svc.scene.views(station)] == [first]
+        assert c.get("/api/state").json()["plant"] == "sim"          # the loop is live all along
+        page.screenshot(path=str(artifacts / "replay-indicator-1440x900.png"))
+        page.click("#replay-live")
+        page.wait_for_selector("#replay-state", state="hidden", timeout=5000)
+        wait_until(lambda: all(v.replaying is None for v in svc.scene.views(station)), timeout=5)
+        # A replay ended elsewhere (the viewer's own Back to live) shows within the indicator's poll (2 s).
+        page.evaluate(f"fetch('/api/replay/{first}', {{method: 'POST', credentials: 'same-origin'}})")
+        page.wait_for_selector("#replay-state:not([hidden])", timeout=5000)
+        svc.scene.end_replay(station)
+        page.wait_for_selector("#replay-state", state="hidden", timeout=5000)
+        assert not errors, errors
