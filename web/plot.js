@@ -81,7 +81,8 @@ export class PositionPlot {
   }
   zoom(f, at) {
     // Zoom by f about a canvas point `at` (default the centre); leaves "fit" for "free" (follow stays follow).
-    const w = this.c.clientWidth, h = this.c.clientHeight;
+    this._size();
+    const w = this._w, h = this._h;
     const [px, py] = at || [w / 2, h / 2];
     const [wx, wy] = this.toWorld(px, py);
     this.k = Math.min(5000, Math.max(0.02, this.k * f));
@@ -108,13 +109,15 @@ export class PositionPlot {
     if (this.dirty || c.width !== Math.round(c.clientWidth * dpr) || c.height !== Math.round(c.clientHeight * dpr)) this.draw();
   }
 
+  // The canvas size is read once per draw (clientWidth is a layout read: thousands per frame cost milliseconds).
+  _size() { this._w = this.c.clientWidth; this._h = this.c.clientHeight; }
   toWorld(px, py) {
-    const w = this.c.clientWidth, h = this.c.clientHeight;
-    return [this.cx + (px - w / 2) / this.k, this.cy - (py - h / 2) / this.k];
+    if (this._w === undefined) this._size();
+    return [this.cx + (px - this._w / 2) / this.k, this.cy - (py - this._h / 2) / this.k];
   }
   toPx(x, y) {
-    const w = this.c.clientWidth, h = this.c.clientHeight;
-    return [w / 2 + (x - this.cx) * this.k, h / 2 - (y - this.cy) * this.k];
+    if (this._w === undefined) this._size();
+    return [this._w / 2 + (x - this.cx) * this.k, this._h / 2 - (y - this.cy) * this.k];
   }
 
   update(s) {
@@ -167,7 +170,8 @@ export class PositionPlot {
   draw() {
     this.dirty = false;
     const c = this.c, dpr = window.devicePixelRatio || 1;
-    const w = c.clientWidth, h = c.clientHeight;
+    this._size();
+    const w = this._w, h = this._h;
     if (!w || !h) return;
     if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) {
       c.width = Math.round(w * dpr); c.height = Math.round(h * dpr); this._fitBox = null;
@@ -195,7 +199,15 @@ export class PositionPlot {
     }
     if (this.trail.length > 1) {
       g.strokeStyle = COLORS.trail; g.lineWidth = 1.2; g.setLineDash([]); g.beginPath();
-      this.trail.forEach((q, i) => { const [x, y] = P(q[0], q[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
+      // Screen-space thinning: a point closer than 1.5 px to the last one drawn adds nothing but stroking time.
+      let lx = NaN, ly = NaN;
+      for (const q of this.trail) {
+        const [x, y] = P(q[0], q[1]);
+        if (Number.isNaN(lx)) g.moveTo(x, y);
+        else if (Math.abs(x - lx) + Math.abs(y - ly) < 1.5) continue;
+        else g.lineTo(x, y);
+        lx = x; ly = y;
+      }
       const [x, y] = P(s.pose[0], s.pose[1]); g.lineTo(x, y); g.stroke();
     }
     const hull = s.hull || [];
