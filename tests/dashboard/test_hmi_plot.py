@@ -190,6 +190,15 @@ def test_800x600_nothing_cut_keyboard_map_ops(tmp_path, browser, artifacts):
         page.wait_for_selector("#recordings tbody tr")
         page.wait_for_function("document.querySelector(\"#fleet tbody tr[data-tug='1']\").innerText.includes('%')")
         page.wait_for_function("document.getElementById('cap-legend').innerText.includes('intact')")
+        # The capability polar's legend: intact and each single loss, the figures of GET /api/capability.
+        cap = c.get("/api/capability").json()
+        lines = page.locator("#cap-legend > span").all_inner_texts()
+        assert lines[0].startswith(f"intact: min {cap['intact']['min_force']:.1f} N"), lines
+        assert f"moment +{cap['intact']['moment_pos']:.1f} / −{cap['intact']['moment_neg']:.1f} N m" in lines[0]
+        assert [x.split(" lost")[0] for x in lines[1:]] == [f"tug {i}" for i in cap["tug_ids"]], lines
+        worst = [x for x in lines if "(worst)" in x]
+        assert worst == [x for x in lines if x.startswith(f"tug {cap['worst_tug_id']} lost")], lines
+        assert all(("no closure" in x) == (not cap["losses_by_id"][x.split()[1]]["closure"]) for x in lines[1:])
         _no_sideways(page)
         page.screenshot(path=str(artifacts / "dashboard-800x600.png"))
         page.screenshot(path=str(artifacts / "dashboard-800x600-full.png"), full_page=True)
