@@ -628,7 +628,8 @@ function offlineChanged(ok) {
   if (ok) { if (offlineSince !== null) { offlineSince = null; $("offline-banner").hidden = true; } return; }
   if (offlineSince === null) {
     offlineSince = new Date();
-    $("offline-since").textContent = ` at ${offlineSince.toLocaleTimeString()}` + (last ? ` (sim time ${fmt(last.t, 1)} s)` : "");
+    $("offline-banner").textContent = `DISCONNECTED: the numbers below are the last received, at ${offlineSince.toLocaleTimeString()}`
+      + (last ? ` (sim time ${fmt(last.t, 1)} s)` : "") + "; reconnecting…";
   }
   $("offline-banner").hidden = false;
 }
