@@ -121,3 +121,11 @@ def test_help_documents_the_kept_token():
     flat = " ".join(out.split())
     assert "--new-token" in flat and "tugswarm/token" in flat and "0600" in flat, out
     assert "--token-file" in flat and "TUGSWARM_TOKEN" in flat
+
+
+def test_tests_run_with_a_private_config_dir(_private_config_home):
+    """The session's XDG_CONFIG_HOME (conftest) is a temporary folder: a test that starts serve without a token,
+    or calls resolve_token, never reads or writes the real user's ~/.config/tugswarm/token."""
+    assert os.environ["XDG_CONFIG_HOME"] == str(_private_config_home)
+    assert token_path() == _private_config_home / "tugswarm" / "token"
+    assert not str(token_path()).startswith(os.path.expanduser("~/.config"))
