@@ -208,6 +208,7 @@ def _estop_sources(c):
 
 
 def _click_into_viewer(page):
+    page.locator("#viewer").scroll_into_view_if_needed()   # below the position plot: scrolled to first
     box = page.locator("#viewer").bounding_box()
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.6)
     wait_until(lambda: page.evaluate("document.activeElement && document.activeElement.id") == "viewer", timeout=5)
