@@ -154,6 +154,13 @@ def test_compass_headings(tmp_path, browser):
         # The math angle on hover (the heading readout's tooltip, and the status line's).
         title = page.get_attribute("#plot-hdg", "title")
         assert "ψ = 30.0°" in title and "060.0°" in title, title
+        # Hovering the barge on the plot (Follow centres it) shows both angles.
+        page.click("#plot-follow")
+        box = page.locator("#map").bounding_box()
+        page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        page.wait_for_function("document.getElementById('map').title.includes('ψ = 30.0°')", timeout=3000)
+        assert "060.0°" in page.get_attribute("#map", "title")
+        assert page.inner_text("#plot-cursor").startswith("x ")
         pose_dd = page.locator("#status dd").nth(1)
         assert "heading 060.0°" in pose_dd.inner_text()
         assert "ψ = 30.0°" in pose_dd.get_attribute("title")
