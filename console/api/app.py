@@ -27,6 +27,7 @@ from .guard import FrontDoor
 from .routes.alarms import alarms_router
 from .routes.mission import mission_router
 from .routes.recordings import recordings_router
+from .routes.replay import replay_router
 from .routes.session import session_router
 from .routes.state import state_router
 from .routes.tugs import tugs_router
@@ -77,7 +78,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         return error(exc.status, exc.reason)
 
     for router in (state_router(d), mission_router(d), tugs_router(d), session_router(d, viewer_port),
-                   alarms_router(d)):
+                   alarms_router(d), replay_router(d, scene)):
         app.include_router(router)
     if scene is not None:
         app.include_router(viewer_router(scene, auth))
