@@ -90,6 +90,9 @@ class Snapshot:
     alarm_list: tuple = ()       # the alarm book's active list (console.loop.alarms.Alarm.as_dict), newest first
     alarms_unacked: int = 0      # alarms and warnings in it nobody acknowledged
     alarms_version: int = 0      # changes whenever the alarm book does (a client refetches GET /api/alarms)
+    # The planned path of `plan`, ((t s, x m, y m, psi rad), ...) sampled at planning time: served by GET /api/plan,
+    # not in as_dict (the stream would carry it ten times a second for nothing).
+    plan_path: tuple | None = None
 
     @classmethod
     def at(cls, t: float, pose, **fields) -> "Snapshot":

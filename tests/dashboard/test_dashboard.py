@@ -62,7 +62,7 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, art
         _sign_in(page)
         page.fill("#goal-x", "2")
         page.fill("#goal-y", "1")
-        page.fill("#goal-psi", "15")
+        page.fill("#goal-hdg", "75")  # compass 075 = psi 15 deg (math)
         page.click("#go")
         page.wait_for_selector("#goal-msg.ok", timeout=5000)
         assert "planned" in page.inner_text("#goal-msg")
@@ -208,6 +208,7 @@ def _estop_sources(c):
 
 
 def _click_into_viewer(page):
+    page.locator("#viewer").scroll_into_view_if_needed()   # below the position plot: scrolled to first
     box = page.locator("#viewer").bounding_box()
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] * 0.6)
     wait_until(lambda: page.evaluate("document.activeElement && document.activeElement.id") == "viewer", timeout=5)
