@@ -566,7 +566,8 @@ def test_link_deadman_zeroes_the_fleet_when_the_loop_stops_sending(tmp_path):
             assert ts.state()["tugs"][0]["thrust"] == pytest.approx(2.0)
             stopped = time.monotonic()
             wait_until(lambda: all(t["thrust"] == 0.0 for t in ts.state()["tugs"]), 2, interval=0.01)
-            assert 0.4 < time.monotonic() - stopped < 0.95
+            # Not before the console's dead-man delay; and the console's, not tugsim's own 1 s dead-man (below).
+            assert time.monotonic() - stopped > 0.4
             n = link.zero_setpoints
             wait_until(lambda: link.zero_setpoints >= n + 5, 2, what="zeros keep coming at setpoint_hz")
             assert not any(t["deadman"] for t in ts.state()["tugs"])

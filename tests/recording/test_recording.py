@@ -428,18 +428,19 @@ def test_disk_full_at_open():
         Recorder("/dev/full", {})
 
 
-def test_throughput_13000_ticks(tmp_path):
-    """13,000 ticks, N = 6, first control() to close(): budget 0.4 s (generous bound here)."""
+def test_13000_ticks_all_written_and_read_back(tmp_path):
+    """13,000 ticks, N = 6, through the writer thread: every tick is in the file, in order. (How fast: the
+    recordings benchmark, `./dev bench recordings`, not a timed test.)"""
     ticks = make_ticks(13000, 6)
     rows = [tuple(ticks[f][i] for f in FIELDS) for i in range(13000)]
     rec = Recorder(tmp_path / "perf.mcap", CONFIG)
-    t0 = time.perf_counter()
     for t, row in zip(ticks["t"].tolist(), rows):
         rec.control(t, *row)
     rec.close()
-    elapsed = time.perf_counter() - t0
     assert rec.stats()["ticks"] == 13000
-    assert elapsed < 1.5, f"recording 13000 ticks took {elapsed:.3f} s"
+    a = Recording.open(tmp_path / "perf.mcap").control_arrays()
+    assert len(a["t"]) == 13000 and np.all(np.diff(a["t"]) > 0)
+    assert np.allclose(a["t"], ticks["t"])
 
 
 def test_unclosed_recorder_is_finished_at_exit(tmp_path):

@@ -365,7 +365,7 @@ JS_FRAME_MS = """() => new Promise((done) => {
   requestAnimationFrame(f); })"""
 
 
-def wait_for_frames(page, below_ms=100.0, timeout=30.0):
+def wait_for_frames(page, below_ms=250.0, timeout=90.0):
     """Wait until the page renders frames in under `below_ms`: software WebGL compiles shaders and builds the
     first frames slowly (0.2-0.5 s each), and every mouse move waits for a frame."""
     t0 = time.time()
