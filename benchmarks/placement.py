@@ -53,7 +53,7 @@ def paper_layout() -> Layout:
 def run(reps: int = 3, seeds=(0, 1, 2)) -> dict:
     hull = Hull.paper_sim()
     L = default_length(hull)
-    res = {"machine": _machine()}
+    res: dict = {"machine": _machine()}
     pl, w, c = _timed(lambda: place(hull, [50.0] * 12, tolerate=1, seed=0), reps)
     res["place_n12_tolerate1"] = {"wall_s": w, "cpu_s": c, "value_n": pl.value, "target_s": 2.0}
     mask = np.ones(6, bool)
@@ -85,6 +85,7 @@ def run(reps: int = 3, seeds=(0, 1, 2)) -> dict:
                 vals.append(p.value)
                 if best is None or p.value > best.value:
                     best = p
+            assert best is not None
             bq = best.quality
             rows.append({"n": n, "tolerate": k, "values_by_seed": vals, "best": best.value, "seed": best.seed,
                          "points": best.layout.points.round(4).tolist(),

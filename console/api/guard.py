@@ -15,13 +15,18 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import time
+from typing import TYPE_CHECKING
 
 from starlette.requests import HTTPConnection
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 from .auth import Auth
+
+if TYPE_CHECKING:
+    from fastapi import FastAPI
 
 __all__ = ["FrontDoor", "GuardedH11Protocol", "TokenBucket", "MAX_BODY"]
 
@@ -56,6 +61,8 @@ async def _json(send, status: int, reason: str, headers: list | None = None) -> 
 
 class FrontDoor:
     """ASGI middleware; see the module docstring. `stats` counts what it turned away."""
+
+    api: FastAPI   # set by create_app: the FastAPI app inside (routes, OpenAPI)
 
     def __init__(self, app, auth: Auth, *, max_body: int = MAX_BODY, command_rate: float = 50.0,
                  command_burst: float = 100.0, max_streams: int = 32, max_websockets: int = 16) -> None:
@@ -160,8 +167,9 @@ class GuardedH11Protocol(H11Protocol):
     """uvicorn's h11 protocol with a deadline for a request's headers (a slowloris client is disconnected)."""
 
     header_timeout_s = 10.0
+    _header_timer: asyncio.TimerHandle | None   # (unset until connection_made arms it)
 
-    def connection_made(self, transport) -> None:  # type: ignore[override]
+    def connection_made(self, transport) -> None:
         super().connection_made(transport)
         self._arm_header_timer()
 
@@ -195,7 +203,8 @@ class GuardedH11Protocol(H11Protocol):
             self._arm_header_timer()
 
     def connection_lost(self, exc) -> None:
-        if getattr(self, "_header_timer", None) is not None:
-            self._header_timer.cancel()
+        timer = getattr(self, "_header_timer", None)   # (none if the connection never armed one)
+        if timer is not None:
+            timer.cancel()
             self._header_timer = None
         super().connection_lost(exc)

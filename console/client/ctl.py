@@ -3,6 +3,7 @@
     tugswarm ctl state | watch | tugs | recordings | command [take]
     tugswarm ctl goal X Y PSI_DEG [--regulate] [--wait] [--timeout S]
     tugswarm ctl hold | estop [--reset] | arm | disarm [--force]
+    tugswarm ctl alarms [--history] | ack [ID ...]      (no ID: every alarm in the list)
 
 Built on `console.client.Console`. Common options: --url (default http://127.0.0.1:8000), --token-file (the
 token otherwise from $TUGSWARM_TOKEN), --station NAME (this client's station: api-NAME), --json (machine-readable
@@ -96,6 +97,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     d.add_argument("--force", action="store_true", help="even if a tug objects")
     sub.add_parser("tugs", parents=[par], help="the tug set")
     sub.add_parser("recordings", parents=[par], help="the console's recordings")
+    al = sub.add_parser("alarms", parents=[par], help="the alarm list (active, newest first)")
+    al.add_argument("--history", action="store_true", help="every alarm of the history instead")
+    ak = sub.add_parser("ack", parents=[par], help="acknowledge alarms by id (none given: all in the list)")
+    ak.add_argument("ids", nargs="*", type=int, metavar="ID")
     c = sub.add_parser("command", parents=[par], help="who is in command; `command take` takes it")
     c.add_argument("action", nargs="?", choices=["take"], help="take command from whichever station has it")
     return p
@@ -148,6 +153,12 @@ def _print_state(s, as_json: bool) -> None:
                                                           if s.command.since_t is not None else ""))
     for a in s.alarms:
         print(f"ALARM     {a}")
+
+
+def _alarm_line(x) -> str:
+    when = time.strftime("%H:%M:%S", time.localtime(x.raised_wall))
+    by = f"  ack. {x.acked_by}" if x.acked_by else ""
+    return f"{x.id:>4} {when} t {x.raised_t:8.1f} s  {x.severity.upper():<7} {x.state:<15} {x.source}: {x.text}{by}"
 
 
 def _dump(obj, as_json: bool, text: str) -> None:
@@ -233,17 +244,17 @@ def _dispatch(c: Console, a) -> int:
     elif cmd == "goal":
         return _goal(c, a)
     elif cmd == "hold":
-        r = c.hold()
-        g = r.goal
-        _dump(r, j, f"holding at ({g[0]:.3f} m, {g[1]:.3f} m, {_deg(g[2]):.2f} deg)")
+        h = c.hold()
+        g = h.goal
+        _dump(h, j, f"holding at ({g[0]:.3f} m, {g[1]:.3f} m, {_deg(g[2]):.2f} deg)")
     elif cmd == "estop":
-        r = c.estop(reset=a.reset)
-        _dump(r, j, "e-stop released: holding position" if a.reset else "E-STOP latched: all thrust zero "
+        e = c.estop(reset=a.reset)
+        _dump(e, j, "e-stop released: holding position" if a.reset else "E-STOP latched: all thrust zero "
                                                                         "(release with `ctl estop --reset`)")
     elif cmd in ("arm", "disarm"):
-        r = c.arm() if cmd == "arm" else c.disarm(force=a.force)
-        lines = [f"{cmd}: {len(r.tugs)} tug(s)"] + [f"  {t}" for t in r.tugs]
-        _dump(r, j, "\n".join(lines))
+        ar = c.arm() if cmd == "arm" else c.disarm(force=a.force)
+        lines = [f"{cmd}: {len(ar.tugs)} tug(s)"] + [f"  {t}" for t in ar.tugs]
+        _dump(ar, j, "\n".join(lines))
     elif cmd == "tugs":
         ts = c.tugs()
         rows = [f"{'id':>3} {'name':<12} {'x':>8} {'y':>8} {'alpha':>7} {'u_max':>7} {'thrust':>7}  link   avail"]
@@ -255,12 +266,21 @@ def _dispatch(c: Console, a) -> int:
     elif cmd == "recordings":
         rs = c.recordings()
         rows = [f"{'name':<44} {'duration':>9} {'size':>10}  scenario"]
-        for r in rs:
-            dur = f"{r.duration_s:.1f}s" if r.duration_s is not None else "-"
-            rows.append(f"{r.name:<44} {dur:>9} {r.size_bytes:>10}  {r.scenario or '-'}"
-                        + ("  (recording now)" if r.recording_now else "") + ("  DAMAGED" if r.damaged and
-                                                                               not r.recording_now else ""))
+        for rec in rs:
+            dur = f"{rec.duration_s:.1f}s" if rec.duration_s is not None else "-"
+            rows.append(f"{rec.name:<44} {dur:>9} {rec.size_bytes:>10}  {rec.scenario or '-'}"
+                        + ("  (recording now)" if rec.recording_now else "") + ("  DAMAGED" if rec.damaged and
+                                                                                 not rec.recording_now else ""))
         _dump(rs, j, "\n".join(rows) if rs else "no recordings")
+    elif cmd == "alarms":
+        al = c.alarms()
+        shown = al.history if a.history else al.active
+        text = "\n".join(_alarm_line(x) for x in shown) or ("no alarms yet" if a.history else "no active alarms")
+        _dump(al, j, text if a.history else f"{al.unacked} unacknowledged\n{text}")
+    elif cmd == "ack":
+        ack = c.ack_alarms(a.ids or None)
+        _dump(ack, j, f"acknowledged {', '.join(map(str, ack.acknowledged)) or 'nothing'} as {ack.station}"
+                      + (f" (already: {', '.join(map(str, ack.already))})" if ack.already else ""))
     elif cmd == "command":
         if a.action == "take":
             r = c.take_command()

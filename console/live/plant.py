@@ -41,7 +41,7 @@ class _Estimator:
 
     def __init__(self, tau: float) -> None:
         self.tau = tau
-        self.prev = None
+        self.prev: tuple[int, tuple] | None = None   # (time_usec, pose) of the last update
         self.vw = [0.0, 0.0, 0.0]
 
     def update(self, time_usec: int, pose) -> None:
@@ -76,6 +76,7 @@ class MavlinkPlant(Plant):
         self.fleet = fleet
         self.link = FleetLink(fleet, deadman_s=deadman_s)
         self.safe_action = fleet.console.safe_action
+        self.tug_speed = fleet.console.tug_speed   # m/s along the hull: a re-grasp's transit speed
         self._pose = tuple(scenario.mission.start) if scenario is not None else (0.0, 0.0, 0.0)
         self._est = _Estimator(fleet.tracker.filter_tau)
         self._est_count = -1
@@ -103,7 +104,7 @@ class MavlinkPlant(Plant):
         smp = link.tracker()
         tr = self.fleet.tracker
         age = None if smp is None else now - smp.t
-        ok = smp is not None and age < tr.timeout_s
+        ok = age is not None and age < tr.timeout_s
         if smp is not None:
             self._pose = smp.pose
             if smp.count != self._est_count:
@@ -146,11 +147,6 @@ class MavlinkPlant(Plant):
 
     def write(self, thrust: np.ndarray, dt: float) -> None:
         self.link.send_setpoints(thrust)
-
-    @property
-    def tug_speed(self) -> float:
-        """m/s along the hull, the fleet's console.tug_speed: a re-grasp's transit speed."""
-        return self.fleet.console.tug_speed
 
     def send_station(self, index: int, x: float, y: float, yaw: float) -> bool:
         """A re-grasp station for tug `index` (barge frame; see FleetLink.send_station)."""

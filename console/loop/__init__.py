@@ -7,6 +7,8 @@
     placement.py  the loop's placement part: suggestions (ghost layouts), the live re-grasp after a tug is LOST
                   (plan proposed, accepted by the station in command, tugs sent to their stations, resumed)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
+    alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
+    history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
@@ -16,6 +18,7 @@ Imports engine and console.state only; never the API, the viewer, the CLI or the
 from .commands import (
                        AcceptRegrasp,
                        AcceptTug,
+                       AckAlarms,
                        AddTug,
                        ApplyPlacement,
                        ArmAll,
@@ -26,6 +29,7 @@ from .commands import (
                        Hold,
                        Refused,
                        RemoveTug,
+                       ResetEstimates,
                        ResetSim,
                        SetGains,
                        SetGoal,
@@ -39,5 +43,5 @@ from .watchdog import Watchdog, WatchdogStatus
 
 __all__ = ["ControlLoop", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
-           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug",
+           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
            "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp"]

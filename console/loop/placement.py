@@ -23,6 +23,7 @@ import math
 import threading
 from concurrent.futures import Future
 from dataclasses import replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -70,6 +71,33 @@ class PlacementMixin:
     """Suggestions and the live re-grasp; see the module docstring. ControlLoop calls `_placement_init` from
     `_init_state`, `_placement_tick` once a tick after the live update, and reads `_placement_public()`."""
 
+    if TYPE_CHECKING:  # the host's (ControlLoop's) state and helpers this part uses
+        from engine import Autopilot, Scenario
+
+        from .plant import Plant
+        scenario: Scenario
+        plant: Plant
+        autopilot: Autopilot
+        t: float
+        estop: bool
+        safe: bool
+        mode: str
+        goal: tuple | None
+        plan: dict | None
+        _meas_pose: tuple
+        _tugs: list
+        _link: np.ndarray
+        _alarm: dict[str, str]
+
+        def submit(self, cmd) -> Future: ...
+        def event(self, kind: str, message: str, level: int = 2) -> None: ...
+        def _mask(self, tugs=None, link=None) -> np.ndarray: ...
+        def _layout(self, tugs=None) -> Layout: ...
+        def _tug_index(self, tug_id: int) -> int: ...
+        def _commit_tugs(self, tugs, link, force: bool, what: str) -> Any: ...
+        def _record_scene(self) -> None: ...
+        def _internal_fault(self, where: str, e: BaseException) -> None: ...
+
     def _placement_init(self) -> None:
         self._proposal: dict | None = None     # the suggestion on show (public dict), or None
         self._proposal_key = None               # the layout it was designed from
@@ -79,9 +107,9 @@ class PlacementMixin:
         self._rg_n = 0
         self._rg_pending = False                # a plan being computed
         self._last_rg: dict | None = None       # the last re-grasp done (shown until the next one)
-        self._rg_plan = None
+        self._rg_plan: Any = None
         self._rg_sent: dict = {}
-        self._resume = None                     # (mode, goal) to resume after a re-grasp
+        self._resume: tuple | None = None       # (mode, goal) to resume after a re-grasp
         self._moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
 
     # Suggestions ------------------------------------------------------------------------------------------
@@ -102,6 +130,7 @@ class PlacementMixin:
         out: Future = Future()
 
         def work():
+            r: dict | Exception
             try:
                 r = suggest_layout(hull, layout, mask, k, seed)
             except Exception as e:  # noqa: BLE001 - reported to the caller, the loop goes on
@@ -200,7 +229,8 @@ class PlacementMixin:
         t0 = self.t
 
         def work():
-            from engine import plan_regrasp
+            from engine import RegraspPlan, plan_regrasp
+            r: RegraspPlan | Exception
             try:
                 r = plan_regrasp(hull, layout, mask, t0=t0, speed=speed, seed=seed)
             except Exception as e:  # noqa: BLE001 - no plan: said, the safe state stands
@@ -335,6 +365,7 @@ class PlacementMixin:
 
     def _send_stations(self, force: bool = False) -> None:
         rg = self._rg
+        assert rg is not None
         now = self.t
         for g in rg["tugs"]:
             if not g["moving"] or g["arrived"]:
@@ -381,6 +412,7 @@ class PlacementMixin:
 
     def _finish_regrasp(self) -> None:
         rg = self._rg
+        assert rg is not None
         tugs = list(self._tugs)
         for g in rg["tugs"]:
             i = self._tug_index(g["id"])

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from concurrent.futures import Future
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +34,9 @@ class Measurement:
     events: tuple = ()                           # (kind, level, message) the link raised since the last read
     live: dict | None = None                     # link counters for /api/state's `live`
     alarms: tuple = ()                           # the plant's standing alarms (radios, unsigned links)
+    # Per tug, N: the thrust applied over the last period (None: unknown). Keyword-only, so that positional
+    # constructions of the fields above keep their meaning.
+    thrust_feedback: np.ndarray | None = field(default=None, kw_only=True)
 
 
 class Plant(ABC):
@@ -109,6 +112,7 @@ class SimPlant(Plant):
         s = sc.sensor
         self.sensor = PoseSensor(self.dt, s.quantization, s.noise_std, s.latency_s, s.seed)
         self._estimate = s.velocity == "estimated"
+        self._applied: np.ndarray | None = None
 
     def set_layout(self, layout) -> None:
         self._B = layout.B
@@ -117,8 +121,11 @@ class SimPlant(Plant):
         st = self.state
         pose = (st[0], st[1], wrap_angle(st[2]))
         meas = self.sensor.measure(pose)
-        return Measurement(meas, None if self._estimate else st[3:], pose, st[3:])
+        vel = (st[3], st[4], st[5])
+        return Measurement(meas, None if self._estimate else vel, pose, vel, thrust_feedback=self._applied)
 
     def write(self, thrust: np.ndarray, dt: float) -> None:
+        # The simulated tugs are ideal thrusters: what they apply is the setpoint, reported on the next read.
+        self._applied = np.array(thrust, dtype=float)
         w = self._B @ thrust
         self.state = self.scenario.vessel.step_tuple(self.state, (float(w[0]), float(w[1]), float(w[2])), dt)

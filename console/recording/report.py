@@ -66,8 +66,8 @@ def _decimate(t, *ys):
             lo = edges[i] + int(np.argmin(y[seg]))
             hi = edges[i] + int(np.argmax(y[seg]))
             idx += sorted((lo, hi))
-    idx = np.array(idx)
-    return (t[idx], *(y[idx] for y in ys))
+    keep = np.array(idx)
+    return (t[keep], *(y[keep] for y in ys))
 
 
 def _lines(ax, t, series, labels, styles=None):
@@ -173,7 +173,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         ax.plot(hp[:, 0], hp[:, 1], "-", color="0.3", lw=1.5)
         size = float(np.abs(hp).max())
         cmap = plt.get_cmap("viridis")
-        prev = {}
+        prev: dict = {}
         for j, (tl, tugs) in enumerate(lays):
             col = cmap(j / max(1, len(lays) - 1))
             for tg in tugs:

@@ -4,6 +4,7 @@ the live taps without locks (the loop is their only writer)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -34,6 +35,7 @@ class TugState:
     heartbeat_age_s: float | None = None
     accepted: bool = True            # False after a loss until the operator accepts the tug back
     name: str = ""                   # shown beside the id: the fleet file's name, `tug-<id>` for simulated tugs
+    thrust_feedback: float | None = None   # N: what the plant says the tug applied (None: the plant cannot tell)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -66,7 +68,7 @@ class Snapshot:
     velocity: tuple
     pose_desired: tuple
     goal: tuple | None
-    mode: str               # "hold", "track", "regulate", "estop"
+    mode: str               # "hold", "track", "regulate", "on_station", "estop", "safe"
     estop: bool
     wrench_command: tuple
     wrench_allocated: tuple
@@ -85,6 +87,12 @@ class Snapshot:
     live: dict | None = None  # live plants: link counters, signing, tracker, safe state
     command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
     wall_time: float = 0.0       # time.time() when this snapshot was published
+    alarm_list: tuple = ()       # the alarm book's active list (console.loop.alarms.Alarm.as_dict), newest first
+    alarms_unacked: int = 0      # alarms and warnings in it nobody acknowledged
+    alarms_version: int = 0      # changes whenever the alarm book does (a client refetches GET /api/alarms)
+    # The planned path of `plan`, ((t s, x m, y m, psi rad), ...) sampled at planning time: served by GET /api/plan,
+    # not in as_dict (the stream would carry it ten times a second for nothing).
+    plan_path: tuple | None = None
     proposal: dict | None = None  # a suggested layout on show (ghost tugs, capability before and after)
     regrasp: dict | None = None   # the re-grasp proposed, under way, or the last one done (stations, progress)
 
@@ -93,6 +101,7 @@ class Snapshot:
         """A snapshot with neutral values for every field not given: what a replayed instant is (plant
         "replay"), and what a drawing test needs. The viewer draws any Snapshot, live or recorded."""
         z = (0.0, 0.0, 0.0)
+        base: dict[str, Any]   # field name -> value, of every field's type
         base = dict(t=float(t), pose=tuple(pose), velocity=z, pose_desired=tuple(pose), goal=None, mode="hold",
                     estop=False, wrench_command=z, wrench_allocated=z, drag_estimate=z, tugs=(), closure=True,
                     closure_margin=0.0, alarms=(), plan=None, stats=IDLE_STATS, events=(), hull=(), gains={},
@@ -112,7 +121,9 @@ class Snapshot:
             "hull": [list(p) for p in self.hull], "live": self.live,
             "command": dict(self.command) if self.command is not None else
             {"station": None, "previous": None, "since_t": None},
-            "wall_time": self.wall_time, "proposal": self.proposal, "regrasp": self.regrasp,
+            "wall_time": self.wall_time,
+            "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
+            "alarms_version": self.alarms_version, "proposal": self.proposal, "regrasp": self.regrasp,
         }
 
 

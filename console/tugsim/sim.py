@@ -200,8 +200,8 @@ class TugSim:
         self._hseq = 0
         self._stop = threading.Event()
         self._waker = Waker()
-        self._http = None
-        self.t0 = None
+        self._http: _ControlServer | None = None
+        self.t0: float | None = None   # time.monotonic() when run() started
         self.sim_t = 0.0
         self._schedule = sorted(schedule, key=lambda a: a[0])  # (at_s, action, sysid)
         for t in self.tugs:
@@ -399,6 +399,7 @@ class TugSim:
 
     def _advance_transit(self, t: _SimTug, t_now: float) -> None:
         tr = t.transit
+        assert tr is not None
         run = min(abs(tr["d"]), max(0.0, t_now - tr["t0"]) * self.tug_speed)
         s = tr["s0"] + math.copysign(run, tr["d"])
         p = self.perimeter.point(np.array([s]))[0]

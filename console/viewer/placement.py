@@ -69,9 +69,9 @@ class PlacementLayer:
                                              (255, 140, 0), thickness=3.0, thickness_units="screen", visible=False)
         self._ghosts: dict[int, dict] = {}
         self._rg_marks: dict[int, dict] = {}
-        self._heat_key = None
-        self._prop_key = None
-        self._rg_key = None
+        self._heat_key: tuple | None = None
+        self._prop_key: int | None = None
+        self._rg_key: tuple | None = None
         self.heat_data: dict | None = None    # the heat map drawn last (heat_of's dict)
         self.text = ""
         self.md = None
