@@ -355,7 +355,7 @@ class PlacementMixin:
         """The allocation without the tugs in transit."""
         rg = self._rg
         moving = {g["id"] for g in rg["tugs"] if g["moving"] and not g["arrived"]} \
-            if rg is not None and rg["state"] == "moving" else set()
+            if rg is not None and rg["state"] in ("moving", "halted") else set()
         self._moving_ids = frozenset(moving)
         m = self._mask()
         for i, t in enumerate(self._tugs):
@@ -381,6 +381,8 @@ class PlacementMixin:
     def _placement_tick(self, status) -> None:
         """Once a tick (live plants, after the live update): follow the tugs in transit, finish the re-grasp."""
         rg = self._rg
+        if rg is not None and rg["state"] in ("moving", "halted"):
+            self._estop_transits(rg)
         if rg is None or rg["state"] != "moving":
             if self._proposal is not None and self._proposal_key != _layout_key(self._tugs, self._mask()):
                 self._drop_proposal("the layout changed")
@@ -409,6 +411,27 @@ class PlacementMixin:
             self._regrasp_mask()
             return
         self._finish_regrasp()
+
+    def _estop_transits(self, rg: dict) -> None:
+        """The e-stop always wins: tugs in transit are told to stop where they are (their last reported point as
+        the station) and the re-grasp is halted; after the reset their real stations are sent again."""
+        if self.estop and rg["state"] == "moving":
+            rg["state"] = "halted"
+            for g in rg["tugs"]:
+                if g["moving"] and not g["arrived"]:
+                    try:
+                        self.plant.send_station(self._tug_index(g["id"]), g["at_x"], g["at_y"],
+                                                math.radians(g["alpha_deg"]))
+                    except Exception as e:  # noqa: BLE001 - the link's alarm; the tug's dead-man still holds
+                        self._internal_fault("halting a re-grasp transit", e)
+            self._resume = None   # after an e-stop the console holds (as its reset does), never the old path
+            self._alarm["regrasp"] = f"re-grasp {rg['id']} halted by the e-stop: tugs stopped where they are"
+            self.event("regrasp", self._alarm["regrasp"], 4)
+        elif not self.estop and rg["state"] == "halted":
+            rg["state"] = "moving"
+            self._alarm.pop("regrasp", None)
+            self._send_stations(force=True)
+            self.event("regrasp", f"re-grasp {rg['id']} resumed after the e-stop reset: stations sent again", 3)
 
     def _finish_regrasp(self) -> None:
         rg = self._rg

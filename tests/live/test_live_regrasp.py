@@ -121,6 +121,18 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         assert r.status_code == 200 and r.json()["regrasp"]["state"] == "moving", r.text
         rg = _state(c)["regrasp"]
         assert rg["why"] == f"suggested layout {p['id']}"
+        wait_until(lambda: any(t["transit"] is not None for t in ts.state()["tugs"]), 3, what="a transit")
+        # the e-stop always wins: the transits stop where they are, and go on after the reset
+        assert c.post("/api/estop").status_code == 200
+        s = wait_until(lambda: (st := _state(c))["regrasp"]["state"] == "halted" and st, 3, what="re-grasp halted")
+        assert any("halted by the e-stop" in a for a in s["alarms"])
+        wait_until(lambda: all(t["transit"] is None for t in ts.state()["tugs"]), 3, what="tugsim tugs stopped")
+        here = {t["id"]: (t["x"], t["y"]) for t in ts.state()["tugs"]}
+        import time
+        time.sleep(0.5)
+        assert {t["id"]: (t["x"], t["y"]) for t in ts.state()["tugs"]} == here
+        assert c.post("/api/estop/reset").status_code == 200
+        wait_until(lambda: _state(c)["regrasp"]["state"] in ("moving", "done"), 3, what="re-grasp resumed")
         longest = max(abs(g["d_m"]) for g in rg["tugs"]) / 0.5
         s = wait_until(lambda: (st := _state(c))["regrasp"]["state"] == "done" and st, longest + 10,
                        what="tugs on the suggested stations")
@@ -128,6 +140,8 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         assert sorted((round(t["x"], 6), round(t["y"], 6)) for t in s["tugs"]) == ghosts
         assert sorted((round(t["x"], 6), round(t["y"], 6)) for t in ts.state()["tugs"]) == ghosts
         assert s["closure"]["ok"] and all(t["available"] for t in s["tugs"])
+        assert s["mode"] == "hold" and any("re-grasp" in e["message"] and "holding" in e["message"]
+                                           for e in s["events"])   # after an e-stop: hold, never resume alone
         # now a single loss leaves closure: no safe state; five tugs cannot tolerate another loss whatever their
         # layout (six at least), so no re-grasp is proposed either
         ts.kill(4)
