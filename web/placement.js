@@ -89,7 +89,7 @@ function draw() {
                    stroke: color(0.5 * (v[j] + v[(j + 1) % n]) / top), class: "heat" }, g);
     }
   }
-  const rg = s.regrasp && (s.regrasp.state === "proposed" || s.regrasp.state === "moving") ? s.regrasp : null;
+  const rg = s.regrasp && (s.regrasp.state === "proposed" || s.regrasp.state === "moving" || s.regrasp.state === "halted") ? s.regrasp : null;
   if (rg) {
     for (const t of rg.tugs.filter((t) => t.moving)) {
       el("line", { class: "transit", x1: t.from_x, y1: t.from_y, x2: t.x, y2: t.y }, g);
@@ -131,7 +131,7 @@ function draw() {
     const mv = rg.tugs.filter((t) => t.moving);
     $("pl-regrasp-text").textContent = rg.state === "proposed"
       ? `Re-grasp ${rg.id} proposed (${rg.why}): tugs ${mv.map((t) => t.id).join(", ")} move ${fmt(rg.transit_m, 2)} m along the hull; capability ${fmt(rg.capability_before_n)} → ${fmt(rg.capability_after_n)} N`
-      : `Re-grasp ${rg.id} under way: ` + mv.map((t) => `tug ${t.id} ${t.arrived ? "on station" : Math.round(100 * t.progress) + " %"}`).join(", ");
+      : `Re-grasp ${rg.id} ${rg.state === "halted" ? "halted by the e-stop" : "under way"}: ` + mv.map((t) => `tug ${t.id} ${t.arrived ? "on station" : Math.round(100 * t.progress) + " %"}`).join(", ");
     $("pl-regrasp-accept").hidden = rg.state !== "proposed";
     box.dataset.state = rg.state;
   }

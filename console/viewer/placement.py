@@ -174,7 +174,7 @@ class PlacementLayer:
         return m
 
     def _draw_regrasp(self, rg) -> None:
-        live = rg is not None and rg.get("state") in ("proposed", "moving")
+        live = rg is not None and rg.get("state") in ("proposed", "moving", "halted")
         key = None if not live else (rg["id"], rg["state"], tuple((g["id"], round(g["at_x"], 4), round(g["at_y"], 4),
                                                                     g["arrived"]) for g in rg["tugs"]))
         if key == self._rg_key:
@@ -228,7 +228,7 @@ class PlacementLayer:
                          f"{b['objective_n']:.1f} N -> **{a['objective_n']:.1f} N** (intact {b['capability_n']:.1f} -> "
                          f"{a['capability_n']:.1f} N); applied {p['applies']} by the station in command.")
         rg = state.regrasp
-        if rg is not None and rg.get("state") in ("proposed", "moving"):
+        if rg is not None and rg.get("state") in ("proposed", "moving", "halted"):
             mv = [g for g in rg["tugs"] if g["moving"]]
             prog = ", ".join(f"T{g['id']} {100 * g['progress']:.0f} %" for g in mv)
             lines.append(f"**Re-grasp {rg['id']} {rg['state']}** ({rg['why']}): capability "

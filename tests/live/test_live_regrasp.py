@@ -9,6 +9,7 @@ tugsim reports each tug on station (LOCAL_POSITION_NED) the mission resumes with
 """
 
 import math
+import time
 
 import numpy as np
 from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
@@ -128,7 +129,6 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         assert any("halted by the e-stop" in a for a in s["alarms"])
         wait_until(lambda: all(t["transit"] is None for t in ts.state()["tugs"]), 3, what="tugsim tugs stopped")
         here = {t["id"]: (t["x"], t["y"]) for t in ts.state()["tugs"]}
-        import time
         time.sleep(0.5)
         assert {t["id"]: (t["x"], t["y"]) for t in ts.state()["tugs"]} == here
         assert c.post("/api/estop/reset").status_code == 200
@@ -146,7 +146,6 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         # layout (six at least), so no re-grasp is proposed either
         ts.kill(4)
         s = wait_until(lambda: (st := _state(c))["tugs"][3]["link"] == "LOST" and st, 3, what="tug 4 LOST")
-        import time
         time.sleep(0.5)
         s = _state(c)
         assert s["closure"]["ok"] and s["mode"] != "safe" and s["regrasp"]["state"] == "done", s["regrasp"]
