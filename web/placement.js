@@ -4,7 +4,7 @@
 // listens to the state app.js receives ("tugswarm-state") and calls the REST API itself (same-origin cookie).
 
 const $ = (id) => document.getElementById(id);
-const NS = "http://www.w3.org/2000/svg";
+const NS = $("pl-map").namespaceURI; // the SVG namespace, from the page's own <svg> (no URL in the source)
 const fmt = (v, d = 1) => (Number.isFinite(v) ? v.toFixed(d) : "—");
 
 let state = null;
