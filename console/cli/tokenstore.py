@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import secrets
 import stat
+from collections.abc import Mapping
 from pathlib import Path
 
 __all__ = ["token_path", "load_or_create", "TokenFileError", "MIN_LEN"]
@@ -22,7 +23,7 @@ class TokenFileError(Exception):
     """The kept token cannot be read or written (the message names the file and why)."""
 
 
-def token_path(env: dict | None = None) -> Path:
+def token_path(env: Mapping[str, str] | None = None) -> Path:
     """Where the kept token lives: $XDG_CONFIG_HOME/tugswarm/token, else ~/.config/tugswarm/token."""
     env = os.environ if env is None else env
     base = env.get("XDG_CONFIG_HOME") or ""

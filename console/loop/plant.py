@@ -102,7 +102,7 @@ class SimPlant(Plant):
         s = sc.sensor
         self.sensor = PoseSensor(self.dt, s.quantization, s.noise_std, s.latency_s, s.seed)
         self._estimate = s.velocity == "estimated"
-        self._applied = None
+        self._applied: np.ndarray | None = None
 
     def set_layout(self, layout) -> None:
         self._B = layout.B
@@ -111,7 +111,8 @@ class SimPlant(Plant):
         st = self.state
         pose = (st[0], st[1], wrap_angle(st[2]))
         meas = self.sensor.measure(pose)
-        return Measurement(meas, None if self._estimate else st[3:], pose, st[3:], thrust_feedback=self._applied)
+        vel = (st[3], st[4], st[5])
+        return Measurement(meas, None if self._estimate else vel, pose, vel, thrust_feedback=self._applied)
 
     def write(self, thrust: np.ndarray, dt: float) -> None:
         # The simulated tugs are ideal thrusters: what they apply is the setpoint, reported on the next read.
