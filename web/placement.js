@@ -74,8 +74,11 @@ function draw() {
   if (key === drawnKey) return;
   drawnKey = key;
   const svg = $("pl-map");
-  const R = 1.35 * Math.max(...s.hull.map((p) => Math.hypot(p[0], p[1])), 0.1);
-  svg.setAttribute("viewBox", `${-R} ${-R} ${2 * R} ${2 * R}`);
+  // The hull's box with a margin for the heat ring and the ghosts (y flips: body y up, SVG y down).
+  const xs = s.hull.map((p) => p[0]), ys = s.hull.map((p) => p[1]);
+  const m = 0.25 * Math.max(Math.max(...xs) - Math.min(...xs), Math.max(...ys) - Math.min(...ys), 0.1);
+  const x0 = Math.min(...xs) - m, x1 = Math.max(...xs) + m, y0 = -Math.max(...ys) - m, y1 = -Math.min(...ys) + m;
+  svg.setAttribute("viewBox", `${x0} ${y0} ${x1 - x0} ${y1 - y0}`);
   svg.replaceChildren();
   const g = el("g", { transform: "scale(1,-1)" }, svg); // body frame: y up
   el("polygon", { class: "hull", points: s.hull.map((p) => p.join(",")).join(" ") }, g);
