@@ -6,6 +6,9 @@
                   authority, placement suggestions, re-grasp), and `Refused` (HTTP status and reason)
     placement.py  the loop's placement part: suggestions (ghost layouts), the live re-grasp after a tug is LOST
                   (plan proposed, accepted by the station in command, tugs sent to their stations, resumed)
+    supervision.py  the loop's live supervision: link states -> the allocation, events and alarms; the safe
+                  state after a loss that breaks closure; the operator's acceptance of a tug back; arming
+    tugs.py       the loop's record of a tug (its one id, contact, push direction, limit)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
     history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
