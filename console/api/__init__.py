@@ -6,6 +6,7 @@
     guard.py       FrontDoor: limits before any work (Host, credential before body, body size, command rate,
                    streams, websocket connections, header deadline)
     recordings.py  the /api/recordings routes
+    docs.py        /docs (Swagger UI), /redoc and /openapi.json, offline: assets from the fastapi-offline package
 
 May import the loop's commands and snapshots and the viewer's front door (console.viewer.proxy); never the
 scene itself, the live link or the server wiring (tests/test_imports.py).

@@ -44,6 +44,7 @@ from engine import consequence_analysis, effectiveness_matrix
 
 from . import models as m
 from .auth import COOKIE, Auth
+from .docs import add_offline_docs
 from .guard import FrontDoor
 
 __all__ = ["create_app"]
@@ -107,7 +108,9 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         if token is None:
             raise ValueError("create_app needs auth= or token=")
         auth = Auth(token)
-    app = FastAPI(title="Tugswarm console API", version=__version__,
+    # docs_url/redoc_url/openapi_url None: console.api.docs serves them, offline and behind the read rule.
+    app = FastAPI(title="Tugswarm console API", version=__version__, docs_url=None, redoc_url=None,
+                  openapi_url=None,
                   description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
                               "deg as named, s, N, N m. Mutating endpoints need the operator's credential "
                               "(Authorization: Bearer <token>, or the dashboard's session cookie) and command "
@@ -127,6 +130,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         if require_token_for_reads:
             _station(request)
 
+    add_offline_docs(app, read_token)
 
     @app.exception_handler(_Unauthorized)
     async def _unauth(request: Request, exc: "_Unauthorized"):
