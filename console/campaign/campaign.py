@@ -939,6 +939,11 @@ def _finite(a):
     return a[np.isfinite(a)]
 
 
+#: The floor of `min_capability_margin`: 1 - engine.grasp.UTILIZATION_CAP (a command at or beyond the cap, e.g.
+#: a direction the tugs cannot push at all). A sentinel, not a measurement: left out of the quantiles, counted.
+MARGIN_FLOOR = -99.0
+
+
 def summarize(table, c: Campaign, worst: int = 10) -> dict:
     """Counts, success rate overall and per parameter value (continuous values in quantile bins), metric
     quantiles, the worst runs, and the errors."""
@@ -968,9 +973,14 @@ def summarize(table, c: Campaign, worst: int = 10) -> dict:
                     rows.append({"value": f"[{edges[b]:.4g}, {edges[b + 1]:.4g}]", "runs": int(m.sum()),
                                  "success_rate": float(succ[m].mean())})
         out["by_parameter"][name] = rows
+    out["metrics_at_floor"] = {}
     for m in ("peak_tracking_error_m", "rms_tracking_error_m", "final_position_error_m", "time_to_goal_s",
               "saturation_time_s", "effort_ns", "min_capability_margin"):
         x = _finite(d[m])
+        if m == "min_capability_margin":
+            floor = x <= MARGIN_FLOOR + 1e-9
+            out["metrics_at_floor"][m] = {"floor": MARGIN_FLOOR, "runs": int(floor.sum())}
+            x = x[~floor]
         out["metrics"][m] = ({"min": float(x.min()), "p50": float(np.median(x)), "p90": float(np.quantile(x, 0.9)),
                               "max": float(x.max()), "runs": int(x.size)} if x.size else None)
     pk = np.array(d["peak_tracking_error_m"], dtype=float)
@@ -1004,6 +1014,11 @@ def summary_text(s: dict) -> str:
     for m, q in s["metrics"].items():
         if q:
             lines.append(f"| {m} | {q['min']:.4g} | {q['p50']:.4g} | {q['p90']:.4g} | {q['max']:.4g} |")
+    for m, f in (s.get("metrics_at_floor") or {}).items():
+        if f["runs"]:
+            lines.append("")
+            lines.append(f"{m}: {f['runs']} runs at its floor ({f['floor']:g}: asked for a wrench at or beyond "
+                         f"{1 - f['floor']:g} x what the tugs could give) left out of the quantiles.")
     lines.append("")
     lines.append("## worst runs")
     for w in s["worst"]:
@@ -1023,11 +1038,28 @@ def write_summary(out: Path, s: dict) -> None:
     (out / "summary.md").write_text(summary_text(s))
 
 
-def _polar(ax, hd, sp, ok, title=None, cmap=None, labels=None):
-    """Success rate per (heading, speed) cell on a polar axes; returns the mesh. `labels` names the speed rings
-    ({value: text}) when the speeds are bins."""
+def speed_rings(speeds, bins=None) -> tuple[np.ndarray, np.ndarray]:
+    """Ring edges and tick radii (m/s) of a polar success chart, the radius being the current's speed: a ring per
+    speed from half way to the next slower speed to half way to the next faster one (the slowest from the same
+    distance below it, not below 0), ticks at the speeds. With `bins` (speed bin edges, m/s; the speeds are then
+    bin indices): the bins' edges, ticks at their middles."""
+    if bins is not None:
+        q = np.asarray(bins, dtype=float)
+        return q, 0.5 * (q[:-1] + q[1:])
+    S = np.unique(np.asarray(speeds, dtype=float))
+    if S.size == 1:
+        return (np.array([0.0, 2.0 * S[0]]) if S[0] > 0 else np.array([0.0, 1.0])), S
+    mid = 0.5 * (S[:-1] + S[1:])
+    first = max(0.0, S[0] - (mid[0] - S[0]))
+    last = S[-1] + (S[-1] - mid[-1])
+    return np.concatenate([[first], mid, [last]]), S
+
+
+def _polar(ax, hd, sp, ok, title=None, cmap=None, labels=None, bins=None):
+    """Success rate per (heading, speed) cell on a polar axes; returns the mesh. Radius: speed (m/s), see
+    `speed_rings`. `labels` names the speed rings ({value: text}) when the speeds are bin indices of `bins`."""
     H = np.unique(hd)
-    S = np.unique(sp)
+    S = np.unique(sp) if bins is None else np.arange(len(bins) - 1, dtype=float)
     rate = np.full((S.size, H.size), np.nan)
     for a, h in enumerate(H):
         for b, s in enumerate(S):
@@ -1039,14 +1071,14 @@ def _polar(ax, hd, sp, ok, title=None, cmap=None, labels=None):
         th_edges = np.radians(np.concatenate([[H[0] - dh[-1] / 2], H + dh / 2]))
     else:
         th_edges = np.radians([H[0] - 180.0, H[0] + 180.0])
-    # One ring per speed, of equal width (speeds are often spaced geometrically), the slowest innermost.
-    r_edges = np.arange(S.size + 1) + 0.5
+    # Radius proportional to speed (a ring twice as far out is twice as fast), the slowest innermost.
+    r_edges, ticks = speed_rings(S, bins)
     mesh = ax.pcolormesh(th_edges, r_edges, rate, cmap=cmap, vmin=0.0, vmax=1.0, shading="flat")
     ax.set_theta_zero_location("E")
     ax.set_theta_direction(1)
     ax.set_rlim(0, r_edges[-1])
-    ax.set_rticks(np.arange(1, S.size + 1))
-    ax.set_yticklabels([labels[s] if labels else f"{s:g}" for s in S], fontsize=6)
+    ax.set_rticks(ticks)
+    ax.set_yticklabels([labels.get(float(s), f"{s:g}") if labels else f"{s:g}" for s in S], fontsize=6)
     ax.set_rlabel_position(112.5)
     ax.tick_params(axis="x", labelsize=7)
     ax.grid(alpha=0.3)
@@ -1075,7 +1107,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
     if "current.heading_deg" in names and "current.speed" in names and ok.size:
         hd = np.mod(np.array(d["current.heading_deg"], dtype=float), 360.0)
         sp = np.array(d["current.speed"], dtype=float)
-        labels = None
+        labels = bins = None
         if np.unique(hd).size > 72:  # random headings: 30 degree sectors
             hd = np.floor(hd / 30.0) * 30.0 + 15.0
         if np.unique(sp).size > 12:  # random speeds: four quantile bins
@@ -1083,6 +1115,7 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
             j = np.clip(np.searchsorted(q, sp, side="right") - 1, 0, q.size - 2)
             sp = j.astype(float)
             labels = {float(b): f"{q[b]:.2g}-{q[b + 1]:.2g}" for b in range(q.size - 1)}
+            bins = q
         course = None
         try:
             m = c.base_data["mission"]
@@ -1092,14 +1125,14 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
         others = [n for n in names if n not in ("current.heading_deg", "current.speed")]
         fig = plt.figure(figsize=(7, 6.2))
         ax = fig.add_subplot(projection="polar")
-        mesh = _polar(ax, hd, sp, ok, cmap=cmap, labels=labels)
+        mesh = _polar(ax, hd, sp, ok, cmap=cmap, labels=labels, bins=bins)
         if course is not None and "mission.goal_x" not in names and "mission.goal_y" not in names:
-            ax.annotate("", xy=(math.radians(course), ax.get_rmax() * 0.95), xytext=(math.radians(course), 0.5),
+            ax.annotate("", xy=(math.radians(course), ax.get_rmax() * 0.95), xytext=(math.radians(course), 0.0),
                         arrowprops=dict(arrowstyle="->", color="k", lw=1.2))
             ax.text(math.radians(course), ax.get_rmax() * 1.02, "course", fontsize=7, ha="center")
         fig.colorbar(mesh, ax=ax, pad=0.1, shrink=0.8, label="success rate")
         ax.set_title(f"{c.name}: success rate over the current ({int(ok.size)} runs)\nangle: direction the water "
-                     f"flows toward (world frame); rings: speed (m/s){chr(10) + _over(others) if others else ''}",
+                     f"flows toward (world frame); radius: speed (m/s, to scale){chr(10) + _over(others) if others else ''}",
                      fontsize=9)
         p = out / "polar_success.png"
         fig.savefig(p, dpi=120, bbox_inches="tight")
@@ -1121,10 +1154,11 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
                 rate = ok[m].mean()
                 label = f"tug {v} lost" if facet == "fault.tug" and v >= 0 else (
                     "no fault" if facet == "fault.tug" else f"{facet} = {v}")
-                mesh = _polar(ax, hd[m], sp[m], ok[m], cmap=cmap, title=f"{label}: {rate:.0%}", labels=labels)
+                mesh = _polar(ax, hd[m], sp[m], ok[m], cmap=cmap, title=f"{label}: {rate:.0%}", labels=labels,
+                              bins=bins)
             fig.subplots_adjust(wspace=0.45, hspace=0.45)
             fig.suptitle(f"{c.name}: success rate over the current, by {facet}\nangle: direction the water flows "
-                         f"toward (world frame); rings: speed (m/s)", fontsize=10)
+                         f"toward (world frame); radius: speed (m/s, to scale)", fontsize=10)
             fig.colorbar(mesh, ax=fig.axes, shrink=0.6, label="success rate")
             p = out / f"polar_success_by_{facet}.png"
             fig.savefig(p, dpi=110, bbox_inches="tight")

@@ -107,10 +107,14 @@ def _parser() -> argparse.ArgumentParser:
     rl.add_argument("--play", action="store_true", help="start playing at once")
 
     rp = sub.add_parser("report", help="write the paper's figures (PNG) and a summary for a recording",
-                        description="Write PNG plots of a recorded run (pose vs desired, commanded vs allocated "
-                                    "wrench, drag estimates, thrust per tug) and summary.json / summary.md.")
+                        description="Write PNG plots of a recorded run (pose vs desired with the heading unwrapped, "
+                                    "the path coloured by time with start and goal, commanded vs allocated wrench, "
+                                    "drag estimates with the true drag of a simulated run, thrust per tug; events "
+                                    "marked) and summary.json / summary.md.")
     rp.add_argument("file", metavar="FILE.mcap")
-    rp.add_argument("-o", "--out", metavar="DIR", help="output folder (default: next to the file, its name)")
+    rp.add_argument("-o", "--out", metavar="DIR",
+                    help="output folder (default: reports/<recording name>/ in the current directory, never "
+                         "inside the recordings folder)")
     rp.add_argument("--json", action="store_true", help="print the summary as JSON")
 
     ra = sub.add_parser("reallocate", help="re-run allocation on a recording's commanded wrenches",

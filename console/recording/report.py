@@ -1,8 +1,14 @@
 """`tugswarm report`: the paper's figures for one recorded run, as PNG files, and a summary.
 
-Figures: x, y, psi vs desired (the paper's Fig. 3 and 5), commanded vs allocated forces and torque (Fig. 2), drag
-estimates (Fig. 6), thrust per tug with saturation. Summary: engine.metrics' figures (the names and shapes of
-`simulate --json` and of a campaign's table).
+Figures: x, y, psi vs desired (the paper's Fig. 3 and 5; psi unwrapped, so a heading through +-180 deg is a
+line, not a square wave), the path (actual coloured by time, desired dashed, start and goal marked), commanded vs
+allocated forces and torque (Fig. 2), drag estimates (Fig. 6) with the simulation's true drag when the run was
+simulated, thrust per tug with saturation; the recording's events (goals, refusals, faults, e-stops, ...) marked
+on every time plot and on the path. What is drawn comes from `figure_data` (tested on its own). Summary:
+engine.metrics' figures (the names and shapes of `simulate --json` and of a campaign's table).
+
+Where: `-o DIR`, else `reports/<recording name>/` under the current directory (`default_out_dir`): never inside
+the recordings folder, whose files are the console's (and not the repository's).
 """
 
 from __future__ import annotations
@@ -18,13 +24,74 @@ from engine.metrics import add_deprecated_aliases, json_ready, series_metrics
 from .reader import Recording
 from .schema import RecordingError
 
-__all__ = ["summarize", "write_report"]
+__all__ = ["summarize", "write_report", "figure_data", "unwrap_heading", "default_out_dir", "REPORTS_DIR"]
+
+#: Reports go under this folder of the current directory unless -o says where.
+REPORTS_DIR = "reports"
+#: Event kinds not marked on the figures (chatter, not moments of the run).
+_QUIET_EVENTS = {"info", "debug"}
 
 _MAX_POINTS = 20000  # plotted points per line: a one-hour 100 Hz run is decimated by min/max envelopes
 
 
 def _wrap(a):
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def unwrap_heading(psi, psi_desired=None):
+    """Headings (rad) as continuous series: np.unwrap of the actual heading, and the desired one unwrapped and
+    moved by whole turns onto the actual's branch at the start (so the two lines are drawn together). Recorded
+    headings may be wrapped to (-pi, pi]: a goal at 180 deg then reads as a square wave between +-180."""
+    a = np.unwrap(np.asarray(psi, dtype=float))
+    if psi_desired is None:
+        return a
+    d = np.unwrap(np.asarray(psi_desired, dtype=float))
+    if a.size and d.size:
+        d = d + 2 * np.pi * np.round((a[0] - d[0]) / (2 * np.pi))
+    return a, d
+
+
+def default_out_dir(recording: str | Path, cwd: str | Path | None = None) -> Path:
+    """reports/<recording's stem>/ under `cwd` (the current directory): outside the recordings folder."""
+    return Path(cwd if cwd is not None else Path.cwd()) / REPORTS_DIR / Path(recording).stem
+
+
+def figure_data(a: dict, config: dict, events: list[dict] | None = None) -> dict:
+    """What the figures draw, from a recording's /control arrays, /config and /events:
+
+    t; x, y, psi_deg actual and desired (psi unwrapped, see `unwrap_heading`); path: start (x, y), goal
+    (x, y, psi_deg or None: the mission's, else the last goal event's), the desired path; events: (t, kind,
+    message) to mark; true_drag: the simulated vessel's drag (Xu, Yv, Nr) or None when the run drove a real
+    plant (mode serve-live) or the config has none."""
+    psi, psi_d = unwrap_heading(a["pose"][:, 2], a["pose_desired"][:, 2])
+    mission = config.get("mission") or {}
+    goal = mission.get("goal")
+    evs = [(float(e["t"]), str(e.get("kind", "")), str(e.get("message", ""))) for e in (events or [])
+           if str(e.get("kind", "")) not in _QUIET_EVENTS]
+    vessel = config.get("vessel") or {}
+    true_drag = None
+    if config.get("mode") != "serve-live" and isinstance(vessel.get("drag"), (list, tuple)) and \
+            len(vessel["drag"]) == 3:
+        true_drag = [float(v) for v in vessel["drag"]]
+    return {
+        "t": a["t"], "x": a["pose"][:, 0], "y": a["pose"][:, 1], "psi_deg": np.degrees(psi),
+        "x_desired": a["pose_desired"][:, 0], "y_desired": a["pose_desired"][:, 1],
+        "psi_desired_deg": np.degrees(psi_d),
+        "start": (float(a["pose"][0, 0]), float(a["pose"][0, 1])) if a["t"].size else None,
+        "goal": None if goal is None else (float(goal[0]), float(goal[1]),
+                                           math.degrees(float(goal[2])) if len(goal) > 2 else None),
+        "events": evs, "true_drag": true_drag,
+    }
+
+
+def _mark_events(ax, evs, t0, t1, label: bool) -> None:
+    """Thin vertical lines at the run's events (within the plotted time), labelled on the top axes only."""
+    for t, kind, _msg in evs:
+        if t0 <= t <= t1:
+            ax.axvline(t, color="0.45", lw=0.7, ls=":", zorder=0)
+            if label:
+                ax.annotate(kind, (t, 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=6,
+                            va="top", ha="right", color="0.3")
 
 
 def summarize(a: dict, config: dict) -> dict:
@@ -76,7 +143,8 @@ def _lines(ax, t, series, labels, styles=None):
 
 
 def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
-    """Write the PNG figures and summary.json / summary.md of a recording; returns the summary."""
+    """Write the PNG figures and summary.json / summary.md of a recording into `out_dir` (default:
+    `default_out_dir(path)`, reports/<name>/ under the current directory); returns the summary."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,7 +154,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     a = rec.control_arrays()
     if a["t"].size == 0:
         raise RecordingError(f"{path}: no /control messages to report on")
-    out = Path(out_dir) if out_dir is not None else Path(path).with_suffix("")
+    out = Path(out_dir) if out_dir is not None else default_out_dir(path)
     out.mkdir(parents=True, exist_ok=True)
     name = rec.config.get("name", Path(path).stem)
     t = a["t"]
@@ -98,26 +166,47 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         plt.close(fig)
         files.append(fname)
 
-    # Fig. 3 / 5: position and heading vs desired.
+    fd = figure_data(a, rec.config, rec.events())
+    evs, t0, t1 = fd["events"], float(t[0]), float(t[-1])
+
+    # Fig. 3 / 5: position and heading vs desired (heading unwrapped: continuous through +-180 deg).
     fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for i, (lab, unit, conv) in enumerate([("x", "m", 1.0), ("y", "m", 1.0), ("psi", "deg", 180 / math.pi)]):
-        _lines(ax[i], t, [a["pose_desired"][:, i] * conv, a["pose"][:, i] * conv], ["desired", "actual"], ["--", "-"])
+    for i, (lab, unit, key) in enumerate([("x", "m", "x"), ("y", "m", "y"), ("psi (unwrapped)", "deg", "psi_deg")]):
+        desired = fd["x_desired" if key == "x" else "y_desired" if key == "y" else "psi_desired_deg"]
+        _lines(ax[i], t, [desired, fd[key]], ["desired", "actual"], ["--", "-"])
         ax[i].set_ylabel(f"{lab} ({unit})")
         ax[i].legend(loc="best", fontsize=8)
         ax[i].grid(alpha=0.3)
+        _mark_events(ax[i], evs, t0, t1, label=i == 0)
     ax[-1].set_xlabel("time (s)")
-    ax[0].set_title(f"{name}: pose vs desired (paper Fig. 3 / 5)")
+    ax[0].set_title(f"{name}: pose vs desired (paper Fig. 3 / 5)", pad=14 if evs else 6)
     save(fig, "pose.png")
 
-    fig, ax = plt.subplots(figsize=(6, 6))
-    ax.plot(a["pose_desired"][:, 0], a["pose_desired"][:, 1], "--", label="desired")
-    ax.plot(a["pose"][:, 0], a["pose"][:, 1], "-", label="actual")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    # The path: actual coloured by time, desired dashed, start and goal, events where the barge was then.
+    from matplotlib.collections import LineCollection
+
+    fig, ax = plt.subplots(figsize=(7, 6))
+    tt, xx, yy = _decimate(t, fd["x"], fd["y"])
+    pts = np.column_stack([xx, yy]).reshape(-1, 1, 2)
+    lc = LineCollection(np.concatenate([pts[:-1], pts[1:]], axis=1), cmap="viridis", linewidths=2.0)
+    lc.set_array(tt[:-1])
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, label="time (s)", shrink=0.8)
+    ax.plot(fd["x_desired"], fd["y_desired"], "--", color="0.25", lw=1.0, label="desired")
+    if fd["start"] is not None:
+        ax.plot(*fd["start"], "o", color="tab:blue", ms=8, label="start")
+    if fd["goal"] is not None:
+        ax.plot(fd["goal"][0], fd["goal"][1], "*", color="tab:red", ms=14, label="goal")
+    if evs:
+        k = np.clip(np.searchsorted(t, [e[0] for e in evs]), 0, t.size - 1)
+        ax.plot(fd["x"][k], fd["y"][k], "x", color="0.3", ms=6, label="events")
+    ax.set_xlabel("x (m, east)")
+    ax.set_ylabel("y (m, north)")
     ax.axis("equal")
-    ax.legend()
+    ax.autoscale_view()
+    ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
-    ax.set_title(f"{name}: path")
+    ax.set_title(f"{name}: path (colour: time)")
     save(fig, "path.png")
 
     # Fig. 2: commanded vs allocated wrench.
@@ -128,18 +217,23 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         ax[i].set_ylabel(lab)
         ax[i].legend(loc="best", fontsize=8)
         ax[i].grid(alpha=0.3)
+        _mark_events(ax[i], evs, t0, t1, label=i == 0)
     ax[-1].set_xlabel("time (s)")
-    ax[0].set_title(f"{name}: commanded vs allocated wrench (paper Fig. 2)")
+    ax[0].set_title(f"{name}: commanded vs allocated wrench (paper Fig. 2)", pad=14 if evs else 6)
     save(fig, "wrench.png")
 
     # Fig. 6: drag estimates.
     fig, ax = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
     for i, lab in enumerate(["Xu (N s/m)", "Yv (N s/m)", "Nr (N m s)"]):
         _lines(ax[i], t, [a["drag_estimate"][:, i]], ["estimate"])
+        if fd["true_drag"] is not None:
+            ax[i].axhline(fd["true_drag"][i], color="tab:red", ls="--", lw=1.0, label="true (simulated vessel)")
         ax[i].set_ylabel(lab)
+        ax[i].legend(loc="best", fontsize=8)
         ax[i].grid(alpha=0.3)
+        _mark_events(ax[i], evs, t0, t1, label=i == 0)
     ax[-1].set_xlabel("time (s)")
-    ax[0].set_title(f"{name}: drag estimates (paper Fig. 6)")
+    ax[0].set_title(f"{name}: drag estimates (paper Fig. 6)", pad=14 if evs else 6)
     save(fig, "drag.png")
 
     # Thrust per tug with saturation.
@@ -158,12 +252,14 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
                 ax[i, 0].fill_between(t, 0, u_max[i], where=sat, color="r", alpha=0.2, step="mid")
         ax[i, 0].set_ylabel(f"u{i} (N)")
         ax[i, 0].grid(alpha=0.3)
+        _mark_events(ax[i, 0], evs, t0, t1, label=i == 0)
     ax[-1, 0].set_xlabel("time (s)")
     ax[0, 0].set_title(f"{name}: thrust per tug (red: u_max, shaded: saturated)")
     save(fig, "thrust.png")
 
     summ = summarize(a, rec.config) | {"recording": str(path), "damaged": rec.damaged, "scenario": name,
-                                       "figures": files}
+                                       "figures": files, "events_marked": len(evs),
+                                       "true_drag": fd["true_drag"]}
     (out / "summary.json").write_text(json.dumps(summ, indent=2))
     lines = [f"# Report: {name}", "", f"recording `{path}`" + (" (damaged: recovered what was readable)" if rec.damaged else ""),
              "", "| figure | value |", "| --- | --- |"]
