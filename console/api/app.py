@@ -394,7 +394,8 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         if port is None:
             return {"url": None}
         host = request.headers.get("host") or f"127.0.0.1:{request.url.port}"
-        return {"url": f"http://{host}/viewer/", "port": request.url.port, "internal_port": port}
+        return {"url": f"http://{host}/viewer/", "embed_url": f"http://{host}/viewer/embed/", "port": request.url.port,
+                "internal_port": port}
 
     if scene is not None:
         from console.viewer.proxy import viewer_router

@@ -6,6 +6,10 @@ serves, on the API app:
   * GET `/viewer` -> 307 to `/viewer/`; GET `/viewer/`: viser's client page, the `index.html` of the installed
     viser package's client build (one self-contained page; it opens its websocket at the page URL with one
     trailing slash stripped, so at `/viewer`). Same-origin framing only (the dashboard embeds it).
+  * GET `/viewer/embed/`: the same page for a viewer inside another page (its websocket opens at
+    `/viewer/embed`, relayed with `embed=1` upstream: the scene starts that client with its panel minimized).
+    A browser loading `/viewer/` into a frame (`Sec-Fetch-Dest: iframe`, e.g. the dashboard's) is sent there
+    (307), so an embedding page needs no flag of its own.
   * websocket `/viewer` and `/viewer/`: the upgrade is refused (closed 1008 before accepting, i.e. HTTP 403)
     unless `auth.origin_ok(ws)` (no Origin, or one of the console's own) and the caller has a station
     (`auth.station_of(ws)`: Bearer header or session cookie) or may watch anonymously (`auth.may_watch(ws)`:
@@ -28,7 +32,7 @@ from pathlib import Path
 
 import viser
 import websockets
-from fastapi import APIRouter, WebSocket
+from fastapi import APIRouter, Request, WebSocket
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
@@ -70,12 +74,26 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
         return RedirectResponse(prefix + "/", status_code=307)
 
     @r.get(prefix + "/", include_in_schema=False)
-    async def viewer_page() -> Response:
+    async def viewer_page(request: Request) -> Response:
+        if request.headers.get("sec-fetch-dest") in ("iframe", "frame"):
+            q = request.url.query
+            return RedirectResponse(prefix + "/embed/" + (f"?{q}" if q else ""), status_code=307,
+                                    headers={"Cache-Control": "no-cache", "Vary": "Sec-Fetch-Dest"})
+        return await _page()
+
+    @r.get(prefix + "/embed/", include_in_schema=False)
+    async def viewer_page_embedded() -> Response:
+        return await _page()
+
+    async def _page() -> Response:
         if "html" not in page:
             page["html"] = await asyncio.to_thread(viser_client_page)
-        return HTMLResponse(page["html"], headers=_PAGE_HEADERS)
+        return HTMLResponse(page["html"], headers=_PAGE_HEADERS | {"Vary": "Sec-Fetch-Dest"})
 
-    async def relay(ws: WebSocket) -> None:
+    async def relay_embedded(ws: WebSocket) -> None:
+        await relay(ws, embedded=True)
+
+    async def relay(ws: WebSocket, embedded: bool = False) -> None:
         # Checks on the upgrade request, before anything is accepted (a close now is an HTTP 403).
         if not auth.origin_ok(ws):
             await ws.close(code=1008, reason="origin not allowed")
@@ -93,7 +111,9 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
             return
         active["n"] += 1
         try:
-            query = "" if station is None else f"?ticket={scene.issue_ticket(station)}"
+            params = ([] if station is None else [f"ticket={scene.issue_ticket(station)}"]) + \
+                (["embed=1"] if embedded else [])
+            query = ("?" + "&".join(params)) if params else ""
             try:
                 up = await websockets.connect(f"ws://{upstream_host}:{scene.port}/{query}",
                                               subprotocols=[VISER_SUBPROTOCOL], max_size=max_upstream_bytes,
@@ -116,6 +136,8 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
 
     r.add_api_websocket_route(prefix, relay)
     r.add_api_websocket_route(prefix + "/", relay)
+    r.add_api_websocket_route(prefix + "/embed", relay_embedded)
+    r.add_api_websocket_route(prefix + "/embed/", relay_embedded)
     return r
 
 

@@ -61,6 +61,8 @@ __all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "
 REPLAY_REFUSAL = "replaying: press 'Back to live' before commanding"
 #: After a gizmo's release, the browser's last throttled position update may still be on its way (s).
 RELEASE_SETTLE_S = 0.2
+#: Layout changes a viewer client remembers for "Undo layout" (newest undone first).
+UNDO_DEPTH = 10
 
 # Drawing constants (m) -------------------------------------------------------------------------------------
 DECK_Z = 0.08          # hull height above the water
@@ -80,11 +82,18 @@ COL_PATH = (40, 90, 220)
 COL_TRAIL = (250, 250, 250)
 COL_GOAL = (40, 200, 90)
 COL_DESIRED = (120, 120, 255)
-COL_CAP = (40, 200, 90)
+COL_CAP = (90, 200, 255)   # sky blue: not the goal ghost's green (the legend names each colour)
 COL_WORST = (255, 165, 0)
 COL_WORST_BAD = (230, 30, 30)
 COL_WCMD = (255, 60, 200)
 COL_WALLOC = (255, 255, 255)
+
+# Gizmos (m): the tug gizmos' size, and the goal gizmo's, which sits beside the goal (never on the tugs).
+TUG_GIZMO = 0.22
+GOAL_GIZMO_MIN = 0.3       # the goal gizmo is max(this, 0.6 x the hull's radius)
+#: Directions (world, rad) the goal gizmo may sit in from the goal, in order of preference: east first (to the
+#: right of the barge in the opening view, ahead of its bow at heading 0).
+GOAL_HANDLE_DIRS = tuple(math.radians(a) for a in (0, 180, 90, -90, 45, -45, 135, -135))
 
 
 class SceneError(RuntimeError):
@@ -252,6 +261,7 @@ class SceneView:
         self._text_sent = 0.0
         self._last_t = -math.inf
         self.warning = ""                     # the capability warning currently shown ("" = none)
+        self.goal_offset = np.zeros(3)        # goal gizmo minus goal, world (m): beside the goal when interactive
         self._build_static(hull_vertices, extent, workspace)
         self._build_gui()
 
@@ -290,10 +300,7 @@ class SceneView:
                                   origin_radius=0.02)
         self.desired = sc.add_frame("/desired", show_axes=False, origin_radius=0.0, visible=False)
         if self.interactive:
-            self.goal = sc.add_transform_controls("/goal", scale=1.0, active_axes=(True, True, False),
-                                                  depth_test=False, line_width=3.0, visible=True)
-            if self.goal_callback is not None:
-                self.goal.on_update(self.goal_callback)
+            self._build_goal_handle(hull_vertices)
         else:
             self.goal = sc.add_frame("/goal", show_axes=False, origin_radius=0.0, visible=False)
         self.snap_marker = sc.add_icosphere("/barge/snap", radius=0.03, color=(255, 255, 255),
@@ -316,6 +323,7 @@ class SceneView:
         with gui.add_folder("Capability", order=30):
             self.cap_md = gui.add_markdown("")
             self.warn_md = gui.add_markdown("")
+            self.legend = self._build_legend()
         with gui.add_folder("Charts", order=40):
             z = np.zeros(2)
             x_scale = {"x": {"time": False, "auto": True}}
@@ -374,6 +382,139 @@ class SceneView:
             self.snap_marker.position = (float(point_body[0]), float(point_body[1]), TUG_Z)
             self.snap_marker.visible = True
 
+    # The goal gizmo beside the goal, the legend, where the barge was drawn (issue 13) ------------------------
+    def _build_goal_handle(self, hull_vertices) -> None:
+        """The goal as an interactive view draws it: a ghost outline at the goal (`/goal_ghost`) and the gizmo
+        (`/goal`) beside it, `goal_offset` away (world frame) with a leader line between. When holding, the goal
+        is the barge's own pose: a gizmo there lay on the tug gizmos and grabbed the wrong one. Dragging the gizmo
+        drags the goal as far; turning it turns the goal about its own centre (the offset does not turn)."""
+        v = np.asarray(hull_vertices if hull_vertices is not None else [[-0.6, -0.2], [0.6, 0.2]], float)
+        v = v.reshape(-1, 2)
+        self.hull_radius = float(np.max(np.hypot(v[:, 0], v[:, 1])))
+        self.goal_gizmo = max(GOAL_GIZMO_MIN, 0.6 * self.hull_radius)
+        # Each gizmo reaches about its scale from its centre: centres this far apart cannot overlap.
+        self.goal_clearance = self.goal_gizmo + TUG_GIZMO + 0.1 * self.hull_radius
+        self._goal_dir = GOAL_HANDLE_DIRS[0]
+        d = self.hull_radius + 1.1 * self.goal_clearance
+        self.goal_offset = np.array([d * math.cos(self._goal_dir), d * math.sin(self._goal_dir), 0.0])
+        sc = self.scene
+        self.goal = sc.add_transform_controls("/goal", scale=self.goal_gizmo, active_axes=(True, True, False),
+                                              depth_test=False, line_width=3.0, visible=True)
+        if self.goal_callback is not None:
+            self.goal.on_update(self.goal_callback)
+        self.goal_ghost = sc.add_frame("/goal_ghost", show_axes=False, origin_radius=0.0)
+        self.goal_leader = sc.add_line_segments("/goal_leader", np.zeros((1, 2, 3), np.float32), COL_GOAL,
+                                                thickness=1.5, thickness_units="screen")
+
+    def tug_gizmos_world(self, state) -> np.ndarray:
+        """(n, 2) world positions of the state's tug contacts (where their gizmos are drawn), m."""
+        x, y, psi = (float(a) for a in state.pose)
+        c, s = math.cos(psi), math.sin(psi)
+        pts = np.array([[t.x, t.y] for t in _tug_list(state)], dtype=float).reshape(-1, 2)
+        return np.column_stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]])
+
+    def _draw_goal_handle(self, state, g, has_goal: bool) -> None:
+        """Place the ghost at the goal `g` and the gizmo beside it: in the direction used last while that keeps
+        `goal_clearance` from every tug gizmo, else in the direction of GOAL_HANDLE_DIRS farthest from them
+        (hysteresis: the gizmo does not hop about while the operator reaches for it)."""
+        x, y, psi = (float(a) for a in g)
+        tugs = self.tug_gizmos_world(state)
+        reach = max([self.hull_radius] + [math.hypot(t.x, t.y) for t in _tug_list(state)])
+        dist = reach + 1.1 * self.goal_clearance  # holding (goal = pose): clear of every tug with a margin
+
+        def clearance(a: float) -> float:
+            if not len(tugs):
+                return math.inf
+            return float(np.min(np.hypot(tugs[:, 0] - x - dist * math.cos(a), tugs[:, 1] - y - dist * math.sin(a))))
+
+        if clearance(self._goal_dir) < self.goal_clearance:
+            self._goal_dir = max(GOAL_HANDLE_DIRS, key=clearance)
+        off = (dist * math.cos(self._goal_dir), dist * math.sin(self._goal_dir))
+        self.goal_offset = np.array([off[0], off[1], 0.0])
+        tol = 1e-9 if has_goal else 0.01  # no goal: the ghost sits on the barge, redrawn only when it moved 1 cm
+
+        def same(a, b):
+            return math.hypot(a[0] - b[0], a[1] - b[1]) < tol
+
+        q = tuple(round(a, 5) for a in yaw_quat(psi))
+        hp = (round(x + off[0], 3), round(y + off[1], 3), 0.0)
+        self._set("goal.pos", self.goal, "position", hp, same=same)
+        self._set("goal.q", self.goal, "wxyz", q)
+        self._set("ghost.pos", self.goal_ghost, "position", (round(x, 3), round(y, 3), 0.0), same=same)
+        self._set("ghost.q", self.goal_ghost, "wxyz", q)
+        self._draw_leader((x, y), hp)
+
+    def _draw_leader(self, a, b) -> None:
+        seg = np.array([[[a[0], a[1], 0.01], [b[0], b[1], 0.01]]], np.float32)
+        self._set("ghost.leader", self.goal_leader, "points", np.round(seg, 3))
+
+    def goal_from_handle(self, position, wxyz) -> tuple[float, float, float]:
+        """The goal (x, y, psi) a goal gizmo at `position` (world) turned to `wxyz` stands for."""
+        p = np.asarray(position, dtype=float).reshape(-1)
+        off = self.goal_offset if self.interactive else np.zeros(3)
+        return float(p[0] - off[0]), float(p[1] - off[1]), quat_yaw(wxyz)
+
+    def preview_goal(self, position, wxyz) -> tuple[float, float, float]:
+        """While the goal gizmo is dragged: move the ghost (and the leader) to the goal it stands for."""
+        with self._lock:
+            x, y, psi = self.goal_from_handle(position, wxyz)
+            if self.interactive:
+                self.goal_ghost.position = (x, y, 0.0)
+                self.goal_ghost.wxyz = yaw_quat(psi)
+                self._last.pop("ghost.pos", None)  # the next free draw puts it back from the state
+                self._last.pop("ghost.q", None)
+                self._draw_leader((x, y), tuple(np.asarray(position, dtype=float).reshape(-1)[:2]))
+            return x, y, psi
+
+    def drawn_pose(self) -> tuple[float, float, float] | None:
+        """The barge pose last drawn (live or replayed), or None before the first draw."""
+        p, q = self._last.get("barge.pos"), self._last.get("barge.q")
+        return None if p is None or q is None else (float(p[0]), float(p[1]), quat_yaw(q))
+
+    def _build_legend(self):
+        """The Capability folder's legend: each colour drawn on and around the barge, and its units."""
+        def chip(c) -> str:
+            return (f'<span style="display:inline-block;width:1.4em;height:0.55em;margin-right:0.45em;'
+                    f'vertical-align:middle;background:rgb({c[0]},{c[1]},{c[2]})"></span>')
+
+        rows = [(COL_CAP, "capability, all tugs: the largest force (N) the swarm can push in each direction, "
+                          "drawn as a distance from the centre (scale above)"),
+                (COL_WORST, "capability after the worst single tug loss (red: the command is outside it)"),
+                (COL_WCMD, "commanded force Fx, Fy (N, same scale)"),
+                (COL_WALLOC, "allocated force (N, same scale)"),
+                (COL_BAR, "thrust bar: thrust / u_max (red saturated, grey unavailable)"),
+                (COL_GOAL, "goal (ghost; its gizmo sits beside it on the green line)"),
+                (COL_DESIRED, "reference pose P_d(t)"),
+                (COL_PATH, "planned path")]
+        html = "<div style='font-size:0.8em;line-height:1.45'>" + "".join(
+            f"<div>{chip(c)}{text}</div>" for c, text in rows) + "</div>"
+        return self.gui.add_html(html)
+
+    def _draw_cap_labels(self, cap) -> None:
+        """Name the two capability curves in the scene, at their top (intact) and bottom (worst loss)."""
+        sc = self.scene
+        if not hasattr(self, "_cap_labels"):
+            self._cap_labels = {
+                "intact": sc.add_label("/barge/cap_intact_label", "", font_screen_scale=0.6, anchor="bottom-center",
+                                       position=(0.0, 0.0, CAP_Z)),
+                "worst": sc.add_label("/barge/cap_worst_label", "", font_screen_scale=0.6, anchor="top-center",
+                                      position=(0.0, 0.0, CAP_Z), visible=False)}
+            self.updates += 2
+        per_m = 1.0 / cap.scale if cap.scale else 0.0
+        lab = self._cap_labels
+        if cap.scale > 0 and len(cap.intact):
+            top = cap.intact[int(np.argmax(cap.intact[:, 1]))]
+            lab["intact"].position = (float(top[0]), float(top[1]), CAP_Z)
+            lab["intact"].text = f"capability, all tugs (1 m = {per_m:.1f} N)"
+            self.updates += 2
+        show = cap.worst is not None and cap.scale > 0
+        if show:
+            low = cap.worst[int(np.argmin(cap.worst[:, 1]))]
+            lab["worst"].position = (float(low[0]), float(low[1]), CAP_Z)
+            lab["worst"].text = f"without tug {cap.worst_id} (worst loss)"
+            self.updates += 2
+        lab["worst"].visible = show
+
     def _draw_hull(self, hull) -> None:
         if hull is self._hull_key or (self._hull_key is not None and hull == self._hull_key):
             self._hull_key = hull
@@ -392,7 +533,9 @@ class SceneView:
         sc.add_box("/barge/bow", color=(220, 60, 40), dimensions=(0.05, 0.05, 0.02),
                    position=(bow - 0.08, 0.0, DECK_Z + 0.01), cast_shadow=False, receive_shadow=False)
         ghost = _segments(v, 0.01, True)
-        sc.add_line_segments("/goal/outline", ghost, COL_GOAL, thickness=2.0, thickness_units="screen")
+        # Interactive: the ghost is its own frame and the gizmo sits beside it (`_build_goal_handle`).
+        sc.add_line_segments("/goal_ghost/outline" if self.interactive else "/goal/outline", ghost, COL_GOAL,
+                             thickness=2.0, thickness_units="screen")
         sc.add_line_segments("/desired/outline", ghost, COL_DESIRED, thickness=1.5, thickness_units="screen")
         self.updates += 5
 
@@ -404,7 +547,7 @@ class SceneView:
         sc = self.scene
         name = f"/barge/tug{tug_id}"
         if self.interactive:
-            node = sc.add_transform_controls(name, scale=0.22, active_axes=(True, True, False), depth_test=False,
+            node = sc.add_transform_controls(name, scale=TUG_GIZMO, active_axes=(True, True, False), depth_test=False,
                                              line_width=2.5, position=(0.0, 0.0, TUG_Z))
             if self.tug_callback is not None:
                 node.on_update(self.tug_callback(tug_id))
@@ -572,6 +715,7 @@ class SceneView:
             if cap.worst is not None:
                 self.cap_worst.points = _segments(cap.worst, CAP_Z, True)
                 self.updates += 1
+            self._draw_cap_labels(cap)
         self._set("cap.iv", self.cap_intact, "visible", bool(cap.scale > 0))
         self._set("cap.wv", self.cap_worst, "visible", cap.worst is not None and cap.scale > 0)
         wc = tuple(getattr(state, "wrench_command", (0.0, 0.0, 0.0)))
@@ -718,6 +862,9 @@ class SceneView:
         if force:
             self._last.pop("goal.pos", None)
             self._last.pop("goal.q", None)
+        if self.interactive:
+            self._draw_goal_handle(state, g, goal is not None)
+            return
         pos = (round(float(g[0]), 3), round(float(g[1]), 3), 0.0)
         self._set("goal.pos", self.goal, "position", pos,
                   same=lambda a, b: math.hypot(a[0] - b[0], a[1] - b[1]) < (1e-9 if goal is not None else 0.01))
@@ -727,6 +874,16 @@ class SceneView:
 
 
 _MISSING = object()
+
+
+def _tug_pose(t) -> tuple[float, float, float, bool]:
+    """What a layout change of one tug sets: contact x, y (m, body), push direction (deg), enabled."""
+    return (float(t.x), float(t.y), float(t.alpha_deg), bool(t.enabled))
+
+
+def _same_tug_pose(a, b) -> bool:
+    return (math.hypot(a[0] - b[0], a[1] - b[1]) < 1e-6 and abs(math.remainder(a[2] - b[2], 360.0)) < 1e-4
+            and a[3] == b[3])
 
 
 def _tug_text(t) -> str:
@@ -786,6 +943,16 @@ def _browser_bypass(server, client_id: int) -> bool:
         return False
 
 
+def _embedded_of(path: str | None) -> bool:
+    """Did the front door say this client is embedded in the dashboard (`embed=1` on the upstream path)?"""
+    if not path:
+        return False
+    try:
+        return parse_qs(urlsplit(path).query).get("embed") == ["1"]
+    except ValueError:
+        return False
+
+
 def _ticket_of(path: str | None) -> str | None:
     if not path:
         return None
@@ -814,7 +981,8 @@ class ClientView:
     """One viewer client's view of a LiveScene: its own SceneView in the client's scope, and for an authorized
     client (station not None) the gizmos and command controls. Built by LiveScene when the client connects."""
 
-    def __init__(self, live: "LiveScene", client, station: str | None, *, follow: bool = True) -> None:
+    def __init__(self, live: "LiveScene", client, station: str | None, *, follow: bool = True,
+                 embedded: bool = False) -> None:
         self.live = live
         self.loop = live.loop
         self.client = client
@@ -830,8 +998,13 @@ class ClientView:
         self._tug_ids: tuple = ()
         self._sel_key = None
         self._drag_gen: dict[str, int] = {}       # gizmo key -> drags begun (a release waits, then checks)
+        self.embedded = bool(embedded)            # shown inside the dashboard (its panel starts minimized)
+        self.camera_target: tuple[float, float] | None = None   # where centre_camera last pointed it (x, y)
+        self._undo: deque = deque(maxlen=UNDO_DEPTH)  # layout changes made here, newest last (see undo_layout)
+        self._goal_key = None
         snap = self.loop.snapshot
         gui = client.gui
+        self.centre_btn = self._build_centre(snap)
         with gui.add_folder("View", order=60, expand_by_default=False):
             self.follow = gui.add_checkbox("camera follows barge", follow)
         if self.authorized:
@@ -868,6 +1041,7 @@ class ClientView:
                                             float(round(math.degrees(_wrap(math.radians(a0))))))
             self.tug_apply = gui.add_button("Apply push direction")
             self.tug_enabled = gui.add_checkbox("enabled", bool(snap.tugs[0].enabled) if snap.tugs else True)
+            self.undo_btn = self._build_undo()
         self._tug_ids = tuple(ids)
         # Escape anywhere in the viewer page (outside text inputs: viser's hotkeys skip those) latches the e-stop.
         self.estop_key = gui.add_command("E-STOP", description="Latch the e-stop", hotkey="escape")
@@ -899,15 +1073,15 @@ class ClientView:
         async def on_apply(ev):
             tid = self._selected_id()
             if tid is not None:
-                self._submit(self._cmd(SetTug, id=tid, alpha=math.radians(float(self.tug_alpha.value))), "tug",
-                             f"tug:{tid}", f"Tug {tid} push direction")
+                self._submit_layout(tid, self._cmd(SetTug, id=tid, alpha=math.radians(float(self.tug_alpha.value))),
+                                    f"Tug {tid} push direction")
 
         async def on_enabled(ev):
             tid = self._selected_id()
             if ev.client is None or tid is None:
                 return
-            self._submit(self._cmd(SetTug, id=tid, enabled=bool(self.tug_enabled.value)), "tug", f"tug:{tid}",
-                         f"Tug {tid} {'enable' if self.tug_enabled.value else 'disable'}")
+            self._submit_layout(tid, self._cmd(SetTug, id=tid, enabled=bool(self.tug_enabled.value)),
+                                f"Tug {tid} {'enable' if self.tug_enabled.value else 'disable'}")
 
         self._EStop = EStop
         self.go.on_click(on_go)
@@ -1048,9 +1222,12 @@ class ClientView:
         if event.phase in ("start", "update"):
             if "goal" not in self.view._hold:
                 self.view.hold("goal")
+            if event.phase == "update":  # the ghost follows the gizmo (which sits beside the goal)
+                self.view.preview_goal(tuple(h.position), tuple(h.wxyz))
         elif event.phase == "end":
             if await self._settled("goal"):
-                self._on_goal_released(tuple(h.position), tuple(h.wxyz))
+                x, y, psi = self.view.goal_from_handle(tuple(h.position), tuple(h.wxyz))
+                self._on_goal_released((x, y, 0.0), yaw_quat(psi))
 
     async def _settled(self, key: str) -> bool:
         """After a gizmo's release, wait RELEASE_SETTLE_S for the browser's last throttled position update (it
@@ -1089,7 +1266,7 @@ class ClientView:
             what = f"Tug {tug_id} push direction {math.degrees(yaw):.0f} deg"
         else:
             return self._resolved(key, f"Tug {tug_id}", result=None)
-        return self._submit(cmd, "tug", key, what)
+        return self._submit_layout(tug_id, cmd, what)
 
     def _on_goal_released(self, position, wxyz=None, regulate: bool | None = None) -> Future:
         """The goal gizmo was released at `position` (world): ask for that goal (the loop validates it, as
@@ -1111,6 +1288,132 @@ class ClientView:
         except Exception:  # a client that just left
             pass
 
+    # Camera, embedding, layout undo, goal fields (issue 13) -----------------------------------------------
+    def _build_centre(self, snap):
+        """"Centre on barge": a button at the top of the panel (every client: it moves only this client's camera),
+        and the key C for an operator's client (watchers get no commands at all)."""
+        gui = self.client.gui
+        hull = np.asarray(snap.hull if snap.hull else [(0.6, 0.2)], dtype=float).reshape(-1, 2)
+        self._camera_r = max(0.3, float(np.max(np.hypot(hull[:, 0], hull[:, 1]))))
+        btn = gui.add_button("Centre on barge", order=1, hint="Point the camera at the barge"
+                             + (" (also: key C)" if self.authorized else ""))
+
+        async def on_centre(ev):
+            self.centre_camera()
+
+        btn.on_click(on_centre)
+        if self.authorized:
+            gui.add_command("Centre on barge", description="Point the camera at the barge",
+                            hotkey="C").on_trigger(on_centre)
+        return btn
+
+    def centre_camera(self, pose=None) -> tuple[float, float] | None:
+        """Point this client's camera at the barge: at `pose`, else where this client's view last drew it (live
+        or replayed), else the loop's. From behind and above, at a distance scaled to the hull (for paper-sim
+        the view the scene opens with). Returns the point looked at (None: the client cannot be moved now)."""
+        if pose is None:
+            view = getattr(self, "view", None)
+            pose = view.drawn_pose() if view is not None else None
+        if pose is None:
+            pose = self.loop.snapshot.pose
+        x, y, r = float(pose[0]), float(pose[1]), self._camera_r
+        try:
+            cam = self.client.camera
+            cam.position = (x, y - 2.2 * r, 4.0 * r)
+            cam.look_at = (x, y, 0.0)   # after position: position moves look_at along with it
+        except (AssertionError, ValueError, AttributeError, RuntimeError):  # no camera yet, or the client left
+            return None
+        self._follow_at = np.array([x, y, 0.0])  # "follow" goes on from here
+        self.camera_target = (x, y)
+        return self.camera_target
+
+    def on_connected(self) -> None:
+        """Right after the first frame: the camera on the barge where it is now (not where the scenario began),
+        and, inside the dashboard, the panel minimized so that the scene shows (one click opens it)."""
+        self.centre_camera(self.loop.snapshot.pose)
+        if self.embedded:
+            try:
+                self.client.gui.main_panel.minimize()
+            except Exception:  # a client that just left
+                pass
+
+    def _build_undo(self):
+        btn = self.client.gui.add_button("Undo layout", disabled=True,
+                                         hint="Put back the tug of the last layout change made in this viewer")
+
+        async def on_undo(ev):
+            self.undo_layout()
+
+        btn.on_click(on_undo)
+        self._undo_shown = None
+        return btn
+
+    def _submit_layout(self, tug_id: int, cmd, what: str) -> Future:
+        """Submit a change of one tug made in this viewer; once the loop accepts it, remember the tug as it was
+        before and after, for "Undo layout"."""
+        key = f"tug:{tug_id}"
+        before = next((t for t in self.loop.snapshot.tugs if t.id == tug_id), None)
+        fut = self._submit(cmd, "tug", key, what)
+
+        def done(f: Future) -> None:  # on the loop thread: a deque append only
+            if before is not None and not f.cancelled() and f.exception() is None and f.result() is not None:
+                self._undo.append((tug_id, _tug_pose(before), _tug_pose(f.result()), what))
+
+        fut.add_done_callback(done)
+        return fut
+
+    def undo_layout(self) -> Future:
+        """Put the tug of the last layout change made in this viewer back as it was (contact, push direction,
+        enabled). A command like the change itself: it carries this station, so the loop refuses it (409) unless
+        this station is in command, and a replaying client is refused; refused too when nothing is left to undo
+        or the tug was changed since by anyone (an undo never overwrites a newer change). A refused undo stays
+        on the list."""
+        from console.loop.commands import Refused, SetTug
+
+        try:
+            entry = self._undo.pop()
+        except IndexError:
+            return self._resolved(None, "Undo layout",
+                                  Refused(409, "nothing to undo: no layout change was made in this viewer"))
+        tug_id, before, after, what = entry
+        key = f"tug:{tug_id}"
+        t = next((t for t in self.loop.snapshot.tugs if t.id == tug_id), None)
+        if t is None:
+            return self._resolved(key, "Undo layout", Refused(404, f"tug {tug_id} is gone: nothing to undo"))
+        if not _same_tug_pose(_tug_pose(t), after):
+            return self._resolved(key, "Undo layout",
+                                  Refused(409, f"tug {tug_id} was changed after '{what}': not undone"))
+        x, y, alpha_deg, enabled = before
+        fut = self._submit(self._cmd(SetTug, id=tug_id, x=x, y=y, alpha=math.radians(alpha_deg), enabled=enabled),
+                           "tug", key, f"Undo {what}")
+
+        def done(f: Future) -> None:
+            if f.cancelled() or f.exception() is not None:
+                self._undo.append(entry)
+
+        fut.add_done_callback(done)
+        return fut
+
+    def _sync_undo(self) -> None:
+        last = self._undo[-1][3] if self._undo else None
+        if last != self._undo_shown:
+            self._undo_shown = last
+            self.undo_btn.disabled = last is None
+            self.undo_btn.label = "Undo layout" if last is None else f"Undo layout: {last}"
+
+    def _sync_goal_fields(self, snap) -> None:
+        """The Mission panel's goal fields show the active goal each time it changes (set from the dashboard,
+        the API or a gizmo); what the operator types stays until then."""
+        g = snap.goal
+        key = None if g is None else tuple(round(float(a), 6) for a in g)
+        if key == self._goal_key:
+            return
+        self._goal_key = key
+        if g is not None:
+            self.gx.value = float(round(g[0], 3))
+            self.gy.value = float(round(g[1], 3))
+            self.gpsi.value = float(round(math.degrees(g[2]), 2))
+
     # Drawing (the scene's update thread) ------------------------------------------------------------------
     def draw_live(self, snap) -> int:
         """Draw the live snapshot unless this client replays (then its replay thread draws)."""
@@ -1121,6 +1424,8 @@ class ClientView:
                 n = self.view.draw(snap)
                 if self.authorized:
                     self._sync_gui(snap)
+                    self._sync_goal_fields(snap)
+                    self._sync_undo()
         self._follow(snap)
         return n
 
@@ -1168,6 +1473,7 @@ class ClientView:
             self.view.reset_history()
             self.replayer = Replayer(src, self.view, on_exit=self.end_replay)
         self.replayer.start()
+        self.centre_camera(self.view.drawn_pose())  # the recording's barge, wherever it was
         self.notify("Replay", f"showing {src.name}: press 'Back to live' to return", color="blue")
         return {"replaying": src.name, "start_s": src.start_s, "end_s": src.end_s, "damaged": src.damaged}
 
@@ -1178,6 +1484,8 @@ class ClientView:
                 rp.stop()
                 self.view.reset_history()
                 self.view.release("goal", after_seq=-1)
+        if rp is not None:
+            self.centre_camera(self.loop.snapshot.pose)  # back on the live barge
 
     @property
     def replaying(self) -> str | None:
@@ -1292,8 +1600,10 @@ class LiveScene:
             self.notices.append(("viewer client refused", "a browser connected to viser's internal port"))
             return
         try:
-            cv = ClientView(self, client, station, follow=self._follow)
+            path = _request_path(self.server, client.client_id)
+            cv = ClientView(self, client, station, follow=self._follow, embedded=_embedded_of(path))
             cv.draw_live(self.loop.snapshot)  # the first frame now, not at the next snapshot
+            cv.on_connected()
         except Exception as e:  # e.g. the client left half way: nothing to show it
             self.notices.append(("viewer client error", f"{type(e).__name__}: {e}"))
             return

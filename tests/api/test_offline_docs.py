@@ -8,7 +8,6 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-
 from serverutil import TOKEN, running_console
 
 LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}

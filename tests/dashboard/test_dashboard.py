@@ -249,6 +249,10 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
         assert c.post("/api/estop/reset").status_code == 200
         # Focus in a text field of the viewer's GUI (where viser's hotkeys do not fire): Escape still stops.
         n = len(_estop_sources(c))
+        # Embedded, the viewer's panel starts minimized to a bar: one click on it opens the panel.
+        bar = f.locator('[data-dock-bar="true"]')
+        wait_until(lambda: bar.count() > 0, timeout=10)
+        bar.first.click()
         field = f.locator("input[type=text]:visible").first
 
         def focused():

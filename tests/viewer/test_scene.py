@@ -108,8 +108,10 @@ def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
         assert abs(math.remainder(quat_yaw(v.tug_node(t.id).wxyz) - math.radians(t.alpha_deg), 2 * math.pi)) < 1e-5
         assert abs(v.bar_length(t.id) - BAR_MAX * t.thrust / t.u_max) <= BAR_MAX / 200 + 1e-6
         assert v.bar_color(t.id) == (COL_SAT if t.saturated else COL_BAR)
-    # The goal gizmo sits at the goal, the planned path is shown.
-    assert np.allclose(v.goal.position[:2], (5.0, 3.0), atol=1e-3)
+    # The goal ghost sits at the goal and its gizmo beside it (clear of the tugs), the planned path is shown.
+    assert np.allclose(v.goal_ghost.position[:2], (5.0, 3.0), atol=1e-3)
+    assert np.allclose(v.goal.position[:2] - v.goal_offset[:2], (5.0, 3.0), atol=1e-3)
+    assert np.linalg.norm(v.goal_offset[:2]) > v.goal_clearance
     assert v.path.visible
 
 
@@ -255,7 +257,8 @@ def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
     assert plan["goal"][:2] == [3.0, 2.0]
     wait_until(lambda: loop.snapshot.goal is not None)
     assert np.allclose(loop.snapshot.goal, (3.0, 2.0, 0.3)) and loop.snapshot.mode == "track"
-    step_until(scene, lambda: np.allclose(cv.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
+    step_until(scene, lambda: np.allclose(cv.view.goal.position[:2] - cv.view.goal_offset[:2], (3.0, 2.0),
+                                          atol=1e-3))
     assert (cv.gx.value, cv.gy.value) == (3.0, 2.0)  # the numeric entry shows the gizmo's goal
 
     cv.view.goal._impl.position = np.array((500.0, 0.0, 0.0))
@@ -263,7 +266,8 @@ def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
     with pytest.raises(Refused) as e:
         bad.result(2.0)
     assert e.value.status == 422 and "workspace" in e.value.reason
-    step_until(scene, lambda: np.allclose(cv.view.goal.position[:2], (3.0, 2.0), atol=1e-3))
+    step_until(scene, lambda: np.allclose(cv.view.goal.position[:2] - cv.view.goal_offset[:2], (3.0, 2.0),
+                                          atol=1e-3))
     assert np.allclose(loop.snapshot.goal, (3.0, 2.0, 0.3))
     assert any("422" in title for title, _ in cv.notices)
 

@@ -178,7 +178,8 @@ def test_authenticated_websocket_drag_moves_the_goal_and_carries_its_station(con
     v = view_of(scene, "api-a", 0)
     assert v.authorized
     op.wait_for("TransformControlsMessage", lambda m: m.get("name") == "/goal")
-    drag(op, "/goal", op.scene_owner("/goal"), (4.0, -2.0, 0.0), 0.3)
+    off = v.view.goal_offset  # the goal gizmo sits beside the goal (clear of the tug gizmos)
+    drag(op, "/goal", op.scene_owner("/goal"), (4.0 + off[0], -2.0 + off[1], 0.0), 0.3)
     goal = wait_until(lambda: loop.snapshot.goal, 10.0)
     assert np.allclose(goal, (4.0, -2.0, 0.3), atol=1e-6) and loop.snapshot.mode == "track"
     cmd = submitted[-1]
@@ -186,7 +187,8 @@ def test_authenticated_websocket_drag_moves_the_goal_and_carries_its_station(con
     if hasattr(cmd, "station"):  # command authority (console.commands.Command.station) is there
         assert cmd.station == "api-a"
     # The viewer's Escape hotkey (a viser command) latches the e-stop.
-    op.send(message("CommandTriggerMessage", uuid=op.wait_for("RegisterCommandMessage")["uuid"]))
+    op.send(message("CommandTriggerMessage", uuid=op.wait_for(
+        "RegisterCommandMessage", lambda m: m["props"].get("label") == "E-STOP")["uuid"]))
     wait_until(lambda: loop.snapshot.estop, 10.0)
 
 
@@ -264,12 +266,13 @@ def test_a_message_flood_through_the_front_door_is_paced(console):
     order, none dropped: the last drag still decides the goal."""
     loop, scene, base, auth, submitted, clients = console
     op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
-    view_of(scene, "api-a", 0)
+    v = view_of(scene, "api-a", 0)
     op.wait_for("TransformControlsMessage", lambda m: m.get("name") == "/goal")
     owner = op.scene_owner("/goal")
+    off = v.view.goal_offset  # the goal gizmo sits beside the goal
     t0 = time.monotonic()
     for i in range(200):  # 600 messages
-        drag(op, "/goal", owner, (1.0 + 0.01 * i, 0.5, 0.0))
+        drag(op, "/goal", owner, (1.0 + 0.01 * i + off[0], 0.5 + off[1], 0.0))
     goal = wait_until(lambda: (lambda g: g if g and abs(g[0] - 2.99) < 1e-6 else None)(loop.snapshot.goal), 30.0)
     took = time.monotonic() - t0
     assert abs(goal[1] - 0.5) < 1e-6
