@@ -285,7 +285,16 @@ def serve(a) -> int:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,
                              timeout_graceful_shutdown=2)
-        server = uvicorn.Server(cfg)
+        end_streams = svc.app.api.state.end_streams
+
+        class ConsoleServer(uvicorn.Server):
+            # When a shutdown begins (Ctrl-C, SIGTERM), first end the API's open state streams: the graceful
+            # shutdown then has nothing to cancel (no ASGI traceback), and it takes well under its 2 s.
+            def handle_exit(self, sig, frame) -> None:
+                end_streams()
+                super().handle_exit(sig, frame)
+
+        server = ConsoleServer(cfg)
         h = f"[{a.host}]" if ":" in a.host else a.host
         plant = "simulated plant" if fleet is None else (
             f"live fleet {fleet.name}: {fleet.n} tugs over MAVLink, tracker {fleet.tracker.endpoint}"
@@ -308,7 +317,12 @@ def serve(a) -> int:
         # lets the loop thread start its tick on time while requests are served (measured: late ticks and
         # POST /api/goal p99 both lower, see benchmarks/serve.py).
         sys.setswitchinterval(0.001)
-        server.run()
+        try:
+            server.run()
+        except KeyboardInterrupt:
+            # uvicorn re-raises the Ctrl-C it handled once its graceful shutdown is done: that is a clean stop.
+            if not server.should_exit:
+                raise
     finally:
         close_services(svc)
     return 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+import threading
 import time
 from concurrent.futures import Future as ConcurrentFuture
 from pathlib import Path
@@ -116,6 +117,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
                               "(Authorization: Bearer <token>, or the dashboard's session cookie) and command "
                               "authority (POST /api/command/take); the e-stop needs only the credential.")
     bearer = HTTPBearer(auto_error=False)  # declared for the OpenAPI's security scheme; Auth does the checking
+    stopping = threading.Event()            # set by app.state.end_streams(): the server is shutting down
 
     def _station(request) -> str:
         st = auth.station_of(request)
@@ -328,13 +330,22 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
             raise Refused(422, "hz: must be between 0.5 and 50")
         period = 1.0 / hz
 
+        async def nap(seconds: float) -> None:
+            # In slices, so that a shutdown ends the stream within 0.25 s even at 0.5 Hz.
+            end = asyncio.get_running_loop().time() + seconds
+            while not stopping.is_set():
+                left = end - asyncio.get_running_loop().time()
+                if left <= 0.0:
+                    return
+                await asyncio.sleep(min(left, 0.25))
+
         async def gen():
             last = -1
             yield "retry: 1000\n\n"
             clock = asyncio.get_running_loop().time
             nxt = clock()
             stale_sent = -math.inf
-            while not await request.is_disconnected():
+            while not stopping.is_set() and not await request.is_disconnected():
                 snap = loop.snapshot
                 w = _watch()
                 if snap.seq != last:
@@ -348,7 +359,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
                 delay = nxt - clock()
                 if delay < -period:
                     nxt = clock()
-                await asyncio.sleep(max(0.0, delay))
+                await nap(max(0.0, delay))
 
         return StreamingResponse(gen(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
@@ -421,6 +432,9 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     if web_dir is not None and Path(web_dir).is_dir():
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")
     app.state.auth = auth
+    # A shutdown (serve's Ctrl-C) ends the open state streams first: they never end by themselves, and uvicorn
+    # would cancel them after its graceful timeout with an ASGI traceback.
+    app.state.end_streams = stopping.set
     guarded = FrontDoor(app, auth, **(front_door or {}))
     guarded.api = app  # the FastAPI app inside (routes, OpenAPI)
     return guarded
