@@ -8,7 +8,6 @@ import threading
 import time
 
 import httpx
-
 from serverutil import TOKEN
 from viserclient import ViserTestClient
 
