@@ -5,7 +5,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["TugState", "LoopStats", "Snapshot"]
+import numpy as np
+
+from engine import effectiveness_matrix
+
+__all__ = ["TugState", "LoopStats", "Snapshot", "IDLE_STATS", "tug_arrays"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,10 @@ class LoopStats:
         return self.__dict__.copy()
 
 
+#: The stats of a state no loop produced (a replayed instant, a drawing test).
+IDLE_STATS = LoopStats(rate_hz=0.0, ticks=0, late_ticks=0, tick_ms_p50=0.0, tick_ms_p99=0.0, queue_depth=0)
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """The loop's state after one tick. Immutable; angles in rad except where a name says _deg."""
@@ -78,6 +86,17 @@ class Snapshot:
     command: dict | None = None  # {"station": in command or None, "previous": ..., "since_t": ...}
     wall_time: float = 0.0       # time.time() when this snapshot was published
 
+    @classmethod
+    def at(cls, t: float, pose, **fields) -> "Snapshot":
+        """A snapshot with neutral values for every field not given: what a replayed instant is (plant
+        "replay"), and what a drawing test needs. The viewer draws any Snapshot, live or recorded."""
+        z = (0.0, 0.0, 0.0)
+        base = dict(t=float(t), pose=tuple(pose), velocity=z, pose_desired=tuple(pose), goal=None, mode="hold",
+                    estop=False, wrench_command=z, wrench_allocated=z, drag_estimate=z, tugs=(), closure=True,
+                    closure_margin=0.0, alarms=(), plan=None, stats=IDLE_STATS, events=(), hull=(), gains={},
+                    plant="replay")
+        return cls(**(base | fields))
+
     def as_dict(self) -> dict:
         return {
             "t": self.t, "pose": list(self.pose), "velocity": list(self.velocity),
@@ -93,3 +112,13 @@ class Snapshot:
             {"station": None, "previous": None, "since_t": None},
             "wall_time": self.wall_time,
         }
+
+
+def tug_arrays(tugs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(B, u_max, available) of a tug list in its order: the effectiveness matrix of eq (5) from the contacts
+    and push directions, each tug's limit (N), and which tugs are in the allocation. The one place a state's
+    tugs become the engine's arrays (API capability, viewer, replay)."""
+    tugs = tuple(tugs)
+    pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
+    B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
+    return B, np.array([t.u_max for t in tugs], dtype=float), np.array([t.available for t in tugs], dtype=bool)

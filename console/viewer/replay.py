@@ -13,43 +13,18 @@ import bisect
 import math
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from console.recording import TOPIC_CONTROL, Recording
-from console.state import TugState
-from engine import closure_margin, effectiveness_matrix, force_closure
+from console.state import Snapshot, TugState, tug_arrays
+from engine import closure_margin, force_closure
 
-__all__ = ["ReplaySource", "ReplayState", "Replayer", "SPEEDS"]
+__all__ = ["ReplaySource", "Replayer", "SPEEDS"]
 
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _WINDOW_S = 10.0  # /control read per cache fill
-
-
-@dataclass(frozen=True)
-class ReplayState:
-    """A recorded instant, with the attributes `SceneView.draw` reads (as console.loop.Snapshot)."""
-
-    t: float
-    pose: tuple
-    pose_desired: tuple
-    velocity: tuple
-    goal: tuple | None
-    mode: str
-    estop: bool
-    wrench_command: tuple
-    wrench_allocated: tuple
-    drag_estimate: tuple
-    tugs: tuple
-    closure: bool
-    closure_margin: float
-    alarms: tuple
-    plan: dict | None
-    hull: tuple
-    plant: str = "replay"
-    seq: int = 0
 
 
 class ReplaySource:
@@ -83,7 +58,7 @@ class ReplaySource:
         # end_s spans every topic; the last /control message bounds the timeline.
         lo = max(self.start_s, self.end_s - 2.0)
         last = None
-        for t, m in self.rec.messages(TOPIC_CONTROL, lo, None):
+        for t, _m in self.rec.messages(TOPIC_CONTROL, lo, None):
             last = t
         if last is not None:
             self.end_s = float(last)
@@ -116,7 +91,7 @@ class ReplaySource:
         pts = [m["pose"][:2] for _, m in self.rec.messages(TOPIC_CONTROL, max(self.start_s, t - seconds), t + 1e-9)]
         return np.array(pts[::step] + pts[-1:], dtype=float).reshape(-1, 2)
 
-    def state_at(self, t: float) -> ReplayState:
+    def state_at(self, t: float) -> Snapshot:
         m = self.message_at(t)
         tugs_cfg = self.layout_at(float(m["t"]))
         thrust = list(m.get("thrust") or [])
@@ -135,9 +110,7 @@ class ReplaySource:
                                  bool(avail[i]), name=str(tg.get("name") or f"tug-{tid}")))
         key = tuple((t_.x, t_.y, t_.alpha_deg, t_.available) for t_ in tugs)
         if key not in self._closure_cache:
-            pts = np.array([[t_.x, t_.y] for t_ in tugs]).reshape(-1, 2)
-            B = effectiveness_matrix(pts, np.radians([t_.alpha_deg for t_ in tugs]))
-            mask = np.array([t_.available for t_ in tugs], dtype=bool)
+            B, _, mask = tug_arrays(tugs)
             ok = bool(mask.any() and force_closure(B[:, mask]))
             self._closure_cache[key] = (ok, closure_margin(B[:, mask]) if mask.any() else 0.0)
         closure, margin = self._closure_cache[key]
@@ -145,8 +118,8 @@ class ReplaySource:
         estop = bool(m.get("estop", False))
         alarms = (("E-STOP latched",) if estop else ()) + (() if closure else ("no force closure",))
         self._seq += 1
-        return ReplayState(
-            t=float(m["t"]), pose=tuple(m["pose"]), pose_desired=tuple(m["pose_desired"]),
+        return Snapshot.at(
+            float(m["t"]), tuple(m["pose"]), pose_desired=tuple(m["pose_desired"]),
             velocity=tuple(m["velocity"]), goal=None if goal is None else tuple(goal),
             mode=str(m.get("mode", "replay")), estop=estop, wrench_command=tuple(m["wrench_command"]),
             wrench_allocated=tuple(m["wrench_allocated"]), drag_estimate=tuple(m["drag_estimate"]),
@@ -242,7 +215,7 @@ class Replayer:
             self.speed = float(speed)
 
     # Drawing ------------------------------------------------------------------------------------------------
-    def draw_once(self) -> ReplayState:
+    def draw_once(self) -> Snapshot:
         """Draw the state at the current playback time (the latest seek wins; any thread)."""
         with self._draw_lock:
             with self._lock:
@@ -297,39 +270,3 @@ class Replayer:
             self.folder.remove()
         except Exception:
             pass
-
-
-def serve_replay(path: str, host: str = "127.0.0.1", port: int = 8080):
-    """A standalone viewer replaying `path`: returns (server, view, replayer); the caller blocks and stops."""
-    import contextlib
-    import io
-
-    import viser
-
-    from .scene import SceneError, SceneView
-
-    src = ReplaySource(path)
-    with contextlib.redirect_stdout(io.StringIO()):
-        server = viser.ViserServer(host=host, port=port, label="Tugswarm replay", verbose=False)
-    if port != 0 and server.get_port() != port:
-        actual = server.get_port()
-        server.stop()
-        raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual})")
-    a = src.rec.control_arrays() if (src.end_s - src.start_s) < 1200 else None
-    if a is not None and a["t"].size:
-        lo, hi = a["pose"][:, :2].min(axis=0) - 5, a["pose"][:, :2].max(axis=0) + 5
-        extent = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
-    else:
-        p = np.array(src.state_at(src.start_s).pose[:2])
-        extent = (p[0] - 50, p[0] + 50, p[1] - 50, p[1] + 50)
-    p0 = src.state_at(src.start_s).pose
-    try:
-        server.initial_camera.position = (float(p0[0]) + 0.3, float(p0[1]) - 1.3, 2.4)
-        server.initial_camera.look_at = (float(p0[0]) + 0.3, float(p0[1]), 0.0)
-    except Exception:
-        pass
-    ws = src.config.get("workspace")
-    view = SceneView(server, hull_vertices=src.config.get("hull", {}).get("polygon"), extent=extent,
-                     workspace=tuple(ws) if ws else None, interactive=False)
-    rp = Replayer(src, view).start()
-    return server, view, rp

@@ -2,9 +2,8 @@
 
 Two layers, so that the drawing does not care where the state comes from:
 
-  * `SceneView` draws any Snapshot-like state (attributes as in `console.loop.Snapshot`: t, pose, pose_desired,
-    goal, mode, wrench_command, wrench_allocated, drag_estimate, tugs, closure, closure_margin, alarms, plan,
-    hull, ...; optional ones may be missing) onto a viser target: a `viser.ViserServer` (every client: the
+  * `SceneView` draws a `console.state.Snapshot` (the loop's, or a replayed instant made by `Snapshot.at`, the
+    one declaration of what is drawn) onto a viser target: a `viser.ViserServer` (every client: the
     standalone `tugswarm replay`, tests) or one `viser.ClientHandle` (that client only: its scene and GUI
     are client-scoped). It keeps the last drawn value of every handle and touches a handle only when its
     value changed (about 45 us per handle update), and it computes capability curves only when the layout or
@@ -14,7 +13,7 @@ Two layers, so that the drawing does not care where the state comes from:
     dropped on disconnect. The server scope holds no interactive element at all (any websocket client could
     write to it); each client's view lives in its own scope, whose handlers only receive that client's
     messages. A client that presented a valid one-time ticket (`issue_ticket(station)`, handed out by the
-    authenticating front door in `console.viewer_proxy`) is *authorized*: gizmos, the Mission / Gains /
+    authenticating front door in `console.viewer.proxy`) is *authorized*: gizmos, the Mission / Gains /
     Selected tug / Recordings panels and the E-STOP (button and the Escape hotkey), every command carrying its
     station. Any other client (straight to the internal port, no or a spent ticket) is a *watcher*: the same
     scene without gizmos or command controls. An update thread (25 Hz by default) reads `loop.snapshot` and
@@ -45,17 +44,26 @@ import queue
 import secrets
 import threading
 import time
+import traceback
 from collections import OrderedDict, deque
 from concurrent.futures import Future
 from dataclasses import dataclass, fields
-from types import SimpleNamespace
 from typing import Any, Callable
 from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
+import viser
+
+from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, SetGoal, SetTug
+from console.recording.store import RecordingStore
+from console.state import Snapshot, TugState, tug_arrays
+from engine.grasp import AttainableSet, consequence_analysis
+from engine.trajectory import synchronized_axes
+
+from .replay import Replayer, ReplaySource
 
 __all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "yaw_quat", "quat_yaw",
-           "planned_path", "REPLAY_REFUSAL"]
+           "planned_path", "REPLAY_REFUSAL", "start_viser", "serve_replay"]
 
 #: Why a replaying client's commands (other than E-STOP) are refused.
 REPLAY_REFUSAL = "replaying: press 'Back to live' before commanding"
@@ -122,7 +130,6 @@ def planned_path(plan: dict | None, n: int = 200) -> np.ndarray | None:
     so it is safe from any thread and never reads the autopilot."""
     if not plan or plan.get("regulate") or "start" not in plan or "velocity" not in plan:
         return None
-    from engine.trajectory import synchronized_axes
 
     axes = synchronized_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"])
     T = max(ax.tf for ax in axes)
@@ -159,12 +166,9 @@ def _prism(vertices: np.ndarray, height: float) -> tuple[np.ndarray, np.ndarray]
     return verts, np.array(faces, dtype=np.uint32)
 
 
-def _tug_list(state) -> tuple:
-    """The state's tugs as attribute objects (TugState, or dicts with the same keys, e.g. from JSON)."""
-    tugs = tuple(getattr(state, "tugs", ()) or ())
-    if tugs and isinstance(tugs[0], dict):
-        tugs = tuple(SimpleNamespace(**{"available": True, "saturated": False, **t}) for t in tugs)
-    return tugs
+def _tug_list(state: Snapshot) -> tuple[TugState, ...]:
+    """The state's tugs (TugState; dicts with the same keys, e.g. from JSON, are converted)."""
+    return tuple(TugState(**t) if isinstance(t, dict) else t for t in state.tugs)
 
 
 def _rgb(c) -> np.ndarray:
@@ -328,7 +332,7 @@ class SceneView:
             z = np.zeros(2)
             x_scale = {"x": {"time": False, "auto": True}}
             self.charts = {}
-            for key, title, unit in (("Fx", "Fx (N): commanded vs allocated", "N"),
+            for key, title, _unit in (("Fx", "Fx (N): commanded vs allocated", "N"),
                                      ("Fy", "Fy (N): commanded vs allocated", "N"),
                                      ("Mz", "Mz (N m): commanded vs allocated", "N m")):
                 self.charts[key] = gui.add_uplot(
@@ -624,7 +628,7 @@ class SceneView:
                     self._last.pop(k + ".q", None)
                 self._set(k + ".pos", d["node"], "position", pos)
                 self._set(k + ".q", d["node"], "wxyz", q)
-            ok = bool(getattr(t, "available", True))
+            ok = bool(t.available)
             frac = 0.0 if t.u_max <= 0 else min(max(float(t.thrust) / float(t.u_max), 0.0), 1.0)
             frac = round(frac * 200.0) / 200.0
             if self._last.get(k + ".frac") != frac:
@@ -639,24 +643,24 @@ class SceneView:
                 self.updates += 1
             self._set(k + ".boat", d["boat"], "color", COL_BOAT if ok else COL_GREY)
             # Live tugs: the label carries the link state and arming, so a lost or stale tug reads at a glance.
-            link = getattr(t, "link", "sim")
+            link = t.link
             text = _tug_text(t)
             if link not in ("sim", "replay"):
-                armed = getattr(t, "armed", None)
+                armed = t.armed
                 text += f" {link}" + ("" if armed is None else (" armed" if armed else " disarmed"))
-                if not getattr(t, "accepted", True):
+                if not t.accepted:
                     text += " (accept?)"
-            elif not getattr(t, "enabled", True):
+            elif not t.enabled:
                 text += " off"
             self._set(k + ".label", d["label"], "text", text)
 
     # Capability ---------------------------------------------------------------------------------------------
     def _capability(self, state) -> _CapInfo | None:
-        raw = getattr(state, "tugs", None)
+        raw = state.tugs
         if self._cap is not None and raw is self._cap_tugs:
             return self._cap
         tugs = _tug_list(state)
-        key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(getattr(t, "available", True))) for t in tugs)
+        key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(t.available)) for t in tugs)
         self._cap_tugs = raw
         if self._cap is not None and self._cap.key == key:
             return self._cap
@@ -664,15 +668,10 @@ class SceneView:
         return self._cap
 
     def _compute_capability(self, tugs, key) -> _CapInfo:
-        from engine.grasp import AttainableSet, consequence_analysis
-        from engine.hull import effectiveness_matrix
 
         if not tugs:
             return _CapInfo(key, np.zeros((2, 2)), None, None, False, 0.0, None, None, "no tugs")
-        pts = np.array([[t.x, t.y] for t in tugs])
-        B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
-        u = np.array([t.u_max for t in tugs], dtype=float)
-        mask = np.array([bool(getattr(t, "available", True)) for t in tugs])
+        B, u, mask = tug_arrays(tugs)
         ca = consequence_analysis(B, u, mask)
         hull = getattr(self, "_hull", None)
         R = 1.5 * (float(np.max(np.hypot(hull[:, 0], hull[:, 1]))) if hull is not None else 0.6)
@@ -718,8 +717,8 @@ class SceneView:
             self._draw_cap_labels(cap)
         self._set("cap.iv", self.cap_intact, "visible", bool(cap.scale > 0))
         self._set("cap.wv", self.cap_worst, "visible", cap.worst is not None and cap.scale > 0)
-        wc = tuple(getattr(state, "wrench_command", (0.0, 0.0, 0.0)))
-        wa = tuple(getattr(state, "wrench_allocated", (0.0, 0.0, 0.0)))
+        wc = tuple(state.wrench_command)
+        wa = tuple(state.wrench_allocated)
         sc = cap.scale
         wkey = (cap.key, round(wc[0] * sc, 3), round(wc[1] * sc, 3), round(wa[0] * sc, 3), round(wa[1] * sc, 3),
                 round(wc[2], 2))
@@ -751,7 +750,7 @@ class SceneView:
 
     # Plan, trail, charts, text -----------------------------------------------------------------------------
     def _draw_plan(self, state) -> None:
-        plan = getattr(state, "plan", None)
+        plan = state.plan
         key = None if not plan else (tuple(plan.get("start", ())), tuple(plan.get("goal", ())),
                                      plan.get("duration_s"), tuple(plan.get("velocity", ())))
         if key == self._plan_key:
@@ -780,9 +779,9 @@ class SceneView:
     def _draw_charts(self, state, now: float) -> None:
         t = float(state.t)
         if t - self._hist_t >= 0.1:
-            wc = getattr(state, "wrench_command", (0.0,) * 3)
-            wa = getattr(state, "wrench_allocated", (0.0,) * 3)
-            d = getattr(state, "drag_estimate", (0.0,) * 3)
+            wc = state.wrench_command
+            wa = state.wrench_allocated
+            d = state.drag_estimate
             self._hist.append((t, wc[0], wa[0], wc[1], wa[1], wc[2], wa[2], d[0], d[1], d[2]))
             self._hist_t = t
             while self._hist and self._hist[0][0] < t - self.history_s:
@@ -798,46 +797,46 @@ class SceneView:
             self._chart_sent = now
             self._hist_new = False
 
-    def status_text(self, state) -> str:
+    def status_text(self, state: Snapshot) -> str:
         x, y, psi = state.pose
-        goal = getattr(state, "goal", None)
+        goal = state.goal
         g = "none" if goal is None else f"({goal[0]:.2f} m, {goal[1]:.2f} m, {math.degrees(goal[2]):.1f}°)"
-        alarms = tuple(getattr(state, "alarms", ()) or ())
-        margin = getattr(state, "closure_margin", 0.0)
+        alarms = tuple(state.alarms)
+        margin = state.closure_margin
         lines = [
-            f"**Mode** {getattr(state, 'mode', '?')} · t = {state.t:.1f} s · plant {getattr(state, 'plant', '?')}",
+            f"**Mode** {state.mode} · t = {state.t:.1f} s · plant {state.plant}",
             f"**Pose** x {x:.2f} m, y {y:.2f} m, ψ {math.degrees(psi):.1f}°",
             f"**Goal** {g}",
-            f"**Closure** {'yes' if getattr(state, 'closure', False) else '**NO**'} (margin {margin:.3f})",
+            f"**Closure** {'yes' if state.closure else '**NO**'} (margin {margin:.3f})",
             "**Alarms** " + ("none" if not alarms else " · ".join(f"⚠ {a}" for a in alarms)),
         ]
-        st = getattr(state, "stats", None)
-        if st is not None:
+        st = state.stats
+        if st.rate_hz > 0:  # a replayed instant has no loop
             lines.append(f"**Loop** {st.rate_hz:g} Hz · tick p50 {st.tick_ms_p50:.2f} ms, p99 {st.tick_ms_p99:.2f} ms"
                          f" · late {st.late_ticks} · queue {st.queue_depth}")
         return "  \n".join(lines)
 
     # The frame ----------------------------------------------------------------------------------------------
-    def draw(self, state, now: float | None = None) -> int:
-        """Draw one state; returns the number of handle updates it made."""
+    def draw(self, state: Snapshot, now: float | None = None) -> int:
+        """Draw one state (live, or a replayed instant: `Snapshot.at`); returns the number of handle updates it made."""
         now = time.monotonic() if now is None else now
         with self._lock:
             n0 = self.updates
-            seq = int(getattr(state, "seq", 0) or 0)
+            seq = int(state.seq)
             t = float(state.t)
             if t < self._last_t:  # time went backwards (reset or a replay seek): start the histories over
                 self._trail.clear()
                 self._hist.clear()
                 self._hist_t = -math.inf
             self._last_t = t
-            hull = getattr(state, "hull", None)
-            if hull is not None:
+            hull = state.hull
+            if hull:
                 self._draw_hull(hull)
             x, y, psi = (float(a) for a in state.pose)
             self._set("barge.pos", self.barge, "position", (round(x, 4), round(y, 4), 0.0))
             self._set("barge.q", self.barge, "wxyz", tuple(round(a, 5) for a in yaw_quat(psi)))
-            pd = getattr(state, "pose_desired", None)
-            mode = getattr(state, "mode", "")
+            pd = state.pose_desired
+            mode = state.mode
             if pd is not None:
                 self._set("des.pos", self.desired, "position", (round(pd[0], 4), round(pd[1], 4), 0.0))
                 self._set("des.q", self.desired, "wxyz", tuple(round(a, 5) for a in yaw_quat(pd[2])))
@@ -857,7 +856,7 @@ class SceneView:
         free, force = self._gizmo_free("goal", seq)
         if not free:
             return
-        goal = getattr(state, "goal", None)
+        goal = state.goal
         g = goal if goal is not None else state.pose
         if force:
             self._last.pop("goal.pos", None)
@@ -888,13 +887,13 @@ def _same_tug_pose(a, b) -> bool:
 
 def _tug_text(t) -> str:
     """A tug's label in the 3D view: "T2" (its id), with its name beside it when that says more than tug-<id>."""
-    name = getattr(t, "name", "") or ""
+    name = t.name
     return f"T{t.id}" if not name or name == f"tug-{t.id}" else f"T{t.id} {name}"
 
 
 def _tug_option(t) -> str:
     """The tug's entry in the viewer's "Selected tug" dropdown: "2 (tug-2)" (the id first)."""
-    name = getattr(t, "name", "") or ""
+    name = t.name
     return f"{t.id} ({name})" if name else str(t.id)
 
 
@@ -1046,7 +1045,6 @@ class ClientView:
         # Escape anywhere in the viewer page (outside text inputs: viser's hotkeys skip those) latches the e-stop.
         self.estop_key = gui.add_command("E-STOP", description="Latch the e-stop", hotkey="escape")
 
-        from console.loop.commands import EStop, EStopReset, Hold, SetGains, SetTug
 
         async def on_go(ev):
             self.submit_goal(float(self.gx.value), float(self.gy.value), math.radians(float(self.gpsi.value)),
@@ -1163,7 +1161,6 @@ class ClientView:
     def _submit(self, cmd, kind: str, key: str | None, what: str) -> Future:
         """Enqueue a command; its result comes back through the scene's results queue (never blocks).
         Watchers command nothing; a replaying client only its E-STOP (the e-stop always wins)."""
-        from console.loop.commands import EStop, Refused
 
         if not self.authorized or self.closed:
             return self._resolved(key, what, exc=Refused(403, "this viewer is watching only: sign in to command"))
@@ -1184,12 +1181,10 @@ class ClientView:
 
     def estop(self) -> Future:
         """Latch the live loop's e-stop (also while this client replays a recording)."""
-        from console.loop.commands import EStop
 
         return self._submit(self._cmd(EStop), "estop", None, "E-stop")
 
     def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False) -> Future:
-        from console.loop.commands import SetGoal
 
         return self._submit(self._cmd(SetGoal, x=x, y=y, psi=psi, regulate=regulate), "goal", "goal",
                             f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
@@ -1241,7 +1236,6 @@ class ClientView:
         """A tug gizmo was released at `position` (barge frame): snap it to the hull along its ray and ask for
         that contact with the inward-normal push direction; a yaw-ring turn (wxyz) asks for that push direction.
         Returns the command's Future; the gizmo follows the loop's answer (snaps back on refusal)."""
-        from console.loop.commands import Refused, SetTug
 
         key = f"tug:{tug_id}"
         self.view.hold(key)
@@ -1461,7 +1455,6 @@ class ClientView:
         """Show a recording in this client's view through the same drawing code; the live loop keeps running
         and the other clients stay live. 'Back to live' (or `end_replay`) returns. Only E-STOP is honoured
         meanwhile."""
-        from .replay import Replayer, ReplaySource
 
         src = source if source is not None else ReplaySource(path)
         with self.lock:
@@ -1500,6 +1493,42 @@ class ClientView:
             rp.stop()
 
 
+def start_viser(host: str, port: int, label: str, pose) -> "viser.ViserServer":
+    """The one viser start-up (live scene and standalone replay): no banner (the console prints the URL itself),
+    a busy port is an error (viser would silently move to another), the first camera looks at `pose`."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
+    actual = server.get_port()
+    if port != 0 and actual != port:
+        server.stop()
+        raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
+                         f"free it or choose another viewer port")
+    try:
+        server.initial_camera.position = (float(pose[0]) + 0.3, float(pose[1]) - 1.3, 2.4)
+        server.initial_camera.look_at = (float(pose[0]) + 0.3, float(pose[1]), 0.0)
+    except Exception:  # a viser without initial_camera: keep the client's default
+        pass
+    return server
+
+
+def serve_replay(path: str, host: str = "127.0.0.1", port: int = 8080):
+    """A standalone viewer replaying `path`: returns (server, view, replayer); the caller blocks and stops."""
+    src = ReplaySource(path)
+    server = start_viser(host, port, "Tugswarm replay", src.state_at(src.start_s).pose)
+    a = src.rec.control_arrays() if (src.end_s - src.start_s) < 1200 else None
+    if a is not None and a["t"].size:
+        lo, hi = a["pose"][:, :2].min(axis=0) - 5, a["pose"][:, :2].max(axis=0) + 5
+        extent = (float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1]))
+    else:
+        p = np.array(src.state_at(src.start_s).pose[:2])
+        extent = (p[0] - 50, p[0] + 50, p[1] - 50, p[1] + 50)
+    ws = src.config.get("workspace")
+    view = SceneView(server, hull_vertices=src.config.get("hull", {}).get("polygon"), extent=extent,
+                     workspace=tuple(ws) if ws else None, interactive=False)
+    rp = Replayer(src, view).start()
+    return server, view, rp
+
+
 class LiveScene:
     """The live console view of a ControlLoop: one ClientView per connected viewer client. Construct (binds
     viser to `host`:`port`, 0 = any free port; keep it on loopback behind `console.viewer_proxy`), `start()`
@@ -1508,7 +1537,6 @@ class LiveScene:
     def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
                  label: str = "Tugswarm", follow: bool = True, recordings_dir=None,
                  ticket_ttl_s: float = 10.0) -> None:
-        import viser
 
         self.loop = loop
         self.rate_hz = float(rate_hz)
@@ -1528,26 +1556,14 @@ class LiveScene:
         self._gone: set[int] = set()             # clients that left while their view was being built
         self.rec_store = None
         if recordings_dir is not None:
-            from console.recording.store import RecordingStore
             self.rec_store = RecordingStore(recordings_dir)
         sc = loop.scenario
         snap = loop.snapshot
         self.extent = self._extent(sc, snap)
-        with contextlib.redirect_stdout(io.StringIO()):  # viser's own banner: the console prints the URL itself
-            server = viser.ViserServer(host=host, port=port, label=label, verbose=False)
-        actual = server.get_port()
-        if port != 0 and actual != port:
-            server.stop()
-            raise SceneError(f"viewer port {port} on {host} is busy (viser would have moved to {actual}); "
-                             f"free it or choose another viewer port")
+        server = start_viser(host, port, label, snap.pose)
         self.server = server
-        self.port = actual
+        self.port = server.get_port()
         try:
-            try:
-                server.initial_camera.position = (float(snap.pose[0]) + 0.3, float(snap.pose[1]) - 1.3, 2.4)
-                server.initial_camera.look_at = (float(snap.pose[0]) + 0.3, float(snap.pose[1]), 0.0)
-            except Exception:  # a viser without initial_camera: keep the client's default
-                pass
             # Plain `def`: viser runs them in its thread pool, so building a view never blocks its event loop.
             server.on_client_connect(self._on_connect)
             server.on_client_disconnect(self._on_disconnect)
@@ -1640,7 +1656,6 @@ class LiveScene:
         """Replay a recording in the viewer clients of `station` (every client when None); the others stay
         live. Opens the file first (a bad one raises before any view changes). Returns what is replayed and
         the client ids showing it."""
-        from .replay import ReplaySource
 
         src = ReplaySource(path)
         targets = [v for v in self.views() if station is None or v.station == station]
@@ -1666,7 +1681,6 @@ class LiveScene:
 
     # The update thread --------------------------------------------------------------------------------------
     def _drain_results(self) -> None:
-        from console.loop.commands import Refused
 
         while True:
             try:
@@ -1723,7 +1737,6 @@ class LiveScene:
                     last_seq, last_n = seq, n
                     self.update_once()
             except Exception as e:  # the view must not die on one bad state
-                import traceback
                 traceback.print_exc()
                 self.notices.append(("scene update error", f"{type(e).__name__}: {e}"))
             nxt += period
