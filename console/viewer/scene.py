@@ -29,7 +29,9 @@ Frames (z up, metres, angles rad unless _deg):
   /barge/tug<id>             each tug at its contact, rotated to its push direction (a transform gizmo when
                              interactive: drag in the plane, turn with the yaw ring; applied on release)
   /barge/tug<id>/boat, /bar  the tug and its thrust bar (length thrust/u_max, behind the tug along the push axis)
-  /goal                      the goal pose (a gizmo in the world frame when interactive)
+  /goal                      the goal pose (a watcher's view: its ghost); interactive: the goal gizmo, beside
+                             the goal by `SceneView.goal_offset` (world frame) so it never lies on a tug gizmo
+  /goal_ghost, /goal_leader  interactive: the goal's ghost outline at the goal, and the line to its gizmo
   /desired                   the reference pose P_d(t) (an outline)
   /path, /trail              the planned path (from snapshot.plan) and the actual trail (ring buffer)
 """
@@ -479,7 +481,7 @@ class SceneView:
         """The Capability folder's legend: each colour drawn on and around the barge, and its units."""
         def chip(c) -> str:
             return (f'<span style="display:inline-block;width:1.4em;height:0.55em;margin-right:0.45em;'
-                    f'vertical-align:middle;background:rgb({c[0]},{c[1]},{c[2]})"></span>')
+                    f'vertical-align:middle;border:1px solid #888;background:rgb({c[0]},{c[1]},{c[2]})"></span>')
 
         rows = [(COL_CAP, "capability, all tugs: the largest force (N) the swarm can push in each direction, "
                           "drawn as a distance from the centre (scale above)"),
@@ -490,7 +492,7 @@ class SceneView:
                 (COL_GOAL, "goal (ghost; its gizmo sits beside it on the green line)"),
                 (COL_DESIRED, "reference pose P_d(t)"),
                 (COL_PATH, "planned path")]
-        html = "<div style='font-size:0.8em;line-height:1.45'>" + "".join(
+        html = "<div style='font-size:0.8em;line-height:1.45;padding:0 0.75em'>" + "".join(
             f"<div>{chip(c)}{text}</div>" for c, text in rows) + "</div>"
         return self.gui.add_html(html)
 

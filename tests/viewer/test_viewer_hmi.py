@@ -364,7 +364,19 @@ def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
         page.goto(api.base + "/")
         page.wait_for_selector("#conn.ok", timeout=30_000)
         # The dashboard's frame loads /viewer/ and is sent to /viewer/embed/ (it reloads once after sign-in).
-        frame = wait_until(lambda: next((f for f in page.frames if "/viewer/embed/" in f.url), None), 60, 0.25)
+
+        def embedded_frame():
+            el = page.query_selector("#viewer")
+            f = el.content_frame() if el is not None else None
+            return f if f is not None and "/viewer/embed/" in f.url else None
+
+        try:
+            frame = wait_until(embedded_frame, 60, 0.25)
+        except AssertionError:
+            el = page.query_selector("#viewer")
+            raise AssertionError(f"the dashboard's viewer frame is not at /viewer/embed/: #viewer src "
+                                 f"{el and el.get_attribute('src')}, frames {[f.url for f in page.frames]}, views "
+                                 f"{[(v.station, v.embedded) for v in svc.scene.views()]}") from None
         _viewer_ready(frame)
         wait_until(lambda: _centred(frame), 60, 0.25)
         views = [v for v in svc.scene.views() if v.embedded]
