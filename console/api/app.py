@@ -25,8 +25,10 @@ from .auth import Auth
 from .deps import ApiDeps, Unauthorized, error
 from .docs import add_offline_docs
 from .guard import FrontDoor
+from .routes.alarms import alarms_router
 from .routes.mission import mission_router
 from .routes.recordings import recordings_router
+from .routes.replay import replay_router
 from .routes.session import session_router
 from .routes.state import state_router
 from .routes.tugs import tugs_router
@@ -36,7 +38,7 @@ __all__ = ["create_app"]
 def create_app(loop, *, token: str | None = None, auth: Auth | None = None, require_token_for_reads: bool = False,
                recordings_dir: Path | None = None, command_timeout_s: float = 2.0, replay=None, viewer_port=None,
                web_dir: Path | None = None, slow_command_timeout_s: float = 10.0, watchdog=None, scene=None,
-               front_door: dict | None = None) -> FastAPI:
+               front_door: dict | None = None) -> FrontDoor:
     """The API app, behind the `FrontDoor` (Host, credentials before bodies, body size, rates, stream bounds).
     `auth` (or just `token`) says who is asking; `replay(path, station) -> dict` loads a recording into that
     station's viewer clients (None: no viewer); `viewer_port()` tells where viser listens internally; `scene`
@@ -79,7 +81,8 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     async def _refused(request: Request, exc: Refused):
         return error(exc.status, exc.reason)
 
-    for router in (state_router(d), mission_router(d), tugs_router(d), session_router(d, viewer_port)):
+    for router in (state_router(d), mission_router(d), tugs_router(d), session_router(d, viewer_port),
+                   alarms_router(d), replay_router(d, scene)):
         app.include_router(router)
     if scene is not None:
         app.include_router(viewer_router(scene, auth))

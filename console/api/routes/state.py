@@ -1,4 +1,4 @@
-"""Reads of the mission: the state, its stream (SSE), the scenario, the capability of the layout."""
+"""Reads of the mission: the state, its stream (SSE), the planned path, the scenario, the capability of the layout."""
 
 from __future__ import annotations
 
@@ -47,6 +47,15 @@ def state_router(d: ApiDeps) -> APIRouter:
         if ca.worst is not None:
             out["worst_tug_id"] = s.tugs[ca.worst].id
         return out
+
+    @r.get("/api/plan", dependencies=[Depends(d.read_token)], response_model=m.PlanPath,
+           summary="The active plan and its path, sampled evenly in time ([t, x, y, psi]; empty when holding "
+                   "or regulating)")
+    async def plan_path() -> dict:
+        s = d.loop.snapshot
+        plan = s.plan
+        return {"plan": plan, "regulate": bool(plan and plan.get("regulate")),
+                "path": [list(p) for p in (s.plan_path or ())]}
 
     @r.get("/api/scenario", dependencies=[Depends(d.read_token)], summary="The scenario the loop runs")
     async def scenario() -> dict:
