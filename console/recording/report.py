@@ -188,7 +188,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     fig, ax = plt.subplots(figsize=(7, 6))
     tt, xx, yy = _decimate(t, fd["x"], fd["y"])
     pts = np.column_stack([xx, yy]).reshape(-1, 1, 2)
-    lc = LineCollection(np.concatenate([pts[:-1], pts[1:]], axis=1), cmap="viridis", linewidths=2.0)
+    lc = LineCollection(list(np.concatenate([pts[:-1], pts[1:]], axis=1)), cmap="viridis", linewidths=2.0)
     lc.set_array(tt[:-1])
     ax.add_collection(lc)
     fig.colorbar(lc, ax=ax, label="time (s)", shrink=0.8)
@@ -198,8 +198,8 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     if fd["goal"] is not None:
         ax.plot(fd["goal"][0], fd["goal"][1], "*", color="tab:red", ms=14, label="goal")
     if evs:
-        k = np.clip(np.searchsorted(t, [e[0] for e in evs]), 0, t.size - 1)
-        ax.plot(fd["x"][k], fd["y"][k], "x", color="0.3", ms=6, label="events")
+        at = np.clip(np.searchsorted(t, [e[0] for e in evs]), 0, t.size - 1)
+        ax.plot(fd["x"][at], fd["y"][at], "x", color="0.3", ms=6, label="events")
     ax.set_xlabel("x (m, east)")
     ax.set_ylabel("y (m, north)")
     ax.axis("equal")

@@ -1008,7 +1008,7 @@ class ClientView:
         self.embedded = bool(embedded)            # shown inside the dashboard (its panel starts minimized)
         self.camera_target: tuple[float, float] | None = None   # where centre_camera last pointed it (x, y)
         self._undo: deque = deque(maxlen=UNDO_DEPTH)  # layout changes made here, newest last (see undo_layout)
-        self._goal_key = None
+        self._goal_key: tuple | None = None
         snap = self.loop.snapshot
         gui = client.gui
         self.centre_btn = self._build_centre(snap)
