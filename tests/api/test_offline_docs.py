@@ -8,7 +8,7 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-from serverutil import TOKEN, running_console
+from serverutil import TOKEN, running_console, wait_until
 
 LOOPBACK = {"127.0.0.1", "localhost", "::1", "[::1]"}
 ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"  # screenshots (git-ignored)
@@ -50,16 +50,15 @@ def test_docs_and_redoc_render_offline(tmp_path, chromium):
         try:
             page.goto(base + "/docs")
             # Swagger UI lists every operation (one .opblock each, expanded by tag by default).
-            page.wait_for_function(f"document.querySelectorAll('.opblock').length >= {len(ops)}", timeout=60000)
-            shown = sorted(zip(page.eval_on_selector_all(".opblock .opblock-summary-method",
-                                                         "es => es.map(e => e.textContent.trim())"),
-                               page.eval_on_selector_all(".opblock .opblock-summary-path",
-                                                         "es => es.map(e => e.getAttribute('data-path'))")))
+            # Polled from here: the page's CSP forbids eval, which wait_for_function's string predicates need.
+            wait_until(lambda: page.locator(".opblock").count() >= len(ops), 60, 0.25)
+            methods = [m.strip() for m in page.locator(".opblock .opblock-summary-method").all_inner_texts()]
+            paths = [e.get_attribute("data-path") for e in page.locator(".opblock .opblock-summary-path").all()]
+            shown = sorted(zip(methods, paths))
             assert shown == ops
             page.screenshot(path=str(ARTIFACTS / "docs-swagger-1440x900.png"))
             page.goto(base + "/redoc")
-            page.wait_for_function(
-                f"document.querySelectorAll('[data-section-id*=\"operation/\"]').length >= {len(ops)}", timeout=60000)
+            wait_until(lambda: page.locator('[data-section-id*="operation/"]').count() >= len(ops), 60, 0.25)
             assert page.get_by_text("/api/goal", exact=True).count() >= 1
             # The Redocly logo is the bundle's one outside image: served from here instead.
             logo = page.get_attribute("img[alt='redocly logo']", "src")
