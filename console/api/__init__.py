@@ -3,6 +3,7 @@
     app.py         create_app: the FastAPI application (exception handlers, routers, the dashboard, FrontDoor)
     deps.py        what routes depend on: the caller's station, reads' credential, running a command
     routes/        one router per resource (state, mission, tugs, placement, session, recordings), response_model on each
+    docs.py        /docs (Swagger UI), /redoc and /openapi.json, offline: assets from the fastapi-offline package
     models.py      request and response models: the OpenAPI schema and console.client's field names
     auth.py        credentials (Bearer token, session cookie), stations, Host and Origin checks
     guard.py       FrontDoor: limits before any work (Host, credential before body, body size, command rate,

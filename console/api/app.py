@@ -23,6 +23,7 @@ from console.viewer.proxy import viewer_router
 
 from .auth import Auth
 from .deps import ApiDeps, Unauthorized, error
+from .docs import add_offline_docs
 from .guard import FrontDoor
 from .routes.alarms import alarms_router
 from .routes.mission import mission_router
@@ -48,13 +49,16 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         if token is None:
             raise ValueError("create_app needs auth= or token=")
         auth = Auth(token)
-    app = FastAPI(title="Tugswarm console API", version=__version__,
+    # docs_url/redoc_url/openapi_url None: console.api.docs serves them, offline and behind the read rule.
+    app = FastAPI(title="Tugswarm console API", version=__version__, docs_url=None, redoc_url=None,
+                  openapi_url=None,
                   description="Goals, tugs, e-stop and state of the Tugswarm control loop. Units: m, rad or "
                               "deg as named, s, N, N m. Mutating endpoints need the operator's credential "
                               "(Authorization: Bearer <token>, or the dashboard's session cookie) and command "
                               "authority (POST /api/command/take); the e-stop needs only the credential.")
     d = ApiDeps(loop, auth, require_token_for_reads=require_token_for_reads, watchdog=watchdog,
                 command_timeout_s=command_timeout_s, slow_command_timeout_s=slow_command_timeout_s)
+    add_offline_docs(app, d.read_token)
 
     @app.exception_handler(Unauthorized)
     async def _unauth(request: Request, exc: "Unauthorized"):
@@ -103,6 +107,9 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     if web_dir is not None and Path(web_dir).is_dir():
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")
     app.state.auth = auth
+    # A shutdown (serve's Ctrl-C) ends the open state streams first: they never end by themselves, and uvicorn
+    # would cancel them after its graceful timeout with an ASGI traceback.
+    app.state.end_streams = d.stopping.set
     guarded = FrontDoor(app, auth, **(front_door or {}))
     guarded.api = app  # the FastAPI app inside (routes, OpenAPI)
     return guarded

@@ -6,9 +6,10 @@ One `ApiDeps` per application, built by `create_app` and handed to each router f
 from __future__ import annotations
 
 import asyncio
+import threading
 import time
 from concurrent.futures import Future as ConcurrentFuture
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from fastapi import Depends, Request
@@ -42,6 +43,8 @@ class ApiDeps:
     watchdog: Any = None
     command_timeout_s: float = 2.0
     slow_command_timeout_s: float = 10.0
+    #: Set when the server shuts down (app.state.end_streams): open state streams end at once.
+    stopping: threading.Event = field(default_factory=threading.Event)
 
     def station(self, request: Request) -> str:
         st = self.auth.station_of(request)

@@ -45,6 +45,7 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
         if port is None:
             return {"url": None}
         host = request.headers.get("host") or f"127.0.0.1:{request.url.port}"
-        return {"url": f"http://{host}/viewer/", "port": request.url.port, "internal_port": port}
+        return {"url": f"http://{host}/viewer/", "embed_url": f"http://{host}/viewer/embed/", "port": request.url.port,
+                "internal_port": port}
 
     return r

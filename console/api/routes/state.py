@@ -76,13 +76,22 @@ def state_router(d: ApiDeps) -> APIRouter:
             raise Refused(422, "hz: must be between 0.5 and 50")
         period = 1.0 / hz
 
+        async def nap(seconds: float) -> None:
+            # In slices, so that a shutdown ends the stream within 0.25 s even at 0.5 Hz.
+            end = asyncio.get_running_loop().time() + seconds
+            while not d.stopping.is_set():
+                left = end - asyncio.get_running_loop().time()
+                if left <= 0.0:
+                    return
+                await asyncio.sleep(min(left, 0.25))
+
         async def gen():
             last = -1
             yield "retry: 1000\n\n"
             clock = asyncio.get_running_loop().time
             nxt = clock()
             stale_sent = -math.inf
-            while not await request.is_disconnected():
+            while not d.stopping.is_set() and not await request.is_disconnected():
                 snap = d.loop.snapshot
                 w = d.watch()
                 if snap.seq != last:
@@ -96,7 +105,7 @@ def state_router(d: ApiDeps) -> APIRouter:
                 delay = nxt - clock()
                 if delay < -period:
                     nxt = clock()
-                await asyncio.sleep(max(0.0, delay))
+                await nap(max(0.0, delay))
 
         return StreamingResponse(gen(), media_type="text/event-stream",
                                  headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
