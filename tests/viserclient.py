@@ -124,6 +124,17 @@ class ViserTestClient:
         return wait_until(lambda: next((str(m.get("owner", "")) for m in self.snapshot()
                                         if m.get("name") == name and "props" in m), None), timeout)
 
+    def position_of(self, name: str, timeout: float = 20.0) -> list[float]:
+        """The last position (parent frame) the server sent for the scene node `name`."""
+        def look():
+            for m in reversed(self.snapshot()):
+                if m.get("name") == name and m.get("type") == "SetPositionMessage":
+                    return list(m["position"])
+                if m.get("name") == name and isinstance(m.get("props"), dict) and "position" in m:
+                    return list(m["position"])
+            return None
+        return wait_until(look, timeout)
+
     def close(self) -> None:
         if self._ws is not None and not self.done.is_set():
             with_timeout = asyncio.run_coroutine_threadsafe(self._ws.close(), self._loop)

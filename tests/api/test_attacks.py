@@ -375,9 +375,13 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
                                              "X-Tugswarm-Station": "wing"}).wait_connected()
     try:
         owner = op.scene_owner("/goal")
+        # The goal gizmo sits beside the goal (clear of the tugs): a drag moves the goal by what it moves.
+        st0 = s.client.get("/api/state").json()
+        here = st0["goal"] or st0["pose"]
+        gx, gy = op.position_of("/goal")[:2]
         op.send(message("TransformControlsDragStartMessage", name="/goal", owner=owner))
         op.send(message("TransformControlsUpdateMessage", name="/goal", owner=owner, wxyz=[1.0, 0, 0, 0],
-                        position=[2.0, -1.0, 0.0]))
+                        position=[2.0 + gx - here[0], -1.0 + gy - here[1], 0.0]))
         op.send(message("TransformControlsDragEndMessage", name="/goal", owner=owner))
         st = wait_until(lambda: (lambda d: d if d["goal"] else None)(s.client.get("/api/state").json()))
         assert abs(st["goal"][0] - 2.0) < 1e-6 and abs(st["goal"][1] + 1.0) < 1e-6
