@@ -27,6 +27,7 @@ from console.viewer.scene import LiveScene, SceneError
 from engine import ScenarioError, load_scenario
 
 from . import data_dir
+from .cli.tokenstore import TokenFileError, load_or_create
 from .recording import Recorder, RecordingError, default_recording_path
 
 __all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
@@ -45,7 +46,6 @@ def resolve_token(token_file: str | None = None, *, new_token: bool = False,
     """The API token and where it came from: $TUGSWARM_TOKEN, else `token_file`, else the token kept in the
     user's config dir (console.cli.tokenstore: $XDG_CONFIG_HOME/tugswarm/token, mode 0600), generated there on
     first use and rotated by `new_token` (serve --new-token). `keep_file` overrides where it is kept."""
-    from .cli.tokenstore import TokenFileError, load_or_create
 
     env = os.environ.get("TUGSWARM_TOKEN")
     if env:

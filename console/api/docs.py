@@ -46,7 +46,7 @@ _HEADERS = {"Content-Security-Policy": CSP, "X-Content-Type-Options": "nosniff",
 def assets_dir() -> Path:
     """fastapi-offline's static folder, checked to hold every asset the pages load."""
     try:
-        import fastapi_offline
+        import fastapi_offline  # here, to name the package if an install lost it
     except ImportError as e:  # a broken install: say which package brings the assets
         raise RuntimeError("the API docs' assets come from the fastapi-offline package: pip install "
                            f"fastapi-offline ({e})") from None

@@ -66,6 +66,7 @@ from engine import ScenarioError, Simulation, list_scenarios, parse_scenario
 from engine.batch import BatchSimulation, simulate_batch
 from engine.fields import FieldReader, read_toml_file
 from engine.metrics import RUN_METRICS, SuccessCriteria, empty_metrics
+from engine.placement import PlacementError, default_length, layout_quality, place
 
 __all__ = ["Campaign", "CampaignError", "load_campaign", "run_campaign", "run_chunk", "export_row", "read_results",
            "summarize", "add_campaign_parser", "run_campaign_command", "main", "PARAMETERS"]
@@ -445,7 +446,6 @@ def _named_layout(name: str, base_sc, seed: int, where: str) -> dict | None:
         return {"swarm": d["swarm"], "hull": d["hull"], "generated": {"name": "paper", "source": "paper-sim"}}
     if not name.startswith("place:"):
         return None
-    from engine.placement import PlacementError, place
     bad = CampaignError(f"{where}: layout {name!r}: expected place:N or place:N:tolerateK (N tugs designed on the base "
                         f"scenario's hull, e.g. place:8:tolerate1)")
     parts = name.split(":")
@@ -1090,8 +1090,6 @@ def layout_figures(c: Campaign) -> dict:
     """What each layout the campaign varies can do, for the summary: tugs, capability (N, moments / half the
     hull's largest dimension), eq (6), the capability after the worst single loss, redundancy; generated layouts
     also say how they were designed."""
-    from engine import parse_scenario
-    from engine.placement import default_length, layout_quality
     out = {}
     vals = next((v for n, v in c.grid if n == "swarm.layout"), None) or (
         [c.fixed["swarm.layout"]] if "swarm.layout" in c.fixed else [])

@@ -283,7 +283,7 @@ def _bench(a) -> int:
         raise CliError("--sizes: every swarm size must be at least 4")
     res = run_bench(sizes, quick=a.quick, progress=not a.json)
     if not a.no_placement:
-        from benchmarks import placement as bp
+        from benchmarks import placement as bp  # lazy: the repository's benchmarks/, as above
         if a.json:
             res = res | {"placement": bp.run(1 if a.quick else 3, seeds=(0,) if a.quick else (0, 1, 2))}
         else:

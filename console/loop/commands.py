@@ -9,6 +9,9 @@ __all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "ESt
            "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates"]
 
 
+#: Why a command other than the e-stop is refused while the e-stop is latched.
+LATCHED = "e-stop latched: reset first"
+
 class Refused(Exception):
     def __init__(self, status: int, reason: str) -> None:
         super().__init__(reason)

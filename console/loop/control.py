@@ -55,6 +55,7 @@ from engine import wrap_angle as _wrap
 
 from .alarms import AlarmBook, Condition, Debounce
 from .commands import (
+    LATCHED,
     AckAlarms,
     AddTug,
     Command,
@@ -85,7 +86,6 @@ RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() aga
 FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
 WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
-LATCHED = "e-stop latched: reset first"
 SUPERSEDED = "superseded by a newer goal"
 # On station (mode "on_station"): the reference has reached the goal and the barge is within these of it (the
 # same criteria as console.client's OnStation); it is off station again beyond twice the position or heading.

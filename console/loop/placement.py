@@ -27,9 +27,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from engine import Layout, Unreachable, force_closure
+from engine import Hull, Layout, RegraspPlan, Unreachable, force_closure, plan_regrasp
+from engine.grasp import wrench_bound
+from engine.placement import Perimeter, _ordered_transit, default_length, heat_map, inradius, place
 
-from .commands import AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
+from .commands import LATCHED, AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
 
 ARRIVE_M = 0.02      # a moving tug is on station when it reports a position this close (m) to its station
 ARRIVE_V = 0.01      # ... and a speed below this (m/s): it has stopped there
@@ -49,8 +51,6 @@ def _ids(tugs) -> str:
 def suggest_layout(hull, layout: Layout, mask: np.ndarray, tolerate: int, seed: int = 0) -> dict:
     """A layout designed for the tugs in `mask` (the others stay), starting from where they are: the new stations
     and the capability before and after (intact and after the worst loss of up to `tolerate` tugs). Any thread."""
-    from engine.grasp import wrench_bound
-    from engine.placement import Perimeter, default_length, inradius, place
 
     idx = np.flatnonzero(mask)
     L = default_length(hull)
@@ -171,7 +171,6 @@ class PlacementMixin:
         return self._proposal
 
     def _cmd_ApplyPlacement(self, c: ApplyPlacement):
-        from .control import LATCHED
 
         p = self._proposal
         if p is None or p["id"] != c.proposal:
@@ -229,7 +228,6 @@ class PlacementMixin:
         t0 = self.t
 
         def work():
-            from engine import RegraspPlan, plan_regrasp
             r: RegraspPlan | Exception
             try:
                 r = plan_regrasp(hull, layout, mask, t0=t0, speed=speed, seed=seed)
@@ -254,7 +252,6 @@ class PlacementMixin:
         # Tugs that stay keep their contact as it is.
         pts = [tuple(map(float, r.points[j])) if j in moving else tugs[i].point for j, i in enumerate(r.tugs)]
         als = [float(r.alpha[j]) if j in moving else tugs[i].alpha for j, i in enumerate(r.tugs)]
-        from engine.placement import default_length, inradius
         B = Layout(np.array(pts), np.array(als), np.array([tugs[i].u_max for i in r.tugs])).B
         cap_after = inradius(B, [tugs[i].u_max for i in r.tugs], default_length(self.scenario.hull))
         self._rg_n += 1
@@ -286,8 +283,6 @@ class PlacementMixin:
         another), the movers sent their stations, the barge holds with the rest."""
         if not self.plant.can_move_tugs:
             raise Refused(409, f"the {self.plant.kind} plant cannot move its tugs (no station messages)")
-        from engine import Hull
-        from engine.placement import Perimeter, _ordered_transit
 
         per = Perimeter(Hull(self.scenario.hull.vertices, "hull", recenter=False))
         idx = [self._tug_index(g["id"]) for g in p["tugs"]]
@@ -320,7 +315,6 @@ class PlacementMixin:
         return {"applied": p["id"], "regrasp": res, "after": p["after"]}
 
     def _cmd_AcceptRegrasp(self, c: AcceptRegrasp):
-        from .control import LATCHED
 
         rg = self._rg
         if rg is None or rg["id"] != c.plan:
@@ -502,8 +496,6 @@ def heat_of(hull_vertices, tugs) -> dict:
     """The heat map (engine.placement.heat_map) of Snapshot-like tugs on a hull, as a JSON-ready dict: per station
     s_m, points, gain_n (exact), soft_gain_n, with `shown` ("gain" or "soft_gain": what to colour by, the exact
     gain unless it is flat) and `tolerate`. Any thread; a few ms."""
-    from engine import Hull
-    from engine.placement import heat_map
 
     hull = Hull(np.asarray(hull_vertices, dtype=float), "hull", recenter=False)
     pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)

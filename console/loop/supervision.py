@@ -19,6 +19,7 @@ import numpy as np
 
 from .alarms import Condition
 from .commands import AcceptTug, ArmAll, DisarmAll, Refused
+from .placement import _tolerant
 from .tugs import Tug, ids_text
 
 __all__ = ["LiveSupervision"]
@@ -109,7 +110,6 @@ class LiveSupervision:
                                        f"allocation, no commands", 4)
                     if self._accepted[i] and p.seen:
                         if had_tolerance is None:
-                            from .placement import _tolerant
                             had_tolerance = _tolerant(self._layout().B, self._mask())
                         self._accepted[i] = False
                         faults.append(tug)

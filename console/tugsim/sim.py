@@ -63,6 +63,7 @@ from console.live.signing import Signing
 from console.live.wire import EndpointError, Waker, make_endpoint
 from console.live.wire import mavlink as M
 from engine import PoseSensor, ScenarioError, VelocityEstimator, load_scenario
+from engine.placement import Perimeter
 
 __all__ = ["TugSim", "add_tugsim_parser", "run_tugsim", "main"]
 
@@ -147,7 +148,6 @@ class TugSim:
         self.quiet = quiet
         self.layout = fleet.layout(scenario.hull)
         self.B = self.layout.B
-        from engine.placement import Perimeter
         self.perimeter = Perimeter(scenario.hull)
         self.tug_speed = float(fleet.console.tug_speed)
         self.vessel = scenario.vessel

@@ -20,6 +20,11 @@ import math
 
 import numpy as np
 
+from console.loop.commands import AcceptRegrasp, ApplyPlacement, SuggestPlacement
+from console.loop.placement import heat_of
+from engine import Hull
+from engine.placement import Perimeter
+
 HEAT_Z_OFF = 0.004     # m above the deck
 GHOST_OPACITY = 0.45
 
@@ -39,8 +44,6 @@ def heat_colors(v: np.ndarray) -> np.ndarray:
 
 def perimeter_path(hull: np.ndarray, s0: float, d: float, n: int = 24) -> np.ndarray:
     """Points (n, 2) along the hull boundary from arc position s0 over the signed arc distance d."""
-    from engine import Hull
-    from engine.placement import Perimeter
     per = Perimeter(Hull(hull, "hull", recenter=False))
     s = s0 + np.linspace(0.0, d, n)
     return per.point(s)
@@ -50,7 +53,7 @@ class PlacementLayer:
     """Draws the heat map, the suggestion's ghosts and the re-grasp plan for one SceneView."""
 
     def __init__(self, view) -> None:
-        from .scene import BOAT_H, BOAT_LEN, BOAT_W, DECK_Z, TUG_Z
+        from .scene import BOAT_H, BOAT_LEN, BOAT_W, DECK_Z, TUG_Z  # lazy: the scene imports this module
         self.view = view
         self.z = DECK_Z + HEAT_Z_OFF
         self.tug_z, self.boat = TUG_Z, (BOAT_LEN, BOAT_W, BOAT_H)
@@ -86,7 +89,6 @@ class PlacementLayer:
         self._text(state)
 
     def _draw_heat(self, state) -> None:
-        from console.loop.placement import heat_of
         v = self.view
         tugs = tuple(state.tugs)
         hull = state.hull
@@ -243,7 +245,6 @@ class PlacementLayer:
 def build_placement_controls(cv) -> None:
     """The Placement buttons of an authorized ClientView: suggest, apply the suggestion on show, accept a
     proposed re-grasp. Results come back as the view's notifications; the loop checks the authority."""
-    from console.loop.commands import AcceptRegrasp, ApplyPlacement, SuggestPlacement
 
     gui = cv.client.gui
     with gui.add_folder("Placement", order=32):

@@ -63,6 +63,7 @@ from console.state import Snapshot, TugState, tug_arrays
 from engine.grasp import AttainableSet, consequence_analysis
 from engine.trajectory import synchronized_axes
 
+from .placement import PlacementLayer, build_placement_controls
 from .replay import Replayer, ReplaySource
 
 __all__ = ["SceneError", "SceneView", "SceneCache", "ClientView", "LiveScene", "yaw_quat", "quat_yaw",
@@ -271,7 +272,6 @@ class SceneView:
         self.goal_offset = np.zeros(3)        # goal gizmo minus goal, world (m): beside the goal when interactive
         self._build_static(hull_vertices, extent, workspace)
         self._build_gui()
-        from .placement import PlacementLayer
         self.placement = PlacementLayer(self)   # heat map, suggestion ghosts, re-grasp plan (viewer/placement.py)
 
     def atomic(self):
@@ -1027,7 +1027,6 @@ class ClientView:
         if self.authorized:
             self._build_controls(snap)
             self._build_recordings()
-            from .placement import build_placement_controls
             build_placement_controls(self)
         sc = self.loop.scenario
         self.view = SceneView(client, hull_vertices=snap.hull, extent=live.extent, workspace=sc.workspace,
@@ -1383,7 +1382,6 @@ class ClientView:
         this station is in command, and a replaying client is refused; refused too when nothing is left to undo
         or the tug was changed since by anyone (an undo never overwrites a newer change). A refused undo stays
         on the list."""
-        from console.loop.commands import Refused, SetTug
 
         try:
             entry = self._undo.pop()

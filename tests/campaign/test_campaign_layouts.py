@@ -62,12 +62,12 @@ def layouts_run(tmp_path_factory):
         calls.append(kw.get("tolerate"))
         return real(*a, **kw)
 
-    ep.place = counting
+    cc.place = counting   # the campaign's own name for engine.placement.place
     try:
         c = load_campaign(f)
         rep = run_campaign(c, d / "out", workers=1, progress=False)
     finally:
-        ep.place = real
+        cc.place = real
     return c, rep, read_results(d / "out"), d / "out", calls
 
 

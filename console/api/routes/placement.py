@@ -8,6 +8,7 @@ import asyncio
 from fastapi import APIRouter, Depends, Query
 
 from console.loop.commands import AcceptRegrasp, ApplyPlacement, SuggestPlacement
+from console.loop.placement import heat_of
 
 from ..deps import ApiDeps
 from ..models import AcceptRegraspIn, ApplyIn
@@ -20,7 +21,6 @@ def placement_router(d: ApiDeps) -> APIRouter:
     heat: dict = {"key": None, "value": None}
 
     async def heat_now() -> dict:
-        from console.loop.placement import heat_of
         s = d.loop.snapshot
         key = (s.hull, tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, t.available) for t in s.tugs))
         if heat["key"] != key:   # recomputed once per layout (a few ms, off the event loop)
