@@ -173,14 +173,11 @@ class Received:
     t_kernel: float | None = None  # when the kernel queued it (monotonic), with kernel_timestamps=True
 
 
-class Endpoint:
-    """One UDP endpoint with its codecs. `send*` may be called from any thread; `receive` from one."""
+class _Codec:
+    """The MAVLink 2 codecs of an endpoint (UDP or a byte stream): packing (signed when signing is on) under a
+    lock, since `send*` may be called from any thread; a robust parser for what is received."""
 
-    def __init__(self, url: str, *, system_id: int, component_id: int, signing=None, name: str = "",
-                 peer_timeout_s: float = 30.0, kernel_timestamps: bool = False) -> None:
-        self.url = url
-        self.kind, self.host, self.port = parse_url(url)
-        self.name = name or url
+    def _init_codec(self, system_id: int, component_id: int, signing) -> None:
         self.signing = signing
         self.tx = mavlink.MAVLink(None, system_id, component_id)
         if signing is not None:
@@ -188,6 +185,29 @@ class Endpoint:
         self.rx = mavlink.MAVLink(None)
         self.rx.robust_parsing = True
         self._lock = threading.Lock()
+
+    def pack(self, msg) -> bytes:
+        with self._lock:
+            return self._pack_locked(msg)
+
+    def _pack_locked(self, msg) -> bytes:
+        tx = self.tx
+        if self.signing is not None:
+            self.signing.stamp(tx)
+        buf = msg.pack(tx)
+        tx.seq = (tx.seq + 1) % 256
+        return buf
+
+
+class Endpoint(_Codec):
+    """One UDP endpoint with its codecs. `send*` may be called from any thread; `receive` from one."""
+
+    def __init__(self, url: str, *, system_id: int, component_id: int, signing=None, name: str = "",
+                 peer_timeout_s: float = 30.0, kernel_timestamps: bool = False) -> None:
+        self.url = url
+        self.kind, self.host, self.port = parse_url(url)
+        self.name = name or url
+        self._init_codec(system_id, component_id, signing)
         self.peer_timeout_s = float(peer_timeout_s)
         self.peers: dict[tuple, float] = {}
         self.sys_addr: dict[int, tuple] = {}
@@ -250,18 +270,6 @@ class Endpoint:
         return self.sock.getsockname()[1]
 
     # Sending ---------------------------------------------------------------------------------------------
-    def pack(self, msg) -> bytes:
-        with self._lock:
-            return self._pack_locked(msg)
-
-    def _pack_locked(self, msg) -> bytes:
-        tx = self.tx
-        if self.signing is not None:
-            self.signing.stamp(tx)
-        buf = msg.pack(tx)
-        tx.seq = (tx.seq + 1) % 256
-        return buf
-
     def send(self, msg, system_id: int | None = None) -> bool:
         """Pack (sign) and send; to the address `system_id` was last heard from, else to every peer."""
         with self._lock:
@@ -367,7 +375,7 @@ class Endpoint:
 
 
 
-class _StreamEndpoint:
+class _StreamEndpoint(_Codec):
     """MAVLink over a byte stream (a serial device, a pty): the interface of Endpoint. `send*` from any thread;
     `receive` and `service` from one (the I/O thread), which also does every close and reopen: a fault seen
     while sending is only noted (`due` turns true) so a descriptor is never closed under a selector's feet."""
@@ -381,13 +389,7 @@ class _StreamEndpoint:
         self.url = url
         self.kind, self.path, self.baud = parse_url(url)
         self.name = name or url
-        self.signing = signing
-        self.tx = mavlink.MAVLink(None, system_id, component_id)
-        if signing is not None:
-            signing.attach(self.tx)
-        self.rx = mavlink.MAVLink(None)
-        self.rx.robust_parsing = True
-        self._lock = threading.Lock()
+        self._init_codec(system_id, component_id, signing)
         self.peers: dict = {}
         self.sys_addr: dict[int, str] = {}
         self.peer = None
@@ -499,18 +501,6 @@ class _StreamEndpoint:
             self._fault = _reason(e)
 
     # Sending -----------------------------------------------------------------------------------------------
-    def pack(self, msg) -> bytes:
-        with self._lock:
-            return self._pack_locked(msg)
-
-    def _pack_locked(self, msg) -> bytes:
-        tx = self.tx
-        if self.signing is not None:
-            self.signing.stamp(tx)
-        buf = msg.pack(tx)
-        tx.seq = (tx.seq + 1) % 256
-        return buf
-
     def send(self, msg, system_id: int | None = None) -> bool:
         """Pack (sign) and write (a radio is a broadcast medium: every system on it hears it)."""
         with self._lock:
