@@ -6,29 +6,16 @@ import math
 
 import numpy as np
 import pytest
+from loopstep import _do, _refused
 
 from console.loop.alarms import parse_alarm_event
-from console.loop.commands import AckAlarms, EStop, EStopReset, Refused, ResetEstimates, SetGoal, SetTug, TakeCommand
+from console.loop.commands import AckAlarms, EStop, EStopReset, ResetEstimates, SetGoal, SetTug, TakeCommand
 from console.loop.control import SAT_ON_S, STATION_POSITION_M, ControlLoop
 from console.loop.history import HISTORY_HZ
 from console.recording import Recorder, Recording
 from engine import load_scenario
 
 RATE = 50.0
-
-
-def _do(loop, cmd):
-    fut = loop.submit(cmd)
-    loop.step()
-    return fut.result(0)
-
-
-def _refused(loop, cmd) -> Refused:
-    fut = loop.submit(cmd)
-    loop.step()
-    with pytest.raises(Refused) as e:
-        fut.result(0)
-    return e.value
 
 
 def _run(loop, seconds):

@@ -11,6 +11,7 @@ import time
 import numpy as np
 import pytest
 from live_harness import TANK_SCENARIO, Tugsim, wait_until, write_fleet
+from loopstep import _do, _refused
 
 import console.loop.control as loop_mod
 from console.loop.commands import (
@@ -34,20 +35,6 @@ from engine import load_scenario
 
 def _loop(name="paper-sim", **kw):
     return ControlLoop(load_scenario(name), rate_hz=50.0, **kw)
-
-
-def _do(loop, cmd):
-    fut = loop.submit(cmd)
-    loop.step()
-    return fut.result(0)
-
-
-def _refused(loop, cmd) -> Refused:
-    fut = loop.submit(cmd)
-    loop.step()
-    with pytest.raises(Refused) as e:
-        fut.result(0)
-    return e.value
 
 
 def _events(loop, kind=None):
