@@ -280,6 +280,9 @@ def test_gui_buttons_only_enqueue_commands(live):
     wait_until(lambda: loop.snapshot.estop and loop.snapshot.mode == "estop")
     press("E-stop reset")
     wait_until(lambda: not loop.snapshot.estop and loop.snapshot.mode == "hold")
+    # The panel's goal fields follow each new goal (the reset's hold point) on the scene's next step; let that
+    # happen first, or it could overwrite what is typed next before the Go click reaches the server.
+    step_until(scene, lambda: cv._goal_key == tuple(round(float(a), 6) for a in loop.snapshot.goal))
     cv.gx.value = 500.0  # outside the workspace: refused, reported
     press("Go")
     step_until(scene, lambda: any("422" in title for title, _ in cv.notices))
