@@ -5,14 +5,15 @@ from __future__ import annotations
 import json
 import math
 import os
-from pathlib import Path
 import re
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from mcap.decoder import DecoderFactory
 from mcap.reader import NonSeekingReader, make_reader
+from serverutil import wait_until
 
 from console.recording import (
     CHUNK_SIZE,
@@ -375,10 +376,10 @@ def test_periodic_flush_without_close(tmp_path):
         assert size0 > 0 and _nonseeking_count(path, "/config") == 1  # config is on disk at once
         for i in range(20):
             rec.control(ticks["t"][i], *(ticks[f][i] for f in FIELDS))
-        time.sleep(0.4)
+        # The writer flushes every 0.1 s on its own: poll the file, never race its thread.
+        wait_until(lambda: _nonseeking_count(path, "/control") == 20, timeout=10.0, what="20 ticks on disk")
         size1 = os.path.getsize(path)
         assert size1 > size0
-        assert _nonseeking_count(path, "/control") == 20
         live = Recording.open(path)
         assert live.damaged and len(live.control_arrays()["t"]) == 20
         for i in range(20, 40):
