@@ -7,11 +7,15 @@ the operator wants it armed) it rejoins only when the operator accepts it (Accep
 no force closure engages the safe state: hold at the current pose with what remains (or zero thrust, by
 the plant's `safe_action`, and zero when nothing remains), goals refused, an alarm, until closure is back.
 With no fresh tracker pose the thrust is zero; when the pose returns the loop holds where the barge is.
+A tug not yet heard since start-up is shown LOST but raises no alarm for `startup_grace_s` (radios and
+companion computers take seconds to come up: a horn per tug at every start-up would teach operators to
+silence it); still silent after that, it raises "never heard since start-up".
 """
 
 from __future__ import annotations
 
 import math
+import time
 from concurrent.futures import Future
 from typing import TYPE_CHECKING, Any
 
@@ -23,6 +27,10 @@ from .placement import _tolerant
 from .tugs import Tug, ids_text
 
 __all__ = ["LiveSupervision"]
+
+
+#: s from the first live status during which a never-heard tug raises no alarm (its link still shows LOST).
+STARTUP_GRACE_S = 5.0
 
 
 class LiveSupervision:
@@ -60,6 +68,8 @@ class LiveSupervision:
         self._blind = False
         self._live_info: dict | None = None
         self._live_plant_alarms: tuple[str, ...] = ()
+        self._live_t0: float | None = None       # time.monotonic() of the first live status
+        self.startup_grace_s = STARTUP_GRACE_S
 
     def _live_conditions(self, tugs) -> list[Condition]:
         """The live alarms, one per tug where they name tugs (so a second lost tug is a new alarm)."""
@@ -68,18 +78,24 @@ class LiveSupervision:
             out.append(Condition("safe", "alarm", "allocation", self._live_alarms(tugs)[0]))
         if self._blind:
             out.append(Condition("tracker", "alarm", "tracker", "no fresh pose from the tracker: thrust zero"))
+        want = {s.id: s.want_armed for s in self._live_status or ()}
         for t in tugs:
             who = f"tug {t.id} ({t.name})" if t.name else f"tug {t.id}"
             if t.link == "LOST":
-                out.append(Condition(f"lost:{t.id}", "alarm", who, "link LOST: out of the allocation"))
+                if t.heartbeat_age_s is not None:
+                    out.append(Condition(f"lost:{t.id}", "alarm", who, "link LOST: out of the allocation"))
+                elif self._live_t0 is not None and time.monotonic() - self._live_t0 >= self.startup_grace_s:
+                    out.append(Condition(f"lost:{t.id}", "alarm", who,
+                                         f"never heard since start-up ({self.startup_grace_s:g} s): check its "
+                                         f"power, radio and system id; out of the allocation"))
                 continue
             if t.link == "STALE":
                 out.append(Condition(f"stale:{t.id}", "warning", who, "link STALE"))
             if not t.accepted:
                 out.append(Condition(f"accept:{t.id}", "warning", who,
                                      f"back, waiting for acceptance (POST /api/tugs/{t.id}/accept)"))
-            if t.armed is False:
-                out.append(Condition(f"disarmed:{t.id}", "warning", who, "disarmed"))
+            if t.armed is False and want[t.id]:  # disarmed at start-up or by the operator: status, not an alarm
+                out.append(Condition(f"disarmed:{t.id}", "warning", who, "disarmed, though armed was asked"))
         out.extend(Condition(f"plant:{a}", "warning", "live link", a) for a in self._live_plant_alarms)
         return out
 
@@ -90,6 +106,8 @@ class LiveSupervision:
     def _live_update(self, meas) -> None:
         st = meas.tug_status
         prev = self._live_status
+        if self._live_t0 is None:
+            self._live_t0 = time.monotonic()
         for kind, level, message in meas.events:
             self.event(kind, message, level)
         had_closure = bool(self.autopilot.closure)

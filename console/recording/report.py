@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -290,7 +291,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         ax.set_title(f"{name}: tug layouts ({len(lays)})")
         save(fig, "layouts.png")
 
-    summ = summarize(a, rec.config) | {"recording": str(path), "damaged": rec.damaged, "scenario": name,
+    summ: dict[str, Any] = summarize(a, rec.config) | {"recording": str(path), "damaged": rec.damaged, "scenario": name,
                                        "figures": files, "events_marked": len(evs),
                                        "true_drag": fd["true_drag"],
                                        "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
