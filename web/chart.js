@@ -168,20 +168,22 @@ export class StripChart {
     });
     c.dataset.legend = JSON.stringify(legendText);
     if (this.t.length - i0 < 2) return;
-    // Lines: at most ~2 points per pixel (a stride over long windows).
-    const stride = Math.max(1, Math.floor((this.t.length - i0) / (2 * (w - left - right))));
+    // Lines: at most ~2 points per pixel column over long windows, each bucket's min and max (a one-tick spike
+    // shows, as on a scope), never a plain stride that would step over it.
+    const stride = Math.max(1, Math.floor((this.t.length - i0) / (w - left - right)));
     g.save();
     g.beginPath(); g.rect(left, top - 1, w - left - right, h - top - bottom + 2); g.clip();
     this.series.forEach((s, i) => {
       const [lo, hi] = ranges[s.axis];
       g.strokeStyle = s.color; g.setLineDash(dashOf(s)); g.lineWidth = 1.5;
       g.beginPath();
+      const [pt, py] = envelope(this.t, this.y[i], i0, stride);
       let pen = false;
-      for (let k = i0; k < this.t.length; k += stride) {
-        const v = this.y[i][k];
+      for (let k = 0; k < pt.length; k++) {
+        const v = py[k];
         if (!Number.isFinite(v)) { pen = false; continue; }
         const y = Y(s.axis, Math.min(hi, Math.max(lo, v)));
-        if (pen) g.lineTo(X(this.t[k]), y); else g.moveTo(X(this.t[k]), y);
+        if (pen) g.lineTo(X(pt[k]), y); else g.moveTo(X(pt[k]), y);
         pen = true;
       }
       g.stroke();
@@ -189,6 +191,32 @@ export class StripChart {
     });
     g.restore();
   }
+}
+
+/** The points to draw of samples t[i0..], y[i0..] in buckets of `stride`: every sample when stride is 1, else per
+ * bucket its smallest and largest finite value in the order they occur (one point when they are the same sample),
+ * and a NaN where a bucket holds no finite value (the line breaks there, as it does at a gap). */
+export function envelope(t, y, i0, stride) {
+  const pt = [], py = [];
+  if (stride <= 1) {
+    for (let k = i0; k < t.length; k++) { pt.push(t[k]); py.push(y[k]); }
+    return [pt, py];
+  }
+  for (let b = i0; b < t.length; b += stride) {
+    const e = Math.min(t.length, b + stride);
+    let kmin = -1, kmax = -1;
+    for (let k = b; k < e; k++) {
+      const v = y[k];
+      if (!Number.isFinite(v)) continue;
+      if (kmin < 0 || v < y[kmin]) kmin = k;
+      if (kmax < 0 || v > y[kmax]) kmax = k;
+    }
+    if (kmin < 0) { pt.push(t[b]); py.push(NaN); continue; }
+    const a = Math.min(kmin, kmax), z = Math.max(kmin, kmax);
+    pt.push(t[a]); py.push(y[a]);
+    if (z !== a) { pt.push(t[z]); py.push(y[z]); }
+  }
+  return [pt, py];
 }
 
 function dashOf(s) {

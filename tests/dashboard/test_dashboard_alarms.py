@@ -230,3 +230,47 @@ def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
         est = c.get("/api/state").json()["drag_estimate"]
         assert abs(est[0] - 4.0) < 0.5, est                          # back near drag_initial (4 N s/m)
         assert not errors, errors
+
+
+# A one-tick spike in 10 minutes of 50 Hz data (30,000 samples on a few hundred pixel columns).
+SPIKE = """async () => {
+  const m = await import('/chart.js');
+  const n = 30000, t = [], y = [];
+  for (let k = 0; k < n; k++) { t.push(k * 0.02); y.push(k === 12345 ? 40 : k === 20001 ? -7 : 0); }
+  y[25000] = NaN;                                   // a gap
+  const stride = 97;
+  const [pt, py] = m.envelope(t, y, 0, stride);
+  const plain = [];                                 // what a plain stride would have drawn
+  for (let k = 0; k < n; k += stride) plain.push(y[k]);
+  // Drawn: a chart of that series in a 400 px canvas; count the line's pixels in the top quarter (the spike).
+  const c = document.createElement('canvas');
+  c.style.width = '400px'; c.style.height = '160px'; c.height = 160;
+  document.body.appendChild(c);
+  const ch = new m.StripChart(c, [{ label: 'x', color: '#ff0000', axis: 0 }], { window: 600, axes: [{ unit: 'N' }] });
+  ch.load(t, y.map((v) => [v]));
+  ch.draw();
+  const g = c.getContext('2d'), d = g.getImageData(0, 0, c.width, Math.floor(c.height / 4)).data;
+  let red = 0;
+  for (let i = 0; i < d.length; i += 4) if (d[i] > 200 && d[i + 1] < 80 && d[i + 2] < 80) red++;
+  c.remove();
+  return { n: pt.length, buckets: Math.ceil(n / stride), max: Math.max(...py.filter(Number.isFinite)),
+           min: Math.min(...py.filter(Number.isFinite)), nan: py.filter((v) => Number.isNaN(v)).length,
+           ordered: pt.every((v, i) => i === 0 || v > pt[i - 1]), plainMax: Math.max(...plain.filter(Number.isFinite)),
+           same: JSON.stringify(m.envelope(t.slice(0, 50), y.slice(0, 50), 10, 1)[1]) === JSON.stringify(y.slice(10, 50)),
+           gapBucket: JSON.stringify(m.envelope([0, 1, 2, 3], [NaN, NaN, 1, 2], 0, 2)), red };
+}"""
+
+
+def test_chart_decimation_keeps_a_one_tick_spike(tmp_path, browser):
+    """Long windows are drawn as each pixel column's min and max: a one-tick peak stays visible (a plain stride
+    steps over it), the line keeps its time order, a bucket with no finite value breaks the line."""
+    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+        page, errors = _open(browser, base)
+        r = page.evaluate(SPIKE)
+        assert r["max"] == 40 and r["min"] == -7, r       # both peaks kept
+        assert r["plainMax"] == 0, r                     # a stride of 97 steps over both (so the test means it)
+        assert r["n"] <= 2 * r["buckets"] and r["ordered"] and r["same"], r
+        assert r["nan"] == 0, r                          # a gap inside a bucket with finite values: min/max of those
+        assert r["gapBucket"] == "[[0,2,3],[null,1,2]]", r   # a bucket of only gaps: a break (NaN) in the line
+        assert r["red"] > 0, r                           # the spike reaches the top quarter of the drawn chart
+        assert not errors, errors
