@@ -634,5 +634,5 @@ refreshRecordings();
 refreshReplay();
 setInterval(refreshRecordings, 10000);
 initAlarms(api);
-initCharts(api);
+initCharts(api, { history: (h) => plot.loadTrail(h.t, h.pose) });
 connect();

@@ -80,12 +80,14 @@ function fillFromHistory() {
 }
 
 let api = null;
+let onHistory = null;      // told each history loaded (the position plot's trail)
 async function loadHistory() {
   loaded = false;
   const r = await api("GET", "/api/history?seconds=600", undefined, { quiet: true });
   if (r.ok) {
     hist = r.data;
     fillFromHistory();
+    if (onHistory) onHistory(hist);
   }
   loaded = true;
   for (const s of early.splice(0)) if (s.t > charts.force.lastT) pushLive(s);
@@ -94,8 +96,9 @@ async function loadHistory() {
     : "history: not available";
 }
 
-export function initCharts(apiFn) {
+export function initCharts(apiFn, { history } = {}) {
   api = apiFn;
+  onHistory = history || null;
   charts = make();
   let sec = 120;
   try { sec = Number(localStorage.getItem(WINDOW_KEY)) || 120; } catch (_) { /* storage disabled */ }

@@ -101,6 +101,21 @@ export class PositionPlot {
     this.draw();
   }
   clearTrail() { this.trail = []; this.draw(); }
+  /** The trail from the console's history (GET /api/history's t and pose), thinned as live states are, so a
+   * reload shows where the barge went; live states continue it. */
+  loadTrail(ts, poses) {
+    const trail = [], hr = this._hullRadius();
+    (poses || []).forEach((q) => {
+      if (!q || !Number.isFinite(q[0]) || !Number.isFinite(q[1])) return;
+      const last = trail[trail.length - 1];
+      if (!last || Math.hypot(q[0] - last[0], q[1] - last[1]) > Math.max(0.02, hr / 10)) trail.push([q[0], q[1]]);
+    });
+    if (this.s && ts && ts.length && this.s.t < ts[ts.length - 1] - 1e-6) return; // a reset since: not this run
+    const lastLive = this.trail[this.trail.length - 1];
+    this.trail = trail.slice(-5000);
+    if (lastLive) this.trail.push(lastLive);
+    this.dirty = true;
+  }
   setPath(path) { this.path = path; this.dirty = true; }
   setWorkspace(ws) { this.workspace = ws; this.dirty = true; }
   /** Redraw only when something changed (a new state, the view, the canvas size): the page calls it per frame. */
@@ -230,6 +245,7 @@ export class PositionPlot {
     this._north(g, w);
     this.drawn = { k: this.k, cx: this.cx, cy: this.cy, mode: this.mode, symbol, hullPx, dpr };
     c.dataset.pxPerM = this.k.toFixed(4);
+    c.dataset.trail = JSON.stringify({ n: this.trail.length, first: this.trail[0] || null });
     if (this.heading) {
       this.heading.textContent = `HDG ${compassText(s.pose[2])}`;
       this.heading.title = `heading ${compassText(s.pose[2])} compass (clockwise from north); ` +

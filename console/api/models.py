@@ -123,6 +123,8 @@ class History(ApiModel):
     tug_ids: list[list[int]] = Field(description="per sample, which tug each thrust column is")
     thrust: list[list[float]] = Field(description="thrust setpoints, N")
     thrust_feedback: list[list[float] | None] = Field(description="applied thrust, N (None: the plant cannot tell)")
+    pose: list[list[float] | None] = Field(description="the barge's [x m, y m, psi rad] per sample (the position "
+                                                       "plot's trail)")
 
 
 class Closure(ApiModel):

@@ -854,7 +854,8 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             fb = None if shown is None else shown.thrust_feedback
             self.history.append(Sample(snap.t, snap.wall_time, snap.wrench_command, snap.wrench_allocated,
                                        snap.drag_estimate, tuple(t.id for t in snap.tugs), tuple(u.tolist()),
-                                       None if fb is None or len(fb) != n else tuple(float(a) for a in fb)))
+                                       None if fb is None or len(fb) != n else tuple(float(a) for a in fb),
+                                       snap.pose))
         self.t = (self.k + 1) * self.dt
         self.k += 1
         el = time.perf_counter() - t_start

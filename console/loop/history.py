@@ -1,4 +1,4 @@
-"""The charts' memory: the last `HISTORY_S` seconds of the signals the dashboard plots, decimated to `HISTORY_HZ`.
+"""The charts' and the position plot's memory: the last `HISTORY_S` seconds of the signals the dashboard plots, decimated to `HISTORY_HZ`.
 
 The loop appends one sample every 1 / HISTORY_HZ s of mission time (a tuple of floats: O(1), under a lock held
 for the append only); `GET /api/history?seconds=S` copies the samples of the last S seconds from any thread.
@@ -26,6 +26,7 @@ class Sample(NamedTuple):
     tug_ids: tuple                  # the columns of thrust / thrust_feedback (the layout may change)
     thrust: tuple                   # setpoints, N
     thrust_feedback: tuple | None   # what the plant applied, N (None: the plant cannot tell)
+    pose: tuple | None = None       # the barge's (x m, y m, psi rad): the position plot's trail after a reload
 
 
 class HistoryRing:

@@ -86,8 +86,13 @@ def test_history_returns_the_span_asked_for(console):
     assert all(0.18 <= b - a <= 0.22 for a, b in zip(t, t[1:]))             # 5 Hz of mission time
     n = len(t)
     assert all(len(h[k]) == n for k in ("wall_time", "wrench_command", "wrench_allocated", "drag_estimate",
-                                         "tug_ids", "thrust", "thrust_feedback"))
+                                         "tug_ids", "thrust", "thrust_feedback", "pose"))
     assert h["tug_ids"][-1] == [1, 2, 3, 4, 5, 6] and len(h["thrust"][-1]) == 6
+    # The barge moving toward (2, 0): x grows along the span, and the last sample is near the state's pose.
+    xs = [p[0] for p in h["pose"]]
+    assert xs[-1] > xs[0] and all(len(p) == 3 for p in h["pose"])
+    now = c.get("/api/state").json()
+    assert abs(now["pose"][0] - xs[-1]) < 0.5 and now["t"] >= t[-1]
     assert all(len(v) == 3 for v in h["wrench_command"])
     full = c.get("/api/history").json()                                      # the default: all of 10 minutes
     assert full["seconds"] == 600 and full["t"][0] <= 0.2 and len(full["t"]) >= n
@@ -128,8 +133,9 @@ def test_history_body_with_a_layout_change_and_a_non_finite_number():
 
     s1 = Sample(0.0, 1.7e9, (1.23456, 0, 0), (1, 0, 0), (4, 10, 1), (1, 2), (0.5, 0.25), None)
     s2 = Sample(0.2, 1.7e9 + 0.2, (math.nan, 0, 0), (1, 0, 0), (4, 10, 1), (1, 2, 3), (0.5, 0.25, 1.0001),
-                (0.5, 0.25, 1.0))
+                (0.5, 0.25, 1.0), (1.234567, -2.0, 0.123456))
     d = json.loads(_history_json([s1, s2], 600, 5.0))
+    assert d["pose"] == [None, [1.2346, -2.0, 0.1235]]        # a sample made without one: null
     assert d["wrench_command"] == [[1.235, 0, 0], [None, 0, 0]]
     assert d["thrust"] == [[0.5, 0.25], [0.5, 0.25, 1.0]] and d["tug_ids"] == [[1, 2], [1, 2, 3]]
     assert d["thrust_feedback"] == [None, [0.5, 0.25, 1.0]]

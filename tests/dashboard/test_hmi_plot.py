@@ -357,3 +357,24 @@ def test_replay_indicator_and_back_to_live(tmp_path, browser, artifacts):
         svc.scene.end_replay(station)
         page.wait_for_selector("#replay-state", state="hidden", timeout=5000)
         assert not errors, errors
+
+
+def test_trail_comes_back_from_the_history_after_a_reload(tmp_path, browser):
+    """A page opened (or reloaded) mid-run draws where the barge went before it opened, from GET /api/history."""
+    import json
+
+    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+        c.post("/api/goal", json={"x": 4.0, "y": 2.0, "psi_deg": 0})
+        wait_until(lambda: c.get("/api/state").json()["pose"][0] > 1.5, timeout=60, interval=0.2)
+        start = c.get("/api/history").json()["pose"][0]
+
+        def trail(page):
+            return json.loads(page.get_attribute("#map", "data-trail") or "null")
+
+        page, errors = _open(browser, base, 1440, 900)
+        for attempt in ("opened", "reloaded"):
+            tr = wait_until(lambda: (d := trail(page)) and d["n"] >= 10 and d, timeout=15, what=f"trail, {attempt}")
+            assert math.hypot(tr["first"][0] - start[0], tr["first"][1] - start[1]) < 0.05, (attempt, tr, start)
+            page.reload()
+            page.wait_for_selector("#conn.ok", timeout=10000)
+        assert not errors, errors

@@ -89,4 +89,6 @@ def history_json(smp, seconds: float, rate_hz: float) -> bytes:
         "thrust": col([x.thrust for x in smp]),
         "thrust_feedback": col(fb) if all(f is not None for f in fb) else
         [None if f is None else col([f])[0] for f in fb],
+        "pose": col([x.pose for x in smp], 4) if all(x.pose is not None for x in smp) else
+        [None if x.pose is None else col([x.pose], 4)[0] for x in smp],
     }, separators=(",", ":"), allow_nan=False).encode()
