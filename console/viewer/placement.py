@@ -17,6 +17,7 @@ layout, apply the suggestion on show and accept a proposed re-grasp (the loop ch
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future
 
 import numpy as np
 
@@ -253,8 +254,20 @@ def build_placement_controls(cv) -> None:
         cv.apply_btn = gui.add_button("Apply suggestion", color="green")
         cv.regrasp_btn = gui.add_button("Accept re-grasp", color="orange")
 
+    def suggest() -> Future:
+        """The Suggest button: the command, then, once the loop has taken it, the design job (seconds, off the
+        loop), whose failure ("no suggestion: ...") is told like a refusal; success shows as the ghosts."""
+        fut = cv._submit(cv._cmd(SuggestPlacement), "placement", None, "Suggest placement")
+
+        def taken(f: Future) -> None:
+            if not f.cancelled() and f.exception() is None and isinstance(f.result(), Future):
+                cv._tell_result(f.result(), "placement", None, "Suggest placement")
+        fut.add_done_callback(taken)
+        return fut
+    cv.suggest_placement = suggest
+
     async def on_suggest(ev):
-        cv._submit(cv._cmd(SuggestPlacement), "placement", None, "Suggest placement")
+        suggest()
 
     async def on_apply(ev):
         p = cv.loop.snapshot.proposal

@@ -13,7 +13,8 @@ import pytest
 from serverutil import wait_until
 from viserclient import ViserTestClient
 
-from console.loop.commands import ApplyPlacement, SetTug, SuggestPlacement
+from console.loop import placement as placement_loop
+from console.loop.commands import ApplyPlacement, SetTug
 from console.loop.control import ControlLoop
 from console.loop.placement import heat_of
 from console.viewer.placement import heat_colors
@@ -77,7 +78,7 @@ def test_heat_map_on_the_hull_follows_layout_changes(live):
 def test_suggestion_ghosts_then_applied(live):
     loop, scene, cv = live
     v = cv.view
-    fut = cv._submit(cv._cmd(SuggestPlacement), "placement", None, "Suggest placement")   # the GUI button's command
+    fut = cv.suggest_placement()   # what the Suggest placement button does
     fut.result(5).result(20)
     snap = wait_until(lambda: loop.snapshot if loop.snapshot.proposal is not None else None)
     p = snap.proposal
@@ -94,6 +95,24 @@ def test_suggestion_ghosts_then_applied(live):
     assert not any(g["node"].visible for g in pl._ghosts.values()) and not pl.ghost_links.visible
     for g in p["tugs"]:
         assert np.allclose(v.tug_node(g["id"]).position, (g["x"], g["y"], TUG_Z), atol=1e-5)
+
+
+def test_a_suggestion_that_fails_is_told_to_the_operator(live, monkeypatch):
+    loop, scene, cv = live
+
+    def fails(*a, **k):
+        raise ValueError("no layout found in the budget")
+    monkeypatch.setattr(placement_loop, "suggest_layout", fails)
+    fut = cv.suggest_placement()
+    with pytest.raises(Exception, match="no suggestion: no layout found"):
+        fut.result(5).result(20)
+
+    def told():
+        scene.update_once()
+        return next((n for n in cv.notices if n[0] == "Suggest placement: refused (422)"), None)
+    title, body = wait_until(told, timeout=10.0, what="the failure notice")
+    assert body == "no suggestion: no layout found in the budget"
+    assert loop.snapshot.proposal is None
 
 
 def test_regrasp_plan_drawn_while_it_runs(live):
