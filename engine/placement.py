@@ -35,7 +35,7 @@ from .hull import Hull, Layout
 
 __all__ = ["Perimeter", "LayoutQuality", "Placement", "PlacementError", "RegraspPlan", "place", "layout_quality",
            "inradius", "demand_factor", "design_wrenches", "plan_regrasp", "default_length", "default_spacing",
-           "min_tugs", "HeatMap", "heat_map"]
+           "min_tugs", "HeatMap", "heat_map", "transit_target"]
 
 _PAR = 1e-9      # relative |b_j x b_k| at or below which two columns count as parallel
 _TOL = 1e-9      # objective values at or below this (N, or factor) count as zero: no closure
@@ -812,6 +812,23 @@ class RegraspPlan:
                 "points": self.points.tolist(), "alpha_deg": np.degrees(self.alpha).tolist(),
                 "capability_before_n": self.capability_before, "capability_after_n": self.capability_after,
                 "transit_m": self.transit_m, "assignment_m": self.assignment_m}
+
+
+def transit_target(per: Perimeter, s0: float, d: float, s_now: float, *, reach: float = 0.4) -> float:
+    """Where to send a tug on a re-grasp transit (arc position) from s0 by the signed arc d, now at s_now.
+
+    A tug goes to any station by the shorter way round the hull; the plan keeps the tugs' order, so a transit
+    may be the longer way (|d| over half the perimeter). Such a tug is sent a waypoint a quarter perimeter
+    ahead of where it is, in the plan's direction, until the rest of its way is under `reach` x the perimeter;
+    then its station s0 + d, whose shorter way is then the plan's."""
+    P = per.length
+    sign = 1.0 if d >= 0 else -1.0
+    done = float(np.mod((s_now - s0) * sign, P))
+    if done > (abs(d) + P) / 2:   # just behind its start (it has not left, or a report's noise)
+        done = 0.0
+    if abs(d) - done <= reach * P:
+        return float(per.wrap(s0 + d))
+    return float(per.wrap(s_now + sign * 0.25 * P))
 
 
 def _ordered_transit(per: Perimeter, s0: np.ndarray, s1: np.ndarray, u0: np.ndarray, u1: np.ndarray):

@@ -29,7 +29,7 @@ import numpy as np
 
 from engine import Hull, Layout, RegraspPlan, Unreachable, force_closure, plan_regrasp
 from engine.grasp import wrench_bound
-from engine.placement import Perimeter, _ordered_transit, default_length, heat_map, inradius, place
+from engine.placement import Perimeter, _ordered_transit, default_length, heat_map, inradius, place, transit_target
 
 from .commands import LATCHED, AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
 
@@ -367,10 +367,26 @@ class PlacementMixin:
             last = self._rg_sent.get(g["id"], -math.inf)
             if force or now - last >= RESEND_S:
                 self._rg_sent[g["id"]] = now
+                x, y = self._transit_point(g, rg["perimeter_m"])
                 try:
-                    self.plant.send_station(self._tug_index(g["id"]), g["x"], g["y"], math.radians(g["alpha_deg"]))
+                    self.plant.send_station(self._tug_index(g["id"]), x, y, math.radians(g["alpha_deg"]))
                 except Exception as e:  # noqa: BLE001 - a link fault is the link's alarm; resent next time
                     self._internal_fault("sending a re-grasp station", e)
+
+    def _transit_point(self, g: dict, perimeter_m: float) -> tuple[float, float]:
+        """The point to send a moving tug: its station, or while the rest of a longer-way-round transit is over
+        0.4 perimeter, a waypoint on the plan's way (engine.placement.transit_target): a tug takes the shorter
+        way to any station, which could pass the others."""
+        if abs(g["d_m"]) <= 0.4 * perimeter_m:
+            return g["x"], g["y"]
+        per = Perimeter(Hull(self.scenario.hull.vertices, "hull", recenter=False))
+        s_now = float(per.project([[g["at_x"], g["at_y"]]])[0])
+        s = transit_target(per, g["s0_m"], g["d_m"], s_now)
+        off = float(np.mod(s - (g["s0_m"] + g["d_m"]), per.length))
+        if min(off, per.length - off) < 1e-9:   # the station itself
+            return g["x"], g["y"]
+        p = per.point(np.array([s]))[0]
+        return float(p[0]), float(p[1])
 
     def _placement_tick(self, status) -> None:
         """Once a tick (live plants, after the live update): follow the tugs in transit, finish the re-grasp."""

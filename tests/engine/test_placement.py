@@ -4,6 +4,7 @@ attainable set's facets from qhull on its 2^N corner points and its support valu
 from __future__ import annotations
 
 import itertools
+import math
 import json
 import os
 import subprocess
@@ -26,6 +27,7 @@ from engine.placement import (
     layout_quality,
     place,
     plan_regrasp,
+    transit_target,
 )
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -180,6 +182,31 @@ def test_bad_inputs():
 
 # ---------------------------------------------------------------------------------------------------------
 # re-grasp
+
+
+@pytest.mark.parametrize("frac", [0.3, 0.45, 0.55, 0.7, 0.95, -0.55, -0.8])
+def test_a_longer_way_round_transit_is_steered_by_waypoints(frac):
+    """A tug goes to any station by the shorter way (tugsim's rule, as a real tug's); sent transit_target's
+    points every step, it follows the plan's way round, never backwards, and ends on its station."""
+    per = Perimeter(HULL)
+    P = per.length
+    for s0 in (0.0, 0.37 * P, 0.81 * P):
+        d = frac * P
+        s, moved, step = s0, 0.0, P / 200      # the tug's arc position and signed distance covered
+        for _ in range(2000):
+            tgt = transit_target(per, s0, d, s)
+            short = (tgt - s + P / 2) % P - P / 2   # the shorter way to what it was sent
+            if abs(short) < 1e-12:
+                break
+            dv = math.copysign(min(step, abs(short)), short)
+            assert dv * d > 0, (s0, frac, moved)    # never the other way round
+            s, moved = float(per.wrap(s + dv)), moved + dv
+        assert moved == pytest.approx(d, abs=1e-9) and abs(((s - (s0 + d)) + P / 2) % P - P / 2) < 1e-9
+        # Waypoints only when needed: a transit under 0.4 P is sent its station at once.
+        if abs(frac) <= 0.4:
+            assert transit_target(per, s0, d, s0) == pytest.approx(float(per.wrap(s0 + d)))
+    # Just behind its start (a report's noise) counts as not yet left, not as most of the way round.
+    assert transit_target(per, 0.0, 0.7 * P, per.wrap(-1e-6)) == pytest.approx(float(per.wrap(0.25 * P - 1e-6)))
 
 
 def test_regrasp_plan_least_transit_no_passing():
