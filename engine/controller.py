@@ -109,10 +109,14 @@ class AdaptiveController:
         `projected` says, per component, whether the projection held the estimate this period: +1 at Th_bar
         (the law wanted more), -1 at 0 (it wanted less), 0 free (the console's "estimate at its bound" alarm)."""
         th, nu, r, g, top = self.th_hat, self._nu, self._r, self.gamma, self.drag_max
-        raw = [th[i] - dt * g[i] * nu[i] * r[i] for i in range(3)]
-        side = [1 if raw[i] > top[i] else -1 if raw[i] < 0.0 else 0 for i in range(3)]
-        self.projected = (side[0], side[1], side[2])
-        self.th_hat[:] = adaptation_law(th, nu, r, g, top, dt)
+        new = adaptation_law(th, nu, r, g, top, dt)
+        if 0.0 < new[0] < top[0] and 0.0 < new[1] < top[1] and 0.0 < new[2] < top[2]:
+            self.projected = (0, 0, 0)   # the usual tick: every estimate free (the hot path: no more work)
+        else:                            # held only where the law's unclipped step left [0, Th_bar]
+            raw = [th[i] - dt * g[i] * nu[i] * r[i] for i in range(3)]
+            side = [1 if raw[i] > top[i] else -1 if raw[i] < 0.0 else 0 for i in range(3)]
+            self.projected = (side[0], side[1], side[2])
+        self.th_hat[:] = new
 
     @property
     def last_error(self) -> tuple[float, float, float]:

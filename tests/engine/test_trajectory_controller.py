@@ -135,3 +135,24 @@ def test_bad_gains_rejected_and_state_unchanged():
         with pytest.raises(ValueError, match="controller"):
             ctl.set_gains(**kw)
         assert (ctl.kp, ctl.kr, ctl.gamma) == (1.0, 2.0, (1.0, 1.0, 1.0))
+
+
+def test_projected_says_where_the_projection_held_the_estimate():
+    """`projected` per component: +1 where eq (15)'s unclipped Euler step went above Th_bar, -1 below 0, 0 free;
+    checked against that step computed here, over random states that land free, at and beyond both bounds."""
+    rng = np.random.default_rng(7)
+    M, top, gamma, dt = (19.0, 35.2, 4.2), (20.0, 40.0, 5.0), (3.0, 2.0, 1.5), 0.02
+    seen = set()
+    for _ in range(3000):
+        th0 = tuple(float(v) for v in rng.choice([0.0, 1.0], 3) * rng.uniform(0, 1, 3) * top)
+        ctl = AdaptiveController(M, 10.0, 2.0, th0, top, gamma)
+        pose, nu = tuple(rng.normal(0, 2, 3)), tuple(rng.normal(0, 40, 3))
+        ctl.control(pose, nu, (0, 0, 0), (0, 0, 0), (0, 0, 0))
+        r = ctl._r
+        raw = [th0[i] - dt * gamma[i] * nu[i] * r[i] for i in range(3)]
+        ctl.adapt(dt)
+        want = tuple(1 if raw[i] > top[i] else -1 if raw[i] < 0.0 else 0 for i in range(3))
+        assert ctl.projected == want, (th0, nu, raw)
+        assert ctl.th_hat == pytest.approx([min(max(v, 0.0), t) for v, t in zip(raw, top)], abs=1e-12)
+        seen.update(want)
+    assert seen == {-1, 0, 1}
