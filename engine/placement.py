@@ -35,7 +35,7 @@ from .hull import Hull, Layout
 
 __all__ = ["Perimeter", "LayoutQuality", "Placement", "PlacementError", "RegraspPlan", "place", "layout_quality",
            "inradius", "demand_factor", "design_wrenches", "plan_regrasp", "default_length", "default_spacing",
-           "min_tugs", "HeatMap", "heat_map", "transit_target"]
+           "min_tugs", "HeatMap", "heat_map", "transit_target", "transit_done"]
 
 _PAR = 1e-9      # relative |b_j x b_k| at or below which two columns count as parallel
 _TOL = 1e-9      # objective values at or below this (N, or factor) count as zero: no closure
@@ -822,13 +822,17 @@ def transit_target(per: Perimeter, s0: float, d: float, s_now: float, *, reach: 
     ahead of where it is, in the plan's direction, until the rest of its way is under `reach` x the perimeter;
     then its station s0 + d, whose shorter way is then the plan's."""
     P = per.length
-    sign = 1.0 if d >= 0 else -1.0
-    done = float(np.mod((s_now - s0) * sign, P))
-    if done > (abs(d) + P) / 2:   # just behind its start (it has not left, or a report's noise)
-        done = 0.0
-    if abs(d) - done <= reach * P:
+    if abs(d) - transit_done(per, s0, d, s_now) <= reach * P:
         return float(per.wrap(s0 + d))
-    return float(per.wrap(s_now + sign * 0.25 * P))
+    return float(per.wrap(s_now + math.copysign(0.25 * P, d)))
+
+
+def transit_done(per: Perimeter, s0: float, d: float, s_now: float) -> float:
+    """The arc (m, >= 0) a tug on a transit from s0 by the signed arc d has covered in the plan's direction,
+    now at s_now; 0 while it sits just behind its start (it has not left, or a report's noise)."""
+    P = per.length
+    done = float(np.mod((s_now - s0) * (1.0 if d >= 0 else -1.0), P))
+    return 0.0 if done > (abs(d) + P) / 2 else done
 
 
 def _ordered_transit(per: Perimeter, s0: np.ndarray, s1: np.ndarray, u0: np.ndarray, u1: np.ndarray):

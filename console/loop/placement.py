@@ -29,7 +29,16 @@ import numpy as np
 
 from engine import Hull, Layout, RegraspPlan, Unreachable, force_closure, plan_regrasp
 from engine.grasp import wrench_bound
-from engine.placement import Perimeter, _ordered_transit, default_length, heat_map, inradius, place, transit_target
+from engine.placement import (
+    Perimeter,
+    _ordered_transit,
+    default_length,
+    heat_map,
+    inradius,
+    place,
+    transit_done,
+    transit_target,
+)
 
 from .commands import LATCHED, AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
 
@@ -111,6 +120,7 @@ class PlacementMixin:
         self._rg_sent: dict = {}
         self._resume: tuple | None = None       # (mode, goal) to resume after a re-grasp
         self._moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
+        self._per: tuple | None = None          # (hull, its Perimeter), made once per hull
 
     # Suggestions ------------------------------------------------------------------------------------------
     def _cmd_SuggestPlacement(self, c: SuggestPlacement):
@@ -373,13 +383,20 @@ class PlacementMixin:
                 except Exception as e:  # noqa: BLE001 - a link fault is the link's alarm; resent next time
                     self._internal_fault("sending a re-grasp station", e)
 
+    def _perimeter(self) -> Perimeter:
+        """The hull's outline by arc length, as the plans measure it (made once)."""
+        hull = self.scenario.hull
+        if self._per is None or self._per[0] is not hull:
+            self._per = (hull, Perimeter(Hull(hull.vertices, "hull", recenter=False)))
+        return self._per[1]
+
     def _transit_point(self, g: dict, perimeter_m: float) -> tuple[float, float]:
         """The point to send a moving tug: its station, or while the rest of a longer-way-round transit is over
         0.4 perimeter, a waypoint on the plan's way (engine.placement.transit_target): a tug takes the shorter
         way to any station, which could pass the others."""
         if abs(g["d_m"]) <= 0.4 * perimeter_m:
             return g["x"], g["y"]
-        per = Perimeter(Hull(self.scenario.hull.vertices, "hull", recenter=False))
+        per = self._perimeter()
         s_now = float(per.project([[g["at_x"], g["at_y"]]])[0])
         s = transit_target(per, g["s0_m"], g["d_m"], s_now)
         off = float(np.mod(s - (g["s0_m"] + g["d_m"]), per.length))
@@ -406,9 +423,15 @@ class PlacementMixin:
             if st is not None:
                 g["at_x"], g["at_y"] = float(st[0]), float(st[1])
                 left = math.hypot(g["x"] - g["at_x"], g["y"] - g["at_y"])
-                total = max(abs(g["d_m"]), 1e-9)
                 there = left <= ARRIVE_M and (len(st) < 4 or math.hypot(st[2], st[3]) < ARRIVE_V)
-                g["progress"] = 1.0 if there else max(0.0, min(0.99, 1.0 - left / total))
+                if there:
+                    g["progress"] = 1.0
+                elif abs(g["d_m"]) > 1e-9:   # the arc covered along the hull over the transit's arc
+                    per = self._perimeter()
+                    covered = transit_done(per, g["s0_m"], g["d_m"], float(per.project([[g["at_x"], g["at_y"]]])[0]))
+                    g["progress"] = max(0.0, min(0.99, covered / abs(g["d_m"])))
+                else:                        # put on the outline where it is (d = 0): straight-line
+                    g["progress"] = 0.0 if left > ARRIVE_M else 0.99
                 if there:
                     g["arrived"] = True
                     g["arrived_t"] = self.t

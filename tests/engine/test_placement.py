@@ -27,6 +27,7 @@ from engine.placement import (
     layout_quality,
     place,
     plan_regrasp,
+    transit_done,
     transit_target,
 )
 
@@ -187,7 +188,8 @@ def test_bad_inputs():
 @pytest.mark.parametrize("frac", [0.3, 0.45, 0.55, 0.7, 0.95, -0.55, -0.8])
 def test_a_longer_way_round_transit_is_steered_by_waypoints(frac):
     """A tug goes to any station by the shorter way (tugsim's rule, as a real tug's); sent transit_target's
-    points every step, it follows the plan's way round, never backwards, and ends on its station."""
+    points every step, it follows the plan's way round, never backwards, and ends on its station; transit_done
+    measures what it covered."""
     per = Perimeter(HULL)
     P = per.length
     for s0 in (0.0, 0.37 * P, 0.81 * P):
@@ -201,6 +203,8 @@ def test_a_longer_way_round_transit_is_steered_by_waypoints(frac):
             dv = math.copysign(min(step, abs(short)), short)
             assert dv * d > 0, (s0, frac, moved)    # never the other way round
             s, moved = float(per.wrap(s + dv)), moved + dv
+            # transit_done (the re-grasp's progress) is the arc covered, in the plan's direction
+            assert transit_done(per, s0, d, s) == pytest.approx(abs(moved), abs=1e-9)
         assert moved == pytest.approx(d, abs=1e-9) and abs(((s - (s0 + d)) + P / 2) % P - P / 2) < 1e-9
         # Waypoints only when needed: a transit under 0.4 P is sent its station at once.
         if abs(frac) <= 0.4:
