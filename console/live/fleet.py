@@ -19,6 +19,7 @@ A commented example: fleets/paper-sim-loopback.toml. The fields:
     retries = 4                    # resends after the first attempt (every link's default)
     safe_action = "hold"           # when a loss leaves no force closure: "hold" with what remains, or "zero"
     tug_speed = 0.5                # m/s: a tug's transit speed along the hull in a re-grasp (tugsim moves at it)
+    startup_grace_s = 5.0          # a tug not heard since start-up raises its alarm only after this (0-120 s)
 
     allow_unsigned = false         # (top level) an unsigned fleet with any link beyond loopback (a radio, a
                                    # network) is refused unless this is true; then a standing alarm says so
@@ -150,6 +151,7 @@ class ConsoleSpec:
     retries: int | None = None           # None: 4
     safe_action: str = "hold"
     tug_speed: float = 0.5               # m/s along the hull: a re-grasp's transits (planned and simulated)
+    startup_grace_s: float = 5.0         # s: a never-heard tug's alarm waits this long after start-up
 
 
 @dataclass(frozen=True)
@@ -314,7 +316,8 @@ def parse_fleet(data: dict, where: str = "fleet", base_dir: Path | None = None) 
             c.num("ack_timeout_s", None, lo=0.01, hi=10.0) if c.has("ack_timeout_s") else None,
             c.int("retries", None, lo=0, hi=20) if c.has("retries") else None,
             c.text("safe_action", "hold", ("hold", "zero")),
-            c.num("tug_speed", 0.5, positive=True, hi=20.0))
+            c.num("tug_speed", 0.5, positive=True, hi=20.0),
+            c.num("startup_grace_s", 5.0, lo=0.0, hi=120.0))
         if con.stale_s >= con.lost_s:
             raise c.err("stale_s", f"must be below lost_s = {con.lost_s:g} s, got {con.stale_s:g}")
         c.done()

@@ -77,6 +77,7 @@ class MavlinkPlant(Plant):
         self.link = FleetLink(fleet, deadman_s=deadman_s)
         self.safe_action = fleet.console.safe_action
         self.tug_speed = fleet.console.tug_speed   # m/s along the hull: a re-grasp's transit speed
+        self.startup_grace_s = fleet.console.startup_grace_s
         self._pose = tuple(scenario.mission.start) if scenario is not None else (0.0, 0.0, 0.0)
         self._est = _Estimator(fleet.tracker.filter_tau)
         self._est_count = -1

@@ -56,6 +56,8 @@ class Plant(ABC):
     #: moves them there (live tugs report where they are in TugStatus.station). `tug_speed`: their transit speed.
     can_move_tugs: bool = False
     tug_speed: float = 0.5
+    #: s after the first live status during which a tug never heard raises no alarm (live plants).
+    startup_grace_s: float = 5.0
 
     def send_station(self, index: int, x: float, y: float, yaw: float) -> bool:
         """Send the tug at layout position `index` to the contact (x, y) pushing along yaw (barge frame, m and

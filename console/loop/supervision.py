@@ -7,9 +7,10 @@ the operator wants it armed) it rejoins only when the operator accepts it (Accep
 no force closure engages the safe state: hold at the current pose with what remains (or zero thrust, by
 the plant's `safe_action`, and zero when nothing remains), goals refused, an alarm, until closure is back.
 With no fresh tracker pose the thrust is zero; when the pose returns the loop holds where the barge is.
-A tug not yet heard since start-up is shown LOST but raises no alarm for `startup_grace_s` (radios and
-companion computers take seconds to come up: a horn per tug at every start-up would teach operators to
-silence it); still silent after that, it raises "never heard since start-up".
+A tug not yet heard since start-up is shown LOST but raises no alarm for `startup_grace_s` (the plant's: the
+fleet file's `console.startup_grace_s`, default 5 s). Radios and companion computers take seconds to come up,
+and a horn per tug at every start-up would teach operators to silence it; still silent after that, the tug
+raises "never heard since start-up".
 """
 
 from __future__ import annotations
@@ -27,10 +28,6 @@ from .placement import _tolerant
 from .tugs import Tug, ids_text
 
 __all__ = ["LiveSupervision"]
-
-
-#: s from the first live status during which a never-heard tug raises no alarm (its link still shows LOST).
-STARTUP_GRACE_S = 5.0
 
 
 class LiveSupervision:
@@ -69,7 +66,7 @@ class LiveSupervision:
         self._live_info: dict | None = None
         self._live_plant_alarms: tuple[str, ...] = ()
         self._live_t0: float | None = None       # time.monotonic() of the first live status
-        self.startup_grace_s = STARTUP_GRACE_S
+        self.startup_grace_s = float(self.plant.startup_grace_s)   # the fleet file's (console.startup_grace_s)
 
     def _live_conditions(self, tugs) -> list[Condition]:
         """The live alarms, one per tug where they name tugs (so a second lost tug is a new alarm)."""

@@ -71,6 +71,7 @@ def _base(tmp_path) -> dict:
     (lambda d: d["console"].update(setpoint_hz=100.0), "console.setpoint_hz: must be between 10 and 50"),
     (lambda d: d["console"].update(heartbeat_hz=1.0), "console.heartbeat_hz: must be between 2 and 10"),
     (lambda d: d["console"].update(safe_action="drift"), "console.safe_action: must be one of hold, zero"),
+    (lambda d: d["console"].update(startup_grace_s=-1.0), "console.startup_grace_s: must be between 0 and 120"),
     (lambda d: d.update(tug=d["tug"][:3]), "force closure needs at least 4 tugs"),
     (lambda d: d.update(signing={"key_file": "/nonexistent/key"}), "signing.key_file: /nonexistent/key: cannot read"),
     (lambda d: d["tug"][0].update(endpoint=d["tracker"]["endpoint"]) or d["tracker"].pop("system_id"),

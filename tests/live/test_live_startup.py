@@ -5,20 +5,22 @@ disarmed because nobody asked to arm them yet are status, not warnings."""
 
 from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
 
-from console.loop import supervision
+from console.live.fleet import load_fleet
 
 
 def _alarms(c):
     return c.get("/api/alarms").json()
 
 
-def test_a_tug_never_heard_raises_no_alarm_in_the_grace_then_one_that_says_so(tmp_path, monkeypatch):
-    f = write_fleet(tmp_path / "fleet.toml", layout=TANK6 + [{"r": 0.19, "theta_deg": 90.0, "alpha_deg": 270.0}])
+def test_a_tug_never_heard_raises_no_alarm_in_the_grace_then_one_that_says_so(tmp_path):
+    # The fleet file's grace is long enough that it cannot end during the first part, however slow the machine;
+    # the second part ends it by hand.
+    f = write_fleet(tmp_path / "fleet.toml", layout=TANK6 + [{"r": 0.19, "theta_deg": 90.0, "alpha_deg": 270.0}],
+                    console={"startup_grace_s": 120.0})
     p = f["ports"]
     # tugsim runs tugs 1-6 of the same fleet (the same ports): tug 7 never answers.
     six = write_fleet(tmp_path / "six.toml", ports=[p["tracker"], *p["tugs"][:6]])
-    # The grace cannot end during the first part, however slow the machine; the second part ends it by hand.
-    monkeypatch.setattr(supervision, "STARTUP_GRACE_S", 1e9)
+    assert load_fleet(f["path"]).console.startup_grace_s == 120.0
     with running_live_console(f["path"], tmp_path) as (svc, c, _), Tugsim(six["path"]) as ts:
         s = wait_until(lambda: (st := c.get("/api/state").json())["live"] is not None and st["live"]["tracker_ok"]
                        and all(t["link"] == "OK" for t in st["tugs"][:6]) and st, 20, what="tugs 1-6 up")
@@ -31,7 +33,7 @@ def test_a_tug_never_heard_raises_no_alarm_in_the_grace_then_one_that_says_so(tm
         lost = wait_until(lambda: next((x for x in _alarms(c)["active"] if x["key"] == "lost:7"), None), 10,
                           what="the never-heard alarm for tug 7")
         assert lost["severity"] == "alarm" and lost["source"] == "tug 7 (tug-7)"
-        assert lost["text"].startswith("never heard since start-up"), lost
+        assert lost["text"].startswith("never heard since start-up (0 s)"), lost
         a = _alarms(c)
         assert {x["key"] for x in a["active"] + a["history"] if x["key"].startswith("lost:")} == {"lost:7"}, a
         # The tugs start disarmed, as the operator has not asked to arm them: that is status, not six warnings.
