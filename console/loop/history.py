@@ -1,4 +1,5 @@
-"""The charts' and the position plot's memory: the last `HISTORY_S` seconds of the signals the dashboard plots, decimated to `HISTORY_HZ`.
+"""The memory of the charts and the position plot's trail: the last `HISTORY_S` seconds of the signals the
+dashboard plots, decimated to `HISTORY_HZ`.
 
 The loop appends one sample every 1 / HISTORY_HZ s of mission time (a tuple of floats: O(1), under a lock held
 for the append only); `GET /api/history?seconds=S` copies the samples of the last S seconds from any thread.

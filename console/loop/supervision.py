@@ -91,7 +91,7 @@ class LiveSupervision:
             if not t.accepted:
                 out.append(Condition(f"accept:{t.id}", "warning", who,
                                      f"back, waiting for acceptance (POST /api/tugs/{t.id}/accept)"))
-            if t.armed is False and want[t.id]:  # disarmed at start-up or by the operator: status, not an alarm
+            if t.armed is False and want.get(t.id, False):  # disarmed at start-up or by the operator: status, not an alarm
                 out.append(Condition(f"disarmed:{t.id}", "warning", who, "disarmed, though armed was asked"))
         out.extend(Condition(f"plant:{a}", "warning", "live link", a) for a in self._live_plant_alarms)
         return out

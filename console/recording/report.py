@@ -291,12 +291,11 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         ax.set_title(f"{name}: tug layouts ({len(lays)})")
         save(fig, "layouts.png")
 
-    summ: dict[str, Any] = summarize(a, rec.config) | {"recording": str(path), "damaged": rec.damaged, "scenario": name,
-                                       "figures": files, "events_marked": len(evs),
-                                       "true_drag": fd["true_drag"],
-                                       "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
-                                                    "pushing": [tg["id"] for tg in tugs if tg.get("enabled", True)]}
-                                                   for tl, tugs in lays]}
+    summ: dict[str, Any] = summarize(a, rec.config) | {
+        "recording": str(path), "damaged": rec.damaged, "scenario": name, "figures": files,
+        "events_marked": len(evs), "true_drag": fd["true_drag"],
+        "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
+                     "pushing": [tg["id"] for tg in tugs if tg.get("enabled", True)]} for tl, tugs in lays]}
     (out / "summary.json").write_text(json.dumps(summ, indent=2))
     lines = [f"# Report: {name}", "", f"recording `{path}`" + (" (damaged: recovered what was readable)" if rec.damaged else ""),
              "", "| figure | value |", "| --- | --- |"]

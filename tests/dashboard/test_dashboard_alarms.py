@@ -242,14 +242,15 @@ SPIKE = """async () => {
   const [pt, py] = m.envelope(t, y, 0, stride);
   const plain = [];                                 // what a plain stride would have drawn
   for (let k = 0; k < n; k += stride) plain.push(y[k]);
-  // Drawn: a chart of that series in a 400 px canvas; count the line's pixels in the top quarter (the spike).
+  // Drawn: a chart of that series in a 400 x 160 px canvas; count the line's pixels in rows 20-100, below the
+  // legend (rows < 20, which has a red sample line of its own) and well above the zero line (row ~122).
   const c = document.createElement('canvas');
   c.style.width = '400px'; c.style.height = '160px'; c.height = 160;
   document.body.appendChild(c);
   const ch = new m.StripChart(c, [{ label: 'x', color: '#ff0000', axis: 0 }], { window: 600, axes: [{ unit: 'N' }] });
   ch.load(t, y.map((v) => [v]));
   ch.draw();
-  const g = c.getContext('2d'), d = g.getImageData(0, 0, c.width, Math.floor(c.height / 4)).data;
+  const k = c.height / 160, g = c.getContext('2d'), d = g.getImageData(0, 20 * k, c.width, 80 * k).data;
   let red = 0;
   for (let i = 0; i < d.length; i += 4) if (d[i] > 200 && d[i + 1] < 80 && d[i + 2] < 80) red++;
   c.remove();
@@ -272,5 +273,5 @@ def test_chart_decimation_keeps_a_one_tick_spike(tmp_path, browser):
         assert r["n"] <= 2 * r["buckets"] and r["ordered"] and r["same"], r
         assert r["nan"] == 0, r                          # a gap inside a bucket with finite values: min/max of those
         assert r["gapBucket"] == "[[0,2,3],[null,1,2]]", r   # a bucket of only gaps: a break (NaN) in the line
-        assert r["red"] > 0, r                           # the spike reaches the top quarter of the drawn chart
+        assert r["red"] > 0, r                           # the spike is drawn up there
         assert not errors, errors
