@@ -21,7 +21,7 @@ from console.server import free_port
 from serverutil import wait_until
 
 __all__ = ["free_udp_ports", "fleet_toml", "write_fleet", "TANK6", "TANK12", "Tugsim", "Mavproxy", "mavproxy_path",
-           "running_live_console", "wait_until", "REPO", "UdpRelay"]
+           "running_live_console", "wait_until", "REPO", "UdpRelay", "arm_all"]
 
 REPO = Path(__file__).resolve().parents[1]
 FLEETS = REPO / "fleets"
@@ -245,6 +245,20 @@ class Mavproxy:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+def arm_all(c, timeout: float = 10.0):
+    """POST /api/arm (with the httpx client `c`) until every tug answers ACCEPTED; returns that response. On a
+    loaded machine a link can blink LOST for a moment just after start-up, and the arm then skips that tug (as it
+    must: "link LOST"); any other answer (DENIED, FAILED, an HTTP error) fails at once."""
+    def once():
+        r = c.post("/api/arm")
+        assert r.status_code == 200, r.text
+        res = r.json()["tugs"]
+        assert all(t["result"] == "ACCEPTED" or (t["result"] == "SKIPPED" and t.get("reason") == "link LOST")
+                   for t in res), r.text
+        return r if all(t["result"] == "ACCEPTED" for t in res) else None
+    return wait_until(once, timeout, 0.2, what="every tug armed")
 
 
 @contextlib.contextmanager

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import httpx
-from live_harness import Tugsim, wait_until, write_fleet
+from live_harness import Tugsim, arm_all, wait_until, write_fleet
 
 from console.server import free_port
 
@@ -72,8 +72,7 @@ def test_serve_live_process_with_tugsim_kill_from_its_command_line(tmp_path):
                     return None
             s = wait_until(up, 15, interval=0.05, what="serve --live up with every link OK")
             assert s["plant"] == "live" and len(s["tugs"]) == 6
-            r = c.post("/api/arm")
-            assert r.status_code == 200 and all(t["result"] == "ACCEPTED" for t in r.json()["tugs"]), r.text
+            r = arm_all(c)
             assert c.post("/api/tugs", json={"theta_deg": 10.0, "u_max": 5.0}).status_code == 409  # fleet's tugs
             assert c.post("/api/sim/reset").status_code == 409
             assert time.monotonic() - t_start < 5.0, "too slow to see the scheduled kill happen after arming"

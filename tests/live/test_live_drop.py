@@ -8,7 +8,7 @@ import math
 import os
 import time
 
-from live_harness import Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 A = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 B = {"x": 2.2, "y": 3.0, "psi_deg": 0.0}
@@ -21,8 +21,7 @@ def test_drop_10_percent_no_deadman_trip_and_the_goal_reached(tmp_path):
             running_live_console(f["path"], tmp_path) as (svc, c, _):
         wait_until(lambda: (s := c.get("/api/state").json())["live"] is not None and s["live"]["tracker_ok"]
                    and all(t["link"] != "LOST" for t in s["tugs"]), 10, what="links up")
-        r = c.post("/api/arm")
-        assert r.status_code == 200 and all(t["result"] == "ACCEPTED" for t in r.json()["tugs"]), r.text
+        r = arm_all(c)
         t0 = time.monotonic()
         k = 0
         while time.monotonic() - t0 < DURATION_S - 10.0:    # back and forth, then the final goal

@@ -8,7 +8,7 @@ out of layout order, so an id that were the layout index (or index + 1) would na
 
 import time
 
-from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import TANK6, Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 from console.recording import Recording
 
@@ -28,8 +28,7 @@ def test_kill_system_2_names_tug_2_and_accepting_tug_2_returns_it(tmp_path):
         assert [t["id"] for t in s["tugs"]] == SYSIDS == [t["system_id"] for t in s["tugs"]]
         assert [t["name"] for t in s["tugs"]] == [f"tug-{i}" for i in SYSIDS]
         assert [t["id"] for t in ts.state()["tugs"]] == SYSIDS                 # tugsim: the same ids
-        r = c.post("/api/arm")
-        assert r.status_code == 200, r.text
+        r = arm_all(c)
         assert [(t["id"], t["name"], t["result"]) for t in r.json()["tugs"]] == [
             (i, f"tug-{i}", "ACCEPTED") for i in SYSIDS]
         wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")

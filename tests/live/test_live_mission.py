@@ -17,6 +17,7 @@ from live_harness import (
     TANK_SCENARIO,
     Mavproxy,
     Tugsim,
+    arm_all,
     free_udp_ports,
     mavproxy_path,
     running_live_console,
@@ -44,9 +45,7 @@ def _sim_pose(fleet_path, elapsed: float, faults=()):
 def _ready_and_armed(c, timeout=8.0):
     wait_until(lambda: (s := c.get("/api/state").json())["live"] is not None and s["live"]["tracker_ok"]
                and all(t["link"] == "OK" for t in s["tugs"]), timeout, what="links and tracker up")
-    r = c.post("/api/arm")
-    assert r.status_code == 200, r.text
-    assert all(t["result"] == "ACCEPTED" for t in r.json()["tugs"]), r.json()
+    arm_all(c)
     wait_until(lambda: c.get("/api/state").json()["closure"]["ok"], 3, what="closure once armed")
 
 

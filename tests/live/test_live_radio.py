@@ -7,7 +7,7 @@ console takes its tugs back without a restart."""
 import math
 import time
 
-from live_harness import Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 GOAL = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 
@@ -38,8 +38,7 @@ def test_serial_radios_shared_and_own_unplug_replug(tmp_path):
         for p in (shared, own5, own6):
             e = eps[f"serial:{p}:921600"]
             assert e["connected"] and e["opens"] == 1 and e["rx"] > 0, e
-        r = c.post("/api/arm")
-        assert r.status_code == 200 and all(t["result"] == "ACCEPTED" for t in r.json()["tugs"]), r.text
+        r = arm_all(c)
         _reach(c, ts, GOAL)
 
         # The shared radio is unplugged: its four tugs go LOST (the two others stay), an alarm names it.

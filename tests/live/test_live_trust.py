@@ -12,7 +12,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from live_harness import Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 from console.live.wire import mavlink as M
 from console.server import free_port
@@ -71,8 +71,7 @@ def test_goal_right_after_arm_is_planned_and_refusals_name_the_cause(tmp_path):
         _up(srv)
         c = srv.c
         for attempt in range(3):   # arm, goal at once: planned every time (no 0.2 s wait for a heartbeat)
-            r = c.post("/api/arm")
-            assert r.status_code == 200 and all(t["result"] == "ACCEPTED" for t in r.json()["tugs"]), r.text
+            r = arm_all(c)
             r = c.post("/api/goal", json=GOAL if attempt % 2 == 0 else {"x": 2.0, "y": 3.0, "psi_deg": 0.0})
             assert r.status_code == 200, (attempt, r.text)
             assert c.post("/api/disarm").status_code == 200
