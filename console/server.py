@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import os
 import random
 import signal
@@ -209,6 +210,11 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                 scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir)
             except SceneError as e:
                 raise ServeError(str(e)) from None
+        # Everything built so far lives as long as the console: out of the cyclic GC's reach, so its full
+        # collections (which pause every thread: ~100 ms over a fresh console's heap on a slow 2-core box, seconds
+        # in a long-lived test process) cost only what was made since; the loop keeps its period, the links
+        # their heartbeats.
+        gc.freeze()
         loop.start()
         watchdog = Watchdog(loop).start()
         if scene is not None:

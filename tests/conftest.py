@@ -13,6 +13,7 @@ Software WebGL renders viser's scene (the page shows a "Software WebGL rendering
 
 from __future__ import annotations
 
+import gc
 import inspect
 import os
 import shutil
@@ -29,6 +30,24 @@ CHROMIUM_ARGS = [
     "--no-first-run",
     "--disable-quic",
 ]
+
+
+_GC_EVERY = 20          # tests between two full collections of the test process's heap
+_gc_count = [0]
+
+
+@pytest.fixture(autouse=True)
+def _gc_out_of_the_way():
+    """Each test starts with what earlier tests left frozen out of the cyclic GC's reach (as `serve` freezes its
+    start-up, console.server.build): late in the suite a full collection of this process's heap pauses every
+    thread for up to a second, enough for an in-process live link to miss its heartbeats and go LOST. Every
+    _GC_EVERY tests, between tests, the heap is thawed and collected once, so the suite's garbage is freed."""
+    gc.freeze()
+    yield
+    _gc_count[0] += 1
+    if _gc_count[0] % _GC_EVERY == 0:
+        gc.unfreeze()
+        gc.collect()
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -43,6 +43,7 @@ On start it prints one JSON line on stdout: {"tugsim": "ready", "control": "HOST
 from __future__ import annotations
 
 import argparse
+import gc
 import heapq
 import json
 import math
@@ -913,6 +914,7 @@ def run_tugsim(a) -> int:
         signal.signal(signal.SIGTERM, _term)
     except ValueError:  # not the main thread
         pass
+    gc.freeze()   # start-up's objects out of the cyclic GC's reach: its pauses would delay the tugs' heartbeats
     try:
         sim.run()
     except KeyboardInterrupt:
