@@ -270,11 +270,16 @@ def _print_summary(s: dict) -> None:
 
 
 def _bench(a) -> int:
+    # The repository's benchmarks/ is not installed with the package: found beside this checkout's console/ (an
+    # editable install, whose `tugswarm` script does not put the checkout on sys.path), else an error.
+    root = Path(__file__).resolve().parents[2]
+    if (root / "benchmarks" / "engine.py").is_file() and str(root) not in sys.path:
+        sys.path.append(str(root))
     try:
-        from benchmarks.engine import run_bench  # the repository's benchmarks/ (not installed with the package)
+        from benchmarks.engine import run_bench
     except ImportError:
-        raise CliError("the benchmarks live in the repository's benchmarks/ folder: run `./dev bench engine` (or "
-                       "`tugswarm bench` from a checkout)") from None
+        raise CliError("the benchmarks live in the repository's benchmarks/ folder: run `./dev bench engine` from "
+                       "a checkout (an installed tugswarm has none)") from None
     try:
         sizes = [int(x) for x in a.sizes.split(",") if x.strip()]
     except ValueError:

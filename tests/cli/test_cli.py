@@ -106,3 +106,13 @@ def test_help_explains():
     assert p.returncode == 0 and "--allocator" in p.stdout and "commutation" in p.stdout
     p = run("--help")
     assert "simulate" in p.stdout and "bench" in p.stdout
+
+
+def test_bench_finds_the_checkouts_benchmarks_from_the_installed_script(tmp_path):
+    """`tugswarm bench` (the installed console script, run from another folder: its sys.path has no checkout)
+    reaches the repository's benchmarks/ and gets as far as checking its arguments."""
+    script = Path(sys.executable).with_name("tugswarm")
+    assert script.is_file(), f"{script}: install the package (pip install -e .)"
+    p = subprocess.run([str(script), "bench", "--sizes", "3"], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 2 and "--sizes: every swarm size must be at least 4" in p.stderr, p.stderr
