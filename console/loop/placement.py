@@ -294,7 +294,7 @@ class PlacementMixin:
         if not self.plant.can_move_tugs:
             raise Refused(409, f"the {self.plant.kind} plant cannot move its tugs (no station messages)")
 
-        per = Perimeter(Hull(self.scenario.hull.vertices, "hull", recenter=False))
+        per = self._perimeter()
         idx = [self._tug_index(g["id"]) for g in p["tugs"]]
         tugs = [self._tugs[i] for i in idx]
         u = np.array([t.u_max for t in tugs])
