@@ -106,6 +106,7 @@ class Autopilot:
             pose, goal, self.vmax, self.amax,
             mass=self.controller.mass, drag=self.controller.drag_max, attainable=self.attainable,
             t0=t, margin=self.margin, workspace=self.workspace, sync=self.sync,
+            load=self.controller.load_estimate if self.controller.bias_on else None,
         )
 
     def set_goal(self, t: float, pose, goal) -> Plan:
@@ -130,14 +131,16 @@ class Autopilot:
 
     def regulation_demand(self, pose, goal) -> np.ndarray:
         """The body-frame wrench (14) asks for when regulating at `goal` from `pose` at rest:
-        u_net = -(1 + k_r k_p) e_p (nu = 0, dP_d = ddP_d = 0). No controller state changes."""
+        u_net = -(1 + k_r k_p) e_p - R(psi)^T b_hat (nu = 0, dP_d = ddP_d = 0; b_hat the estimated environmental
+        load, counted in the demand). No controller state changes."""
         ctl = self.controller
         x, y, psi = (float(a) for a in np.asarray(pose, dtype=float).reshape(3))
         xd, yd, psid = (float(a) for a in np.asarray(goal, dtype=float).reshape(3))
         c, s = np.cos(psi), np.sin(psi)
         ex, ey = x - xd, y - yd
         ep = np.array([c * ex + s * ey, -s * ex + c * ey, float(np.angle(np.exp(1j * (psi - psid))))])
-        return -(1.0 + ctl.kr * ctl.kp) * ep
+        b = ctl.load_estimate
+        return -(1.0 + ctl.kr * ctl.kp) * ep - np.array([c * b[0] + s * b[1], -s * b[0] + c * b[1], b[2]])
 
     def check_regulation(self, pose, goal) -> float:
         """Raise Unreachable unless the regulator's demand at the start lies in the attainable set; returns the

@@ -36,7 +36,7 @@ import numpy as np
 from .allocation import CommutationAllocator, commutation_thrusts
 from .allocation.base import tikhonov_eps
 from .allocation.dual_newton import BatchedDualNewton, allocate_batch
-from .controller import adaptation_law, control_law
+from .controller import adaptation_law, bias_law, control_law
 from .estimation import measurement_law, velocity_filter_law
 from .grasp import AttainableSet, AttainableStack, Facets
 from .metrics import RUN_METRICS, MetricsAccumulator, SuccessCriteria, empty_metrics
@@ -203,6 +203,12 @@ class BatchSimulation:
         self.gamma = tuple(col(lambda r: r.sc.controller.gamma))
         self.th = tuple(col(lambda r: r.sc.controller.drag_initial))
         self.th_max = tuple(col(lambda r: r.sc.controller.drag_max))
+        # The load estimate (15b): runs with gamma_bias = 0 keep b_hat = 0 and add nothing (as the single run).
+        self.gamma_b = tuple(col(lambda r: r.sc.controller.gamma_bias))
+        self.b_max = tuple(col(lambda r: r.sc.bias_max))
+        self._bias_on = np.array([any(r.sc.controller.gamma_bias) for r in runs])
+        self._any_bias = bool(self._bias_on.any())
+        self.b = (np.zeros(R), np.zeros(R), np.zeros(R))
         # Reference: per axis (3, P) arrays of the trapezoids' numbers (runs sharing a reference share it).
         ax = np.array([r.axes for r in runs], dtype=float)  # (R, 3, 6)
         flat, inv = np.unique(ax.reshape(R, 18), axis=0, return_inverse=True)
@@ -258,11 +264,13 @@ class BatchSimulation:
         self.diverged = np.zeros(R, dtype=bool)
         self.final = np.zeros((3, R))
         self.final_th = np.zeros((3, R))
+        self.final_b = np.zeros((3, R))
         self.record = bool(record)
         if record:
             K = self.max_steps + 1
             self.log = {k: np.zeros((K, 3, R)) for k in ("pose", "pose_desired", "velocity", "velocity_used",
-                                                          "wrench_command", "wrench_allocated", "drag_estimate")}
+                                                          "wrench_command", "wrench_allocated", "drag_estimate",
+                                                          "load_estimate")}
             self.log["thrust"] = np.zeros((K, N, R))
             self.log["available"] = np.ones((K, N, R), dtype=bool)
 
@@ -317,8 +325,11 @@ class BatchSimulation:
 
     def _control(self, pose, nu, pd, dpd, ddpd) -> np.ndarray:
         """u_net of (14), (3, R); also adapts Th_hat by (15)."""
-        f, r, _ = control_law(pose, nu, pd, dpd, ddpd, self.cmass, self.kp, self.kr, self.th, ARRAY)
+        f, r, _ = control_law(pose, nu, pd, dpd, ddpd, self.cmass, self.kp, self.kr, self.th, ARRAY,
+                              bias=self.b if self._any_bias else None)
         self.th = adaptation_law(self.th, nu, r, self.gamma, self.th_max, self.dt, ARRAY)
+        if self._any_bias:
+            self.b = bias_law(self.b, pose[2], r, self.gamma_b, self.b_max, self.dt, ARRAY)
         return np.array(f)
 
     def step(self) -> None:
@@ -349,10 +360,12 @@ class BatchSimulation:
             L["pose"][k], L["pose_desired"][k], L["velocity"][k], L["velocity_used"][k] = pose, pd, nu, vel
             L["wrench_command"][k], L["wrench_allocated"][k], L["thrust"][k] = w, wa, u
             L["drag_estimate"][k], L["available"][k] = self.th, self.mask
+            L["load_estimate"][k] = self.b
         end = self.steps == k
         if end.any():
             self.final[:, end] = pose[:, end]
             self.final_th[:, end] = np.array(self.th)[:, end]
+            self.final_b[:, end] = np.array(self.b)[:, end]
         if k < self.max_steps:
             Xn = np.array(rk4_step(X, wa, dt, self._vk, ARRAY))
             if not self._uniform:

@@ -33,6 +33,7 @@ __all__ = [
     "capability_curve",
     "ConsequenceAnalysis",
     "consequence_analysis",
+    "loss_limits",
 ]
 
 _PAR = 1e-9  # sin(angle) at or below which two columns count as parallel
@@ -488,21 +489,21 @@ class ConsequenceAnalysis:
         }
 
 
-def consequence_analysis(B, u_max, mask=None, step_deg: float = 10.0) -> ConsequenceAnalysis:
-    """Capability curves of B (3, N) intact and with each available tug lost in turn (see ConsequenceAnalysis).
-
-    All losses share the intact facet normals: a loss only subtracts that tug's share from every offset.
-    """
+def loss_limits(B, u_max, W, mask=None) -> tuple[np.ndarray, bool, dict[int, tuple[np.ndarray, bool]]]:
+    """Scale limits (`AttainableSet.scale_limit`) of wrench rays W (k, 3) for B (3, N) with thrust limits u_max,
+    intact and with each available tug lost in turn: (intact (k,), intact closure, {tug index: (limits (k,),
+    closure)}). All losses share the intact facet normals: a loss only subtracts that tug's share from every
+    offset (flat remainders, whose in-plane facets are not among them, are re-solved from scratch)."""
     B = _as_B(B)
     N = B.shape[1]
     avail = np.ones(N, bool) if mask is None else np.asarray(mask, dtype=bool)
     if avail.shape != (N,):
         raise ValueError(f"mask must have shape ({N},), got {avail.shape}")
-    hd, d = _directions(float(step_deg))
+    d = np.atleast_2d(np.asarray(W, dtype=float))
     z = AttainableSet(B, u_max, avail)
-    intact = _curve(hd, z._limit(d), z.closure)
+    intact = z._limit(d)
     idx = np.flatnonzero(avail)
-    losses: dict[int, CapabilityCurve] = {}
+    losses: dict[int, tuple[np.ndarray, bool]] = {}
 
     exact = np.zeros(idx.size, bool)
     if z.rank == 3 and idx.size:
@@ -522,13 +523,22 @@ def consequence_analysis(B, u_max, mask=None, step_deg: float = 10.0) -> Consequ
         step = max(1, 2_000_000 // (d.shape[0] * H.shape[1]))  # bounds the (chunk, headings, K) temporaries
         S = np.vstack([z._limit(d, H[c : c + step]) for c in range(0, idx.size, step)])
         for r in np.flatnonzero(exact):
-            losses[int(idx[r])] = _curve(hd, S[r], bool(closed[r]))
+            losses[int(idx[r])] = (S[r], bool(closed[r]))
     for r in np.flatnonzero(~exact):
         mk = avail.copy()
         mk[idx[r]] = False
         zi = AttainableSet(B, z.u_max, mk)
-        losses[int(idx[r])] = _curve(hd, zi._limit(d), zi.closure)
-    losses = {i: losses[i] for i in sorted(losses)}
+        losses[int(idx[r])] = (zi._limit(d), bool(zi.closure))
+    return intact, bool(z.closure), {i: losses[i] for i in sorted(losses)}
+
+
+def consequence_analysis(B, u_max, mask=None, step_deg: float = 10.0) -> ConsequenceAnalysis:
+    """Capability curves of B (3, N) intact and with each available tug lost in turn (see ConsequenceAnalysis),
+    by `loss_limits` over the curve's directions."""
+    hd, d = _directions(float(step_deg))
+    lim, closure, raw = loss_limits(B, u_max, d, mask)
+    intact = _curve(hd, lim, closure)
+    losses = {i: _curve(hd, s, c) for i, (s, c) in raw.items()}
 
     worst = None
     if losses:

@@ -110,11 +110,11 @@ _FLAGS = ("success", "reached", "closure_lost", "plan_slowed")
 
 @dataclass(frozen=True)
 class SuccessCriteria:
-    """What counts as a successful run: the barge ends within the goal tolerance (and stays from
+    """What counts as a successful run: the barge ends within the goal tolerance (default 5 cm, 2 deg; and stays from
     `time_to_goal_s` on), and its position tracking error never exceeds `max_tracking_error_m`."""
 
-    goal_tolerance_m: float = 1.0
-    goal_tolerance_deg: float = 5.0
+    goal_tolerance_m: float = 0.05
+    goal_tolerance_deg: float = 2.0
     max_tracking_error_m: float = math.inf
 
     def __post_init__(self) -> None:

@@ -19,8 +19,20 @@ from .grasp import force_closure
 from .hull import Hull, Layout
 from .vessel import Vessel
 
-__all__ = ["Scenario", "ScenarioError", "load_scenario", "list_scenarios", "parse_scenario",
+__all__ = ["DEFAULT_GAMMA_BIAS", "default_bias_max", "Scenario", "ScenarioError", "load_scenario", "list_scenarios", "parse_scenario",
            "ControllerConfig", "MissionConfig", "SensorConfig", "Fault", "RegraspConfig"]
+
+
+#: The load estimate's gain (15b) where a scenario does not set `controller.gamma_bias` (kg/s^2 per axis).
+DEFAULT_GAMMA_BIAS = (1.0, 1.0, 1.0)
+
+
+def default_bias_max(layout: Layout) -> tuple[float, float, float]:
+    """The load estimate's projection bound where a scenario does not set `controller.bias_max`: per axis, the
+    largest |Fx|, |Fy|, |Mz| the whole swarm could ever push against (sum_i |B_ji| u_max_i; a load beyond it
+    could not be held anyway)."""
+    b = np.abs(layout.B) @ np.asarray(layout.u_max, dtype=float)
+    return (float(b[0]), float(b[1]), float(b[2]))
 
 
 class ScenarioError(ValueError):
@@ -35,6 +47,8 @@ class ControllerConfig:
     drag_initial: tuple[float, float, float]
     drag_max: tuple[float, float, float]
     mass: tuple[float, float, float]  # the controller's model of M (defaults to the vessel's)
+    gamma_bias: tuple[float, float, float] = (1.0, 1.0, 1.0)  # gain of the load estimate (15b); 0: off
+    bias_max: tuple[float, float, float] | None = None  # its projection bound, N, N, N m (None: from the layout)
 
 
 @dataclass(frozen=True)
@@ -98,6 +112,13 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     source: str = "built-in"
     regrasp: RegraspConfig | None = None
+
+    @property
+    def bias_max(self) -> tuple[float, float, float]:
+        """The load estimate's projection bound in force: `controller.bias_max`, else `default_bias_max` of the
+        layout (so a fleet's own tugs set it when the scenario does not)."""
+        b = self.controller.bias_max
+        return default_bias_max(self.layout) if b is None else b
 
     def with_(self, **changes) -> "Scenario":
         return replace(self, **changes)
@@ -221,7 +242,9 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
             raise c.err(f"drag_initial[{i}]", f"{dinit[i]:g} exceeds drag_max[{i}] = {dmax[i]:g}")
     ctl = ControllerConfig(c.num("kp", positive=True), c.num("kr", positive=True),
                            c.vec("gamma", 3, (1.0, 1.0, 1.0), nonneg=True), dinit, dmax,
-                           c.vec("mass", 3, vessel.mass, positive=True))
+                           c.vec("mass", 3, vessel.mass, positive=True),
+                           c.vec("gamma_bias", 3, DEFAULT_GAMMA_BIAS, nonneg=True),
+                           c.vec("bias_max", 3, nonneg=True) if c.has("bias_max") else None)
     c.done()
 
     m = root.table("mission")

@@ -52,6 +52,7 @@ class SimLog:
     thrust: np.ndarray            # (K, N)
     drag_estimate: np.ndarray     # (K, 3)
     available: np.ndarray         # (K, N) bool mask
+    load_estimate: np.ndarray     # (K, 3) b_hat of (15b), world frame (Fx N, Fy N, Mz N m)
     n: int = 0                    # rows filled
 
     @classmethod
@@ -60,20 +61,20 @@ class SimLog:
             return np.zeros((k, 3))
 
         return cls(np.zeros(k), z3(), z3(), z3(), z3(), z3(), z3(), np.zeros((k, n_tugs)), z3(),
-                   np.ones((k, n_tugs), dtype=bool))
+                   np.ones((k, n_tugs), dtype=bool), z3())
 
     def view(self, a: int = 0, b: int | None = None) -> dict[str, np.ndarray]:
         b = self.n if b is None else b
         return {k: getattr(self, k)[a:b] for k in ("t", "pose", "pose_desired", "velocity", "velocity_used",
                                                      "wrench_command", "wrench_allocated", "thrust",
-                                                     "drag_estimate", "available")}
+                                                     "drag_estimate", "available", "load_estimate")}
 
 
 def build_autopilot(sc: Scenario, *, allocator: str | None = None, dt: float | None = None) -> Autopilot:
     """The autopilot a scenario describes (shared by the simulation and the console's loop)."""
     dt = 1.0 / sc.rate_hz if dt is None else dt
     c = sc.controller
-    ctl = AdaptiveController(c.mass, c.kp, c.kr, c.drag_initial, c.drag_max, c.gamma)
+    ctl = AdaptiveController(c.mass, c.kp, c.kr, c.drag_initial, c.drag_max, c.gamma, c.gamma_bias, sc.bias_max)
     est = VelocityEstimator(dt, sc.sensor.filter_tau) if sc.sensor.velocity == "estimated" else None
     return Autopilot(sc.layout, ctl, dt=dt, allocator=allocator or sc.allocator, vmax=sc.mission.max_velocity,
                      amax=sc.mission.max_acceleration, margin=sc.mission.margin, workspace=sc.workspace,
@@ -159,6 +160,7 @@ class Simulation:
         L.thrust[k] = tick.thrust
         L.drag_estimate[k] = ap.controller.th_hat
         L.available[k] = ap.mask
+        L.load_estimate[k] = ap.controller.b_hat
         L.n = k + 1
         sat = tick.thrust >= ap.layout.u_max * (1.0 - 1e-9)
         if np.any(sat & ~self._saturated):
@@ -297,6 +299,8 @@ class Simulation:
             "ticks": int(n),
             "final_pose": L.pose[n - 1].tolist(),
             "final_drag_estimate": L.drag_estimate[n - 1].tolist(),
+            "final_load_estimate": L.load_estimate[n - 1].tolist(),
+            "final_load_true": list(sc.vessel.load(float(L.pose[n - 1, 2]))) if n else [0.0, 0.0, 0.0],
         }
         out.update(self.metrics())
         out.update({

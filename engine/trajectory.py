@@ -221,10 +221,21 @@ class Plan:
         }
 
 
-def _utilization(axes, mass, drag, attainable, n_samples: int) -> float:
+def _load_body(load, psi) -> np.ndarray:
+    """The body-frame wrench (K, 3) that balances a world-frame load (Fx, Fy, Mz) at headings psi (K,):
+    -R(psi)^T load."""
+    c, s = np.cos(psi), np.sin(psi)
+    return -np.column_stack([c * load[0] + s * load[1], -s * load[0] + c * load[1], np.full(len(psi), load[2])])
+
+
+def _utilization(axes, mass, drag, attainable, n_samples: int, load=None) -> float:
     T = max(ax.tf for ax in axes)
     if T == 0.0:
-        return 0.0
+        if load is None:
+            return 0.0
+        lim0 = attainable.scale_limit(_load_body(load, np.array([axes[2].q0, axes[2].qf])))
+        with np.errstate(divide="ignore"):
+            return float(np.max(np.where(np.isinf(lim0), 0.0, 1.0 / lim0)))
     # Samples on a uniform grid plus just inside every phase boundary, where |ddP_d| jumps.
     br = []
     for ax in axes:
@@ -235,6 +246,8 @@ def _utilization(axes, mass, drag, attainable, n_samples: int) -> float:
     cols = [ax.sample_array(t) for ax in axes]
     P, dP, ddP = (np.column_stack([c[j] for c in cols]) for j in range(3))
     W = feedforward_wrench(mass, drag, P[:, 2], dP, ddP)
+    if load is not None:
+        W = W + _load_body(load, P[:, 2])
     lim = attainable.scale_limit(W)
     with np.errstate(divide="ignore"):
         return float(np.max(np.where(np.isinf(lim), 0.0, 1.0 / lim)))
@@ -255,6 +268,7 @@ def plan_trajectory(
     workspace=None,
     n_samples: int = 200,
     sync: bool = True,
+    load=None,
 ) -> Plan:
     """Plan start -> goal (poses [x, y, psi], psi in rad) with the trapezoid of eq (24).
 
@@ -264,7 +278,9 @@ def plan_trajectory(
     asked; an infeasible one is slowed by time scaling (V -> kV, a -> k^2 a, bisection on k); a goal that needs
     longer than `max_duration`, lies outside `workspace` ((xmin, xmax, ymin, ymax), m), or a swarm without force
     closure, raises Unreachable with the reason. `sync` True times the axes to arrive together, False plans each
-    axis on its own as eq (24) writes it (see the module).
+    axis on its own as eq (24) writes it (see the module). `load`: the estimated world-frame environmental load
+    (Fx N, Fy N, Mz N m; engine.controller's b_hat), counted in the demand along the path: a goal whose path
+    cannot be held against it even at rest is refused with that reason.
     """
     g = np.asarray(goal, dtype=float).reshape(-1)
     s = np.asarray(start, dtype=float).reshape(-1)
@@ -286,14 +302,26 @@ def plan_trajectory(
     def axes_for(k: float):
         return combine(s, g, [k * v for v in vmax], [k * k * a for a in amax])
 
+    ld = None
+    if load is not None:
+        ld = np.asarray(load, dtype=float).reshape(3)
+        if not np.any(ld):
+            ld = None
+    if ld is not None:
+        hold = _utilization(axes_for(1e-9), mass, drag, attainable, n_samples, ld)
+        if hold > limit:
+            raise Unreachable(
+                f"the swarm cannot hold this path against the present environment ({ld[0]:.2f} N, {ld[1]:.2f} N, "
+                f"{ld[2]:.2f} N m, world frame): holding at rest needs {hold:.0%} of capability, above the "
+                f"{limit:.0%} allowed")
     axes = axes_for(1.0)
-    util = _utilization(axes, mass, drag, attainable, n_samples)
+    util = _utilization(axes, mass, drag, attainable, n_samples, ld)
     k = 1.0
     if util > limit:
         lo, hi = 0.0, 1.0  # feasible at lo (k -> 0 needs no wrench with closure), infeasible at hi
         for _ in range(40):
             mid = 0.5 * (lo + hi)
-            if _utilization(axes_for(mid), mass, drag, attainable, n_samples) <= limit:
+            if _utilization(axes_for(mid), mass, drag, attainable, n_samples, ld) <= limit:
                 lo = mid
             else:
                 hi = mid
@@ -306,7 +334,7 @@ def plan_trajectory(
                 f"(needs {util:.0%} of capability at the asked speed)"
             )
         axes = axes_for(k)
-        util = _utilization(axes, mass, drag, attainable, n_samples)
+        util = _utilization(axes, mass, drag, attainable, n_samples, ld)
     if max(ax.tf for ax in axes) > max_duration:
         raise Unreachable(f"the profile takes {max(ax.tf for ax in axes):.0f} s, longer than {max_duration:g} s")
     traj = Trajectory(float(t0), tuple(s.tolist()), (float(g[0]), float(g[1]), axes[2].qf), axes)

@@ -141,6 +141,15 @@ class Vessel:
         """RK4 on a plain 6-tuple (x, y, psi, u, v, r): the allocation-free form the loops use."""
         return rk4_step(state, tau, dt, self._k)
 
+    def load(self, psi: float) -> tuple[float, float, float]:
+        """The world-frame load (Fx N, Fy N, Mz N m) the current and the wind put on the barge at rest at heading
+        psi: R(psi) D [R(psi)^T c; 0] + tau_w (what the controller's b_hat of (15b) estimates)."""
+        c, s = math.cos(psi), math.sin(psi)
+        cx, cy = self.current
+        bu = self.drag[0] * (c * cx + s * cy)
+        bv = self.drag[1] * (-s * cx + c * cy)
+        return (c * bu - s * bv + self.wind[0], s * bu + c * bv + self.wind[1], self.wind[2])
+
     @property
     def params(self) -> tuple:
         """The parameter tuple k of `vessel_rates`: mass, drag, current, wind."""

@@ -120,6 +120,7 @@ PARAMETERS: dict[str, Param] = {p.name: p for p in (
     _p("controller.kp", "float", "gain k_p of (8)", 0.0, lo_open=True),
     _p("controller.kr", "float", "gain k_r of (14)", 0.0, lo_open=True),
     _p("controller.gamma", "float", "adaptation gain of (15), all three axes", 0.0),
+    _p("controller.gamma_bias", "float", "gain of the load estimate (15b), all three axes (0: off)", 0.0),
     _p("mission.goal_x", "float", "goal x (m)"),
     _p("mission.goal_y", "float", "goal y (m)"),
     _p("mission.goal_heading_deg", "float", "goal heading (deg)"),
@@ -408,6 +409,8 @@ def _apply(base: dict, p: dict, layouts: dict, name: str, description: str) -> d
             c[key] = p[f"controller.{key}"]
     if "controller.gamma" in p:
         c["gamma"] = [p["controller.gamma"]] * 3
+    if "controller.gamma_bias" in p:
+        c["gamma_bias"] = [p["controller.gamma_bias"]] * 3
     m = d.setdefault("mission", {})
     if any(k in p for k in ("mission.goal_x", "mission.goal_y", "mission.goal_heading_deg")):
         g = [float(a) for a in m.get("goal", [0.0, 0.0, 0.0])]

@@ -32,7 +32,8 @@ def test_series_metrics_closed_forms():
     W = np.column_stack([u.sum(axis=1), np.zeros(K), np.zeros(K)])
     Wa = W + np.column_stack([np.zeros(K), np.full(K, 0.5), np.zeros(K)])
     m = series_metrics(dt, pose, pd, W, Wa, u, np.ones((K, 3)), [50.0, 20.0], (0.0, 0.0, 0.0),
-                       utilization=np.linspace(0, 2, K))
+                       utilization=np.linspace(0, 2, K),
+                       criteria=SuccessCriteria(goal_tolerance_m=1.0, goal_tolerance_deg=5.0))
     e = 0.5 * np.abs(g)
     assert m["peak_tracking_error_m"] == pytest.approx(e.max())
     assert m["rms_tracking_error_m"] == pytest.approx(math.sqrt(np.mean(e * e)))
