@@ -138,6 +138,8 @@ def _parser() -> argparse.ArgumentParser:
     add_tugsim_parser(sub)
     from .place import add_place_parser  # lazy: a command loads only what it needs
     add_place_parser(sub)
+    from .capability import add_capability_parser  # lazy: a command loads only what it needs
+    add_capability_parser(sub)
     from console.client.ctl import add_parser as add_ctl_parser  # lazy: a command loads only what it needs
     add_ctl_parser(sub)
 
@@ -417,6 +419,14 @@ def _serve(a) -> int:
         raise CliError(str(e)) from None
 
 
+def _capability(a) -> int:
+    from .capability import CapabilityError, run_capability  # lazy: a command loads only what it needs
+    try:
+        return run_capability(a)
+    except CapabilityError as e:
+        raise CliError(str(e)) from None
+
+
 def main(argv=None) -> int:
     p = _parser()
     a = p.parse_args(argv)
@@ -425,7 +435,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
-                "campaign": _campaign, "tugsim": _tugsim, "place": _place, "ctl": _ctl,
+                "campaign": _campaign, "tugsim": _tugsim, "place": _place, "ctl": _ctl, "capability": _capability,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:
         print(f"tugswarm: error: {e}", file=sys.stderr)

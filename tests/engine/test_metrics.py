@@ -47,7 +47,7 @@ def test_series_metrics_closed_forms():
     assert m["attainable_fraction"] == pytest.approx(51 / K)  # utilization <= 1 on the first half
     assert m["reached"] and m["time_to_goal_s"] == 0.0  # always within 1 m and 5 deg
     tight = series_metrics(dt, pose, pd, W, Wa, u, np.ones((K, 3)), [50.0, 20.0], (0.0, 0.0, 0.0),
-                           criteria=SuccessCriteria(goal_tolerance_m=0.1))
+                           criteria=SuccessCriteria(goal_tolerance_m=0.1, goal_tolerance_deg=5.0))
     last_out = int(np.flatnonzero(e > 0.1)[-1])
     assert tight["time_to_goal_s"] == pytest.approx((last_out + 1) * dt)
     assert math.isnan(tight["min_capability_margin"]) and tight["closure_lost"] is None

@@ -1,0 +1,102 @@
+"""`tugswarm capability`: the DP capability table of a scenario (the limiting current per direction, intact and
+after the worst single tug loss; engine.capability), as text, JSON or a polar PNG."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+__all__ = ["add_capability_parser", "run_capability", "CapabilityError", "polar_figure", "CLI_FIELDS"]
+
+#: The fields of `tugswarm capability --json`, exactly (public contract).
+CLI_FIELDS = ("heading_deg", "direction_deg", "limit_mps", "limit_worst_loss_mps", "worst_tug_id")
+
+
+class CapabilityError(Exception):
+    """A user error: one line on stderr, exit status 2."""
+
+
+def add_capability_parser(sub) -> None:
+    from engine import list_scenarios  # lazy: a command loads only what it needs
+
+    p = sub.add_parser(
+        "capability", help="the limiting current per direction the swarm can hold (DP capability plot)",
+        description="For the scenario's layout, thrust limits and drag (vessel.drag) with the barge at rest at a "
+                    "compass heading: per compass direction the current sets toward (36, 10 deg apart), the "
+                    "largest current speed the swarm can balance (the drag law's wrench inside the attainable "
+                    "set), intact and after the worst single tug loss (0 where a loss breaks force closure), "
+                    "and which tug that is.")
+    p.add_argument("--scenario", default="paper-sim", metavar="NAME|FILE",
+                   help=f"built-in scenario ({', '.join(list_scenarios())}) or a TOML file (default: paper-sim)")
+    p.add_argument("--heading", type=float, metavar="DEG",
+                   help="the barge's compass heading (deg, clockwise from north; default: the mission goal's)")
+    p.add_argument("--json", action="store_true",
+                   help="print one JSON object: heading_deg, direction_deg, limit_mps, limit_worst_loss_mps, "
+                        "worst_tug_id")
+    p.add_argument("--out", metavar="FILE.png", help="also write the polar plot as a PNG")
+
+
+def polar_figure(cap, path: str, *, title: str = "", present=None) -> None:
+    """The capability polar (compass: north up, clockwise), intact and worst loss, to a PNG. `present`: an
+    optional (speed m/s, compass direction deg) drawn as a point."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    th = np.radians(np.append(cap.direction_deg, cap.direction_deg[:1]))
+    fig = plt.figure(figsize=(6, 6))
+    ax = fig.add_subplot(projection="polar")
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    lim = np.append(cap.limit_mps, cap.limit_mps[:1])
+    worst = np.append(cap.limit_worst_loss_mps, cap.limit_worst_loss_mps[:1])
+    ax.plot(th, lim, color="#1f77b4", label="intact")
+    ax.plot(th, worst, color="#d62728", linestyle="--", label="worst single loss")
+    if present is not None and present[0] > 0:
+        ax.plot([math.radians(present[1])], [present[0]], "ko", label=f"present {present[0]:.3f} m/s")
+    ax.set_title(title or f"limiting current (m/s), heading {cap.heading_deg:05.1f}", fontsize=10)
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), fontsize=8)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def run_capability(a) -> int:
+    import math as _m
+
+    from engine import ScenarioError, load_scenario
+    from engine.capability import current_capability, math_to_compass
+
+    try:
+        sc = load_scenario(a.scenario)
+    except ScenarioError as e:
+        raise CapabilityError(str(e)) from None
+    if a.heading is not None and not _m.isfinite(a.heading):
+        raise CapabilityError(f"--heading must be a finite number of degrees, got {a.heading!r}")
+    heading = float(math_to_compass(sc.mission.goal[2])) if a.heading is None else float(a.heading) % 360.0
+    lay = sc.layout
+    cap = current_capability(lay.B, lay.u_max, sc.vessel.drag, heading)
+    if a.out:
+        try:
+            polar_figure(cap, a.out, title=f"{sc.name}: limiting current (m/s), heading {cap.heading_deg:05.1f}")
+        except OSError as e:
+            raise CapabilityError(f"--out: cannot write {a.out}: {e}") from None
+    if a.json:
+        d = cap.as_dict()
+        print(json.dumps({k: d[k] for k in CLI_FIELDS}))
+        return 0
+    out = sys.stdout
+    print(f"{sc.name}: limiting current at rest, heading {cap.heading_deg:05.1f} (compass), drag "
+          f"X_u {sc.vessel.drag[0]:g} N s/m, Y_v {sc.vessel.drag[1]:g} N s/m, {lay.n} tugs", file=out)
+    print("toward   intact m/s   worst loss m/s   worst tug", file=out)
+    for d, li, lw, t in zip(cap.direction_deg, cap.limit_mps, cap.limit_worst_loss_mps, cap.worst_tug_id):
+        tug = "-" if t == 0 else str(int(t))
+        print(f"  {d:05.1f}   {li:10.3f}   {lw:14.3f}   {tug:>9}", file=out)
+    broken = [str(i) for i, c in cap.loss_closure.items() if not c]
+    if broken:
+        print(f"loss of tug(s) {', '.join(broken)} breaks force closure: no current can be held after it",
+              file=out)
+    if a.out:
+        print(f"wrote {a.out}", file=out)
+    return 0
