@@ -30,7 +30,7 @@ import numpy as np
 from .grasp import loss_limits
 
 __all__ = ["CurrentCapability", "current_capability", "compass_to_math", "math_to_compass", "current_wrench_rays",
-           "equivalent_current"]
+           "equivalent_current", "environment_report"]
 
 
 def compass_to_math(deg):
@@ -139,3 +139,18 @@ def current_capability(B, u_max, drag, heading_deg: float, mask=None, step_deg: 
     if not raw:
         worst = np.zeros(k)
     return CurrentCapability(hd % 360.0, dirs, intact, worst, tug, per, closed, closure)
+
+
+def environment_report(load, drag, psi: float) -> dict:
+    """The environment as an operator reads it (JSON-ready): a world-frame load estimate (Fx, Fy, Mz) (the
+    controller's b_hat) at math heading psi (rad), with drag (X_u, Y_v) (the drag estimate):
+
+    `force_n` [Fx, Fy] and `moment_nm` (world frame), `body` [Fx, Fy, Mz] (R(psi)^T load), and the equivalent
+    current `current_mps`, `current_dir_deg` (compass, the direction it sets toward) by `equivalent_current`
+    (None where a zero drag leaves it undetermined)."""
+    c, s = math.cos(psi), math.sin(psi)
+    fx, fy, mz = (float(a) for a in load)
+    speed, direction = equivalent_current((fx, fy), drag, psi)
+    ok = math.isfinite(speed)
+    return {"force_n": [fx, fy], "moment_nm": mz, "body": [c * fx + s * fy, -s * fx + c * fy, mz],
+            "current_mps": speed if ok else None, "current_dir_deg": direction if ok else None}

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .autopilot import Autopilot
+from .capability import environment_report
 from .controller import AdaptiveController
 from .estimation import PoseSensor, VelocityEstimator
 from .grasp import AttainableSet
@@ -301,6 +302,8 @@ class Simulation:
             "final_drag_estimate": L.drag_estimate[n - 1].tolist(),
             "final_load_estimate": L.load_estimate[n - 1].tolist(),
             "final_load_true": list(sc.vessel.load(float(L.pose[n - 1, 2]))) if n else [0.0, 0.0, 0.0],
+            "final_environment": environment_report(L.load_estimate[n - 1], L.drag_estimate[n - 1],
+                                                    float(L.pose[n - 1, 2])) if n else None,
         }
         out.update(self.metrics())
         out.update({

@@ -168,6 +168,17 @@ class Gains(ApiModel):
     gamma: list[float]
 
 
+class Environment(ApiModel):
+    """The estimated environmental load (the controller's b_hat) and its equivalent current."""
+    force_n: list[float] = Field(description="[Fx N, Fy N], world frame: the load on the barge")
+    moment_nm: float = Field(description="Mz, N m")
+    body: list[float] = Field(description="[Fx N, Fy N, Mz N m], body frame")
+    current_mps: float | None = Field(description="equivalent current speed, m/s, from the drag estimate "
+                                                  "(null: undetermined)")
+    current_dir_deg: float | None = Field(description="compass direction the equivalent current sets toward, deg")
+    estimate_on: bool = Field(description="the load estimate runs (controller.gamma_bias > 0)")
+
+
 class State(ApiModel):
     """GET /api/state: the loop's latest snapshot (`Snapshot.as_dict()` and the watchdog's status)."""
     t: float = Field(description="sim time, s")
@@ -198,6 +209,7 @@ class State(ApiModel):
                                             "alpha_deg, moved_m), capability before and after")
     regrasp: dict[str, Any] | None = Field(None, description="the re-grasp proposed, under way or last done: "
                                            "state, each tug's station, transit and progress")
+    environment: Environment | None = Field(None, description="the estimated environment (issue 20)")
     watchdog: Watchdog
     alarm_list: list[Alarm] = Field(default_factory=list, description="the alarm book's active list, newest first")
     alarms_unacked: int = 0

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+from typing import Any
 
 __all__ = ["add_capability_parser", "run_capability", "CapabilityError", "polar_figure", "CLI_FIELDS"]
 
@@ -47,7 +48,7 @@ def polar_figure(cap, path: str, *, title: str = "", present=None) -> None:
 
     th = np.radians(np.append(cap.direction_deg, cap.direction_deg[:1]))
     fig = plt.figure(figsize=(6, 6))
-    ax = fig.add_subplot(projection="polar")
+    ax: Any = fig.add_subplot(projection="polar")  # a PolarAxes (typed as plain Axes)
     ax.set_theta_zero_location("N")
     ax.set_theta_direction(-1)
     lim = np.append(cap.limit_mps, cap.limit_mps[:1])

@@ -194,6 +194,8 @@ def _simulate(a) -> int:
                    dynamic_ncols=True, mininterval=0.2, disable=None)
     n_events = 0
     n_layouts = 1   # sim.layouts[0] is the /config's layout, drawn by the Recorder itself
+    from engine.capability import environment_report  # lazy: the engine loads only for the commands that need it
+    env_every = max(1, int(round(sim.rate_hz / 10.0)))
 
     def on_block(i, j):
         nonlocal n_events, n_layouts
@@ -208,6 +210,10 @@ def _simulate(a) -> int:
             rec.control_block(L.t[i:j], L.pose[i:j], L.pose_desired[i:j], L.velocity[i:j], L.wrench_command[i:j],
                               L.wrench_allocated[i:j], L.thrust[i:j], L.drag_estimate[i:j],
                               available=L.available[i:j])
+            for k in range(i + (-i) % env_every, j, env_every):  # /environment at about 10 Hz
+                psi = float(L.pose[k, 2])
+                rec.environment(float(L.t[k]), environment_report(L.load_estimate[k], L.drag_estimate[k], psi),
+                                sc.vessel.load(psi))
             for ev in sim.events[n_events:]:
                 rec.event(ev.t, ev.message, kind=ev.kind, level=ev.level)
             n_events = len(sim.events)

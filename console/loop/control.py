@@ -72,6 +72,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
+from .environment import environment_public
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
@@ -1052,6 +1053,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             command=self._command_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
+            environment=environment_public(ap.controller, pose),
         )
 
     def _run(self) -> None:

@@ -19,6 +19,7 @@ from .schema import (
     MCAP_MAGIC,
     TOPIC_CONFIG,
     TOPIC_CONTROL,
+    TOPIC_ENVIRONMENT,
     TOPIC_EVENTS,
     TOPIC_SCENE,
     RecordingError,
@@ -229,6 +230,25 @@ class Recording:
                     continue
                 if arr.dtype != object:
                     out[key] = arr
+        return out
+
+    def environment_arrays(self) -> dict[str, np.ndarray]:
+        """/environment stacked: ``t`` (K,), ``force_n`` (K, 2), ``moment_nm`` (K,), ``body`` (K, 3),
+        ``current_mps`` and ``current_dir_deg`` (K,; NaN where null), and ``true_force_n`` (K, 2),
+        ``true_moment_nm`` (K,) when every message has them (a simulated run). Empty arrays when the recording
+        has none (recordings made before the channel existed)."""
+        msgs = [m for _, m in self.messages(TOPIC_ENVIRONMENT)]
+        nan = float("nan")
+        out = {"t": np.array([m["t"] for m in msgs], dtype=float),
+               "force_n": np.array([m["force_n"] for m in msgs], dtype=float).reshape(-1, 2),
+               "moment_nm": np.array([m["moment_nm"] for m in msgs], dtype=float),
+               "body": np.array([m["body"] for m in msgs], dtype=float).reshape(-1, 3),
+               "current_mps": np.array([nan if m["current_mps"] is None else m["current_mps"] for m in msgs]),
+               "current_dir_deg": np.array([nan if m["current_dir_deg"] is None else m["current_dir_deg"]
+                                            for m in msgs])}
+        if msgs and all("true_force_n" in m for m in msgs):
+            out["true_force_n"] = np.array([m["true_force_n"] for m in msgs], dtype=float).reshape(-1, 2)
+            out["true_moment_nm"] = np.array([m.get("true_moment_nm", 0.0) for m in msgs], dtype=float)
         return out
 
     def layouts(self) -> list[tuple[float, list[dict]]]:

@@ -238,6 +238,27 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     ax[0].set_title(f"{name}: drag estimates (paper Fig. 6)", pad=14 if evs else 6)
     save(fig, "drag.png")
 
+    # The environment: the load estimate b_hat (world frame) beside the simulated plant's true load.
+    env = rec.environment_arrays()
+    if env["t"].size:
+        fig, ax = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
+        est = [env["force_n"][:, 0], env["force_n"][:, 1], env["moment_nm"]]
+        true = None if "true_force_n" not in env else [env["true_force_n"][:, 0], env["true_force_n"][:, 1],
+                                                       env["true_moment_nm"]]
+        for i, lab in enumerate(["Fx world (N)", "Fy world (N)", "Mz (N m)"]):
+            _lines(ax[i], env["t"], [est[i]] + ([true[i]] if true is not None else []),
+                   ["estimate b_hat"] + (["true (simulated plant)"] if true is not None else []), ["-", "--"])
+            ax[i].set_ylabel(lab)
+            ax[i].legend(loc="best", fontsize=8)
+            ax[i].grid(alpha=0.3)
+            _mark_events(ax[i], evs, t0, t1, label=i == 0)
+        ax[-1].set_xlabel("time (s)")
+        last = env["current_mps"][-1]
+        cur = "" if not np.isfinite(last) else (f"; equivalent current now {last:.3f} m/s toward "
+                                                f"{env['current_dir_deg'][-1]:05.1f}")
+        ax[0].set_title(f"{name}: environmental load{cur}", pad=14 if evs else 6)
+        save(fig, "environment.png")
+
     # Thrust per tug with saturation.
     thrust = a["thrust"]
     n = thrust.shape[1]

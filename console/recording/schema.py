@@ -25,6 +25,11 @@ Recording contract (public; other modules and later tools rely on it)
                 change. Its ``tugs`` entity's metadata says which tug each per-tick column is:
                 ``layout`` (JSON: one {id, name, x, y, alpha_deg, u_max, enabled} per column, in
                 column order) and ``tug_ids`` (JSON: the ids in column order).
+  ``/environment`` schema ``tugswarm.Environment``: the controller's estimate of the environmental load
+                (engine.controller's b_hat) at 10 Hz: ``t`` [s], ``force_n`` [Fx, Fy] and ``moment_nm`` (world
+                frame), ``body`` [Fx, Fy, Mz] (body frame), the equivalent current ``current_mps`` and
+                ``current_dir_deg`` (compass, the direction it sets toward; null if undetermined), and in a
+                simulated run the true load ``true_force_n`` [Fx, Fy], ``true_moment_nm``.
   ``/events``   schema ``foxglove.Log``: timestamp, level (1 DEBUG, 2 INFO,
                 3 WARNING, 4 ERROR, 5 FATAL), message, ``name`` = machine-readable
                 kind ("goal", "refusal", "saturation", "closure", "info", ...),
@@ -60,6 +65,9 @@ __all__ = [
     "TOPIC_CONTROL",
     "TOPIC_EVENTS",
     "TOPIC_SCENE",
+    "TOPIC_ENVIRONMENT",
+    "ENVIRONMENT_SCHEMA",
+    "environment_message",
     "SCENE_UPDATE_SCHEMA",
     "scene_update",
     "CONTROL_FIELDS",
@@ -83,6 +91,7 @@ TOPIC_TF = "/tf"
 TOPIC_CONTROL = "/control"
 TOPIC_EVENTS = "/events"
 TOPIC_SCENE = "/scene"
+TOPIC_ENVIRONMENT = "/environment"
 
 WORLD_FRAME = "world"
 BARGE_FRAME = "barge"
@@ -205,6 +214,26 @@ CONTROL_SCHEMA: dict[str, Any] = {
     },
     "required": ["t", "pose", "pose_desired", "velocity", "wrench_command",
                  "wrench_allocated", "thrust", "drag_estimate"],
+    "additionalProperties": True,
+}
+
+_NUM_OR_NULL = {"type": ["number", "null"]}
+
+ENVIRONMENT_SCHEMA: dict[str, Any] = {
+    "title": "tugswarm.Environment",
+    "description": "The estimated environmental load on the barge (current, wind) and its equivalent current",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number", "description": "sim time [s]"},
+        "force_n": _vec("estimated load force [Fx N, Fy N], world frame", 2),
+        "moment_nm": {"type": "number", "description": "estimated load moment [N m]"},
+        "body": _vec("estimated load [Fx N, Fy N, Mz N m], body frame"),
+        "current_mps": {**_NUM_OR_NULL, "description": "equivalent current speed [m/s] (drag estimate)"},
+        "current_dir_deg": {**_NUM_OR_NULL, "description": "its direction, compass deg, setting toward"},
+        "true_force_n": _vec("the simulated plant's true load [Fx N, Fy N], world frame", 2),
+        "true_moment_nm": {"type": "number", "description": "the true load moment [N m]"},
+    },
+    "required": ["t", "force_n", "moment_nm", "body", "current_mps", "current_dir_deg"],
     "additionalProperties": True,
 }
 
@@ -352,6 +381,18 @@ def control_message(t, pose, pose_desired, velocity, wrench_command, wrench_allo
     }
     if extra:
         d.update(extra)
+    return d
+
+
+def environment_message(t, env: dict, true_load=None) -> dict:
+    """/environment (tugswarm.Environment) from an engine.capability.environment_report dict; `true_load`
+    (Fx, Fy, Mz world, the simulated plant's) adds the true_* fields."""
+    d = {"t": float(t), "force_n": [float(a) for a in env["force_n"]], "moment_nm": float(env["moment_nm"]),
+         "body": [float(a) for a in env["body"]], "current_mps": env["current_mps"],
+         "current_dir_deg": env["current_dir_deg"]}
+    if true_load is not None:
+        d["true_force_n"] = [float(true_load[0]), float(true_load[1])]
+        d["true_moment_nm"] = float(true_load[2])
     return d
 
 

@@ -20,6 +20,7 @@ from .schema import (
     CHUNK_SIZE,
     CONFIG_SCHEMA,
     CONTROL_SCHEMA,
+    ENVIRONMENT_SCHEMA,
     FORMAT_ID,
     FRAME_TRANSFORM_SCHEMA,
     LEVELS,
@@ -27,6 +28,7 @@ from .schema import (
     SCENE_UPDATE_SCHEMA,
     TOPIC_CONFIG,
     TOPIC_CONTROL,
+    TOPIC_ENVIRONMENT,
     TOPIC_EVENTS,
     TOPIC_SCENE,
     TOPIC_TF,
@@ -37,6 +39,7 @@ from .schema import (
     _ns,
     _one_line,
     control_message,
+    environment_message,
     log_message,
     scene_from_config,
     scene_update,
@@ -95,7 +98,7 @@ def default_recording_path(directory: str | os.PathLike = "recordings", prefix: 
 
 # --------------------------------------------------------------------------- writer
 
-_CONTROL, _BLOCK, _EVENT, _SCENE = 0, 1, 2, 3
+_CONTROL, _BLOCK, _EVENT, _SCENE, _ENV = 0, 1, 2, 3, 4
 
 
 _live_recorders: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
@@ -171,6 +174,8 @@ class Recorder:
             self._ch_events = w.register_channel(TOPIC_EVENTS, "json", sid)
             sid = w.register_schema(SCENE_UPDATE_SCHEMA["title"], "jsonschema", _encoder.encode(SCENE_UPDATE_SCHEMA))
             self._ch_scene = w.register_channel(TOPIC_SCENE, "json", sid)
+            sid = w.register_schema(ENVIRONMENT_SCHEMA["title"], "jsonschema", _encoder.encode(ENVIRONMENT_SCHEMA))
+            self._ch_env = w.register_channel(TOPIC_ENVIRONMENT, "json", sid)
             ns = _ns(config_time_s)
             w.add_message(self._ch_config, ns, config_bytes, ns, 0)
             scene0 = scene_from_config(config, config_time_s)
@@ -271,6 +276,15 @@ class Recorder:
             self._raise_state()
         self._q.append((_SCENE, float(t), scene_update(t, hull, [dict(x) for x in tugs])))
 
+    def environment(self, t, env: dict, true_load=None) -> None:
+        """Record the environment estimate on /environment (tugswarm.Environment): `env` an
+        engine.capability.environment_report dict, `true_load` the simulated plant's (Fx, Fy, Mz) or None."""
+        if self._error is not None or self._closed:
+            self._raise_state()
+        if not t >= 0.0:
+            raise ValueError(f"sim time must be finite and >= 0, got {t!r}")
+        self._q.append((_ENV, float(t), environment_message(t, env, true_load)))
+
     def stats(self) -> dict[str, int]:
         """Counters: messages written to the writer, ticks, events, bytes on disk
         (as of the last flush), items still queued."""
@@ -353,9 +367,10 @@ class Recorder:
                         self._write_control(*item[1:])
                     elif kind == _BLOCK:
                         self._write_block(*item[1:])
-                    elif kind == _SCENE:
+                    elif kind == _SCENE or kind == _ENV:
                         ns = _ns(item[1])
-                        w.add_message(self._ch_scene, ns, _encoder.encode(item[2]), ns, 0)
+                        w.add_message(self._ch_scene if kind == _SCENE else self._ch_env, ns,
+                                      _encoder.encode(item[2]), ns, 0)
                         self._messages += 1
                     else:
                         self._write_event(*item[1:])

@@ -95,6 +95,7 @@ class Snapshot:
     plan_path: tuple | None = None
     proposal: dict | None = None  # a suggested layout on show (ghost tugs, capability before and after)
     regrasp: dict | None = None   # the re-grasp proposed, under way, or the last one done (stations, progress)
+    environment: dict | None = None  # the estimated environment (console.loop.environment.environment_public)
 
     @classmethod
     def at(cls, t: float, pose, **fields) -> "Snapshot":
@@ -124,6 +125,7 @@ class Snapshot:
             "wall_time": self.wall_time,
             "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
             "alarms_version": self.alarms_version, "proposal": self.proposal, "regrasp": self.regrasp,
+            "environment": self.environment,
         }
 
 
