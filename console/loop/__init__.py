@@ -12,6 +12,8 @@
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
     history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
+    environment.py  the estimated environment as published (Snapshot.environment) and the current-capability
+                  table at the present heading, cached (issue 20)
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
