@@ -2,6 +2,7 @@
 import { drawCharts, initCharts, pushCharts } from "./charts.js";
 import { initAlarms, renderAlarms } from "./alarms.js";
 import { PositionPlot, compassText, mathDeg } from "./plot.js";
+import "./capcurrent.js"; // the Capability panel's limiting-current polar (issue 20)
 
 const $ = (id) => document.getElementById(id);
 const deg = (r) => (r * 180) / Math.PI;

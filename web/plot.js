@@ -6,6 +6,8 @@
 // leaves the view or shrinks well inside it (hysteresis), at scales from a fixed ladder, so the zoom does not
 // jump as the barge moves; "follow" keeps the barge centred at the operator's zoom; "free" after a drag or wheel.
 
+import { drawEnvironment } from "./environment.js";
+
 export const TUG_LEN = 0.14, TUG_W = 0.07; // m, the tug boxes of the 3D view (console scene.py BOAT_LEN, BOAT_W)
 export const COLORS = {
   bg: "#0b1118", grid: "#1c2a38", gridMajor: "#2a3c4f", text: "#c9d6e3",
@@ -241,6 +243,8 @@ export class PositionPlot {
     if (!symbol && (off > 1 || dpsi > 0.0175)) this._outline(g, hull, dd, P, COLORS.desired, [2, 3]);
     else { const [dx, dy] = P(s.pose_desired[0], s.pose_desired[1]); g.fillStyle = COLORS.desired; g.fillRect(dx - 2, dy - 2, 4, 4); }
     this._barge(g, s, hull, P, symbol);
+    const fRef = (s.tugs || []).reduce((a, t) => a + (t.available ? t.u_max : 0), 0) / 2;
+    c.dataset.env = JSON.stringify(drawEnvironment(g, s.environment, P, s.pose, w, fRef)); // web/environment.js
     this._scaleBar(g, w, h);
     this._north(g, w);
     this.drawn = { k: this.k, cx: this.cx, cy: this.cy, mode: this.mode, symbol, hullPx, dpr };

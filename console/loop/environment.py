@@ -12,7 +12,7 @@ import numpy as np
 
 from engine.capability import CurrentCapability, current_capability, environment_report, math_to_compass
 
-__all__ = ["environment_public", "CapabilityCache", "HEADING_STEP_DEG"]
+__all__ = ["environment_public", "CapabilityCache", "HEADING_STEP_DEG", "current_capability_public"]
 
 #: The capability table is recomputed when the heading has moved by more than this (deg).
 HEADING_STEP_DEG = 1.0
@@ -43,3 +43,16 @@ class CapabilityCache:
             self.table = current_capability(B, u_max, drag, heading, mask)
             self._key, self._heading = key, heading
         return self.table
+
+
+def current_capability_public(snapshot, B: np.ndarray, u_max: np.ndarray, mask: np.ndarray) -> dict:
+    """GET /api/capability/current: the current capability table (engine.capability) of a snapshot's tugs at
+    its heading, with the snapshot's drag estimate; `worst_tug_id` as the tugs' own ids; `present` the estimated
+    environment (Snapshot.environment)."""
+    heading = float(math_to_compass(snapshot.pose[2]))
+    cap = current_capability(B, u_max, snapshot.drag_estimate, heading, mask)
+    out = cap.as_dict()
+    ids = [t.id for t in snapshot.tugs]
+    out["worst_tug_id"] = [ids[i - 1] if 0 < i <= len(ids) else 0 for i in out["worst_tug_id"]]
+    out["present"] = snapshot.environment
+    return out

@@ -10,6 +10,7 @@ from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import JSONResponse, StreamingResponse
 
 from console.loop.commands import Refused
+from console.loop.environment import current_capability_public
 from console.state import tug_arrays
 from engine import consequence_analysis
 
@@ -46,6 +47,15 @@ def state_router(d: ApiDeps) -> APIRouter:
         out["losses_by_id"] = {str(s.tugs[int(k)].id): v for k, v in out["losses"].items()}
         if ca.worst is not None:
             out["worst_tug_id"] = s.tugs[ca.worst].id
+        return out
+
+    @r.get("/api/capability/current", dependencies=[Depends(d.read_token)],
+           summary="The limiting current per compass direction at the present heading (intact and after the worst "
+                   "single loss) with the present estimated current (engine.capability)")
+    async def capability_current() -> dict:
+        s = d.loop.snapshot
+        B, u, mask = tug_arrays(s.tugs)
+        out = await asyncio.to_thread(current_capability_public, s, B, u, mask)
         return out
 
     @r.get("/api/plan", dependencies=[Depends(d.read_token)], response_model=m.PlanPath,
