@@ -291,6 +291,7 @@ def serve(a) -> int:
                 record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet,
                 api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()),
                 foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote)
+    svc.loop.consequence_margin = getattr(a, "consequence_margin", 0.2)  # console.loop.consequence
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,

@@ -351,6 +351,14 @@ class TugPatch(_Strict):
     force: bool = False
 
 
+class EnvironmentIn(_Strict):
+    """POST /api/sim/environment: the simulated plant's current and wind (world frame)."""
+    current: Annotated[list[Annotated[float, Field(ge=-50, le=50, allow_inf_nan=False)]],
+                       Field(min_length=2, max_length=2, description="[cx, cy] m/s, world frame, the way it sets")]
+    wind: Annotated[list[Annotated[float, Field(ge=-1e6, le=1e6, allow_inf_nan=False)]],
+                    Field(min_length=3, max_length=3, description="[Fx N, Fy N, Mz N m], world frame")] = [0.0, 0.0, 0.0]
+
+
 class GainsIn(_Strict):
     kp: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None
     kr: Annotated[float, Field(gt=0, le=1e6, allow_inf_nan=False)] | None = None

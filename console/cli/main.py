@@ -29,6 +29,18 @@ def _finite_positive(name):
     return conv
 
 
+def _fraction(name):
+    def conv(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {s!r}") from None
+        if not (math.isfinite(v) and 0.0 <= v < 10.0):
+            raise argparse.ArgumentTypeError(f"{name} must be in [0, 10), got {s!r}")
+        return v
+    return conv
+
+
 def _parser() -> argparse.ArgumentParser:
     from engine import ALLOCATORS, list_scenarios  # lazy: a command loads only what it needs
 
@@ -85,6 +97,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="publish the mission live to Foxglove (ws://127.0.0.1:PORT, default 8765): the recording's "
                         "topics and schemas, read-only; beyond loopback only with --allow-remote, and then every "
                         "client that reaches it sees the whole mission (the Foxglove protocol has no credential)")
+    v.add_argument("--consequence-margin", type=_fraction("--consequence-margin"), default=0.2, metavar="FRAC",
+                   help="margin on the estimated environment in the consequence analysis (default 0.2: warn while "
+                        "the worst single tug loss could not hold 120 %% of it)")
     v.add_argument("--allow-host", action="append", metavar="NAME",
                    help="also accept this Host name (e.g. the DNS name operators use with --allow-remote); "
                         "requests naming any other host are refused (DNS rebinding). Repeatable")

@@ -12,8 +12,10 @@
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
     history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
-    environment.py  the estimated environment as published (Snapshot.environment) and the current-capability
-                  table at the present heading, cached (issue 20)
+    environment.py  the estimated environment as published (Snapshot.environment), the current-capability
+                  table at the present heading, the sim plant's current and wind (SetEnvironment) (issue 20)
+    consequence.py  the consequence analysis: the worst single loss against the present environment, with
+                  hysteresis (warning "consequence", alarm "capability")
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
@@ -36,6 +38,7 @@ from .commands import (
                        RemoveTug,
                        ResetEstimates,
                        ResetSim,
+                       SetEnvironment,
                        SetGains,
                        SetGoal,
                        SetTug,
@@ -48,5 +51,5 @@ from .watchdog import Watchdog, WatchdogStatus
 
 __all__ = ["ControlLoop", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
-           "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
+           "AddTug", "RemoveTug", "ResetSim", "SetEnvironment", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
            "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp"]

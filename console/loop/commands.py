@@ -6,7 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
-           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates"]
+           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
+           "SetEnvironment"]
 
 
 #: Why a command other than the e-stop is refused while the e-stop is latched.
@@ -92,6 +93,13 @@ class RemoveTug(Command):
 @dataclass(frozen=True)
 class ResetSim(Command):
     pass
+
+
+@dataclass(frozen=True)
+class SetEnvironment(Command):
+    """The simulated plant's current (world m/s, the way it sets) and wind (world N, N, N m): sim plant only."""
+    current: tuple = (0.0, 0.0)
+    wind: tuple = (0.0, 0.0, 0.0)
 
 
 # Live tugs (tugswarm serve --live): answered with a Future that resolves once the tugs' COMMAND_ACKs are in.

@@ -72,7 +72,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
-from .environment import environment_public
+from .environment import EnvironmentMixin, environment_public
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
@@ -131,7 +131,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin):
+class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -966,6 +966,9 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         if self._excursion is not None and self.mode in ("track", "regulate"):
             texts.append(self._excursion)
             conds.append(Condition("excursion", "warning", "position", self._excursion))
+        for cd in self._consequence_conditions():   # console.loop.environment / consequence (issue 20)
+            texts.append(cd.text)
+            conds.append(cd)
         if self.mode == "on_station" and self.goal is not None:
             g = self.goal
             conds.append(Condition("station", "info", "position", f"on station at ({g[0]:g} m, {g[1]:g} m, "

@@ -7,12 +7,19 @@ worst single loss (engine.capability.current_capability), recomputed when the la
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
+from engine import Vessel
 from engine.capability import CurrentCapability, current_capability, environment_report, math_to_compass
 
-__all__ = ["environment_public", "CapabilityCache", "HEADING_STEP_DEG", "current_capability_public"]
+from .alarms import Condition
+from .commands import Refused, SetEnvironment
+from .consequence import CHECK_HZ, ConsequenceMonitor
+
+__all__ = ["environment_public", "CapabilityCache", "HEADING_STEP_DEG", "current_capability_public",
+           "EnvironmentMixin"]
 
 #: The capability table is recomputed when the heading has moved by more than this (deg).
 HEADING_STEP_DEG = 1.0
@@ -56,3 +63,46 @@ def current_capability_public(snapshot, B: np.ndarray, u_max: np.ndarray, mask: 
     out["worst_tug_id"] = [ids[i - 1] if 0 < i <= len(ids) else 0 for i in out["worst_tug_id"]]
     out["present"] = snapshot.environment
     return out
+
+
+class EnvironmentMixin:
+    """The loop's environment part (mixed into ControlLoop): the sim plant's current and wind (SetEnvironment)
+    and the consequence analysis' conditions (console.loop.consequence), checked at CHECK_HZ."""
+
+    def _cmd_SetEnvironment(self, c: SetEnvironment):
+        plant: Any = self.plant  # type: ignore[attr-defined]
+        if getattr(plant, "kind", None) != "sim" or not hasattr(plant, "scenario"):
+            raise Refused(409, "the environment is settable on the simulated plant only (a live barge is in the "
+                               "real current)")
+        try:
+            v = plant.scenario.vessel
+            new = Vessel(v.mass, v.drag, c.current, c.wind)
+        except ValueError as e:
+            raise Refused(422, str(e)) from None
+        plant.scenario = plant.scenario.with_(vessel=new)
+        self.event("environment", f"simulated current set to ({new.current[0]:g}, {new.current[1]:g}) m/s, "  # type: ignore[attr-defined]
+                                  f"wind ({new.wind[0]:g}, {new.wind[1]:g}) N, {new.wind[2]:g} N m from {c.source}")
+        return {"current": list(new.current), "wind": list(new.wind)}
+
+    def _consequence_conditions(self) -> list:
+        """This tick's consequence conditions (the last check's, re-run every 1 / CHECK_HZ s of loop time)."""
+        mon = self.__dict__.get("_consequence")
+        if mon is None:
+            mon = self.__dict__["_consequence"] = ConsequenceMonitor(getattr(self, "consequence_margin", 0.2))
+            self.__dict__["_consequence_t"] = -math.inf
+        t = float(self.t)  # type: ignore[attr-defined]
+        if t - self.__dict__["_consequence_t"] >= 1.0 / CHECK_HZ or t < self.__dict__["_consequence_t"]:
+            self.__dict__["_consequence_t"] = t
+            ap = self.autopilot  # type: ignore[attr-defined]
+            ctl = ap.controller
+            ids = [tg.id for tg in self._tugs]  # type: ignore[attr-defined]
+            mon.margin = float(getattr(self, "consequence_margin", mon.margin))  # serve --consequence-margin
+            mon.update(ap.layout.B, ap.layout.u_max, ap.mask, ctl.load_estimate, ctl.th_hat,
+                       float(self._meas_pose[2]), ids)  # type: ignore[attr-defined]
+        st = mon.state
+        out = []
+        if st.alarm:
+            out.append(Condition("capability", "alarm", "consequence analysis", st.alarm))
+        if st.warning:
+            out.append(Condition("consequence", "warning", "consequence analysis", st.warning))
+        return out

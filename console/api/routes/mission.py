@@ -1,4 +1,5 @@
-"""Commands to the mission: goal, hold, e-stop and its reset, gains, sim reset; command authority."""
+"""Commands to the mission: goal, hold, e-stop and its reset, gains, sim reset and environment; command
+authority."""
 
 from __future__ import annotations
 
@@ -6,11 +7,11 @@ import math
 
 from fastapi import APIRouter, Depends, Request
 
-from console.loop.commands import EStop, EStopReset, Hold, ResetSim, SetGains, SetGoal, TakeCommand
+from console.loop.commands import EStop, EStopReset, Hold, ResetSim, SetEnvironment, SetGains, SetGoal, TakeCommand
 
 from .. import models as m
 from ..deps import ApiDeps
-from ..models import GainsIn, GoalIn
+from ..models import EnvironmentIn, GainsIn, GoalIn
 
 __all__ = ["mission_router"]
 
@@ -59,5 +60,10 @@ def mission_router(d: ApiDeps) -> APIRouter:
                                         "is latched); starts a new recording file")
     async def sim_reset(st: str = Depends(d.need_token)) -> dict:
         return await d.run(ResetSim(station=st, source=st))
+
+    @r.post("/api/sim/environment", summary="Set the simulated plant's current and wind (world frame; the sim "
+                                               "plant only, 409 live)")
+    async def sim_environment(e: EnvironmentIn, st: str = Depends(d.need_token)) -> dict:
+        return await d.run(SetEnvironment(current=tuple(e.current), wind=tuple(e.wind), station=st, source=st))
 
     return r
