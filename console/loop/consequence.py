@@ -11,8 +11,10 @@ closure counts as 0). A scale below 1 means: not held.
     alarm    "capability"   while even the intact swarm would not
 
 Hysteresis: raised when the scale falls below 1, cleared only when it is back above 1 / (1 - HYSTERESIS) (10 %
-more than needed) or the load falls below NEGLIGIBLE of the swarm's capability along it (an estimate of
-nothing in still water raises nothing).
+more than needed) or the load falls below NEGLIGIBLE of the swarm's capability along it (the estimate's
+residue of a transient in still water raises nothing). It is a station-keeping check: the loop runs it while
+holding or regulating, not while tracking a trajectory (whose planner counts the estimate in its demand, and
+during which b_hat also absorbs tracking transients).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ __all__ = ["ConsequenceMonitor", "ConsequenceState", "DEFAULT_MARGIN", "HYSTERES
 
 DEFAULT_MARGIN = 0.2
 HYSTERESIS = 0.1
-NEGLIGIBLE = 0.01     # a load needing under 1 % of the intact capability along it counts as none
+NEGLIGIBLE = 0.05     # a load needing under 5 % of the intact capability along it counts as none
 CHECK_HZ = 2.0
 
 

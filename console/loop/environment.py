@@ -99,6 +99,8 @@ class EnvironmentMixin:
             mon.margin = float(getattr(self, "consequence_margin", mon.margin))  # serve --consequence-margin
             mon.update(ap.layout.B, ap.layout.u_max, ap.mask, ctl.load_estimate, ctl.th_hat,
                        float(self._meas_pose[2]), ids)  # type: ignore[attr-defined]
+        if getattr(self, "mode", None) == "track":   # station keeping only (see console.loop.consequence)
+            return []
         st = mon.state
         out = []
         if st.alarm:

@@ -67,7 +67,7 @@ def test_monitor_thresholds_and_hysteresis_against_an_lp():
     mon6 = ConsequenceMonitor(0.2)
     st = mon6.update(B6, u6, np.ones(6, bool), (0.3, 0.1, 0.0), drag, psi, list(range(1, 7)))
     assert st.warning is not None and "no force closure after it" in st.warning
-    st = mon6.update(B6, u6, np.ones(6, bool), (1e-4, 0.0, 0.0), drag, psi, list(range(1, 7)))
+    st = mon6.update(B6, u6, np.ones(6, bool), (0.01, 0.0, 0.0), drag, psi, list(range(1, 7)))
     assert st.warning is None
 
 
