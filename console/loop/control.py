@@ -847,6 +847,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin):
                          snap.wrench_allocated, u, snap.drag_estimate,
                          available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
                          goal=None if self.goal is None else list(self.goal), **self._live_record())
+            self._record_environment(snap)   # console.loop.environment: /environment at 10 Hz
             if had and self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
                 self._seq -= 1
                 snap = self._make_snapshot(tick, u, shown)

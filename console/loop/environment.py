@@ -108,3 +108,16 @@ class EnvironmentMixin:
         if st.warning:
             out.append(Condition("consequence", "warning", "consequence analysis", st.warning))
         return out
+
+    def _record_environment(self, snap) -> None:
+        """/environment in the recording at about 10 Hz of loop ticks (the true load too on the sim plant)."""
+        every = max(1, int(round(float(self.rate_hz) / 10.0)))  # type: ignore[attr-defined]
+        if snap.environment is None or snap.seq % every:
+            return
+        if not hasattr(self.recorder, "environment"):  # type: ignore[attr-defined]  # a recorder without the channel
+            return
+        plant: Any = self.plant  # type: ignore[attr-defined]
+        true = None
+        if getattr(plant, "kind", None) == "sim" and hasattr(plant, "scenario"):
+            true = plant.scenario.vessel.load(float(snap.pose[2]))
+        self._record("environment", snap.t, snap.environment, true)  # type: ignore[attr-defined]

@@ -40,3 +40,18 @@ def test_state_environment_converges_to_the_plant_load(tmp_path):
         compass = (90.0 - math.degrees(math.atan2(wy, wx))) % 360.0
         assert env["current_dir_deg"] == pytest.approx(compass, abs=1e-6)
         assert np.isfinite(env["current_mps"]) and env["current_mps"] > 0
+
+
+def test_serve_recording_has_the_environment_channel(tmp_path):
+    """The live loop records /environment at about 10 Hz, with the sim plant's true load."""
+    from console.recording import Recording
+
+    with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=True) as (svc, c, _):
+        wait_until(lambda: c.get("/api/state").json()["t"] > 3.0, timeout=60, what="3 s of loop time")
+        path = svc.loop.recorder.path
+    rec = Recording.open(path)
+    e = rec.environment_arrays()
+    assert e["t"].size >= 25 and np.median(np.diff(e["t"])) == pytest.approx(0.1, abs=0.021)
+    sc = load_scenario("tank-current")
+    true = sc.vessel.load(float(rec.control_arrays()["pose"][-1, 2]))
+    assert e["true_force_n"][-1] == pytest.approx(true[:2], abs=0.01)
