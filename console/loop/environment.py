@@ -114,10 +114,15 @@ class EnvironmentMixin:
         every = max(1, int(round(float(self.rate_hz) / 10.0)))  # type: ignore[attr-defined]
         if snap.environment is None or snap.seq % every:
             return
-        if not hasattr(self.recorder, "environment"):  # type: ignore[attr-defined]  # a recorder without the channel
-            return
         plant: Any = self.plant  # type: ignore[attr-defined]
         true = None
         if getattr(plant, "kind", None) == "sim" and hasattr(plant, "scenario"):
             true = plant.scenario.vessel.load(float(snap.pose[2]))
-        self._record("environment", snap.t, snap.environment, true)  # type: ignore[attr-defined]
+        if self.recorder is None or hasattr(self.recorder, "environment"):  # type: ignore[attr-defined]
+            self._record("environment", snap.t, snap.environment, true)  # type: ignore[attr-defined]
+        else:  # a recorder without the channel: the live taps only (a missing method must not stop recording)
+            for tap in self.taps:  # type: ignore[attr-defined]
+                try:
+                    tap.environment(snap.t, snap.environment, true)
+                except Exception:
+                    pass

@@ -39,16 +39,19 @@ from console.api.auth import is_loopback
 from .schema import (
     CONFIG_SCHEMA,
     CONTROL_SCHEMA,
+    ENVIRONMENT_SCHEMA,
     FRAME_TRANSFORM_SCHEMA,
     LOG_SCHEMA,
     SCENE_UPDATE_SCHEMA,
     TOPIC_CONFIG,
     TOPIC_CONTROL,
+    TOPIC_ENVIRONMENT,
     TOPIC_EVENTS,
     TOPIC_SCENE,
     TOPIC_TF,
     control_message,
     encode_json,
+    environment_message,
     log_message,
     scene_update,
     tf_message,
@@ -63,7 +66,7 @@ DEFAULT_PORT = 8765
 #: what foxglove-sdk's server answers to (the ws-protocol v1 messages; the app also offers foxglove.websocket.v1)
 SUBPROTOCOL = "foxglove.sdk.v1"
 
-_CONTROL, _EVENT, _SCENE, _RESEND = 0, 1, 2, 3
+_CONTROL, _EVENT, _SCENE, _RESEND, _ENV = 0, 1, 2, 3, 4
 
 
 class FoxgloveError(Exception):
@@ -106,6 +109,9 @@ class LiveSink:
     def scene(self, t, hull, tugs) -> None:
         self._others.append((_SCENE, float(t), _plain(hull), [dict(x) for x in tugs]))
 
+    def environment(self, t, env: dict, true_load=None) -> None:
+        self._others.append((_ENV, float(t), environment_message(t, env, true_load)))
+
 
 class TeeRecorder:
     """A recorder that also feeds a LiveSink: what the loop writes reaches both. Every other attribute is the
@@ -129,6 +135,11 @@ class TeeRecorder:
         self._sink.scene(*args, **kw)
         if self._rec is not None:
             self._rec.scene(*args, **kw)
+
+    def environment(self, *args, **kw) -> None:
+        self._sink.environment(*args, **kw)
+        if self._rec is not None and hasattr(self._rec, "environment"):
+            self._rec.environment(*args, **kw)
 
     @property
     def closed(self) -> bool:
@@ -214,7 +225,7 @@ class FoxgloveLive:
         ch = {}
         for topic, schema in ((TOPIC_CONFIG, CONFIG_SCHEMA), (TOPIC_TF, FRAME_TRANSFORM_SCHEMA),
                               (TOPIC_CONTROL, CONTROL_SCHEMA), (TOPIC_EVENTS, LOG_SCHEMA),
-                              (TOPIC_SCENE, SCENE_UPDATE_SCHEMA)):
+                              (TOPIC_SCENE, SCENE_UPDATE_SCHEMA), (TOPIC_ENVIRONMENT, ENVIRONMENT_SCHEMA)):
             ch[topic] = foxglove.Channel(topic, schema=foxglove.Schema(name=schema["title"], encoding="jsonschema",
                                                                        data=encode_json(schema)),
                                          message_encoding="json", context=self._ctx)
@@ -298,6 +309,7 @@ class FoxgloveLive:
     def _run(self) -> None:
         ticks, others = self.sink._ticks, self.sink._others
         ch_ctl, ch_tf, ch_ev, ch_sc = (self._ch[t] for t in (TOPIC_CONTROL, TOPIC_TF, TOPIC_EVENTS, TOPIC_SCENE))
+        ch_env = self._ch[TOPIC_ENVIRONMENT]
         rate = getattr(self.loop, "rate_hz", 50.0) or 50.0
         poll = min(0.01, 0.5 / rate)
         while not self._stop.is_set():
@@ -316,6 +328,10 @@ class FoxgloveLive:
                         _, t, hull, tugs = item
                         self._scene = scene_update(t, hull, tugs)
                         self._send_scene()
+                    elif kind == _ENV:
+                        if ch_env.has_sinks():
+                            ns = int(round(item[1] * 1e9))
+                            ch_env.log(encode_json(item[2]), log_time=ns)
                     elif item[1] == TOPIC_CONFIG:
                         self._send_config()
                     else:

@@ -13,10 +13,11 @@ from foxgloveclient import FoxgloveClient
 from serverutil import run_async, running_console
 
 from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
+from console.recording.schema import ENVIRONMENT_SCHEMA
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
 
 SCHEMAS = {"/control": CONTROL_SCHEMA, "/tf": FRAME_TRANSFORM_SCHEMA, "/events": LOG_SCHEMA,
-           "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA}
+           "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA, "/environment": ENVIRONMENT_SCHEMA}
 TOPICS = list(SCHEMAS)
 
 
@@ -57,6 +58,8 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
     n_ctl, n_tf = len(got["/control"]), len(got["/tf"])
     assert n_ctl >= 0.8 * rate * elapsed and n_tf >= 0.8 * rate * elapsed, (n_ctl, n_tf, elapsed, stats)
     assert abs(n_ctl - n_tf) <= 2
+    n_env = len(got["/environment"])                               # the environment estimate at 10 Hz
+    assert 0.8 * 10 * elapsed <= n_env <= 1.2 * 10 * elapsed + 2, (n_env, elapsed)
     for topic, msgs in got.items():
         v = jsonschema_rs.validator_for(SCHEMAS[topic])
         for _ns, data, _ in msgs:
