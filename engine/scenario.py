@@ -46,7 +46,7 @@ class MissionConfig:
     max_acceleration: tuple[float, float, float]
     duration: float
     margin: float = 0.2
-    sync: bool = True             # trapezoid axes timed to arrive together; False: eq (24) per axis
+    sync: bool = True             # a straight track line (engine.trajectory); False: eq (24) per axis
 
 
 @dataclass(frozen=True)

@@ -3,11 +3,20 @@ Remark 3.2 against the exact attainable wrench set.
 
 Two ways to combine the axes (a scenario's `[mission] sync`):
 
-- synchronized (`sync = true`, the default): the slowest axis sets the duration T; the others keep their
-  acceleration and cruise slower (`Trapezoid.timed`), so x, y and psi start and arrive together and the barge
-  moves along the straight line in (x, y, psi).
+- a straight track line (`sync = true`, the default; `straight_axes`): the barge's centre moves along the
+  straight segment start -> goal, on one trapezoid of eq (24) in the distance s along it; its speed and
+  acceleration are the largest whose x and y components stay within the per-axis V and a (so an axis-aligned
+  move, and the paper's 45-degree mission with equal x and y limits, get exactly the per-axis trapezoids of
+  eq (24)). x(t) and y(t) are that trapezoid scaled by the segment's direction cosines (the same tb, tf), so
+  the plan's cross-track is zero to rounding. The heading has its own trapezoid, timed to arrive with the
+  track (or, when it is the slower one, the track is timed to arrive with it).
 - per axis, as the paper writes eq (24) (`sync = false`): every axis is its own trapezoid with the asked V and a
-  (triangular when short), so the axes arrive at different times; the plan's duration is the latest arrival.
+  (triangular when short), so the axes arrive at different times and the path in the plane bends; the plan's
+  duration is the latest arrival.
+
+`synchronized_axes` (every axis its own acceleration, timed to the slowest) is kept for comparison: its path is
+the straight line in (x, y, psi) only when the axes' profiles have the same shape, an S-curve in the plane
+otherwise. `track_offsets` gives a pose's along-track and signed cross-track distance (left of track positive).
 
 Either way a profile the swarm cannot follow (its feedforward wrench leaves the attainable set with the margin)
 is slowed by time scaling V -> kV, a -> k^2 a (the same k on every axis), and the Plan says so (scale, V, a).
@@ -26,7 +35,8 @@ from .controller import feedforward_wrench
 from .vessel import wrap_angle
 
 __all__ = ["Trapezoid", "Trajectory", "Plan", "Unreachable", "plan_trajectory", "synchronized_axes",
-           "independent_axes", "sample_trapezoids", "check_workspace"]
+           "independent_axes", "straight_axes", "mission_axes", "track_offsets", "sample_trapezoids",
+           "check_workspace"]
 
 
 class Unreachable(ValueError):
@@ -95,6 +105,19 @@ class Trapezoid:
         disc = max(a * a * T * T - 4.0 * a * d, 0.0)
         return cls(q0, qf, (a * T - math.sqrt(disc)) / 2.0, a)
 
+    def scaled(self, q0: float, qf: float) -> "Trapezoid":
+        """This profile carried onto another axis: q(t) = q0 + c (self's q(t) - self.q0) with
+        c = |qf - q0| / |self.qf - self.q0|, the same tb and tf exactly (v and a scaled by c)."""
+        d = abs(self.qf - self.q0)
+        c = abs(qf - q0) / d if d > 0.0 else 0.0
+        out = Trapezoid.__new__(Trapezoid)
+        for k, v in (("q0", float(q0)), ("qf", float(qf)), ("v", self.v * c), ("a", self.a * c)):
+            object.__setattr__(out, k, v)
+        zero = c == 0.0 or self.tf == 0.0
+        object.__setattr__(out, "tb", 0.0 if zero else self.tb)
+        object.__setattr__(out, "tf", 0.0 if zero else self.tf)
+        return out
+
     def sample(self, t: float) -> tuple[float, float, float]:
         """(q, dq, ddq) at time t (s) from the start of the profile."""
         q0, qf = self.q0, self.qf
@@ -134,6 +157,49 @@ def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tra
     pf = [float(goal[0]), float(goal[1]), p0[2] + wrap_angle(float(goal[2]) - p0[2])]
     x, y, p = (Trapezoid(p0[i], pf[i], float(vmax[i]), float(amax[i])) for i in range(3))
     return x, y, p
+
+
+def straight_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+    """Three trapezoids (x, y, psi) putting the barge's centre on the straight segment start -> goal (see the
+    module): one trapezoid in the distance along it, with the largest speed and acceleration whose x and y
+    components stay within vmax[0:2], amax[0:2], carried onto x and y by the direction cosines; the heading on
+    its own trapezoid, timed to arrive together with the track (the short way round)."""
+    p0 = [float(a) for a in start]
+    pf = [float(goal[0]), float(goal[1]), p0[2] + wrap_angle(float(goal[2]) - p0[2])]
+    dx, dy = pf[0] - p0[0], pf[1] - p0[1]
+    d = math.hypot(dx, dy)
+    heading = Trapezoid(p0[2], pf[2], float(vmax[2]), float(amax[2]))
+    if d == 0.0:
+        return Trapezoid(p0[0], pf[0], 0.0, 1.0), Trapezoid(p0[1], pf[1], 0.0, 1.0), heading
+    cx, cy = abs(dx) / d, abs(dy) / d
+    v = min(float(vmax[0]) / cx if cx > 0 else math.inf, float(vmax[1]) / cy if cy > 0 else math.inf)
+    a = min(float(amax[0]) / cx if cx > 0 else math.inf, float(amax[1]) / cy if cy > 0 else math.inf)
+    track = Trapezoid(0.0, d, v, a)
+    if heading.tf > track.tf:
+        track = Trapezoid.timed(0.0, d, a, heading.tf)
+    elif 0.0 < heading.tf < track.tf:
+        heading = Trapezoid.timed(p0[2], pf[2], float(amax[2]), track.tf)
+    return track.scaled(p0[0], pf[0]), track.scaled(p0[1], pf[1]), heading
+
+
+def mission_axes(start, goal, vmax, amax, sync: bool = True) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+    """The axes of a plan as `plan_trajectory` builds them: the straight track line (sync) or eq (24) per axis;
+    what a drawing of a plan's dict (start, goal, velocity, acceleration, synchronized) rebuilds it with."""
+    return (straight_axes if sync else independent_axes)(start, goal, vmax, amax)
+
+
+def track_offsets(start, goal, pose) -> tuple[float, float]:
+    """(along, cross) of pose's (x, y) relative to the track line start -> goal (m): the distance along the
+    line from start, and the signed distance off it, positive to the left of the direction of travel. A track
+    of zero length (a turn on the spot) has no direction: (0, distance from start)."""
+    sx, sy = float(start[0]), float(start[1])
+    ex, ey = float(pose[0]) - sx, float(pose[1]) - sy
+    dx, dy = float(goal[0]) - sx, float(goal[1]) - sy
+    d = math.hypot(dx, dy)
+    if d == 0.0:
+        return 0.0, math.hypot(ex, ey)
+    ux, uy = dx / d, dy / d
+    return ex * ux + ey * uy, ux * ey - uy * ex
 
 
 @dataclass(frozen=True)
@@ -194,7 +260,7 @@ class Plan:
     def describe(self) -> str:
         """One line: duration, axes, and whether the goal was slowed and to what (scale, V and a used)."""
         v, a = self.velocity, self.acceleration
-        how = "synchronized axes" if self.synchronized else "axes on their own (eq 24 per axis)"
+        how = "straight track line" if self.synchronized else "axes on their own (eq 24 per axis)"
         used = (f"V = {v[0]:.4g}/{v[1]:.4g} m/s, {v[2]:.4g} rad/s; a = {a[0]:.4g}/{a[1]:.4g} m/s^2, "
                 f"{a[2]:.4g} rad/s^2")
         if self.slowed:
@@ -263,8 +329,8 @@ def plan_trajectory(
     `engine.grasp.AttainableSet`) with relative `margin` to spare for feedback. A feasible profile is returned as
     asked; an infeasible one is slowed by time scaling (V -> kV, a -> k^2 a, bisection on k); a goal that needs
     longer than `max_duration`, lies outside `workspace` ((xmin, xmax, ymin, ymax), m), or a swarm without force
-    closure, raises Unreachable with the reason. `sync` True times the axes to arrive together, False plans each
-    axis on its own as eq (24) writes it (see the module).
+    closure, raises Unreachable with the reason. `sync` True puts the barge's centre on the straight track line
+    (heading timed to arrive with it), False plans each axis on its own as eq (24) writes it (see the module).
     """
     g = np.asarray(goal, dtype=float).reshape(-1)
     s = np.asarray(start, dtype=float).reshape(-1)
@@ -281,7 +347,7 @@ def plan_trajectory(
         raise Unreachable("the swarm has no force closure: some wrench directions cannot be produced at all")
     limit = 1.0 - margin
 
-    combine = synchronized_axes if sync else independent_axes
+    combine = straight_axes if sync else independent_axes
 
     def axes_for(k: float):
         return combine(s, g, [k * v for v in vmax], [k * k * a for a in amax])

@@ -202,6 +202,10 @@ class State(ApiModel):
     alarm_list: list[Alarm] = Field(default_factory=list, description="the alarm book's active list, newest first")
     alarms_unacked: int = 0
     alarms_version: int = 0
+    cross_track_m: float | None = Field(None, description="while tracking: the signed distance (m) of the barge's "
+                                        "centre off the plan's straight track line, left of travel positive")
+    along_track_m: float | None = Field(None, description="while tracking: the distance (m) along the track line "
+                                        "from the plan's start")
 
     # Derived, for scripts (not fields of the answer) --------------------------------------------------
     def distance_to(self, x: float, y: float) -> float:

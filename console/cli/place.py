@@ -26,7 +26,7 @@ from engine.placement import (
     place,
 )
 from engine.sim import build_autopilot
-from engine.trajectory import Trajectory, synchronized_axes
+from engine.trajectory import Trajectory, mission_axes
 
 __all__ = ["add_place_parser", "run_place", "design_set"]
 
@@ -71,7 +71,7 @@ def design_set(sc, current: float | None = None):
 
     m, c = sc.mission, sc.controller
     if m.mode == "track":
-        axes = synchronized_axes(m.start, m.goal, m.max_velocity, m.max_acceleration)
+        axes = mission_axes(m.start, m.goal, m.max_velocity, m.max_acceleration, m.sync)
         tr = Trajectory(0.0, tuple(m.start), tuple(m.goal), axes)
         T = tr.duration
         t = np.concatenate([np.linspace(0.0, T, 200)] + [np.array([ax.tb, ax.tf - ax.tb]) + e

@@ -75,6 +75,7 @@ from .commands import (
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .route import track_state
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
@@ -1052,6 +1053,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             command=self._command_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
+            **track_state(self.mode, self.plan, pose),
         )
 
     def _run(self) -> None:

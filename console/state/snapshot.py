@@ -95,6 +95,10 @@ class Snapshot:
     plan_path: tuple | None = None
     proposal: dict | None = None  # a suggested layout on show (ghost tugs, capability before and after)
     regrasp: dict | None = None   # the re-grasp proposed, under way, or the last one done (stations, progress)
+    # While tracking: the pose against the plan's straight track line start -> goal (engine.trajectory
+    # .track_offsets), m; None otherwise.
+    cross_track_m: float | None = None   # signed, left of the direction of travel positive
+    along_track_m: float | None = None   # from the plan's start
 
     @classmethod
     def at(cls, t: float, pose, **fields) -> "Snapshot":
@@ -124,6 +128,7 @@ class Snapshot:
             "wall_time": self.wall_time,
             "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
             "alarms_version": self.alarms_version, "proposal": self.proposal, "regrasp": self.regrasp,
+            "cross_track_m": self.cross_track_m, "along_track_m": self.along_track_m,
         }
 
 

@@ -61,7 +61,7 @@ from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, Se
 from console.recording.store import RecordingStore
 from console.state import Snapshot, TugState, tug_arrays
 from engine.grasp import AttainableSet, consequence_analysis
-from engine.trajectory import synchronized_axes
+from engine.trajectory import mission_axes
 
 from .placement import PlacementLayer, build_placement_controls
 from .replay import Replayer, ReplaySource
@@ -130,12 +130,14 @@ def _wrap(a: float) -> float:
 def planned_path(plan: dict | None, n: int = 200) -> np.ndarray | None:
     """(n, 3) poses of the trapezoid described by a snapshot's `plan` dict, or None (no plan, or regulation).
 
-    Pure: rebuilds the synchronized axes from start, goal, velocity and acceleration (what the planner used),
-    so it is safe from any thread and never reads the autopilot."""
+    Pure: rebuilds the axes (engine.trajectory.mission_axes: the straight track line, or eq (24) per axis) from
+    start, goal, velocity and acceleration (what the planner used), so it is safe from any thread and never reads
+    the autopilot."""
     if not plan or plan.get("regulate") or "start" not in plan or "velocity" not in plan:
         return None
 
-    axes = synchronized_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"])
+    axes = mission_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"],
+                        bool(plan.get("synchronized", True)))
     T = max(ax.tf for ax in axes)
     if T <= 0.0:
         return None
