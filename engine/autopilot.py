@@ -16,7 +16,8 @@ from .controller import AdaptiveController
 from .estimation import VelocityEstimator
 from .grasp import AttainableSet, closure_margin, force_closure
 from .hull import Layout
-from .trajectory import Plan, Trajectory, Unreachable, check_workspace, plan_trajectory
+from .trajectory import Plan, Trajectory, Unreachable, check_workspace, plan_trajectory, straight_axes
+from .zones import Chart, check_trajectory, hull_reach
 
 __all__ = ["Autopilot", "Tick", "ClosureLost"]
 
@@ -51,6 +52,8 @@ class Autopilot:
         workspace=None,
         estimator: VelocityEstimator | None = None,
         sync: bool = True,
+        chart: Chart | None = None,
+        hull=None,
     ) -> None:
         self.dt = float(dt)
         self.controller = controller
@@ -58,7 +61,10 @@ class Autopilot:
         self.amax = tuple(float(a) for a in amax)
         self.margin = float(margin)
         self.workspace = workspace
-        self.sync = bool(sync)  # trapezoid axes arrive together (False: eq (24) per axis)
+        self.sync = bool(sync)  # a straight track line (False: eq (24) per axis)
+        self.chart = chart if chart is not None else Chart()   # operating area and no-go zones (engine.zones)
+        self.hull = None if hull is None else np.asarray(hull, dtype=float).reshape(-1, 2)  # body frame, m
+        self.hull_reach = 0.0 if self.hull is None else hull_reach(self.hull)
         self.estimator = estimator
         self.allocator_name = allocator
         self.layout = layout
@@ -101,12 +107,21 @@ class Autopilot:
 
     # Missions ----------------------------------------------------------------------------------------
     def plan(self, t: float, pose, goal) -> Plan:
-        """Plan from `pose` (at rest) to `goal` [x, y, psi] without changing anything (raises Unreachable)."""
-        return plan_trajectory(
+        """Plan from `pose` (at rest) to `goal` [x, y, psi] without changing anything (raises Unreachable: also
+        when the swept hull would leave the operating area or touch a no-go zone, naming it)."""
+        plan = plan_trajectory(
             pose, goal, self.vmax, self.amax,
             mass=self.controller.mass, drag=self.controller.drag_max, attainable=self.attainable,
             t0=t, margin=self.margin, workspace=self.workspace, sync=self.sync,
         )
+        self.check_chart(plan.trajectory)
+        return plan
+
+    def check_chart(self, trajectory: Trajectory, what: str = "the path") -> None:
+        """Raise Unreachable if the trajectory's swept hull leaves the operating area or touches a no-go zone
+        (engine.zones.check_path on poses sampled along it); nothing without a chart or a hull."""
+        if self.hull is not None:
+            check_trajectory(self.chart, self.hull, trajectory, what, bent=not self.sync)
 
     def set_goal(self, t: float, pose, goal) -> Plan:
         plan = self.plan(t, pose, goal)
@@ -125,6 +140,9 @@ class Autopilot:
             raise Unreachable(f"goal: expected three finite numbers [x, y, psi], got {g.tolist()}")
         check_workspace(g, self.workspace)
         if start is not None:
+            # The regulator's path is not planned: check the straight line to the goal (and the goal's hull).
+            self.check_chart(Trajectory(t, tuple(float(a) for a in start), tuple(g.tolist()),
+                                        straight_axes(start, g, self.vmax, self.amax)), "the way to the goal")
             self.check_regulation(start, g)
         self.trajectory = Trajectory.hold(g, t)
 

@@ -43,6 +43,7 @@ from .metrics import RUN_METRICS, MetricsAccumulator, SuccessCriteria, empty_met
 from .ops import ARRAY, fixed_order_sum, wrap_angles
 from .scenario import Scenario
 from .trajectory import Unreachable, check_workspace, plan_trajectory, sample_trapezoids
+from .zones import check_trajectory
 from .vessel import rk4_step
 
 __all__ = ["BatchSimulation", "SuccessCriteria", "RUN_METRICS", "simulate_batch", "metrics_from_log",
@@ -116,7 +117,8 @@ _PLANS: dict = {}
 def _plan(sc: Scenario, attainable):
     c, m = sc.controller, sc.mission
     key = (sc.layout.B.tobytes(), sc.layout.u_max.tobytes(), m.start, m.goal, m.max_velocity,
-           m.max_acceleration, m.margin, m.sync, c.mass, c.drag_max, sc.workspace)
+           m.max_acceleration, m.margin, m.sync, c.mass, c.drag_max, sc.workspace, sc.chart,
+           sc.hull.vertices.tobytes())
     hit = _PLANS.get(key)
     if hit is not None:
         if isinstance(hit, Unreachable):
@@ -125,6 +127,7 @@ def _plan(sc: Scenario, attainable):
     try:
         p = plan_trajectory(m.start, m.goal, m.max_velocity, m.max_acceleration, mass=c.mass, drag=c.drag_max,
                             attainable=attainable(), t0=0.0, margin=m.margin, workspace=sc.workspace, sync=m.sync)
+        check_trajectory(sc.chart, sc.hull.vertices, p.trajectory, bent=not m.sync)   # as Autopilot.plan does
     except Unreachable as e:
         _PLANS[key] = e
         raise

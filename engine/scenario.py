@@ -18,6 +18,7 @@ from .fields import FieldReader, parse_toml, read_toml_file
 from .grasp import force_closure
 from .hull import Hull, Layout
 from .vessel import Vessel
+from .zones import Chart, parse_chart
 
 __all__ = ["Scenario", "ScenarioError", "load_scenario", "list_scenarios", "parse_scenario",
            "ControllerConfig", "MissionConfig", "SensorConfig", "Fault", "RegraspConfig"]
@@ -98,6 +99,7 @@ class Scenario:
     faults: tuple[Fault, ...] = ()
     source: str = "built-in"
     regrasp: RegraspConfig | None = None
+    chart: Chart = Chart()         # [area] and [[nogo]] (engine.zones): empty when the file gives neither
 
     def with_(self, **changes) -> "Scenario":
         return replace(self, **changes)
@@ -120,6 +122,7 @@ class Scenario:
             "workspace": None if self.workspace is None else list(self.workspace),
             "faults": [{"id": f.id, "at_s": f.at_s} for f in self.faults],
             "regrasp": None if self.regrasp is None else asdict(self.regrasp),
+            **({} if self.chart.empty else self.chart.as_dict()),
         }
 
 
@@ -270,6 +273,8 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
         workspace = (wx[0], wx[1], wy[0], wy[1])
         ws.done()
 
+    chart = parse_chart(root.get("area", None), root.get("nogo", None), where, ScenarioError)
+
     faults = []
     regrasp = None
     raw_faults = root.get("faults", [])
@@ -299,7 +304,7 @@ def parse_scenario(data: dict, where: str = "scenario") -> Scenario:
         ft.done()
     root.done()
     return Scenario(name, description, vessel, hull, layout, ctl, mission, sensor, rate, alloc, workspace,
-                    tuple(faults), where, regrasp)
+                    tuple(faults), where, regrasp, chart)
 
 
 def _fault_index(ft: _Table, n: int) -> int:

@@ -75,7 +75,7 @@ from .commands import (
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
-from .route import track_state
+from .route import area_alarm, track_state
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
@@ -1036,6 +1036,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             fb = None
         tugs = tuple(self._tug_public(i, u, fb) for i in range(n))
         alarms, conds = self._conditions(closure, tugs)
+        area_alarm(self.autopilot, pose, alarms, conds)
         book = self.alarm_book
         book.update(conds, self.t, time.time())
         margin = ap.closure_margin

@@ -7,8 +7,25 @@ track is being flown (holding, regulating, on station, e-stop)."""
 from __future__ import annotations
 
 from engine.trajectory import track_offsets
+from engine.zones import area_violation
 
-__all__ = ["track_state"]
+from .alarms import Condition
+
+__all__ = ["track_state", "area_alarm"]
+
+
+def area_alarm(autopilot, pose, texts: list, conds: list) -> None:
+    """Add the "area" alarm to this tick's alarm texts and conditions when the barge's centre is outside the
+    operating area shrunk by the hull's reach (e.g. pushed out by current); nothing without an area."""
+    chart = autopilot.chart
+    if chart.area_geom is None:
+        return
+    out = area_violation(chart, autopilot.hull_reach, pose)
+    if out > 0.0:
+        text = (f"outside the operating area: the barge's centre is {out:.2f} m beyond the line "
+                f"{autopilot.hull_reach:.2f} m (the hull's half-diagonal) inside its edge")
+        texts.append(text)
+        conds.append(Condition("area", "alarm", "position", text))
 
 
 def track_state(mode: str, plan: dict | None, pose) -> dict:
