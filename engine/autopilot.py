@@ -141,7 +141,8 @@ class Autopilot:
         check_workspace(g, self.workspace)
         if start is not None:
             # The regulator's path is not planned: check the straight line to the goal (and the goal's hull).
-            self.check_chart(Trajectory(t, tuple(float(a) for a in start), tuple(g.tolist()),
+            s0 = (float(start[0]), float(start[1]), float(start[2]))
+            self.check_chart(Trajectory(t, s0, (float(g[0]), float(g[1]), float(g[2])),
                                         straight_axes(start, g, self.vmax, self.amax)), "the way to the goal")
             self.check_regulation(start, g)
         self.trajectory = Trajectory.hold(g, t)

@@ -43,8 +43,8 @@ from .metrics import RUN_METRICS, MetricsAccumulator, SuccessCriteria, empty_met
 from .ops import ARRAY, fixed_order_sum, wrap_angles
 from .scenario import Scenario
 from .trajectory import Unreachable, check_workspace, plan_trajectory, sample_trapezoids
-from .zones import check_trajectory
 from .vessel import rk4_step
+from .zones import check_trajectory
 
 __all__ = ["BatchSimulation", "SuccessCriteria", "RUN_METRICS", "simulate_batch", "metrics_from_log",
            "allocate_batch", "empty_metrics", "BATCH_ALLOCATORS"]

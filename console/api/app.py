@@ -30,6 +30,7 @@ from .routes.mission import mission_router
 from .routes.placement import placement_router
 from .routes.recordings import recordings_router
 from .routes.replay import replay_router
+from .routes.route import route_router
 from .routes.session import session_router
 from .routes.state import state_router
 from .routes.tugs import tugs_router
@@ -83,7 +84,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
         return error(exc.status, exc.reason)
 
     for router in (state_router(d), mission_router(d), tugs_router(d), placement_router(d),
-                   session_router(d, viewer_port), alarms_router(d), replay_router(d, scene)):
+                   session_router(d, viewer_port), alarms_router(d), replay_router(d, scene), route_router(d)):
         app.include_router(router)
     if scene is not None:
         app.include_router(viewer_router(scene, auth))

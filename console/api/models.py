@@ -324,6 +324,16 @@ class GoalIn(_Strict):
     regulate: bool = Field(False, description="regulate at the goal (Section VI) instead of planning a trapezoid")
 
 
+class PoseIn(_Strict):
+    x: Finite = Field(description="m, world frame")
+    y: Finite = Field(description="m, world frame")
+    psi_deg: Degrees = Field(0.0, description="heading, degrees")
+
+
+class RoutePlanIn(_Strict):
+    to: PoseIn = Field(description="where the route should end")
+
+
 class TugIn(_Strict):
     theta_deg: Degrees | None = Field(None, description="contact on the hull boundary at this angle from the centroid")
     x: Finite | None = Field(None, description="contact x, m, body frame (instead of theta_deg)")

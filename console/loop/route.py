@@ -6,12 +6,18 @@ track is being flown (holding, regulating, on station, e-stop)."""
 
 from __future__ import annotations
 
-from engine.trajectory import track_offsets
+import math
+
+import numpy as np
+
+from engine.route_plan import plan_route
+from engine.trajectory import Unreachable, track_offsets
 from engine.zones import area_violation
 
 from .alarms import Condition
+from .commands import Refused
 
-__all__ = ["track_state", "area_alarm"]
+__all__ = ["track_state", "area_alarm", "propose_route"]
 
 
 def area_alarm(autopilot, pose, texts: list, conds: list) -> None:
@@ -35,3 +41,21 @@ def track_state(mode: str, plan: dict | None, pose) -> dict:
         return {"cross_track_m": None, "along_track_m": None}
     along, cross = track_offsets(plan["start"], plan["goal"], pose)
     return {"cross_track_m": float(cross), "along_track_m": float(along)}
+
+
+def propose_route(loop, x: float, y: float, psi: float) -> dict:
+    """POST /api/route/plan: a route from the loop's present pose to (x, y, psi rad) around the no-go zones
+    (engine.route_plan: shortest path on the visibility graph of the zones inflated by the hull's reach plus
+    their margins). Pure reads of immutable state (the last snapshot, the chart, the hull): safe from any thread.
+    Raises Refused(422) when no way exists or the ends are not clear."""
+    ap = loop.autopilot
+    pose = loop.snapshot.pose
+    hull = ap.hull if ap.hull is not None else np.asarray(loop.scenario.hull.vertices, dtype=float)
+    try:
+        r = plan_route(ap.chart, hull, pose, (x, y))
+    except Unreachable as e:
+        raise Refused(422, str(e)) from None
+    wps = r.waypoints(float(pose[2]), psi)
+    return {"from": {"x": float(pose[0]), "y": float(pose[1]), "psi_deg": math.degrees(pose[2])},
+            "waypoints": [{"x": float(a), "y": float(b), "psi_deg": math.degrees(c)} for a, b, c in wps],
+            "length_m": r.length_m, "zones": [z.name for z in ap.chart.nogo]}

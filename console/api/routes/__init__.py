@@ -7,4 +7,5 @@
     recordings.py  /api/recordings (list, download, delete), /api/replay/{name}
     alarms.py      /api/alarms (list, history), /api/alarms/ack, /api/estimates/reset, /api/history (charts)
     replay.py      /api/replay (what the caller's viewer clients show; DELETE: back to live)
+    route.py       /api/route/plan (a route proposed around the no-go zones)
 """
