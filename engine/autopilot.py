@@ -106,13 +106,13 @@ class Autopilot:
         self.allocator, self.allocator_name = alloc, name
 
     # Missions ----------------------------------------------------------------------------------------
-    def plan(self, t: float, pose, goal) -> Plan:
+    def plan(self, t: float, pose, goal, max_speed: float | None = None) -> Plan:
         """Plan from `pose` (at rest) to `goal` [x, y, psi] without changing anything (raises Unreachable: also
         when the swept hull would leave the operating area or touch a no-go zone, naming it)."""
         plan = plan_trajectory(
             pose, goal, self.vmax, self.amax,
             mass=self.controller.mass, drag=self.controller.drag_max, attainable=self.attainable,
-            t0=t, margin=self.margin, workspace=self.workspace, sync=self.sync,
+            t0=t, margin=self.margin, workspace=self.workspace, sync=self.sync, max_speed=max_speed,
         )
         self.check_chart(plan.trajectory)
         return plan
@@ -123,8 +123,8 @@ class Autopilot:
         if self.hull is not None:
             check_trajectory(self.chart, self.hull, trajectory, what, bent=not self.sync)
 
-    def set_goal(self, t: float, pose, goal) -> Plan:
-        plan = self.plan(t, pose, goal)
+    def set_goal(self, t: float, pose, goal, max_speed: float | None = None) -> Plan:
+        plan = self.plan(t, pose, goal, max_speed)
         self.trajectory = plan.trajectory
         return plan
 

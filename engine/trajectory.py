@@ -159,11 +159,12 @@ def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tra
     return x, y, p
 
 
-def straight_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+def straight_axes(start, goal, vmax, amax, max_speed: float | None = None) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
     """Three trapezoids (x, y, psi) putting the barge's centre on the straight segment start -> goal (see the
     module): one trapezoid in the distance along it, with the largest speed and acceleration whose x and y
     components stay within vmax[0:2], amax[0:2], carried onto x and y by the direction cosines; the heading on
-    its own trapezoid, timed to arrive together with the track (the short way round)."""
+    its own trapezoid, timed to arrive together with the track (the short way round). `max_speed` (m/s) caps
+    the speed along the track (a route leg's speed limit)."""
     p0 = [float(a) for a in start]
     pf = [float(goal[0]), float(goal[1]), p0[2] + wrap_angle(float(goal[2]) - p0[2])]
     dx, dy = pf[0] - p0[0], pf[1] - p0[1]
@@ -173,6 +174,8 @@ def straight_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapez
         return Trapezoid(p0[0], pf[0], 0.0, 1.0), Trapezoid(p0[1], pf[1], 0.0, 1.0), heading
     cx, cy = abs(dx) / d, abs(dy) / d
     v = min(float(vmax[0]) / cx if cx > 0 else math.inf, float(vmax[1]) / cy if cy > 0 else math.inf)
+    if max_speed is not None:
+        v = min(v, float(max_speed))
     a = min(float(amax[0]) / cx if cx > 0 else math.inf, float(amax[1]) / cy if cy > 0 else math.inf)
     track = Trapezoid(0.0, d, v, a)
     if heading.tf > track.tf:
@@ -182,10 +185,14 @@ def straight_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapez
     return track.scaled(p0[0], pf[0]), track.scaled(p0[1], pf[1]), heading
 
 
-def mission_axes(start, goal, vmax, amax, sync: bool = True) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+def mission_axes(start, goal, vmax, amax, sync: bool = True,
+                 max_speed: float | None = None) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
     """The axes of a plan as `plan_trajectory` builds them: the straight track line (sync) or eq (24) per axis;
-    what a drawing of a plan's dict (start, goal, velocity, acceleration, synchronized) rebuilds it with."""
-    return (straight_axes if sync else independent_axes)(start, goal, vmax, amax)
+    what a drawing of a plan's dict (start, goal, velocity, acceleration, synchronized, max_speed_mps) rebuilds
+    it with."""
+    if sync:
+        return straight_axes(start, goal, vmax, amax, max_speed)
+    return independent_axes(start, goal, vmax, amax)
 
 
 def track_offsets(start, goal, pose) -> tuple[float, float]:
@@ -255,7 +262,8 @@ class Plan:
     scale: float          # time-scale factor k: V -> k V, a -> k^2 a (1 = as asked)
     slowed: bool
     peak_utilization: float  # max over the path of |u_ff| / capability in its direction (<= 1 - margin)
-    synchronized: bool = True  # axes timed to arrive together (False: eq (24) per axis)
+    synchronized: bool = True  # the straight track line (False: eq (24) per axis)
+    max_speed: float | None = None  # m/s along the track, as used (k times the asked cap); None: no cap
 
     def describe(self) -> str:
         """One line: duration, axes, and whether the goal was slowed and to what (scale, V and a used)."""
@@ -282,6 +290,7 @@ class Plan:
             "slowed": self.slowed,
             "peak_utilization": self.peak_utilization,
             "synchronized": self.synchronized,
+            "max_speed_mps": self.max_speed,
             "start": list(self.trajectory.start),
             "goal": list(self.trajectory.goal),
         }
@@ -321,6 +330,7 @@ def plan_trajectory(
     workspace=None,
     n_samples: int = 200,
     sync: bool = True,
+    max_speed: float | None = None,
 ) -> Plan:
     """Plan start -> goal (poses [x, y, psi], psi in rad) with the trapezoid of eq (24).
 
@@ -331,6 +341,7 @@ def plan_trajectory(
     longer than `max_duration`, lies outside `workspace` ((xmin, xmax, ymin, ymax), m), or a swarm without force
     closure, raises Unreachable with the reason. `sync` True puts the barge's centre on the straight track line
     (heading timed to arrive with it), False plans each axis on its own as eq (24) writes it (see the module).
+    `max_speed` (m/s, straight track line only) caps the speed along the track; time scaling applies to it too.
     """
     g = np.asarray(goal, dtype=float).reshape(-1)
     s = np.asarray(start, dtype=float).reshape(-1)
@@ -347,10 +358,14 @@ def plan_trajectory(
         raise Unreachable("the swarm has no force closure: some wrench directions cannot be produced at all")
     limit = 1.0 - margin
 
-    combine = straight_axes if sync else independent_axes
+    if max_speed is not None and not (math.isfinite(max_speed) and max_speed > 0):
+        raise Unreachable(f"speed limit must be a positive number of m/s, got {max_speed!r}")
 
     def axes_for(k: float):
-        return combine(s, g, [k * v for v in vmax], [k * k * a for a in amax])
+        if sync:
+            return straight_axes(s, g, [k * v for v in vmax], [k * k * a for a in amax],
+                                 None if max_speed is None else k * max_speed)
+        return independent_axes(s, g, [k * v for v in vmax], [k * k * a for a in amax])
 
     axes = axes_for(1.0)
     util = _utilization(axes, mass, drag, attainable, n_samples)
@@ -376,4 +391,5 @@ def plan_trajectory(
     if max(ax.tf for ax in axes) > max_duration:
         raise Unreachable(f"the profile takes {max(ax.tf for ax in axes):.0f} s, longer than {max_duration:g} s")
     traj = Trajectory(float(t0), tuple(s.tolist()), (float(g[0]), float(g[1]), axes[2].qf), axes)
-    return Plan(traj, tuple(k * v for v in vmax), tuple(k * k * a for a in amax), k, k < 1.0, util, bool(sync))
+    return Plan(traj, tuple(k * v for v in vmax), tuple(k * k * a for a in amax), k, k < 1.0, util, bool(sync),
+                None if max_speed is None else k * float(max_speed))

@@ -206,6 +206,7 @@ class State(ApiModel):
                                         "centre off the plan's straight track line, left of travel positive")
     along_track_m: float | None = Field(None, description="while tracking: the distance (m) along the track line "
                                         "from the plan's start")
+    route: dict[str, Any] | None = Field(None, description="the route (GET /api/route), None before any")
 
     # Derived, for scripts (not fields of the answer) --------------------------------------------------
     def distance_to(self, x: float, y: float) -> float:
@@ -235,7 +236,19 @@ class Plan(ApiModel):
     scale: float | None = None
     peak_utilization: float | None = None
     synchronized: bool | None = None
+    max_speed_mps: float | None = None
     start: list[float] | None = None
+
+
+class RouteInfo(ApiModel):
+    """GET /api/route and the answers of POST /api/route (legs, eta_s) and its pause/resume/skip/abort."""
+    name: str | None = None
+    state: str | None = Field(None, description="running, holding, paused, done, aborted (None: no route yet)")
+    leg: int | None = Field(None, description="the active leg, 1-based")
+    legs: list[dict[str, Any]] = Field(default_factory=list, description="leg, from, to, length_m, duration_s, "
+                                       "speed_mps, hold_s, slowed")
+    distance_to_go_m: float | None = None
+    eta_s: float | None = None
 
 
 class HoldResult(ApiModel):
@@ -332,6 +345,20 @@ class PoseIn(_Strict):
 
 class RoutePlanIn(_Strict):
     to: PoseIn = Field(description="where the route should end")
+
+
+class WaypointIn(_Strict):
+    x: Finite = Field(description="m, world frame")
+    y: Finite = Field(description="m, world frame")
+    psi_deg: Degrees = Field(0.0, description="heading at the waypoint, degrees")
+    speed_mps: float | None = Field(None, gt=0.0, le=100.0, allow_inf_nan=False,
+                                    description="speed limit along the leg ending here, m/s (default: the scenario's)")
+    hold_s: float = Field(0.0, ge=0.0, le=86400.0, allow_inf_nan=False, description="hold here this long, s")
+
+
+class RouteIn(_Strict):
+    waypoints: list[WaypointIn] = Field(min_length=1, max_length=200, description="in order, from the present pose")
+    name: str | None = Field(None, max_length=80)
 
 
 class TugIn(_Strict):

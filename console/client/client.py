@@ -35,6 +35,7 @@ from console.api.models import (
     HoldResult,
     Plan,
     RecordingInfo,
+    RouteInfo,
     SessionInfo,
     State,
     Tug,
@@ -307,6 +308,29 @@ class Console(_Base):
     def hold(self) -> HoldResult:
         return HoldResult.model_validate(self._call("POST", "/api/hold"))
 
+    # Routes (POST /api/route ...) -------------------------------------------------------------------------
+    def route(self, waypoints: Sequence[dict] | None = None, *, name: str | None = None) -> RouteInfo:
+        """Load a route (waypoints: dicts x, y, psi_deg, speed_mps?, hold_s?), checked whole first (ConsoleError
+        422 naming the failing leg); without waypoints, the route's state (GET /api/route)."""
+        if waypoints is None:
+            return RouteInfo.model_validate(self._call("GET", "/api/route"))
+        body: dict[str, Any] = {"waypoints": [dict(w) for w in waypoints]}
+        if name is not None:
+            body["name"] = name
+        return RouteInfo.model_validate(self._call("POST", "/api/route", json=body))
+
+    def route_control(self, action: str) -> RouteInfo:
+        """`pause`, `resume`, `skip` or `abort` the route under way."""
+        if action not in ("pause", "resume", "skip", "abort"):
+            raise ValueError(f"route action: pause, resume, skip or abort, got {action!r}")
+        if action == "abort":
+            return RouteInfo.model_validate(self._call("DELETE", "/api/route"))
+        return RouteInfo.model_validate(self._call("POST", f"/api/route/{action}"))
+
+    def route_plan(self, x: float, y: float, psi_deg: float = 0.0) -> dict:
+        """POST /api/route/plan: a route proposed around the no-go zones (nothing moves)."""
+        return self._call("POST", "/api/route/plan", json={"to": {"x": x, "y": y, "psi_deg": psi_deg}})
+
     def estop(self, reset: bool = False) -> EStopResult:
         """POST /api/estop (any signed-in station, always): zero thrust next tick, latched; `reset`: release
         it (the station in command), then hold."""
@@ -420,6 +444,21 @@ class AsyncConsole(_Base):
                 raise ConsoleError(None, f"timed out: not on station after {limit:g} s "
                                          f"({d:.2f} m, {h:.1f} deg, {s.speed:.2f} m/s from it)", kind="timeout")
             await asyncio.sleep(poll_s)
+
+    async def route(self, waypoints: Sequence[dict] | None = None, *, name: str | None = None) -> RouteInfo:
+        if waypoints is None:
+            return RouteInfo.model_validate(await self._call("GET", "/api/route"))
+        body: dict[str, Any] = {"waypoints": [dict(w) for w in waypoints]}
+        if name is not None:
+            body["name"] = name
+        return RouteInfo.model_validate(await self._call("POST", "/api/route", json=body))
+
+    async def route_control(self, action: str) -> RouteInfo:
+        if action not in ("pause", "resume", "skip", "abort"):
+            raise ValueError(f"route action: pause, resume, skip or abort, got {action!r}")
+        if action == "abort":
+            return RouteInfo.model_validate(await self._call("DELETE", "/api/route"))
+        return RouteInfo.model_validate(await self._call("POST", f"/api/route/{action}"))
 
     async def hold(self) -> HoldResult:
         return HoldResult.model_validate(await self._call("POST", "/api/hold"))

@@ -4,6 +4,7 @@
     tugswarm ctl goal X Y PSI_DEG [--regulate] [--wait] [--timeout S]
     tugswarm ctl hold | estop [--reset] | arm | disarm [--force]
     tugswarm ctl alarms [--history] | ack [ID ...]      (no ID: every alarm in the list)
+    tugswarm ctl route load FILE.json | status | pause | resume | skip | abort
 
 Built on `console.client.Console`. Common options: --url (default http://127.0.0.1:8000), --token-file (the
 token otherwise from $TUGSWARM_TOKEN), --station NAME (this client's station: api-NAME), --json (machine-readable
@@ -21,13 +22,14 @@ import json
 import math
 import sys
 import time
+from pathlib import Path
 
 from .client import DEFAULT_URL, Console, ConsoleError, OnStation
 
 __all__ = ["add_parser", "run", "main", "status_line", "EXIT"]
 
 #: exit status per ConsoleError kind
-EXIT = {"http": 1, "token": 2, "unreachable": 3, "estop": 4, "superseded": 4, "safe": 4, "timeout": 5}
+EXIT = {"http": 1, "token": 2, "usage": 2, "unreachable": 3, "estop": 4, "superseded": 4, "safe": 4, "timeout": 5}
 
 
 def _finite(s: str) -> float:
@@ -103,6 +105,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     ak.add_argument("ids", nargs="*", type=int, metavar="ID")
     c = sub.add_parser("command", parents=[par], help="who is in command; `command take` takes it")
     c.add_argument("action", nargs="?", choices=["take"], help="take command from whichever station has it")
+    rt = sub.add_parser("route", parents=[par], help="routes: load FILE.json | status | pause | resume | skip | abort")
+    rt.add_argument("action", choices=["load", "status", "pause", "resume", "skip", "abort"])
+    rt.add_argument("file", nargs="?", metavar="FILE.json",
+                    help='load: {"waypoints": [{"x", "y", "psi_deg", "speed_mps"?, "hold_s"?}, ...], "name"?}')
     return p
 
 
@@ -289,6 +295,39 @@ def _dispatch(c: Console, a) -> int:
             r = c.command()
             _dump(r, j, f"in command: {r.station or 'nobody'}" + (f"   you: {r.you}" if r.you else
                                                                    "   you: not signed in (no token)"))
+    elif cmd == "route":
+        return _route(c, a)
+    return 0
+
+
+def _route(c: Console, a) -> int:
+    if a.action == "load":
+        if not a.file:
+            raise ConsoleError(None, "route load: give the route file (FILE.json)", kind="usage")
+        try:
+            data = json.loads(Path(a.file).read_text())
+        except (OSError, ValueError) as e:
+            raise ConsoleError(None, f"route load: {a.file}: {e}", kind="usage") from None
+        if isinstance(data, list):
+            data = {"waypoints": data}
+        if not isinstance(data, dict) or not isinstance(data.get("waypoints"), list):
+            raise ConsoleError(None, f"route load: {a.file}: expected {{\"waypoints\": [...], \"name\"?}} or a "
+                                     f"list of waypoints", kind="usage")
+        r = c.route(data["waypoints"], name=data.get("name"))
+    elif a.action == "status":
+        r = c.route()
+    else:
+        r = c.route_control(a.action)
+    if r.state is None:
+        text = "no route"
+    else:
+        eta = f", eta {r.eta_s:.0f} s" if r.eta_s is not None else ""
+        togo = f", {r.distance_to_go_m:.1f} m to go" if r.distance_to_go_m is not None else ""
+        text = f"route {r.name!r}: {r.state}, leg {r.leg} of {len(r.legs)}{togo}{eta}"
+        if a.action == "load":
+            text += "".join(f"\n  leg {g['leg']}: ({g['from']['x']:g}, {g['from']['y']:g}) -> ({g['to']['x']:g}, "
+                            f"{g['to']['y']:g}) m, {g['length_m']:.1f} m, {g['duration_s']:.1f} s" for g in r.legs)
+    _dump(r, a.json, text)
     return 0
 
 

@@ -75,7 +75,7 @@ from .commands import (
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
-from .route import area_alarm, track_state
+from .route import RouteMixin, area_alarm, track_state
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
@@ -131,7 +131,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin):
+class ControlLoop(LiveSupervision, PlacementMixin, RouteMixin):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -903,6 +903,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                     self.event("estimate", f"drag estimate {_ESTIMATES[i][0]} off its bound again", 2)
                     self._est_side[i] = 0
         self._station_check(tick, meas)
+        self._route_tick()
 
     def _est_alarm(self, i: int) -> str:
         ctl = self.autopilot.controller
@@ -1054,7 +1055,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             command=self._command_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
-            **track_state(self.mode, self.plan, pose),
+            **track_state(self.mode, self.plan, pose), route=self.route_public(),
         )
 
     def _run(self) -> None:

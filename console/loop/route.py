@@ -1,4 +1,5 @@
-"""Routes in the loop (issue 21): the track line's offsets published while tracking.
+"""Routes in the loop (issue 21): the track line's offsets published while tracking, the area alarm, the
+planner's proposal, and the route state machine (RouteMixin: load, pause, resume, skip, abort, the tick).
 
 `track_state` is what the loop's snapshot carries of the present plan's straight track line (engine.trajectory
 .track_offsets): the signed cross-track (left of travel positive) and the along-track distance, or None when no
@@ -7,17 +8,21 @@ track is being flown (holding, regulating, on station, e-stop)."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from engine import wrap_angle as _wrap
 from engine.route_plan import plan_route
 from engine.trajectory import Unreachable, track_offsets
 from engine.zones import area_violation
 
 from .alarms import Condition
-from .commands import Refused
+from .commands import Command, Refused
 
-__all__ = ["track_state", "area_alarm", "propose_route"]
+__all__ = ["track_state", "area_alarm", "propose_route", "RouteMixin", "Waypoint", "LoadRoute", "RoutePause",
+           "RouteResume", "RouteSkip", "RouteAbort"]
 
 
 def area_alarm(autopilot, pose, texts: list, conds: list) -> None:
@@ -59,3 +64,269 @@ def propose_route(loop, x: float, y: float, psi: float) -> dict:
     return {"from": {"x": float(pose[0]), "y": float(pose[1]), "psi_deg": math.degrees(pose[2])},
             "waypoints": [{"x": float(a), "y": float(b), "psi_deg": math.degrees(c)} for a, b, c in wps],
             "length_m": r.length_m, "zones": [z.name for z in ap.chart.nogo]}
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The route state machine
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    x: float
+    y: float
+    psi: float                     # rad
+    speed_mps: float | None = None  # the speed limit of the leg ending here (None: the scenario's)
+    hold_s: float = 0.0            # hold here this long before the next leg
+
+
+@dataclass(frozen=True)
+class LoadRoute(Command):
+    """POST /api/route: legs from the present pose through every waypoint, each checked whole first."""
+    waypoints: tuple = ()          # Waypoint, ...
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class RoutePause(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class RouteResume(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class RouteSkip(Command):
+    pass
+
+
+@dataclass(frozen=True)
+class RouteAbort(Command):
+    pass
+
+
+def _fmt(p) -> str:
+    return f"({p[0]:.2f}, {p[1]:.2f}, {math.degrees(p[2]):.1f} deg)"
+
+
+class _Route:
+    """A route under way: its legs (planned at load from rest at each waypoint), the active leg and state."""
+
+    def __init__(self, name: str, start, wps, legs) -> None:
+        self.name, self.start, self.wps, self.legs = name, tuple(start), tuple(wps), legs
+        self.state = "running"
+        self.i = 0                  # active leg, 0-based
+        self.hold_until = 0.0
+        self.plan: dict | None = None   # the loop's plan object while this route flies a leg
+
+    def leg_from(self, i: int):
+        w = self.start if i == 0 else self.wps[i - 1]
+        return (w[0], w[1], w[2]) if isinstance(w, tuple) else (w.x, w.y, w.psi)
+
+
+class RouteMixin:
+    """The loop's route part (ControlLoop mixes it in): commands `LoadRoute`, `RoutePause`, `RouteResume`,
+    `RouteSkip`, `RouteAbort`, the per-tick `_route_tick` (driven by the loop after its station check) and the
+    public state `route_public`. Every change is an event and a /route record."""
+
+    _route: _Route | None = None
+
+    # helpers --------------------------------------------------------------------------------------------
+    def _route_guard(self) -> None:
+        lp: Any = self
+        if lp.estop:
+            raise Refused(409, "the e-stop is latched: reset it first")
+        if lp.safe:
+            raise Refused(409, "safe state: the remaining tugs have no force closure")
+
+    def _route_changed(self, change: str, text: str, level: int = 2) -> None:
+        lp: Any = self
+        lp.event("route", text, level)
+        lp._record("route", lp.t, {"change": change, **(self.route_public() or {})})
+
+    def _route_fly(self, r: _Route, pose) -> None:
+        """Plan the active leg from `pose` (where the barge is) to its waypoint and fly it."""
+        lp: Any = self
+        w = r.wps[r.i]
+        goal = (w.x, w.y, w.psi)
+        plan = lp.autopilot.set_goal(lp.t, pose, goal, w.speed_mps).as_dict()
+        lp.goal, lp.plan = goal, plan
+        lp._plan_path = (plan, lp._sample_path())
+        lp.mode, lp._excursion = "track", None
+        r.plan, r.state = plan, "running"
+
+    def _route_hold(self) -> None:
+        lp: Any = self
+        p = lp._meas_pose
+        lp.autopilot.regulate(lp.t, p)
+        lp.goal, lp.plan = tuple(p), None
+        lp.mode, lp._excursion = "hold", None
+
+    # commands -------------------------------------------------------------------------------------------
+    def _cmd_LoadRoute(self, c: LoadRoute):
+        lp: Any = self
+        self._route_guard()
+        if not c.waypoints:
+            raise Refused(422, "waypoints: a route needs at least one waypoint")
+        start = tuple(float(a) for a in lp._meas_pose)
+        legs, t_sum, prev = [], 0.0, start
+        for k, w in enumerate(c.waypoints, 1):
+            goal = (w.x, w.y, w.psi)
+            try:
+                p = lp.autopilot.plan(0.0, prev, goal, w.speed_mps)
+            except Unreachable as e:
+                why = f"leg {k} {_fmt(prev)} -> {_fmt(goal)}: {e}"
+                lp.event("refusal", f"route {c.name or ''} refused: {why}".replace("  ", " "), 3)
+                raise Refused(422, why) from None
+            length = math.hypot(goal[0] - prev[0], goal[1] - prev[1])
+            legs.append({"leg": k, "from": {"x": prev[0], "y": prev[1], "psi_deg": math.degrees(prev[2])},
+                         "to": {"x": goal[0], "y": goal[1], "psi_deg": math.degrees(goal[2])},
+                         "length_m": length, "duration_s": p.duration, "speed_mps": w.speed_mps,
+                         "hold_s": w.hold_s, "slowed": p.slowed})
+            t_sum += p.duration + w.hold_s
+            prev = (goal[0], goal[1], prev[2] + _wrap(goal[2] - prev[2]))
+        old = self._route
+        r = _Route(c.name or "route", start, c.waypoints, legs)
+        self._route = r
+        self._route_fly(r, start)
+        if old is not None and old.state in ("running", "holding", "paused"):
+            old.state = "aborted"
+        self._route_changed("loaded", f"route {r.name!r} of {len(legs)} legs from {c.source}: "
+                                      f"{sum(g['length_m'] for g in legs):.1f} m, eta {t_sum:.0f} s; leg 1 to "
+                                      f"{_fmt((c.waypoints[0].x, c.waypoints[0].y, c.waypoints[0].psi))}")
+        return {**(self.route_public() or {}), "eta_s": t_sum}
+
+    def _route_active(self) -> _Route:
+        r = self._route
+        if r is None or r.state not in ("running", "holding", "paused"):
+            raise Refused(409, "no route under way (POST /api/route first)")
+        return r
+
+    def _cmd_RoutePause(self, c: RoutePause):
+        lp: Any = self
+        self._route_guard()
+        r = self._route_active()
+        if r.state == "paused":
+            return self.route_public()
+        r.state = "paused"
+        r.plan = None
+        self._route_hold()
+        p = lp._meas_pose
+        self._route_changed("paused", f"route {r.name!r} paused on leg {r.i + 1} at ({p[0]:.1f}, {p[1]:.1f}) m "
+                                      f"by {c.source}: holding")
+        return self.route_public()
+
+    def _cmd_RouteResume(self, c: RouteResume):
+        lp: Any = self
+        self._route_guard()
+        r = self._route_active()
+        if r.state != "paused":
+            raise Refused(409, f"the route is {r.state}, not paused")
+        try:
+            self._route_fly(r, tuple(lp._meas_pose))
+        except Unreachable as e:
+            raise Refused(422, f"leg {r.i + 1} from here: {e}") from None
+        self._route_changed("resumed", f"route {r.name!r} resumed by {c.source}: leg {r.i + 1} re-planned from "
+                                       f"where the barge is")
+        return self.route_public()
+
+    def _cmd_RouteSkip(self, c: RouteSkip):
+        lp: Any = self
+        self._route_guard()
+        r = self._route_active()
+        if r.i + 1 >= len(r.wps):
+            r.state, r.plan = "done", None
+            self._route_hold()
+            self._route_changed("skipped", f"route {r.name!r}: last leg skipped by {c.source}: done, holding")
+            return self.route_public()
+        r.i += 1
+        try:
+            self._route_fly(r, tuple(lp._meas_pose))
+        except Unreachable as e:
+            r.state, r.plan = "paused", None
+            self._route_hold()
+            self._route_changed("paused", f"route {r.name!r}: leg {r.i + 1} cannot be flown from here ({e}): "
+                                          f"paused", 3)
+            raise Refused(422, f"leg {r.i + 1} from here: {e}") from None
+        self._route_changed("skipped", f"route {r.name!r}: skipped to leg {r.i + 1} by {c.source}")
+        return self.route_public()
+
+    def _cmd_RouteAbort(self, c: RouteAbort):
+        r = self._route_active()
+        r.state, r.plan = "aborted", None
+        lp: Any = self
+        if not lp.estop:
+            self._route_hold()
+        self._route_changed("aborted", f"route {r.name!r} aborted on leg {r.i + 1} by {c.source}: holding", 3)
+        return self.route_public()
+
+    # the tick -------------------------------------------------------------------------------------------
+    def _route_tick(self) -> None:
+        """Advance the route: a replaced plan (a goal, a hold, an e-stop) ends it; on station at a waypoint it
+        holds for hold_s, then flies the next leg; after the last it is done."""
+        r = self._route
+        if r is None or r.state not in ("running", "holding"):
+            return
+        lp: Any = self
+        if lp.estop or lp.safe or (r.state == "running" and lp.plan is not r.plan):
+            r.state, r.plan = "aborted", None
+            why = "e-stop" if lp.estop else ("safe state" if lp.safe else "the goal was replaced")
+            self._route_changed("aborted", f"route {r.name!r} aborted on leg {r.i + 1}: {why}", 3)
+            return
+        if r.state == "running" and lp.mode == "on_station":
+            w = r.wps[r.i]
+            if w.hold_s > 0:
+                r.state, r.hold_until = "holding", lp.t + w.hold_s
+                self._route_changed("holding", f"route {r.name!r}: waypoint {r.i + 1} reached, holding "
+                                               f"{w.hold_s:g} s")
+                return
+            self._route_next(r)
+        elif r.state == "holding" and lp.t >= r.hold_until:
+            self._route_next(r)
+
+    def _route_next(self, r: _Route) -> None:
+        lp: Any = self
+        if r.i + 1 >= len(r.wps):
+            r.state = "done"
+            self._route_changed("done", f"route {r.name!r} done: {len(r.wps)} legs", 2)
+            return
+        r.i += 1
+        try:
+            self._route_fly(r, tuple(lp._meas_pose))
+        except Unreachable as e:
+            r.state, r.plan = "paused", None
+            self._route_hold()
+            self._route_changed("paused", f"route {r.name!r}: leg {r.i + 1} cannot be flown from here ({e}): "
+                                          f"paused", 3)
+            return
+        self._route_changed("leg", f"route {r.name!r}: leg {r.i + 1} of {len(r.wps)}")
+
+    # public ---------------------------------------------------------------------------------------------
+    def route_public(self) -> dict | None:
+        """GET /api/route: name, state, leg (1-based), legs, distance_to_go_m, eta_s (None: no route yet)."""
+        r = self._route
+        if r is None:
+            return None
+        lp: Any = self
+        pose = lp._snapshot.pose if getattr(lp, "_snapshot", None) is not None else r.start
+        if r.state in ("done", "aborted"):
+            togo, eta = 0.0, 0.0
+        else:
+            w = r.wps[r.i]
+            here = math.hypot(w.x - pose[0], w.y - pose[1])
+            later = r.legs[r.i + 1:]
+            togo = here + sum(g["length_m"] for g in later)
+            left = 0.0
+            if r.state == "running" and r.plan is not None:
+                tr = lp.autopilot.trajectory
+                left = max(0.0, tr.t0 + tr.duration - lp.t) if tr is not None else 0.0
+                left += w.hold_s
+            elif r.state == "holding":
+                left = max(0.0, r.hold_until - lp.t)
+            else:   # paused: the leg's planned time, pro rata
+                g = r.legs[r.i]
+                left = g["duration_s"] * (here / g["length_m"] if g["length_m"] > 0 else 1.0) + w.hold_s
+            eta = left + sum(g["duration_s"] + g["hold_s"] for g in later)
+        return {"name": r.name, "state": r.state, "leg": r.i + 1, "legs": r.legs, "distance_to_go_m": togo,
+                "eta_s": eta}

@@ -29,6 +29,9 @@ Recording contract (public; other modules and later tools rely on it)
                 3 WARNING, 4 ERROR, 5 FATAL), message, ``name`` = machine-readable
                 kind ("goal", "refusal", "saturation", "closure", "info", ...),
                 file "", line 0.
+  ``/route``    schema ``tugswarm.Route``: the route's state on every change (loaded, leg started,
+                holding, paused, resumed, skipped, done, aborted): ``timestamp``, ``change``, and
+                GET /api/route's fields (``name``, ``state``, ``leg``, ``legs``, ``distance_to_go_m``, ``eta_s``).
 
 * The /config chunk is flushed right after the file is opened, and the writer
   flushes (closes the open chunk and flushes the file) at least every
@@ -59,6 +62,8 @@ __all__ = [
     "TOPIC_TF",
     "TOPIC_CONTROL",
     "TOPIC_EVENTS",
+    "TOPIC_ROUTE",
+    "ROUTE_SCHEMA",
     "TOPIC_SCENE",
     "SCENE_UPDATE_SCHEMA",
     "scene_update",
@@ -83,6 +88,7 @@ TOPIC_TF = "/tf"
 TOPIC_CONTROL = "/control"
 TOPIC_EVENTS = "/events"
 TOPIC_SCENE = "/scene"
+TOPIC_ROUTE = "/route"
 
 WORLD_FRAME = "world"
 BARGE_FRAME = "barge"
@@ -302,6 +308,13 @@ def scene_update(t: float, hull, tugs) -> dict:
                                   {"key": "tug_ids", "value": json.dumps(ids)}]}
     return {"deletions": [], "entities": [hull_e, tugs_e]}
 
+
+ROUTE_SCHEMA: dict[str, Any] = {
+    "title": "tugswarm.Route",
+    "description": "A route's state on every change: GET /api/route's fields plus timestamp and change",
+    "type": "object",
+    "additionalProperties": True,
+}
 
 CONFIG_SCHEMA: dict[str, Any] = {
     "title": "tugswarm.Config",

@@ -24,10 +24,12 @@ from .schema import (
     FRAME_TRANSFORM_SCHEMA,
     LEVELS,
     LOG_SCHEMA,
+    ROUTE_SCHEMA,
     SCENE_UPDATE_SCHEMA,
     TOPIC_CONFIG,
     TOPIC_CONTROL,
     TOPIC_EVENTS,
+    TOPIC_ROUTE,
     TOPIC_SCENE,
     TOPIC_TF,
     RecordingError,
@@ -95,7 +97,7 @@ def default_recording_path(directory: str | os.PathLike = "recordings", prefix: 
 
 # --------------------------------------------------------------------------- writer
 
-_CONTROL, _BLOCK, _EVENT, _SCENE = 0, 1, 2, 3
+_CONTROL, _BLOCK, _EVENT, _SCENE, _ROUTE = 0, 1, 2, 3, 4
 
 
 _live_recorders: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
@@ -171,6 +173,8 @@ class Recorder:
             self._ch_events = w.register_channel(TOPIC_EVENTS, "json", sid)
             sid = w.register_schema(SCENE_UPDATE_SCHEMA["title"], "jsonschema", _encoder.encode(SCENE_UPDATE_SCHEMA))
             self._ch_scene = w.register_channel(TOPIC_SCENE, "json", sid)
+            sid = w.register_schema(ROUTE_SCHEMA["title"], "jsonschema", _encoder.encode(ROUTE_SCHEMA))
+            self._ch_route = w.register_channel(TOPIC_ROUTE, "json", sid)
             ns = _ns(config_time_s)
             w.add_message(self._ch_config, ns, config_bytes, ns, 0)
             scene0 = scene_from_config(config, config_time_s)
@@ -271,6 +275,14 @@ class Recorder:
             self._raise_state()
         self._q.append((_SCENE, float(t), scene_update(t, hull, [dict(x) for x in tugs])))
 
+    def route(self, t, state: dict) -> None:
+        """Record a route's state (a JSON-ready dict: GET /api/route's fields and `change`) on /route."""
+        if self._error is not None or self._closed:
+            self._raise_state()
+        ns = _ns(t)
+        self._q.append((_ROUTE, float(t), {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+                                             **_deep_copy(state)}))
+
     def stats(self) -> dict[str, int]:
         """Counters: messages written to the writer, ticks, events, bytes on disk
         (as of the last flush), items still queued."""
@@ -356,6 +368,10 @@ class Recorder:
                     elif kind == _SCENE:
                         ns = _ns(item[1])
                         w.add_message(self._ch_scene, ns, _encoder.encode(item[2]), ns, 0)
+                        self._messages += 1
+                    elif kind == _ROUTE:
+                        ns = _ns(item[1])
+                        w.add_message(self._ch_route, ns, _encoder.encode(item[2]), ns, 0)
                         self._messages += 1
                     else:
                         self._write_event(*item[1:])

@@ -99,6 +99,7 @@ class Snapshot:
     # .track_offsets), m; None otherwise.
     cross_track_m: float | None = None   # signed, left of the direction of travel positive
     along_track_m: float | None = None   # from the plan's start
+    route: dict | None = None            # GET /api/route (console.loop.route): None before any route
 
     @classmethod
     def at(cls, t: float, pose, **fields) -> "Snapshot":
@@ -129,6 +130,7 @@ class Snapshot:
             "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
             "alarms_version": self.alarms_version, "proposal": self.proposal, "regrasp": self.regrasp,
             "cross_track_m": self.cross_track_m, "along_track_m": self.along_track_m,
+            "route": self.route,
         }
 
 

@@ -137,7 +137,7 @@ def planned_path(plan: dict | None, n: int = 200) -> np.ndarray | None:
         return None
 
     axes = mission_axes(plan["start"], plan["goal"], plan["velocity"], plan["acceleration"],
-                        bool(plan.get("synchronized", True)))
+                        bool(plan.get("synchronized", True)), plan.get("max_speed_mps"))
     T = max(ax.tf for ax in axes)
     if T <= 0.0:
         return None

@@ -7,5 +7,5 @@
     recordings.py  /api/recordings (list, download, delete), /api/replay/{name}
     alarms.py      /api/alarms (list, history), /api/alarms/ack, /api/estimates/reset, /api/history (charts)
     replay.py      /api/replay (what the caller's viewer clients show; DELETE: back to live)
-    route.py       /api/route/plan (a route proposed around the no-go zones)
+    route.py       /api/route (load, state, pause, resume, skip, abort), /api/route/plan (proposed around zones)
 """
