@@ -76,6 +76,7 @@ from .environment import EnvironmentMixin, environment_public
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .route import RouteMixin, area_alarm, track_state
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
@@ -131,7 +132,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin):
+class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -904,6 +905,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin):
                     self.event("estimate", f"drag estimate {_ESTIMATES[i][0]} off its bound again", 2)
                     self._est_side[i] = 0
         self._station_check(tick, meas)
+        self._route_tick()
 
     def _est_alarm(self, i: int) -> str:
         ctl = self.autopilot.controller
@@ -1040,6 +1042,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin):
             fb = None
         tugs = tuple(self._tug_public(i, u, fb) for i in range(n))
         alarms, conds = self._conditions(closure, tugs)
+        area_alarm(self.autopilot, pose, alarms, conds)
         book = self.alarm_book
         book.update(conds, self.t, time.time())
         margin = ap.closure_margin
@@ -1058,6 +1061,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin):
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
             environment=environment_public(ap.controller, pose),
+            **track_state(self.mode, self.plan, pose), route=self.route_public(),
         )
 
     def _run(self) -> None:

@@ -96,6 +96,11 @@ class Snapshot:
     proposal: dict | None = None  # a suggested layout on show (ghost tugs, capability before and after)
     regrasp: dict | None = None   # the re-grasp proposed, under way, or the last one done (stations, progress)
     environment: dict | None = None  # the estimated environment (console.loop.environment.environment_public)
+    # While tracking: the pose against the plan's straight track line start -> goal (engine.trajectory
+    # .track_offsets), m; None otherwise.
+    cross_track_m: float | None = None   # signed, left of the direction of travel positive
+    along_track_m: float | None = None   # from the plan's start
+    route: dict | None = None            # GET /api/route (console.loop.route): None before any route
 
     @classmethod
     def at(cls, t: float, pose, **fields) -> "Snapshot":
@@ -126,6 +131,8 @@ class Snapshot:
             "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
             "alarms_version": self.alarms_version, "proposal": self.proposal, "regrasp": self.regrasp,
             "environment": self.environment,
+            "cross_track_m": self.cross_track_m, "along_track_m": self.along_track_m,
+            "route": self.route,
         }
 
 
