@@ -39,5 +39,5 @@ export function drawEnvironment(g, env, P, pose, w, fRef) {
     g.font = "12px system-ui"; g.fillStyle = ENV_COLOR; g.textAlign = "right";
     g.fillText(text, w - 8, 34); g.textAlign = "left";
   }
-  return { arrow, text, color: ENV_COLOR };
+  return { arrow, text, color: ENV_COLOR, force_n: [fx, fy] };
 }

@@ -41,8 +41,10 @@ def test_environment_arrow_and_readout(tmp_path, browser):
         env = c.get("/api/state").json()["environment"]
         a = d["arrow"]
         ang_px = math.atan2(-(a["y1"] - a["y0"]), a["x1"] - a["x0"])   # screen y points down
-        ang = math.atan2(env["force_n"][1], env["force_n"][0])
-        assert abs(math.remainder(ang_px - ang, 2 * math.pi)) < math.radians(5)
+        drawn_f = d["force_n"]                                          # the state the page drew
+        assert abs(math.remainder(ang_px - math.atan2(drawn_f[1], drawn_f[0]), 2 * math.pi)) < math.radians(1)
+        ang = math.atan2(env["force_n"][1], env["force_n"][0])          # and the API's, a moment later
+        assert abs(math.remainder(ang_px - ang, 2 * math.pi)) < math.radians(20)
         assert 30 <= math.hypot(a["x1"] - a["x0"], a["y1"] - a["y0"]) <= 80
         assert d["text"].startswith("ENV ") and "m/s →" in d["text"] and " N" in d["text"]
         # The arrow's pixels: its colour at 3/4 of its length (device pixels).
