@@ -307,8 +307,14 @@ def _branch(prop: dict, typ: str) -> dict:
     return prop
 
 
+#: the spec's component schemas (set by _body_ops): nested models ($ref) in a body (a route's waypoints)
+_COMPONENTS: dict = {}
+
+
 def _valid_value(prop: dict):
     """A strategy of values that satisfy `prop` (a property schema of one of our models)."""
+    if "$ref" in prop:
+        return _valid_body(_COMPONENTS[prop["$ref"].rsplit("/", 1)[1]])
     types = _types(prop)
     opts = []
     if "number" in types or "integer" in types:
@@ -385,6 +391,7 @@ def _out_of_range(prop: dict):
 def _body_ops(spec):
     out = []
     comps = spec["components"]["schemas"]
+    _COMPONENTS.update(comps)
     for template, item in spec["paths"].items():
         for method, op in item.items():
             rb = op.get("requestBody")
