@@ -380,7 +380,10 @@ async function loadScenario() {
   // e.g. after signing in to a console bound beyond loopback, where reads need the credential.
   scenarioTried = performance.now();
   const r = await api("GET", "/api/scenario", undefined, { quiet: true });
-  if (r.ok && r.data) { plot.setWorkspace(r.data.workspace || null); scenarioLoaded = true; }
+  if (r.ok && r.data) {
+    plot.setWorkspace(r.data.workspace || null); plot.setChart(r.data.area || null, r.data.nogo || []);
+    scenarioLoaded = true;
+  }
 }
 function plotKey(e) {
   // View keys of the plot (never in a text field; never a command: only Escape commands, the e-stop).

@@ -14,6 +14,7 @@ export const COLORS = {
   scale: "rgb(255, 255, 255)",    // the scale bar: the only pure white on the plot (tests measure it)
   tug: "#58a6ff", tugOff: "#5a6470", thrust: "#00e5ff", thrustSat: "#ff5a52",
   trail: "#8b9bab", path: "#3d7bff", desired: "#b39dff", goal: "#3fb950", workspace: "#da3633",
+  nogo: "#ff4fd8", area: "#f0883e", route: "#00e5ff",
 };
 
 /** Compass heading (deg, [0, 360), clockwise from north) of a math angle psi (rad, counter-clockwise from +x east). */
@@ -65,6 +66,8 @@ export class PositionPlot {
     this.trail = [];              // [x, y] of the barge, thinned
     this.path = null;             // planned path [[x, y], ...] (from /api/plan), or null
     this.workspace = null;        // [xmin, xmax, ymin, ymax] or null
+    this.area = null;             // the operating area's polygon [[x, y], ...] (scenario [area]) or null
+    this.nogo = [];               // the no-go zones [{name, polygon, margin_m}] (scenario [[nogo]])
     this.s = null;
     this.drawn = null;            // what the last draw used (tests and hover read it)
     this._fitBox = null;
@@ -118,6 +121,7 @@ export class PositionPlot {
   }
   setPath(path) { this.path = path; this.dirty = true; }
   setWorkspace(ws) { this.workspace = ws; this.dirty = true; }
+  setChart(area, nogo) { this.area = area || null; this.nogo = nogo || []; this.dirty = true; }
   /** Redraw only when something changed (a new state, the view, the canvas size): the page calls it per frame. */
   drawIfDirty() {
     const c = this.c, dpr = window.devicePixelRatio || 1;
@@ -160,6 +164,7 @@ export class PositionPlot {
     if (s.goal) pts.push([s.goal[0] - r, s.goal[1] - r], [s.goal[0] + r, s.goal[1] + r]);
     if (s.plan && s.plan.start) pts.push([s.plan.start[0], s.plan.start[1]]);
     if (this.path) for (const q of this.path) pts.push(q);
+    for (const q of this._routePoints()) pts.push(q);
     const xs = pts.map((q) => q[0]), ys = pts.map((q) => q[1]);
     return [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
   }
@@ -204,6 +209,8 @@ export class PositionPlot {
     const P = (x, y) => this.toPx(x, y);
     this._grid(g, w, h);
     this._workspace(g, w, h, P);
+    this._chart(g, P);
+    this._route(g, P);
     // Planned path, then the trail over it (where the barge went), goal and desired pose, all under the hull
     // (drawn last, opaque).
     const path = this.path || (s.plan && s.plan.start && !s.plan.regulate ? [s.plan.start, s.plan.goal] : null);
@@ -272,6 +279,48 @@ export class PositionPlot {
       g.fillText(`${(Math.abs(y) < step / 2 ? 0 : y).toFixed(decimals)}`, 2, py - 2);
     }
     this.gridStep = step;
+  }
+
+  // The route under way (state.route): its waypoints from leg 1's start, or [] (none, done or aborted).
+  _routePoints() {
+    const r = this.s && this.s.route;
+    if (!r || !r.legs || !r.legs.length || r.state === "done" || r.state === "aborted") return [];
+    return [[r.legs[0].from.x, r.legs[0].from.y], ...r.legs.map((g) => [g.to.x, g.to.y])];
+  }
+
+  // Operating area (dashed orange outline) and no-go zones (magenta, filled, named).
+  _chart(g, P) {
+    const poly = (pts) => { g.beginPath(); pts.forEach((q, i) => { const [x, y] = P(q[0], q[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); }); g.closePath(); };
+    if (this.area) {
+      g.strokeStyle = COLORS.area; g.lineWidth = 1.5; g.setLineDash([10, 4]); poly(this.area); g.stroke(); g.setLineDash([]);
+    }
+    for (const z of this.nogo) {
+      poly(z.polygon);
+      g.fillStyle = "rgba(255, 79, 216, 0.35)"; g.fill();
+      g.strokeStyle = COLORS.nogo; g.lineWidth = 1.5; g.stroke();
+      const c = z.polygon.reduce((a, q) => [a[0] + q[0] / z.polygon.length, a[1] + q[1] / z.polygon.length], [0, 0]);
+      const [x, y] = P(c[0], c[1]);
+      g.fillStyle = COLORS.nogo; g.font = "11px sans-serif"; g.textAlign = "center"; g.fillText(z.name, x, y);
+    }
+    g.textAlign = "left";
+  }
+
+  // The route: its legs (cyan; the active one solid, the others dashed) and numbered waypoints.
+  _route(g, P) {
+    const pts = this._routePoints(), r = this.s && this.s.route;
+    if (!pts.length) return;
+    for (let i = 1; i < pts.length; i++) {
+      const [x0, y0] = P(pts[i - 1][0], pts[i - 1][1]), [x1, y1] = P(pts[i][0], pts[i][1]);
+      g.strokeStyle = COLORS.route; g.lineWidth = i === r.leg ? 3 : 1.5; g.setLineDash(i === r.leg ? [] : [4, 4]);
+      g.beginPath(); g.moveTo(x0, y0); g.lineTo(x1, y1); g.stroke();
+    }
+    g.setLineDash([]);
+    pts.slice(1).forEach((q, i) => {
+      const [x, y] = P(q[0], q[1]);
+      g.fillStyle = COLORS.route; g.beginPath(); g.arc(x, y, 7, 0, 2 * Math.PI); g.fill();
+      g.fillStyle = "#000"; g.font = "bold 10px sans-serif"; g.textAlign = "center"; g.textBaseline = "middle";
+      g.fillText(String(i + 1), x, y); g.textBaseline = "alphabetic"; g.textAlign = "left";
+    });
   }
 
   _workspace(g, w, h, P) {

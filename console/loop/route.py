@@ -139,6 +139,11 @@ class RouteMixin:
             raise Refused(409, "the e-stop is latched: reset it first")
         if lp.safe:
             raise Refused(409, "safe state: the remaining tugs have no force closure")
+        if getattr(lp, "_blind", False):
+            raise Refused(409, "no fresh pose from the tracker: routes wait until it is back")
+        rg = getattr(lp, "_rg", None)
+        if rg is not None and rg.get("state") == "moving":
+            raise Refused(409, f"re-grasp {rg.get('id')} under way: tugs are moving to new stations")
 
     def _route_changed(self, change: str, text: str, level: int = 2) -> None:
         lp: Any = self
