@@ -131,7 +131,7 @@ def test_mcap_library_reads_it(small):
         summary = reader.get_summary()
         schemas = {s.name: s for s in summary.schemas.values()}
         assert set(schemas) == {"tugswarm.Config", "foxglove.FrameTransform", "tugswarm.Control", "foxglove.Log",
-                                "foxglove.SceneUpdate"}
+                                "foxglove.SceneUpdate", "tugswarm.Route"}
         assert all(s.encoding == "jsonschema" for s in schemas.values())
         assert json.loads(schemas["foxglove.FrameTransform"].data)["title"] == "foxglove.FrameTransform"
         log_schema = json.loads(schemas["foxglove.Log"].data)
@@ -140,9 +140,10 @@ def test_mcap_library_reads_it(small):
         assert control_schema["properties"]["thrust"]["type"] == "array"
         assert control_schema["additionalProperties"] is True
         by_topic = {c.topic: c for c in summary.channels.values()}
-        assert set(by_topic) == {"/config", "/tf", "/control", "/events", "/scene"}
+        assert set(by_topic) == {"/config", "/tf", "/control", "/events", "/scene", "/route"}
         for topic, name in [("/config", "tugswarm.Config"), ("/tf", "foxglove.FrameTransform"),
-                            ("/control", "tugswarm.Control"), ("/events", "foxglove.Log")]:
+                            ("/control", "tugswarm.Control"), ("/events", "foxglove.Log"),
+                            ("/route", "tugswarm.Route")]:
             assert by_topic[topic].message_encoding == "json"
             assert summary.schemas[by_topic[topic].schema_id].name == name
         assert all(c.compression == "zstd" for c in summary.chunk_indexes)
