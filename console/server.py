@@ -21,6 +21,7 @@ from console.api.guard import GuardedH11Protocol
 from console.live.fleet import FleetError, load_fleet
 from console.live.plant import MavlinkPlant
 from console.live.wire import EndpointError
+from console.loop.clock import WallClock
 from console.loop.control import ControlLoop
 from console.loop.watchdog import Watchdog
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
@@ -156,16 +157,24 @@ class Services:
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
           allocator=None, live=None, api_port=None, allow_hosts=(), front_door=None, foxglove_port=None,
-          allow_remote=False):
+          allow_remote=False, speed=1.0, clock=None):
     """Start the loop (and recorder, scene, watchdog); return the pieces. The caller runs uvicorn and closes them
     with `close_services` (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant).
 
     The viewer's viser server listens on loopback only (`viewer_port`, 0 = any free port); browsers and
     websocket clients reach it through the API's `/viewer/`, where the credential and Origin are checked.
     `foxglove_port` (None: off) publishes the recording's topics live to Foxglove (read-only; on loopback
-    unless `host` is beyond it and `allow_remote`)."""
+    unless `host` is beyond it and `allow_remote`). `speed` runs a simulated mission that many times faster than
+    real time (serve --speed: console.loop.clock.WallClock(speed)); `clock` (tests: a LockstepClock) overrides it."""
 
 
+    if clock is None:
+        try:
+            clock = WallClock(speed)
+        except ValueError as e:
+            raise ServeError(f"--{e}") from None
+    if live is not None and clock.speed != 1.0:
+        raise ServeError(f"--speed {speed:g}: a live fleet runs in real time only (--speed is for the simulated plant)")
     plant = None
     if live is not None:
         try:
@@ -173,7 +182,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             plant = MavlinkPlant(live, scenario)
         except (FleetError, EndpointError) as e:
             raise ServeError(str(e)) from None
-    config = scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve"} | (
+    config = scenario.to_dict() | {"rate_hz": rate_hz, "mode": "serve", "clock": clock.kind, "speed": clock.speed} | (
         {} if live is None else {"mode": "serve-live", "fleet": live.name, "fleet_file": live.source})
     if plant is not None and isinstance(config.get("tugs"), dict):   # the fleet's ids: which tug each column is
         ids = plant.tug_identities(scenario.layout.n)
@@ -193,7 +202,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                 plant.close()
             raise ServeError(str(e)) from None
     loop = ControlLoop(scenario, rate_hz=rate_hz, recorder=rec, allocator=allocator, plant=plant,
-                       recorder_factory=new_recorder if record else None)
+                       recorder_factory=new_recorder if record else None, clock=clock)
     scene = None
     watchdog = None
     fox = None
@@ -290,7 +299,8 @@ def serve(a) -> int:
     svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
                 record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet,
                 api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()),
-                foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote)
+                foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote,
+                speed=getattr(a, "speed", 1.0))
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,
@@ -309,7 +319,8 @@ def serve(a) -> int:
         plant = "simulated plant" if fleet is None else (
             f"live fleet {fleet.name}: {fleet.n} tugs over MAVLink, tracker {fleet.tracker.endpoint}"
             + (", signed" if fleet.signing_key is not None else ""))
-        print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, {plant}", flush=True)
+        pace = "" if svc.loop.clock.speed == 1.0 else f", speed x{svc.loop.clock.speed:g} (simulated time)"
+        print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, {plant}{pace}", flush=True)
         print(f"  dashboard & API   http://{h}:{a.api_port}/        (OpenAPI: http://{h}:{a.api_port}/docs)")
         if svc.scene is not None:
             print(f"  3D viewer         http://{h}:{a.api_port}/viewer/   (viser inside on 127.0.0.1:{svc.scene.port})")

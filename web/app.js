@@ -262,7 +262,7 @@ function render(s) {
   $("alarms").innerHTML = alarms.map((a) => `<span class="alarm">${esc(a)}</span>`).join("");
   $("alarms").title = alarms.join("\n");
   const st = [
-    ["time", `${fmt(s.t, 1)} s`],
+    ["time", `${fmt(s.t, 1)} s${speedText(s.loop)}`],
     ["pose", poseText(s.pose), psiTitle(s.pose[2])],
     ["desired", poseText(s.pose_desired), psiTitle(s.pose_desired[2])],
     ["goal", s.goal ? poseText(s.goal) : "—", s.goal ? psiTitle(s.goal[2]) : ""],
@@ -348,6 +348,12 @@ function renderEvents(events) {
 }
 
 // Position plot (issue 13 item 2) ---------------------------------------------------------------------------
+// The loop's pace (serve --speed): "" at real time, else " (x10 real time)" or " (lockstep)".
+function speedText(loop) {
+  if (!loop || loop.clock === undefined || (loop.clock === "wall" && loop.speed === 1)) return "";
+  return loop.speed === null ? " (lockstep)" : ` (\u00d7${loop.speed} real time)`;
+}
+
 // Compass headings (x east, y north; clockwise from north), the math angle psi in the tooltip.
 function poseText(p) { return `x ${fmt(p[0])} m, y ${fmt(p[1])} m, heading ${compassText(p[2])}`; }
 function psiTitle(psi) { return `ψ = ${fmt(mathDeg(psi), 1)}° (math angle: counter-clockwise from +x, east)`; }

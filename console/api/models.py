@@ -140,6 +140,10 @@ class LoopStats(ApiModel):
     tick_ms_p99: float
     queue_depth: int
     missed_ticks: int = 0
+    clock: str = Field("wall", description='the loop\'s clock: "wall" (real time, times `speed`) or "lockstep" '
+                                           '(each tick as soon as the previous one is done: tests)')
+    speed: float | None = Field(1.0, description="mission seconds per second of real time (serve --speed); "
+                                                 "null on the lockstep clock")
 
 
 class Event(ApiModel):

@@ -72,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
                         "name of an example fleet (e.g. tank-loopback: fleets/tank-loopback.toml)")
     v.add_argument("--rate", type=_finite_positive("--rate"), default=50.0, metavar="HZ",
                    help="control loop rate, 1-200 Hz (default: 50)")
+    v.add_argument("--speed", type=_finite_positive("--speed"), default=1.0, metavar="X",
+                   help="run the simulated mission X times faster than real time, 0.1-100 (default: 1); for "
+                        "training, demos and planning runs; not with --live. The dashboard and the viewer show it")
     v.add_argument("--allocator", choices=sorted(ALLOCATORS), metavar="NAME",
                    help=f"thrust allocator: {', '.join(sorted(ALLOCATORS))} (default: the scenario's)")
     v.add_argument("--host", default="127.0.0.1", help="bind address (default: 127.0.0.1, loopback only)")
@@ -408,6 +411,11 @@ def _serve(a) -> int:
     from console.server import ServeError, serve  # lazy: a command loads only what it needs
     if not 1.0 <= a.rate <= 200.0:
         raise CliError(f"--rate must be between 1 and 200 Hz, got {a.rate:g}")
+    if a.speed != 1.0 and getattr(a, "live", None):
+        raise CliError(f"--speed {a.speed:g}: a live fleet runs in real time only (--speed is for the simulated "
+                       f"plant; drop --speed or --live)")
+    if not 0.1 <= a.speed <= 100.0:
+        raise CliError(f"--speed must be between 0.1 and 100, got {a.speed:g}")
     for name in ("api_port", "viewer_port"):
         if not 0 <= getattr(a, name) <= 65535:
             raise CliError(f"--{name.replace('_', '-')} must be a port number 0-65535")

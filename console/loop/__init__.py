@@ -2,6 +2,8 @@
 
     control.py    ControlLoop: owns the plant, the controller, the estimator and the allocation; runs each tick,
                   answers each command's Future after the snapshot that shows its effect is published
+    clock.py      the loop's clocks: WallClock (real time, or `speed` times it: serve --speed) and LockstepClock
+                  (each tick as soon as the previous one is done: tests); they pace the loop and time its timers
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command
                   authority, placement suggestions, re-grasp), and `Refused` (HTTP status and reason)
     placement.py  the loop's placement part: suggestions (ghost layouts), the live re-grasp after a tug is LOST
@@ -18,6 +20,7 @@ Imports engine and console.state only; never the API, the viewer, the CLI or the
 (tests/test_imports.py).
 """
 
+from .clock import Clock, LockstepClock, WallClock
 from .commands import (
                        AcceptRegrasp,
                        AcceptTug,
@@ -44,7 +47,7 @@ from .control import ControlLoop
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .watchdog import Watchdog, WatchdogStatus
 
-__all__ = ["ControlLoop", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
+__all__ = ["ControlLoop", "Clock", "WallClock", "LockstepClock", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
            "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
            "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp"]

@@ -5,8 +5,10 @@ Everything else (REST handlers, the Viser scene, live links) talks to the loop i
     commands at the start of its next tick and resolves the Future with a result or a `Refused` error;
   * `snapshot` is the latest immutable `Snapshot`, replaced (never mutated) once per tick.
 
-The loop ticks at a fixed rate on absolute deadlines (so it never drifts); a tick that starts late is counted as
-late, and a loop that falls a whole period behind re-anchors its schedule and counts every period it missed.
+The loop ticks on its clock (console/loop/clock.py): by default in real time at a fixed rate on absolute deadlines
+(so it never drifts); a tick that starts late is counted as late, and a loop that falls a whole period behind
+re-anchors its schedule and counts every period it missed. `WallClock(speed=X)` runs a simulated mission X times
+faster than real time (serve --speed) and `LockstepClock()` ticks as fast as the machine steps (tests).
 
 Command authority: exactly one station (`Command.station`) is in command. `TakeCommand` makes its sender the one;
 any other command from a station when nobody is in command takes command implicitly; from another station it is
@@ -54,6 +56,7 @@ from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, fo
 from engine import wrap_angle as _wrap
 
 from .alarms import AlarmBook, Condition, Debounce
+from .clock import Clock, WallClock
 from .commands import (
     LATCHED,
     AckAlarms,
@@ -135,18 +138,23 @@ class ControlLoop(LiveSupervision, PlacementMixin):
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
                  recorder=None, allocator: str | None = None,
-                 recorder_factory: Callable[[], Any] | None = None) -> None:
-        """`recorder`: a Recorder to write to (the caller's); `recorder_factory`: opens a new Recorder (a new
+                 recorder_factory: Callable[[], Any] | None = None, clock: Clock | None = None) -> None:
+        """`clock` (console.loop.clock) paces the loop's thread and times its own timers: `WallClock()` (real
+        time, the default), `WallClock(speed=X)` (simulated plants only: X times real time) or `LockstepClock()`
+        (each tick as soon as the previous one is done). `recorder`: a Recorder to write to (the caller's); `recorder_factory`: opens a new Recorder (a new
         file) whenever the loop needs one: at start if `recorder` is None, after a sim reset, and to resume after
         a recording failure. Recorders the loop replaces are closed by the loop; `self.recorder` is the current
         one (None while recording is stopped) and `close_recorder()` closes it at shutdown."""
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 200.0):
             raise ValueError(f"rate: must be between 1 and 200 Hz, got {rate_hz!r}")
+        self.clock: Clock = clock if clock is not None else WallClock()
         self.scenario = scenario
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
+        if self.plant.kind == "live" and self.clock.speed != 1.0:
+            raise ValueError(f"clock: a {self.plant.kind} plant runs in real time only, not on {self.clock!r}")
         self.recorder_factory = recorder_factory
         self.taps: list = []          # live feeds with the Recorder's control/event/scene methods (Foxglove)
         self.recorder = recorder
@@ -166,7 +174,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self._since_t: float | None = None
         # Faults the loop contains: latched or condition alarms by key -> text.
         self._alarm: dict[str, str] = {}
-        self._rec_retry_at = 0.0      # time.monotonic() of the next recorder_factory() attempt
+        self._rec_retry_at = 0.0      # clock.now() of the next recorder_factory() attempt
         self._rec_check_at = 0.0      # ... of the next recordings-folder check
         # (st_dev, st_ino) of the current recording's folder, then of its file
         self._rec_where: tuple[int, int, int, int] | None = None
@@ -290,7 +298,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self._rec_where = None
         alarm = f"recording stopped: {reason}"
         self._alarm["recording"] = alarm
-        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        self._rec_retry_at = self.clock.now() + RECORDER_RETRY_S
         path = getattr(rec, "path", None)
         retry = (f"; trying a new recording file every {RECORDER_RETRY_S:g} s" if self.recorder_factory is not None
                  else "; the console goes on without recording")
@@ -307,7 +315,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
 
     def _open_recorder(self, why: str) -> bool:
         """A new recording from the factory (loop thread). False (alarm kept or raised) if it cannot be opened."""
-        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        self._rec_retry_at = self.clock.now() + RECORDER_RETRY_S
         assert self.recorder_factory is not None   # callers check
         try:
             rec = self.recorder_factory()
@@ -342,7 +350,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
     def _check_recording(self) -> None:
         """Once a tick: retry a stopped recording; about once a second, check the recording's folder (a deleted
         folder's open file takes writes silently, so the writer would never notice)."""
-        now = time.monotonic()
+        now = self.clock.now()
         rec = self.recorder
         if rec is None:
             if self.recorder_factory is not None and "recording" in self._alarm and now >= self._rec_retry_at:
@@ -415,7 +423,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             except Exception:
                 pass
         self._alarm["fault"] = alarm
-        self._fault_until = time.monotonic() + FAULT_HOLD_S
+        self._fault_until = self.clock.now() + FAULT_HOLD_S
 
     # Commands ------------------------------------------------------------------------------------------
     def _command_dict(self) -> dict:
@@ -714,6 +722,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         if self.k == k0:
             self.t = (self.k + 1) * self.dt
             self.k += 1
+            self.clock.advance(self.dt)
         try:
             snap = self._make_snapshot(None, self._last_u, self._last_meas)
         except Exception as e:
@@ -858,6 +867,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                                        snap.pose))
         self.t = (self.k + 1) * self.dt
         self.k += 1
+        self.clock.advance(self.dt)
         el = time.perf_counter() - t_start
         self._tick_times[self.k % self._tick_times.size] = el
         if self.k % max(1, int(self.rate_hz)) == 0:
@@ -972,13 +982,14 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         return texts, conds
 
     def _stats(self) -> LoopStats:
-        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize(), self._missed)
+        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize(), self._missed,
+                         self.clock.kind, self.clock.speed)
 
     def _alarms_now(self) -> list[str]:
         return [text for _, text in self._alarms_items()]
 
     def _alarms_items(self) -> list[tuple[str, str]]:
-        if "fault" in self._alarm and time.monotonic() > self._fault_until:
+        if "fault" in self._alarm and self.clock.now() > self._fault_until:
             del self._alarm["fault"]
         return list(self._alarm.items())
 
@@ -1055,36 +1066,22 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         )
 
     def _run(self) -> None:
-        """Tick on absolute deadlines. Never exits on an exception (only on stop())."""
-        pc = time.perf_counter
-        dt = self.dt
-        t0 = pc()
-        k = 0
+        """Tick on the clock's schedule (console.loop.clock). Never exits on an exception (only on stop())."""
+        schedule = self.clock.schedule(self.dt)
         while not self._stop.is_set():
             try:
-                deadline = t0 + k * dt
-                now = pc()
-                if now < deadline:
-                    time.sleep(deadline - now)
-                elif now > deadline + 0.5 * dt:
-                    self._late += 1  # started late
+                self._late += schedule.wait()   # 1 if this tick starts late
                 self.step()
-                k += 1
-                now = pc()
-                if now > t0 + (k + 1) * dt:
-                    # A whole period behind: every deadline from t0 + k dt up to now passed without its tick
-                    # starting on time. Count each of them, then re-anchor (the next tick starts now).
-                    missed = int((now - t0) / dt) - k + 1
+                missed = schedule.done()        # > 0: a whole period behind, the schedule re-anchored
+                if missed:
                     self._late += missed
                     self._missed += missed
-                    if missed >= 10:
-                        self.event("loop", f"control loop fell {missed} periods ({missed * dt:.2f} s) behind: "
+                    if missed >= 10 * max(1.0, self.clock.speed or 1.0):
+                        self.event("loop", f"control loop fell {missed} periods ({missed * self.dt:.2f} s) behind: "
                                            f"schedule re-anchored", 3)
-                    t0, k = now, 0
             except Exception as e:  # pragma: no cover - step() contains its own faults; this is the last net
                 try:
                     self._internal_fault("the schedule", e)
                 except Exception:
                     pass
-                time.sleep(dt)
-                t0, k = pc(), 0
+                schedule.recover()

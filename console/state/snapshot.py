@@ -50,6 +50,8 @@ class LoopStats:
     tick_ms_p99: float
     queue_depth: int
     missed_ticks: int = 0    # periods skipped when the schedule re-anchored (included in late_ticks)
+    clock: str = "wall"      # the loop's clock (console.loop.clock): "wall" or "lockstep"
+    speed: float | None = 1.0  # mission seconds per real second (serve --speed); None: lockstep, unpaced
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()

@@ -108,6 +108,13 @@ GOAL_GIZMO_MIN = 0.3       # the goal gizmo is max(this, 0.6 x the hull's radius
 GOAL_HANDLE_DIRS = tuple(math.radians(a) for a in (0, 180, 90, -90, 45, -45, 135, -135))
 
 
+def _pace(st) -> str:
+    """The loop's pace after the mission time (serve --speed): nothing at real time."""
+    if st.rate_hz <= 0 or (st.clock == "wall" and st.speed == 1.0):
+        return ""
+    return " (lockstep)" if st.speed is None else f" (×{st.speed:g} real time)"
+
+
 class SceneError(RuntimeError):
     """The viewer cannot start as asked (e.g. its port is busy)."""
 
@@ -816,7 +823,7 @@ class SceneView:
         alarms = tuple(state.alarms)
         margin = state.closure_margin
         lines = [
-            f"**Mode** {state.mode} · t = {state.t:.1f} s · plant {state.plant}",
+            f"**Mode** {state.mode} · t = {state.t:.1f} s{_pace(state.stats)} · plant {state.plant}",
             f"**Pose** x {x:.2f} m, y {y:.2f} m, ψ {math.degrees(psi):.1f}°",
             f"**Goal** {g}",
             f"**Closure** {'yes' if state.closure else '**NO**'} (margin {margin:.3f})",
