@@ -14,7 +14,6 @@ Software WebGL renders viser's scene (the page shows a "Software WebGL rendering
 from __future__ import annotations
 
 import gc
-import inspect
 import os
 import shutil
 
@@ -129,45 +128,30 @@ def serve(tmp_path):
         s.close()
 
 
-# Test tiers (markers; `./dev test -m unit` runs the fast ones):
-#   unit     in-process logic: numerics, the loop stepped by hand, files, parsers (seconds)
+# Test tiers (markers; `./dev test -m unit` runs the fast ones). Every test module says its tier explicitly,
+# `pytestmark = pytest.mark.<tier>` (or, in a module whose tests differ, a marker on each test); the collection
+# check below fails the run when a test has no tier or more than one.
+#   unit     in-process logic: numerics, the loop stepped by hand or on the lockstep clock, files, parsers
 #   process  real servers and processes: uvicorn, viser, `tugswarm serve`, the CLI, a wheel
-#   browser  a real page in Debian's chromium (any test using the page/chromium/browser fixtures)
+#   browser  a real page in Debian's chromium (any test using the page/chromium fixtures)
 #   hil      hardware-in-the-loop stand-ins: MAVLink links to tugsim, MAVProxy, ptys
-_PROCESS = {"test_api", "test_api_fuzz", "test_attacks", "test_cli", "test_guard", "test_packaging",
-            "test_recordings_tools", "test_replay", "test_scene", "test_serve_process", "test_stall",
-            "test_viewer_security", "test_dashboard", "test_campaign", "test_client", "test_ctl", "test_foxglove_live"}
-_HIL = {"test_live_cli", "test_live_drop", "test_live_link", "test_live_mission", "test_live_radio", "test_live_trust",
-        "test_live_ids", "test_live_signing"}
+TIERS = ("unit", "process", "browser", "hil")
+_BROWSER_FIXTURES = {"page", "chromium"}
 
 
-#: What in a test's own source makes it a process or hil test, whatever its module (e.g. the CLI tests of
-#: tests/engine/test_placement.py run `tugswarm place` as a process).
-_HIL_CALLS = ("Tugsim(", "MavlinkPlant(", "Mavproxy(")
-_PROCESS_CALLS = ("subprocess.", "running_console(", "ApiThread(", "build(", "serve_replay(", "LiveScene(",
-                  "FoxgloveLive(", "_cli(", "run_cli(", "ctl(")
+def tier_problem(item) -> str | None:
+    """Why `item` does not have exactly one tier (None: it does); a test driving a browser must be `browser`."""
+    tiers = sorted({m.name for m in item.iter_markers() if m.name in TIERS})
+    if len(tiers) != 1:
+        return (f"{item.nodeid}: no tier marker (set `pytestmark = pytest.mark.<tier>` in its module, one of "
+                f"{', '.join(TIERS)})" if not tiers else f"{item.nodeid}: more than one tier: {', '.join(tiers)}")
+    if _BROWSER_FIXTURES & set(getattr(item, "fixturenames", ())) and tiers != ["browser"]:
+        return f"{item.nodeid}: uses a browser fixture but its tier is {tiers[0]}, not browser"
+    return None
 
 
-def _source(item) -> str:
-    try:
-        return inspect.getsource(item.function)
-    except (OSError, TypeError, AttributeError):
-        return ""
-
-
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    for item in items:
-        mod = item.module.__name__.rsplit(".", 1)[-1]
-        if any(item.get_closest_marker(t) for t in ("unit", "process", "browser", "hil")):
-            continue  # the test says its own tier
-        src = _source(item)
-        if {"page", "chromium", "browser"} & set(getattr(item, "fixturenames", ())):
-            item.add_marker(pytest.mark.browser)
-        elif (mod in _HIL or "tugsim" in item.name or "fleet_zero_thrust" in item.name
-              or any(c in src for c in _HIL_CALLS)):
-            item.add_marker(pytest.mark.hil)
-        elif (mod in _PROCESS or "serve" in getattr(item, "fixturenames", ())
-              or any(c in src for c in _PROCESS_CALLS)):
-            item.add_marker(pytest.mark.process)
-        else:
-            item.add_marker(pytest.mark.unit)
+    problems = [p for p in map(tier_problem, items) if p is not None]
+    if problems:
+        raise pytest.UsageError("test tiers:\n  " + "\n  ".join(problems))

@@ -22,6 +22,10 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.unit
+
 REPO = Path(__file__).resolve().parent.parent
 
 FORBIDDEN_IN_ENGINE = {"console", "fastapi", "uvicorn", "viser", "mcap", "pymavlink", "websockets", "httpx",

@@ -8,6 +8,8 @@ from serverutil import TOKEN, running_console, wait_until
 
 from engine import load_scenario
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture()
 def console(tmp_path):

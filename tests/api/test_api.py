@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from serverutil import TOKEN, running_console, wait_until
 
+pytestmark = pytest.mark.process
+
 
 @pytest.fixture()
 def console(tmp_path):

@@ -41,6 +41,8 @@ from schemathesis import GenerationMode
 from schemathesis.core.control import SkipTest
 from serverutil import TOKEN, running_console
 
+pytestmark = pytest.mark.process
+
 SCHEMATHESIS_PER_OPERATION = 110   # x 5 operations that take parameters or a body
 OWN_EXAMPLES = 600
 MIN_MALFORMED = 1000

@@ -76,6 +76,7 @@ def _raw_request(port: int, head: str, body_bytes: int, chunked: bool = False) -
     return buf.split(b"\r\n", 1)[0], took
 
 
+@pytest.mark.process
 @pytest.mark.parametrize("chunked", [False, True], ids=["content-length", "chunked"])
 def test_huge_body_without_token_is_refused_before_it_is_read(serve, chunked):
     s = serve()
@@ -93,6 +94,7 @@ def test_huge_body_without_token_is_refused_before_it_is_read(serve, chunked):
     assert _mission(s) == before
 
 
+@pytest.mark.process
 def test_huge_body_with_token_is_cut_at_the_limit(serve):
     s = serve()
     s.wait_ready()
@@ -110,6 +112,7 @@ def test_huge_body_with_token_is_cut_at_the_limit(serve):
     assert s.client.post("/api/goal", json={"x": 2.0, "y": 1.0}).status_code == 200
 
 
+@pytest.mark.process
 def test_foreign_host_header_is_refused(serve):
     """DNS rebinding: a page on evil.example resolved to 127.0.0.1 sends `Host: evil.example`."""
     s = serve()
@@ -126,6 +129,7 @@ def test_foreign_host_header_is_refused(serve):
         assert httpx.get(s.base + "/api/state", headers={"Host": host}).status_code == 200
 
 
+@pytest.mark.process
 def test_cookie_session_and_cross_origin_refusal(serve):
     s = serve()
     s.wait_ready()
@@ -151,6 +155,7 @@ def test_cookie_session_and_cross_origin_refusal(serve):
         assert c.post("/api/hold").status_code == 401
 
 
+@pytest.mark.process
 def test_command_authority_and_estop_from_anyone(serve):
     s = serve()
     s.wait_ready()
@@ -182,6 +187,7 @@ def test_command_authority_and_estop_from_anyone(serve):
         b.close()
 
 
+@pytest.mark.process
 def test_estop_latch_rules_and_sim_reset(serve):
     s = serve()
     s.wait_ready()
@@ -212,6 +218,7 @@ def test_estop_latch_rules_and_sim_reset(serve):
     wait_until(lambda: len(set(s.recordings.glob("*.mcap")) - files_before) == 1, what="a new recording file")
 
 
+@pytest.mark.process
 def test_regulate_goal_beyond_capability_is_refused(serve):
     s = serve()
     s.wait_ready()
@@ -222,6 +229,7 @@ def test_regulate_goal_beyond_capability_is_refused(serve):
     assert r.status_code == 200, r.text
 
 
+@pytest.mark.process
 def test_goal_flood_leaves_the_estop_on_time(serve):
     """1,000 goals/s with the token from 4 threads, the e-stop in the middle: it latches within a tick, and the
     flood is turned away (429) or coalesced rather than queued."""
@@ -258,6 +266,7 @@ def test_goal_flood_leaves_the_estop_on_time(serve):
     assert set(codes) <= {200, 409, 429}, codes
 
 
+@pytest.mark.process
 def test_recordings_folder_deleted_raises_an_alarm(serve, tmp_path):
     s = serve()
     s.wait_ready()
@@ -270,6 +279,7 @@ def test_recordings_folder_deleted_raises_an_alarm(serve, tmp_path):
     wait_until(lambda: s.client.get("/api/state").json()["t"] > t0 + 0.5, what="the loop still ticking")
 
 
+@pytest.mark.process
 @pytest.mark.skipif(os.geteuid() != 0, reason="mounting a tmpfs needs root (CI runs as root)")
 def test_full_disk_keeps_the_loop_alive(serve, tmp_path):
     mnt = tmp_path / "tiny"
@@ -306,6 +316,7 @@ def _ws(s, path="/viewer"):
     return s.base.replace("http://", "ws://") + path
 
 
+@pytest.mark.process
 def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
     from viserclient import ViserTestClient, message
 
@@ -360,6 +371,7 @@ def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
             c.close()
 
 
+@pytest.mark.process
 def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve):
     from viserclient import ViserTestClient, message
 
@@ -398,6 +410,7 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
         other.close()
 
 
+@pytest.mark.browser
 def test_cross_origin_page_in_chromium_cannot_command(serve, chromium):
     """A hostile page on another origin, in the browser where the operator is signed in: its websocket to the
     viewer and its fetches riding the session cookie are refused, and the mission does not change."""
@@ -465,6 +478,7 @@ def _non_loopback_ip():
         s.close()
 
 
+@pytest.mark.process
 def test_allow_remote_viewer_needs_the_credential_beyond_loopback(serve):
     from viserclient import ViserTestClient
 

@@ -12,6 +12,8 @@ from serverutil import TOKEN, run_async, running_console
 from console.api.models import ROUTE_MODELS, State, Tug
 from console.client.client import AsyncConsole, Console, ConsoleError
 
+pytestmark = pytest.mark.process
+
 
 @pytest.fixture
 def console(tmp_path):

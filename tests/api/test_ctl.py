@@ -7,7 +7,10 @@ import os
 import subprocess
 import sys
 
+import pytest
 from serverutil import REPO, TOKEN
+
+pytestmark = pytest.mark.process
 
 
 def ctl(s, *args, token=TOKEN, timeout=60):

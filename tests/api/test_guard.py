@@ -6,12 +6,15 @@ from __future__ import annotations
 import socket
 import time
 
+import pytest
 from serverutil import TOKEN, wait_until
 from viserclient import ViserTestClient
 
 from console.api.guard import GuardedH11Protocol
 from console.server import ApiThread, build, close_services
 from engine import load_scenario
+
+pytestmark = pytest.mark.process
 
 
 def test_slow_headers_are_cut_but_websockets_live_on(tmp_path, monkeypatch):

@@ -41,6 +41,7 @@ def _offline_page(chromium):
     return ctx, page
 
 
+@pytest.mark.browser
 def test_docs_and_redoc_render_offline(tmp_path, chromium):
     with running_console(tmp_path, rate_hz=20, record=False) as (svc, c, base):
         ops = _operations(c.get("/openapi.json").json())
@@ -74,6 +75,7 @@ def test_docs_and_redoc_render_offline(tmp_path, chromium):
             ctx.close()
 
 
+@pytest.mark.process
 def test_docs_pages_carry_a_local_only_csp(tmp_path):
     with running_console(tmp_path, rate_hz=20, record=False) as (svc, c, base):
         for path in ("/docs", "/redoc"):
@@ -104,6 +106,7 @@ def remote_rules_app():
         loop.stop()
 
 
+@pytest.mark.browser
 def test_docs_and_schema_need_the_credential_when_reads_do(remote_rules_app, chromium):
     base = remote_rules_app
     bearer = {"Authorization": f"Bearer {TOKEN}"}

@@ -4,7 +4,10 @@ console; the path is checked against the loop's own desired pose at the same ins
 import math
 
 import numpy as np
+import pytest
 from serverutil import running_console, wait_until
+
+pytestmark = pytest.mark.process
 
 
 def test_plan_path_is_the_trajectory_the_loop_follows(tmp_path):

@@ -18,6 +18,8 @@ from console.campaign.campaign import PARAMETERS, CampaignError, load_campaign, 
 from engine import Simulation, load_scenario
 from engine.batch import RUN_METRICS, metrics_from_log
 
+pytestmark = pytest.mark.process
+
 ROOT = Path(__file__).resolve().parents[2]
 ENV = os.environ | {"PYTHONPATH": str(ROOT)}
 

@@ -13,6 +13,8 @@ import pytest
 from console.campaign.campaign import MARGIN_FLOOR, _polar, make_plots, speed_rings, summarize, summary_text
 from engine.grasp import UTILIZATION_CAP
 
+pytestmark = pytest.mark.unit
+
 METRICS = ("peak_tracking_error_m", "rms_tracking_error_m", "final_position_error_m", "time_to_goal_s",
            "saturation_time_s", "effort_ns", "min_capability_margin")
 

@@ -14,6 +14,8 @@ import engine.placement as ep
 from console.campaign.campaign import CampaignError, load_campaign, read_results, run_campaign
 from engine import Hull, load_scenario
 
+pytestmark = pytest.mark.unit
+
 ROOT = Path(__file__).resolve().parents[2]
 
 LAYOUTS = """

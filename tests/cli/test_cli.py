@@ -13,6 +13,8 @@ import pytest
 
 from console.recording import Recording
 
+pytestmark = pytest.mark.process
+
 ROOT = Path(__file__).resolve().parents[2]
 
 

@@ -32,6 +32,7 @@ def _works(base: str, token: str) -> int:
     return httpx.get(base + "/api/session", headers={"Authorization": f"Bearer {token}"}, timeout=5).status_code
 
 
+@pytest.mark.unit
 def test_token_path_follows_xdg_config_home(tmp_path):
     assert token_path({"XDG_CONFIG_HOME": str(tmp_path)}) == tmp_path / "tugswarm" / "token"
     assert token_path({"HOME": str(tmp_path)}) == tmp_path / ".config" / "tugswarm" / "token"
@@ -39,6 +40,7 @@ def test_token_path_follows_xdg_config_home(tmp_path):
     assert token_path({"XDG_CONFIG_HOME": "rel/dir", "HOME": str(tmp_path)}) == tmp_path / ".config/tugswarm/token"
 
 
+@pytest.mark.unit
 def test_kept_token_created_0600_reused_and_rotated(tmp_path):
     p = tmp_path / "cfg" / "tugswarm" / "token"
     tok, how = load_or_create(p)
@@ -57,6 +59,7 @@ def test_kept_token_created_0600_reused_and_rotated(tmp_path):
     assert not [f for f in p.parent.iterdir() if f.name != "token"]   # no temporary file left behind
 
 
+@pytest.mark.unit
 def test_environment_and_token_file_win_over_the_kept_token(tmp_path, monkeypatch):
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "cfg"))
     kept = tmp_path / "cfg" / "tugswarm" / "token"
@@ -79,6 +82,7 @@ def test_environment_and_token_file_win_over_the_kept_token(tmp_path, monkeypatc
         resolve_token()
 
 
+@pytest.mark.process
 def test_serve_keeps_its_token_across_restarts_and_new_token_rotates(serve, tmp_path):
     cfg = tmp_path / "xdg"
     kept = cfg / "tugswarm" / "token"
@@ -114,6 +118,7 @@ def test_serve_keeps_its_token_across_restarts_and_new_token_rotates(serve, tmp_
     assert kept.read_text().strip() == tok3
 
 
+@pytest.mark.process
 def test_help_documents_the_kept_token():
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     out = subprocess.run([sys.executable, "-m", "console.cli", "serve", "--help"], capture_output=True, text=True,
@@ -123,6 +128,7 @@ def test_help_documents_the_kept_token():
     assert "--token-file" in flat and "TUGSWARM_TOKEN" in flat
 
 
+@pytest.mark.unit
 def test_tests_run_with_a_private_config_dir(_private_config_home):
     """The session's XDG_CONFIG_HOME (conftest) is a temporary folder: a test that starts serve without a token,
     or calls resolve_token, never reads or writes the real user's ~/.config/tugswarm/token."""

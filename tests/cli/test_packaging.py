@@ -12,8 +12,11 @@ import zipfile
 from pathlib import Path
 
 import httpx
+import pytest
 
 from console.server import free_port
+
+pytestmark = pytest.mark.process
 
 REPO = Path(__file__).resolve().parents[2]
 

@@ -13,6 +13,8 @@ from serverutil import TOKEN, Serve  # noqa: F401  (the `serve` fixture is in co
 
 from console.recording import Recording
 
+pytestmark = pytest.mark.process
+
 
 def test_sigkill_leaves_a_readable_recording_up_to_the_kill(serve):
     s = serve()

@@ -8,8 +8,11 @@ import threading
 import time
 
 import httpx
+import pytest
 from serverutil import TOKEN
 from viserclient import ViserTestClient
+
+pytestmark = pytest.mark.process
 
 
 def _open_stream(base: str, lines: list, stop: threading.Event) -> threading.Thread:

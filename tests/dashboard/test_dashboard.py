@@ -56,6 +56,7 @@ def _no_token_sent_but_sign_in(page):
     assert not any("token=" in u for _, u, _ in page.requests_seen)
 
 
+@pytest.mark.browser
 def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, artifacts):
     with running_console(tmp_path, rate_hz=50) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -81,6 +82,7 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, art
         assert not errors, errors
 
 
+@pytest.mark.browser
 def test_estop_button_and_key_zero_thrust(tmp_path, browser):
     with running_console(tmp_path, rate_hz=50) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -110,6 +112,7 @@ def test_estop_button_and_key_zero_thrust(tmp_path, browser):
         assert not errors, errors
 
 
+@pytest.mark.browser
 def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser, artifacts):
     with running_console(tmp_path, rate_hz=50) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -134,6 +137,7 @@ def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser, artifacts):
         assert not errors, errors
 
 
+@pytest.mark.browser
 def test_reconnects_after_server_restart(tmp_path, browser):
     sc = load_scenario("paper-sim")
     svc = build(sc, rate_hz=50, host="127.0.0.1", viewer_port=0, recordings_dir=tmp_path / "rec", record=False,
@@ -156,6 +160,7 @@ def test_reconnects_after_server_restart(tmp_path, browser):
         svc.loop.stop()
 
 
+@pytest.mark.browser
 def test_sign_in_goal_sign_out_then_goal_refused(tmp_path, browser):
     with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -214,6 +219,7 @@ def _click_into_viewer(page):
     wait_until(lambda: page.evaluate("document.activeElement && document.activeElement.id") == "viewer", timeout=5)
 
 
+@pytest.mark.browser
 def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
     with running_console(tmp_path, rate_hz=50, record=False, viewer=True) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -276,6 +282,7 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
         assert not errors, errors
 
 
+@pytest.mark.browser
 def test_other_station_takes_command_alarm_and_take_back(tmp_path, browser):
     with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -332,6 +339,7 @@ def test_other_station_takes_command_alarm_and_take_back(tmp_path, browser):
         assert not errors, errors
 
 
+@pytest.mark.browser
 def test_stalled_loop_shows_red_banner(tmp_path, browser, artifacts):
     with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -361,6 +369,7 @@ def test_stalled_loop_shows_red_banner(tmp_path, browser, artifacts):
         assert not errors, errors
 
 
+@pytest.mark.browser
 def test_latched_alarms_shown(tmp_path, browser):
     """Every alarm of the snapshot is on the page, the loop's latched ones too (a recording that failed)."""
     with running_console(tmp_path, rate_hz=50, record=True) as (svc, c, base):
@@ -384,6 +393,7 @@ def test_latched_alarms_shown(tmp_path, browser):
         assert not errors, errors
 
 
+@pytest.mark.process
 def test_no_external_assets(tmp_path):
     from console.server import WEB_DIR
     for f in WEB_DIR.rglob("*"):
@@ -393,6 +403,7 @@ def test_no_external_assets(tmp_path):
             assert "https://" not in text and "//cdn" not in text, f
 
 
+@pytest.mark.browser
 def test_recordings_list_on_page(tmp_path, browser):
     with running_console(tmp_path, rate_hz=50) as (svc, c, base):
         page, errors = _open(browser, base)
@@ -402,6 +413,7 @@ def test_recordings_list_on_page(tmp_path, browser):
         assert not errors, errors
 
 
+@pytest.mark.process
 def test_stream_benchmark_smoke():
     """The /api/stream benchmark runs end to end (its figures are reported, not asserted: not a timed test)."""
     from benchmarks.stream import run_stream_bench

@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from serverutil import TOKEN, running_console, wait_until
 
+pytestmark = pytest.mark.browser
+
 ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
 
 # Count every oscillator the page starts (the horn is WebAudio only: no audio file, no <audio>).

@@ -6,6 +6,8 @@ import pytest
 from serverutil import running_console, wait_until
 from test_dashboard import _open, _sign_in  # noqa: F401 - the same page helpers
 
+pytestmark = pytest.mark.browser
+
 
 @pytest.fixture()
 def browser(chromium):

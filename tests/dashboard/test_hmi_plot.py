@@ -14,6 +14,8 @@ from test_dashboard import _open, _sign_in
 from console.server import ApiThread, build
 from engine import load_scenario
 
+pytestmark = pytest.mark.browser
+
 
 @pytest.fixture()
 def browser(chromium):

@@ -22,6 +22,8 @@ from engine.allocation import (
     make_allocator,
 )
 
+pytestmark = pytest.mark.unit
+
 PAPER_B = np.array(
     [
         [-1.0, 0.0, 0.0, 1.0, 0.0, 0.0],

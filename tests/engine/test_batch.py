@@ -11,6 +11,8 @@ from engine.batch import RUN_METRICS, BatchSimulation, allocate_batch, metrics_f
 from engine.scenario import Fault, MissionConfig, SensorConfig
 from engine.vessel import Vessel
 
+pytestmark = pytest.mark.unit
+
 PS = load_scenario("paper-sim")
 EXP = load_scenario("paper-experiment")
 

@@ -21,6 +21,8 @@ from engine.grasp import (
     wrench_bound,
 )
 
+pytestmark = pytest.mark.unit
+
 PAPER = np.array([[-1, 0, 0, 1, 0, 0], [0, -1, -1, 0, 1, 1], [0, -0.1909, 0, 0, 0.1909, 0]], float)
 # Two tugs per push direction of the paper layout, the second one's contact shifted so its moment differs.
 REDUNDANT = np.hstack([PAPER, PAPER + np.array([[0.0], [0.0], [0.03]])])

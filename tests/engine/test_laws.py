@@ -20,6 +20,8 @@ from engine.ops import ARRAY, wrap_angle, wrap_angles
 from engine.trajectory import Unreachable, check_workspace, sample_trapezoids
 from engine.vessel import Vessel, rk4_step, vessel_rates
 
+pytestmark = pytest.mark.unit
+
 RNG = np.random.default_rng(11)
 R = 40
 

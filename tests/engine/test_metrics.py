@@ -21,6 +21,8 @@ from engine.metrics import (
 from engine.scenario import MissionConfig
 from engine.trajectory import Trapezoid
 
+pytestmark = pytest.mark.unit
+
 
 def test_series_metrics_closed_forms():
     K, dt = 101, 0.1

@@ -4,8 +4,8 @@ attainable set's facets from qhull on its 2^N corner points and its support valu
 from __future__ import annotations
 
 import itertools
-import math
 import json
+import math
 import os
 import subprocess
 import sys
@@ -87,6 +87,7 @@ def lp_closure(B) -> bool:
 # the objective
 
 
+@pytest.mark.unit
 def test_paper_layout_figure():
     lay = paper_layout()
     q = layout_quality(lay, L)
@@ -99,6 +100,7 @@ def test_paper_layout_figure():
     assert all(not lp_closure(np.delete(lay.B, i, axis=1)) for i in range(6))
 
 
+@pytest.mark.unit
 def test_objective_against_lp_on_random_layouts():
     rng = np.random.default_rng(3)
     per = Perimeter(HULL)
@@ -116,6 +118,7 @@ def test_objective_against_lp_on_random_layouts():
             assert demand_factor(B, u, W, L) == pytest.approx(min(lp_scale(B, u, w) for w in W), rel=1e-7)
 
 
+@pytest.mark.unit
 def test_placement_beats_paper_and_matches_lp():
     pl = place(HULL, [50.0] * 6, seed=0)
     lay = pl.layout
@@ -133,11 +136,13 @@ def test_placement_beats_paper_and_matches_lp():
     assert d.min() >= pl.spacing - 1e-9
 
 
+@pytest.mark.unit
 def test_placement_started_from_the_paper_never_worse():
     pl = place(HULL, [50.0] * 6, seed=1, initial=[paper_layout()], starts=0, kicks=0)
     assert pl.value >= 15.16
 
 
+@pytest.mark.unit
 def test_tolerate_one_every_single_loss_keeps_closure_lp():
     pl = place(HULL, [50.0] * 6, tolerate=1, seed=0)
     B = pl.layout.B
@@ -148,12 +153,14 @@ def test_tolerate_one_every_single_loss_keeps_closure_lp():
     assert pl.quality.redundant and pl.quality.worst == int(np.argmin(losses))
 
 
+@pytest.mark.unit
 def test_five_tugs_cannot_tolerate_a_loss():
     pl = place(HULL, [50.0] * 5, tolerate=1, seed=0, starts=4, kicks=2)
     assert pl.value == 0.0
     assert not pl.quality.redundant
 
 
+@pytest.mark.unit
 def test_deterministic_under_seed_and_unequal_limits():
     u = [50.0, 50.0, 30.0, 30.0, 80.0, 80.0, 50.0]
     a = place(HULL, u, seed=7, starts=3, kicks=2)
@@ -164,6 +171,7 @@ def test_deterministic_under_seed_and_unequal_limits():
     assert a.value == pytest.approx(lp_inradius(a.layout.B, u), rel=1e-9)
 
 
+@pytest.mark.unit
 def test_demand_objective_against_lp():
     W = design_wrenches([[5.9, 13.5, 0.0], [-5.9, -13.5, 0.0]], drag=(4, 10, 1), current=1.0)
     pl = place(HULL, [50.0] * 6, objective="demand", demand=W, seed=0, starts=4, kicks=2)
@@ -172,6 +180,7 @@ def test_demand_objective_against_lp():
     assert pl.value > demand_factor(paper_layout().B, 50.0, W, L)
 
 
+@pytest.mark.unit
 def test_bad_inputs():
     with pytest.raises(PlacementError, match="at least 4"):
         place(HULL, [50.0] * 3)
@@ -185,6 +194,7 @@ def test_bad_inputs():
 # re-grasp
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("frac", [0.3, 0.45, 0.55, 0.7, 0.95, -0.55, -0.8])
 def test_a_longer_way_round_transit_is_steered_by_waypoints(frac):
     """A tug goes to any station by the shorter way (tugsim's rule, as a real tug's); sent transit_target's
@@ -213,6 +223,7 @@ def test_a_longer_way_round_transit_is_steered_by_waypoints(frac):
     assert transit_target(per, 0.0, 0.7 * P, per.wrap(-1e-6)) == pytest.approx(float(per.wrap(0.25 * P - 1e-6)))
 
 
+@pytest.mark.unit
 def test_regrasp_plan_least_transit_no_passing():
     mask = np.ones(6, bool)
     mask[3] = False
@@ -256,6 +267,7 @@ def lost_tug_runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("tid", [3, 4])
 def test_regrasp_mission_reaches_goal(lost_tug_runs, tid):
     sim = lost_tug_runs[tid, True]
@@ -280,6 +292,7 @@ def test_regrasp_mission_reaches_goal(lost_tug_runs, tid):
     assert s["regrasp"][0]["ids"] == [i + 1 for i in plan.tugs] and tid not in s["regrasp"][0]["ids"]
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("tid, off_m", [(3, 0.1), (4, 10.0)])
 def test_without_regrasp_the_goal_is_not_reached(lost_tug_runs, tid, off_m):
     s = lost_tug_runs[tid, False].summary()
@@ -331,6 +344,7 @@ def test_place_cli_writes_a_loadable_scenario(tmp_path):
 # the heat map: one more tug
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("lost, tolerate", [(None, 0), (2, 0), (None, 1)])
 def test_heat_map_against_lp(lost, tolerate):
     from engine.placement import heat_map
@@ -369,6 +383,7 @@ def test_heat_map_against_lp(lost, tolerate):
     assert np.all(hm.soft_gain >= 0)
 
 
+@pytest.mark.unit
 def test_heat_map_bad_input():
     from engine.placement import heat_map
     with pytest.raises(PlacementError, match="available"):

@@ -9,6 +9,8 @@ import pytest
 
 from engine import ScenarioError, list_scenarios, load_scenario, parse_scenario
 
+pytestmark = pytest.mark.unit
+
 
 def _builtin(name):
     return tomllib.loads((resources.files("engine") / "scenarios" / f"{name}.toml").read_text())

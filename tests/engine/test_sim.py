@@ -6,6 +6,8 @@ import pytest
 
 from engine import Simulation, load_scenario
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(scope="module")
 def paper_sim():

@@ -8,6 +8,8 @@ import pytest
 from engine import AdaptiveController, Trapezoid, Vessel, feedforward_wrench, wrap_angle
 from engine.trajectory import synchronized_axes
 
+pytestmark = pytest.mark.unit
+
 
 def test_paper_trapezoid_times():
     ax = Trapezoid(0.0, 100.0, 1.0, 0.1)

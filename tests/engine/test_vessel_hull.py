@@ -8,6 +8,8 @@ from scipy.integrate import solve_ivp
 
 from engine import PAPER_LAYOUT, Hull, Layout, Vessel, effectiveness_matrix, rotation, wrap_angle
 
+pytestmark = pytest.mark.unit
+
 
 def _rhs(vessel: Vessel, tau):
     M, D = np.array(vessel.mass), np.array(vessel.drag)

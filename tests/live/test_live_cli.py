@@ -9,9 +9,12 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 from live_harness import Tugsim, arm_all, wait_until, write_fleet
 
 from console.server import free_port
+
+pytestmark = pytest.mark.hil
 
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "live-cli-token-0123456789"

@@ -8,7 +8,10 @@ import math
 import os
 import time
 
+import pytest
 from live_harness import Tugsim, arm_all, running_live_console, wait_until, write_fleet
+
+pytestmark = pytest.mark.hil
 
 A = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 B = {"x": 2.2, "y": 3.0, "psi_deg": 0.0}

@@ -16,6 +16,7 @@ ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted(p for p in (ROOT / "fleets").glob("*.toml") if not p.name.endswith("-scenario.toml"))
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("path", EXAMPLES, ids=lambda p: p.name)
 def test_example_fleets_parse_with_closure(path):
     f = load_fleet(path)
@@ -25,6 +26,7 @@ def test_example_fleets_parse_with_closure(path):
     assert len(set(f.sysids())) == f.n
 
 
+@pytest.mark.unit
 def test_redundant_example_survives_every_single_loss_and_paper_layout_does_not():
     f = load_fleet(ROOT / "fleets/tank-redundant-loopback.toml")
     B = f.apply(load_scenario(f.scenario)).layout.B
@@ -35,6 +37,7 @@ def test_redundant_example_survives_every_single_loss_and_paper_layout_does_not(
     assert not any(force_closure(np.delete(B6, i, axis=1)) for i in range(6))   # docs/paper-notes.md: no redundancy
 
 
+@pytest.mark.unit
 def test_harness_layouts_match_the_examples():
     B12 = effectiveness_matrix([(t["x"], t["y"]) for t in TANK12], np.radians([t["alpha_deg"] for t in TANK12]))
     assert all(force_closure(np.delete(B12, i, axis=1)) for i in range(12))
@@ -46,6 +49,7 @@ def _base(tmp_path) -> dict:
     return tomllib.loads(p.read_text())
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("edit,needle", [
     (lambda d: d.pop("name"), "name: missing"),
     (lambda d: d.update(colour="red"), "colour: unknown field"),
@@ -85,6 +89,7 @@ def test_bad_fleet_names_the_field(tmp_path, edit, needle):
     assert needle in str(e.value) and str(e.value).startswith("fleet.toml: "), str(e.value)
 
 
+@pytest.mark.unit
 def test_layout_without_closure_is_refused(tmp_path):
     d = _base(tmp_path)
     for t in d["tug"]:
@@ -94,6 +99,7 @@ def test_layout_without_closure_is_refused(tmp_path):
         f.layout(load_scenario(f.scenario).hull)
 
 
+@pytest.mark.unit
 def test_key_file_forms(tmp_path):
     d = _base(tmp_path)
     (tmp_path / "hex.key").write_text("ab" * 32 + "\n")
@@ -109,6 +115,7 @@ def test_key_file_forms(tmp_path):
         parse_fleet(d, "f", tmp_path)
 
 
+@pytest.mark.unit
 def test_thrust_curve_maps_and_inverts(tmp_path):
     d = _base(tmp_path)
     d["tug"][0]["thrust_curve"] = [[0.0, 0.08], [1.0, 0.35], [2.5, 0.6], [5.0, 1.0]]
@@ -124,6 +131,7 @@ def test_thrust_curve_maps_and_inverts(tmp_path):
     assert lin.thrust(0.5) == pytest.approx(2.5)
 
 
+@pytest.mark.unit
 def test_urls_and_framing():
     assert parse_url("udpin:0.0.0.0:14550") == ("udpin", "0.0.0.0", 14550)
     assert parse_url("udp:127.0.0.1:1") == ("udpin", "127.0.0.1", 1)
@@ -144,6 +152,7 @@ def test_urls_and_framing():
     assert frames == [a, b] and junk == 2 + 5
 
 
+@pytest.mark.unit
 def test_fleet_toml_round_trip(tmp_path):
     d = _base(tmp_path)
     assert tomllib.loads(fleet_toml(d)) == d
@@ -160,6 +169,7 @@ def _radio(d, url="serial:/dev/ttyUSB0:57600", tugs=None):
     return d
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("edit,needle", [
     (lambda d: d["console"].update(stale_s=0.3),
      "console.stale_s: 0.3 s: a single lost heartbeat from tug[0] (heartbeat_hz = 5, one every 0.2 s) leaves a "
@@ -192,6 +202,7 @@ def test_margins_radios_and_signing_refusals_name_the_field(tmp_path, edit, need
     assert needle in str(e.value) and str(e.value).startswith("fleet.toml: "), str(e.value)
 
 
+@pytest.mark.unit
 def test_radio_budget_per_link_acks_and_unsigned_alarm(tmp_path):
     d = _radio(_base(tmp_path), "serial:/dev/ttyUSB0:115200")   # 6 tugs at 20 Hz signed: about 8.4 kB/s: fits
     f = parse_fleet(d, "f", tmp_path)
@@ -214,6 +225,7 @@ def test_radio_budget_per_link_acks_and_unsigned_alarm(tmp_path):
     assert parse_fleet(d, "f", tmp_path).tugs[1].ack_timeout_s == 0.5
 
 
+@pytest.mark.unit
 def test_key_created_on_first_use_with_mode_0600_once(tmp_path):
     import os
     import stat
@@ -231,6 +243,7 @@ def test_key_created_on_first_use_with_mode_0600_once(tmp_path):
         parse_fleet(d, "f", tmp_path)
 
 
+@pytest.mark.process
 def test_examples_sign_and_their_key_is_ignored_by_git():
     import subprocess
     for p in EXAMPLES:
@@ -241,6 +254,7 @@ def test_examples_sign_and_their_key_is_ignored_by_git():
     assert r.returncode == 0, "fleets/fleet.key must be git-ignored"
 
 
+@pytest.mark.unit
 def test_example_fleet_by_name_and_a_read_only_fleet_folder(tmp_path, monkeypatch):
     """`serve --live tank-loopback` finds the example (also when installed); an example inside a read-only package
     keeps its created key in the user's config folder, where tugsim loading the same file finds the same key."""

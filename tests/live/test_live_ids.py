@@ -8,9 +8,12 @@ out of layout order, so an id that were the layout index (or index + 1) would na
 
 import time
 
+import pytest
 from live_harness import TANK6, Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 from console.recording import Recording
+
+pytestmark = pytest.mark.hil
 
 SYSIDS = [5, 7, 9, 2, 11, 13]       # system 2 is the fourth tug: index 3
 LOST_I = SYSIDS.index(2)

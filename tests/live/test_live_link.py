@@ -14,6 +14,8 @@ from console.live.wire import Endpoint
 from console.live.wire import mavlink as M
 from engine import load_scenario
 
+pytestmark = pytest.mark.hil
+
 
 @pytest.fixture()
 def fleet6(tmp_path):

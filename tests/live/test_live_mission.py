@@ -30,6 +30,8 @@ from console.recording import Recording
 from engine import Simulation, load_scenario
 from engine.scenario import Fault
 
+pytestmark = pytest.mark.hil
+
 GOAL = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 SETTLE_S = 3.0
 

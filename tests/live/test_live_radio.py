@@ -7,7 +7,10 @@ console takes its tugs back without a restart."""
 import math
 import time
 
+import pytest
 from live_harness import Tugsim, arm_all, running_live_console, wait_until, write_fleet
+
+pytestmark = pytest.mark.hil
 
 GOAL = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}
 

@@ -12,10 +12,13 @@ import math
 import time
 
 import numpy as np
+import pytest
 from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
 
 from console.live.fleet import load_fleet
 from engine import load_scenario, plan_regrasp
+
+pytestmark = pytest.mark.hil
 
 KILL = 4          # system 4: the fourth tug (index 3), the only one pushing toward +x
 SPEED = 0.25      # m/s along the hull

@@ -18,6 +18,8 @@ from console.live.signing import Signing, now_units
 from console.live.wire import mavlink as M
 from console.live.wire import refresh_crc, split_frames
 
+pytestmark = pytest.mark.hil
+
 KEY = bytes(range(1, 33))
 OTHER_KEY = b"\x42" * 32
 

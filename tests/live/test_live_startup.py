@@ -3,9 +3,12 @@ yet heard show LOST but sound no alarm while the fleet comes up; a tug still sil
 raises one alarm that says it was never heard (not "link LOST", which is for a tug that went quiet). Tugs
 disarmed because nobody asked to arm them yet are status, not warnings."""
 
+import pytest
 from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
 
 from console.live.fleet import load_fleet
+
+pytestmark = pytest.mark.hil
 
 
 def _alarms(c):

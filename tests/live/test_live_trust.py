@@ -17,6 +17,8 @@ from live_harness import Tugsim, arm_all, running_live_console, wait_until, writ
 from console.live.wire import mavlink as M
 from console.server import free_port
 
+pytestmark = pytest.mark.hil
+
 REPO = Path(__file__).resolve().parents[2]
 TOKEN = "live-trust-token-0123456789"
 GOAL = {"x": 2.6, "y": 3.3, "psi_deg": 10.0}

@@ -4,6 +4,8 @@ import pytest
 
 from console.loop.alarms import AlarmBook, Condition, Debounce, parse_alarm_event
 
+pytestmark = pytest.mark.unit
+
 SAT = Condition("saturation:3", "warning", "tug 3 (tug-3)", "tug 3 (tug-3) thrust saturated at 50 N")
 ESTOP = Condition("estop", "alarm", "e-stop", "E-STOP latched")
 

@@ -15,6 +15,8 @@ from console.loop.history import HISTORY_HZ
 from console.recording import Recorder, Recording
 from engine import load_scenario
 
+pytestmark = pytest.mark.unit
+
 RATE = 50.0
 
 

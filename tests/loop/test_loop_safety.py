@@ -42,6 +42,7 @@ def _events(loop, kind=None):
 
 
 # Command authority --------------------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_implicit_take_then_other_stations_refused_estop_from_anyone():
     loop = _loop()
     s = loop.step()
@@ -65,6 +66,7 @@ def test_implicit_take_then_other_stations_refused_estop_from_anyone():
     assert not loop.snapshot.estop
 
 
+@pytest.mark.unit
 def test_take_command_event_and_previous_station():
     loop = _loop()
     _do(loop, Hold(station="api"))
@@ -79,6 +81,7 @@ def test_take_command_event_and_previous_station():
     _do(loop, Hold(station="api"))
 
 
+@pytest.mark.unit
 def test_refused_command_does_not_take_command():
     loop = _loop()
     _do(loop, EStop(station="api-x"))
@@ -88,6 +91,7 @@ def test_refused_command_does_not_take_command():
 
 
 # E-stop latch and reset -----------------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_goal_hold_and_reset_refused_while_latched():
     loop = _loop()
     _do(loop, EStop())
@@ -99,6 +103,7 @@ def test_goal_hold_and_reset_refused_while_latched():
     assert _do(loop, SetGoal(x=2.0))["duration_s"] > 0
 
 
+@pytest.mark.unit
 def test_reset_after_a_goal_holds_at_the_new_pose_in_a_new_recording(tmp_path):
     sc = load_scenario("paper-sim")
     made = []
@@ -137,6 +142,7 @@ def test_reset_after_a_goal_holds_at_the_new_pose_in_a_new_recording(tmp_path):
     assert any("reset" in e["message"] for e in Recording.open(made[0].path).events())
 
 
+@pytest.mark.unit
 def test_reset_with_a_plain_recorder_stops_recording_rather_than_mixing_timelines(tmp_path):
     sc = load_scenario("paper-sim")
     rec = Recorder(tmp_path / "one.mcap", sc.to_dict())
@@ -180,6 +186,7 @@ class FakeRecorder:
         self.closed = True
 
 
+@pytest.mark.unit
 def test_recorder_enospc_alarm_loop_goes_on_then_resumes_in_a_new_file(monkeypatch):
     monkeypatch.setattr(loop_mod, "RECORDER_RETRY_S", 0.0)
     fakes = []
@@ -213,6 +220,7 @@ def test_recorder_enospc_alarm_loop_goes_on_then_resumes_in_a_new_file(monkeypat
     assert any("recording resumed" in e["message"] for e in s.events)
 
 
+@pytest.mark.unit
 def test_recorder_retry_is_paced(monkeypatch):
     calls = []
 
@@ -231,6 +239,7 @@ def test_recorder_retry_is_paced(monkeypatch):
     assert loop.snapshot.alarms.count("recording stopped: No space left on device") == 1
 
 
+@pytest.mark.unit
 def test_real_recorder_writer_thread_enospc_is_an_alarm(tmp_path):
     """The writer thread's error (the disk filled) reaches the loop as an alarm naming the OS's reason."""
     sc = load_scenario("paper-sim")
@@ -248,6 +257,7 @@ def test_real_recorder_writer_thread_enospc_is_an_alarm(tmp_path):
     assert loop.recorder is None and loop.step().stats.ticks > 0
 
 
+@pytest.mark.unit
 def test_deleted_recordings_folder_raises_an_alarm_and_recording_resumes(tmp_path, monkeypatch):
     monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
     sc = load_scenario("paper-sim")
@@ -274,6 +284,7 @@ def test_deleted_recordings_folder_raises_an_alarm_and_recording_resumes(tmp_pat
     loop.close_recorder()
 
 
+@pytest.mark.unit
 def test_unwritable_recordings_folder_raises_an_alarm(tmp_path, monkeypatch):
     monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
     sc = load_scenario("paper-sim")
@@ -304,6 +315,7 @@ class FlakyPlant(SimPlant):
         super().write(thrust, dt)
 
 
+@pytest.mark.unit
 def test_plant_read_and_write_failures_are_alarms_with_zero_thrust():
     sc = load_scenario("paper-sim")
     plant = FlakyPlant(sc, 0.02)
@@ -329,6 +341,7 @@ def test_plant_read_and_write_failures_are_alarms_with_zero_thrust():
     assert not any(a.startswith("plant write") for a in loop.step().alarms)
 
 
+@pytest.mark.unit
 def test_unexpected_exception_in_a_tick_is_contained():
     loop = _loop()
     _do(loop, SetGoal(x=5.0))
@@ -351,6 +364,7 @@ def test_unexpected_exception_in_a_tick_is_contained():
     assert any("control loop fault" in a for a in s.alarms)
 
 
+@pytest.mark.unit
 def test_run_never_exits_on_faults_and_ticks_on():
     loop = _loop()
     loop.autopilot.tick = lambda *a, **k: (_ for _ in ()).throw(RuntimeError("solver exploded"))
@@ -367,6 +381,7 @@ def test_run_never_exits_on_faults_and_ticks_on():
 
 
 # Rates -----------------------------------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_a_thousand_goals_in_one_tick_cost_one_plan():
     loop = _loop()
     loop.step()
@@ -391,6 +406,7 @@ def test_a_thousand_goals_in_one_tick_cost_one_plan():
     assert loop.snapshot.goal[0] == pytest.approx(1.999)
 
 
+@pytest.mark.unit
 def test_goals_are_not_coalesced_across_other_commands_and_tug_drags_coalesce():
     loop = _loop()
     loop.step()
@@ -412,6 +428,7 @@ def test_goals_are_not_coalesced_across_other_commands_and_tug_drags_coalesce():
     assert loop.autopilot.controller.kp == pytest.approx(5.99)
 
 
+@pytest.mark.unit
 def test_late_accounting_counts_every_missed_period():
     loop = _loop()
     real = loop.step
@@ -437,6 +454,7 @@ def test_late_accounting_counts_every_missed_period():
 
 
 # Capability of regulate goals ------------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_regulate_goal_beyond_capability_is_refused_a_reasonable_one_passes():
     loop = _loop()                      # paper-sim: 50 N tugs, kp 10, kr 2
     loop.step()
@@ -471,6 +489,7 @@ class FailSafePlant(SimPlant):
         self.fail_safes += 1
 
 
+@pytest.mark.unit
 def test_watchdog_detects_a_stalled_and_a_stopped_loop_and_calls_fail_safe():
     sc = load_scenario("paper-sim")
     plant = FailSafePlant(sc, 0.02)
@@ -497,6 +516,7 @@ def test_watchdog_detects_a_stalled_and_a_stopped_loop_and_calls_fail_safe():
         loop.stop()
 
 
+@pytest.mark.hil
 def test_watchdog_stall_gives_the_live_fleet_zero_thrust(tmp_path):
     """A loop with the MAVLink plant against tugsim: when the loop stalls the watchdog's fail_safe zeroes every
     tug within a fraction of a second (the tugs' own dead-man would take 1 s), and thrust returns when it ticks."""
@@ -536,6 +556,7 @@ def test_watchdog_stall_gives_the_live_fleet_zero_thrust(tmp_path):
             plant.close()
 
 
+@pytest.mark.hil
 def test_link_deadman_zeroes_the_fleet_when_the_loop_stops_sending(tmp_path):
     from console.live.fleet import load_fleet
     from console.live.link import FleetLink
@@ -565,6 +586,7 @@ def test_link_deadman_zeroes_the_fleet_when_the_loop_stops_sending(tmp_path):
             link.close()
 
 
+@pytest.mark.unit
 def test_a_stuck_recording_writer_is_let_go_before_it_can_block_the_loop(monkeypatch):
     monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
 

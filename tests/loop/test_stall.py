@@ -8,11 +8,14 @@ import json
 import threading
 
 import httpx
+import pytest
 from serverutil import TOKEN, wait_until
 
 from console.loop.plant import SimPlant
 from console.server import ApiThread, build, close_services
 from engine import load_scenario
+
+pytestmark = pytest.mark.process
 
 
 class _Gate:

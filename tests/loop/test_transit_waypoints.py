@@ -8,6 +8,8 @@ from console.loop.control import ControlLoop
 from engine import Hull, load_scenario
 from engine.placement import Perimeter
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(scope="module")
 def loop_and_perimeter():

@@ -15,6 +15,8 @@ from serverutil import run_async, running_console
 from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
 
+pytestmark = pytest.mark.process
+
 SCHEMAS = {"/control": CONTROL_SCHEMA, "/tf": FRAME_TRANSFORM_SCHEMA, "/events": LOG_SCHEMA,
            "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA}
 TOPICS = list(SCHEMAS)

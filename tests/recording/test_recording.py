@@ -100,6 +100,7 @@ def big(tmp_path_factory):
 
 # --------------------------------------------------------------------------- round trip
 
+@pytest.mark.unit
 def test_own_reader_round_trip(small):
     path, ticks, rec = small
     r = Recording.open(path)
@@ -122,6 +123,7 @@ def test_own_reader_round_trip(small):
     assert r.topics["/control"]["message_count"] == k
 
 
+@pytest.mark.unit
 def test_mcap_library_reads_it(small):
     path, ticks, _ = small
     k = len(ticks["t"])
@@ -179,6 +181,7 @@ def test_mcap_library_reads_it(small):
     assert events[0][1]["file"] == "" and events[0][1]["line"] == 0
 
 
+@pytest.mark.unit
 def test_events_read_back(small):
     path, _, _ = small
     ev = Recording.open(path).events()
@@ -186,6 +189,7 @@ def test_events_read_back(small):
                   for t, m, kw in EVENTS]
 
 
+@pytest.mark.unit
 def test_time_window_uses_index(big):
     path, ticks = big
     r = Recording.open(path)
@@ -198,6 +202,7 @@ def test_time_window_uses_index(big):
     assert list(r.messages("/nonexistent")) == []
 
 
+@pytest.mark.unit
 def test_control_block_equals_per_tick(tmp_path):
     ticks = make_ticks(250, 3, seed=5)
     record(tmp_path / "a.mcap", ticks)
@@ -208,6 +213,7 @@ def test_control_block_equals_per_tick(tmp_path):
     assert ra.message_count == rb.message_count == 1 + 2 * 250
 
 
+@pytest.mark.unit
 def test_extra_fields_numpy_scalars_nan_and_copy(tmp_path):
     path = tmp_path / "extra.mcap"
     pose = np.array([1.0, 2.0, 0.5])
@@ -234,6 +240,7 @@ def test_extra_fields_numpy_scalars_nan_and_copy(tmp_path):
     assert list(a["mode"]) == ["hold"] * 5 + ["a", "b"]
 
 
+@pytest.mark.unit
 def test_bad_arguments(tmp_path):
     with Recorder(tmp_path / "bad.mcap", {}) as rec:
         with pytest.raises(ValueError):
@@ -251,6 +258,7 @@ def test_bad_arguments(tmp_path):
     assert not (tmp_path / "cfg.mcap").exists()
 
 
+@pytest.mark.unit
 def test_close_idempotent_and_closed_calls(tmp_path):
     rec = Recorder(tmp_path / "c.mcap", {})
     rec.event(0.0, "start")
@@ -266,6 +274,7 @@ def test_close_idempotent_and_closed_calls(tmp_path):
 
 # --------------------------------------------------------------------------- damaged files
 
+@pytest.mark.unit
 def test_truncated_files_open_damaged(big, tmp_path):
     path, ticks = big
     data = path.read_bytes()
@@ -292,6 +301,7 @@ def test_truncated_files_open_damaged(big, tmp_path):
     assert counts[0.9] > 0.8 * len(ticks["t"])
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("nbytes", [8, 9, 40, 200, -1, -9])
 def test_tiny_or_nearly_complete_truncations_never_raise(big, tmp_path, nbytes):
     path, ticks = big
@@ -304,6 +314,7 @@ def test_tiny_or_nearly_complete_truncations_never_raise(big, tmp_path, nbytes):
     r.events()
 
 
+@pytest.mark.unit
 def test_not_mcap_raises(tmp_path):
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"this is not an mcap file at all" * 10)
@@ -319,6 +330,7 @@ def test_not_mcap_raises(tmp_path):
 
 # --------------------------------------------------------------------------- output paths
 
+@pytest.mark.unit
 def test_unwritable_output_path(tmp_path):
     blocker = tmp_path / "afile"
     blocker.write_text("x")
@@ -334,6 +346,7 @@ def test_unwritable_output_path(tmp_path):
         open_output(tmp_path)
 
 
+@pytest.mark.unit
 def test_open_output_creates_parent_and_leaves_no_file(tmp_path):
     p = tmp_path / "new" / "dir" / "run.mcap"
     assert open_output(p) == p
@@ -343,6 +356,7 @@ def test_open_output_creates_parent_and_leaves_no_file(tmp_path):
     assert p.read_bytes() == b"keep"
 
 
+@pytest.mark.unit
 def test_default_recording_path(tmp_path):
     p = default_recording_path(tmp_path / "recs")
     assert re.fullmatch(r"sim-\d{8}-\d{6}\.mcap", p.name) and p.parent == tmp_path / "recs"
@@ -367,6 +381,7 @@ def _nonseeking_count(path, topic):
     return n
 
 
+@pytest.mark.unit
 def test_periodic_flush_without_close(tmp_path):
     path = tmp_path / "live.mcap"
     ticks = make_ticks(40, 2)
@@ -395,6 +410,7 @@ def test_periodic_flush_without_close(tmp_path):
     assert not r.damaged and len(r.control_arrays()["t"]) == 40 and len(r.events()) == 1
 
 
+@pytest.mark.unit
 def test_writer_thread_error_is_reraised(tmp_path):
     path = tmp_path / "full.mcap"
     rec = Recorder(path, {}, flush_interval_s=0.05)
@@ -415,6 +431,7 @@ def test_writer_thread_error_is_reraised(tmp_path):
     rec.close()  # already reported: close does not raise again
 
 
+@pytest.mark.unit
 def test_writer_error_raised_by_close_if_unreported(tmp_path):
     rec = Recorder(tmp_path / "x.mcap", {})
     rec._writer.finish = lambda: (_ for _ in ()).throw(OSError(28, "No space left on device"))
@@ -423,12 +440,14 @@ def test_writer_error_raised_by_close_if_unreported(tmp_path):
     rec.close()
 
 
+@pytest.mark.unit
 @pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
 def test_disk_full_at_open():
     with pytest.raises(RecordingError, match="/dev/full"):
         Recorder("/dev/full", {})
 
 
+@pytest.mark.unit
 def test_13000_ticks_all_written_and_read_back(tmp_path):
     """13,000 ticks, N = 6, through the writer thread: every tick is in the file, in order. (How fast: the
     recordings benchmark, `./dev bench recordings`, not a timed test.)"""
@@ -444,6 +463,7 @@ def test_13000_ticks_all_written_and_read_back(tmp_path):
     assert np.allclose(a["t"], ticks["t"])
 
 
+@pytest.mark.process
 def test_unclosed_recorder_is_finished_at_exit(tmp_path):
     import subprocess
     import sys

@@ -14,6 +14,8 @@ from console.recording import Recorder, Recording, RecordingError, recover
 from console.recording.store import BadName, NotFound, RecordingStore
 from engine import Simulation, load_scenario
 
+pytestmark = pytest.mark.process
+
 
 def _record(path, seconds=20.0):
     sc = load_scenario("paper-sim")

@@ -43,6 +43,7 @@ def turn_to_180(tmp_path_factory):
     return p, sc, sim
 
 
+@pytest.mark.unit
 def test_heading_is_unwrapped_for_a_goal_at_180_deg(turn_to_180):
     p, sc, sim = turn_to_180
     rec = Recording.open(p)
@@ -59,6 +60,7 @@ def test_heading_is_unwrapped_for_a_goal_at_180_deg(turn_to_180):
     assert np.allclose(turns, np.round(turns), atol=1e-9)
 
 
+@pytest.mark.unit
 def test_unwrap_puts_desired_on_the_actual_branch():
     psi = np.radians([179.0, -179.0, -178.0])                # through +180
     desired = np.radians([-180.0, -179.5, -178.5])           # the same headings, started on the other branch
@@ -67,6 +69,7 @@ def test_unwrap_puts_desired_on_the_actual_branch():
     assert np.degrees(d) == pytest.approx([180.0, 180.5, 181.5])
 
 
+@pytest.mark.unit
 def test_path_markers_true_drag_and_events(turn_to_180):
     p, sc, sim = turn_to_180
     rec = Recording.open(p)
@@ -80,6 +83,7 @@ def test_path_markers_true_drag_and_events(turn_to_180):
     assert figure_data(rec.control_arrays(), rec.config | {"mode": "serve-live"}, [])["true_drag"] is None
 
 
+@pytest.mark.unit
 def test_default_output_is_outside_recordings(turn_to_180, tmp_path, monkeypatch):
     p, sc, sim = turn_to_180
     monkeypatch.chdir(tmp_path)
@@ -94,6 +98,7 @@ def test_default_output_is_outside_recordings(turn_to_180, tmp_path, monkeypatch
     assert summ["events_marked"] == 2 and summ["true_drag"] == pytest.approx(list(sc.vessel.drag))
 
 
+@pytest.mark.process
 def test_cli_report_default_output(turn_to_180, tmp_path):
     p, sc, sim = turn_to_180
     env = os.environ | {"PYTHONPATH": str(REPO)}

@@ -41,6 +41,7 @@ def _expected(sim, t):
     return sim.log.pose[k], sim.log.thrust[k]
 
 
+@pytest.mark.process
 def test_scrubbing_draws_recorded_pose_and_thrust(recording):
     p, sim = recording
     server, view, rp = serve_replay(str(p), port=0)
@@ -64,6 +65,7 @@ def test_scrubbing_draws_recorded_pose_and_thrust(recording):
         server.stop()
 
 
+@pytest.mark.process
 def test_play_at_speed_and_jump_to_event(recording):
     p, _ = recording
     server, view, rp = serve_replay(str(p), port=0)
@@ -88,6 +90,7 @@ def test_play_at_speed_and_jump_to_event(recording):
         server.stop()
 
 
+@pytest.mark.process
 @pytest.mark.parametrize("frac", [0.1, 0.5, 0.9])
 def test_cut_recording_replays(recording, tmp_path, frac):
     p, sim = recording
@@ -102,6 +105,7 @@ def test_cut_recording_replays(recording, tmp_path, frac):
         np.testing.assert_allclose(s.pose, pose, atol=1e-9)
 
 
+@pytest.mark.browser
 def test_replay_in_headless_browser(recording, page, artifacts):
     p, sim = recording
     server, view, rp = serve_replay(str(p), port=0)
@@ -129,6 +133,7 @@ def test_replay_in_headless_browser(recording, page, artifacts):
         server.stop()
 
 
+@pytest.mark.process
 def test_replay_in_the_live_console_over_rest(recording, tmp_path):
     import shutil
 
@@ -162,6 +167,7 @@ def test_replay_in_the_live_console_over_rest(recording, tmp_path):
             viewer.close()
 
 
+@pytest.mark.process
 def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
     import shutil
 
@@ -185,6 +191,7 @@ def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
 DATA = __import__("pathlib").Path(__file__).parents[1] / "data"
 
 
+@pytest.mark.process
 def test_recording_names_each_column_by_tug_id(tmp_path):
     """A console run: ids 1..N in the scenario's order, an added tug gets the next free id, a removed one's id is
     not reused; /config and /scene say which id each per-tick column is; replay shows ids and names."""
@@ -226,6 +233,7 @@ def test_recording_names_each_column_by_tug_id(tmp_path):
     assert [t.id for t in src.state_at(src.end_s).tugs] == [1, 3, 4, 5, 6, 7]
 
 
+@pytest.mark.process
 @pytest.mark.parametrize("name", ["legacy-serve-index-ids.mcap", "legacy-simulate.mcap"])
 def test_recording_made_before_tug_ids_replays_and_reports(name, tmp_path):
     """Files written by the code before one identity per tug (0-based layout indices on /scene, no tugs.ids in

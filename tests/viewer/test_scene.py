@@ -104,6 +104,7 @@ def tug(snap, tid):
 
 
 # Handles follow the snapshot ---------------------------------------------------------------------------------
+@pytest.mark.process
 def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
     loop, scene, cv = live
     loop.call(SetGoal(x=5.0, y=3.0, psi=0.4, source="test"))
@@ -125,6 +126,7 @@ def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
     assert v.path.visible
 
 
+@pytest.mark.process
 def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(live):
     loop, scene, cv = live
     snap = loop.snapshot
@@ -153,6 +155,7 @@ def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(
         server.stop()
 
 
+@pytest.mark.process
 def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, monkeypatch):
     import console.viewer.scene as scene_mod
     loop, scene, cv = live
@@ -191,6 +194,7 @@ def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, m
     assert len(calls) == 2
 
 
+@pytest.mark.process
 def test_planned_path_matches_the_autopilot_trajectory(live):
     loop, scene, cv = live
     plan = loop.call(SetGoal(x=30.0, y=-10.0, psi=1.0, source="test"))
@@ -201,6 +205,7 @@ def test_planned_path_matches_the_autopilot_trajectory(live):
 
 
 # Gizmo releases ------------------------------------------------------------------------------------------------
+@pytest.mark.process
 def test_tug_release_snaps_to_the_hull_with_the_inward_normal(live):
     loop, scene, cv = live
     hull = loop.scenario.hull
@@ -219,6 +224,7 @@ def test_tug_release_snaps_to_the_hull_with_the_inward_normal(live):
     assert not cv.notices
 
 
+@pytest.mark.process
 def test_tug_drag_over_the_wire_and_yaw_ring(live):
     """The path a browser takes: drag start, update (a turn with the yaw ring), end, as viser messages."""
     loop, scene, cv = live
@@ -230,6 +236,7 @@ def test_tug_drag_over_the_wire_and_yaw_ring(live):
     assert (round(t.x, 9), round(t.y, 9)) == (round(t1.x, 9), round(t1.y, 9))  # a turn keeps the contact
 
 
+@pytest.mark.process
 def test_closure_breaking_drag_is_refused_and_the_gizmo_snaps_back(live):
     loop, scene, cv = live
     before = tug(loop.snapshot, 4)  # the only tug pushing +x (ids 1..6 in the scenario's order)
@@ -246,6 +253,7 @@ def test_closure_breaking_drag_is_refused_and_the_gizmo_snaps_back(live):
     assert e.value.status == 409 and "closure" in e.value.reason
 
 
+@pytest.mark.process
 def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
     loop, scene, cv = live
     fut = cv._on_goal_released((3.0, 2.0, 0.0), yaw_quat(0.3))
@@ -265,6 +273,7 @@ def test_goal_release_sets_the_goal_and_outside_the_workspace_is_refused(live):
     assert any("422" in title for title, _ in cv.notices)
 
 
+@pytest.mark.process
 def test_gui_buttons_only_enqueue_commands(live):
     """Go (numeric goal entry), E-stop, E-stop reset, Hold and the gain sliders, pressed as the browser does."""
     loop, scene, cv = live
@@ -295,6 +304,7 @@ def test_gui_buttons_only_enqueue_commands(live):
     wait_until(lambda: loop.snapshot.gains["kp"] == 6.5)
 
 
+@pytest.mark.process
 def test_update_thread_runs_and_stops():
     loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50).start()
     scene = LiveScene(loop, port=0).start()
@@ -320,6 +330,7 @@ def test_update_thread_runs_and_stops():
     assert not scene._thread.is_alive()
 
 
+@pytest.mark.process
 def test_busy_port_is_an_error_naming_the_port():
     s = socket.socket()
     s.bind(("127.0.0.1", 0))
@@ -421,6 +432,7 @@ def rest_api():
     for api in servers:
         api.stop()
 
+@pytest.mark.browser
 def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     import urllib.parse
 
@@ -478,6 +490,7 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
         loop.stop()
 
 
+@pytest.mark.process
 def test_tug_labels_show_link_state():
     """Live tugs: the label reads the link state and arming; a sim tug shows just its name."""
     import viser
@@ -498,6 +511,7 @@ def test_tug_labels_show_link_state():
         server.stop()
 
 
+@pytest.mark.browser
 def test_browser_drag_through_the_front_door(page, tmp_path):
     """The operator's real path: sign in (session cookie), open /viewer/ on the API port (the relay), drag the goal
     gizmo. The release waits for the browser's last throttled update, so the goal is where the mouse let go."""

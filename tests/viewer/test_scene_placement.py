@@ -22,6 +22,8 @@ from console.viewer.scene import TUG_Z, LiveScene
 from engine import Hull, Layout, load_scenario
 from engine.placement import Perimeter, heat_map
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture
 def live():

@@ -74,6 +74,7 @@ def elsewhere(tmp_path_factory):
 
 
 # The camera ------------------------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_late_client_replay_and_back_to_live_look_at_the_barge(moved, elsewhere):
     loop, scene = moved
     rec_path, rec_start = elsewhere
@@ -119,6 +120,7 @@ def _world_tugs(snap) -> np.ndarray:
                      for t in snap.tugs])
 
 
+@pytest.mark.unit
 def test_goal_gizmo_is_clear_of_every_tug_gizmo_when_holding(moved):
     loop, scene = moved
     loop.call(Hold(station="api", source="test"))
@@ -150,6 +152,7 @@ def test_goal_gizmo_is_clear_of_every_tug_gizmo_when_holding(moved):
         c.close()
 
 
+@pytest.mark.unit
 def test_dragging_the_offset_gizmo_sets_the_goal_it_stands_for(moved):
 
     loop, scene = moved
@@ -178,6 +181,7 @@ def test_dragging_the_offset_gizmo_sets_the_goal_it_stands_for(moved):
 
 
 # Undo ---------------------------------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_undo_restores_the_previous_layout(moved):
     loop, scene = moved
     c, cv = connect(scene, "api")
@@ -221,6 +225,7 @@ def test_undo_restores_the_previous_layout(moved):
         c.close()
 
 
+@pytest.mark.unit
 def test_undo_by_a_station_not_in_command_is_refused(moved):
     loop, scene = moved
     ca, a = connect(scene, "api")            # in command (it towed the barge)
@@ -253,6 +258,7 @@ def test_undo_by_a_station_not_in_command_is_refused(moved):
 
 
 # Panel: goal fields, legend ----------------------------------------------------------------------------------
+@pytest.mark.unit
 def test_goal_fields_follow_the_active_goal_and_the_legend_names_the_curves(moved):
     loop, scene = moved
     c, cv = connect(scene, "api")
@@ -277,6 +283,7 @@ def test_goal_fields_follow_the_active_goal_and_the_legend_names_the_curves(move
 
 
 # Embedded in the dashboard ----------------------------------------------------------------------------------
+@pytest.mark.process
 def test_embedded_viewer_starts_with_its_panel_minimized(tmp_path):
     from console.server import ApiThread, build, close_services
 
@@ -335,6 +342,7 @@ def _viewer_ready(frame):
                             "window.__viserMutable.nodeRefFromName['/barge'] != null", timeout=60_000)
 
 
+@pytest.mark.browser
 def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
     """A real Chromium opens the viewer after the barge moved away from its start: standalone and inside the
     dashboard, the barge is in the middle of the view; screenshots at 1440 x 900 in tests/artifacts/."""
@@ -391,6 +399,7 @@ def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
         close_services(svc)
 
 
+@pytest.mark.unit
 def test_quat_helpers_agree():
     for a in (-3.0, -1.0, 0.0, 0.7, 3.1):
         assert quat_yaw(yaw_quat(a)) == pytest.approx(a)

@@ -24,6 +24,8 @@ from console.viewer.proxy import viewer_router
 from console.viewer.scene import REPLAY_REFUSAL, LiveScene
 from engine import Simulation, load_scenario
 
+pytestmark = pytest.mark.process
+
 TOKENS = {"tok-api": "api", "tok-a": "api-a", "tok-b": "api-b"}
 EVIL = "http://evil.example"
 
