@@ -23,11 +23,13 @@ REPO = Path(__file__).resolve().parent.parent
 
 @contextmanager
 def running_console(tmp_path: Path, *, scenario="paper-sim", rate_hz=50.0, viewer=False, record=True,
-                    host="127.0.0.1"):
-    """Yields (services, client, base_url). The client carries the bearer token."""
+                    host="127.0.0.1", clock=None):
+    """Yields (services, client, base_url). The client carries the bearer token. `clock` (console.loop.clock):
+    the loop's clock, real time by default; `LockstepClock()` runs a mission as fast as the machine steps it
+    (tests that wait out a mission but do not test its real time), `WallClock(speed=X)` X times real time."""
     sc = load_scenario(scenario)
     svc = build(sc, rate_hz=rate_hz, host=host, viewer_port=0, recordings_dir=tmp_path / "recordings",
-                record=record, viewer=viewer, token=TOKEN)
+                record=record, viewer=viewer, token=TOKEN, clock=clock)
     api = client = None
     try:
         api = ApiThread(svc.app, host)
@@ -60,7 +62,8 @@ class Serve:
 
     def __init__(self, tmp: Path, *args: str, token: str | None = TOKEN, port: int | None = None,
                  viewer: bool = False, recordings: Path | None = None, rate: float = 100.0,
-                 config_home: Path | None = None):
+                 config_home: Path | None = None, speed: float | None = None):
+        """`speed`: `serve --speed X` (where the process boundary is tested, not the mission's real time)."""
         self.tmp = tmp
         self.port = free_port() if port is None else port
         self.recordings = tmp / "recordings" if recordings is None else recordings
@@ -76,7 +79,7 @@ class Serve:
         self._out, self._err = open(self.out_path, "wb"), open(self.err_path, "wb")
         cmd = [sys.executable, "-m", "console.cli", "serve", "--api-port", str(self.port),
                "--recordings", str(self.recordings), "--rate", f"{rate:g}", *([] if viewer else ["--no-viewer"]),
-               *args]
+               *([] if speed is None else ["--speed", f"{speed:g}"]), *args]
         self.t_start = time.monotonic()
         # SIGINT at its default disposition in the child, whatever the runner's (a shell's `&` ignores it).
         self.proc = subprocess.Popen(cmd, cwd=tmp, env=env, stdout=self._out, stderr=self._err,

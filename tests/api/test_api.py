@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 from serverutil import TOKEN, running_console, wait_until
 
+from console.loop.clock import LockstepClock
+
 pytestmark = pytest.mark.process
 
 
@@ -17,13 +19,17 @@ def console(tmp_path):
         yield c
 
 
-def test_goal_accepted_and_reached(console):
-    svc, c, _ = console
+def test_goal_accepted_and_reached(tmp_path):
+    with running_console(tmp_path, rate_hz=100.0, clock=LockstepClock()) as (svc, c, _):
+        _goal_accepted_and_reached(svc, c)
+
+
+def _goal_accepted_and_reached(svc, c):
     r = c.post("/api/goal", json={"x": 3.0, "y": 2.0, "psi_deg": 10.0})
     assert r.status_code == 200, r.text
     plan = r.json()
     assert plan["slowed"] is False and plan["duration_s"] > 0
-    # The sim runs in real time here: wait for the trapezoid to finish and the barge to settle.
+    # On the lockstep clock: wait (in sim time) for the trapezoid to finish and the barge to settle.
     wait_until(lambda: c.get("/api/state").json()["t"] > plan["duration_s"] + 3, timeout=plan["duration_s"] + 15)
     s = c.get("/api/state").json()
     assert s["mode"] == "on_station" and s["goal"][:2] == [3.0, 2.0]   # arrived: no longer "track" forever

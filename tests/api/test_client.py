@@ -11,6 +11,7 @@ from serverutil import TOKEN, run_async, running_console
 
 from console.api.models import ROUTE_MODELS, State, Tug
 from console.client.client import AsyncConsole, Console, ConsoleError
+from console.loop.clock import LockstepClock
 
 pytestmark = pytest.mark.process
 
@@ -22,15 +23,17 @@ def console(tmp_path):
             yield svc, c, base
 
 
-def test_goal_with_wait_returns_on_station(console):
-    svc, c, _ = console
-    t0 = time.monotonic()
-    plan = c.goal(0.6, 0.3, 5.0, wait=True, timeout=60)
-    s = c.state()
+def test_goal_with_wait_returns_on_station(tmp_path):
+    # the mission on the lockstep clock: waiting is measured in the mission's time
+    with running_console(tmp_path, rate_hz=50.0, clock=LockstepClock()) as (svc, client, base), \
+            Console(base, token=TOKEN, station="script", timeout=10) as c:
+        t0 = c.state().t
+        plan = c.goal(0.6, 0.3, 5.0, wait=True, timeout=60)
+        s = c.state()
     assert plan.duration_s > 0 and not plan.regulate
     assert s.distance_to(0.6, 0.3) <= 0.25 and s.speed <= 0.05
     assert s.mode in ("track", "on_station") and s.command.station == "api-script"
-    assert time.monotonic() - t0 >= plan.duration_s * 0.9   # it waited for the plan, not just the answer
+    assert s.t - t0 >= plan.duration_s * 0.9   # it waited for the plan, not just the answer
 
 
 def test_refused_goal_raises_with_the_api_reason(console):

@@ -24,7 +24,7 @@ def ctl(s, *args, token=TOKEN, timeout=60):
 
 
 def test_ctl_end_to_end(serve):
-    s = serve()
+    s = serve(speed=10)   # the process boundary is tested here, not the mission's real time
     s.wait_ready()
     rc, out, err = ctl(s, "state")
     assert rc == 0 and "mode hold" in out, err

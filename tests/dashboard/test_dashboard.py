@@ -7,6 +7,7 @@ import httpx
 import pytest
 from serverutil import TOKEN, running_console, wait_until
 
+from console.loop.clock import WallClock
 from console.server import ApiThread, build
 from engine import load_scenario
 
@@ -58,7 +59,8 @@ def _no_token_sent_but_sign_in(page):
 
 @pytest.mark.browser
 def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, artifacts):
-    with running_console(tmp_path, rate_hz=50) as (svc, c, base):
+    # 10x real time: the goal is reached in sim time (t > plan + 3 s) however loaded the machine
+    with running_console(tmp_path, rate_hz=50, clock=WallClock(speed=10)) as (svc, c, base):
         page, errors = _open(browser, base)
         _sign_in(page)
         page.fill("#goal-x", "2")

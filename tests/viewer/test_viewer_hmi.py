@@ -15,7 +15,7 @@ import pytest
 from serverutil import run_async, wait_until
 from viserclient import ViserTestClient, message
 
-from console.loop import ControlLoop
+from console.loop import ControlLoop, WallClock
 from console.loop.commands import Hold, SetGoal, SetTug, TakeCommand
 from console.recording import Recorder
 from console.viewer.scene import COL_CAP, COL_GOAL, COL_WORST, TUG_GIZMO, LiveScene, quat_yaw, yaw_quat
@@ -45,7 +45,7 @@ def tug(snap, tid):
 def moved():
     """A 50 Hz paper-sim loop whose barge has been towed from the scenario's start (0, 0) to (2, 1) and holds
     there, and its LiveScene (update thread not started: tests step it)."""
-    loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50).start()
+    loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50, clock=WallClock(speed=20)).start()   # the tow: 20x
     scene = None
     try:
         loop.call(SetGoal(x=2.0, y=1.0, psi=0.0, station="api", source="test"))
