@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import importlib
+import importlib.util
 import json
 import math
 import sys
@@ -29,9 +31,44 @@ def _finite_positive(name):
     return conv
 
 
-def _parser() -> argparse.ArgumentParser:
-    from engine import ALLOCATORS, list_scenarios  # lazy: a command loads only what it needs
+#: The allocators' names (engine.ALLOCATORS, checked equal by tests/cli/test_cli_startup.py): `tugswarm --help`
+#: and `tugswarm ctl` import neither the engine nor scipy.
+ALLOCATORS = ("bvls", "commutation", "daqp", "osqp")
 
+#: The commands defined in other modules (their parsers are built only when that command runs) and their help
+#: lines, the same as those modules give (checked by tests/cli/test_cli_startup.py).
+_ELSEWHERE = {
+    "campaign": ("console.campaign.campaign", "add_campaign_parser",
+                 "run thousands of simulated runs with parameters varied (batched, parallel, resumable)"),
+    "tugsim": ("console.tugsim.sim", "add_tugsim_parser",
+               "simulate the tug fleet and the barge over MAVLink (hardware-in-the-loop tests)"),
+    "place": ("console.cli.place", "add_place_parser",
+              "design a tug layout (where each tug pushes) for a scenario's hull"),
+    "ctl": ("console.client.ctl", "add_parser", "command a running console: state, watch, goal, hold, estop, ..."),
+}
+
+
+def list_scenarios() -> list[str]:
+    """The built-in scenarios' names (engine.list_scenarios) from the package's files, without importing it."""
+    spec = importlib.util.find_spec("engine")
+    for d in (spec.submodule_search_locations or []) if spec is not None else []:
+        folder = Path(d) / "scenarios"
+        if folder.is_dir():
+            return sorted(f.name[:-5] for f in folder.iterdir() if f.name.endswith(".toml"))
+    return []
+
+
+def _command_of(argv) -> str | None:
+    """The subcommand named on the command line (its first word that is not an option), if any."""
+    for arg in sys.argv[1:] if argv is None else argv:
+        if not arg.startswith("-"):
+            return arg
+    return None
+
+
+def _parser(argv=None) -> argparse.ArgumentParser:
+    """The whole command line; of the commands defined elsewhere only the one being run (`argv`'s) is built in
+    full, the others are listed by name and help (so `--help` and `ctl` load only what they need)."""
     p = argparse.ArgumentParser(
         prog="tugswarm",
         description="Tugswarm: cooperative manipulation of a barge by a swarm of one-way-pushing tugboats "
@@ -135,14 +172,12 @@ def _parser() -> argparse.ArgumentParser:
     ra.add_argument("--layout", metavar="FILE", help="a scenario (name or TOML file) whose tug layout to use")
     ra.add_argument("--json", action="store_true")
 
-    from console.campaign.campaign import add_campaign_parser  # lazy: a command loads only what it needs
-    add_campaign_parser(sub)
-    from console.tugsim.sim import add_tugsim_parser  # lazy: a command loads only what it needs
-    add_tugsim_parser(sub)
-    from .place import add_place_parser  # lazy: a command loads only what it needs
-    add_place_parser(sub)
-    from console.client.ctl import add_parser as add_ctl_parser  # lazy: a command loads only what it needs
-    add_ctl_parser(sub)
+    want = _command_of(argv)
+    for name, (module, builder, help_line) in _ELSEWHERE.items():
+        if name == want:
+            getattr(importlib.import_module(module), builder)(sub)
+        else:
+            sub.add_parser(name, help=help_line, add_help=False)
 
     b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
                        description="Benchmarks measured side by side in one run: allocation median latency "
@@ -426,7 +461,7 @@ def _serve(a) -> int:
 
 
 def main(argv=None) -> int:
-    p = _parser()
+    p = _parser(argv)
     a = p.parse_args(argv)
     if a.command is None:
         p.print_help()

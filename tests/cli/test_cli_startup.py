@@ -1,0 +1,58 @@
+"""CLI start-up (issue 19 item 9): `tugswarm --help` and `tugswarm ctl ...` import neither the engine nor scipy
+(checked in a fresh interpreter with `python -X importtime`); the names the CLI lists without the engine (the
+allocators, the built-in scenarios, the help lines of commands built elsewhere) are the engine's and modules' own."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import re
+import subprocess
+import sys
+
+import pytest
+from serverutil import REPO
+
+import engine
+
+cli = importlib.import_module("console.cli.main")   # (console.cli.main the attribute is the function main)
+
+pytestmark = pytest.mark.process
+
+
+def _imported(*args: str) -> set[str]:
+    p = subprocess.run([sys.executable, "-X", "importtime", "-m", "console.cli", *args], cwd=REPO,
+                       capture_output=True, text=True, timeout=120)
+    mods = {m.group(1).strip() for m in re.finditer(r"^import time:\s+\d+ \|\s+\d+ \|(.*)$", p.stderr, re.M)}
+    assert mods, p.stderr[-2000:]
+    return {m.split(".")[0] for m in mods}
+
+
+@pytest.mark.parametrize("args", [["--help"], ["ctl", "--help"], ["ctl", "state", "--url", "http://127.0.0.1:9"],
+                                  ["ctl", "goal", "1", "2", "0", "--url", "http://127.0.0.1:9"]])
+def test_help_and_ctl_import_neither_the_engine_nor_scipy(args):
+    top = _imported(*args)
+    assert "console" in top                        # the measurement saw the CLI's own imports
+    assert not {"engine", "scipy", "numpy", "osqp", "daqp"} & top, sorted(top)
+
+
+def test_a_command_that_computes_loads_the_engine():
+    assert {"engine", "scipy"} <= _imported("simulate", "--duration", "0.1", "--no-record", "--quiet", "--json")
+
+
+def test_the_clis_names_are_the_engines():
+    assert list(cli.ALLOCATORS) == sorted(engine.ALLOCATORS)
+    assert cli.list_scenarios() == engine.list_scenarios()
+
+
+def _help_lines(p: argparse.ArgumentParser) -> dict[str, str]:
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
+    return {a.dest: a.help for a in sub._choices_actions}
+
+
+@pytest.mark.parametrize("name", sorted(cli._ELSEWHERE))
+def test_commands_built_elsewhere_have_their_own_help_line_when_not_built(name):
+    full = _help_lines(cli._parser([name]))         # this one built by its module
+    listed = _help_lines(cli._parser(["--help"]))   # listed by main.py only
+    assert listed[name] == full[name] == cli._ELSEWHERE[name][2]
+    assert list(listed) == list(full)               # same commands, same order
