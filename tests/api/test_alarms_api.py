@@ -8,7 +8,7 @@ from serverutil import TOKEN, running_console, wait_until
 
 from engine import load_scenario
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.process
 
 
 @pytest.fixture()

@@ -14,7 +14,7 @@ from serverutil import running_console, wait_until
 from engine import Hull, Layout
 from engine.placement import heat_map
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.process
 
 L = 0.6  # half the paper hull's largest dimension: the moment scale of the capability
 

@@ -11,6 +11,8 @@ from pathlib import Path
 import pytest
 from serverutil import TOKEN, running_console, wait_until
 
+from console.loop.clock import WallClock
+
 pytestmark = pytest.mark.browser
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
@@ -168,7 +170,8 @@ def _ticks(page):
 
 
 def test_charts_at_rest_plain_ticks_and_history_on_open(tmp_path, browser, artifacts):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    # 12 s of mission at rest before the page opens: at 10x real time
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (svc, c, base):
         # At rest (holding: wrenches of order 1e-9 N): every tick label is a plain decimal.
         wait_until(lambda: c.get("/api/state").json()["t"] > 12.0, timeout=40)
         page, errors = _open(browser, base)

@@ -11,6 +11,7 @@ import pytest
 from serverutil import TOKEN, running_console, wait_until
 from test_dashboard import _open, _sign_in
 
+from console.loop.clock import WallClock
 from console.server import ApiThread, build
 from engine import load_scenario
 
@@ -132,7 +133,8 @@ def test_position_plot_to_scale_against_the_scale_bar(tmp_path, browser, artifac
 
 
 def test_compass_headings(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    # the turn to the goal at 10x real time (the headings shown after it are tested, not its real time)
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (svc, c, base):
         page, errors = _open(browser, base, 1440, 900)
         # The conversion itself: compass = 90 - psi (deg), wrapped to [0, 360).
         got = page.evaluate("""async () => { const m = await import('/plot.js');
@@ -365,8 +367,8 @@ def test_trail_comes_back_from_the_history_after_a_reload(tmp_path, browser):
     """A page opened (or reloaded) mid-run draws where the barge went before it opened, from GET /api/history."""
     import json
 
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
-        c.post("/api/goal", json={"x": 4.0, "y": 2.0, "psi_deg": 0})
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (svc, c, base):
+        c.post("/api/goal", json={"x": 4.0, "y": 2.0, "psi_deg": 0})   # the tow before the page opens: 10x
         wait_until(lambda: c.get("/api/state").json()["pose"][0] > 1.5, timeout=60, interval=0.2)
         start = c.get("/api/history").json()["pose"][0]
 

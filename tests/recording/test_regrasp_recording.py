@@ -15,7 +15,7 @@ from console.recording.report import write_report
 from console.viewer.replay import ReplaySource
 from engine import Simulation, load_scenario
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.process
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -22,7 +22,7 @@ from console.viewer.scene import TUG_Z, LiveScene
 from engine import Hull, Layout, load_scenario
 from engine.placement import Perimeter, heat_map
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.process
 
 
 @pytest.fixture

@@ -74,7 +74,7 @@ def elsewhere(tmp_path_factory):
 
 
 # The camera ------------------------------------------------------------------------------------------------
-@pytest.mark.unit
+@pytest.mark.process
 def test_late_client_replay_and_back_to_live_look_at_the_barge(moved, elsewhere):
     loop, scene = moved
     rec_path, rec_start = elsewhere
@@ -120,7 +120,7 @@ def _world_tugs(snap) -> np.ndarray:
                      for t in snap.tugs])
 
 
-@pytest.mark.unit
+@pytest.mark.process
 def test_goal_gizmo_is_clear_of_every_tug_gizmo_when_holding(moved):
     loop, scene = moved
     loop.call(Hold(station="api", source="test"))
@@ -152,7 +152,7 @@ def test_goal_gizmo_is_clear_of_every_tug_gizmo_when_holding(moved):
         c.close()
 
 
-@pytest.mark.unit
+@pytest.mark.process
 def test_dragging_the_offset_gizmo_sets_the_goal_it_stands_for(moved):
 
     loop, scene = moved
@@ -181,7 +181,7 @@ def test_dragging_the_offset_gizmo_sets_the_goal_it_stands_for(moved):
 
 
 # Undo ---------------------------------------------------------------------------------------------------------
-@pytest.mark.unit
+@pytest.mark.process
 def test_undo_restores_the_previous_layout(moved):
     loop, scene = moved
     c, cv = connect(scene, "api")
@@ -225,7 +225,7 @@ def test_undo_restores_the_previous_layout(moved):
         c.close()
 
 
-@pytest.mark.unit
+@pytest.mark.process
 def test_undo_by_a_station_not_in_command_is_refused(moved):
     loop, scene = moved
     ca, a = connect(scene, "api")            # in command (it towed the barge)
@@ -258,7 +258,7 @@ def test_undo_by_a_station_not_in_command_is_refused(moved):
 
 
 # Panel: goal fields, legend ----------------------------------------------------------------------------------
-@pytest.mark.unit
+@pytest.mark.process
 def test_goal_fields_follow_the_active_goal_and_the_legend_names_the_curves(moved):
     loop, scene = moved
     c, cv = connect(scene, "api")
