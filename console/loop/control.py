@@ -141,9 +141,9 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                  recorder_factory: Callable[[], Any] | None = None, clock: Clock | None = None) -> None:
         """`clock` (console.loop.clock) paces the loop's thread and times its own timers: `WallClock()` (real
         time, the default), `WallClock(speed=X)` (simulated plants only: X times real time) or `LockstepClock()`
-        (each tick as soon as the previous one is done). `recorder`: a Recorder to write to (the caller's); `recorder_factory`: opens a new Recorder (a new
-        file) whenever the loop needs one: at start if `recorder` is None, after a sim reset, and to resume after
-        a recording failure. Recorders the loop replaces are closed by the loop; `self.recorder` is the current
+        (each tick as soon as the previous one is done). `recorder`: a Recorder to write to (the caller's);
+        `recorder_factory`: opens a new Recorder (a new file) whenever the loop needs one: at start if `recorder`
+        is None, after a sim reset, and to resume after a recording failure. Recorders the loop replaces are closed by the loop; `self.recorder` is the current
         one (None while recording is stopped) and `close_recorder()` closes it at shutdown."""
         if not (math.isfinite(rate_hz) and 1.0 <= rate_hz <= 200.0):
             raise ValueError(f"rate: must be between 1 and 200 Hz, got {rate_hz!r}")
