@@ -16,6 +16,8 @@ from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCH
 from console.recording.schema import ENVIRONMENT_SCHEMA
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
 
+pytestmark = pytest.mark.process
+
 SCHEMAS = {"/control": CONTROL_SCHEMA, "/tf": FRAME_TRANSFORM_SCHEMA, "/events": LOG_SCHEMA,
            "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA, "/environment": ENVIRONMENT_SCHEMA}
 TOPICS = list(SCHEMAS)
