@@ -190,6 +190,7 @@ class FleetLink:
         self._zeroing = False              # the I/O thread is sending zeros (fail-safe or dead-man)
         self._next_zero = 0.0
         self.zero_setpoints = 0            # zero setpoint rounds sent by the fail-safe / dead-man
+        self.immediate_zeros = 0           # zero rounds sent out of schedule by zero_now() (the e-stop)
 
     # Life cycle -------------------------------------------------------------------------------------------
     def start(self) -> "FleetLink":
@@ -285,7 +286,8 @@ class FleetLink:
             dropped |= sig["rejected"]
         d = {"packets": total, "endpoints": eps, "unknown_packets": self.unknown_packets,
              "dropped": dropped, "dropped_total": sum(dropped.values()),
-             "setpoints_skipped_lost": self.setpoints_skipped_lost, "signing": sig, "t": self.clock()}
+             "setpoints_skipped_lost": self.setpoints_skipped_lost, "immediate_zeros": self.immediate_zeros,
+             "signing": sig, "t": self.clock()}
         return d
 
     # Setpoints (the loop's thread) ----------------------------------------------------------------------------
@@ -302,6 +304,14 @@ class FleetLink:
         with self._sp_lock:
             self._send(thrust, now)
         return True
+
+    def zero_now(self) -> None:
+        """A zero setpoint to every tug at once (the e-stop, on the loop's thread), whatever the stream's schedule:
+        the tugs are at zero one UDP hop after the e-stop latches, not up to a setpoint period later. The stream
+        goes on as before (the loop writes its zeros next)."""
+        with self._sp_lock:
+            self._send([0.0] * len(self.tugs), self.clock())
+        self.immediate_zeros += 1
 
     def fail_safe(self) -> None:
         """Zero thrust to every tug now, and from the I/O thread at setpoint_hz until the loop sends setpoints

@@ -149,6 +149,10 @@ class MavlinkPlant(Plant):
     def write(self, thrust: np.ndarray, dt: float) -> None:
         self.link.send_setpoints(thrust)
 
+    def zero_now(self) -> None:
+        """The e-stop latched: a zero setpoint to every tug now, out of the stream's schedule (FleetLink.zero_now)."""
+        self.link.zero_now()
+
     def send_station(self, index: int, x: float, y: float, yaw: float) -> bool:
         """A re-grasp station for tug `index` (barge frame; see FleetLink.send_station)."""
         return self.link.send_station(index, x, y, yaw)

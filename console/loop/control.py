@@ -520,6 +520,10 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             self.estop = True
             self.mode = "estop"
             self._excursion = None
+            try:
+                self.plant.zero_now()   # live: the zero goes now, not at the setpoint stream's next period
+            except Exception as e:
+                self._internal_fault("the e-stop's immediate zero", e)
             self.event("estop", f"E-STOP from {c.source}: all thrust zero until reset", 4)
         return {"estop": True}
 

@@ -91,6 +91,11 @@ class Plant(ABC):
     def close(self) -> None:
         pass
 
+    def zero_now(self) -> None:
+        """Zero thrust now, not at the setpoint stream's next period (the loop's thread, the moment the e-stop
+        latches). The loop's own zero writes follow. The default does nothing (a simulator's next write is the
+        same tick)."""
+
     def fail_safe(self) -> None:
         """Put the vessel in its safe state now (live tugs: zero thrust setpoints, kept up until the loop writes
         again). Called from ANOTHER thread (the watchdog) when the loop has stalled or died, so it must be

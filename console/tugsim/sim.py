@@ -23,7 +23,9 @@ One process stands in for the real fleet described by a FLEET.toml:
   * MAVLink 2 signing with the fleet's key (every packet signed, unsigned / bad / replayed ones rejected and
     counted per tug, HMAC checked first);
   * faults from the command line or the control endpoint (HTTP on loopback, JSON):
-        GET  /state                      truth pose and velocity, per-tug state and counters
+        GET  /state                      truth pose and velocity, per-tug state and counters (`zero_since`:
+                                         the CLOCK_MONOTONIC receive stamp of the setpoint that brought the
+                                         tug's command from non-zero to zero; null while it is non-zero)
         GET  /latency[?reset=1]          setpoint latency (console send -> tug receipt) p50 / p99 / max
         POST /tugs/SYSID/kill            the tug goes dark (thrust zero, socket closed); SYSID is the tug's id,
                                          the same as the console's (POST /api/tugs/SYSID/accept)
@@ -103,6 +105,7 @@ class _SimTug:
         self.armed = False
         self.mode = ROVER_HOLD if self.spec.profile == "rover" else 0
         self.command = 0.0
+        self.zero_since: float | None = None   # CLOCK_MONOTONIC of the setpoint that brought the command to 0
         self.last_sp = None
         self.last_gcs = None
         self.deadman = True
@@ -539,7 +542,7 @@ class TugSim:
                 t.counters["ignored_mode"] += 1
                 return
             c = msg.controls[0]
-            t.command = min(1.0, max(0.0, c)) if math.isfinite(c) else 0.0
+            self._zero_mark(t, min(1.0, max(0.0, c)) if math.isfinite(c) else 0.0, r, now)
             t.last_sp = now
             t.counters["setpoints"] += 1
             sent = msg.time_usec * 1e-6
@@ -557,7 +560,7 @@ class TugSim:
             if t.mode != ROVER_MANUAL:
                 t.counters["ignored_mode"] += 1
                 return
-            t.command = min(1.0, max(0.0, msg.z / 1000.0))
+            self._zero_mark(t, min(1.0, max(0.0, msg.z / 1000.0)), r, now)
             t.last_sp = now
             t.counters["setpoints"] += 1
         elif mid == M.MAVLINK_MSG_ID_COMMAND_LONG:
@@ -570,6 +573,16 @@ class TugSim:
                 t.counters["ignored_not_gcs"] += 1
                 return
             self._station(t, msg)
+
+    @staticmethod
+    def _zero_mark(t: _SimTug, command: float, r, now: float) -> None:
+        """Set the tug's command; note when it went from non-zero to zero (the kernel's receive stamp of that
+        setpoint: `zero_since` in /state, what an e-stop latency is measured against)."""
+        if command == 0.0 and t.command != 0.0:
+            t.zero_since = r.t_kernel if r.t_kernel is not None else now
+        elif command != 0.0:
+            t.zero_since = None
+        t.command = command
 
     def _command(self, t: _SimTug, msg) -> None:
         M = self.M
@@ -637,6 +650,7 @@ class TugSim:
         for t in self.tugs:
             tugs.append({"id": t.spec.id, "system_id": t.spec.system_id, "name": t.spec.name, "profile": t.spec.profile,
                          "alive": t.alive, "armed": t.armed, "mode": t.mode, "command": t.command,
+                         "zero_since": t.zero_since,
                          "thrust": 0.0 if t.transit is not None else t.thrust(time.monotonic()),
                          "deadman": t.deadman, "refuse_arm": t.refuse_arm,
                          "drop": t.drop, "latency_ms": t.latency * 1e3, "counters": dict(t.counters),
