@@ -20,8 +20,12 @@ sent right after `arm()` answers is planned; the tug's next heartbeat confirms i
 
 Trust: a tug's packets are taken only from its configured peer: on a `udpout` link, the tug's address and port
 (wire.py drops the rest); behind a router (`udpin`) or on a shared radio (`serial`), its system and component id.
-Everything else is counted per reason (`stats()["dropped"]`: wrong_peer, unknown_system, wrong_component, bad_crc
-and the signing rejections) and dropped, and only accepted packets teach an endpoint where a system is.
+Everything else is counted per reason (`stats()["dropped"]`: wrong_peer, unknown_source, unknown_system,
+wrong_component, bad_crc and the signing rejections) and dropped, and only accepted packets teach an endpoint where
+a system is. Strangers are sorted out by source address before any parsing: on a `udpin` link, datagrams from an
+address no accepted packet came from are parsed at most wire.STRANGER_PARSE_PER_S a second, the rest dropped
+unread (unknown_source), so a flood costs a recvfrom each and never starves the learnt peers; the I/O thread
+drains each socket in bounded batches (256 datagrams), so one flooded socket cannot starve the others.
 Serial radios that go away are reopened by the I/O thread until they are back (`alarms()` says so meanwhile).
 
 Profiles:
@@ -265,7 +269,8 @@ class FleetLink:
         return out
 
     def stats(self) -> dict:
-        keys = ("rx_packets", "tx_packets", "rejected", "bad_crc", "tx_no_peer", "tx_errors", "wrong_peer")
+        keys = ("rx_packets", "tx_packets", "rejected", "bad_crc", "tx_no_peer", "tx_errors", "wrong_peer",
+                "unknown_source")
         total = {k: 0 for k in keys}
         eps = {}
         for url, ep in self.endpoints.items():
@@ -273,7 +278,8 @@ class FleetLink:
             for k in keys:
                 total[k] += st[k]
             e = {"rx": st["rx_packets"], "tx": st["tx_packets"], "rejected": st["rejected"],
-                 "wrong_peer": st["wrong_peer"], "bad_crc": st["bad_crc"], "peers": len(ep.peers)}
+                 "wrong_peer": st["wrong_peer"], "unknown_source": st["unknown_source"], "bad_crc": st["bad_crc"],
+                 "peers": len(ep.peers)}
             if ep.kind == "serial":
                 e |= {"connected": ep.connected, "error": ep.error, "opens": st["opens"],
                       "disconnects": st["disconnects"], "tx_overflow": st["tx_overflow"]}
@@ -281,7 +287,8 @@ class FleetLink:
                 e["bound"] = f"{ep.bound[0]}:{ep.bound[1]}"
             eps[url] = e
         sig = None if self.signing is None else self.signing.counters()
-        dropped = {"wrong_peer": total["wrong_peer"], **self.dropped, "bad_crc": total["bad_crc"]}
+        dropped = {"wrong_peer": total["wrong_peer"], "unknown_source": total["unknown_source"], **self.dropped,
+                   "bad_crc": total["bad_crc"]}
         if sig is not None:
             dropped |= sig["rejected"]
         d = {"packets": total, "endpoints": eps, "unknown_packets": self.unknown_packets,

@@ -45,6 +45,10 @@ KINDS = ("udpin", "udpout", "serial", "pty")
 DEFAULT_BAUD = 57600
 BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 500000, 576000, 921600, 1000000,
          1500000, 2000000)
+#: udpin: datagrams from unknown source addresses parsed per second (burst: STRANGER_PARSE_BURST); the rest of
+#: a flood from strangers costs one recvfrom and a dict lookup each, and the learnt peers are always parsed.
+STRANGER_PARSE_PER_S = 200.0
+STRANGER_PARSE_BURST = 200
 _SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive time of each datagram
 
 
@@ -214,7 +218,12 @@ class Endpoint(_Codec):
         self.sock: socket.socket | None = None
         self.kernel_timestamps = bool(kernel_timestamps) and hasattr(socket.socket, "recvmsg")
         self.stats = {"rx_packets": 0, "rx_bytes": 0, "tx_packets": 0, "tx_bytes": 0, "tx_no_peer": 0,
-                      "tx_errors": 0, "bad_crc": 0, "junk_bytes": 0, "rejected": 0, "wrong_peer": 0}
+                      "tx_errors": 0, "bad_crc": 0, "junk_bytes": 0, "rejected": 0, "wrong_peer": 0,
+                      "unknown_source": 0}
+        # udpin: datagrams from addresses no accepted packet came from are parsed at most STRANGER_PARSE_PER_S
+        # a second (a token bucket); beyond, they are dropped unread (counted in unknown_source).
+        self._stranger_tokens = float(STRANGER_PARSE_BURST)
+        self._stranger_t = time.monotonic()
         self.peer: tuple | None = None      # udpout: the only address datagrams are taken from
         self.bound: tuple | None = None     # the local address the socket is bound to
 
@@ -232,7 +241,8 @@ class Endpoint(_Codec):
         try:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
             if self.kind == "udpin":
-                s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+                # Exclusive: no SO_REUSEADDR / SO_REUSEPORT, so a second console (or anyone) cannot bind the same
+                # port and take the fleet's datagrams.
                 s.bind((self.host, self.port))
             else:
                 ip = socket.gethostbyname(self.host)
@@ -242,6 +252,9 @@ class Endpoint(_Codec):
             self.bound = s.getsockname()
         except OSError as e:
             s.close()
+            if e.errno == errno.EADDRINUSE:
+                raise EndpointError(f"{self.url}: UDP port {self.port} on {self.host} is busy (another console on "
+                                    f"this fleet file, or another program, holds it; links are exclusive)") from None
             raise EndpointError(f"{self.url}: cannot open ({e.strerror or e})") from None
         s.setblocking(False)
         if self.kernel_timestamps:
@@ -329,6 +342,12 @@ class Endpoint(_Codec):
         tk = None
         if kts:
             offset = time.time() - now   # CLOCK_REALTIME (the kernel's stamp) -> CLOCK_MONOTONIC
+        udpin = self.kind == "udpin"
+        if udpin:
+            tokens = min(float(STRANGER_PARSE_BURST),
+                         self._stranger_tokens + (now - self._stranger_t) * STRANGER_PARSE_PER_S)
+            self._stranger_t = now
+            peers = self.peers
         for _ in range(max_datagrams):
             try:
                 if kts:
@@ -349,6 +368,11 @@ class Endpoint(_Codec):
             if self.peer is not None and addr != self.peer:
                 st["wrong_peer"] += 1     # udpout: only the configured peer (address and port) is listened to
                 continue
+            if udpin and addr not in peers:   # a stranger (or a peer not learnt yet): by source, before parsing
+                if tokens < 1.0:
+                    st["unknown_source"] += 1
+                    continue
+                tokens -= 1.0
             st["rx_bytes"] += len(data)
             frames, junk = split_frames(data)
             st["junk_bytes"] += junk
@@ -367,6 +391,8 @@ class Endpoint(_Codec):
                     self.peers[addr] = now
                     self.sys_addr[msg.get_srcSystem()] = addr
                 out.append(r)
+        if udpin:
+            self._stranger_tokens = tokens
         if self.kind == "udpin" and len(self.peers) > 1:
             old = [a for a, t in self.peers.items() if now - t > self.peer_timeout_s]
             for a in old[: len(self.peers) - 1]:
