@@ -13,12 +13,14 @@
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
     history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
+    stall.py      a pause between two ticks (loop or process frozen) as a latched alarm; the fleet accepted back
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
 (tests/test_imports.py).
 """
 
 from .commands import (
+                       AcceptFleet,
                        AcceptRegrasp,
                        AcceptTug,
                        AckAlarms,
@@ -47,4 +49,4 @@ from .watchdog import Watchdog, WatchdogStatus
 __all__ = ["ControlLoop", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
            "AddTug", "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
-           "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp"]
+           "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp", "AcceptFleet"]

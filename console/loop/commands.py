@@ -112,6 +112,11 @@ class AcceptTug(Command):
 
 
 @dataclass(frozen=True)
+class AcceptFleet(Command):
+    """After a console stall: clear the stall alarm and let every tug whose link is back rejoin (console/loop/stall.py)."""
+
+
+@dataclass(frozen=True)
 class AckAlarms(Command):
     """Acknowledge alarms of the active list (`ids`; None: all). Any signed-in station, in command or not (as the
     e-stop: acknowledging changes nothing of the mission); the alarm records which station acknowledged it."""

@@ -75,6 +75,7 @@ from .commands import (
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .stall import StallAlarm
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
@@ -103,7 +104,7 @@ _ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))
 # The loop's own alarms (self._alarm keys): severity and source in the alarm list.
 _OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "plant"),
                "plant_write": ("alarm", "plant"), "fault": ("alarm", "control loop"),
-               "regrasp": ("alarm", "re-grasp")}
+               "regrasp": ("alarm", "re-grasp"), "stall": ("alarm", "console")}
 
 
 def _reason(e: BaseException) -> str:
@@ -130,7 +131,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin):
+class ControlLoop(LiveSupervision, PlacementMixin, StallAlarm):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -145,6 +146,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self.scenario = scenario
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
+        self._stall_init(self.dt)
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
         self.recorder_factory = recorder_factory
@@ -796,6 +798,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
 
     def _tick(self, t_start: float) -> Snapshot:
         self._reset_meas = None
+        self._stall_check()
         meas = self._read()
         if meas is not None:
             self._meas_pose = meas.pose
@@ -1072,6 +1075,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                     time.sleep(deadline - now)
                 elif now > deadline + 0.5 * dt:
                     self._late += 1  # started late
+                self.stall.tick(pc())   # the gap between ticks on the wall clock (console/loop/stall.py)
                 self.step()
                 k += 1
                 now = pc()

@@ -55,6 +55,10 @@ class LiveSupervision:
         def _layout(self, tugs=None) -> Layout: ...
         def _tug_index(self, tug_id: int) -> int: ...
         def _regrasp_check(self, *a: Any, **k: Any) -> Any: ...
+        def _stall_grouping(self) -> bool: ...
+        def _stall_group(self, idx: list[int]) -> None: ...
+        _stall_tugs: set[int]
+        _stall: Any
 
     def _supervision_init(self, n: int) -> None:
         """Per-tug link status, operator acceptance after a loss, safe state, tracker freshness."""
@@ -76,8 +80,12 @@ class LiveSupervision:
         if self._blind:
             out.append(Condition("tracker", "alarm", "tracker", "no fresh pose from the tracker: thrust zero"))
         want = {s.id: s.want_armed for s in self._live_status or ()}
+        quiet = {self._tugs[i].id for i in self._stall_tugs} if self._stall is not None else set()
+        grouping = self._stall_grouping()
         for t in tugs:
             who = f"tug {t.id} ({t.name})" if t.name else f"tug {t.id}"
+            if t.id in quiet and (t.link != "LOST" or grouping):
+                continue                          # the stall alarm tells their story (and waits for acceptance)
             if t.link == "LOST":
                 if t.heartbeat_age_s is not None:
                     out.append(Condition(f"lost:{t.id}", "alarm", who, "link LOST: out of the allocation"))
@@ -112,6 +120,8 @@ class LiveSupervision:
         had_tolerance = None                      # computed only when a tug is lost
         lost_now: list[Tug] = []
         faults: list[Tug] = []
+        grouped: list[int] = []                   # LOST while the console was stalled: one story for all
+        stalled = self._stall_grouping()
         for i, s in enumerate(st):
             p = prev[i] if prev is not None else None
             tug = self._tugs[i]
@@ -119,7 +129,17 @@ class LiveSupervision:
             if p is None:
                 continue
             if p.link != s.link:
-                if s.link == "LOST":
+                if s.link == "LOST" and stalled and p.seen:
+                    grouped.append(i)
+                    if self._accepted[i]:
+                        if had_tolerance is None:
+                            had_tolerance = _tolerant(self._layout().B, self._mask())
+                        self._accepted[i] = False
+                        faults.append(tug)
+                        lost_now.append(tug)
+                elif p.link == "LOST" and i in self._stall_tugs and self._stall is not None:
+                    pass                          # back after the stall: the stall alarm says it waits
+                elif s.link == "LOST":
                     age = "never heard" if s.heartbeat_age_s is None else f"no heartbeat for {s.heartbeat_age_s:.2f} s"
                     self.event("link", f"tug {tid} ({s.name}, system {s.system_id}) LOST: {age}; out of the "
                                        f"allocation, no commands", 4)
@@ -144,6 +164,8 @@ class LiveSupervision:
                 self._accepted[i] = False
                 faults.append(tug)
                 self.event("fault", f"tug {tid} ({s.name}) disarmed itself: out of the allocation until accepted", 4)
+        if grouped:
+            self._stall_group(grouped)
         self._live_status = st
         up = np.asarray(meas.tug_available, dtype=bool) & self._accepted
         if not np.array_equal(up, self._link):

@@ -6,7 +6,7 @@ import math
 
 from fastapi import APIRouter, Depends
 
-from console.loop.commands import AcceptTug, AddTug, ArmAll, DisarmAll, Refused, RemoveTug, SetTug
+from console.loop.commands import AcceptFleet, AcceptTug, AddTug, ArmAll, DisarmAll, Refused, RemoveTug, SetTug
 
 from .. import models as m
 from ..deps import ApiDeps
@@ -70,5 +70,11 @@ def tugs_router(d: ApiDeps) -> APIRouter:
               summary="Let a tug whose link came back rejoin the allocation (re-armed if the fleet is armed)")
     async def accept_tug(tug_id: int, st: str = Depends(d.need_token)) -> dict:
         return await d.run(AcceptTug(id=tug_id, station=st, source=st))
+
+    @r.post("/api/fleet/accept",
+              summary="After a console stall: clear the stall alarm and let every tug whose link is back rejoin "
+                      "(the station in command)")
+    async def accept_fleet(st: str = Depends(d.need_token)) -> dict:
+        return await d.run(AcceptFleet(station=st, source=st))
 
     return r
