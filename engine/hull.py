@@ -149,6 +149,16 @@ class Hull:
         th = self.theta_of(point)
         return th, self.boundary_point(th)
 
+    def boundary_distance(self, point) -> float:
+        """Distance (m) from a body-frame point to the hull's boundary (its nearest edge), inside or outside."""
+        p = np.asarray(point, dtype=float).reshape(2)
+        a = self.vertices
+        b = np.roll(a, -1, axis=0)
+        e = b - a
+        t = np.clip(np.einsum("ij,ij->i", p - a, e) / np.maximum(np.einsum("ij,ij->i", e, e), 1e-300), 0.0, 1.0)
+        d = p - (a + t[:, None] * e)
+        return float(np.sqrt(np.min(np.einsum("ij,ij->i", d, d))))
+
     def size(self) -> tuple[float, float]:
         """Extent (m) along body x and y."""
         dx, dy = np.ptp(self.vertices, axis=0)

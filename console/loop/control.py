@@ -83,6 +83,7 @@ from .tugs import ids_text as _ids_text
 __all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
            "STATION_SPEED_M_S", "STATION_RATE_DEG_S"]
 
+CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
 FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
 WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
@@ -610,7 +611,12 @@ class ControlLoop(LiveSupervision, PlacementMixin, StallAlarm):
         if theta is not None:
             return hull.contact(theta=theta)
         if x is not None or y is not None:  # a partial move keeps the other coordinate
-            return hull.contact(x=x if x is not None else old[0], y=y if y is not None else old[1])
+            px, py = (x if x is not None else old[0]), (y if y is not None else old[1])
+            off = hull.boundary_distance((px, py)) if math.isfinite(px) and math.isfinite(py) else math.inf
+            if not off <= CONTACT_TOLERANCE_M:
+                raise Refused(422, f"x, y: the contact ({px:g} m, {py:g} m) is {off:.3f} m off the hull (a tug's "
+                                   f"contact must lie on it within {CONTACT_TOLERANCE_M * 100:g} cm; or give theta_deg)")
+            return hull.contact(x=px, y=py)
         return hull.contact(x=old[0], y=old[1])
 
     def _cmd_SetTug(self, c: SetTug):

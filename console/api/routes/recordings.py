@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import struct
 from typing import Callable
 
 from fastapi import APIRouter, Depends, HTTPException
@@ -58,6 +59,11 @@ def recordings_router(store: RecordingStore, *, need_token, read_token, active: 
         p = _resolve(name)
         if replay is None:
             raise HTTPException(409, "no viewer is running (serve was started with --no-viewer)")
-        return await asyncio.to_thread(replay, str(p), station)
+        try:
+            return await asyncio.to_thread(replay, str(p), station)
+        except (OSError, ValueError, EOFError, LookupError, struct.error) as e:
+            # Not a readable MCAP recording (garbage, empty, truncated, a sparse huge file): the reason, no
+            # traceback (RecordingError is an OSError and a ValueError).
+            raise HTTPException(422, f"{name}: not a readable recording: {e}") from None
 
     return r
