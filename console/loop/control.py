@@ -32,7 +32,8 @@ The loop never dies silently: every call a tick makes into the plant, the record
 A failure raises an alarm in the snapshot (and an event) and the loop goes on: plant read failure -> zero thrust
 that tick; recorder failure (e.g. disk full) or a recordings folder that disappears or turns unwritable ->
 "recording stopped: <reason>", the loop goes on without recording and, given a `recorder_factory`, tries a new
-recording file every `RECORDER_RETRY_S` seconds (the alarm clears when that works).
+recording file every `RECORDER_RETRY_S` seconds, or `DISK_FULL_RETRY_S` (once a minute) while the disk is full
+(the alarm clears when that works); a recording that failed before its first tick is removed (writer.py).
 """
 
 from __future__ import annotations
@@ -80,11 +81,13 @@ from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
 
-__all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
+__all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
            "STATION_SPEED_M_S", "STATION_RATE_DEG_S"]
 
 CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
+DISK_FULL_RETRY_S = 60.0  # ... but while the disk is full, a new recording file at most once a minute
+_DISK_FULL = ("No space left on device", "Disk quota exceeded")
 FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
 WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
@@ -106,6 +109,10 @@ _ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))
 _OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "plant"),
                "plant_write": ("alarm", "plant"), "fault": ("alarm", "control loop"),
                "regrasp": ("alarm", "re-grasp"), "stall": ("alarm", "console")}
+
+
+def _retry_s(reason: str) -> float:
+    return DISK_FULL_RETRY_S if any(d in reason for d in _DISK_FULL) else RECORDER_RETRY_S
 
 
 def _reason(e: BaseException) -> str:
@@ -293,9 +300,10 @@ class ControlLoop(LiveSupervision, PlacementMixin, StallAlarm):
         self._rec_where = None
         alarm = f"recording stopped: {reason}"
         self._alarm["recording"] = alarm
-        self._rec_retry_at = time.monotonic() + RECORDER_RETRY_S
+        every = _retry_s(reason)
+        self._rec_retry_at = time.monotonic() + every
         path = getattr(rec, "path", None)
-        retry = (f"; trying a new recording file every {RECORDER_RETRY_S:g} s" if self.recorder_factory is not None
+        retry = (f"; trying a new recording file every {every:g} s" if self.recorder_factory is not None
                  else "; the console goes on without recording")
         self.event("recording", f"{alarm}" + (f" ({path})" if path is not None else "") + retry, 4)
         if rec is not None:
@@ -316,6 +324,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, StallAlarm):
             rec = self.recorder_factory()
         except Exception as e:
             reason = _reason(e)
+            self._rec_retry_at = time.monotonic() + _retry_s(reason)
             alarm = f"recording stopped: {reason}"
             if self._alarm.get("recording") != alarm:
                 self._alarm["recording"] = alarm

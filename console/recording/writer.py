@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import atexit
 import collections
+import contextlib
 import datetime as _dt
 import os
 import sys
@@ -183,6 +184,9 @@ class Recorder:
                 self._file.close()
             except Exception:
                 pass
+            if hasattr(self, "_file"):   # we created it: a partial header is no recording (disk full)
+                with contextlib.suppress(OSError):
+                    os.unlink(self.path)
             raise RecordingError(f"cannot write recording to {self.path}: {_one_line(e)}") from None
         self._messages = 1
         self._writer = w
@@ -296,6 +300,11 @@ class Recorder:
             self._stop.set()
             self._thread.join()
             _live_recorders.discard(self)
+            if self._error is not None and self._ticks == 0:
+                # It failed before its first tick (the disk was full): nothing worth keeping, an empty file
+                # would only be listed as damaged.
+                with contextlib.suppress(OSError):
+                    os.unlink(self.path)
         if self._error is not None and not self._error_reported:
             self._error_reported = True
             raise self._error

@@ -182,6 +182,7 @@ class FakeRecorder:
 
 def test_recorder_enospc_alarm_loop_goes_on_then_resumes_in_a_new_file(monkeypatch):
     monkeypatch.setattr(loop_mod, "RECORDER_RETRY_S", 0.0)
+    monkeypatch.setattr(loop_mod, "DISK_FULL_RETRY_S", 0.0)
     fakes = []
     state = {"fail_new": True}
 
