@@ -7,8 +7,8 @@ Phases (each `--seconds` long, default 10), one after the other against the same
                   coalesces what is queued in one tick)
   viewer-drags    1,000 goal-gizmo drags per second (start, update, end) from an authenticated websocket client
                   through the console's /viewer relay, speaking viser's protocol as its browser client does
-  viewer-anon     the same from an anonymous client straight to viser's internal port (it has no gizmo to drag:
-                  its messages must change nothing)
+  viewer-anon     the same from an anonymous client straight to viser's internal port: refused at the handshake
+                  (HTTP 403, console/viewer/door.py), shown as the flood's error
 In the middle of every flood phase an e-stop is sent (then reset): its answer time and whether the next state
 shows it latched are reported.
 

@@ -112,7 +112,9 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
             return
         active["n"] += 1
         try:
-            params = ([] if station is None else [f"ticket={scene.issue_ticket(station)}"]) + \
+            door = getattr(scene, "door", None)   # viser's internal port admits only what this relay sends
+            params = ([] if door is None else [f"door={door.issue()}"]) + \
+                ([] if station is None else [f"ticket={scene.issue_ticket(station)}"]) + \
                 (["embed=1"] if embedded else [])
             query = ("?" + "&".join(params)) if params else ""
             try:

@@ -63,6 +63,7 @@ from console.state import Snapshot, TugState, tug_arrays
 from engine.grasp import AttainableSet, consequence_analysis
 from engine.trajectory import synchronized_axes
 
+from .door import guard_scene
 from .placement import PlacementLayer, build_placement_controls
 from .replay import Replayer, ReplaySource
 
@@ -1586,6 +1587,7 @@ class LiveScene:
         self.server = server
         self.port = server.get_port()
         try:
+            self.door = guard_scene(self)   # viser's internal port admits only what the front door relays
             # Plain `def`: viser runs them in its thread pool, so building a view never blocks its event loop.
             server.on_client_connect(self._on_connect)
             server.on_client_disconnect(self._on_disconnect)

@@ -53,9 +53,9 @@ ARTIFACTS = Path(__file__).resolve().parents[2] / "test-artifacts"
 
 def connect(scene, station=None):
     """A websocket client on the scene's (internal) viser port, with a one-time ticket for `station` (None: an
-    anonymous watcher); returns (client, its ClientView) once the scene has built that view."""
+    anonymous watcher, with the door ticket the front door's relay would bring); returns (client, its ClientView) once the scene has built that view."""
     before = {v.client_id for v in scene.views()}
-    q = "" if station is None else f"?ticket={scene.issue_ticket(station)}"
+    q = f"?door={scene.door.issue()}" if station is None else f"?ticket={scene.issue_ticket(station)}"
     c = ViserTestClient(f"ws://127.0.0.1:{scene.port}/{q}").wait_connected()
     cv = wait_until(lambda: next((v for v in scene.views() if v.client_id not in before), None), timeout=20.0)
     assert cv.station == station and cv.authorized == (station is not None)

@@ -26,7 +26,7 @@ ARTIFACTS = Path(__file__).resolve().parents[1] / "artifacts"  # screenshots (gi
 
 def connect(scene, station=None, path="/"):
     before = {v.client_id for v in scene.views()}
-    q = "" if station is None else f"?ticket={scene.issue_ticket(station)}"
+    q = f"?door={scene.door.issue()}" if station is None else f"?ticket={scene.issue_ticket(station)}"
     c = ViserTestClient(f"ws://127.0.0.1:{scene.port}{path}{q}").wait_connected()
     cv = wait_until(lambda: next((v for v in scene.views() if v.client_id not in before), None), timeout=20.0)
     return c, cv

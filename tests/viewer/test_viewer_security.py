@@ -1,6 +1,6 @@
 """The viewer's front door (console/viewer/proxy.py) and per-client views (console/viewer/scene.py), against a real
 uvicorn app and a real LiveScene on a real ControlLoop: hostile websockets are refused, watchers (through
-/viewer or straight to viser's internal port) see the scene but command nothing, an authenticated client's
+/viewer) see the scene but command nothing, straight connections to viser's internal port are refused, an authenticated client's
 drag does move the goal, and replay in one client leaves the others live while its E-STOP still latches."""
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ import time
 import httpx
 import numpy as np
 import pytest
+import websockets
+from websockets.sync.client import connect as wsconnect
 from fakeauth import FakeAuth
 from fastapi import FastAPI
 from serverutil import wait_until
@@ -20,7 +22,7 @@ from console.loop.commands import EStop
 from console.loop.control import ControlLoop
 from console.recording import Recorder
 from console.server import ApiThread
-from console.viewer.proxy import viewer_router
+from console.viewer.proxy import VISER_SUBPROTOCOL, viewer_router
 from console.viewer.scene import REPLAY_REFUSAL, LiveScene
 from engine import Simulation, load_scenario
 
@@ -118,12 +120,17 @@ def test_watchers_see_the_scene_but_their_crafted_messages_change_nothing(consol
     loop.call(EStop(source="test"))
     wait_until(lambda: loop.snapshot.estop)
     through_door = open_client(clients, ws_url(base)).wait_connected()                    # loopback, anonymous
-    direct = open_client(clients, f"ws://127.0.0.1:{scene.port}/").wait_connected()        # the internal port
-    forged = open_client(clients, f"ws://127.0.0.1:{scene.port}/?ticket=forged").wait_connected()
-    wait_until(lambda: len(scene.views(None)) == 3, 20.0)
+    # Straight to viser's internal port, with no ticket or a forged one: refused at the handshake (HTTP 403,
+    # console/viewer/door.py); viser never sees them.
+    for url in (f"ws://127.0.0.1:{scene.port}/", f"ws://127.0.0.1:{scene.port}/?ticket=forged",
+                f"ws://127.0.0.1:{scene.port}/?door=forged"):
+        with pytest.raises(websockets.InvalidStatus) as ei:
+            wsconnect(url, subprotocols=[VISER_SUBPROTOCOL], open_timeout=10).close()
+        assert ei.value.response.status_code == 403
+    wait_until(lambda: len(scene.views(None)) == 1, 20.0)
     assert [v.station for v in scene.views() if v.authorized] == ["api"]
 
-    for w in (through_door, direct, forged):
+    for w in (through_door,):
         # They receive the scene: the barge, the tugs, the status; no gizmo, no command control.
         w.wait_for("FrameMessage", lambda m: m.get("name") == "/barge")
         w.wait_for("BoxMessage", lambda m: m.get("name") == "/barge/tug2/boat")
@@ -139,7 +146,7 @@ def test_watchers_see_the_scene_but_their_crafted_messages_change_nothing(consol
     before = state_key(loop)
     n_submitted = len(submitted)
     kp_before = op_view.kp.value
-    for w in (through_door, direct, forged):
+    for w in (through_door,):
         click(w, reset_uuid)
         w.send(message("GuiUpdateMessage", uuid=targets["kp"], updates={"value": 3.0}))
         w.send(message("GuiUpdateMessage", uuid=targets["kr"], updates={"value": 0.5}))
