@@ -20,6 +20,7 @@
     consequence.py  the consequence analysis: the worst single loss against the present environment, with
                   hysteresis (warning "consequence", alarm "capability")
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
+    stall.py      a pause between two ticks (loop or process frozen) as a latched alarm; the fleet accepted back
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
 (tests/test_imports.py).
@@ -27,6 +28,7 @@ Imports engine and console.state only; never the API, the viewer, the CLI or the
 
 from .clock import Clock, LockstepClock, WallClock
 from .commands import (
+                       AcceptFleet,
                        AcceptRegrasp,
                        AcceptTug,
                        AckAlarms,
@@ -56,4 +58,4 @@ from .watchdog import Watchdog, WatchdogStatus
 __all__ = ["ControlLoop", "Clock", "WallClock", "LockstepClock", "Plant", "Measurement", "SimPlant", "sim_identities", "Watchdog", "WatchdogStatus",
            "Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug",
            "AddTug", "RemoveTug", "ResetSim", "SetEnvironment", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
-           "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp"]
+           "SuggestPlacement", "ApplyPlacement", "AcceptRegrasp", "AcceptFleet"]

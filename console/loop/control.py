@@ -34,7 +34,8 @@ The loop never dies silently: every call a tick makes into the plant, the record
 A failure raises an alarm in the snapshot (and an event) and the loop goes on: plant read failure -> zero thrust
 that tick; recorder failure (e.g. disk full) or a recordings folder that disappears or turns unwritable ->
 "recording stopped: <reason>", the loop goes on without recording and, given a `recorder_factory`, tries a new
-recording file every `RECORDER_RETRY_S` seconds (the alarm clears when that works).
+recording file every `RECORDER_RETRY_S` seconds, or `DISK_FULL_RETRY_S` (once a minute) while the disk is full
+(the alarm clears when that works); a recording that failed before its first tick is removed (writer.py).
 """
 
 from __future__ import annotations
@@ -80,14 +81,18 @@ from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .route import RouteMixin, area_alarm, track_state
+from .stall import StallAlarm
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
 
-__all__ = ["ControlLoop", "RECORDER_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
+__all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
            "STATION_SPEED_M_S", "STATION_RATE_DEG_S"]
 
+CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
+DISK_FULL_RETRY_S = 60.0  # ... but while the disk is full, a new recording file at most once a minute
+_DISK_FULL = ("No space left on device", "Disk quota exceeded")
 FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
 WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
@@ -108,7 +113,11 @@ _ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))
 # The loop's own alarms (self._alarm keys): severity and source in the alarm list.
 _OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "plant"),
                "plant_write": ("alarm", "plant"), "fault": ("alarm", "control loop"),
-               "regrasp": ("alarm", "re-grasp")}
+               "regrasp": ("alarm", "re-grasp"), "stall": ("alarm", "console")}
+
+
+def _retry_s(reason: str) -> float:
+    return DISK_FULL_RETRY_S if any(d in reason for d in _DISK_FULL) else RECORDER_RETRY_S
 
 
 def _reason(e: BaseException) -> str:
@@ -135,7 +144,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin):
+class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin, StallAlarm):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -153,6 +162,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
         self.scenario = scenario
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
+        self._stall_init(self.dt)
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
         if self.plant.kind == "live" and self.clock.speed != 1.0:
@@ -300,9 +310,10 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
         self._rec_where = None
         alarm = f"recording stopped: {reason}"
         self._alarm["recording"] = alarm
-        self._rec_retry_at = self.clock.now() + RECORDER_RETRY_S
+        every = _retry_s(reason)
+        self._rec_retry_at = self.clock.now() + every
         path = getattr(rec, "path", None)
-        retry = (f"; trying a new recording file every {RECORDER_RETRY_S:g} s" if self.recorder_factory is not None
+        retry = (f"; trying a new recording file every {every:g} s" if self.recorder_factory is not None
                  else "; the console goes on without recording")
         self.event("recording", f"{alarm}" + (f" ({path})" if path is not None else "") + retry, 4)
         if rec is not None:
@@ -323,6 +334,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
             rec = self.recorder_factory()
         except Exception as e:
             reason = _reason(e)
+            self._rec_retry_at = self.clock.now() + _retry_s(reason)
             alarm = f"recording stopped: {reason}"
             if self._alarm.get("recording") != alarm:
                 self._alarm["recording"] = alarm
@@ -530,6 +542,10 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
             self.estop = True
             self.mode = "estop"
             self._excursion = None
+            try:
+                self.plant.zero_now()   # live: the zero goes now, not at the setpoint stream's next period
+            except Exception as e:
+                self._internal_fault("the e-stop's immediate zero", e)
             self.event("estop", f"E-STOP from {c.source}: all thrust zero until reset", 4)
         return {"estop": True}
 
@@ -614,7 +630,12 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
         if theta is not None:
             return hull.contact(theta=theta)
         if x is not None or y is not None:  # a partial move keeps the other coordinate
-            return hull.contact(x=x if x is not None else old[0], y=y if y is not None else old[1])
+            px, py = (x if x is not None else old[0]), (y if y is not None else old[1])
+            off = hull.boundary_distance((px, py)) if math.isfinite(px) and math.isfinite(py) else math.inf
+            if not off <= CONTACT_TOLERANCE_M:
+                raise Refused(422, f"x, y: the contact ({px:g} m, {py:g} m) is {off:.3f} m off the hull (a tug's "
+                                   f"contact must lie on it within {CONTACT_TOLERANCE_M * 100:g} cm; or give theta_deg)")
+            return hull.contact(x=px, y=py)
         return hull.contact(x=old[0], y=old[1])
 
     def _cmd_SetTug(self, c: SetTug):
@@ -803,6 +824,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
 
     def _tick(self, t_start: float) -> Snapshot:
         self._reset_meas = None
+        self._stall_check()
         meas = self._read()
         if meas is not None:
             self._meas_pose = meas.pose
@@ -1081,6 +1103,8 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin)
         while not self._stop.is_set():
             try:
                 self._late += schedule.wait()   # 1 if this tick starts late
+                if self.clock.kind == "wall":   # a pause between ticks on the wall clock (console/loop/stall.py)
+                    self.stall.tick(time.perf_counter())
                 self.step()
                 missed = schedule.done()        # > 0: a whole period behind, the schedule re-anchored
                 if missed:
