@@ -156,7 +156,7 @@ class Services:
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
           allocator=None, live=None, api_port=None, allow_hosts=(), front_door=None, foxglove_port=None,
-          allow_remote=False):
+          allow_remote=False, tls=False):
     """Start the loop (and recorder, scene, watchdog); return the pieces. The caller runs uvicorn and closes them
     with `close_services` (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant).
 
@@ -236,7 +236,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
         loop.close_recorder()
         raise
     auth = Auth(token, hosts=console_hosts(host, tuple(allow_hosts)), ports=None if not api_port else {api_port},
-                loopback_bind=is_loopback(host))
+                loopback_bind=is_loopback(host), tls=tls)
     app = create_app(loop, auth=auth, require_token_for_reads=not is_loopback(host),
                      recordings_dir=Path(recordings_dir), watchdog=watchdog, scene=scene,
                      replay=None if scene is None else (lambda path, station: scene.replay(path, station=station)),
@@ -273,6 +273,16 @@ def serve(a) -> int:
     if not is_loopback(a.host) and not a.allow_remote:
         raise ServeError(f"--host {a.host} is beyond loopback: add --allow-remote to expose the console "
                          f"(reads then need the token too)")
+    cert, key = getattr(a, "tls_cert", None), getattr(a, "tls_key", None)
+    if bool(cert) != bool(key):
+        raise ServeError("--tls-cert and --tls-key go together: give both (PEM files) or neither")
+    for flag, f in (("--tls-cert", cert), ("--tls-key", key)):
+        if f and not Path(f).is_file():
+            raise ServeError(f"{flag} {f}: no such file")
+    tls = bool(cert)
+    if not is_loopback(a.host) and not tls:
+        print("WARNING: serving beyond loopback WITHOUT TLS: the token, the session cookie and every command "
+              "cross the network in clear text. Use --tls-cert FILE --tls-key FILE.", file=sys.stderr, flush=True)
     fleet = None
     if getattr(a, "live", None):
         try:
@@ -290,11 +300,17 @@ def serve(a) -> int:
     svc = build(sc, rate_hz=a.rate, host=a.host, viewer_port=a.viewer_port, recordings_dir=a.recordings,
                 record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet,
                 api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()),
-                foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote)
+                foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote, tls=tls)
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,
-                             timeout_graceful_shutdown=2)
+                             timeout_graceful_shutdown=2,
+                             **({"ssl_certfile": cert, "ssl_keyfile": key} if tls else {}))
+        try:
+            if tls:
+                cfg.load()      # reads the certificate and key now: a bad pair is one clear line
+        except (OSError, ValueError) as e:   # ssl.SSLError is an OSError
+            raise ServeError(f"--tls-cert {cert} / --tls-key {key}: {e}") from None
         end_streams = svc.app.api.state.end_streams
 
         class ConsoleServer(uvicorn.Server):
@@ -310,14 +326,15 @@ def serve(a) -> int:
             f"live fleet {fleet.name}: {fleet.n} tugs over MAVLink, tracker {fleet.tracker.endpoint}"
             + (", signed" if fleet.signing_key is not None else ""))
         print(f"Tugswarm console: scenario {sc.name}, {a.rate:g} Hz, {plant}", flush=True)
-        print(f"  dashboard & API   http://{h}:{a.api_port}/        (OpenAPI: http://{h}:{a.api_port}/docs)")
+        sch = "https" if tls else "http"
+        print(f"  dashboard & API   {sch}://{h}:{a.api_port}/        (OpenAPI: {sch}://{h}:{a.api_port}/docs)")
         if svc.scene is not None:
-            print(f"  3D viewer         http://{h}:{a.api_port}/viewer/   (viser inside on 127.0.0.1:{svc.scene.port})")
+            print(f"  3D viewer         {sch}://{h}:{a.api_port}/viewer/   (viser inside on 127.0.0.1:{svc.scene.port})")
         if svc.foxglove is not None:
             print(f"  Foxglove live     {svc.foxglove.url}   (read-only, no credential: open it in Foxglove)")
         print(f"  token ({source}): {token}")
         print(f"  e.g. curl -X POST -H 'Authorization: Bearer {token}' -H 'Content-Type: application/json' "
-              f"-d '{{\"x\": 10, \"y\": 5, \"psi_deg\": 0}}' http://{h}:{a.api_port}/api/goal")
+              f"-d '{{\"x\": 10, \"y\": 5, \"psi_deg\": 0}}' {sch}://{h}:{a.api_port}/api/goal")
         if svc.loop.recorder is not None:
             print(f"  recording         {svc.loop.recorder.path}")
         print("Ctrl-C to stop.", flush=True)

@@ -17,6 +17,12 @@ let viewerUrl = null;
 // The token is typed once and exchanged for the console's HttpOnly session cookie (POST /api/session): it is
 // never stored (an older dashboard kept it in localStorage: that copy is removed) nor sent again.
 try { localStorage.removeItem("tugswarm-token"); } catch (_) { /* storage disabled */ }
+// The sign-in also answers the session's anti-CSRF token: every mutating request sends it (X-Tugswarm-CSRF),
+// which a cross-site form or another port's page cannot. It is kept in this tab's sessionStorage (per origin:
+// scheme, host AND port), so a reload keeps it; a new tab signs in again.
+const CSRF_KEY = "tugswarm-csrf";
+function csrf() { try { return sessionStorage.getItem(CSRF_KEY) || ""; } catch (_) { return ""; } }
+function setCsrf(v) { try { if (v) sessionStorage.setItem(CSRF_KEY, v); else sessionStorage.removeItem(CSRF_KEY); } catch (_) { /* storage disabled */ } }
 
 // Sign-in -----------------------------------------------------------------------------------------------
 function setSignedIn(station, text) {
@@ -26,6 +32,7 @@ function setSignedIn(station, text) {
   $("signin-state").className = station ? "yes" : "muted";
   $("signout").hidden = !station;
   $("token-label").hidden = !!station;
+  $("station-label").hidden = !!station;
   $("signin-button").hidden = !!station;
   renderCommand(last && last.command);
 }
@@ -39,8 +46,10 @@ $("signin").addEventListener("submit", async (e) => {
   if (!tok) { setSignedIn(null, "type the API token"); return; }
   let r;
   try {
+    const name = $("station-name").value.trim();
     r = await fetch("/api/session", { method: "POST", credentials: "same-origin",
-                                       headers: { Authorization: `Bearer ${tok}` } });
+                                       headers: { Authorization: `Bearer ${tok}`, "Content-Type": "application/json" },
+                                       body: JSON.stringify(name ? { station: name } : {}) });
   } catch (_) { setSignedIn(null, "the console is not reachable"); return; }
   let data = null;
   try { data = await r.json(); } catch (_) { data = null; }
@@ -48,6 +57,7 @@ $("signin").addEventListener("submit", async (e) => {
     setSignedIn(null, r.status === 401 ? "wrong token" : `sign-in failed: ${(data && data.error) || `HTTP ${r.status}`}`);
     return;
   }
+  setCsrf(data.csrf);
   $("token").value = "";
   clearStaleMessages();
   setSignedIn(data.station, `signed in as ${data.station}`);
@@ -55,6 +65,7 @@ $("signin").addEventListener("submit", async (e) => {
 });
 $("signout").addEventListener("click", async () => {
   await api("DELETE", "/api/session", undefined, { quiet: true });
+  setCsrf(null);
   setSignedIn(null, "signed out");
   hideCommandAlarm();
   signedInChanged();
@@ -68,15 +79,18 @@ function signedInChanged() {
 
 async function checkSession() {
   const r = await api("GET", "/api/session", undefined, { quiet: true });
-  if (r.ok) setSignedIn(r.data.station, `signed in as ${r.data.station}`);
-  else setSignedIn(null, "signed out");
-  return r.ok;
+  if (r.ok && csrf()) setSignedIn(r.data.station, `signed in as ${r.data.station}`);
+  else setSignedIn(null, r.ok ? "sign in again in this tab" : "signed out");
+  return r.ok && !!csrf();
 }
+// While signed in, a request a minute keeps the station alive (it ends after 15 min without one).
+setInterval(() => { if (me) api("GET", "/api/session", undefined, { quiet: true }); }, 60000);
 
 async function api(method, path, body, { quiet = false } = {}) {
-  // Same-origin requests: the session cookie is the credential; no token header.
+  // Same-origin requests: the session cookie is the credential (no token header), with the anti-CSRF token.
   const headers = {};
   if (body !== undefined) headers["Content-Type"] = "application/json";
+  if (method !== "GET" && csrf()) headers["X-Tugswarm-CSRF"] = csrf();
   let r;
   try {
     r = await fetch(path, { method, headers, credentials: "same-origin",

@@ -13,11 +13,15 @@ let heatKey = "";
 let heatBusy = false;
 let drawnKey = "";
 
+// The session's anti-CSRF token (kept by app.js's sign-in in this tab's sessionStorage).
+function csrf() { try { return sessionStorage.getItem("tugswarm-csrf") || ""; } catch (_) { return ""; } }
+
 async function call(method, path, body) {
   let r;
   try {
     r = await fetch(path, { method, credentials: "same-origin",
-                            headers: body === undefined ? {} : { "Content-Type": "application/json" },
+                            headers: Object.assign(body === undefined ? {} : { "Content-Type": "application/json" },
+                                                   method === "GET" ? {} : { "X-Tugswarm-CSRF": csrf() }),
                             body: body === undefined ? undefined : JSON.stringify(body) });
   } catch (_) { return { ok: false, error: "the console is not reachable" }; }
   let data = null;

@@ -5,9 +5,12 @@
     routes/        one router per resource (state, mission, tugs, placement, session, recordings), response_model on each
     docs.py        /docs (Swagger UI), /redoc and /openapi.json, offline: assets from the fastapi-offline package
     models.py      request and response models: the OpenAPI schema and console.client's field names
-    auth.py        credentials (Bearer token, session cookie), stations, Host and Origin checks
-    guard.py       FrontDoor: limits before any work (Host, credential before body, body size, command rate,
-                   streams, websocket connections, header deadline)
+    auth.py        credentials (Bearer token, station credentials, session cookie + anti-CSRF token), stations
+                   as identities, Host and Origin checks
+    guard.py       FrontDoor: limits before any work (Host, credential before body, station header, anti-CSRF,
+                   authority before rates, per-station command rates, body size, streams, websocket
+                   connections, header deadline)
+    throttle.py    wrong credentials per client address: back-off after 10 a minute, the alarm list's warning
 
 May import the loop's commands and snapshots and the viewer's front door (console.viewer.proxy); never the
 scene itself, the live link or the server wiring (tests/test_imports.py).

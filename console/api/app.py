@@ -25,6 +25,7 @@ from .auth import Auth
 from .deps import ApiDeps, Unauthorized, error
 from .docs import add_offline_docs
 from .guard import FrontDoor
+from .throttle import SignInThrottle
 from .routes.alarms import alarms_router
 from .routes.mission import mission_router
 from .routes.placement import placement_router
@@ -96,7 +97,8 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
             return {rec.path.name} if rec is not None and not rec.closed else set()
 
         app.include_router(recordings_router(RecordingStore(recordings_dir), need_token=d.need_token,
-                                             read_token=d.read_token, active=active, replay=replay))
+                                             read_token=d.read_token, active=active, replay=replay,
+                                             run=d.run))
 
     @app.api_route("/api", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
     @app.api_route("/api/{rest:path}", methods=["GET", "POST", "PUT", "DELETE", "PATCH"], include_in_schema=False)
@@ -110,6 +112,15 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     # A shutdown (serve's Ctrl-C) ends the open state streams first: they never end by themselves, and uvicorn
     # would cancel them after its graceful timeout with an ASGI traceback.
     app.state.end_streams = d.stopping.set
-    guarded = FrontDoor(app, auth, **(front_door or {}))
+    throttle = SignInThrottle()
+    sources = getattr(loop, "condition_sources", None)
+    if isinstance(sources, list):      # failed sign-ins raise a warning in the loop's alarm list
+        sources.append(throttle.conditions)
+
+    def holder() -> str | None:
+        c = getattr(loop.snapshot, "command", None)
+        return c.get("station") if isinstance(c, dict) else None
+
+    guarded = FrontDoor(app, auth, command_holder=holder, throttle=throttle, **(front_door or {}))
     guarded.api = app  # the FastAPI app inside (routes, OpenAPI)
     return guarded

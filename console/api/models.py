@@ -264,6 +264,25 @@ class SessionInfo(ApiModel):
     station: str | None = None
 
 
+class SignIn(ApiModel):
+    """POST /api/session's body (optional): the station's name, and whether to answer a bearer credential (an
+    API client) instead of setting the dashboard's session cookie."""
+    model_config = ConfigDict(extra="forbid")
+    station: str | None = Field(None, description="the station's name (1-32 letters, digits, '-', '_'); "
+                                                  "409 while a live station holds it; default: a fresh name")
+    credential: bool = Field(False, description="answer a station credential (Authorization: Bearer <it>) "
+                                                "instead of setting the session cookie")
+
+
+class SignedIn(ApiModel):
+    ok: bool
+    station: str
+    csrf: str | None = Field(None, description="the session's anti-CSRF token: send it as X-Tugswarm-CSRF "
+                                               "with every mutating cookie request (dashboard sessions)")
+    credential: str | None = Field(None, description="the station's bearer credential (credential: true)")
+    idle_s: float = Field(..., description="the station ends after this long without a request")
+
+
 class PlanPath(ApiModel):
     """GET /api/plan: the active plan and its path sampled evenly in time (empty when holding or regulating)."""
     plan: dict[str, Any] | None = Field(None, description="the plan of /api/state (None: no plan)")

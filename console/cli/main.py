@@ -77,6 +77,10 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--host", default="127.0.0.1", help="bind address (default: 127.0.0.1, loopback only)")
     v.add_argument("--allow-remote", action="store_true",
                    help="allow binding beyond loopback (then reads and the viewer need the credential too)")
+    v.add_argument("--tls-cert", metavar="FILE",
+                   help="serve the API, dashboard and viewer over HTTPS with this certificate (PEM; with --tls-key): "
+                        "the session cookie is then Secure and named __Host-tugswarm_session. Use it beyond loopback")
+    v.add_argument("--tls-key", metavar="FILE", help="the private key (PEM) of --tls-cert")
     v.add_argument("--api-port", type=int, default=8000, metavar="PORT", help="REST API and dashboard (default: 8000)")
     v.add_argument("--viewer-port", type=int, default=0, metavar="PORT",
                    help="the Viser 3D viewer's internal port, on 127.0.0.1 only (default: 0, any free port); "

@@ -1,10 +1,15 @@
 """A typed Python client for the console's REST API (httpx): `Console` (sync) and `AsyncConsole` (asyncio).
 
     from console.client import Console
-    with Console("http://127.0.0.1:8000", station="tow") as c:     # token: $TUGSWARM_TOKEN (or token=, token_file=)
-        c.take_command()
+    with Console("http://127.0.0.1:8000", station="tow") as c:     # token: $TUGSWARM_TOKEN (or token=, token_file=,
+        c.take_command()                                            # or the token serve keeps); url: $TUGSWARM_URL
         c.goal(20, 5, 0, wait=True)          # returns when on station; ConsoleError if refused / e-stopped / timed out
         print(c.state().pose)
+
+With `station`, the client signs that station in at its first call (`POST /api/session` with the token and
+`{"station": name, "credential": true}`) and sends the station's credential from then on (signing in again
+once if the station ended while idle); `close()` signs it out, so the name is free again. A name a live station
+holds is refused (ConsoleError 409). Without `station`, calls carry the token: the one shared station `api`.
 
 Answers are parsed into the models of `console.api_models` (the API's own response models), so attribute names
 are the API's field names. Every failure is a `ConsoleError` with `.status` (the HTTP status, or None when the
@@ -41,7 +46,7 @@ from console.api.models import (
 )
 
 __all__ = ["Console", "AsyncConsole", "ConsoleError", "DEFAULT_URL", "resolve_client_token", "OnStation",
-           "STATION_HEADER"]
+           "STATION_HEADER", "default_url"]
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 STATION_HEADER = "X-Tugswarm-Station"
@@ -60,9 +65,11 @@ class ConsoleError(Exception):
         self.body = body
 
 
-def resolve_client_token(token: str | None = None, token_file: str | os.PathLike | None = None) -> str | None:
+def resolve_client_token(token: str | None = None, token_file: str | os.PathLike | None = None, *,
+                         kept: bool = True) -> str | None:
     """The bearer token: `token`, else $TUGSWARM_TOKEN, else the first line of `token_file` (serve's
-    `--token-file`), else None (reads only, from loopback)."""
+    `--token-file`), else (`kept`) the token `serve` keeps ($XDG_CONFIG_HOME/tugswarm/token) if there is one,
+    else None (reads only, from loopback)."""
     if token:
         return token
     env = os.environ.get("TUGSWARM_TOKEN")
@@ -76,7 +83,26 @@ def resolve_client_token(token: str | None = None, token_file: str | os.PathLike
         if len(tok) < 8:
             raise ConsoleError(None, f"token file {token_file}: the token must be at least 8 characters", kind="token")
         return tok
+    if kept:
+        try:
+            tok = kept_token_path().read_text().strip()
+        except OSError:
+            return None
+        return tok if len(tok) >= 8 else None
     return None
+
+
+def kept_token_path() -> Path:
+    """Where `serve` keeps its generated token: $XDG_CONFIG_HOME/tugswarm/token, else ~/.config/tugswarm/token
+    (console.cli.tokenstore.token_path, which the client may not import: tests check the two agree)."""
+    base = os.environ.get("XDG_CONFIG_HOME") or ""
+    root = Path(base) if base and os.path.isabs(base) else Path(os.environ.get("HOME") or Path.home()) / ".config"
+    return root / "tugswarm" / "token"
+
+
+def default_url() -> str:
+    """$TUGSWARM_URL, else DEFAULT_URL."""
+    return os.environ.get("TUGSWARM_URL") or DEFAULT_URL
 
 
 class OnStation:
@@ -149,15 +175,16 @@ def _error_from(r: httpx.Response) -> ConsoleError:
     return ConsoleError(r.status_code, msg, body=body)
 
 
-def _headers(token: str | None, station: str | None) -> dict[str, str]:
+def _headers(token: str | None) -> dict[str, str]:
     h = {"Accept": "application/json"}
     if token:
         h["Authorization"] = f"Bearer {token}"
-    if station is not None:
-        if not _STATION.match(station):
-            raise ValueError(f"station name {station!r}: 1 to 32 letters, digits, '-' or '_'")
-        h[STATION_HEADER] = station
     return h
+
+
+def _check_station(station: str | None) -> None:
+    if station is not None and not _STATION.match(station):
+        raise ValueError(f"station name {station!r}: 1 to 32 letters, digits, '-' or '_'")
 
 
 def _parse_sse(lines) -> Iterator[dict]:
@@ -175,13 +202,30 @@ def _parse_sse(lines) -> Iterator[dict]:
 
 
 class _Base:
-    def __init__(self, url: str = DEFAULT_URL, *, token: str | None = None, token_file=None,
+    def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
-        self.url = url.rstrip("/")
+        _check_station(station)
+        self.url = (url or default_url()).rstrip("/")
         self.token = resolve_client_token(token, token_file)
         self.station = station
         self.timeout = timeout
-        self._headers = _headers(self.token, station)
+        self._headers = _headers(self.token)
+        self._cred: str | None = None      # the station's credential once signed in
+
+    def _sign_in_args(self) -> dict:
+        if not self.token:
+            raise ConsoleError(None, f"station {self.station}: signing in needs the token ($TUGSWARM_TOKEN, "
+                                     f"token=, token_file= or the token serve keeps)", kind="token")
+        return {"headers": {"Authorization": f"Bearer {self.token}"},
+                "json": {"station": self.station, "credential": True}}
+
+    def _signed_in(self, r: httpx.Response) -> None:
+        if r.status_code >= 400:
+            raise _error_from(r)
+        self._cred = r.json()["credential"]
+
+    def _auth_header(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self._cred}"} if self._cred else {}
 
     def _unreachable(self, e: Exception) -> ConsoleError:
         return ConsoleError(None, f"cannot reach the console at {self.url}: {type(e).__name__}: {e}".rstrip(": "),
@@ -197,16 +241,31 @@ class _Base:
 
 
 class Console(_Base):
-    """Synchronous client. `url` of the console; token from `token`, $TUGSWARM_TOKEN or `token_file`;
-    `station` names this client's station (`api-<station>`) via the X-Tugswarm-Station header."""
+    """Synchronous client. `url` of the console (default $TUGSWARM_URL, else DEFAULT_URL); token from `token`,
+    $TUGSWARM_TOKEN, `token_file` or the token serve keeps; `station`: this client's station, signed in with
+    its own credential (see the module doc)."""
 
-    def __init__(self, url: str = DEFAULT_URL, *, token: str | None = None, token_file=None,
+    def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
         self._http = httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout)
 
     def close(self) -> None:
+        """Sign the station out (its name is free again) and close the connection."""
+        if self._cred:
+            try:
+                self._http.delete("/api/session", headers=self._auth_header())
+            except httpx.TransportError:
+                pass
+            self._cred = None
         self._http.close()
+
+    def sign_in(self) -> None:
+        """Sign this client's station in (done by the first call; again after the station ended)."""
+        try:
+            self._signed_in(self._http.post("/api/session", **self._sign_in_args()))
+        except httpx.TransportError as e:
+            raise self._unreachable(e) from None
 
     def __enter__(self) -> "Console":
         return self
@@ -214,11 +273,21 @@ class Console(_Base):
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _call(self, method: str, path: str, **kw) -> Any:
+    def _request(self, method: str, path: str, **kw) -> httpx.Response:
+        if self.station is not None and self._cred is None:
+            self.sign_in()
         try:
-            r = self._http.request(method, path, **kw)
+            r = self._http.request(method, path, headers=self._auth_header(), **kw)
+            if r.status_code == 401 and self._cred:      # the station ended (idle): sign in again, once
+                self._cred = None
+                self.sign_in()
+                r = self._http.request(method, path, headers=self._auth_header(), **kw)
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
+        return r
+
+    def _call(self, method: str, path: str, **kw) -> Any:
+        r = self._request(method, path, **kw)
         if r.status_code >= 400:
             raise _error_from(r)
         return r.json()
@@ -260,9 +329,11 @@ class Console(_Base):
     def stream(self, hz: float = 10.0) -> Iterator[State]:
         """GET /api/stream: the state, `hz` times a second (while stalled: the last state at 1 Hz, with
         watchdog.ok false). Ends when the console closes the stream."""
+        if self.station is not None and self._cred is None:
+            self.sign_in()
         try:
             with self._http.stream("GET", "/api/stream", params={"hz": hz},
-                                   headers={"Accept": "text/event-stream"},
+                                   headers={"Accept": "text/event-stream"} | self._auth_header(),
                                    timeout=httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
                 if r.status_code >= 400:
                     r.read()
@@ -322,13 +393,25 @@ class Console(_Base):
 class AsyncConsole(_Base):
     """The same client for asyncio: every method is a coroutine, `stream()` an async iterator."""
 
-    def __init__(self, url: str = DEFAULT_URL, *, token: str | None = None, token_file=None,
+    def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
         self._http = httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout)
 
     async def aclose(self) -> None:
+        if self._cred:
+            try:
+                await self._http.delete("/api/session", headers=self._auth_header())
+            except httpx.TransportError:
+                pass
+            self._cred = None
         await self._http.aclose()
+
+    async def sign_in(self) -> None:
+        try:
+            self._signed_in(await self._http.post("/api/session", **self._sign_in_args()))
+        except httpx.TransportError as e:
+            raise self._unreachable(e) from None
 
     async def __aenter__(self) -> "AsyncConsole":
         return self
@@ -337,8 +420,14 @@ class AsyncConsole(_Base):
         await self.aclose()
 
     async def _call(self, method: str, path: str, **kw) -> Any:
+        if self.station is not None and self._cred is None:
+            await self.sign_in()
         try:
-            r = await self._http.request(method, path, **kw)
+            r = await self._http.request(method, path, headers=self._auth_header(), **kw)
+            if r.status_code == 401 and self._cred:      # the station ended (idle): sign in again, once
+                self._cred = None
+                await self.sign_in()
+                r = await self._http.request(method, path, headers=self._auth_header(), **kw)
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
         if r.status_code >= 400:
@@ -373,9 +462,11 @@ class AsyncConsole(_Base):
         return History.model_validate(await self._call("GET", "/api/history", params={"seconds": seconds}))
 
     async def stream(self, hz: float = 10.0) -> AsyncIterator[State]:
+        if self.station is not None and self._cred is None:
+            await self.sign_in()
         try:
             async with self._http.stream("GET", "/api/stream", params={"hz": hz},
-                                         headers={"Accept": "text/event-stream"},
+                                         headers={"Accept": "text/event-stream"} | self._auth_header(),
                                          timeout=httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
                 if r.status_code >= 400:
                     await r.aread()

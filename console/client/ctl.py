@@ -5,9 +5,9 @@
     tugswarm ctl hold | estop [--reset] | arm | disarm [--force]
     tugswarm ctl alarms [--history] | ack [ID ...]      (no ID: every alarm in the list)
 
-Built on `console.client.Console`. Common options: --url (default http://127.0.0.1:8000), --token-file (the
-token otherwise from $TUGSWARM_TOKEN), --station NAME (this client's station: api-NAME), --json (machine-readable
-output). Errors are one line on stderr. Exit status: 0 done (`goal --wait`: on station); 1 the console refused
+Built on `console.client.Console`. Common options: --url (default $TUGSWARM_URL, else http://127.0.0.1:8000),
+--token-file (the token otherwise from $TUGSWARM_TOKEN, else the token serve keeps), --station NAME (sign in as
+station NAME with its own credential, signed out when the command ends), --json (machine-readable output). Errors are one line on stderr. Exit status: 0 done (`goal --wait`: on station); 1 the console refused
 (its reason is printed); 2 bad usage; 3 the console cannot be reached; 4 a wait ended without reaching the goal
 (e-stopped, goal replaced, safe state); 5 timed out.
 
@@ -48,10 +48,13 @@ def _positive(s: str) -> float:
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--url", default=DEFAULT_URL, help=f"the console (default: {DEFAULT_URL})")
+    p.add_argument("--url", default=None, help=f"the console (default: $TUGSWARM_URL, else {DEFAULT_URL})")
     p.add_argument("--token-file", metavar="FILE",
-                   help="read the API token from FILE (serve's --token-file), unless $TUGSWARM_TOKEN is set")
-    p.add_argument("--station", metavar="NAME", help="this client's station name (the console calls it api-NAME)")
+                   help="read the API token from FILE (serve's --token-file), unless $TUGSWARM_TOKEN is set; "
+                        "without either, the token serve keeps ($XDG_CONFIG_HOME/tugswarm/token)")
+    p.add_argument("--station", metavar="NAME",
+                   help="sign in as this station (its own credential for this command; signed out at the end; "
+                        "refused while a live station holds the name). Default: the shared station 'api'")
     p.add_argument("--json", action="store_true", help="print answers as JSON")
 
 

@@ -8,6 +8,7 @@
                   (plan proposed, accepted by the station in command, tugs sent to their stations, resumed)
     supervision.py  the loop's live supervision: link states -> the allocation, events and alarms; the safe
                   state after a loss that breaks closure; the operator's acceptance of a tug back; arming
+    recfiles.py   the loop's recordings part: deleting a recording is a command of the station in command (an event)
     tugs.py       the loop's record of a tug (its one id, contact, push direction, limit)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station

@@ -6,7 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 __all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
-           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates"]
+           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
+           "DeleteRecording"]
 
 
 #: Why a command other than the e-stop is refused while the e-stop is latched.
@@ -149,3 +150,11 @@ class Install(Command):
     """Internal: a worker thread hands the loop a finished computation (a suggestion, a re-grasp plan)."""
     what: str = ""
     value: object = None
+
+
+@dataclass(frozen=True)
+class DeleteRecording(Command):
+    """Delete the recording `name` at `path` (the API resolved it inside the recordings folder): a command of the
+    station in command, recorded as an event; refused (409) for the recording being written."""
+    name: str = ""
+    path: str = ""

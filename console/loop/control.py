@@ -74,6 +74,7 @@ from .commands import (
 )
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
+from .recfiles import RecordingFiles
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
@@ -130,7 +131,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin):
+class ControlLoop(LiveSupervision, PlacementMixin, RecordingFiles):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -149,6 +150,9 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
         self.recorder_factory = recorder_factory
         self.taps: list = []          # live feeds with the Recorder's control/event/scene methods (Foxglove)
+        #: External conditions for the alarm list (e.g. the API's failed sign-ins): callables returning
+        #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
+        self.condition_sources: list[Callable[[], Any]] = []
         self.recorder = recorder
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -965,6 +969,13 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         if self._excursion is not None and self.mode in ("track", "regulate"):
             texts.append(self._excursion)
             conds.append(Condition("excursion", "warning", "position", self._excursion))
+        for source in self.condition_sources:
+            try:
+                ext = tuple(source())
+            except Exception:
+                continue
+            texts.extend(c.text for c in ext)
+            conds.extend(ext)
         if self.mode == "on_station" and self.goal is not None:
             g = self.goal
             conds.append(Condition("station", "info", "position", f"on station at ({g[0]:g} m, {g[1]:g} m, "

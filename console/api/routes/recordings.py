@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import asyncio
-from typing import Callable
+from typing import Any, Awaitable, Callable
 
 from fastapi import APIRouter, Depends, HTTPException
 from fastapi.responses import FileResponse
 
+from console.loop.commands import DeleteRecording
 from console.recording.store import BadName, NotFound, RecordingStore
 
 from ..models import RecordingInfo
@@ -16,8 +17,10 @@ __all__ = ["recordings_router"]
 
 
 def recordings_router(store: RecordingStore, *, need_token, read_token, active: Callable[[], set[str]] = set,
-                      replay: Callable[[str, str], dict] | None = None) -> APIRouter:
-    """`replay(path, station)` shows a recording in that station's viewer clients only."""
+                      replay: Callable[[str, str], dict] | None = None,
+                      run: Callable[[Any], Awaitable[Any]] | None = None) -> APIRouter:
+    """`replay(path, station)` shows a recording in that station's viewer clients only; `run(cmd)` submits a
+    command to the loop (deleting a recording is one: the station in command, recorded as an event)."""
     r = APIRouter()
 
     def _resolve(name: str):
@@ -41,16 +44,21 @@ def recordings_router(store: RecordingStore, *, need_token, read_token, active: 
         p = _resolve(name)
         return FileResponse(p, media_type="application/octet-stream", filename=p.name)
 
-    @r.delete("/api/recordings/{name}", dependencies=[Depends(need_token)], summary="Delete a recording")
-    async def delete(name: str) -> dict:
-        _resolve(name)
-        try:
-            store.delete(name, protect=active())
-        except PermissionError as e:
-            raise HTTPException(409, str(e)) from None
-        except (BadName, NotFound) as e:
-            raise HTTPException(400 if isinstance(e, BadName) else 404, str(e)) from None
-        return {"deleted": name}
+    @r.delete("/api/recordings/{name}", summary="Delete a recording (the station in command; an event; 409 for "
+                                                "the recording being written)")
+    async def delete(name: str, station: str = Depends(need_token)) -> dict:
+        p = _resolve(name)
+        if name in active():
+            raise HTTPException(409, f"{name} is being recorded now")
+        if run is None:   # no loop to ask (a bare store): plain deletion
+            try:
+                store.delete(name, protect=active())
+            except PermissionError as e:
+                raise HTTPException(409, str(e)) from None
+            except (BadName, NotFound) as e:
+                raise HTTPException(400 if isinstance(e, BadName) else 404, str(e)) from None
+            return {"deleted": name}
+        return await run(DeleteRecording(name=name, path=str(p), station=station, source=station))
 
     @r.post("/api/replay/{name}",
             summary="Replay a recording in the caller's own viewer clients (other viewers stay live)")

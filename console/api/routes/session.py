@@ -1,13 +1,17 @@
-"""Sign-in (the dashboard's session cookie), who am I, sign-out; where the 3D viewer runs."""
+"""Sign-in (a dashboard's session cookie, or an API station's credential), who am I, sign-out; where the 3D
+viewer runs."""
 
 from __future__ import annotations
 
+import json
+
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse
+from pydantic import ValidationError
 
 from .. import models as m
-from ..auth import COOKIE
-from ..deps import ApiDeps, Unauthorized
+from ..auth import NameTaken
+from ..deps import ApiDeps, Unauthorized, error
 
 __all__ = ["session_router"]
 
@@ -15,29 +19,52 @@ __all__ = ["session_router"]
 def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
     r = APIRouter(tags=["session"])
 
-    @r.post("/api/session", summary="Sign in with the token (Authorization: Bearer): sets the dashboard's "
-                                      "session cookie (HttpOnly, SameSite=Strict); the session is a station")
+    @r.post("/api/session", response_model=m.SignedIn,
+            summary="Sign a station in with the token (Authorization: Bearer). Body (optional): {station: name, "
+                    "credential: bool}. Without credential: sets the dashboard's session cookie (HttpOnly, "
+                    "SameSite=Strict; Secure over TLS) and answers its anti-CSRF token (X-Tugswarm-CSRF); with "
+                    "credential: answers the station's bearer credential. 409 while a live station holds the "
+                    "name; 422 for a bad name",
+            openapi_extra={"requestBody": {"required": False, "content": {"application/json": {
+                "schema": m.SignIn.model_json_schema()}}}})
     async def sign_in(request: Request) -> JSONResponse:
         cred = d.auth.bearer(request)
         if not d.auth.token_ok(cred):
             raise Unauthorized("wrong token" if cred else "missing bearer token (Authorization: Bearer <token>)")
-        d.auth.end_session(request.cookies.get(COOKIE))
-        s = d.auth.new_session()
-        r = JSONResponse({"ok": True, "station": s.station})
-        r.set_cookie(COOKIE, s.sid, httponly=True, samesite="strict", path="/")
-        return r
+        raw = await request.body()
+        try:
+            body = m.SignIn.model_validate(json.loads(raw)) if raw.strip() else m.SignIn()
+        except (ValueError, ValidationError) as e:
+            errs = e.errors() if isinstance(e, ValidationError) else [{"loc": ("body",), "msg": str(e)}]
+            return error(422, "; ".join(f"{'.'.join(map(str, x['loc'])) or 'body'}: {x['msg']}" for x in errs))
+        # A browser signing in again (its cookie) or a client renewing (it sent the token: the cookie it may
+        # hold) replaces its own station: its name is its own to ask for.
+        replacing = d.auth.cookie_of(request)
+        try:
+            s = d.auth.new_session(body.station, credential=body.credential, replacing=replacing)
+        except ValueError as e:
+            return error(422, f"station: {e}")
+        except NameTaken as e:
+            return error(409, str(e))
+        out = {"ok": True, "station": s.station, "idle_s": d.auth.idle_s}
+        if body.credential:
+            return JSONResponse(out | {"credential": s.credential})
+        resp = JSONResponse(out | {"csrf": s.csrf})
+        resp.set_cookie(d.auth.cookie, s.sid, httponly=True, samesite="strict", path="/", secure=d.auth.tls)
+        return resp
 
     @r.get("/api/session", response_model=m.SessionInfo,
-             summary="Who am I: 200 with the station when signed in (cookie or token), else 401")
+             summary="Who am I: 200 with the station when signed in (cookie, credential or token), else 401")
     async def session(st: str = Depends(d.need_token)) -> dict:
         return {"ok": True, "station": st}
 
-    @r.delete("/api/session", summary="Sign out (the session cookie is cleared)")
+    @r.delete("/api/session", summary="Sign out: the caller's own station ends (its name is free again; the "
+                                        "session cookie is cleared)")
     async def sign_out(request: Request) -> JSONResponse:
-        d.auth.end_session(request.cookies.get(COOKIE))
-        r = JSONResponse({"ok": True})
-        r.delete_cookie(COOKIE, path="/", httponly=True, samesite="strict")
-        return r
+        ended = d.auth.end(request)
+        resp = JSONResponse({"ok": True, "ended": ended})
+        resp.delete_cookie(d.auth.cookie, path="/", httponly=True, samesite="strict", secure=d.auth.tls)
+        return resp
 
     @r.get("/api/viewer", dependencies=[Depends(d.read_token)], summary="Where the 3D viewer runs")
     async def viewer(request: Request) -> dict:
@@ -45,7 +72,8 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
         if port is None:
             return {"url": None}
         host = request.headers.get("host") or f"127.0.0.1:{request.url.port}"
-        return {"url": f"http://{host}/viewer/", "embed_url": f"http://{host}/viewer/embed/", "port": request.url.port,
-                "internal_port": port}
+        scheme = "https" if d.auth.tls else "http"
+        return {"url": f"{scheme}://{host}/viewer/", "embed_url": f"{scheme}://{host}/viewer/embed/",
+                "port": request.url.port, "internal_port": port}
 
     return r

@@ -64,14 +64,15 @@ def state_router(d: ApiDeps) -> APIRouter:
     @r.get("/api/stream", summary="Server-sent events: the state at `hz` (default 10) per second; while the "
                                     "loop is stalled, its last state with watchdog.ok false, at 1 Hz",
              response_class=StreamingResponse)
-    async def stream(request: Request, hz: float = 10.0, token_q: str | None = Query(None, alias="token")):
-        # EventSource cannot send headers: the dashboard's cookie, or ?token= (needed only beyond loopback).
+    async def stream(request: Request, hz: float = 10.0,
+                     token_q: str | None = Query(None, alias="token", include_in_schema=False)):
+        # No credential in a URL (it ends up in logs, history and Referer): the dashboard's EventSource sends
+        # its session cookie; other clients send Authorization: Bearer.
+        if token_q is not None:
+            raise Refused(400, "no credential in a URL: ?token= is refused; send Authorization: Bearer <token or "
+                               "station credential>, or sign in (POST /api/session) and use the session cookie")
         if d.require_token_for_reads:
-            if token_q is not None:
-                if not d.auth.token_ok(token_q):
-                    raise Unauthorized("wrong token")
-            else:
-                d.station(request)
+            d.station(request)
         if not (math.isfinite(hz) and 0.5 <= hz <= 50.0):
             raise Refused(422, "hz: must be between 0.5 and 50")
         period = 1.0 / hz
