@@ -25,7 +25,6 @@ from .auth import Auth
 from .deps import ApiDeps, Unauthorized, error
 from .docs import add_offline_docs
 from .guard import FrontDoor
-from .throttle import SignInThrottle
 from .routes.alarms import alarms_router
 from .routes.mission import mission_router
 from .routes.placement import placement_router
@@ -34,6 +33,7 @@ from .routes.replay import replay_router
 from .routes.session import session_router
 from .routes.state import state_router
 from .routes.tugs import tugs_router
+from .throttle import SignInThrottle
 
 __all__ = ["create_app"]
 

@@ -74,8 +74,8 @@ from .commands import (
 )
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
-from .recfiles import RecordingFiles
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .recfiles import RecordingFiles
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text

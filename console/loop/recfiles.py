@@ -13,14 +13,12 @@ __all__ = ["RecordingFiles"]
 class RecordingFiles:
     """`_cmd_DeleteRecording` for ControlLoop (authority is checked by `_apply` before it runs)."""
 
-    recorder: object
-
     def _cmd_DeleteRecording(self, c: DeleteRecording):
-        rec = self.recorder
+        rec = getattr(self, "recorder", None)
         p = Path(c.path)
         if rec is not None and not getattr(rec, "closed", True):
             try:
-                same = Path(rec.path).resolve() == p.resolve()   # type: ignore[attr-defined]
+                same = Path(rec.path).resolve() == p.resolve()
             except OSError:
                 same = False
             if same:

@@ -5,6 +5,7 @@ latch), GET /api/history (the span asked for), and the alarm fields of /api/stat
 import httpx
 import pytest
 from serverutil import TOKEN, running_console, wait_until
+from stationutil import station_headers
 
 from engine import load_scenario
 
@@ -45,12 +46,12 @@ def test_ack_needs_the_credential_and_is_recorded_with_the_station(console):
     assert c.post("/api/alarms/ack", json={"ids": [a["id"] + 100]}).status_code == 404
     # Another station, not in command (the e-stop takes no command; api takes it now), acknowledges it.
     c.post("/api/command/take")
-    other = {"X-Tugswarm-Station": "deck"}
+    other = station_headers(base, "deck")
     r = c.post("/api/alarms/ack", json={"ids": [a["id"]]}, headers=other)
     assert r.status_code == 200, r.text
-    assert r.json() == {"acknowledged": [a["id"]], "already": [], "station": "api-deck"}
+    assert r.json() == {"acknowledged": [a["id"]], "already": [], "station": "deck"}
     a2 = _alarm(c, "estop")
-    assert (a2["state"], a2["acked_by"]) == ("active_acked", "api-deck") and a2["acked_wall"] >= a["raised_wall"]
+    assert (a2["state"], a2["acked_by"]) == ("active_acked", "deck") and a2["acked_wall"] >= a["raised_wall"]
     assert c.get("/api/command").json()["station"] == "api"                 # acknowledging moved no command
     # Cleared and acknowledged: out of the active list, in the history.
     assert c.post("/api/estop/reset").status_code == 200
@@ -58,16 +59,17 @@ def test_ack_needs_the_credential_and_is_recorded_with_the_station(console):
     h = next(x for x in c.get("/api/alarms").json()["history"] if x["id"] == a["id"])
     assert h["state"] == "cleared" and h["cleared_t"] >= h["raised_t"]
     ev = [e["message"] for e in c.get("/api/state").json()["events"] if e["kind"] == "alarm_ack"]
-    assert any(m.startswith(f"alarm {a['id']} acknowledged by api-deck") for m in ev), ev
+    assert any(m.startswith(f"alarm {a['id']} acknowledged by deck") for m in ev), ev
 
 
 def test_reset_estimates_authority_and_latch(console):
     svc, c, base = console
     sc = load_scenario("paper-sim")
     assert c.post("/api/command/take").status_code == 200
-    r = c.post("/api/estimates/reset", headers={"X-Tugswarm-Station": "deck"})
+    deck = station_headers(base, "deck")
+    r = c.post("/api/estimates/reset", headers=deck)
     assert r.status_code == 409 and "in command" in r.json()["error"]
-    c.post("/api/estop", headers={"X-Tugswarm-Station": "deck"})
+    c.post("/api/estop", headers=deck)
     r = c.post("/api/estimates/reset")
     assert r.status_code == 409 and r.json()["error"] == "e-stop latched: reset first"
     c.post("/api/estop/reset")
@@ -112,7 +114,7 @@ def test_the_python_client_speaks_the_alarm_routes(console):
         a = wait_until(lambda: cl.alarms().active, timeout=5)[0]
         assert a.key == "estop" and a.state == "active_unacked"
         r = cl.ack_alarms([a.id])
-        assert r.acknowledged == [a.id] and r.station == "api-script"
+        assert r.acknowledged == [a.id] and r.station == "script"
         assert cl.ack_alarms().acknowledged == []                   # all: nothing left to acknowledge
         with pytest.raises(ConsoleError) as e:
             cl.reset_estimates()                                    # latched

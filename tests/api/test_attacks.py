@@ -16,6 +16,7 @@ import httpx
 import pytest
 import serverutil
 from serverutil import TOKEN
+from stationutil import station_client, station_headers
 
 EVIL = "http://evil.example"
 
@@ -132,6 +133,7 @@ def test_cookie_session_and_cross_origin_refusal(serve):
     r = httpx.post(s.base + "/api/session", headers={"Authorization": f"Bearer {TOKEN}"})
     assert r.status_code == 200, r.text
     station = r.json()["station"]
+    csrf = {"X-Tugswarm-CSRF": r.json()["csrf"]}
     assert station.startswith("dashboard-")
     sc = r.headers["set-cookie"].lower()
     assert "httponly" in sc and "samesite=strict" in sc
@@ -139,32 +141,32 @@ def test_cookie_session_and_cross_origin_refusal(serve):
     with httpx.Client(base_url=s.base, cookies=jar) as c:
         assert c.get("/api/session").json()["station"] == station
         # Another site's page riding the cookie: refused, nothing changes.
-        r = c.post("/api/goal", json={"x": 3.0, "y": 1.0}, headers={"Origin": EVIL})
+        r = c.post("/api/goal", json={"x": 3.0, "y": 1.0}, headers={"Origin": EVIL} | csrf)
         assert r.status_code == 403, r.text
         assert s.client.get("/api/state").json()["goal"] is None
         # The console's own page: planned, and that session is now in command.
-        r = c.post("/api/goal", json={"x": 3.0, "y": 1.0}, headers={"Origin": s.base})
+        r = c.post("/api/goal", json={"x": 3.0, "y": 1.0}, headers={"Origin": s.base} | csrf)
         assert r.status_code == 200, r.text
         assert s.client.get("/api/command").json()["station"] == station
-        assert c.delete("/api/session").status_code == 200
+        assert c.delete("/api/session", headers=csrf).status_code == 200
     with httpx.Client(base_url=s.base, cookies=jar) as c:  # the old cookie is dead after sign-out
-        assert c.post("/api/hold").status_code == 401
+        assert c.post("/api/hold", headers=csrf).status_code == 401
 
 
 def test_command_authority_and_estop_from_anyone(serve):
     s = serve()
     s.wait_ready()
-    a = httpx.Client(base_url=s.base, headers={"Authorization": f"Bearer {TOKEN}", "X-Tugswarm-Station": "bridge"})
-    b = httpx.Client(base_url=s.base, headers={"Authorization": f"Bearer {TOKEN}", "X-Tugswarm-Station": "wing"})
+    a = station_client(s.base, "bridge")
+    b = station_client(s.base, "wing")
     try:
         assert a.post("/api/goal", json={"x": 2.0, "y": 0.0}).status_code == 200
         cmd = a.get("/api/command").json()
-        assert cmd["station"] == "api-bridge" and cmd["you"] == "api-bridge"
+        assert cmd["station"] == "bridge" and cmd["you"] == "bridge"
         for call in (lambda: b.post("/api/goal", json={"x": 5.0, "y": 5.0}), lambda: b.post("/api/hold"),
                      lambda: b.post("/api/gains", json={"kp": 3.0}),
                      lambda: b.put("/api/tugs/1", json={"alpha_deg": 10.0})):
             r = call()
-            assert r.status_code == 409 and "api-bridge" in r.json()["error"], r.text
+            assert r.status_code == 409 and "bridge" in r.json()["error"], r.text
         st = s.client.get("/api/state").json()
         assert st["goal"][:2] == [2.0, 0.0]
         # The e-stop is anyone's, in command or not.
@@ -172,11 +174,11 @@ def test_command_authority_and_estop_from_anyone(serve):
         assert s.client.get("/api/state").json()["estop"] is True
         # Taking command: an event names both stations; then the new one can reset.
         r = b.post("/api/command/take")
-        assert r.status_code == 200 and r.json()["station"] == "api-wing", r.text
+        assert r.status_code == 200 and r.json()["station"] == "wing", r.text
         assert a.post("/api/estop/reset").status_code == 409
         assert b.post("/api/estop/reset").status_code == 200
         ev = s.client.get("/api/state").json()["events"]
-        assert any(e["kind"] == "command" and "api-wing" in e["message"] and "api-bridge" in e["message"] for e in ev)
+        assert any(e["kind"] == "command" and "wing" in e["message"] and "bridge" in e["message"] for e in ev)
     finally:
         a.close()
         b.close()
@@ -371,8 +373,7 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
     name = wait_until(lambda: next((r["name"] for r in s.client.get("/api/recordings").json()
                                if not r["recording_now"] and r["message_count"] > 0), None))
     op = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
-    other = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}",
-                                             "X-Tugswarm-Station": "wing"}).wait_connected()
+    other = ViserTestClient(_ws(s), headers=station_headers(s.base, "wing")).wait_connected()
     try:
         owner = op.scene_owner("/goal")
         # The goal gizmo sits beside the goal (clear of the tugs): a drag moves the goal by what it moves.

@@ -102,7 +102,7 @@ def test_cross_site_forms_from_port_80_and_another_port_in_chromium(serve, chrom
                         f"http://127.0.0.1:{other_plain.server_address[1]}/"):
                 attack = ctx.new_page()
                 seen: list = []
-                attack.on("request", lambda r: seen.append((r.url, r.headers.get("origin"))))
+                attack.on("request", lambda r, seen=seen: seen.append((r.url, r.headers.get("origin"))))
                 attack.goto(url)
                 attack.wait_for_url(re.compile(rf"http://127\.0\.0\.1:{s.port}/api/"), timeout=15000)
                 attack.wait_for_load_state()

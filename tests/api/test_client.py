@@ -27,7 +27,7 @@ def test_goal_with_wait_returns_on_station(console):
     s = c.state()
     assert plan.duration_s > 0 and not plan.regulate
     assert s.distance_to(0.6, 0.3) <= 0.25 and s.speed <= 0.05
-    assert s.mode in ("track", "on_station") and s.command.station == "api-script"
+    assert s.mode in ("track", "on_station") and s.command.station == "script"
     assert time.monotonic() - t0 >= plan.duration_s * 0.9   # it waited for the plan, not just the answer
 
 
@@ -39,7 +39,7 @@ def test_refused_goal_raises_with_the_api_reason(console):
     c.take_command()
     with pytest.raises(ConsoleError) as e:               # another station in command: 409 with its name
         Console(c.url, token=TOKEN, station="other").goal(1, 1, 0)
-    assert e.value.status == 409 and "api-script is in command" in e.value.error
+    assert e.value.status == 409 and "script is in command" in e.value.error
 
 
 def test_unauthenticated_and_unreachable(console, monkeypatch):
@@ -62,7 +62,7 @@ def test_token_from_env_and_file(console, monkeypatch, tmp_path):
     monkeypatch.delenv("TUGSWARM_TOKEN")
     f = tmp_path / "token"
     f.write_text(TOKEN + "\n")
-    assert Console(base, token_file=f, station="f").session().station == "api-f"
+    assert Console(base, token_file=f, station="f").session().station == "f"
     with pytest.raises(ValueError):
         Console(base, token=TOKEN, station="bad name!")
 
@@ -72,9 +72,8 @@ def test_estop_latches_and_ends_a_wait(console):
     errs = []
 
     def waiter():
-        try:
-            c2 = Console(c.url, token=TOKEN, station="script")
-            c2.goal(5.0, 0.0, 0.0, wait=True, timeout=60)
+        try:   # the same station (one live station per name: a second sign-in as "script" would be 409)
+            c.goal(5.0, 0.0, 0.0, wait=True, timeout=60)
         except ConsoleError as e:
             errs.append(e)
 
@@ -86,7 +85,7 @@ def test_estop_latches_and_ends_a_wait(console):
         s = other.state()                                              # the answer came after the tick
         assert s.estop and s.mode == "estop" and all(t.thrust == 0.0 for t in s.tugs)
     th.join(10)
-    assert errs and errs[0].kind == "estop" and "E-STOP from api-bystander" in errs[0].error
+    assert errs and errs[0].kind == "estop" and "E-STOP from bystander" in errs[0].error
     with pytest.raises(ConsoleError) as e:
         c.goal(1, 1, 0)
     assert e.value.status == 409 and e.value.error == "e-stop latched: reset first"
@@ -95,8 +94,8 @@ def test_estop_latches_and_ends_a_wait(console):
 
 def test_hold_tugs_command_recordings(console):
     _, c, _ = console
-    assert c.take_command().station == "api-script"
-    assert c.command().you == "api-script"
+    assert c.take_command().station == "script"
+    assert c.command().you == "script"
     assert len(c.hold().goal) == 3
     tugs = c.tugs()
     assert tugs and all(isinstance(t, Tug) for t in tugs)

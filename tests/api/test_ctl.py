@@ -10,12 +10,16 @@ import sys
 from serverutil import REPO, TOKEN
 
 
-def ctl(s, *args, token=TOKEN, timeout=60):
-    env = {k: v for k, v in os.environ.items() if k != "TUGSWARM_TOKEN"}
+def ctl(s, *args, token=TOKEN, timeout=60, config_home=None, url=True, extra_env=None):
+    """ctl against serve `s`; `config_home`: its $XDG_CONFIG_HOME (default: an empty one: no kept token)."""
+    env = {k: v for k, v in os.environ.items() if k not in ("TUGSWARM_TOKEN", "TUGSWARM_URL")}
     env["PYTHONPATH"] = str(REPO)
+    env["XDG_CONFIG_HOME"] = str(config_home or (s.tmp / "ctl-config"))
+    env.update(extra_env or {})
     if token is not None:
         env["TUGSWARM_TOKEN"] = token
-    r = subprocess.run([sys.executable, "-m", "console.client.ctl", "--url", s.base, *args], env=env, cwd=s.tmp,
+    r = subprocess.run([sys.executable, "-m", "console.client.ctl", *(["--url", s.base] if url else []), *args],
+                       env=env, cwd=s.tmp,
                        capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL)
     return r.returncode, r.stdout, r.stderr
 
@@ -31,13 +35,13 @@ def test_ctl_end_to_end(serve):
     assert "on station" in out
     st = s.client.get("/api/state").json()
     assert abs(st["pose"][0] - 0.5) < 0.25 and abs(st["pose"][1] + 0.3) < 0.25
-    assert st["command"]["station"] == "api-tow"
+    assert st["command"]["station"] == "tow"
     # a refused goal: non-zero, the API's reason on one line of stderr
     rc, out, err = ctl(s, "goal", "1e6", "0", "0", "--station", "tow")
     assert rc == 1 and err.count("\n") == 1 and "422" in err and "outside the workspace" in err
     # another station: refused with who is in command
     rc, out, err = ctl(s, "goal", "1", "1", "0", "--station", "intruder")
-    assert rc == 1 and "api-tow is in command" in err
+    assert rc == 1 and "tow is in command" in err
     # e-stop from any station latches within one tick: the very next state read shows it
     rc, out, err = ctl(s, "estop", "--station", "intruder")
     assert rc == 0 and "E-STOP latched" in out
@@ -53,10 +57,10 @@ def test_ctl_end_to_end(serve):
     rc, out, err = ctl(s, "recordings", "--json")
     assert rc == 0 and any(r["recording_now"] for r in json.loads(out))
     rc, out, err = ctl(s, "command", "take", "--station", "ops")
-    assert rc == 0 and "in command: api-ops" in out
+    assert rc == 0 and "in command: ops" in out
     rc, out, err = ctl(s, "watch", "--count", "3")
     lines = out.strip().splitlines()
-    assert rc == 0 and len(lines) == 3 and all("mode hold" in ln and "cmd api-ops" in ln for ln in lines)
+    assert rc == 0 and len(lines) == 3 and all("mode hold" in ln and "cmd ops" in ln for ln in lines)
     rc, out, err = ctl(s, "arm", "--station", "ops")
     assert rc == 1 and "live tugs" in err
     rc, out, err = ctl(s, "hold", token=None)                     # no token: 401, said in one line
@@ -102,7 +106,33 @@ def test_ctl_alarms_and_ack(serve):
     rc, out, err = ctl(s, "ack", str(aid + 50))
     assert rc == 1 and "404" in err and str(aid + 50) in err
     rc, out, err = ctl(s, "ack", "--station", "deck")
-    assert rc == 0 and out.strip() == f"acknowledged {aid} as api-deck", out
+    assert rc == 0 and out.strip() == f"acknowledged {aid} as deck", out
     rc, out, err = ctl(s, "alarms", "--json")
     a = json.loads(out)["active"][0]
-    assert (a["state"], a["acked_by"]) == ("active_acked", "api-deck")
+    assert (a["state"], a["acked_by"]) == ("active_acked", "deck")
+
+
+def test_ctl_reads_the_kept_token_and_tugswarm_url(serve):
+    """No token given: ctl uses the token serve keeps ($XDG_CONFIG_HOME/tugswarm/token); no --url: $TUGSWARM_URL.
+    A named station signs in with its own credential and is signed out when the command ends."""
+    s = serve(token=None)                          # serve generates its token and keeps it in s.config_home
+    kept = (s.config_home / "tugswarm" / "token")
+    import time
+    t0 = time.monotonic()
+    while not kept.exists():
+        assert time.monotonic() - t0 < 30 and s.proc.poll() is None, s.stderr()
+        time.sleep(0.05)
+    tok = kept.read_text().strip()
+    s.client.headers["Authorization"] = f"Bearer {tok}"
+    s.wait_ready()
+    rc, out, err = ctl(s, "command", "take", "--station", "tow", token=None, config_home=s.config_home, url=False,
+                       extra_env={"TUGSWARM_URL": s.base})
+    assert rc == 0 and "in command: tow" in out, err
+    # The station ended with the command: the name is free for the next ctl call (not 409).
+    rc, out, err = ctl(s, "hold", "--station", "tow", token=None, config_home=s.config_home, url=False,
+                       extra_env={"TUGSWARM_URL": s.base})
+    assert rc == 0, err
+    assert s.client.get("/api/state").json()["command"]["station"] == "tow"
+    # Without a kept token (an empty config dir) and no token: 401, said in one line.
+    rc, out, err = ctl(s, "hold", token=None)
+    assert rc == 1 and "401" in err

@@ -10,6 +10,7 @@ import pytest
 from scipy.optimize import linprog
 from scipy.spatial import ConvexHull
 from serverutil import running_console, wait_until
+from stationutil import station_headers
 
 from engine import Hull, Layout
 from engine.placement import heat_map
@@ -34,14 +35,23 @@ def worst_loss(B, u):
     return min(lp_inradius(np.delete(B, i, axis=1), u) for i in range(B.shape[1]))
 
 
+_stations: dict = {}
+
+
 @pytest.fixture()
 def console(tmp_path):
     with running_console(tmp_path, rate_hz=50.0) as c:
+        _stations.clear()
+        _stations["base"] = c[2]
         yield c
+    _stations.clear()
 
 
 def st(name):
-    return {"X-Tugswarm-Station": name}
+    """The headers of station `name` of this test's console: its own credential (signed in once)."""
+    if name not in _stations:
+        _stations[name] = station_headers(_stations["base"], name)
+    return _stations[name]
 
 
 def test_heat_map_endpoint(console):
@@ -63,7 +73,7 @@ def test_suggest_apply_with_authority(console):
     svc, c, _ = console
     assert c.post("/api/command/take", headers=st("a")).status_code == 200
     r = c.post("/api/placement/suggest", headers=st("b"))
-    assert r.status_code == 409 and "api-a is in command" in r.json()["error"]
+    assert r.status_code == 409 and "station a is in command" in r.json()["error"]
     t0 = time.monotonic()
     r = c.post("/api/placement/suggest", headers=st("a"))
     assert r.status_code == 200, r.text

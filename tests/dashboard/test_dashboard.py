@@ -3,9 +3,9 @@
 import math
 import time
 
-import httpx
 import pytest
 from serverutil import TOKEN, running_console, wait_until
+from stationutil import station_client
 
 from console.server import ApiThread, build
 from engine import load_scenario
@@ -288,21 +288,20 @@ def test_other_station_takes_command_alarm_and_take_back(tmp_path, browser):
         page.wait_for_function(f"document.querySelector('#command').innerText.includes('{station} (you)')",
                                timeout=5000)
         assert page.is_hidden("#command-alarm")
-        with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {TOKEN}",
-                                                  "X-Tugswarm-Station": "other"}, timeout=10) as other:
+        with station_client(base, "other") as other:
             r = other.post("/api/command/take")
-            assert r.status_code == 200 and r.json()["station"] == "api-other", r.text
+            assert r.status_code == 200 and r.json()["station"] == "other", r.text
             # The dashboard raises the alarm and shows who is in command, with a Take command button.
             page.wait_for_selector("#command-alarm:not([hidden])", timeout=5000)
-            assert "COMMAND TAKEN BY api-other" in page.inner_text("#command-alarm")
-            assert "in command: api-other" in page.inner_text("#command")
+            assert "COMMAND TAKEN BY other" in page.inner_text("#command-alarm")
+            assert "in command: other" in page.inner_text("#command")
             assert "(you)" not in page.inner_text("#command")
             page.wait_for_selector("#take-command:not([hidden])", timeout=3000)
             # A goal from the dashboard now: 409 with the API's reason.
             page.fill("#goal-x", "2")
             page.click("#go")
             page.wait_for_selector("#goal-msg.error", timeout=5000)
-            assert "api-other is in command" in page.inner_text("#goal-msg")
+            assert "station other is in command" in page.inner_text("#goal-msg")
             assert c.get("/api/state").json()["goal"][0] == 1.0
             # The e-stop still works from the station not in command.
             page.click("#estop")

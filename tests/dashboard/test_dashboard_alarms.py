@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from serverutil import TOKEN, running_console, wait_until
+from stationutil import station_headers
 
 ARTIFACTS = Path(__file__).resolve().parent.parent / "artifacts"
 
@@ -207,7 +208,7 @@ def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
         page.click("#take-command")
         wait_until(lambda: c.get("/api/command").json()["station"] not in (None, "api"), timeout=5)
         station = c.get("/api/command").json()["station"]
-        hdr = {"X-Tugswarm-Station": "ops"}
+        hdr = station_headers(base, "ops")
         # The goal and the weaker tugs from the dashboard's station would need its cookie: take command back
         # for them, then hand it to the dashboard again (the reset is refused from a station not in command).
         c.post("/api/command/take", headers=hdr)
@@ -219,7 +220,7 @@ def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
         page.wait_for_selector(row, timeout=30000)
         assert "drag estimate Xu held at its upper bound" in page.inner_text(row)
         page.wait_for_function("window.__horn.some(b => b.type === 'sine')", timeout=5000)   # a warning's tone
-        # From the dashboard while api-ops is in command: refused, and the page says why.
+        # From the dashboard while ops is in command: refused, and the page says why.
         page.click(f"{row} button[data-reset-estimates]")
         page.wait_for_selector("#alarm-msg.error", timeout=3000)
         assert "in command" in page.inner_text("#alarm-msg")

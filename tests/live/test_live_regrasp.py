@@ -66,7 +66,8 @@ def test_killed_tug_regrasp_accepted_tugsim_transits_mission_resumes(tmp_path):
         assert moving and KILL not in moving
 
         # Only the station in command accepts; goals wait for the re-grasp.
-        r = c.post("/api/regrasp/accept", json={"plan": rg["id"]}, headers={"X-Tugswarm-Station": "other"})
+        cred = c.post("/api/session", json={"station": "other", "credential": True}).json()["credential"]
+        r = c.post("/api/regrasp/accept", json={"plan": rg["id"]}, headers={"Authorization": f"Bearer {cred}"})
         assert r.status_code == 409 and "in command" in r.json()["error"]
         r = c.post("/api/regrasp/accept", json={"plan": rg["id"]})
         assert r.status_code == 200 and r.json()["state"] == "moving", r.text

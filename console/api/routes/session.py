@@ -33,7 +33,7 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
             raise Unauthorized("wrong token" if cred else "missing bearer token (Authorization: Bearer <token>)")
         raw = await request.body()
         try:
-            body = m.SignIn.model_validate(json.loads(raw)) if raw.strip() else m.SignIn()
+            body = m.SignIn.model_validate(json.loads(raw)) if raw.strip() else m.SignIn.model_validate({})
         except (ValueError, ValidationError) as e:
             errs = e.errors() if isinstance(e, ValidationError) else [{"loc": ("body",), "msg": str(e)}]
             return error(422, "; ".join(f"{'.'.join(map(str, x['loc'])) or 'body'}: {x['msg']}" for x in errs))

@@ -14,7 +14,7 @@ from console.state import tug_arrays
 from engine import consequence_analysis
 
 from .. import models as m
-from ..deps import ApiDeps, Unauthorized
+from ..deps import ApiDeps
 
 __all__ = ["state_router"]
 
