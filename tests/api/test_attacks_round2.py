@@ -132,6 +132,29 @@ def test_cross_site_forms_from_port_80_and_another_port_in_chromium(serve, chrom
                 srv.server_close()
 
 
+def test_viewer_upgrade_refuses_an_origin_without_the_console_port(serve):
+    """The viewer's websocket gets the same Origin rule: http://127.0.0.1 (port 80) and another port are not the
+    console on its port, whatever the credential; the console's own origin is accepted."""
+    from viserclient import ViserTestClient
+
+    s = serve(viewer=True)
+    s.wait_ready()
+    ws = f"ws://127.0.0.1:{s.port}/viewer"
+    clients = []
+    try:
+        for origin in ("http://127.0.0.1", "http://localhost", f"http://127.0.0.1:{s.port + 1}",
+                       f"https://127.0.0.1:{s.port}"):
+            c = ViserTestClient(ws, origin=origin, headers={"Authorization": f"Bearer {TOKEN}"})
+            clients.append(c)
+            assert c.connected.wait(20) and c.error is not None, origin
+        ok = ViserTestClient(ws, origin=s.base, headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
+        clients.append(ok)
+        assert ok.error is None
+    finally:
+        for c in clients:
+            c.close()
+
+
 # -- 2. A replayed cookie ----------------------------------------------------------------------------------------
 
 def test_replayed_cookie_without_anti_csrf_token_commands_nothing(serve):
