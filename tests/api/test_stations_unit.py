@@ -1,0 +1,105 @@
+"""Station identities, Origin default ports and the sign-in throttle, in-process (fake clocks): the rules the
+real-process tests in test_attacks_round2.py rely on, at their edges."""
+
+from __future__ import annotations
+
+import pytest
+from starlette.requests import HTTPConnection
+
+from console.api.auth import Auth, NameTaken
+from console.api.throttle import SignInThrottle
+from console.cli.tokenstore import token_path
+from console.client.client import kept_token_path
+
+pytestmark = pytest.mark.unit
+
+
+class Clock:
+    def __init__(self) -> None:
+        self.t = 1000.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def conn(headers: dict[str, str], port: int = 8000) -> HTTPConnection:
+    return HTTPConnection({"type": "http", "headers": [(k.lower().encode(), v.encode()) for k, v in headers.items()],
+                           "server": ("127.0.0.1", port), "client": ("127.0.0.1", 5555), "path": "/api/hold"})
+
+
+def test_names_are_held_while_the_station_lives():
+    clk = Clock()
+    a = Auth("tok-0123456789", clock=clk, idle_s=900.0)
+    s = a.new_session("bridge")
+    assert s.station == "bridge" and s.csrf and s.sid and not s.credential
+    with pytest.raises(NameTaken, match="'bridge' is signed in"):
+        a.new_session("bridge", credential=True)
+    with pytest.raises(NameTaken, match="shared station"):
+        a.new_session("api")
+    with pytest.raises(ValueError, match="1 to 32"):
+        a.new_session("x" * 33)
+    # The same browser signing in again (its own cookie) may keep its name; the old session ends.
+    s2 = a.new_session("bridge", replacing=s.sid)
+    assert a.session(s.sid) is None and a.session(s2.sid) is not None
+    # Idle beyond idle_s: ended, the name is free.
+    clk.t += 901.0
+    assert a.session(s2.sid) is None
+    c = a.new_session("bridge", credential=True)
+    assert c.credential.startswith("tsc_") and not c.sid
+    assert a.station_of(conn({"Authorization": f"Bearer {c.credential}"})) == "bridge"
+    assert a.station_of(conn({"Authorization": "Bearer tok-0123456789"})) == "api"
+    # The header must name the credential's own station.
+    assert a.station_problem(conn({"Authorization": f"Bearer {c.credential}", "X-Tugswarm-Station": "bridge"})) is None
+    assert "without a credential" in a.station_problem(conn({"X-Tugswarm-Station": "bridge"}))
+    assert "not this credential's station (api)" in a.station_problem(
+        conn({"Authorization": "Bearer tok-0123456789", "X-Tugswarm-Station": "bridge"}))
+
+
+def test_origin_without_a_port_is_the_scheme_default():
+    a = Auth("tok-0123456789", ports={8000})
+    ok = lambda o: a.origin_ok(conn({"Origin": o}))   # noqa: E731
+    assert ok("http://127.0.0.1:8000") and ok("http://localhost:8000") and ok("http://[::1]:8000")
+    for bad in ("http://127.0.0.1", "http://localhost", "https://127.0.0.1:8000", "http://127.0.0.1:8001",
+                "http://evil.example:8000", "null", "http://127.0.0.1:80x"):
+        assert not ok(bad), bad
+    on80 = Auth("tok-0123456789", ports={80})
+    assert on80.origin_ok(conn({"Origin": "http://127.0.0.1"}, port=80))        # it does serve port 80
+    tls = Auth("tok-0123456789", ports={443}, tls=True)
+    assert tls.origin_ok(conn({"Origin": "https://127.0.0.1"}, port=443))
+    assert not tls.origin_ok(conn({"Origin": "http://127.0.0.1:443"}, port=443))
+    # No known ports (an in-process app): the port the request arrived on.
+    bare = Auth("tok-0123456789")
+    assert bare.origin_ok(conn({"Origin": "http://127.0.0.1:9100"}, port=9100))
+    assert not bare.origin_ok(conn({"Origin": "http://127.0.0.1"}, port=9100))
+
+
+def test_throttle_backs_off_exponentially_and_holds_the_alarm_for_the_window():
+    clk = Clock()
+    th = SignInThrottle(clock=clk)
+    for _ in range(10):
+        th.failed("10.0.0.9")
+    assert th.retry_after("10.0.0.9") == 0.0 and th.conditions() == ()
+    th.failed("10.0.0.9")
+    assert th.retry_after("10.0.0.9") == pytest.approx(2.0)
+    th.failed("10.0.0.9")
+    assert th.retry_after("10.0.0.9") == pytest.approx(4.0)
+    (c,) = th.conditions()
+    assert (c.key, c.severity, c.source, c.text) == ("signin:10.0.0.9", "warning", "security",
+                                                     "12 failed sign-ins from 10.0.0.9 in 60 s")
+    for _ in range(20):
+        th.failed("10.0.0.9")
+    assert th.retry_after("10.0.0.9") == pytest.approx(60.0)          # capped
+    assert th.retry_after("10.0.0.8") == 0.0                          # per address
+    clk.t += 61.0
+    assert th.retry_after("10.0.0.9") == 0.0 and th.conditions() == () and th.count("10.0.0.9") == 0
+    assert th.total == 32
+
+
+@pytest.mark.parametrize("env", [{"XDG_CONFIG_HOME": "/x/cfg", "HOME": "/h"}, {"HOME": "/h"},
+                                 {"XDG_CONFIG_HOME": "relative", "HOME": "/h"}])
+def test_the_client_finds_the_token_where_serve_keeps_it(env, monkeypatch):
+    for k in ("XDG_CONFIG_HOME", "HOME"):
+        monkeypatch.delenv(k, raising=False)
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    assert kept_token_path() == token_path()
