@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 __all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
            "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
-           "SetEnvironment"]
+           "SetEnvironment", "DeleteRecording"]
 
 
 #: Why a command other than the e-stop is refused while the e-stop is latched.
@@ -162,3 +162,11 @@ class Install(Command):
     """Internal: a worker thread hands the loop a finished computation (a suggestion, a re-grasp plan)."""
     what: str = ""
     value: object = None
+
+
+@dataclass(frozen=True)
+class DeleteRecording(Command):
+    """Delete the recording `name` at `path` (the API resolved it inside the recordings folder): a command of the
+    station in command, recorded as an event; refused (409) for the recording being written."""
+    name: str = ""
+    path: str = ""

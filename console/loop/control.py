@@ -80,6 +80,7 @@ from .environment import EnvironmentMixin, environment_public
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .recfiles import RecordingFiles
 from .route import RouteMixin, area_alarm, track_state
 from .stall import StallAlarm
 from .supervision import LiveSupervision
@@ -144,7 +145,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin, StallAlarm):
+class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin, StallAlarm, RecordingFiles):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -169,6 +170,9 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             raise ValueError(f"clock: a {self.plant.kind} plant runs in real time only, not on {self.clock!r}")
         self.recorder_factory = recorder_factory
         self.taps: list = []          # live feeds with the Recorder's control/event/scene methods (Foxglove)
+        #: External conditions for the alarm list (e.g. the API's failed sign-ins): callables returning
+        #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
+        self.condition_sources: list[Callable[[], Any]] = []
         self.recorder = recorder
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
@@ -1004,6 +1008,13 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         for cd in self._consequence_conditions():   # console.loop.environment / consequence (issue 20)
             texts.append(cd.text)
             conds.append(cd)
+        for source in self.condition_sources:
+            try:
+                ext = tuple(source())
+            except Exception:
+                continue
+            texts.extend(c.text for c in ext)
+            conds.extend(ext)
         if self.mode == "on_station" and self.goal is not None:
             g = self.goal
             conds.append(Condition("station", "info", "position", f"on station at ({g[0]:g} m, {g[1]:g} m, "
