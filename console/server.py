@@ -133,6 +133,9 @@ def check_port_free(host: str, port: int, what: str) -> None:
     if port == 0:
         return
     s = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    # SO_REUSEADDR, as uvicorn binds: a port whose last connections linger in TIME_WAIT after a restart is free
+    # (on Linux a port another socket listens on still refuses the bind, so a busy port is still found).
+    s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
         s.bind((host, port))
     except OSError as e:

@@ -2,6 +2,7 @@
 import { drawCharts, initCharts, pushCharts } from "./charts.js";
 import { initAlarms, renderAlarms } from "./alarms.js";
 import { PositionPlot, compassText, mathDeg } from "./plot.js";
+import { initFleet, renderFleet } from "./fleet.js";
 
 const $ = (id) => document.getElementById(id);
 const deg = (r) => (r * 180) / Math.PI;
@@ -139,12 +140,31 @@ async function estop() {
   })();
   try { return await estopInFlight; } finally { estopInFlight = null; }
 }
+// Escape first closes an open dialog (the keyboard map) or cancels the edit of a field (its value back to what it
+// was when the field got focus; the focus leaves it); only otherwise does it latch the e-stop. The red button
+// always latches it. (A station not in command that latched it by mistake cannot release it.)
+const isField = (t) => !!t && (t.isContentEditable || /^(INPUT|TEXTAREA|SELECT)$/.test(t.tagName || ""));
+function escapeConsumed(e) {
+  if (!$("keymap").hidden) { keymap(false); return "dialog"; }
+  const t = e.target;
+  if (isField(t) && !(t.tagName === "INPUT" && /^(checkbox|radio|button|submit|reset)$/.test(t.type))) {
+    if ("_valueAtFocus" in t && t.value !== t._valueAtFocus) {
+      t.value = t._valueAtFocus;
+      t.dispatchEvent(new Event("input", { bubbles: true }));
+    }
+    t.blur();
+    return "field";
+  }
+  return null;
+}
+function rememberFieldValue(e) { if (isField(e.target) && "value" in e.target) e.target._valueAtFocus = e.target.value; }
+window.addEventListener("focusin", rememberFieldValue, { capture: true });
 function onKey(e) {
   if (e.key === "Escape" || e.key === "Esc") {
     e.preventDefault();
     e.stopPropagation();
+    if (escapeConsumed(e)) return;
     estop();
-    $("keymap").hidden = true; // an open keyboard map closes too (the e-stop has gone first)
   }
 }
 $("estop").addEventListener("click", estop);
@@ -303,41 +323,6 @@ async function refreshCapability() {
   drawCapability();
 }
 
-function renderFleet(s) {
-  const rows = s.tugs.map((t) => {
-    const frac = t.u_max > 0 ? Math.min(1, t.thrust / t.u_max) : 0;
-    const cls = !t.available ? "off" : t.saturated ? "sat" : "";
-    const cap = capability && capability.byId[t.id];
-    const capText = cap ? `${fmt(cap.mean, 0)} % avg, ${fmt(cap.worst, 0)} % weakest dir.`
-      + (cap.closure ? "" : ", closure LOST") + (capability.worst === t.id ? " (worst loss)" : "") : "—";
-    const pushHdg = s.pose ? compassText(s.pose[2] + (t.alpha_deg * Math.PI) / 180) : "—";
-    return `<tr class="${t.available ? "" : "off"}" data-tug="${t.id}">
-      <td data-label="tug">${t.id}${t.name ? ` <small class="name">${esc(t.name)}</small>` : ""}</td><td data-label="link">${esc(t.link)}</td>${armedCell(t)}
-      <td data-label="θ">${fmt(t.theta_deg, 1)}</td><td data-label="α">${fmt(t.alpha_deg, 1)}</td>
-      <td data-label="push hdg" title="ψ + α = ${fmt(mathDeg(s.pose[2] + (t.alpha_deg * Math.PI) / 180), 1)}° (math angle)">${pushHdg}</td>
-      <td data-label="thrust"><span class="bar ${cls}"><i style="width:${(100 * frac).toFixed(1)}%"></i></span> ${fmt(t.thrust, 2)} / ${fmt(t.u_max, 1)} N</td>
-      <td data-label="sat." class="${t.saturated ? "no" : ""}">${t.saturated ? "SAT" : "—"}</td>
-      <td data-label="available" class="${t.available ? "yes" : "no"}">${t.available ? "yes" : "no"}</td>
-      <td data-label="if lost" title="the share of the present capability the other tugs keep if this one is lost (mean over the directions; the weakest direction)">${esc(capText)}</td>
-      <td class="actions"><button type="button" data-toggle="${t.id}" data-enabled="${t.enabled}">${t.enabled ? "Disable" : "Enable"}</button>${
-        t.accepted === false && t.link !== "LOST" ? ` <button type="button" data-accept="${t.id}">Accept</button>` : ""}</td></tr>`;
-  });
-  $("fleet").tBodies[0].innerHTML = rows.join("");
-}
-$("fleet").addEventListener("click", async (e) => {
-  const a = e.target.closest("button[data-accept]");
-  if (a) {  // a live tug whose link came back: the operator lets it rejoin the allocation (by its id)
-    const id = a.dataset.accept, r = await api("POST", `/api/tugs/${id}/accept`);
-    say($("fleet-msg"), r.ok ? `tug ${id} accepted back` : `accept refused: ${r.error}`, r.ok);
-    return;
-  }
-  const b = e.target.closest("button[data-toggle]");
-  if (!b) return;
-  const id = b.dataset.toggle, enable = b.dataset.enabled !== "true";
-  const r = await api("PUT", `/api/tugs/${id}`, { enabled: enable });
-  say($("fleet-msg"), r.ok ? `tug ${id} ${enable ? "enabled" : "disabled"}` : `refused: ${r.error}`, r.ok);
-});
-
 let eventsKey = "";
 function renderEvents(events) {
   const key = events.length + ":" + (events.length ? events[events.length - 1].t + events[events.length - 1].message : "");
@@ -464,13 +449,6 @@ $("recordings").addEventListener("click", async (e) => {
 });
 
 // Dashboard completeness (issue 13 item 5) ------------------------------------------------------------------
-function armedCell(t) {
-  // Simulated tugs have no arming: they push whenever the allocation gives them thrust ("no" would be false).
-  if (t.link === "sim" || t.armed === null || t.armed === undefined)
-    return `<td data-label="armed" class="muted" title="simulated tug: no arming, it pushes whenever allocated">n/a (sim)</td>`;
-  return `<td data-label="armed" class="${t.armed ? "yes" : "no"}">${t.armed ? "yes" : "no"}</td>`;
-}
-
 // Gains: the fields show the loop's gains until the operator edits one; Apply sends them (POST /api/gains).
 let gainsDirty = false;
 const gainIds = ["gain-kp", "gain-kr", "gain-g0", "gain-g1", "gain-g2"];
@@ -515,21 +493,35 @@ function tugBody() {
   if ($("tug-alpha").value.trim() !== "") b.alpha_deg = Number($("tug-alpha").value);
   return b;
 }
+// *force* is for one change: it unticks once a change has been sent with it (issue 22 item 4).
+function forceUsed() { $("tug-force").checked = false; }
 $("tug-form").addEventListener("submit", async (e) => {
   e.preventDefault();
   if ($("tug-theta").value.trim() === "") { say($("ops-msg"), "add tug: give the contact angle θ", false); return; }
-  const r = await api("POST", "/api/tugs", tugBody());
+  const body = tugBody();
+  if (body.force) forceUsed();
+  const r = await api("POST", "/api/tugs", body);
   say($("ops-msg"), r.ok ? `tug ${r.data.id} added at θ ${fmt(r.data.theta_deg, 1)}°` : `add tug refused: ${r.error}`, r.ok);
 });
 $("tug-move").addEventListener("click", async () => {
-  const id = $("tug-pick").value;
-  const r = await api("PUT", `/api/tugs/${id}`, tugBody());
+  const id = $("tug-pick").value, body = tugBody();
+  if (body.force) forceUsed();
+  const r = await api("PUT", `/api/tugs/${id}`, body);
   say($("ops-msg"), r.ok ? `tug ${id} moved to θ ${fmt(r.data.theta_deg, 1)}°` : `move tug ${id} refused: ${r.error}`, r.ok);
 });
+function removeQuestion(id, force) {
+  // The capability data says what the others keep without this tug: a removal that breaks closure says so.
+  const cap = capability && capability.byId[id];
+  if (!cap) return `Remove tug ${id} from the layout?`;
+  if (cap.closure) return `Remove tug ${id} from the layout? The others keep force closure (${fmt(cap.worst, 0)} % in the weakest direction).`;
+  return `Remove tug ${id} from the layout? WITHOUT IT THE OTHERS HAVE NO FORCE CLOSURE: they cannot hold the barge `
+    + "against every disturbance. " + (force ? "force is ticked: it will be removed anyway." : "It will be refused unless force is ticked.");
+}
 $("tug-remove").addEventListener("click", async () => {
-  const id = $("tug-pick").value;
-  if (!confirm(`Remove tug ${id} from the layout?`)) return;
-  const r = await api("DELETE", `/api/tugs/${id}${$("tug-force").checked ? "?force=true" : ""}`);
+  const id = $("tug-pick").value, force = $("tug-force").checked;
+  if (!confirm(removeQuestion(id, force))) return;
+  if (force) forceUsed();
+  const r = await api("DELETE", `/api/tugs/${id}${force ? "?force=true" : ""}`);
   say($("ops-msg"), r.ok ? `tug ${id} removed` : `remove tug ${id} refused: ${r.error}`, r.ok);
 });
 $("sim-reset").addEventListener("click", async () => {
@@ -634,5 +626,6 @@ refreshRecordings();
 refreshReplay();
 setInterval(refreshRecordings, 10000);
 initAlarms(api);
+initFleet({ api, say, compassText, mathDeg, me: () => me, capability: () => capability });
 initCharts(api, { history: (h) => plot.loadTrail(h.t, h.pose) });
 connect();

@@ -97,11 +97,14 @@ class ResetSim(Command):
 # Live tugs (tugswarm serve --live): answered with a Future that resolves once the tugs' COMMAND_ACKs are in.
 @dataclass(frozen=True)
 class ArmAll(Command):
-    pass
+    """Arm every tug, or only the tug `id` (POST /api/tugs/{id}/arm)."""
+    id: int | None = None
 
 
 @dataclass(frozen=True)
 class DisarmAll(Command):
+    """Disarm every tug, or only the tug `id` (POST /api/tugs/{id}/disarm)."""
+    id: int | None = None
     force: bool = False       # MAV_CMD_COMPONENT_ARM_DISARM param2 = 21196: disarm even if the tug objects
 
 

@@ -242,10 +242,10 @@ class LiveSupervision:
         return {"link": [s.link for s in st], "armed": [bool(s.armed) for s in st], "safe": self.safe}
 
     def _cmd_ArmAll(self, c: ArmAll):
-        return self._arm(True, c.source)
+        return self._arm(True, c.source, indices=None if c.id is None else [self._tug_index(c.id)])
 
     def _cmd_DisarmAll(self, c: DisarmAll):
-        return self._arm(False, c.source, force=c.force)
+        return self._arm(False, c.source, indices=None if c.id is None else [self._tug_index(c.id)], force=c.force)
 
     def _arm(self, arm: bool, source: str, indices=None, force: bool = False):
         if not self.plant.can_arm:

@@ -248,7 +248,8 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
         # own Escape hotkey (source "viewer"), which skips text inputs:
         assert _estop_sources(c)[-1] == station, _estop_sources(c)
         assert c.post("/api/estop/reset").status_code == 200
-        # Focus in a text field of the viewer's GUI (where viser's hotkeys do not fire): Escape still stops.
+        # Focus in a text field of the viewer's GUI (where viser's hotkeys do not fire): the first Escape cancels
+        # the edit (issue 22 item 4: the field loses focus, nothing latches), the next one stops.
         n = len(_estop_sources(c))
         # Embedded, the viewer's panel starts minimized to a bar: one click on it opens the panel.
         bar = f.locator('[data-dock-bar="true"]')
@@ -260,6 +261,9 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
             field.click()
             return f.evaluate("document.activeElement.tagName") == "INPUT"
         wait_until(focused, timeout=10, interval=0.2)  # the GUI re-renders as the state changes: retry
+        page.keyboard.press("Escape")
+        wait_until(lambda: f.evaluate("document.activeElement.tagName") != "INPUT", timeout=3)
+        assert not c.get("/api/state").json()["estop"] and len(_estop_sources(c)) == n
         page.keyboard.press("Escape")
         wait_until(lambda: c.get("/api/state").json()["estop"], timeout=3)
         assert _estop_sources(c)[n:] == [station], _estop_sources(c)

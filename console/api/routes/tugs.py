@@ -66,6 +66,16 @@ def tugs_router(d: ApiDeps) -> APIRouter:
     async def disarm_all(st: str = Depends(d.need_token), force: bool = False) -> dict:
         return await d.run(DisarmAll(force=force, station=st, source=st))
 
+    @r.post("/api/tugs/{tug_id}/arm", response_model=m.ArmResult,
+              summary="Arm one tug (by its id); refused while its link is LOST")
+    async def arm_tug(tug_id: int, st: str = Depends(d.need_token)) -> dict:
+        return await d.run(ArmAll(id=tug_id, station=st, source=st))
+
+    @r.post("/api/tugs/{tug_id}/disarm", response_model=m.ArmResult,
+              summary="Disarm one tug (by its id; force=true: even if it objects)")
+    async def disarm_tug(tug_id: int, st: str = Depends(d.need_token), force: bool = False) -> dict:
+        return await d.run(DisarmAll(id=tug_id, force=force, station=st, source=st))
+
     @r.post("/api/tugs/{tug_id}/accept",
               summary="Let a tug whose link came back rejoin the allocation (re-armed if the fleet is armed)")
     async def accept_tug(tug_id: int, st: str = Depends(d.need_token)) -> dict:
