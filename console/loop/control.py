@@ -75,6 +75,7 @@ from .commands import (
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
@@ -93,9 +94,9 @@ STATION_POSITION_M = 0.25
 STATION_HEADING_DEG = 3.0
 STATION_SPEED_M_S = 0.05
 STATION_RATE_DEG_S = 1.0
-# Saturation per tug, with hysteresis so a thrust at the limit does not chatter: it starts after SAT_ON_S at
-# u_max, and stops after SAT_OFF_S below SAT_OFF_FRACTION * u_max.
-SAT_ON_S, SAT_OFF_S, SAT_OFF_FRACTION = 0.2, 1.0, 0.95
+# Saturation per tug: time at the limit over a window (console.loop.saturation): on after more than half of the
+# last second at >= SAT_OFF_FRACTION * u_max (SAT_ON_S at the earliest), so chatter is caught too.
+SAT_ON_S, SAT_OFF_FRACTION = EARLIEST_ON_S, AT_LIMIT_FRACTION
 # An adaptive estimate held at a bound of its projection (engine AdaptiveController.projected) for ESTIMATE_ON_S
 # is a warning; it clears ESTIMATE_OFF_S after the estimate left the bound.
 ESTIMATE_ON_S, ESTIMATE_OFF_S = 1.0, 2.0
@@ -248,7 +249,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self._last_u = np.zeros(L.n)
         self._supervision_init(L.n)
         # Watched for the alarm list (issue 13): saturation per tug id, estimates at a bound, on / off station.
-        self._sat: dict[int, Debounce] = {}
+        self._sat: dict[int, SaturationWindow] = {}
         self._est = [Debounce(ESTIMATE_ON_S, ESTIMATE_OFF_S) for _ in range(3)]
         self._est_side = [0, 0, 0]
         self._station_from: str | None = None   # the mode before "on_station" (track or regulate)
@@ -873,12 +874,11 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         for i, tug in enumerate(self._tugs):
             d = self._sat.get(tug.id)
             if d is None:
-                d = self._sat[tug.id] = Debounce(SAT_ON_S, SAT_OFF_S)
+                d = self._sat[tug.id] = SaturationWindow()
             seen.add(tug.id)
             ui = float(u[i]) if i < len(u) else 0.0
             was = d.on
-            # At the limit: True; clearly below it: False; between (within SAT_OFF_FRACTION of it): the band.
-            d.feed(True if ui >= tug.u_max * (1 - 1e-9) else False if ui < SAT_OFF_FRACTION * tug.u_max else None, t)
+            d.feed(ui >= SAT_OFF_FRACTION * tug.u_max, t)
             if d.on and not was:
                 self.event("saturation", f"tug {tug.who} saturated at {tug.u_max:g} N", 3)
             elif was and not d.on:

@@ -35,11 +35,18 @@ def test_restart_on_the_same_port_within_2s_of_sigterm_with_a_page_open(tmp_path
         page.wait_for_selector("#conn.ok", timeout=15000)      # the stream (a connection the server will close)
         page.reload()                                          # and a few more, closed by the server at the end
         page.wait_for_selector("#conn.ok", timeout=15000)
+        # An idle keep-alive connection as a browser keeps them: the server closes it at shutdown, first.
+        held = socket.create_connection(("127.0.0.1", port))
+        held.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: keep-alive\r\n\r\n")
         first.proc.send_signal(signal.SIGTERM)
         t_term = time.monotonic()
         assert first.wait(15) == 0, first.stderr()
+        held.settimeout(5)
+        while held.recv(65536):
+            pass                                               # the server's FIN: it closed first
+        held.close()
         # The old server's side of the page's connections: TIME_WAIT on this port (what broke the restart).
-        assert _time_wait(port), open("/proc/net/tcp").read()[:3000] + f" {port:X} no connection in TIME_WAIT on the port: the test would prove nothing"
+        assert _time_wait(port), "no connection in TIME_WAIT on the port: the test would prove nothing"
         second = Serve(tmp_path / "b", port=port)
         t_start = time.monotonic()
         try:
@@ -63,3 +70,26 @@ def test_a_port_someone_listens_on_is_still_refused():
             check_port_free("127.0.0.1", s.getsockname()[1], "api")
     finally:
         s.close()
+
+
+@pytest.mark.unit
+def test_a_port_in_time_wait_is_free():
+    """The restart's case in-process: a server socket that closed its connection first leaves TIME_WAIT on its port;
+    the port check (like uvicorn's bind) takes it anyway."""
+    srv = socket.socket()
+    srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)   # as uvicorn's listening socket
+    srv.bind(("127.0.0.1", 0))
+    srv.listen()
+    port = srv.getsockname()[1]
+    cli = socket.create_connection(("127.0.0.1", port))
+    conn, _ = srv.accept()
+    conn.close()                 # the server's side closes first: it goes to TIME_WAIT once the client closes
+    assert cli.recv(1) == b""
+    cli.close()
+    srv.close()
+    assert _time_wait(port), "no TIME_WAIT on the port"
+    plain = socket.socket()
+    with pytest.raises(OSError):
+        plain.bind(("127.0.0.1", port))          # what the old check did: "Address already in use"
+    plain.close()
+    check_port_free("127.0.0.1", port, "api")    # no ServeError
