@@ -3,6 +3,7 @@ import { drawCharts, initCharts, pushCharts } from "./charts.js";
 import { initAlarms, renderAlarms } from "./alarms.js";
 import { PositionPlot, compassText, mathDeg } from "./plot.js";
 import { initFleet, renderFleet } from "./fleet.js";
+import { renderHeaderAlarms } from "./header.js";
 
 const $ = (id) => document.getElementById(id);
 const deg = (r) => (r * 180) / Math.PI;
@@ -278,9 +279,7 @@ function render(s) {
   $("estop").classList.toggle("latched", !!s.estop);
   $("mode").textContent = `mode ${s.mode.replace("_", " ")}`;
   $("mode").className = "badge " + (s.estop ? "bad" : s.mode === "track" || s.mode === "on_station" ? "ok" : "");
-  const alarms = s.alarms || [];
-  $("alarms").innerHTML = alarms.map((a) => `<span class="alarm">${esc(a)}</span>`).join("");
-  $("alarms").title = alarms.join("\n");
+  renderHeaderAlarms(s);
   const st = [
     ["time", `${fmt(s.t, 1)} s`],
     ["pose", poseText(s.pose), psiTitle(s.pose[2])],

@@ -380,11 +380,12 @@ def test_latched_alarms_shown(tmp_path, browser):
         c.post("/api/estop")
         page.wait_for_function("document.querySelector('#alarms').innerText.includes('E-STOP latched')",
                                timeout=5000)
-        texts = [e.inner_text() for e in page.query_selector_all("#alarms .alarm")]
-        assert "E-STOP latched" in texts, texts
-        # The page shows what the snapshot says (all of it, however many alarms there are).
-        wait_until(lambda: set(c.get("/api/state").json()["alarms"])
-                   <= {e.inner_text() for e in page.query_selector_all("#alarms .alarm")}, timeout=5)
+        # The header's one line (issue 22): counts by severity and the newest alarm; the full list is the panel.
+        head = page.inner_text("#alarms")
+        assert head.startswith("1 ALARM · 1 WARNING") and "newest: e-stop: E-STOP latched" in head, head
+        # The page shows what the snapshot says (all of it, however many alarms there are): in the alarm panel.
+        wait_until(lambda: all(a in page.inner_text("#alarm-list") for a in c.get("/api/state").json()["alarms"]),
+                   timeout=5)
         assert not errors, errors
 
 
