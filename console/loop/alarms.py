@@ -147,6 +147,14 @@ class AlarmBook:
                 self._put(a)
                 self._tell("alarm", LEVEL_OF[c.severity], f"ALARM {a.id} raised again {self._what(a)}")
                 changed = True
+            elif a.acked and LEVEL_OF[c.severity] > LEVEL_OF[a.severity]:
+                # Escalated (a STALE link now LOST): announced again, whoever acknowledged the milder state.
+                a = replace(a, state="active_unacked", text=c.text, severity=c.severity, source=c.source,
+                            acked_by=None, acked_t=None, acked_wall=None, count=a.count + 1, raised_t=t,
+                            raised_wall=wall)
+                self._put(a)
+                self._tell("alarm", LEVEL_OF[c.severity], f"ALARM {a.id} raised again {self._what(a)}")
+                changed = True
             elif (a.text, a.severity, a.source) != (c.text, c.severity, c.source):
                 self._put(replace(a, text=c.text, severity=c.severity, source=c.source))
                 changed = True

@@ -73,6 +73,7 @@ from .commands import (
     TakeCommand,
 )
 from .history import HistoryRing, Sample
+from .incident import group_incidents
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
@@ -957,8 +958,8 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             texts.append(text)
             sev, src = _OWN_ALARMS.get(key, ("alarm", "console"))
             conds.append(Condition(key, sev, src, text))
-        for i, d in enumerate(self._est):
-            if d.on:
+        for i, est in enumerate(self._est):
+            if est.on:
                 text = self._est_alarm(i)
                 texts.append(text)
                 conds.append(Condition(f"estimate:{_ESTIMATES[i][0]}", "warning", "adaptive controller", text))
@@ -1035,6 +1036,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
             fb = None
         tugs = tuple(self._tug_public(i, u, fb) for i in range(n))
         alarms, conds = self._conditions(closure, tugs)
+        conds = group_incidents(conds)   # a tug loss: one alarm, its consequences listed
         book = self.alarm_book
         book.update(conds, self.t, time.time())
         margin = ap.closure_margin

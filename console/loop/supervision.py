@@ -78,19 +78,21 @@ class LiveSupervision:
         want = {s.id: s.want_armed for s in self._live_status or ()}
         for t in tugs:
             who = f"tug {t.id} ({t.name})" if t.name else f"tug {t.id}"
+            # One alarm per tug for its link (key "link:ID"): STALE (warning), LOST (alarm, re-announced even if
+            # the STALE was acknowledged), back and waiting for acceptance (warning) are states of one incident.
             if t.link == "LOST":
                 if t.heartbeat_age_s is not None:
-                    out.append(Condition(f"lost:{t.id}", "alarm", who, "link LOST: out of the allocation"))
+                    out.append(Condition(f"link:{t.id}", "alarm", who, "link LOST: out of the allocation"))
                 elif self._live_t0 is not None and time.monotonic() - self._live_t0 >= self.startup_grace_s:
-                    out.append(Condition(f"lost:{t.id}", "alarm", who,
+                    out.append(Condition(f"link:{t.id}", "alarm", who,
                                          f"never heard since start-up ({self.startup_grace_s:g} s): check its "
                                          f"power, radio and system id; out of the allocation"))
                 continue
             if t.link == "STALE":
-                out.append(Condition(f"stale:{t.id}", "warning", who, "link STALE"))
-            if not t.accepted:
-                out.append(Condition(f"accept:{t.id}", "warning", who,
-                                     f"back, waiting for acceptance (POST /api/tugs/{t.id}/accept)"))
+                out.append(Condition(f"link:{t.id}", "warning", who, "link STALE"))
+            elif not t.accepted:
+                out.append(Condition(f"link:{t.id}", "warning", who,
+                                     "back, waiting for acceptance (Accept in the fleet table)"))
             if t.armed is False and want.get(t.id, False):  # disarmed at start-up or by the operator: status, not an alarm
                 out.append(Condition(f"disarmed:{t.id}", "warning", who, "disarmed, though armed was asked"))
         out.extend(Condition(f"plant:{a}", "warning", "live link", a) for a in self._live_plant_alarms)

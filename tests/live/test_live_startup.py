@@ -27,15 +27,17 @@ def test_a_tug_never_heard_raises_no_alarm_in_the_grace_then_one_that_says_so(tm
         assert s["tugs"][6]["link"] == "LOST" and s["tugs"][6]["heartbeat_age_s"] is None
         assert "tug(s) LOST: 7 (tug-7)" in s["alarms"]          # the status text still says so
         a = _alarms(c)
-        assert not [x for x in a["active"] + a["history"] if x["key"].startswith("lost:")], a  # no horn per tug
+        assert not [x for x in a["active"] + a["history"]
+                    if x["key"].startswith("link:") and x["severity"] == "alarm"], a  # no horn per tug
 
         svc.loop.startup_grace_s = 0.0  # the grace is over
-        lost = wait_until(lambda: next((x for x in _alarms(c)["active"] if x["key"] == "lost:7"), None), 10,
+        lost = wait_until(lambda: next((x for x in _alarms(c)["active"] if x["key"] == "link:7"), None), 10,
                           what="the never-heard alarm for tug 7")
         assert lost["severity"] == "alarm" and lost["source"] == "tug 7 (tug-7)"
         assert lost["text"].startswith("never heard since start-up (0 s)"), lost
         a = _alarms(c)
-        assert {x["key"] for x in a["active"] + a["history"] if x["key"].startswith("lost:")} == {"lost:7"}, a
+        assert {x["key"] for x in a["active"] + a["history"]
+                if x["key"].startswith("link:") and x["severity"] == "alarm"} == {"link:7"}, a
         # The tugs start disarmed, as the operator has not asked to arm them: that is status, not six warnings.
         assert not [x for x in a["active"] + a["history"] if x["key"].startswith("disarmed:")], a
 
