@@ -12,6 +12,7 @@
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
     saturation.py  saturation judged on time at the limit over the last second (chatter caught too)
+    gains.py      the warning while a controller gain is far (10x) from the scenario's
     incident.py   one alarm per incident: a tug loss's consequences folded into its alarm; proposals as prompts
     history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe

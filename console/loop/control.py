@@ -72,6 +72,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
+from .gains import gains_warning
 from .history import HistoryRing, Sample
 from .incident import group_incidents
 from .placement import PlacementMixin
@@ -237,6 +238,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                            float(L.u_max[i]), True, ids[i][1]) for i in range(L.n)]
         self._next_id = max([t.id for t in self._tugs], default=0) + 1
         self.autopilot: Autopilot = build_autopilot(sc, allocator=self.allocator_name, dt=self.dt)
+        self._gains0 = self._gains()   # the scenario's gains: what gains_warning judges against
         self.t = 0.0
         self.k = 0
         self.estop = False
@@ -963,6 +965,9 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                 text = self._est_alarm(i)
                 texts.append(text)
                 conds.append(Condition(f"estimate:{_ESTIMATES[i][0]}", "warning", "adaptive controller", text))
+        if (gw := gains_warning(self._gains(), self._gains0)) is not None:
+            texts.append(gw)
+            conds.append(Condition("gains", "warning", "controller", gw))
         if self._excursion is not None and self.mode in ("track", "regulate"):
             texts.append(self._excursion)
             conds.append(Condition("excursion", "warning", "position", self._excursion))
