@@ -77,11 +77,14 @@ from .commands import (
     TakeCommand,
 )
 from .environment import EnvironmentMixin, environment_public
+from .gains import gains_warning
 from .history import HistoryRing, Sample
+from .incident import group_incidents
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .recfiles import RecordingFiles
 from .route import RouteMixin, area_alarm, track_state
+from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
 from .stall import StallAlarm
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
@@ -104,9 +107,9 @@ STATION_POSITION_M = 0.25
 STATION_HEADING_DEG = 3.0
 STATION_SPEED_M_S = 0.05
 STATION_RATE_DEG_S = 1.0
-# Saturation per tug, with hysteresis so a thrust at the limit does not chatter: it starts after SAT_ON_S at
-# u_max, and stops after SAT_OFF_S below SAT_OFF_FRACTION * u_max.
-SAT_ON_S, SAT_OFF_S, SAT_OFF_FRACTION = 0.2, 1.0, 0.95
+# Saturation per tug: time at the limit over a window (console.loop.saturation): on after more than half of the
+# last second at >= SAT_OFF_FRACTION * u_max (SAT_ON_S at the earliest), so chatter is caught too.
+SAT_ON_S, SAT_OFF_FRACTION = EARLIEST_ON_S, AT_LIMIT_FRACTION
 # An adaptive estimate held at a bound of its projection (engine AdaptiveController.projected) for ESTIMATE_ON_S
 # is a warning; it clears ESTIMATE_OFF_S after the estimate left the bound.
 ESTIMATE_ON_S, ESTIMATE_OFF_S = 1.0, 2.0
@@ -259,6 +262,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
                            float(L.u_max[i]), True, ids[i][1]) for i in range(L.n)]
         self._next_id = max([t.id for t in self._tugs], default=0) + 1
         self.autopilot: Autopilot = build_autopilot(sc, allocator=self.allocator_name, dt=self.dt)
+        self._gains0 = self._gains()   # the scenario's gains: what gains_warning judges against
         self.t = 0.0
         self.k = 0
         self.estop = False
@@ -272,7 +276,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._last_u = np.zeros(L.n)
         self._supervision_init(L.n)
         # Watched for the alarm list (issue 13): saturation per tug id, estimates at a bound, on / off station.
-        self._sat: dict[int, Debounce] = {}
+        self._sat: dict[int, SaturationWindow] = {}
         self._est = [Debounce(ESTIMATE_ON_S, ESTIMATE_OFF_S) for _ in range(3)]
         self._est_side = [0, 0, 0]
         self._station_from: str | None = None   # the mode before "on_station" (track or regulate)
@@ -912,12 +916,11 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         for i, tug in enumerate(self._tugs):
             d = self._sat.get(tug.id)
             if d is None:
-                d = self._sat[tug.id] = Debounce(SAT_ON_S, SAT_OFF_S)
+                d = self._sat[tug.id] = SaturationWindow()
             seen.add(tug.id)
             ui = float(u[i]) if i < len(u) else 0.0
             was = d.on
-            # At the limit: True; clearly below it: False; between (within SAT_OFF_FRACTION of it): the band.
-            d.feed(True if ui >= tug.u_max * (1 - 1e-9) else False if ui < SAT_OFF_FRACTION * tug.u_max else None, t)
+            d.feed(ui >= SAT_OFF_FRACTION * tug.u_max, t)
             if d.on and not was:
                 self.event("saturation", f"tug {tug.who} saturated at {tug.u_max:g} N", 3)
             elif was and not d.on:
@@ -997,11 +1000,14 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             texts.append(text)
             sev, src = _OWN_ALARMS.get(key, ("alarm", "console"))
             conds.append(Condition(key, sev, src, text))
-        for i, d in enumerate(self._est):
-            if d.on:
+        for i, est in enumerate(self._est):
+            if est.on:
                 text = self._est_alarm(i)
                 texts.append(text)
                 conds.append(Condition(f"estimate:{_ESTIMATES[i][0]}", "warning", "adaptive controller", text))
+        if (gw := gains_warning(self._gains(), self._gains0)) is not None:
+            texts.append(gw)
+            conds.append(Condition("gains", "warning", "controller", gw))
         if self._excursion is not None and self.mode in ("track", "regulate"):
             texts.append(self._excursion)
             conds.append(Condition("excursion", "warning", "position", self._excursion))
@@ -1087,6 +1093,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         tugs = tuple(self._tug_public(i, u, fb) for i in range(n))
         alarms, conds = self._conditions(closure, tugs)
         area_alarm(self.autopilot, pose, alarms, conds)
+        conds = group_incidents(conds)   # a tug loss: one alarm, its consequences listed
         book = self.alarm_book
         book.update(conds, self.t, time.time())
         margin = ap.closure_margin

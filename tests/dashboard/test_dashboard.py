@@ -256,7 +256,8 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
         # own Escape hotkey (source "viewer"), which skips text inputs:
         assert _estop_sources(c)[-1] == station, _estop_sources(c)
         assert c.post("/api/estop/reset").status_code == 200
-        # Focus in a text field of the viewer's GUI (where viser's hotkeys do not fire): Escape still stops.
+        # Focus in a text field of the viewer's GUI (where viser's hotkeys do not fire): the first Escape cancels
+        # the edit (issue 22 item 4: the field loses focus, nothing latches), the next one stops.
         n = len(_estop_sources(c))
         # Embedded, the viewer's panel starts minimized to a bar: one click on it opens the panel.
         bar = f.locator('[data-dock-bar="true"]')
@@ -268,6 +269,9 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
             field.click()
             return f.evaluate("document.activeElement.tagName") == "INPUT"
         wait_until(focused, timeout=10, interval=0.2)  # the GUI re-renders as the state changes: retry
+        page.keyboard.press("Escape")
+        wait_until(lambda: f.evaluate("document.activeElement.tagName") != "INPUT", timeout=3)
+        assert not c.get("/api/state").json()["estop"] and len(_estop_sources(c)) == n
         page.keyboard.press("Escape")
         wait_until(lambda: c.get("/api/state").json()["estop"], timeout=3)
         assert _estop_sources(c)[n:] == [station], _estop_sources(c)
@@ -386,11 +390,12 @@ def test_latched_alarms_shown(tmp_path, browser):
         c.post("/api/estop")
         page.wait_for_function("document.querySelector('#alarms').innerText.includes('E-STOP latched')",
                                timeout=5000)
-        texts = [e.inner_text() for e in page.query_selector_all("#alarms .alarm")]
-        assert "E-STOP latched" in texts, texts
-        # The page shows what the snapshot says (all of it, however many alarms there are).
-        wait_until(lambda: set(c.get("/api/state").json()["alarms"])
-                   <= {e.inner_text() for e in page.query_selector_all("#alarms .alarm")}, timeout=5)
+        # The header's one line (issue 22): counts by severity and the newest alarm; the full list is the panel.
+        head = page.inner_text("#alarms")
+        assert head.startswith("1 ALARM · 1 WARNING") and "newest: e-stop: E-STOP latched" in head, head
+        # The page shows what the snapshot says (all of it, however many alarms there are): in the alarm panel.
+        wait_until(lambda: all(a in page.inner_text("#alarm-list") for a in c.get("/api/state").json()["alarms"]),
+                   timeout=5)
         assert not errors, errors
 
 
