@@ -21,7 +21,6 @@ import serverutil
 from serverutil import TOKEN
 from stationutil import dashboard_session, sign_in, station_client, station_headers
 
-pytestmark = pytest.mark.process
 
 wait_until = functools.partial(serverutil.wait_until, timeout=15.0, interval=0.05)
 
@@ -76,6 +75,7 @@ def _form(port: int, path: str, enctype: str = "application/x-www-form-urlencode
             f"<script>document.forms[0].submit()</script>")
 
 
+@pytest.mark.browser
 def test_cross_site_forms_from_port_80_and_another_port_in_chromium(serve, chromium):
     s = serve()
     s.wait_ready()
@@ -132,6 +132,7 @@ def test_cross_site_forms_from_port_80_and_another_port_in_chromium(serve, chrom
                 srv.server_close()
 
 
+@pytest.mark.process
 def test_viewer_upgrade_refuses_an_origin_without_the_console_port(serve):
     """The viewer's websocket gets the same Origin rule: http://127.0.0.1 (port 80) and another port are not the
     console on its port, whatever the credential; the console's own origin is accepted."""
@@ -157,6 +158,7 @@ def test_viewer_upgrade_refuses_an_origin_without_the_console_port(serve):
 
 # -- 2. A replayed cookie ----------------------------------------------------------------------------------------
 
+@pytest.mark.process
 def test_replayed_cookie_without_anti_csrf_token_commands_nothing(serve):
     s = serve()
     s.wait_ready()
@@ -184,6 +186,7 @@ def test_replayed_cookie_without_anti_csrf_token_commands_nothing(serve):
 
 # -- 3. Stations are identities ----------------------------------------------------------------------------------
 
+@pytest.mark.process
 def test_station_impersonation_is_refused(serve):
     s = serve()
     s.wait_ready()
@@ -234,6 +237,7 @@ def test_station_impersonation_is_refused(serve):
 
 # -- 4. Fair rates --------------------------------------------------------------------------------------------
 
+@pytest.mark.process
 def test_starved_bucket_does_not_starve_the_station_in_command(serve):
     s = serve()
     s.wait_ready()
@@ -290,6 +294,7 @@ def test_starved_bucket_does_not_starve_the_station_in_command(serve):
         assert c2.post("/api/estop/reset").status_code == 200      # nor its reset, by the one in command
 
 
+@pytest.mark.process
 def test_brute_force_is_throttled_counted_and_raises_an_alarm(serve):
     s = serve()
     s.wait_ready()
@@ -319,6 +324,7 @@ def test_brute_force_is_throttled_counted_and_raises_an_alarm(serve):
 
 # -- 5a. Recordings are part of the mission -----------------------------------------------------------------------
 
+@pytest.mark.process
 def test_recording_deletion_is_a_command_of_the_station_in_command(serve):
     s = serve()
     s.wait_ready()
@@ -378,6 +384,7 @@ def _self_signed(tmp: Path) -> tuple[Path, Path]:
     return cert, key
 
 
+@pytest.mark.process
 def test_tls_serve_smoke(serve, tmp_path):
     cert, key = _self_signed(tmp_path)
     s = serve("--tls-cert", str(cert), "--tls-key", str(key))
@@ -410,6 +417,7 @@ def test_tls_serve_smoke(serve, tmp_path):
         httpx.get(f"http://127.0.0.1:{s.port}/api/state", timeout=5).raise_for_status()
 
 
+@pytest.mark.process
 def test_allow_remote_without_tls_warns_loudly_and_half_a_tls_pair_is_refused(serve, tmp_path):
     s = serve("--host", "0.0.0.0", "--allow-remote")
     wait_until(lambda: "WITHOUT TLS" in s.stderr() or s.proc.poll() is not None, timeout=40.0,

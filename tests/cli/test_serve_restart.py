@@ -11,7 +11,6 @@ from serverutil import Serve
 
 from console.server import ServeError, check_port_free, free_port
 
-pytestmark = pytest.mark.browser
 
 
 def _time_wait(port: int) -> int:
@@ -24,6 +23,7 @@ def _time_wait(port: int) -> int:
     return n
 
 
+@pytest.mark.browser
 def test_restart_on_the_same_port_within_2s_of_sigterm_with_a_page_open(tmp_path, page):
     port = free_port()
     (tmp_path / "a").mkdir()

@@ -8,13 +8,13 @@ from live_harness import TANK6, Tugsim, arm_all, running_live_console, wait_unti
 from console.loop.alarms import AlarmBook, Condition
 from console.loop.incident import group_incidents
 
-pytestmark = pytest.mark.hil
 
 
 def _unacked(c):
     return [a for a in c.get("/api/alarms").json()["active"] if not a["acked"] and a["severity"] != "info"]
 
 
+@pytest.mark.hil
 def test_a_tug_loss_leaves_one_unacknowledged_alarm(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml", layout=TANK6)
     with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):

@@ -14,7 +14,6 @@ from serverutil import running_console, wait_until
 from console.loop.consequence import HYSTERESIS, ConsequenceMonitor
 from engine import load_scenario
 
-pytestmark = pytest.mark.process
 
 
 def lp_scale(B, u, w, lost=None):
@@ -88,6 +87,7 @@ def _scenario_file(tmp_path):
     return p
 
 
+@pytest.mark.process
 def test_consequence_alarm_raised_and_cleared_in_a_console(tmp_path):
     sc, B, u = redundant()
     path = _scenario_file(tmp_path)

@@ -14,11 +14,11 @@ from serverutil import wait_until
 
 from console.loop.stall import STALL_FLOOR_S, StallWatch
 
-pytestmark = pytest.mark.process
 
 STALLED = re.compile(r"console stalled (\d+\.\d) s at \d\d:\d\d:\d\d")
 
 
+@pytest.mark.process
 def test_stall_watch_measures_the_gap_between_ticks():
     w = StallWatch(0.02)                     # 50 Hz: 3 periods are 60 ms, the floor 0.5 s rules
     assert w.limit_s == STALL_FLOOR_S
@@ -53,6 +53,7 @@ def _state_when(c, pred, what: str, timeout: float = 10.0) -> dict:
     return wait_until(once, timeout, what=what)
 
 
+@pytest.mark.process
 def test_sigstop_of_serve_raises_a_latched_stall_alarm_accepted_in_one_action(serve):
     srv = serve(rate=50.0)
     srv.wait_ready()

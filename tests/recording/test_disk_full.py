@@ -17,7 +17,6 @@ from console.loop.control import ControlLoop
 from console.recording import Recorder, RecordingError
 from engine import load_scenario
 
-pytestmark = pytest.mark.unit
 
 
 class _Failing:
@@ -41,6 +40,7 @@ class _Failing:
 
 @pytest.mark.parametrize("err, every", [(OSError(28, "No space left on device"), loop_mod.DISK_FULL_RETRY_S),
                                         (OSError(13, "Permission denied"), loop_mod.RECORDER_RETRY_S)])
+@pytest.mark.unit
 def test_new_files_at_most_once_a_minute_while_the_disk_is_full(err, every):
     assert loop_mod.DISK_FULL_RETRY_S >= 60.0
     calls = []
@@ -92,6 +92,7 @@ def tmpfs(tmp_path):
         subprocess.run(["umount", "-l", str(mp)], capture_output=True)
 
 
+@pytest.mark.unit
 def test_a_recorder_that_cannot_write_its_header_leaves_no_file(tmpfs):
     _fill(tmpfs, leave=0)
     sc = load_scenario("paper-sim")
