@@ -323,8 +323,8 @@ def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
                 c = ViserTestClient(_ws(s, path), origin=EVIL, headers=headers)
                 clients.append(c)
                 assert c.connected.wait(20) and c.error is not None, (path, headers)
-        # viser's own port listens on loopback only, and what connects there without the front door's ticket is
-        # a watcher: no gizmo, no control; its crafted messages (the controls' names are public) do nothing.
+        # viser's own port listens on loopback only; a watcher (through the front door) gets no gizmo, no
+        # control, and its crafted messages (the controls' names are public) do nothing.
         op = ViserTestClient(_ws(s), headers={"Authorization": f"Bearer {TOKEN}"}).wait_connected()
         clients.append(op)
         reset_uuid = op.gui_uuid("E-stop reset")
@@ -335,7 +335,12 @@ def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
         clients.append(b)
         assert b.done.wait(20), "a browser at viser's internal port was kept"
         assert not [m for m in b.snapshot() if m.get("name") == "/barge"], "it was shown the mission"
-        for url, origin in ((f"ws://127.0.0.1:{v['internal_port']}/", None), (_ws(s), None)):
+        # Straight at the internal port without the front door's one-time ticket: refused at the handshake
+        # (console/viewer/door.py), so only the front door's watchers remain.
+        d = ViserTestClient(f"ws://127.0.0.1:{v['internal_port']}/")
+        clients.append(d)
+        assert d.connected.wait(20) and d.error is not None and "403" in repr(d.error), d.error
+        for url, origin in ((_ws(s), None),):
             w = ViserTestClient(url, origin=origin).wait_connected()
             clients.append(w)
             w.wait_for("FrameMessage", lambda m: m.get("name") == "/barge")
