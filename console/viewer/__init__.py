@@ -7,6 +7,8 @@
     replay.py   ReplaySource / Replayer: a recording's instants through the same drawing code
     proxy.py    the viewer's front door at /viewer/ on the API port: page, credential and Origin checked on the
                 websocket upgrade, one-time tickets, message pacing
+    door.py     the guard on viser's internal port: only connections the front door relays (a one-time door
+                ticket checked in the opening handshake), a connection cap, idle handshakes cut
 
 May import the loop's commands and snapshots, console.api.auth and console.api.guard; never the REST routes.
 """
