@@ -58,7 +58,7 @@ def test_junk_flood_at_the_tracker_port_neither_blinds_nor_starves_the_tracker(t
         assert r["rx_parsed"] <= STRANGER_PARSE_PER_S * (r["seconds"] + 1) + STRANGER_PARSE_BURST + 60 * r["seconds"]
         # The tracker fresh all along: never past its timeout (0.5 s), so never "no fresh pose". The issue's
         # 0.2 s target for the pose age is measured by `python -m benchmarks.live_safety --part flood`: on this
-        # shared 2-core machine (load 10-14) the age reached 0.16-0.36 s with or without junk in the tails.
+        # shared 2-core machine (load 10-14) the age under the flood reached 0.16-0.36 s (not measured without it).
         assert r["age_max_s"] < 0.5, r
         assert r["not_ok_samples"] == 0 and r["no_fresh_pose_events"] == 0, r
         s = c.get("/api/state").json()
