@@ -475,10 +475,22 @@ $("gains-form").addEventListener("submit", async (e) => {
   e.preventDefault();
   const num = (id) => Number($(id).value);
   const body = { kp: num("gain-kp"), kr: num("gain-kr"), gamma: [num("gain-g0"), num("gain-g1"), num("gain-g2")] };
+  const big = gainJumps(body, last && last.gains);
+  if (big.length && !confirm(`${big.join("; ")}. A gain far from the one in effect can make the thrust chatter `
+                             + "at the limits or the barge respond sluggishly. Apply these gains?")) return;
   const r = await api("POST", "/api/gains", body);
   if (r.ok) { gainsDirty = false; say($("ops-msg"), `gains set: kp ${r.data.kp}, kr ${r.data.kr}, γ [${r.data.gamma.join(", ")}]`, true); }
   else say($("ops-msg"), `gains refused: ${r.error}`, false);
 });
+
+// Gains more than 10 times (or under a tenth of) the ones in effect ask for confirmation first (issue 22 item 3;
+// the console also keeps a warning while a gain is that far from the scenario's).
+function gainJumps(b, g) {
+  if (!g) return [];
+  const pairs = [["kp", b.kp, g.kp], ["kr", b.kr, g.kr], ...b.gamma.map((v, i) => [`γ${"xyψ"[i]}`, v, (g.gamma || [])[i]])];
+  return pairs.filter(([, v, v0]) => v0 > 0 && Number.isFinite(v) && (v > 10 * v0 || v < v0 / 10))
+    .map(([n, v, v0]) => `${n} ${v} is ${v > v0 ? `${+(v / v0).toFixed(1)} times` : `1/${+(v0 / v).toFixed(1)} of`} the ${n} in effect (${+v0.toPrecision(4)})`);
+}
 
 // Tugs: pick one to move (fields filled with its contact) or remove; "new" adds one.
 function tugPicked() {

@@ -88,3 +88,27 @@ def test_force_unticks_and_removal_that_breaks_closure_says_so(tmp_path, page):
         wait_until(lambda: len(c.get("/api/tugs").json()) == 5, 5, what="tug 2 removed with force")
         assert not page.is_checked("#tug-force")               # one use
         assert not errors, errors
+
+
+def test_gains_far_from_those_in_effect_ask_first_and_raise_a_warning(tmp_path, page):
+    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+        errors = _open(page, base)
+        kp0 = c.get("/api/state").json()["gains"]["kp"]
+        dialogs: list[str] = []
+        answer = {"ok": False}
+
+        def on_dialog(d):
+            dialogs.append(d.message)
+            d.accept() if answer["ok"] else d.dismiss()
+        page.on("dialog", on_dialog)
+        page.fill("#gain-kp", str(kp0 * 20))
+        page.click("#gains-apply")
+        wait_until(lambda: dialogs, 3, what="the gains question")
+        assert dialogs[0].startswith(f"kp {kp0 * 20:g} is 20 times the kp in effect ({kp0:g})"), dialogs
+        assert c.get("/api/state").json()["gains"]["kp"] == kp0            # dismissed: nothing sent
+        answer["ok"] = True
+        page.click("#gains-apply")
+        wait_until(lambda: c.get("/api/state").json()["gains"]["kp"] == kp0 * 20, 5, what="kp applied")
+        page.wait_for_function("document.querySelector('#alarm-list').innerText"
+                               ".includes('gains outside a sane range: kp')", timeout=5000)
+        assert not errors, errors
