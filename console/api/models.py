@@ -267,8 +267,8 @@ class SessionInfo(ApiModel):
 class SignIn(ApiModel):
     """POST /api/session's body (optional): the station's name, and whether to answer a bearer credential (an
     API client) instead of setting the dashboard's session cookie."""
-    model_config = ConfigDict(extra="forbid")
-    station: str | None = Field(None, description="the station's name (1-32 letters, digits, '-', '_'); "
+    model_config = ConfigDict(extra="forbid", strict=True)
+    station: str | None = Field(None, pattern=r"^[A-Za-z0-9_-]{1,32}$", description="the station's name (1-32 letters, digits, '-', '_'); "
                                                   "409 while a live station holds it; default: a fresh name")
     credential: bool = Field(False, description="answer a station credential (Authorization: Bearer <it>) "
                                                 "instead of setting the session cookie")

@@ -41,6 +41,8 @@ from schemathesis import GenerationMode
 from schemathesis.core.control import SkipTest
 from serverutil import TOKEN, running_console
 
+from console.api.throttle import SignInThrottle
+
 SCHEMATHESIS_PER_OPERATION = 110   # x 5 operations that take parameters or a body
 OWN_EXAMPLES = 600
 MIN_MALFORMED = 1000
@@ -79,6 +81,10 @@ def live(tmp_path_factory):
         # An interesting state to preserve: a goal being tracked and non-default gains.
         assert client.post("/api/goal", json={"x": 6.0, "y": 4.0, "psi_deg": 15.0}).status_code == 200
         assert client.post("/api/gains", json={"kp": 7.5, "kr": 1.5}).status_code == 200
+        # The fuzzer sends thousands of wrong tokens from this one address, between its own reads with the right
+        # token: the sign-in throttle (tested in test_attacks_round2.py) would rightly lock it out. Here it is
+        # the validation under test, so this console's throttle never backs off.
+        svc.app.throttle = SignInThrottle(free=10**9)
         spec = client.get("/openapi.json").json()
         with httpx.Client(base_url=base, timeout=10) as raw:
             yield Live(svc, client, raw, base, spec)

@@ -3,17 +3,16 @@ viewer runs."""
 
 from __future__ import annotations
 
-import json
-
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse
-from pydantic import ValidationError
 
 from .. import models as m
 from ..auth import NameTaken
 from ..deps import ApiDeps, Unauthorized, error
 
 __all__ = ["session_router"]
+
+_NO_BODY = m.SignIn.model_validate({})   # no body (curl -X POST with the token): a fresh dashboard session
 
 
 def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
@@ -24,19 +23,11 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
                     "credential: bool}. Without credential: sets the dashboard's session cookie (HttpOnly, "
                     "SameSite=Strict; Secure over TLS) and answers its anti-CSRF token (X-Tugswarm-CSRF); with "
                     "credential: answers the station's bearer credential. 409 while a live station holds the "
-                    "name; 422 for a bad name",
-            openapi_extra={"requestBody": {"required": False, "content": {"application/json": {
-                "schema": m.SignIn.model_json_schema()}}}})
-    async def sign_in(request: Request) -> JSONResponse:
+                    "name; 422 for a bad name")
+    async def sign_in(request: Request, body: m.SignIn = _NO_BODY) -> JSONResponse:
         cred = d.auth.bearer(request)
         if not d.auth.token_ok(cred):
             raise Unauthorized("wrong token" if cred else "missing bearer token (Authorization: Bearer <token>)")
-        raw = await request.body()
-        try:
-            body = m.SignIn.model_validate(json.loads(raw)) if raw.strip() else m.SignIn.model_validate({})
-        except (ValueError, ValidationError) as e:
-            errs = e.errors() if isinstance(e, ValidationError) else [{"loc": ("body",), "msg": str(e)}]
-            return error(422, "; ".join(f"{'.'.join(map(str, x['loc'])) or 'body'}: {x['msg']}" for x in errs))
         # A browser signing in again (its cookie) or a client renewing (it sent the token: the cookie it may
         # hold) replaces its own station: its name is its own to ask for.
         replacing = d.auth.cookie_of(request)
