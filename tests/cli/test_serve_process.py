@@ -112,7 +112,9 @@ def test_serve_bench_smoke():
         assert k in res, res
     for phase in ("idle", "goals"):
         p = res[phase]
-        assert p["ticks"] > 0 and 0 <= p["late_ticks"] <= p["ticks"]
+        # late ticks count every missed period too (the loop's own rule), so on an overloaded box they can
+        # outnumber the ticks that ran
+        assert p["ticks"] > 0 and p["late_ticks"] >= 0
         assert p["late_pct"] == pytest.approx(100.0 * p["late_ticks"] / p["ticks"])
         assert 0 < p["tick_ms_p50"] <= p["tick_ms_p99"]
     g = res["goals"]
