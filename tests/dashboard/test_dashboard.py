@@ -66,11 +66,13 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, art
         page.fill("#goal-x", "2")
         page.fill("#goal-y", "1")
         page.fill("#goal-hdg", "75")  # compass 075 = psi 15 deg (math)
+        t_sent = c.get("/api/state").json()["t"]   # sim time before the goal (sign-in takes a while, at 10x)
         page.click("#go")
         page.wait_for_selector("#goal-msg.ok", timeout=5000)
         assert "planned" in page.inner_text("#goal-msg")
         plan = c.get("/api/state").json()["plan"]
-        wait_until(lambda: c.get("/api/state").json()["t"] > plan["duration_s"] + 3, timeout=plan["duration_s"] + 20)
+        wait_until(lambda: c.get("/api/state").json()["t"] > t_sent + plan["duration_s"] + 3,
+                   timeout=plan["duration_s"] + 20)
         s = c.get("/api/state").json()
         assert math.hypot(s["pose"][0] - 2, s["pose"][1] - 1) < 0.02 and abs(math.degrees(s["pose"][2]) - 15) < 1
         page.screenshot(path=str(artifacts / "dashboard-1280x800.png"), full_page=True)
