@@ -172,7 +172,7 @@ def test_the_loops_timers_run_on_mission_time():
 
     def factory():
         calls.append(clock.now())
-        raise OSError(28, "No space left on device")
+        raise OSError(13, "Permission denied")     # not a full disk: that one retries once a minute
 
     loop2 = _loop(clock, recorder_factory=factory)                 # fails at start: the first attempt at t = 0
     assert calls == [0.0]
