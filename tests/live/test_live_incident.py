@@ -51,6 +51,10 @@ def test_group_incidents_folds_consequences_and_makes_proposals_prompts():
     assert out[0].text == "link LOST: out of the allocation; consequences: SAFE STATE: x"
     noclosure = group_incidents([conds[0], conds[2]])
     assert [c.text for c in noclosure] == ["link LOST: out of the allocation; consequences: no force closure: y"]
+    # The environment's consequence analysis after a loss is the loss's story too.
+    env = group_incidents([conds[0], conds[1], Condition("capability", "alarm", "consequence analysis", "cap: z"),
+                           Condition("consequence", "warning", "consequence analysis", "cons: w")])
+    assert [c.text for c in env] == ["link LOST: out of the allocation; consequences: SAFE STATE: x; cap: z; cons: w"]
     # Without a loss, closure is an alarm of its own.
     alone = group_incidents([Condition("closure", "alarm", "allocation", "no force closure: y")])
     assert [(c.key, c.severity) for c in alone] == [("closure", "alarm")]
