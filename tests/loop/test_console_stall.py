@@ -48,7 +48,10 @@ def _stall_alarms(s: dict) -> list[dict]:
 
 def _state_when(c, pred, what: str, timeout: float = 10.0) -> dict:
     def once():
-        st = c.get("/api/state").json()
+        r = c.get("/api/state")
+        if r.status_code != 200:        # 503 while the watchdog still calls the loop stalled (just after SIGCONT)
+            return None
+        st = r.json()
         return st if pred(st) else None
     return wait_until(once, timeout, what=what)
 
