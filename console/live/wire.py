@@ -433,6 +433,7 @@ class _StreamEndpoint(_Codec):
         self._events: list = []
         self.stats = {"rx_packets": 0, "rx_bytes": 0, "tx_packets": 0, "tx_bytes": 0, "tx_no_peer": 0,
                       "tx_errors": 0, "bad_crc": 0, "junk_bytes": 0, "rejected": 0, "wrong_peer": 0,
+                      "unknown_source": 0,   # a byte stream has one source: never counted, kept for one stats shape
                       "opens": 0, "disconnects": 0, "tx_overflow": 0}
 
     # Device life cycle (subclasses: _open_device / _close_device) -----------------------------------------
