@@ -62,6 +62,10 @@ def _viewers_main(conn, port: int, n: int) -> None:
     import websockets
     import zstandard
 
+    # viser's port takes only connections with a one-time door ticket (console/viewer/door.py, as the front
+    # door's relay brings): asked for once imported, so none expires while this process starts
+    conn.send(("tickets?", n))
+    tickets = conn.recv()
     dctx = zstandard.ZstdDecompressor()
     camera = msgspec.msgpack.encode({
         "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.3, -1.3, 2.4], "fov": 1.0,
@@ -71,7 +75,7 @@ def _viewers_main(conn, port: int, n: int) -> None:
     async def viewer(i, stats, first, stop):
         s = stats[i]
         try:
-            async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=[f"viser-v{viser.__version__}"],
+            async with websockets.connect(f"ws://127.0.0.1:{port}/?door={tickets[i]}", subprotocols=[f"viser-v{viser.__version__}"],
                                           max_size=None, compression=None, open_timeout=20) as ws:
                 await ws.send(camera)
                 while not stop.is_set():
@@ -426,6 +430,10 @@ def run_serve_bench(rate_hz: float = 100.0, viewers: int = 5, duration_s: float 
                 vproc = ctx.Process(target=_viewers_main, args=(child, scene.port, viewers), daemon=True)
                 vproc.start()
                 msg = _recv(vconn, 60, "viewers")
+                if msg[0] == "tickets?":
+                    door = getattr(scene, "door", None)
+                    vconn.send([door.issue() if door is not None else "" for _ in range(viewers)])
+                    msg = _recv(vconn, 60, "viewers")
                 if msg[0] != "ready":
                     raise RuntimeError(f"viewers: {msg}")
                 res["viewers_connected"] = msg[1]
