@@ -356,7 +356,9 @@ def test_replay_indicator_and_back_to_live(tmp_path, browser, artifacts):
         page.wait_for_selector("#replay-state", state="hidden", timeout=5000)
         wait_until(lambda: all(v.replaying is None for v in svc.scene.views(station)), timeout=5)
         # A replay ended elsewhere (the viewer's own Back to live) shows within the indicator's poll (2 s).
-        page.evaluate(f"fetch('/api/replay/{first}', {{method: 'POST', credentials: 'same-origin'}})")
+        # (the page's own anti-CSRF token with it, as every mutating request of the dashboard sends)
+        page.evaluate(f"fetch('/api/replay/{first}', {{method: 'POST', credentials: 'same-origin', headers: "
+                      f"{{'X-Tugswarm-CSRF': sessionStorage.getItem('tugswarm-csrf')}}}})")
         page.wait_for_selector("#replay-state:not([hidden])", timeout=5000)
         svc.scene.end_replay(station)
         page.wait_for_selector("#replay-state", state="hidden", timeout=5000)
