@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import asyncio
+import http.server
 import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -41,6 +43,26 @@ def running_console(tmp_path: Path, *, scenario="paper-sim", rate_hz=50.0, viewe
         if api is not None:
             api.stop()
         close_services(svc)
+
+
+def page_server(port: int, html: str) -> http.server.ThreadingHTTPServer:
+    """A page server on 127.0.0.1:`port` (0: any free port) answering every GET with `html`: a hostile site for
+    the cross-site tests (shut it down with .shutdown())."""
+    class H(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            body = html.encode()
+            self.send_response(200)
+            self.send_header("Content-Type", "text/html")
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            self.wfile.write(body)
+
+        def log_message(self, *a):
+            pass
+
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", port), H)
+    threading.Thread(target=srv.serve_forever, daemon=True).start()
+    return srv
 
 
 def wait_until(pred, timeout=10.0, interval=0.02, what="condition"):

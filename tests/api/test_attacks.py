@@ -420,8 +420,6 @@ def test_viewer_bearer_client_drags_the_goal_and_its_estop_works_in_replay(serve
 def test_cross_origin_page_in_chromium_cannot_command(serve, chromium):
     """A hostile page on another origin, in the browser where the operator is signed in: its websocket to the
     viewer and its fetches riding the session cookie are refused, and the mission does not change."""
-    import http.server
-
     s = serve(viewer=True)
     s.wait_ready()
     evil_html = f"""<!doctype html><script>
@@ -437,20 +435,7 @@ def test_cross_origin_page_in_chromium_cannot_command(serve, chromium):
       .then(r => window.results.reset = r.status).catch(e => window.results.reset = "blocked");
     </script>"""
 
-    class H(http.server.BaseHTTPRequestHandler):
-        def do_GET(self):
-            body = evil_html.encode()
-            self.send_response(200)
-            self.send_header("Content-Type", "text/html")
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *a):
-            pass
-
-    evil = http.server.ThreadingHTTPServer(("127.0.0.1", 0), H)
-    threading.Thread(target=evil.serve_forever, daemon=True).start()
+    evil = serverutil.page_server(0, evil_html)
     ctx = chromium.new_context()
     try:
         page = ctx.new_page()

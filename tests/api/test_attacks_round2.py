@@ -18,7 +18,7 @@ from pathlib import Path
 import httpx
 import pytest
 import serverutil
-from serverutil import TOKEN
+from serverutil import TOKEN, page_server
 from stationutil import dashboard_session, sign_in, station_client, station_headers
 
 
@@ -31,24 +31,6 @@ def _state(s) -> dict:
 
 # -- 1. Cross-site forms in chromium ---------------------------------------------------------------------------
 
-def _page_server(port: int, html: str) -> http.server.ThreadingHTTPServer:
-    class H(http.server.BaseHTTPRequestHandler):
-        def do_GET(self):
-            body = html.encode()
-            self.send_response(200)
-            self.send_header("Content-Type", "text/html")
-            self.send_header("Content-Length", str(len(body)))
-            self.end_headers()
-            self.wfile.write(body)
-
-        def log_message(self, *a):
-            pass
-
-    srv = http.server.ThreadingHTTPServer(("127.0.0.1", port), H)
-    threading.Thread(target=srv.serve_forever, daemon=True).start()
-    return srv
-
-
 def _port80_server(html: str) -> http.server.ThreadingHTTPServer:
     """A page at http://127.0.0.1/ (the scheme's default port: its Origin has no port). Port 80 may be busy for a
     moment (another test on this machine): wait for it, never skip."""
@@ -56,7 +38,7 @@ def _port80_server(html: str) -> http.server.ThreadingHTTPServer:
 
     def bind():
         try:
-            box["srv"] = _page_server(80, html)
+            box["srv"] = page_server(80, html)
             return True
         except OSError as e:
             if e.errno in (errno.EACCES, errno.EPERM):
@@ -95,8 +77,8 @@ def test_cross_site_forms_from_port_80_and_another_port_in_chromium(serve, chrom
             "tugswarm_session": {c["name"]: c for c in ctx.cookies()}["tugswarm_session"]["value"]}).text
 
         evil80 = _port80_server(_form(s.port, "/api/estop/reset"))
-        other = _page_server(0, _form(s.port, "/api/estop/reset"))
-        other_plain = _page_server(0, _form(s.port, "/api/goal", enctype="text/plain"))
+        other = page_server(0, _form(s.port, "/api/estop/reset"))
+        other_plain = page_server(0, _form(s.port, "/api/goal", enctype="text/plain"))
         try:
             for url in ("http://127.0.0.1/", f"http://127.0.0.1:{other.server_address[1]}/",
                         f"http://127.0.0.1:{other_plain.server_address[1]}/"):
