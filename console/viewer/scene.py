@@ -970,6 +970,30 @@ def _browser_bypass(server, client_id: int) -> bool:
         return False
 
 
+_PANEL_SETTLE_MAX_S = 2.0
+
+
+def _broadcast_buffer(server):
+    return getattr(getattr(server, "_websock_server", None), "_broadcast_buffer", None)
+
+
+def _broadcast_backlog_end(server) -> int | None:
+    """The id of the last message in viser's broadcast buffer now (None if viser's internals changed)."""
+    buf = _broadcast_buffer(server)
+    counter = getattr(buf, "message_counter", None)
+    return None if counter is None else int(counter) - 1
+
+
+def _broadcast_cursor(server, client_id: int) -> int | None:
+    """The id of the last broadcast message viser has sent to this client (None if unknown)."""
+    cursors = getattr(_broadcast_buffer(server), "generator_cursors", None)
+    try:
+        value = cursors.get(client_id) if cursors is not None else None
+    except Exception:
+        return None
+    return None if value is None else int(value)
+
+
 def _embedded_of(path: str | None) -> bool:
     """Did the front door say this client is embedded in the dashboard (`embed=1` on the upstream path)?"""
     if not path:
@@ -1026,6 +1050,8 @@ class ClientView:
         self._sel_key: tuple | None = None
         self._drag_gen: dict[str, int] = {}       # gizmo key -> drags begun (a release waits, then checks)
         self.embedded = bool(embedded)            # shown inside the dashboard (its panel starts minimized)
+        self._replay_end: int | None = None       # viser's last broadcast message id when this client connected
+        self._panel_settled_at: float | None = None   # embedded: minimize again by then at the latest
         self.camera_target: tuple[float, float] | None = None   # where centre_camera last pointed it (x, y)
         self._undo: deque = deque(maxlen=UNDO_DEPTH)  # layout changes made here, newest last (see undo_layout)
         self._goal_key: tuple | None = None
@@ -1359,10 +1385,29 @@ class ClientView:
         and, inside the dashboard, the panel minimized so that the scene shows (one click opens it)."""
         self.centre_camera(self.loop.snapshot.pose)
         if self.embedded:
-            try:
-                self.client.gui.main_panel.minimize()
-            except Exception:  # a client that just left
-                pass
+            self._minimize_panel()
+            # The server's default layout (panel expanded) reaches this client in viser's broadcast replay, on
+            # another task than this client's own messages, and the browser applies whichever arrives last: the
+            # minimize is said again once that replay has gone out (see _settle_panel).
+            self._replay_end = _broadcast_backlog_end(self.live.server)
+            self._panel_settled_at = time.monotonic() + _PANEL_SETTLE_MAX_S
+
+    def _minimize_panel(self) -> None:
+        try:
+            self.client.gui.main_panel.minimize()
+        except Exception:  # a client that just left
+            pass
+
+    def _settle_panel(self) -> None:
+        """Once per embedded client: minimize again after the broadcast replay has been sent to it (or, should
+        viser's cursor not be readable, after _PANEL_SETTLE_MAX_S)."""
+        if self._panel_settled_at is None:
+            return
+        sent = _broadcast_cursor(self.live.server, self.client_id)
+        if (sent is not None and self._replay_end is not None and sent >= self._replay_end) \
+                or time.monotonic() >= self._panel_settled_at:
+            self._panel_settled_at = None
+            self._minimize_panel()
 
     def _build_undo(self):
         btn = self.client.gui.add_button("Undo layout", disabled=True,
@@ -1453,6 +1498,7 @@ class ClientView:
                     self._sync_goal_fields(snap)
                     self._sync_undo()
         self._follow(snap)
+        self._settle_panel()
         return n
 
     def _sync_gui(self, snap) -> None:

@@ -307,8 +307,14 @@ def test_embedded_viewer_starts_with_its_panel_minimized(tmp_path):
             c.wait_for("FrameMessage", lambda m: m.get("name") == "/barge")
         emb, tab = clients
         wait_until(lambda: len(svc.scene.views()) == 2, timeout=20)
-        wait_until(lambda: emb.find("GuiSetPanelCollapsedMessage"), timeout=10)
-        assert emb.find("GuiSetPanelCollapsedMessage")[-1]["collapsed"] is True
+        # The browser applies the last of these it receives; the server's default (expanded) comes in viser's
+        # broadcast replay, raced by the client's own minimize, so the scene says it again after that replay.
+        def minimized_after_replay():
+            msgs = emb.snapshot()
+            done = [i for i, m in enumerate(msgs) if m.get("type") == "ReplayDoneMessage"]
+            panel = [i for i, m in enumerate(msgs) if m.get("type") == "GuiSetPanelCollapsedMessage"]
+            return bool(done and panel and panel[-1] > done[0] and msgs[panel[-1]]["collapsed"] is True)
+        wait_until(minimized_after_replay, timeout=20)
         assert all(m["collapsed"] is False for m in tab.find("GuiSetPanelCollapsedMessage"))
         views = {v.embedded: v for v in svc.scene.views()}
         assert set(views) == {True, False} and all(v.authorized for v in views.values())
