@@ -1,4 +1,4 @@
-"""A stand-in for console.auth.Auth (the contract's three methods) for the viewer's tests: Bearer tokens or a
+"""A stand-in for console.auth.Auth (the contract's three methods; a cookie needs no viewer pass here) for the viewer's tests: Bearer tokens or a
 session cookie map to stations; Origin must be absent or one of `origins`; anonymous watching on loopback."""
 
 from __future__ import annotations
@@ -22,6 +22,9 @@ class FakeAuth:
             return self.tokens.get(h[7:].strip())
         c = conn.cookies.get(COOKIE)
         return None if c is None else self.cookies.get(c)
+
+    def viewer_station(self, conn) -> str | None:
+        return self.station_of(conn)
 
     def origin_ok(self, conn) -> bool:
         o = conn.headers.get("origin")

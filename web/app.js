@@ -420,22 +420,36 @@ function hookViewerKeys() {
     console.warn("3D view is not same-origin: Escape inside it cannot reach the e-stop", err);
   }
 }
+// A cookie alone does not open the viewer as this station: each load first asks for a one-time viewer pass
+// (a cookie scoped to /viewer, good for 60 s) with the tab's anti-CSRF token; without a session it only watches.
+async function viewerPass() {
+  if (!me || !csrf()) return;
+  await api("POST", "/api/viewer/pass", undefined, { quiet: true });
+}
 async function setupViewer() {
   const f = $("viewer");
   f.addEventListener("load", hookViewerKeys);
   const r = await api("GET", "/api/viewer", undefined, { quiet: true });
   if (r.ok && r.data.url) {
     viewerUrl = r.data.url;
+    await viewerPass();
     f.src = viewerUrl;
-    $("viewer-link").href = viewerUrl;
+    const link = $("viewer-link");
+    link.href = viewerUrl;
+    link.addEventListener("click", async (e) => {
+      e.preventDefault();
+      await viewerPass();
+      window.open(viewerUrl, "_blank", "noopener");
+    });
   } else {
     f.replaceWith(Object.assign(document.createElement("p"), { className: "muted", textContent: "no 3D viewer running (serve --no-viewer)" }));
   }
 }
-function reloadViewer() {
-  // The viewer's websocket carries the cookie of its load: after a sign-in or sign-out it connects again.
+async function reloadViewer() {
+  // The viewer's websocket carries the cookies of its load: after a sign-in or sign-out it connects again.
   const f = $("viewer");
   if (!viewerUrl || !f || f.tagName !== "IFRAME") return;
+  await viewerPass();
   try { f.contentWindow.location.replace(viewerUrl); } catch (_) { f.src = viewerUrl; }
 }
 

@@ -12,6 +12,11 @@ A request is from a *station* when it carries one of these credentials:
     mutating request with it must also carry the session's anti-CSRF token (`X-Tugswarm-CSRF`, answered once by
     the sign-in; the dashboard keeps it in its tab's sessionStorage), which a cross-site form, a `text/plain`
     body, or a listener on another port that received the cookie cannot send.
+The viewer's websocket cannot carry a header, so a cookie alone does not open it as a station either: the
+dashboard first asks `POST /api/viewer/pass` (a mutating cookie request, so with the anti-CSRF token) for a
+*viewer pass*, a one-time cookie (``tugswarm_viewer``, Path=/viewer, HttpOnly, SameSite=Strict, 60 s;
+``__Secure-tugswarm_viewer`` over TLS) that the upgrade consumes (`viewer_station`). A replayed session cookie
+without a fresh pass is at most an anonymous watcher (loopback only).
 `X-Tugswarm-Station: <name>` may accompany a credential; it must then name the credential's own station (else
 403): a name is never taken from a header. Anything else is anonymous: it may watch from loopback only, and
 never changes the mission.
@@ -35,11 +40,16 @@ from dataclasses import dataclass
 
 from starlette.requests import HTTPConnection
 
-__all__ = ["COOKIE", "STATION_HEADER", "CSRF_HEADER", "SHARED_STATION", "Auth", "Session", "NameTaken",
+__all__ = ["COOKIE", "VIEWER_PASS_COOKIE", "VIEWER_PASS_S", "STATION_HEADER", "CSRF_HEADER", "SHARED_STATION", "Auth", "Session", "NameTaken",
            "is_loopback", "console_hosts", "STATION_NAME", "IDLE_S"]
 
 COOKIE = "tugswarm_session"
 TLS_COOKIE = "__Host-tugswarm_session"
+VIEWER_PASS_COOKIE = "tugswarm_viewer"
+TLS_VIEWER_PASS_COOKIE = "__Secure-tugswarm_viewer"   # (__Host- would need Path=/)
+#: A viewer pass is good for this long (s), and once.
+VIEWER_PASS_S = 60.0
+_MAX_PASSES = 64
 STATION_HEADER = "x-tugswarm-station"
 CSRF_HEADER = "x-tugswarm-csrf"
 SHARED_STATION = "api"
@@ -138,6 +148,8 @@ class Auth:
         self._sessions: dict[str, Session] = {}      # by cookie value
         self._creds: dict[str, Session] = {}         # by bearer credential
         self._names: dict[str, Session] = {}         # by station name
+        self._passes: dict[str, tuple[str, float]] = {}   # viewer pass -> (session cookie value, expiry)
+        self.pass_cookie = TLS_VIEWER_PASS_COOKIE if tls else VIEWER_PASS_COOKIE
         self._lock = threading.Lock()
 
     # Credentials -------------------------------------------------------------------------------------------
@@ -217,6 +229,40 @@ class Auth:
         got = conn.headers.get(CSRF_HEADER)
         return s is not None and bool(s.csrf) and got is not None and \
             hmac.compare_digest(got.encode(), s.csrf.encode())
+
+    # Viewer passes -----------------------------------------------------------------------------------------
+    def issue_viewer_pass(self, conn: HTTPConnection) -> str | None:
+        """A one-time viewer pass for the request's dashboard session (None without one). The caller has
+        checked the request as a mutating one (Origin and anti-CSRF token)."""
+        sid = self.cookie_of(conn) if self.bearer(conn) is None else None
+        if not sid or self.session(sid) is None:
+            return None
+        now = self._clock()
+        with self._lock:
+            for k in [k for k, (_, exp) in self._passes.items() if exp < now]:
+                del self._passes[k]
+            if len(self._passes) >= _MAX_PASSES:   # the oldest goes
+                del self._passes[min(self._passes, key=lambda k: self._passes[k][1])]
+            p = secrets.token_urlsafe(24)
+            self._passes[p] = (sid, now + VIEWER_PASS_S)
+            return p
+
+    def viewer_station(self, conn: HTTPConnection) -> str | None:
+        """The station a viewer upgrade acts as: a bearer credential's (or the token's); a session cookie's
+        only beside a live viewer pass of that same session, which this consumes. None: anonymous."""
+        if self.bearer(conn) is not None:
+            return self.station_of(conn)
+        sid = self.cookie_of(conn)
+        p = conn.cookies.get(self.pass_cookie)
+        if not sid or not p:
+            return None
+        now = self._clock()
+        with self._lock:
+            entry = self._passes.pop(p, None)
+        if entry is None or entry[1] < now or not hmac.compare_digest(entry[0].encode(), sid.encode()):
+            return None
+        s = self.session(sid)
+        return None if s is None else s.station
 
     # Stations ----------------------------------------------------------------------------------------------
     def new_session(self, name: str | None = None, *, credential: bool = False,

@@ -297,6 +297,12 @@ class SessionInfo(ApiModel):
     station: str | None = None
 
 
+class ViewerPass(ApiModel):
+    ok: bool
+    station: str
+    expires_s: float = Field(..., description="the pass (a cookie scoped to /viewer) is good once, this long")
+
+
 class SignIn(ApiModel):
     """POST /api/session's body (optional): the station's name, and whether to answer a bearer credential (an
     API client) instead of setting the dashboard's session cookie."""

@@ -12,7 +12,7 @@ serves, on the API app:
     (307), so an embedding page needs no flag of its own.
   * websocket `/viewer` and `/viewer/`: the upgrade is refused (closed 1008 before accepting, i.e. HTTP 403)
     unless `auth.origin_ok(ws)` (no Origin, or one of the console's own) and the caller has a station
-    (`auth.station_of(ws)`: Bearer header or session cookie) or may watch anonymously (`auth.may_watch(ws)`:
+    (`auth.viewer_station(ws)`: Bearer header, or session cookie with a one-time viewer pass) or may watch anonymously (`auth.may_watch(ws)`:
     loopback). Then it connects upstream to `ws://127.0.0.1:<internal>/` (with `?ticket=<one-time ticket>` from
     `scene.issue_ticket(station)` for an authenticated caller, none for a watcher), accepts the browser with
     the same `viser-v<version>` subprotocol it offered (viser closes 1002 otherwise), and relays binary frames
@@ -20,7 +20,8 @@ serves, on the API app:
     (`max_message_bytes`, closed 1009 beyond), upstream frames by `max_upstream_bytes`; at most
     `max_clients` relays at once (1013 beyond); a browser's messages are paced to `max_messages_per_s` (200).
 
-`auth` is anything with `origin_ok(conn) -> bool`, `station_of(conn) -> str | None` and `may_watch(conn) -> bool`
+`auth` is anything with `origin_ok(conn) -> bool`, `viewer_station(conn) -> str | None` and
+`may_watch(conn) -> bool`
 (`console.auth.Auth`); `scene` anything with `port` and `issue_ticket(station) -> str` (a LiveScene).
 """
 
@@ -99,9 +100,10 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
         if not auth.origin_ok(ws):
             await ws.close(code=1008, reason="origin not allowed")
             return
-        station = auth.station_of(ws)
+        station = auth.viewer_station(ws)
         if station is None and not auth.may_watch(ws):
-            await ws.close(code=1008, reason="sign in to open the viewer")
+            await ws.close(code=1008, reason="sign in to open the viewer (a dashboard session: open it from "
+                                             "the dashboard, which asks for a viewer pass)")
             return
         offered = list(ws.scope.get("subprotocols") or ())
         if VISER_SUBPROTOCOL not in offered:

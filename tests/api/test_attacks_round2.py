@@ -166,6 +166,58 @@ def test_replayed_cookie_without_anti_csrf_token_commands_nothing(serve):
     assert r.status_code == 400 and "no credential in a URL" in r.json()["error"]
 
 
+@pytest.mark.process
+def test_replayed_cookie_opens_the_viewer_as_a_watcher_at_most(serve):
+    """The viewer's websocket cannot carry the anti-CSRF header, so a cookie replayed with curl (any Origin
+    forged, the console's own included) must not open it as the station: only a one-time viewer pass that the
+    dashboard asks for with its anti-CSRF token does, once."""
+    from viserclient import ViserTestClient
+
+    s = serve(viewer=True)
+    s.wait_ready()
+    jar, csrf, station = dashboard_session(s.base)
+    cookie = f"tugswarm_session={jar['tugswarm_session']}"
+    ws = s.base.replace("http://", "ws://") + "/viewer"
+    clients = []
+
+    def open_viewer(cookies: str) -> ViserTestClient:
+        c = ViserTestClient(ws, origin=s.base, headers={"Cookie": cookies}).wait_connected()
+        clients.append(c)
+        # Its own view's first frame: drawn after its controls, in the same per-client stream.
+        c.wait_for("FrameMessage", lambda m: m.get("name") == "/barge")
+        c.gui_uuid("camera follows barge")
+        return c
+
+    try:
+        # The replayed cookie: the console's own Origin forged, no pass -> a watcher without any control.
+        w = open_viewer(cookie)
+        assert "E-stop reset" not in w.labels() and not w.find("TransformControlsMessage")
+        # A pass needs the anti-CSRF token, like every mutating cookie request.
+        with httpx.Client(base_url=s.base, cookies=jar, timeout=5) as c:
+            assert c.post("/api/viewer/pass", headers={"Origin": s.base}).status_code == 403
+            r = c.post("/api/viewer/pass", headers={"X-Tugswarm-CSRF": csrf, "Origin": s.base})
+            assert r.status_code == 200 and r.json()["station"] == station, r.text
+            set_cookie = r.headers["set-cookie"]
+            assert "Path=/viewer" in set_cookie and "HttpOnly" in set_cookie and "SameSite=strict" in set_cookie
+            p = r.cookies["tugswarm_viewer"]
+            # A pass belongs to its session: beside another session's cookie it is nothing.
+            jar2, _, _ = dashboard_session(s.base)
+            other = open_viewer(f"tugswarm_session={jar2['tugswarm_session']}; tugswarm_viewer={p}")
+            assert "E-stop reset" not in other.labels()
+            # One try per pass, even a wrong one: a new pass for the station's own viewer.
+            p = c.post("/api/viewer/pass", headers={"X-Tugswarm-CSRF": csrf}).cookies["tugswarm_viewer"]
+        op = open_viewer(f"{cookie}; tugswarm_viewer={p}")
+        op.gui_uuid("E-stop reset")          # the station's controls: the pass made it the station
+        again = open_viewer(f"{cookie}; tugswarm_viewer={p}")   # the same pass replayed: used up
+        assert "E-stop reset" not in again.labels()
+        # A bearer client needs no pass (and gets none).
+        r = httpx.post(s.base + "/api/viewer/pass", headers={"Authorization": f"Bearer {TOKEN}"}, timeout=5)
+        assert r.status_code == 400 and "bearer client" in r.json()["error"], r.text
+    finally:
+        for c in clients:
+            c.close()
+
+
 # -- 3. Stations are identities ----------------------------------------------------------------------------------
 
 @pytest.mark.process

@@ -525,6 +525,9 @@ def test_browser_drag_through_the_front_door(page, tmp_path):
         r = page.context.request.post(api.base + "/api/session", headers={"Authorization": f"Bearer {token}"})
         assert r.status == 200
         station = r.json()["station"]
+        # A cookie session opens the viewer as itself with a one-time pass (what the dashboard asks for).
+        r = page.context.request.post(api.base + "/api/viewer/pass", headers={"X-Tugswarm-CSRF": r.json()["csrf"]})
+        assert r.status == 200, r.text()
         page.goto(api.base + "/viewer/")
         page.wait_for_function("() => window.__viserMutable != null && "
                                "!document.body.innerText.includes('Connecting...')", timeout=30_000)

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse
 
 from .. import models as m
-from ..auth import NameTaken
+from ..auth import VIEWER_PASS_S, NameTaken
 from ..deps import ApiDeps, Unauthorized, error
 
 __all__ = ["session_router"]
@@ -55,6 +55,21 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
         ended = d.auth.end(request)
         resp = JSONResponse({"ok": True, "ended": ended})
         resp.delete_cookie(d.auth.cookie, path="/", httponly=True, samesite="strict", secure=d.auth.tls)
+        return resp
+
+    @r.post("/api/viewer/pass", response_model=m.ViewerPass,
+            summary="A one-time viewer pass for this dashboard session (cookie + X-Tugswarm-CSRF): set as a "
+                    "cookie scoped to /viewer, consumed by the viewer's websocket upgrade, good for "
+                    f"{VIEWER_PASS_S:.0f} s. Without one a session cookie opens the viewer as a watcher at "
+                    "most; bearer clients need none")
+    async def viewer_pass(request: Request, st: str = Depends(d.need_token)) -> JSONResponse:
+        p = d.auth.issue_viewer_pass(request)
+        if p is None:
+            return error(400, "a viewer pass is for a dashboard session (cookie): a bearer client sends its "
+                              "credential with the viewer's upgrade instead")
+        resp = JSONResponse({"ok": True, "station": st, "expires_s": VIEWER_PASS_S})
+        resp.set_cookie(d.auth.pass_cookie, p, max_age=int(VIEWER_PASS_S), httponly=True, samesite="strict",
+                        path="/viewer", secure=d.auth.tls)
         return resp
 
     @r.get("/api/viewer", dependencies=[Depends(d.read_token)], summary="Where the 3D viewer runs")
