@@ -139,7 +139,8 @@ def flood_once(svc, c, port: int, rate: float, seconds: float) -> dict:
             "rx_parsed": parsed, "bad_crc": st1["bad_crc"] - st0["bad_crc"],
             "read_share": unknown / sent if sent else 0.0,
             "io_cpu_s": round(cpu, 3), "io_us_per_junk": round(cpu / unknown * 1e6, 2) if unknown else None,
-            "live_dropped": dict(c.get("/api/state").json()["live"]["dropped"])}
+            "live_dropped": dict(c.get("/api/state").json()["live"]["dropped"]),
+            "locked_to": None if getattr(ep, "locked", None) is None else f"{ep.locked[0]}:{ep.locked[1]}"}
 
 
 def run_flood(rate: float = 100_000.0, seconds: float = 10.0, progress: bool = False) -> dict:
@@ -165,13 +166,17 @@ def print_flood(r: dict) -> None:
     print(f"  tracker pose age: max {r['age_max_s'] * 1e3:.1f} ms, p99 {r['age_p99_s'] * 1e3:.1f} ms over "
           f"{r['samples']} samples; not fresh in {r['not_ok_samples']}; 'no fresh pose' alarms: "
           f"{r['no_fresh_pose_events']}")
-    print(f"  console read {r['unknown_source']} junk datagrams ({100 * r['read_share']:.0f} % of those sent; the "
-          f"kernel dropped the rest when the socket buffer was full), dropped unread by source; parsed {r['rx_parsed']}"
-          f" in all (the tracker's own and at most 200/s of strangers')")
+    if r.get("locked_to"):
+        print(f"  the tracker's socket is connected to the tracker ({r['locked_to']}): the kernel dropped every junk "
+              f"datagram before it was queued; the console read {r['unknown_source']} of them and parsed "
+              f"{r['rx_parsed']} datagrams in all (the tracker's own)")
+    else:
+        print(f"  console read {r['unknown_source']} junk datagrams ({100 * r['read_share']:.0f} % of those sent; "
+              f"the kernel dropped the rest when the socket buffer was full), dropped unread by source; parsed "
+              f"{r['rx_parsed']} in all (the tracker's own and at most 200/s of strangers')")
     us = r["io_us_per_junk"]
-    print(f"  link I/O thread CPU {r['io_cpu_s']:.2f} s: {us if us is not None else float('nan'):.2f} us per junk "
-          f"datagram (everything the thread did, divided by the junk it read)")
-
+    print(f"  link I/O thread CPU {r['io_cpu_s']:.2f} s" + (f": {us:.2f} us per junk datagram (everything the "
+          f"thread did, divided by the junk it read)" if us is not None else " (no junk read)"))
 
 if __name__ == "__main__":
     import json

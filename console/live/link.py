@@ -173,6 +173,10 @@ class FleetLink:
         self.tugs = [_Tug(t, self.endpoints[t.endpoint]) for t in fleet.tugs]
         self._route = {(t.spec.endpoint, t.spec.system_id): t for t in self.tugs}
         self.tracker_ep = self.endpoints[fleet.tracker.endpoint]
+        # A tracker on a port of its own has one sender: its socket is connected to it once heard, so a flood
+        # from strangers is dropped by the kernel and never queued ahead of a pose.
+        if self.tracker_ep.kind == "udpin" and all(t.endpoint != fleet.tracker.endpoint for t in fleet.tugs):
+            self.tracker_ep.lock_peer = True
         self._tracker: TrackerSample | None = None
         self._tracker_count = 0
         self._tracker_last_usec: int | None = None
@@ -280,6 +284,8 @@ class FleetLink:
             e = {"rx": st["rx_packets"], "tx": st["tx_packets"], "rejected": st["rejected"],
                  "wrong_peer": st["wrong_peer"], "unknown_source": st["unknown_source"], "bad_crc": st["bad_crc"],
                  "peers": len(ep.peers)}
+            if getattr(ep, "lock_peer", False):
+                e["locked_to"] = None if ep.locked is None else f"{ep.locked[0]}:{ep.locked[1]}"
             if ep.kind == "serial":
                 e |= {"connected": ep.connected, "error": ep.error, "opens": st["opens"],
                       "disconnects": st["disconnects"], "tx_overflow": st["tx_overflow"]}
@@ -522,6 +528,11 @@ class FleetLink:
             r0, l0 = t.win[0]
             dr, dl = t.rx - r0, t.lost - l0
             t.loss = dl / (dr + dl) if dr + dl > 0 else t.loss
+        ep = self.tracker_ep
+        if getattr(ep, "lock_peer", False):
+            said = ep.check_lock(time.monotonic())   # (receive stamps packets with time.monotonic())
+            if said is not None:
+                self.events.append(("link", 2, f"tracker {said}"))
 
     def _dispatch(self, ep, r) -> bool:
         """Take one packet; False (counted in `dropped`) if it is not from a system this endpoint serves."""

@@ -33,6 +33,7 @@ import socket
 import struct
 import threading
 import time
+import ctypes
 from dataclasses import dataclass
 from typing import Any
 
@@ -49,6 +50,9 @@ BAUDS = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 50
 #: a flood from strangers costs one recvfrom and a dict lookup each, and the learnt peers are always parsed.
 STRANGER_PARSE_PER_S = 200.0
 STRANGER_PARSE_BURST = 200
+#: A udpin endpoint with one peer (the tracker's): silent this long (s) after its socket was connected to the
+#: peer, the socket listens to any sender again (a tracker restarted on another source port is learnt anew).
+PEER_LOCK_SILENCE_S = 2.0
 _SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)  # Linux: the kernel's receive time of each datagram
 
 
@@ -226,6 +230,10 @@ class Endpoint(_Codec):
         self._stranger_t = time.monotonic()
         self.peer: tuple | None = None      # udpout: the only address datagrams are taken from
         self.bound: tuple | None = None     # the local address the socket is bound to
+        # udpin with one expected peer (lock_peer): the socket is connect()ed to the first accepted peer, so the
+        # kernel drops every other sender's datagram before it is queued (a flood then cannot delay the peer's).
+        self.lock_peer = False
+        self.locked: tuple | None = None
 
     connected = True                        # (a datagram endpoint is always "plugged in")
 
@@ -269,9 +277,23 @@ class Endpoint(_Codec):
         if self.sock is not None:
             self.sock.close()
             self.sock = None
+        self.locked = None
         if self.kind == "udpin":
             self.peers.clear()
             self.sys_addr.clear()
+
+    def check_lock(self, now: float) -> str | None:
+        """Housekeeping: a locked peer silent for PEER_LOCK_SILENCE_S is let go (any sender is heard again);
+        returns what to tell the operator, or None. `now` is time.monotonic() (what `receive` stamps)."""
+        if self.locked is None or self.sock is None:
+            return None
+        last = self.peers.get(self.locked, 0.0)
+        if now - last < PEER_LOCK_SILENCE_S:
+            return None
+        gone, self.locked = self.locked, None
+        _disconnect(self.sock)
+        return (f"{self.name}: nothing from {gone[0]}:{gone[1]} for {now - last:.1f} s: listening to any "
+                f"sender again")
 
     def fileno(self) -> int:
         assert self.sock is not None, f"{self.url}: not open"
@@ -325,10 +347,18 @@ class Endpoint(_Codec):
 
     # Receiving -------------------------------------------------------------------------------------------
     def learn(self, r: Received) -> None:
-        """Remember where r's system is (udpin): only for packets the caller accepted."""
+        """Remember where r's system is (udpin): only for packets the caller accepted. With lock_peer, the
+        first accepted peer becomes the only one the kernel delivers (see check_lock for letting it go)."""
         if self.kind == "udpin":
             self.peers[r.addr] = r.t
             self.sys_addr[r.msg.get_srcSystem()] = r.addr
+            if self.lock_peer and self.locked is None and self.port != 0 and self.sock is not None:
+                try:
+                    self.sock.connect(r.addr)
+                    self.locked = r.addr
+                    self.stats["peer_locks"] = self.stats.get("peer_locks", 0) + 1
+                except OSError:
+                    pass
 
     def receive(self, max_datagrams: int = 256, *, learn: bool = True) -> list[Received]:
         """Drain the socket: accepted, decoded messages (rejected ones are counted, never returned).
@@ -399,6 +429,18 @@ class Endpoint(_Codec):
                 del self.peers[a]
         return out
 
+
+
+def _disconnect(sock: socket.socket) -> None:
+    """Dissolve a UDP socket's connect() (connect to AF_UNSPEC: Python's connect cannot say it). The bound
+    address and port stay (an explicit port is locked by bind)."""
+    sa = (ctypes.c_ubyte * 16)()     # a sockaddr whose family is AF_UNSPEC (0)
+    if _LIBC.connect(sock.fileno(), ctypes.byref(sa), ctypes.c_uint(ctypes.sizeof(sa))) != 0:
+        sock.close()                  # cannot happen on Linux; never keep a socket deaf to the fleet
+        raise OSError(ctypes.get_errno(), "could not dissolve the UDP association")
+
+
+_LIBC = ctypes.CDLL(None, use_errno=True)
 
 
 class _StreamEndpoint(_Codec):

@@ -1,7 +1,7 @@
 """Links are exclusive (issue 18, item 7): every UDP socket the console binds is its own (no SO_REUSEADDR
 sharing), a second `serve --live` on the same fleet file exits with status 2 naming the busy port, and a stranger's
-junk flood at the tracker port neither blinds the tracker nor starves it: datagrams from unknown addresses are
-dropped by source before any parsing (at most wire.STRANGER_PARSE_PER_S of them parsed a second).
+junk flood at the tracker port neither blinds the tracker nor starves it: the tracker's socket is connected to the
+tracker once heard, so the kernel drops a stranger's datagrams before they are queued.
 
 The flood comes from its own process (as an attacker's would) at 100,000 datagrams/s for 4 s against the
 console (in this process) and tugsim (a real process) over loopback UDP. The pose-age and CPU figures at the
@@ -16,7 +16,6 @@ import pytest
 from live_harness import REPO, TANK6, Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 from benchmarks.live_flood import flood_once
-from console.live.wire import STRANGER_PARSE_BURST, STRANGER_PARSE_PER_S
 
 pytestmark = pytest.mark.hil
 
@@ -50,17 +49,22 @@ def test_junk_flood_at_the_tracker_port_neither_blinds_nor_starves_the_tracker(t
         wait_until(lambda: (s := c.get("/api/state").json())["live"] is not None and s["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in s["tugs"]), 10, what="links and tracker up")
         arm_all(c)
+        # The tracker has a port of its own: once heard, its socket is connected to it (only its datagrams
+        # are delivered by the kernel).
+        ep_stats = c.get("/api/state").json()["live"]
+        locked = [e.get("locked_to") for e in ep_stats["endpoints"].values() if "locked_to" in e]
+        assert locked and locked[0] is not None and locked[0].startswith("127.0.0.1:"), ep_stats["endpoints"]
         r = flood_once(svc, c, fl["ports"]["tracker"], 100_000.0, 4.0)
         print("flood:", {k: v for k, v in r.items() if k != "live_dropped"})
         assert r["sent"] > 200_000                       # the flood was real ...
-        assert r["unknown_source"] > 0.2 * r["sent"]     # ... and reached the console, which dropped it unread
-        # at most the stranger budget was parsed (plus the tracker's own 50 Hz and the tugs' nothing: other sockets)
-        assert r["rx_parsed"] <= STRANGER_PARSE_PER_S * (r["seconds"] + 1) + STRANGER_PARSE_BURST + 60 * r["seconds"]
+        # ... and never reached the console's process: no datagram of it read, counted or parsed (the
+        # tracker's own 50 Hz only). (Fleets whose tracker shares a port with tugs are guarded by the
+        # stranger bucket instead: tests/live/test_endpoint_peers.py.)
+        assert r["unknown_source"] == 0 and r["bad_crc"] == 0, r
+        assert r["rx_parsed"] <= 60 * (r["seconds"] + 1), r
         # The tracker fresh all along: never past its timeout (0.5 s), so never "no fresh pose". The issue's
-        # 0.2 s target for the pose age is measured by `python -m benchmarks.live_safety --part flood`: on this
-        # shared 2-core machine (load 10-14) the age under the flood reached 0.16-0.36 s (not measured without it).
+        # 0.2 s target for the pose age is measured by `python -m benchmarks.live_safety --part flood`.
         assert r["age_max_s"] < 0.5, r
         assert r["not_ok_samples"] == 0 and r["no_fresh_pose_events"] == 0, r
         s = c.get("/api/state").json()
         assert not any("no fresh pose" in a for a in s["alarms"]), s["alarms"]
-        assert s["live"]["dropped"]["unknown_source"] >= r["unknown_source"]
