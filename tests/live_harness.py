@@ -13,12 +13,12 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 import urllib.request
 from pathlib import Path
 
-from console.server import free_port
 from serverutil import wait_until
+
+from console.server import free_port
 
 __all__ = ["free_udp_ports", "fleet_toml", "write_fleet", "TANK6", "TANK12", "Tugsim", "Mavproxy", "mavproxy_path",
            "running_live_console", "wait_until", "REPO", "UdpRelay", "arm_all"]

@@ -26,6 +26,7 @@ resynchronises one byte on (so a corrupted frame cannot swallow the good one aft
 
 from __future__ import annotations
 
+import ctypes
 import errno
 import ipaddress
 import os
@@ -33,7 +34,6 @@ import socket
 import struct
 import threading
 import time
-import ctypes
 from dataclasses import dataclass
 from typing import Any
 

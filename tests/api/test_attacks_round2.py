@@ -21,7 +21,6 @@ import serverutil
 from serverutil import TOKEN, page_server
 from stationutil import dashboard_session, sign_in, station_client, station_headers
 
-
 wait_until = functools.partial(serverutil.wait_until, timeout=15.0, interval=0.05)
 
 

@@ -12,7 +12,6 @@ from serverutil import Serve
 from console.server import ServeError, check_port_free, free_port
 
 
-
 def _time_wait(port: int) -> int:
     """Sockets on local port `port` in TIME_WAIT (state 06 of /proc/net/tcp)."""
     n = 0

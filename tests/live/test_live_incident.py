@@ -9,7 +9,6 @@ from console.loop.alarms import AlarmBook, Condition
 from console.loop.incident import group_incidents
 
 
-
 def _unacked(c):
     return [a for a in c.get("/api/alarms").json()["active"] if not a["acked"] and a["severity"] != "info"]
 

@@ -15,7 +15,6 @@ from console.loop.consequence import HYSTERESIS, ConsequenceMonitor
 from engine import load_scenario
 
 
-
 def lp_scale(B, u, w, lost=None):
     N = B.shape[1]
     r = linprog(np.r_[np.zeros(N), -1.0], A_eq=np.hstack([B, -w[:, None]]), b_eq=np.zeros(3),

@@ -14,7 +14,6 @@ from serverutil import wait_until
 
 from console.loop.stall import STALL_FLOOR_S, StallWatch
 
-
 STALLED = re.compile(r"console stalled (\d+\.\d) s at \d\d:\d\d:\d\d")
 
 

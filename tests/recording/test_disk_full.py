@@ -18,7 +18,6 @@ from console.recording import Recorder, RecordingError
 from engine import load_scenario
 
 
-
 class _Failing:
     path = None
 

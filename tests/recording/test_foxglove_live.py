@@ -13,8 +13,8 @@ from foxgloveclient import FoxgloveClient
 from serverutil import run_async, running_console
 
 from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
-from console.recording.schema import ENVIRONMENT_SCHEMA
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
+from console.recording.schema import ENVIRONMENT_SCHEMA
 
 pytestmark = pytest.mark.process
 

@@ -12,11 +12,11 @@ import httpx
 import numpy as np
 import pytest
 import websockets
-from websockets.sync.client import connect as wsconnect
 from fakeauth import FakeAuth
 from fastapi import FastAPI
 from serverutil import wait_until
 from viserclient import ViserTestClient, click, drag, message
+from websockets.sync.client import connect as wsconnect
 
 from console.loop.commands import EStop
 from console.loop.control import ControlLoop
