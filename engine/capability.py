@@ -28,20 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grasp import loss_limits
+from .heading import compass_to_math, math_to_compass
 
 __all__ = ["CurrentCapability", "current_capability", "compass_to_math", "math_to_compass", "current_wrench_rays",
            "equivalent_current", "environment_report"]
-
-
-def compass_to_math(deg):
-    """Compass degrees (clockwise from north) -> math angle in radians (counter-clockwise from east)."""
-    return np.radians(90.0 - np.asarray(deg, dtype=float))
-
-
-def math_to_compass(rad):
-    """Math angle (rad, counter-clockwise from east) -> compass degrees in [0, 360)."""
-    d = np.mod(90.0 - np.degrees(np.asarray(rad, dtype=float)), 360.0)
-    return np.where(d >= 360.0, 0.0, d)
 
 
 def current_wrench_rays(drag, psi: float, directions_deg) -> np.ndarray:

@@ -35,6 +35,8 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from engine.heading import compass_deg
+
 __all__ = ["ApiModel", "ApiError", "StalledError", "Tug", "Closure", "LoopStats", "Event", "CommandInfo",
            "Watchdog", "Gains", "State", "Plan", "HoldResult", "EStopResult", "ArmResult", "RecordingInfo",
            "SessionInfo", "Alarm", "Alarms", "AckResult", "EstimatesResult", "History", "PlanPath",
@@ -232,6 +234,11 @@ class State(ApiModel):
     def speed(self) -> float:
         """|(u, v)|, m/s."""
         return (self.velocity[0] ** 2 + self.velocity[1] ** 2) ** 0.5
+
+    @property
+    def heading(self) -> float:
+        """The barge's compass heading (deg, clockwise from north) of `pose`'s math angle."""
+        return compass_deg(self.pose[2])
 
 
 class StalledError(ApiModel):

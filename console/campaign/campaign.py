@@ -65,6 +65,7 @@ from console.machine import machine
 from engine import ScenarioError, Simulation, list_scenarios, parse_scenario
 from engine.batch import BatchSimulation, simulate_batch
 from engine.fields import FieldReader, read_toml_file
+from engine.heading import compass_deg, math_to_compass
 from engine.metrics import RUN_METRICS, SuccessCriteria, empty_metrics
 from engine.placement import PlacementError, default_length, layout_quality, place
 
@@ -1200,7 +1201,10 @@ def speed_rings(speeds, bins=None) -> tuple[np.ndarray, np.ndarray]:
 
 def _polar(ax, hd, sp, ok, title=None, cmap=None, labels=None, bins=None):
     """Success rate per (heading, speed) cell on a polar axes; returns the mesh. Radius: speed (m/s), see
-    `speed_rings`. `labels` names the speed rings ({value: text}) when the speeds are bin indices of `bins`."""
+    `speed_rings`. `labels` names the speed rings ({value: text}) when the speeds are bin indices of `bins`.
+    `hd`: the current's direction as the parameter gives it (math angle, deg); drawn as a compass (north up,
+    clockwise), as an operator reads a heading."""
+    hd = np.asarray(math_to_compass(np.radians(np.asarray(hd, dtype=float))))
     H = np.unique(hd)
     S = np.unique(sp) if bins is None else np.arange(len(bins) - 1, dtype=float)
     rate = np.full((S.size, H.size), np.nan)
@@ -1217,8 +1221,8 @@ def _polar(ax, hd, sp, ok, title=None, cmap=None, labels=None, bins=None):
     # Radius proportional to speed (a ring twice as far out is twice as fast), the slowest innermost.
     r_edges, ticks = speed_rings(S, bins)
     mesh = ax.pcolormesh(th_edges, r_edges, rate, cmap=cmap, vmin=0.0, vmax=1.0, shading="flat")
-    ax.set_theta_zero_location("E")
-    ax.set_theta_direction(1)
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
     ax.set_rlim(0, r_edges[-1])
     ax.set_rticks(ticks)
     ax.set_yticklabels([labels.get(float(s), f"{s:g}") if labels else f"{s:g}" for s in S], fontsize=6)
@@ -1263,7 +1267,8 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
         course = None
         try:
             m = c.base_data["mission"]
-            course = math.degrees(math.atan2(m["goal"][1] - m.get("start", [0, 0])[1], m["goal"][0] - m.get("start", [0, 0])[0]))
+            start = m.get("start", [0, 0])
+            course = compass_deg(math.atan2(m["goal"][1] - start[1], m["goal"][0] - start[0]))   # as drawn
         except (KeyError, TypeError, IndexError):
             pass
         others = [n for n in names if n not in ("current.heading_deg", "current.speed")]

@@ -3,8 +3,12 @@
     from console.client import Console
     with Console("http://127.0.0.1:8000", station="tow") as c:     # token: $TUGSWARM_TOKEN (or token=, token_file=,
         c.take_command()                                            # or the token serve keeps); url: $TUGSWARM_URL
-        c.goal(20, 5, 0, wait=True)          # returns when on station; ConsoleError if refused / e-stopped / timed out
-        print(c.state().pose)
+        c.goal(20, 5, heading=90, wait=True)  # on station, or ConsoleError if refused / e-stopped / timed out
+        print(c.state().pose, c.state().heading)
+
+Units: metres, seconds, newtons. Angles: the API's fields (`pose`, `goal`: radians; `psi_deg`: degrees) are the
+math angle, counter-clockwise from +x (east); `State.heading` and `goal(heading=...)` are compass headings
+(degrees clockwise from north, 090 = east), what an operator reads.
 
 With `station`, the client signs that station in at its first call (`POST /api/session` with the token and
 `{"station": name, "credential": true}`) and sends the station's credential from then on (signing in again
@@ -45,6 +49,7 @@ from console.api.models import (
     State,
     Tug,
 )
+from engine.heading import pose_text, psi_of_compass
 
 __all__ = ["Console", "AsyncConsole", "ConsoleError", "DEFAULT_URL", "resolve_client_token", "OnStation",
            "STATION_HEADER", "default_url"]
@@ -145,7 +150,7 @@ def _last_event(s: State, *kinds: str) -> str | None:
 
 def _wait_verdict(s: State, goal, plan: Plan, criteria: OnStation) -> ConsoleError | bool:
     """True: on station; False: keep waiting; a ConsoleError: the wait is over without reaching it."""
-    g = f"({goal[0]:g} m, {goal[1]:g} m, {math.degrees(goal[2]):g} deg)"
+    g = pose_text(*goal)
     if s.estop:
         why = _last_event(s, "estop") or "E-STOP latched"
         return ConsoleError(None, f"e-stopped on the way to {g}: {why}", kind="estop")
@@ -233,7 +238,11 @@ class _Base:
                             kind="unreachable")
 
     @staticmethod
-    def _goal_body(x, y, psi_deg, regulate) -> dict:
+    def _goal_body(x, y, psi_deg, regulate, heading=None) -> dict:
+        if heading is not None:
+            if psi_deg:
+                raise ValueError("give either psi_deg (math angle) or heading (compass), not both")
+            psi_deg = math.degrees(psi_of_compass(heading))
         return {"x": float(x), "y": float(y), "psi_deg": float(psi_deg), "regulate": bool(regulate)}
 
     @staticmethod
@@ -348,12 +357,16 @@ class Console(_Base):
     def take_command(self) -> CommandInfo:
         return CommandInfo.model_validate(self._call("POST", "/api/command/take"))
 
-    def goal(self, x: float, y: float, psi_deg: float = 0.0, *, regulate: bool = False, wait: bool = False,
-             timeout: float | None = None, on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
-        """POST /api/goal. With `wait`, return only once on station (see `OnStation`); a refusal (422 with the
+    def goal(self, x: float, y: float, psi_deg: float = 0.0, *, heading: float | None = None,
+             regulate: bool = False, wait: bool = False, timeout: float | None = None,
+             on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
+        """POST /api/goal to (x, y) m, world frame, with the heading as the API's math angle `psi_deg` (degrees,
+        counter-clockwise from +x) or as a compass `heading` (degrees clockwise from north: 090 is east, psi 0).
+        With `wait`, return only once on station (see `OnStation`); a refusal (422 with the
         reason, 409 e-stop latched / another station in command), an e-stop, a replaced goal or `timeout`
         (default: the plan's duration + 60 s) raise ConsoleError."""
-        plan = Plan.model_validate(self._call("POST", "/api/goal", json=self._goal_body(x, y, psi_deg, regulate)))
+        plan = Plan.model_validate(self._call("POST", "/api/goal", json=self._goal_body(x, y, psi_deg, regulate,
+                                                                                          heading)))
         if wait:
             self.wait_on_station(plan, timeout=timeout, on_station=on_station, poll_s=poll_s)
         return plan
@@ -509,10 +522,12 @@ class AsyncConsole(_Base):
     async def take_command(self) -> CommandInfo:
         return CommandInfo.model_validate(await self._call("POST", "/api/command/take"))
 
-    async def goal(self, x: float, y: float, psi_deg: float = 0.0, *, regulate: bool = False, wait: bool = False,
-                   timeout: float | None = None, on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
+    async def goal(self, x: float, y: float, psi_deg: float = 0.0, *, heading: float | None = None,
+                   regulate: bool = False, wait: bool = False, timeout: float | None = None,
+                   on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
+        """As Console.goal."""
         plan = Plan.model_validate(await self._call("POST", "/api/goal",
-                                                    json=self._goal_body(x, y, psi_deg, regulate)))
+                                                    json=self._goal_body(x, y, psi_deg, regulate, heading)))
         if wait:
             await self.wait_on_station(plan, timeout=timeout, on_station=on_station, poll_s=poll_s)
         return plan

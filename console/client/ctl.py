@@ -1,7 +1,7 @@
 """`tugswarm ctl`: short commands to a running console, as MAVProxy or QGroundControl users type them.
 
     tugswarm ctl state | watch | tugs | recordings | command [take]
-    tugswarm ctl goal X Y PSI_DEG [--regulate] [--wait] [--timeout S]
+    tugswarm ctl goal X Y HDG [--psi] [--regulate] [--wait] [--timeout S]   (HDG compass; --psi: math angle)
     tugswarm ctl hold | estop [--reset] | arm | disarm [--force]
     tugswarm ctl alarms [--history] | ack [ID ...]      (no ID: every alarm in the list)
     tugswarm ctl route load FILE.json | status | pause | resume | skip | abort
@@ -23,6 +23,8 @@ import math
 import sys
 import time
 from pathlib import Path
+
+from engine.heading import hdg_text, pose_text, psi_of_compass
 
 from .client import DEFAULT_URL, Console, ConsoleError, OnStation
 
@@ -82,10 +84,16 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     w = sub.add_parser("watch", parents=[par], help="a live one-line status (2 Hz) until Ctrl-C")
     w.add_argument("--hz", type=_positive, default=2.0, help="updates per second (default: 2)")
     w.add_argument("--count", type=int, default=None, help=argparse.SUPPRESS)  # for tests: stop after N lines
-    g = sub.add_parser("goal", parents=[par], help="go to X Y (m, world) heading PSI_DEG (degrees)")
+    g = sub.add_parser("goal", parents=[par], help="go to X Y (m, world) on compass heading HDG (deg; --psi: "
+                                                   "the math angle instead)",
+                       description="Go to X Y (m, world frame) on heading HDG: a compass heading in degrees, "
+                                   "clockwise from north (+y): 000 north, 090 east (+x). With --psi the third "
+                                   "number is the math angle psi_deg of the API (counter-clockwise from +x).")
     g.add_argument("x", type=_finite, metavar="X")
     g.add_argument("y", type=_finite, metavar="Y")
-    g.add_argument("psi_deg", type=_finite, metavar="PSI_DEG")
+    g.add_argument("heading", type=_finite, metavar="HDG", help="compass heading (deg), e.g. 075")
+    g.add_argument("--psi", action="store_true",
+                   help="read the third number as the math angle psi_deg (until this release, ctl's only form)")
     g.add_argument("--regulate", action="store_true", help="regulate at the goal instead of planning a trapezoid")
     g.add_argument("--wait", action="store_true",
                    help="wait until on station (exit 0), or exit non-zero with the reason when refused, "
@@ -116,14 +124,14 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 # Output ----------------------------------------------------------------------------------------------------
-def _deg(rad: float) -> float:
-    return math.degrees(rad)
+def _hdg(rad: float) -> str:
+    return hdg_text(rad)
 
 
 def status_line(s, you: str | None = None) -> str:
     """One line, MAVProxy style: time, pose, mode, distance to the goal, e-stop, alarms, who is in command."""
     x, y, psi = s.pose
-    parts = [f"t {s.t:8.2f}s", f"pose ({x:8.2f}, {y:8.2f}, {_deg(psi):7.1f} deg)", f"{s.speed:5.2f} m/s",
+    parts = [f"t {s.t:8.2f}s", f"pose ({x:8.2f}, {y:8.2f}, {_hdg(psi)})", f"{s.speed:5.2f} m/s",
              f"mode {s.mode:<8}"]
     if s.goal is not None:
         parts.append(f"goal {s.distance_to(s.goal[0], s.goal[1]):7.2f} m")
@@ -147,10 +155,10 @@ def _print_state(s, as_json: bool) -> None:
         return
     x, y, psi = s.pose
     print(f"t {s.t:.2f} s   mode {s.mode}   plant {s.plant}   e-stop {'LATCHED' if s.estop else 'off'}")
-    print(f"pose      x {x:.3f} m  y {y:.3f} m  psi {_deg(psi):.2f} deg   speed {s.speed:.3f} m/s")
+    print(f"pose      x {x:.3f} m  y {y:.3f} m  {hdg_text(psi, 2)}   speed {s.speed:.3f} m/s")
     if s.goal is not None:
         g = s.goal
-        print(f"goal      x {g[0]:.3f} m  y {g[1]:.3f} m  psi {_deg(g[2]):.2f} deg   "
+        print(f"goal      x {g[0]:.3f} m  y {g[1]:.3f} m  {hdg_text(g[2], 2)}   "
               f"distance {s.distance_to(g[0], g[1]):.3f} m")
     print(f"closure   {'ok' if s.closure.ok else 'LOST'} (margin {s.closure.margin:.3g})   tugs "
           + " ".join(f"{t.id}:{t.thrust:.1f}N{'*' if t.saturated else ''}{'' if t.available else '(out)'}"
@@ -208,14 +216,15 @@ def _watch(c: Console, a) -> int:
 
 
 def _goal(c: Console, a) -> int:
-    plan = c.goal(a.x, a.y, a.psi_deg, regulate=a.regulate)
+    psi = math.radians(a.heading) if a.psi else psi_of_compass(a.heading)
+    plan = c.goal(a.x, a.y, math.degrees(psi), regulate=a.regulate)
     how = "regulating" if plan.regulate else f"plan {plan.duration_s:.1f} s" + (
         f" (slowed for capability: scale {plan.scale:.3g})" if plan.slowed and plan.scale is not None else "")
     if a.json and not a.wait:
         print(json.dumps(plan.model_dump(mode="json")))
         return 0
     if not a.json:
-        print(f"goal ({a.x:g} m, {a.y:g} m, {a.psi_deg:g} deg): {how}", flush=True)
+        print(f"goal {pose_text(a.x, a.y, psi)}: {how}", flush=True)
     if not a.wait:
         return 0
     t0 = time.monotonic()
@@ -224,7 +233,7 @@ def _goal(c: Console, a) -> int:
         print(json.dumps({"plan": plan.model_dump(mode="json"), "state": s.model_dump(mode="json"),
                           "waited_s": time.monotonic() - t0}))
     else:
-        print(f"on station at t {s.t:.2f} s: ({s.pose[0]:.3f} m, {s.pose[1]:.3f} m, {_deg(s.pose[2]):.2f} deg), "
+        print(f"on station at t {s.t:.2f} s: {pose_text(*s.pose, digits=3)}, "
               f"{s.distance_to(a.x, a.y):.3f} m from the goal, after {time.monotonic() - t0:.1f} s")
     return 0
 
@@ -255,7 +264,7 @@ def _dispatch(c: Console, a) -> int:
     elif cmd == "hold":
         h = c.hold()
         g = h.goal
-        _dump(h, j, f"holding at ({g[0]:.3f} m, {g[1]:.3f} m, {_deg(g[2]):.2f} deg)")
+        _dump(h, j, f"holding at {pose_text(*g, digits=3)}")
     elif cmd == "estop":
         e = c.estop(reset=a.reset)
         _dump(e, j, "e-stop released: holding position" if a.reset else "E-STOP latched: all thrust zero "

@@ -55,6 +55,7 @@ import numpy as np
 from console.state import LoopStats, Snapshot, TugState
 from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
 from engine import wrap_angle as _wrap
+from engine.heading import pose_text
 
 from .alarms import AlarmBook, Condition, Debounce
 from .clock import Clock, WallClock
@@ -503,7 +504,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
                                f"mission resumes when they are on station")
         if self._live_status is not None and not self.autopilot.closure:
             why = self._unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
-            self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {why}", 3)
+            self.event("refusal", f"goal {pose_text(c.x, c.y, c.psi)} refused: {why}", 3)
             raise Refused(409, f"{why}: the swarm has no force closure without them")
         try:
             if c.regulate:
@@ -512,13 +513,13 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             else:
                 plan = self.autopilot.set_goal(self.t, self._meas_pose, goal).as_dict()
         except Unreachable as e:
-            self.event("refusal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) refused: {e}", 3)
+            self.event("refusal", f"goal {pose_text(c.x, c.y, c.psi)} refused: {e}", 3)
             raise Refused(422, str(e)) from None
         self.goal, self.plan = goal, plan
         self._plan_path = None if c.regulate else (plan, self._sample_path())
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
         self._excursion = None
-        self.event("goal", f"goal ({c.x:g} m, {c.y:g} m, {math.degrees(c.psi):g} deg) from {c.source}: "
+        self.event("goal", f"goal {pose_text(c.x, c.y, c.psi)} from {c.source}: "
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan
 
@@ -542,7 +543,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         if not self.estop:
             self.mode = "safe" if self.safe else "hold"
         self._excursion = None
-        self.event("hold", f"hold at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) from {c.source}")
+        self.event("hold", f"hold at {pose_text(*p)} from {c.source}")
         return {"goal": list(p)}
 
     def _cmd_EStop(self, c: EStop):
@@ -707,7 +708,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         elif old is not None:             # no factory: one file, so stop recording rather than mix timelines
             self._alarm["recording"] = "recording stopped: sim reset (no recorder factory to open a new file)"
         self.event("reset", f"simulation reset to the scenario's start from {c.source}: holding at "
-                            f"({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg)")
+                            f"{pose_text(*p)}")
         return {"t": self.t}
 
     # The tick ------------------------------------------------------------------------------------------
@@ -962,7 +963,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         vel = meas.true_velocity if meas.true_velocity is not None else tick.velocity
         d = math.hypot(pose[0] - g[0], pose[1] - g[1])
         h = abs(math.degrees(_wrap(pose[2] - g[2])))
-        where = f"({g[0]:g} m, {g[1]:g} m, {math.degrees(g[2]):g} deg)"
+        where = pose_text(*g)
         if self.mode in ("track", "regulate"):
             pd = tick.pose_desired
             done = math.hypot(pd[0] - g[0], pd[1] - g[1]) <= 1e-3 and abs(_wrap(pd[2] - g[2])) <= 1e-3
@@ -1023,8 +1024,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             conds.extend(ext)
         if self.mode == "on_station" and self.goal is not None:
             g = self.goal
-            conds.append(Condition("station", "info", "position", f"on station at ({g[0]:g} m, {g[1]:g} m, "
-                                                                  f"{math.degrees(g[2]):g} deg)"))
+            conds.append(Condition("station", "info", "position", f"on station at {pose_text(*g)}"))
         return texts, conds
 
     def _stats(self) -> LoopStats:

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from engine import wrap_angle as _wrap
+from engine.heading import pose_text
 from engine.route_plan import plan_route
 from engine.trajectory import Unreachable, track_offsets
 from engine.zones import area_violation
@@ -107,7 +108,7 @@ class RouteAbort(Command):
 
 
 def _fmt(p) -> str:
-    return f"({p[0]:.2f}, {p[1]:.2f}, {math.degrees(p[2]):.1f} deg)"
+    return pose_text(*p)
 
 
 class _Route:

@@ -15,12 +15,13 @@ raises "never heard since start-up".
 
 from __future__ import annotations
 
-import math
 import time
 from concurrent.futures import Future
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from engine.heading import pose_text
 
 from .alarms import Condition
 from .commands import AcceptTug, ArmAll, DisarmAll, Refused
@@ -195,8 +196,7 @@ class LiveSupervision:
             self.goal, self.plan = tuple(p), None
             if not self.estop:
                 self.mode = "safe" if self.safe else "hold"
-            self.event("tracker", f"tracker: pose fresh again; holding at ({p[0]:.2f} m, {p[1]:.2f} m, "
-                                  f"{math.degrees(p[2]):.1f} deg)", 2)
+            self.event("tracker", f"tracker: pose fresh again; holding at {pose_text(*p)}", 2)
         self._live_info = meas.live
         self._live_plant_alarms = tuple(meas.alarms)
 
@@ -223,7 +223,7 @@ class LiveSupervision:
         if not self.estop:
             self.mode = "safe"
         what = ("all thrust zero" if self._safe_zero or not self.autopilot.mask.any() else
-                f"holding at ({p[0]:.2f} m, {p[1]:.2f} m, {math.degrees(p[2]):.1f} deg) with the remaining tugs")
+                f"holding at {pose_text(*p)} with the remaining tugs")
         self.event("safe", f"SAFE STATE: tug(s) {ids_text(faults)} lost and the remaining tugs have no force closure: {what}", 4)
 
     def _live_alarms(self, tugs) -> list[str]:

@@ -61,6 +61,7 @@ from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, Se
 from console.recording.store import RecordingStore
 from console.state import Snapshot, TugState, tug_arrays
 from engine.grasp import AttainableSet, consequence_analysis
+from engine.heading import compass_deg, hdg_text, pose_text, psi_of_compass
 from engine.trajectory import mission_axes
 
 from .door import guard_scene
@@ -822,12 +823,12 @@ class SceneView:
     def status_text(self, state: Snapshot) -> str:
         x, y, psi = state.pose
         goal = state.goal
-        g = "none" if goal is None else f"({goal[0]:.2f} m, {goal[1]:.2f} m, {math.degrees(goal[2]):.1f}°)"
+        g = "none" if goal is None else pose_text(*goal)
         alarms = tuple(state.alarms)
         margin = state.closure_margin
         lines = [
             f"**Mode** {state.mode} · t = {state.t:.1f} s{_pace(state.stats)} · plant {state.plant}",
-            f"**Pose** x {x:.2f} m, y {y:.2f} m, ψ {math.degrees(psi):.1f}°",
+            f"**Pose** x {x:.2f} m, y {y:.2f} m, {hdg_text(psi)}",
             f"**Goal** {g}",
             f"**Closure** {'yes' if state.closure else '**NO**'} (margin {margin:.3f})",
             "**Alarms** " + ("none" if not alarms else " · ".join(f"⚠ {a}" for a in alarms)),
@@ -973,6 +974,12 @@ def _browser_bypass(server, client_id: int) -> bool:
 _PANEL_SETTLE_MAX_S = 2.0
 
 
+def _hdg_field(psi: float) -> float:
+    """A heading field's value: the compass heading of math angle psi, to 0.01 deg (360 shown as 0)."""
+    d = round(compass_deg(psi), 2)
+    return 0.0 if d >= 360.0 else d
+
+
 def _broadcast_buffer(server):
     return getattr(getattr(server, "_websock_server", None), "_broadcast_buffer", None)
 
@@ -1077,7 +1084,8 @@ class ClientView:
             g = snap.goal if snap.goal is not None else snap.pose
             self.gx = gui.add_number("goal x (m)", float(round(g[0], 3)), step=0.1)
             self.gy = gui.add_number("goal y (m)", float(round(g[1], 3)), step=0.1)
-            self.gpsi = gui.add_number("heading (deg)", float(round(math.degrees(g[2]), 2)), step=1.0)
+            self.gpsi = gui.add_number("heading (HDG, deg)", _hdg_field(g[2]), step=1.0, min=0.0, max=360.0,
+                                        hint="compass heading: 000 north, 090 east (clockwise)")
             self.regulate = gui.add_checkbox("regulate (no trapezoid)", False)
             self.go = gui.add_button("Go", color="green", icon=None)
             self.hold_btn = gui.add_button("Hold")
@@ -1102,7 +1110,7 @@ class ClientView:
 
 
         async def on_go(ev):
-            self.submit_goal(float(self.gx.value), float(self.gy.value), math.radians(float(self.gpsi.value)),
+            self.submit_goal(float(self.gx.value), float(self.gy.value), psi_of_compass(float(self.gpsi.value)),
                              bool(self.regulate.value))
 
         async def on_hold(ev):
@@ -1245,7 +1253,7 @@ class ClientView:
     def submit_goal(self, x: float, y: float, psi: float, regulate: bool = False) -> Future:
 
         return self._submit(self._cmd(SetGoal, x=x, y=y, psi=psi, regulate=regulate), "goal", "goal",
-                            f"Goal ({x:g} m, {y:g} m, {math.degrees(psi):.0f} deg)")
+                            f"Goal {pose_text(x, y, psi)}")
 
     def _tug_cb(self, tug_id: int):
         key = f"tug:{tug_id}"
@@ -1330,7 +1338,7 @@ class ClientView:
         psi = quat_yaw(wxyz) if wxyz is not None else (snap.goal[2] if snap.goal is not None else snap.pose[2])
         reg = bool(self.regulate.value) if regulate is None else regulate
         self.gx.value, self.gy.value = float(round(p[0], 3)), float(round(p[1], 3))
-        self.gpsi.value = float(round(math.degrees(psi), 2))
+        self.gpsi.value = _hdg_field(psi)
         return self.submit_goal(float(p[0]), float(p[1]), float(psi), reg)
 
     def notify(self, title: str, body: str, *, color: str = "red") -> None:
@@ -1483,7 +1491,7 @@ class ClientView:
         if g is not None:
             self.gx.value = float(round(g[0], 3))
             self.gy.value = float(round(g[1], 3))
-            self.gpsi.value = float(round(math.degrees(g[2]), 2))
+            self.gpsi.value = _hdg_field(g[2])
 
     # Drawing (the scene's update thread) ------------------------------------------------------------------
     def draw_live(self, snap) -> int:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -33,11 +34,19 @@ def test_ctl_end_to_end(serve):
     rc, out, err = ctl(s, "state")
     assert rc == 0 and "mode hold" in out, err
     # goal --wait: exit 0 on station
-    rc, out, err = ctl(s, "goal", "0.5", "-0.3", "0", "--wait", "--timeout", "40", "--station", "tow")
+    # The heading is a compass heading: 090 (east) is psi 0.
+    rc, out, err = ctl(s, "goal", "0.5", "-0.3", "090", "--wait", "--timeout", "40", "--station", "tow")
     assert rc == 0, err
-    assert "on station" in out
+    assert "on station" in out and "goal (0.50 m, -0.30 m, HDG 090.0)" in out
     st = s.client.get("/api/state").json()
     assert abs(st["pose"][0] - 0.5) < 0.25 and abs(st["pose"][1] + 0.3) < 0.25
+    assert st["goal"][2] == pytest.approx(0.0, abs=1e-9)
+    rc, out, err = ctl(s, "state")
+    assert rc == 0 and "HDG 090.00" in out, out
+    # --psi: the math angle, as the API's psi_deg (30 deg is HDG 060)
+    rc, out, err = ctl(s, "goal", "0.5", "-0.3", "30", "--psi", "--station", "tow")
+    assert rc == 0 and "HDG 060.0" in out, err
+    assert s.client.get("/api/state").json()["goal"][2] == pytest.approx(math.radians(30.0))
     assert st["command"]["station"] == "tow"
     # a refused goal: non-zero, the API's reason on one line of stderr
     rc, out, err = ctl(s, "goal", "1e6", "0", "0", "--station", "tow")

@@ -1,4 +1,5 @@
-"""CLI start-up (issue 19 item 9): `tugswarm --help` and `tugswarm ctl ...` import neither the engine nor scipy
+"""CLI start-up (issue 19 item 9): `tugswarm --help` and `tugswarm ctl ...` load no numerics (of the engine only its
+heading convention, plain math; no numpy or scipy)
 (checked in a fresh interpreter with `python -X importtime`); the names the CLI lists without the engine (the
 allocators, the built-in scenarios, the help lines of commands built elsewhere) are the engine's and modules' own."""
 
@@ -20,20 +21,27 @@ cli = importlib.import_module("console.cli.main")   # (console.cli.main the attr
 pytestmark = pytest.mark.process
 
 
-def _imported(*args: str) -> set[str]:
+def _modules(*args: str) -> set[str]:
     p = subprocess.run([sys.executable, "-X", "importtime", "-m", "console.cli", *args], cwd=REPO,
                        capture_output=True, text=True, timeout=120)
     mods = {m.group(1).strip() for m in re.finditer(r"^import time:\s+\d+ \|\s+\d+ \|(.*)$", p.stderr, re.M)}
     assert mods, p.stderr[-2000:]
-    return {m.split(".")[0] for m in mods}
+    return mods
+
+
+def _imported(*args: str) -> set[str]:
+    return {m.split(".")[0] for m in _modules(*args)}
 
 
 @pytest.mark.parametrize("args", [["--help"], ["ctl", "--help"], ["ctl", "state", "--url", "http://127.0.0.1:9"],
                                   ["ctl", "goal", "1", "2", "0", "--url", "http://127.0.0.1:9"]])
-def test_help_and_ctl_import_neither_the_engine_nor_scipy(args):
-    top = _imported(*args)
+def test_help_and_ctl_load_no_numerics(args):
+    mods = _modules(*args)
+    top = {m.split(".")[0] for m in mods}
     assert "console" in top                        # the measurement saw the CLI's own imports
-    assert not {"engine", "scipy", "numpy", "osqp", "daqp"} & top, sorted(top)
+    assert not {"scipy", "numpy", "osqp", "daqp", "shapely"} & top, sorted(top)
+    # Of the engine, at most its lazy package and the heading convention (plain math) that ctl prints with.
+    assert {m for m in mods if m.split(".")[0] == "engine"} <= {"engine", "engine.heading"}, sorted(mods)
 
 
 def test_a_command_that_computes_loads_the_engine():

@@ -107,7 +107,7 @@ def test_on_station_is_a_mode_and_off_station_a_warning():
     assert math.hypot(s.pose[0] - 2.0, s.pose[1] - 1.0) <= STATION_POSITION_M
     assert math.hypot(*s.velocity[:2]) <= 0.05
     ev = [e for e in s.events if e["kind"] == "station"]
-    assert len(ev) == 1 and ev[0]["message"].startswith("on station at (2 m, 1 m, 15 deg)")
+    assert len(ev) == 1 and ev[0]["message"].startswith("on station at (2.00 m, 1.00 m, HDG 075.0)")
     info = _alarm(s, "station")
     assert info["severity"] == "info" and s.alarms_unacked == 0 and not any("station" in a for a in s.alarms)
     # Pushed 1 m off (the plant moved under it): off station, back to track with a warning until it returns.

@@ -80,7 +80,7 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
     scene = json.loads(got["/scene"][0][1])
     assert {e["id"] for e in scene["entities"]} == {"hull", "tugs"}
     evs = [json.loads(d) for _, d, _ in got["/events"]]
-    assert any(e["name"] == "goal" and "(2 m, 1 m, 10 deg)" in e["message"] for e in evs)
+    assert any(e["name"] == "goal" and "(2.00 m, 1.00 m, HDG 080.0)" in e["message"] for e in evs)
 
 
 def test_layout_change_and_reset_reach_live_clients(tmp_path):

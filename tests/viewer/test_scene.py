@@ -281,10 +281,13 @@ def test_gui_buttons_only_enqueue_commands(live):
     def press(label):
         click(live.client, live.client.gui_uuid(label))
 
-    cv.gx.value, cv.gy.value, cv.gpsi.value = 4.0, -2.0, 30.0
+    # The heading field is a compass heading: 090 (east) is psi 0; 060 is psi 30 deg.
+    cv.gx.value, cv.gy.value, cv.gpsi.value = 4.0, -2.0, 90.0
     press("Go")
-    wait_until(lambda: loop.snapshot.goal is not None and np.allclose(loop.snapshot.goal,
-                                                                      (4.0, -2.0, math.radians(30.0))))
+    wait_until(lambda: loop.snapshot.goal is not None and np.allclose(loop.snapshot.goal, (4.0, -2.0, 0.0)))
+    cv.gpsi.value = 60.0
+    press("Go")
+    wait_until(lambda: np.allclose(loop.snapshot.goal, (4.0, -2.0, math.radians(30.0))))
     press("E-STOP")
     wait_until(lambda: loop.snapshot.estop and loop.snapshot.mode == "estop")
     press("E-stop reset")

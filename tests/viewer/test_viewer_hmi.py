@@ -265,7 +265,7 @@ def test_goal_fields_follow_the_active_goal_and_the_legend_names_the_curves(move
     try:
         loop.call(SetGoal(x=4.0, y=-2.5, psi=math.radians(135.0), station="api", source="dashboard"))
         wait_until(lambda: (scene.update_once() or True) and cv.gx.value == 4.0, timeout=5)
-        assert (cv.gx.value, cv.gy.value, cv.gpsi.value) == (4.0, -2.5, 135.0)
+        assert (cv.gx.value, cv.gy.value, cv.gpsi.value) == (4.0, -2.5, 315.0)   # psi 135 deg is HDG 315
         # What the operator types stays until the goal changes again.
         cv.gx.value = 7.0
         scene.update_once()
