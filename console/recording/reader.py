@@ -227,8 +227,10 @@ class Recording:
                 try:
                     arr = np.array([m[key] for m in msgs])
                 except (ValueError, TypeError):
-                    continue
-                if arr.dtype != object:
+                    arr = None
+                if arr is None or arr.dtype == object:
+                    arr = _rows_or_nan([m[key] for m in msgs])   # e.g. `goal`: a row, or null while none
+                if arr is not None:
                     out[key] = arr
         return out
 
@@ -309,3 +311,25 @@ class Recording:
 
 
 # --------------------------------------------------------------------------- recovery
+
+
+def _rows_or_nan(values: list) -> np.ndarray | None:
+    """Per-tick values that are number rows of one length or null: a float (K, L) array, NaN rows for null
+    (None when they are anything else)."""
+    width = None
+    for v in values:
+        if v is None:
+            continue
+        if not isinstance(v, list) or (width is not None and len(v) != width):
+            return None
+        width = len(v)
+    if width is None:
+        return None
+    out = np.full((len(values), width), np.nan)
+    for i, v in enumerate(values):
+        if v is not None:
+            try:
+                out[i] = [np.nan if x is None else float(x) for x in v]
+            except (TypeError, ValueError):
+                return None
+    return out

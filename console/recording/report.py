@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from engine.heading import compass_deg
 from engine.metrics import add_deprecated_aliases, json_ready, series_metrics
 
 from .reader import Recording
@@ -66,8 +67,7 @@ def figure_data(a: dict, config: dict, events: list[dict] | None = None) -> dict
     message) to mark; true_drag: the simulated vessel's drag (Xu, Yv, Nr) or None when the run drove a real
     plant (mode serve-live) or the config has none."""
     psi, psi_d = unwrap_heading(a["pose"][:, 2], a["pose_desired"][:, 2])
-    mission = config.get("mission") or {}
-    goal = mission.get("goal")
+    goal = _goal_of(a, config)
     evs = [(float(e["t"]), str(e.get("kind", "")), str(e.get("message", ""))) for e in (events or [])
            if str(e.get("kind", "")) not in _QUIET_EVENTS]
     vessel = config.get("vessel") or {}
@@ -86,14 +86,75 @@ def figure_data(a: dict, config: dict, events: list[dict] | None = None) -> dict
     }
 
 
+def goal_segments(a: dict) -> list[tuple[int, int, tuple[float, float, float]]]:
+    """(first tick, end tick, goal) of each run of ticks under one commanded goal: the per-tick `goal` of
+    /control (NaN rows while there was none). Empty when the recording has no per-tick goal."""
+    g = a.get("goal")
+    if g is None or g.ndim != 2 or g.shape[1] < 3 or not g.shape[0]:
+        return []
+    segs: list[tuple[int, int, tuple[float, float, float]]] = []
+    ok = np.isfinite(g[:, :3]).all(axis=1)
+    start = None
+    for i in range(g.shape[0] + 1):
+        same = start is not None and i < g.shape[0] and ok[i] and np.array_equal(g[i, :3], g[start, :3])
+        if start is not None and not same:
+            segs.append((start, i, (float(g[start, 0]), float(g[start, 1]), float(g[start, 2]))))
+            start = None
+        if start is None and i < g.shape[0] and ok[i]:
+            start = i
+    return segs
+
+
+def goal_table(a: dict, config: dict) -> list[dict]:
+    """One row per goal actually commanded (see goal_segments), judged by engine.metrics over the ticks under
+    it: when it was commanded, where (x, y, compass heading), whether and when (s after it was commanded) the
+    barge reached it, and its final error when the next goal replaced it or the recording ended."""
+    t = a["t"]
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    u_max = _u_max(a, config)
+    rows = []
+    for i0, i1, g in goal_segments(a):
+        m = series_metrics(dt, a["pose"][i0:i1], a["pose_desired"][i0:i1], a["wrench_command"][i0:i1],
+                           a["wrench_allocated"][i0:i1], np.nan_to_num(a["thrust"][i0:i1], nan=0.0),
+                           a["drag_estimate"][i0:i1], u_max, g)
+        rows.append({"t_s": float(t[i0]), "until_s": float(t[i1 - 1]), "x": g[0], "y": g[1],
+                     "heading_deg": compass_deg(g[2]), "psi_deg": math.degrees(g[2]),
+                     "reached": bool(m["reached"]), "time_to_goal_s": m["time_to_goal_s"],
+                     "final_position_error_m": m["final_position_error_m"],
+                     "final_heading_error_deg": m["final_heading_error_deg"]})
+    return rows
+
+
+def _u_max(a: dict, config: dict) -> np.ndarray:
+    thrust = np.nan_to_num(a["thrust"], nan=0.0)
+    u_max = np.asarray(config.get("tugs", {}).get("u_max", []), dtype=float)
+    n = thrust.shape[1]
+    return u_max if u_max.size == n else np.full(n, np.nanmax(thrust) if thrust.size else 1.0)
+
+
+def _goal_of(a: dict, config: dict):
+    """The goal a run is judged against: the last one commanded (per-tick goals), else the scenario's."""
+    segs = goal_segments(a)
+    if segs:
+        return segs[-1][2]
+    return config.get("mission", {}).get("goal")
+
+
 def _mark_events(ax, evs, t0, t1, label: bool) -> None:
     """Thin vertical lines at the run's events (within the plotted time), labelled on the top axes only."""
+    gap = (t1 - t0) / 45.0 if t1 > t0 else 0.0   # labels closer than this would overprint: the first one says how many
+    shown: list[list] = []                         # [t, kind, count] of the labels drawn
     for t, kind, _msg in evs:
         if t0 <= t <= t1:
             ax.axvline(t, color="0.45", lw=0.7, ls=":", zorder=0)
-            if label:
-                ax.annotate(kind, (t, 1.0), xycoords=("data", "axes fraction"), rotation=90, fontsize=6,
-                            va="top", ha="right", color="0.3")
+            if shown and t - shown[-1][0] < gap:
+                shown[-1][2] += 1
+            else:
+                shown.append([t, kind, 1])
+    if label:
+        for t, kind, count in shown:
+            ax.annotate(kind if count == 1 else f"{kind} +{count - 1}", (t, 1.0), xycoords=("data", "axes fraction"),
+                        rotation=90, fontsize=6, va="top", ha="right", color="0.3")
 
 
 def summarize(a: dict, config: dict) -> dict:
@@ -105,11 +166,8 @@ def summarize(a: dict, config: dict) -> dict:
         return {"ticks": 0}
     dt = float(np.median(np.diff(t))) if t.size > 1 else 0.0
     thrust = np.nan_to_num(a["thrust"], nan=0.0)
-    u_max = np.asarray(config.get("tugs", {}).get("u_max", []), dtype=float)
-    n = thrust.shape[1]
-    if u_max.size != n:
-        u_max = np.full(n, np.nanmax(thrust) if thrust.size else 1.0)
-    goal = config.get("mission", {}).get("goal")
+    u_max = _u_max(a, config)
+    goal = _goal_of(a, config)
     m = series_metrics(dt, a["pose"], a["pose_desired"], a["wrench_command"], a["wrench_allocated"], thrust,
                        a["drag_estimate"], u_max, goal if goal is not None else (math.nan,) * 3)
     out = {"ticks": int(t.size), "start_s": float(t[0]), "end_s": float(t[-1]), "dt_s": dt,
@@ -197,7 +255,13 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     ax.plot(fd["x_desired"], fd["y_desired"], "--", color="0.25", lw=1.0, label="desired")
     if fd["start"] is not None:
         ax.plot(*fd["start"], "o", color="tab:blue", ms=8, label="start")
-    if fd["goal"] is not None:
+    goals = goal_table(a, rec.config)
+    if goals:
+        gx, gy = [r["x"] for r in goals], [r["y"] for r in goals]
+        ax.plot(gx, gy, "*", color="tab:red", ms=12, label=f"goals commanded ({len(goals)})")
+        for k, r in enumerate(goals, 1):
+            ax.annotate(f" {k}", (r["x"], r["y"]), fontsize=8, color="tab:red")
+    elif fd["goal"] is not None:
         ax.plot(fd["goal"][0], fd["goal"][1], "*", color="tab:red", ms=14, label="goal")
     if evs:
         at = np.clip(np.searchsorted(t, [e[0] for e in evs]), 0, t.size - 1)
@@ -314,7 +378,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
 
     summ: dict[str, Any] = summarize(a, rec.config) | {
         "recording": str(path), "damaged": rec.damaged, "scenario": name, "figures": files,
-        "events_marked": len(evs), "true_drag": fd["true_drag"],
+        "events_marked": len(evs), "true_drag": fd["true_drag"], "goals": json_ready(goals),
         "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
                      "pushing": [tg["id"] for tg in tugs if tg.get("enabled", True)]} for tl, tugs in lays]}
     (out / "summary.json").write_text(json.dumps(summ, indent=2))
@@ -332,6 +396,15 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     lines.append(f"| final_drag_estimate | {', '.join(f'{x:.4g}' for x in summ['final_drag_estimate'])} |")
     if len(lays) > 1:
         lines.append(f"| layout changes | {len(lays) - 1}, at {', '.join(f'{tl:.2f} s' for tl, _ in lays[1:])} |")
+    if goals:
+        lines += ["", "Goals commanded (judged over the time each was the goal; 5 cm, 2 deg):", "",
+                  "| # | at (s) | x (m) | y (m) | heading | reached | after (s) | final error (m) | (deg) |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for k, r in enumerate(goals, 1):
+            ttg = r["time_to_goal_s"]
+            lines.append(f"| {k} | {r['t_s']:.1f} | {r['x']:.2f} | {r['y']:.2f} | HDG {r['heading_deg']:05.1f} | "
+                         f"{'yes' if r['reached'] else 'no'} | {'-' if not np.isfinite(ttg) else f'{ttg:.1f}'} | "
+                         f"{r['final_position_error_m']:.3f} | {r['final_heading_error_deg']:.1f} |")
     lines += [""] + [f"![{f}]({f})" for f in files]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     summ["out_dir"] = str(out)
