@@ -130,8 +130,12 @@ class ReplaySource:
 class Replayer:
     """Plays a ReplaySource into a SceneView, with its timeline controls in the viser GUI."""
 
-    def __init__(self, source: ReplaySource, view, *, rate_hz: float = 20.0, on_exit=None) -> None:
+    def __init__(self, source: ReplaySource, view, *, rate_hz: float = 20.0, on_exit=None, on_draw=None) -> None:
+        """`on_draw(state, jumped)`: called after each drawn state (e.g. a client's camera following the barge;
+        `jumped`: the first draw or a seek)."""
         self.source = source
+        self.on_draw = on_draw
+        self._first = True
         self.view = view
         self.rate_hz = float(rate_hz)
         self.t = source.start_s
@@ -223,11 +227,17 @@ class Replayer:
                 self._seeked = False
                 self._dirty = False
             state = self.source.state_at(t)
+            jumped, self._first = seeked or self._first, False
             if seeked:  # a jump: restart the trail rather than drawing a line across the jump
                 self.view.reset_history()
             with self.view.atomic():
-                self.view.draw(state)
-            return state
+                self.view.draw(state, text_now=jumped)
+        if self.on_draw is not None:
+            try:
+                self.on_draw(state, jumped)
+            except Exception:  # a client that left: the replay itself goes on
+                pass
+        return state
 
     def _run(self) -> None:
         period = 1.0 / self.rate_hz

@@ -840,8 +840,10 @@ class SceneView:
         return "  \n".join(lines)
 
     # The frame ----------------------------------------------------------------------------------------------
-    def draw(self, state: Snapshot, now: float | None = None) -> int:
-        """Draw one state (live, or a replayed instant: `Snapshot.at`); returns the number of handle updates it made."""
+    def draw(self, state: Snapshot, now: float | None = None, *, text_now: bool = False) -> int:
+        """Draw one state (live, or a replayed instant: `Snapshot.at`); returns the number of handle updates it made.
+        The status text goes at most every `_text_dt` s, or now with `text_now` (a replay's start or jump: the
+        panel must not show the live state meanwhile)."""
         now = time.monotonic() if now is None else now
         with self._lock:
             n0 = self.updates
@@ -871,7 +873,7 @@ class SceneView:
             self._draw_placement(state)
             self._draw_trail(state, now)
             self._draw_charts(state, now)
-            if now - self._text_sent >= self._text_dt:
+            if text_now or now - self._text_sent >= self._text_dt:
                 self._text_sent = now
                 self._set("status", self.status_md, "content", self.status_text(state))
             return self.updates - n0
@@ -1536,6 +1538,11 @@ class ClientView:
         except (AssertionError, ValueError, AttributeError):  # no camera reported yet, or the client left
             pass
 
+    def _follow_replay(self, state, jumped: bool) -> None:
+        if jumped:
+            self._follow_sent = 0.0     # a jump moves the camera at once, not after the 5 Hz limit
+        self._follow(state)
+
     # Replay in this client ----------------------------------------------------------------------------------
     def replay(self, path=None, source=None) -> dict:
         """Show a recording in this client's view through the same drawing code; the live loop keeps running
@@ -1550,7 +1557,8 @@ class ClientView:
             if old is not None:
                 old.stop()
             self.view.reset_history()
-            self.replayer = Replayer(src, self.view, on_exit=self.end_replay)
+            # The camera follows the replayed barge as it follows the live one (scrubbing included).
+            self.replayer = Replayer(src, self.view, on_exit=self.end_replay, on_draw=self._follow_replay)
         self.replayer.start()
         self.centre_camera(self.view.drawn_pose())  # the recording's barge, wherever it was
         self.notify("Replay", f"showing {src.name}: press 'Back to live' to return", color="blue")

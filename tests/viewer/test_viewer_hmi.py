@@ -97,6 +97,18 @@ def test_late_client_replay_and_back_to_live_look_at_the_barge(moved, elsewhere)
         cv.replay(str(rec_path))
         la = wait_until(lambda: look_ats(c)[n:] or None, timeout=10)[-1]
         assert math.hypot(la[0] - rec_start[0], la[1] - rec_start[1]) < 0.02, (la, rec_start)
+        # Scrubbing: the camera moves with the replayed barge, and the Status panel shows the replayed state
+        # at once (not the live one until some later draw).
+        cv.follow.value = True
+        cams = len(c.find("SetCameraPositionMessage"))
+        p0 = c.find("SetCameraPositionMessage")[-1]["position"]
+        cv.replayer.seek(6.0)
+        there = cv.replayer.draw_once().pose
+        assert math.hypot(there[0] - rec_start[0], there[1] - rec_start[1]) > 1.0   # (it did move in the recording)
+        p1 = wait_until(lambda: c.find("SetCameraPositionMessage")[cams:] or None, timeout=10)[-1]["position"]
+        assert p1[0] - p0[0] == pytest.approx(there[0] - rec_start[0], abs=0.02)
+        assert p1[1] - p0[1] == pytest.approx(there[1] - rec_start[1], abs=0.02)
+        assert "t = 6.0 s" in cv.view.status_md.content, cv.view.status_md.content
         n = len(look_ats(c))
         cv.end_replay()
         la = wait_until(lambda: look_ats(c)[n:] or None, timeout=10)[-1]
