@@ -262,7 +262,8 @@ def arm_all(c, timeout: float = 10.0):
 
 
 @contextlib.contextmanager
-def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=50.0, token="live-test-token-0123"):
+def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=50.0, token="live-test-token-0123",
+                         viewer=False):
     """The console with a MavlinkPlant (server.build(live=...)) and uvicorn on a free port, in this process.
     Yields (services, httpx client with the token, base URL)."""
     import httpx
@@ -274,7 +275,7 @@ def running_live_console(fleet_path: Path, tmp: Path, *, scenario=None, rate_hz=
     fleet = load_fleet(fleet_path)
     sc = load_scenario(scenario or fleet.scenario or "paper-sim")
     svc = build(sc, rate_hz=rate_hz, host="127.0.0.1", viewer_port=0, recordings_dir=tmp / "recordings",
-                record=True, viewer=False, token=token, live=fleet)
+                record=True, viewer=viewer, token=token, live=fleet)
     api = ApiThread(svc.app)
     base = api.base
     client = httpx.Client(base_url=base, headers={"Authorization": f"Bearer {token}"}, timeout=15)

@@ -65,6 +65,7 @@ from engine.heading import compass_deg, hdg_text, pose_text, psi_of_compass
 from engine.trajectory import mission_axes
 
 from .door import guard_scene
+from .fleet import build_fleet_controls, fleet_answer
 from .placement import PlacementLayer, build_placement_controls
 from .replay import Replayer, ReplaySource
 
@@ -1073,6 +1074,8 @@ class ClientView:
             self._build_controls(snap)
             self._build_recordings()
             build_placement_controls(self)
+            if snap.plant == "live":
+                build_fleet_controls(self)
         sc = self.loop.scenario
         self.view = SceneView(client, hull_vertices=snap.hull, extent=live.extent, workspace=sc.workspace,
                               interactive=self.authorized,
@@ -1787,6 +1790,12 @@ class LiveScene:
                 status = getattr(exc, "status", 500)
                 reason = getattr(exc, "reason", str(exc)) if isinstance(exc, Refused) else f"{type(exc).__name__}: {exc}"
                 cv.notify(f"{what}: refused ({status})", reason, color="red")
+            elif kind == "fleet":   # what the tugs answered (a tug may deny an arm): said, not only on failure
+                res = fut.result()
+                if isinstance(res, Future):       # the loop took it; the tugs' COMMAND_ACKs are still to come
+                    cv._tell_result(res, kind, key, what)
+                    continue
+                cv.notify(what, fleet_answer(res), color="green")
             if key is not None:
                 cv.view.release(key, after_seq=self.loop.snapshot.seq)
 
