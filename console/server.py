@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import json
 import os
 import random
 import signal
@@ -29,7 +30,7 @@ from console.viewer.scene import LiveScene, SceneError
 from engine import ScenarioError, load_scenario
 
 from . import data_dir
-from .cli.tokenstore import TokenFileError, load_or_create
+from .cli.tokenstore import TokenFileError, load_or_create, read_secret, sessions_path, write_secret
 from .recording import Recorder, RecordingError, default_recording_path
 
 __all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
@@ -160,7 +161,7 @@ class Services:
 
 def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, viewer=True, token,
           allocator=None, live=None, api_port=None, allow_hosts=(), front_door=None, foxglove_port=None,
-          allow_remote=False, speed=1.0, clock=None, tls=False):
+          allow_remote=False, speed=1.0, clock=None, tls=False, sessions_file=None):
     """Start the loop (and recorder, scene, watchdog); return the pieces. The caller runs uvicorn and closes them
     with `close_services` (with `live`, a console.live.fleet.Fleet, the plant is a MavlinkPlant).
 
@@ -248,7 +249,10 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
         loop.close_recorder()
         raise
     auth = Auth(token, hosts=console_hosts(host, tuple(allow_hosts)), ports=None if not api_port else {api_port},
-                loopback_bind=is_loopback(host), tls=tls)
+                loopback_bind=is_loopback(host), tls=tls,
+                on_change=None if sessions_file is None else _keeper(Path(sessions_file)))
+    if sessions_file is not None:
+        _restore_sessions(auth, Path(sessions_file))
     app = create_app(loop, auth=auth, require_token_for_reads=not is_loopback(host),
                      recordings_dir=Path(recordings_dir), watchdog=watchdog, scene=scene,
                      replay=None if scene is None else (lambda path, station: scene.replay(path, station=station)),
@@ -257,8 +261,28 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
     return Services(loop, loop.recorder, scene, app, token, watchdog, auth, fox)
 
 
+def _keeper(path: Path):
+    """`Auth(on_change=...)`: the stations written to `path` (a secret file), so a restart keeps them."""
+    def keep(export: dict) -> None:
+        write_secret(path, json.dumps(export))
+    return keep
+
+
+def _restore_sessions(auth, path: Path) -> int:
+    text = read_secret(path)
+    if not text:
+        return 0
+    try:
+        return auth.restore(json.loads(text))
+    except ValueError:   # a torn or foreign file: everyone signs in again
+        return 0
+
+
 def close_services(svc: "Services") -> None:
-    """Stop what `build` started, in order: Foxglove, viewer, watchdog, loop, plant, recording."""
+    """Stop what `build` started, in order: Foxglove, viewer, watchdog, loop, plant, recording; the stations'
+    last use is kept (when they are kept at all)."""
+    if svc.auth is not None:
+        svc.auth.keep()
     if svc.foxglove is not None:
         svc.foxglove.stop()
     if svc.scene is not None:
@@ -313,7 +337,7 @@ def serve(a) -> int:
                 record=not a.no_record, viewer=not a.no_viewer, token=token, allocator=a.allocator, live=fleet,
                 api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()),
                 foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote,
-                speed=getattr(a, "speed", 1.0), tls=tls)
+                speed=getattr(a, "speed", 1.0), tls=tls, sessions_file=sessions_path())
     svc.loop.consequence_margin = getattr(a, "consequence_margin", 0.2)  # console.loop.consequence
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.

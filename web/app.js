@@ -658,13 +658,23 @@ window.addEventListener("keydown", (e) => {
 // Offline: every number greyed (CSS body.offline), a banner saying since when the data is old.
 let offlineSince = null;
 function offlineChanged(ok) {
-  if (ok) { if (offlineSince !== null) { offlineSince = null; $("offline-banner").hidden = true; } return; }
+  if (ok) { if (offlineSince !== null) { offlineSince = null; $("offline-banner").hidden = true; backOnline(); } return; }
   if (offlineSince === null) {
     offlineSince = new Date();
     $("offline-banner").textContent = `DISCONNECTED: the numbers below are the last received, at ${offlineSince.toLocaleTimeString()}`
       + (last ? ` (sim time ${fmt(last.t, 1)} s)` : "") + "; reconnecting…";
   }
   $("offline-banner").hidden = false;
+}
+
+// Back after an outage (e.g. the console restarted): the session, kept by the console across a restart, is
+// checked again (signed in again by itself, or told to sign in), and the viewer reconnects with a fresh pass.
+async function backOnline() {
+  const wasMe = me;
+  const ok = await checkSession();
+  if (!ok && wasMe) setSignedIn(null, "the console restarted without this session: sign in again");
+  reloadViewer();
+  refreshRecordings();
 }
 
 function frame() { drawCharts(); plot.drawIfDirty(); requestAnimationFrame(frame); }

@@ -29,8 +29,10 @@ CSRF with the cookie).
 
 from __future__ import annotations
 
+import hashlib
 import hmac
 import ipaddress
+import math
 import re
 import secrets
 import socket
@@ -58,6 +60,8 @@ STATION_NAME = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
 #: session every minute while it is open, a client with every call.
 IDLE_S = 15 * 60.0
 MAX_SESSIONS = 256
+#: While stations are used, what they are is handed to `on_change` at most this often (s).
+PERSIST_EVERY_S = 30.0
 _DEFAULT_PORT = {"http": 80, "https": 443}
 
 
@@ -135,7 +139,9 @@ class Auth:
 
     def __init__(self, token: str, *, hosts: set[str] | None = None, ports: set[int] | None = None,
                  loopback_bind: bool = True, clock=time.monotonic, tls: bool = False,
-                 idle_s: float = IDLE_S) -> None:
+                 idle_s: float = IDLE_S, on_change=None, wall=time.time) -> None:
+        """`on_change(export)`: called with `export()` after a station signs in or out, and at most every
+        PERSIST_EVERY_S while stations are used (the console keeps it, so a restart keeps the sessions)."""
         self.token = token
         self.hosts = set(hosts) if hosts is not None else {"127.0.0.1", "localhost", "::1", "[::1]"}
         self.ports = set(ports or ())
@@ -151,6 +157,9 @@ class Auth:
         self._passes: dict[str, tuple[str, float]] = {}   # viewer pass -> (session cookie value, expiry)
         self.pass_cookie = TLS_VIEWER_PASS_COOKIE if tls else VIEWER_PASS_COOKIE
         self._lock = threading.Lock()
+        self._on_change = on_change
+        self._wall = wall
+        self._persisted = -math.inf
 
     # Credentials -------------------------------------------------------------------------------------------
     def token_ok(self, candidate: str | None) -> bool:
@@ -299,12 +308,16 @@ class Auth:
                         csrf="" if credential else secrets.token_urlsafe(24),
                         credential=("tsc_" + secrets.token_urlsafe(32)) if credential else "",
                         named=name is not None)
-            self._names[station] = s
-            if s.sid:
-                self._sessions[s.sid] = s
-            if s.credential:
-                self._creds[s.credential] = s
-            return s
+            self._add(s)
+        self._changed()
+        return s
+
+    def _add(self, s: Session) -> None:
+        self._names[s.station] = s
+        if s.sid:
+            self._sessions[s.sid] = s
+        if s.credential:
+            self._creds[s.credential] = s
 
     def session(self, sid: str) -> Session | None:
         """The live dashboard session of a cookie value (refreshed), or None."""
@@ -325,7 +338,8 @@ class Auth:
             if s is None:
                 return None
             self._drop(s)
-            return s.station
+        self._changed()
+        return s.station
 
     def end_session(self, sid: str | None) -> None:
         if sid:
@@ -349,7 +363,59 @@ class Auth:
                 self._drop(s)
                 return None
             s.used = now
-            return s
+        if now - self._persisted >= PERSIST_EVERY_S:
+            self._changed()
+        return s
+
+    # Kept across a restart ------------------------------------------------------------------------------
+    def export(self) -> dict:
+        """The live stations as the console keeps them (JSON): each one's secrets, name and when (wall clock) it
+        was last used, under a digest of the token (restored only beside the same token)."""
+        now, wall = self._clock(), self._wall()
+        with self._lock:
+            self._expire(now)
+            rows = [{"sid": x.sid, "credential": x.credential, "csrf": x.csrf, "station": x.station,
+                     "named": x.named, "used_wall": wall - (now - x.used)} for x in self._names.values()]
+        return {"version": 1, "token_sha256": self._token_digest(), "stations": rows}
+
+    def restore(self, data) -> int:
+        """Take back the stations of `export()` made beside this same token and not idle since; returns how many
+        (anything unreadable is ignored: the operators sign in again)."""
+        if not isinstance(data, dict) or not hmac.compare_digest(str(data.get("token_sha256", "")),
+                                                                 self._token_digest()):
+            return 0
+        now, wall = self._clock(), self._wall()
+        n = 0
+        with self._lock:
+            for r in data.get("stations") or ():
+                try:
+                    station, used = str(r["station"]), now - (wall - float(r["used_wall"]))
+                    sid, cred, csrf = str(r.get("sid") or ""), str(r.get("credential") or ""), str(r.get("csrf") or "")
+                except (KeyError, TypeError, ValueError):
+                    continue
+                if not STATION_NAME.match(station) or station in self._names or not (sid or cred) \
+                        or now - used > self.idle_s or len(self._names) >= MAX_SESSIONS:
+                    continue
+                self._add(Session(sid, station, used, min(used, now), csrf=csrf, credential=cred,
+                                  named=bool(r.get("named"))))
+                n += 1
+        return n
+
+    def keep(self) -> None:
+        """Hand the stations to `on_change` now (at shutdown: their last use)."""
+        self._changed()
+
+    def _token_digest(self) -> str:
+        return hashlib.sha256(b"tugswarm-sessions:" + self.token.encode()).hexdigest()
+
+    def _changed(self) -> None:
+        if self._on_change is None:
+            return
+        self._persisted = self._clock()
+        try:
+            self._on_change(self.export())
+        except Exception:  # keeping them is a convenience: a full disk must not refuse a sign-in
+            pass
 
     def _drop(self, s: Session) -> None:
         if self._names.get(s.station) is s:

@@ -3,7 +3,8 @@ a restart of the console only if the token does).
 
 The file is $XDG_CONFIG_HOME/tugswarm/token (default ~/.config/tugswarm/token), mode 0600 in a 0700 folder,
 one line. `serve --new-token` writes a fresh one. $TUGSWARM_TOKEN and --token-file take precedence and never
-touch the file.
+touch the file. Beside it, `sessions.json` (0600 too) keeps the signed-in stations across a restart (restored only
+beside the same token: console.api.auth.Auth.export / restore).
 """
 
 from __future__ import annotations
@@ -14,7 +15,8 @@ import stat
 from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["token_path", "load_or_create", "TokenFileError", "MIN_LEN"]
+__all__ = ["token_path", "sessions_path", "load_or_create", "write_secret", "read_secret", "TokenFileError",
+           "MIN_LEN"]
 
 MIN_LEN = 8
 
@@ -30,6 +32,24 @@ def token_path(env: Mapping[str, str] | None = None) -> Path:
     # The XDG spec: a relative $XDG_CONFIG_HOME is invalid and is ignored.
     root = Path(base) if base and os.path.isabs(base) else Path(env.get("HOME") or Path.home()) / ".config"
     return root / "tugswarm" / "token"
+
+
+def sessions_path(env: Mapping[str, str] | None = None) -> Path:
+    """Where serve keeps its signed-in stations across a restart: beside the kept token."""
+    return token_path(env).with_name("sessions.json")
+
+
+def write_secret(path: Path, text: str) -> None:
+    """Write `text` to `path` as a secret (0600 from the start, in a 0700 folder, replaced atomically)."""
+    _write(path, text.rstrip("\n"))
+
+
+def read_secret(path: Path) -> str | None:
+    """The text of a secret file, or None when there is none or it cannot be read."""
+    try:
+        return Path(path).read_text()
+    except OSError:
+        return None
 
 
 def _write(path: Path, token: str) -> None:

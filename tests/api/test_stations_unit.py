@@ -103,3 +103,37 @@ def test_the_client_finds_the_token_where_serve_keeps_it(env, monkeypatch):
     for k, v in env.items():
         monkeypatch.setenv(k, v)
     assert kept_token_path() == token_path()
+
+
+def test_stations_are_kept_across_a_restart_beside_the_same_token_only():
+    clk, wall = Clock(), Clock()
+    kept: list[dict] = []
+    a = Auth("tok-0123456789", clock=clk, wall=wall, idle_s=900.0, on_change=kept.append)
+    dash = a.new_session("bridge")
+    api = a.new_session("tow", credential=True)
+    old = a.new_session("idle")
+    assert len(kept) == 3 and {r["station"] for r in kept[-1]["stations"]} == {"bridge", "tow", "idle"}
+    assert "tok-0123456789" not in str(kept[-1])                   # the token itself is never kept
+    clk.t += 600.0
+    wall.t += 600.0
+    a.session(dash.sid)                                            # bridge and tow used since; idle not
+    a.station_of(conn({"Authorization": f"Bearer {api.credential}"}))
+    a.keep()                                                       # (at shutdown)
+    # The restart: a new process (its own monotonic clock), 400 s later on the wall clock.
+    clk2, wall2 = Clock(), Clock()
+    clk2.t, wall2.t = 5.0, wall.t + 400.0
+    b = Auth("tok-0123456789", clock=clk2, wall=wall2, idle_s=900.0)
+    assert b.restore(kept[-1]) == 2                                # "idle" was idle 1000 s: it ended
+    assert b.stations() == ["bridge", "tow"]
+    cookie = {"Cookie": f"tugswarm_session={dash.sid}"}
+    assert b.station_of(conn(cookie)) == "bridge"
+    assert b.csrf_ok(conn(cookie | {"X-Tugswarm-CSRF": dash.csrf}))
+    assert not b.csrf_ok(conn(cookie | {"X-Tugswarm-CSRF": "guess"}))
+    assert b.station_of(conn({"Authorization": f"Bearer {api.credential}"})) == "tow"
+    assert b.station_of(conn({"Cookie": f"tugswarm_session={old.sid}"})) is None
+    with pytest.raises(NameTaken):
+        b.new_session("bridge")                                     # its name is still its own
+    # Another token (serve --new-token): nothing is taken back; nor from a file that is not ours.
+    c = Auth("another-token-987", clock=clk2, wall=wall2)
+    assert c.restore(kept[-1]) == 0 and c.stations() == []
+    assert c.restore({"stations": "nonsense"}) == 0 and c.restore(None) == 0

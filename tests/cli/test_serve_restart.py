@@ -1,13 +1,14 @@
 """Issue 22 item 5: a shift that ends and starts cleanly. `serve` stopped by SIGTERM with a dashboard open starts
 again on the same port at once: the port check binds with SO_REUSEADDR (as uvicorn does), so the connections the
-old server closed (TIME_WAIT on its side) do not make the port look busy for a minute."""
+old server closed (TIME_WAIT on its side) do not make the port look busy for a minute. The signed-in stations are
+kept beside the token (sessions.json, 0600), so the open page is signed in again by itself, and can command."""
 
 import signal
 import socket
 import time
 
 import pytest
-from serverutil import Serve
+from serverutil import TOKEN, Serve
 
 from console.server import ServeError, check_port_free, free_port
 
@@ -34,6 +35,11 @@ def test_restart_on_the_same_port_within_2s_of_sigterm_with_a_page_open(tmp_path
         page.wait_for_selector("#conn.ok", timeout=15000)      # the stream (a connection the server will close)
         page.reload()                                          # and a few more, closed by the server at the end
         page.wait_for_selector("#conn.ok", timeout=15000)
+        page.fill("#station-name", "bridge")
+        page.fill("#token", TOKEN)
+        page.click("#signin button[type=submit]")
+        page.wait_for_selector("#signin-state.yes", timeout=20000)
+        assert page.inner_text("#signin-state").endswith("bridge")
         # An idle keep-alive connection as a browser keeps them: the server closes it at shutdown, first.
         held = socket.create_connection(("127.0.0.1", port))
         held.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: keep-alive\r\n\r\n")
@@ -46,13 +52,23 @@ def test_restart_on_the_same_port_within_2s_of_sigterm_with_a_page_open(tmp_path
         held.close()
         # The old server's side of the page's connections: TIME_WAIT on this port (what broke the restart).
         assert _time_wait(port), "no connection in TIME_WAIT on the port: the test would prove nothing"
-        second = Serve(tmp_path / "b", port=port)
+        kept = first.config_home / "tugswarm" / "sessions.json"
+        assert kept.exists() and (kept.stat().st_mode & 0o777) == 0o600 and TOKEN not in kept.read_text()
+        second = Serve(tmp_path / "b", port=port, config_home=first.config_home)
         t_start = time.monotonic()
         try:
             assert t_start - t_term < 2.0
             second.wait_ready(60)                                 # it bound the port: no "not available"
             assert "not available" not in second.stderr()
             page.wait_for_selector("#conn.ok", timeout=20000)      # the open page is live again by itself
+            # ... and signed in as the same station, without a reload or the token: its commands work.
+            page.wait_for_function("document.querySelector('#signin-state').textContent.endsWith('bridge')",
+                                   timeout=20000)
+            assert "yes" in page.get_attribute("#signin-state", "class")
+            page.click("#take-command")
+            page.wait_for_function("() => fetch('/api/command').then(r => r.json())"
+                                   ".then(j => j.station === 'bridge')", timeout=20000)
+            assert second.client.get("/api/command").json()["station"] == "bridge"
         finally:
             second.close()
     finally:
