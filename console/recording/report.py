@@ -400,9 +400,9 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         lines += ["", "Goals commanded (judged over the time each was the goal; 5 cm, 2 deg):", "",
                   "| # | at (s) | x (m) | y (m) | heading | reached | after (s) | final error (m) | (deg) |",
                   "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-        for k, r in enumerate(goals, 1):
+        for num, r in enumerate(goals, 1):
             ttg = r["time_to_goal_s"]
-            lines.append(f"| {k} | {r['t_s']:.1f} | {r['x']:.2f} | {r['y']:.2f} | HDG {r['heading_deg']:05.1f} | "
+            lines.append(f"| {num} | {r['t_s']:.1f} | {r['x']:.2f} | {r['y']:.2f} | HDG {r['heading_deg']:05.1f} | "
                          f"{'yes' if r['reached'] else 'no'} | {'-' if not np.isfinite(ttg) else f'{ttg:.1f}'} | "
                          f"{r['final_position_error_m']:.3f} | {r['final_heading_error_deg']:.1f} |")
     lines += [""] + [f"![{f}]({f})" for f in files]

@@ -4,6 +4,8 @@
                 SceneView draws a snapshot or a recorded instant
     placement.py the placement layer: heat map on the hull, suggestion ghosts, re-grasp plan; the Placement
                 buttons (suggest, apply, accept a re-grasp)
+    fleet.py    the Live fleet buttons (live plant): arm / disarm the fleet or a tug, accept a tug back, with a
+                confirmation for what moves thrust
     replay.py   ReplaySource / Replayer: a recording's instants through the same drawing code
     proxy.py    the viewer's front door at /viewer/ on the API port: page, credential and Origin checked on the
                 websocket upgrade, one-time tickets, message pacing
