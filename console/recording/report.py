@@ -259,8 +259,8 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     if goals:
         gx, gy = [r["x"] for r in goals], [r["y"] for r in goals]
         ax.plot(gx, gy, "*", color="tab:red", ms=12, label=f"goals commanded ({len(goals)})")
-        for k, r in enumerate(goals, 1):
-            ax.annotate(f" {k}", (r["x"], r["y"]), fontsize=8, color="tab:red")
+        for num, r in enumerate(goals, 1):
+            ax.annotate(f" {num}", (r["x"], r["y"]), fontsize=8, color="tab:red")
     elif fd["goal"] is not None:
         ax.plot(fd["goal"][0], fd["goal"][1], "*", color="tab:red", ms=14, label="goal")
     if evs:
