@@ -231,9 +231,14 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
 
     # Fig. 3 / 5: position and heading vs desired (heading unwrapped: continuous through +-180 deg).
     fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for i, (lab, unit, key) in enumerate([("x", "m", "x"), ("y", "m", "y"), ("psi (unwrapped)", "deg", "psi_deg")]):
+    # The heading as people read it: compass (90 - psi), unwrapped like psi (so it may leave 0-360).
+    for i, (lab, unit, key) in enumerate([("x", "m", "x"), ("y", "m", "y"), ("heading HDG (unwrapped)", "deg",
+                                                                              "psi_deg")]):
         desired = fd["x_desired" if key == "x" else "y_desired" if key == "y" else "psi_desired_deg"]
-        _lines(ax[i], t, [desired, fd[key]], ["desired", "actual"], ["--", "-"])
+        actual = fd[key]
+        if key == "psi_deg":
+            desired, actual = 90.0 - desired, 90.0 - actual
+        _lines(ax[i], t, [desired, actual], ["desired", "actual"], ["--", "-"])
         ax[i].set_ylabel(f"{lab} ({unit})")
         ax[i].legend(loc="best", fontsize=8)
         ax[i].grid(alpha=0.3)
