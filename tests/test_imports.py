@@ -9,7 +9,8 @@ others (besides the package root `console`: __version__, data_dir). Anything els
     console.live        the MAVLink ground station: the loop's Plant contract
     console.recording   writer, reader, tools, Foxglove live: the front door's loopback check only
     console.api         the loop's commands, the state, the recordings folder, the viewer's front door (proxy)
-    console.viewer      the loop, the state, recordings, and the front door's rate bucket (api.guard)
+    console.viewer      the loop, the state, recordings, the front door's rate bucket (api.guard), and the wire's
+                        models (api.models: what a tug's answer says)
     console.client      the API's response models only (it talks HTTP, nothing in-process)
     console.campaign    console.machine (the machine line) only
     console.tugsim      the live wire, fleet files and signing (it is a fleet, speaking the same MAVLink)
@@ -37,7 +38,8 @@ ALLOWED: dict[str, set[str]] = {
     "console.live": {"console.loop", "console.state"},
     "console.recording": {"console.api.auth"},
     "console.api": {"console.loop", "console.state", "console.recording.store", "console.viewer.proxy"},
-    "console.viewer": {"console.loop", "console.state", "console.recording", "console.api.guard", "console.api.auth"},
+    "console.viewer": {"console.loop", "console.state", "console.recording", "console.api.guard", "console.api.auth",
+                       "console.api.models"},
     "console.client": {"console.api.models"},
     "console.campaign": {"console.machine"},
     "console.tugsim": {"console.live.wire", "console.live.fleet", "console.live.signing"},

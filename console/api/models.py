@@ -285,6 +285,15 @@ class EStopResult(ApiModel):
 class ArmResult(ApiModel):
     tugs: list[dict[str, Any]] = Field(default_factory=list, description="each tug's COMMAND_ACK outcome")
 
+    def text(self) -> str:
+        """What the tugs answered, as one line for a person: "tug 1 ACCEPTED, tug 2 SKIPPED (link LOST)"."""
+        parts = []
+        for t in self.tugs:
+            name, tid = t.get("name"), t.get("id")
+            who = f"tug {tid}" + (f" ({name})" if name and name != f"tug-{tid}" else "")
+            parts.append(f"{who} {t.get('result', '?')}" + (f" ({t['reason']})" if t.get("reason") else ""))
+        return ", ".join(parts) or "no tug"
+
 
 class RecordingInfo(ApiModel):
     name: str

@@ -271,8 +271,7 @@ def _dispatch(c: Console, a) -> int:
                                                                         "(release with `ctl estop --reset`)")
     elif cmd in ("arm", "disarm"):
         ar = c.arm() if cmd == "arm" else c.disarm(force=a.force)
-        lines = [f"{cmd}: {len(ar.tugs)} tug(s)"] + [f"  {t}" for t in ar.tugs]
-        _dump(ar, j, "\n".join(lines))
+        _dump(ar, j, f"{cmd}: {ar.text()}")
     elif cmd == "tugs":
         ts = c.tugs()
         rows = [f"{'id':>3} {'name':<12} {'x':>8} {'y':>8} {'alpha':>7} {'u_max':>7} {'thrust':>7}  link   avail"]

@@ -146,3 +146,4 @@ def tug_arrays(tugs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
     B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
     return B, np.array([t.u_max for t in tugs], dtype=float), np.array([t.available for t in tugs], dtype=bool)
+

@@ -12,7 +12,8 @@
     door.py     the guard on viser's internal port: only connections the front door relays (a one-time door
                 ticket checked in the opening handshake), a connection cap, idle handshakes cut
 
-May import the loop's commands and snapshots, console.api.auth and console.api.guard; never the REST routes.
+May import the loop's commands and snapshots, console.api.auth, console.api.guard and console.api.models; never
+the REST routes.
 """
 
 __all__ = ["LiveScene", "SceneView", "SceneError", "ReplaySource", "Replayer"]

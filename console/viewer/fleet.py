@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 
+from console.api.models import ArmResult
 from console.loop.commands import AcceptTug, ArmAll, DisarmAll
 
 __all__ = ["build_fleet_controls", "fleet_answer"]
@@ -19,9 +20,7 @@ __all__ = ["build_fleet_controls", "fleet_answer"]
 def fleet_answer(result) -> str:
     """One line of what the loop answered an arm, disarm or accept (the tugs' own answers)."""
     if isinstance(result, dict) and isinstance(result.get("tugs"), list):
-        parts = [f"tug {t.get('id')} {t.get('result', '?')}" + (f" ({t['reason']})" if t.get("reason") else "")
-                 for t in result["tugs"]]
-        return ", ".join(parts) or "no tug"
+        return ArmResult.model_validate(result).text()
     if isinstance(result, dict) and "accepted" in result:
         tid = result.get("id")
         if not result.get("changed", True):
