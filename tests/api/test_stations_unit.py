@@ -137,3 +137,11 @@ def test_stations_are_kept_across_a_restart_beside_the_same_token_only():
     c = Auth("another-token-987", clock=clk2, wall=wall2)
     assert c.restore(kept[-1]) == 0 and c.stations() == []
     assert c.restore({"stations": "nonsense"}) == 0 and c.restore(None) == 0
+
+
+def test_what_the_tugs_answered_reads_as_one_line():
+    from console.api.models import ArmResult
+    r = ArmResult(tugs=[{"id": 1, "name": "tug-1", "result": "ACCEPTED"},
+                        {"id": 2, "name": "bow", "result": "SKIPPED", "reason": "link LOST"}])
+    assert r.text() == "tug 1 ACCEPTED, tug 2 (bow) SKIPPED (link LOST)"
+    assert ArmResult(tugs=[]).text() == "no tug"
