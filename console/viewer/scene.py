@@ -102,6 +102,7 @@ COL_WORST = (255, 165, 0)
 COL_WORST_BAD = (230, 30, 30)
 COL_WCMD = (255, 60, 200)
 COL_WALLOC = (255, 255, 255)
+COL_ENV = (0, 150, 136)     # teal: the estimated environmental load (current and wind)
 
 # Gizmos (m): the tug gizmos' size, and the goal gizmo's, which sits beside the goal (never on the tugs).
 TUG_GIZMO = 0.22
@@ -334,6 +335,10 @@ class SceneView:
                                          COL_WCMD, thickness=4.0, thickness_units="screen")
         self.walloc = sc.add_line_segments("/barge/wrench_alloc", _segments(np.zeros((2, 2)), CAP_Z + 0.01),
                                            COL_WALLOC, thickness=2.0, thickness_units="screen")
+        self.env_arrow = sc.add_line_segments("/barge/environment", _segments(np.zeros((2, 2)), CAP_Z + 0.015),
+                                              COL_ENV, thickness=5.0, thickness_units="screen", visible=False)
+        self.env_label = sc.add_label("/barge/environment/label", "", position=(0.0, 0.0, CAP_Z + 0.02),
+                                      visible=False)
         if hull_vertices is not None:
             self._draw_hull(hull_vertices)
 
@@ -503,6 +508,8 @@ class SceneView:
                 (COL_WORST, "capability after the worst single tug loss (red: the command is outside it)"),
                 (COL_WCMD, "commanded force Fx, Fy (N, same scale)"),
                 (COL_WALLOC, "allocated force (N, same scale)"),
+                (COL_ENV, "environmental load: the estimated force of current and wind on the barge (N, same "
+                          "scale; its label: the equivalent current and where it sets)"),
                 (COL_BAR, "thrust bar: thrust / u_max (red saturated, grey unavailable)"),
                 (COL_GOAL, "goal (ghost; its gizmo sits beside it on the green line)"),
                 (COL_DESIRED, "reference pose P_d(t)"),
@@ -734,6 +741,7 @@ class SceneView:
             self._draw_cap_labels(cap)
         self._set("cap.iv", self.cap_intact, "visible", bool(cap.scale > 0))
         self._set("cap.wv", self.cap_worst, "visible", cap.worst is not None and cap.scale > 0)
+        self._draw_environment(state, cap.scale)
         wc = tuple(state.wrench_command)
         wa = tuple(state.wrench_allocated)
         sc = cap.scale
@@ -764,6 +772,28 @@ class SceneView:
             self.updates += 1
         self._set("cap.md", self.cap_md, "content", cap.text)
         self._set("cap.warn", self.warn_md, "content", warn)
+
+    def _draw_environment(self, state, scale: float) -> None:
+        """The estimated environmental load on the barge (body frame, the capability's N-to-m scale), with the
+        equivalent current as its label; hidden while the estimate is off or negligible."""
+        env = getattr(state, "environment", None) or {}
+        body = env.get("body")
+        f = (0.0, 0.0) if not body or scale <= 0 else (round(body[0] * scale, 3), round(body[1] * scale, 3))
+        on = bool(env.get("estimate_on")) and math.hypot(*f) >= 0.01
+        cur, d = env.get("current_mps"), env.get("current_dir_deg")
+        text = "load estimate" if cur is None or d is None else f"current {cur:.3f} m/s → {d % 360:05.1f}"
+        key = (f, on, text)
+        if self._last.get("env") == key:
+            return
+        self._last["env"] = key
+        z = CAP_Z + 0.015
+        if on:
+            self.env_arrow.points = np.array([[[0.0, 0.0, z], [f[0], f[1], z]]], np.float32)
+            self.env_label.position = (f[0], f[1], z + 0.005)
+            self.env_label.text = text
+        self.env_arrow.visible = on
+        self.env_label.visible = on
+        self.updates += 1
 
     # Plan, trail, charts, text -----------------------------------------------------------------------------
     def _draw_plan(self, state) -> None:

@@ -421,3 +421,30 @@ def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
 def test_quat_helpers_agree():
     for a in (-3.0, -1.0, 0.0, 0.7, 3.1):
         assert quat_yaw(yaw_quat(a)) == pytest.approx(a)
+
+
+# The environment at the barge (issue 20 item 3) -------------------------------------------------------------
+@pytest.mark.process
+def test_the_estimated_environment_is_an_arrow_at_the_barge():
+    """tank-current (a current and a wind, the load estimate on): once the estimate has grown, the viewer draws
+    it at the barge, on the capability's scale, pointing where the load pushes (body frame), labelled with the
+    equivalent current."""
+    loop = ControlLoop(load_scenario("tank-current"), rate_hz=50, clock=WallClock(speed=20)).start()
+    scene = LiveScene(loop, port=0)
+    c = None
+    try:
+        c, cv = connect(scene, "api")
+        env = wait_until(lambda: (e := loop.snapshot.environment) and math.hypot(*e["body"][:2]) > 0.1 and e,
+                         timeout=30)
+        wait_until(lambda: (scene.update_once() or True) and cv.view.env_arrow.visible, timeout=10)
+        (p0, p1), = cv.view.env_arrow.points
+        body = loop.snapshot.environment["body"]
+        drawn = math.atan2(p1[1] - p0[1], p1[0] - p0[0])
+        assert abs(math.remainder(drawn - math.atan2(body[1], body[0]), 2 * math.pi)) < 0.1, (drawn, body, env)
+        assert cv.view.env_label.visible and cv.view.env_label.text.startswith("current ")
+        assert "m/s →" in cv.view.env_label.text
+    finally:
+        if c is not None:
+            c.close()
+        scene.stop()
+        loop.stop()
