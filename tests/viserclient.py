@@ -47,7 +47,7 @@ class ViserTestClient:
         self._ws = None
         self._args = dict(additional_headers=headers or {}, origin=origin,
                           subprotocols=[subprotocol] if subprotocol else None, max_size=None, compression=None,
-                          open_timeout=timeout, ping_interval=None)
+                          open_timeout=timeout, ping_interval=None, close_timeout=1.0)
         self._camera = camera
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -136,11 +136,12 @@ class ViserTestClient:
         return wait_until(look, timeout)
 
     def close(self) -> None:
+        # The close handshake ends the reading loop, and with it this client's event loop: wait for that (the
+        # close coroutine's own future may never be resolved once the loop has stopped).
         if self._ws is not None and not self.done.is_set():
-            with_timeout = asyncio.run_coroutine_threadsafe(self._ws.close(), self._loop)
             try:
-                with_timeout.result(5)
-            except Exception:
+                asyncio.run_coroutine_threadsafe(self._ws.close(), self._loop)
+            except RuntimeError:     # the loop just stopped by itself
                 pass
         self.done.wait(5)
 

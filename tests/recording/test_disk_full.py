@@ -103,7 +103,7 @@ def test_a_recorder_that_cannot_write_its_header_leaves_no_file(tmpfs):
 @pytest.mark.process
 def test_serve_on_a_full_disk_opens_no_new_file_within_the_minute_and_leaves_no_empty_one(serve, tmpfs):
     _fill(tmpfs, leave=96 * 1024)
-    srv = serve(recordings=tmpfs, rate=50.0)
+    srv = serve(recordings=tmpfs, rate=50.0, speed=10)   # the retry pacing runs on mission time: 10x here
     srv.wait_ready()
     c = srv.client
     seen: set[str] = set()
@@ -127,9 +127,13 @@ def test_serve_on_a_full_disk_opens_no_new_file_within_the_minute_and_leaves_no_
             pytest.fail("the recording never filled the 96 KiB left")
         assert any("every 60 s" in e["message"] for e in s["events"] if e["kind"] == "recording"), s["events"]
         t1 = s["t"]
-        time.sleep(12.0)                      # old pacing: two new files by now; the loop goes on meanwhile
+        # 40 s of mission (4 s here): the old pacing opened a new file every few seconds; the loop goes on.
+        t2 = t1
+        while t2 < t1 + 40.0 and time.monotonic() - t0 < 120:
+            time.sleep(0.2)
+            t2 = c.get("/api/state").json()["t"]
         s = c.get("/api/state").json()
-        assert s["t"] > t1 + 5.0
+        assert s["t"] > t1 + 40.0
         assert any("No space left on device" in a for a in s["alarms"])
     finally:
         stop.set()
