@@ -45,7 +45,7 @@ from console.api.throttle import SignInThrottle
 
 pytestmark = pytest.mark.process
 
-SCHEMATHESIS_PER_OPERATION = 110   # x 5 operations that take parameters or a body
+SCHEMATHESIS_PER_OPERATION = 45    # x every operation that takes parameters or a body (18 now): ~800 requests
 OWN_EXAMPLES = 600
 MIN_MALFORMED = 1000
 
