@@ -11,6 +11,7 @@ import pytest
 from scipy.optimize import linprog
 from serverutil import running_console, wait_until
 
+from console.loop import LockstepClock
 from console.loop.consequence import HYSTERESIS, ConsequenceMonitor
 from engine import load_scenario
 
@@ -90,7 +91,8 @@ def _scenario_file(tmp_path):
 def test_consequence_alarm_raised_and_cleared_in_a_console(tmp_path):
     sc, B, u = redundant()
     path = _scenario_file(tmp_path)
-    with running_console(tmp_path, scenario=str(path), rate_hz=50.0, record=False) as (_, c, _):
+    # On the lockstep clock: the estimate's settling is mission time, not what this test is about.
+    with running_console(tmp_path, scenario=str(path), rate_hz=50.0, record=False, clock=LockstepClock()) as (_, c, _):
         def active(key):
             """The alarm of `key` while its condition holds (the book keeps cleared ones until acknowledged)."""
             return next((a for a in c.get("/api/alarms").json()["active"] if a["key"] == key and a["active"]),
