@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from serverutil import running_console, wait_until
 
+from console.loop import LockstepClock
 from engine import load_scenario
 
 pytestmark = pytest.mark.process
@@ -17,7 +18,8 @@ pytestmark = pytest.mark.process
 
 def test_state_environment_converges_to_the_plant_load(tmp_path):
     sc = load_scenario("tank-current")
-    with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=False) as (_, c, _):
+    with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=False,
+                         clock=LockstepClock()) as (_, c, _):   # the estimate settles in mission time
         s0 = c.get("/api/state").json()
         env0 = s0["environment"]
         assert set(env0) == {"force_n", "moment_nm", "body", "current_mps", "current_dir_deg", "estimate_on"}
@@ -46,7 +48,8 @@ def test_serve_recording_has_the_environment_channel(tmp_path):
     """The live loop records /environment at about 10 Hz, with the sim plant's true load."""
     from console.recording import Recording
 
-    with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=True) as (svc, c, _):
+    with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=True,
+                         clock=LockstepClock()) as (svc, c, _):
         wait_until(lambda: c.get("/api/state").json()["t"] > 3.0, timeout=60, what="3 s of loop time")
         path = svc.loop.recorder.path
     rec = Recording.open(path)

@@ -7,11 +7,14 @@ import numpy as np
 import pytest
 from serverutil import running_console, wait_until
 
+from console.loop import WallClock
+
 pytestmark = pytest.mark.process
 
 
 def test_plan_path_is_the_trajectory_the_loop_follows(tmp_path):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    # 4x real time: samples are still taken all along the plan, in a quarter of its duration.
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=4.0)) as (svc, c, base):
         assert c.get("/api/plan").json() == {"plan": None, "regulate": False, "path": []}
         # Not synchronized per axis in shape: x and y trapezoids of different lengths make a bent path.
         r = c.post("/api/goal", json={"x": 2.0, "y": 0.5, "psi_deg": 20.0})
