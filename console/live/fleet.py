@@ -7,6 +7,11 @@ A commented example: fleets/paper-sim-loopback.toml. The fields:
     description = "..."
     scenario = "paper-sim"         # default scenario (a built-in name or a path relative to this file)
 
+    [area]                         # the operating area (optional; engine.zones), replacing the scenario's
+    polygon = [[x, y], ...]        # world m: the barge's centre stays inside, the hull's half-diagonal in
+    [[nogo]]                       # a no-go zone (any number; with [area] or alone, they replace the scenario's)
+    name = "quay"; polygon = [[x, y], ...]; margin_m = 0.5
+
     [console]                      # the console as a ground station (all optional)
     system_id = 255                # GCS system id (a stock Rover takes MANUAL_CONTROL only from MAV_GCS_SYSID)
     component_id = 190
@@ -82,6 +87,7 @@ import numpy as np
 
 from engine import Layout, force_closure
 from engine.fields import FieldReader, read_toml_file
+from engine.zones import Chart, parse_chart
 
 from .. import data_dir
 from .signing import SigningError, load_key
@@ -227,6 +233,7 @@ class Fleet:
     source: str = "fleet"
     allow_unsigned: bool = False
     warnings: tuple[str, ...] = ()           # standing alarms for the console (unsigned links, a readable key)
+    chart: Chart | None = None               # [area] / [[nogo]] of the fleet file (None: the scenario's)
 
     @property
     def beyond_loopback(self) -> list[str]:
@@ -259,8 +266,12 @@ class Fleet:
         return layout
 
     def apply(self, scenario):
-        """The scenario with this fleet's tugs as its layout."""
-        return scenario.with_(layout=self.layout(scenario.hull))
+        """The scenario with this fleet's tugs as its layout (and the fleet's own operating area and no-go
+        zones, where the file gives them: the harbour is the fleet's, the mission the scenario's)."""
+        changes = {"layout": self.layout(scenario.hull)}
+        if self.chart is not None:
+            changes["chart"] = self.chart
+        return scenario.with_(**changes)
 
     def sysids(self) -> list[int]:
         return [t.system_id for t in self.tugs]
@@ -430,9 +441,11 @@ def parse_fleet(data: dict, where: str = "fleet", base_dir: Path | None = None) 
     _check_sharing(where, tracker, tugs)
     _check_margins(root, c, tr, con, tracker, tugs)
     _check_radio_budget(where, con, tracker, tugs, key is not None)
+    area, nogo = root.get("area", None), root.get("nogo", None)
+    chart = None if area is None and nogo is None else parse_chart(area, nogo, where, FleetError)
     root.done()
     fleet = Fleet(name, description, con, tracker, tuple(tugs), scenario, key, key_file, link_id, where,
-                  allow_unsigned)
+                  allow_unsigned, chart=chart)
     far = fleet.beyond_loopback
     if key is None and far:
         if not allow_unsigned:

@@ -285,3 +285,27 @@ def test_example_fleet_by_name_and_a_read_only_fleet_folder(tmp_path, monkeypatc
     assert a.signing_key is not None and a.signing_key == b.signing_key
     assert a.signing_key_file.startswith(str(tmp_path / "cfg" / "tugswarm" / "keys"))
     assert not (ro / "fleet.key").exists()
+
+
+# The harbour in the fleet file (issue 21 item 3) ---------------------------------------------------------------
+@pytest.mark.unit
+def test_fleet_area_and_nogo_zones_replace_the_scenarios_and_bad_ones_name_the_field(tmp_path):
+    d = _base(tmp_path)
+    fl = parse_fleet(d, "fleet.toml", tmp_path)
+    assert fl.chart is None                                   # no [area] / [[nogo]]: the scenario's chart stays
+    sc = load_scenario(fl.scenario or "paper-sim")
+    assert fl.apply(sc).chart == sc.chart
+    d["area"] = {"polygon": [[-5.0, -5.0], [30.0, -5.0], [30.0, 20.0], [-5.0, 20.0]]}
+    d["nogo"] = [{"name": "quay", "polygon": [[10.0, 8.0], [14.0, 8.0], [14.0, 12.0], [10.0, 12.0]],
+                  "margin_m": 0.5}]
+    fl = parse_fleet(d, "fleet.toml", tmp_path)
+    got = fl.apply(sc).chart
+    assert not got.empty and got.as_dict() == fl.chart.as_dict()
+    assert [z["name"] for z in got.as_dict()["nogo"]] == ["quay"]
+    assert fl.apply(sc).layout.B.shape[1] == len(d["tug"])   # (the tugs are still the fleet's)
+    d["area"] = {"polygon": [[0.0, 0.0], [1.0, 0.0]]}
+    with pytest.raises(FleetError, match="area.polygon"):
+        parse_fleet(d, "fleet.toml", tmp_path)
+    d["area"] = {"polygon": [[-5.0, -5.0], [30.0, -5.0], [30.0, 20.0]], "colour": "red"}
+    with pytest.raises(FleetError, match="area"):
+        parse_fleet(d, "fleet.toml", tmp_path)
