@@ -515,10 +515,13 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         except Unreachable as e:
             self.event("refusal", f"goal {pose_text(c.x, c.y, c.psi)} refused: {e}", 3)
             raise Refused(422, str(e)) from None
+        start = tuple(self._meas_pose)
         self.goal, self.plan = goal, plan
         self._plan_path = None if c.regulate else (plan, self._sample_path())
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
         self._excursion = None
+        if not c.regulate:
+            self._route_of_goal(start, goal, plan, c.source)   # a goal is a one-leg route (console.loop.route)
         self.event("goal", f"goal {pose_text(c.x, c.y, c.psi)} from {c.source}: "
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan

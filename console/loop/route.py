@@ -120,6 +120,7 @@ class _Route:
         self.i = 0                  # active leg, 0-based
         self.hold_until = 0.0
         self.plan: dict | None = None   # the loop's plan object while this route flies a leg
+        self.single = False             # a plain goal (POST /api/goal): a one-leg route that tells no story of its own
 
     def leg_from(self, i: int):
         w = self.start if i == 0 else self.wps[i - 1]
@@ -146,10 +147,32 @@ class RouteMixin:
         if rg is not None and rg.get("state") == "moving":
             raise Refused(409, f"re-grasp {rg.get('id')} under way: tugs are moving to new stations")
 
-    def _route_changed(self, change: str, text: str, level: int = 2) -> None:
+    def _route_changed(self, change: str, text: str | None, level: int = 2) -> None:
+        """An event (unless `text` is None) and a /route record of the change."""
         lp: Any = self
-        lp.event("route", text, level)
+        if text is not None:
+            lp.event("route", text, level)
         lp._record("route", lp.t, {"change": change, **(self.route_public() or {})})
+
+    def _route_of_goal(self, start, goal, plan: dict, source: str) -> None:
+        """A goal just planned (SetGoal) is a one-leg route named "goal": GET /api/route follows it, and it can be
+        paused, resumed and aborted like any route. A route under way is aborted by it (said so)."""
+        old = self._route
+        if old is not None and old.state in ("running", "holding", "paused"):
+            old.state, old.plan = "aborted", None
+            if not old.single:
+                self._route_changed("aborted", f"route {old.name!r} aborted on leg {old.i + 1}: a goal from "
+                                               f"{source} replaced it", 3)
+        start = tuple(float(a) for a in start)
+        leg = {"leg": 1, "from": {"x": start[0], "y": start[1], "psi_deg": math.degrees(start[2])},
+               "to": {"x": goal[0], "y": goal[1], "psi_deg": math.degrees(goal[2])},
+               "length_m": math.hypot(goal[0] - start[0], goal[1] - start[1]),
+               "duration_s": float(plan["duration_s"]), "speed_mps": None, "hold_s": 0.0,
+               "slowed": bool(plan.get("slowed"))}
+        r = _Route("goal", start, (Waypoint(*goal),), [leg])
+        r.plan, r.single = plan, True
+        self._route = r
+        self._route_changed("loaded", None)
 
     def _route_fly(self, r: _Route, pose) -> None:
         """Plan the active leg from `pose` (where the barge is) to its waypoint and fly it."""
@@ -198,6 +221,8 @@ class RouteMixin:
         self._route_fly(r, start)
         if old is not None and old.state in ("running", "holding", "paused"):
             old.state = "aborted"
+            if old.single:
+                lp._record("route", lp.t, {"change": "aborted", "name": old.name, "state": "aborted"})
         self._route_changed("loaded", f"route {r.name!r} of {len(legs)} legs from {c.source}: "
                                       f"{sum(g['length_m'] for g in legs):.1f} m, eta {t_sum:.0f} s; leg 1 to "
                                       f"{_fmt((c.waypoints[0].x, c.waypoints[0].y, c.waypoints[0].psi))}")
@@ -278,7 +303,9 @@ class RouteMixin:
         if lp.estop or lp.safe or (r.state == "running" and lp.plan is not r.plan):
             r.state, r.plan = "aborted", None
             why = "e-stop" if lp.estop else ("safe state" if lp.safe else "the goal was replaced")
-            self._route_changed("aborted", f"route {r.name!r} aborted on leg {r.i + 1}: {why}", 3)
+            # (a plain goal's end is told by the e-stop, safe-state or hold events themselves)
+            self._route_changed("aborted", None if r.single else f"route {r.name!r} aborted on leg {r.i + 1}: "
+                                                                 f"{why}", 3)
             return
         if r.state == "running" and lp.mode == "on_station":
             w = r.wps[r.i]
@@ -295,7 +322,7 @@ class RouteMixin:
         lp: Any = self
         if r.i + 1 >= len(r.wps):
             r.state = "done"
-            self._route_changed("done", f"route {r.name!r} done: {len(r.wps)} legs", 2)
+            self._route_changed("done", None if r.single else f"route {r.name!r} done: {len(r.wps)} legs", 2)
             return
         r.i += 1
         try:
