@@ -4,6 +4,7 @@ import { initAlarms, renderAlarms } from "./alarms.js";
 import { PositionPlot, compassText, mathDeg } from "./plot.js";
 import "./capcurrent.js"; // the Capability panel's limiting-current polar (issue 20)
 import { initFleet, renderFleet } from "./fleet.js";
+import { initRoute, renderRoute } from "./route.js";
 import { renderHeaderAlarms } from "./header.js";
 
 const $ = (id) => document.getElementById(id);
@@ -309,6 +310,7 @@ function render(s) {
   $("status").innerHTML = st.map(([k, v, title]) =>
     `<dt>${esc(k)}</dt><dd${title ? ` title="${esc(title)}"` : ""}>${esc(v)}</dd>`).join("");
   renderFleet(s);
+  renderRoute(s);
   renderEvents(s.events || []);
   renderAlarms(s);
   pushCharts(s);
@@ -686,5 +688,6 @@ refreshReplay();
 setInterval(refreshRecordings, 10000);
 initAlarms(api);
 initFleet({ api, say, compassText, mathDeg, me: () => me, capability: () => capability });
+initRoute({ api, say, plot, state: () => last });
 initCharts(api, { history: (h) => plot.loadTrail(h.t, h.pose) });
 connect();

@@ -16,7 +16,7 @@ export const COLORS = {
   scale: "rgb(255, 255, 255)",    // the scale bar: the only pure white on the plot (tests measure it)
   tug: "#58a6ff", tugOff: "#5a6470", thrust: "#00e5ff", thrustSat: "#ff5a52",
   trail: "#8b9bab", path: "#3d7bff", desired: "#b39dff", goal: "#3fb950", workspace: "#da3633",
-  nogo: "#ff4fd8", area: "#f0883e", route: "#00e5ff",
+  nogo: "#ff4fd8", area: "#f0883e", route: "#00e5ff", draft: "#ffd166",
 };
 
 /** Compass heading (deg, [0, 360), clockwise from north) of a math angle psi (rad, counter-clockwise from +x east). */
@@ -70,6 +70,8 @@ export class PositionPlot {
     this.workspace = null;        // [xmin, xmax, ymin, ymax] or null
     this.area = null;             // the operating area's polygon [[x, y], ...] (scenario [area]) or null
     this.nogo = [];               // the no-go zones [{name, polygon, margin_m}] (scenario [[nogo]])
+    this.draft = [];              // a route being drawn (route.js): [[x, y], ...] from the barge, not yet sent
+    this.onClick = null;          // (x, y) => ...: a click (not a drag) on the plot, in world metres
     this.s = null;
     this.drawn = null;            // what the last draw used (tests and hover read it)
     this._fitBox = null;
@@ -213,6 +215,7 @@ export class PositionPlot {
     this._workspace(g, w, h, P);
     this._chart(g, P);
     this._route(g, P);
+    this._draft(g, P);
     // Planned path, then the trail over it (where the barge went), goal and desired pose, all under the hull
     // (drawn last, opaque).
     const path = this.path || (s.plan && s.plan.start && !s.plan.regulate ? [s.plan.start, s.plan.goal] : null);
@@ -327,6 +330,22 @@ export class PositionPlot {
     });
   }
 
+  // The route being drawn (amber, dashed): from the barge through the draft's numbered waypoints.
+  _draft(g, P) {
+    if (!this.draft.length || !this.s) return;
+    const pts = [[this.s.pose[0], this.s.pose[1]], ...this.draft];
+    g.strokeStyle = COLORS.draft; g.lineWidth = 2; g.setLineDash([6, 3]); g.beginPath();
+    pts.forEach((q, i) => { const [x, y] = P(q[0], q[1]); if (i) g.lineTo(x, y); else g.moveTo(x, y); });
+    g.stroke(); g.setLineDash([]);
+    this.draft.forEach((q, i) => {
+      const [x, y] = P(q[0], q[1]);
+      g.strokeStyle = COLORS.draft; g.lineWidth = 2; g.beginPath(); g.arc(x, y, 7, 0, 2 * Math.PI); g.stroke();
+      g.fillStyle = COLORS.draft; g.font = "bold 10px sans-serif"; g.textAlign = "center"; g.textBaseline = "middle";
+      g.fillText(String(i + 1), x, y); g.textBaseline = "alphabetic"; g.textAlign = "left";
+    });
+  }
+  setDraft(pts) { this.draft = pts || []; this.dirty = true; }
+
   _workspace(g, w, h, P) {
     if (!this.workspace) return;
     const [a, b, c, d] = this.workspace;
@@ -432,7 +451,14 @@ export class PositionPlot {
     }, { passive: false });
     let drag = null;
     c.addEventListener("pointerdown", (e) => { drag = [e.clientX, e.clientY, this.cx, this.cy]; c.setPointerCapture(e.pointerId); });
-    c.addEventListener("pointerup", () => { drag = null; });
+    c.addEventListener("pointerup", (e) => {
+      // A click (the pointer moved less than a drag's 3 px): where, in the world, for whoever listens.
+      if (drag && this.onClick && Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) <= 3) {
+        const r = c.getBoundingClientRect();
+        this.onClick(...this.toWorld(e.clientX - r.left, e.clientY - r.top));
+      }
+      drag = null;
+    });
     c.addEventListener("pointermove", (e) => {
       const r = c.getBoundingClientRect(), px = e.clientX - r.left, py = e.clientY - r.top;
       if (drag && Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) > 3) {
