@@ -23,9 +23,10 @@ import numpy as np
 
 from engine.heading import compass_deg
 from engine.metrics import add_deprecated_aliases, json_ready, series_metrics
+from engine.trajectory import track_offsets
 
 from .reader import Recording
-from .schema import RecordingError
+from .schema import TOPIC_ROUTE, RecordingError
 
 __all__ = ["summarize", "write_report", "figure_data", "unwrap_heading", "default_out_dir", "REPORTS_DIR"]
 
@@ -122,6 +123,38 @@ def goal_table(a: dict, config: dict) -> list[dict]:
                      "reached": bool(m["reached"]), "time_to_goal_s": m["time_to_goal_s"],
                      "final_position_error_m": m["final_position_error_m"],
                      "final_heading_error_deg": m["final_heading_error_deg"]})
+    return rows
+
+
+def route_legs(route_msgs: list, a: dict) -> list[dict]:
+    """One row per leg flown of every route (not plain goals, whose table is goal_table), from the /route records
+    `route_msgs` [(t, message)] and /control: when the leg ran (pauses and resumes merged), its track line as
+    planned at load, and the barge's cross-track off it (peak and RMS, m; positive left of travel)."""
+    t, pose = a["t"], a["pose"]
+    rows: list[dict] = []
+    for k, (t0, m) in enumerate(route_msgs):
+        if m.get("state") != "running" or not m.get("legs") or m.get("name") == "goal":
+            continue
+        t1 = route_msgs[k + 1][0] if k + 1 < len(route_msgs) else float(t[-1]) + 1e-9
+        g = m["legs"][int(m["leg"]) - 1]
+        sel = np.flatnonzero((t >= t0) & (t < t1))
+        if not sel.size:
+            continue
+        a0, b0 = (g["from"]["x"], g["from"]["y"]), (g["to"]["x"], g["to"]["y"])
+        cross = np.array([track_offsets(a0, b0, pose[i])[1] for i in sel])
+        last = rows[-1] if rows else None
+        if last is not None and last["route"] == m["name"] and last["leg"] == m["leg"] and last["_end"] <= sel[0]:
+            last["_cross"] = np.concatenate([last["_cross"], cross])
+            last["until_s"], last["_end"] = float(t[sel[-1]]), int(sel[-1]) + 1
+            continue
+        rows.append({"route": m["name"], "leg": int(m["leg"]), "from": list(a0), "to": list(b0),
+                     "t_s": float(t[sel[0]]), "until_s": float(t[sel[-1]]), "_cross": cross,
+                     "_end": int(sel[-1]) + 1})
+    for r in rows:
+        c = r.pop("_cross")
+        r.pop("_end")
+        r["peak_cross_track_m"] = float(np.max(np.abs(c)))
+        r["rms_cross_track_m"] = float(np.sqrt(np.mean(c * c)))
     return rows
 
 
@@ -268,6 +301,11 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
             ax.annotate(f" {num}", (r["x"], r["y"]), fontsize=8, color="tab:red")
     elif fd["goal"] is not None:
         ax.plot(fd["goal"][0], fd["goal"][1], "*", color="tab:red", ms=14, label="goal")
+    legs = route_legs(list(rec.messages(TOPIC_ROUTE)), a)
+    for j, lg in enumerate(legs):
+        ax.plot([lg["from"][0], lg["to"][0]], [lg["from"][1], lg["to"][1]], "-", color="c", lw=1.2, alpha=0.8,
+                label="route legs (track lines)" if j == 0 else None)
+        ax.annotate(f"{lg['route']} {lg['leg']}", lg["to"], fontsize=7, color="teal")
     if evs:
         at = np.clip(np.searchsorted(t, [e[0] for e in evs]), 0, t.size - 1)
         ax.plot(fd["x"][at], fd["y"][at], "x", color="0.3", ms=6, label="events")
@@ -384,6 +422,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     summ: dict[str, Any] = summarize(a, rec.config) | {
         "recording": str(path), "damaged": rec.damaged, "scenario": name, "figures": files,
         "events_marked": len(evs), "true_drag": fd["true_drag"], "goals": json_ready(goals),
+        "route_legs": json_ready(legs),
         "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
                      "pushing": [tg["id"] for tg in tugs if tg.get("enabled", True)]} for tl, tugs in lays]}
     (out / "summary.json").write_text(json.dumps(summ, indent=2))
@@ -410,6 +449,14 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
             lines.append(f"| {num} | {r['t_s']:.1f} | {r['x']:.2f} | {r['y']:.2f} | HDG {r['heading_deg']:05.1f} | "
                          f"{'yes' if r['reached'] else 'no'} | {'-' if not np.isfinite(ttg) else f'{ttg:.1f}'} | "
                          f"{r['final_position_error_m']:.3f} | {r['final_heading_error_deg']:.1f} |")
+    if legs:
+        lines += ["", "Route legs flown (cross-track off the leg's track line, positive left of travel):", "",
+                  "| route | leg | from (m) | to (m) | at (s) | until (s) | peak cross-track (m) | rms (m) |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for lg in legs:
+            lines.append(f"| {lg['route']} | {lg['leg']} | ({lg['from'][0]:.1f}, {lg['from'][1]:.1f}) | "
+                         f"({lg['to'][0]:.1f}, {lg['to'][1]:.1f}) | {lg['t_s']:.1f} | {lg['until_s']:.1f} | "
+                         f"{lg['peak_cross_track_m']:.3f} | {lg['rms_cross_track_m']:.3f} |")
     lines += [""] + [f"![{f}]({f})" for f in files]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     summ["out_dir"] = str(out)

@@ -94,6 +94,16 @@ def test_four_leg_route_with_pause_resume_skip_events_and_recording(tmp_path):
         assert ch in changes, changes
     assert msgs[0]["name"] == "square" and len(msgs[0]["legs"]) == 4 and msgs[changes.index("done")]["state"] == "done"
     assert any(e["kind"] == "route" and "skipped" in e["message"] for e in rec.events())
+    # report: every leg flown of the square, on its track line (the pause split leg 1; it is one row).
+    from console.recording.report import write_report
+    summ = write_report(files[-1], tmp_path / "report")
+    legs = [(g["route"], g["leg"]) for g in summ["route_legs"]]
+    assert legs[:4] == [("square", 1), ("square", 2), ("square", 3), ("square", 4)], legs
+    peak = [g["peak_cross_track_m"] for g in summ["route_legs"][:4]]
+    # Legs 1, 2 and 4 on their lines; leg 3 was flown from where the skip left the barge (mid leg 2), so off
+    # its planned line wp2 -> wp3, which the report says.
+    assert peak[0] < 0.1 and peak[1] < 0.1 and peak[3] < 0.1 and peak[2] > 0.2, peak
+    assert "Route legs flown" in (tmp_path / "report" / "summary.md").read_text()
 
 
 def test_ctl_route_and_the_client(tmp_path):
