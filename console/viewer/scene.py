@@ -103,6 +103,7 @@ COL_WORST_BAD = (230, 30, 30)
 COL_WCMD = (255, 60, 200)
 COL_WALLOC = (255, 255, 255)
 COL_ENV = (0, 150, 136)     # teal: the estimated environmental load (current and wind)
+COL_ROUTE = (0, 229, 255)   # cyan: the route under way (as the dashboard's position plot draws it)
 
 # Gizmos (m): the tug gizmos' size, and the goal gizmo's, which sits beside the goal (never on the tugs).
 TUG_GIZMO = 0.22
@@ -318,6 +319,10 @@ class SceneView:
                                          thickness_units="screen", visible=False)
         self.trail = sc.add_line_segments("/trail", _segments(np.zeros((2, 2)), 0.01), COL_TRAIL, thickness=2.0,
                                           thickness_units="screen", visible=False)
+        self.route = sc.add_line_segments("/route", _segments(np.zeros((2, 2)), 0.008), COL_ROUTE, thickness=2.5,
+                                          thickness_units="screen", visible=False)
+        self._route_labels: list = []
+        self._route_key: tuple | None = None
         self.barge = sc.add_frame("/barge", show_axes=True, axes_length=0.25, axes_radius=0.008,
                                   origin_radius=0.02)
         self.desired = sc.add_frame("/desired", show_axes=False, origin_radius=0.0, visible=False)
@@ -513,7 +518,8 @@ class SceneView:
                 (COL_BAR, "thrust bar: thrust / u_max (red saturated, grey unavailable)"),
                 (COL_GOAL, "goal (ghost; its gizmo sits beside it on the green line)"),
                 (COL_DESIRED, "reference pose P_d(t)"),
-                (COL_PATH, "planned path")]
+                (COL_PATH, "planned path"),
+                (COL_ROUTE, "route under way: its legs and numbered waypoints")]
         html = "<div style='font-size:0.8em;line-height:1.45;padding:0 0.75em'>" + "".join(
             f"<div>{chip(c)}{text}</div>" for c, text in rows) + "</div>"
         return self.gui.add_html(html)
@@ -811,6 +817,33 @@ class SceneView:
         self.updates += 1
         self._set("path.v", self.path, "visible", True)
 
+    def _draw_route(self, state) -> None:
+        """The route under way (not a plain goal's, nor one done or aborted): its track lines and numbered
+        waypoints, drawn again only when its legs change."""
+        r = getattr(state, "route", None) or {}
+        legs = r.get("legs") or []
+        live = bool(legs) and r.get("name") != "goal" and r.get("state") not in ("done", "aborted", None)
+        key = None if not live else tuple((g["from"]["x"], g["from"]["y"], g["to"]["x"], g["to"]["y"]) for g in legs)
+        if key == self._route_key:
+            return
+        self._route_key = key
+        for h in self._route_labels:
+            h.visible = False
+        if key is None:
+            self._set("route.v", self.route, "visible", False)
+            return
+        pts = np.array([[legs[0]["from"]["x"], legs[0]["from"]["y"]]] + [[g["to"]["x"], g["to"]["y"]] for g in legs])
+        self.route.points = _segments(pts, 0.008)
+        for i, (x, y) in enumerate(pts[1:]):
+            if i >= len(self._route_labels):
+                self._route_labels.append(self.scene.add_label(f"/route_wp/{i + 1}", str(i + 1),
+                                                               position=(0.0, 0.0, 0.02)))
+            h = self._route_labels[i]
+            h.position = (float(x), float(y), 0.02)
+            h.visible = True
+        self.updates += 1 + len(pts)
+        self._set("route.v", self.route, "visible", True)
+
     def _draw_placement(self, state) -> None:
         """The placement layer (console/viewer/placement.py); a fault there never stops the rest of the frame."""
         try:
@@ -901,6 +934,7 @@ class SceneView:
             self._draw_tugs(state, seq)
             self._draw_capability(state)
             self._draw_plan(state)
+            self._draw_route(state)
             self._draw_placement(state)
             self._draw_trail(state, now)
             self._draw_charts(state, now)

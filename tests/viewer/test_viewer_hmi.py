@@ -448,3 +448,34 @@ def test_the_estimated_environment_is_an_arrow_at_the_barge():
             c.close()
         scene.stop()
         loop.stop()
+
+
+# The route in the 3D scene (issue 21) -------------------------------------------------------------------------
+@pytest.mark.process
+def test_the_route_under_way_is_drawn_with_numbered_waypoints():
+    from console.loop.route import LoadRoute, RouteAbort, Waypoint
+
+    loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50, clock=WallClock(speed=5)).start()
+    scene = LiveScene(loop, port=0)
+    c = None
+    try:
+        c, cv = connect(scene, "api")
+        wps = ((2.0, 0.0), (2.0, 2.0), (0.0, 2.0))
+        loop.call(LoadRoute(waypoints=tuple(Waypoint(x, y, 0.0) for x, y in wps), name="square", station="api",
+                            source="test"))
+        wait_until(lambda: (scene.update_once() or True) and cv.view.route.visible, timeout=10)
+        seg = np.asarray(cv.view.route.points)
+        start = loop.snapshot.route["legs"][0]["from"]
+        drawn = [tuple(np.round(seg[0, 0, :2], 6))] + [tuple(np.round(s[1, :2], 6)) for s in seg]
+        assert drawn == [(round(start["x"], 6), round(start["y"], 6))] + [(x, y) for x, y in wps], drawn
+        labels = [h for h in cv.view._route_labels if h.visible]
+        assert [h.text for h in labels] == ["1", "2", "3"]
+        assert [tuple(h.position[:2]) for h in labels] == [(x, y) for x, y in wps]
+        loop.call(RouteAbort(station="api", source="test"))
+        wait_until(lambda: (scene.update_once() or True) and not cv.view.route.visible, timeout=10)
+        assert not any(h.visible for h in cv.view._route_labels)
+    finally:
+        if c is not None:
+            c.close()
+        scene.stop()
+        loop.stop()
