@@ -24,6 +24,7 @@ from .schema import (
                      TOPIC_CONFIG,
                      TOPIC_CONTROL,
                      TOPIC_EVENTS,
+                     TOPIC_ROUTE,
                      TOPIC_SCENE,
                      TOPIC_TF,
                      RecordingError,
@@ -37,7 +38,7 @@ from .schema import (
 from .writer import Recorder, default_recording_path, open_output
 
 __all__ = ["Recorder", "Recording", "RecordingError", "recover", "open_output", "default_recording_path",
-           "CHUNK_SIZE", "TOPIC_CONFIG", "TOPIC_TF", "TOPIC_CONTROL", "TOPIC_EVENTS", "TOPIC_SCENE",
+           "CHUNK_SIZE", "TOPIC_CONFIG", "TOPIC_TF", "TOPIC_CONTROL", "TOPIC_EVENTS", "TOPIC_ROUTE", "TOPIC_SCENE",
            "CONTROL_FIELDS", "FRAME_TRANSFORM_SCHEMA", "LOG_SCHEMA", "CONTROL_SCHEMA", "CONFIG_SCHEMA",
            "SCENE_UPDATE_SCHEMA", "scene_update", "encode_json", "control_message", "tf_message", "log_message",
            "scene_from_config"]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from console.recording import TOPIC_CONTROL, Recording
+from console.recording import TOPIC_CONTROL, TOPIC_ROUTE, Recording
 from console.state import Snapshot, TugState, tug_arrays
 from engine import closure_margin, force_closure
 
@@ -38,6 +38,9 @@ class ReplaySource:
         self.damaged = self.rec.damaged
         self.events = self.rec.events()
         self._layouts = self._read_layouts()
+        # The route's records (/route, on every change): the one in force at t is drawn with the barge.
+        self._routes = [(t, m) for t, m in self.rec.messages(TOPIC_ROUTE)]
+        self._route_t = [t for t, _ in self._routes]
         self._win: tuple[float, float] | None = None
         self._times: list[float] = []
         self._msgs: list[dict] = []
@@ -115,6 +118,11 @@ class ReplaySource:
             self._closure_cache[key] = (ok, closure_margin(B[:, mask]) if mask.any() else 0.0)
         closure, margin = self._closure_cache[key]
         goal = m.get("goal", self._default_goal)
+        k = bisect.bisect_right(self._route_t, float(m["t"]) + 1e-9) - 1
+        route = None
+        if k >= 0:
+            rm = self._routes[k][1]
+            route = {key: rm.get(key) for key in ("name", "state", "leg", "legs", "distance_to_go_m", "eta_s")}
         estop = bool(m.get("estop", False))
         alarms = (("E-STOP latched",) if estop else ()) + (() if closure else ("no force closure",))
         self._seq += 1
@@ -124,6 +132,7 @@ class ReplaySource:
             mode=str(m.get("mode", "replay")), estop=estop, wrench_command=tuple(m["wrench_command"]),
             wrench_allocated=tuple(m["wrench_allocated"]), drag_estimate=tuple(m["drag_estimate"]),
             tugs=tuple(tugs), closure=closure, closure_margin=float(margin), alarms=alarms, plan=self._plan,
+            route=route,
             hull=tuple(map(tuple, (self.config.get("hull") or {}).get("polygon") or ())), seq=self._seq)
 
 

@@ -104,6 +104,13 @@ def test_four_leg_route_with_pause_resume_skip_events_and_recording(tmp_path):
     # its planned line wp2 -> wp3, which the report says.
     assert peak[0] < 0.1 and peak[1] < 0.1 and peak[3] < 0.1 and peak[2] > 0.2, peak
     assert "Route legs flown" in (tmp_path / "report" / "summary.md").read_text()
+    # Replay: the route in force at each instant comes with the recorded state (the viewer draws it).
+    from console.viewer.replay import ReplaySource
+    src = ReplaySource(files[-1])
+    mid2 = next(g for g in summ["route_legs"] if g["leg"] == 2)
+    st = src.state_at(0.5 * (mid2["t_s"] + mid2["until_s"])).route
+    assert st["name"] == "square" and st["leg"] == 2 and st["state"] == "running" and len(st["legs"]) == 4, st
+    assert src.state_at(src.end_s).route["state"] == "aborted"
 
 
 def test_ctl_route_and_the_client(tmp_path):
