@@ -157,7 +157,11 @@ def test_injection_rejected_on_both_sides_and_legitimate_commands_still_work(sig
             w2, ws2 = _signed_codec(OTHER_KEY, 200, 197)
             attacks_console = [odo.pack(M.MAVLink(None, 200, 197)), _pack(w2, ws2, odo), odo_frame,
                                _future(odo_frame)]
+            # Sent from the tracker's own address (what a spoofed source or a compromised router gives): the
+            # console's tracker socket is connected to that peer (console.live.wire lock_peer), so only signing
+            # stands between these and the pose. From any other address the kernel drops them unread.
             for a in attacks_console:
+                relay_trk.b.sendto(a, relay_trk.target)
                 atk.sendto(a, ("127.0.0.1", console_port))
             time.sleep(0.3)
 
@@ -171,6 +175,7 @@ def test_injection_rejected_on_both_sides_and_legitimate_commands_still_work(sig
             # The console's tracker endpoint did not learn the attacker's address, and the pose is the barge's.
             ep = link.endpoints[fleet.tracker.endpoint]
             assert len(ep.peers) == 1 and ep.stats["rejected"] == 4
+            assert ep.locked == relay_trk.b.getsockname() and ep.stats["unknown_source"] == 0
             n0 = link.tracker().count
             wait_until(lambda: link.tracker().count > n0 + 5, 2, what="tracker still flowing")
             x, y, _ = link.tracker().pose

@@ -130,22 +130,21 @@ def test_stranger_packets_on_an_unsigned_loopback_link_are_dropped_and_counted(t
         # A local stranger (another port) sends "armed" heartbeats as tug 2 to the console's socket for it.
         port = int(eps[tug2]["bound"].split(":")[1])
         _stranger_heartbeats(port, 2, 25)
-        # ... and to the tracker's udpin socket: an unknown system, and tug 1's system id with another component.
+        # ... and to the tracker's udpin socket: an unknown system, and the tracker's own system id. The tracker
+        # has that port to itself, so its socket is connected to tugsim's tracker: the kernel drops both unread.
         trk = f["ports"]["tracker"]
         _stranger_heartbeats(trk, 77, 5)
-        _stranger_heartbeats(trk, 200, 1, compid=197)   # the tracker's own system id: a heartbeat is fine
+        _stranger_heartbeats(trk, 200, 1, compid=197)
         time.sleep(0.3)
         s = c.get("/api/state").json()
         assert s["tugs"][1]["link"] == "LOST" and not s["tugs"][1]["armed"], s["tugs"][1]
         d = s["live"]["dropped"]
         assert d["wrong_peer"] - before["wrong_peer"] == 25, d
-        assert d["unknown_system"] - before["unknown_system"] == 5, d
+        assert d["unknown_system"] - before["unknown_system"] == 0, d       # never read: never counted
         assert s["live"]["endpoints"][tug2]["wrong_peer"] == 25
-        assert s["live"]["dropped_total"] >= 30
-        # The tracker's udpin endpoint learnt no unknown system's address; behind a router the system id is all
-        # there is to go by, so the packet with the tracker's own system id was taken (sign links that leave
-        # the machine: beyond loopback an unsigned fleet needs allow_unsigned and raises an alarm).
-        assert s["live"]["endpoints"][f"udpin:127.0.0.1:{trk}"]["peers"] == 2   # tugsim's tracker + system 200
+        assert s["live"]["dropped_total"] >= 25
+        tr = s["live"]["endpoints"][f"udpin:127.0.0.1:{trk}"]
+        assert tr["peers"] == 1 and tr["locked_to"] is not None and tr["unknown_source"] == 0, tr
         # Back from its real peer, it is heard again.
         ts.restart(2)
         wait_until(lambda: c.get("/api/state").json()["tugs"][1]["link"] == "OK", 3, what="the real tug 2 back")
