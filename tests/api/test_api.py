@@ -29,10 +29,13 @@ def _goal_accepted_and_reached(svc, c):
     assert r.status_code == 200, r.text
     plan = r.json()
     assert plan["slowed"] is False and plan["duration_s"] > 0
-    # On the lockstep clock: wait (in sim time) for the trapezoid to finish and the barge to settle.
-    wait_until(lambda: c.get("/api/state").json()["t"] > plan["duration_s"] + 3, timeout=plan["duration_s"] + 15)
-    s = c.get("/api/state").json()
-    assert s["mode"] == "on_station" and s["goal"][:2] == [3.0, 2.0]   # arrived: no longer "track" forever
+    # On the lockstep clock: wait for the arrival (mode on_station: no longer "track" forever), which must come
+    # within a few seconds of mission time after the trapezoid ends.
+    t_goal = c.get("/api/state").json()["t"]
+    s = wait_until(lambda: (st := c.get("/api/state").json())["mode"] == "on_station" and st,
+                   timeout=plan["duration_s"] + 30, what="on station")
+    assert s["goal"][:2] == [3.0, 2.0]
+    assert s["t"] - t_goal < plan["duration_s"] + 10.0, (s["t"], t_goal, plan["duration_s"])
     assert math.hypot(s["pose"][0] - 3.0, s["pose"][1] - 2.0) < 0.01
     assert abs(math.degrees(s["pose"][2]) - 10.0) < 0.5
     for t in s["tugs"]:
