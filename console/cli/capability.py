@@ -4,9 +4,7 @@ after the worst single tug loss; engine.capability), as text, JSON or a polar PN
 from __future__ import annotations
 
 import json
-import math
 import sys
-from typing import Any
 
 __all__ = ["add_capability_parser", "run_capability", "CapabilityError", "polar_figure", "CLI_FIELDS"]
 
@@ -39,28 +37,9 @@ def add_capability_parser(sub) -> None:
 
 
 def polar_figure(cap, path: str, *, title: str = "", present=None) -> None:
-    """The capability polar (compass: north up, clockwise), intact and worst loss, to a PNG. `present`: an
-    optional (speed m/s, compass direction deg) drawn as a point."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
-
-    th = np.radians(np.append(cap.direction_deg, cap.direction_deg[:1]))
-    fig = plt.figure(figsize=(6, 6))
-    ax: Any = fig.add_subplot(projection="polar")  # a PolarAxes (typed as plain Axes)
-    ax.set_theta_zero_location("N")
-    ax.set_theta_direction(-1)
-    lim = np.append(cap.limit_mps, cap.limit_mps[:1])
-    worst = np.append(cap.limit_worst_loss_mps, cap.limit_worst_loss_mps[:1])
-    ax.plot(th, lim, color="#1f77b4", label="intact")
-    ax.plot(th, worst, color="#d62728", linestyle="--", label="worst single loss")
-    if present is not None and present[0] > 0:
-        ax.plot([math.radians(present[1])], [present[0]], "ko", label=f"present {present[0]:.3f} m/s")
-    ax.set_title(title or f"limiting current (m/s), heading {cap.heading_deg:05.1f}", fontsize=10)
-    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), fontsize=8)
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    """The capability polar to a PNG (console.recording.report.capability_polar, which `report` draws too)."""
+    from console.recording.report import capability_polar  # lazy: matplotlib only when a figure is asked for
+    capability_polar(cap, path, title=title, present=present)
 
 
 def run_capability(a) -> int:

@@ -21,7 +21,9 @@ from typing import Any
 
 import numpy as np
 
+from engine.capability import current_capability
 from engine.heading import compass_deg
+from engine.hull import effectiveness_matrix
 from engine.metrics import add_deprecated_aliases, json_ready, series_metrics
 from engine.trajectory import track_offsets
 
@@ -156,6 +158,57 @@ def route_legs(route_msgs: list, a: dict) -> list[dict]:
         r["peak_cross_track_m"] = float(np.max(np.abs(c)))
         r["rms_cross_track_m"] = float(np.sqrt(np.mean(c * c)))
     return rows
+
+
+def capability_polar(cap, path, *, title: str = "", present=None) -> None:
+    """The DP capability polar (engine.capability.CurrentCapability; compass: north up, clockwise): the limiting
+    current per direction, intact and after the worst single loss, to a PNG. `present`: an optional (speed m/s,
+    compass direction deg) drawn as a point."""
+    import matplotlib  # lazy: matplotlib is slow to import
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    th = np.radians(np.append(cap.direction_deg, cap.direction_deg[:1]))
+    fig = plt.figure(figsize=(6, 6))
+    ax: Any = fig.add_subplot(projection="polar")  # a PolarAxes (typed as plain Axes)
+    ax.set_theta_zero_location("N")
+    ax.set_theta_direction(-1)
+    lim = np.append(cap.limit_mps, cap.limit_mps[:1])
+    worst = np.append(cap.limit_worst_loss_mps, cap.limit_worst_loss_mps[:1])
+    ax.plot(th, lim, color="#1f77b4", label="intact")
+    ax.plot(th, worst, color="#d62728", linestyle="--", label="worst single loss")
+    if present is not None and present[0] > 0:
+        ax.plot([math.radians(present[1])], [present[0]], "ko", label=f"present {present[0]:.3f} m/s")
+    ax.set_title(title or f"limiting current (m/s), heading {cap.heading_deg:05.1f}", fontsize=10)
+    ax.legend(loc="lower left", bbox_to_anchor=(-0.1, -0.12), fontsize=8)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def end_capability(a: dict, config: dict, layout: list[dict], env: dict):
+    """The capability table at the recording's end (engine.capability.current_capability): its last layout
+    (tugs enabled and available then), its final heading, and its final drag estimate (the scenario's drag
+    where the estimate is not positive); with the present estimated current (speed, compass direction) or
+    None. (None, None) when the recording says too little (no layout, no drag)."""
+    if not layout:
+        return None, None
+    pts = np.array([[float(tg["x"]), float(tg["y"])] for tg in layout])
+    B = effectiveness_matrix(pts, np.radians([float(tg["alpha_deg"]) for tg in layout]))
+    u_max = np.array([float(tg.get("u_max") or 0.0) for tg in layout])
+    mask = np.array([bool(tg.get("enabled", True)) for tg in layout])
+    avail = a.get("available")
+    if avail is not None and np.ndim(avail) == 2 and np.shape(avail)[1] == len(layout):
+        mask &= np.asarray(avail[-1], dtype=bool)
+    drag = np.asarray(a["drag_estimate"][-1], dtype=float)
+    if not (np.all(np.isfinite(drag[:2])) and np.all(drag[:2] > 0)):
+        drag = np.asarray((config.get("vessel") or {}).get("drag") or [np.nan] * 3, dtype=float)
+        if not (np.all(np.isfinite(drag[:2])) and np.all(drag[:2] > 0)):
+            return None, None
+    cap = current_capability(B, u_max, drag, compass_deg(float(a["pose"][-1, 2])), mask)
+    present = None
+    if env["t"].size and np.isfinite(env["current_mps"][-1]) and np.isfinite(env["current_dir_deg"][-1]):
+        present = (float(env["current_mps"][-1]), float(env["current_dir_deg"][-1]))
+    return cap, present
 
 
 def _u_max(a: dict, config: dict) -> np.ndarray:
@@ -366,6 +419,19 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         ax[0].set_title(f"{name}: environmental load{cur}", pad=14 if evs else 6)
         save(fig, "environment.png")
 
+    # The DP capability at the end (engine.capability): the limiting current per direction, with the present one.
+    lays_all = rec.layouts()
+    cap, present = end_capability(a, rec.config, lays_all[-1][1] if lays_all else [], env)
+    cap_summary = None
+    if cap is not None:
+        capability_polar(cap, out / "capability.png", present=present,
+                         title=f"{name}: limiting current (m/s) at the end, HDG {cap.heading_deg:05.1f}")
+        files.append("capability.png")
+        cap_summary = {"heading_deg": cap.heading_deg, "min_limit_mps": float(np.min(cap.limit_mps)),
+                       "min_limit_worst_loss_mps": float(np.min(cap.limit_worst_loss_mps)),
+                       "present": None if present is None else {"current_mps": present[0],
+                                                                "current_dir_deg": present[1]}}
+
     # Thrust per tug with saturation.
     thrust = a["thrust"]
     n = thrust.shape[1]
@@ -422,7 +488,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     summ: dict[str, Any] = summarize(a, rec.config) | {
         "recording": str(path), "damaged": rec.damaged, "scenario": name, "figures": files,
         "events_marked": len(evs), "true_drag": fd["true_drag"], "goals": json_ready(goals),
-        "route_legs": json_ready(legs),
+        "route_legs": json_ready(legs), "capability": json_ready(cap_summary),
         "layouts": [{"t": tl, "ids": [tg["id"] for tg in tugs],
                      "pushing": [tg["id"] for tg in tugs if tg.get("enabled", True)]} for tl, tugs in lays]}
     (out / "summary.json").write_text(json.dumps(summ, indent=2))

@@ -75,3 +75,19 @@ def test_report_draws_the_environment_figure(run):
     summ = write_report(out, d / "report")
     assert "environment.png" in summ["figures"]
     assert (d / "report" / "environment.png").read_bytes()[:4] == b"\x89PNG"
+    # The DP capability at the end, with the present estimated current on it, against the engine's own table.
+    assert "capability.png" in summ["figures"]
+    cap = summ["capability"]
+    rec = Recording.open(out)
+    e = rec.environment_arrays()
+    assert cap["present"]["current_mps"] == pytest.approx(float(e["current_mps"][-1]))
+    assert cap["present"]["current_dir_deg"] == pytest.approx(float(e["current_dir_deg"][-1]))
+    from engine import effectiveness_matrix
+    from engine.capability import current_capability
+    a = rec.control_arrays()
+    lay = rec.layouts()[-1][1]
+    B = effectiveness_matrix([[t["x"], t["y"]] for t in lay], np.radians([t["alpha_deg"] for t in lay]))
+    want = current_capability(B, [t["u_max"] for t in lay], a["drag_estimate"][-1],
+                              float(math_to_compass(a["pose"][-1, 2])))
+    assert cap["min_limit_mps"] == pytest.approx(float(np.min(want.limit_mps)), rel=1e-9)
+    assert cap["heading_deg"] == pytest.approx(float(math_to_compass(a["pose"][-1, 2])))
