@@ -15,7 +15,7 @@ from .allocation import Allocator, make_allocator
 from .controller import AdaptiveController
 from .estimation import VelocityEstimator
 from .grasp import AttainableSet, closure_margin, force_closure
-from .hull import Layout
+from .hull import Layout, default_bias_max
 from .trajectory import Plan, Trajectory, Unreachable, check_workspace, plan_trajectory, straight_axes
 from .zones import Chart, check_trajectory, hull_reach
 
@@ -54,7 +54,10 @@ class Autopilot:
         sync: bool = True,
         chart: Chart | None = None,
         hull=None,
+        bias_from_layout: bool = False,
     ) -> None:
+        """`bias_from_layout`: the load estimate's bound is the layout's own (engine.hull.default_bias_max, the
+        scenario set none), so it follows every layout change (a tug added, removed or moved)."""
         self.dt = float(dt)
         self.controller = controller
         self.vmax = tuple(float(a) for a in vmax)
@@ -66,6 +69,7 @@ class Autopilot:
         self.hull = None if hull is None else np.asarray(hull, dtype=float).reshape(-1, 2)  # body frame, m
         self.hull_reach = 0.0 if self.hull is None else hull_reach(self.hull)
         self.estimator = estimator
+        self.bias_from_layout = bool(bias_from_layout)
         self.allocator_name = allocator
         self.layout = layout
         self.mask = np.ones(layout.n, dtype=bool)
@@ -88,6 +92,8 @@ class Autopilot:
             raise ClosureLost("the new layout has no force closure: some wrench directions could not be produced")
         alloc = make_allocator(self.allocator_name, B, layout.u_max)
         self.layout, self._B, self.mask, self.allocator = layout, B, mask, alloc
+        if self.bias_from_layout:
+            self.controller.set_bias_max(default_bias_max(layout))
         self._refresh()
 
     def set_mask(self, mask, *, force: bool = True) -> None:

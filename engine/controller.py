@@ -131,11 +131,8 @@ class AdaptiveController:
                  gamma_bias=(0.0, 0.0, 0.0), bias_max=(math.inf, math.inf, math.inf)) -> None:
         self.mass = _vec("controller.mass", mass, 3, positive=True)
         self.set_gains(kp=kp, kr=kr, gamma=gamma, gamma_bias=gamma_bias)
-        bm = np.asarray(bias_max, dtype=float).reshape(-1)
-        if bm.size != 3 or np.any(np.isnan(bm)) or np.any(bm < 0):
-            raise ValueError(f"controller.bias_max: expected 3 numbers >= 0, got {bm.tolist()}")
-        self.bias_max = tuple(float(a) for a in bm)
         self.b_hat = [0.0, 0.0, 0.0]
+        self.set_bias_max(bias_max)
         self._psi = 0.0
         self.drag_max = _vec("controller.drag_max", drag_max, 3, nonneg=True)
         th0 = _vec("controller.drag_initial", drag_initial, 3, nonneg=True)
@@ -146,6 +143,15 @@ class AdaptiveController:
         self._nu = (0.0, 0.0, 0.0)
         self.projected: tuple[int, int, int] = (0, 0, 0)
 
+
+    def set_bias_max(self, bias_max) -> None:
+        """The projection bound of b_hat (N, N, N m); the estimate is clipped into a smaller one at once (the
+        projection of (15b) keeps |b_hat_i| <= b_bar_i at all times)."""
+        bm = np.asarray(bias_max, dtype=float).reshape(-1)
+        if bm.size != 3 or np.any(np.isnan(bm)) or np.any(bm < 0):
+            raise ValueError(f"controller.bias_max: expected 3 numbers >= 0, got {bm.tolist()}")
+        self.bias_max = tuple(float(a) for a in bm)
+        self.b_hat[:] = [min(max(b, -m), m) for b, m in zip(self.b_hat, self.bias_max)]
     def set_gains(self, kp: float | None = None, kr: float | None = None, gamma=None, gamma_bias=None) -> None:
         """Change gains (validated; nothing changes if any is bad)."""
         kp_ = self.kp if kp is None else float(kp)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Hull", "Layout", "effectiveness_matrix", "PAPER_LAYOUT"]
+__all__ = ["Hull", "Layout", "effectiveness_matrix", "PAPER_LAYOUT", "default_bias_max"]
 
 
 def effectiveness_matrix(points, alpha) -> np.ndarray:
@@ -249,3 +249,11 @@ PAPER_LAYOUT = (
     (0.27, 315.0, 90.0),
     (0.19, 270.0, 90.0),
 )
+
+
+def default_bias_max(layout: "Layout") -> tuple[float, float, float]:
+    """The load estimate's projection bound where a scenario does not set `controller.bias_max`: per axis, the
+    largest |Fx|, |Fy|, |Mz| the whole swarm could ever push against (sum_i |B_ji| u_max_i; a load beyond it
+    could not be held anyway)."""
+    b = np.abs(layout.B) @ np.asarray(layout.u_max, dtype=float)
+    return (float(b[0]), float(b[1]), float(b[2]))

@@ -16,7 +16,7 @@ import numpy as np
 
 from .fields import FieldReader, parse_toml, read_toml_file
 from .grasp import force_closure
-from .hull import Hull, Layout
+from .hull import Hull, Layout, default_bias_max
 from .vessel import Vessel
 from .zones import Chart, parse_chart
 
@@ -26,14 +26,6 @@ __all__ = ["DEFAULT_GAMMA_BIAS", "default_bias_max", "Scenario", "ScenarioError"
 
 #: The load estimate's gain (15b) where a scenario does not set `controller.gamma_bias` (kg/s^2 per axis).
 DEFAULT_GAMMA_BIAS = (1.0, 1.0, 1.0)
-
-
-def default_bias_max(layout: Layout) -> tuple[float, float, float]:
-    """The load estimate's projection bound where a scenario does not set `controller.bias_max`: per axis, the
-    largest |Fx|, |Fy|, |Mz| the whole swarm could ever push against (sum_i |B_ji| u_max_i; a load beyond it
-    could not be held anyway)."""
-    b = np.abs(layout.B) @ np.asarray(layout.u_max, dtype=float)
-    return (float(b[0]), float(b[1]), float(b[2]))
 
 
 class ScenarioError(ValueError):

@@ -79,7 +79,8 @@ def build_autopilot(sc: Scenario, *, allocator: str | None = None, dt: float | N
     est = VelocityEstimator(dt, sc.sensor.filter_tau) if sc.sensor.velocity == "estimated" else None
     return Autopilot(sc.layout, ctl, dt=dt, allocator=allocator or sc.allocator, vmax=sc.mission.max_velocity,
                      amax=sc.mission.max_acceleration, margin=sc.mission.margin, workspace=sc.workspace,
-                     estimator=est, sync=sc.mission.sync, chart=sc.chart, hull=sc.hull.vertices)
+                     estimator=est, sync=sc.mission.sync, chart=sc.chart, hull=sc.hull.vertices,
+                     bias_from_layout=sc.controller.bias_max is None)
 
 
 class Simulation:

@@ -232,3 +232,28 @@ def test_goal_planning_counts_the_estimated_environment():
         ap.regulate(0.0, near, start=start)
     ap.controller.b_hat[:] = [0.0, 0.0, 0.0]
     ap.regulate(0.0, near, start=start)  # without the load: fine
+
+
+def test_the_default_bound_follows_the_layout_and_a_set_bound_does_not():
+    """With no controller.bias_max the bound is the layout's (default_bias_max): a layout change (here every
+    tug's limit halved) brings the new layout's bound at once and clips the estimate into it; a bound the
+    scenario sets stays."""
+    from engine import Layout
+    from engine.sim import build_autopilot
+
+    sc = load_scenario("tank-current")
+    free = sc.with_(controller=dataclasses.replace(sc.controller, bias_max=None))
+    ap = build_autopilot(free)
+    assert ap.controller.bias_max == pytest.approx(default_bias_max(free.layout))
+    ap.controller.b_hat[:] = list(ap.controller.bias_max)                    # the estimate at its bound
+    L = free.layout
+    smaller = Layout(L.points, L.alpha, np.asarray(L.u_max) * 0.5)
+    ap.set_layout(smaller, force=True)
+    want = default_bias_max(smaller)
+    assert ap.controller.bias_max == pytest.approx(want)
+    assert all(abs(b) <= m + 1e-12 for b, m in zip(ap.controller.b_hat, want))
+    assert ap.controller.b_hat == pytest.approx(list(want))                  # clipped, not reset
+    fixed = sc.with_(controller=dataclasses.replace(sc.controller, bias_max=(0.1, 0.2, 0.03)))
+    ap2 = build_autopilot(fixed)
+    ap2.set_layout(smaller, force=True)
+    assert ap2.controller.bias_max == (0.1, 0.2, 0.03)
