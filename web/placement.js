@@ -152,8 +152,11 @@ window.addEventListener("tugswarm-state", (ev) => {
 
 $("pl-suggest").addEventListener("click", async () => {
   say("designing a layout…");
-  const r = await call("POST", "/api/placement/suggest");
-  if (r.ok) say(`suggestion ${r.data.id}: ${fmt(r.data.before.objective_n)} N → ${fmt(r.data.after.objective_n)} N`, "ok");
+  const demand = $("pl-demand").checked;
+  const r = await call("POST", "/api/placement/suggest" + (demand ? "?objective=demand" : ""));
+  if (r.ok && r.data.after && r.data.after.demand_factor !== undefined) {
+    say(`suggestion ${r.data.id}: holds ${fmt(r.data.before.demand_factor, 2)} → ${fmt(r.data.after.demand_factor, 2)} × the present load at any heading`, "ok");
+  } else if (r.ok) say(`suggestion ${r.data.id}: ${fmt(r.data.before.objective_n)} N → ${fmt(r.data.after.objective_n)} N`, "ok");
   else say(`refused: ${r.error}`, "error");
 });
 

@@ -144,8 +144,11 @@ class ResetEstimates(Command):
 class SuggestPlacement(Command):
     """Design a layout for the tugs in the allocation (engine.placement, starting from where they are): shown as
     ghost tugs with the capability before and after, applied only by ApplyPlacement. tolerate None: 1 when the
-    swarm is big enough to tolerate a loss (6 or more tugs), else 0."""
+    swarm is big enough to tolerate a loss (6 or more tugs), else 0. objective "demand": designed for the
+    present estimated environment (the load estimate b_hat at every heading, plus the regulator's demand to hold
+    here) instead of the capability in every direction."""
     tolerate: int | None = None
+    objective: str = "capability"
 
 
 @dataclass(frozen=True)

@@ -33,6 +33,7 @@ from engine.placement import (
     Perimeter,
     _ordered_transit,
     default_length,
+    demand_factor,
     heat_map,
     inradius,
     place,
@@ -57,23 +58,48 @@ def _ids(tugs) -> str:
     return ", ".join(t.who for t in tugs)
 
 
-def suggest_layout(hull, layout: Layout, mask: np.ndarray, tolerate: int, seed: int = 0) -> dict:
+def environment_demand(load_world, peaks=(), step_deg: float = 10.0) -> np.ndarray:
+    """Design wrenches (k, 3) for the present environment: the estimated world-frame load (Fx, Fy, Mz; b_hat)
+    as the body sees it at every heading (step_deg), each with the `peaks` (k0, 3) added (the swarm pushes
+    against the load: -R(psi)^T b), and the peaks alone."""
+    fx, fy, mz = (float(a) for a in load_world)
+    f = math.hypot(fx, fy)
+    P = np.asarray(peaks, dtype=float).reshape(-1, 3)
+    if f == 0.0 and mz == 0.0:
+        return P[np.linalg.norm(P, axis=1) > 0] if P.size else np.zeros((0, 3))
+    b = np.deg2rad(np.arange(0.0, 360.0 - 1e-9, step_deg))
+    env = -np.column_stack([f * np.cos(b), f * np.sin(b), np.full(b.size, mz)])
+    out = [env, P] + ([(P[:, None, :] + env[None, :, :]).reshape(-1, 3)] if P.size else [])
+    W = np.vstack([x for x in out if x.size])
+    return W[np.linalg.norm(W, axis=1) > 0]
+
+
+def suggest_layout(hull, layout: Layout, mask: np.ndarray, tolerate: int, seed: int = 0, demand=None) -> dict:
     """A layout designed for the tugs in `mask` (the others stay), starting from where they are: the new stations
-    and the capability before and after (intact and after the worst loss of up to `tolerate` tugs). Any thread."""
+    and the capability before and after (intact and after the worst loss of up to `tolerate` tugs). With
+    `demand` (design wrenches, k x 3: e.g. environment_demand) the objective is the demand factor (how many
+    times over the worst case the layout meets them), else the capability. Any thread."""
 
     idx = np.flatnonzero(mask)
     L = default_length(hull)
     u = layout.u_max[idx]
     per = Perimeter(hull)
-    pl = place(hull, u, tolerate=tolerate, seed=seed, initial=[(per.project(layout.points[idx]), layout.alpha[idx])])
+    W = None if demand is None or not len(demand) else np.asarray(demand, dtype=float)
+    pl = place(hull, u, tolerate=tolerate, seed=seed, initial=[(per.project(layout.points[idx]), layout.alpha[idx])],
+               objective="capability" if W is None else "demand", demand=W)
     B0 = layout.B[:, idx]
     B1 = pl.layout.B
-    return {"tolerate": tolerate, "index": idx.tolist(), "points": pl.layout.points.tolist(),
-            "alpha": pl.layout.alpha.tolist(),
-            "before": {"capability_n": inradius(B0, u, L), "objective_n": inradius(B0, u, L, tolerate),
-                       "eq6": wrench_bound(B0, u)},
-            "after": {"capability_n": inradius(B1, u, L), "objective_n": pl.value, "eq6": wrench_bound(B1, u)},
-            "length_m": L, "seed": seed}
+    before = {"capability_n": inradius(B0, u, L), "eq6": wrench_bound(B0, u)}
+    after = {"capability_n": inradius(B1, u, L), "eq6": wrench_bound(B1, u)}
+    if W is None:
+        before["objective_n"], after["objective_n"] = inradius(B0, u, L, tolerate), pl.value
+    else:   # the objective is a factor (x the design wrenches); objective_n stays the capability measure shown
+        before["demand_factor"] = demand_factor(B0, u, W, L, tolerate)
+        after["demand_factor"] = demand_factor(B1, u, W, L, tolerate)
+        before["objective_n"], after["objective_n"] = inradius(B0, u, L, tolerate), inradius(B1, u, L, tolerate)
+    return {"tolerate": tolerate, "objective": "capability" if W is None else "demand", "index": idx.tolist(),
+            "points": pl.layout.points.tolist(), "alpha": pl.layout.alpha.tolist(), "before": before,
+            "after": after, "length_m": L, "seed": seed}
 
 
 class PlacementMixin:
@@ -134,6 +160,16 @@ class PlacementMixin:
         if n < 4 + 2 * k:
             raise Refused(409, f"{n} tug(s) in the allocation: a layout needs at least {4 + 2 * k} "
                                f"{'to tolerate losing ' + str(k) if k else 'for force closure'}")
+        if c.objective not in ("capability", "demand"):
+            raise Refused(422, f"objective: capability or demand, got {c.objective!r}")
+        demand, design_load = None, None
+        if c.objective == "demand":
+            ctl = self.autopilot.controller
+            if not ctl.bias_on:
+                raise Refused(409, "objective demand designs for the estimated environment, and the load estimate "
+                                   "is off (controller.gamma_bias = 0): use objective capability")
+            design_load = [float(v) for v in ctl.load_estimate]
+            demand = environment_demand(design_load)
         layout, tugs, key = self._layout(), list(self._tugs), _layout_key(self._tugs, mask)
         hull, seed = self.scenario.hull, int(self.scenario.sensor.seed)
         self._suggesting = True
@@ -142,7 +178,8 @@ class PlacementMixin:
         def work():
             r: dict | Exception
             try:
-                r = suggest_layout(hull, layout, mask, k, seed)
+                r = suggest_layout(hull, layout, mask, k, seed, demand=demand)
+                r["design_load"] = design_load
             except Exception as e:  # noqa: BLE001 - reported to the caller, the loop goes on
                 r = e
             inner = self.submit(Install(what="proposal", value=(r, tugs, key, c.source), station=c.station))
@@ -170,14 +207,20 @@ class PlacementMixin:
                 moved.append(t)
         b, a = r["before"], r["after"]
         self._proposal = {"id": self._proposal_n, "t": self.t, "source": source, "tolerate": r["tolerate"],
+                          "objective": r.get("objective", "capability"),
+                          "design_load": r.get("design_load"),   # world Fx, Fy, Mz designed for (demand)
                           "tugs": out_tugs, "before": b, "after": a, "length_m": r["length_m"],
                           "applies": "at once (simulated tugs)" if self.plant.kind == "sim" else
                           "by moving the tugs along the hull (a re-grasp)"}
         self._proposal_key = key
         what = "capability" if r["tolerate"] == 0 else f"capability after the worst loss of {r['tolerate']}"
+        env = ""
+        if "demand_factor" in a:   # designed for the estimated environment
+            env = (f"; designed for the estimated environment: it holds {b['demand_factor']:.2f} -> "
+                   f"{a['demand_factor']:.2f} x the present load at any heading")
         self.event("placement", f"suggested layout {self._proposal_n} (from {source}): {what} "
                                 f"{b['objective_n']:.1f} N -> {a['objective_n']:.1f} N (intact {b['capability_n']:.1f} "
-                                f"-> {a['capability_n']:.1f} N); moves tug(s) {_ids(moved) or 'none'}", 2)
+                                f"-> {a['capability_n']:.1f} N){env}; moves tug(s) {_ids(moved) or 'none'}", 2)
         return self._proposal
 
     def _cmd_ApplyPlacement(self, c: ApplyPlacement):

@@ -123,3 +123,42 @@ def test_stale_suggestion_withdrawn(console):
     assert r.status_code == 409
     r = c.post("/api/placement/suggest", params={"tolerate": 3})
     assert r.status_code == 422 and "tolerate" in r.json()["error"]
+
+
+def test_suggest_for_the_estimated_environment(tmp_path):
+    """objective=demand (issue 20 item 5): the layout is designed for the load estimate b_hat at every heading;
+    its demand factor, recomputed here by LP, never gets worse; refused while the estimate is off."""
+    from console.loop import WallClock
+
+    # 4x real time (not lockstep: the design job is a thread of this same process and needs the CPU).
+    with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=False,
+                         clock=WallClock(speed=4.0)) as (svc, c, _):
+        wait_until(lambda: math.hypot(*c.get("/api/state").json()["environment"]["force_n"]) > 0.15, timeout=60,
+                   what="the load estimate grown")
+        r = c.post("/api/placement/suggest", params={"objective": "demand", "tolerate": 0}, timeout=120)
+        assert r.status_code == 200, r.text
+        p = wait_until(lambda: c.get("/api/placement").json()["proposal"], timeout=120, what="the suggestion")
+        assert p["objective"] == "demand"
+        b, a = p["before"]["demand_factor"], p["after"]["demand_factor"]
+        assert a >= b - 1e-9 and a > 0, (b, a)
+        ev = [e["message"] for e in c.get("/api/state").json()["events"] if e["kind"] == "placement"]
+        assert any("designed for the estimated environment" in m for m in ev), ev
+        # The factor of the suggested layout, by LP: the largest lam with lam * w attainable for every w.
+        from console.loop.placement import environment_demand
+        assert len(p["design_load"]) == 3 and math.hypot(*p["design_load"][:2]) > 0.15
+        W = environment_demand(p["design_load"])          # what it was designed for (b_hat then)
+        tugs = {t["id"]: t for t in c.get("/api/state").json()["tugs"]}
+        pts = [[g["x"], g["y"]] for g in p["tugs"]]
+        al = np.radians([g["alpha_deg"] for g in p["tugs"]])
+        u = np.array([tugs[g["id"]]["u_max"] for g in p["tugs"]])
+        B = Layout(np.array(pts), al, u).B
+        lam = math.inf
+        for w in W:
+            res = linprog(np.r_[np.zeros(len(u)), -1.0], A_eq=np.hstack([B, -w[:, None]]), b_eq=np.zeros(3),
+                          bounds=[(0, x) for x in u] + [(0, None)], method="highs")
+            lam = min(lam, -res.fun)
+        assert a == pytest.approx(lam, rel=1e-4), (a, lam)
+        assert c.post("/api/placement/suggest", params={"objective": "nonsense"}).status_code == 422
+    with running_console(tmp_path / "off", rate_hz=50.0, record=False) as (svc, c, _):
+        r = c.post("/api/placement/suggest", params={"objective": "demand"})
+        assert r.status_code == 409 and "load estimate is off" in r.json()["error"], r.text

@@ -4,6 +4,7 @@ a layout, the re-grasp proposed after a live loss and its acceptance (the statio
 from __future__ import annotations
 
 import asyncio
+from typing import Literal
 
 from fastapi import APIRouter, Depends, Query
 
@@ -40,8 +41,12 @@ def placement_router(d: ApiDeps) -> APIRouter:
                     "the station in command; applied only by POST /api/placement/apply")
     async def suggest(st: str = Depends(d.need_token), tolerate: int | None = Query(
             None, ge=0, le=2, description="design for the worst loss of this many tugs (default: 1 with 6 or more "
-                                          "tugs in the allocation, else 0)")) -> dict:
-        return await d.run(SuggestPlacement(tolerate=tolerate, station=st, source=st))
+                                          "tugs in the allocation, else 0)"),
+            objective: Literal["capability", "demand"] = Query(
+            "capability", description="capability: the largest wrench in every direction; demand: the estimated "
+                                      "environment (the load estimate at every heading; 409 while it is off)")
+            ) -> dict:
+        return await d.run(SuggestPlacement(tolerate=tolerate, objective=objective, station=st, source=st))
 
     @r.post("/api/placement/apply",
             summary="Apply the suggestion shown (by its id; the station in command; 409 if it is stale). "
