@@ -25,6 +25,7 @@ from .schema import (
                      TOPIC_CONTROL,
                      TOPIC_EVENTS,
                      TOPIC_ROUTE,
+                     TOPIC_ROUTE_LINES,
                      TOPIC_SCENE,
                      TOPIC_TF,
                      RecordingError,
@@ -38,7 +39,7 @@ from .schema import (
 from .writer import Recorder, default_recording_path, open_output
 
 __all__ = ["Recorder", "Recording", "RecordingError", "recover", "open_output", "default_recording_path",
-           "CHUNK_SIZE", "TOPIC_CONFIG", "TOPIC_TF", "TOPIC_CONTROL", "TOPIC_EVENTS", "TOPIC_ROUTE", "TOPIC_SCENE",
+           "CHUNK_SIZE", "TOPIC_CONFIG", "TOPIC_TF", "TOPIC_CONTROL", "TOPIC_EVENTS", "TOPIC_ROUTE", "TOPIC_ROUTE_LINES", "TOPIC_SCENE",
            "CONTROL_FIELDS", "FRAME_TRANSFORM_SCHEMA", "LOG_SCHEMA", "CONTROL_SCHEMA", "CONFIG_SCHEMA",
            "SCENE_UPDATE_SCHEMA", "scene_update", "encode_json", "control_message", "tf_message", "log_message",
            "scene_from_config"]

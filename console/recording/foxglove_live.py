@@ -42,17 +42,21 @@ from .schema import (
     ENVIRONMENT_SCHEMA,
     FRAME_TRANSFORM_SCHEMA,
     LOG_SCHEMA,
+    ROUTE_SCHEMA,
     SCENE_UPDATE_SCHEMA,
     TOPIC_CONFIG,
     TOPIC_CONTROL,
     TOPIC_ENVIRONMENT,
     TOPIC_EVENTS,
+    TOPIC_ROUTE,
+    TOPIC_ROUTE_LINES,
     TOPIC_SCENE,
     TOPIC_TF,
     control_message,
     encode_json,
     environment_message,
     log_message,
+    route_lines,
     scene_update,
     tf_message,
 )
@@ -66,7 +70,7 @@ DEFAULT_PORT = 8765
 #: what foxglove-sdk's server answers to (the ws-protocol v1 messages; the app also offers foxglove.websocket.v1)
 SUBPROTOCOL = "foxglove.sdk.v1"
 
-_CONTROL, _EVENT, _SCENE, _RESEND, _ENV = 0, 1, 2, 3, 4
+_CONTROL, _EVENT, _SCENE, _RESEND, _ENV, _ROUTE = 0, 1, 2, 3, 4, 5
 
 
 class FoxgloveError(Exception):
@@ -112,6 +116,9 @@ class LiveSink:
     def environment(self, t, env: dict, true_load=None) -> None:
         self._others.append((_ENV, float(t), environment_message(t, env, true_load)))
 
+    def route(self, t, state: dict) -> None:
+        self._others.append((_ROUTE, float(t), _plain(state)))
+
 
 class TeeRecorder:
     """A recorder that also feeds a LiveSink: what the loop writes reaches both. Every other attribute is the
@@ -135,6 +142,11 @@ class TeeRecorder:
         self._sink.scene(*args, **kw)
         if self._rec is not None:
             self._rec.scene(*args, **kw)
+
+    def route(self, *args, **kw) -> None:
+        self._sink.route(*args, **kw)
+        if self._rec is not None and hasattr(self._rec, "route"):
+            self._rec.route(*args, **kw)
 
     def environment(self, *args, **kw) -> None:
         self._sink.environment(*args, **kw)
@@ -189,6 +201,7 @@ class FoxgloveLive:
         self._published = 0
         self._last_t = None
         self._scene: dict | None = None
+        self._route: tuple | None = None      # the latest route change: (SceneUpdate, /route message, log ns)
         self._subs: dict[int, set[int]] = {}   # client id -> subscribed channel ids (SDK thread)
 
     # Wiring -----------------------------------------------------------------------------------------------
@@ -225,7 +238,8 @@ class FoxgloveLive:
         ch = {}
         for topic, schema in ((TOPIC_CONFIG, CONFIG_SCHEMA), (TOPIC_TF, FRAME_TRANSFORM_SCHEMA),
                               (TOPIC_CONTROL, CONTROL_SCHEMA), (TOPIC_EVENTS, LOG_SCHEMA),
-                              (TOPIC_SCENE, SCENE_UPDATE_SCHEMA), (TOPIC_ENVIRONMENT, ENVIRONMENT_SCHEMA)):
+                              (TOPIC_SCENE, SCENE_UPDATE_SCHEMA), (TOPIC_ENVIRONMENT, ENVIRONMENT_SCHEMA),
+                              (TOPIC_ROUTE, ROUTE_SCHEMA), (TOPIC_ROUTE_LINES, SCENE_UPDATE_SCHEMA)):
             ch[topic] = foxglove.Channel(topic, schema=foxglove.Schema(name=schema["title"], encoding="jsonschema",
                                                                        data=encode_json(schema)),
                                          message_encoding="json", context=self._ctx)
@@ -305,6 +319,17 @@ class FoxgloveLive:
     def _send_scene(self) -> None:
         if self._scene is not None and self._ch[TOPIC_SCENE].has_sinks():
             self._ch[TOPIC_SCENE].log(encode_json(self._scene), log_time=self._now_ns())
+        self._send_route()
+
+    def _send_route(self) -> None:
+        """The latest route change on /route and /route_lines (again to a client that just subscribed)."""
+        if self._route is None:
+            return
+        lines, msg, ns = self._route
+        if self._ch[TOPIC_ROUTE].has_sinks():
+            self._ch[TOPIC_ROUTE].log(encode_json(msg), log_time=ns)
+        if self._ch[TOPIC_ROUTE_LINES].has_sinks():
+            self._ch[TOPIC_ROUTE_LINES].log(encode_json(lines), log_time=ns)
 
     def _run(self) -> None:
         ticks, others = self.sink._ticks, self.sink._others
@@ -332,6 +357,11 @@ class FoxgloveLive:
                         if ch_env.has_sinks():
                             ns = int(round(item[1] * 1e9))
                             ch_env.log(encode_json(item[2]), log_time=ns)
+                    elif kind == _ROUTE:
+                        ns = int(round(item[1] * 1e9))
+                        sec = {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}}
+                        self._route = (route_lines(item[1], item[2]), sec | item[2], ns)
+                        self._send_route()
                     elif item[1] == TOPIC_CONFIG:
                         self._send_config()
                     else:

@@ -37,6 +37,9 @@ Recording contract (public; other modules and later tools rely on it)
   ``/route``    schema ``tugswarm.Route``: the route's state on every change (loaded, leg started,
                 holding, paused, resumed, skipped, done, aborted): ``timestamp``, ``change``, and
                 GET /api/route's fields (``name``, ``state``, ``leg``, ``legs``, ``distance_to_go_m``, ``eta_s``).
+  ``/route_lines`` schema ``foxglove.SceneUpdate``: the same changes drawn, for Foxglove's 3D panel: entity
+                ``route`` in the world frame, a line strip through the legs' ends and a numbered text per
+                waypoint while the route is under way; deleted once it is done or aborted.
 
 * The /config chunk is flushed right after the file is opened, and the writer
   flushes (closes the open chunk and flushes the file) at least every
@@ -68,6 +71,8 @@ __all__ = [
     "TOPIC_CONTROL",
     "TOPIC_EVENTS",
     "TOPIC_ROUTE",
+    "TOPIC_ROUTE_LINES",
+    "route_lines",
     "ROUTE_SCHEMA",
     "TOPIC_SCENE",
     "TOPIC_ENVIRONMENT",
@@ -98,6 +103,7 @@ TOPIC_EVENTS = "/events"
 TOPIC_SCENE = "/scene"
 TOPIC_ENVIRONMENT = "/environment"
 TOPIC_ROUTE = "/route"
+TOPIC_ROUTE_LINES = "/route_lines"
 
 WORLD_FRAME = "world"
 BARGE_FRAME = "barge"
@@ -336,6 +342,31 @@ def scene_update(t: float, hull, tugs) -> dict:
                      "metadata": [{"key": "layout", "value": json.dumps(layout)},
                                   {"key": "tug_ids", "value": json.dumps(ids)}]}
     return {"deletions": [], "entities": [hull_e, tugs_e]}
+
+
+def route_lines(t: float, state: dict) -> dict:
+    """A foxglove.SceneUpdate of a route's state (a /route record): entity "route" in the world frame, a cyan line
+    strip from leg 1's start through every waypoint and each waypoint's number, while under way; a deletion of
+    that entity once it is done or aborted (or has no legs)."""
+    ns = _ns(t)
+    ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    legs = state.get("legs") or []
+    if not legs or state.get("state") in ("done", "aborted", None):
+        return {"deletions": [{"timestamp": ts, "type": 0, "id": "route"}], "entities": []}
+    ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
+    pts = [(float(legs[0]["from"]["x"]), float(legs[0]["from"]["y"]))] + \
+        [(float(g["to"]["x"]), float(g["to"]["y"])) for g in legs]
+    cyan = {"r": 0.0, "g": 0.9, "b": 1.0, "a": 1.0}
+    texts = [{"pose": {"position": {"x": x, "y": y, "z": 0.05}, "orientation": ident["orientation"]},
+              "billboard": True, "font_size": 14.0, "scale_invisible": True, "color": cyan, "text": str(i)}
+             for i, (x, y) in enumerate(pts) if i]
+    entity = {"timestamp": ts, "frame_id": WORLD_FRAME, "id": "route", "lifetime": {"sec": 0, "nsec": 0},
+              "frame_locked": False, "metadata": [{"key": "name", "value": str(state.get("name", ""))}],
+              "arrows": [], "cubes": [], "spheres": [], "cylinders": [], "triangles": [], "models": [],
+              "lines": [{"type": 0, "pose": ident, "thickness": 3.0, "scale_invisible": True,
+                         "points": [{"x": x, "y": y, "z": 0.01} for x, y in pts], "color": cyan, "colors": [],
+                         "indices": []}], "texts": texts}
+    return {"deletions": [], "entities": [entity]}
 
 
 ROUTE_SCHEMA: dict[str, Any] = {

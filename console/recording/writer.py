@@ -33,6 +33,7 @@ from .schema import (
     TOPIC_ENVIRONMENT,
     TOPIC_EVENTS,
     TOPIC_ROUTE,
+    TOPIC_ROUTE_LINES,
     TOPIC_SCENE,
     TOPIC_TF,
     RecordingError,
@@ -44,6 +45,7 @@ from .schema import (
     control_message,
     environment_message,
     log_message,
+    route_lines,
     scene_from_config,
     scene_update,
     tf_message,
@@ -175,12 +177,14 @@ class Recorder:
             self._ch_control = w.register_channel(TOPIC_CONTROL, "json", sid)
             sid = w.register_schema(LOG_SCHEMA["title"], "jsonschema", _encoder.encode(LOG_SCHEMA))
             self._ch_events = w.register_channel(TOPIC_EVENTS, "json", sid)
-            sid = w.register_schema(SCENE_UPDATE_SCHEMA["title"], "jsonschema", _encoder.encode(SCENE_UPDATE_SCHEMA))
+            sid = scene_sid = w.register_schema(SCENE_UPDATE_SCHEMA["title"], "jsonschema",
+                                                _encoder.encode(SCENE_UPDATE_SCHEMA))
             self._ch_scene = w.register_channel(TOPIC_SCENE, "json", sid)
             sid = w.register_schema(ENVIRONMENT_SCHEMA["title"], "jsonschema", _encoder.encode(ENVIRONMENT_SCHEMA))
             self._ch_env = w.register_channel(TOPIC_ENVIRONMENT, "json", sid)
             sid = w.register_schema(ROUTE_SCHEMA["title"], "jsonschema", _encoder.encode(ROUTE_SCHEMA))
             self._ch_route = w.register_channel(TOPIC_ROUTE, "json", sid)
+            self._ch_route_lines = w.register_channel(TOPIC_ROUTE_LINES, "json", scene_sid)
             ns = _ns(config_time_s)
             w.add_message(self._ch_config, ns, config_bytes, ns, 0)
             scene0 = scene_from_config(config, config_time_s)
@@ -395,7 +399,8 @@ class Recorder:
                     elif kind == _ROUTE:
                         ns = _ns(item[1])
                         w.add_message(self._ch_route, ns, _encoder.encode(item[2]), ns, 0)
-                        self._messages += 1
+                        w.add_message(self._ch_route_lines, ns, _encoder.encode(route_lines(item[1], item[2])), ns, 0)
+                        self._messages += 2
                     else:
                         self._write_event(*item[1:])
                     n += 1

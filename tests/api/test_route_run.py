@@ -94,6 +94,13 @@ def test_four_leg_route_with_pause_resume_skip_events_and_recording(tmp_path):
         assert ch in changes, changes
     assert msgs[0]["name"] == "square" and len(msgs[0]["legs"]) == 4 and msgs[changes.index("done")]["state"] == "done"
     assert any(e["kind"] == "route" and "skipped" in e["message"] for e in rec.events())
+    # /route_lines draws each change for Foxglove: the square's line strip while under way, a deletion at the end.
+    lines = [m for _, m in rec.messages("/route_lines")]
+    assert len(lines) == len(msgs)
+    first = next(ln for ln, m in zip(lines, msgs) if m.get("name") == "square")
+    pts = [(p["x"], p["y"]) for p in first["entities"][0]["lines"][0]["points"]]
+    assert len(pts) == 5 and pts[1:] == [(g["to"]["x"], g["to"]["y"]) for g in msgs[0]["legs"]]
+    assert lines[changes.index("done")]["deletions"][0]["id"] == "route"
     # report: every leg flown of the square, on its track line (the pause split leg 1; it is one row).
     from console.recording.report import write_report
     summ = write_report(files[-1], tmp_path / "report")

@@ -14,12 +14,13 @@ from serverutil import run_async, running_console
 
 from console.recording import CONFIG_SCHEMA, CONTROL_SCHEMA, FRAME_TRANSFORM_SCHEMA, LOG_SCHEMA, SCENE_UPDATE_SCHEMA
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
-from console.recording.schema import ENVIRONMENT_SCHEMA
+from console.recording.schema import ENVIRONMENT_SCHEMA, ROUTE_SCHEMA
 
 pytestmark = pytest.mark.process
 
 SCHEMAS = {"/control": CONTROL_SCHEMA, "/tf": FRAME_TRANSFORM_SCHEMA, "/events": LOG_SCHEMA,
-           "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA, "/environment": ENVIRONMENT_SCHEMA}
+           "/scene": SCENE_UPDATE_SCHEMA, "/config": CONFIG_SCHEMA, "/environment": ENVIRONMENT_SCHEMA,
+           "/route": ROUTE_SCHEMA, "/route_lines": SCENE_UPDATE_SCHEMA}
 TOPICS = list(SCHEMAS)
 
 
@@ -81,6 +82,12 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
     assert {e["id"] for e in scene["entities"]} == {"hull", "tugs"}
     evs = [json.loads(d) for _, d, _ in got["/events"]]
     assert any(e["name"] == "goal" and "(2.00 m, 1.00 m, HDG 080.0)" in e["message"] for e in evs)
+    # The goal is a one-leg route: its state on /route, its track line on /route_lines (Foxglove's 3D panel).
+    assert json.loads(got["/route"][0][1])["name"] == "goal"
+    lines = json.loads(got["/route_lines"][0][1])
+    (ent,) = lines["entities"]
+    assert ent["id"] == "route" and ent["frame_id"] == "world"
+    assert [(p["x"], p["y"]) for p in ent["lines"][0]["points"]][-1] == (2.0, 1.0)
 
 
 def test_layout_change_and_reset_reach_live_clients(tmp_path):
