@@ -290,8 +290,10 @@ class Endpoint(_Codec):
         last = self.peers.get(self.locked, 0.0)
         if now - last < PEER_LOCK_SILENCE_S:
             return None
+        if not _disconnect(self.sock):   # (not on Linux) stay with the peer rather than lose the socket
+            self.peers[self.locked] = now
+            return f"{self.name}: could not stop listening to {self.locked[0]}:{self.locked[1]} only"
         gone, self.locked = self.locked, None
-        _disconnect(self.sock)
         return (f"{self.name}: nothing from {gone[0]}:{gone[1]} for {now - last:.1f} s: listening to any "
                 f"sender again")
 
@@ -431,13 +433,11 @@ class Endpoint(_Codec):
 
 
 
-def _disconnect(sock: socket.socket) -> None:
-    """Dissolve a UDP socket's connect() (connect to AF_UNSPEC: Python's connect cannot say it). The bound
-    address and port stay (an explicit port is locked by bind)."""
+def _disconnect(sock: socket.socket) -> bool:
+    """Dissolve a UDP socket's connect() (connect to AF_UNSPEC: Python's connect cannot say it); False if the
+    system refused. The bound address and port stay (an explicit port is locked by bind)."""
     sa = (ctypes.c_ubyte * 16)()     # a sockaddr whose family is AF_UNSPEC (0)
-    if _LIBC.connect(sock.fileno(), ctypes.byref(sa), ctypes.c_uint(ctypes.sizeof(sa))) != 0:
-        sock.close()                  # cannot happen on Linux; never keep a socket deaf to the fleet
-        raise OSError(ctypes.get_errno(), "could not dissolve the UDP association")
+    return _LIBC.connect(sock.fileno(), ctypes.byref(sa), ctypes.c_uint(ctypes.sizeof(sa))) == 0
 
 
 _LIBC = ctypes.CDLL(None, use_errno=True)
