@@ -136,7 +136,8 @@ def test_suggest_for_the_estimated_environment(tmp_path):
         wait_until(lambda: math.hypot(*c.get("/api/state").json()["environment"]["force_n"]) > 0.15, timeout=60,
                    what="the load estimate grown")
         r = c.post("/api/placement/suggest", params={"objective": "demand", "tolerate": 0}, timeout=120)
-        assert r.status_code == 200, r.text
+        # The answer waits 10 s for the design job (a slow machine may take longer: 504, and the job goes on).
+        assert r.status_code in (200, 504), r.text
         p = wait_until(lambda: c.get("/api/placement").json()["proposal"], timeout=120, what="the suggestion")
         assert p["objective"] == "demand"
         b, a = p["before"]["demand_factor"], p["after"]["demand_factor"]
