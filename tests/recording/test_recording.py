@@ -142,7 +142,8 @@ def test_mcap_library_reads_it(small):
         assert control_schema["properties"]["thrust"]["type"] == "array"
         assert control_schema["additionalProperties"] is True
         by_topic = {c.topic: c for c in summary.channels.values()}
-        assert set(by_topic) == {"/config", "/tf", "/control", "/events", "/scene", "/environment", "/route"}
+        assert set(by_topic) == {"/config", "/tf", "/control", "/events", "/scene", "/environment", "/route",
+                                 "/route_lines"}
         for topic, name in [("/config", "tugswarm.Config"), ("/tf", "foxglove.FrameTransform"),
                             ("/control", "tugswarm.Control"), ("/events", "foxglove.Log"),
                             ("/environment", "tugswarm.Environment"), ("/route", "tugswarm.Route")]:

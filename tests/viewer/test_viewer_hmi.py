@@ -5,6 +5,7 @@ have a legend in colours apart from the goal's green, and the panel starts minim
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -378,6 +379,11 @@ def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
         wait_until(lambda: math.hypot(loop.snapshot.pose[0] - 2.0, loop.snapshot.pose[1] - 1.0) < 0.01, timeout=40)
         r = ctx.request.post(api.base + "/api/session", headers={"Authorization": f"Bearer {token}"})
         assert r.status == 200
+        csrf = r.json()["csrf"]
+        # As the dashboard does: a one-time viewer pass for the standalone page (a cookie alone only watches),
+        # and the session's anti-CSRF token in the tab (the dashboard asks for its frame's pass itself).
+        assert ctx.request.post(api.base + "/api/viewer/pass", headers={"X-Tugswarm-CSRF": csrf}).status == 200
+        ctx.add_init_script(f"try {{ sessionStorage.setItem('tugswarm-csrf', {json.dumps(csrf)}); }} catch (_) {{}}")
         page = ctx.new_page()
         page.goto(api.base + "/viewer/")
         _viewer_ready(page)
