@@ -95,17 +95,15 @@ def goal_segments(a: dict) -> list[tuple[int, int, tuple[float, float, float]]]:
     g = a.get("goal")
     if g is None or g.ndim != 2 or g.shape[1] < 3 or not g.shape[0]:
         return []
-    segs: list[tuple[int, int, tuple[float, float, float]]] = []
-    ok = np.isfinite(g[:, :3]).all(axis=1)
-    start = None
-    for i in range(g.shape[0] + 1):
-        same = start is not None and i < g.shape[0] and ok[i] and np.array_equal(g[i, :3], g[start, :3])
-        if start is not None and not same:
-            segs.append((start, i, (float(g[start, 0]), float(g[start, 1]), float(g[start, 2]))))
-            start = None
-        if start is None and i < g.shape[0] and ok[i]:
-            start = i
-    return segs
+    G = g[:, :3]
+    ok = np.isfinite(G).all(axis=1)
+    # A run starts where the goal differs from the tick before (a NaN row differs from everything, itself too).
+    new = np.ones(G.shape[0], dtype=bool)
+    new[1:] = ~np.all(G[1:] == G[:-1], axis=1)
+    starts = np.flatnonzero(new)
+    ends = np.append(starts[1:], G.shape[0])
+    return [(int(i0), int(i1), (float(G[i0, 0]), float(G[i0, 1]), float(G[i0, 2])))
+            for i0, i1 in zip(starts, ends) if ok[i0]]
 
 
 def goal_table(a: dict, config: dict) -> list[dict]:
@@ -420,8 +418,8 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         save(fig, "environment.png")
 
     # The DP capability at the end (engine.capability): the limiting current per direction, with the present one.
-    lays_all = rec.layouts()
-    cap, present = end_capability(a, rec.config, lays_all[-1][1] if lays_all else [], env)
+    lays = rec.layouts()
+    cap, present = end_capability(a, rec.config, lays[-1][1] if lays else [], env)
     cap_summary = None
     if cap is not None:
         capability_polar(cap, out / "capability.png", present=present,
@@ -455,7 +453,6 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
     save(fig, "thrust.png")
 
     # The layouts over time: the first solid, every later one (a re-grasp, a tug moved) after it.
-    lays = rec.layouts()
     hull = (rec.config.get("hull") or {}).get("polygon")
     if hull:
         fig, ax = plt.subplots(figsize=(6, 6))
