@@ -111,6 +111,14 @@ def _fmt(p) -> str:
     return pose_text(*p)
 
 
+def _leg(k: int, prev, goal, duration_s: float, *, speed_mps=None, hold_s: float = 0.0, slowed=False) -> dict:
+    """A route's leg k (1-based) from `prev` to `goal` (x, y, psi rad) as GET /api/route lists it."""
+    return {"leg": k, "from": {"x": prev[0], "y": prev[1], "psi_deg": math.degrees(prev[2])},
+            "to": {"x": goal[0], "y": goal[1], "psi_deg": math.degrees(goal[2])},
+            "length_m": math.hypot(goal[0] - prev[0], goal[1] - prev[1]), "duration_s": float(duration_s),
+            "speed_mps": speed_mps, "hold_s": hold_s, "slowed": bool(slowed)}
+
+
 class _Route:
     """A route under way: its legs (planned at load from rest at each waypoint), the active leg and state."""
 
@@ -147,12 +155,12 @@ class RouteMixin:
         if rg is not None and rg.get("state") == "moving":
             raise Refused(409, f"re-grasp {rg.get('id')} under way: tugs are moving to new stations")
 
-    def _route_changed(self, change: str, text: str | None, level: int = 2) -> None:
-        """An event (unless `text` is None) and a /route record of the change."""
+    def _route_changed(self, change: str, text: str | None, level: int = 2, route: "_Route | None" = None) -> None:
+        """An event (unless `text` is None) and a /route record of the change (of `route`: the present one)."""
         lp: Any = self
         if text is not None:
             lp.event("route", text, level)
-        lp._record("route", lp.t, {"change": change, **(self.route_public() or {})})
+        lp._record("route", lp.t, {"change": change, **(self.route_public(route) or {})})
 
     def _route_of_goal(self, start, goal, plan: dict, source: str) -> None:
         """A goal just planned (SetGoal) is a one-leg route named "goal": GET /api/route follows it, and it can be
@@ -164,11 +172,7 @@ class RouteMixin:
                 self._route_changed("aborted", f"route {old.name!r} aborted on leg {old.i + 1}: a goal from "
                                                f"{source} replaced it", 3)
         start = tuple(float(a) for a in start)
-        leg = {"leg": 1, "from": {"x": start[0], "y": start[1], "psi_deg": math.degrees(start[2])},
-               "to": {"x": goal[0], "y": goal[1], "psi_deg": math.degrees(goal[2])},
-               "length_m": math.hypot(goal[0] - start[0], goal[1] - start[1]),
-               "duration_s": float(plan["duration_s"]), "speed_mps": None, "hold_s": 0.0,
-               "slowed": bool(plan.get("slowed"))}
+        leg = _leg(1, start, goal, plan["duration_s"], slowed=plan.get("slowed"))
         r = _Route("goal", start, (Waypoint(*goal),), [leg])
         r.plan, r.single = plan, True
         self._route = r
@@ -208,11 +212,7 @@ class RouteMixin:
                 why = f"leg {k} {_fmt(prev)} -> {_fmt(goal)}: {e}"
                 lp.event("refusal", f"route {c.name or ''} refused: {why}".replace("  ", " "), 3)
                 raise Refused(422, why) from None
-            length = math.hypot(goal[0] - prev[0], goal[1] - prev[1])
-            legs.append({"leg": k, "from": {"x": prev[0], "y": prev[1], "psi_deg": math.degrees(prev[2])},
-                         "to": {"x": goal[0], "y": goal[1], "psi_deg": math.degrees(goal[2])},
-                         "length_m": length, "duration_s": p.duration, "speed_mps": w.speed_mps,
-                         "hold_s": w.hold_s, "slowed": p.slowed})
+            legs.append(_leg(k, prev, goal, p.duration, speed_mps=w.speed_mps, hold_s=w.hold_s, slowed=p.slowed))
             t_sum += p.duration + w.hold_s
             prev = (goal[0], goal[1], prev[2] + _wrap(goal[2] - prev[2]))
         old = self._route
@@ -222,7 +222,7 @@ class RouteMixin:
         if old is not None and old.state in ("running", "holding", "paused"):
             old.state = "aborted"
             if old.single:
-                lp._record("route", lp.t, {"change": "aborted", "name": old.name, "state": "aborted"})
+                self._route_changed("aborted", None, route=old)
         self._route_changed("loaded", f"route {r.name!r} of {len(legs)} legs from {c.source}: "
                                       f"{sum(g['length_m'] for g in legs):.1f} m, eta {t_sum:.0f} s; leg 1 to "
                                       f"{_fmt((c.waypoints[0].x, c.waypoints[0].y, c.waypoints[0].psi))}")
@@ -336,9 +336,10 @@ class RouteMixin:
         self._route_changed("leg", f"route {r.name!r}: leg {r.i + 1} of {len(r.wps)}")
 
     # public ---------------------------------------------------------------------------------------------
-    def route_public(self) -> dict | None:
-        """GET /api/route: name, state, leg (1-based), legs, distance_to_go_m, eta_s (None: no route yet)."""
-        r = self._route
+    def route_public(self, route: "_Route | None" = None) -> dict | None:
+        """GET /api/route: name, state, leg (1-based), legs, distance_to_go_m, eta_s (None: no route yet), of the
+        present route (or of `route`)."""
+        r = self._route if route is None else route
         if r is None:
             return None
         lp: Any = self
