@@ -57,6 +57,7 @@ from .schema import (
     environment_message,
     log_message,
     route_lines,
+    route_message,
     scene_update,
     tf_message,
 )
@@ -359,8 +360,7 @@ class FoxgloveLive:
                             ch_env.log(encode_json(item[2]), log_time=ns)
                     elif kind == _ROUTE:
                         ns = int(round(item[1] * 1e9))
-                        sec = {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}}
-                        self._route = (route_lines(item[1], item[2]), sec | item[2], ns)
+                        self._route = (route_lines(item[1], item[2]), route_message(item[1], item[2]), ns)
                         self._send_route()
                     elif item[1] == TOPIC_CONFIG:
                         self._send_config()

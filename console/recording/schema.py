@@ -73,6 +73,8 @@ __all__ = [
     "TOPIC_ROUTE",
     "TOPIC_ROUTE_LINES",
     "route_lines",
+    "route_message",
+    "route_points",
     "ROUTE_SCHEMA",
     "TOPIC_SCENE",
     "TOPIC_ENVIRONMENT",
@@ -308,8 +310,7 @@ def scene_update(t: float, hull, tugs) -> dict:
     """A foxglove.SceneUpdate drawing the hull (a line loop) and each tug (an arrow ending at its contact,
     along its push) in the barge frame. `hull`: [[x, y], ...] body frame; `tugs`: dicts with x, y, alpha_deg,
     and optionally id, name, u_max (in the /control arrays' column order)."""
-    ns = _ns(t)
-    ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+    ts = _stamp(_ns(t))
     ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
     pts = [[float(a) for a in p] for p in hull]
     size = max(max(abs(p[0]) for p in pts), max(abs(p[1]) for p in pts), 1e-3)
@@ -344,18 +345,30 @@ def scene_update(t: float, hull, tugs) -> dict:
     return {"deletions": [], "entities": [hull_e, tugs_e]}
 
 
+def route_points(state: dict | None) -> list[tuple[float, float]]:
+    """A route's state (GET /api/route, a /route record) as the points to draw: leg 1's start, then every
+    waypoint (x, y); [] when there is none under way (no legs, done or aborted)."""
+    legs = (state or {}).get("legs") or []
+    if not legs or (state or {}).get("state") in ("done", "aborted", None):
+        return []
+    return [(float(legs[0]["from"]["x"]), float(legs[0]["from"]["y"]))] + \
+        [(float(g["to"]["x"]), float(g["to"]["y"])) for g in legs]
+
+
+def route_message(t: float, state: dict) -> dict:
+    """/route (tugswarm.Route): a route's state (GET /api/route's fields and `change`) at sim time t."""
+    return {"timestamp": _stamp(_ns(t)), **state}
+
+
 def route_lines(t: float, state: dict) -> dict:
     """A foxglove.SceneUpdate of a route's state (a /route record): entity "route" in the world frame, a cyan line
     strip from leg 1's start through every waypoint and each waypoint's number, while under way; a deletion of
     that entity once it is done or aborted (or has no legs)."""
-    ns = _ns(t)
-    ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-    legs = state.get("legs") or []
-    if not legs or state.get("state") in ("done", "aborted", None):
+    ts = _stamp(_ns(t))
+    pts = route_points(state)
+    if not pts:
         return {"deletions": [{"timestamp": ts, "type": 0, "id": "route"}], "entities": []}
     ident = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}}
-    pts = [(float(legs[0]["from"]["x"]), float(legs[0]["from"]["y"]))] + \
-        [(float(g["to"]["x"]), float(g["to"]["y"])) for g in legs]
     cyan = {"r": 0.0, "g": 0.9, "b": 1.0, "a": 1.0}
     texts = [{"pose": {"position": {"x": x, "y": y, "z": 0.05}, "orientation": ident["orientation"]},
               "billboard": True, "font_size": 14.0, "scale_invisible": True, "color": cyan, "text": str(i)}
@@ -444,7 +457,7 @@ def tf_message(ns: int, pose) -> dict:
     """/tf (foxglove.FrameTransform) world -> barge at `ns` nanoseconds of sim time: yaw as a quaternion."""
     half = 0.5 * float(pose[2])
     return {
-        "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+        "timestamp": _stamp(ns),
         "parent_frame_id": WORLD_FRAME,
         "child_frame_id": BARGE_FRAME,
         "translation": {"x": float(pose[0]), "y": float(pose[1]), "z": 0.0},
@@ -455,7 +468,7 @@ def tf_message(ns: int, pose) -> dict:
 def log_message(ns: int, message: str, kind: str, level: int) -> dict:
     """/events (foxglove.Log): `kind` goes to `name`."""
     return {
-        "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+        "timestamp": _stamp(ns),
         "level": int(level),
         "message": str(message),
         "name": str(kind),
@@ -470,6 +483,11 @@ def _first(item):
 
 def _ns(t: float) -> int:
     return int(round(float(t) * 1e9))
+
+
+def _stamp(ns: int) -> dict:
+    """A foxglove Time of `ns` nanoseconds."""
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
 
 def _deep_copy(v: Any) -> Any:

@@ -46,6 +46,7 @@ from .schema import (
     environment_message,
     log_message,
     route_lines,
+    route_message,
     scene_from_config,
     scene_update,
     tf_message,
@@ -300,9 +301,7 @@ class Recorder:
         """Record a route's state (a JSON-ready dict: GET /api/route's fields and `change`) on /route."""
         if self._error is not None or self._closed:
             self._raise_state()
-        ns = _ns(t)
-        self._q.append((_ROUTE, float(t), {"timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-                                             **_deep_copy(state)}))
+        self._q.append((_ROUTE, float(t), route_message(t, _deep_copy(state))))
 
     def stats(self) -> dict[str, int]:
         """Counters: messages written to the writer, ticks, events, bytes on disk

@@ -58,10 +58,11 @@ import numpy as np
 import viser
 
 from console.loop.commands import EStop, EStopReset, Hold, Refused, SetGains, SetGoal, SetTug
+from console.recording.schema import route_points
 from console.recording.store import RecordingStore
 from console.state import Snapshot, TugState, tug_arrays
 from engine.grasp import AttainableSet, consequence_analysis
-from engine.heading import compass_deg, hdg_text, pose_text, psi_of_compass
+from engine.heading import compass_rounded, hdg_text, pose_text, psi_of_compass
 from engine.trajectory import mission_axes
 
 from .door import guard_scene
@@ -821,9 +822,8 @@ class SceneView:
         """The route under way (not a plain goal's, nor one done or aborted): its track lines and numbered
         waypoints, drawn again only when its legs change."""
         r = getattr(state, "route", None) or {}
-        legs = r.get("legs") or []
-        live = bool(legs) and r.get("name") != "goal" and r.get("state") not in ("done", "aborted", None)
-        key = None if not live else tuple((g["from"]["x"], g["from"]["y"], g["to"]["x"], g["to"]["y"]) for g in legs)
+        drawn = route_points(r) if r.get("name") != "goal" else []
+        key = tuple(drawn) or None
         if key == self._route_key:
             return
         self._route_key = key
@@ -832,7 +832,7 @@ class SceneView:
         if key is None:
             self._set("route.v", self.route, "visible", False)
             return
-        pts = np.array([[legs[0]["from"]["x"], legs[0]["from"]["y"]]] + [[g["to"]["x"], g["to"]["y"]] for g in legs])
+        pts = np.array(drawn)
         self.route.points = _segments(pts, 0.008)
         for i, (x, y) in enumerate(pts[1:]):
             if i >= len(self._route_labels):
@@ -1041,12 +1041,6 @@ def _browser_bypass(server, client_id: int) -> bool:
 _PANEL_SETTLE_MAX_S = 2.0
 
 
-def _hdg_field(psi: float) -> float:
-    """A heading field's value: the compass heading of math angle psi, to 0.01 deg (360 shown as 0)."""
-    d = round(compass_deg(psi), 2)
-    return 0.0 if d >= 360.0 else d
-
-
 def _broadcast_buffer(server):
     return getattr(getattr(server, "_websock_server", None), "_broadcast_buffer", None)
 
@@ -1153,7 +1147,7 @@ class ClientView:
             g = snap.goal if snap.goal is not None else snap.pose
             self.gx = gui.add_number("goal x (m)", float(round(g[0], 3)), step=0.1)
             self.gy = gui.add_number("goal y (m)", float(round(g[1], 3)), step=0.1)
-            self.gpsi = gui.add_number("heading (HDG, deg)", _hdg_field(g[2]), step=1.0, min=0.0, max=360.0,
+            self.gpsi = gui.add_number("heading (HDG, deg)", compass_rounded(g[2], 2), step=1.0, min=0.0, max=360.0,
                                         hint="compass heading: 000 north, 090 east (clockwise)")
             self.regulate = gui.add_checkbox("regulate (no trapezoid)", False)
             self.go = gui.add_button("Go", color="green", icon=None)
@@ -1407,7 +1401,7 @@ class ClientView:
         psi = quat_yaw(wxyz) if wxyz is not None else (snap.goal[2] if snap.goal is not None else snap.pose[2])
         reg = bool(self.regulate.value) if regulate is None else regulate
         self.gx.value, self.gy.value = float(round(p[0], 3)), float(round(p[1], 3))
-        self.gpsi.value = _hdg_field(psi)
+        self.gpsi.value = compass_rounded(psi, 2)
         return self.submit_goal(float(p[0]), float(p[1]), float(psi), reg)
 
     def notify(self, title: str, body: str, *, color: str = "red") -> None:
@@ -1560,7 +1554,7 @@ class ClientView:
         if g is not None:
             self.gx.value = float(round(g[0], 3))
             self.gy.value = float(round(g[1], 3))
-            self.gpsi.value = _hdg_field(g[2])
+            self.gpsi.value = compass_rounded(g[2], 2)
 
     # Drawing (the scene's update thread) ------------------------------------------------------------------
     def draw_live(self, snap) -> int:
