@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["compass_to_math", "math_to_compass", "compass_deg", "psi_of_compass", "hdg_text", "pose_text"]
+__all__ = ["compass_to_math", "math_to_compass", "compass_deg", "compass_rounded", "psi_of_compass", "hdg_text",
+           "pose_text"]
 
 
 def compass_to_math(deg):
@@ -41,11 +42,15 @@ def psi_of_compass(heading_deg: float) -> float:
     return math.atan2(math.sin(a), math.cos(a))
 
 
+def compass_rounded(psi: float, decimals: int = 1) -> float:
+    """compass_deg rounded to `decimals`, a heading that rounds up to 360 given as 0 (what a person reads)."""
+    d = round(compass_deg(psi), decimals)
+    return 0.0 if d >= 360.0 else d
+
+
 def hdg_text(psi: float, decimals: int = 1) -> str:
     """'HDG 075.0': the compass heading of the math angle psi (rad), three digits before the point."""
-    d = round(compass_deg(psi), decimals)
-    if d >= 360.0:
-        d = 0.0
+    d = compass_rounded(psi, decimals)
     width = 3 + (decimals + 1 if decimals > 0 else 0)
     return f"HDG {d:0{width}.{decimals}f}"
 

@@ -1,7 +1,7 @@
 // Tugswarm operator dashboard: live state over /api/stream (server-sent events), commands over the REST API.
 import { drawCharts, initCharts, pushCharts } from "./charts.js";
 import { initAlarms, renderAlarms } from "./alarms.js";
-import { PositionPlot, compassText, mathDeg } from "./plot.js";
+import { PositionPlot, compassText, mathDeg, psiDegFromCompass } from "./plot.js";
 import "./capcurrent.js"; // the Capability panel's limiting-current polar (issue 20)
 import { initFleet, renderFleet } from "./fleet.js";
 import { initRoute, renderRoute } from "./route.js";
@@ -124,7 +124,7 @@ $("goal-form").addEventListener("submit", async (e) => {
   e.preventDefault();
   const hdg = Number($("goal-hdg").value || 0);
   const body = { x: Number($("goal-x").value), y: Number($("goal-y").value),
-                 psi_deg: psiFromCompass(hdg), regulate: $("goal-regulate").checked };
+                 psi_deg: psiDegFromCompass(hdg), regulate: $("goal-regulate").checked };
   const r = await api("POST", "/api/goal", body);
   if (r.ok) {
     const p = r.data;
@@ -133,8 +133,7 @@ $("goal-form").addEventListener("submit", async (e) => {
   } else say($("goal-msg"), `refused: ${r.error}`, false);
 });
 // The form's heading is a compass heading; the API takes the math angle psi_deg (counter-clockwise from east).
-function psiFromCompass(hdg) { let p = (90 - hdg) % 360; if (p > 180) p -= 360; if (p <= -180) p += 360; return p; }
-function goalPsiNote() { $("goal-psi-note").textContent = `ψ ${+psiFromCompass(Number($("goal-hdg").value || 0)).toFixed(2)}°`; }
+function goalPsiNote() { $("goal-psi-note").textContent = `ψ ${+psiDegFromCompass(Number($("goal-hdg").value || 0)).toFixed(2)}°`; }
 $("goal-hdg").addEventListener("input", goalPsiNote);
 goalPsiNote();
 $("hold").addEventListener("click", async () => {

@@ -24,6 +24,13 @@ export function compassDeg(psi) {
   const d = 90 - (psi * 180) / Math.PI;
   return ((d % 360) + 360) % 360;
 }
+/** The math angle psi_deg the API takes (deg, (-180, 180], counter-clockwise from +x east) of a compass heading (deg). */
+export function psiDegFromCompass(hdg) {
+  let p = (90 - hdg) % 360;
+  if (p > 180) p -= 360;
+  if (p <= -180) p += 360;
+  return p;
+}
 /** "045.0°": a compass heading as an operator reads it (three digits, one decimal). */
 export function compassText(psi) {
   const d = compassDeg(psi);

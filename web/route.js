@@ -1,15 +1,16 @@
 // Route panel (issue 21): draw a route on the position plot (a click adds a waypoint), edit it in the table
 // (x, y, compass heading, speed, hold), let the planner find one around the no-go zones, send it (checked whole
 // by the console: a refusal names the leg), and follow, pause, resume, skip or abort the route under way.
-// app.js gives it its API call, message line, plot and heading helpers (initRoute).
+// app.js gives it its API call, message line, plot and state (initRoute); headings convert as plot.js does.
+
+import { compassDeg, psiDegFromCompass } from "./plot.js";
 
 const $ = (id) => document.getElementById(id);
 let deps = null;
 let draft = [];       // [{x, y, hdg, speed, hold}] (hdg: compass degrees; speed, hold: numbers or null)
 let drawing = false;
 
-const psiOfCompass = (hdg) => { let p = (90 - hdg) % 360; if (p > 180) p -= 360; if (p <= -180) p += 360; return p; };
-const compassOfPsi = (deg) => ((90 - deg) % 360 + 360) % 360;
+const compassOfPsiDeg = (deg) => compassDeg((deg * Math.PI) / 180);
 const round = (v, d = 2) => Math.round(v * 10 ** d) / 10 ** d;
 
 export function initRoute(d) {
@@ -45,7 +46,7 @@ function setDrawing(on) {
 // A waypoint where the plot was clicked, heading along the leg to it (the course made good).
 function add(x, y) {
   const prev = draft.length ? draft[draft.length - 1] : (deps.state() ? { x: deps.state().pose[0], y: deps.state().pose[1] } : { x: 0, y: 0 });
-  const course = Math.hypot(x - prev.x, y - prev.y) > 1e-6 ? compassOfPsi(Math.atan2(y - prev.y, x - prev.x) * 180 / Math.PI) : 0;
+  const course = Math.hypot(x - prev.x, y - prev.y) > 1e-6 ? compassDeg(Math.atan2(y - prev.y, x - prev.x)) : 0;
   draft.push({ x: round(x), y: round(y), hdg: round(course, 1), speed: null, hold: null });
   render();
 }
@@ -71,7 +72,7 @@ function render() {
 }
 
 function body() {
-  return { name: "dashboard", waypoints: draft.map((w) => Object.assign({ x: w.x, y: w.y, psi_deg: psiOfCompass(w.hdg) },
+  return { name: "dashboard", waypoints: draft.map((w) => Object.assign({ x: w.x, y: w.y, psi_deg: psiDegFromCompass(w.hdg) },
     w.speed ? { speed_mps: w.speed } : {}, w.hold ? { hold_s: w.hold } : {})) };
 }
 
@@ -89,9 +90,9 @@ async function send() {
 async function planAround() {
   const last = draft[draft.length - 1];
   if (!last) return;
-  const r = await deps.api("POST", "/api/route/plan", { to: { x: last.x, y: last.y, psi_deg: psiOfCompass(last.hdg) } });
+  const r = await deps.api("POST", "/api/route/plan", { to: { x: last.x, y: last.y, psi_deg: psiDegFromCompass(last.hdg) } });
   if (!r.ok) { say(`no way: ${r.error}`, false); return; }
-  draft = r.data.waypoints.map((w) => ({ x: round(w.x), y: round(w.y), hdg: round(compassOfPsi(w.psi_deg), 1), speed: null, hold: null }));
+  draft = r.data.waypoints.map((w) => ({ x: round(w.x), y: round(w.y), hdg: round(compassOfPsiDeg(w.psi_deg), 1), speed: null, hold: null }));
   say(`planned around ${r.data.zones.length} zone(s): ${r.data.waypoints.length} waypoints, ${r.data.length_m.toFixed(1)} m; check and send`, true);
   render();
 }

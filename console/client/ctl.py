@@ -124,14 +124,10 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 # Output ----------------------------------------------------------------------------------------------------
-def _hdg(rad: float) -> str:
-    return hdg_text(rad)
-
-
 def status_line(s, you: str | None = None) -> str:
     """One line, MAVProxy style: time, pose, mode, distance to the goal, e-stop, alarms, who is in command."""
     x, y, psi = s.pose
-    parts = [f"t {s.t:8.2f}s", f"pose ({x:8.2f}, {y:8.2f}, {_hdg(psi)})", f"{s.speed:5.2f} m/s",
+    parts = [f"t {s.t:8.2f}s", f"pose ({x:8.2f}, {y:8.2f}, {hdg_text(psi)})", f"{s.speed:5.2f} m/s",
              f"mode {s.mode:<8}"]
     if s.goal is not None:
         parts.append(f"goal {s.distance_to(s.goal[0], s.goal[1]):7.2f} m")
