@@ -1,6 +1,6 @@
 """The live fleet's controls in the viewer (issue 22 item 1): Arm all (after its confirmation), Disarm and Arm
 one tug, Accept, pressed as the browser does, against a real console on tugsim over loopback UDP; the loop's
-answer is what the dashboard's fleet table gets from REST."""
+answer is what the dashboard's fleet table gets from REST, and a station not in command is refused."""
 
 from __future__ import annotations
 
@@ -55,6 +55,19 @@ def test_viewer_arms_disarms_and_accepts_with_confirmation(tmp_path):
                               if isinstance(m.get("props", m), dict) else False)
             # Every answer was told, with what the tugs said.
             assert (f"Arm tug {tid}", f"tug {tid} ACCEPTED") in list(cv.notices), list(cv.notices)
+            # Another station's viewer has the same buttons, but the loop answers who is in command: refused.
+            other = ViserTestClient(f"ws://127.0.0.1:{svc.scene.port}/?ticket={svc.scene.issue_ticket('wing')}")
+            try:
+                other.wait_connected()
+                ocv = wait_until(lambda: next((x for x in svc.scene.views() if x.station == "wing"), None), 10,
+                                 what="wing's view")
+                click(other, other.gui_uuid("Disarm all"))
+                title, body = wait_until(lambda: next((x for x in list(ocv.notices) if "refused" in x[0]), None),
+                                         15, what="wing's refusal")
+                assert title.startswith("Disarm all: refused (409)") and "api is in command" in body, (title, body)
+                assert all(t["armed"] for t in _tugs(c).values())
+            finally:
+                other.close()
             # Disarm all: at once.
             click(v, v.gui_uuid("Disarm all"))
             wait_until(lambda: not any(t["armed"] for t in _tugs(c).values()), 15, what="all disarmed")
