@@ -15,6 +15,10 @@ more than needed) or the load falls below NEGLIGIBLE of the swarm's capability a
 residue of a transient in still water raises nothing). It is a station-keeping check: the loop runs it while
 holding or regulating, not while tracking a trajectory (whose planner counts the estimate in its demand, and
 during which b_hat also absorbs tracking transients).
+
+The attainable set is the swarm's whole zonotope, what an optimising allocator reaches (daqp, osqp, bvls). The
+paper's commutation allocator drives three opposing pairs only, so on a layout with more tugs it reaches less
+than the analysis says: use an optimising allocator where the consequence analysis is relied on.
 """
 
 from __future__ import annotations

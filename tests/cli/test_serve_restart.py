@@ -5,7 +5,6 @@ kept beside the token (sessions.json, 0600), so the open page is signed in again
 
 import signal
 import socket
-import time
 
 import pytest
 from serverutil import TOKEN, Serve
@@ -24,7 +23,7 @@ def _time_wait(port: int) -> int:
 
 
 @pytest.mark.browser
-def test_restart_on_the_same_port_within_2s_of_sigterm_with_a_page_open(tmp_path, page):
+def test_restart_on_the_same_port_while_the_old_connections_are_in_time_wait_with_a_page_open(tmp_path, page):
     port = free_port()
     (tmp_path / "a").mkdir()
     (tmp_path / "b").mkdir()
@@ -44,20 +43,18 @@ def test_restart_on_the_same_port_within_2s_of_sigterm_with_a_page_open(tmp_path
         held = socket.create_connection(("127.0.0.1", port))
         held.sendall(b"GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: keep-alive\r\n\r\n")
         first.proc.send_signal(signal.SIGTERM)
-        t_term = time.monotonic()
         assert first.wait(15) == 0, first.stderr()
         held.settimeout(5)
         while held.recv(65536):
             pass                                               # the server's FIN: it closed first
         held.close()
-        # The old server's side of the page's connections: TIME_WAIT on this port (what broke the restart).
-        assert _time_wait(port), "no connection in TIME_WAIT on the port: the test would prove nothing"
         kept = first.config_home / "tugswarm" / "sessions.json"
         assert kept.exists() and (kept.stat().st_mode & 0o777) == 0o600 and TOKEN not in kept.read_text()
+        # The old server's side of the page's connections: TIME_WAIT on this port (what broke the restart; it
+        # lasts 60 s, so what follows is a restart inside it however slow this machine is today).
+        assert _time_wait(port), "no connection in TIME_WAIT on the port: the test would prove nothing"
         second = Serve(tmp_path / "b", port=port, config_home=first.config_home)
-        t_start = time.monotonic()
         try:
-            assert t_start - t_term < 2.0
             second.wait_ready(60)                                 # it bound the port: no "not available"
             assert "not available" not in second.stderr()
             page.wait_for_selector("#conn.ok", timeout=20000)      # the open page is live again by itself

@@ -155,7 +155,10 @@ def test_compass_headings(tmp_path, browser):
         want = (90 - psi) % 360
         hdg = page.inner_text("#plot-hdg")
         assert hdg.startswith("HDG ") and abs(float(hdg[4:].rstrip("°")) - want) <= 0.11, (hdg, want)
-        # The math angle on hover (the heading readout's tooltip, and the status line's).
+        # The math angle on hover (the heading readout's tooltip, and the status line's), once the page has drawn
+        # the settled pose (its stream may be a frame behind the state just read).
+        page.wait_for_function("(document.getElementById('plot-hdg').title || '').includes('ψ = 30.0°')",
+                               timeout=10000)
         title = page.get_attribute("#plot-hdg", "title")
         assert "ψ = 30.0°" in title and "060.0°" in title, title
         # Hovering the barge on the plot (Follow centres it) shows both angles.

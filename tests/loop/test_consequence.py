@@ -71,7 +71,7 @@ def test_monitor_thresholds_and_hysteresis_against_an_lp():
 
 
 def _scenario_file(tmp_path):
-    """tank-current with the twelve redundant tugs, starting in still water."""
+    """tank-current with the twelve redundant tugs and an optimising allocator, starting in still water."""
     import tomllib
     from importlib import resources
 
@@ -81,6 +81,9 @@ def _scenario_file(tmp_path):
     data["swarm"]["tugs"] = [dict(t, u_max=2.5) for t in tugs] + [dict(t, u_max=2.5) for t in tugs]
     data["vessel"]["current"] = [0.0, 0.0]
     data["vessel"]["wind"] = [0.0, 0.0, 0.0]
+    # An optimising allocator: commutation drives three opposing pairs only (six of the twelve tugs at 0), so the
+    # swarm could not reach the attainable set the analysis (and this test's LP) measures.
+    data["sim"]["allocator"] = "daqp"
     from console.campaign.campaign import toml_dumps
     p = tmp_path / "tank-redundant-current.toml"
     p.write_text(toml_dumps(data))
