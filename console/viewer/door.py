@@ -28,6 +28,8 @@ from urllib.parse import parse_qs, urlsplit
 
 from websockets.asyncio.server import Server
 
+from .sessions_conn import _ticket_of
+
 __all__ = ["ViserDoor", "DoorError", "guard_scene"]
 
 
@@ -117,8 +119,6 @@ class ViserDoor:
 
 def guard_scene(scene) -> ViserDoor:
     """The door for a LiveScene's server: a `door=` ticket, or an unspent station ticket of the scene."""
-    from .scene import _ticket_of
-
     def station_ticket(path: str) -> bool:
         t = _ticket_of(path)
         if not t:

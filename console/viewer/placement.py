@@ -26,6 +26,8 @@ from console.loop.placement import heat_of
 from engine import Hull
 from engine.placement import Perimeter
 
+from .style import BOAT_H, BOAT_LEN, BOAT_W, DECK_Z, TUG_Z
+
 HEAT_Z_OFF = 0.004     # m above the deck
 GHOST_OPACITY = 0.45
 
@@ -54,7 +56,6 @@ class PlacementLayer:
     """Draws the heat map, the suggestion's ghosts and the re-grasp plan for one SceneView."""
 
     def __init__(self, view) -> None:
-        from .scene import BOAT_H, BOAT_LEN, BOAT_W, DECK_Z, TUG_Z  # lazy: the scene imports this module
         self.view = view
         self.z = DECK_Z + HEAT_Z_OFF
         self.tug_z, self.boat = TUG_Z, (BOAT_LEN, BOAT_W, BOAT_H)

@@ -123,7 +123,7 @@ def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
     assert np.allclose(v.goal_ghost.position[:2], (5.0, 3.0), atol=1e-3)
     assert np.allclose(v.goal.position[:2] - v.goal_offset[:2], (5.0, 3.0), atol=1e-3)
     assert np.linalg.norm(v.goal_offset[:2]) > v.goal_clearance
-    assert v.path.visible
+    assert v.track.path.visible
 
 
 @pytest.mark.process
@@ -157,12 +157,12 @@ def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(
 
 @pytest.mark.process
 def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, monkeypatch):
-    import console.viewer.scene as scene_mod
+    import console.viewer.capability as scene_mod
     loop, scene, cv = live
     calls = []
     real = scene_mod.consequence_analysis
     monkeypatch.setattr(scene_mod, "consequence_analysis", lambda *a, **k: calls.append(1) or real(*a, **k))
-    cv.view._cap = None
+    cv.view.capability.forget()
     scene.cache.clear()
     snap = loop.snapshot
     for i in range(20):
@@ -173,7 +173,7 @@ def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, m
     try:
         for i in range(5):
             wv.view.draw(replace(snap, seq=snap.seq + i, wrench_command=(0.1 * i, 0.0, 0.0)))
-        assert len(calls) == 1 and wv.view._cap is cv.view._cap
+        assert len(calls) == 1 and wv.view.capability.info is cv.view.capability.info
     finally:
         watcher.close()
     # The paper's layout has no redundancy: a force in a heading the worst single loss cannot produce at all,
@@ -185,9 +185,9 @@ def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, m
     h = math.radians(ca.intact.headings_deg[k])
     f = 0.5 * ca.intact.force[k]
     cv.view.draw(replace(snap, seq=snap.seq + 100, wrench_command=(f * math.cos(h), f * math.sin(h), 0.0)))
-    assert "worst single loss" in cv.view.warning
+    assert "worst single loss" in cv.view.capability.warning
     cv.view.draw(replace(snap, seq=snap.seq + 101, wrench_command=(0.0, 0.0, 0.0)))
-    assert cv.view.warning == ""
+    assert cv.view.capability.warning == ""
     tugs = list(snap.tugs)
     tugs[0] = replace(tugs[0], available=False)
     cv.view.draw(replace(snap, seq=snap.seq + 102, tugs=tuple(tugs)))

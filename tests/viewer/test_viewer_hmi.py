@@ -285,12 +285,12 @@ def test_goal_fields_follow_the_active_goal_and_the_legend_names_the_curves(move
         assert cv.gx.value == 7.0
         # The capability curves: their own colours (not the goal's green), a legend with units, labels.
         assert COL_CAP != COL_GOAL and COL_WORST != COL_GOAL
-        html = cv.view.legend.content
+        html = cv.view.capability.legend.content
         for col in (COL_CAP, COL_WORST, COL_GOAL):
             assert f"rgb({col[0]},{col[1]},{col[2]})" in html
         assert "(N)" in html and "worst single tug loss" in html
-        assert cv.view._cap_labels["intact"].text.startswith("capability, all tugs (1 m = ")
-        assert "worst loss" in cv.view._cap_labels["worst"].text
+        assert cv.view.capability.labels["intact"].text.startswith("capability, all tugs (1 m = ")
+        assert "worst loss" in cv.view.capability.labels["worst"].text
     finally:
         c.close()
 
@@ -442,13 +442,13 @@ def test_the_estimated_environment_is_an_arrow_at_the_barge():
         c, cv = connect(scene, "api")
         env = wait_until(lambda: (e := loop.snapshot.environment) and math.hypot(*e["body"][:2]) > 0.1 and e,
                          timeout=30)
-        wait_until(lambda: (scene.update_once() or True) and cv.view.env_arrow.visible, timeout=10)
-        (p0, p1), = cv.view.env_arrow.points
+        wait_until(lambda: (scene.update_once() or True) and cv.view.capability.env_arrow.visible, timeout=10)
+        (p0, p1), = cv.view.capability.env_arrow.points
         body = loop.snapshot.environment["body"]
         drawn = math.atan2(p1[1] - p0[1], p1[0] - p0[0])
         assert abs(math.remainder(drawn - math.atan2(body[1], body[0]), 2 * math.pi)) < 0.1, (drawn, body, env)
-        assert cv.view.env_label.visible and cv.view.env_label.text.startswith("current ")
-        assert "m/s →" in cv.view.env_label.text
+        assert cv.view.capability.env_label.visible and cv.view.capability.env_label.text.startswith("current ")
+        assert "m/s →" in cv.view.capability.env_label.text
     finally:
         if c is not None:
             c.close()
@@ -469,17 +469,17 @@ def test_the_route_under_way_is_drawn_with_numbered_waypoints():
         wps = ((2.0, 0.0), (2.0, 2.0), (0.0, 2.0))
         loop.call(LoadRoute(waypoints=tuple(Waypoint(x, y, 0.0) for x, y in wps), name="square", station="api",
                             source="test"))
-        wait_until(lambda: (scene.update_once() or True) and cv.view.route.visible, timeout=10)
-        seg = np.asarray(cv.view.route.points)
+        wait_until(lambda: (scene.update_once() or True) and cv.view.track.route.visible, timeout=10)
+        seg = np.asarray(cv.view.track.route.points)
         start = loop.snapshot.route["legs"][0]["from"]
         drawn = [tuple(np.round(seg[0, 0, :2], 6))] + [tuple(np.round(s[1, :2], 6)) for s in seg]
         assert drawn == [(round(start["x"], 6), round(start["y"], 6))] + [(x, y) for x, y in wps], drawn
-        labels = [h for h in cv.view._route_labels if h.visible]
+        labels = [h for h in cv.view.track.route_labels if h.visible]
         assert [h.text for h in labels] == ["1", "2", "3"]
         assert [tuple(h.position[:2]) for h in labels] == [(x, y) for x, y in wps]
         loop.call(RouteAbort(station="api", source="test"))
-        wait_until(lambda: (scene.update_once() or True) and not cv.view.route.visible, timeout=10)
-        assert not any(h.visible for h in cv.view._route_labels)
+        wait_until(lambda: (scene.update_once() or True) and not cv.view.track.route.visible, timeout=10)
+        assert not any(h.visible for h in cv.view.track.route_labels)
     finally:
         if c is not None:
             c.close()

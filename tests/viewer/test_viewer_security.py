@@ -1,4 +1,4 @@
-"""The viewer's front door (console/viewer/proxy.py) and per-client views (console/viewer/scene.py), against a real
+"""The viewer's front door (console/viewer/proxy.py) and per-client views (console/viewer/sessions.py, controls.py), against a real
 uvicorn app and a real LiveScene on a real ControlLoop: hostile websockets are refused, watchers (through
 /viewer) see the scene but command nothing, straight connections to viser's internal port are refused, an authenticated client's
 drag does move the goal, and replay in one client leaves the others live while its E-STOP still latches."""
