@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-import console.campaign.campaign as cc
+import console.campaign.spec as cc  # where the campaign names its layouts (engine.placement.place)
 import engine.placement as ep
 from console.campaign.campaign import CampaignError, load_campaign, read_results, run_campaign
 from engine import Hull, load_scenario
