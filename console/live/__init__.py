@@ -4,8 +4,10 @@
                 dead-man, ACK timeout), tracker, signing (key created on first use), margins and radio budget
                 checked on load, unsigned links beyond loopback refused unless allow_unsigned
     signing.py  MAVLink 2 signing with the HMAC verified before the replay window is touched
-    wire.py     endpoints: UDP (udpin / udpout, bound and peer-filtered), serial radios (pyserial, reopened
-                after an unplug), tugsim's pty radios; framing, codecs: the one place that touches sockets
+    wire.py     endpoints, the one place that touches sockets and devices: make_endpoint by URL (urls.py),
+                UDP (udp.py: udpin / udpout, bound and peer-filtered, the tracker's socket connected to its
+                peer), serial radios and tugsim's pty radios (stream.py: pyserial, reopened after an unplug);
+                frames and codecs (framing.py)
     link.py     the fleet link: heartbeats, link state OK / STALE / LOST, arming with COMMAND_ACK and retries
                 (ACCEPTED marks armed at once), packets taken only from configured peers (drops counted),
                 setpoint streaming (custom firmware or stock ArduPilot Rover), STATUSTEXT, the tracker
