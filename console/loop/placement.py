@@ -31,11 +31,11 @@ from engine import Hull, Layout, RegraspPlan, Unreachable, force_closure, plan_r
 from engine.grasp import wrench_bound
 from engine.placement import (
     Perimeter,
-    _ordered_transit,
     default_length,
     demand_factor,
     heat_map,
     inradius,
+    ordered_transit,
     place,
     transit_done,
     transit_target,
@@ -344,7 +344,7 @@ class PlacementMixin:
         s0 = per.project(np.array([t.point for t in tugs]))
         gp = np.array([[g["x"], g["y"]] for g in p["tugs"]])
         s1 = per.project(gp)
-        m = _ordered_transit(per, s0, s1, u, u)
+        m = ordered_transit(per, s0, s1, u, u)
         if m is None:
             raise Refused(409, "no order-preserving way to move the tugs to this suggestion (thrust limits differ)")
         tgt, d = m
