@@ -52,7 +52,7 @@ ALLOCATORS = ("bvls", "commutation", "daqp", "osqp")
 _ELSEWHERE = {
     "campaign": ("console.campaign.campaign", "add_campaign_parser",
                  "run thousands of simulated runs with parameters varied (batched, parallel, resumable)"),
-    "tugsim": ("console.tugsim.sim", "add_tugsim_parser",
+    "tugsim": ("console.tugsim.cli", "add_tugsim_parser",
                "simulate the tug fleet and the barge over MAVLink (hardware-in-the-loop tests)"),
     "place": ("console.cli.place", "add_place_parser",
               "design a tug layout (where each tug pushes) for a scenario's hull"),
@@ -381,7 +381,7 @@ def _recover(a) -> int:
 
 
 def _tugsim(a) -> int:
-    from console.tugsim.sim import run_tugsim  # lazy: a command loads only what it needs
+    from console.tugsim.cli import run_tugsim  # lazy: a command loads only what it needs
     return run_tugsim(a)
 
 

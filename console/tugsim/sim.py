@@ -44,99 +44,28 @@ On start it prints one JSON line on stdout: {"tugsim": "ready", "control": "HOST
 
 from __future__ import annotations
 
-import argparse
-import gc
 import heapq
-import json
 import math
 import queue
 import random
 import selectors
-import signal
 import sys
 import threading
 import time
 from concurrent.futures import Future
-from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
-from console.live.fleet import FleetError, load_fleet
-from console.live.signing import Signing
-from console.live.wire import EndpointError, Waker, make_endpoint
+from console.live.wire import Waker, make_endpoint
 from console.live.wire import mavlink as M
-from engine import PoseSensor, ScenarioError, VelocityEstimator, load_scenario
 from engine.placement import Perimeter
 
-__all__ = ["TugSim", "add_tugsim_parser", "run_tugsim", "main"]
+from .control import _ControlServer
+from .errors import TugsimError, _Bad
+from .tracker import Tracker
+from .tug import ROVER_HOLD, ROVER_MANUAL, _SimTug
 
-HEARTBEAT_HZ = 5.0     # the defaults of a fleet file's tug heartbeat_hz and deadman_s
-DEADMAN_S = 1.0
-ROVER_MANUAL, ROVER_HOLD = 0, 4
-
-
-class _SimTug:
-    def __init__(self, spec, ep, key, M, gcs_sysid):
-        self.spec = spec
-        self.ep = ep
-        self.key = key
-        self.M = M
-        self.gcs_sysid = gcs_sysid
-        self.tx = M.MAVLink(None, spec.system_id, spec.component_id)
-        self.signing = None
-        self._Signing = Signing
-        self.alive = True
-        self.boot_pending = False
-        self.refuse_arm = False
-        self.drop = 0.0
-        self.latency = 0.0
-        self.latencies: list[float] = []      # console send -> the tug's socket (kernel receive stamp)
-        self.latencies_handler: list[float] = []  # console send -> this simulator's handler (user space)
-        self.counters = {"rx": 0, "accepted": 0, "setpoints": 0, "commands": 0, "acks": 0, "ignored_not_gcs": 0,
-                         "ignored_mode": 0, "dropped_in": 0, "dropped_out": 0, "tx": 0, "deadman_trips": 0}
-        self.deadman_s = float(getattr(spec, "deadman_s", DEADMAN_S))
-        self.hb_period = 1.0 / float(getattr(spec, "heartbeat_hz", HEARTBEAT_HZ))
-        self.rejected_total = {"unsigned": 0, "bad_signature": 0, "replay": 0, "stale_stream": 0}
-        self.transit: dict | None = None      # a re-grasp transit under way (TugSim._station)
-        self.index = 0
-        self.boot()
-
-    def boot(self):
-        self.armed = False
-        self.mode = ROVER_HOLD if self.spec.profile == "rover" else 0
-        self.command = 0.0
-        self.zero_since: float | None = None   # CLOCK_MONOTONIC of the setpoint that brought the command to 0
-        self.last_sp = None
-        self.last_gcs = None
-        self.deadman = True
-        self.boot_t = time.monotonic()
-        if self.key is not None:
-            if self.signing is not None:  # keep the counts of the previous life
-                for k, v in self.signing.rejected.items():
-                    self.rejected_total[k] += v
-            self.signing = self._Signing(self.key, 0)
-            self.signing.attach(self.tx)
-
-    def rejected(self) -> dict:
-        d = dict(self.rejected_total)
-        if self.signing is not None:
-            for k, v in self.signing.rejected.items():
-                d[k] += v
-        return d
-
-    def thrust(self, now) -> float:
-        if not (self.alive and self.armed) or self.deadman:
-            return 0.0
-        if self.spec.profile == "rover" and self.mode != ROVER_MANUAL:
-            return 0.0
-        return self.spec.thrust(self.command)
-
-    def pack(self, msg) -> bytes:
-        if self.signing is not None:
-            self.signing.stamp(self.tx)
-        b = msg.pack(self.tx)
-        self.tx.seq = (self.tx.seq + 1) % 256
-        return b
+__all__ = ["TugSim", "TugsimError"]
 
 
 class TugSim:
@@ -180,24 +109,7 @@ class TugSim:
         self.ep_tugs: dict[int, list[_SimTug]] = {}
         for t in self.tugs:
             self.ep_tugs.setdefault(id(t.ep), []).append(t)
-        tr = fleet.tracker
-        if tr.sim_endpoint is None:
-            raise TugsimError(f"tracker is on {tr.endpoint}: give it a sim_endpoint")
-        shared = next((e for k, e in self.endpoints.items() if k[0] == tr.sim_endpoint and len(k) == 1), None)
-        self.tracker_ep = shared or make_endpoint(tr.sim_endpoint, system_id=tr.system_id or 200,
-                                                  component_id=tr.component_id)
-        self.tracker_tx = M.MAVLink(None, tr.system_id or 200, tr.component_id)
-        self.tracker_signing = None
-        if key is not None:
-            self.tracker_signing = Signing(key, 0)
-            self.tracker_signing.attach(self.tracker_tx)
-        self.tracker_period = 1.0 / tr.rate_hz
-        s = scenario.sensor
-        self.sensor = PoseSensor(self.tracker_period, s.quantization, s.noise_std, s.latency_s, seed)
-        self.vel_est = VelocityEstimator(self.tracker_period, s.filter_tau) if s.velocity == "estimated" else None
-        self.frozen = False
-        self._frozen_msg = None
-        self.tracker_sent = 0
+        self.tracker = Tracker(fleet, scenario, self.endpoints, key, seed)
         self.control_addr = control
         self._cmds: queue.SimpleQueue = queue.SimpleQueue()
         self._heap: list = []
@@ -216,8 +128,8 @@ class TugSim:
     def open(self) -> "TugSim":
         for ep in self.endpoints.values():
             ep.open()
-        if self.tracker_ep not in self.endpoints.values():
-            self.tracker_ep.open()
+        if self.tracker.ep not in self.endpoints.values():
+            self.tracker.ep.open()
         if self.control_addr is not None:
             self._http = _ControlServer(self, *self.control_addr)
             threading.Thread(target=self._http.serve_forever, kwargs={"poll_interval": 0.05},
@@ -245,12 +157,12 @@ class TugSim:
             self._http.server_close()
         for ep in self.endpoints.values():
             ep.close()
-        self.tracker_ep.close()
+        self.tracker.ep.close()
         self._waker.close()
 
     def _serial(self, action: str, url) -> dict:
         """Unplug / replug simulated radios (pty endpoints): all, or the one at `url`."""
-        eps = [ep for ep in dict.fromkeys(list(self.endpoints.values()) + [self.tracker_ep])
+        eps = [ep for ep in dict.fromkeys(list(self.endpoints.values()) + [self.tracker.ep])
                if ep.kind == "pty" and (url is None or ep.url == url)]
         if not eps:
             raise _Bad(f"no simulated radio (pty endpoint) {url or ''}".strip())
@@ -285,7 +197,7 @@ class TugSim:
         self._reg, self._unreg = reg, unreg
         for ep in self.endpoints.values():
             reg(ep)
-        reg(self.tracker_ep)
+        reg(self.tracker.ep)
         clock = time.monotonic
         self.t0 = t0 = clock()
         next_phys = t0 + self.dt
@@ -332,10 +244,10 @@ class TugSim:
                                 hb_next[i] = now + t.hb_period
                     next_hb = min(hb_next)
                 if now >= next_tr:
-                    self._publish_tracker(now)
-                    next_tr += self.tracker_period
+                    self.tracker.publish(self.state)
+                    next_tr += self.tracker.period
                     if next_tr < now:
-                        next_tr = now + self.tracker_period
+                        next_tr = now + self.tracker.period
         finally:
             sel.close()
 
@@ -464,44 +376,11 @@ class TugSim:
         self._send(t, self.M.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
                                                          msg.get_srcComponent()))
 
-    def _publish_tracker(self, now) -> None:
-        M = self.M
-        ep = self.tracker_ep
-        if ep.sock is None:
-            return
-        if self.frozen and self._frozen_msg is not None:
-            msg = self._frozen_msg
-        else:
-            x, y, psi, u, v, r = self.state
-            meas = self.sensor.measure((x, y, math.atan2(math.sin(psi), math.cos(psi))))
-            if self.vel_est is not None:
-                vel = self.vel_est.update(meas)
-            else:
-                vel = (u, v, r)
-            half = 0.5 * meas[2]
-            q = [math.cos(half), 0.0, 0.0, math.sin(half)]
-            tu = time.monotonic_ns() // 1000
-            if self.fleet.tracker.message == "ODOMETRY":
-                nan21 = [float("nan")] + [0.0] * 20
-                msg = M.MAVLink_odometry_message(tu, M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, meas[0], meas[1],
-                                                 0.0, q, vel[0], vel[1], 0.0, 0.0, 0.0, vel[2], nan21, nan21, 0,
-                                                 M.MAV_ESTIMATOR_TYPE_VISION, 100)
-            else:
-                msg = M.MAVLink_att_pos_mocap_message(tu, q, meas[0], meas[1], 0.0, [float("nan")] + [0.0] * 20)
-            self._frozen_msg = msg
-        tx = self.tracker_tx
-        if self.tracker_signing is not None:
-            self.tracker_signing.stamp(tx)
-        buf = msg.pack(tx)
-        tx.seq = (tx.seq + 1) % 256
-        if ep.send_raw(buf):
-            self.tracker_sent += 1
-
     # MAVLink in ---------------------------------------------------------------------------------------------------
     def _receive(self, ep) -> None:
-        if ep is self.tracker_ep and id(ep) not in self.ep_tugs:
+        if ep is self.tracker.ep and id(ep) not in self.ep_tugs:
             for r in ep.receive(learn=False):
-                if self.tracker_signing is None or self.tracker_signing.verify(r.frame).ok:
+                if self.tracker.signing is None or self.tracker.signing.verify(r.frame).ok:
                     ep.learn(r)
             return
         tugs = self.ep_tugs[id(ep)]
@@ -633,10 +512,10 @@ class TugSim:
                 t.boot_pending = True  # said once the link has a peer again (a udpin endpoint must hear first)
                 self._log(f"tug {sid} ({t.spec.name}, system {sid}) restarted")
         elif action == "freeze":
-            self.frozen = True
+            self.tracker.frozen = True
             self._log("tracker frozen")
         elif action == "unfreeze":
-            self.frozen = False
+            self.tracker.frozen = False
             self._log("tracker unfrozen")
         return {"ok": True, "mono": now}
 
@@ -660,9 +539,7 @@ class TugSim:
                          "transit": None if t.transit is None else {k: v for k, v in t.transit.items() if k != "sent"}})
         return {"mono": time.monotonic(), "t": self.sim_t, "pose": [x, y, math.atan2(math.sin(psi), math.cos(psi))],
                 "velocity": [u, v, r], "tugs": tugs,
-                "tracker": {"frozen": self.frozen, "sent": self.tracker_sent,
-                            "rejected": None if self.tracker_signing is None else
-                            dict(self.tracker_signing.rejected)}}
+                "tracker": self.tracker.state()}
 
     def latency(self, reset: bool = False) -> dict:
         """Setpoint latency (SET_ACTUATOR_CONTROL_TARGET time_usec = the console's CLOCK_MONOTONIC at send):
@@ -682,269 +559,3 @@ class TugSim:
                 "handler_max_ms": float(lh.max()),
                 "p99_ms_per_tug": [None if v is None else round(float(v), 3) for v in per]}
 
-
-class _ControlServer(ThreadingHTTPServer):
-    daemon_threads = True
-
-    def __init__(self, sim: TugSim, host: str, port: int):
-        self.sim = sim
-        super().__init__((host, port), _Handler)
-
-
-class _Handler(BaseHTTPRequestHandler):
-    server: _ControlServer
-
-    def log_message(self, *a):  # quiet
-        pass
-
-    def _reply(self, code: int, obj) -> None:
-        b = json.dumps(obj).encode()
-        self.send_response(code)
-        self.send_header("Content-Type", "application/json")
-        self.send_header("Content-Length", str(len(b)))
-        self.end_headers()
-        self.wfile.write(b)
-
-    def _body(self) -> dict:
-        n = int(self.headers.get("Content-Length") or 0)
-        if not n:
-            return {}
-        try:
-            d = json.loads(self.rfile.read(n))
-        except ValueError:
-            raise _Bad("the body must be JSON") from None
-        if not isinstance(d, dict):
-            raise _Bad("the body must be a JSON object")
-        return d
-
-    def do_GET(self):
-        sim = self.server.sim
-        path, _, query = self.path.partition("?")
-        try:
-            if path == "/state":
-                return self._reply(200, sim.call(sim.state_dict))
-            if path == "/latency":
-                return self._reply(200, sim.call(lambda: sim.latency("reset=1" in query)))
-            self._reply(404, {"error": f"no such resource {path}"})
-        except Exception as e:
-            self._reply(500, {"error": f"{type(e).__name__}: {e}"})
-
-    def do_POST(self):
-        sim = self.server.sim
-        parts = [p for p in self.path.split("?")[0].split("/") if p]
-        try:
-            body = self._body()
-            if len(parts) == 3 and parts[0] == "tugs" and parts[2] in ("kill", "restart", "refuse_arm"):
-                try:
-                    sid = int(parts[1])
-                except ValueError:
-                    raise _Bad(f"tug system id must be a number, got {parts[1]!r}") from None
-                if sid not in sim.by_sysid:
-                    return self._reply(404, {"error": f"no tug with system id {sid}"})
-                if parts[2] == "refuse_arm":
-                    on = bool(body.get("on", True))
-
-                    def f():
-                        sim.by_sysid[sid].refuse_arm = on
-                        return {"ok": True, "mono": time.monotonic()}
-                    return self._reply(200, sim.call(f))
-                return self._reply(200, sim.call(lambda: sim._fault(parts[2], sid)))
-            if parts in (["serial", "unplug"], ["serial", "replug"]):
-                url = body.get("endpoint")
-                if url is not None and not isinstance(url, str):
-                    raise _Bad("endpoint: a pty:PATH endpoint or null (all)")
-                return self._reply(200, sim.call(lambda: sim._serial(parts[1], url)))
-            if parts == ["tracker", "freeze"] or parts == ["tracker", "unfreeze"]:
-                return self._reply(200, sim.call(lambda: sim._fault(parts[1], None)))
-            if parts == ["faults"]:
-                drop = body.get("drop")
-                lat = body.get("latency_ms")
-                sids = body.get("tugs")
-                if drop is not None and not (isinstance(drop, (int, float)) and 0 <= drop <= 1):
-                    raise _Bad("drop: a share between 0 and 1")
-                if lat is not None and not (isinstance(lat, (int, float)) and 0 <= lat <= 10000):
-                    raise _Bad("latency_ms: between 0 and 10000")
-                if sids is not None and (not isinstance(sids, list) or any(s not in sim.by_sysid for s in sids)):
-                    raise _Bad("tugs: a list of tug system ids, or null for all")
-
-                def f():
-                    for t in sim.tugs:
-                        if sids is None or t.spec.system_id in sids:
-                            if drop is not None:
-                                t.drop = float(drop)
-                            if lat is not None:
-                                t.latency = float(lat) / 1000.0
-                    return {"ok": True, "mono": time.monotonic()}
-                return self._reply(200, sim.call(f))
-            if parts == ["stop"]:
-                self._reply(200, {"ok": True, "mono": time.monotonic()})
-                sim.stop()
-                return
-            self._reply(404, {"error": f"no such action {self.path}"})
-        except _Bad as e:
-            self._reply(400, {"error": str(e)})
-        except Exception as e:
-            self._reply(500, {"error": f"{type(e).__name__}: {e}"})
-
-
-class _Bad(Exception):
-    pass
-
-
-# Command line ------------------------------------------------------------------------------------------------------
-def _at(kind):
-    def conv(s: str):
-        try:
-            sid, _, at = s.partition("@")
-            v = (int(sid), float(at))
-            if not (v[1] >= 0 and math.isfinite(v[1])):
-                raise ValueError
-            return v
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"--{kind}: expected SYSID@SECONDS (e.g. 3@5.0), got {s!r}") from None
-    return conv
-
-
-def _host_port(s: str):
-    host, _, port = s.rpartition(":")
-    try:
-        p = int(port)
-        if not 0 <= p <= 65535:
-            raise ValueError
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--control: expected HOST:PORT (port 0 = any free), got {s!r}") from None
-    return (host or "127.0.0.1", p)
-
-
-def _seconds(s: str) -> float:
-    try:
-        v = float(s)
-        if v >= 0 and math.isfinite(v):
-            return v
-    except ValueError:
-        pass
-    raise argparse.ArgumentTypeError(f"expected seconds >= 0, got {s!r}")
-
-
-def add_tugsim_parser(sub) -> argparse.ArgumentParser:
-    t = sub.add_parser(
-        "tugsim", help="simulate the tug fleet and the barge over MAVLink (hardware-in-the-loop tests)",
-        description="Serve one MAVLink endpoint per tug of FLEET.toml and a tracker endpoint, and integrate the "
-                    "scenario's barge with the thrust the tugs receive. Faults from the command line or the "
-                    "control endpoint (HTTP JSON on loopback: GET /state, POST /tugs/SYSID/kill, ...).")
-    t.add_argument("fleet", metavar="FLEET.toml", help="the fleet file (the same one `serve --live` uses)")
-    t.add_argument("--scenario", metavar="NAME|FILE",
-                   help="barge physics, start pose and camera model (default: the fleet's scenario, else paper-sim)")
-    t.add_argument("--control", type=_host_port, metavar="HOST:PORT",
-                   help="serve the control endpoint here (port 0: any free port; printed on start)")
-    t.add_argument("--physics-hz", type=float, default=100.0, metavar="HZ", help="integration rate (default 100)")
-    t.add_argument("--start", metavar="X,Y,PSI_DEG", help="initial barge pose (default: the scenario's start)")
-    t.add_argument("--seed", type=int, default=0, help="seed of the camera noise and packet drops")
-    t.add_argument("--kill", type=_at("kill"), action="append", default=[], metavar="SYSID@S",
-                   help="kill a tug S seconds after start (repeatable)")
-    t.add_argument("--restart", type=_at("restart"), action="append", default=[], metavar="SYSID@S",
-                   help="restart a killed tug S seconds after start (repeatable)")
-    t.add_argument("--freeze-tracker-at", type=_seconds, metavar="S", help="freeze the tracker S seconds after start")
-    t.add_argument("--unfreeze-tracker-at", type=_seconds, metavar="S", help="unfreeze it again")
-    t.add_argument("--drop", type=float, default=0.0, metavar="P", help="drop this share of packets (0-1) both ways")
-    t.add_argument("--latency-ms", type=float, default=0.0, metavar="MS", help="delay every packet both ways")
-    t.add_argument("--refuse-arm", type=int, action="append", default=[], metavar="SYSID",
-                   help="answer this tug's arming with DENIED (repeatable)")
-    t.add_argument("--quiet", action="store_true", help="no log lines on stderr")
-    return t
-
-
-class TugsimError(Exception):
-    pass
-
-
-def build_tugsim(a) -> TugSim:
-
-    try:
-        fleet = load_fleet(a.fleet)
-    except FleetError as e:
-        raise TugsimError(str(e)) from None
-    try:
-        sc = load_scenario(a.scenario or fleet.scenario or "paper-sim")
-    except ScenarioError as e:
-        raise TugsimError(str(e)) from None
-    if not (0 <= a.drop <= 1):
-        raise TugsimError(f"--drop must be a share between 0 and 1, got {a.drop:g}")
-    if not (0 <= a.latency_ms <= 10000):
-        raise TugsimError(f"--latency-ms must be between 0 and 10000, got {a.latency_ms:g}")
-    if not (1 <= a.physics_hz <= 2000):
-        raise TugsimError(f"--physics-hz must be between 1 and 2000, got {a.physics_hz:g}")
-    start = None
-    if a.start:
-        try:
-            x, y, p = (float(v) for v in a.start.split(","))
-            start = (x, y, math.radians(p))
-        except ValueError:
-            raise TugsimError(f"--start: expected X,Y,PSI_DEG, got {a.start!r}") from None
-    sids = set(fleet.sysids())
-    sched = []
-    for sid, at in a.kill:
-        sched.append((at, "kill", sid))
-    for sid, at in a.restart:
-        sched.append((at, "restart", sid))
-    for _, _, sid in sched:
-        if sid not in sids:
-            raise TugsimError(f"no tug with system id {sid} in {a.fleet} (system ids: {sorted(sids)})")
-    for sid in a.refuse_arm:
-        if sid not in sids:
-            raise TugsimError(f"--refuse-arm: no tug with system id {sid} in {a.fleet}")
-    if a.freeze_tracker_at is not None:
-        sched.append((a.freeze_tracker_at, "freeze", None))
-    if a.unfreeze_tracker_at is not None:
-        sched.append((a.unfreeze_tracker_at, "unfreeze", None))
-    try:
-        fleet.layout(sc.hull)
-    except FleetError as e:
-        raise TugsimError(str(e)) from None
-    return TugSim(fleet, sc, physics_hz=a.physics_hz, seed=a.seed, control=a.control, start_pose=start,
-                  quiet=a.quiet, schedule=sched, drop=a.drop, latency_ms=a.latency_ms, refuse_arm=a.refuse_arm)
-
-
-def run_tugsim(a) -> int:
-    """The `tugswarm tugsim` command. Errors: one line on stderr, exit status 2."""
-
-    try:
-        sim = build_tugsim(a)
-        sim.open()
-    except (TugsimError, EndpointError, OSError) as e:
-        print(f"tugswarm: error: {e}", file=sys.stderr)
-        return 2
-    ready = {"tugsim": "ready", "control": None if sim.control_port is None else
-             f"{sim.control_addr[0]}:{sim.control_port}", "tugs": len(sim.tugs), "fleet": sim.fleet.name,
-             "scenario": sim.scenario.name, "signing": sim.fleet.signing_key is not None}
-    print(json.dumps(ready), flush=True)
-    if not a.quiet:
-        print(f"tugsim: {len(sim.tugs)} tugs of {sim.fleet.name}, scenario {sim.scenario.name}; Ctrl-C to stop",
-              file=sys.stderr, flush=True)
-
-    def _term(*_):
-        sim.stop()
-    try:
-        signal.signal(signal.SIGTERM, _term)
-    except ValueError:  # not the main thread
-        pass
-    gc.freeze()   # start-up's objects out of the cyclic GC's reach: its pauses would delay the tugs' heartbeats
-    try:
-        sim.run()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        sim.close()
-    return 0
-
-
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="tugswarm")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    add_tugsim_parser(sub)
-    a = p.parse_args(["tugsim"] + list(sys.argv[1:] if argv is None else argv))
-    return run_tugsim(a)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
