@@ -46,7 +46,7 @@ def test_wheel_outside_the_repository_serves_the_dashboard(tmp_path):
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "TUGSWARM_TOKEN")}
     env["PYTHONPATH"] = str(site)  # the unpacked wheel first: its console, not the repository's
     probe = subprocess.run(
-        [sys.executable, "-c", "import console, console.server as s, console.campaign.campaign as c; "
+        [sys.executable, "-c", "import console, console.server as s, console.campaign.bench as c; "
          "print(console.__file__); print(s.WEB_DIR); print(c._builtin_campaign('paper-sim-current')); "
          "print(console.data_dir('fleets'))"],
         capture_output=True, text=True, env=env, cwd=run, timeout=120)
