@@ -2,6 +2,7 @@
 
     control.py    ControlLoop: owns the plant, the controller, the estimator and the allocation; runs each tick,
                   answers each command's Future after the snapshot that shows its effect is published
+    dispatch.py   the explicit {command type: handler} registry and which commands skip command authority
     clock.py      the loop's clocks: WallClock (real time, or `speed` times it: serve --speed) and LockstepClock
                   (each tick as soon as the previous one is done: tests); they pace the loop and time its timers
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command

@@ -67,7 +67,6 @@ from .commands import (
     EStop,
     EStopReset,
     Hold,
-    Install,
     Refused,
     RemoveTug,
     ResetEstimates,
@@ -77,6 +76,7 @@ from .commands import (
     SetTug,
     TakeCommand,
 )
+from .dispatch import OPEN_TO_ANY_STATION, handlers
 from .environment import EnvironmentMixin, environment_public
 from .gains import gains_warning
 from .history import HistoryRing, Sample
@@ -207,6 +207,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         # Alarms and the charts' history outlive a sim reset (the history restarts with the new timeline).
         self.alarm_book = AlarmBook(lambda kind, level, message: self.event(kind, message, level))
         self.history = HistoryRing()
+        self._handlers = handlers(self)
         self._init_state()
         self._meas_pose = tuple(scenario.mission.start)
         if self.recorder is None and recorder_factory is not None:
@@ -461,16 +462,12 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self.event("command", f"command taken by {station} from {prev}: {prev} is no longer in command", 3)
 
     def _apply(self, cmd: Command, superseded: bool = False):
-        h = getattr(self, "_cmd_" + type(cmd).__name__, None)
+        h = self._handlers.get(type(cmd))    # the explicit registry (console/loop/dispatch.py)
         if h is None:
             raise Refused(400, f"unknown command {type(cmd).__name__}")
-        if isinstance(cmd, (EStop, Install)):  # the e-stop always wins: any station, in command or not
-            return h(cmd)                       # (Install: the loop's own workers handing back a result)
+        if type(cmd) in OPEN_TO_ANY_STATION:  # e-stop, the loop's own results, acknowledging, taking command
+            return h(cmd)
         station = str(getattr(cmd, "station", "api") or "api")
-        if isinstance(cmd, AckAlarms):        # any signed-in station: acknowledging changes nothing of the mission
-            return h(cmd)
-        if isinstance(cmd, TakeCommand):
-            return h(cmd)
         holder = self._in_command
         if holder is not None and holder != station:
             raise Refused(409, f"station {holder} is in command: take command first (POST /api/command/take)")

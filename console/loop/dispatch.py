@@ -1,0 +1,85 @@
+"""The loop's command registry and command authority, written down in one place.
+
+`handlers(loop)` is the explicit table {command type: the loop's handler}: a command type not in it is refused
+(400), never looked up by name. `OPEN_TO_ANY_STATION` are the commands that skip the authority check:
+
+    EStop        the e-stop always wins: any station, in command or not
+    Install      the loop's own workers handing back a result (a placement design, a route plan)
+    AckAlarms    acknowledging changes nothing of the mission
+    TakeCommand  taking command is how a station comes to be in command
+
+Every other command needs the station in command (or nobody in command: the first accepted command takes it).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+from .commands import (
+    AcceptFleet,
+    AcceptRegrasp,
+    AcceptTug,
+    AckAlarms,
+    AddTug,
+    ApplyPlacement,
+    ArmAll,
+    Command,
+    DeleteRecording,
+    DisarmAll,
+    EStop,
+    EStopReset,
+    Hold,
+    Install,
+    RemoveTug,
+    ResetEstimates,
+    ResetSim,
+    SetEnvironment,
+    SetGains,
+    SetGoal,
+    SetTug,
+    SuggestPlacement,
+    TakeCommand,
+)
+from .route import LoadRoute, RouteAbort, RoutePause, RouteResume, RouteSkip
+
+__all__ = ["handlers", "OPEN_TO_ANY_STATION"]
+
+OPEN_TO_ANY_STATION: frozenset[type[Command]] = frozenset({EStop, Install, AckAlarms, TakeCommand})
+
+
+def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
+    """The loop's handler of every command type (bound methods of `loop`, a ControlLoop)."""
+    return {
+        # mission
+        TakeCommand: loop._cmd_TakeCommand,
+        SetGoal: loop._cmd_SetGoal,
+        Hold: loop._cmd_Hold,
+        EStop: loop._cmd_EStop,
+        EStopReset: loop._cmd_EStopReset,
+        SetGains: loop._cmd_SetGains,
+        ResetEstimates: loop._cmd_ResetEstimates,
+        AckAlarms: loop._cmd_AckAlarms,
+        ResetSim: loop._cmd_ResetSim,
+        SetEnvironment: loop._cmd_SetEnvironment,
+        # routes
+        LoadRoute: loop._cmd_LoadRoute,
+        RoutePause: loop._cmd_RoutePause,
+        RouteResume: loop._cmd_RouteResume,
+        RouteSkip: loop._cmd_RouteSkip,
+        RouteAbort: loop._cmd_RouteAbort,
+        # the tug set and placement
+        SetTug: loop._cmd_SetTug,
+        AddTug: loop._cmd_AddTug,
+        RemoveTug: loop._cmd_RemoveTug,
+        SuggestPlacement: loop._cmd_SuggestPlacement,
+        ApplyPlacement: loop._cmd_ApplyPlacement,
+        AcceptRegrasp: loop._cmd_AcceptRegrasp,
+        Install: loop._cmd_Install,
+        # live fleet
+        ArmAll: loop._cmd_ArmAll,
+        DisarmAll: loop._cmd_DisarmAll,
+        AcceptTug: loop._cmd_AcceptTug,
+        AcceptFleet: loop._cmd_AcceptFleet,
+        # recordings
+        DeleteRecording: loop._cmd_DeleteRecording,
+    }

@@ -1,0 +1,63 @@
+"""The loop's command registry (console/loop/dispatch.py): every command type has its handler in the explicit
+table, a type not in it is refused (400) without running anything, and only the e-stop, the loop's own results,
+acknowledging and taking command skip command authority."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pytest
+
+import console.loop.route  # noqa: F401  (the route commands are Command subclasses too)
+from console.loop import LockstepClock
+from console.loop.commands import AckAlarms, Command, EStop, Hold, Refused, TakeCommand
+from console.loop.control import ControlLoop
+from console.loop.dispatch import OPEN_TO_ANY_STATION, handlers
+from engine import load_scenario
+
+pytestmark = pytest.mark.unit
+
+
+def _all_commands(cls=Command):
+    for sub in cls.__subclasses__():
+        yield sub
+        yield from _all_commands(sub)
+
+
+@pytest.fixture
+def loop():
+    lp = ControlLoop(load_scenario("paper-sim"), rate_hz=50, clock=LockstepClock())
+    yield lp
+    lp.stop()
+
+
+def test_every_command_type_has_its_handler(loop):
+    table = handlers(loop)
+    commands = {c for c in _all_commands() if c.__module__.startswith("console.loop")}
+    assert commands - set(table) == set(), "command types without a handler"
+    assert set(table) - commands == set()
+    for cls, h in table.items():
+        assert callable(h) and h.__self__ is loop, cls
+        assert h.__name__ == "_cmd_" + cls.__name__   # the table's row names the handler it binds
+
+
+def test_a_command_type_not_in_the_table_is_refused_and_nothing_runs(loop):
+    @dataclass(frozen=True)
+    class Unlisted(Command):
+        pass
+
+    loop._cmd_Unlisted = lambda c: pytest.fail("ran a handler found by name")   # a lookup by name would find it
+    with pytest.raises(Refused) as e:
+        loop._apply(Unlisted(station="api-a"))
+    assert e.value.status == 400 and "unknown command Unlisted" in e.value.reason
+
+
+def test_authority_is_skipped_only_by_the_four_open_commands(loop):
+    assert {c.__name__ for c in OPEN_TO_ANY_STATION} == {"EStop", "Install", "AckAlarms", "TakeCommand"}
+    loop._apply(TakeCommand(station="api-a"))
+    with pytest.raises(Refused) as e:
+        loop._apply(Hold(station="api-b"))
+    assert e.value.status == 409 and "api-a is in command" in e.value.reason
+    loop._apply(AckAlarms(station="api-b"))          # any signed-in station
+    loop._apply(EStop(station="api-b"))              # the e-stop always wins
+    assert loop._command_dict()["station"] == "api-a"
