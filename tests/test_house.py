@@ -26,7 +26,6 @@ MODULES_TO_SPLIT = {
 #: "module:Class" -> its ceiling in lines
 CLASSES_TO_SPLIT = {
     "console/loop/control.py:ControlLoop": 995,
-    "console/live/link.py:FleetLink": 545,
 }
 
 

@@ -11,6 +11,7 @@
     link.py     the fleet link: heartbeats, link state OK / STALE / LOST, arming with COMMAND_ACK and retries
                 (ACCEPTED marks armed at once), packets taken only from configured peers (drops counted),
                 setpoint streaming (custom firmware or stock ArduPilot Rover), STATUSTEXT, the tracker
+    acks.py     the link's acknowledged commands (arm, disarm, set mode): COMMAND_LONG, retries, COMMAND_ACK
     plant.py    MavlinkPlant: the loop's Plant over the fleet link (counters every tick, standing alarms)
 
 pymavlink is used for its generated MAVLink 2 codec only (`pymavlink.dialects.v20.common`), never through

@@ -39,7 +39,6 @@ Profiles:
 from __future__ import annotations
 
 import math
-import queue
 import selectors
 import threading
 import time
@@ -47,6 +46,7 @@ from collections import deque
 from concurrent.futures import Future
 from dataclasses import dataclass
 
+from .acks import AckedCommands, _Job, _Step
 from .fleet import Fleet, TugSpec
 from .signing import Signing
 from .wire import Waker, make_endpoint, mavlink
@@ -57,10 +57,6 @@ OK, STALE, LOST = "OK", "STALE", "LOST"
 M = mavlink
 ROVER_MODES = {0: "MANUAL", 1: "ACRO", 3: "STEERING", 4: "HOLD", 5: "LOITER", 6: "FOLLOW", 7: "SIMPLE",
                10: "AUTO", 11: "RTL", 12: "SMART_RTL", 15: "GUIDED", 16: "INITIALISING"}
-RESULTS = {M.MAV_RESULT_ACCEPTED: "ACCEPTED", M.MAV_RESULT_TEMPORARILY_REJECTED: "TEMPORARILY_REJECTED",
-           M.MAV_RESULT_DENIED: "DENIED", M.MAV_RESULT_UNSUPPORTED: "UNSUPPORTED", M.MAV_RESULT_FAILED: "FAILED",
-           M.MAV_RESULT_IN_PROGRESS: "IN_PROGRESS"}
-CMD_NAMES = {M.MAV_CMD_COMPONENT_ARM_DISARM: "ARM_DISARM", M.MAV_CMD_DO_SET_MODE: "SET_MODE"}
 _WORLD_FRAMES = {M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_LOCAL_FRD, M.MAV_FRAME_LOCAL_FLU, M.MAV_FRAME_LOCAL_ENU}
 SEVERITY_LEVEL = {0: 4, 1: 4, 2: 4, 3: 4, 4: 3, 5: 2, 6: 2, 7: 1}  # MAV_SEVERITY -> foxglove.Log level
 FORCE_DISARM = 21196.0
@@ -101,28 +97,6 @@ class TrackerSample:
     pose: tuple[float, float, float]
     velocity: tuple[float, float, float] | None  # body frame, None if the message has none
     count: int
-
-
-class _Step:
-    __slots__ = ("cmd", "params", "label", "attempts", "deadline", "started")
-
-    def __init__(self, cmd, params, label):
-        self.cmd, self.params, self.label = cmd, params, label
-        self.attempts = 0
-        self.deadline = 0.0
-        self.started = 0.0
-
-
-class _Job:
-    """A chain of commands to one tug (e.g. set MANUAL, then arm) and the Future it resolves."""
-
-    __slots__ = ("steps", "future", "what", "t0")
-
-    def __init__(self, steps, what):
-        self.steps = deque(steps)
-        self.future: Future = Future()
-        self.what = what
-        self.t0 = time.monotonic()
 
 
 class _Tug:
@@ -182,7 +156,7 @@ class FleetLink:
         self._tracker_last_usec: int | None = None
         self.events: deque = deque(maxlen=1000)
         self.unknown_packets = 0
-        self._requests: queue.SimpleQueue = queue.SimpleQueue()
+        self.acks = AckedCommands(self)   # arm, disarm, set mode: COMMAND_LONG answered by COMMAND_ACK
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._waker = Waker()
@@ -430,7 +404,7 @@ class FleetLink:
                                "arm" if arm else "disarm"))
             job = _Job(steps, "arm" if arm else "disarm")
             futures.append((i, job.future))
-            self._requests.put((t, job))
+            self.acks.submit(t, job)
         self._wake()
         result: Future = Future()
         if not futures:
@@ -473,7 +447,7 @@ class FleetLink:
         try:
             while not self._stop.is_set():
                 now = clock()
-                deadline = min(next_hb, next_house, self._next_deadline(now), self._zero_deadline(now), next_stream)
+                deadline = min(next_hb, next_house, self.acks.next_deadline(now), self._zero_deadline(now), next_stream)
                 for key, _ in sel.select(max(0.0, deadline - now)):
                     ep = key.data
                     if ep is None:
@@ -500,8 +474,8 @@ class FleetLink:
                         else:
                             ep.flush()
                 now = clock()
-                self._take_requests(now)
-                self._service_jobs(now)
+                self.acks.take_requests()
+                self.acks.service(now)
                 self._service_zero(now)
                 if now >= next_hb:
                     self._heartbeat()
@@ -564,7 +538,7 @@ class FleetLink:
                 if not tug.jobs:
                     tug.unconfirmed = None
             elif mt == M.MAVLINK_MSG_ID_COMMAND_ACK:
-                self._ack(tug, msg, r.t)
+                self.acks.ack(tug, msg, r.t)
             elif mt == M.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
                 if all(math.isfinite(v) for v in (msg.x, msg.y, msg.vx, msg.vy)):
                     tug.station = (float(msg.x), float(msg.y), float(msg.vx), float(msg.vy))
@@ -609,89 +583,3 @@ class FleetLink:
                 vel = (float(vx), float(vy), float(r))
         self._tracker_count += 1
         self._tracker = TrackerSample(now, tu, (float(msg.x), float(msg.y), yaw), vel, self._tracker_count)
-
-    # Commands with COMMAND_ACK ----------------------------------------------------------------------------------
-    def _take_requests(self, now) -> None:
-        while True:
-            try:
-                t, job = self._requests.get_nowait()
-            except queue.Empty:
-                return
-            t.jobs.append(job)
-
-    def _next_deadline(self, now) -> float:
-        d = now + 1.0
-        for t in self.tugs:
-            if t.jobs:
-                st = t.jobs[0].steps[0] if t.jobs[0].steps else None
-                d = min(d, st.deadline if st is not None and st.attempts else now)
-        return d
-
-    def _service_jobs(self, now) -> None:
-        for t in self.tugs:
-            retries, timeout = t.spec.retries, t.spec.ack_timeout_s
-            while t.jobs:
-                job = t.jobs[0]
-                if not job.steps:
-                    self._finish(t, job, "ACCEPTED")
-                    continue
-                st = job.steps[0]
-                if self.link_state(t, now) == LOST:
-                    self._finish(t, job, "FAILED", f"link LOST during {st.label}")
-                    continue
-                if st.attempts == 0 or now >= st.deadline:
-                    if st.attempts > retries:
-                        self._finish(t, job, "TIMEOUT", f"no COMMAND_ACK to {st.label} after {st.attempts} attempts")
-                        continue
-                    p = st.params + (0.0,) * (7 - len(st.params))
-                    s = t.spec
-                    msg = M.MAVLink_command_long_message(s.system_id, s.component_id, st.cmd, st.attempts, *p)
-                    if st.attempts == 0:
-                        st.started = now
-                    st.attempts += 1
-                    st.deadline = now + timeout
-                    t.ep.send(msg, s.system_id)
-                break
-
-    def _ack(self, t: _Tug, msg, now) -> None:
-        name = CMD_NAMES.get(msg.command, str(msg.command))
-        res = RESULTS.get(msg.result, str(msg.result))
-        t.last_ack = f"{name} {res}"
-        if not t.jobs or not t.jobs[0].steps:
-            return
-        job = t.jobs[0]
-        st = job.steps[0]
-        if msg.command != st.cmd or msg.target_system not in (0, self.fleet.console.system_id):
-            return
-        if msg.result == M.MAV_RESULT_IN_PROGRESS:
-            st.deadline = now + t.spec.ack_timeout_s * 4
-            return
-        if msg.result == M.MAV_RESULT_ACCEPTED:
-            job.steps.popleft()
-            if st.cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
-                # The tug said yes: armed (disarmed) from now; its next heartbeat confirms or revokes it.
-                t.armed = st.params[0] >= 0.5
-                t.unconfirmed = t.armed
-            elif st.cmd == M.MAV_CMD_DO_SET_MODE:
-                t.custom_mode = int(st.params[1])
-            if job.steps:
-                return
-            self._finish(t, job, "ACCEPTED", attempts=st.attempts)
-        else:
-            self._finish(t, job, res, f"{st.label} refused: {res}", attempts=st.attempts)
-        self._service_jobs(now)
-
-    def _finish(self, t: _Tug, job: _Job, result: str, reason: str | None = None, attempts: int | None = None):
-        t.jobs.popleft()
-        s = t.spec
-        d = {"id": s.id, "name": s.name, "system_id": s.system_id, "result": result,
-             "attempts": attempts, "seconds": round(self.clock() - job.t0, 3)}
-        if reason:
-            d["reason"] = reason
-        if result == "ACCEPTED":
-            self.events.append(("command", 2, f"tug {s.id} ({s.name}): {job.what} accepted"
-                                              + (f" after {attempts} attempts" if attempts and attempts > 1 else "")))
-        else:
-            self.events.append(("command", 3, f"tug {s.id} ({s.name}): {job.what} failed: {reason or result}"))
-        if not job.future.done():
-            job.future.set_result(d)
