@@ -215,7 +215,7 @@ def _executed(out: Path) -> list[int]:
 
 
 def test_interrupt_kill_and_resume_redo_no_finished_run(small, tmp_path):
-    """SIGINT a third of the way in, SIGKILL two thirds in, then finish: each invocation runs only what the
+    """SIGINT after the first chunk, SIGKILL after the next, then finish: each invocation runs only what the
     previous ones had not finished, and the table is the uninterrupted one."""
     c, _, ref, d = small
     out = tmp_path / "out"
@@ -234,11 +234,13 @@ def test_interrupt_kill_and_resume_redo_no_finished_run(small, tmp_path):
         outs, errs = p.communicate(timeout=60)
         return p.returncode, errs
 
-    code, err = run_until(8, signal.SIGINT)
+    # Interrupted as soon as a chunk is in (two runs): 22 runs to go leave room for a slow machine to see it
+    # before the campaign ends (at 8 rows a loaded machine saw the last parts only as the summary was made).
+    code, err = run_until(2, signal.SIGINT)
     assert code == 130 and "rerun the same command to resume" in err
     first = _parts_rows(out)
-    assert 8 <= first < 24
-    code, _ = run_until(first + 8, signal.SIGKILL)
+    assert 2 <= first < 24
+    code, _ = run_until(first + 2, signal.SIGKILL)
     assert code == -signal.SIGKILL
     second = _parts_rows(out)
     assert first < second < 24

@@ -72,11 +72,12 @@ def test_disable_enable_20_clicks_20_effects_at_10hz(tmp_path, chromium):
             for k in range(20):
                 want = k % 2 == 0   # disabled after the even clicks
                 _press(page, sel)
+                # (15 s: an enabling click waits on its confirm dialog, answered over CDP, slow on a busy machine)
                 wait_until(lambda: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["enabled"] != want,
-                           5, what=f"click {k + 1}: tug 3 {'disabled' if want else 'enabled'} "
+                           15, what=f"click {k + 1}: tug 3 {'disabled' if want else 'enabled'} "
                                    f"({page.inner_text('#fleet-msg')!r} {errors})")
                 effects += 1
-                page.wait_for_selector(f"{sel}[data-enabled='{str(not want).lower()}']", timeout=3000)
+                page.wait_for_selector(f"{sel}[data-enabled='{str(not want).lower()}']", timeout=10000)
             assert effects == 20
             assert page.evaluate(f"() => window.__btn === document.querySelector(\"{sel}\")")   # never replaced
             assert page.evaluate("window.__fleetMutations") - m0 > 100                          # it kept updating

@@ -58,33 +58,40 @@ def test_tugsim_refusals(tmp_path):
 def test_serve_live_process_with_tugsim_kill_from_its_command_line(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml")["path"]
     port = _free_tcp()
-    with Tugsim(f, "--kill", "3@5.0") as ts:
-        t_start = time.monotonic()
-        proc = subprocess.Popen([sys.executable, "-m", "console.cli", "serve", "--live", str(f), "--no-viewer",
-                                 "--api-port", str(port), "--recordings", str(tmp_path / "rec")],
-                                cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-        c = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {TOKEN}"}, timeout=10)
-        try:
+    # serve first (its start-up is seconds on a busy machine), then tugsim, whose scheduled kill counts from its
+    # own start: the kill is then seen after arming however slow the console was to start.
+    proc = subprocess.Popen([sys.executable, "-m", "console.cli", "serve", "--live", str(f), "--no-viewer",
+                             "--api-port", str(port), "--recordings", str(tmp_path / "rec")],
+                            cwd=tmp_path, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    c = httpx.Client(base_url=f"http://127.0.0.1:{port}", headers={"Authorization": f"Bearer {TOKEN}"}, timeout=10)
+    try:
+        def state():
+            try:
+                return c.get("/api/state").json()
+            except httpx.TransportError:
+                assert proc.poll() is None, proc.stderr.read()
+                return None
+
+        wait_until(state, 60, interval=0.1, what="serve --live answering")
+        with Tugsim(f, "--kill", "3@6.0") as ts:
+            t_start = time.monotonic()
+
             def up():
-                try:
-                    s = c.get("/api/state").json()
-                    return s if all(t["link"] == "OK" for t in s["tugs"]) and s["live"]["tracker_ok"] else None
-                except httpx.TransportError:
-                    assert proc.poll() is None, proc.stderr.read()
-                    return None
+                s = state()
+                return s if s and all(t["link"] == "OK" for t in s["tugs"]) and s["live"]["tracker_ok"] else None
             s = wait_until(up, 15, interval=0.05, what="serve --live up with every link OK")
             assert s["plant"] == "live" and len(s["tugs"]) == 6
-            r = arm_all(c)
+            arm_all(c)
             assert c.post("/api/tugs", json={"theta_deg": 10.0, "u_max": 5.0}).status_code == 409  # fleet's tugs
             assert c.post("/api/sim/reset").status_code == 409
-            assert time.monotonic() - t_start < 5.0, "too slow to see the scheduled kill happen after arming"
-            s = wait_until(lambda: (st := c.get("/api/state").json())["tugs"][2]["link"] == "LOST" and st, 8)
+            assert time.monotonic() - t_start < 6.0, "too slow to see the scheduled kill happen after arming"
+            s = wait_until(lambda: (st := c.get("/api/state").json())["tugs"][2]["link"] == "LOST" and st, 12)
             assert s["mode"] == "safe" and not s["tugs"][2]["available"]
             assert not ts.state()["tugs"][2]["alive"]
-        finally:
-            c.close()
-            proc.send_signal(signal.SIGINT)
-            out, err = proc.communicate(timeout=15)
+    finally:
+        c.close()
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=15)
     assert proc.returncode in (0, 130), err
     assert "live fleet hil: 6 tugs over MAVLink" in out, out
