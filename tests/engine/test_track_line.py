@@ -97,27 +97,51 @@ def test_paper_mission_keeps_the_per_axis_trapezoids_of_eq_24():
         assert a.tf == pytest.approx(110.0)
 
 
-def test_cross_track_in_simulation_ten_random_moves_within_1cm():
-    """paper-sim, 10 moves of 5-100 m in random directions (and turns up to 60 deg), no current: the flown
-    cross-track (true pose against the straight track line) stays within 1 cm."""
-    sc = load_scenario("paper-sim")
+@pytest.fixture(scope="module")
+def ten_moves():
+    """paper-sim's 10 moves of 5-100 m in random directions (and turns up to 60 deg), in still water and in
+    paper-sim-current's current of (0.1, 0.05) m/s with the load estimate on: one batch of the 20 runs (the
+    batch costs what one run of it does). Returns {scenario: [(start, goal, pose (K, 3)), ...]}."""
     rng = np.random.default_rng(2112)
-    runs, moves = [], []
+    moves = []
     for _ in range(10):
         d, ang = rng.uniform(5.0, 100.0), rng.uniform(-math.pi, math.pi)
         start = (100.0, 100.0, 0.0)
-        goal = (100.0 + d * math.cos(ang), 100.0 + d * math.sin(ang), rng.uniform(-1.0, 1.0))
-        m = MissionConfig(**{**sc.mission.__dict__, "start": start, "goal": goal, "duration": 150.0})
-        runs.append(sc.with_(mission=m))
-        moves.append((start, goal))
+        moves.append((start, (100.0 + d * math.cos(ang), 100.0 + d * math.sin(ang), rng.uniform(-1.0, 1.0))))
+    runs, keys = [], []
+    for name in ("paper-sim", "paper-sim-current"):
+        sc = load_scenario(name)
+        for start, goal in moves:
+            m = MissionConfig(**{**sc.mission.__dict__, "start": start, "goal": goal, "duration": 150.0})
+            runs.append(sc.with_(mission=m))
+            keys.append((name, start, goal))
     b = BatchSimulation(runs, record=True)
     b.run()
+    out: dict = {}
+    for i, (name, start, goal) in enumerate(keys):
+        out.setdefault(name, []).append((start, goal, b.run_log(i)["pose"]))
+    return out
+
+
+def _peaks(flown):
     peaks = []
-    for i, (start, goal) in enumerate(moves):
-        pose = b.run_log(i)["pose"]
-        cross = np.array([track_offsets(start, goal, p)[1] for p in pose])
-        along = np.array([track_offsets(start, goal, p)[0] for p in pose])
-        d = math.dist(start[:2], goal[:2])
-        assert along[-1] == pytest.approx(d, abs=0.01)   # it got there
+    for start, goal, pose in flown:
+        along, cross = (np.array(v) for v in zip(*(track_offsets(start, goal, p) for p in pose)))
+        assert along[-1] == pytest.approx(math.dist(start[:2], goal[:2]), abs=0.01)   # it got there
         peaks.append(float(np.max(np.abs(cross))))
+    return peaks
+
+
+def test_cross_track_in_simulation_ten_random_moves_within_1cm(ten_moves):
+    """No current: the flown cross-track (true pose against the straight track line) stays within 1 cm."""
+    peaks = _peaks(ten_moves["paper-sim"])
     assert max(peaks) <= 0.01, peaks
+
+
+def test_cross_track_in_the_current_within_5cm(ten_moves):
+    """The same moves in a current of (0.1, 0.05) m/s (issue 20's), the load estimate b_hat on from rest: the
+    cross-track stays within 5 cm (measured: 6 mm at most, in the first seconds while the estimate settles)."""
+    sc = load_scenario("paper-sim-current")
+    assert sc.vessel.current == (0.1, 0.05) and any(sc.controller.gamma_bias)
+    peaks = _peaks(ten_moves["paper-sim-current"])
+    assert max(peaks) <= 0.05, peaks
