@@ -87,7 +87,8 @@ class CurrentCapability:
 
     def at(self, direction_deg: float) -> tuple[float, float, int]:
         """(intact limit, worst-loss limit, worst tug id) at a compass direction, linear between the tabulated
-        directions (wrapping at 360)."""
+        directions (wrapping at 360; a table of regular steps, as `current_capability` makes without
+        `directions_deg`)."""
         d = np.asarray(self.direction_deg, dtype=float)
         x = float(direction_deg) % 360.0
         step = float(d[1] - d[0]) if d.size > 1 else 360.0
@@ -100,9 +101,11 @@ class CurrentCapability:
         return lerp(self.limit_mps), lerp(self.limit_worst_loss_mps), int(self.worst_tug_id[i if f < 0.5 else j])
 
 
-def current_capability(B, u_max, drag, heading_deg: float, mask=None, step_deg: float = 10.0) -> CurrentCapability:
+def current_capability(B, u_max, drag, heading_deg: float, mask=None, step_deg: float = 10.0,
+                       directions_deg=None) -> CurrentCapability:
     """The capability table of layout B (3, N) with thrust limits u_max and availability mask, for the barge at
-    compass heading `heading_deg` with drag (X_u, Y_v, ...) (N s/m): directions 0, step_deg, ... < 360."""
+    compass heading `heading_deg` with drag (X_u, Y_v, ...) (N s/m): directions 0, step_deg, ... < 360, or
+    exactly the compass `directions_deg` given (e.g. a campaign's current directions)."""
     if not (math.isfinite(step_deg) and 0 < step_deg <= 180):
         raise ValueError(f"step_deg: must be in (0, 180], got {step_deg!r}")
     dr = np.asarray(drag, dtype=float).reshape(-1)
@@ -111,7 +114,12 @@ def current_capability(B, u_max, drag, heading_deg: float, mask=None, step_deg: 
     hd = float(heading_deg)
     if not math.isfinite(hd):
         raise ValueError(f"heading_deg: must be finite, got {heading_deg!r}")
-    dirs = np.arange(0.0, 360.0 - 1e-9, float(step_deg))
+    if directions_deg is None:
+        dirs = np.arange(0.0, 360.0 - 1e-9, float(step_deg))
+    else:
+        dirs = np.mod(np.asarray(directions_deg, dtype=float).reshape(-1), 360.0)
+        if dirs.size == 0 or not np.all(np.isfinite(dirs)):
+            raise ValueError(f"directions_deg: expected finite compass directions, got {directions_deg!r}")
     psi = float(compass_to_math(hd))
     W = current_wrench_rays(dr, psi, dirs)
     intact, closure, raw = loss_limits(B, u_max, W, mask)

@@ -11,7 +11,7 @@ import numpy as np
 from engine.heading import compass_deg, math_to_compass
 
 from .spec import Campaign
-from .summary import _facet_label
+from .summary import _facet_label, current_limits
 
 
 def speed_rings(speeds, bins=None) -> tuple[np.ndarray, np.ndarray]:
@@ -66,6 +66,32 @@ def _polar(ax, hd, sp, ok, title=None, cmap=None, labels=None, bins=None):
     return mesh
 
 
+def _draw_limits(ax, lim) -> None:
+    """Over the success polar: the static limits of the capability table (intact solid, after the worst single
+    loss dashed) and the speed held in simulation per direction (dots; open where every speed tried held, a
+    lower bound). Beyond the chart's outer ring a limit is drawn on it."""
+    if not lim or not lim["directions"]:
+        return
+    rows = sorted(lim["directions"], key=lambda r: r["direction_deg"])
+    th = np.radians([r["direction_deg"] for r in rows])
+    rmax = ax.get_rmax()
+    closed = lambda a: np.concatenate([a, a[:1]])   # noqa: E731
+    for key, style, label in (("static_mps", "-", "static limit, intact"),
+                              ("static_worst_loss_mps", "--", "static limit, worst single loss")):
+        r = np.array([rmax if r[key] is None else min(r[key], rmax) for r in rows])
+        if len(rows) > 1:
+            ax.plot(closed(th), closed(r), style, color="k", lw=1.2, label=label)
+        else:
+            ax.plot(th, r, "k" + ("s" if style == "-" else "^"), ms=5, label=label)
+    held = np.array([min(r["held_mps"], rmax) for r in rows])
+    every = np.array([r["all_held"] for r in rows])
+    ax.plot(th[~every], held[~every], "o", color="tab:blue", ms=5, label="held in simulation")
+    if every.any():
+        ax.plot(th[every], held[every], "o", mfc="none", color="tab:blue", ms=5, label="held (every speed tried)")
+    ax.set_rlim(0, rmax)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.06), ncol=2, fontsize=7, frameon=False)
+
+
 def _over(names: list[str]) -> str:
     s = "all values of " + ", ".join(names)
     return s if len(s) <= 90 else f"all values of the other {len(names)} parameters"
@@ -111,6 +137,8 @@ def make_plots(table, c: Campaign, out: Path) -> list[Path]:
             ax.annotate("", xy=(math.radians(course), ax.get_rmax() * 0.95), xytext=(math.radians(course), 0.0),
                         arrowprops=dict(arrowstyle="->", color="k", lw=1.2))
             ax.text(math.radians(course), ax.get_rmax() * 1.02, "course", fontsize=7, ha="center")
+        if bins is None:
+            _draw_limits(ax, current_limits(table, c))
         fig.colorbar(mesh, ax=ax, pad=0.1, shrink=0.8, label="success rate")
         ax.set_title(f"{c.name}: success rate over the current ({int(ok.size)} runs)\nangle: direction the water "
                      f"flows toward (world frame); radius: speed (m/s, to scale){chr(10) + _over(others) if others else ''}",

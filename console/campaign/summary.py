@@ -10,6 +10,8 @@ from typing import Any
 import numpy as np
 
 from engine import parse_scenario
+from engine.capability import current_capability
+from engine.heading import compass_deg, math_to_compass
 from engine.placement import default_length, layout_quality
 
 from .spec import Campaign
@@ -81,7 +83,59 @@ def summarize(table, c: Campaign, worst: int = 10) -> dict:
         out["layouts"] = {v: figs.get(v, {}) | {"runs": int((col == v).sum()),
                                                 "success_rate": float(succ[col == v].mean()) if (col == v).any() else 0.0}
                           for v in sorted(set(col))}
+    lim = current_limits(table, c)
+    if lim is not None:
+        out["current_limits"] = lim
     return out
+
+
+def current_limits(table, c: Campaign) -> dict | None:
+    """Static against dynamic limits (issue 20 item 6; DNV-ST-0111 levels 1 and 3), for a campaign over the
+    current's speed and direction. Per direction the current sets toward (30 degree sectors for random
+    directions):
+
+      held_mps               the largest speed at which every run at that direction succeeded, every slower one
+                             too (whatever the other parameters: faults, layouts, noise); 0 if the slowest failed
+      all_held               every speed tried there succeeded (held_mps is then a lower bound)
+      static_mps             the capability table's limit (engine.capability, exact): the steady current the
+                             intact swarm balances at the mission's goal heading, run 0's layout and true drag
+      static_worst_loss_mps  the same after the worst single tug loss (0 where a loss breaks closure)
+
+    None when the campaign does not vary both `current.speed` and `current.heading_deg`."""
+    names = c.param_names
+    if "current.heading_deg" not in names or "current.speed" not in names:
+        return None
+    d = table.to_pydict()
+    if not d["run"]:
+        return None
+    hd = np.mod(np.array(d["current.heading_deg"], dtype=float), 360.0)
+    sp = np.array(d["current.speed"], dtype=float)
+    ok = np.array(d["success"], dtype=bool) & (np.array(d["status"], dtype=object) == "ok")
+    sector = None
+    if np.unique(hd).size > 72:   # random directions: 30 degree sectors (as the polar chart draws them)
+        sector = 30.0
+        hd = np.floor(hd / sector) * sector + sector / 2
+    dirs = np.unique(hd)
+    sc = c.scenario(0)
+    heading = compass_deg(float(sc.mission.goal[2]))
+    compass = np.asarray(math_to_compass(np.radians(dirs)), dtype=float)
+    cap = current_capability(sc.layout.B, sc.layout.u_max, sc.vessel.drag, heading, directions_deg=compass)
+    rows = []
+    for k, h in enumerate(dirs):
+        m = hd == h
+        held, every = 0.0, True
+        for s in np.unique(sp[m]):
+            if not ok[m & (sp == s)].all():
+                every = False
+                break
+            held = float(s)
+
+        def fin(x):
+            return float(x) if np.isfinite(x) else None
+        rows.append({"current_heading_deg": float(h), "direction_deg": float(compass[k]), "runs": int(m.sum()),
+                     "held_mps": held, "all_held": every, "static_mps": fin(cap.limit_mps[k]),
+                     "static_worst_loss_mps": fin(cap.limit_worst_loss_mps[k])})
+    return {"heading_deg": float(cap.heading_deg), "sector_deg": sector, "directions": rows}
 
 
 def layout_figures(c: Campaign) -> dict:
@@ -145,6 +199,19 @@ def summary_text(s: dict) -> str:
             eq6 = f"{f['eq6']:.2f}" if "eq6" in f else "-"
             wl = f"{f['worst_loss_capability_n']:.1f}" if "worst_loss_capability_n" in f else "-"
             lines.append(f"| {v} | {f.get('tugs', '-')} | {cap} | {eq6} | {wl} | {f['runs']} | {f['success_rate']:.0%} |")
+        lines.append("")
+    if s.get("current_limits"):
+        lim = s["current_limits"]
+        lines.append(f"## current limits: held in simulation against the capability table (goal heading "
+                     f"{lim['heading_deg']:05.1f})")
+        lines.append("| current toward | runs | held (m/s) | static, intact (m/s) | static, worst single loss (m/s) |")
+        lines.append("| --- | --- | --- | --- | --- |")
+        for r in lim["directions"]:
+            def ms(x):
+                return "-" if x is None else f"{x:.3f}"
+            held = f"{'>= ' if r['all_held'] else ''}{r['held_mps']:.3f}"
+            lines.append(f"| {r['direction_deg']:05.1f} | {r['runs']} | {held} | {ms(r['static_mps'])} | "
+                         f"{ms(r['static_worst_loss_mps'])} |")
         lines.append("")
     lines.append("## metrics (runs that ran)")
     lines.append("| metric | min | median | p90 | max |")
