@@ -14,7 +14,9 @@ A scenario (or fleet) file may give
 `check_path` tests poses sampled along a path (K, 3): the centre against the area shrunk by the reach, and the
 hull's swept area (the convex hull of the hull at each pair of consecutive samples, exact for a translating
 convex hull, conservative for a non-convex one) against every zone, and raises `Unreachable` naming the zone
-(or the area) and where. Nothing here does I/O or keeps state beyond the frozen Chart.
+(or the area) and where. `check_transits` tests a re-grasp's transits: each moving tug's path along the hull's
+outline, at the barge's pose, swept by the tug's reach beyond the outline (`tug_reach`), against every zone.
+Nothing here does I/O or keeps state beyond the frozen Chart.
 """
 
 from __future__ import annotations
@@ -30,7 +32,12 @@ from .fields import FieldReader
 from .trajectory import Trajectory, Unreachable
 
 __all__ = ["Zone", "Chart", "parse_chart", "hull_reach", "hull_polygons", "swept_pairs", "check_path",
-           "path_samples", "area_violation", "check_trajectory"]
+           "path_samples", "area_violation", "check_trajectory", "check_transits", "tug_reach", "TUG_REACH_FRACTION"]
+
+#: How far a tug reaches beyond the hull's outline on a transit, as a fraction of the hull's half-diagonal: the
+#: fleets and scenarios give no tug size (a tank's pump is a few cm, a harbour tug as long as a third of the
+#: barge); a quarter of the half-diagonal is the tank's tug (0.16 m on the 1.2 m yard patrol model).
+TUG_REACH_FRACTION = 0.25
 
 
 def _polygon(points, what: str, error: type[Exception]) -> Polygon:
@@ -215,3 +222,31 @@ def check_trajectory(chart: Chart, hull_vertices, trajectory: Trajectory, what: 
         n = min(4 * n, 4000)
     P, _, _ = tr.sample_array(tr.t0 + np.linspace(0.0, tr.duration, n))
     check_path(chart, hull_vertices, P, what)
+
+
+def tug_reach(hull_vertices) -> float:
+    """A tug's reach beyond the hull's outline (m): TUG_REACH_FRACTION of the hull's half-diagonal."""
+    return TUG_REACH_FRACTION * hull_reach(hull_vertices)
+
+
+def check_transits(chart: Chart, pose, transits, reach_m: float, what: str = "the re-grasp") -> None:
+    """Raise Unreachable if a tug's transit comes within a zone's margin: `transits` [(tug label, (k, 2) body-frame
+    points of its path along the hull's outline)], the barge at `pose` (x, y, psi) holding while they move, each
+    path swept by the tug's reach `reach_m` beyond the outline. The message names the tug and the zone."""
+    if not chart.nogo:
+        return
+    x, y, psi = (float(a) for a in pose)
+    c, s = math.cos(psi), math.sin(psi)
+    for label, pts in transits:
+        b = np.asarray(pts, dtype=float).reshape(-1, 2)
+        if not len(b):
+            continue
+        w = np.column_stack([x + c * b[:, 0] - s * b[:, 1], y + s * b[:, 0] + c * b[:, 1]])
+        path = shapely.LineString(w) if len(w) > 1 else shapely.Point(w[0])
+        for z in chart.nogo:
+            d = float(shapely.distance(path, z.geom))
+            if d < reach_m + z.margin_m - 1e-9 or d <= 0.0:
+                k = int(np.argmin(shapely.distance(shapely.points(w), z.geom)))
+                raise Unreachable(f"{what}: tug {label}'s transit along the hull passes {d:.2f} m from no-go zone "
+                                  f"{z.name!r} near ({w[k, 0]:.1f}, {w[k, 1]:.1f}) m (a tug reaches {reach_m:.2f} m "
+                                  f"beyond the hull, which must stay {z.margin_m:g} m clear)")

@@ -40,6 +40,7 @@ from engine.placement import (
     transit_done,
     transit_target,
 )
+from engine.zones import check_transits, tug_reach
 
 from .commands import LATCHED, AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
 
@@ -377,6 +378,7 @@ class PlacementMixin:
             return {"id": rg["id"], "state": rg["state"], "changed": False}
         if self.estop:
             raise Refused(409, LATCHED)
+        self._check_transits(rg)
         rg["state"] = "moving"
         rg["accepted_t"] = self.t
         rg["accepted_by"] = c.source
@@ -425,6 +427,26 @@ class PlacementMixin:
                     self.plant.send_station(self._tug_index(g["id"]), x, y, math.radians(g["alpha_deg"]))
                 except Exception as e:  # noqa: BLE001 - a link fault is the link's alarm; resent next time
                     self._internal_fault("sending a re-grasp station", e)
+
+    def _check_transits(self, rg: dict) -> None:
+        """Refuse (409) a re-grasp whose transits along the hull would take a tug within a no-go zone's margin
+        (engine.zones.check_transits: the barge where it holds now, each mover's arc swept by a tug's reach)."""
+        chart = self.autopilot.chart
+        if not chart.nogo:
+            return
+        per = self._perimeter()
+        arcs = []
+        for g in rg["tugs"]:
+            if not g["moving"] or abs(g["d_m"]) <= 1e-9:
+                continue
+            n = max(2, int(math.ceil(abs(g["d_m"]) / (0.01 * per.length))) + 1)
+            s = g["s0_m"] + g["d_m"] * np.linspace(0.0, 1.0, n)
+            arcs.append((g["id"], per.point(per.wrap(s))))
+        try:
+            check_transits(chart, self._meas_pose, arcs, tug_reach(self.scenario.hull.vertices),
+                           f"re-grasp {rg['id']}")
+        except Unreachable as e:
+            raise Refused(409, str(e)) from None
 
     def _perimeter(self) -> Perimeter:
         """The hull's outline by arc length, as the plans measure it (made once)."""

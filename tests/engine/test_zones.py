@@ -108,3 +108,55 @@ def test_the_loop_refuses_with_422_naming_the_zone_and_alarms_outside_the_area()
     text = next(a for a in s.alarms if "operating area" in a)
     assert f"{want:.2f} m beyond" in text
     assert any(a["key"] == "area" for a in s.alarm_list)
+
+
+# Re-grasp transits (issue 21 item 3): a tug's path along the hull, swept by its reach, against the zones -------
+PONTOON = [[-0.1, -0.29], [0.1, -0.29], [0.1, -1.0], [-0.1, -1.0]]   # 0.10 m below the hull's bottom edge
+
+
+def _rect_distance(p, rect):
+    """Distance from points p (k, 2) to an axis-aligned rectangle, written out (0 inside)."""
+    r = np.asarray(rect)
+    lo, hi = r.min(axis=0), r.max(axis=0)
+    dx = np.maximum(np.maximum(lo[0] - p[:, 0], 0.0), p[:, 0] - hi[0])
+    dy = np.maximum(np.maximum(lo[1] - p[:, 1], 0.0), p[:, 1] - hi[1])
+    return np.hypot(dx, dy)
+
+
+def test_transits_along_the_hull_against_a_zone_by_the_tugs_reach():
+    from engine.placement import Perimeter
+    from engine.zones import TUG_REACH_FRACTION, check_transits, tug_reach
+
+    sc = scenario(area=None, nogo=({"name": "pontoon", "polygon": PONTOON},))
+    per = Perimeter(sc.hull)
+    reach = tug_reach(sc.hull.vertices)
+    assert reach == pytest.approx(TUG_REACH_FRACTION * hull_reach(sc.hull.vertices))
+    bottom = per.point(np.linspace(0.50, 0.80, 31))      # along the bottom edge (y = -0.19): 0.10 m from it
+    top = per.point(np.linspace(1.80, 2.05, 26))         # along the top edge: 0.48 m from it
+    assert _rect_distance(bottom, PONTOON).min() == pytest.approx(0.10, abs=1e-9)
+    with pytest.raises(Unreachable) as e:
+        check_transits(sc.chart, (0.0, 0.0, 0.0), [(4, bottom)], reach)
+    assert "tug 4's transit along the hull passes 0.10 m from no-go zone 'pontoon'" in str(e.value)
+    check_transits(sc.chart, (0.0, 0.0, 0.0), [(5, top)], reach)            # clear by more than the reach
+    check_transits(sc.chart, (0.0, 0.0, 0.0), [(4, bottom)], 0.05)          # a shorter tug passes
+    # The barge turned half round: the bottom edge now faces north, the top one the pontoon.
+    with pytest.raises(Unreachable, match="tug 5's transit"):
+        check_transits(sc.chart, (0.0, 0.0, math.pi), [(4, bottom), (5, top)], reach)
+    # A zone's margin adds to the reach.
+    far = scenario(area=None, nogo=({"name": "pontoon", "polygon": PONTOON, "margin_m": 0.4},))
+    with pytest.raises(Unreachable, match="must stay 0.4 m clear"):
+        check_transits(far.chart, (0.0, 0.0, 0.0), [(5, top)], reach)
+
+
+def test_the_loop_refuses_a_regrasp_whose_transit_passes_the_zone_naming_tug_and_zone():
+    from console.loop.commands import AcceptRegrasp
+
+    loop = ControlLoop(scenario(area=None, nogo=({"name": "pontoon", "polygon": PONTOON},)), rate_hz=50)
+    loop.step()
+    rows = [{"id": t.id, "name": t.name, "moving": t.id == 2, "arrived": t.id != 2, "s0_m": 0.50,
+             "d_m": 0.30 if t.id == 2 else 0.0} for t in loop.snapshot.tugs]
+    loop._rg = {"id": 7, "state": "proposed", "tugs": rows}    # a proposal as the loop makes one, by hand
+    r = _refused(loop, AcceptRegrasp(plan=7, station="a"))
+    assert r.status == 409
+    assert r.reason.startswith("re-grasp 7: tug 2's transit along the hull passes 0.10 m from no-go zone 'pontoon'")
+    assert loop._rg["state"] == "proposed"                     # nothing moved
