@@ -79,6 +79,7 @@ export class PositionPlot {
     this.nogo = [];               // the no-go zones [{name, polygon, margin_m}] (scenario [[nogo]])
     this.draft = [];              // a route being drawn (route.js): [[x, y], ...] from the barge, not yet sent
     this.onClick = null;          // (x, y) => ...: a click (not a drag) on the plot, in world metres
+    this.onDraftMove = null;      // (i, x, y) => ...: draft waypoint i dragged to (x, y), world metres
     this.s = null;
     this.drawn = null;            // what the last draw used (tests and hover read it)
     this._fitBox = null;
@@ -266,6 +267,7 @@ export class PositionPlot {
     this._north(g, w);
     this.drawn = { k: this.k, cx: this.cx, cy: this.cy, mode: this.mode, symbol, hullPx, dpr };
     c.dataset.pxPerM = this.k.toFixed(4);
+    c.dataset.centre = `${this.cx.toFixed(4)},${this.cy.toFixed(4)}`;   // the view's centre (m): tests find points by it
     c.dataset.trail = JSON.stringify({ n: this.trail.length, first: this.trail[0] || null });
     if (this.heading) {
       this.heading.textContent = `HDG ${compassText(s.pose[2])}`;
@@ -352,6 +354,14 @@ export class PositionPlot {
     });
   }
   setDraft(pts) { this.draft = pts || []; this.dirty = true; }
+  // The draft waypoint drawn under the canvas pixel (px, py) (its 7 px ring, with 3 px to spare), or -1.
+  _draftAt(px, py) {
+    for (let i = this.draft.length - 1; i >= 0; i--) {
+      const [x, y] = this.toPx(this.draft[i][0], this.draft[i][1]);
+      if (Math.hypot(px - x, py - y) <= 10) return i;
+    }
+    return -1;
+  }
 
   _workspace(g, w, h, P) {
     if (!this.workspace) return;
@@ -456,19 +466,29 @@ export class PositionPlot {
       const r = c.getBoundingClientRect();
       this.zoom(e.deltaY < 0 ? 1.25 : 0.8, [e.clientX - r.left, e.clientY - r.top]);
     }, { passive: false });
-    let drag = null;
-    c.addEventListener("pointerdown", (e) => { drag = [e.clientX, e.clientY, this.cx, this.cy]; c.setPointerCapture(e.pointerId); });
+    let drag = null, wp = -1;     // a pan, or the draft waypoint being dragged (its index)
+    c.addEventListener("pointerdown", (e) => {
+      const r = c.getBoundingClientRect();
+      wp = this.onDraftMove ? this._draftAt(e.clientX - r.left, e.clientY - r.top) : -1;
+      drag = [e.clientX, e.clientY, this.cx, this.cy];
+      c.setPointerCapture(e.pointerId);
+    });
     c.addEventListener("pointerup", (e) => {
       // A click (the pointer moved less than a drag's 3 px): where, in the world, for whoever listens.
-      if (drag && this.onClick && Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) <= 3) {
+      if (drag && wp < 0 && this.onClick && Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) <= 3) {
         const r = c.getBoundingClientRect();
         this.onClick(...this.toWorld(e.clientX - r.left, e.clientY - r.top));
       }
-      drag = null;
+      drag = null; wp = -1;
     });
     c.addEventListener("pointermove", (e) => {
       const r = c.getBoundingClientRect(), px = e.clientX - r.left, py = e.clientY - r.top;
-      if (drag && Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) > 3) {
+      if (drag && wp >= 0) {            // a draft waypoint follows the pointer (route.js updates its table)
+        if (Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) > 3) {
+          if (this.mode !== "free") this.setMode("free");   // the view holds still under the dragged waypoint
+          this.onDraftMove(wp, ...this.toWorld(px, py));
+        }
+      } else if (drag && Math.hypot(e.clientX - drag[0], e.clientY - drag[1]) > 3) {
         if (this.mode !== "free") this.setMode("free");
         this.cx = drag[2] - (e.clientX - drag[0]) / this.k; this.cy = drag[3] + (e.clientY - drag[1]) / this.k;
         this.draw();

@@ -1,6 +1,7 @@
-// Route panel (issue 21): draw a route on the position plot (a click adds a waypoint), edit it in the table
-// (x, y, compass heading, speed, hold), let the planner find one around the no-go zones, send it (checked whole
-// by the console: a refusal names the leg), and follow, pause, resume, skip or abort the route under way.
+// Route panel (issue 21): draw a route on the position plot (a click adds a waypoint, a drag moves one), edit it
+// in the table (x, y, compass heading, speed, hold), save it to a file and load one (the body of POST /api/route,
+// as `tugswarm ctl route load FILE.json` takes it), let the planner find one around the no-go zones, send it
+// (checked whole by the console: a refusal names the leg), and follow, pause, resume, skip or abort it.
 // app.js gives it its API call, message line, plot and state (initRoute); headings convert as plot.js does.
 
 import { compassDeg, psiDegFromCompass } from "./plot.js";
@@ -16,6 +17,10 @@ const round = (v, d = 2) => Math.round(v * 10 ** d) / 10 ** d;
 export function initRoute(d) {
   deps = d;
   d.plot.onClick = (x, y) => { if (drawing) add(x, y); };
+  d.plot.onDraftMove = (i, x, y) => { if (draft[i]) { draft[i].x = round(x); draft[i].y = round(y); render(); } };
+  $("route-save").addEventListener("click", save);
+  $("route-load").addEventListener("click", () => $("route-file").click());
+  $("route-file").addEventListener("change", load);
   $("route-draw").addEventListener("click", () => setDrawing(!drawing));
   $("route-clear").addEventListener("click", () => { draft = []; render(); say("", ""); });
   $("route-send").addEventListener("click", send);
@@ -68,12 +73,50 @@ function render() {
     <td>${num(i, "hold", w.hold, "any")}</td><td><button type="button" data-del="${i}" title="Remove waypoint ${i + 1}">✕</button></td></tr>`).join("");
   deps.plot.setDraft(draft.map((w) => [w.x, w.y]));
   $("route-send").disabled = !draft.length;
+  $("route-save").disabled = !draft.length;
   $("route-plan").disabled = !draft.length;
 }
 
 function body() {
   return { name: "dashboard", waypoints: draft.map((w) => Object.assign({ x: w.x, y: w.y, psi_deg: psiDegFromCompass(w.hdg) },
     w.speed ? { speed_mps: w.speed } : {}, w.hold ? { hold_s: w.hold } : {})) };
+}
+
+// The draft as a file: the body POST /api/route takes (psi_deg math angles, like the API and `ctl route load`).
+function save() {
+  if (!draft.length) return;
+  const url = URL.createObjectURL(new Blob([JSON.stringify(body(), null, 2) + "\n"], { type: "application/json" }));
+  const a = document.createElement("a");
+  a.href = url; a.download = "route.json";
+  document.body.append(a); a.click(); a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 1000);
+  say(`saved ${draft.length} waypoints to route.json`, true);
+}
+
+async function load(e) {
+  const f = e.target.files && e.target.files[0];
+  e.target.value = "";            // the same file may be loaded again
+  if (!f) return;
+  let wps;
+  try {
+    const j = JSON.parse(await f.text());
+    wps = Array.isArray(j) ? j : j && j.waypoints;
+    if (!Array.isArray(wps) || !wps.length) throw new Error("no waypoints: expected {\"waypoints\": [{x, y, psi_deg}, ...]}");
+    wps = wps.map((w, i) => {
+      for (const k of ["x", "y"]) if (!Number.isFinite(w && w[k])) throw new Error(`waypoints[${i}].${k}: a number is needed`);
+      for (const k of ["psi_deg", "speed_mps", "hold_s"]) {
+        if (w[k] !== undefined && w[k] !== null && !Number.isFinite(w[k])) throw new Error(`waypoints[${i}].${k}: not a number`);
+      }
+      return { x: round(w.x), y: round(w.y), hdg: round(compassOfPsiDeg(w.psi_deg || 0), 1), speed: w.speed_mps || null, hold: w.hold_s || null };
+    });
+  } catch (err) {
+    say(`${f.name}: ${err.message}`, false);   // the draft is kept as it was
+    return;
+  }
+  draft = wps;
+  $("route-box").open = true;
+  render();
+  say(`loaded ${draft.length} waypoints from ${f.name}; check and send`, true);
 }
 
 async function send() {
