@@ -223,7 +223,10 @@ def test_interrupt_kill_and_resume_redo_no_finished_run(small, tmp_path):
            "--chunk-size", "2", "--quiet", "--json"]
 
     def run_until(rows, sig):
-        p = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # SIGINT as a Ctrl-C gives it: a suite started in the background (no job control) hands its children
+        # SIGINT ignored, and Python then installs no KeyboardInterrupt handler.
+        p = subprocess.Popen(cmd, cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         t0 = time.monotonic()
         while time.monotonic() - t0 < 120 and p.poll() is None:
             if (out / "parts").exists() and _parts_rows(out) >= rows:
