@@ -300,6 +300,9 @@ function render(s) {
     ["pose", poseText(s.pose), psiTitle(s.pose[2])],
     ["desired", poseText(s.pose_desired), psiTitle(s.pose_desired[2])],
     ["goal", s.goal ? poseText(s.goal) : "—", s.goal ? psiTitle(s.goal[2]) : ""],
+    ...(s.cross_track_m === null || s.cross_track_m === undefined ? [] : [["track line", trackText(s),
+      "the barge off the straight track line start -> goal (cross-track, left of the direction of travel " +
+      "positive) and the distance made good along it (along-track)"]]),
     ["velocity", `u ${fmt(s.velocity[0], 3)} m/s, v ${fmt(s.velocity[1], 3)} m/s, r ${fmt(deg(s.velocity[2]), 2)} deg/s`],
     ["force closure", s.closure.ok ? `yes (margin ${fmt(s.closure.margin, 3)})` : "NO"],
     ["drag estimate", `Xu ${fmt(s.drag_estimate[0], 3)} N s/m, Yv ${fmt(s.drag_estimate[1], 3)} N s/m, Nr ${fmt(s.drag_estimate[2], 3)} N m s`],
@@ -355,6 +358,11 @@ function speedText(loop) {
 }
 
 // Compass headings (x east, y north; clockwise from north), the math angle psi in the tooltip.
+function trackText(s) {
+  const x = s.cross_track_m;
+  const side = Math.abs(x) < 0.0005 ? "on the line" : x > 0 ? "left" : "right";
+  return `cross-track ${fmt(Math.abs(x), 3)} m ${side}, along-track ${fmt(s.along_track_m, 2)} m`;
+}
 function poseText(p) { return `x ${fmt(p[0])} m, y ${fmt(p[1])} m, heading ${compassText(p[2])}`; }
 function psiTitle(psi) { return `ψ = ${fmt(mathDeg(psi), 1)}° (math angle: counter-clockwise from +x, east)`; }
 const plot = new PositionPlot($("map"), {

@@ -4,6 +4,7 @@ drawing and sending a route: clicks on the plot add waypoints (headings along th
 the console refuses a route naming its failing leg, a good one runs (the API shows the waypoints drawn), and
 Pause / Abort act on it. A drag moves a drawn waypoint; a route is saved to a file and loaded back."""
 
+import re
 from importlib import resources
 
 import numpy as np
@@ -102,6 +103,15 @@ def test_draw_edit_send_pause_and_abort_a_route(tmp_path, page):
         assert page.locator("#route-wps tbody tr").count() == 0          # sent: the draft is cleared
         page.wait_for_function("document.querySelector('#route-status').textContent.includes('leg 1/2')",
                                timeout=10000)
+        # While tracking, the Status card shows the cross- and along-track of the state (issue 21 item 1).
+        page.wait_for_function("[...document.querySelectorAll('#status dt')].some(e => e.textContent === 'track line')",
+                               timeout=10000)
+        row = page.locator("#status dt", has_text="track line").locator("xpath=following-sibling::dd[1]")
+        text = row.inner_text()
+        assert re.fullmatch(r"cross-track \d+\.\d{3} m (left|right|on the line), along-track -?\d+\.\d{2} m", text), text
+        assert float(text.split()[1]) < 0.05                  # the barge on its straight track line
+        st = c.get("/api/state").json()
+        assert st["cross_track_m"] is not None and abs(st["cross_track_m"]) < 0.05
         page.click("#route-pause")
         wait_until(lambda: c.get("/api/route").json()["state"] == "paused", timeout=10)
         page.click("#route-abort")
