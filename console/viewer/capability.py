@@ -31,7 +31,12 @@ from .style import (
     COL_WORST_BAD,
 )
 
-__all__ = ["SceneCache", "CapInfo", "CapabilityLayer", "compute_capability", "legend_html"]
+__all__ = ["SceneCache", "CapInfo", "CapabilityLayer", "compute_capability", "legend_html", "tug_list"]
+
+
+def tug_list(state) -> tuple[TugState, ...]:
+    """The state's tugs (TugState; dicts with the same keys, e.g. from JSON, are converted)."""
+    return tuple(TugState(**t) if isinstance(t, dict) else t for t in state.tugs)
 
 
 class SceneCache:
@@ -119,7 +124,7 @@ class CapabilityLayer:
         raw = state.tugs
         if self.info is not None and raw is self._tugs_raw:
             return self.info
-        tugs = tuple(TugState(**t) if isinstance(t, dict) else t for t in raw)
+        tugs = tug_list(state)
         key = tuple((t.id, t.x, t.y, t.alpha_deg, t.u_max, bool(t.available)) for t in tugs)
         self._tugs_raw = raw
         if self.info is not None and self.info.key == key:

@@ -22,10 +22,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from console.state import Snapshot, TugState
+from console.state import Snapshot
 from engine.heading import hdg_text, pose_text
 
-from .capability import CapabilityLayer, SceneCache
+from .capability import CapabilityLayer, SceneCache, tug_list
 from .overlays import ChartsLayer, TrackLayer
 from .placement import PlacementLayer
 from .shapes import prism, quat_yaw, rgb, segments, yaw_quat
@@ -70,11 +70,6 @@ def _pace(st) -> str:
     if st.rate_hz <= 0 or (st.clock == "wall" and st.speed == 1.0):
         return ""
     return " (lockstep)" if st.speed is None else f" (×{st.speed:g} real time)"
-
-
-def _tug_list(state: Snapshot) -> tuple[TugState, ...]:
-    """The state's tugs (TugState; dicts with the same keys, e.g. from JSON, are converted)."""
-    return tuple(TugState(**t) if isinstance(t, dict) else t for t in state.tugs)
 
 
 def _tug_text(t) -> str:
@@ -237,7 +232,7 @@ class SceneView:
         """(n, 2) world positions of the state's tug contacts (where their gizmos are drawn), m."""
         x, y, psi = (float(a) for a in state.pose)
         c, s = math.cos(psi), math.sin(psi)
-        pts = np.array([[t.x, t.y] for t in _tug_list(state)], dtype=float).reshape(-1, 2)
+        pts = np.array([[t.x, t.y] for t in tug_list(state)], dtype=float).reshape(-1, 2)
         return np.column_stack([x + c * pts[:, 0] - s * pts[:, 1], y + s * pts[:, 0] + c * pts[:, 1]])
 
     def _draw_goal_handle(self, state, g, has_goal: bool) -> None:
@@ -246,7 +241,7 @@ class SceneView:
         (hysteresis: the gizmo does not hop about while the operator reaches for it)."""
         x, y, psi = (float(a) for a in g)
         tugs = self.tug_gizmos_world(state)
-        reach = max([self.hull_radius] + [math.hypot(t.x, t.y) for t in _tug_list(state)])
+        reach = max([self.hull_radius] + [math.hypot(t.x, t.y) for t in tug_list(state)])
         dist = reach + 1.1 * self.goal_clearance  # holding (goal = pose): clear of every tug with a margin
 
         def clearance(a: float) -> float:
@@ -388,7 +383,7 @@ class SceneView:
         return True, False
 
     def _draw_tugs(self, state, seq: int) -> None:
-        tugs = _tug_list(state)
+        tugs = tug_list(state)
         ids = {t.id for t in tugs}
         for tid in list(self._tugs):
             if tid not in ids:

@@ -26,16 +26,7 @@ Two layers, so that the drawing does not care where the state comes from:
     Replay is per client (`replay(path, station)`): those clients' views draw the recording, the others stay
     live, and a replaying client's E-STOP still latches the live loop's e-stop.
 
-Frames (z up, metres, angles rad unless _deg):
-  /barge                     the barge at the measured pose; hull mesh, capability curves and wrench arrows
-  /barge/tug<id>             each tug at its contact, rotated to its push direction (a transform gizmo when
-                             interactive: drag in the plane, turn with the yaw ring; applied on release)
-  /barge/tug<id>/boat, /bar  the tug and its thrust bar (length thrust/u_max, behind the tug along the push axis)
-  /goal                      the goal pose (a watcher's view: its ghost); interactive: the goal gizmo, beside
-                             the goal by `SceneView.goal_offset` (world frame) so it never lies on a tug gizmo
-  /goal_ghost, /goal_leader  interactive: the goal's ghost outline at the goal, and the line to its gizmo
-  /desired                   the reference pose P_d(t) (an outline)
-  /path, /trail              the planned path (from snapshot.plan) and the actual trail (ring buffer)
+The scene's frames (/barge, /barge/tug<id>, /goal, ...) are listed in console/viewer/drawing.py.
 """
 
 from __future__ import annotations
