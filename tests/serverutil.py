@@ -20,6 +20,18 @@ from console.server import ApiThread, build, close_services, free_port
 from engine import load_scenario
 
 TOKEN = "test-token-0123456789"
+
+#: A harbour for paper-sim (its TOML tables, appended to a scenario file): an operating area and a quay, the
+#: route tests' chart (API and dashboard).
+HARBOUR = """
+[area]
+polygon = [[-20.0, -20.0], [20.0, -20.0], [20.0, 20.0], [-20.0, 20.0]]
+
+[[nogo]]
+name = "quay"
+polygon = [[4.0, -10.0], [6.0, -10.0], [6.0, -3.0], [4.0, -3.0]]
+margin_m = 0.5
+"""
 REPO = Path(__file__).resolve().parent.parent
 
 

@@ -5,30 +5,19 @@ import math
 from importlib import resources
 
 import pytest
-from serverutil import running_console, wait_until
+from serverutil import HARBOUR, running_console, wait_until
 
 from console.recording.reader import Recording
 
 pytestmark = pytest.mark.process
 
-# paper-sim, quicker on its feet (short legs take seconds), with an area and a quay.
-FAST = """
-[area]
-polygon = [[-20.0, -20.0], [20.0, -20.0], [20.0, 20.0], [-20.0, 20.0]]
-
-[[nogo]]
-name = "quay"
-polygon = [[4.0, -10.0], [6.0, -10.0], [6.0, -3.0], [4.0, -3.0]]
-margin_m = 0.5
-"""
-
-
 def harbour(tmp_path):
+    """paper-sim, quicker on its feet (short legs take seconds), with an area and a quay."""
     text = (resources.files("engine") / "scenarios" / "paper-sim.toml").read_text()
     text = text.replace("max_acceleration = [0.1, 0.1, 0.0175]", "max_acceleration = [0.5, 0.5, 0.2]")
     text = text.replace("max_velocity = [1.0, 1.0, 0.1]", "max_velocity = [1.0, 1.0, 0.5]")
     p = tmp_path / "fast-harbour.toml"
-    p.write_text(text + FAST)
+    p.write_text(text + HARBOUR)
     return p
 
 

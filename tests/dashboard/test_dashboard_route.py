@@ -9,20 +9,10 @@ from importlib import resources
 
 import numpy as np
 import pytest
-from serverutil import TOKEN, running_console, wait_until
+from serverutil import HARBOUR, TOKEN, running_console, wait_until
 from test_dashboard import _open
 
 pytestmark = pytest.mark.browser
-
-CHART = """
-[area]
-polygon = [[-20.0, -20.0], [20.0, -20.0], [20.0, 20.0], [-20.0, 20.0]]
-
-[[nogo]]
-name = "quay"
-polygon = [[4.0, -10.0], [6.0, -10.0], [6.0, -3.0], [4.0, -3.0]]
-margin_m = 0.5
-"""
 
 # Pixels of the route's cyan (#00e5ff) and of the zones' magenta (#ff4fd8 outline, its fill blended on the dark
 # background).
@@ -52,7 +42,7 @@ def _count(page):
 
 def test_zones_and_route_drawn_on_the_position_plot(tmp_path, browser):
     p = tmp_path / "harbour.toml"
-    p.write_text((resources.files("engine") / "scenarios" / "paper-sim.toml").read_text() + CHART)
+    p.write_text((resources.files("engine") / "scenarios" / "paper-sim.toml").read_text() + HARBOUR)
     with running_console(tmp_path, scenario=str(p), rate_hz=50, record=False) as (svc, c, base):
         page, errors = _open(browser, base, 1280, 800)
         page.wait_for_function("document.getElementById('plot-scale').dataset.metres")
@@ -68,15 +58,20 @@ def test_zones_and_route_drawn_on_the_position_plot(tmp_path, browser):
         assert not errors, errors
 
 
+def _signed_in_drawing(page, base):
+    """The dashboard signed in with the token, its Route section open and drawing on the plot."""
+    page.goto(base + "/")
+    page.wait_for_selector("#conn.ok", timeout=15000)
+    page.fill("#token", TOKEN)
+    page.click("#signin-button")
+    page.wait_for_selector("#signin-state.yes", timeout=20000)
+    page.click("#route-box summary")
+    page.click("#route-draw")
+
+
 def test_draw_edit_send_pause_and_abort_a_route(tmp_path, page):
     with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
-        page.goto(base + "/")
-        page.wait_for_selector("#conn.ok", timeout=15000)
-        page.fill("#token", TOKEN)
-        page.click("#signin-button")
-        page.wait_for_selector("#signin-state.yes", timeout=20000)
-        page.click("#route-box summary")
-        page.click("#route-draw")
+        _signed_in_drawing(page, base)
         box = page.locator("#map").bounding_box()
         for fx, fy in ((0.75, 0.45), (0.85, 0.3)):
             page.mouse.click(box["x"] + fx * box["width"], box["y"] + fy * box["height"])
@@ -125,13 +120,7 @@ def test_drag_a_waypoint_save_the_route_to_a_file_and_load_it_back(tmp_path, pag
     import json
 
     with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
-        page.goto(base + "/")
-        page.wait_for_selector("#conn.ok", timeout=15000)
-        page.fill("#token", TOKEN)
-        page.click("#signin-button")
-        page.wait_for_selector("#signin-state.yes", timeout=20000)
-        page.click("#route-box summary")
-        page.click("#route-draw")
+        _signed_in_drawing(page, base)
         box = page.locator("#map").bounding_box()
         pts = [(box["x"] + fx * box["width"], box["y"] + fy * box["height"]) for fx, fy in ((0.7, 0.5), (0.8, 0.35))]
         for x, y in pts:
