@@ -250,9 +250,13 @@ class Mavproxy:
 def arm_all(c, timeout: float = 10.0):
     """POST /api/arm (with the httpx client `c`) until every tug answers ACCEPTED; returns that response. On a
     loaded machine a link can blink LOST for a moment just after start-up, and the arm then skips that tug (as it
-    must: "link LOST"); any other answer (DENIED, FAILED, an HTTP error) fails at once."""
+    must: "link LOST"), and a starved tugsim can miss the API's 10 s for its COMMAND_ACKs (504): both are asked
+    again, as an operator would (arming is idempotent); any other answer (DENIED, FAILED, another HTTP error)
+    fails at once."""
     def once():
         r = c.post("/api/arm")
+        if r.status_code == 504:
+            return None
         assert r.status_code == 200, r.text
         res = r.json()["tugs"]
         assert all(t["result"] == "ACCEPTED" or (t["result"] == "SKIPPED" and t.get("reason") == "link LOST")

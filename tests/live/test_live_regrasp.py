@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from live_harness import TANK6, Tugsim, running_live_console, wait_until, write_fleet
+from live_harness import TANK6, Tugsim, arm_all, running_live_console, wait_until, write_fleet
 
 from console.live.fleet import load_fleet
 from engine import load_scenario, plan_regrasp
@@ -35,7 +35,7 @@ def test_killed_tug_regrasp_accepted_tugsim_transits_mission_resumes(tmp_path):
     with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
         wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
-        assert c.post("/api/arm").status_code == 200
+        arm_all(c, 30)
         wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")
         s0 = _state(c)
         goal = (s0["pose"][0] + 0.5, s0["pose"][1] + 0.3, 10.0)
@@ -116,7 +116,7 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
     with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
         wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
-        assert c.post("/api/arm").status_code == 200
+        arm_all(c, 30)
         wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")
         r = c.post("/api/placement/suggest")
         assert r.status_code == 200, r.text
