@@ -19,13 +19,23 @@ with its own package map; who may import whom is written down in tests/test_impo
 
 from __future__ import annotations
 
-from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
-try:
-    __version__ = version("tugswarm")  # the one place it is written: pyproject.toml
-except PackageNotFoundError:  # a source tree that was never installed
-    __version__ = "0+unknown"
+__version__: str   # set on first read (below)
+
+
+def __getattr__(name: str) -> str:
+    # `__version__` is read when asked for: importlib.metadata costs ~50 ms, a sixth of `tugswarm ctl`'s start-up.
+    if name != "__version__":
+        raise AttributeError(f"module 'console' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    global __version__
+    try:
+        __version__ = version("tugswarm")  # the one place it is written: pyproject.toml
+    except PackageNotFoundError:  # a source tree that was never installed
+        __version__ = "0+unknown"
+    return __version__
 
 
 def data_dir(name: str) -> Path:

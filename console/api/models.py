@@ -44,7 +44,7 @@ __all__ = ["ApiModel", "ApiError", "StalledError", "Tug", "Closure", "LoopStats"
 
 
 class ApiModel(BaseModel):
-    model_config = ConfigDict(extra="allow", frozen=True)
+    model_config = ConfigDict(extra="allow", frozen=True, defer_build=True)
 
 
 class ApiError(ApiModel):
@@ -322,7 +322,7 @@ class ViewerPass(ApiModel):
 class SignIn(ApiModel):
     """POST /api/session's body (optional): the station's name, and whether to answer a bearer credential (an
     API client) instead of setting the dashboard's session cookie."""
-    model_config = ConfigDict(extra="forbid", strict=True)
+    model_config = ConfigDict(extra="forbid", strict=True, defer_build=True)
     station: str | None = Field(None, pattern=r"^[A-Za-z0-9_-]{1,32}$", description="the station's name (1-32 letters, digits, '-', '_'); "
                                                   "409 while a live station holds it; default: a fresh name")
     credential: bool = Field(False, description="answer a station credential (Authorization: Bearer <it>) "
@@ -384,7 +384,7 @@ Degrees = Annotated[float, Field(allow_inf_nan=False, ge=-3600.0, le=3600.0)]
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True)  # no "1.5" or true for a number: the schema is the contract
+    model_config = ConfigDict(extra="forbid", strict=True, defer_build=True)  # no "1.5" or true for a number: the schema is the contract
 
 
 class GoalIn(_Strict):

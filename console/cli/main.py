@@ -10,9 +10,17 @@ import math
 import sys
 from pathlib import Path
 
-from console import __version__
-
 __all__ = ["main"]
+
+
+class _Version(argparse.Action):
+    """--version, read only when asked (console.__version__ loads importlib.metadata)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import console
+
+        print(f"tugswarm {console.__version__}")   # on stdout, as argparse's own version action
+        parser.exit()
 
 
 class CliError(Exception):
@@ -88,7 +96,7 @@ def _parser(argv=None) -> argparse.ArgumentParser:
         description="Tugswarm: cooperative manipulation of a barge by a swarm of one-way-pushing tugboats "
                     "(Esposito, Feemster, Smith, ICRA 2008).",
     )
-    p.add_argument("--version", action="version", version=f"tugswarm {__version__}")
+    p.add_argument("--version", action=_Version, nargs=0, help="show the version and exit")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     s = sub.add_parser("simulate", help="run a scenario headless, faster than real time, and record it to MCAP",

@@ -1,10 +1,29 @@
 """Clients of a running console.
 
+    config.py   the console's URL, the bearer token, the station header, ConsoleError (no httpx, no models)
     client.py   Console / AsyncConsole: a typed Python client over httpx (fields from console.api.models),
                 `stream()` iterates the state stream
     ctl.py      `tugswarm ctl`: state, watch, goal --wait, hold, estop, arm, tugs, recordings, command take
+
+The names below are loaded when first used (`from console.client import Console` works as ever), so `tugswarm
+ctl --help` and a bad argument answer before httpx and the API's models are imported.
 """
 
-from .client import DEFAULT_URL, AsyncConsole, Console, ConsoleError, OnStation
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from .config import DEFAULT_URL, ConsoleError
+
+if TYPE_CHECKING:
+    from .client import AsyncConsole, Console, OnStation
 
 __all__ = ["Console", "AsyncConsole", "ConsoleError", "OnStation", "DEFAULT_URL"]
+
+
+def __getattr__(name: str) -> Any:
+    if name in ("Console", "AsyncConsole", "OnStation"):
+        from . import client
+
+        return getattr(client, name)
+    raise AttributeError(f"module 'console.client' has no attribute {name!r}")

@@ -22,13 +22,10 @@ console could not be reached or a wait ended without an HTTP error) and `.error`
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
-import os
-import re
+import ssl
 import time
-from pathlib import Path
 from typing import Any, AsyncIterator, Iterator, Sequence
 
 import httpx
@@ -51,64 +48,11 @@ from console.api.models import (
 )
 from engine.heading import pose_text, psi_of_compass
 
+from .config import DEFAULT_URL, STATION_HEADER, ConsoleError, default_url, resolve_client_token
+from .config import check_station as _check_station
+
 __all__ = ["Console", "AsyncConsole", "ConsoleError", "DEFAULT_URL", "resolve_client_token", "OnStation",
            "STATION_HEADER", "default_url"]
-
-DEFAULT_URL = "http://127.0.0.1:8000"
-STATION_HEADER = "X-Tugswarm-Station"
-_STATION = re.compile(r"^[A-Za-z0-9_-]{1,32}$")
-
-
-class ConsoleError(Exception):
-    """One failure of a console call. `status`: HTTP status (None: not an HTTP answer); `error`: the API's reason;
-    `kind`: "http", "unreachable", "estop", "superseded", "safe", "timeout"; `body`: the parsed error body."""
-
-    def __init__(self, status: int | None, error: str, *, kind: str = "http", body: Any = None) -> None:
-        super().__init__(f"{status}: {error}" if status is not None else error)
-        self.status = status
-        self.error = error
-        self.kind = kind
-        self.body = body
-
-
-def resolve_client_token(token: str | None = None, token_file: str | os.PathLike | None = None, *,
-                         kept: bool = True) -> str | None:
-    """The bearer token: `token`, else $TUGSWARM_TOKEN, else the first line of `token_file` (serve's
-    `--token-file`), else (`kept`) the token `serve` keeps ($XDG_CONFIG_HOME/tugswarm/token) if there is one,
-    else None (reads only, from loopback)."""
-    if token:
-        return token
-    env = os.environ.get("TUGSWARM_TOKEN")
-    if env:
-        return env
-    if token_file:
-        try:
-            tok = Path(token_file).expanduser().read_text().strip()
-        except OSError as e:
-            raise ConsoleError(None, f"token file {token_file}: {e.strerror or e}", kind="token") from None
-        if len(tok) < 8:
-            raise ConsoleError(None, f"token file {token_file}: the token must be at least 8 characters", kind="token")
-        return tok
-    if kept:
-        try:
-            tok = kept_token_path().read_text().strip()
-        except OSError:
-            return None
-        return tok if len(tok) >= 8 else None
-    return None
-
-
-def kept_token_path() -> Path:
-    """Where `serve` keeps its generated token: $XDG_CONFIG_HOME/tugswarm/token, else ~/.config/tugswarm/token
-    (console.cli.tokenstore.token_path, which the client may not import: tests check the two agree)."""
-    base = os.environ.get("XDG_CONFIG_HOME") or ""
-    root = Path(base) if base and os.path.isabs(base) else Path(os.environ.get("HOME") or Path.home()) / ".config"
-    return root / "tugswarm" / "token"
-
-
-def default_url() -> str:
-    """$TUGSWARM_URL, else DEFAULT_URL."""
-    return os.environ.get("TUGSWARM_URL") or DEFAULT_URL
 
 
 class OnStation:
@@ -130,6 +74,12 @@ class OnStation:
         return (d <= self.position_m and h <= self.heading_deg and s.speed <= self.speed_m_s
                 and abs(math.degrees(s.velocity[2])) <= self.rate_deg_s and ref <= 1e-3
                 and abs(_wrap(s.pose_desired[2] - goal[2])) <= 1e-3)
+
+
+def _tls(url: str) -> ssl.SSLContext | bool:
+    """https: verify against certifi's CAs (httpx's default). Plain http needs no CA bundle (loading it is a
+    quarter of `ctl`'s start-up): a context that trusts nobody, so a TLS request from it fails closed."""
+    return True if url.lower().startswith("https:") else ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
 
 
 def _wrap(a: float) -> float:
@@ -186,11 +136,6 @@ def _headers(token: str | None) -> dict[str, str]:
     if token:
         h["Authorization"] = f"Bearer {token}"
     return h
-
-
-def _check_station(station: str | None) -> None:
-    if station is not None and not _STATION.match(station):
-        raise ValueError(f"station name {station!r}: 1 to 32 letters, digits, '-' or '_'")
 
 
 def _parse_sse(lines) -> Iterator[dict]:
@@ -258,7 +203,7 @@ class Console(_Base):
     def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
-        self._http = httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout)
+        self._http = httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout, verify=_tls(self.url))
 
     def close(self) -> None:
         """Sign the station out (its name is free again) and close the connection."""
@@ -433,7 +378,8 @@ class AsyncConsole(_Base):
     def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
-        self._http = httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout)
+        self._http = httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout,
+                                       verify=_tls(self.url))
 
     async def aclose(self) -> None:
         if self._cred:
@@ -534,6 +480,8 @@ class AsyncConsole(_Base):
 
     async def wait_on_station(self, plan: Plan, *, timeout: float | None = None,
                               on_station: OnStation | None = None, poll_s: float = 0.1) -> State:
+        import asyncio  # here, not at the top: `ctl` (the sync client) starts without it
+
         goal = tuple(plan.goal)
         crit = on_station or OnStation()
         limit = self._wait_timeout(plan, timeout)

@@ -23,10 +23,14 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from engine.heading import hdg_text, pose_text, psi_of_compass
 
-from .client import DEFAULT_URL, Console, ConsoleError, OnStation
+from .config import DEFAULT_URL, ConsoleError
+
+if TYPE_CHECKING:
+    from .client import Console
 
 __all__ = ["add_parser", "run", "main", "status_line", "EXIT"]
 
@@ -224,6 +228,8 @@ def _goal(c: Console, a) -> int:
     if not a.wait:
         return 0
     t0 = time.monotonic()
+    from .client import OnStation
+
     s = c.wait_on_station(plan, timeout=a.timeout, on_station=OnStation(position_m=a.tolerance))
     if a.json:
         print(json.dumps({"plan": plan.model_dump(mode="json"), "state": s.model_dump(mode="json"),
@@ -236,6 +242,12 @@ def _goal(c: Console, a) -> int:
 
 def run(a) -> int:
     """Run one parsed `ctl` command; ConsoleError becomes one line on stderr and its exit status."""
+    # httpx imports its own command line (click, rich, pygments: a third of ctl's start-up) unless that import
+    # fails, which httpx handles (its CLI is an optional extra); ctl never runs httpx's CLI.
+    if "httpx" not in sys.modules:
+        sys.modules.setdefault("httpx._main", None)   # type: ignore[arg-type]
+    from .client import Console
+
     try:
         with Console(a.url, token_file=a.token_file, station=a.station) as c:
             return _dispatch(c, a)

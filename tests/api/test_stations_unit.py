@@ -9,7 +9,7 @@ from starlette.requests import HTTPConnection
 from console.api.auth import Auth, NameTaken
 from console.api.throttle import SignInThrottle
 from console.cli.tokenstore import token_path
-from console.client.client import kept_token_path
+from console.client.config import kept_token_path
 
 pytestmark = pytest.mark.unit
 

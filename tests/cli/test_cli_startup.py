@@ -64,3 +64,40 @@ def test_commands_built_elsewhere_have_their_own_help_line_when_not_built(name):
     listed = _help_lines(cli._parser(["--help"]))   # listed by main.py only
     assert listed[name] == full[name] == cli._ELSEWHERE[name][2]
     assert list(listed) == list(full)               # same commands, same order
+
+
+@pytest.mark.parametrize("args", [["--help"], ["--version"], ["ctl", "--help"], ["ctl", "goal", "nope"]])
+def test_help_and_usage_errors_load_neither_httpx_nor_the_models(args):
+    """`--help`, `--version` and a bad argument answer before the client is loaded (console.client.config holds
+    what the parser needs)."""
+    top = _imported(*args)
+    assert "console" in top
+    assert not {"httpx", "pydantic", "rich", "importlib_metadata"} & top, sorted(top)
+
+
+def test_ctl_does_not_load_httpxs_own_command_line():
+    mods = _imported("ctl", "state", "--url", "http://127.0.0.1:9")
+    assert {"httpx", "pydantic"} <= mods                       # the client did load
+    assert not {"rich", "click", "pygments"} & mods, sorted(mods)
+
+
+def test_version_is_read_when_asked():
+    p = subprocess.run([sys.executable, "-m", "console.cli", "--version"], cwd=REPO, capture_output=True,
+                       text=True, timeout=60)
+    import console
+
+    assert p.returncode == 0 and p.stdout.strip() == f"tugswarm {console.__version__}", p
+    assert console.__version__ not in ("", "0+unknown")        # this checkout is installed (./dev test)
+
+
+def test_plain_http_clients_trust_no_certificate():
+    """A client of an http:// console loads no CA bundle: a context without CAs that still demands a verified
+    certificate, so a TLS connection from it fails closed; https:// keeps httpx's verification (certifi)."""
+    import ssl
+
+    from console.client.client import _tls
+
+    assert _tls("https://console.example:8443") is True and _tls("HTTPS://x") is True
+    ctx = _tls("http://127.0.0.1:8000")
+    assert isinstance(ctx, ssl.SSLContext)
+    assert ctx.verify_mode == ssl.CERT_REQUIRED and ctx.check_hostname and ctx.get_ca_certs() == []
