@@ -1,0 +1,64 @@
+"""`python -m benchmarks.startup`: how long the commands a person types take to answer (issue 19 item 9).
+Reports, never asserts.
+
+Each command runs `--repeat` times in a fresh interpreter (`python -m console.cli ...`, bytecode cached by a first
+run that is not counted); the figures are the median and the best wall time, and the modules it loaded. `ctl
+state` is pointed at a closed port, so it measures start-up, the client and one refused connection.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import time
+
+COMMANDS = {
+    "tugswarm --help": ["--help"],
+    "tugswarm --version": ["--version"],
+    "tugswarm ctl --help": ["ctl", "--help"],
+    "tugswarm ctl state (closed port)": ["ctl", "state", "--url", "http://127.0.0.1:9"],
+}
+HEAVY = ("httpx", "pydantic", "rich", "numpy", "scipy")
+
+
+def _once(args: list[str]) -> float:
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    t = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "console.cli", *args], capture_output=True, env=env, timeout=60)
+    return time.perf_counter() - t
+
+
+def _loaded(args: list[str]) -> list[str]:
+    p = subprocess.run([sys.executable, "-X", "importtime", "-m", "console.cli", *args], capture_output=True,
+                       text=True, timeout=60)
+    tops = {line.split("|")[-1].strip().split(".")[0] for line in p.stderr.splitlines() if line.startswith("import time:")}
+    return [m for m in HEAVY if m in tops]
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.startup", description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=9, help="runs per command (default 9)")
+    ap.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    a = ap.parse_args(argv)
+    from console.machine import machine
+
+    out = {}
+    for name, args in COMMANDS.items():
+        _once(args)   # writes the bytecode caches
+        ts = [_once(args) for _ in range(a.repeat)]
+        out[name] = {"median_s": statistics.median(ts), "best_s": min(ts), "loads": _loaded(args)}
+    if a.json:
+        print(json.dumps({"machine": machine(), "commands": out}, indent=1))
+        return
+    print(machine())
+    print(f"{'command':36s} {'median':>8s} {'best':>8s}  loads")
+    for name, r in out.items():
+        print(f"{name:36s} {r['median_s']:7.3f}s {r['best_s']:7.3f}s  {', '.join(r['loads']) or '-'}")
+
+
+if __name__ == "__main__":
+    main()
