@@ -12,7 +12,8 @@
     supervision.py  the loop's live supervision: link states -> the allocation, events and alarms; the safe
                   state after a loss that breaks closure; the operator's acceptance of a tug back; arming
     route.py      routes (issue 21): the track line's cross/along-track of the snapshot; the route state machine
-    recfiles.py   the loop's recordings part: deleting a recording is a command of the station in command (an event)
+    recorder.py   the recording, supervised (a composed part): failures contained, new files retried, the folder
+                  watched, recordings deleted (a command of the station in command)
     tugs.py       the loop's record of a tug (its one id, contact, push direction, limit)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station

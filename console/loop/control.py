@@ -41,7 +41,6 @@ recording file every `RECORDER_RETRY_S` seconds, or `DISK_FULL_RETRY_S` (once a 
 from __future__ import annotations
 
 import math
-import os
 import queue
 import threading
 import time
@@ -83,7 +82,7 @@ from .history import HistoryRing, Sample
 from .incident import group_incidents
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
-from .recfiles import RecordingFiles
+from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
 from .route import RouteMixin, area_alarm, track_state
 from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
 from .stall import StallAlarm
@@ -95,11 +94,6 @@ __all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK
            "STATION_SPEED_M_S", "STATION_RATE_DEG_S"]
 
 CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
-RECORDER_RETRY_S = 5.0   # after a recording failure, try recorder_factory() again this often
-DISK_FULL_RETRY_S = 60.0  # ... but while the disk is full, a new recording file at most once a minute
-_DISK_FULL = ("No space left on device", "Disk quota exceeded")
-FOLDER_CHECK_S = 1.0     # how often the recording's folder is checked (exists, same folder, writable)
-WRITER_BACKLOG_S = 30.0  # a recording writer this many seconds behind counts as stuck
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
 SUPERSEDED = "superseded by a newer goal"
 # On station (mode "on_station"): the reference has reached the goal and the barge is within these of it (the
@@ -121,26 +115,6 @@ _OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "p
                "regrasp": ("alarm", "re-grasp"), "stall": ("alarm", "console")}
 
 
-def _retry_s(reason: str) -> float:
-    return DISK_FULL_RETRY_S if any(d in reason for d in _DISK_FULL) else RECORDER_RETRY_S
-
-
-def _reason(e: BaseException) -> str:
-    """One line for an alarm: the OS's words for an OSError (also behind a RecordingError), else the message."""
-    for x in (e, e.__cause__, e.__context__):
-        if isinstance(x, OSError) and x.strerror:
-            return x.strerror
-    text = " ".join(str(e).split())
-    return text or type(e).__name__
-
-
-def _close_quietly(rec) -> None:
-    try:
-        rec.close()
-    except Exception:
-        pass
-
-
 def _identities(plant, n: int) -> list[tuple[int, str]]:
     """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
     ids = list(plant.tug_identities(n))
@@ -149,7 +123,7 @@ def _identities(plant, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin, StallAlarm, RecordingFiles):
+class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin, StallAlarm):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -170,14 +144,14 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._stall_init(self.dt)
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
+        self.recording = RecorderSupervisor(self.clock, self.rate_hz, event=self.event,
+                                            write_scene=self._record_scene, recorder=recorder,
+                                            factory=recorder_factory)
         if self.plant.kind == "live" and self.clock.speed != 1.0:
             raise ValueError(f"clock: a {self.plant.kind} plant runs in real time only, not on {self.clock!r}")
-        self.recorder_factory = recorder_factory
-        self.taps: list = []          # live feeds with the Recorder's control/event/scene methods (Foxglove)
         #: External conditions for the alarm list (e.g. the API's failed sign-ins): callables returning
         #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
         self.condition_sources: list[Callable[[], Any]] = []
-        self.recorder = recorder
         self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -194,15 +168,10 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._since_t: float | None = None
         # Faults the loop contains: latched or condition alarms by key -> text.
         self._alarm: dict[str, str] = {}
-        self._rec_retry_at = 0.0      # clock.now() of the next recorder_factory() attempt
-        self._rec_check_at = 0.0      # ... of the next recordings-folder check
-        # (st_dev, st_ino) of the current recording's folder, then of its file
-        self._rec_where: tuple[int, int, int, int] | None = None
         self._fault_until = 0.0
         self._faults = 0
         self._reset_meas: Measurement | None = None
         self._answers: list = []
-        self._closers: list = []
         self._last_meas = None
         # Alarms and the charts' history outlive a sim reset (the history restarts with the new timeline).
         self.alarm_book = AlarmBook(lambda kind, level, message: self.event(kind, message, level))
@@ -211,7 +180,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._init_state()
         self._meas_pose = tuple(scenario.mission.start)
         if self.recorder is None and recorder_factory is not None:
-            self._open_recorder("start")
+            self.recording.open("start")
         self._snapshot = self._make_snapshot(None, np.zeros(len(self._tugs)))
 
     # Public, thread-safe -----------------------------------------------------------------------------
@@ -239,14 +208,29 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self._thread.join(timeout)
 
     def close_recorder(self, timeout: float = 10.0) -> None:
-        """Close the current recording and wait (up to `timeout`) for recordings the loop let go of to be closed
-        (call after `stop()`; errors are swallowed: they were alarms already)."""
-        rec, self.recorder = self.recorder, None
-        if rec is not None:
-            _close_quietly(rec)
-        end = time.monotonic() + timeout
-        for th in self._closers:
-            th.join(max(0.0, end - time.monotonic()))
+        """Close the current recording and wait (bounded) for those the loop let go of (call after `stop()`)."""
+        self.recording.close(timeout)
+
+    # The recording's part (console/loop/recorder.py), by its old names: serve and Foxglove live tee them.
+    @property
+    def recorder(self):
+        return self.recording.recorder
+
+    @recorder.setter
+    def recorder(self, rec) -> None:
+        self.recording.recorder = rec
+
+    @property
+    def recorder_factory(self) -> Callable[[], Any] | None:
+        return self.recording.factory
+
+    @recorder_factory.setter
+    def recorder_factory(self, f: Callable[[], Any] | None) -> None:
+        self.recording.factory = f
+
+    @property
+    def taps(self) -> list:
+        return self.recording.taps
 
     @property
     def running(self) -> bool:
@@ -300,113 +284,14 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._events.append(ev)
         self._record("event", self.t, message, kind=kind, level=level)
 
-    # Recording (every call contained) --------------------------------------------------------------------
     def _record(self, method: str, *args, **kw) -> None:
-        for tap in self.taps:  # live feeds (Foxglove): O(1) appends that never block; a fault in one is dropped
-            try:
-                getattr(tap, method)(*args, **kw)
-            except Exception:
-                pass
-        rec = self.recorder
-        if rec is None:
-            return
-        try:
-            getattr(rec, method)(*args, **kw)
-        except Exception as e:
-            self._recording_failed(_reason(e))
-
-    def _recording_failed(self, reason: str) -> None:
-        rec, self.recorder = self.recorder, None
-        self._rec_where = None
-        alarm = f"recording stopped: {reason}"
-        self._alarm["recording"] = alarm
-        every = _retry_s(reason)
-        self._rec_retry_at = self.clock.now() + every
-        path = getattr(rec, "path", None)
-        retry = (f"; trying a new recording file every {every:g} s" if self.recorder_factory is not None
-                 else "; the console goes on without recording")
-        self.event("recording", f"{alarm}" + (f" ({path})" if path is not None else "") + retry, 4)
-        if rec is not None:
-            self._close_later(rec)
-
-    def _close_later(self, rec) -> None:
-        """Close a recorder on a thread of its own: its writer may be stuck on a sick disk, and the loop never
-        waits for it. `close_recorder()` waits for these (bounded)."""
-        th = threading.Thread(target=_close_quietly, args=(rec,), name="recorder-close", daemon=True)
-        th.start()
-        self._closers = [t for t in self._closers if t.is_alive()] + [th]
-
-    def _open_recorder(self, why: str) -> bool:
-        """A new recording from the factory (loop thread). False (alarm kept or raised) if it cannot be opened."""
-        self._rec_retry_at = self.clock.now() + RECORDER_RETRY_S
-        assert self.recorder_factory is not None   # callers check
-        try:
-            rec = self.recorder_factory()
-        except Exception as e:
-            reason = _reason(e)
-            self._rec_retry_at = self.clock.now() + _retry_s(reason)
-            alarm = f"recording stopped: {reason}"
-            if self._alarm.get("recording") != alarm:
-                self._alarm["recording"] = alarm
-                self.event("recording", f"{alarm}: cannot open a new recording file", 4)
-            return False
-        self.recorder = rec
-        self._rec_where = None
-        self._rec_check_at = 0.0
-        if why != "start":
-            self._record_scene()
-        if self.recorder is not rec:  # failed at once
-            return False
-        was = self._alarm.pop("recording", None)
-        path = getattr(rec, "path", None)
-        if was is not None:
-            self.event("recording", f"recording resumed in {path} (after: {was})", 2)
-        elif why == "reset":
-            self.event("recording", f"recording continues in a new file: {path}", 2)
-        return True
+        self.recording.record(method, *args, **kw)
 
     def _record_scene(self) -> None:
         self._record("scene", self.t, self.scenario.hull.vertices.tolist(),
                      [{"id": t.id, "name": t.name, "x": t.point[0], "y": t.point[1],
                        "alpha_deg": math.degrees(t.alpha), "u_max": t.u_max, "enabled": t.enabled}
                       for t in self._tugs])
-
-    def _check_recording(self) -> None:
-        """Once a tick: retry a stopped recording; about once a second, check the recording's folder (a deleted
-        folder's open file takes writes silently, so the writer would never notice)."""
-        now = self.clock.now()
-        rec = self.recorder
-        if rec is None:
-            if self.recorder_factory is not None and "recording" in self._alarm and now >= self._rec_retry_at:
-                self._open_recorder("retry")
-            return
-        if now < self._rec_check_at:
-            return
-        self._rec_check_at = now + FOLDER_CHECK_S
-        try:  # a writer that stopped draining would soon block the loop in the recorder's backpressure
-            queued = int(rec.stats()["queued"]) if hasattr(rec, "stats") else 0
-        except Exception:
-            queued = 0
-        if queued > WRITER_BACKLOG_S * self.rate_hz * 2:
-            return self._recording_failed(f"the recording's writer is stuck ({queued} messages queued)")
-        path = getattr(rec, "path", None)
-        if path is None:
-            return
-        folder = os.path.dirname(os.path.abspath(os.fspath(path)))
-        try:
-            st = os.stat(folder)
-            fst = os.stat(path)
-        except FileNotFoundError:
-            return self._recording_failed(f"the recordings folder {folder} or the file in it was deleted")
-        except OSError as e:
-            return self._recording_failed(f"recordings folder {folder}: {_reason(e)}")
-        where = (st.st_dev, st.st_ino, fst.st_dev, fst.st_ino)
-        if self._rec_where is None:
-            self._rec_where = where
-        elif where != self._rec_where:
-            return self._recording_failed(f"the recordings folder {folder} was replaced or the file was moved")
-        if not os.access(folder, os.W_OK):
-            return self._recording_failed(f"the recordings folder {folder} is not writable")
 
     # Plant (every call contained) -------------------------------------------------------------------------
     def _condition(self, key: str, alarm: str | None, kind: str, ok_message: str) -> None:
@@ -424,7 +309,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         try:
             meas = self.plant.read()
         except Exception as e:
-            self._condition("plant_read", f"plant read failed: {type(e).__name__}: {_reason(e)}: thrust zero",
+            self._condition("plant_read", f"plant read failed: {type(e).__name__}: {reason_of(e)}: thrust zero",
                             "plant", "")
             return None
         self._condition("plant_read", None, "plant", "plant read works again")
@@ -434,13 +319,13 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         try:
             self.plant.write(u, self.dt)
         except Exception as e:
-            self._condition("plant_write", f"plant write failed: {type(e).__name__}: {_reason(e)}", "plant", "")
+            self._condition("plant_write", f"plant write failed: {type(e).__name__}: {reason_of(e)}", "plant", "")
             return
         self._condition("plant_write", None, "plant", "plant write works again")
 
     def _internal_fault(self, where: str, e: BaseException) -> None:
         self._faults += 1
-        alarm = f"control loop fault in {where}: {type(e).__name__}: {_reason(e)}"
+        alarm = f"control loop fault in {where}: {type(e).__name__}: {reason_of(e)}"
         if "fault" not in self._alarm:
             try:
                 self.event("fault", alarm + " (contained; the loop goes on)", 4)
@@ -688,7 +573,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             raise Refused(409, LATCHED)
         self.event("reset", f"simulation reset to the scenario's start from {c.source}"
                             + ("; this recording ends here" if self.recorder is not None else ""))
-        old = self.recorder
         self.plant.reset()
         self.plant.set_layout(self.scenario.layout)
         self._init_state()
@@ -700,13 +584,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         ap.regulate(self.t, p)            # hold where the barge now is
         if ap.estimator is not None:
             ap.estimator.reset(p)
-        if old is not None:
-            self.recorder = None
-            self._close_later(old)
-        if self.recorder_factory is not None:
-            self._open_recorder("reset")
-        elif old is not None:             # no factory: one file, so stop recording rather than mix timelines
-            self._alarm["recording"] = "recording stopped: sim reset (no recorder factory to open a new file)"
+        self.recording.new_timeline()     # a new file for the new timeline (console/loop/recorder.py)
         self.event("reset", f"simulation reset to the scenario's start from {c.source}: holding at "
                             f"{pose_text(*p)}")
         return {"t": self.t}
@@ -853,7 +731,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         if self._reset_meas is not None:  # a sim reset this tick: go on with the new pose
             meas, live = self._reset_meas, None
             self._last_meas = meas
-        self._check_recording()
+        self.recording.check()
         if meas is not None and (live is None and meas.tug_available is not None
                                  and not np.array_equal(meas.tug_available, self._link)):
             self._link_change(np.asarray(meas.tug_available, dtype=bool))
@@ -1037,7 +915,8 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
     def _alarms_items(self) -> list[tuple[str, str]]:
         if "fault" in self._alarm and self.clock.now() > self._fault_until:
             del self._alarm["fault"]
-        return list(self._alarm.items())
+        rec = self.recording.alarm
+        return ([("recording", rec)] if rec is not None else []) + list(self._alarm.items())
 
     def _link_change(self, link: np.ndarray) -> None:
         lost = np.flatnonzero(self._link & ~link).tolist()

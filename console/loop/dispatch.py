@@ -81,5 +81,5 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
         AcceptTug: loop._cmd_AcceptTug,
         AcceptFleet: loop._cmd_AcceptFleet,
         # recordings
-        DeleteRecording: loop._cmd_DeleteRecording,
+        DeleteRecording: loop.recording.delete,
     }

@@ -36,9 +36,13 @@ def test_every_command_type_has_its_handler(loop):
     commands = {c for c in _all_commands() if c.__module__.startswith("console.loop")}
     assert commands - set(table) == set(), "command types without a handler"
     assert set(table) - commands == set()
+    parts = {id(v) for v in vars(loop).values()}   # the loop's composed parts (loop.recording, ...)
     for cls, h in table.items():
-        assert callable(h) and h.__self__ is loop, cls
-        assert h.__name__ == "_cmd_" + cls.__name__   # the table's row names the handler it binds
+        assert callable(h), cls
+        if h.__self__ is loop:
+            assert h.__name__ == "_cmd_" + cls.__name__   # the table's row names the handler it binds
+        else:                                             # a part's own method (e.g. loop.recording.delete)
+            assert id(h.__self__) in parts, (cls, h)
 
 
 def test_a_command_type_not_in_the_table_is_refused_and_nothing_runs(loop):

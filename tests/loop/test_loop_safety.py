@@ -13,7 +13,7 @@ import pytest
 from live_harness import TANK_SCENARIO, Tugsim, wait_until, write_fleet
 from loopstep import _do, _refused
 
-import console.loop.control as loop_mod
+import console.loop.recorder as recorder_mod
 from console.loop.commands import (
     ArmAll,
     EStop,
@@ -188,8 +188,8 @@ class FakeRecorder:
 
 @pytest.mark.unit
 def test_recorder_enospc_alarm_loop_goes_on_then_resumes_in_a_new_file(monkeypatch):
-    monkeypatch.setattr(loop_mod, "RECORDER_RETRY_S", 0.0)
-    monkeypatch.setattr(loop_mod, "DISK_FULL_RETRY_S", 0.0)
+    monkeypatch.setattr(recorder_mod, "RECORDER_RETRY_S", 0.0)
+    monkeypatch.setattr(recorder_mod, "DISK_FULL_RETRY_S", 0.0)
     fakes = []
     state = {"fail_new": True}
 
@@ -233,7 +233,7 @@ def test_recorder_retry_is_paced(monkeypatch):
     for _ in range(50):
         loop.step()
     assert calls == []                                      # not before RECORDER_RETRY_S
-    loop._rec_retry_at = 0.0
+    loop.recording.retry_at = 0.0
     for _ in range(50):
         loop.step()
     assert len(calls) == 1
@@ -260,7 +260,7 @@ def test_real_recorder_writer_thread_enospc_is_an_alarm(tmp_path):
 
 @pytest.mark.unit
 def test_deleted_recordings_folder_raises_an_alarm_and_recording_resumes(tmp_path, monkeypatch):
-    monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
+    monkeypatch.setattr(recorder_mod, "FOLDER_CHECK_S", 0.0)
     sc = load_scenario("paper-sim")
     d = tmp_path / "recordings"
 
@@ -278,7 +278,7 @@ def test_deleted_recordings_folder_raises_an_alarm_and_recording_resumes(tmp_pat
     assert loop.recorder is None
     for _ in range(5):
         assert alarm[0] in loop.step().alarms                # latched until a new file works
-    loop._rec_retry_at = 0.0
+    loop.recording.retry_at = 0.0
     s = loop.step()
     assert not any(a.startswith("recording stopped") for a in s.alarms)
     assert loop.recorder is not None and loop.recorder is not first and loop.recorder.path.exists()
@@ -287,13 +287,13 @@ def test_deleted_recordings_folder_raises_an_alarm_and_recording_resumes(tmp_pat
 
 @pytest.mark.unit
 def test_unwritable_recordings_folder_raises_an_alarm(tmp_path, monkeypatch):
-    monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
+    monkeypatch.setattr(recorder_mod, "FOLDER_CHECK_S", 0.0)
     sc = load_scenario("paper-sim")
     rec = Recorder(tmp_path / "r.mcap", sc.to_dict())
     loop = ControlLoop(sc, rate_hz=50.0, recorder=rec)
     loop.step()
-    real = loop_mod.os.access
-    monkeypatch.setattr(loop_mod.os, "access", lambda p, m: False if str(p) == str(tmp_path) else real(p, m))
+    real = recorder_mod.os.access
+    monkeypatch.setattr(recorder_mod.os, "access", lambda p, m: False if str(p) == str(tmp_path) else real(p, m))
     s = loop.step()
     assert any(a.startswith("recording stopped") and "not writable" in a for a in s.alarms), s.alarms
 
@@ -589,7 +589,7 @@ def test_link_deadman_zeroes_the_fleet_when_the_loop_stops_sending(tmp_path):
 
 @pytest.mark.unit
 def test_a_stuck_recording_writer_is_let_go_before_it_can_block_the_loop(monkeypatch):
-    monkeypatch.setattr(loop_mod, "FOLDER_CHECK_S", 0.0)
+    monkeypatch.setattr(recorder_mod, "FOLDER_CHECK_S", 0.0)
 
     class Stuck(FakeRecorder):
         def stats(self):

@@ -51,16 +51,16 @@ def test_new_files_at_most_once_a_minute_while_the_disk_is_full(err, every):
     loop = ControlLoop(load_scenario("paper-sim"), rate_hz=50.0, recorder=_Failing(err), recorder_factory=factory)
     loop.step()
     assert loop.recorder is None and any(a.startswith("recording stopped") for a in loop.snapshot.alarms)
-    ahead = loop._rec_retry_at - loop.clock.now()   # the loop's own clock (console.loop.clock)
+    ahead = loop.recording.retry_at - loop.clock.now()   # the loop's own clock (console.loop.clock)
     assert every - 1.0 < ahead <= every
     assert any(f"every {every:g} s" in e["message"] for e in loop.snapshot.events)
     for _ in range(20):
         loop.step()
     assert calls == []
-    loop._rec_retry_at = 0.0                  # the minute is up
+    loop.recording.retry_at = 0.0                  # the minute is up
     loop.step()
     assert len(calls) == 1
-    ahead = loop._rec_retry_at - loop.clock.now()   # the loop's own clock (console.loop.clock)
+    ahead = loop.recording.retry_at - loop.clock.now()   # the loop's own clock (console.loop.clock)
     assert every - 1.0 < ahead <= every       # the failed open waits as long again
     for _ in range(20):
         loop.step()
