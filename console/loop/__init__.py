@@ -2,6 +2,7 @@
 
     control.py    ControlLoop: owns the plant, the controller, the estimator and the allocation; runs each tick,
                   answers each command's Future after the snapshot that shows its effect is published
+    authority.py  commands in: the queue, coalescing, the station in command (a composed part, loop.commands)
     dispatch.py   the explicit {command type: handler} registry and which commands skip command authority
     clock.py      the loop's clocks: WallClock (real time, or `speed` times it: serve --speed) and LockstepClock
                   (each tick as soon as the previous one is done: tests); they pace the loop and time its timers

@@ -10,15 +10,10 @@ The loop ticks on its clock (console/loop/clock.py): by default in real time at 
 re-anchors its schedule and counts every period it missed. `WallClock(speed=X)` runs a simulated mission X times
 faster than real time (serve --speed) and `LockstepClock()` ticks as fast as the machine steps (tests).
 
-Command authority: exactly one station (`Command.station`) is in command. `TakeCommand` makes its sender the one;
-any other command from a station when nobody is in command takes command implicitly; from another station it is
-refused (409). `EStop` is accepted from every station, always. While the e-stop is latched, goals, holds and sim
-resets are refused (409 "e-stop latched: reset first").
-
-Commands are coalesced per tick: of the `SetGoal`s one station queued between two other commands only the newest
-is planned, the older ones are answered `Refused(409, "superseded by a newer goal")`; `SetTug`s for the same tug
-and `SetGains` with the same fields set (a drag or a slider stream) are applied once, the newest, and every one of
-them is answered with its result. A flood of goals therefore costs at most one plan per tick.
+Commands in (console/loop/authority.py, `loop.commands`): exactly one station is in command (`TakeCommand`, or
+the first accepted command while nobody is); `EStop` is accepted from every station, always; goals of one station
+queued in one tick are coalesced to the newest, a drag's SetTug / a slider's SetGains applied once. While the e-stop
+is latched, goals, holds and sim resets are refused (409 "e-stop latched: reset first").
 
 Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
 reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
@@ -41,7 +36,6 @@ recording file every `RECORDER_RETRY_S` seconds, or `DISK_FULL_RETRY_S` (once a 
 from __future__ import annotations
 
 import math
-import queue
 import threading
 import time
 from collections import deque
@@ -57,6 +51,7 @@ from engine import wrap_angle as _wrap
 from engine.heading import pose_text
 
 from .alarms import AlarmBook, Condition, Debounce
+from .authority import CommandDesk
 from .clock import Clock, WallClock
 from .commands import (
     LATCHED,
@@ -73,9 +68,8 @@ from .commands import (
     SetGains,
     SetGoal,
     SetTug,
-    TakeCommand,
 )
-from .dispatch import OPEN_TO_ANY_STATION, handlers
+from .dispatch import handlers
 from .environment import EnvironmentMixin, environment_public
 from .gains import gains_warning
 from .history import HistoryRing, Sample
@@ -95,7 +89,6 @@ __all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK
 
 CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
-SUPERSEDED = "superseded by a newer goal"
 # On station (mode "on_station"): the reference has reached the goal and the barge is within these of it (the
 # same criteria as console.client's OnStation); it is off station again beyond twice the position or heading.
 STATION_POSITION_M = 0.25
@@ -152,7 +145,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         #: External conditions for the alarm list (e.g. the API's failed sign-ins): callables returning
         #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
         self.condition_sources: list[Callable[[], Any]] = []
-        self._q: queue.SimpleQueue = queue.SimpleQueue()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._tick_times = np.zeros(1000)
@@ -162,10 +154,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._p50 = self._p99 = 0.0
         self._seq = 0
         self.t = 0.0
-        # Command authority (kept across sim resets).
-        self._in_command: str | None = None
-        self._previous: str | None = None
-        self._since_t: float | None = None
+        self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.
         self._alarm: dict[str, str] = {}
         self._fault_until = 0.0
@@ -176,7 +165,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         # Alarms and the charts' history outlive a sim reset (the history restarts with the new timeline).
         self.alarm_book = AlarmBook(lambda kind, level, message: self.event(kind, message, level))
         self.history = HistoryRing()
-        self._handlers = handlers(self)
+        self.commands.handlers = handlers(self)
         self._init_state()
         self._meas_pose = tuple(scenario.mission.start)
         if self.recorder is None and recorder_factory is not None:
@@ -189,9 +178,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         return self._snapshot
 
     def submit(self, cmd: Command) -> Future:
-        fut: Future = Future()
-        self._q.put((cmd, fut))
-        return fut
+        return self.commands.submit(cmd)
 
     def call(self, cmd: Command, timeout: float = 2.0) -> Any:
         """Submit and wait (for callers that are not on an event loop). Raises Refused."""
@@ -335,40 +322,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._fault_until = self.clock.now() + FAULT_HOLD_S
 
     # Commands ------------------------------------------------------------------------------------------
-    def _command_dict(self) -> dict:
-        return {"station": self._in_command, "previous": self._previous, "since_t": self._since_t}
-
-    def _take(self, station: str, how: str) -> None:
-        prev = self._in_command
-        self._previous, self._in_command, self._since_t = prev, station, self.t
-        if prev is None:
-            self.event("command", f"command taken by {station} ({how}; nobody was in command)", 3)
-        else:
-            self.event("command", f"command taken by {station} from {prev}: {prev} is no longer in command", 3)
-
-    def _apply(self, cmd: Command, superseded: bool = False):
-        h = self._handlers.get(type(cmd))    # the explicit registry (console/loop/dispatch.py)
-        if h is None:
-            raise Refused(400, f"unknown command {type(cmd).__name__}")
-        if type(cmd) in OPEN_TO_ANY_STATION:  # e-stop, the loop's own results, acknowledging, taking command
-            return h(cmd)
-        station = str(getattr(cmd, "station", "api") or "api")
-        holder = self._in_command
-        if holder is not None and holder != station:
-            raise Refused(409, f"station {holder} is in command: take command first (POST /api/command/take)")
-        if superseded:
-            raise Refused(409, SUPERSEDED)
-        res = h(cmd)
-        if holder is None:                    # the first accepted command takes command implicitly
-            self._take(station, f"first command, {type(cmd).__name__}")
-        return res
-
-    def _cmd_TakeCommand(self, c: TakeCommand):
-        station = str(c.station or "api")
-        if self._in_command != station:
-            self._take(station, "take command")
-        return self._command_dict()
-
     def _pose(self):
         return self._snapshot.pose
 
@@ -622,7 +575,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         if not self._cmds_done:  # the e-stop must get through even if the tick cannot
             self._cmds_done = True
             try:
-                self._commands()
+                self.commands.run(self._answers)
             except Exception as e:
                 self._internal_fault("the commands", e)
         n = len(self._tugs)
@@ -640,74 +593,9 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self._seq += 1
             snap = replace(self._snapshot, t=self.t, seq=self._seq, wall_time=time.time(), mode=self.mode,
                            estop=self.estop, alarms=tuple(self._alarms_now()), events=tuple(self._events),
-                           command=self._command_dict(), stats=self._stats())
+                           command=self.commands.as_dict(), stats=self._stats())
         self._snapshot = snap
         return snap
-
-    def _take_batch(self) -> list:
-        batch = []
-        while True:
-            try:
-                batch.append(self._q.get_nowait())
-            except queue.Empty:
-                return batch
-
-    @staticmethod
-    def _coalesce_key(cmd):
-        st = getattr(cmd, "station", None)
-        if type(cmd) is SetGoal:
-            return ("goal", st)
-        if type(cmd) is SetTug:
-            return ("tug", st, cmd.id, cmd.force, cmd.snap_normal,
-                    tuple(getattr(cmd, f) is None for f in ("theta", "x", "y", "alpha", "u_max", "enabled")))
-        if type(cmd) is SetGains:
-            return ("gains", st, tuple(getattr(cmd, f) is None for f in ("kp", "kr", "gamma")))
-        return None
-
-    def _commands(self) -> None:
-        """Apply the queued commands, coalesced (see the module docstring). Between two other commands, only
-        the newest SetGoal per station is planned and only the newest SetTug (per tug, same fields) / SetGains
-        (same fields) is applied; the older SetTug / SetGains get the newest one's answer."""
-        batch = self._take_batch()
-        if not batch:
-            return
-        newest: dict = {}     # key -> index of the newest command with that key in the current segment
-        follow: dict = {}     # index -> the index whose answer it shares (SetTug / SetGains)
-        seg_start = 0
-        for i, (cmd, _) in enumerate(batch):
-            key = self._coalesce_key(cmd)
-            if key is None:
-                newest.clear()
-                seg_start = i
-                continue
-            j = newest.get(key)
-            if j is not None and j >= seg_start:
-                follow[j] = i
-            newest[key] = i
-        results: dict = {}    # index -> futures waiting for that command's outcome
-        answers = self._answers
-        for i, (cmd, fut) in enumerate(batch):
-            wanted = fut.set_running_or_notify_cancel()
-            j = follow.get(i)
-            if j is not None and type(cmd) is not SetGoal:
-                waiting = results.setdefault(j, [])   # answered with the newest one's outcome
-                if wanted:
-                    waiting.append(fut)
-                waiting.extend(results.pop(i, ()))
-                continue
-            waiting = results.pop(i, [])
-            if not wanted and not waiting:
-                continue
-            try:
-                value, exc = self._apply(cmd, superseded=j is not None), None
-            except Refused as e:
-                value, exc = None, e
-            except Exception as e:  # a bug must not kill the loop
-                value, exc = None, Refused(500, f"internal error: {type(e).__name__}: {e}")
-            if wanted:
-                answers.append((fut, value, exc))
-            for f in waiting:
-                answers.append((f, value, exc))
 
     def _tick(self, t_start: float) -> Snapshot:
         self._reset_meas = None
@@ -723,7 +611,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             except Exception as e:
                 self._internal_fault("the live link update", e)
         self._cmds_done = True
-        self._commands()
+        self.commands.run(self._answers)
         try:
             self._placement_tick(live if live is not None and len(live) == len(self._tugs) else None)
         except Exception as e:
@@ -906,7 +794,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         return texts, conds
 
     def _stats(self) -> LoopStats:
-        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self._q.qsize(), self._missed,
+        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self.commands.qsize(), self._missed,
                          self.clock.kind, self.clock.speed)
 
     def _alarms_now(self) -> list[str]:
@@ -987,7 +875,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             stats=self._stats(),
             events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
             plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
-            command=self._command_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
+            command=self.commands.as_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
             environment=environment_public(ap.controller, pose),

@@ -51,7 +51,7 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
     """The loop's handler of every command type (bound methods of `loop`, a ControlLoop)."""
     return {
         # mission
-        TakeCommand: loop._cmd_TakeCommand,
+        TakeCommand: loop.commands.take_command,
         SetGoal: loop._cmd_SetGoal,
         Hold: loop._cmd_Hold,
         EStop: loop._cmd_EStop,

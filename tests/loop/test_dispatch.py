@@ -52,16 +52,16 @@ def test_a_command_type_not_in_the_table_is_refused_and_nothing_runs(loop):
 
     loop._cmd_Unlisted = lambda c: pytest.fail("ran a handler found by name")   # a lookup by name would find it
     with pytest.raises(Refused) as e:
-        loop._apply(Unlisted(station="api-a"))
+        loop.commands.apply(Unlisted(station="api-a"))
     assert e.value.status == 400 and "unknown command Unlisted" in e.value.reason
 
 
 def test_authority_is_skipped_only_by_the_four_open_commands(loop):
     assert {c.__name__ for c in OPEN_TO_ANY_STATION} == {"EStop", "Install", "AckAlarms", "TakeCommand"}
-    loop._apply(TakeCommand(station="api-a"))
+    loop.commands.apply(TakeCommand(station="api-a"))
     with pytest.raises(Refused) as e:
-        loop._apply(Hold(station="api-b"))
+        loop.commands.apply(Hold(station="api-b"))
     assert e.value.status == 409 and "api-a is in command" in e.value.reason
-    loop._apply(AckAlarms(station="api-b"))          # any signed-in station
-    loop._apply(EStop(station="api-b"))              # the e-stop always wins
-    assert loop._command_dict()["station"] == "api-a"
+    loop.commands.apply(AckAlarms(station="api-b"))          # any signed-in station
+    loop.commands.apply(EStop(station="api-b"))              # the e-stop always wins
+    assert loop.commands.as_dict()["station"] == "api-a"
