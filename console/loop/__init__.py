@@ -18,6 +18,8 @@
     tugs.py       the loop's record of a tug (its one id, contact, push direction, limit)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
+    watch.py      the alarm watch (a composed part, loop.watch): saturation per tug, estimates at a bound, on / off
+                  station, each debounced with its events
     saturation.py  saturation judged on time at the limit over the last second (chatter caught too)
     gains.py      the warning while a controller gain is far (10x) from the scenario's
     incident.py   one alarm per incident: a tug loss's consequences folded into its alarm; proposals as prompts

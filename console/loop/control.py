@@ -47,10 +47,9 @@ import numpy as np
 
 from console.state import LoopStats, Snapshot, TugState
 from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
-from engine import wrap_angle as _wrap
 from engine.heading import pose_text
 
-from .alarms import AlarmBook, Condition, Debounce
+from .alarms import AlarmBook, Condition
 from .authority import CommandDesk
 from .clock import Clock, WallClock
 from .commands import (
@@ -78,30 +77,25 @@ from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
 from .route import RouteMixin, area_alarm, track_state
-from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
 from .stall import StallAlarm
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
 from .tugs import ids_text as _ids_text
+from .watch import (
+    ESTIMATES,
+    SAT_ON_S,
+    STATION_HEADING_DEG,
+    STATION_POSITION_M,
+    STATION_RATE_DEG_S,
+    STATION_SPEED_M_S,
+    AlarmWatch,
+)
 
 __all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
-           "STATION_SPEED_M_S", "STATION_RATE_DEG_S"]
+           "STATION_SPEED_M_S", "STATION_RATE_DEG_S", "SAT_ON_S"]
 
 CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
-# On station (mode "on_station"): the reference has reached the goal and the barge is within these of it (the
-# same criteria as console.client's OnStation); it is off station again beyond twice the position or heading.
-STATION_POSITION_M = 0.25
-STATION_HEADING_DEG = 3.0
-STATION_SPEED_M_S = 0.05
-STATION_RATE_DEG_S = 1.0
-# Saturation per tug: time at the limit over a window (console.loop.saturation): on after more than half of the
-# last second at >= SAT_OFF_FRACTION * u_max (SAT_ON_S at the earliest), so chatter is caught too.
-SAT_ON_S, SAT_OFF_FRACTION = EARLIEST_ON_S, AT_LIMIT_FRACTION
-# An adaptive estimate held at a bound of its projection (engine AdaptiveController.projected) for ESTIMATE_ON_S
-# is a warning; it clears ESTIMATE_OFF_S after the estimate left the bound.
-ESTIMATE_ON_S, ESTIMATE_OFF_S = 1.0, 2.0
-_ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))
 # The loop's own alarms (self._alarm keys): severity and source in the alarm list.
 _OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "plant"),
                "plant_write": ("alarm", "plant"), "fault": ("alarm", "control loop"),
@@ -249,11 +243,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._last_u = np.zeros(L.n)
         self._supervision_init(L.n)
         # Watched for the alarm list (issue 13): saturation per tug id, estimates at a bound, on / off station.
-        self._sat: dict[int, SaturationWindow] = {}
-        self._est = [Debounce(ESTIMATE_ON_S, ESTIMATE_OFF_S) for _ in range(3)]
-        self._est_side = [0, 0, 0]
-        self._station_from: str | None = None   # the mode before "on_station" (track or regulate)
-        self._excursion: str | None = None      # off station again (a warning until back or a new goal)
+        self.watch = AlarmWatch(self.event)     # console/loop/watch.py
         self._placement_init()
 
     def _layout(self, tugs=None) -> Layout:
@@ -354,7 +344,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.goal, self.plan = goal, plan
         self._plan_path = None if c.regulate else (plan, self._sample_path())
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
-        self._excursion = None
+        self.watch.excursion = None
         if not c.regulate:
             self._route_of_goal(start, goal, plan, c.source)   # a goal is a one-leg route (console.loop.route)
         self.event("goal", f"goal {pose_text(c.x, c.y, c.psi)} from {c.source}: "
@@ -380,7 +370,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.goal, self.plan = tuple(p), None
         if not self.estop:
             self.mode = "safe" if self.safe else "hold"
-        self._excursion = None
+        self.watch.excursion = None
         self.event("hold", f"hold at {pose_text(*p)} from {c.source}")
         return {"goal": list(p)}
 
@@ -388,7 +378,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         if not self.estop:
             self.estop = True
             self.mode = "estop"
-            self._excursion = None
+            self.watch.excursion = None
             try:
                 self.plant.zero_now()   # live: the zero goes now, not at the setpoint stream's next period
             except Exception as e:
@@ -422,17 +412,14 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         ctl = self.autopilot.controller
         was = list(ctl.th_hat)
         ctl.reset_estimate(self.scenario.controller.drag_initial)
-        for d in self._est:        # the bound alarms clear now: the estimates are off their bounds
-            d.on = False
-            d.feed(False, self.t)
-        self._est_side = [0, 0, 0]
+        self.watch.reset_estimates(self.t)
         now = list(ctl.th_hat)
         self.event("estimate", f"drag estimates reset from {c.source}: {self._est_text(was)} -> {self._est_text(now)}")
         return {"drag_estimate": now}
 
     @staticmethod
     def _est_text(th) -> str:
-        return ", ".join(f"{n} {v:.3g} {u}" for (n, u), v in zip(_ESTIMATES, th))
+        return ", ".join(f"{n} {v:.3g} {u}" for (n, u), v in zip(ESTIMATES, th))
 
     def _cmd_SetGains(self, c: SetGains):
         try:
@@ -677,71 +664,16 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
 
     # Alarm watch (issue 13): saturation per tug, estimates at a bound, on / off station ---------------------
     def _watch(self, tick, u, meas) -> None:
-        """Once a tick, after the thrust is known: the debounced conditions of the alarm list, with their events."""
-        t = self.t
-        seen = set()
-        for i, tug in enumerate(self._tugs):
-            d = self._sat.get(tug.id)
-            if d is None:
-                d = self._sat[tug.id] = SaturationWindow()
-            seen.add(tug.id)
-            ui = float(u[i]) if i < len(u) else 0.0
-            was = d.on
-            d.feed(ui >= SAT_OFF_FRACTION * tug.u_max, t)
-            if d.on and not was:
-                self.event("saturation", f"tug {tug.who} saturated at {tug.u_max:g} N", 3)
-            elif was and not d.on:
-                self.event("saturation", f"tug {tug.who} out of saturation ({ui:.1f} N of {tug.u_max:g} N)", 2)
-        for gone in set(self._sat) - seen:
-            del self._sat[gone]
+        """Once a tick, after the thrust is known: the alarm watch (console/loop/watch.py), then the route's."""
+        w = self.watch
+        w.saturation(self._tugs, u, self.t)
         if tick is not None:   # no adaptation without a control step (e-stop, no pose): the state stays
-            ctl = self.autopilot.controller
-            proj = getattr(ctl, "projected", (0, 0, 0))
-            for i in range(3):
-                top = ctl.drag_max[i]
-                side = proj[i] or (self._est_side[i] if self._est_side[i] and
-                                   abs(ctl.th_hat[i] - (top if self._est_side[i] > 0 else 0.0)) <= 1e-9 * max(1.0, top)
-                                   else 0)
-                if side:
-                    self._est_side[i] = side
-                was = self._est[i].on
-                if self._est[i].feed(bool(side), t) and not was:
-                    self.event("estimate", self._est_alarm(i), 3)
-                elif was and not self._est[i].on:
-                    self.event("estimate", f"drag estimate {_ESTIMATES[i][0]} off its bound again", 2)
-                    self._est_side[i] = 0
-        self._station_check(tick, meas)
+            w.estimates(self.autopilot.controller, self.t)
+        if self.goal is not None and meas is not None and tick is not None and not self.estop and not self.safe:
+            pose = meas.true_pose if meas.true_pose is not None else meas.pose
+            vel = meas.true_velocity if meas.true_velocity is not None else tick.velocity
+            self.mode = w.station(self.mode, self.goal, pose, vel, tick.pose_desired)
         self._route_tick()
-
-    def _est_alarm(self, i: int) -> str:
-        ctl = self.autopilot.controller
-        name, unit = _ESTIMATES[i]
-        upper = self._est_side[i] > 0
-        return (f"drag estimate {name} held at its {'upper' if upper else 'lower'} bound "
-                f"{ctl.drag_max[i] if upper else 0.0:g} {unit}: the true drag may lie outside [0, "
-                f"{ctl.drag_max[i]:g}]; reset estimates or check drag_max")
-
-    def _station_check(self, tick, meas) -> None:
-        g = self.goal
-        if g is None or meas is None or tick is None or self.estop or self.safe:
-            return
-        pose = meas.true_pose if meas.true_pose is not None else meas.pose
-        vel = meas.true_velocity if meas.true_velocity is not None else tick.velocity
-        d = math.hypot(pose[0] - g[0], pose[1] - g[1])
-        h = abs(math.degrees(_wrap(pose[2] - g[2])))
-        where = pose_text(*g)
-        if self.mode in ("track", "regulate"):
-            pd = tick.pose_desired
-            done = math.hypot(pd[0] - g[0], pd[1] - g[1]) <= 1e-3 and abs(_wrap(pd[2] - g[2])) <= 1e-3
-            if (done and d <= STATION_POSITION_M and h <= STATION_HEADING_DEG
-                    and math.hypot(vel[0], vel[1]) <= STATION_SPEED_M_S
-                    and abs(math.degrees(vel[2])) <= STATION_RATE_DEG_S):
-                self._station_from, self.mode, self._excursion = self.mode, "on_station", None
-                self.event("station", f"on station at {where}: {d:.2f} m, {h:.1f} deg from the goal", 2)
-        elif self.mode == "on_station" and (d > 2 * STATION_POSITION_M or h > 2 * STATION_HEADING_DEG):
-            self.mode = self._station_from or "regulate"
-            self._excursion = f"off station: {d:.2f} m, {h:.1f} deg from the goal {where}"
-            self.event("station", self._excursion, 3)
 
     def _conditions(self, closure: bool, tugs) -> tuple[list[str], list[Condition]]:
         """This tick's alarms: the text list of /api/state's `alarms` (as before: estop, closure, saturation,
@@ -755,7 +687,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             texts.append("no force closure")
             conds.append(Condition("closure", "alarm", "allocation",
                                    "no force closure: some wrench directions cannot be produced"))
-        sat = [tg for tg in self._tugs if (d := self._sat.get(tg.id)) is not None and d.on]
+        sat = self.watch.saturated(self._tugs)
         if sat:
             texts.append("thrust saturated: " + ", ".join(str(tg.id) for tg in sat))
             conds.extend(Condition(f"saturation:{tg.id}", "warning", f"tug {tg.who}",
@@ -767,17 +699,15 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             texts.append(text)
             sev, src = _OWN_ALARMS.get(key, ("alarm", "console"))
             conds.append(Condition(key, sev, src, text))
-        for i, est in enumerate(self._est):
-            if est.on:
-                text = self._est_alarm(i)
-                texts.append(text)
-                conds.append(Condition(f"estimate:{_ESTIMATES[i][0]}", "warning", "adaptive controller", text))
+        for cd in self.watch.estimate_conditions(self.autopilot.controller):
+            texts.append(cd.text)
+            conds.append(cd)
         if (gw := gains_warning(self._gains(), self._gains0)) is not None:
             texts.append(gw)
             conds.append(Condition("gains", "warning", "controller", gw))
-        if self._excursion is not None and self.mode in ("track", "regulate"):
-            texts.append(self._excursion)
-            conds.append(Condition("excursion", "warning", "position", self._excursion))
+        if (ex := self.watch.excursion) is not None and self.mode in ("track", "regulate"):
+            texts.append(ex)
+            conds.append(Condition("excursion", "warning", "position", ex))
         for cd in self._consequence_conditions():   # console.loop.environment / consequence (issue 20)
             texts.append(cd.text)
             conds.append(cd)

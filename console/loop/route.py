@@ -186,7 +186,7 @@ class RouteMixin:
         plan = lp.autopilot.set_goal(lp.t, pose, goal, w.speed_mps).as_dict()
         lp.goal, lp.plan = goal, plan
         lp._plan_path = (plan, lp._sample_path())
-        lp.mode, lp._excursion = "track", None
+        lp.mode, lp.watch.excursion = "track", None
         r.plan, r.state = plan, "running"
 
     def _route_hold(self) -> None:
@@ -194,7 +194,7 @@ class RouteMixin:
         p = lp._meas_pose
         lp.autopilot.regulate(lp.t, p)
         lp.goal, lp.plan = tuple(p), None
-        lp.mode, lp._excursion = "hold", None
+        lp.mode, lp.watch.excursion = "hold", None
 
     # commands -------------------------------------------------------------------------------------------
     def _cmd_LoadRoute(self, c: LoadRoute):
