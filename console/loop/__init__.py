@@ -4,6 +4,7 @@
                   answers each command's Future after the snapshot that shows its effect is published
     authority.py  commands in: the queue, coalescing, the station in command (a composed part, loop.commands)
     dispatch.py   the explicit {command type: handler} registry and which commands skip command authority
+    schedule.py   the loop's thread on its clock (a composed part, loop.schedule): late and missed ticks, tick times
     clock.py      the loop's clocks: WallClock (real time, or `speed` times it: serve --speed) and LockstepClock
                   (each tick as soon as the previous one is done: tests); they pace the loop and time its timers
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command

@@ -5,7 +5,7 @@ Everything else (REST handlers, the Viser scene, live links) talks to the loop i
     commands at the start of its next tick and resolves the Future with a result or a `Refused` error;
   * `snapshot` is the latest immutable `Snapshot`, replaced (never mutated) once per tick.
 
-The loop ticks on its clock (console/loop/clock.py): by default in real time at a fixed rate on absolute deadlines
+The loop's thread (console/loop/schedule.py) ticks on its clock (console/loop/clock.py): by default in real time at a fixed rate on absolute deadlines
 (so it never drifts); a tick that starts late is counted as late, and a loop that falls a whole period behind
 re-anchors its schedule and counts every period it missed. `WallClock(speed=X)` runs a simulated mission X times
 faster than real time (serve --speed) and `LockstepClock()` ticks as fast as the machine steps (tests).
@@ -36,7 +36,6 @@ recording file every `RECORDER_RETRY_S` seconds, or `DISK_FULL_RETRY_S` (once a 
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections import deque
 from concurrent.futures import Future
@@ -77,6 +76,7 @@ from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
 from .route import RouteMixin, area_alarm, track_state
+from .schedule import TickSchedule
 from .stall import StallAlarm
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
@@ -129,6 +129,9 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self._stall_init(self.dt)
+        # the thread; `step` looked up per tick, so a wrapped loop.step (a test's slow tick) is the one that runs
+        self.schedule = TickSchedule(self.clock, self.dt, step=lambda: self.step(), event=self.event,
+                                     fault=self._internal_fault, stall_tick=self.stall.tick)
         self.allocator_name = allocator or scenario.allocator
         self.plant = plant if plant is not None else SimPlant(scenario, self.dt)
         self.recording = RecorderSupervisor(self.clock, self.rate_hz, event=self.event,
@@ -139,13 +142,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         #: External conditions for the alarm list (e.g. the API's failed sign-ins): callables returning
         #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
         self.condition_sources: list[Callable[[], Any]] = []
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
-        self._tick_times = np.zeros(1000)
-        self._late = 0
-        self._missed = 0
         self._events: deque = deque(maxlen=100)
-        self._p50 = self._p99 = 0.0
         self._seq = 0
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
@@ -179,14 +176,11 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         return self.submit(cmd).result(timeout)
 
     def start(self) -> "ControlLoop":
-        self._thread = threading.Thread(target=self._run, name="control-loop", daemon=True)
-        self._thread.start()
+        self.schedule.start()
         return self
 
     def stop(self, timeout: float = 2.0) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout)
+        self.schedule.stop(timeout)
 
     def close_recorder(self, timeout: float = 10.0) -> None:
         """Close the current recording and wait (bounded) for those the loop let go of (call after `stop()`)."""
@@ -215,7 +209,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
 
     @property
     def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
+        return self.schedule.running
 
     # State (loop thread only) -------------------------------------------------------------------------
     def _init_state(self) -> None:
@@ -655,11 +649,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.t = (self.k + 1) * self.dt
         self.k += 1
         self.clock.advance(self.dt)
-        el = time.perf_counter() - t_start
-        self._tick_times[self.k % self._tick_times.size] = el
-        if self.k % max(1, int(self.rate_hz)) == 0:
-            w = self._tick_times[: min(self.k, self._tick_times.size)]
-            self._p50, self._p99 = (float(a) * 1e3 for a in np.percentile(w, [50, 99]))
+        self.schedule.timed(self.k, time.perf_counter() - t_start)
         return snap
 
     # Alarm watch (issue 13): saturation per tug, estimates at a bound, on / off station ---------------------
@@ -724,7 +714,8 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         return texts, conds
 
     def _stats(self) -> LoopStats:
-        return LoopStats(self.rate_hz, self.k, self._late, self._p50, self._p99, self.commands.qsize(), self._missed,
+        sch = self.schedule
+        return LoopStats(self.rate_hz, self.k, sch.late, sch.p50_ms, sch.p99_ms, self.commands.qsize(), sch.missed,
                          self.clock.kind, self.clock.speed)
 
     def _alarms_now(self) -> list[str]:
@@ -811,26 +802,3 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             environment=environment_public(ap.controller, pose),
             **track_state(self.mode, self.plan, pose), route=self.route_public(),
         )
-
-    def _run(self) -> None:
-        """Tick on the clock's schedule (console.loop.clock). Never exits on an exception (only on stop())."""
-        schedule = self.clock.schedule(self.dt)
-        while not self._stop.is_set():
-            try:
-                self._late += schedule.wait()   # 1 if this tick starts late
-                if self.clock.kind == "wall":   # a pause between ticks on the wall clock (console/loop/stall.py)
-                    self.stall.tick(time.perf_counter())
-                self.step()
-                missed = schedule.done()        # > 0: a whole period behind, the schedule re-anchored
-                if missed:
-                    self._late += missed
-                    self._missed += missed
-                    if missed >= 10 * max(1.0, self.clock.speed or 1.0):
-                        self.event("loop", f"control loop fell {missed} periods ({missed * self.dt:.2f} s) behind: "
-                                           f"schedule re-anchored", 3)
-            except Exception as e:  # pragma: no cover - step() contains its own faults; this is the last net
-                try:
-                    self._internal_fault("the schedule", e)
-                except Exception:
-                    pass
-                schedule.recover()

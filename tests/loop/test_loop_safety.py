@@ -444,7 +444,7 @@ def test_late_accounting_counts_every_missed_period():
     loop.step = sometimes_slow
     loop.start()
     try:
-        wait_until(lambda: n[0] > 15 and loop._missed > 0, 10, what="the slow tick and a re-anchor")
+        wait_until(lambda: n[0] > 15 and loop.schedule.missed > 0, 10, what="the slow tick and a re-anchor")
         wait_until(lambda: loop.snapshot.stats.missed_ticks > 0, 5)
         st = loop.snapshot.stats
         assert 15 <= st.missed_ticks <= 60, st
