@@ -24,6 +24,7 @@ from console.live.plant import MavlinkPlant
 from console.live.wire import EndpointError
 from console.loop.clock import WallClock
 from console.loop.control import ControlLoop
+from console.loop.gateway import CommandGateway
 from console.loop.watchdog import Watchdog
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
 from console.viewer.scene import LiveScene, SceneError
@@ -210,6 +211,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
     scene = None
     watchdog = None
     fox = None
+    gateway = CommandGateway(loop)   # REST and the viewer: one way in (the watchdog joins it once it runs)
     try:
         if foxglove_port is not None:
             fox_host = host if (allow_remote and not is_loopback(host)) else "127.0.0.1"
@@ -220,7 +222,8 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
             loop.taps.append(fox.sink)  # fed with what the recorder gets, from the loop's side, never blocking
         if viewer:
             try:
-                scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir)
+                scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir,
+                                  gateway=gateway)
             except SceneError as e:
                 raise ServeError(str(e)) from None
         # Everything built so far lives as long as the console: out of the cyclic GC's reach, so its full
@@ -230,6 +233,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
         gc.freeze()
         loop.start()
         watchdog = Watchdog(loop).start()
+        gateway.watchdog = watchdog
         if scene is not None:
             scene.start()
         if fox is not None:
@@ -257,7 +261,7 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                      recordings_dir=Path(recordings_dir), watchdog=watchdog, scene=scene,
                      replay=None if scene is None else (lambda path, station: scene.replay(path, station=station)),
                      viewer_port=None if scene is None else (lambda: scene.port), web_dir=WEB_DIR,
-                     front_door=front_door)
+                     front_door=front_door, gateway=gateway)
     return Services(loop, loop.recorder, scene, app, token, watchdog, auth, fox)
 
 

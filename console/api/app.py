@@ -41,12 +41,13 @@ __all__ = ["create_app"]
 def create_app(loop, *, token: str | None = None, auth: Auth | None = None, require_token_for_reads: bool = False,
                recordings_dir: Path | None = None, command_timeout_s: float = 2.0, replay=None, viewer_port=None,
                web_dir: Path | None = None, slow_command_timeout_s: float = 10.0, watchdog=None, scene=None,
-               front_door: dict | None = None) -> FrontDoor:
+               front_door: dict | None = None, gateway=None) -> FrontDoor:
     """The API app, behind the `FrontDoor` (Host, credentials before bodies, body size, rates, stream bounds).
     `auth` (or just `token`) says who is asking; `replay(path, station) -> dict` loads a recording into that
     station's viewer clients (None: no viewer); `viewer_port()` tells where viser listens internally; `scene`
     (a LiveScene) is relayed at /viewer/; `watchdog` (console.watchdog.Watchdog) turns a stalled loop into 503s;
-    `web_dir` is served at / (the dashboard)."""
+    `web_dir` is served at / (the dashboard); `gateway` (console.loop.gateway.CommandGateway, the viewer's too)
+    is how commands reach the loop (default: one over `loop` and `watchdog`)."""
     if auth is None:
         if token is None:
             raise ValueError("create_app needs auth= or token=")
@@ -59,7 +60,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
                               "(Authorization: Bearer <token>, or the dashboard's session cookie) and command "
                               "authority (POST /api/command/take); the e-stop needs only the credential.")
     d = ApiDeps(loop, auth, require_token_for_reads=require_token_for_reads, watchdog=watchdog,
-                command_timeout_s=command_timeout_s, slow_command_timeout_s=slow_command_timeout_s)
+                command_timeout_s=command_timeout_s, slow_command_timeout_s=slow_command_timeout_s, gateway=gateway)
     add_offline_docs(app, d.read_token)
 
     @app.exception_handler(Unauthorized)

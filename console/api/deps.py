@@ -16,7 +16,8 @@ from fastapi import Depends, Request
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from console.loop.commands import EStop, Refused
+from console.loop.commands import Refused
+from console.loop.gateway import CommandGateway
 
 from .auth import Auth
 
@@ -43,8 +44,14 @@ class ApiDeps:
     watchdog: Any = None
     command_timeout_s: float = 2.0
     slow_command_timeout_s: float = 10.0
+    #: The one way in for commands (REST and the viewer): built from loop and watchdog unless given.
+    gateway: Any = None
     #: Set when the server shuts down (app.state.end_streams): open state streams end at once.
     stopping: threading.Event = field(default_factory=threading.Event)
+
+    def __post_init__(self) -> None:
+        if self.gateway is None:
+            self.gateway = CommandGateway(self.loop, self.watchdog)
 
     def station(self, request: Request) -> str:
         st = self.auth.station_of(request)
@@ -64,13 +71,9 @@ class ApiDeps:
             self.station(request)
 
     async def run(self, cmd) -> Any:
-        """Submit `cmd` to the loop and await its answer (given after the snapshot showing its effect). A stalled
-        loop refuses everything but the e-stop, which the watchdog's fail-safe honours anyway."""
-        if self.watchdog is not None and not isinstance(cmd, EStop):
-            ws = self.watchdog.status()
-            if not ws.ok:
-                raise Refused(503, ws.reason or "control loop stalled")
-        fut = self.loop.submit(cmd)
+        """Submit `cmd` through the command gateway and await its answer (given after the snapshot showing its
+        effect). A stalled loop refuses everything but the e-stop, which the watchdog's fail-safe honours anyway."""
+        fut = self.gateway.submit(cmd)   # the viewer's policy too (console/loop/gateway.py): refused when stalled
         try:
             res = await asyncio.wait_for(asyncio.wrap_future(fut), self.command_timeout_s)
         except asyncio.TimeoutError:

@@ -224,7 +224,7 @@ class ClientView:
             return self._resolved(key, what, exc=Refused(403, "this viewer is watching only: sign in to command"))
         if self.replayer is not None and not isinstance(cmd, EStop):
             return self._resolved(key, what, exc=Refused(409, REPLAY_REFUSAL))
-        return self._tell_result(self.loop.submit(cmd), kind, key, what)
+        return self._tell_result(self.live.gateway.submit(cmd), kind, key, what)
 
     def _tell_result(self, fut: Future, kind: str, key: str | None, what: str) -> Future:
         """Have the scene's update thread tell this client how `fut` ends (a failure as a red notification)."""

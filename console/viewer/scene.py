@@ -20,7 +20,8 @@ Two layers, so that the drawing does not care where the state comes from:
     station. Any other client (straight to the internal port, no or a spent ticket) is a *watcher*: the same
     scene without gizmos or command controls. An update thread (25 Hz by default) reads `loop.snapshot` and
     draws it into every live view inside that client's `atomic()`; every callback only *enqueues* a command
-    (`loop.submit`, never a blocking wait): futures resolve on the loop thread, whose done-callback only puts
+    (through the command gateway, console/loop/gateway.py, the REST API's policy: a stalled loop refuses all
+    but the E-STOP; never a blocking wait): futures resolve on the loop thread, whose done-callback only puts
     the result on a queue; the update thread then notifies that client of a refusal and snaps its gizmo back
     to the loop's state. Gizmo callbacks are `async def`, so viser runs them in order on its event loop.
     Replay is per client (`replay(path, station)`): those clients' views draw the recording, the others stay

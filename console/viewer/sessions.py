@@ -18,6 +18,7 @@ import numpy as np
 import viser
 
 from console.loop.commands import Refused
+from console.loop.gateway import CommandGateway
 from console.recording.store import RecordingStore
 
 from .capability import SceneCache
@@ -56,9 +57,11 @@ class LiveScene:
 
     def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,
                  label: str = "Tugswarm", follow: bool = True, recordings_dir=None,
-                 ticket_ttl_s: float = 10.0) -> None:
+                 ticket_ttl_s: float = 10.0, gateway=None) -> None:
 
         self.loop = loop
+        #: how every client's commands reach the loop (console/loop/gateway.py: the REST API's policy too)
+        self.gateway = gateway if gateway is not None else CommandGateway(loop)
         self.rate_hz = float(rate_hz)
         self.host = host
         self.ticket_ttl_s = float(ticket_ttl_s)

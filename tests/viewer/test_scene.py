@@ -546,3 +546,25 @@ def test_browser_drag_through_the_front_door(page, tmp_path):
     finally:
         api.stop()
         close_services(svc)
+
+
+@pytest.mark.process
+def test_a_stalled_loop_refuses_the_viewers_goal_but_not_its_estop(live):
+    """One gateway for REST and the viewer (console/loop/gateway.py): while the watchdog reports a stall, a goal
+    released in the viewer is refused 503 with the watchdog's reason (shown to that client) and never reaches the
+    loop; the viewer's E-STOP still goes in."""
+    from types import SimpleNamespace
+
+    from console.loop.watchdog import WatchdogStatus
+
+    loop, scene, cv = live
+    stalled = WatchdogStatus(False, "control loop stalled: no tick for 1.00 s (limit 0.50 s)", 1.0)
+    scene.gateway.watchdog = SimpleNamespace(status=lambda: stalled)
+    fut = cv._on_goal_released((3.0, 2.0, 0.0), yaw_quat(0.3))
+    with pytest.raises(Refused) as e:
+        fut.result(2.0)
+    assert e.value.status == 503 and "stalled" in e.value.reason
+    step_until(scene, lambda: any("503" in title and "stalled" in body for title, body in cv.notices))
+    assert loop.snapshot.goal is None and loop.snapshot.mode == "hold"
+    click(live.client, live.client.gui_uuid("E-STOP"))
+    wait_until(lambda: loop.snapshot.estop and loop.snapshot.mode == "estop")
