@@ -20,12 +20,12 @@ MODULE_MAX = 700
 CLASS_MAX = 500
 
 #: module -> its ceiling in lines (to be split: what into)
-MODULES_TO_SPLIT = {
-    "console/loop/control.py": 1150,        # the loop's clock and tick apart from its composed parts
-}
+MODULES_TO_SPLIT: dict[str, int] = {}
 #: "module:Class" -> its ceiling in lines
 CLASSES_TO_SPLIT = {
-    "console/loop/control.py:ControlLoop": 995,
+    # its parts so far: commands in, schedule, recording, alarm watch, publishing; left: the mixins (live
+    # supervision, placement, environment, route, stall) and the mission's own command handlers
+    "console/loop/control.py:ControlLoop": 575,
 }
 
 

@@ -3,6 +3,8 @@
     control.py    ControlLoop: owns the plant, the controller, the estimator and the allocation; runs each tick,
                   answers each command's Future after the snapshot that shows its effect is published
     authority.py  commands in: the queue, coalescing, the station in command (a composed part, loop.commands)
+    publish.py    snapshot publishing (a composed part, loop.publisher): the tick's Snapshot, its conditions stated
+                  to the alarm book
     gateway.py    the one way in for commands from REST and the viewer: the e-stop first, a stalled loop refuses
                   the rest (503)
     dispatch.py   the explicit {command type: handler} registry and which commands skip command authority

@@ -44,11 +44,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from console.state import LoopStats, Snapshot, TugState
+from console.state import Snapshot
 from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
 from engine.heading import pose_text
 
-from .alarms import AlarmBook, Condition
+from .alarms import AlarmBook
 from .authority import CommandDesk
 from .clock import Clock, WallClock
 from .commands import (
@@ -68,14 +68,13 @@ from .commands import (
     SetTug,
 )
 from .dispatch import handlers
-from .environment import EnvironmentMixin, environment_public
-from .gains import gains_warning
+from .environment import EnvironmentMixin
 from .history import HistoryRing, Sample
-from .incident import group_incidents
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
+from .publish import SnapshotPublisher
 from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
-from .route import RouteMixin, area_alarm, track_state
+from .route import RouteMixin
 from .schedule import TickSchedule
 from .stall import StallAlarm
 from .supervision import LiveSupervision
@@ -96,11 +95,6 @@ __all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK
 
 CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
-# The loop's own alarms (self._alarm keys): severity and source in the alarm list.
-_OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "plant"),
-               "plant_write": ("alarm", "plant"), "fault": ("alarm", "control loop"),
-               "regrasp": ("alarm", "re-grasp"), "stall": ("alarm", "console")}
-
 
 def _identities(plant, n: int) -> list[tuple[int, str]]:
     """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
@@ -143,7 +137,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
         self.condition_sources: list[Callable[[], Any]] = []
         self._events: deque = deque(maxlen=100)
-        self._seq = 0
+        self.publisher = SnapshotPublisher(self)   # loop state -> the tick's Snapshot (console/loop/publish.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.
@@ -161,7 +155,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._meas_pose = tuple(scenario.mission.start)
         if self.recorder is None and recorder_factory is not None:
             self.recording.open("start")
-        self._snapshot = self._make_snapshot(None, np.zeros(len(self._tugs)))
+        self._snapshot = self.publisher.make(None, np.zeros(len(self._tugs)))
 
     # Public, thread-safe -----------------------------------------------------------------------------
     @property
@@ -232,7 +226,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.plan: dict | None = None
         # (the plan dict it belongs to, its samples): valid while that dict is self.plan
         self._plan_path: tuple[dict, tuple] | None = None
-        self._closure_alarm = False
+        self.publisher.closure_alarm = False
         self._link = np.ones(L.n, dtype=bool)
         self._last_u = np.zeros(L.n)
         self._supervision_init(L.n)
@@ -451,7 +445,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._record_scene()
         self.event("layout", f"{what}: " + ("force closure kept" if ok else "FORCED without force closure"),
                    2 if ok else 4)
-        return [self._tug_public(i) for i in range(len(self._tugs))]
+        return [self.publisher.tug(i) for i in range(len(self._tugs))]
 
     def _resolve_point(self, theta, x, y, old=None):
         hull = self.scenario.hull
@@ -568,13 +562,13 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self.k += 1
             self.clock.advance(self.dt)
         try:
-            snap = self._make_snapshot(None, self._last_u, self._last_meas)
+            snap = self.publisher.make(None, self._last_u, self._last_meas)
         except Exception as e:
             self._internal_fault("the snapshot", e)
-            self._seq += 1
-            snap = replace(self._snapshot, t=self.t, seq=self._seq, wall_time=time.time(), mode=self.mode,
+            self.publisher.seq += 1
+            snap = replace(self._snapshot, t=self.t, seq=self.publisher.seq, wall_time=time.time(), mode=self.mode,
                            estop=self.estop, alarms=tuple(self._alarms_now()), events=tuple(self._events),
-                           command=self.commands.as_dict(), stats=self._stats())
+                           command=self.commands.as_dict(), stats=self.publisher.stats())
         self._snapshot = snap
         return snap
 
@@ -628,7 +622,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self._watch(tick, u, shown)
         except Exception as e:
             self._internal_fault("the alarm watch", e)
-        snap = self._make_snapshot(tick, u, shown)
+        snap = self.publisher.make(tick, u, shown)
         had = self.recorder is not None
         if had or self.taps:
             self._record("control", snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
@@ -637,8 +631,8 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
                          goal=None if self.goal is None else list(self.goal), **self._live_record())
             self._record_environment(snap)   # console.loop.environment: /environment at 10 Hz
             if had and self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
-                self._seq -= 1
-                snap = self._make_snapshot(tick, u, shown)
+                self.publisher.seq -= 1
+                snap = self.publisher.make(tick, u, shown)
         self._snapshot = snap
         if self.history.due(snap.t):
             fb = None if shown is None else shown.thrust_feedback
@@ -665,59 +659,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self.mode = w.station(self.mode, self.goal, pose, vel, tick.pose_desired)
         self._route_tick()
 
-    def _conditions(self, closure: bool, tugs) -> tuple[list[str], list[Condition]]:
-        """This tick's alarms: the text list of /api/state's `alarms` (as before: estop, closure, saturation,
-        live, the loop's own; then estimates and excursions) and the conditions of the alarm book."""
-        texts: list[str] = []
-        conds: list[Condition] = []
-        if self.estop:
-            texts.append("E-STOP latched")
-            conds.append(Condition("estop", "alarm", "e-stop", "E-STOP latched: all thrust zero until reset"))
-        if not closure:
-            texts.append("no force closure")
-            conds.append(Condition("closure", "alarm", "allocation",
-                                   "no force closure: some wrench directions cannot be produced"))
-        sat = self.watch.saturated(self._tugs)
-        if sat:
-            texts.append("thrust saturated: " + ", ".join(str(tg.id) for tg in sat))
-            conds.extend(Condition(f"saturation:{tg.id}", "warning", f"tug {tg.who}",
-                                   f"thrust saturated at {tg.u_max:g} N") for tg in sat)
-        if self._live_status is not None:
-            texts.extend(self._live_alarms(tugs))
-            conds.extend(self._live_conditions(tugs))
-        for key, text in self._alarms_items():
-            texts.append(text)
-            sev, src = _OWN_ALARMS.get(key, ("alarm", "console"))
-            conds.append(Condition(key, sev, src, text))
-        for cd in self.watch.estimate_conditions(self.autopilot.controller):
-            texts.append(cd.text)
-            conds.append(cd)
-        if (gw := gains_warning(self._gains(), self._gains0)) is not None:
-            texts.append(gw)
-            conds.append(Condition("gains", "warning", "controller", gw))
-        if (ex := self.watch.excursion) is not None and self.mode in ("track", "regulate"):
-            texts.append(ex)
-            conds.append(Condition("excursion", "warning", "position", ex))
-        for cd in self._consequence_conditions():   # console.loop.environment / consequence (issue 20)
-            texts.append(cd.text)
-            conds.append(cd)
-        for source in self.condition_sources:
-            try:
-                ext = tuple(source())
-            except Exception:
-                continue
-            texts.extend(c.text for c in ext)
-            conds.extend(ext)
-        if self.mode == "on_station" and self.goal is not None:
-            g = self.goal
-            conds.append(Condition("station", "info", "position", f"on station at {pose_text(*g)}"))
-        return texts, conds
-
-    def _stats(self) -> LoopStats:
-        sch = self.schedule
-        return LoopStats(self.rate_hz, self.k, sch.late, sch.p50_ms, sch.p99_ms, self.commands.qsize(), sch.missed,
-                         self.clock.kind, self.clock.speed)
-
     def _alarms_now(self) -> list[str]:
         return [text for _, text in self._alarms_items()]
 
@@ -736,69 +677,3 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in lost)} lost: out of the allocation", 4)
         if back:
             self.event("fault", f"tug(s) {_ids_text(self._tugs[i] for i in back)} back", 2)
-
-    def _tug_public(self, i: int, u=None, fb=None) -> TugState:
-        t = self._tugs[i]
-        th = math.degrees(math.atan2(t.point[1], t.point[0]))
-        ui = float(self._last_u[i]) if u is None and i < len(self._last_u) else (0.0 if u is None else float(u[i]))
-        avail = bool(t.enabled and self._link[i]) and t.id not in self._moving_ids   # in transit: out
-        st = self._live_status
-        if st is not None and i < len(st):
-            s = st[i]
-            return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
-                            bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
-                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(self._accepted[i]), t.name,
-                            None if fb is None else float(fb[i]))
-        link = "sim" if self.plant.kind == "sim" else ("OK" if self._link[i] else "LOST")
-        return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
-                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name,
-                        thrust_feedback=None if fb is None else float(fb[i]))
-
-    def _make_snapshot(self, tick, u, meas=None) -> Snapshot:
-        ap = self.autopilot
-        sc = self.scenario
-        if meas is not None:
-            pose = meas.true_pose if meas.true_pose is not None else meas.pose
-            vel = meas.true_velocity if meas.true_velocity is not None else (tick.velocity if tick else (0.0,) * 3)
-        else:
-            pose, vel = tuple(sc.mission.start), (0.0, 0.0, 0.0)
-        if tick is not None:
-            pd, wc, wa = tick.pose_desired, tick.wrench_command, tick.wrench_allocated
-        else:
-            pd = ap.trajectory.sample(self.t)[0] if ap.trajectory is not None else tuple(pose)
-            wc = wa = (0.0, 0.0, 0.0)
-        closure = ap.closure
-        if not closure and not self._closure_alarm:
-            self._closure_alarm = True
-            self.event("closure", "force closure lost: some wrench directions cannot be produced", 4)
-        elif closure and self._closure_alarm:
-            self._closure_alarm = False
-            self.event("closure", "force closure restored", 2)
-        n = len(self._tugs)
-        fb = meas.thrust_feedback if meas is not None else None
-        if fb is not None and len(fb) != n:
-            fb = None
-        tugs = tuple(self._tug_public(i, u, fb) for i in range(n))
-        alarms, conds = self._conditions(closure, tugs)
-        area_alarm(self.autopilot, pose, alarms, conds)
-        conds = group_incidents(conds)   # a tug loss: one alarm, its consequences listed
-        book = self.alarm_book
-        book.update(conds, self.t, time.time())
-        margin = ap.closure_margin
-        proposal, regrasp = self._placement_public()
-        self._seq += 1
-        return Snapshot(
-            t=self.t, pose=tuple(float(a) for a in pose), velocity=tuple(float(a) for a in vel),
-            pose_desired=tuple(float(a) for a in pd), goal=self.goal, mode=self.mode, estop=self.estop,
-            wrench_command=tuple(float(a) for a in wc), wrench_allocated=tuple(float(a) for a in wa),
-            drag_estimate=tuple(ap.controller.th_hat), tugs=tugs, closure=closure, closure_margin=float(margin),
-            alarms=tuple(alarms), plan=self.plan,
-            stats=self._stats(),
-            events=tuple(self._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=self._gains(),
-            plant=self.plant.kind, seq=self._seq, live=self._live_snapshot(),
-            command=self.commands.as_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
-            alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
-            plan_path=self._plan_path[1] if self._plan_path is not None and self._plan_path[0] is self.plan else None,
-            environment=environment_public(ap.controller, pose),
-            **track_state(self.mode, self.plan, pose), route=self.route_public(),
-        )

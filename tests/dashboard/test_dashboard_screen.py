@@ -25,17 +25,12 @@ def _open(chromium, base, w, h):
 
 
 def _with_extra_alarms(loop, n):
-    """The loop's conditions of every tick, plus n warnings of a made-up source (the real alarm book and stream
-    carry them to the page)."""
-    own = loop._conditions
-
-    def conditions(closure, tugs):
-        texts, conds = own(closure, tugs)
-        extra = [Condition(f"test:{k}", "warning", f"test source {k}",
-                           f"a long alarm text number {k} that would wrap over several lines of a header " * 2)
-                 for k in range(n)]
-        return texts + [c.text for c in extra], conds + extra
-    loop._conditions = conditions
+    """The loop's conditions of every tick, plus n warnings of a made-up source (an external condition source,
+    as the API's failed sign-ins are: the real alarm book and stream carry them to the page)."""
+    extra = tuple(Condition(f"test:{k}", "warning", f"test source {k}",
+                            f"a long alarm text number {k} that would wrap over several lines of a header " * 2)
+                  for k in range(n))
+    loop.condition_sources.append(lambda: extra)
 
 
 def _visible(page, selector):

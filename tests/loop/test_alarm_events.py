@@ -132,7 +132,7 @@ def test_saturation_chatter_at_the_limit_is_one_alarm():
         u = np.zeros(n)
         u[1] = 50.0 if k % 2 == 0 else 49.0             # 2 % under the limit: inside the 5 % hysteresis band
         loop._watch(None, u, None)
-        loop.alarm_book.update(loop._conditions(True, loop.snapshot.tugs)[1], loop.t, 0.0)
+        loop.alarm_book.update(loop.publisher.conditions(True, loop.snapshot.tugs)[1], loop.t, 0.0)
     evs = [e for e in loop._events if e["kind"] == "saturation"]
     assert [e["message"] for e in evs] == ["tug 2 (tug-2) saturated at 50 N"]
     assert evs[0]["t"] >= SAT_ON_S - 1e-9

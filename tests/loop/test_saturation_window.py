@@ -24,7 +24,7 @@ def _feed_loop(loop, pattern, seconds, tug=1):
         u = np.zeros(n)
         u[tug] = pattern(k)
         loop._watch(None, u, None)
-        loop.alarm_book.update(loop._conditions(True, loop.snapshot.tugs)[1], loop.t, 0.0)
+        loop.alarm_book.update(loop.publisher.conditions(True, loop.snapshot.tugs)[1], loop.t, 0.0)
         if raised is None and any(a.key == f"saturation:{tug + 1}" for a in loop.alarm_book.active()):
             raised = loop.t
     return raised
