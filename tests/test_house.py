@@ -22,11 +22,7 @@ CLASS_MAX = 500
 #: module -> its ceiling in lines (to be split: what into)
 MODULES_TO_SPLIT: dict[str, int] = {}
 #: "module:Class" -> its ceiling in lines
-CLASSES_TO_SPLIT = {
-    # its parts so far: commands in, schedule, recording, alarm watch, publishing; left: the mixins (live
-    # supervision, placement, environment, route, stall) and the mission's own command handlers
-    "console/loop/control.py:ControlLoop": 575,
-}
+CLASSES_TO_SPLIT: dict[str, int] = {}
 
 
 def _modules():

@@ -20,7 +20,8 @@
     route.py      routes (issue 21): the track line's cross/along-track of the snapshot; the route state machine
     recorder.py   the recording, supervised (a composed part): failures contained, new files retried, the folder
                   watched, recordings deleted (a command of the station in command)
-    tugs.py       the loop's record of a tug (its one id, contact, push direction, limit)
+    tugs.py       the loop's record of a tug (its one id, contact, push direction, limit) and the tug set's commands
+                  (a composed part, loop.tugset: SetTug, AddTug, RemoveTug, the force-closure commit)
     plant.py      the Plant contract (read, write, fail_safe, optional capabilities) and the simulated plant
     alarms.py     the alarm book: conditions -> alarms (active / acknowledged / cleared), acknowledgement by station
     watch.py      the alarm watch (a composed part, loop.watch): saturation per tug, estimates at a bound, on / off

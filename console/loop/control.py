@@ -45,7 +45,7 @@ from typing import Any, Callable
 import numpy as np
 
 from console.state import Snapshot
-from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot, force_closure
+from engine import Autopilot, Layout, Scenario, Unreachable, build_autopilot
 from engine.heading import pose_text
 
 from .alarms import AlarmBook
@@ -54,18 +54,15 @@ from .clock import Clock, WallClock
 from .commands import (
     LATCHED,
     AckAlarms,
-    AddTug,
     Command,
     EStop,
     EStopReset,
     Hold,
     Refused,
-    RemoveTug,
     ResetEstimates,
     ResetSim,
     SetGains,
     SetGoal,
-    SetTug,
 )
 from .dispatch import handlers
 from .environment import EnvironmentMixin
@@ -74,26 +71,26 @@ from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .publish import SnapshotPublisher
 from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
-from .route import RouteMixin
+from .route import RouteMixin, sample_path
 from .schedule import TickSchedule
 from .stall import StallAlarm
 from .supervision import LiveSupervision
 from .tugs import Tug as _Tug
+from .tugs import TugSet
 from .tugs import ids_text as _ids_text
 from .watch import (
-    ESTIMATES,
     SAT_ON_S,
     STATION_HEADING_DEG,
     STATION_POSITION_M,
     STATION_RATE_DEG_S,
     STATION_SPEED_M_S,
     AlarmWatch,
+    estimates_text,
 )
 
 __all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
            "STATION_SPEED_M_S", "STATION_RATE_DEG_S", "SAT_ON_S"]
 
-CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
 
 def _identities(plant, n: int) -> list[tuple[int, str]]:
@@ -137,6 +134,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         #: Conditions, called once a tick on the loop thread; a failing one is skipped (never stops the loop).
         self.condition_sources: list[Callable[[], Any]] = []
         self._events: deque = deque(maxlen=100)
+        self.tugset = TugSet(self)                 # SetTug, AddTug, RemoveTug (console/loop/tugs.py)
         self.publisher = SnapshotPublisher(self)   # loop state -> the tick's Snapshot (console/loop/publish.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
@@ -215,7 +213,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         ids = _identities(self.plant, L.n)
         self._tugs = [_Tug(ids[i][0], (float(L.points[i, 0]), float(L.points[i, 1])), float(L.alpha[i]),
                            float(L.u_max[i]), True, ids[i][1]) for i in range(L.n)]
-        self._next_id = max([t.id for t in self._tugs], default=0) + 1
+        self.tugset.next_id = max([t.id for t in self._tugs], default=0) + 1
         self.autopilot: Autopilot = build_autopilot(sc, allocator=self.allocator_name, dt=self.dt)
         self._gains0 = self._gains()   # the scenario's gains: what gains_warning judges against
         self.t = 0.0
@@ -300,9 +298,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._fault_until = self.clock.now() + FAULT_HOLD_S
 
     # Commands ------------------------------------------------------------------------------------------
-    def _pose(self):
-        return self._snapshot.pose
-
     def _cmd_SetGoal(self, c: SetGoal):
         goal = (c.x, c.y, c.psi)
         if self.estop:
@@ -330,7 +325,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             raise Refused(422, str(e)) from None
         start = tuple(self._meas_pose)
         self.goal, self.plan = goal, plan
-        self._plan_path = None if c.regulate else (plan, self._sample_path())
+        self._plan_path = None if c.regulate else (plan, sample_path(self.autopilot.trajectory))
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
         self.watch.excursion = None
         if not c.regulate:
@@ -338,17 +333,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.event("goal", f"goal {pose_text(c.x, c.y, c.psi)} from {c.source}: "
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan
-
-    PLAN_PATH_SAMPLES = 121
-
-    def _sample_path(self) -> tuple:
-        """The trajectory just planned, sampled evenly in time: ((t, x, y, psi), ...) for the dashboard's plot."""
-        tr = self.autopilot.trajectory
-        if tr is None or tr.axes is None:
-            return ()
-        ts = tr.t0 + np.linspace(0.0, tr.duration, self.PLAN_PATH_SAMPLES)
-        P, _, _ = tr.sample_array(ts)
-        return tuple((float(t), float(p[0]), float(p[1]), float(p[2])) for t, p in zip(ts, P))
 
     def _cmd_Hold(self, c: Hold):
         if self.estop:
@@ -402,12 +386,8 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         ctl.reset_estimate(self.scenario.controller.drag_initial)
         self.watch.reset_estimates(self.t)
         now = list(ctl.th_hat)
-        self.event("estimate", f"drag estimates reset from {c.source}: {self._est_text(was)} -> {self._est_text(now)}")
+        self.event("estimate", f"drag estimates reset from {c.source}: {estimates_text(was)} -> {estimates_text(now)}")
         return {"drag_estimate": now}
-
-    @staticmethod
-    def _est_text(th) -> str:
-        return ", ".join(f"{n} {v:.3g} {u}" for (n, u), v in zip(ESTIMATES, th))
 
     def _cmd_SetGains(self, c: SetGains):
         try:
@@ -421,75 +401,6 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
     def _gains(self) -> dict:
         ctl = self.autopilot.controller
         return {"kp": ctl.kp, "kr": ctl.kr, "gamma": list(ctl.gamma)}
-
-    def _tug_index(self, tug_id: int) -> int:
-        for i, t in enumerate(self._tugs):
-            if t.id == tug_id:
-                return i
-        raise Refused(404, f"no tug with id {tug_id} (the tugs: {_ids_text(self._tugs) or 'none'})")
-
-    def _commit_tugs(self, tugs, link, force: bool, what: str):
-        """Install a new tug list if it keeps force closure (or if forced, raising the alarm)."""
-        if len(tugs) < 1:
-            raise Refused(409, "at least one tug is needed")
-        layout = self._layout(tugs)
-        mask = self._mask(tugs, link)
-        ok = bool(mask.sum() >= 1 and force_closure(layout.B[:, mask]))
-        if not ok and not force:
-            self.event("refusal", f"{what} refused: it would break force closure", 3)
-            raise Refused(409, f"{what} would leave the swarm without force closure (send force=true to override)")
-        self._tugs, self._link = tugs, link
-        self.autopilot.set_layout(layout, force=True)
-        self.autopilot.set_mask(mask)
-        self.plant.set_layout(layout)
-        self._record_scene()
-        self.event("layout", f"{what}: " + ("force closure kept" if ok else "FORCED without force closure"),
-                   2 if ok else 4)
-        return [self.publisher.tug(i) for i in range(len(self._tugs))]
-
-    def _resolve_point(self, theta, x, y, old=None):
-        hull = self.scenario.hull
-        if theta is not None:
-            return hull.contact(theta=theta)
-        if x is not None or y is not None:  # a partial move keeps the other coordinate
-            px, py = (x if x is not None else old[0]), (y if y is not None else old[1])
-            off = hull.boundary_distance((px, py)) if math.isfinite(px) and math.isfinite(py) else math.inf
-            if not off <= CONTACT_TOLERANCE_M:
-                raise Refused(422, f"x, y: the contact ({px:g} m, {py:g} m) is {off:.3f} m off the hull (a tug's "
-                                   f"contact must lie on it within {CONTACT_TOLERANCE_M * 100:g} cm; or give theta_deg)")
-            return hull.contact(x=px, y=py)
-        return hull.contact(x=old[0], y=old[1])
-
-    def _cmd_SetTug(self, c: SetTug):
-        i = self._tug_index(c.id)
-        old = self._tugs[i]
-        point, th = self._resolve_point(c.theta, c.x, c.y, old.point)
-        alpha = c.alpha
-        if alpha is None and c.theta is not None and c.snap_normal:
-            alpha = self.scenario.hull.inward_normal(th)
-        new = replace(old, point=point, alpha=old.alpha if alpha is None else alpha,
-                      u_max=old.u_max if c.u_max is None else c.u_max,
-                      enabled=old.enabled if c.enabled is None else c.enabled)
-        tugs = list(self._tugs)
-        tugs[i] = new
-        return self._commit_tugs(tugs, self._link.copy(), c.force, f"tug {old.who} change ({c.source})")[i]
-
-    def _cmd_AddTug(self, c: AddTug):
-        self._fixed_tugs("add")
-        hull = self.scenario.hull
-        point, th = self._resolve_point(c.theta, c.x, c.y, (0.0, 0.0))
-        alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
-        t = _Tug(self._next_id, point, alpha, c.u_max, True, f"tug-{self._next_id}")
-        res = self._commit_tugs(self._tugs + [t], np.append(self._link, True), c.force, f"tug {t.who} added ({c.source})")
-        self._next_id += 1
-        return res[-1]
-
-    def _cmd_RemoveTug(self, c: RemoveTug):
-        self._fixed_tugs("remove")
-        i = self._tug_index(c.id)
-        tugs = self._tugs[:i] + self._tugs[i + 1:]
-        self._commit_tugs(tugs, np.delete(self._link, i), c.force, f"tug {self._tugs[i].who} removed ({c.source})")
-        return {"removed": c.id}
 
     def _cmd_ResetSim(self, c: ResetSim):
         """Back to the scenario's start: a new timeline (t = 0) in a new recording file, the hold setpoint,

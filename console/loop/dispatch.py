@@ -48,7 +48,7 @@ OPEN_TO_ANY_STATION: frozenset[type[Command]] = frozenset({EStop, Install, AckAl
 
 
 def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
-    """The loop's handler of every command type (bound methods of `loop`, a ControlLoop)."""
+    """The loop's handler of every command type (bound methods of `loop`, a ControlLoop, or of its parts)."""
     return {
         # mission
         TakeCommand: loop.commands.take_command,
@@ -68,9 +68,9 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
         RouteSkip: loop._cmd_RouteSkip,
         RouteAbort: loop._cmd_RouteAbort,
         # the tug set and placement
-        SetTug: loop._cmd_SetTug,
-        AddTug: loop._cmd_AddTug,
-        RemoveTug: loop._cmd_RemoveTug,
+        SetTug: loop.tugset.set_tug,
+        AddTug: loop.tugset.add_tug,
+        RemoveTug: loop.tugset.remove_tug,
         SuggestPlacement: loop._cmd_SuggestPlacement,
         ApplyPlacement: loop._cmd_ApplyPlacement,
         AcceptRegrasp: loop._cmd_AcceptRegrasp,

@@ -111,6 +111,7 @@ class PlacementMixin:
         from engine import Autopilot, Scenario
 
         from .plant import Plant
+        from .tugs import TugSet
         scenario: Scenario
         plant: Plant
         autopilot: Autopilot
@@ -129,8 +130,7 @@ class PlacementMixin:
         def event(self, kind: str, message: str, level: int = 2) -> None: ...
         def _mask(self, tugs=None, link=None) -> np.ndarray: ...
         def _layout(self, tugs=None) -> Layout: ...
-        def _tug_index(self, tug_id: int) -> int: ...
-        def _commit_tugs(self, tugs, link, force: bool, what: str) -> Any: ...
+        tugset: TugSet
         def _record_scene(self) -> None: ...
         def _internal_fault(self, where: str, e: BaseException) -> None: ...
 
@@ -241,10 +241,10 @@ class PlacementMixin:
             return self._regrasp_from_proposal(p, c)
         tugs = list(self._tugs)
         for g in p["tugs"]:
-            i = self._tug_index(g["id"])
+            i = self.tugset.index(g["id"])
             tugs[i] = replace(tugs[i], point=(g["x"], g["y"]), alpha=math.radians(g["alpha_deg"]))
         self._proposal = None
-        res = self._commit_tugs(tugs, self._link.copy(), False, f"suggested layout {p['id']} applied ({c.source})")
+        res = self.tugset.commit(tugs, self._link.copy(), False, f"suggested layout {p['id']} applied ({c.source})")
         return {"applied": p["id"], "tugs": [t.as_dict() for t in res], "after": p["after"]}
 
     def _drop_proposal(self, why: str) -> None:
@@ -339,7 +339,7 @@ class PlacementMixin:
             raise Refused(409, f"the {self.plant.kind} plant cannot move its tugs (no station messages)")
 
         per = self._perimeter()
-        idx = [self._tug_index(g["id"]) for g in p["tugs"]]
+        idx = [self.tugset.index(g["id"]) for g in p["tugs"]]
         tugs = [self._tugs[i] for i in idx]
         u = np.array([t.u_max for t in tugs])
         s0 = per.project(np.array([t.point for t in tugs]))
@@ -424,7 +424,7 @@ class PlacementMixin:
                 self._rg_sent[g["id"]] = now
                 x, y = self._transit_point(g, rg["perimeter_m"])
                 try:
-                    self.plant.send_station(self._tug_index(g["id"]), x, y, math.radians(g["alpha_deg"]))
+                    self.plant.send_station(self.tugset.index(g["id"]), x, y, math.radians(g["alpha_deg"]))
                 except Exception as e:  # noqa: BLE001 - a link fault is the link's alarm; resent next time
                     self._internal_fault("sending a re-grasp station", e)
 
@@ -483,7 +483,7 @@ class PlacementMixin:
         for g in rg["tugs"]:
             if not g["moving"] or g["arrived"]:
                 continue
-            i = self._tug_index(g["id"])
+            i = self.tugset.index(g["id"])
             st = status[i].station if status is not None else None
             if st is not None:
                 g["at_x"], g["at_y"] = float(st[0]), float(st[1])
@@ -518,7 +518,7 @@ class PlacementMixin:
             for g in rg["tugs"]:
                 if g["moving"] and not g["arrived"]:
                     try:
-                        self.plant.send_station(self._tug_index(g["id"]), g["at_x"], g["at_y"],
+                        self.plant.send_station(self.tugset.index(g["id"]), g["at_x"], g["at_y"],
                                                 math.radians(g["alpha_deg"]))
                     except Exception as e:  # noqa: BLE001 - the link's alarm; the tug's dead-man still holds
                         self._internal_fault("halting a re-grasp transit", e)
@@ -536,7 +536,7 @@ class PlacementMixin:
         assert rg is not None
         tugs = list(self._tugs)
         for g in rg["tugs"]:
-            i = self._tug_index(g["id"])
+            i = self.tugset.index(g["id"])
             tugs[i] = replace(tugs[i], point=(g["x"], g["y"]), alpha=math.radians(g["alpha_deg"]))
         rg["state"] = "done"
         rg["done_t"] = self.t

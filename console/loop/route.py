@@ -185,7 +185,7 @@ class RouteMixin:
         goal = (w.x, w.y, w.psi)
         plan = lp.autopilot.set_goal(lp.t, pose, goal, w.speed_mps).as_dict()
         lp.goal, lp.plan = goal, plan
-        lp._plan_path = (plan, lp._sample_path())
+        lp._plan_path = (plan, sample_path(lp.autopilot.trajectory))
         lp.mode, lp.watch.excursion = "track", None
         r.plan, r.state = plan, "running"
 
@@ -364,3 +364,16 @@ class RouteMixin:
             eta = left + sum(g["duration_s"] + g["hold_s"] for g in later)
         return {"name": r.name, "state": r.state, "leg": r.i + 1, "legs": r.legs, "distance_to_go_m": togo,
                 "eta_s": eta}
+
+
+PLAN_PATH_SAMPLES = 121
+
+
+def sample_path(tr, n: int = PLAN_PATH_SAMPLES) -> tuple:
+    """A planned trajectory sampled evenly in time, ((t, x, y, psi), ...), for the dashboard's plot (the
+    snapshot's `plan_path`); () without one."""
+    if tr is None or tr.axes is None:
+        return ()
+    ts = tr.t0 + np.linspace(0.0, tr.duration, n)
+    P, _, _ = tr.sample_array(ts)
+    return tuple((float(t), float(p[0]), float(p[1]), float(p[2])) for t, p in zip(ts, P))

@@ -40,6 +40,7 @@ class LiveSupervision:
         from engine import Autopilot, Layout
 
         from .plant import Plant
+        from .tugs import TugSet
         plant: Plant
         autopilot: Autopilot
         t: float
@@ -54,7 +55,7 @@ class LiveSupervision:
         def event(self, kind: str, message: str, level: int = 2) -> None: ...
         def _mask(self, tugs=None, link=None) -> np.ndarray: ...
         def _layout(self, tugs=None) -> Layout: ...
-        def _tug_index(self, tug_id: int) -> int: ...
+        tugset: TugSet
         def _regrasp_check(self, *a: Any, **k: Any) -> Any: ...
         def _stall_grouping(self) -> bool: ...
         def _stall_group(self, idx: list[int]) -> None: ...
@@ -266,10 +267,10 @@ class LiveSupervision:
         return {"link": [s.link for s in st], "armed": [bool(s.armed) for s in st], "safe": self.safe}
 
     def _cmd_ArmAll(self, c: ArmAll):
-        return self._arm(True, c.source, indices=None if c.id is None else [self._tug_index(c.id)])
+        return self._arm(True, c.source, indices=None if c.id is None else [self.tugset.index(c.id)])
 
     def _cmd_DisarmAll(self, c: DisarmAll):
-        return self._arm(False, c.source, indices=None if c.id is None else [self._tug_index(c.id)], force=c.force)
+        return self._arm(False, c.source, indices=None if c.id is None else [self.tugset.index(c.id)], force=c.force)
 
     def _arm(self, arm: bool, source: str, indices=None, force: bool = False):
         if not self.plant.can_arm:
@@ -280,7 +281,7 @@ class LiveSupervision:
         return self.plant.arm(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
 
     def _cmd_AcceptTug(self, c: AcceptTug):
-        i = self._tug_index(c.id)
+        i = self.tugset.index(c.id)
         st = self._live_status
         if st is None:
             raise Refused(409, "accepting a tug back is for live tugs (tugswarm serve --live FLEET.toml)")

@@ -23,7 +23,7 @@ from .alarms import Condition, Debounce
 from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
 
 __all__ = ["AlarmWatch", "STATION_POSITION_M", "STATION_HEADING_DEG", "STATION_SPEED_M_S", "STATION_RATE_DEG_S",
-           "SAT_ON_S", "SAT_OFF_FRACTION", "ESTIMATE_ON_S", "ESTIMATE_OFF_S", "ESTIMATES"]
+           "SAT_ON_S", "SAT_OFF_FRACTION", "ESTIMATE_ON_S", "ESTIMATE_OFF_S", "ESTIMATES", "estimates_text"]
 
 STATION_POSITION_M = 0.25
 STATION_HEADING_DEG = 3.0
@@ -32,6 +32,11 @@ STATION_RATE_DEG_S = 1.0
 SAT_ON_S, SAT_OFF_FRACTION = EARLIEST_ON_S, AT_LIMIT_FRACTION
 ESTIMATE_ON_S, ESTIMATE_OFF_S = 1.0, 2.0
 ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))   # the drag estimates' names and units
+
+
+def estimates_text(th) -> str:
+    """ "Xu 1.2 N s/m, Yv 3.4 N s/m, Nr 5.6 N m s": the drag estimates for events."""
+    return ", ".join(f"{n} {v:.3g} {u}" for (n, u), v in zip(ESTIMATES, th))
 
 
 class AlarmWatch:

@@ -417,8 +417,8 @@ def test_goals_are_not_coalesced_across_other_commands_and_tug_drags_coalesce():
     loop.step()
     assert a.result(0)["goal"][0] == 1.0 and h.result(0) and b.result(0)["goal"][0] == 2.0
     commits = []
-    real = loop._commit_tugs
-    loop._commit_tugs = lambda *a, **k: commits.append(1) or real(*a, **k)
+    real = loop.tugset.commit
+    loop.tugset.commit = lambda *a, **k: commits.append(1) or real(*a, **k)
     drags = [loop.submit(SetTug(id=1, theta=0.1 + i * 1e-4)) for i in range(500)]
     gains = [loop.submit(SetGains(kp=5.0 + i * 0.01)) for i in range(100)]
     loop.step()
