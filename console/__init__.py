@@ -4,8 +4,10 @@ with its own package map; who may import whom is written down in tests/test_impo
     state/       the snapshots the loop publishes (Snapshot, TugState, LoopStats)
     loop/        the control loop, the only writer (commands in, snapshots out); the Plant contract; the watchdog
     live/        MAVLink ground station (fleet files, links, signing, the live plant)
-    api/         the REST API: routes, request and response models, the front door (auth, guard)
-    viewer/      the Viser 3D operator scene (per client), replay, its front door at /viewer/
+    door/        the front door of the API and the viewer: credentials, stations, limits before work, the
+                 viewer's relay at /viewer/, the token serve keeps
+    api/         the REST API: routes, request and response models
+    viewer/      the Viser 3D operator scene (per client), replay
     recording/   MCAP recording contract, writer, reader, recovery, the recordings folder, reports, Foxglove live
     campaign/    batched campaigns (Dask)
     tugsim/      a simulated MAVLink fleet

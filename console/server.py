@@ -17,8 +17,8 @@ from pathlib import Path
 import uvicorn
 
 from console.api.app import create_app
-from console.api.auth import Auth, console_hosts, is_loopback
-from console.api.guard import GuardedH11Protocol
+from console.door.auth import Auth, console_hosts, is_loopback
+from console.door.guard import GuardedH11Protocol
 from console.live.fleet import FleetError, load_fleet
 from console.live.plant import MavlinkPlant
 from console.live.wire import EndpointError
@@ -31,7 +31,7 @@ from console.viewer.scene import LiveScene, SceneError
 from engine import ScenarioError, load_scenario
 
 from . import data_dir
-from .cli.tokenstore import TokenFileError, load_or_create, read_secret, sessions_path, write_secret
+from .door.tokenstore import TokenFileError, load_or_create, read_secret, sessions_path, write_secret
 from .recording import Recorder, RecordingError, default_recording_path
 
 __all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
@@ -48,7 +48,7 @@ class ServeError(Exception):
 def resolve_token(token_file: str | None = None, *, new_token: bool = False,
                   keep_file: str | Path | None = None) -> tuple[str, str]:
     """The API token and where it came from: $TUGSWARM_TOKEN, else `token_file`, else the token kept in the
-    user's config dir (console.cli.tokenstore: $XDG_CONFIG_HOME/tugswarm/token, mode 0600), generated there on
+    user's config dir (console.door.tokenstore: $XDG_CONFIG_HOME/tugswarm/token, mode 0600), generated there on
     first use and rotated by `new_token` (serve --new-token). `keep_file` overrides where it is kept."""
 
     env = os.environ.get("TUGSWARM_TOKEN")

@@ -51,7 +51,7 @@ def _gc_out_of_the_way():
 
 @pytest.fixture(scope="session", autouse=True)
 def _private_config_home(tmp_path_factory):
-    """$XDG_CONFIG_HOME (and so the token `serve` keeps, console.cli.tokenstore) in a folder of the session for
+    """$XDG_CONFIG_HOME (and so the token `serve` keeps, console.door.tokenstore) in a folder of the session for
     every test and every process it starts: tests never read or write the real user's ~/.config."""
     d = tmp_path_factory.mktemp("xdg-config")
     old = os.environ.get("XDG_CONFIG_HOME")

@@ -7,15 +7,17 @@ others (besides the package root `console`: __version__, data_dir). Anything els
     console.state       the snapshots: nothing of the console
     console.loop        the loop and its contract: the state only
     console.live        the MAVLink ground station: the loop's Plant contract
+    console.door        the front door (credentials, limits, the viewer's relay, the kept token): the loop's
+                        alarm conditions only (the throttle's warning)
     console.recording   writer, reader, tools, Foxglove live: the front door's loopback check only
-    console.api         the loop's commands, the state, the recordings folder, the viewer's front door (proxy)
-    console.viewer      the loop, the state, recordings, the front door's rate bucket (api.guard), and the wire's
-                        models (api.models: what a tug's answer says)
+    console.api         the loop's commands, the state, the recordings folder, the front door
+    console.viewer      the loop, the state, recordings, the front door, and the wire's models (api.models: what
+                        a tug's answer says)
     console.client      the API's response models only (it talks HTTP, nothing in-process)
     console.campaign    console.machine (the machine line) only
     console.tugsim      the live wire, fleet files and signing (it is a fleet, speaking the same MAVLink)
     console.server, console.cli   may wire everything
-And no import cycle among the console's modules at module level.
+And no import cycle among the console's modules, lazy imports (inside functions) included.
 """
 
 from __future__ import annotations
@@ -36,10 +38,10 @@ ALLOWED: dict[str, set[str]] = {
     "console.state": set(),
     "console.loop": {"console.state"},
     "console.live": {"console.loop", "console.state"},
-    "console.recording": {"console.api.auth"},
-    "console.api": {"console.loop", "console.state", "console.recording.store", "console.viewer.proxy"},
-    "console.viewer": {"console.loop", "console.state", "console.recording", "console.api.guard", "console.api.auth",
-                       "console.api.models"},
+    "console.door": {"console.loop.alarms"},
+    "console.recording": {"console.door.auth"},
+    "console.api": {"console.loop", "console.state", "console.recording.store", "console.door"},
+    "console.viewer": {"console.loop", "console.state", "console.recording", "console.door", "console.api.models"},
     "console.client": {"console.api.models"},
     "console.campaign": {"console.machine"},
     "console.tugsim": {"console.live.wire", "console.live.fleet", "console.live.signing"},
@@ -56,12 +58,13 @@ def _modules():
             yield ".".join(parts), p
 
 
-def _imports(name: str, path: Path, top_level_only: bool = False) -> set[str]:
+def _imports(name: str, path: Path, run_time_only: bool = False) -> set[str]:
+    """What a module imports, lazy imports included; `run_time_only` leaves out `if TYPE_CHECKING:` blocks (the
+    layers count them: a type is a dependency too; a cycle does not: they never run)."""
     tree = ast.parse(path.read_text(), str(path))
     pkg = name if path.name == "__init__.py" else name.rsplit(".", 1)[0]
     out: set[str] = set()
-    nodes = tree.body if top_level_only else ast.walk(tree)
-    for node in nodes:
+    for node in _import_nodes(tree, run_time_only):
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
@@ -74,6 +77,24 @@ def _imports(name: str, path: Path, top_level_only: bool = False) -> set[str]:
             out.add(mod)
             out.update(f"{mod}.{a.name}" for a in node.names)  # `from . import x` may name a module
     return out
+
+
+def _type_checking(node: ast.AST) -> bool:
+    t = getattr(node, "test", None)
+    return isinstance(node, ast.If) and (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING"
+                                         or isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
+
+
+def _import_nodes(tree: ast.AST, run_time_only: bool):
+    todo = list(ast.iter_child_nodes(tree))
+    while todo:
+        node = todo.pop()
+        if run_time_only and _type_checking(node):
+            todo.extend(node.orelse)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        else:
+            todo.extend(ast.iter_child_nodes(node))
 
 
 def _hits(imported: set[str], banned: set[str]) -> set[str]:
@@ -123,7 +144,8 @@ def test_every_part_has_a_package_map():
 
 def test_no_import_cycles_in_the_console():
     mods = {n: p for n, p in _modules() if n.startswith("console")}
-    graph = {n: {m for m in _imports(n, p, top_level_only=True) if m in mods and m != n} for n, p in mods.items()}
+    # Lazy imports count: one inside a function closes a cycle as surely, only later (the day it runs).
+    graph = {n: {m for m in _imports(n, p, run_time_only=True) if m in mods and m != n} for n, p in mods.items()}
     state: dict[str, int] = {}
     stack: list[str] = []
     cycles = []

@@ -15,16 +15,17 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from console import __version__
+from console.door.auth import Auth
+from console.door.guard import FrontDoor
+from console.door.relay import viewer_router
+from console.door.throttle import SignInThrottle
 from console.loop.commands import (
     Refused,
 )
 from console.recording.store import RecordingStore
-from console.viewer.proxy import viewer_router
 
-from .auth import Auth
 from .deps import ApiDeps, Unauthorized, error
 from .docs import add_offline_docs
-from .guard import FrontDoor
 from .routes.alarms import alarms_router
 from .routes.mission import mission_router
 from .routes.placement import placement_router
@@ -34,7 +35,6 @@ from .routes.route import route_router
 from .routes.session import session_router
 from .routes.state import state_router
 from .routes.tugs import tugs_router
-from .throttle import SignInThrottle
 
 __all__ = ["create_app"]
 

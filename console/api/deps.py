@@ -16,10 +16,9 @@ from fastapi import Depends, Request
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from console.door.auth import Auth
 from console.loop.commands import Refused
 from console.loop.gateway import CommandGateway
-
-from .auth import Auth
 
 __all__ = ["ApiDeps", "Unauthorized", "error", "bearer"]
 

@@ -3,7 +3,6 @@
     main.py    the parser and the subcommands (simulate, serve, report, replay, campaign, bench, ...)
     place.py   `tugswarm place`: design a layout (engine.placement) and write a scenario file
     capability.py  `tugswarm capability`: the limiting current per direction (engine.capability), table/JSON/PNG
-    tokenstore.py  the API token serve generates, kept in the user's config dir across restarts (0600)
 """
 
 from .main import main

@@ -58,7 +58,7 @@ def resolve_client_token(token: str | None = None, token_file: str | os.PathLike
 
 def kept_token_path() -> Path:
     """Where `serve` keeps its generated token: $XDG_CONFIG_HOME/tugswarm/token, else ~/.config/tugswarm/token
-    (console.cli.tokenstore.token_path, which the client may not import: tests check the two agree)."""
+    (console.door.tokenstore.token_path, which the client may not import: tests check the two agree)."""
     base = os.environ.get("XDG_CONFIG_HOME") or ""
     root = Path(base) if base and os.path.isabs(base) else Path(os.environ.get("HOME") or Path.home()) / ".config"
     return root / "tugswarm" / "token"

@@ -34,7 +34,7 @@ import collections
 import threading
 from typing import TYPE_CHECKING, Any, Callable
 
-from console.api.auth import is_loopback
+from console.door.auth import is_loopback
 
 from .schema import (
     CONFIG_SCHEMA,

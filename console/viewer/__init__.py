@@ -16,20 +16,19 @@
     fleet.py    the Live fleet buttons (live plant): arm / disarm the fleet or a tug, accept a tug back, with a
                 confirmation for what moves thrust
     replay.py   ReplaySource / Replayer: a recording's instants through the same drawing code
-    proxy.py    the viewer's front door at /viewer/ on the API port: page, credential and Origin checked on the
-                websocket upgrade, one-time tickets, message pacing
-    door.py     the guard on viser's internal port: only connections the front door relays (a one-time door
-                ticket checked in the opening handshake), a connection cap, idle handshakes cut
+    door.py     the guard on viser's internal port: only connections the front door (console/door/relay.py)
+                relays (a one-time door ticket checked in the opening handshake), a connection cap, idle
+                handshakes cut
 
-May import the loop's commands and snapshots, console.api.auth, console.api.guard and console.api.models; never
-the REST routes.
+May import the loop's commands and snapshots, the front door (console.door), the recordings and
+console.api.models; never the REST routes.
 """
 
 __all__ = ["LiveScene", "SceneView", "SceneError", "ReplaySource", "Replayer"]
 
 
 def __getattr__(name: str):
-    # Lazy: viser starts nothing on import, but it is heavy, and proxy.py must import without the scene.
+    # Lazy: viser starts nothing on import, but it is heavy: the package map imports without the scene.
     if name in ("LiveScene", "SceneView", "SceneError"):
         from . import scene
         return getattr(scene, name)

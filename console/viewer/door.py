@@ -8,7 +8,7 @@ objects) and wraps its `process_request`, which websockets calls with every requ
 answer and before viser's handler runs:
 
   * a request must carry `door=<ticket>`, a one-time ticket from `issue()` (the front door asks for one per relay,
-    authenticated or watcher, console/viewer/proxy.py), unspent and younger than `ttl_s`: else HTTP 403, and
+    authenticated or watcher, console/door/relay.py), unspent and younger than `ttl_s`: else HTTP 403, and
     viser never sees the connection (no client state, no scene sent);
   * at most `max_connections` connections at once (those in their opening handshake included): 503 beyond;
   * the opening handshake must complete within `open_timeout_s` (2 s; websockets' default is 10 s), so idle TCP

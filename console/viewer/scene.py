@@ -15,7 +15,7 @@ Two layers, so that the drawing does not care where the state comes from:
     dropped on disconnect. The server scope holds no interactive element at all (any websocket client could
     write to it); each client's view lives in its own scope, whose handlers only receive that client's
     messages. A client that presented a valid one-time ticket (`issue_ticket(station)`, handed out by the
-    authenticating front door in `console.viewer.proxy`) is *authorized*: gizmos, the Mission / Gains /
+    authenticating front door in `console.door.relay`) is *authorized*: gizmos, the Mission / Gains /
     Selected tug / Recordings panels and the E-STOP (button and the Escape hotkey), every command carrying its
     station. Any other client (straight to the internal port, no or a spent ticket) is a *watcher*: the same
     scene without gizmos or command controls. An update thread (25 Hz by default) reads `loop.snapshot` and

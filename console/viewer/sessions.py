@@ -52,7 +52,7 @@ def start_viser(host: str, port: int, label: str, pose) -> "viser.ViserServer":
 
 class LiveScene:
     """The live console view of a ControlLoop: one ClientView per connected viewer client. Construct (binds
-    viser to `host`:`port`, 0 = any free port; keep it on loopback behind `console.viewer_proxy`), `start()`
+    viser to `host`:`port`, 0 = any free port; keep it on loopback behind `console.door.relay`), `start()`
     the update thread, `stop()` both. Callbacks only enqueue commands; refusals come back as notifications."""
 
     def __init__(self, loop, host: str = "127.0.0.1", port: int = 8080, *, rate_hz: float = 25.0,

@@ -41,7 +41,7 @@ from schemathesis import GenerationMode
 from schemathesis.core.control import SkipTest
 from serverutil import TOKEN, running_console
 
-from console.api.throttle import SignInThrottle
+from console.door.throttle import SignInThrottle
 
 pytestmark = pytest.mark.process
 

@@ -10,7 +10,7 @@ import pytest
 from serverutil import TOKEN, wait_until
 from viserclient import ViserTestClient
 
-from console.api.guard import GuardedH11Protocol
+from console.door.guard import GuardedH11Protocol
 from console.server import ApiThread, build, close_services
 from engine import load_scenario
 

@@ -93,7 +93,7 @@ def test_docs_pages_carry_a_local_only_csp(tmp_path):
 @pytest.fixture
 def remote_rules_app():
     """The API app as `serve` builds it when bound beyond loopback: reads need the credential."""
-    from console.api import create_app
+    from console.api.app import create_app
     from console.loop import ControlLoop
     from console.server import ApiThread
     from engine import load_scenario

@@ -1,4 +1,4 @@
-"""`serve` keeps its generated token across restarts (console.cli.tokenstore): a 0600 file in
+"""`serve` keeps its generated token across restarts (console.door.tokenstore): a 0600 file in
 $XDG_CONFIG_HOME/tugswarm/token, rotated by --new-token; $TUGSWARM_TOKEN and --token-file win over it.
 Every test here points XDG_CONFIG_HOME at its own tmp folder (conftest also does so for the whole session)."""
 
@@ -12,7 +12,7 @@ import httpx
 import pytest
 from serverutil import REPO
 
-from console.cli.tokenstore import load_or_create, token_path
+from console.door.tokenstore import load_or_create, token_path
 from console.server import ServeError, resolve_token
 
 LINE = re.compile(r"^\s*token \((?P<source>.*)\): (?P<token>\S+)\s*$", re.M)

@@ -448,7 +448,7 @@ def test_browser_drags_a_tug_and_the_goal(page, rest_api):
     token = "scene-test-token-123"
     base = rest_api(loop, token)
     # An authorized client: viser's page told (its `websocket` parameter) to connect with a one-time ticket, as
-    # the front door (console/viewer/proxy.py, tested in test_viewer_security.py) does upstream.
+    # the front door (console/door/relay.py, tested in test_viewer_security.py) does upstream.
     ws = f"ws://127.0.0.1:{scene.port}/?ticket={scene.issue_ticket('dashboard-0000abcd')}"
     try:
         page.goto(f"http://127.0.0.1:{scene.port}/?websocket={urllib.parse.quote(ws, safe='')}")

@@ -1,4 +1,4 @@
-"""The viewer's front door (console/viewer/proxy.py) and per-client views (console/viewer/sessions.py, controls.py), against a real
+"""The viewer's front door (console/door/relay.py) and per-client views (console/viewer/sessions.py, controls.py), against a real
 uvicorn app and a real LiveScene on a real ControlLoop: hostile websockets are refused, watchers (through
 /viewer) see the scene but command nothing, straight connections to viser's internal port are refused, an authenticated client's
 drag does move the goal, and replay in one client leaves the others live while its E-STOP still latches."""
@@ -22,7 +22,7 @@ from console.loop.commands import EStop
 from console.loop.control import ControlLoop
 from console.recording import Recorder
 from console.server import ApiThread
-from console.viewer.proxy import VISER_SUBPROTOCOL, viewer_router
+from console.door.relay import VISER_SUBPROTOCOL, viewer_router
 from console.viewer.scene import REPLAY_REFUSAL, LiveScene
 from engine import Simulation, load_scenario
 

@@ -12,7 +12,7 @@ from viserclient import ViserTestClient
 from websockets.sync.client import connect as wsconnect
 
 from console.loop.control import ControlLoop
-from console.viewer.proxy import VISER_SUBPROTOCOL
+from console.door.relay import VISER_SUBPROTOCOL
 from console.viewer.scene import LiveScene
 from engine import load_scenario
 

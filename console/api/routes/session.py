@@ -6,8 +6,9 @@ from __future__ import annotations
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import JSONResponse
 
+from console.door.auth import VIEWER_PASS_S, NameTaken
+
 from .. import models as m
-from ..auth import VIEWER_PASS_S, NameTaken
 from ..deps import ApiDeps, Unauthorized, error
 
 __all__ = ["session_router"]

@@ -38,7 +38,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 from websockets.typing import Subprotocol
 
-from console.api.guard import TokenBucket
+from .guard import TokenBucket
 
 __all__ = ["viewer_router", "viser_client_page", "VISER_SUBPROTOCOL"]
 

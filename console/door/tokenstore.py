@@ -4,7 +4,7 @@ a restart of the console only if the token does).
 The file is $XDG_CONFIG_HOME/tugswarm/token (default ~/.config/tugswarm/token), mode 0600 in a 0700 folder,
 one line. `serve --new-token` writes a fresh one. $TUGSWARM_TOKEN and --token-file take precedence and never
 touch the file. Beside it, `sessions.json` (0600 too) keeps the signed-in stations across a restart (restored only
-beside the same token: console.api.auth.Auth.export / restore).
+beside the same token: console.door.auth.Auth.export / restore).
 """
 
 from __future__ import annotations
