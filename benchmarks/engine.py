@@ -1,4 +1,7 @@
-"""`tugswarm bench`: figures measured side by side in one run on this machine.
+"""`python -m benchmarks.engine` (`./dev bench engine`): figures measured side by side in one run on this machine:
+allocation median latency (daqp, osqp, scipy bvls) at several swarm sizes, one full control step, the headless
+simulation's real-time factor with recording on; then placement (benchmarks/placement.py): N = 12 tolerating one
+loss, a re-grasp plan, the heat map, and the layouts found on the paper's hull. Reports, never asserts.
 
 Benchmarks measure wall time with perf_counter and report medians (the machines are shared and noisy: compare
 the columns of one run, not runs on different days).
@@ -6,6 +9,9 @@ the columns of one run, not runs on different days).
 
 from __future__ import annotations
 
+import argparse
+import json
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -14,7 +20,7 @@ import numpy as np
 
 from console.machine import machine
 
-__all__ = ["run_bench", "bench_control_step", "bench_simulate", "machine"]
+__all__ = ["run_bench", "bench_control_step", "bench_simulate", "machine", "main"]
 
 
 def bench_control_step(repeats: int = 20000) -> dict:
@@ -88,3 +94,33 @@ def run_bench(sizes=(6, 24, 100, 1000), quick: bool = False, progress: bool = Tr
     say(f"simulate {simr['scenario']} ({simr['sim_s']:g} s at {simr['rate_hz']:g} Hz, recording on): "
         f"{simr['wall_s']:.3f} s wall, {simr['real_time_factor']:.0f}x real time")
     return {"machine": machine(), "allocation_us": alloc, "control_step_us": step, "simulate": simr}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.engine", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--sizes", default="6,24,100,1000", help="swarm sizes for the allocation table")
+    ap.add_argument("--json", action="store_true", help="print the results as JSON")
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions (for a smoke run)")
+    ap.add_argument("--no-placement", action="store_true", help="skip the placement benchmark")
+    a = ap.parse_args(argv)
+    try:
+        sizes = [int(x) for x in a.sizes.split(",") if x.strip()]
+    except ValueError:
+        ap.error(f"--sizes must be comma-separated integers, got {a.sizes!r}")
+    if not sizes or any(n < 4 for n in sizes):
+        ap.error("--sizes: every swarm size must be at least 4")
+    res = run_bench(sizes, quick=a.quick, progress=not a.json)
+    if not a.no_placement:
+        from benchmarks import placement as bp
+        if a.json:
+            res = res | {"placement": bp.run(1 if a.quick else 3, seeds=(0,) if a.quick else (0, 1, 2))}
+        else:
+            print()
+            bp.main(["--reps", "1"] + (["--quick"] if a.quick else []))
+    if a.json:
+        print(json.dumps(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

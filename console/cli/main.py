@@ -208,16 +208,6 @@ def _parser(argv=None) -> argparse.ArgumentParser:
         else:
             sub.add_parser(name, help=help_line, add_help=False)
 
-    b = sub.add_parser("bench", help="measure allocation latency, the control step and simulate's speed",
-                       description="Benchmarks measured side by side in one run: allocation median latency "
-                                   "(daqp, osqp, scipy bvls) at several swarm sizes, one full control step, "
-                                   "and the headless simulation's real-time factor with recording on; then "
-                                   "placement (benchmarks/placement.py): N = 12 tolerating one loss, a re-grasp "
-                                   "plan, the heat map, and the layouts found on the paper's hull.")
-    b.add_argument("--sizes", default="6,24,100,1000", help="swarm sizes for the allocation table")
-    b.add_argument("--json", action="store_true", help="print the results as JSON")
-    b.add_argument("--quick", action="store_true", help="fewer repetitions (for a smoke run)")
-    b.add_argument("--no-placement", action="store_true", help="skip the placement benchmark")
     return p
 
 
@@ -340,36 +330,6 @@ def _print_summary(s: dict) -> None:
               f"{r['capability_before_n']:.1f} -> {r['capability_after_n']:.1f} N")
     if s.get("recording"):
         print(f"recording             {s['recording']}")
-
-
-def _bench(a) -> int:
-    # The repository's benchmarks/ is not installed with the package: found beside this checkout's console/ (an
-    # editable install, whose `tugswarm` script does not put the checkout on sys.path), else an error.
-    root = Path(__file__).resolve().parents[2]
-    if (root / "benchmarks" / "engine.py").is_file() and str(root) not in sys.path:
-        sys.path.append(str(root))
-    try:
-        from benchmarks.engine import run_bench
-    except ImportError:
-        raise CliError("the benchmarks live in the repository's benchmarks/ folder: run `./dev bench engine` from "
-                       "a checkout (an installed tugswarm has none)") from None
-    try:
-        sizes = [int(x) for x in a.sizes.split(",") if x.strip()]
-    except ValueError:
-        raise CliError(f"--sizes must be comma-separated integers, got {a.sizes!r}") from None
-    if not sizes or any(n < 4 for n in sizes):
-        raise CliError("--sizes: every swarm size must be at least 4")
-    res = run_bench(sizes, quick=a.quick, progress=not a.json)
-    if not a.no_placement:
-        from benchmarks import placement as bp  # lazy: the repository's benchmarks/, as above
-        if a.json:
-            res = res | {"placement": bp.run(1 if a.quick else 3, seeds=(0,) if a.quick else (0, 1, 2))}
-        else:
-            print()
-            bp.main(["--reps", "1"] + (["--quick"] if a.quick else []))
-    if a.json:
-        print(json.dumps(res))
-    return 0
 
 
 def _recover(a) -> int:
@@ -510,7 +470,7 @@ def main(argv=None) -> int:
         p.print_help()
         return 2
     try:
-        return {"simulate": _simulate, "bench": _bench, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
+        return {"simulate": _simulate, "serve": _serve, "recover": _recover, "report": _report, "replay": _replay,
                 "campaign": _campaign, "tugsim": _tugsim, "place": _place, "ctl": _ctl, "capability": _capability,
                 "reallocate": _reallocate}[a.command](a)
     except CliError as e:

@@ -107,14 +107,16 @@ def test_help_explains():
     p = run("simulate", "--help")
     assert p.returncode == 0 and "--allocator" in p.stdout and "commutation" in p.stdout
     p = run("--help")
-    assert "simulate" in p.stdout and "bench" in p.stdout
+    assert "simulate" in p.stdout and "serve" in p.stdout
 
 
-def test_bench_finds_the_checkouts_benchmarks_from_the_installed_script(tmp_path):
-    """`tugswarm bench` (the installed console script, run from another folder: its sys.path has no checkout)
-    reaches the repository's benchmarks/ and gets as far as checking its arguments."""
-    script = Path(sys.executable).with_name("tugswarm")
-    assert script.is_file(), f"{script}: install the package (pip install -e .)"
-    p = subprocess.run([str(script), "bench", "--sizes", "3"], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=120)
+def test_benchmarks_are_the_repositorys_not_the_installed_commands():
+    """The benchmarks live in benchmarks/ (`./dev bench NAME`, `python -m benchmarks.NAME`): the installed
+    `tugswarm` has no `bench`; `python -m benchmarks.engine` checks its arguments."""
+    p = run("bench")
+    assert p.returncode == 2 and "invalid choice: 'bench'" in p.stderr, p.stderr
+    p = subprocess.run([sys.executable, "-m", "benchmarks.engine", "--sizes", "3"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)
     assert p.returncode == 2 and "--sizes: every swarm size must be at least 4" in p.stderr, p.stderr
+
+
