@@ -20,7 +20,7 @@ import numpy as np
 
 from console.machine import machine
 
-__all__ = ["run_bench", "bench_control_step", "bench_simulate", "machine", "main"]
+__all__ = ["bench_control_step", "bench_simulate", "machine", "main", "run_bench"]
 
 
 def bench_control_step(repeats: int = 20000) -> dict:

@@ -202,7 +202,7 @@ async def _drag_flood(url: str, headers: dict, rate: float, seconds: float, orig
             while time.monotonic() < t_end and not out["goal_gizmo"]:
                 try:
                     raw = await asyncio.wait_for(ws.recv(), 0.5)
-                except asyncio.TimeoutError:
+                except TimeoutError:
                     continue
                 if isinstance(raw, bytes):
                     for m in _frames(raw):
@@ -277,7 +277,7 @@ def format_table(r: dict) -> str:
               (f"{f.get('drags', 0)} drags, gizmo {f.get('goal_gizmo')}, error {f.get('error')}" if f else ""))
         lines.append(f"{p['phase']:14} {p['ticks']:>6} {p['late_ticks']:>5} {p['late_pct']:>7.2f} "
                      f"{p['tick_ms_p99']:>7.2f} {e.get('answer_ms', float('nan')):>9.1f} "
-                     f"{str(e.get('latched_next_state', '-')):>7}  {fl}")
+                     f"{e.get('latched_next_state', '-')!s:>7}  {fl}")
     return "\n".join(lines)
 
 

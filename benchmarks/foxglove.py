@@ -31,7 +31,8 @@ TARGET_LATE_PCT = 0.1
 
 def _machine() -> str:
     try:
-        model = next(ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name"))
+        with open("/proc/cpuinfo") as f:
+            model = next(ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name"))
     except (OSError, StopIteration):
         model = platform.processor() or "?"
     return f"{model}, {os.cpu_count()} cores, Python {platform.python_version()}, load {os.getloadavg()[0]:.2f}"
@@ -73,7 +74,7 @@ async def _client(url: str, stop: asyncio.Event, counts: list) -> None:
         while not stop.is_set():
             try:
                 m = await c._recv(0.5)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 continue
             if isinstance(m, (bytes, bytearray)):
                 json.loads(bytes(m[13:]))   # decode, as a viewer would

@@ -33,7 +33,7 @@ from pathlib import Path
 # The fleet simulator's harness is a test helper (tests/live_harness.py), not part of the product.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-__all__ = ["run_bench_link", "main"]
+__all__ = ["main", "run_bench_link"]
 
 
 def _ring(n: int) -> list[dict]:

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-__all__ = ["Flooder", "run_flood", "print_flood", "watch_tracker", "FLOODER"]
+__all__ = ["FLOODER", "Flooder", "print_flood", "run_flood", "watch_tracker"]
 
 #: The stranger: argv port rate seconds; prints the datagrams it sent.
 FLOODER = r"""

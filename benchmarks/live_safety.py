@@ -30,7 +30,7 @@ from pathlib import Path
 # The fleet simulator's harness is a test helper (tests/live_harness.py), not part of the product.
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-__all__ = ["run_estop", "main", "pct"]
+__all__ = ["main", "pct", "run_estop"]
 
 
 def pct(v) -> dict:

@@ -35,7 +35,7 @@ def make_long_recording(path: Path, seconds: float, rate_hz: float, n_tugs: int 
         pose = np.column_stack([0.01 * t, 5 * np.sin(t / 300), 0.1 * np.sin(t / 100)])
         th = np.abs(rng.normal(5, 3, (b - a, n_tugs)))
         z3 = np.zeros((b - a, 3))
-        rec.control_block(t, pose, pose, z3, z3 + 1.0, z3 + 1.0, th, z3 + [4, 10, 1])
+        rec.control_block(t, pose, pose, z3, z3 + 1.0, z3 + 1.0, th, [*z3, 4, 10, 1])
         if a % (block * 50) == 0:
             rec.event(float(t[0]), f"marker at {t[0]:.0f} s", kind="info")
     rec.close()

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["run_serve_bench", "format_table", "TARGETS", "main"]
+__all__ = ["TARGETS", "format_table", "main", "run_serve_bench"]
 
 TOKEN = "bench-token-0123456789"
 
@@ -81,7 +81,7 @@ def _viewers_main(conn, port: int, n: int) -> None:
                 while not stop.is_set():
                     try:
                         frame = await asyncio.wait_for(ws.recv(), 0.5)
-                    except asyncio.TimeoutError:
+                    except TimeoutError:
                         continue
                     now = time.perf_counter()
                     if isinstance(frame, str):
@@ -217,7 +217,7 @@ class _TickHarvest:
         self._th = threading.Thread(target=self._run, name="bench-harvest", daemon=True)
         self._every = 0.25 * (self.ring.size if self.ring is not None else 1000) / loop.rate_hz
 
-    def start(self) -> "_TickHarvest":
+    def start(self) -> _TickHarvest:
         self._th.start()
         return self
 

@@ -26,16 +26,15 @@ def _clients_main(base: str, n: int, hz: float, seconds: float, out) -> None:
     import httpx
 
     async def one(i, counts):
-        async with httpx.AsyncClient(timeout=None) as c:
-            async with c.stream("GET", f"{base}/api/stream?hz={hz:g}") as r:
-                t_end = time.monotonic() + seconds
-                async for line in r.aiter_lines():
-                    if line.startswith("data: "):
-                        counts[i] += 1
-                        if counts[i] == 1:
-                            json.loads(line[6:])  # a real state, decodable
-                    if time.monotonic() >= t_end:
-                        break
+        async with httpx.AsyncClient(timeout=None) as c, c.stream("GET", f"{base}/api/stream?hz={hz:g}") as r:
+            t_end = time.monotonic() + seconds
+            async for line in r.aiter_lines():
+                if line.startswith("data: "):
+                    counts[i] += 1
+                    if counts[i] == 1:
+                        json.loads(line[6:])  # a real state, decodable
+                if time.monotonic() >= t_end:
+                    break
 
     async def main():
         counts = [0] * n

@@ -34,8 +34,18 @@ from . import data_dir
 from .door.tokenstore import TokenFileError, load_or_create, read_secret, sessions_path, write_secret
 from .recording import Recorder, RecordingError, default_recording_path
 
-__all__ = ["resolve_token", "is_loopback", "ServeError", "serve", "WEB_DIR", "free_port", "ApiThread", "build",
-           "close_services", "uvicorn_config"]
+__all__ = [
+    "WEB_DIR",
+    "ApiThread",
+    "ServeError",
+    "build",
+    "close_services",
+    "free_port",
+    "is_loopback",
+    "resolve_token",
+    "serve",
+    "uvicorn_config",
+]
 
 #: The dashboard's assets (package data when installed, the repository's web/ in a checkout).
 WEB_DIR = data_dir("web")
@@ -125,7 +135,7 @@ class ApiThread:
         self.server.should_exit = True
         self.thread.join(timeout)
 
-    def __enter__(self) -> "ApiThread":
+    def __enter__(self) -> ApiThread:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -282,7 +292,7 @@ def _restore_sessions(auth, path: Path) -> int:
         return 0
 
 
-def close_services(svc: "Services") -> None:
+def close_services(svc: Services) -> None:
     """Stop what `build` started, in order: Foxglove, viewer, watchdog, loop, plant, recording; the stations'
     last use is kept (when they are kept at all)."""
     if svc.auth is not None:

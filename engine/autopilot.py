@@ -19,7 +19,7 @@ from .hull import Layout, default_bias_max
 from .trajectory import Plan, Trajectory, Unreachable, check_workspace, plan_trajectory, straight_axes
 from .zones import Chart, check_trajectory, hull_reach
 
-__all__ = ["Autopilot", "Tick", "ClosureLost"]
+__all__ = ["Autopilot", "ClosureLost", "Tick"]
 
 
 class ClosureLost(ValueError):

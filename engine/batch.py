@@ -46,8 +46,16 @@ from .trajectory import Unreachable, check_workspace, plan_trajectory, sample_tr
 from .vessel import rk4_step
 from .zones import check_trajectory
 
-__all__ = ["BatchSimulation", "SuccessCriteria", "RUN_METRICS", "simulate_batch", "metrics_from_log",
-           "allocate_batch", "empty_metrics", "BATCH_ALLOCATORS"]
+__all__ = [
+    "BATCH_ALLOCATORS",
+    "RUN_METRICS",
+    "BatchSimulation",
+    "SuccessCriteria",
+    "allocate_batch",
+    "empty_metrics",
+    "metrics_from_log",
+    "simulate_batch",
+]
 
 _NOISE_BLOCK = 256         # sensor noise is drawn per run in blocks of this many ticks
 

@@ -30,8 +30,15 @@ import numpy as np
 from .grasp import loss_limits
 from .heading import compass_to_math, math_to_compass
 
-__all__ = ["CurrentCapability", "current_capability", "compass_to_math", "math_to_compass", "current_wrench_rays",
-           "equivalent_current", "environment_report"]
+__all__ = [
+    "CurrentCapability",
+    "compass_to_math",
+    "current_capability",
+    "current_wrench_rays",
+    "environment_report",
+    "equivalent_current",
+    "math_to_compass",
+]
 
 
 def current_wrench_rays(drag, psi: float, directions_deg) -> np.ndarray:

@@ -53,8 +53,15 @@ import numpy as np
 from .ops import SCALAR, Ops
 from .vessel import _vec
 
-__all__ = ["AdaptiveController", "ControllerOutput", "feedforward_wrench", "control_law", "adaptation_law",
-           "bias_law", "load_to_body"]
+__all__ = [
+    "AdaptiveController",
+    "ControllerOutput",
+    "adaptation_law",
+    "bias_law",
+    "control_law",
+    "feedforward_wrench",
+    "load_to_body",
+]
 
 
 def control_law(pose, nu, pose_d, dpose_d, ddpose_d, mass, kp, kr, th, ops: Ops = SCALAR, bias=None):

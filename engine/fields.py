@@ -10,7 +10,7 @@ import math
 import tomllib
 from pathlib import Path
 
-__all__ = ["FieldReader", "read_toml_file", "parse_toml"]
+__all__ = ["FieldReader", "parse_toml", "read_toml_file"]
 
 
 def read_toml_file(path, error: type[Exception], label: str) -> tuple[dict, str]:
@@ -67,7 +67,7 @@ class FieldReader:
             raise self.err(key, f"must be >= 0, got {v!r}")
         if (lo is not None and v < lo) or (hi is not None and v > hi):
             raise self.err(key, f"must be between {lo:g} and {hi:g}, got {v!r}" if lo is not None and hi is not None
-                           else f"must be {'>= %g' % lo if lo is not None else '<= %g' % hi}, got {v!r}")
+                           else f"must be {f'>= {lo:g}' if lo is not None else f'<= {hi:g}'}, got {v!r}")
         return float(v)
 
     def int(self, key, default=..., *, lo=None, hi=None) -> int:

@@ -22,18 +22,18 @@ from typing import NamedTuple
 import numpy as np
 
 __all__ = [
-    "force_closure",
-    "closure_margin",
-    "wrench_bound",
-    "AttainableSet",
-    "Facets",
-    "AttainableStack",
     "UTILIZATION_CAP",
+    "AttainableSet",
+    "AttainableStack",
     "CapabilityCurve",
-    "capability_curve",
     "ConsequenceAnalysis",
+    "Facets",
+    "capability_curve",
+    "closure_margin",
     "consequence_analysis",
+    "force_closure",
     "loss_limits",
+    "wrench_bound",
 ]
 
 _PAR = 1e-9  # sin(angle) at or below which two columns count as parallel
@@ -337,7 +337,7 @@ class AttainableSet:
         with np.errstate(divide="ignore"):
             return np.minimum(np.where(np.isinf(s), 0.0, 1.0 / s), UTILIZATION_CAP)
 
-    def facets(self) -> "Facets":
+    def facets(self) -> Facets:
         """The set's inequalities in its scaled coordinates, duplicate normals merged (the tighter offset
         kept): what `AttainableStack` needs to evaluate many sets at once."""
         n, h = np.asarray(self._nin), np.asarray(self._hin)

@@ -12,8 +12,15 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["compass_to_math", "math_to_compass", "compass_deg", "compass_rounded", "psi_of_compass", "hdg_text",
-           "pose_text"]
+__all__ = [
+    "compass_deg",
+    "compass_rounded",
+    "compass_to_math",
+    "hdg_text",
+    "math_to_compass",
+    "pose_text",
+    "psi_of_compass",
+]
 
 
 def compass_to_math(deg):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Hull", "Layout", "effectiveness_matrix", "PAPER_LAYOUT", "default_bias_max"]
+__all__ = ["PAPER_LAYOUT", "Hull", "Layout", "default_bias_max", "effectiveness_matrix"]
 
 
 def effectiveness_matrix(points, alpha) -> np.ndarray:
@@ -66,7 +66,7 @@ class Hull:
 
     # Built-in hulls -------------------------------------------------------------------------------------
     @classmethod
-    def rectangle(cls, length: float, width: float) -> "Hull":
+    def rectangle(cls, length: float, width: float) -> Hull:
         """A rectangular barge, length along body x (m)."""
         if not (length > 0 and width > 0 and math.isfinite(length) and math.isfinite(width)):
             raise ValueError(f"hull: length and width must be positive, got {length!r}, {width!r}")
@@ -74,13 +74,13 @@ class Hull:
         return cls([[-a, -b], [a, -b], [a, b], [-a, b]], name=f"rectangle {length:g} m x {width:g} m")
 
     @classmethod
-    def yard_patrol(cls) -> "Hull":
+    def yard_patrol(cls) -> Hull:
         """The 1:36 USNA yard-patrol model of Section VI: about 1.0 m x 0.3 m, a tapered bow at +x."""
         v = [[-0.5, -0.15], [0.22, -0.15], [0.4, -0.09], [0.5, 0.0], [0.4, 0.09], [0.22, 0.15], [-0.5, 0.15]]
         return cls(v, name="yard-patrol 1:36")
 
     @classmethod
-    def paper_sim(cls) -> "Hull":
+    def paper_sim(cls) -> Hull:
         """A symmetric hexagon whose boundary holds every contact of the paper's layout (23)."""
         v = [[-0.6, 0.0], [-0.19, -0.19], [0.19, -0.19], [0.6, 0.0], [0.19, 0.19], [-0.19, 0.19]]
         return cls(v, name="paper-sim hexagon", recenter=False)
@@ -203,24 +203,21 @@ class Layout:
         return np.arctan2(self.points[:, 1], self.points[:, 0])
 
     @classmethod
-    def polar(cls, r, theta, alpha, u_max) -> "Layout":
+    def polar(cls, r, theta, alpha, u_max) -> Layout:
         """Contacts in the paper's polar form (23): x = r cos theta, y = r sin theta (angles in rad)."""
         r = np.asarray(r, dtype=float)
         th = np.asarray(theta, dtype=float)
         return cls(np.column_stack([r * np.cos(th), r * np.sin(th)]), alpha, u_max)
 
     @classmethod
-    def on_hull(cls, hull: Hull, theta, alpha=None, u_max=1.0) -> "Layout":
+    def on_hull(cls, hull: Hull, theta, alpha=None, u_max=1.0) -> Layout:
         """Contacts on the hull boundary at angles theta (rad); alpha defaults to the inward normals."""
         th = np.asarray(theta, dtype=float).reshape(-1)
         pts = np.array([hull.boundary_point(t) for t in th]).reshape(-1, 2)
-        if alpha is None:
-            al = np.array([hull.inward_normal(t) for t in th])
-        else:
-            al = np.asarray(alpha, dtype=float)
+        al = np.array([hull.inward_normal(t) for t in th]) if alpha is None else np.asarray(alpha, dtype=float)
         return cls(pts, al, u_max)
 
-    def replace(self, i: int, *, point=None, alpha=None, u_max=None) -> "Layout":
+    def replace(self, i: int, *, point=None, alpha=None, u_max=None) -> Layout:
         """A copy with tug i changed."""
         p, a, u = self.points.copy(), self.alpha.copy(), self.u_max.copy()
         if point is not None:
@@ -251,7 +248,7 @@ PAPER_LAYOUT = (
 )
 
 
-def default_bias_max(layout: "Layout") -> tuple[float, float, float]:
+def default_bias_max(layout: Layout) -> tuple[float, float, float]:
     """The load estimate's projection bound where a scenario does not set `controller.bias_max`: per axis, the
     largest |Fx|, |Fy|, |Mz| the whole swarm could ever push against (sum_i |B_ji| u_max_i; a load beyond it
     could not be held anyway)."""

@@ -74,8 +74,20 @@ import numpy as np
 
 from .ops import wrap_angles
 
-__all__ = ["RUN_METRICS", "SERIES_METRICS", "ALLOCATION_METRICS", "DEPRECATED", "allocation_metrics", "SATURATION", "SuccessCriteria", "MetricsAccumulator",
-           "series_metrics", "empty_metrics", "json_ready", "add_deprecated_aliases"]
+__all__ = [
+    "ALLOCATION_METRICS",
+    "DEPRECATED",
+    "RUN_METRICS",
+    "SATURATION",
+    "SERIES_METRICS",
+    "MetricsAccumulator",
+    "SuccessCriteria",
+    "add_deprecated_aliases",
+    "allocation_metrics",
+    "empty_metrics",
+    "json_ready",
+    "series_metrics",
+]
 
 #: thrust >= u_max * SATURATION counts as saturated
 SATURATION = 1.0 - 1e-9

@@ -12,11 +12,12 @@ in the last bit between libm and NumPy).
 from __future__ import annotations
 
 import math
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Ops", "SCALAR", "ARRAY", "wrap_angle", "wrap_angles", "fixed_order_sum"]
+__all__ = ["ARRAY", "SCALAR", "Ops", "fixed_order_sum", "wrap_angle", "wrap_angles"]
 
 _TWO_PI = 2.0 * math.pi
 

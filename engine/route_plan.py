@@ -23,7 +23,7 @@ from shapely.geometry import Point
 from .trajectory import Unreachable
 from .zones import Chart, hull_reach
 
-__all__ = ["RoutePlan", "plan_route", "inflated_obstacles"]
+__all__ = ["RoutePlan", "inflated_obstacles", "plan_route"]
 
 #: segments per quarter circle of the inflated corners
 QUAD_SEGS = 2
@@ -43,7 +43,7 @@ class RoutePlan:
         inflation clears the hull at any heading), the last takes the goal's."""
         out = [(x, y, start_psi) for x, y in self.points[1:-1]]
         gx, gy = self.points[-1]
-        return out + [(gx, gy, goal_psi)]
+        return [*out, (gx, gy, goal_psi)]
 
 
 def inflated_obstacles(chart: Chart, reach: float) -> list:

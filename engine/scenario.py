@@ -20,8 +20,20 @@ from .hull import Hull, Layout, default_bias_max
 from .vessel import Vessel
 from .zones import Chart, parse_chart
 
-__all__ = ["DEFAULT_GAMMA_BIAS", "default_bias_max", "Scenario", "ScenarioError", "load_scenario", "list_scenarios", "parse_scenario",
-           "ControllerConfig", "MissionConfig", "SensorConfig", "Fault", "RegraspConfig"]
+__all__ = [
+    "DEFAULT_GAMMA_BIAS",
+    "ControllerConfig",
+    "Fault",
+    "MissionConfig",
+    "RegraspConfig",
+    "Scenario",
+    "ScenarioError",
+    "SensorConfig",
+    "default_bias_max",
+    "list_scenarios",
+    "load_scenario",
+    "parse_scenario",
+]
 
 
 #: The load estimate's gain (15b) where a scenario does not set `controller.gamma_bias` (kg/s^2 per axis).
@@ -114,7 +126,7 @@ class Scenario:
         b = self.controller.bias_max
         return default_bias_max(self.layout) if b is None else b
 
-    def with_(self, **changes) -> "Scenario":
+    def with_(self, **changes) -> Scenario:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:

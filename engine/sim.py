@@ -23,7 +23,7 @@ from .scenario import RegraspConfig, Scenario
 from .trajectory import Trajectory, Unreachable
 from .vessel import wrap_angle
 
-__all__ = ["Simulation", "SimLog", "Event", "build_autopilot"]
+__all__ = ["Event", "SimLog", "Simulation", "build_autopilot"]
 
 
 def _ids(idx) -> str:
@@ -57,7 +57,7 @@ class SimLog:
     n: int = 0                    # rows filled
 
     @classmethod
-    def allocate(cls, k: int, n_tugs: int) -> "SimLog":
+    def allocate(cls, k: int, n_tugs: int) -> SimLog:
         def z3() -> np.ndarray:
             return np.zeros((k, 3))
 
@@ -101,7 +101,7 @@ class Simulation:
                                  sc.sensor.seed)
         self.log = SimLog.allocate(self.steps + 1, sc.layout.n)
         self.events: list[Event] = []
-        self.state = tuple(sc.mission.start) + (0.0, 0.0, 0.0)
+        self.state = (*tuple(sc.mission.start), 0.0, 0.0, 0.0)
         self.k = 0
         self.plan = None
         m = sc.mission
@@ -197,7 +197,7 @@ class Simulation:
         except PlacementError as e:
             self.events.append(Event(t, "regrasp", 4, f"no re-grasp: {e}"))
             return
-        self._regrasp, self.regrasps = plan, self.regrasps + [plan]
+        self._regrasp, self.regrasps = plan, [*self.regrasps, plan]
         self._rg_arrived = np.zeros(plan.tugs.size, dtype=bool)
         ap.trajectory = Trajectory.hold(pose, t)
         mask = avail.copy()

@@ -34,9 +34,20 @@ import numpy as np
 from .controller import feedforward_wrench
 from .vessel import wrap_angle
 
-__all__ = ["Trapezoid", "Trajectory", "Plan", "Unreachable", "plan_trajectory", "synchronized_axes",
-           "independent_axes", "straight_axes", "mission_axes", "track_offsets", "sample_trapezoids",
-           "check_workspace"]
+__all__ = [
+    "Plan",
+    "Trajectory",
+    "Trapezoid",
+    "Unreachable",
+    "check_workspace",
+    "independent_axes",
+    "mission_axes",
+    "plan_trajectory",
+    "sample_trapezoids",
+    "straight_axes",
+    "synchronized_axes",
+    "track_offsets",
+]
 
 
 class Unreachable(ValueError):
@@ -97,7 +108,7 @@ class Trapezoid:
         object.__setattr__(self, "tf", d / v + v / self.a)
 
     @classmethod
-    def timed(cls, q0: float, qf: float, a: float, T: float) -> "Trapezoid":
+    def timed(cls, q0: float, qf: float, a: float, T: float) -> Trapezoid:
         """The profile with acceleration a that takes exactly T (>= its minimum time) to cover qf - q0."""
         d = abs(qf - q0)
         if d == 0.0:
@@ -105,7 +116,7 @@ class Trapezoid:
         disc = max(a * a * T * T - 4.0 * a * d, 0.0)
         return cls(q0, qf, (a * T - math.sqrt(disc)) / 2.0, a)
 
-    def scaled(self, q0: float, qf: float) -> "Trapezoid":
+    def scaled(self, q0: float, qf: float) -> Trapezoid:
         """This profile carried onto another axis: q(t) = q0 + c (self's q(t) - self.q0) with
         c = |qf - q0| / |self.qf - self.q0|, the same tb and tf exactly (v and a scaled by c)."""
         d = abs(self.qf - self.q0)
@@ -220,7 +231,7 @@ class Trajectory:
     axes: tuple[Trapezoid, Trapezoid, Trapezoid] | None = None  # None: regulate at goal (dP_d = ddP_d = 0)
 
     @classmethod
-    def hold(cls, pose, t0: float = 0.0) -> "Trajectory":
+    def hold(cls, pose, t0: float = 0.0) -> Trajectory:
         x, y, psi = (float(a) for a in pose)
         p = (x, y, psi)
         return cls(t0, p, p, None)

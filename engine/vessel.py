@@ -23,7 +23,7 @@ import numpy as np
 
 from .ops import SCALAR, Ops, wrap_angle
 
-__all__ = ["Vessel", "rotation", "wrap_angle", "vessel_rates", "rk4_step"]
+__all__ = ["Vessel", "rk4_step", "rotation", "vessel_rates", "wrap_angle"]
 
 State = tuple[Any, Any, Any, Any, Any, Any]
 """Six components (x, y, psi, u, v, r): floats, or ndarrays of runs."""

@@ -31,8 +31,21 @@ from shapely.geometry import Polygon
 from .fields import FieldReader
 from .trajectory import Trajectory, Unreachable
 
-__all__ = ["Zone", "Chart", "parse_chart", "hull_reach", "hull_polygons", "swept_pairs", "check_path",
-           "path_samples", "area_violation", "check_trajectory", "check_transits", "tug_reach", "TUG_REACH_FRACTION"]
+__all__ = [
+    "TUG_REACH_FRACTION",
+    "Chart",
+    "Zone",
+    "area_violation",
+    "check_path",
+    "check_trajectory",
+    "check_transits",
+    "hull_polygons",
+    "hull_reach",
+    "parse_chart",
+    "path_samples",
+    "swept_pairs",
+    "tug_reach",
+]
 
 #: How far a tug reaches beyond the hull's outline on a transit, as a fraction of the hull's half-diagonal: the
 #: fleets and scenarios give no tug size (a tank's pump is a few cm, a harbour tug as long as a third of the

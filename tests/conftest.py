@@ -109,7 +109,7 @@ def artifacts():
     return d
 
 
-@pytest.fixture()
+@pytest.fixture
 def serve(tmp_path):
     """`serve(*args, **kw)` starts a real `tugswarm serve` process (tests/serverutil.Serve); all are killed after."""
     from serverutil import Serve

@@ -24,7 +24,7 @@ class FoxgloveClient:
         self.json_ops: list[dict] = []
 
     @classmethod
-    async def connect(cls, url: str, timeout: float = 10.0) -> "FoxgloveClient":
+    async def connect(cls, url: str, timeout: float = 10.0) -> FoxgloveClient:
         ws = await asyncio.wait_for(websockets.connect(url, subprotocols=SUBPROTOCOLS, max_size=None), timeout)
         assert ws.subprotocol in SUBPROTOCOLS, ws.subprotocol
         return cls(ws)
@@ -71,7 +71,7 @@ class FoxgloveClient:
         while True:
             try:
                 m = await self._recv(timeout)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 return
             if isinstance(m, (bytes, bytearray)) and m and m[0] == MESSAGE_DATA:
                 sid, ns = struct.unpack_from("<IQ", m, 1)

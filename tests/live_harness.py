@@ -20,8 +20,21 @@ from serverutil import wait_until
 
 from console.server import free_port
 
-__all__ = ["free_udp_ports", "fleet_toml", "write_fleet", "TANK6", "TANK12", "Tugsim", "Mavproxy", "mavproxy_path",
-           "running_live_console", "wait_until", "REPO", "UdpRelay", "arm_all"]
+__all__ = [
+    "REPO",
+    "TANK6",
+    "TANK12",
+    "Mavproxy",
+    "Tugsim",
+    "UdpRelay",
+    "arm_all",
+    "fleet_toml",
+    "free_udp_ports",
+    "mavproxy_path",
+    "running_live_console",
+    "wait_until",
+    "write_fleet",
+]
 
 REPO = Path(__file__).resolve().parents[1]
 FLEETS = REPO / "fleets"

@@ -110,7 +110,8 @@ class Serve:
         self.config_home = tmp / "config" if config_home is None else config_home
         env["XDG_CONFIG_HOME"] = str(self.config_home)
         self.out_path, self.err_path = tmp / "stdout.txt", tmp / "stderr.txt"
-        self._out, self._err = open(self.out_path, "wb"), open(self.err_path, "wb")
+        # open while the server runs (its stdout and stderr), closed by stop()
+        self._out, self._err = open(self.out_path, "wb"), open(self.err_path, "wb")  # noqa: SIM115
         cmd = [sys.executable, "-m", "console.cli", "serve", "--api-port", str(self.port),
                "--recordings", str(self.recordings), "--rate", f"{rate:g}", *([] if viewer else ["--no-viewer"]),
                *([] if speed is None else ["--speed", f"{speed:g}"]), *args]

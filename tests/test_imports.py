@@ -81,8 +81,8 @@ def _imports(name: str, path: Path, run_time_only: bool = False) -> set[str]:
 
 def _type_checking(node: ast.AST) -> bool:
     t = getattr(node, "test", None)
-    return isinstance(node, ast.If) and (isinstance(t, ast.Name) and t.id == "TYPE_CHECKING"
-                                         or isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
+    return isinstance(node, ast.If) and ((isinstance(t, ast.Name) and t.id == "TYPE_CHECKING")
+                                         or (isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING"))
 
 
 def _import_nodes(tree: ast.AST, run_time_only: bool):
@@ -155,7 +155,7 @@ def test_no_import_cycles_in_the_console():
         stack.append(n)
         for m in graph[n]:
             if state.get(m) == 1:
-                cycles.append(stack[stack.index(m):] + [m])
+                cycles.append([*stack[stack.index(m):], m])
             elif m not in state:
                 visit(m)
         stack.pop()

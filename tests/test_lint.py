@@ -17,7 +17,7 @@ pytestmark = pytest.mark.process
 REPO = Path(__file__).resolve().parent.parent
 
 #: The packages each tool holds clean.
-PATHS = {"ruff": ["engine", "console", "benchmarks"], "mypy": ["engine", "console"]}
+PATHS = {"ruff": ["engine", "console", "benchmarks", "tests"], "mypy": ["engine", "console"]}
 
 TOOLS = {
     "ruff": ["ruff", "check", "--no-fix", *PATHS["ruff"]],

@@ -84,7 +84,7 @@ class ViserTestClient:
             self.connected.set()
 
     # From the test thread ---------------------------------------------------------------------------------------
-    def wait_connected(self, timeout: float = 20.0) -> "ViserTestClient":
+    def wait_connected(self, timeout: float = 20.0) -> ViserTestClient:
         assert self.connected.wait(timeout), f"{self.url}: no connection within {timeout} s"
         if self.error is not None:
             raise AssertionError(f"{self.url}: {self.error!r}")

@@ -64,7 +64,7 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     add_offline_docs(app, d.read_token)
 
     @app.exception_handler(Unauthorized)
-    async def _unauth(request: Request, exc: "Unauthorized"):
+    async def _unauth(request: Request, exc: Unauthorized):
         return JSONResponse({"error": str(exc)}, status_code=401, headers={"WWW-Authenticate": "Bearer"})
 
     @app.exception_handler(RequestValidationError)

@@ -20,7 +20,7 @@ from console.door.auth import Auth
 from console.loop.commands import Refused
 from console.loop.gateway import CommandGateway
 
-__all__ = ["ApiDeps", "Unauthorized", "error", "bearer"]
+__all__ = ["ApiDeps", "Unauthorized", "bearer", "error"]
 
 #: Declared for the OpenAPI's security scheme; `Auth` does the checking.
 bearer = HTTPBearer(auto_error=False)
@@ -75,13 +75,13 @@ class ApiDeps:
         fut = self.gateway.submit(cmd)   # the viewer's policy too (console/loop/gateway.py): refused when stalled
         try:
             res = await asyncio.wait_for(asyncio.wrap_future(fut), self.command_timeout_s)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             fut.cancel()
             raise Refused(503, "the control loop did not answer in time") from None
         if isinstance(res, ConcurrentFuture):  # slow work started by the loop (arming waits for COMMAND_ACKs)
             try:
                 return await asyncio.wait_for(asyncio.wrap_future(res), self.slow_command_timeout_s)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 raise Refused(504, "the tugs did not answer in time (see /api/state for their last ACK)") from None
         return res
 

@@ -27,7 +27,7 @@ from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 
-__all__ = ["ASSETS", "ASSETS_URL", "assets_dir", "add_offline_docs"]
+__all__ = ["ASSETS", "ASSETS_URL", "add_offline_docs", "assets_dir"]
 
 #: Where the assets are served.
 ASSETS_URL = "/docs/assets"

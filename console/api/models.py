@@ -37,10 +37,33 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from engine.heading import compass_deg
 
-__all__ = ["ApiModel", "ApiError", "StalledError", "Tug", "Closure", "LoopStats", "Event", "CommandInfo",
-           "Watchdog", "Gains", "State", "Plan", "HoldResult", "EStopResult", "ArmResult", "RecordingInfo",
-           "SessionInfo", "Alarm", "Alarms", "AckResult", "EstimatesResult", "History", "PlanPath",
-           "ReplayState", "ROUTE_MODELS"]
+__all__ = [
+    "ROUTE_MODELS",
+    "AckResult",
+    "Alarm",
+    "Alarms",
+    "ApiError",
+    "ApiModel",
+    "ArmResult",
+    "Closure",
+    "CommandInfo",
+    "EStopResult",
+    "EstimatesResult",
+    "Event",
+    "Gains",
+    "History",
+    "HoldResult",
+    "LoopStats",
+    "Plan",
+    "PlanPath",
+    "RecordingInfo",
+    "ReplayState",
+    "SessionInfo",
+    "StalledError",
+    "State",
+    "Tug",
+    "Watchdog",
+]
 
 
 class ApiModel(BaseModel):

@@ -47,7 +47,31 @@ from .run import Store, default_chunk_size, read_results, run_campaign, run_chun
 from .spec import FORMAT_VERSION, PARAMETERS, Campaign, CampaignError, Param, load_campaign, parse_campaign
 from .summary import MARGIN_FLOOR, layout_figures, summarize, summary_text, write_summary
 
-__all__ = ["Campaign", "CampaignError", "load_campaign", "run_campaign", "run_chunk", "export_row", "read_results",
-           "summarize", "add_campaign_parser", "run_campaign_command", "main", "PARAMETERS", "FORMAT_VERSION",
-           "Param", "parse_campaign", "Store", "default_chunk_size", "MARGIN_FLOOR", "layout_figures",
-           "summary_text", "write_summary", "speed_rings", "make_plots", "toml_dumps", "run_bench", "_polar"]
+__all__ = [
+           "FORMAT_VERSION",
+           "MARGIN_FLOOR",
+           "PARAMETERS",
+           "Campaign",
+           "CampaignError",
+           "Param",
+           "Store",
+           "_polar",
+           "add_campaign_parser",
+           "default_chunk_size",
+           "export_row",
+           "layout_figures",
+           "load_campaign",
+           "main",
+           "make_plots",
+           "parse_campaign",
+           "read_results",
+           "run_bench",
+           "run_campaign",
+           "run_campaign_command",
+           "run_chunk",
+           "speed_rings",
+           "summarize",
+           "summary_text",
+           "toml_dumps",
+           "write_summary",
+]

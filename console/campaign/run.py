@@ -53,18 +53,18 @@ def run_chunk(c: Campaign, runs, progress=None) -> tuple[list[dict], dict]:
         try:
             scs.append(c.scenario(i, p))
             ok.append(i)
-        except Exception as e:  # noqa: BLE001 - any failure to build the run is that run's error
+        except Exception as e:
             rows[i] = _row(c, i, p, dict(status="error", error=f"{type(e).__name__}: {e}", **empty_metrics()))
     if ok:
         try:
             cb = None if progress is None else (lambda k, n: progress(k / n))
             res = simulate_batch(scs, criteria=c.criteria, on_block=cb)
-        except Exception:  # noqa: BLE001 - isolate the run at fault
+        except Exception:
             res = []
             for sc in scs:
                 try:
                     res.append(simulate_batch([sc], criteria=c.criteria)[0])
-                except Exception as e:  # noqa: BLE001
+                except Exception as e:
                     res.append(dict(status="error", error=f"{type(e).__name__}: {e}", **empty_metrics()))
         for i, r in zip(ok, res):
             rows[i] = _row(c, i, prm[i], r)
@@ -139,7 +139,7 @@ class Store:
         for p in sorted(self.parts.glob("part-*.parquet")):
             try:
                 done.update(pq.read_table(p, columns=["run"]).column("run").to_pylist())
-            except Exception:  # noqa: BLE001 - an unreadable part is redone
+            except Exception:
                 p.unlink(missing_ok=True)
         return done
 
@@ -209,7 +209,7 @@ class _Serial:
             fn, args = self.jobs[h]
             try:
                 yield h, fn(*args), None
-            except Exception as e:  # noqa: BLE001
+            except Exception as e:
                 yield h, None, e
 
     def close(self, cancel=False):
@@ -276,7 +276,7 @@ class _Dask:
         for f in as_completed(handles):
             try:
                 yield f, f.result(), None
-            except Exception as e:  # noqa: BLE001
+            except Exception as e:
                 yield f, None, e
 
     def close(self, cancel=False):

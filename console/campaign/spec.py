@@ -91,7 +91,7 @@ class _Reader(FieldReader):
     def __init__(self, data, path: str, where: str, error: type[Exception] | None = None) -> None:
         super().__init__(data, path, where, CampaignError)
 
-    def table(self, key, optional=True) -> "_Reader | None":
+    def table(self, key, optional=True) -> _Reader | None:
         return super().table(key, optional=optional)
 
 
@@ -303,7 +303,7 @@ class Campaign:
         """A hash of everything that decides the table (not the chunk size, nor the file's comments)."""
         c = self.criteria
         doc = {"v": FORMAT_VERSION, "name": self.name, "base": self.base_data, "seed": self.seed,
-               "grid": self.grid, "fixed": self.fixed, "random": [(n, list(map(list, [s[1], s[2]])) + [s[0]])
+               "grid": self.grid, "fixed": self.fixed, "random": [(n, [*list(map(list, [s[1], s[2]])), s[0]])
                                                                   for n, s in self.random],
                "samples": self.samples, "layouts": self.layouts, "metrics": list(RUN_METRICS),
                "success": [c.goal_tolerance_m, c.goal_tolerance_deg, c.max_tracking_error_m]}

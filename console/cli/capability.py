@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 import sys
 
-__all__ = ["add_capability_parser", "run_capability", "CapabilityError", "polar_figure", "CLI_FIELDS"]
+__all__ = ["CLI_FIELDS", "CapabilityError", "add_capability_parser", "polar_figure", "run_capability"]
 
 #: The fields of `tugswarm capability --json`, exactly (public contract).
 CLI_FIELDS = ("heading_deg", "direction_deg", "limit_mps", "limit_worst_loss_mps", "worst_tug_id")

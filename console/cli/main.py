@@ -380,7 +380,7 @@ def _replay(a) -> int:
     if not is_loopback(a.host):
         raise CliError(f"--host {a.host}: replay binds to loopback only")
     try:
-        server, view, rp = serve_replay(a.file, a.host, a.viewer_port)
+        server, _view, rp = serve_replay(a.file, a.host, a.viewer_port)
     except (RecordingError, SceneError, ValueError) as e:
         raise CliError(str(e)) from None
     src = rp.source

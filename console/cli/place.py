@@ -28,7 +28,7 @@ from engine.placement import (
 from engine.sim import build_autopilot
 from engine.trajectory import Trajectory, mission_axes
 
-__all__ = ["add_place_parser", "run_place", "design_set"]
+__all__ = ["add_place_parser", "design_set", "run_place"]
 
 
 class PlaceError(Exception):
@@ -113,7 +113,7 @@ def run_place(a) -> int:
     N, k = a.tugs, a.tolerate
     if k < 0:
         raise PlaceError(f"--tolerate must be >= 0, got {k}")
-    if N < 4 + k:
+    if 4 + k > N:
         raise PlaceError(f"--tugs {N}: force closure needs at least 4 tugs" +
                          (f", and 4 + {k} to survive losing {k} (in general position {min_tugs(k)})" if k else ""))
     if not (math.isfinite(a.cone) and 0.0 <= a.cone < 90.0):
@@ -129,7 +129,7 @@ def run_place(a) -> int:
             u = u * N
         if len(u) != N or not all(math.isfinite(x) and x > 0 for x in u):
             raise PlaceError(f"--u-max: give one positive limit or {N}, got {a.u_max!r}")
-    elif N == sc.layout.n:
+    elif sc.layout.n == N:
         u = sc.layout.u_max.tolist()
     elif np.all(sc.layout.u_max == sc.layout.u_max[0]):
         u = [float(sc.layout.u_max[0])] * N
@@ -155,7 +155,7 @@ def run_place(a) -> int:
             bar.n = i
             bar.refresh()
 
-    initial = [sc.layout] if (N == sc.layout.n and np.array_equal(sc.layout.u_max, np.asarray(u))) else []
+    initial = [sc.layout] if (sc.layout.n == N and np.array_equal(sc.layout.u_max, np.asarray(u))) else []
     try:
         pl = place(sc.hull, u, cone_deg=a.cone, spacing=a.spacing, objective=a.objective,
                    demand=W if a.objective == "demand" else None, tolerate=k, length=L, seed=a.seed,
@@ -213,7 +213,7 @@ def _write(a, sc, pl, N: int) -> str:
                   for p, al, um in zip(pl.layout.points, pl.layout.alpha, pl.layout.u_max)]
     dropped = []
     f = data.get("faults")
-    if N != sc.layout.n and f:
+    if sc.layout.n != N and f:
         lst = f.get("lost", []) if isinstance(f, dict) else f
         def index(x):   # id = 1..N, or the legacy 0-based tug = K (engine.scenario reads both)
             if not isinstance(x, dict):

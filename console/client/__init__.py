@@ -18,7 +18,7 @@ from .config import DEFAULT_URL, ConsoleError
 if TYPE_CHECKING:
     from .client import AsyncConsole, Console, OnStation
 
-__all__ = ["Console", "AsyncConsole", "ConsoleError", "OnStation", "DEFAULT_URL"]
+__all__ = ["DEFAULT_URL", "AsyncConsole", "Console", "ConsoleError", "OnStation"]
 
 
 def __getattr__(name: str) -> Any:

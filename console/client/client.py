@@ -26,7 +26,8 @@ import json
 import math
 import ssl
 import time
-from typing import Any, AsyncIterator, Iterator, Sequence
+from collections.abc import AsyncIterator, Iterator, Sequence
+from typing import Any
 
 import httpx
 
@@ -51,8 +52,16 @@ from engine.heading import pose_text, psi_of_compass
 from .config import DEFAULT_URL, STATION_HEADER, ConsoleError, default_url, resolve_client_token
 from .config import check_station as _check_station
 
-__all__ = ["Console", "AsyncConsole", "ConsoleError", "DEFAULT_URL", "resolve_client_token", "OnStation",
-           "STATION_HEADER", "default_url"]
+__all__ = [
+    "DEFAULT_URL",
+    "STATION_HEADER",
+    "AsyncConsole",
+    "Console",
+    "ConsoleError",
+    "OnStation",
+    "default_url",
+    "resolve_client_token",
+]
 
 
 class OnStation:
@@ -222,7 +231,7 @@ class Console(_Base):
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
 
-    def __enter__(self) -> "Console":
+    def __enter__(self) -> Console:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -396,7 +405,7 @@ class AsyncConsole(_Base):
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
 
-    async def __aenter__(self) -> "AsyncConsole":
+    async def __aenter__(self) -> AsyncConsole:
         return self
 
     async def __aexit__(self, *exc) -> None:

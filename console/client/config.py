@@ -9,8 +9,15 @@ import re
 from pathlib import Path
 from typing import Any
 
-__all__ = ["DEFAULT_URL", "STATION_HEADER", "ConsoleError", "resolve_client_token", "kept_token_path",
-           "default_url", "check_station"]
+__all__ = [
+    "DEFAULT_URL",
+    "STATION_HEADER",
+    "ConsoleError",
+    "check_station",
+    "default_url",
+    "kept_token_path",
+    "resolve_client_token",
+]
 
 DEFAULT_URL = "http://127.0.0.1:8000"
 STATION_HEADER = "X-Tugswarm-Station"

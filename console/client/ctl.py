@@ -32,7 +32,7 @@ from .config import DEFAULT_URL, ConsoleError
 if TYPE_CHECKING:
     from .client import Console
 
-__all__ = ["add_parser", "run", "main", "status_line", "EXIT"]
+__all__ = ["EXIT", "add_parser", "main", "run", "status_line"]
 
 #: exit status per ConsoleError kind
 EXIT = {"http": 1, "token": 2, "usage": 2, "unreachable": 3, "estop": 4, "superseded": 4, "safe": 4, "timeout": 5}
@@ -356,7 +356,7 @@ def main(argv=None) -> int:
     add_parser(sub)
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] != "ctl":  # `python -m console.ctl state` == `tugswarm ctl state`
-        argv = ["ctl"] + argv
+        argv = ["ctl", *argv]
     a = p.parse_args(argv)
     return run(a)
 

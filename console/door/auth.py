@@ -42,8 +42,21 @@ from dataclasses import dataclass
 
 from starlette.requests import HTTPConnection
 
-__all__ = ["COOKIE", "VIEWER_PASS_COOKIE", "VIEWER_PASS_S", "STATION_HEADER", "CSRF_HEADER", "SHARED_STATION",
-           "Auth", "Session", "NameTaken", "is_loopback", "console_hosts", "STATION_NAME", "IDLE_S"]
+__all__ = [
+    "COOKIE",
+    "CSRF_HEADER",
+    "IDLE_S",
+    "SHARED_STATION",
+    "STATION_HEADER",
+    "STATION_NAME",
+    "VIEWER_PASS_COOKIE",
+    "VIEWER_PASS_S",
+    "Auth",
+    "NameTaken",
+    "Session",
+    "console_hosts",
+    "is_loopback",
+]
 
 COOKIE = "tugswarm_session"
 TLS_COOKIE = "__Host-tugswarm_session"

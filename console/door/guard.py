@@ -25,7 +25,8 @@ import asyncio
 import json
 import re
 import time
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from starlette.requests import HTTPConnection
 from uvicorn.protocols.http.h11_impl import H11Protocol
@@ -36,7 +37,7 @@ from .throttle import SignInThrottle
 if TYPE_CHECKING:
     from fastapi import FastAPI
 
-__all__ = ["FrontDoor", "GuardedH11Protocol", "TokenBucket", "MAX_BODY"]
+__all__ = ["MAX_BODY", "FrontDoor", "GuardedH11Protocol", "TokenBucket"]
 
 MAX_BODY = 64 * 1024
 _MUTATING = {"POST", "PUT", "PATCH", "DELETE"}
@@ -141,10 +142,9 @@ class FrontDoor:
             if refusal is not None:
                 return await _json(send, *refusal)
         length = conn.headers.get("content-length")
-        if length is not None:
-            if not length.isdigit() or int(length) > self.max_body:
-                self.stats["too_large"] += 1
-                return await _json(send, 413, f"body too large: at most {self.max_body} bytes")
+        if length is not None and (not length.isdigit() or int(length) > self.max_body):
+            self.stats["too_large"] += 1
+            return await _json(send, 413, f"body too large: at most {self.max_body} bytes")
         if path == "/api/stream":
             if self.streams >= self.max_streams:
                 self.stats["too_many_streams"] += 1

@@ -40,7 +40,7 @@ from websockets.typing import Subprotocol
 
 from .guard import TokenBucket
 
-__all__ = ["viewer_router", "viser_client_page", "VISER_SUBPROTOCOL"]
+__all__ = ["VISER_SUBPROTOCOL", "viewer_router", "viser_client_page"]
 
 #: The subprotocol viser's client offers and its server requires (the versions must match).
 VISER_SUBPROTOCOL = f"viser-v{viser.__version__}"
@@ -124,7 +124,7 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
                                               subprotocols=[Subprotocol(VISER_SUBPROTOCOL)],
                                               max_size=max_upstream_bytes, compression=None, open_timeout=10,
                                               ping_interval=None)
-            except (OSError, asyncio.TimeoutError, websockets.InvalidHandshake):
+            except (TimeoutError, OSError, websockets.InvalidHandshake):
                 await ws.close(code=1011, reason="the viewer is not running")
                 return
             try:

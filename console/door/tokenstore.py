@@ -15,8 +15,15 @@ import stat
 from collections.abc import Mapping
 from pathlib import Path
 
-__all__ = ["token_path", "sessions_path", "load_or_create", "write_secret", "read_secret", "TokenFileError",
-           "MIN_LEN"]
+__all__ = [
+    "MIN_LEN",
+    "TokenFileError",
+    "load_or_create",
+    "read_secret",
+    "sessions_path",
+    "token_path",
+    "write_secret",
+]
 
 MIN_LEN = 8
 

@@ -16,7 +16,7 @@ from .wire import mavlink
 if TYPE_CHECKING:
     from .link import FleetLink, _Tug
 
-__all__ = ["AckedCommands", "RESULTS", "CMD_NAMES"]
+__all__ = ["CMD_NAMES", "RESULTS", "AckedCommands"]
 
 M = mavlink
 RESULTS = {M.MAV_RESULT_ACCEPTED: "ACCEPTED", M.MAV_RESULT_TEMPORARILY_REJECTED: "TEMPORARILY_REJECTED",
@@ -26,7 +26,7 @@ CMD_NAMES = {M.MAV_CMD_COMPONENT_ARM_DISARM: "ARM_DISARM", M.MAV_CMD_DO_SET_MODE
 
 
 class _Step:
-    __slots__ = ("cmd", "params", "label", "attempts", "deadline", "started")
+    __slots__ = ("attempts", "cmd", "deadline", "label", "params", "started")
 
     def __init__(self, cmd, params, label):
         self.cmd, self.params, self.label = cmd, params, label
@@ -38,7 +38,7 @@ class _Step:
 class _Job:
     """A chain of commands to one tug (e.g. set MANUAL, then arm) and the Future it resolves."""
 
-    __slots__ = ("steps", "future", "what", "t0")
+    __slots__ = ("future", "steps", "t0", "what")
 
     def __init__(self, steps, what):
         self.steps = deque(steps)
@@ -50,11 +50,11 @@ class _Job:
 class AckedCommands:
     """The acknowledged commands of one FleetLink: `submit` from any thread, the rest on the link's I/O thread."""
 
-    def __init__(self, link: "FleetLink") -> None:
+    def __init__(self, link: FleetLink) -> None:
         self.link = link
         self._requests: queue.SimpleQueue = queue.SimpleQueue()
 
-    def submit(self, t: "_Tug", job: _Job) -> None:
+    def submit(self, t: _Tug, job: _Job) -> None:
         self._requests.put((t, job))
 
     def take_requests(self) -> None:
@@ -99,7 +99,7 @@ class AckedCommands:
                     t.ep.send(msg, s.system_id)
                 break
 
-    def ack(self, t: "_Tug", msg, now) -> None:
+    def ack(self, t: _Tug, msg, now) -> None:
         name = CMD_NAMES.get(msg.command, str(msg.command))
         res = RESULTS.get(msg.result, str(msg.result))
         t.last_ack = f"{name} {res}"
@@ -127,7 +127,7 @@ class AckedCommands:
             self.finish(t, job, res, f"{st.label} refused: {res}", attempts=st.attempts)
         self.service(now)
 
-    def finish(self, t: "_Tug", job: _Job, result: str, reason: str | None = None, attempts: int | None = None):
+    def finish(self, t: _Tug, job: _Job, result: str, reason: str | None = None, attempts: int | None = None):
         t.jobs.popleft()
         s = t.spec
         d = {"id": s.id, "name": s.name, "system_id": s.system_id, "result": result,

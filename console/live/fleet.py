@@ -93,7 +93,7 @@ from .. import data_dir
 from .signing import SigningError, load_key
 from .wire import EndpointError, is_loopback, mavlink, mirror_url, parse_url
 
-__all__ = ["Fleet", "FleetError", "TugSpec", "TrackerSpec", "ConsoleSpec", "load_fleet", "parse_fleet", "PROFILES"]
+__all__ = ["PROFILES", "ConsoleSpec", "Fleet", "FleetError", "TrackerSpec", "TugSpec", "load_fleet", "parse_fleet"]
 
 PROFILES = ("actuator", "rover")
 TUG_FIELDS = ("system_id", "component_id", "endpoint", "sim_endpoint", "r", "theta_deg", "x", "y", "alpha_deg",
@@ -140,7 +140,7 @@ class _T(FieldReader):
             raise self.err(k, f"{v!r}: a pty is tugsim's end of a simulated radio; the console opens serial:PATH")
         return v
 
-    def table(self, key, *, optional=True) -> "_T | None":   # None if absent: each caller says what that means
+    def table(self, key, *, optional=True) -> _T | None:   # None if absent: each caller says what that means
         return super().table(key, optional=optional)
 
 
@@ -482,7 +482,7 @@ def _need(hz: float) -> float:
     return MARGIN_PERIODS / hz
 
 
-def _check_deadman(g: "_T", t: TugSpec, con: ConsoleSpec) -> None:
+def _check_deadman(g: _T, t: TugSpec, con: ConsoleSpec) -> None:
     need = _need(con.setpoint_hz)
     if t.deadman_s < need - 1e-9:
         raise g.err("deadman_s", f"{t.deadman_s:g} s: a single lost setpoint (console.setpoint_hz = "
@@ -548,7 +548,7 @@ def _check_sharing(where, tracker, tugs) -> None:
                          f"{by_url[tracker.endpoint][0]}")
     # The same udpin port (or serial device) under two spellings would be two sockets on one port.
     ports: dict[int | str, str] = {}   # a udpin port, or a serial device's path
-    for url in list(by_url) + [tracker.endpoint]:
+    for url in [*list(by_url), tracker.endpoint]:
         kind, host, port = parse_url(url)
         if kind == "udpin":
             other = ports.get(port)

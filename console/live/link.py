@@ -51,7 +51,7 @@ from .fleet import Fleet, TugSpec
 from .signing import Signing
 from .wire import Waker, make_endpoint, mavlink
 
-__all__ = ["FleetLink", "TugStatus", "TrackerSample", "OK", "STALE", "LOST", "ROVER_MODES"]
+__all__ = ["LOST", "OK", "ROVER_MODES", "STALE", "FleetLink", "TrackerSample", "TugStatus"]
 
 OK, STALE, LOST = "OK", "STALE", "LOST"
 M = mavlink
@@ -175,7 +175,7 @@ class FleetLink:
         self.immediate_zeros = 0           # zero rounds sent out of schedule by zero_now() (the e-stop)
 
     # Life cycle -------------------------------------------------------------------------------------------
-    def start(self) -> "FleetLink":
+    def start(self) -> FleetLink:
         opened = []
         try:
             for ep in self.endpoints.values():

@@ -26,7 +26,7 @@ from engine import wrap_angle
 from .fleet import Fleet
 from .link import DEADMAN_S, LOST, FleetLink, TugStatus
 
-__all__ = ["MavlinkPlant", "LiveMeasurement"]
+__all__ = ["LiveMeasurement", "MavlinkPlant"]
 
 
 @dataclass(frozen=True)
@@ -95,7 +95,7 @@ class MavlinkPlant(Plant):
         and the tug itself use) and its name (default `tug-<system id>`)."""
         return [(t.id, t.name) for t in self.fleet.tugs]
 
-    def start(self) -> "MavlinkPlant":
+    def start(self) -> MavlinkPlant:
         self.link.start()
         return self
 

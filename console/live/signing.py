@@ -22,7 +22,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Signing", "SigningError", "load_key", "EPOCH_2015", "now_units", "REASONS"]
+__all__ = ["EPOCH_2015", "REASONS", "Signing", "SigningError", "load_key", "now_units"]
 
 EPOCH_2015 = 1420070400.0           # 2015-01-01 00:00:00 UTC, the MAVLink signing epoch
 IFLAG_SIGNED = 0x01

@@ -53,7 +53,7 @@ class _StreamEndpoint(_Codec):
     def _close_device(self) -> None:
         raise NotImplementedError
 
-    def open(self) -> "_StreamEndpoint":
+    def open(self) -> _StreamEndpoint:
         self._want = True
         self._try_open(time.monotonic(), first=True)
         return self

@@ -61,7 +61,7 @@ class Endpoint(_Codec):
         """Periodic work (serial endpoints reopen here); returns when it wants to be called again."""
         return now + 1.0
 
-    def open(self) -> "Endpoint":
+    def open(self) -> Endpoint:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)

@@ -35,9 +35,28 @@ from .stream import PtyEndpoint, SerialEndpoint
 from .udp import PEER_LOCK_SILENCE_S, STRANGER_PARSE_BURST, STRANGER_PARSE_PER_S, Endpoint
 from .urls import BAUDS, DEFAULT_BAUD, KINDS, EndpointError, is_loopback, mirror_url, parse_url
 
-__all__ = ["Waker", "mavlink", "parse_url", "mirror_url", "split_frames", "Endpoint", "EndpointError", "frame_crc",
-           "refresh_crc", "make_endpoint", "SerialEndpoint", "PtyEndpoint", "is_loopback", "DEFAULT_BAUD", "BAUDS",
-           "KINDS", "Received", "PEER_LOCK_SILENCE_S", "STRANGER_PARSE_BURST", "STRANGER_PARSE_PER_S"]
+__all__ = [
+    "BAUDS",
+    "DEFAULT_BAUD",
+    "KINDS",
+    "PEER_LOCK_SILENCE_S",
+    "STRANGER_PARSE_BURST",
+    "STRANGER_PARSE_PER_S",
+    "Endpoint",
+    "EndpointError",
+    "PtyEndpoint",
+    "Received",
+    "SerialEndpoint",
+    "Waker",
+    "frame_crc",
+    "is_loopback",
+    "make_endpoint",
+    "mavlink",
+    "mirror_url",
+    "parse_url",
+    "refresh_crc",
+    "split_frames",
+]
 
 
 def make_endpoint(url: str, **kw):

@@ -32,11 +32,20 @@ from __future__ import annotations
 
 import re
 from collections import deque
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
-from typing import Callable, Iterable
 
-__all__ = ["Condition", "Alarm", "AlarmBook", "SEVERITIES", "LEVEL_OF", "STATES", "parse_alarm_event",
-           "Debounce", "HISTORY_MAX"]
+__all__ = [
+    "HISTORY_MAX",
+    "LEVEL_OF",
+    "SEVERITIES",
+    "STATES",
+    "Alarm",
+    "AlarmBook",
+    "Condition",
+    "Debounce",
+    "parse_alarm_event",
+]
 
 SEVERITIES = ("alarm", "warning", "info")
 #: foxglove.Log level of each severity in the recording (/events): ERROR, WARNING, INFO
@@ -254,7 +263,7 @@ class Debounce:
     between the levels": it neither starts nor stops a change under way. Feed it once per tick with the mission
     time; feeding the same time twice changes nothing."""
 
-    __slots__ = ("on_s", "off_s", "on", "_since")
+    __slots__ = ("_since", "off_s", "on", "on_s")
 
     def __init__(self, on_s: float, off_s: float) -> None:
         self.on_s, self.off_s = on_s, off_s

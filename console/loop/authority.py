@@ -18,13 +18,14 @@ drag or a slider stream) are applied once, the newest, and every one of them is 
 from __future__ import annotations
 
 import queue
+from collections.abc import Callable
 from concurrent.futures import Future
-from typing import Any, Callable
+from typing import Any
 
 from .commands import Command, Refused, SetGains, SetGoal, SetTug, TakeCommand
 from .dispatch import OPEN_TO_ANY_STATION
 
-__all__ = ["CommandDesk", "SUPERSEDED"]
+__all__ = ["SUPERSEDED", "CommandDesk"]
 
 SUPERSEDED = "superseded by a newer goal"
 

@@ -31,7 +31,7 @@ import math
 import time
 from typing import Protocol
 
-__all__ = ["Clock", "Schedule", "WallClock", "LockstepClock", "MAX_SPEED", "MIN_SPEED", "check_speed"]
+__all__ = ["MAX_SPEED", "MIN_SPEED", "Clock", "LockstepClock", "Schedule", "WallClock", "check_speed"]
 
 MIN_SPEED = 0.1
 MAX_SPEED = 100.0

@@ -5,9 +5,27 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["Command", "Refused", "TakeCommand", "SetGoal", "Hold", "EStop", "EStopReset", "SetGains", "SetTug", "AddTug",
-           "RemoveTug", "ResetSim", "ArmAll", "DisarmAll", "AcceptTug", "AckAlarms", "ResetEstimates",
-           "SetEnvironment", "DeleteRecording"]
+__all__ = [
+    "AcceptTug",
+    "AckAlarms",
+    "AddTug",
+    "ArmAll",
+    "Command",
+    "DeleteRecording",
+    "DisarmAll",
+    "EStop",
+    "EStopReset",
+    "Hold",
+    "Refused",
+    "RemoveTug",
+    "ResetEstimates",
+    "ResetSim",
+    "SetEnvironment",
+    "SetGains",
+    "SetGoal",
+    "SetTug",
+    "TakeCommand",
+]
 
 
 #: Why a command other than the e-stop is refused while the e-stop is latched.

@@ -31,7 +31,7 @@ import numpy as np
 from engine.capability import environment_report
 from engine.grasp import loss_limits
 
-__all__ = ["ConsequenceMonitor", "ConsequenceState", "DEFAULT_MARGIN", "HYSTERESIS", "NEGLIGIBLE", "CHECK_HZ"]
+__all__ = ["CHECK_HZ", "DEFAULT_MARGIN", "HYSTERESIS", "NEGLIGIBLE", "ConsequenceMonitor", "ConsequenceState"]
 
 DEFAULT_MARGIN = 0.2
 HYSTERESIS = 0.1

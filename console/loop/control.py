@@ -38,9 +38,10 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import replace
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -88,8 +89,17 @@ from .watch import (
     estimates_text,
 )
 
-__all__ = ["ControlLoop", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK_S", "STATION_POSITION_M", "STATION_HEADING_DEG",
-           "STATION_SPEED_M_S", "STATION_RATE_DEG_S", "SAT_ON_S"]
+__all__ = [
+    "DISK_FULL_RETRY_S",
+    "FOLDER_CHECK_S",
+    "RECORDER_RETRY_S",
+    "SAT_ON_S",
+    "STATION_HEADING_DEG",
+    "STATION_POSITION_M",
+    "STATION_RATE_DEG_S",
+    "STATION_SPEED_M_S",
+    "ControlLoop",
+]
 
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
 
@@ -167,7 +177,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         """Submit and wait (for callers that are not on an event loop). Raises Refused."""
         return self.submit(cmd).result(timeout)
 
-    def start(self) -> "ControlLoop":
+    def start(self) -> ControlLoop:
         self.schedule.start()
         return self
 

@@ -13,7 +13,8 @@ Every other command needs the station in command (or nobody in command: the firs
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from .commands import (
     AcceptFleet,
@@ -42,7 +43,7 @@ from .commands import (
 )
 from .route import LoadRoute, RouteAbort, RoutePause, RouteResume, RouteSkip
 
-__all__ = ["handlers", "OPEN_TO_ANY_STATION"]
+__all__ = ["OPEN_TO_ANY_STATION", "handlers"]
 
 OPEN_TO_ANY_STATION: frozenset[type[Command]] = frozenset({EStop, Install, AckAlarms, TakeCommand})
 

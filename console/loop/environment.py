@@ -18,7 +18,7 @@ from .alarms import Condition
 from .commands import Refused, SetEnvironment
 from .consequence import CHECK_HZ, ConsequenceMonitor
 
-__all__ = ["environment_public", "current_capability_public", "EnvironmentMixin"]
+__all__ = ["EnvironmentMixin", "current_capability_public", "environment_public"]
 
 
 def environment_public(controller, pose) -> dict:

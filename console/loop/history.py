@@ -12,7 +12,7 @@ import threading
 from collections import deque
 from typing import NamedTuple
 
-__all__ = ["HISTORY_S", "HISTORY_HZ", "Sample", "HistoryRing"]
+__all__ = ["HISTORY_HZ", "HISTORY_S", "HistoryRing", "Sample"]
 
 HISTORY_S = 600.0   # 10 minutes
 HISTORY_HZ = 5.0    # samples per second of mission time: 3000 in 10 minutes, a few pixels apart on a chart

@@ -15,7 +15,7 @@ from dataclasses import replace
 
 from .alarms import Condition
 
-__all__ = ["group_incidents", "CONSEQUENCE_KEYS", "PROMPT_KEYS"]
+__all__ = ["CONSEQUENCE_KEYS", "PROMPT_KEYS", "group_incidents"]
 
 #: Conditions that are consequences of a lost tug while one is LOST (the environment's consequence analysis
 #: too: after a loss the swarm's capability against the present current is the loss's story).

@@ -181,7 +181,7 @@ class PlacementMixin:
             try:
                 r = suggest_layout(hull, layout, mask, k, seed, demand=demand)
                 r["design_load"] = design_load
-            except Exception as e:  # noqa: BLE001 - reported to the caller, the loop goes on
+            except Exception as e:
                 r = e
             inner = self.submit(Install(what="proposal", value=(r, tugs, key, c.source), station=c.station))
             inner.add_done_callback(lambda f: out.set_exception(f.exception()) if f.exception() is not None
@@ -285,7 +285,7 @@ class PlacementMixin:
             r: RegraspPlan | Exception
             try:
                 r = plan_regrasp(hull, layout, mask, t0=t0, speed=speed, seed=seed)
-            except Exception as e:  # noqa: BLE001 - no plan: said, the safe state stands
+            except Exception as e:
                 r = e
             self.submit(Install(what="regrasp", value=(r, tugs, _layout_key(tugs, mask), why, lost, before)))
 
@@ -425,7 +425,7 @@ class PlacementMixin:
                 x, y = self._transit_point(g, rg["perimeter_m"])
                 try:
                     self.plant.send_station(self.tugset.index(g["id"]), x, y, math.radians(g["alpha_deg"]))
-                except Exception as e:  # noqa: BLE001 - a link fault is the link's alarm; resent next time
+                except Exception as e:
                     self._internal_fault("sending a re-grasp station", e)
 
     def _check_transits(self, rg: dict) -> None:
@@ -520,7 +520,7 @@ class PlacementMixin:
                     try:
                         self.plant.send_station(self.tugset.index(g["id"]), g["at_x"], g["at_y"],
                                                 math.radians(g["alpha_deg"]))
-                    except Exception as e:  # noqa: BLE001 - the link's alarm; the tug's dead-man still holds
+                    except Exception as e:
                         self._internal_fault("halting a re-grasp transit", e)
             self._resume = None   # after an e-stop the console holds (as its reset does), never the old path
             self._alarm["regrasp"] = f"re-grasp {rg['id']} halted by the e-stop: tugs stopped where they are"

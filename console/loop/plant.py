@@ -13,7 +13,7 @@ import numpy as np
 
 from engine import PoseSensor, Scenario, wrap_angle
 
-__all__ = ["Plant", "Measurement", "SimPlant", "sim_identities"]
+__all__ = ["Measurement", "Plant", "SimPlant", "sim_identities"]
 
 
 def sim_identities(n: int, start: int = 1) -> list[tuple[int, str]]:
@@ -115,7 +115,7 @@ class SimPlant(Plant):
     def reset(self, pose=None) -> None:
         sc = self.scenario
         p = sc.mission.start if pose is None else tuple(float(a) for a in pose)
-        self.state = tuple(p) + (0.0, 0.0, 0.0)
+        self.state = (*tuple(p), 0.0, 0.0, 0.0)
         s = sc.sensor
         self.sensor = PoseSensor(self.dt, s.quantization, s.noise_std, s.latency_s, s.seed)
         self._estimate = s.velocity == "estimated"

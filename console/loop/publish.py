@@ -37,7 +37,7 @@ _OWN_ALARMS = {"recording": ("warning", "recording"), "plant_read": ("alarm", "p
 class SnapshotPublisher:
     """`make(tick, u, meas)` -> this tick's Snapshot; `tug(i)` one tug as published; `seq` counts snapshots."""
 
-    def __init__(self, loop: "ControlLoop") -> None:
+    def __init__(self, loop: ControlLoop) -> None:
         self.loop = loop
         self.seq = 0
         self.closure_alarm = False   # force closure lost (its event once), reset with each run

@@ -16,14 +16,21 @@ from __future__ import annotations
 import os
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from .clock import Clock
 from .commands import DeleteRecording, Refused
 
-__all__ = ["RecorderSupervisor", "RECORDER_RETRY_S", "DISK_FULL_RETRY_S", "FOLDER_CHECK_S", "WRITER_BACKLOG_S",
-           "reason_of"]
+__all__ = [
+    "DISK_FULL_RETRY_S",
+    "FOLDER_CHECK_S",
+    "RECORDER_RETRY_S",
+    "WRITER_BACKLOG_S",
+    "RecorderSupervisor",
+    "reason_of",
+]
 
 RECORDER_RETRY_S = 5.0   # after a recording failure, try the factory again this often
 DISK_FULL_RETRY_S = 60.0  # ... but while the disk is full, a new recording file at most once a minute

@@ -22,8 +22,18 @@ from engine.zones import area_violation
 from .alarms import Condition
 from .commands import Command, Refused
 
-__all__ = ["track_state", "area_alarm", "propose_route", "RouteMixin", "Waypoint", "LoadRoute", "RoutePause",
-           "RouteResume", "RouteSkip", "RouteAbort"]
+__all__ = [
+    "LoadRoute",
+    "RouteAbort",
+    "RouteMixin",
+    "RoutePause",
+    "RouteResume",
+    "RouteSkip",
+    "Waypoint",
+    "area_alarm",
+    "propose_route",
+    "track_state",
+]
 
 
 def area_alarm(autopilot, pose, texts: list, conds: list) -> None:
@@ -155,7 +165,7 @@ class RouteMixin:
         if rg is not None and rg.get("state") == "moving":
             raise Refused(409, f"re-grasp {rg.get('id')} under way: tugs are moving to new stations")
 
-    def _route_changed(self, change: str, text: str | None, level: int = 2, route: "_Route | None" = None) -> None:
+    def _route_changed(self, change: str, text: str | None, level: int = 2, route: _Route | None = None) -> None:
         """An event (unless `text` is None) and a /route record of the change (of `route`: the present one)."""
         lp: Any = self
         if text is not None:
@@ -336,7 +346,7 @@ class RouteMixin:
         self._route_changed("leg", f"route {r.name!r}: leg {r.i + 1} of {len(r.wps)}")
 
     # public ---------------------------------------------------------------------------------------------
-    def route_public(self, route: "_Route | None" = None) -> dict | None:
+    def route_public(self, route: _Route | None = None) -> dict | None:
         """GET /api/route: name, state, leg (1-based), legs, distance_to_go_m, eta_s (None: no route yet), of the
         present route (or of `route`)."""
         r = self._route if route is None else route

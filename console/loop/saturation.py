@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections import deque
 
-__all__ = ["SaturationWindow", "WINDOW_S", "ON_FRACTION", "OFF_FRACTION", "AT_LIMIT_FRACTION", "EARLIEST_ON_S"]
+__all__ = ["AT_LIMIT_FRACTION", "EARLIEST_ON_S", "OFF_FRACTION", "ON_FRACTION", "WINDOW_S", "SaturationWindow"]
 
 WINDOW_S = 1.0            # the window the time at the limit is measured over (s)
 ON_FRACTION = 0.5         # saturated: more than this share of the window at the limit
@@ -25,7 +25,7 @@ class SaturationWindow:
     """`feed(at_limit, t)` once a tick; `on` says whether the tug is saturated. A time earlier than the last one
     (a simulation reset restarts the clock) starts afresh; the same time twice changes nothing."""
 
-    __slots__ = ("window_s", "on_fraction", "off_fraction", "on", "_spans", "_limit_s", "_last_t")
+    __slots__ = ("_last_t", "_limit_s", "_spans", "off_fraction", "on", "on_fraction", "window_s")
 
     def __init__(self, window_s: float = WINDOW_S, on_fraction: float = ON_FRACTION,
                  off_fraction: float = OFF_FRACTION) -> None:

@@ -26,7 +26,7 @@ import numpy as np
 
 from .commands import AcceptFleet, Refused
 
-__all__ = ["StallWatch", "Stall", "StallAlarm", "STALL_PERIODS", "STALL_FLOOR_S", "STALL_LINK_WINDOW_S"]
+__all__ = ["STALL_FLOOR_S", "STALL_LINK_WINDOW_S", "STALL_PERIODS", "Stall", "StallAlarm", "StallWatch"]
 
 STALL_PERIODS = 3.0
 STALL_FLOOR_S = 0.5

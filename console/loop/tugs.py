@@ -17,7 +17,7 @@ from .commands import AddTug, Refused, RemoveTug, SetTug
 if TYPE_CHECKING:
     from .control import ControlLoop
 
-__all__ = ["Tug", "ids_text", "TugSet", "CONTACT_TOLERANCE_M"]
+__all__ = ["CONTACT_TOLERANCE_M", "Tug", "TugSet", "ids_text"]
 
 CONTACT_TOLERANCE_M = 0.01   # a tug contact given as x, y must lie this close to the hull's boundary
 
@@ -61,7 +61,7 @@ class TugSet:
     """The tug set's changes, on the loop thread. `next_id`: the id the next added tug gets (ids are never
     reused within a run; the loop sets it at each run's start)."""
 
-    def __init__(self, loop: "ControlLoop") -> None:
+    def __init__(self, loop: ControlLoop) -> None:
         self.loop = loop
         self.next_id = 1
 
@@ -114,7 +114,7 @@ class TugSet:
         point, th = resolve_contact(hull, c.theta, c.x, c.y, (0.0, 0.0))
         alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
         t = Tug(self.next_id, point, alpha, c.u_max, True, f"tug-{self.next_id}")
-        res = self.commit(lp._tugs + [t], np.append(lp._link, True), c.force, f"tug {t.who} added ({c.source})")
+        res = self.commit([*lp._tugs, t], np.append(lp._link, True), c.force, f"tug {t.who} added ({c.source})")
         self.next_id += 1
         return res[-1]
 

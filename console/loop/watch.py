@@ -14,7 +14,8 @@ debounced conditions judged once a tick after the thrust is known, with an event
 from __future__ import annotations
 
 import math
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from engine import wrap_angle as _wrap
 from engine.heading import pose_text
@@ -22,8 +23,19 @@ from engine.heading import pose_text
 from .alarms import Condition, Debounce
 from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
 
-__all__ = ["AlarmWatch", "STATION_POSITION_M", "STATION_HEADING_DEG", "STATION_SPEED_M_S", "STATION_RATE_DEG_S",
-           "SAT_ON_S", "SAT_OFF_FRACTION", "ESTIMATE_ON_S", "ESTIMATE_OFF_S", "ESTIMATES", "estimates_text"]
+__all__ = [
+    "ESTIMATES",
+    "ESTIMATE_OFF_S",
+    "ESTIMATE_ON_S",
+    "SAT_OFF_FRACTION",
+    "SAT_ON_S",
+    "STATION_HEADING_DEG",
+    "STATION_POSITION_M",
+    "STATION_RATE_DEG_S",
+    "STATION_SPEED_M_S",
+    "AlarmWatch",
+    "estimates_text",
+]
 
 STATION_POSITION_M = 0.25
 STATION_HEADING_DEG = 3.0

@@ -48,7 +48,7 @@ class Watchdog:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
-    def start(self) -> "Watchdog":
+    def start(self) -> Watchdog:
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="loop-watchdog", daemon=True)
         self._thread.start()
@@ -59,7 +59,7 @@ class Watchdog:
         if self._thread is not None:
             self._thread.join(timeout)
 
-    def __enter__(self) -> "Watchdog":
+    def __enter__(self) -> Watchdog:
         return self.start()
 
     def __exit__(self, *exc) -> None:

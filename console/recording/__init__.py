@@ -38,8 +38,31 @@ from .schema import (
 )
 from .writer import Recorder, default_recording_path, open_output
 
-__all__ = ["Recorder", "Recording", "RecordingError", "recover", "open_output", "default_recording_path",
-           "CHUNK_SIZE", "TOPIC_CONFIG", "TOPIC_TF", "TOPIC_CONTROL", "TOPIC_EVENTS", "TOPIC_ROUTE", "TOPIC_ROUTE_LINES", "TOPIC_SCENE",
-           "CONTROL_FIELDS", "FRAME_TRANSFORM_SCHEMA", "LOG_SCHEMA", "CONTROL_SCHEMA", "CONFIG_SCHEMA",
-           "SCENE_UPDATE_SCHEMA", "scene_update", "encode_json", "control_message", "tf_message", "log_message",
-           "scene_from_config"]
+__all__ = [
+                     "CHUNK_SIZE",
+                     "CONFIG_SCHEMA",
+                     "CONTROL_FIELDS",
+                     "CONTROL_SCHEMA",
+                     "FRAME_TRANSFORM_SCHEMA",
+                     "LOG_SCHEMA",
+                     "SCENE_UPDATE_SCHEMA",
+                     "TOPIC_CONFIG",
+                     "TOPIC_CONTROL",
+                     "TOPIC_EVENTS",
+                     "TOPIC_ROUTE",
+                     "TOPIC_ROUTE_LINES",
+                     "TOPIC_SCENE",
+                     "TOPIC_TF",
+                     "Recorder",
+                     "Recording",
+                     "RecordingError",
+                     "control_message",
+                     "default_recording_path",
+                     "encode_json",
+                     "log_message",
+                     "open_output",
+                     "recover",
+                     "scene_from_config",
+                     "scene_update",
+                     "tf_message",
+]

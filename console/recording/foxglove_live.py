@@ -32,7 +32,8 @@ from __future__ import annotations
 
 import collections
 import threading
-from typing import TYPE_CHECKING, Any, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
 
 from console.door.auth import is_loopback
 
@@ -65,7 +66,7 @@ from .schema import (
 if TYPE_CHECKING:
     import foxglove  # for annotations only: the SDK is imported when the server starts
 
-__all__ = ["FoxgloveLive", "LiveSink", "TeeRecorder", "FoxgloveError", "DEFAULT_PORT", "SUBPROTOCOL"]
+__all__ = ["DEFAULT_PORT", "SUBPROTOCOL", "FoxgloveError", "FoxgloveLive", "LiveSink", "TeeRecorder"]
 
 DEFAULT_PORT = 8765
 #: what foxglove-sdk's server answers to (the ws-protocol v1 messages; the app also offers foxglove.websocket.v1)
@@ -210,7 +211,7 @@ class FoxgloveLive:
         """Wrap the loop's recorder (or None) so the loop's records also reach this feed."""
         return TeeRecorder(recorder, self.sink)
 
-    def attach(self, loop) -> "FoxgloveLive":
+    def attach(self, loop) -> FoxgloveLive:
         """Install the tee on a running loop: its current recorder and every one its factory opens later.
         (Without a recorder, e.g. --no-record, use `ControlLoop(recorder=live.tee(None),
         recorder_factory=lambda: live.tee(None))` or the loop tap instead.)"""
@@ -232,7 +233,7 @@ class FoxgloveLive:
         h = f"[{self.host}]" if ":" in self.host else self.host
         return f"ws://{h}:{self.port}"
 
-    def start(self) -> "FoxgloveLive":
+    def start(self) -> FoxgloveLive:
         import foxglove  # lazy: only with serve --foxglove
 
         self._ctx = foxglove.Context()
@@ -276,7 +277,7 @@ class FoxgloveLive:
             except Exception:
                 pass
 
-    def __enter__(self) -> "FoxgloveLive":
+    def __enter__(self) -> FoxgloveLive:
         return self.start() if self._server is None else self
 
     def __exit__(self, *exc) -> None:
@@ -334,7 +335,7 @@ class FoxgloveLive:
 
     def _run(self) -> None:
         ticks, others = self.sink._ticks, self.sink._others
-        ch_ctl, ch_tf, ch_ev, ch_sc = (self._ch[t] for t in (TOPIC_CONTROL, TOPIC_TF, TOPIC_EVENTS, TOPIC_SCENE))
+        ch_ctl, ch_tf, ch_ev, _ch_sc = (self._ch[t] for t in (TOPIC_CONTROL, TOPIC_TF, TOPIC_EVENTS, TOPIC_SCENE))
         ch_env = self._ch[TOPIC_ENVIRONMENT]
         rate = getattr(self.loop, "rate_hz", 50.0) or 50.0
         poll = min(0.01, 0.5 / rate)

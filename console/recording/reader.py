@@ -5,8 +5,9 @@ from __future__ import annotations
 import io
 import json
 import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import msgspec
 import numpy as np
@@ -54,7 +55,7 @@ class Recording:
         self._cache: dict[str, list[tuple[int, bytes]]] | None = None
 
     @classmethod
-    def open(cls, path: str | os.PathLike) -> "Recording":
+    def open(cls, path: str | os.PathLike) -> Recording:
         p = Path(os.fspath(path)).expanduser()
         rec = cls(p)
         try:

@@ -30,7 +30,7 @@ from engine.trajectory import track_offsets
 from .reader import Recording
 from .schema import TOPIC_ROUTE, RecordingError
 
-__all__ = ["summarize", "write_report", "figure_data", "unwrap_heading", "default_out_dir", "REPORTS_DIR"]
+__all__ = ["REPORTS_DIR", "default_out_dir", "figure_data", "summarize", "unwrap_heading", "write_report"]
 
 #: Reports go under this folder of the current directory unless -o says where.
 REPORTS_DIR = "reports"

@@ -17,7 +17,7 @@ from pathlib import Path
 from .reader import Recording
 from .schema import RecordingError
 
-__all__ = ["RecordingStore", "BadName", "NotFound", "RecordingInfo"]
+__all__ = ["BadName", "NotFound", "RecordingInfo", "RecordingStore"]
 
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,200}\.mcap$")
 

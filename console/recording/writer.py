@@ -107,7 +107,7 @@ def default_recording_path(directory: str | os.PathLike = "recordings", prefix: 
 _CONTROL, _BLOCK, _EVENT, _SCENE, _ENV, _ROUTE = 0, 1, 2, 3, 4, 5
 
 
-_live_recorders: "weakref.WeakSet[Recorder]" = weakref.WeakSet()
+_live_recorders: weakref.WeakSet[Recorder] = weakref.WeakSet()
 
 
 @atexit.register
@@ -165,7 +165,7 @@ class Recorder:
         self._bytes = 0
         self._seq = 0
         try:
-            self._file = open(self.path, "wb")
+            self._file = open(self.path, "wb")  # noqa: SIM115 (open for the recording's life; closed by close())
             w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
                        index_types=IndexType.ALL)
             w.start(profile="", library=f"{FORMAT_ID}; {LIBRARY_IDENTIFIER}")
@@ -337,7 +337,7 @@ class Recorder:
             self._error_reported = True
             raise self._error
 
-    def __enter__(self) -> "Recorder":
+    def __enter__(self) -> Recorder:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
@@ -390,7 +390,7 @@ class Recorder:
                         self._write_control(*item[1:])
                     elif kind == _BLOCK:
                         self._write_block(*item[1:])
-                    elif kind == _SCENE or kind == _ENV:
+                    elif kind in (_SCENE, _ENV):
                         ns = _ns(item[1])
                         w.add_message(self._ch_scene if kind == _SCENE else self._ch_env, ns,
                                       _encoder.encode(item[2]), ns, 0)
@@ -422,7 +422,7 @@ class Recorder:
             self._file.flush()
             self._bytes = self._file.tell()
             self._file.close()
-        except BaseException as e:  # noqa: BLE001 - kept and re-raised to the producer
+        except BaseException as e:
             self._error = RecordingError(
                 f"recording {self.path} failed in the writer thread: {type(e).__name__}: {_one_line(e)}"
             )

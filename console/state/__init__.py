@@ -9,4 +9,4 @@ fields; `as_dict()` is the JSON the REST API and the dashboard's stream serve.
 
 from .snapshot import IDLE_STATS, LoopStats, Snapshot, TugState, tug_arrays
 
-__all__ = ["Snapshot", "TugState", "LoopStats", "IDLE_STATS", "tug_arrays"]
+__all__ = ["IDLE_STATS", "LoopStats", "Snapshot", "TugState", "tug_arrays"]

@@ -10,7 +10,7 @@ import numpy as np
 
 from engine import effectiveness_matrix
 
-__all__ = ["TugState", "LoopStats", "Snapshot", "IDLE_STATS", "tug_arrays"]
+__all__ = ["IDLE_STATS", "LoopStats", "Snapshot", "TugState", "tug_arrays"]
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,7 @@ class Snapshot:
     route: dict | None = None            # GET /api/route (console.loop.route): None before any route
 
     @classmethod
-    def at(cls, t: float, pose, **fields) -> "Snapshot":
+    def at(cls, t: float, pose, **fields) -> Snapshot:
         """A snapshot with neutral values for every field not given: what a replayed instant is (plant
         "replay"), and what a drawing test needs. The viewer draws any Snapshot, live or recorded."""
         z = (0.0, 0.0, 0.0)

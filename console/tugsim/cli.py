@@ -164,7 +164,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="tugswarm")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     add_tugsim_parser(sub)
-    a = p.parse_args(["tugsim"] + list(sys.argv[1:] if argv is None else argv))
+    a = p.parse_args(["tugsim", *list(sys.argv[1:] if argv is None else argv)])
     return run_tugsim(a)
 
 

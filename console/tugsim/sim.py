@@ -125,7 +125,7 @@ class TugSim:
             t.refuse_arm = t.spec.system_id in set(refuse_arm)
 
     # Public -------------------------------------------------------------------------------------------------
-    def open(self) -> "TugSim":
+    def open(self) -> TugSim:
         for ep in self.endpoints.values():
             ep.open()
         if self.tracker.ep not in self.endpoints.values():
@@ -162,7 +162,7 @@ class TugSim:
 
     def _serial(self, action: str, url) -> dict:
         """Unplug / replug simulated radios (pty endpoints): all, or the one at `url`."""
-        eps = [ep for ep in dict.fromkeys(list(self.endpoints.values()) + [self.tracker.ep])
+        eps = [ep for ep in dict.fromkeys([*list(self.endpoints.values()), self.tracker.ep])
                if ep.kind == "pty" and (url is None or ep.url == url)]
         if not eps:
             raise _Bad(f"no simulated radio (pty endpoint) {url or ''}".strip())
@@ -224,7 +224,7 @@ class TugSim:
                     _, _, fn = heapq.heappop(self._heap)
                     fn()
                 while self._schedule and t0 + self._schedule[0][0] <= now:
-                    at, action, sid = self._schedule.pop(0)
+                    _at, action, sid = self._schedule.pop(0)
                     self._fault(action, sid)
                 if now >= next_phys:
                     n = 0

@@ -24,7 +24,7 @@ May import the loop's commands and snapshots, the front door (console.door), the
 console.api.models; never the REST routes.
 """
 
-__all__ = ["LiveScene", "SceneView", "SceneError", "ReplaySource", "Replayer"]
+__all__ = ["LiveScene", "ReplaySource", "Replayer", "SceneError", "SceneView"]
 
 
 def __getattr__(name: str):

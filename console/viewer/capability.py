@@ -7,8 +7,9 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from .style import (
     COL_WORST_BAD,
 )
 
-__all__ = ["SceneCache", "CapInfo", "CapabilityLayer", "compute_capability", "legend_html", "tug_list"]
+__all__ = ["CapInfo", "CapabilityLayer", "SceneCache", "compute_capability", "legend_html", "tug_list"]
 
 
 def tug_list(state) -> tuple[TugState, ...]:

@@ -29,7 +29,7 @@ from .shapes import quat_yaw, yaw_quat
 if TYPE_CHECKING:
     from .sessions import LiveScene
 
-__all__ = ["ClientView", "REPLAY_REFUSAL", "RELEASE_SETTLE_S", "UNDO_DEPTH"]
+__all__ = ["RELEASE_SETTLE_S", "REPLAY_REFUSAL", "UNDO_DEPTH", "ClientView"]
 
 #: How long a client waits for viser's broadcast replay before minimizing its panel again anyway (s).
 _PANEL_SETTLE_MAX_S = 2.0
@@ -67,7 +67,7 @@ class ClientView:
     """One viewer client's view of a LiveScene: its own SceneView in the client's scope, and for an authorized
     client (station not None) the gizmos and command controls. Built by LiveScene when the client connects."""
 
-    def __init__(self, live: "LiveScene", client, station: str | None, *, follow: bool = True,
+    def __init__(self, live: LiveScene, client, station: str | None, *, follow: bool = True,
                  embedded: bool = False) -> None:
         self.live = live
         self.loop = live.loop
@@ -280,10 +280,9 @@ class ClientView:
                 self.view.hold("goal")
             if event.phase == "update":  # the ghost follows the gizmo (which sits beside the goal)
                 self.view.preview_goal(tuple(h.position), tuple(h.wxyz))
-        elif event.phase == "end":
-            if await self._settled("goal"):
-                x, y, psi = self.view.goal_from_handle(tuple(h.position), tuple(h.wxyz))
-                self._on_goal_released((x, y, 0.0), yaw_quat(psi))
+        elif event.phase == "end" and await self._settled("goal"):
+            x, y, psi = self.view.goal_from_handle(tuple(h.position), tuple(h.wxyz))
+            self._on_goal_released((x, y, 0.0), yaw_quat(psi))
 
     async def _settled(self, key: str) -> bool:
         """After a gizmo's release, wait RELEASE_SETTLE_S for the browser's last throttled position update (it

@@ -30,7 +30,7 @@ from websockets.asyncio.server import Server
 
 from .sessions_conn import _ticket_of
 
-__all__ = ["ViserDoor", "DoorError", "guard_scene"]
+__all__ = ["DoorError", "ViserDoor", "guard_scene"]
 
 
 class DoorError(RuntimeError):

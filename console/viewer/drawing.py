@@ -18,7 +18,8 @@ import enum
 import math
 import threading
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ from .style import (
     TUG_Z,
 )
 
-__all__ = ["SceneView", "SceneError"]
+__all__ = ["SceneError", "SceneView"]
 
 
 class SceneError(RuntimeError):
@@ -69,7 +70,7 @@ def _pace(st) -> str:
     """The loop's pace after the mission time (serve --speed): nothing at real time."""
     if st.rate_hz <= 0 or (st.clock == "wall" and st.speed == 1.0):
         return ""
-    return " (lockstep)" if st.speed is None else f" (×{st.speed:g} real time)"
+    return " (lockstep)" if st.speed is None else f" (×{st.speed:g} real time)"  # noqa: RUF001 (the times sign, as shown)
 
 
 def _tug_text(t) -> str:
@@ -432,7 +433,7 @@ class SceneView:
         """The placement layer (console/viewer/placement.py); a fault there never stops the rest of the frame."""
         try:
             self.placement.draw(state)
-        except Exception as e:  # noqa: BLE001 - drawn again on the next change
+        except Exception as e:
             self.placement.text = f"placement layer: {type(e).__name__}: {e}"
 
     def status_text(self, state: Snapshot) -> str:

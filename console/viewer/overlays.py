@@ -14,7 +14,7 @@ from console.recording.schema import route_points
 from .shapes import planned_path, segments
 from .style import COL_PATH, COL_ROUTE, COL_TRAIL
 
-__all__ = ["TrackLayer", "ChartsLayer"]
+__all__ = ["ChartsLayer", "TrackLayer"]
 
 
 class TrackLayer:

@@ -11,7 +11,7 @@ from concurrent.futures import Future
 
 from console.loop.commands import Refused, SetTug
 
-__all__ = ["LayoutUndo", "UNDO_DEPTH", "build_recordings_panel"]
+__all__ = ["UNDO_DEPTH", "LayoutUndo", "build_recordings_panel"]
 
 #: Layout changes a viewer client remembers for "Undo layout" (newest undone first).
 UNDO_DEPTH = 10

@@ -101,7 +101,7 @@ class PlacementLayer:
         if key == self._heat_key:
             return
         self._heat_key = key
-        d = v.cache.get(("heat",) + key, lambda: heat_of(hull, tugs))
+        d = v.cache.get(("heat", *key), lambda: heat_of(hull, tugs))
         self.heat_data = d
         P = np.asarray(d["points"], dtype=float)
         if P.shape[0] < 2:

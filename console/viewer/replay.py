@@ -21,7 +21,7 @@ from console.recording import TOPIC_CONTROL, TOPIC_ROUTE, Recording
 from console.state import Snapshot, TugState, tug_arrays
 from engine import closure_margin, force_closure
 
-__all__ = ["ReplaySource", "Replayer", "SPEEDS"]
+__all__ = ["SPEEDS", "ReplaySource", "Replayer"]
 
 SPEEDS = (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0)
 _WINDOW_S = 10.0  # /control read per cache fill
@@ -105,7 +105,7 @@ class ReplaySource:
         tugs = []
         for i, tg in enumerate(tugs_cfg):
             u = float(thrust[i]) if i < len(thrust) and thrust[i] is not None else 0.0
-            u_max = float(tg.get("u_max") or max(thrust + [1.0]))
+            u_max = float(tg.get("u_max") or max([*thrust, 1.0]))
             tid = int(tg.get("id", i + 1))
             tugs.append(TugState(tid, float(tg["x"]), float(tg["y"]),
                                  math.degrees(math.atan2(tg["y"], tg["x"])), float(tg["alpha_deg"]), u_max, u,
@@ -274,7 +274,7 @@ class Replayer:
                     self.slider.value = round(t, 2)
             self._stop.wait(period)
 
-    def start(self) -> "Replayer":
+    def start(self) -> Replayer:
         self.draw_once()
         self._thread = threading.Thread(target=self._run, name="replay", daemon=True)
         self._thread.start()

@@ -42,8 +42,23 @@ from .sessions import LiveScene, SceneError, start_viser
 from .shapes import planned_path, quat_yaw, yaw_quat
 from .style import *  # noqa: F403  (the sizes and colours, for callers and tests)
 
-__all__ = ["SceneError", "SceneView", "SceneCache", "CapInfo", "ClientView", "LiveScene", "yaw_quat", "quat_yaw",
-           "planned_path", "REPLAY_REFUSAL", "RELEASE_SETTLE_S", "UNDO_DEPTH", "start_viser", "serve_replay", "_pace"]
+__all__ = [
+    "RELEASE_SETTLE_S",
+    "REPLAY_REFUSAL",
+    "UNDO_DEPTH",
+    "CapInfo",
+    "ClientView",
+    "LiveScene",
+    "SceneCache",
+    "SceneError",
+    "SceneView",
+    "_pace",
+    "planned_path",
+    "quat_yaw",
+    "serve_replay",
+    "start_viser",
+    "yaw_quat",
+]
 
 
 def serve_replay(path: str, host: str = "127.0.0.1", port: int = 8080):

@@ -32,7 +32,7 @@ from .sessions_conn import _browser_bypass, _embedded_of, _request_path, _ticket
 __all__ = ["LiveScene", "SceneError", "start_viser"]
 
 
-def start_viser(host: str, port: int, label: str, pose) -> "viser.ViserServer":
+def start_viser(host: str, port: int, label: str, pose) -> viser.ViserServer:
     """The one viser start-up (live scene and standalone replay): no banner (the console prints the URL itself),
     a busy port is an error (viser would silently move to another), the first camera looks at `pose`."""
     with contextlib.redirect_stdout(io.StringIO()):
@@ -165,7 +165,7 @@ class LiveScene:
         if cv is not None:
             cv.close()
 
-    def views(self, station: str | None | _Missing = _MISSING) -> list[ClientView]:
+    def views(self, station: str | _Missing | None = _MISSING) -> list[ClientView]:
         """The live client views (of one station when given; station=None: the watchers)."""
         with self._lock:
             vs = list(self._views.values())
@@ -225,7 +225,7 @@ class LiveScene:
             if key is not None:
                 cv.view.release(key, after_seq=self.loop.snapshot.seq)
 
-    def notify(self, title: str, body: str, *, color: str = "red", station: str | None | _Missing = _MISSING) -> None:
+    def notify(self, title: str, body: str, *, color: str = "red", station: str | _Missing | None = _MISSING) -> None:
         """A notification to every client (or those of one station)."""
         self.notices.append((title, body))
         for v in self.views(station):
@@ -276,7 +276,7 @@ class LiveScene:
             else:
                 nxt = time.perf_counter()
 
-    def start(self) -> "LiveScene":
+    def start(self) -> LiveScene:
         if self._thread is None:
             self._thread = threading.Thread(target=self._run, name="scene-update", daemon=True)
             self._thread.start()

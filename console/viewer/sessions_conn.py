@@ -7,6 +7,8 @@ from __future__ import annotations
 import asyncio
 from urllib.parse import parse_qs, urlsplit
 
+_CLOSING: set = set()   # closes of refused connections under way (asyncio.Task)
+
 __all__: list[str] = []
 
 
@@ -47,7 +49,9 @@ def _browser_bypass(server, client_id: int) -> bool:
         except RuntimeError:
             running = None
         if running is loop:
-            asyncio.ensure_future(coro)
+            task = asyncio.ensure_future(coro)
+            _CLOSING.add(task)                  # held until done: the event loop keeps only a weak reference
+            task.add_done_callback(_CLOSING.discard)
         else:
             asyncio.run_coroutine_threadsafe(coro, loop)
         return True

@@ -9,7 +9,7 @@ import numpy as np
 
 from engine.trajectory import mission_axes
 
-__all__ = ["yaw_quat", "quat_yaw", "planned_path", "segments", "prism", "rgb"]
+__all__ = ["planned_path", "prism", "quat_yaw", "rgb", "segments", "yaw_quat"]
 
 
 def yaw_quat(psi: float) -> tuple[float, float, float, float]:

@@ -45,7 +45,7 @@ def commutation_thrusts(f, positive, negative, n: int):
     problem, returns (n, C). Tugs in no pair get 0; clipping to u_max and masks are the caller's (as for every
     Allocator)."""
     f = np.asarray(f, dtype=float)
-    u = np.zeros((n,) + f.shape[1:])
+    u = np.zeros((n, *f.shape[1:]))
     np.put_along_axis(u, np.asarray(positive), np.maximum(f, 0.0), axis=0)
     np.put_along_axis(u, np.asarray(negative), np.maximum(-f, 0.0), axis=0)
     return u

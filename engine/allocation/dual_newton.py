@@ -23,7 +23,7 @@ from ..ops import fixed_order_sum
 from .base import FloatArray, tikhonov_eps
 from .bvls_alloc import bvls_solve
 
-__all__ = ["solve_dual_newton", "dual_point", "face_solution", "BatchedDualNewton", "allocate_batch"]
+__all__ = ["BatchedDualNewton", "allocate_batch", "dual_point", "face_solution", "solve_dual_newton"]
 
 _ROUNDING = 1e-14  # relative rounding allowance in t = B^T mu (mu grows like 1/eps when saturated)
 
@@ -232,7 +232,7 @@ def allocate_batch(B, W, u_max, mask=None, *, max_iter: int = 50) -> np.ndarray:
     W = np.atleast_2d(np.asarray(W, dtype=float))
     R = W.shape[0]
     Bs = np.asarray(B, dtype=float)
-    Bs = np.broadcast_to(Bs, (R,) + Bs.shape[-2:]) if Bs.ndim == 2 else Bs
+    Bs = np.broadcast_to(Bs, (R, *Bs.shape[-2:])) if Bs.ndim == 2 else Bs
     N = Bs.shape[2]
     Bc = [np.ascontiguousarray(Bs[:, j, :].T) for j in range(3)]
     Ac = [np.abs(b) for b in Bc]
@@ -244,7 +244,7 @@ def allocate_batch(B, W, u_max, mask=None, *, max_iter: int = 50) -> np.ndarray:
     w = np.ascontiguousarray(W.T)
     t0 = np.zeros((N, R))
     mu0 = np.zeros((3, R))
-    u, mu, t, conv = _newton_step(Bc, Ac, h, eps, tol, t0, w)
+    u, mu, _t, conv = _newton_step(Bc, Ac, h, eps, tol, t0, w)
     if not conv.all():
         nc = np.flatnonzero(~conv)
         u[:, nc] = _continue([b[:, nc] for b in Bc], [a[:, nc] for a in Ac], h[:, nc], eps[nc], tol[nc], w[:, nc],

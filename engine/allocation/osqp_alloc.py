@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 import osqp
 import scipy.sparse as sp
@@ -39,7 +41,7 @@ class OsqpAllocator(Allocator):
 
     name = "osqp"
     NEWTON_MAX_ITER = 25
-    OSQP_SETTINGS = dict(
+    OSQP_SETTINGS: ClassVar[dict] = dict(
         polishing=True,
         eps_abs=1e-7,  # the exact finish removes the remaining error; 1e-9 only slows ADMM
         eps_rel=1e-7,

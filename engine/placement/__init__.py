@@ -35,6 +35,24 @@ from .quality import LayoutQuality, demand_factor, design_wrenches, inradius, la
 from .regrasp import RegraspPlan, ordered_transit, plan_regrasp, transit_done, transit_target
 from .search import Placement, place
 
-__all__ = ["Perimeter", "LayoutQuality", "Placement", "PlacementError", "RegraspPlan", "place", "layout_quality",
-           "inradius", "demand_factor", "design_wrenches", "plan_regrasp", "default_length", "default_spacing",
-           "min_tugs", "HeatMap", "heat_map", "transit_target", "transit_done", "ordered_transit"]
+__all__ = [
+           "HeatMap",
+           "LayoutQuality",
+           "Perimeter",
+           "Placement",
+           "PlacementError",
+           "RegraspPlan",
+           "default_length",
+           "default_spacing",
+           "demand_factor",
+           "design_wrenches",
+           "heat_map",
+           "inradius",
+           "layout_quality",
+           "min_tugs",
+           "ordered_transit",
+           "place",
+           "plan_regrasp",
+           "transit_done",
+           "transit_target",
+]

@@ -241,8 +241,8 @@ def place(hull: Hull, u_max, *, cone_deg: float = 0.0, spacing: float | None = N
     tolerate = int(tolerate)
     if tolerate < 0:
         raise PlacementError(f"tolerate: must be >= 0, got {tolerate}")
-    if N < 4 + tolerate:
-        raise PlacementError(f"{N} tugs cannot have force closure{' after losing %d' % tolerate if tolerate else ''}: "
+    if 4 + tolerate > N:
+        raise PlacementError(f"{N} tugs cannot have force closure{f' after losing {tolerate}' if tolerate else ''}: "
                              f"a planar swarm needs at least {4 + tolerate} (4 + tolerate)")
     if objective not in ("capability", "demand"):
         raise PlacementError(f"objective: must be capability or demand, got {objective!r}")
@@ -321,7 +321,7 @@ def place(hull: Hull, u_max, *, cone_deg: float = 0.0, spacing: float | None = N
             progress(total + r + 1, total + kicks)
     results = [x for x in results if _spacing_ok(per, x[1], sp)] or results
     results.sort(key=lambda x: (-x[0][0], -x[0][1]))
-    (best, s, a) = results[0]
+    (_best, s, a) = results[0]
     # Keep the spacing honest: an initial layout that violates it is only a start.
     lay = Layout(per.point(s), a, u)
     B = lay.B

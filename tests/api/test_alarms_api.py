@@ -2,6 +2,8 @@
 (credential needed, command authority not), POST /api/estimates/reset (credential and command authority, e-stop
 latch), GET /api/history (the span asked for), and the alarm fields of /api/state beside the old text list."""
 
+import itertools
+
 import httpx
 import pytest
 from serverutil import TOKEN, running_console, wait_until
@@ -12,7 +14,7 @@ from engine import load_scenario
 pytestmark = pytest.mark.process
 
 
-@pytest.fixture()
+@pytest.fixture
 def console(tmp_path):
     with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
         yield svc, c, base
@@ -23,7 +25,7 @@ def _alarm(c, key):
 
 
 def test_ack_needs_the_credential_and_is_recorded_with_the_station(console):
-    svc, c, base = console
+    _svc, c, base = console
     anon = httpx.Client(base_url=base, timeout=10)
     try:
         assert anon.get("/api/alarms").status_code == 200                 # reads on loopback: allowed
@@ -65,7 +67,7 @@ def test_ack_needs_the_credential_and_is_recorded_with_the_station(console):
 
 
 def test_reset_estimates_authority_and_latch(console):
-    svc, c, base = console
+    _svc, c, base = console
     sc = load_scenario("paper-sim")
     assert c.post("/api/command/take").status_code == 200
     deck = station_headers(base, "deck")
@@ -80,14 +82,14 @@ def test_reset_estimates_authority_and_latch(console):
 
 
 def test_history_returns_the_span_asked_for(console):
-    svc, c, base = console
+    _svc, c, _base = console
     c.post("/api/goal", json={"x": 2.0, "y": 0.0})
     wait_until(lambda: c.get("/api/state").json()["t"] > 7.0, timeout=30)
     h = c.get("/api/history", params={"seconds": 5}).json()
     t = h["t"]
     assert h["seconds"] == 5 and h["rate_hz"] == 5
     assert 5.0 - 0.2 - 1e-9 <= t[-1] - t[0] <= 5.0 + 1e-9, (t[0], t[-1])
-    assert all(0.18 <= b - a <= 0.22 for a, b in zip(t, t[1:]))             # 5 Hz of mission time
+    assert all(0.18 <= b - a <= 0.22 for a, b in itertools.pairwise(t))             # 5 Hz of mission time
     n = len(t)
     assert all(len(h[k]) == n for k in ("wall_time", "wrench_command", "wrench_allocated", "drag_estimate",
                                          "tug_ids", "thrust", "thrust_feedback", "pose"))
@@ -110,7 +112,7 @@ def test_history_returns_the_span_asked_for(console):
 def test_the_python_client_speaks_the_alarm_routes(console):
     from console.client import Console, ConsoleError
 
-    svc, c, base = console
+    _svc, _c, base = console
     with Console(base, token=TOKEN, station="script") as cl:
         cl.estop()
         a = wait_until(lambda: cl.alarms().active, timeout=5)[0]

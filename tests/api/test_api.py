@@ -13,7 +13,7 @@ from console.loop.clock import LockstepClock
 pytestmark = pytest.mark.process
 
 
-@pytest.fixture()
+@pytest.fixture
 def console(tmp_path):
     with running_console(tmp_path, rate_hz=100.0) as c:
         yield c
@@ -42,7 +42,7 @@ def _goal_accepted_and_reached(svc, c):
         assert 0.0 <= t["thrust"] <= t["u_max"]
 
 
-@pytest.mark.parametrize("body,needle", [
+@pytest.mark.parametrize(("body", "needle"), [
     ({"x": 1e6, "y": 0.0}, "outside the workspace"),
     ({"x": "far", "y": 0.0}, "x"),
     ({"x": 1.0}, "y"),
@@ -50,7 +50,7 @@ def _goal_accepted_and_reached(svc, c):
     ({"x": 1.0, "y": 2.0, "speed": 3}, "speed"),
 ])
 def test_invalid_goal_422_state_unchanged(console, body, needle):
-    svc, c, _ = console
+    _svc, c, _ = console
     before = c.get("/api/state").json()
     r = c.post("/api/goal", json=body) if "psi_deg" not in body or body["psi_deg"] != 1e400 else \
         c.post("/api/goal", content=b'{"x": 1.0, "y": 2.0, "psi_deg": 1e400}', headers={"Content-Type": "application/json"})
@@ -67,7 +67,7 @@ def test_nan_goal_422(console):
 
 
 def test_closure_breaking_tug_edit_409_then_forced(console):
-    svc, c, _ = console
+    _svc, c, _ = console
     before = c.get("/api/tugs").json()
     # Ids are 1-based in the scenario's order: tug 3 is the third (contact at 90 deg, pushing -y).
     r = c.put("/api/tugs/3", json={"alpha_deg": 0.0})

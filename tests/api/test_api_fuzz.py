@@ -198,7 +198,7 @@ class Oracle:
                 self.ops[method.upper(), template] = (rx, params, validator, required)
 
     def route(self, method: str, path: str):
-        for (m, template), (rx, params, validator, required) in self.ops.items():
+        for (m, _template), (rx, params, validator, required) in self.ops.items():
             if m == method and (mt := rx.match(path)):
                 return mt, params, validator, required
         return None

@@ -25,7 +25,9 @@ EVIL = "http://evil.example"
 wait_until = functools.partial(serverutil.wait_until, timeout=15.0, interval=0.05)
 
 def _rss_kb(pid: int) -> int:
-    for line in open(f"/proc/{pid}/status"):
+    with open(f"/proc/{pid}/status") as f:
+        lines = f.read().splitlines()
+    for line in lines:
         if line.startswith("VmRSS:"):
             return int(line.split()[1])
     raise AssertionError("no VmRSS")
@@ -105,7 +107,7 @@ def test_huge_body_with_token_is_cut_at_the_limit(serve):
     auth = f"Authorization: Bearer {TOKEN}\r\n"
     for head in (f"POST /api/goal HTTP/1.1\r\nHost: 127.0.0.1:{s.port}\r\n{auth}Content-Length: {size}\r\n\r\n",
                  f"POST /api/goal HTTP/1.1\r\nHost: 127.0.0.1:{s.port}\r\n{auth}Transfer-Encoding: chunked\r\n\r\n"):
-        status, took = _raw_request(s.port, head, size, "chunked" in head)
+        status, _took = _raw_request(s.port, head, size, "chunked" in head)
         assert status.startswith(b"HTTP/1.1 413"), status
     assert (_rss_kb(s.proc.pid) - rss0) / 1024 < 50
     assert _mission(s) == before
@@ -368,11 +370,10 @@ def test_viewer_attacker_on_every_port_and_path_changes_nothing(serve):
         while time.monotonic() < t_end:
             assert _mission(s) == before
             time.sleep(0.1)
-        with pytest.raises(OSError):  # not reachable beyond loopback (it is bound to 127.0.0.1)
-            ip = _non_loopback_ip()
-            if ip is None:
-                raise OSError("no other interface: nothing to reach")
-            socket.create_connection((ip, v["internal_port"]), timeout=2)
+        ip = _non_loopback_ip()
+        if ip is not None:  # not reachable beyond loopback (it is bound to 127.0.0.1); no other interface: none
+            with pytest.raises((ConnectionRefusedError, TimeoutError)):
+                socket.create_connection((ip, v["internal_port"]), timeout=2)
     finally:
         for c in clients:
             c.close()
@@ -492,5 +493,5 @@ def test_allow_remote_viewer_needs_the_credential_beyond_loopback(serve):
     finally:
         op.close()
     v = httpx.get(remote + "/api/viewer", headers={"Authorization": f"Bearer {TOKEN}"}).json()
-    with pytest.raises(OSError):  # viser itself is on 127.0.0.1 only
+    with pytest.raises((ConnectionRefusedError, TimeoutError)):  # viser itself is on 127.0.0.1 only
         socket.create_connection((ip, v["internal_port"]), timeout=2)

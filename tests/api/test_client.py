@@ -18,14 +18,14 @@ pytestmark = pytest.mark.process
 
 @pytest.fixture
 def console(tmp_path):
-    with running_console(tmp_path, rate_hz=50.0) as (svc, client, base):
-        with Console(base, token=TOKEN, station="script", timeout=10) as c:
+    with running_console(tmp_path, rate_hz=50.0) as (svc, _client, base), \
+            Console(base, token=TOKEN, station="script", timeout=10) as c:
             yield svc, c, base
 
 
 def test_goal_with_wait_returns_on_station(tmp_path):
     # the mission on the lockstep clock: waiting is measured in the mission's time
-    with running_console(tmp_path, rate_hz=50.0, clock=LockstepClock()) as (svc, client, base), \
+    with running_console(tmp_path, rate_hz=50.0, clock=LockstepClock()) as (_svc, _client, base), \
             Console(base, token=TOKEN, station="script", timeout=10) as c:
         t0 = c.state().t
         plan = c.goal(0.6, 0.3, 5.0, wait=True, timeout=60)
@@ -48,7 +48,7 @@ def test_refused_goal_raises_with_the_api_reason(console):
 
 
 def test_unauthenticated_and_unreachable(console, monkeypatch):
-    _, c, base = console
+    _, _c, base = console
     monkeypatch.delenv("TUGSWARM_TOKEN", raising=False)
     with Console(base) as anon:
         assert anon.state().t >= 0                       # reads from loopback need no token
@@ -68,12 +68,12 @@ def test_token_from_env_and_file(console, monkeypatch, tmp_path):
     f = tmp_path / "token"
     f.write_text(TOKEN + "\n")
     assert Console(base, token_file=f, station="f").session().station == "f"
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="station name 'bad name!'"):
         Console(base, token=TOKEN, station="bad name!")
 
 
 def test_estop_latches_and_ends_a_wait(console):
-    svc, c, _ = console
+    _svc, c, _ = console
     errs = []
 
     def waiter():
@@ -123,7 +123,7 @@ def test_stream_yields_states(console):
 
 
 def test_async_client(console):
-    _, c, base = console
+    _, _c, base = console
 
     async def main():
         async with AsyncConsole(base, token=TOKEN, station="script") as a:
@@ -138,7 +138,7 @@ def test_async_client(console):
                 await a.goal(1e6, 0, 0)
             return plan, s, states, e.value
 
-    plan, s, states, err = run_async(main())
+    _plan, s, states, err = run_async(main())
     assert s.distance_to(0.3, 0.0) <= 0.25 and len(states) == 3 and err.status == 422
 
 
@@ -163,7 +163,7 @@ def test_client_field_names_match_the_served_api(console):
     """Every route the client reads is served; where the route declares a response model (`response_model=` from
     console.api_models) its properties must be the model's fields; where it does not yet, the live answer's keys
     must be exactly the model's fields (no field the client does not know, none it expects that is missing)."""
-    svc, c, base = console
+    _svc, c, _base = console
     spec = c._http.get("/openapi.json").json()
     live = {("get", "/api/state"): c._http.get("/api/state").json(),
             ("get", "/api/tugs"): c._http.get("/api/tugs").json(),

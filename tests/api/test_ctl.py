@@ -93,16 +93,16 @@ def test_ctl_goal_wait_ended_by_estop_and_unreachable(serve, tmp_path):
             assert time.monotonic() - t0 < 20 and p.poll() is None
             time.sleep(0.05)
         assert s.client.post("/api/estop").status_code == 200
-        out, err = p.communicate(timeout=20)
+        _out, err = p.communicate(timeout=20)
     finally:
         if p.poll() is None:
             p.kill()
     assert p.returncode == 4 and "e-stopped" in err and "E-STOP from api" in err
-    rc, out, err = ctl(s, "goal", "1", "1", "0", "--timeout", "1", "--wait", "--url", "http://127.0.0.1:9")
+    rc, _out, err = ctl(s, "goal", "1", "1", "0", "--timeout", "1", "--wait", "--url", "http://127.0.0.1:9")
     assert rc == 3 and "cannot reach the console" in err
     tf = tmp_path / "tok"
     tf.write_text("short")
-    rc, out, err = ctl(s, "hold", "--token-file", str(tf), token=None)
+    rc, _out, err = ctl(s, "hold", "--token-file", str(tf), token=None)
     assert rc == 2 and "at least 8 characters" in err
 
 

@@ -43,7 +43,7 @@ def _offline_page(chromium):
 
 @pytest.mark.browser
 def test_docs_and_redoc_render_offline(tmp_path, chromium):
-    with running_console(tmp_path, rate_hz=20, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=20, record=False) as (_svc, c, base):
         ops = _operations(c.get("/openapi.json").json())
         assert ("POST", "/api/goal") in ops and len(ops) > 20
         ctx, page = _offline_page(chromium)
@@ -77,7 +77,7 @@ def test_docs_and_redoc_render_offline(tmp_path, chromium):
 
 @pytest.mark.process
 def test_docs_pages_carry_a_local_only_csp(tmp_path):
-    with running_console(tmp_path, rate_hz=20, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=20, record=False) as (_svc, _c, base):
         for path in ("/docs", "/redoc"):
             r = httpx.get(base + path)
             assert r.status_code == 200

@@ -40,7 +40,7 @@ def worst_loss(B, u):
 _stations: dict = {}
 
 
-@pytest.fixture()
+@pytest.fixture
 def console(tmp_path):
     with running_console(tmp_path, rate_hz=50.0) as c:
         _stations.clear()
@@ -57,7 +57,7 @@ def st(name):
 
 
 def test_heat_map_endpoint(console):
-    svc, c, _ = console
+    _svc, c, _ = console
     d = c.get("/api/placement").json()
     assert d["proposal"] is None
     h = d["heat"]
@@ -72,7 +72,7 @@ def test_heat_map_endpoint(console):
 
 
 def test_suggest_apply_with_authority(console):
-    svc, c, _ = console
+    _svc, c, _ = console
     assert c.post("/api/command/take", headers=st("a")).status_code == 200
     r = c.post("/api/placement/suggest", headers=st("b"))
     assert r.status_code == 409 and "station a is in command" in r.json()["error"]
@@ -113,7 +113,7 @@ def test_suggest_apply_with_authority(console):
 
 
 def test_stale_suggestion_withdrawn(console):
-    svc, c, _ = console
+    _svc, c, _ = console
     p = c.post("/api/placement/suggest", params={"tolerate": 0}).json()
     assert p["tolerate"] == 0
     r = c.put("/api/tugs/2", json={"alpha_deg": 265.0})
@@ -132,7 +132,7 @@ def test_suggest_for_the_estimated_environment(tmp_path):
 
     # 4x real time (not lockstep: the design job is a thread of this same process and needs the CPU).
     with running_console(tmp_path, scenario="tank-current", rate_hz=50.0, record=False,
-                         clock=WallClock(speed=4.0)) as (svc, c, _):
+                         clock=WallClock(speed=4.0)) as (_svc, c, _):
         wait_until(lambda: math.hypot(*c.get("/api/state").json()["environment"]["force_n"]) > 0.15, timeout=60,
                    what="the load estimate grown")
         r = c.post("/api/placement/suggest", params={"objective": "demand", "tolerate": 0}, timeout=120)
@@ -160,6 +160,6 @@ def test_suggest_for_the_estimated_environment(tmp_path):
             lam = min(lam, -res.fun)
         assert a == pytest.approx(lam, rel=1e-4), (a, lam)
         assert c.post("/api/placement/suggest", params={"objective": "nonsense"}).status_code == 422
-    with running_console(tmp_path / "off", rate_hz=50.0, record=False) as (svc, c, _):
+    with running_console(tmp_path / "off", rate_hz=50.0, record=False) as (_svc, c, _):
         r = c.post("/api/placement/suggest", params={"objective": "demand"})
         assert r.status_code == 409 and "load estimate is off" in r.json()["error"], r.text

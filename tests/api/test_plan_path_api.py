@@ -14,7 +14,7 @@ pytestmark = pytest.mark.process
 
 def test_plan_path_is_the_trajectory_the_loop_follows(tmp_path):
     # 4x real time: samples are still taken all along the plan, in a quarter of its duration.
-    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=4.0)) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=4.0)) as (_svc, c, _base):
         assert c.get("/api/plan").json() == {"plan": None, "regulate": False, "path": []}
         # Not synchronized per axis in shape: x and y trapezoids of different lengths make a bent path.
         r = c.post("/api/goal", json={"x": 2.0, "y": 0.5, "psi_deg": 20.0})
@@ -53,7 +53,7 @@ def test_plan_path_is_the_trajectory_the_loop_follows(tmp_path):
 
 
 def test_replay_state_without_a_viewer(tmp_path):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         assert c.get("/api/replay").json() == {"replaying": None, "clients": [], "viewer": False}
         r = c.delete("/api/replay")
         assert r.status_code == 409 and "no viewer" in r.json()["error"]

@@ -34,7 +34,7 @@ def harbour(tmp_path):
 def test_route_plan_goes_round_the_quay_and_refuses_a_goal_on_it(tmp_path):
     path = harbour(tmp_path)
     sc = load_scenario(path)
-    with running_console(tmp_path, scenario=str(path), record=False) as (svc, c, base):
+    with running_console(tmp_path, scenario=str(path), record=False) as (_svc, c, base):
         assert httpx.post(base + "/api/route/plan", json={"to": {"x": 40, "y": 0}}).status_code == 401
         r = c.post("/api/route/plan", json={"to": {"x": 40.0, "y": 0.0, "psi_deg": 30.0}})
         assert r.status_code == 200, r.text

@@ -23,7 +23,7 @@ def harbour(tmp_path):
 
 def test_four_leg_route_with_pause_resume_skip_events_and_recording(tmp_path):
     path = harbour(tmp_path)
-    with running_console(tmp_path, scenario=str(path), rate_hz=50) as (svc, c, base):
+    with running_console(tmp_path, scenario=str(path), rate_hz=50) as (_svc, c, _base):
         assert c.get("/api/route").json()["state"] is None
         # Refused whole, naming the first failing leg and why: leg 2 runs through the quay; leg 1 off the area.
         r = c.post("/api/route", json={"waypoints": [{"x": 2.0, "y": -6.0}, {"x": 9.0, "y": -6.0}]})
@@ -120,7 +120,7 @@ def test_ctl_route_and_the_client(tmp_path):
     from console.client import Console, ConsoleError
 
     path = harbour(tmp_path)
-    with running_console(tmp_path, scenario=str(path), rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, scenario=str(path), rate_hz=50, record=False) as (_svc, _c, base):
         env = {k: v for k, v in os.environ.items() if k != "TUGSWARM_TOKEN"} | {"TUGSWARM_TOKEN": TOKEN,
                                                                                 "PYTHONPATH": str(REPO)}
 

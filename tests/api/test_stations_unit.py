@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 from starlette.requests import HTTPConnection
 
+from console.client.config import kept_token_path
 from console.door.auth import Auth, NameTaken
 from console.door.throttle import SignInThrottle
 from console.door.tokenstore import token_path
-from console.client.config import kept_token_path
 
 pytestmark = pytest.mark.unit
 

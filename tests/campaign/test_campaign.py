@@ -101,7 +101,7 @@ def test_runs_parameters_and_seeds(small):
     assert sc.sensor.seed == p["sensor.seed"]
 
 
-@pytest.mark.parametrize("snippet, message", [
+@pytest.mark.parametrize(("snippet", "message"), [
     ('[grid]\n"current.sped" = [1.0]', "grid.\"current.sped\": unknown parameter 'current.sped'"),
     ('[grid]\n"current.speed" = [0.1, -1.0]', 'grid."current.speed"[1]: must be >= 0, got -1.0'),
     ('[grid]\ncurrent = { speed = "fast" }', "grid.current.speed: expected a list of values or a range"),
@@ -134,7 +134,7 @@ def test_base_can_be_a_scenario_file_next_to_the_campaign(tmp_path):
     f = write(tmp_path, 'name = "x"\nbase = "sub/mine.toml"\n[grid]\n"controller.kp" = [0.2, 0.3]\n')
     c = load_campaign(f)
     assert c.n_runs == 2 and c.scenario(1).controller.kp == 0.3 and c.scenario(1).allocator == "commutation"
-    with pytest.raises(CampaignError, match="base: 'nope.toml' is neither a built-in scenario"):
+    with pytest.raises(CampaignError, match=r"base: 'nope.toml' is neither a built-in scenario"):
         load_campaign(write(tmp_path, 'name = "x"\nbase = "nope.toml"\n'))
 
 
@@ -217,7 +217,7 @@ def _executed(out: Path) -> list[int]:
 def test_interrupt_kill_and_resume_redo_no_finished_run(small, tmp_path):
     """SIGINT after the first chunk, SIGKILL after the next, then finish: each invocation runs only what the
     previous ones had not finished, and the table is the uninterrupted one."""
-    c, _, ref, d = small
+    _c, _, ref, d = small
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "console.campaign", str(d / "c.toml"), "-o", str(out), "--workers", "1",
            "--chunk-size", "2", "--quiet", "--json"]
@@ -234,7 +234,7 @@ def test_interrupt_kill_and_resume_redo_no_finished_run(small, tmp_path):
             time.sleep(0.05)
         assert p.poll() is None, f"the campaign ended before it could be interrupted: {p.communicate()}"
         p.send_signal(sig)
-        outs, errs = p.communicate(timeout=60)
+        _outs, errs = p.communicate(timeout=60)
         return p.returncode, errs
 
     # Interrupted as soon as a chunk is in (two runs): 22 runs to go leave room for a slow machine to see it

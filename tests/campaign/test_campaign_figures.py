@@ -73,7 +73,7 @@ def _table(margins):
 def test_margin_floor_is_excluded_from_the_quantiles(tmp_path):
     assert MARGIN_FLOOR == 1.0 - UTILIZATION_CAP
     real = [0.5, 0.2, -0.3, 0.8, 0.1, 0.4]
-    margins = real + [MARGIN_FLOOR, MARGIN_FLOOR]
+    margins = [*real, MARGIN_FLOOR, MARGIN_FLOOR]
     c = SimpleNamespace(name="t", param_names=["current.heading_deg", "current.speed"], base_data={},
                         scenario=lambda i: load_scenario("paper-sim"))
     s = summarize(_table(margins), c)

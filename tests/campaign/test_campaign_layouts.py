@@ -117,7 +117,7 @@ def test_results_summary_and_polar_chart_compare_layouts(layouts_run):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
 
 
-@pytest.mark.parametrize("edit, words", [
+@pytest.mark.parametrize(("edit", "words"), [
     (lambda s: s.replace('"place:8:tolerate1"', '"place:3"'), "at least 4"),
     (lambda s: s.replace('"place:8:tolerate1"', '"place:eight"'), "expected place:N or place:N:tolerateK"),
     (lambda s: s.replace('"place:8:tolerate1"', '"place:8:spare1"'), "expected place:N or place:N:tolerateK"),
@@ -138,7 +138,7 @@ def test_layout_names_checked(tmp_path, edit, words):
 def test_reserved_layout_table_name(tmp_path):
     f = tmp_path / "c.toml"
     f.write_text('name = "x"\nbase = "paper-sim"\n[layouts.paper]\nu_max = 50.0\n')
-    with pytest.raises(CampaignError, match="layouts.paper: 'paper' is a layout name the campaign defines itself"):
+    with pytest.raises(CampaignError, match=r"layouts.paper: 'paper' is a layout name the campaign defines itself"):
         load_campaign(f)
 
 

@@ -76,7 +76,7 @@ def _scenario_file(tmp_path, mutate):
     return f
 
 
-@pytest.mark.parametrize("args,needle", [
+@pytest.mark.parametrize(("args", "needle"), [
     (("--duration", "nan"), "--duration"),
     (("--rate", "-5"), "--rate"),
     (("--scenario", "atlantis"), "no such built-in scenario"),
@@ -87,10 +87,10 @@ def test_bad_arguments_one_line_error(args, needle):
     p = run("simulate", "--quiet", *args)
     assert p.returncode == 2
     assert needle in p.stderr and "Traceback" not in p.stderr
-    assert len([l for l in p.stderr.splitlines() if "error" in l]) == 1
+    assert len([ln for ln in p.stderr.splitlines() if "error" in ln]) == 1
 
 
-@pytest.mark.parametrize("mutate,needle", [
+@pytest.mark.parametrize(("mutate", "needle"), [
     (lambda d: d["vessel"].__setitem__("mass", [-19.0, 35.2, 4.2]), "vessel.mass"),
     (lambda d: d["vessel"].__setitem__("drag", [float("nan"), 10.0, 1.0]), "vessel.drag[0]"),
     (lambda d: d["swarm"].__setitem__("tugs", d["swarm"]["tugs"][:3]), "at least 4 tugs"),

@@ -129,7 +129,7 @@ def test_help_documents_the_kept_token():
 
 
 @pytest.mark.unit
-def test_tests_run_with_a_private_config_dir(_private_config_home):
+def test_tests_run_with_a_private_config_dir(_private_config_home):  # noqa: PT019 (its value is checked)
     """The session's XDG_CONFIG_HOME (conftest) is a temporary folder: a test that starts serve without a token,
     or calls resolve_token, never reads or writes the real user's ~/.config/tugswarm/token."""
     assert os.environ["XDG_CONFIG_HOME"] == str(_private_config_home)

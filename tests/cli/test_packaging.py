@@ -52,7 +52,7 @@ def test_wheel_outside_the_repository_serves_the_dashboard(tmp_path):
         capture_output=True, text=True, env=env, cwd=run, timeout=120)
     assert probe.returncode == 0, probe.stderr
     lines = probe.stdout.split()
-    assert all(l.startswith(str(site)) for l in lines), lines
+    assert all(ln.startswith(str(site)) for ln in lines), lines
     port = free_port()
     env["TUGSWARM_TOKEN"] = "packaging-token-123"
     p = subprocess.Popen([sys.executable, "-m", "console.cli", "serve", "--no-viewer", "--no-record",

@@ -93,7 +93,7 @@ def test_token_from_the_environment_is_printed_and_enforced(serve):
     s = serve(token=tok)
     s.wait_ready()
     out = s.stdout()
-    lines = [l for l in out.splitlines() if "token (" in l]
+    lines = [ln for ln in out.splitlines() if "token (" in ln]
     assert lines and lines[0].split(":", 1)[1].strip() == tok and "TUGSWARM_TOKEN" in lines[0], out
     goal = {"x": 1.0, "y": 1.0}
     assert httpx.post(s.base + "/api/goal", json=goal, headers={"Authorization": f"Bearer {TOKEN}"}).status_code == 401

@@ -78,7 +78,7 @@ def test_a_port_someone_listens_on_is_still_refused():
     s.bind(("127.0.0.1", 0))
     s.listen()
     try:
-        with pytest.raises(ServeError, match="api port .* is not available"):
+        with pytest.raises(ServeError, match=r"api port .* is not available"):
             check_port_free("127.0.0.1", s.getsockname()[1], "api")
     finally:
         s.close()
@@ -101,7 +101,7 @@ def test_a_port_in_time_wait_is_free():
     srv.close()
     assert _time_wait(port), "no TIME_WAIT on the port"
     plain = socket.socket()
-    with pytest.raises(OSError):
-        plain.bind(("127.0.0.1", port))          # what the old check did: "Address already in use"
+    with pytest.raises(OSError, match="Address already in use"):
+        plain.bind(("127.0.0.1", port))          # what the old check did
     plain.close()
     check_port_free("127.0.0.1", port, "api")    # no ServeError

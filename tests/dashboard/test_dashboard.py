@@ -12,7 +12,7 @@ from console.server import ApiThread, build
 from engine import load_scenario
 
 
-@pytest.fixture()
+@pytest.fixture
 def browser(chromium):
     """A fresh context of the session browser (conftest.py: Debian's chromium), closed after the test."""
     ctx = chromium.new_context()
@@ -60,7 +60,7 @@ def _no_token_sent_but_sign_in(page):
 @pytest.mark.browser
 def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, artifacts):
     # 10x real time: the goal is reached in sim time (t > plan + 3 s) however loaded the machine
-    with running_console(tmp_path, rate_hz=50, clock=WallClock(speed=10)) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, clock=WallClock(speed=10)) as (_svc, c, base):
         page, errors = _open(browser, base)
         _sign_in(page)
         page.fill("#goal-x", "2")
@@ -88,7 +88,7 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, art
 
 @pytest.mark.browser
 def test_estop_button_and_key_zero_thrust(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50) as (_svc, c, base):
         page, errors = _open(browser, base)
         _sign_in(page)
         c.post("/api/goal", json={"x": 30.0, "y": 0.0})
@@ -118,7 +118,7 @@ def test_estop_button_and_key_zero_thrust(tmp_path, browser):
 
 @pytest.mark.browser
 def test_tug_disabled_through_api_shows_within_1s(tmp_path, browser, artifacts):
-    with running_console(tmp_path, rate_hz=50) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50) as (_svc, c, base):
         page, errors = _open(browser, base)
         page.wait_for_selector("#fleet tbody tr[data-tug='3']")
         assert c.put("/api/tugs/3", json={"enabled": False, "force": True}).status_code == 200
@@ -166,7 +166,7 @@ def test_reconnects_after_server_restart(tmp_path, browser):
 
 @pytest.mark.browser
 def test_sign_in_goal_sign_out_then_goal_refused(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base)
         # Before signing in: refused with the API's reason (and the page says to sign in).
         page.fill("#goal-x", "1")
@@ -292,7 +292,7 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
 
 @pytest.mark.browser
 def test_other_station_takes_command_alarm_and_take_back(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base)
         station = _sign_in(page)
         page.fill("#goal-x", "1")
@@ -413,7 +413,7 @@ def test_no_external_assets(tmp_path):
 
 @pytest.mark.browser
 def test_recordings_list_on_page(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50) as (svc, _c, base):
         page, errors = _open(browser, base)
         page.wait_for_selector("#recordings tbody tr")
         assert svc.recorder.path.name in page.inner_text("#recordings")

@@ -37,7 +37,7 @@ HORN_PROBE = """
 """
 
 
-@pytest.fixture()
+@pytest.fixture
 def browser(chromium):
     ctx = chromium.new_context()
     ctx.add_init_script(HORN_PROBE)
@@ -77,7 +77,7 @@ def _row(page, key_text):
 
 
 def test_alarm_raised_heard_acknowledged_cleared(tmp_path, browser, artifacts):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base)
         station = _sign_in(page)
         page.wait_for_selector("#alarm-empty:not([hidden])")
@@ -138,7 +138,7 @@ def test_alarm_raised_heard_acknowledged_cleared(tmp_path, browser, artifacts):
 
 
 def test_ack_is_refused_without_sign_in_and_mute_is_per_browser(tmp_path, browser):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base)
         page.check("#horn-mute")
         assert page.evaluate("localStorage.getItem('tugswarm-horn-muted')") == "1"
@@ -172,7 +172,7 @@ def _ticks(page):
 
 def test_charts_at_rest_plain_ticks_and_history_on_open(tmp_path, browser, artifacts):
     # 12 s of mission at rest before the page opens: at 10x real time
-    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (_svc, c, base):
         # At rest (holding: wrenches of order 1e-9 N): every tick label is a plain decimal.
         wait_until(lambda: c.get("/api/state").json()["t"] > 12.0, timeout=40)
         page, errors = _open(browser, base)
@@ -207,7 +207,7 @@ def test_charts_at_rest_plain_ticks_and_history_on_open(tmp_path, browser, artif
 def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
     """Tugs weakened mid-tow: the drag estimate Xu winds up to its bound (a warning, a softer horn); the alarm
     row's "Reset estimates" is refused to a dashboard not in command and, once it is, puts the estimates back."""
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base)
         _sign_in(page)
         page.click("#take-command")
@@ -271,7 +271,7 @@ SPIKE = """async () => {
 def test_chart_decimation_keeps_a_one_tick_spike(tmp_path, browser):
     """Long windows are drawn as each pixel column's min and max: a one-tick peak stays visible (a plain stride
     steps over it), the line keeps its time order, a bucket with no finite value breaks the line."""
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, _c, base):
         page, errors = _open(browser, base)
         r = page.evaluate(SPIKE)
         assert r["max"] == 40 and r["min"] == -7, r       # both peaks kept

@@ -53,7 +53,7 @@ def _press(page, selector):
 
 
 def test_disable_enable_20_clicks_20_effects_at_10hz(tmp_path, chromium):
-    with running_console(tmp_path, rate_hz=50) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50) as (_svc, c, base):
         ctx, page, errors, dialogs = _open(chromium, base, TOKEN)
         try:
             c.post("/api/goal", json={"x": 30.0, "y": 0.0})   # the thrust column changes on every update
@@ -73,7 +73,7 @@ def test_disable_enable_20_clicks_20_effects_at_10hz(tmp_path, chromium):
                 want = k % 2 == 0   # disabled after the even clicks
                 _press(page, sel)
                 # (15 s: an enabling click waits on its confirm dialog, answered over CDP, slow on a busy machine)
-                wait_until(lambda: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["enabled"] != want,
+                wait_until(lambda want=want: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["enabled"] != want,
                            15, what=f"click {k + 1}: tug 3 {'disabled' if want else 'enabled'} "
                                    f"({page.inner_text('#fleet-msg')!r} {errors})")
                 effects += 1
@@ -91,7 +91,7 @@ def test_live_arm_disarm_accept_clicks_at_10hz(tmp_path, chromium):
     """Live, with tugsim: Arm all, then 20 clicks on one tug's Arm / Disarm (20 state changes), then a tug lost and
     back, accepted with the table's Accept button (twice)."""
     f = write_fleet(tmp_path / "fleet.toml", layout=TANK12)
-    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, base):
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (_svc, c, base):
         ctx, page, errors, dialogs = _open(chromium, base, LIVE_TOKEN)
         try:
             wait_until(lambda: all(t["link"] == "OK" for t in c.get("/api/state").json()["tugs"]), 15,
@@ -106,7 +106,7 @@ def test_live_arm_disarm_accept_clicks_at_10hz(tmp_path, chromium):
             for k in range(20):
                 want = k % 2 == 1   # disarmed after the first click, armed after the second...
                 _press(page, sel)
-                wait_until(lambda: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["armed"] == want,
+                wait_until(lambda want=want: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["armed"] == want,
                            10, what=f"click {k + 1}: tug 3 {'armed' if want else 'disarmed'}")
                 page.wait_for_selector(f"{sel}[data-armed='{str(want).lower()}']", timeout=15000)
             assert sum(d.startswith("Arm tug 3") for d in dialogs) == 10

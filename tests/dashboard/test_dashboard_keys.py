@@ -30,7 +30,7 @@ def _estop_posts(page):
 
 
 def test_escape_closes_dialog_and_cancels_edit_before_latching(tmp_path, page):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         errors = _open(page, base)
         # The `?` dialog open: Escape closes it, nothing latches.
         page.click("#keys-open")
@@ -63,7 +63,7 @@ def test_escape_closes_dialog_and_cancels_edit_before_latching(tmp_path, page):
 
 
 def test_force_unticks_and_removal_that_breaks_closure_says_so(tmp_path, page):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         errors = _open(page, base)
         dialogs: list[str] = []
         answer = {"ok": False}
@@ -91,7 +91,7 @@ def test_force_unticks_and_removal_that_breaks_closure_says_so(tmp_path, page):
 
 
 def test_gains_far_from_those_in_effect_ask_first_and_raise_a_warning(tmp_path, page):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         errors = _open(page, base)
         kp0 = c.get("/api/state").json()["gains"]["kp"]
         dialogs: list[str] = []

@@ -4,12 +4,12 @@ station in command, and a second signed-in dashboard refused."""
 
 import pytest
 from serverutil import running_console, wait_until
-from test_dashboard import _open, _sign_in  # noqa: F401 - the same page helpers
+from test_dashboard import _open, _sign_in
 
 pytestmark = pytest.mark.browser
 
 
-@pytest.fixture()
+@pytest.fixture
 def browser(chromium):
     ctx = chromium.new_context()
     yield ctx
@@ -17,7 +17,7 @@ def browser(chromium):
 
 
 def test_suggest_and_apply_from_the_dashboard(tmp_path, browser, chromium, artifacts):
-    with running_console(tmp_path, rate_hz=50) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50) as (_svc, c, base):
         page, errors = _open(browser, base)
         station = _sign_in(page)
         # the heat map: one segment per station of GET /api/placement, around the hull

@@ -28,7 +28,7 @@ COUNT = """() => {
 }"""
 
 
-@pytest.fixture()
+@pytest.fixture
 def browser(chromium):
     ctx = chromium.new_context()
     yield ctx
@@ -43,7 +43,7 @@ def _count(page):
 def test_zones_and_route_drawn_on_the_position_plot(tmp_path, browser):
     p = tmp_path / "harbour.toml"
     p.write_text((resources.files("engine") / "scenarios" / "paper-sim.toml").read_text() + HARBOUR)
-    with running_console(tmp_path, scenario=str(p), rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, scenario=str(p), rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base, 1280, 800)
         page.wait_for_function("document.getElementById('plot-scale').dataset.metres")
         first = _count(page)
@@ -70,7 +70,7 @@ def _signed_in_drawing(page, base):
 
 
 def test_draw_edit_send_pause_and_abort_a_route(tmp_path, page):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         _signed_in_drawing(page, base)
         box = page.locator("#map").bounding_box()
         for fx, fy in ((0.75, 0.45), (0.85, 0.3)):
@@ -119,7 +119,7 @@ def test_drag_a_waypoint_save_the_route_to_a_file_and_load_it_back(tmp_path, pag
     draft kept."""
     import json
 
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         _signed_in_drawing(page, base)
         box = page.locator("#map").bounding_box()
         pts = [(box["x"] + fx * box["width"], box["y"] + fy * box["height"]) for fx, fy in ((0.7, 0.5), (0.8, 0.35))]

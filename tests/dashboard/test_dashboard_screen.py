@@ -61,12 +61,12 @@ def test_header_is_one_line_with_10_active_alarms(tmp_path, chromium, artifacts)
         assert len([a for a in c.get("/api/alarms").json()["active"] if a["key"].startswith("test:")]) == 10
 
 
-@pytest.mark.parametrize("w,h,must", [
+@pytest.mark.parametrize(("w", "h", "must"), [
     (1920, 1080, ["#map", "section.status", "#alarm-list", "#alarm-panel", "#fleet", "#estop", "#alarms"]),
     (1280, 800, ["#map", "section.status", "#alarms", "#estop"]),
 ])
 def test_one_screen(tmp_path, chromium, artifacts, w, h, must):
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (svc, _c, base):
         _with_extra_alarms(svc.loop, 3)                      # an alarm list with rows in it
         ctx, page, errors = _open(chromium, base, w, h)
         try:

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.browser
 ENV = (0xF0, 0x88, 0x3E)  # web/environment.js ENV_COLOR
 
 
-@pytest.fixture()
+@pytest.fixture
 def browser(chromium):
     ctx = chromium.new_context()
     yield ctx

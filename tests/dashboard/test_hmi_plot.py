@@ -18,7 +18,7 @@ from engine import load_scenario
 pytestmark = pytest.mark.browser
 
 
-@pytest.fixture()
+@pytest.fixture
 def browser(chromium):
     ctx = chromium.new_context()
     yield ctx
@@ -91,7 +91,7 @@ def _check_scale(m, length_m, beam_m, area_m2):
 
 def test_position_plot_to_scale_against_the_scale_bar(tmp_path, browser, artifacts):
     length, beam, area = _hull_extent_m()
-    with running_console(tmp_path, rate_hz=50, record=False) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
         page, errors = _open(browser, base, 1440, 900)
         page.wait_for_function("document.getElementById('plot-scale').dataset.metres")
         # Fit view at rest: the route is the barge itself; the hull is drawn to the bar's scale.
@@ -102,7 +102,7 @@ def test_position_plot_to_scale_against_the_scale_bar(tmp_path, browser, artifac
         assert page.get_attribute("#plot-follow", "aria-pressed") == "true"
         for _ in range(3):
             page.click("#plot-in")
-        k_zoom, got = _check_scale(_measure(page), length, beam, area)
+        k_zoom, _got = _check_scale(_measure(page), length, beam, area)
         assert abs(k_zoom / k_fit - 1) > 0.2, (k_zoom, k_fit)   # another scale, the same hull in metres
         page.locator(".plot").screenshot(path=str(artifacts / "plot-follow-1440x900.png"))
         # A far goal: fit frames the route; the zoom then holds still while the barge moves (hysteresis).
@@ -134,7 +134,7 @@ def test_position_plot_to_scale_against_the_scale_bar(tmp_path, browser, artifac
 
 def test_compass_headings(tmp_path, browser):
     # the turn to the goal at 10x real time (the headings shown after it are tested, not its real time)
-    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (_svc, c, base):
         page, errors = _open(browser, base, 1440, 900)
         # The conversion itself: compass = 90 - psi (deg), wrapped to [0, 360).
         got = page.evaluate("""async () => { const m = await import('/plot.js');
@@ -198,7 +198,7 @@ def _no_sideways(page):
 
 
 def test_800x600_nothing_cut_keyboard_map_ops(tmp_path, browser, artifacts):
-    with running_console(tmp_path, rate_hz=50, record=True) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=True) as (_svc, c, base):
         page, errors = _open(browser, base, 800, 600)
         station = _sign_in(page)
         page.wait_for_selector("#recordings tbody tr")
@@ -372,7 +372,7 @@ def test_trail_comes_back_from_the_history_after_a_reload(tmp_path, browser):
     """A page opened (or reloaded) mid-run draws where the barge went before it opened, from GET /api/history."""
     import json
 
-    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (_svc, c, base):
         c.post("/api/goal", json={"x": 4.0, "y": 2.0, "psi_deg": 0})   # the tow before the page opens: 10x
         wait_until(lambda: c.get("/api/state").json()["pose"][0] > 1.5, timeout=60, interval=0.2)
         start = c.get("/api/history").json()["pose"][0]

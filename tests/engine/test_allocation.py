@@ -240,12 +240,12 @@ def test_output_is_fresh_and_geometry_resets():
         B2 = random_layout(rng, 9)
         alloc.set_geometry(B2, 20.0)
         assert alloc.n == 9 and alloc.solve(w).shape == (9,)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="read-only"):
             alloc.B[0, 0] = 1.0  # the stored geometry is read-only
 
 
 def test_edge_cases():
-    for cls in OPTIMIZERS + [BvlsAllocator]:
+    for cls in [*OPTIMIZERS, BvlsAllocator]:
         alloc = cls(PAPER_B, [50, 50, 0, 50, 50, 50])
         assert (alloc.solve(np.zeros(3)) == 0).all()
         assert (alloc.solve([1.0, 2.0, 0.0], np.zeros(6, bool)) == 0).all()
@@ -368,7 +368,7 @@ def test_allocate_and_validation():
         args = dict(B=PAPER_B, wrench=[1.0, 0.0, 0.0], u_max=50.0) | kwargs
         with pytest.raises(AllocationError, match=word):
             allocate(**args)
-    with pytest.raises(AllocationError, match="^w "):
+    with pytest.raises(AllocationError, match=r"^w "):
         DaqpAllocator(PAPER_B, 50.0).solve([0.0, np.inf, 0.0])
 
 

@@ -80,7 +80,7 @@ def compared():
     dn._face_eval = counting
     try:
         out = {}
-        for key, ns in groups.items():
+        for ns in groups.values():
             b = BatchSimulation([CASES[n] for n in ns], record=True)
             res = b.run()
             for j, n in enumerate(ns):
@@ -197,4 +197,4 @@ def test_allocate_batch_matches_the_single_allocator():
             for r in range(6):
                 u = allocate(B, W[r], um, mask[r])
                 np.testing.assert_allclose(U[r], u, atol=1e-7 * um.max())
-            assert np.all(U >= 0) and np.all(U <= um) and np.all(U[~mask] == 0)
+            assert np.all(U >= 0) and np.all(um >= U) and np.all(U[~mask] == 0)

@@ -196,7 +196,7 @@ def test_h_representation_is_tight_on_vertices():
         assert np.all(lhs <= z.offsets + 1e-9)
         assert np.allclose(lhs.max(axis=0), z.offsets, atol=1e-9)
         assert np.allclose(np.linalg.norm(z.normals, axis=1), 1.0)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="read-only"):
             z.offsets[0] = 1.0
 
 
@@ -236,7 +236,7 @@ def test_flat_sets():
         d = np.array([np.cos(h), np.sin(h), 0.0])
         assert z.max_along(d) == pytest.approx(lp_max_along(B, 10.0, d), rel=1e-7, abs=1e-9)
     V = (np.array(list(itertools.product([0.0, 1.0], repeat=6))) * 10.0) @ B.T
-    assert np.all(V @ z.normals.T <= z.offsets + 1e-9)
+    assert np.all(z.offsets + 1e-9 >= V @ z.normals.T)
     # Rank 1: one push direction; a segment from the origin.
     B1 = columns([(1, 0), (2, 0), (3, 0)], [0.0, 0.0, 0.0])
     z1 = AttainableSet(B1, [1.0, 2.0, 3.0])
@@ -368,7 +368,7 @@ def test_closure_margin_values_and_meaning():
     assert closure_margin(PAPER) == pytest.approx(1 / math.sqrt(2), rel=1e-12)
     assert closure_margin(PAPER, length=0.1909) == pytest.approx(1 / math.sqrt(2), rel=1e-12)
     rng = np.random.default_rng(10)
-    for B in closure_layouts(rng, 4) + [PAPER]:
+    for B in [*closure_layouts(rng, 4), PAPER]:
         m, L, u = closure_margin(B), float(np.max(np.abs(B[2]))), 7.0
         w = unit_rows(rng, 10) * m * u * np.array([1.0, 1.0, L])  # ||(Fx, Fy, Mz/L)|| = m u
         for wi in w:

@@ -36,7 +36,7 @@ def test_vessel_rates_and_rk4_array_form_match_the_float_form_and_scipy():
                  tuple(RNG.normal(0, 3, 3))) for _ in range(R)]
     X = RNG.normal(0, 1, (6, R))
     tau = RNG.normal(0, 20, (3, R))
-    k = tuple(np.array([v.params[i] for v in vs]) for i in range(11)) + (True, True)
+    k = (*tuple(np.array([v.params[i] for v in vs]) for i in range(11)), True, True)
     d = np.array(vessel_rates(*X, *tau, k, ARRAY))
     Xn = np.array(rk4_step(X, tau, 0.05, k, ARRAY))
     for j, v in enumerate(vs):
@@ -52,7 +52,7 @@ def test_vessel_rates_and_rk4_array_form_match_the_float_form_and_scipy():
 def test_zero_disturbances_are_skipped_exactly():
     v0 = Vessel((100.0, 120.0, 40.0), (10.0, 12.0, 4.0))
     assert v0.params[-2:] == (False, False)
-    k = v0.params[:-2] + (True, True)  # the same zeros, added
+    k = (*v0.params[:-2], True, True)  # the same zeros, added
     s = (1.0, 2.0, 0.3, 0.4, -0.2, 0.05)
     assert vessel_rates(*s, 3.0, -1.0, 0.5, k) == vessel_rates(*s, 3.0, -1.0, 0.5, v0.params)
 

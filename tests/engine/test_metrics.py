@@ -119,7 +119,7 @@ def test_plan_sync_false_is_eq_24_per_axis():
     assert len({round(ax.tf, 9) for ax in sync.trajectory.axes if ax.tf > 0}) == 1  # synchronized: together
     # Each axis holds its goal from its own end on.
     first = min(axes, key=lambda ax: ax.tf if ax.tf > 0 else math.inf)
-    P, dP, ddP = per.trajectory.sample(first.tf + 1.0)
+    P, dP, _ddP = per.trajectory.sample(first.tf + 1.0)
     i = axes.index(first)
     assert P[i] == first.qf and dP[i] == 0.0
 

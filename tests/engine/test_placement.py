@@ -293,7 +293,7 @@ def test_regrasp_mission_reaches_goal(lost_tug_runs, tid):
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("tid, off_m", [(3, 0.1), (4, 10.0)])
+@pytest.mark.parametrize(("tid", "off_m"), [(3, 0.1), (4, 10.0)])
 def test_without_regrasp_the_goal_is_not_reached(lost_tug_runs, tid, off_m):
     s = lost_tug_runs[tid, False].summary()
     assert s["final_position_error_m"] > off_m and s["regrasp"] == []
@@ -308,7 +308,7 @@ def run(*args, cwd=None):
                           cwd=cwd or ROOT, env=os.environ | {"PYTHONPATH": str(ROOT)}, timeout=300)
 
 
-@pytest.mark.parametrize("args, words", [
+@pytest.mark.parametrize(("args", "words"), [
     (["--tugs", "3"], "at least 4"),
     (["--tugs", "5", "--tolerate", "2"], "survive losing 2"),
     (["--tugs", "6", "--spacing", "1.0"], "does not fit"),
@@ -345,7 +345,7 @@ def test_place_cli_writes_a_loadable_scenario(tmp_path):
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("lost, tolerate", [(None, 0), (2, 0), (None, 1)])
+@pytest.mark.parametrize(("lost", "tolerate"), [(None, 0), (2, 0), (None, 1)])
 def test_heat_map_against_lp(lost, tolerate):
     from engine.placement import heat_map
     lay = paper_layout()

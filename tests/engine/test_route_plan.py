@@ -127,9 +127,9 @@ def test_a_clear_line_is_one_leg_and_blocked_ends_are_refused_naming_the_zone():
     assert len(r.points) == 2 and r.length_m == pytest.approx(math.hypot(100, 10))
     r = plan_route(chart, HULL, (0, 0), (100, 100))         # around the quay: two bends at most
     assert 3 <= len(r.points) <= 4 and r.length_m > math.hypot(100, 100)
-    with pytest.raises(Unreachable, match="goal .* no-go zone 'quay'"):
+    with pytest.raises(Unreachable, match=r"goal .* no-go zone 'quay'"):
         plan_route(chart, HULL, (0, 0), (50, 50))
-    with pytest.raises(Unreachable, match="start .* outside the operating area"):
+    with pytest.raises(Unreachable, match=r"start .* outside the operating area"):
         plan_route(chart, HULL, (-9, 0), (50, 0))
     # Walled off: a zone across the whole area.
     wall = Zone("wall", ((-20, 45), (120, 45), (120, 55), (-20, 55)), 0.0)

@@ -52,7 +52,7 @@ def _mutate(path, value, base="paper-sim"):
     return d
 
 
-@pytest.mark.parametrize("path,value,field", [
+@pytest.mark.parametrize(("path", "value", "field"), [
     (("vessel", "mass"), [-1.0, 35.2, 4.2], "vessel.mass"),
     (("vessel", "drag"), [4.0, float("nan"), 1.0], "vessel.drag[1]"),
     (("controller", "kp"), -3.0, "controller.kp"),
@@ -117,7 +117,7 @@ def test_user_file_roundtrip(tmp_path):
     assert d["tugs"]["u_max"] == [50.0] * 6 and len(d["hull"]["polygon"]) == 6
 
 
-@pytest.mark.parametrize("faults, index", [
+@pytest.mark.parametrize(("faults", "index"), [
     ({"lost": [{"id": 3, "at_s": 4.0}]}, 2),          # [faults] table: the tug's id (1..N, scenario order)
     ([{"id": 6, "at_s": 4.0}], 5),                    # [[faults]] list, by id
     ([{"tug": 3, "at_s": 4.0}], 3),                   # legacy files: `tug` is the 0-based index, still read
@@ -131,7 +131,7 @@ def test_faults_name_the_tug_by_id(faults, index):
     assert sc.to_dict()["faults"] == [{"id": index + 1, "at_s": 4.0}]
 
 
-@pytest.mark.parametrize("faults, field, words", [
+@pytest.mark.parametrize(("faults", "field", "words"), [
     ({"lost": [{"id": 0, "at_s": 1.0}]}, r"faults\.lost\[0\]\.id", "tug id 1..6"),
     ([{"id": 7, "at_s": 1.0}], r"faults\[0\]\.id", "tug id 1..6"),
     ([{"tug": 6, "at_s": 1.0}], r"faults\[0\]\.tug", "0-based tug index 0..5"),

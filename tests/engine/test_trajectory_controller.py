@@ -78,7 +78,7 @@ def _closed_loop(kp, kr, gamma, th0, th_true, steps=4000, dt=0.005, track=True):
 
 @pytest.mark.parametrize("gamma", [(1, 1, 1), (5, 3, 2)])
 def test_lyapunov_function_decreases(gamma):
-    V, s, ctl = _closed_loop(10.0, 2.0, gamma, (0, 0, 0), (4, 10, 1), steps=20000)
+    V, _s, ctl = _closed_loop(10.0, 2.0, gamma, (0, 0, 0), (4, 10, 1), steps=20000)
     # (18): V never increases (discrete-time sampling allows tiny increases only) ...
     assert np.max(np.diff(V)) < 1e-3 * V[0]
     # ... and the tracking error and r go to zero (the estimate error need not: (15) does not identify).
@@ -87,7 +87,7 @@ def test_lyapunov_function_decreases(gamma):
 
 
 def test_regulation_converges_with_unknown_drag():
-    V, s, ctl = _closed_loop(0.3, 0.5, (1, 1, 1), (0.05, 1.5, 0.15), (4, 10, 1), steps=24000, track=False)
+    _V, s, _ctl = _closed_loop(0.3, 0.5, (1, 1, 1), (0.05, 1.5, 0.15), (4, 10, 1), steps=24000, track=False)
     assert math.hypot(s[0], s[1]) < 0.01 and abs(wrap_angle(s[2])) < 0.01
 
 
@@ -114,7 +114,7 @@ def test_feedforward_matches_vessel_dynamics():
         c, s = math.cos(psi), math.sin(psi)
         nu = np.array([c * dP[0] + s * dP[1], -s * dP[0] + c * dP[1], dP[2]])
         tau = feedforward_wrench(M, D, [psi], [dP], [ddP])[0]
-        dpose, dnu = ves.dynamics((0, 0, psi), nu, tau)
+        _dpose, dnu = ves.dynamics((0, 0, psi), nu, tau)
         # d/dt (R nu) = R (dnu + S(r) nu) must equal ddP.
         S = np.array([[0, -nu[2], 0], [nu[2], 0, 0], [0, 0, 0]])
         R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])

@@ -26,7 +26,7 @@ def _rhs(vessel: Vessel, tau):
     return f
 
 
-@pytest.mark.parametrize("current,wind", [((0, 0), (0, 0, 0)), ((0.3, -0.2), (1.0, 2.0, 0.5))])
+@pytest.mark.parametrize(("current", "wind"), [((0, 0), (0, 0, 0)), ((0.3, -0.2), (1.0, 2.0, 0.5))])
 def test_rk4_matches_solve_ivp(current, wind):
     v = Vessel((19.0, 35.2, 4.2), (4.0, 10.0, 1.0), current, wind)
     tau = np.array([5.0, -3.0, 0.8])
@@ -117,7 +117,7 @@ def test_rectangle_boundary_and_inward_normals():
 def test_yard_patrol_hull_size_and_centroid():
     h = Hull.yard_patrol()
     L, W = h.size()
-    assert L == pytest.approx(1.0) and W == pytest.approx(0.3)
+    assert pytest.approx(1.0) == L and pytest.approx(0.3) == W
     v = h.vertices
     x, y = v[:, 0], v[:, 1]
     k = x * np.roll(y, -1) - np.roll(x, -1) * y

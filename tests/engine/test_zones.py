@@ -95,7 +95,7 @@ def test_the_loop_refuses_with_422_naming_the_zone_and_alarms_outside_the_area()
     r = _refused(loop, SetGoal(x=30.0, y=40.0, psi=0.0, station="a"))
     assert r.status == 422 and "quay" in r.reason
     assert any(e["kind"] == "refusal" and "quay" in e["message"] for e in loop.snapshot.events)
-    assert "track" != loop.snapshot.mode
+    assert loop.snapshot.mode != "track"
     _do(loop, SetGoal(x=-5.0, y=5.0, psi=0.0, station="a"))
     assert not any("operating area" in a for a in loop.snapshot.alarms)
     # Start outside the area (an area beside the start): the alarm stands from the first tick.
@@ -144,7 +144,7 @@ def test_transits_along_the_hull_against_a_zone_by_the_tugs_reach():
         check_transits(sc.chart, (0.0, 0.0, math.pi), [(4, bottom), (5, top)], reach)
     # A zone's margin adds to the reach.
     far = scenario(area=None, nogo=({"name": "pontoon", "polygon": PONTOON, "margin_m": 0.4},))
-    with pytest.raises(Unreachable, match="must stay 0.4 m clear"):
+    with pytest.raises(Unreachable, match=r"must stay 0.4 m clear"):
         check_transits(far.chart, (0.0, 0.0, 0.0), [(5, top)], reach)
 
 

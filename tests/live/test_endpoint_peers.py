@@ -14,7 +14,7 @@ from live_harness import free_udp_ports
 from serverutil import wait_until
 
 os.environ.setdefault("MAVLINK20", "1")
-from console.live.wire import PEER_LOCK_SILENCE_S, STRANGER_PARSE_BURST, Endpoint, mavlink  # noqa: E402
+from console.live.wire import PEER_LOCK_SILENCE_S, STRANGER_PARSE_BURST, Endpoint, mavlink
 
 pytestmark = pytest.mark.unit
 
@@ -67,7 +67,7 @@ def test_strangers_are_parsed_at_most_a_burst_then_dropped_by_source(endpoint):
     for _ in range(n):
         stranger.sendto(junk, addr)
     peer.sendto(hb, addr)
-    r, seen = _first(ep, 200)
+    _r, seen = _first(ep, 200)
     parsed = sum(1 for x in seen if x.msg.get_srcSystem() == 77)
     assert parsed <= STRANGER_PARSE_BURST + 5             # (the bucket refills a little while we drain)
     dropped = ep.stats["unknown_source"]

@@ -30,7 +30,7 @@ def test_console_sockets_are_exclusive_and_a_second_console_exits_2_naming_the_p
         # Another program that asks to share the port (SO_REUSEADDR, as the old console did) cannot bind it.
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        with pytest.raises(OSError):
+        with pytest.raises(OSError, match="Address already in use"):
             s.bind(("127.0.0.1", trk))
         s.close()
         # A second console on the same fleet file: the real `serve --live`, exits 2 and names the busy port.

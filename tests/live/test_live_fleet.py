@@ -9,7 +9,7 @@ import pytest
 from live_harness import TANK6, TANK12, fleet_toml, write_fleet
 
 from console.live.fleet import FleetError, load_fleet, parse_fleet
-from console.live.wire import mirror_url, parse_url, split_frames
+from console.live.wire import EndpointError, mirror_url, parse_url, split_frames
 from engine import effectiveness_matrix, force_closure, load_scenario
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -50,7 +50,7 @@ def _base(tmp_path) -> dict:
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("edit,needle", [
+@pytest.mark.parametrize(("edit", "needle"), [
     (lambda d: d.pop("name"), "name: missing"),
     (lambda d: d.update(colour="red"), "colour: unknown field"),
     (lambda d: d["tug"][2].update(endpoint="tcp:127.0.0.1:5760"), "tug[2].endpoint: 'tcp:127.0.0.1:5760': unsupported kind"),
@@ -111,7 +111,7 @@ def test_key_file_forms(tmp_path):
     f = parse_fleet(d, "f", tmp_path)
     assert f.signing_key == bytes(range(32)) and f.signing_link_id == 3
     d["signing"] = {"key_file": "bad.key"}
-    with pytest.raises(FleetError, match="signing.key_file: .*64 hexadecimal characters or 32 raw bytes"):
+    with pytest.raises(FleetError, match=r"signing.key_file: .*64 hexadecimal characters or 32 raw bytes"):
         parse_fleet(d, "f", tmp_path)
 
 
@@ -142,7 +142,7 @@ def test_urls_and_framing():
     assert mirror_url("serial:/dev/ttyUSB0:57600") is None
     for bad in ("udpout:127.0.0.1", "serial:ttyUSB0:57600", "serial:/dev/ttyUSB0:12345", "pty:/tmp/a:9600",
                 "udpout::5", 14550):
-        with pytest.raises(ValueError):
+        with pytest.raises(EndpointError):
             parse_url(bad)
     from console.live.wire import mavlink
     mav = mavlink.MAVLink(None, 1, 1)
@@ -170,7 +170,7 @@ def _radio(d, url="serial:/dev/ttyUSB0:57600", tugs=None):
 
 
 @pytest.mark.unit
-@pytest.mark.parametrize("edit,needle", [
+@pytest.mark.parametrize(("edit", "needle"), [
     (lambda d: d["console"].update(stale_s=0.3),
      "console.stale_s: 0.3 s: a single lost heartbeat from tug[0] (heartbeat_hz = 5, one every 0.2 s) leaves a "
      "0.4 s gap; stale_s needs at least 0.5 s"),
@@ -239,7 +239,7 @@ def test_key_created_on_first_use_with_mode_0600_once(tmp_path):
     os.chmod(p, 0o644)
     assert "readable by other users (mode 0644)" in parse_fleet(d, "f", tmp_path).warnings[0]
     d["signing"] = {"key_file": "absent.key"}                                    # without create_key: refused
-    with pytest.raises(FleetError, match="signing.key_file: .*absent.key: cannot read"):
+    with pytest.raises(FleetError, match=r"signing.key_file: .*absent.key: cannot read"):
         parse_fleet(d, "f", tmp_path)
 
 
@@ -277,7 +277,7 @@ def test_example_fleet_by_name_and_a_read_only_fleet_folder(tmp_path, monkeypatc
     monkeypatch.setenv("XDG_CONFIG_HOME", str(tmp_path / "cfg"))
     try:
         if os.access(ro, os.W_OK):  # root ignores the mode bits: make the folder look read-only the portable way
-            monkeypatch.setattr(os, "access", lambda p, m, *a, **k: False if str(p) == str(ro) else True)
+            monkeypatch.setattr(os, "access", lambda p, m, *a, **k: str(p) != str(ro))
         a = load_fleet(ro / "tank-loopback.toml")
         b = load_fleet(ro / "tank-loopback.toml")
     finally:
@@ -304,7 +304,7 @@ def test_fleet_area_and_nogo_zones_replace_the_scenarios_and_bad_ones_name_the_f
     assert [z["name"] for z in got.as_dict()["nogo"]] == ["quay"]
     assert fl.apply(sc).layout.B.shape[1] == len(d["tug"])   # (the tugs are still the fleet's)
     d["area"] = {"polygon": [[0.0, 0.0], [1.0, 0.0]]}
-    with pytest.raises(FleetError, match="area.polygon"):
+    with pytest.raises(FleetError, match=r"area.polygon"):
         parse_fleet(d, "fleet.toml", tmp_path)
     d["area"] = {"polygon": [[-5.0, -5.0], [30.0, -5.0], [30.0, 20.0]], "colour": "red"}
     with pytest.raises(FleetError, match="area"):

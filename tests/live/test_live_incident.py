@@ -16,7 +16,7 @@ def _unacked(c):
 @pytest.mark.hil
 def test_a_tug_loss_leaves_one_unacknowledged_alarm(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml", layout=TANK6)
-    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (_svc, c, _):
         wait_until(lambda: (s := c.get("/api/state").json())["live"] is not None and s["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in s["tugs"]), 15, what="links and tracker up")
         arm_all(c)

@@ -17,7 +17,7 @@ from engine import load_scenario
 pytestmark = pytest.mark.hil
 
 
-@pytest.fixture()
+@pytest.fixture
 def fleet6(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml")
     with Tugsim(f["path"]) as ts:

@@ -167,7 +167,7 @@ def test_twelve_redundant_signed_tugs_keep_going_after_a_loss(tmp_path):
         t_kill = loop.snapshot.t - t_goal
         dt, snap = _kill_and_detect(ts, loop, 4)
         assert snap.closure and snap.mode == "track" and not any(a.startswith("SAFE") for a in snap.alarms)
-        truth, gap = _assert_goal_as_simulated(ts, loop, f["path"], t_goal, plan,
+        _truth, gap = _assert_goal_as_simulated(ts, loop, f["path"], t_goal, plan,
                                                faults=[Fault(4, t_kill + dt)])
         s = c.get("/api/state").json()
         assert s["mode"] in ("track", "on_station") and s["tugs"][4]["link"] == "LOST" and s["closure"]["ok"]
@@ -189,11 +189,11 @@ def test_through_mavproxy(tmp_path):
         try:
             _ready_and_armed(c, timeout=20.0)   # MAVProxy takes a moment to start
         except AssertionError:
-            raise AssertionError("no link through MAVProxy:\n" + "\n".join(mp.lines[-20:]))
+            raise AssertionError("no link through MAVProxy:\n" + "\n".join(mp.lines[-20:])) from None
         eps = c.get("/api/state").json()["live"]["endpoints"]
         assert list(eps) == [f"udpin:127.0.0.1:{console_port}"]            # one router link for everything
         t_goal, plan = _goal(c, loop)
-        truth, gap = _assert_goal_as_simulated(ts, loop, f["path"], t_goal, plan)
+        _truth, gap = _assert_goal_as_simulated(ts, loop, f["path"], t_goal, plan)
         dt, snap = _kill_and_detect(ts, loop, 3)
         assert snap.mode == "safe" and not snap.closure
         sig = c.get("/api/state").json()["live"]["signing"]

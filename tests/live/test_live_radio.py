@@ -34,7 +34,7 @@ def test_serial_radios_shared_and_own_unplug_replug(tmp_path):
     shared, own5, own6 = (str(tmp_path / n) for n in ("radio-a", "radio-b", "radio-c"))
     f = write_fleet(tmp_path / "fleet.toml", radios={shared: [0, 1, 2, 3], own5: [4], own6: [5]},
                     key_file=tmp_path / "fleet.key", create_key=True, console={"ack_timeout_s": 1.0})
-    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (_svc, c, _):
         s = wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                        and all(t["link"] == "OK" for t in st["tugs"]) and st, 15, what="every radio link OK")
         eps = s["live"]["endpoints"]

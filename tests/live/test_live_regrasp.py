@@ -32,7 +32,7 @@ def test_killed_tug_regrasp_accepted_tugsim_transits_mission_resumes(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml", layout=TANK6, console={"tug_speed": SPEED})
     fleet = load_fleet(f["path"])
     sc = load_scenario(fleet.scenario)
-    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (_svc, c, _):
         wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
         arm_all(c, 30)
@@ -113,7 +113,7 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
     """A suggestion applied to a live fleet: the tugs go to the suggested stations along the hull (matched in
     their order around it), tugsim's physics push from there, the layout tolerates any single loss."""
     f = write_fleet(tmp_path / "fleet.toml", layout=TANK6, console={"tug_speed": 0.5})
-    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (_svc, c, _):
         wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
         arm_all(c, 30)

@@ -85,15 +85,14 @@ def test_pymavlink_flaw_and_our_verifier():
 
 def _frames(datagrams):
     for d in datagrams:
-        for f in split_frames(d)[0]:
-            yield f
+        yield from split_frames(d)[0]
 
 
 def _decode(frame):
     return M.MAVLink(None).decode(bytearray(frame))
 
 
-@pytest.fixture()
+@pytest.fixture
 def signed_fleet(tmp_path):
     """A signed six-tug fleet; tug 1's link and the tracker's run through relays that record the traffic."""
     key = tmp_path / "fleet.key"

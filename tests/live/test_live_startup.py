@@ -18,7 +18,7 @@ def _alarms(c):
 def test_a_tug_never_heard_raises_no_alarm_in_the_grace_then_one_that_says_so(tmp_path):
     # The fleet file's grace is long enough that it cannot end during the first part, however slow the machine;
     # the second part ends it by hand.
-    f = write_fleet(tmp_path / "fleet.toml", layout=TANK6 + [{"r": 0.19, "theta_deg": 90.0, "alpha_deg": 270.0}],
+    f = write_fleet(tmp_path / "fleet.toml", layout=[*TANK6, {"r": 0.19, "theta_deg": 90.0, "alpha_deg": 270.0}],
                     console={"startup_grace_s": 120.0})
     p = f["ports"]
     # tugsim runs tugs 1-6 of the same fleet (the same ports): tug 7 never answers.

@@ -2,6 +2,7 @@
 planned; refusals name their real cause; on an unsigned loopback link a stranger's packets are dropped and counted
 (they cannot bring a killed tug back); sockets bound to loopback; `live.*` counters fresh every tick."""
 
+import itertools
 import os
 import signal
 import socket
@@ -152,7 +153,7 @@ def test_stranger_packets_on_an_unsigned_loopback_link_are_dropped_and_counted(t
 
 def test_live_counters_fresh_every_tick(tmp_path):
     f = write_fleet(tmp_path / "fleet.toml")
-    with Tugsim(f["path"]) as ts, running_live_console(f["path"], tmp_path) as (svc, c, _):
+    with Tugsim(f["path"]), running_live_console(f["path"], tmp_path) as (svc, c, _):
         loop = svc.loop
         wait_until(lambda: loop.snapshot.live is not None and all(t.link == "OK" for t in loop.snapshot.tugs), 8)
         seen = []
@@ -164,7 +165,7 @@ def test_live_counters_fresh_every_tick(tmp_path):
             time.sleep(0.002)
         assert len(seen) >= 10
         ts_ = [t for _, t, _ in seen]
-        assert all(b > a for a, b in zip(ts_, ts_[1:])), "live counters not refreshed on some tick"
+        assert all(b > a for a, b in itertools.pairwise(ts_)), "live counters not refreshed on some tick"
         s = c.get("/api/state").json()
         assert time.monotonic() - s["live"]["t"] < 0.5        # the same clock on one machine
         assert seen[-1][2] > seen[0][2]
@@ -181,7 +182,7 @@ def test_unsigned_beyond_loopback_refused_or_alarmed(tmp_path, unsigned_ok):
         assert p.returncode == 2 and "signing: missing, and udpin:0.0.0.0:" in p.stderr, p.stderr
         assert "allow_unsigned = true" in p.stderr
         return
-    with Tugsim(f) as ts, running_live_console(f, tmp_path) as (svc, c, _):
+    with Tugsim(f), running_live_console(f, tmp_path) as (_svc, c, _):
         s = wait_until(lambda: (st := c.get("/api/state").json())["live"] is not None and st, 8)
         assert any(a.startswith("UNSIGNED MAVLink beyond loopback (udpin:0.0.0.0:") for a in s["alarms"]), s["alarms"]
 

@@ -40,7 +40,7 @@ def test_states_through_a_whole_life():
 
 
 def test_cleared_unacked_stays_until_acknowledged_and_rearms():
-    b, ev = _book()
+    b, _ev = _book()
     b.update([SAT, ESTOP], 1.0, 0.0)
     b.update([ESTOP], 2.0, 0.0)
     sat = next(a for a in b.active() if a.key == SAT.key)

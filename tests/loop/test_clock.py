@@ -86,7 +86,7 @@ def test_wall_schedule_at_1x_counts_late_and_missed_ticks_as_before(monkeypatch,
     # mostly quick ticks, some a little late, some several periods long
     durations = rng.choice([0.2 * dt, 0.9 * dt, 1.4 * dt, 3.7 * dt, 15.2 * dt], size=3000,
                            p=[0.8, 0.1, 0.05, 0.04, 0.01]).tolist()
-    late, missed, starts = _new_schedule(monkeypatch, durations, dt)
+    late, missed, _starts = _new_schedule(monkeypatch, durations, dt)
     assert (late, missed) == _old_schedule(durations, dt)
     assert late > missed > 0                     # the case exercises both counts
 
@@ -111,7 +111,7 @@ def test_wall_schedule_at_speed_10_starts_tick_k_at_k_dt_over_10(monkeypatch):
 def test_check_speed_names_the_field():
     assert check_speed(10) == 10.0
     for bad in (0, -1, 0.05, 101, math.inf, math.nan, "fast"):
-        with pytest.raises(ValueError, match="^speed: "):
+        with pytest.raises(ValueError, match=r"^speed: "):
             check_speed(bad)
 
 
@@ -221,5 +221,5 @@ def test_a_live_plant_runs_in_real_time_only():
         kind = "live"
 
     for clock in (WallClock(2.0), LockstepClock()):
-        with pytest.raises(ValueError, match="^clock: a live plant runs in real time only"):
+        with pytest.raises(ValueError, match=r"^clock: a live plant runs in real time only"):
             _loop(clock, plant=LivePlant())

@@ -37,7 +37,7 @@ class _Failing:
         pass
 
 
-@pytest.mark.parametrize("err, every", [(OSError(28, "No space left on device"), loop_mod.DISK_FULL_RETRY_S),
+@pytest.mark.parametrize(("err", "every"), [(OSError(28, "No space left on device"), loop_mod.DISK_FULL_RETRY_S),
                                         (OSError(13, "Permission denied"), loop_mod.RECORDER_RETRY_S)])
 @pytest.mark.unit
 def test_new_files_at_most_once_a_minute_while_the_disk_is_full(err, every):

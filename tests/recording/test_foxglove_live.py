@@ -4,6 +4,7 @@ receives the recording's topics at the loop's rate, decoded with the recording's
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import time
 
@@ -43,7 +44,7 @@ async def _collect(url, seconds, on_subscribed=None):
 
 def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
     rate = 50.0
-    with running_console(tmp_path, rate_hz=rate) as (svc, client, base):
+    with running_console(tmp_path, rate_hz=rate) as (svc, client, _base):
         live = FoxgloveLive(svc.loop, port=0).attach(svc.loop).start()
         try:
             posted = []
@@ -70,7 +71,7 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
     ctl = [json.loads(d) for _, d, _ in got["/control"]]
     ts = [m["t"] for m in ctl]
     assert ts == sorted(ts) and all(abs(ns - round(m["t"] * 1e9)) <= 1 for (ns, _, _), m in zip(got["/control"], ctl))
-    gaps = [b - a for a, b in zip(ts, ts[1:])]
+    gaps = [b - a for a, b in itertools.pairwise(ts)]
     assert max(gaps) <= 3.5 / rate                                 # every tick (a few dropped at most)
     assert ctl[-1]["goal"] == pytest.approx([2, 1, 0.17453292519943295]) and "estop" in ctl[-1]
     tf = json.loads(got["/tf"][-1][1])
@@ -91,20 +92,20 @@ def test_a_foxglove_client_gets_the_recording_topics_at_the_loop_rate(tmp_path):
 
 
 def test_layout_change_and_reset_reach_live_clients(tmp_path):
-    with running_console(tmp_path, rate_hz=50.0) as (svc, client, base):
+    with running_console(tmp_path, rate_hz=50.0) as (svc, client, _base):
         live = FoxgloveLive(svc.loop, port=0).attach(svc.loop).start()
         try:
             def act():
                 assert client.put("/api/tugs/1", json={"u_max": 40.0}).status_code == 200
                 time.sleep(0.3)
                 assert client.post("/api/sim/reset").status_code == 200
-            c, got, _ = run_async(_collect(live.url, 2.0, act))
+            _c, got, _ = run_async(_collect(live.url, 2.0, act))
         finally:
             live.stop()
     layouts = [json.loads(json.loads(d)["entities"][1]["metadata"][0]["value"]) for _, d, _ in got["/scene"]]
     assert any(any(t["u_max"] == 40.0 for t in lay) for lay in layouts)
     ts = [json.loads(d)["t"] for _, d, _ in got["/control"]]
-    assert any(b < a for a, b in zip(ts, ts[1:]))                   # the reset's new timeline goes out too
+    assert any(b < a for a, b in itertools.pairwise(ts))                   # the reset's new timeline goes out too
     assert len(got["/config"]) >= 2                                # config again after the reset
 
 

@@ -153,7 +153,7 @@ def test_mcap_library_reads_it(small):
         assert all(c.uncompressed_size < CHUNK_SIZE + 4096 for c in summary.chunk_indexes)
 
         control, tf, config, events = [], [], [], []
-        for schema, channel, message, decoded in reader.iter_decoded_messages():
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
             assert message.publish_time == message.log_time
             {"/control": control, "/tf": tf, "/config": config, "/events": events}[channel.topic].append(
                 (message.log_time, decoded))
@@ -245,13 +245,13 @@ def test_extra_fields_numpy_scalars_nan_and_copy(tmp_path):
 @pytest.mark.unit
 def test_bad_arguments(tmp_path):
     with Recorder(tmp_path / "bad.mcap", {}) as rec:
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="sim time must be finite"):
             rec.control(-1.0, [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [1], [0, 0, 0])
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="sim time must be finite"):
             rec.event(float("nan"), "x")
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match=r"log level must be 0..5"):
             rec.event(1.0, "x", level=9)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="must have"):
             rec.control_block(np.zeros(3), np.zeros((2, 3)), *[np.zeros((3, 3))] * 6)
         rec.event(1.0, "warned", level="warning", kind="saturation")
     assert Recording.open(tmp_path / "bad.mcap").events()[0]["level"] == 3
@@ -326,7 +326,7 @@ def test_not_mcap_raises(tmp_path):
     empty.write_bytes(b"")
     with pytest.raises(RecordingError, match="not an MCAP"):
         Recording.open(empty)
-    with pytest.raises(RecordingError, match="missing.mcap"):
+    with pytest.raises(RecordingError, match=r"missing.mcap"):
         Recording.open(tmp_path / "missing.mcap")
 
 
@@ -423,10 +423,13 @@ def test_writer_thread_error_is_reraised(tmp_path):
     rec._writer.add_message = disk_full  # simulate a failing disk under the writer thread
     rec.event(0.0, "boom")
     deadline = time.monotonic() + 2.0
-    with pytest.raises(RecordingError) as ei:
+    def write_until_it_fails():
         while time.monotonic() < deadline:
             rec.event(0.1, "again")
             time.sleep(0.01)
+
+    with pytest.raises(RecordingError) as ei:
+        write_until_it_fails()
     assert str(path) in str(ei.value) and "No space left" in str(ei.value)
     with pytest.raises(RecordingError):  # and stays raised
         rec.control(0.2, [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0], [0], [0, 0, 0])

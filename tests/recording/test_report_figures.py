@@ -45,7 +45,7 @@ def turn_to_180(tmp_path_factory):
 
 @pytest.mark.unit
 def test_heading_is_unwrapped_for_a_goal_at_180_deg(turn_to_180):
-    p, sc, sim = turn_to_180
+    p, _sc, _sim = turn_to_180
     rec = Recording.open(p)
     a = rec.control_arrays()
     raw = np.degrees(a["pose"][:, 2])
@@ -71,7 +71,7 @@ def test_unwrap_puts_desired_on_the_actual_branch():
 
 @pytest.mark.unit
 def test_path_markers_true_drag_and_events(turn_to_180):
-    p, sc, sim = turn_to_180
+    p, sc, _sim = turn_to_180
     rec = Recording.open(p)
     fd = figure_data(rec.control_arrays(), rec.config, rec.events())
     assert fd["start"] == pytest.approx(sc.mission.start[:2])
@@ -85,7 +85,7 @@ def test_path_markers_true_drag_and_events(turn_to_180):
 
 @pytest.mark.unit
 def test_default_output_is_outside_recordings(turn_to_180, tmp_path, monkeypatch):
-    p, sc, sim = turn_to_180
+    p, sc, _sim = turn_to_180
     monkeypatch.chdir(tmp_path)
     assert default_out_dir(p) == tmp_path / "reports" / "turn"
     s = write_report(p)
@@ -100,7 +100,7 @@ def test_default_output_is_outside_recordings(turn_to_180, tmp_path, monkeypatch
 
 @pytest.mark.process
 def test_cli_report_default_output(turn_to_180, tmp_path):
-    p, sc, sim = turn_to_180
+    p, _sc, _sim = turn_to_180
     env = os.environ | {"PYTHONPATH": str(REPO)}
     r = subprocess.run([sys.executable, "-m", "console.cli", "report", str(p), "--json"], cwd=tmp_path, env=env,
                        capture_output=True, text=True, timeout=300)

@@ -68,7 +68,7 @@ def test_scrubbing_draws_recorded_pose_and_thrust(recording):
 @pytest.mark.process
 def test_play_at_speed_and_jump_to_event(recording):
     p, _ = recording
-    server, view, rp = serve_replay(str(p), port=0)
+    server, _view, rp = serve_replay(str(p), port=0)
     try:
         rp.set_speed(10.0)
         rp.seek(0.0)
@@ -80,7 +80,7 @@ def test_play_at_speed_and_jump_to_event(recording):
         # Never faster than 10x (one extra update period of slack for the thread's first step); at 1x, 3 s of
         # sim time would need 3 s of wall time, well past what 10x takes.
         assert 3.0 < rp.t <= 10.0 * (wall + 1.0), (rp.t, wall)
-        with pytest.raises(ValueError):
+        with pytest.raises(ValueError, match="speed must be"):
             rp.set_speed(50.0)
         assert "12.0 s [goal]" in rp.events_dd.options[0]
         rp.seek(rp._event_times[0])
@@ -108,7 +108,7 @@ def test_cut_recording_replays(recording, tmp_path, frac):
 @pytest.mark.browser
 def test_replay_in_headless_browser(recording, page, artifacts):
     p, sim = recording
-    server, view, rp = serve_replay(str(p), port=0)
+    server, _view, rp = serve_replay(str(p), port=0)
     try:
         rp.seek(20.0)
         rp.draw_once()
@@ -139,7 +139,7 @@ def test_replay_in_the_live_console_over_rest(recording, tmp_path):
 
     from serverutil import running_console
     p, sim = recording
-    with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
+    with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, _base):
         shutil.copy(p, tmp_path / "recordings" / "old.mcap")
         scene = svc.scene
         viewer, cv = connect(scene)
@@ -172,8 +172,8 @@ def test_recordings_panel_in_the_live_viewer(recording, tmp_path):
     import shutil
 
     from serverutil import running_console
-    p, sim = recording
-    with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, c, base):
+    p, _sim = recording
+    with running_console(tmp_path, rate_hz=50, viewer=True) as (svc, _c, _base):
         shutil.copy(p, tmp_path / "recordings" / "older.mcap")
         viewer, scene = connect(svc.scene)  # the Recordings panel is this client's (an authorized one)
         click(viewer, viewer.gui_uuid("Refresh list"))      # pressed as the browser does

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from serverutil import wait_until  # noqa: E402
-from viserclient import ViserTestClient, click, drag  # noqa: E402
+from serverutil import wait_until
+from viserclient import ViserTestClient, click, drag
 
 from console.loop.commands import Refused, SetGoal
 from console.loop.control import ControlLoop
@@ -106,7 +106,7 @@ def tug(snap, tid):
 # Handles follow the snapshot ---------------------------------------------------------------------------------
 @pytest.mark.process
 def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
-    loop, scene, cv = live
+    loop, _scene, cv = live
     loop.call(SetGoal(x=5.0, y=3.0, psi=0.4, source="test"))
     wait_until(lambda: math.hypot(*loop.snapshot.pose[:2]) > 1e-3 and max(t.thrust for t in loop.snapshot.tugs) > 0)
     snap = loop.snapshot
@@ -128,7 +128,7 @@ def test_barge_frame_and_thrust_bars_follow_the_snapshot(live):
 
 @pytest.mark.process
 def test_saturated_and_lost_tugs_are_coloured_and_any_snapshot_like_state_draws(live):
-    loop, scene, cv = live
+    loop, _scene, cv = live
     snap = loop.snapshot
     tugs = list(snap.tugs)
     tugs[0] = replace(tugs[0], thrust=tugs[0].u_max, saturated=True)
@@ -196,7 +196,7 @@ def test_capability_is_recomputed_only_when_the_layout_changes_and_warns(live, m
 
 @pytest.mark.process
 def test_planned_path_matches_the_autopilot_trajectory(live):
-    loop, scene, cv = live
+    loop, _scene, _cv = live
     plan = loop.call(SetGoal(x=30.0, y=-10.0, psi=1.0, source="test"))
     p = planned_path(plan, n=50)
     traj = loop.autopilot.trajectory
@@ -227,7 +227,7 @@ def test_tug_release_snaps_to_the_hull_with_the_inward_normal(live):
 @pytest.mark.process
 def test_tug_drag_over_the_wire_and_yaw_ring(live):
     """The path a browser takes: drag start, update (a turn with the yaw ring), end, as viser messages."""
-    loop, scene, cv = live
+    loop, scene, _cv = live
     t1 = tug(loop.snapshot, 2)
     owner = live.client.scene_owner("/barge/tug2")
     drag(live.client, "/barge/tug2", owner, (t1.x, t1.y, TUG_Z), math.radians(t1.alpha_deg - 10.0))
@@ -318,7 +318,7 @@ def test_update_thread_runs_and_stops():
         clients += [c1, c2]
         loop.call(SetGoal(x=2.0, y=0.0, psi=0.0, source="test"))
         for v in (watcher, operator):  # the update thread draws into every client's view
-            wait_until(lambda: v.view.barge.position[0] > 0.01, timeout=10.0)
+            wait_until(lambda v=v: v.view.barge.position[0] > 0.01, timeout=10.0)
         assert scene.stats()["updates"] > 0 and scene.stats()["clients"] == 2
         c1.close()  # a client that leaves loses its view; the others go on
         wait_until(lambda: scene.view_of(watcher.client_id) is None, timeout=10.0)

@@ -48,7 +48,7 @@ def _layout(snap):
 
 
 def test_heat_map_on_the_hull_follows_layout_changes(live):
-    loop, scene, cv = live
+    loop, _scene, cv = live
     v = cv.view
     snap = loop.snapshot
     v.draw(snap)
@@ -78,7 +78,7 @@ def test_heat_map_on_the_hull_follows_layout_changes(live):
 
 
 def test_suggestion_ghosts_then_applied(live):
-    loop, scene, cv = live
+    loop, _scene, cv = live
     v = cv.view
     fut = cv.suggest_placement()   # what the Suggest placement button does
     fut.result(5).result(20)
@@ -112,13 +112,13 @@ def test_a_suggestion_that_fails_is_told_to_the_operator(live, monkeypatch):
     def told():
         scene.update_once()
         return next((n for n in cv.notices if n[0] == "Suggest placement: refused (422)"), None)
-    title, body = wait_until(told, timeout=10.0, what="the failure notice")
+    _title, body = wait_until(told, timeout=10.0, what="the failure notice")
     assert body == "no suggestion: no layout found in the budget"
     assert loop.snapshot.proposal is None
 
 
 def test_regrasp_plan_drawn_while_it_runs(live):
-    loop, scene, cv = live
+    loop, _scene, cv = live
     v = cv.view
     snap = loop.snapshot
     per = Perimeter(Hull(np.array(snap.hull), recenter=False))

@@ -147,7 +147,7 @@ def test_goal_gizmo_is_clear_of_every_tug_gizmo_when_holding(moved):
         # Also a layout with a tug where the gizmo would go first (east of the barge at heading 0): it moves on.
         moved_tug = replace(snap.tugs[0], x=0.6, y=0.0)
         far = replace(snap.tugs[1], x=1.3, y=0.0)  # a tug (off the hull) right where the gizmo sat
-        for tugs in (snap.tugs, (moved_tug, far) + tuple(snap.tugs[2:])):
+        for tugs in (snap.tugs, (moved_tug, far, *tuple(snap.tugs[2:]))):
             for k, pose in enumerate(poses):
                 st = replace(snap, pose=pose, goal=pose, tugs=tugs, seq=snap.seq + 1000 + k)
                 v.draw(st)

@@ -18,11 +18,11 @@ from serverutil import wait_until
 from viserclient import ViserTestClient, click, drag, message
 from websockets.sync.client import connect as wsconnect
 
+from console.door.relay import VISER_SUBPROTOCOL, viewer_router
 from console.loop.commands import EStop
 from console.loop.control import ControlLoop
 from console.recording import Recorder
 from console.server import ApiThread
-from console.door.relay import VISER_SUBPROTOCOL, viewer_router
 from console.viewer.scene import REPLAY_REFUSAL, LiveScene
 from engine import Simulation, load_scenario
 
@@ -104,7 +104,7 @@ def test_hostile_origin_and_anonymous_remote_are_refused(console):
 
 
 def test_viewer_page_is_served_from_the_installed_viser_build(console):
-    loop, scene, base, auth, submitted, clients = console
+    _loop, _scene, base, _auth, _submitted, _clients = console
     r = httpx.get(base + "/viewer", follow_redirects=False, timeout=10)
     assert r.status_code == 307 and r.headers["location"].endswith("/viewer/")
     r = httpx.get(base + "/viewer/", timeout=10)
@@ -115,7 +115,7 @@ def test_viewer_page_is_served_from_the_installed_viser_build(console):
 
 # (b) -------------------------------------------------------------------------------------------------------------
 def test_watchers_see_the_scene_but_their_crafted_messages_change_nothing(console):
-    loop, scene, base, auth, submitted, clients = console
+    loop, scene, base, _auth, submitted, clients = console
     op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-api"}).wait_connected()
     op_view = view_of(scene, "api", 0)
     # The operator latched the e-stop over REST (here: straight on the loop); a watcher must not reset it.
@@ -170,7 +170,7 @@ def test_watchers_see_the_scene_but_their_crafted_messages_change_nothing(consol
 
 # (c) -------------------------------------------------------------------------------------------------------------
 def test_authenticated_websocket_drag_moves_the_goal_and_carries_its_station(console):
-    loop, scene, base, auth, submitted, clients = console
+    loop, scene, base, _auth, submitted, clients = console
     op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
     v = view_of(scene, "api-a", 0)
     assert v.authorized
@@ -206,7 +206,7 @@ def recording(tmp_path_factory):
 
 def test_replay_in_one_client_leaves_the_other_live_and_its_estop_latches(console, recording):
     path, sim = recording
-    loop, scene, base, auth, submitted, clients = console
+    loop, scene, base, _auth, submitted, clients = console
     a = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
     va = view_of(scene, "api-a", 0)
     b = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-b"}).wait_connected()
@@ -246,7 +246,7 @@ def message_goal(x, y):
 
 
 def test_tickets_are_single_use_and_expire(console):
-    loop, scene, base, auth, submitted, clients = console
+    _loop, scene, _base, _auth, _submitted, _clients = console
     t = scene.issue_ticket("api")
     assert scene._redeem(t) == "api" and scene._redeem(t) is None
     scene.ticket_ttl_s = 0.05
@@ -254,14 +254,14 @@ def test_tickets_are_single_use_and_expire(console):
     time.sleep(0.1)
     assert scene._redeem(t) is None
     assert len({scene.issue_ticket("api") for _ in range(50)}) == 50
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="a ticket needs a station"):
         scene.issue_ticket("")
 
 
 def test_a_message_flood_through_the_front_door_is_paced(console):
     """1,000 drags a second from one authenticated client reach viser at the relay's pace (200 messages/s), in
     order, none dropped: the last drag still decides the goal."""
-    loop, scene, base, auth, submitted, clients = console
+    loop, scene, base, _auth, _submitted, clients = console
     op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
     v = view_of(scene, "api-a", 0)
     op.wait_for("TransformControlsMessage", lambda m: m.get("name") == "/goal")

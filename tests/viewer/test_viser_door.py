@@ -11,8 +11,8 @@ from serverutil import TOKEN, wait_until
 from viserclient import ViserTestClient
 from websockets.sync.client import connect as wsconnect
 
-from console.loop.control import ControlLoop
 from console.door.relay import VISER_SUBPROTOCOL
+from console.loop.control import ControlLoop
 from console.viewer.scene import LiveScene
 from engine import load_scenario
 
