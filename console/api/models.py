@@ -44,24 +44,43 @@ __all__ = [
     "Alarms",
     "ApiError",
     "ApiModel",
+    "Applied",
     "ArmResult",
+    "Capability",
     "Closure",
     "CommandInfo",
+    "CurrentCapability",
+    "Deleted",
     "EStopResult",
+    "EnvironmentSet",
     "EstimatesResult",
     "Event",
+    "FleetAccepted",
     "Gains",
     "History",
     "HoldResult",
     "LoopStats",
+    "PlacementView",
     "Plan",
     "PlanPath",
+    "PoseOut",
+    "Proposal",
     "RecordingInfo",
+    "Regrasp",
+    "RegraspAccepted",
+    "Removed",
+    "ReplayStarted",
     "ReplayState",
+    "ResetResult",
+    "RouteInfo",
+    "RouteProposal",
     "SessionInfo",
+    "SignedOut",
     "StalledError",
     "State",
     "Tug",
+    "TugAccepted",
+    "ViewerInfo",
     "Watchdog",
 ]
 
@@ -375,6 +394,150 @@ class ReplayState(ApiModel):
     viewer: bool = Field(True, description="a 3D viewer is running")
 
 
+class Removed(ApiModel):
+    """DELETE /api/tugs/{id}."""
+    removed: int = Field(description="the removed tug's id")
+
+
+class TugAccepted(ApiModel):
+    """POST /api/tugs/{id}/accept: the tug whose link came back rejoins the allocation."""
+    id: int
+    name: str
+    accepted: bool
+    changed: bool = Field(description="false: it was accepted already")
+    armed: bool | None = None
+    arm: dict[str, Any] | None = Field(None, description="its re-arming's answer (ArmResult's tug row), if re-armed")
+
+
+class FleetAccepted(ApiModel):
+    """POST /api/fleet/accept: after a console stall."""
+    stall: str | None = Field(description="the stall alarm cleared (None: there was none)")
+    accepted: list[int] = Field(description="ids of the tugs accepted back")
+    still_lost: list[int] = Field(description="ids of the tugs still LOST")
+    arm: list[dict[str, Any]] | None = Field(None, description="the re-arming's answers, if any tug was re-armed")
+
+
+class ResetResult(ApiModel):
+    """POST /api/sim/reset."""
+    t: float = Field(description="sim time of the new timeline, s (0)")
+
+
+class EnvironmentSet(ApiModel):
+    """POST /api/sim/environment: what the simulated plant now has."""
+    current: list[float] = Field(description="[cx, cy] m/s, world frame, the way it sets")
+    wind: list[float] = Field(description="[Fx N, Fy N, Mz N m], world frame")
+
+
+class Deleted(ApiModel):
+    """DELETE /api/recordings/{name}."""
+    deleted: str
+    station: str | None = None
+
+
+class SignedOut(ApiModel):
+    """DELETE /api/session."""
+    ok: bool
+    ended: str | bool | None = Field(None, description="the station that ended (None: the caller had none)")
+
+
+class ViewerInfo(ApiModel):
+    """GET /api/viewer: where the 3D viewer runs (url None: no viewer)."""
+    url: str | None
+    embed_url: str | None = None
+    port: int | None = None
+    internal_port: int | None = Field(None, description="viser's loopback port (only the front door reaches it)")
+
+
+class PoseOut(ApiModel):
+    x: float
+    y: float
+    psi_deg: float
+
+
+class RouteProposal(ApiModel):
+    """POST /api/route/plan: a route around the no-go zones, to POST to /api/route if wanted (nothing moved)."""
+    model_config = ConfigDict(extra="allow", frozen=True, defer_build=True, populate_by_name=True)
+    start: PoseOut = Field(alias="from", description="the present pose")
+    waypoints: list[PoseOut]
+    length_m: float
+    zones: list[str] = Field(description="the no-go zones' names")
+
+
+class Capability(ApiModel):
+    """GET /api/capability: capability curves (force per heading, moments) intact and after each single loss."""
+    intact: dict[str, Any]
+    losses: dict[str, Any] = Field(description="by layout position (kept for old clients)")
+    losses_by_id: dict[str, Any] = Field(default_factory=dict, description="by the tugs' ids")
+    worst: int | None = None
+    worst_tug_id: int | None = None
+    redundant: bool
+    tug_ids: list[int] = Field(default_factory=list)
+    tug_names: list[str] = Field(default_factory=list)
+
+
+class CurrentCapability(ApiModel):
+    """GET /api/capability/current: the limiting current per compass direction (engine.capability)."""
+    heading_deg: float
+    direction_deg: list[float]
+    limit_mps: list[float | None] = Field(description="intact (null: unlimited, zero drag)")
+    limit_worst_loss_mps: list[float | None] = Field(description="after the worst single loss")
+    worst_tug_id: list[int] = Field(description="the worst loss' tug id per direction (0: none)")
+    closure: bool
+    present: dict[str, Any] | None = Field(None, description="the present estimated environment")
+
+
+class Proposal(ApiModel):
+    """A suggested layout (POST /api/placement/suggest; GET /api/placement's `proposal`)."""
+    id: int
+    t: float
+    source: str
+    tolerate: int
+    objective: str
+    design_load: list[float] | None = None
+    tugs: list[dict[str, Any]] = Field(description="per tug: id, name, x, y, alpha_deg, from_x, from_y, moved_m")
+    before: dict[str, Any]
+    after: dict[str, Any]
+    length_m: float
+    applies: str
+
+
+class PlacementView(ApiModel):
+    """GET /api/placement."""
+    proposal: Proposal | None
+    heat: dict[str, Any] = Field(description="the heat map along the hull: s_m, points, gain_n, ...")
+
+
+class Applied(ApiModel):
+    """POST /api/placement/apply: simulated tugs take the layout at once (`tugs`), live ones move (`regrasp`)."""
+    applied: int
+    after: dict[str, Any]
+    tugs: list[Tug] | None = None
+    regrasp: dict[str, Any] | None = None
+
+
+class Regrasp(ApiModel):
+    """GET /api/regrasp: the re-grasp proposed, moving, or the last one done ({state: none}: never one)."""
+    state: str = Field(description="none, proposed, moving, halted, done")
+    id: int | None = None
+    tugs: list[dict[str, Any]] = Field(default_factory=list)
+
+
+class ReplayStarted(ApiModel):
+    """POST /api/replay/{name}: the recording now replayed in the caller's viewer clients."""
+    replaying: str
+    start_s: float | None = None
+    end_s: float | None = None
+    damaged: bool = False
+    clients: list[int] = Field(default_factory=list, description="the caller's viewer clients showing it")
+
+
+class RegraspAccepted(ApiModel):
+    """POST /api/regrasp/accept."""
+    id: int
+    state: str
+    changed: bool
+
+
 #: (method, path) -> the model of a 200 answer (a list of it where the route answers a list)
 ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
     ("get", "/api/state"): (State, False),
@@ -396,6 +559,13 @@ ROUTE_MODELS: dict[tuple[str, str], tuple[type[ApiModel], bool]] = {
     ("get", "/api/plan"): (PlanPath, False),
     ("get", "/api/replay"): (ReplayState, False),
     ("delete", "/api/replay"): (ReplayState, False),
+    ("get", "/api/tugs/{tug_id}"): (Tug, False),
+    ("get", "/api/route"): (RouteInfo, False),
+    ("get", "/api/viewer"): (ViewerInfo, False),
+    ("get", "/api/capability"): (Capability, False),
+    ("get", "/api/capability/current"): (CurrentCapability, False),
+    ("get", "/api/placement"): (PlacementView, False),
+    ("get", "/api/regrasp"): (Regrasp, False),
 }
 
 

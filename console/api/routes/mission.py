@@ -51,17 +51,17 @@ def mission_router(d: ApiDeps) -> APIRouter:
     async def estop_reset(st: str = Depends(d.need_token)) -> dict:
         return await d.run(EStopReset(station=st, source=st))
 
-    @r.post("/api/gains", summary="Set controller gains")
+    @r.post("/api/gains", response_model=m.Gains, summary="Set controller gains")
     async def gains(g: GainsIn, st: str = Depends(d.need_token)) -> dict:
         return await d.run(SetGains(kp=g.kp, kr=g.kr, gamma=None if g.gamma is None else tuple(g.gamma),
                                   station=st, source=st))
 
-    @r.post("/api/sim/reset", summary="Reset the simulation to the scenario's start (refused while the e-stop "
+    @r.post("/api/sim/reset", response_model=m.ResetResult, summary="Reset the simulation to the scenario's start (refused while the e-stop "
                                         "is latched); starts a new recording file")
     async def sim_reset(st: str = Depends(d.need_token)) -> dict:
         return await d.run(ResetSim(station=st, source=st))
 
-    @r.post("/api/sim/environment", summary="Set the simulated plant's current and wind (world frame; the sim "
+    @r.post("/api/sim/environment", response_model=m.EnvironmentSet, summary="Set the simulated plant's current and wind (world frame; the sim "
                                                "plant only, 409 live)")
     async def sim_environment(e: EnvironmentIn, st: str = Depends(d.need_token)) -> dict:
         return await d.run(SetEnvironment(current=tuple(e.current), wind=tuple(e.wind), station=st, source=st))

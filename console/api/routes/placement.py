@@ -11,6 +11,7 @@ from fastapi import APIRouter, Depends, Query
 from console.loop.commands import AcceptRegrasp, ApplyPlacement, SuggestPlacement
 from console.loop.placement import heat_of
 
+from .. import models as m
 from ..deps import ApiDeps
 from ..models import AcceptRegraspIn, ApplyIn
 
@@ -29,14 +30,14 @@ def placement_router(d: ApiDeps) -> APIRouter:
             heat["key"] = key
         return heat["value"]
 
-    @r.get("/api/placement", dependencies=[Depends(d.read_token)],
+    @r.get("/api/placement", dependencies=[Depends(d.read_token)], response_model=m.PlacementView,
            summary="The heat map along the hull (what one more tug at each station would add to the capability, "
                    "after the worst single loss once the swarm could tolerate one) and the suggested layout on "
                    "show, if any")
     async def placement() -> dict:
         return {"proposal": d.loop.snapshot.proposal, "heat": await heat_now()}
 
-    @r.post("/api/placement/suggest",
+    @r.post("/api/placement/suggest", response_model=m.Proposal,
             summary="Design a layout for the tugs in the allocation (ghost tugs, capability before and after); "
                     "the station in command; applied only by POST /api/placement/apply")
     async def suggest(st: str = Depends(d.need_token), tolerate: int | None = Query(
@@ -48,19 +49,19 @@ def placement_router(d: ApiDeps) -> APIRouter:
             ) -> dict:
         return await d.run(SuggestPlacement(tolerate=tolerate, objective=objective, station=st, source=st))
 
-    @r.post("/api/placement/apply",
+    @r.post("/api/placement/apply", response_model=m.Applied,
             summary="Apply the suggestion shown (by its id; the station in command; 409 if it is stale). "
                     "Simulated tugs take it at once; live tugs move to it along the hull as in a re-grasp")
     async def apply_placement(body: ApplyIn, st: str = Depends(d.need_token)) -> dict:
         return await d.run(ApplyPlacement(proposal=body.proposal, station=st, source=st))
 
-    @r.get("/api/regrasp", dependencies=[Depends(d.read_token)],
+    @r.get("/api/regrasp", dependencies=[Depends(d.read_token)], response_model=m.Regrasp,
            summary="The re-grasp proposed after a live tug was lost (state proposed / moving), or the last one "
                    "done; {state: none} if there never was one")
     async def regrasp() -> dict:
         return d.loop.snapshot.regrasp or {"state": "none"}
 
-    @r.post("/api/regrasp/accept",
+    @r.post("/api/regrasp/accept", response_model=m.RegraspAccepted,
             summary="Accept the proposed re-grasp (by its id; the station in command): the moving tugs are sent "
                     "their stations, the barge holds with the rest, the mission resumes when they are on station")
     async def accept_regrasp(body: AcceptRegraspIn, st: str = Depends(d.need_token)) -> dict:

@@ -13,6 +13,7 @@ from fastapi.responses import FileResponse
 from console.loop.commands import DeleteRecording
 from console.recording.store import BadName, NotFound, RecordingStore
 
+from .. import models as m
 from ..models import RecordingInfo
 
 __all__ = ["recordings_router"]
@@ -46,7 +47,7 @@ def recordings_router(store: RecordingStore, *, need_token, read_token, active: 
         p = _resolve(name)
         return FileResponse(p, media_type="application/octet-stream", filename=p.name)
 
-    @r.delete("/api/recordings/{name}", summary="Delete a recording (the station in command; an event; 409 for "
+    @r.delete("/api/recordings/{name}", response_model=m.Deleted, summary="Delete a recording (the station in command; an event; 409 for "
                                                 "the recording being written)")
     async def delete(name: str, station: str = Depends(need_token)) -> dict:
         p = _resolve(name)
@@ -62,7 +63,7 @@ def recordings_router(store: RecordingStore, *, need_token, read_token, active: 
             return {"deleted": name}
         return await run(DeleteRecording(name=name, path=str(p), station=station, source=station))
 
-    @r.post("/api/replay/{name}",
+    @r.post("/api/replay/{name}", response_model=m.ReplayStarted,
             summary="Replay a recording in the caller's own viewer clients (other viewers stay live)")
     async def replay_endpoint(name: str, station: str = Depends(need_token)) -> dict:
         p = _resolve(name)

@@ -50,7 +50,7 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
     async def session(st: str = Depends(d.need_token)) -> dict:
         return {"ok": True, "station": st}
 
-    @r.delete("/api/session", summary="Sign out: the caller's own station ends (its name is free again; the "
+    @r.delete("/api/session", response_model=m.SignedOut, summary="Sign out: the caller's own station ends (its name is free again; the "
                                         "session cookie is cleared)")
     async def sign_out(request: Request) -> JSONResponse:
         ended = d.auth.end(request)
@@ -73,7 +73,8 @@ def session_router(d: ApiDeps, viewer_port=None) -> APIRouter:
                         path="/viewer", secure=d.auth.tls)
         return resp
 
-    @r.get("/api/viewer", dependencies=[Depends(d.read_token)], summary="Where the 3D viewer runs")
+    @r.get("/api/viewer", dependencies=[Depends(d.read_token)], response_model=m.ViewerInfo,
+           summary="Where the 3D viewer runs")
     async def viewer(request: Request) -> dict:
         port = viewer_port() if viewer_port is not None else None
         if port is None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import math
+from typing import Any
 
 from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import JSONResponse, StreamingResponse
@@ -34,7 +35,7 @@ def state_router(d: ApiDeps) -> APIRouter:
                                  "age_s": w["age_s"], "state": st}, status_code=503)
         return st
 
-    @r.get("/api/capability", dependencies=[Depends(d.read_token)],
+    @r.get("/api/capability", dependencies=[Depends(d.read_token)], response_model=m.Capability,
              summary="Capability curves of the current layout: intact and each single-tug loss")
     async def capability() -> dict:
         s = d.loop.snapshot
@@ -49,7 +50,7 @@ def state_router(d: ApiDeps) -> APIRouter:
             out["worst_tug_id"] = s.tugs[ca.worst].id
         return out
 
-    @r.get("/api/capability/current", dependencies=[Depends(d.read_token)],
+    @r.get("/api/capability/current", dependencies=[Depends(d.read_token)], response_model=m.CurrentCapability,
            summary="The limiting current per compass direction at the present heading (intact and after the worst "
                    "single loss) with the present estimated current (engine.capability)")
     async def capability_current() -> dict:
@@ -67,7 +68,8 @@ def state_router(d: ApiDeps) -> APIRouter:
         return {"plan": plan, "regulate": bool(plan and plan.get("regulate")),
                 "path": [list(p) for p in (s.plan_path or ())]}
 
-    @r.get("/api/scenario", dependencies=[Depends(d.read_token)], summary="The scenario the loop runs")
+    @r.get("/api/scenario", dependencies=[Depends(d.read_token)], response_model=dict[str, Any],
+           summary="The scenario the loop runs (its file's tables, as `tugswarm simulate --scenario` reads them)")
     async def scenario() -> dict:
         return d.loop.scenario.to_dict()
 

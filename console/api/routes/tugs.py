@@ -22,7 +22,7 @@ def tugs_router(d: ApiDeps) -> APIRouter:
     async def tugs() -> list[dict]:
         return [t.as_dict() for t in d.loop.snapshot.tugs]
 
-    @r.get("/api/tugs/{tug_id}", dependencies=[Depends(d.read_token)],
+    @r.get("/api/tugs/{tug_id}", dependencies=[Depends(d.read_token)], response_model=m.Tug,
              summary="One tug by its id (simulated: 1..N in the scenario's order; live: its MAVLink system id)")
     async def tug(tug_id: int) -> dict:
         s = d.loop.snapshot
@@ -35,7 +35,7 @@ def tugs_router(d: ApiDeps) -> APIRouter:
     def _rad(v):
         return None if v is None else math.radians(v)
 
-    @r.post("/api/tugs", status_code=201,
+    @r.post("/api/tugs", status_code=201, response_model=m.Tug,
               summary="Add a tug; 409 if the layout would lose force closure (unless force)")
     async def add_tug(t: TugIn, st: str = Depends(d.need_token)) -> dict:
         if t.theta_deg is None and (t.x is None or t.y is None):
@@ -44,14 +44,14 @@ def tugs_router(d: ApiDeps) -> APIRouter:
                              force=t.force, station=st, source=st))
         return r.as_dict()
 
-    @r.put("/api/tugs/{tug_id}", summary="Change a tug; 409 if the layout would lose force closure (unless force)")
+    @r.put("/api/tugs/{tug_id}", response_model=m.Tug, summary="Change a tug; 409 if the layout would lose force closure (unless force)")
     async def put_tug(tug_id: int, t: TugPatch, st: str = Depends(d.need_token)) -> dict:
         r = await d.run(SetTug(id=tug_id, theta=_rad(t.theta_deg), x=t.x, y=t.y, alpha=_rad(t.alpha_deg),
                              u_max=t.u_max, enabled=t.enabled, force=t.force,
                              snap_normal=t.theta_deg is not None and t.alpha_deg is None, station=st, source=st))
         return r.as_dict()
 
-    @r.delete("/api/tugs/{tug_id}",
+    @r.delete("/api/tugs/{tug_id}", response_model=m.Removed,
                 summary="Remove a tug; 409 if the layout would lose force closure (unless force)")
     async def delete_tug(tug_id: int, st: str = Depends(d.need_token), force: bool = False) -> dict:
         return await d.run(RemoveTug(id=tug_id, force=force, station=st, source=st))
@@ -76,12 +76,12 @@ def tugs_router(d: ApiDeps) -> APIRouter:
     async def disarm_tug(tug_id: int, st: str = Depends(d.need_token), force: bool = False) -> dict:
         return await d.run(DisarmAll(id=tug_id, force=force, station=st, source=st))
 
-    @r.post("/api/tugs/{tug_id}/accept",
+    @r.post("/api/tugs/{tug_id}/accept", response_model=m.TugAccepted,
               summary="Let a tug whose link came back rejoin the allocation (re-armed if the fleet is armed)")
     async def accept_tug(tug_id: int, st: str = Depends(d.need_token)) -> dict:
         return await d.run(AcceptTug(id=tug_id, station=st, source=st))
 
-    @r.post("/api/fleet/accept",
+    @r.post("/api/fleet/accept", response_model=m.FleetAccepted,
               summary="After a console stall: clear the stall alarm and let every tug whose link is back rejoin "
                       "(the station in command)")
     async def accept_fleet(st: str = Depends(d.need_token)) -> dict:
