@@ -1,6 +1,8 @@
 """Clients of a running console.
 
     config.py   the console's URL, the bearer token, the station header, ConsoleError (no httpx, no models)
+    calls.py    the API's calls, each written once (method, path, body, the model of its answer), and the
+                server-sent events' parser: what Console and AsyncConsole both send
     client.py   Console / AsyncConsole: a typed Python client over httpx (fields from console.api.models),
                 `stream()` iterates the state stream
     ctl.py      `tugswarm ctl`: state, watch, goal --wait, hold, estop, arm, tugs, recordings, command take

@@ -22,7 +22,6 @@ console could not be reached or a wait ended without an HTTP error) and `.error`
 
 from __future__ import annotations
 
-import json
 import math
 import ssl
 import time
@@ -31,6 +30,7 @@ from typing import Any
 
 import httpx
 
+import console.client.calls as calls  # (not `from . import`: the package imports this module lazily)
 from console.api.models import (
     AckResult,
     Alarms,
@@ -47,8 +47,9 @@ from console.api.models import (
     State,
     Tug,
 )
-from engine.heading import pose_text, psi_of_compass
+from engine.heading import pose_text
 
+from .calls import Call
 from .config import DEFAULT_URL, STATION_HEADER, ConsoleError, default_url, resolve_client_token
 from .config import check_station as _check_station
 
@@ -123,10 +124,6 @@ def _wait_verdict(s: State, goal, plan: Plan, criteria: OnStation) -> ConsoleErr
     return criteria.reached(s, goal)
 
 
-def _ack_body(ids) -> dict:
-    return {"all": True} if ids is None else {"ids": [int(i) for i in ids]}
-
-
 def _error_from(r: httpx.Response) -> ConsoleError:
     try:
         body = r.json()
@@ -147,18 +144,14 @@ def _headers(token: str | None) -> dict[str, str]:
     return h
 
 
-def _parse_sse(lines) -> Iterator[dict]:
+def _parse_sse(lines) -> Iterator[Any]:
     """Server-sent events -> the JSON of each `data:` event."""
-    data: list[str] = []
+    sse = calls.SSE()
     for line in lines:
-        if line == "":
-            if data:
-                yield json.loads("\n".join(data))
-                data = []
-        elif line.startswith("data:"):
-            data.append(line[5:].lstrip(" "))
-    if data:
-        yield json.loads("\n".join(data))
+        if (d := sse.feed(line)) is not None:
+            yield d
+    if (d := sse.end()) is not None:
+        yield d
 
 
 class _Base:
@@ -190,14 +183,6 @@ class _Base:
     def _unreachable(self, e: Exception) -> ConsoleError:
         return ConsoleError(None, f"cannot reach the console at {self.url}: {type(e).__name__}: {e}".rstrip(": "),
                             kind="unreachable")
-
-    @staticmethod
-    def _goal_body(x, y, psi_deg, regulate, heading=None) -> dict:
-        if heading is not None:
-            if psi_deg:
-                raise ValueError("give either psi_deg (math angle) or heading (compass), not both")
-            psi_deg = math.degrees(psi_of_compass(heading))
-        return {"x": float(x), "y": float(y), "psi_deg": float(psi_deg), "regulate": bool(regulate)}
 
     @staticmethod
     def _wait_timeout(plan: Plan, timeout: float | None) -> float:
@@ -256,39 +241,42 @@ class Console(_Base):
             raise _error_from(r)
         return r.json()
 
+    def _send(self, c: Call) -> Any:
+        return c.parse(self._call(c.method, c.path, **c.kwargs()))
+
     # Reads ---------------------------------------------------------------------------------------------
     def state(self) -> State:
         """GET /api/state (503 with the reason while the loop is stalled)."""
-        return State.model_validate(self._call("GET", "/api/state"))
+        return self._send(calls.state())
 
     def tugs(self) -> list[Tug]:
-        return [Tug.model_validate(t) for t in self._call("GET", "/api/tugs")]
+        return self._send(calls.tugs())
 
     def command(self) -> CommandInfo:
         """Which station is in command, and `you` (this client's station)."""
-        return CommandInfo.model_validate(self._call("GET", "/api/command"))
+        return self._send(calls.command())
 
     def session(self) -> SessionInfo:
-        return SessionInfo.model_validate(self._call("GET", "/api/session"))
+        return self._send(calls.session())
 
     def recordings(self) -> list[RecordingInfo]:
-        return [RecordingInfo.model_validate(r) for r in self._call("GET", "/api/recordings")]
+        return self._send(calls.recordings())
 
     def alarms(self) -> Alarms:
         """GET /api/alarms: the active list and the history."""
-        return Alarms.model_validate(self._call("GET", "/api/alarms"))
+        return self._send(calls.alarms())
 
     def ack_alarms(self, ids: list[int] | None = None) -> AckResult:
         """POST /api/alarms/ack: these alarms (None: all); recorded with this client's station."""
-        return AckResult.model_validate(self._call("POST", "/api/alarms/ack", json=_ack_body(ids)))
+        return self._send(calls.ack_alarms(ids))
 
     def reset_estimates(self) -> EstimatesResult:
         """POST /api/estimates/reset: the drag estimates back to the scenario's drag_initial."""
-        return EstimatesResult.model_validate(self._call("POST", "/api/estimates/reset"))
+        return self._send(calls.reset_estimates())
 
     def history(self, seconds: float = 600.0) -> History:
         """GET /api/history: the charts' signals of the last `seconds` (at most 600)."""
-        return History.model_validate(self._call("GET", "/api/history", params={"seconds": seconds}))
+        return self._send(calls.history(seconds))
 
     def stream(self, hz: float = 10.0) -> Iterator[State]:
         """GET /api/stream: the state, `hz` times a second (while stalled: the last state at 1 Hz, with
@@ -309,7 +297,7 @@ class Console(_Base):
 
     # Commands -------------------------------------------------------------------------------------------
     def take_command(self) -> CommandInfo:
-        return CommandInfo.model_validate(self._call("POST", "/api/command/take"))
+        return self._send(calls.take_command())
 
     def goal(self, x: float, y: float, psi_deg: float = 0.0, *, heading: float | None = None,
              regulate: bool = False, wait: bool = False, timeout: float | None = None,
@@ -319,8 +307,7 @@ class Console(_Base):
         With `wait`, return only once on station (see `OnStation`); a refusal (422 with the
         reason, 409 e-stop latched / another station in command), an e-stop, a replaced goal or `timeout`
         (default: the plan's duration + 60 s) raise ConsoleError."""
-        plan = Plan.model_validate(self._call("POST", "/api/goal", json=self._goal_body(x, y, psi_deg, regulate,
-                                                                                          heading)))
+        plan = self._send(calls.goal(x, y, psi_deg, regulate, heading))
         if wait:
             self.wait_on_station(plan, timeout=timeout, on_station=on_station, poll_s=poll_s)
         return plan
@@ -344,41 +331,32 @@ class Console(_Base):
             time.sleep(poll_s)
 
     def hold(self) -> HoldResult:
-        return HoldResult.model_validate(self._call("POST", "/api/hold"))
+        return self._send(calls.hold())
 
     # Routes (POST /api/route ...) -------------------------------------------------------------------------
     def route(self, waypoints: Sequence[dict] | None = None, *, name: str | None = None) -> RouteInfo:
         """Load a route (waypoints: dicts x, y, psi_deg, speed_mps?, hold_s?), checked whole first (ConsoleError
         422 naming the failing leg); without waypoints, the route's state (GET /api/route)."""
-        if waypoints is None:
-            return RouteInfo.model_validate(self._call("GET", "/api/route"))
-        body: dict[str, Any] = {"waypoints": [dict(w) for w in waypoints]}
-        if name is not None:
-            body["name"] = name
-        return RouteInfo.model_validate(self._call("POST", "/api/route", json=body))
+        return self._send(calls.route(waypoints, name))
 
     def route_control(self, action: str) -> RouteInfo:
         """`pause`, `resume`, `skip` or `abort` the route under way."""
-        if action not in ("pause", "resume", "skip", "abort"):
-            raise ValueError(f"route action: pause, resume, skip or abort, got {action!r}")
-        if action == "abort":
-            return RouteInfo.model_validate(self._call("DELETE", "/api/route"))
-        return RouteInfo.model_validate(self._call("POST", f"/api/route/{action}"))
+        return self._send(calls.route_control(action))
 
     def route_plan(self, x: float, y: float, psi_deg: float = 0.0) -> dict:
         """POST /api/route/plan: a route proposed around the no-go zones (nothing moves)."""
-        return self._call("POST", "/api/route/plan", json={"to": {"x": x, "y": y, "psi_deg": psi_deg}})
+        return self._send(calls.route_plan(x, y, psi_deg))
 
     def estop(self, reset: bool = False) -> EStopResult:
         """POST /api/estop (any signed-in station, always): zero thrust next tick, latched; `reset`: release
         it (the station in command), then hold."""
-        return EStopResult.model_validate(self._call("POST", "/api/estop/reset" if reset else "/api/estop"))
+        return self._send(calls.estop(reset))
 
     def arm(self) -> ArmResult:
-        return ArmResult.model_validate(self._call("POST", "/api/arm"))
+        return self._send(calls.arm())
 
     def disarm(self, force: bool = False) -> ArmResult:
-        return ArmResult.model_validate(self._call("POST", "/api/disarm", params={"force": "true"} if force else None))
+        return self._send(calls.disarm(force))
 
 
 class AsyncConsole(_Base):
@@ -426,32 +404,35 @@ class AsyncConsole(_Base):
             raise _error_from(r)
         return r.json()
 
+    async def _send(self, c: Call) -> Any:
+        return c.parse(await self._call(c.method, c.path, **c.kwargs()))
+
     async def state(self) -> State:
-        return State.model_validate(await self._call("GET", "/api/state"))
+        return await self._send(calls.state())
 
     async def tugs(self) -> list[Tug]:
-        return [Tug.model_validate(t) for t in await self._call("GET", "/api/tugs")]
+        return await self._send(calls.tugs())
 
     async def command(self) -> CommandInfo:
-        return CommandInfo.model_validate(await self._call("GET", "/api/command"))
+        return await self._send(calls.command())
 
     async def session(self) -> SessionInfo:
-        return SessionInfo.model_validate(await self._call("GET", "/api/session"))
+        return await self._send(calls.session())
 
     async def recordings(self) -> list[RecordingInfo]:
-        return [RecordingInfo.model_validate(r) for r in await self._call("GET", "/api/recordings")]
+        return await self._send(calls.recordings())
 
     async def alarms(self) -> Alarms:
-        return Alarms.model_validate(await self._call("GET", "/api/alarms"))
+        return await self._send(calls.alarms())
 
     async def ack_alarms(self, ids: list[int] | None = None) -> AckResult:
-        return AckResult.model_validate(await self._call("POST", "/api/alarms/ack", json=_ack_body(ids)))
+        return await self._send(calls.ack_alarms(ids))
 
     async def reset_estimates(self) -> EstimatesResult:
-        return EstimatesResult.model_validate(await self._call("POST", "/api/estimates/reset"))
+        return await self._send(calls.reset_estimates())
 
     async def history(self, seconds: float = 600.0) -> History:
-        return History.model_validate(await self._call("GET", "/api/history", params={"seconds": seconds}))
+        return await self._send(calls.history(seconds))
 
     async def stream(self, hz: float = 10.0) -> AsyncIterator[State]:
         if self.station is not None and self._cred is None:
@@ -463,26 +444,21 @@ class AsyncConsole(_Base):
                 if r.status_code >= 400:
                     await r.aread()
                     raise _error_from(r)
-                data: list[str] = []
+                sse = calls.SSE()
                 async for line in r.aiter_lines():
-                    if line == "":
-                        if data:
-                            yield State.model_validate(json.loads("\n".join(data)))
-                            data = []
-                    elif line.startswith("data:"):
-                        data.append(line[5:].lstrip(" "))
+                    if (d := sse.feed(line)) is not None:
+                        yield State.model_validate(d)
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
 
     async def take_command(self) -> CommandInfo:
-        return CommandInfo.model_validate(await self._call("POST", "/api/command/take"))
+        return await self._send(calls.take_command())
 
     async def goal(self, x: float, y: float, psi_deg: float = 0.0, *, heading: float | None = None,
                    regulate: bool = False, wait: bool = False, timeout: float | None = None,
                    on_station: OnStation | None = None, poll_s: float = 0.1) -> Plan:
         """As Console.goal."""
-        plan = Plan.model_validate(await self._call("POST", "/api/goal",
-                                                    json=self._goal_body(x, y, psi_deg, regulate, heading)))
+        plan = await self._send(calls.goal(x, y, psi_deg, regulate, heading))
         if wait:
             await self.wait_on_station(plan, timeout=timeout, on_station=on_station, poll_s=poll_s)
         return plan
@@ -509,29 +485,22 @@ class AsyncConsole(_Base):
             await asyncio.sleep(poll_s)
 
     async def route(self, waypoints: Sequence[dict] | None = None, *, name: str | None = None) -> RouteInfo:
-        if waypoints is None:
-            return RouteInfo.model_validate(await self._call("GET", "/api/route"))
-        body: dict[str, Any] = {"waypoints": [dict(w) for w in waypoints]}
-        if name is not None:
-            body["name"] = name
-        return RouteInfo.model_validate(await self._call("POST", "/api/route", json=body))
+        return await self._send(calls.route(waypoints, name))
 
     async def route_control(self, action: str) -> RouteInfo:
-        if action not in ("pause", "resume", "skip", "abort"):
-            raise ValueError(f"route action: pause, resume, skip or abort, got {action!r}")
-        if action == "abort":
-            return RouteInfo.model_validate(await self._call("DELETE", "/api/route"))
-        return RouteInfo.model_validate(await self._call("POST", f"/api/route/{action}"))
+        return await self._send(calls.route_control(action))
+
+    async def route_plan(self, x: float, y: float, psi_deg: float = 0.0) -> dict:
+        return await self._send(calls.route_plan(x, y, psi_deg))
 
     async def hold(self) -> HoldResult:
-        return HoldResult.model_validate(await self._call("POST", "/api/hold"))
+        return await self._send(calls.hold())
 
     async def estop(self, reset: bool = False) -> EStopResult:
-        return EStopResult.model_validate(await self._call("POST", "/api/estop/reset" if reset else "/api/estop"))
+        return await self._send(calls.estop(reset))
 
     async def arm(self) -> ArmResult:
-        return ArmResult.model_validate(await self._call("POST", "/api/arm"))
+        return await self._send(calls.arm())
 
     async def disarm(self, force: bool = False) -> ArmResult:
-        return ArmResult.model_validate(await self._call("POST", "/api/disarm",
-                                                         params={"force": "true"} if force else None))
+        return await self._send(calls.disarm(force))
