@@ -300,9 +300,10 @@ function render(s) {
     ["pose", poseText(s.pose), psiTitle(s.pose[2])],
     ["desired", poseText(s.pose_desired), psiTitle(s.pose_desired[2])],
     ["goal", s.goal ? poseText(s.goal) : "—", s.goal ? psiTitle(s.goal[2]) : ""],
-    ...(s.cross_track_m === null || s.cross_track_m === undefined ? [] : [["track line", trackText(s),
+    // Always a row ("—" unless tracking): the card keeps its height, so nothing below it moves when a goal starts.
+    ["track line", s.cross_track_m === null || s.cross_track_m === undefined ? "—" : trackText(s),
       "the barge off the straight track line start -> goal (cross-track, left of the direction of travel " +
-      "positive) and the distance made good along it (along-track)"]]),
+      "positive) and the distance made good along it (along-track), while tracking"],
     ["velocity", `u ${fmt(s.velocity[0], 3)} m/s, v ${fmt(s.velocity[1], 3)} m/s, r ${fmt(deg(s.velocity[2]), 2)} deg/s`],
     ["force closure", s.closure.ok ? `yes (margin ${fmt(s.closure.margin, 3)})` : "NO"],
     ["drag estimate", `Xu ${fmt(s.drag_estimate[0], 3)} N s/m, Yv ${fmt(s.drag_estimate[1], 3)} N s/m, Nr ${fmt(s.drag_estimate[2], 3)} N m s`],
@@ -310,7 +311,7 @@ function render(s) {
     ["plant", s.plant],
   ];
   $("status").innerHTML = st.map(([k, v, title]) =>
-    `<dt>${esc(k)}</dt><dd${title ? ` title="${esc(title)}"` : ""}>${esc(v)}</dd>`).join("");
+    `<dt>${esc(k)}</dt><dd title="${esc(title ? `${v}: ${title}` : v)}">${esc(v)}</dd>`).join("");
   renderFleet(s);
   renderRoute(s);
   renderEvents(s.events || []);

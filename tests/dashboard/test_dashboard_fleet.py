@@ -39,7 +39,8 @@ def _open(chromium, base, token):
 
 
 def _press(page, selector):
-    """A person's click: pointer down on the button's centre, held 120 ms, up (no retry, no re-resolve)."""
+    """A person's click: pointer down on the button's centre, held 120 ms, up (no retry, no re-resolve). Returns
+    where the button was (its top, px)."""
     page.locator(selector).scroll_into_view_if_needed()
     box = page.locator(selector).bounding_box()
     assert box is not None, selector
@@ -50,6 +51,15 @@ def _press(page, selector):
     page.mouse.down()
     page.wait_for_timeout(120)
     page.mouse.up()
+    return box["y"]
+
+
+def _tug3(page, c, key):
+    """Tug 3's `key` from the API, with the page's events pumped first: sync playwright answers a dialog (the
+    enabling click's confirm) only while one of its calls runs, and until then the page's script stays blocked
+    in confirm(): a wait that only polled the API would wait for a click that never reaches it."""
+    page.wait_for_timeout(20)
+    return next(t for t in c.get("/api/tugs").json() if t["id"] == 3)[key]
 
 
 def test_disable_enable_20_clicks_20_effects_at_10hz(tmp_path, chromium):
@@ -69,16 +79,20 @@ def test_disable_enable_20_clicks_20_effects_at_10hz(tmp_path, chromium):
             page.click("#take-command")          # the API client took command with its goal: the page takes it
             page.wait_for_selector("#command.ok", timeout=5000)
             effects = 0
+            tops = []
             for k in range(20):
                 want = k % 2 == 0   # disabled after the even clicks
-                _press(page, sel)
+                tops.append(_press(page, sel))
                 # (15 s: an enabling click waits on its confirm dialog, answered over CDP, slow on a busy machine)
-                wait_until(lambda want=want: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["enabled"] != want,
+                wait_until(lambda want=want: _tug3(page, c, "enabled") != want,
                            15, what=f"click {k + 1}: tug 3 {'disabled' if want else 'enabled'} "
                                    f"({page.inner_text('#fleet-msg')!r} {errors})")
                 effects += 1
                 page.wait_for_selector(f"{sel}[data-enabled='{str(not want).lower()}']", timeout=10000)
             assert effects == 20
+            # The button stays where the pointer is while the table, the status and the alarm list update (a value
+            # that grows a digit wraps nothing; an alarm that comes or goes moves nothing below the alarm list).
+            assert max(tops) - min(tops) <= 4, tops
             assert page.evaluate(f"() => window.__btn === document.querySelector(\"{sel}\")")   # never replaced
             assert page.evaluate("window.__fleetMutations") - m0 > 100                          # it kept updating
             assert sum("Enable tug 3" in d for d in dialogs) == 10     # enabling moves thrust: asked each time
@@ -106,7 +120,7 @@ def test_live_arm_disarm_accept_clicks_at_10hz(tmp_path, chromium):
             for k in range(20):
                 want = k % 2 == 1   # disarmed after the first click, armed after the second...
                 _press(page, sel)
-                wait_until(lambda want=want: next(t for t in c.get("/api/tugs").json() if t["id"] == 3)["armed"] == want,
+                wait_until(lambda want=want: _tug3(page, c, "armed") == want,
                            10, what=f"click {k + 1}: tug 3 {'armed' if want else 'disarmed'}")
                 page.wait_for_selector(f"{sel}[data-armed='{str(want).lower()}']", timeout=15000)
             assert sum(d.startswith("Arm tug 3") for d in dialogs) == 10

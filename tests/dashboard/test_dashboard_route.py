@@ -99,8 +99,8 @@ def test_draw_edit_send_pause_and_abort_a_route(tmp_path, page):
         page.wait_for_function("document.querySelector('#route-status').textContent.includes('leg 1/2')",
                                timeout=10000)
         # While tracking, the Status card shows the cross- and along-track of the state (issue 21 item 1).
-        page.wait_for_function("[...document.querySelectorAll('#status dt')].some(e => e.textContent === 'track line')",
-                               timeout=10000)
+        page.wait_for_function("[...document.querySelectorAll('#status dt')].some(e => e.textContent === 'track line'"
+                               " && e.nextElementSibling.textContent.startsWith('cross-track'))", timeout=10000)
         row = page.locator("#status dt", has_text="track line").locator("xpath=following-sibling::dd[1]")
         text = row.inner_text()
         assert re.fullmatch(r"cross-track \d+\.\d{3} m (left|right|on the line), along-track -?\d+\.\d{2} m", text), text
