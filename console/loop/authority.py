@@ -96,7 +96,7 @@ class CommandDesk:
                 return batch
 
     @staticmethod
-    def _coalesce_key(cmd):
+    def _coalesce_key(cmd: Command) -> tuple | None:
         st = getattr(cmd, "station", None)
         if type(cmd) is SetGoal:
             return ("goal", st)

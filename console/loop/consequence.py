@@ -24,7 +24,9 @@ than the analysis says: use an optimising allocator where the consequence analys
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -61,7 +63,8 @@ class ConsequenceMonitor:
         self._alarm = False
         self.state = ConsequenceState(None, None, math.inf, math.inf, None)
 
-    def update(self, B: np.ndarray, u_max: np.ndarray, mask: np.ndarray, load, drag, psi: float, ids) -> ConsequenceState:
+    def update(self, B: np.ndarray, u_max: np.ndarray, mask: np.ndarray, load: Any, drag: Any, psi: float,
+               ids: Sequence[int]) -> ConsequenceState:
         """One check: B (3, N), u_max (N,), mask (N,) available, load b_hat (world Fx, Fy, Mz), drag estimate,
         heading psi (rad), ids the tugs' ids in layout order."""
         c, s = math.cos(psi), math.sin(psi)

@@ -7,6 +7,7 @@ current and wind (SetEnvironment); the consequence analysis' conditions and the 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -21,7 +22,7 @@ from .consequence import CHECK_HZ, ConsequenceMonitor
 __all__ = ["EnvironmentMixin", "current_capability_public", "environment_public"]
 
 
-def environment_public(controller, pose) -> dict:
+def environment_public(controller: Any, pose: Sequence[float]) -> dict | None:
     """Snapshot.environment: environment_report of the controller's b_hat at the pose's heading, with the drag
     estimate, plus `estimate_on` (False where controller.gamma_bias is 0: b_hat then stays 0)."""
     psi = float(pose[2])
@@ -30,7 +31,7 @@ def environment_public(controller, pose) -> dict:
     return d
 
 
-def current_capability_public(snapshot, B: np.ndarray, u_max: np.ndarray, mask: np.ndarray) -> dict:
+def current_capability_public(snapshot: Any, B: np.ndarray, u_max: np.ndarray, mask: np.ndarray) -> dict:
     """GET /api/capability/current: the current capability table (engine.capability) of a snapshot's tugs at
     its heading, with the snapshot's drag estimate; `worst_tug_id` as the tugs' own ids; `present` the estimated
     environment (Snapshot.environment)."""
@@ -47,7 +48,7 @@ class EnvironmentMixin:
     """The loop's environment part (mixed into ControlLoop): the sim plant's current and wind (SetEnvironment)
     and the consequence analysis' conditions (console.loop.consequence), checked at CHECK_HZ."""
 
-    def _cmd_SetEnvironment(self, c: SetEnvironment):
+    def _cmd_SetEnvironment(self, c: SetEnvironment) -> dict:
         plant: Any = self.plant  # type: ignore[attr-defined]
         if getattr(plant, "kind", None) != "sim" or not hasattr(plant, "scenario"):
             raise Refused(409, "the environment is settable on the simulated plant only (a live barge is in the "
@@ -87,7 +88,7 @@ class EnvironmentMixin:
             out.append(Condition("consequence", "warning", "consequence analysis", st.warning))
         return out
 
-    def _record_environment(self, snap) -> None:
+    def _record_environment(self, snap: Any) -> None:
         """/environment in the recording at about 10 Hz of loop ticks (the true load too on the sim plant)."""
         every = max(1, int(round(float(self.rate_hz) / 10.0)))  # type: ignore[attr-defined]
         if snap.environment is None or snap.seq % every:

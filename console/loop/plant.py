@@ -6,12 +6,13 @@
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine import PoseSensor, Scenario, wrap_angle
+from engine import Layout, PoseSensor, Scenario, wrap_angle
 
 __all__ = ["Measurement", "Plant", "SimPlant", "sim_identities"]
 
@@ -85,7 +86,7 @@ class Plant(ABC):
         gives its own (MavlinkPlant: each tug's MAVLink system id and the fleet file's name)."""
         return sim_identities(n)
 
-    def set_layout(self, layout) -> None:
+    def set_layout(self, layout: Layout) -> None:
         """The tug layout changed (a simulator needs the new B to turn thrusts into a wrench)."""
 
     def close(self) -> None:
@@ -112,7 +113,7 @@ class SimPlant(Plant):
         self._B = scenario.layout.B
         self.reset()
 
-    def reset(self, pose=None) -> None:
+    def reset(self, pose: Sequence[float] | None = None) -> None:
         sc = self.scenario
         p = sc.mission.start if pose is None else tuple(float(a) for a in pose)
         self.state = (*tuple(p), 0.0, 0.0, 0.0)
@@ -121,7 +122,7 @@ class SimPlant(Plant):
         self._estimate = s.velocity == "estimated"
         self._applied: np.ndarray | None = None
 
-    def set_layout(self, layout) -> None:
+    def set_layout(self, layout: Layout) -> None:
         self._B = layout.B
 
     def read(self) -> Measurement:

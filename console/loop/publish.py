@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
 
 from console.state import LoopStats, Snapshot, TugState
 from engine.heading import pose_text
@@ -42,7 +43,7 @@ class SnapshotPublisher:
         self.seq = 0
         self.closure_alarm = False   # force closure lost (its event once), reset with each run
 
-    def make(self, tick, u, meas=None) -> Snapshot:
+    def make(self, tick: Any, u: Any, meas: Any = None) -> Snapshot:
         lp = self.loop
         ap = lp.autopilot
         sc = lp.scenario
@@ -92,7 +93,7 @@ class SnapshotPublisher:
             **track_state(lp.mode, lp.plan, pose), route=lp.route_public(),
         )
 
-    def tug(self, i: int, u=None, fb=None) -> TugState:
+    def tug(self, i: int, u: Any = None, fb: Any = None) -> TugState:
         lp = self.loop
         t = lp._tugs[i]
         th = math.degrees(math.atan2(t.point[1], t.point[0]))
@@ -110,7 +111,7 @@ class SnapshotPublisher:
                         bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name,
                         thrust_feedback=None if fb is None else float(fb[i]))
 
-    def conditions(self, closure: bool, tugs) -> tuple[list[str], list[Condition]]:
+    def conditions(self, closure: bool, tugs: Sequence[TugState]) -> tuple[list[str], list[Condition]]:
         """This tick's alarms: the text list of /api/state's `alarms` (as before: estop, closure, saturation,
         live, the loop's own; then estimates and excursions) and the conditions of the alarm book."""
         lp = self.loop

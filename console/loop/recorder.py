@@ -52,7 +52,7 @@ def _retry_s(reason: str) -> float:
     return DISK_FULL_RETRY_S if any(d in reason for d in _DISK_FULL) else RECORDER_RETRY_S
 
 
-def _close_quietly(rec) -> None:
+def _close_quietly(rec: Any) -> None:
     try:
         rec.close()
     except Exception:
@@ -66,7 +66,7 @@ class RecorderSupervisor:
     the scene header into a new recording file; `rate_hz` sizes the backlog that counts as a stuck writer."""
 
     def __init__(self, clock: Clock, rate_hz: float, *, event: Callable[[str, str, int], None],
-                 write_scene: Callable[[], None], recorder=None,
+                 write_scene: Callable[[], None], recorder: Any = None,
                  factory: Callable[[], Any] | None = None) -> None:
         self.clock = clock
         self.rate_hz = float(rate_hz)
@@ -81,7 +81,7 @@ class RecorderSupervisor:
         self._where: tuple[int, int, int, int] | None = None   # (st_dev, st_ino) of the folder, then of the file
         self._closers: list[threading.Thread] = []
 
-    def record(self, method: str, *args, **kw) -> None:
+    def record(self, method: str, *args: Any, **kw: Any) -> None:
         for tap in self.taps:  # live feeds (Foxglove): O(1) appends that never block; a fault in one is dropped
             try:
                 getattr(tap, method)(*args, **kw)
@@ -109,7 +109,7 @@ class RecorderSupervisor:
         if rec is not None:
             self._close_later(rec)
 
-    def _close_later(self, rec) -> None:
+    def _close_later(self, rec: Any) -> None:
         th = threading.Thread(target=_close_quietly, args=(rec,), name="recorder-close", daemon=True)
         th.start()
         self._closers = [t for t in self._closers if t.is_alive()] + [th]

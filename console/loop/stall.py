@@ -82,8 +82,8 @@ class StallAlarm:
         _tugs: list
 
         def event(self, kind: str, message: str, level: int = 2) -> None: ...
-        def _mask(self, tugs=None, link=None) -> np.ndarray: ...
-        def _arm(self, arm: bool, source: str, indices=None) -> Any: ...
+        def _mask(self, tugs: Any = None, link: Any = None) -> np.ndarray: ...
+        def _arm(self, arm: bool, source: str, indices: Any = None) -> Any: ...
 
     def _stall_init(self, period_s: float) -> None:
         self.stall = StallWatch(period_s)
@@ -121,7 +121,7 @@ class StallAlarm:
         if self._stall is not None:
             self._alarm["stall"] = self._stall_text()
 
-    def _cmd_AcceptFleet(self, c: AcceptFleet):
+    def _cmd_AcceptFleet(self, c: AcceptFleet) -> Any:
         st = self._live_status
         was = self._stall
         if st is None and was is None:

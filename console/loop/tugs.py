@@ -5,12 +5,13 @@ commit every layout change goes through (force closure kept, or forced with the 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from engine import force_closure
+from engine import Hull, force_closure
 
 from .commands import AddTug, Refused, RemoveTug, SetTug
 
@@ -37,12 +38,13 @@ class Tug:
         return f"{self.id} ({self.name})" if self.name else str(self.id)
 
 
-def ids_text(tugs) -> str:
+def ids_text(tugs: Iterable[Tug]) -> str:
     """ "2 (tug-2), 5 (tug-5)": ids with names, for events, alarms and refusals."""
     return ", ".join(t.who for t in tugs)
 
 
-def resolve_contact(hull, theta, x, y, old=None):
+def resolve_contact(hull: Hull, theta: float | None, x: float | None, y: float | None,
+                    old: Sequence[float] = (0.0, 0.0)) -> tuple[tuple[float, float], float]:
     """(point, theta) on the hull: at `theta` from the centroid, else at x, y (a partial move keeps the other
     coordinate of `old`; it must lie on the boundary within CONTACT_TOLERANCE_M), else `old`."""
     if theta is not None:
@@ -71,7 +73,7 @@ class TugSet:
                 return i
         raise Refused(404, f"no tug with id {tug_id} (the tugs: {ids_text(self.loop._tugs) or 'none'})")
 
-    def commit(self, tugs, link, force: bool, what: str) -> list[Any]:
+    def commit(self, tugs: list[Tug], link: np.ndarray, force: bool, what: str) -> list[Any]:
         """Install a new tug list if it keeps force closure (or if forced, raising the alarm); the tugs as
         published."""
         lp = self.loop
@@ -92,7 +94,7 @@ class TugSet:
                  2 if ok else 4)
         return [lp.publisher.tug(i) for i in range(len(lp._tugs))]
 
-    def set_tug(self, c: SetTug):
+    def set_tug(self, c: SetTug) -> Any:
         lp = self.loop
         i = self.index(c.id)
         old = lp._tugs[i]
@@ -107,7 +109,7 @@ class TugSet:
         tugs[i] = new
         return self.commit(tugs, lp._link.copy(), c.force, f"tug {old.who} change ({c.source})")[i]
 
-    def add_tug(self, c: AddTug):
+    def add_tug(self, c: AddTug) -> Any:
         lp = self.loop
         lp._fixed_tugs("add")
         hull = lp.scenario.hull
@@ -118,7 +120,7 @@ class TugSet:
         self.next_id += 1
         return res[-1]
 
-    def remove_tug(self, c: RemoveTug):
+    def remove_tug(self, c: RemoveTug) -> dict:
         lp = self.loop
         lp._fixed_tugs("remove")
         i = self.index(c.id)

@@ -14,7 +14,7 @@ debounced conditions judged once a tick after the thrust is known, with an event
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from engine import wrap_angle as _wrap
@@ -22,6 +22,7 @@ from engine.heading import pose_text
 
 from .alarms import Condition, Debounce
 from .saturation import AT_LIMIT_FRACTION, EARLIEST_ON_S, SaturationWindow
+from .tugs import Tug
 
 __all__ = [
     "ESTIMATES",
@@ -46,7 +47,7 @@ ESTIMATE_ON_S, ESTIMATE_OFF_S = 1.0, 2.0
 ESTIMATES = (("Xu", "N s/m"), ("Yv", "N s/m"), ("Nr", "N m s"))   # the drag estimates' names and units
 
 
-def estimates_text(th) -> str:
+def estimates_text(th: Sequence[float]) -> str:
     """ "Xu 1.2 N s/m, Yv 3.4 N s/m, Nr 5.6 N m s": the drag estimates for events."""
     return ", ".join(f"{n} {v:.3g} {u}" for (n, u), v in zip(ESTIMATES, th))
 
@@ -63,7 +64,7 @@ class AlarmWatch:
         self.excursion: str | None = None             # off station again: its text
 
     # Fed once a tick ---------------------------------------------------------------------------------------
-    def saturation(self, tugs, u, t: float) -> None:
+    def saturation(self, tugs: Sequence[Tug], u: Sequence[float], t: float) -> None:
         seen = set()
         for i, tug in enumerate(tugs):
             d = self._sat.get(tug.id)
@@ -104,7 +105,8 @@ class AlarmWatch:
             d.feed(False, t)
         self._est_side = [0, 0, 0]
 
-    def station(self, mode: str, goal, pose, vel, pose_desired) -> str:
+    def station(self, mode: str, goal: Sequence[float], pose: Sequence[float], vel: Sequence[float],
+                pose_desired: Sequence[float]) -> str:
         """The mode after this tick's on / off station judgement (`mode` unchanged unless it changes)."""
         g = goal
         d = math.hypot(pose[0] - g[0], pose[1] - g[1])
@@ -126,7 +128,7 @@ class AlarmWatch:
         return mode
 
     # Read when the snapshot is made -------------------------------------------------------------------------
-    def saturated(self, tugs) -> list:
+    def saturated(self, tugs: Sequence[Tug]) -> list[Tug]:
         return [tg for tg in tugs if (d := self._sat.get(tg.id)) is not None and d.on]
 
     def estimate_alarm(self, i: int, ctl: Any) -> str:

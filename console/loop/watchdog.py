@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 __all__ = ["Watchdog", "WatchdogStatus"]
 
@@ -30,8 +32,8 @@ class WatchdogStatus:
 
 
 class Watchdog:
-    def __init__(self, loop, *, stall_s: float | None = None, poll_s: float | None = None,
-                 clock=time.monotonic) -> None:
+    def __init__(self, loop: Any, *, stall_s: float | None = None, poll_s: float | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.loop = loop
         self.stall_s = float(stall_s) if stall_s is not None else max(0.5, 10.0 / float(loop.rate_hz))
         self.poll_s = float(poll_s) if poll_s is not None else min(0.05, self.stall_s / 5.0)
@@ -62,7 +64,7 @@ class Watchdog:
     def __enter__(self) -> Watchdog:
         return self.start()
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
 
     # Any thread ------------------------------------------------------------------------------------------

@@ -3,6 +3,7 @@ the live taps without locks (the loop is their only writer)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -105,7 +106,7 @@ class Snapshot:
     route: dict | None = None            # GET /api/route (console.loop.route): None before any route
 
     @classmethod
-    def at(cls, t: float, pose, **fields) -> Snapshot:
+    def at(cls, t: float, pose: Sequence[float], **fields: Any) -> Snapshot:
         """A snapshot with neutral values for every field not given: what a replayed instant is (plant
         "replay"), and what a drawing test needs. The viewer draws any Snapshot, live or recorded."""
         z = (0.0, 0.0, 0.0)
@@ -138,7 +139,7 @@ class Snapshot:
         }
 
 
-def tug_arrays(tugs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def tug_arrays(tugs: Sequence[TugState]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(B, u_max, available) of a tug list in its order: the effectiveness matrix of eq (5) from the contacts
     and push directions, each tug's limit (N), and which tugs are in the allocation. The one place a state's
     tugs become the engine's arrays (API capability, viewer, replay)."""
