@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future
 from dataclasses import replace
 from typing import Any
@@ -103,7 +103,7 @@ __all__ = [
 
 FAULT_HOLD_S = 10.0      # an internal-fault alarm stays this long after its last occurrence
 
-def _identities(plant, n: int) -> list[tuple[int, str]]:
+def _identities(plant: Any, n: int) -> list[tuple[int, str]]:
     """(id, name) per tug in layout order: the plant's (a live fleet's system ids and names), else 1..n."""
     ids = list(plant.tug_identities(n))
     if len(ids) != n or len({int(i) for i, _ in ids}) != n:
@@ -115,7 +115,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
-                 recorder=None, allocator: str | None = None,
+                 recorder: Any = None, allocator: str | None = None,
                  recorder_factory: Callable[[], Any] | None = None, clock: Clock | None = None) -> None:
         """`clock` (console.loop.clock) paces the loop's thread and times its own timers: `WallClock()` (real
         time, the default), `WallClock(speed=X)` (simulated plants only: X times real time) or `LockstepClock()`
@@ -154,7 +154,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._faults = 0
         self._reset_meas: Measurement | None = None
         self._answers: list = []
-        self._last_meas = None
+        self._last_meas: Measurement | None = None
         # Alarms and the charts' history outlive a sim reset (the history restarts with the new timeline).
         self.alarm_book = AlarmBook(lambda kind, level, message: self.event(kind, message, level))
         self.history = HistoryRing()
@@ -190,11 +190,11 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
 
     # The recording's part (console/loop/recorder.py), by its old names: serve and Foxglove live tee them.
     @property
-    def recorder(self):
+    def recorder(self) -> Any:
         return self.recording.recorder
 
     @recorder.setter
-    def recorder(self, rec) -> None:
+    def recorder(self, rec: Any) -> None:
         self.recording.recorder = rec
 
     @property
@@ -242,12 +242,12 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.watch = AlarmWatch(self.event)     # console/loop/watch.py
         self._placement_init()
 
-    def _layout(self, tugs=None) -> Layout:
+    def _layout(self, tugs: Sequence[_Tug] | None = None) -> Layout:
         tugs = self._tugs if tugs is None else tugs
         return Layout(np.array([t.point for t in tugs]).reshape(-1, 2), np.array([t.alpha for t in tugs]),
                       np.array([t.u_max for t in tugs]))
 
-    def _mask(self, tugs=None, link=None) -> np.ndarray:
+    def _mask(self, tugs: Sequence[_Tug] | None = None, link: np.ndarray | None = None) -> np.ndarray:
         tugs = self._tugs if tugs is None else tugs
         link = self._link if link is None else link
         return np.array([t.enabled for t in tugs], dtype=bool) & link
@@ -257,7 +257,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._events.append(ev)
         self._record("event", self.t, message, kind=kind, level=level)
 
-    def _record(self, method: str, *args, **kw) -> None:
+    def _record(self, method: str, *args: Any, **kw: Any) -> None:
         self.recording.record(method, *args, **kw)
 
     def _record_scene(self) -> None:
@@ -278,7 +278,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             del self._alarm[key]
             self.event(kind, ok_message, 2)
 
-    def _read(self):
+    def _read(self) -> Measurement | None:
         try:
             meas = self.plant.read()
         except Exception as e:
@@ -288,7 +288,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._condition("plant_read", None, "plant", "plant read works again")
         return meas
 
-    def _write(self, u) -> None:
+    def _write(self, u: np.ndarray) -> None:
         try:
             self.plant.write(u, self.dt)
         except Exception as e:
@@ -308,7 +308,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._fault_until = self.clock.now() + FAULT_HOLD_S
 
     # Commands ------------------------------------------------------------------------------------------
-    def _cmd_SetGoal(self, c: SetGoal):
+    def _cmd_SetGoal(self, c: SetGoal) -> Any:
         goal = (c.x, c.y, c.psi)
         if self.estop:
             raise Refused(409, LATCHED)
@@ -344,7 +344,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan
 
-    def _cmd_Hold(self, c: Hold):
+    def _cmd_Hold(self, c: Hold) -> Any:
         if self.estop:
             raise Refused(409, LATCHED)
         p = self._meas_pose
@@ -356,7 +356,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.event("hold", f"hold at {pose_text(*p)} from {c.source}")
         return {"goal": list(p)}
 
-    def _cmd_EStop(self, c: EStop):
+    def _cmd_EStop(self, c: EStop) -> Any:
         if not self.estop:
             self.estop = True
             self.mode = "estop"
@@ -368,7 +368,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self.event("estop", f"E-STOP from {c.source}: all thrust zero until reset", 4)
         return {"estop": True}
 
-    def _cmd_EStopReset(self, c: EStopReset):
+    def _cmd_EStopReset(self, c: EStopReset) -> Any:
         if self.estop:
             self.estop = False
             p = self._meas_pose
@@ -379,7 +379,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             self.event("estop", f"e-stop reset from {c.source}: holding position", 2)
         return {"estop": False}
 
-    def _cmd_AckAlarms(self, c: AckAlarms):
+    def _cmd_AckAlarms(self, c: AckAlarms) -> Any:
         station = str(c.station or "api")
         try:
             res = self.alarm_book.acknowledge(c.ids, station, self.t, time.time())
@@ -388,7 +388,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
             raise Refused(404, f"no alarm {missing} in the active list (GET /api/alarms)") from None
         return res | {"station": station}
 
-    def _cmd_ResetEstimates(self, c: ResetEstimates):
+    def _cmd_ResetEstimates(self, c: ResetEstimates) -> Any:
         if self.estop:
             raise Refused(409, LATCHED)
         ctl = self.autopilot.controller
@@ -399,7 +399,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.event("estimate", f"drag estimates reset from {c.source}: {estimates_text(was)} -> {estimates_text(now)}")
         return {"drag_estimate": now}
 
-    def _cmd_SetGains(self, c: SetGains):
+    def _cmd_SetGains(self, c: SetGains) -> Any:
         try:
             self.autopilot.controller.set_gains(kp=c.kp, kr=c.kr, gamma=c.gamma)
         except ValueError as e:
@@ -412,7 +412,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         ctl = self.autopilot.controller
         return {"kp": ctl.kp, "kr": ctl.kr, "gamma": list(ctl.gamma)}
 
-    def _cmd_ResetSim(self, c: ResetSim):
+    def _cmd_ResetSim(self, c: ResetSim) -> Any:
         """Back to the scenario's start: a new timeline (t = 0) in a new recording file, the hold setpoint,
         trajectory, velocity estimator and adaptive estimates re-initialised at the NEW pose (the measurement this
         tick started with is the old pose: it is replaced by a fresh read). The latch and the commander stay."""
@@ -568,7 +568,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         return snap
 
     # Alarm watch (issue 13): saturation per tug, estimates at a bound, on / off station ---------------------
-    def _watch(self, tick, u, meas) -> None:
+    def _watch(self, tick: Any, u: np.ndarray, meas: Measurement | None) -> None:
         """Once a tick, after the thrust is known: the alarm watch (console/loop/watch.py), then the route's."""
         w = self.watch
         w.saturation(self._tugs, u, self.t)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Iterable, Sequence
 from concurrent.futures import Future
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
@@ -43,6 +44,7 @@ from engine.placement import (
 from engine.zones import check_transits, tug_reach
 
 from .commands import LATCHED, AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
+from .tugs import Tug
 
 ARRIVE_M = 0.02      # a moving tug is on station when it reports a position this close (m) to its station
 ARRIVE_V = 0.01      # ... and a speed below this (m/s): it has stopped there
@@ -50,16 +52,16 @@ RESEND_S = 0.5       # a station not yet confirmed is sent again this often (s):
 TUG_SPEED = 0.5      # m/s along the hull, when the plant does not say (live fleets: console.tug_speed)
 
 
-def _layout_key(tugs, mask) -> tuple:
+def _layout_key(tugs: Sequence[Tug], mask: np.ndarray) -> tuple:
     return tuple((t.id, round(t.point[0], 9), round(t.point[1], 9), round(t.alpha, 9), t.u_max, bool(m))
                  for t, m in zip(tugs, mask))
 
 
-def _ids(tugs) -> str:
+def _ids(tugs: Iterable[Tug]) -> str:
     return ", ".join(t.who for t in tugs)
 
 
-def environment_demand(load_world, peaks=(), step_deg: float = 10.0) -> np.ndarray:
+def environment_demand(load_world: Any, peaks: Sequence[Any] = (), step_deg: float = 10.0) -> np.ndarray:
     """Design wrenches (k, 3) for the present environment: the estimated world-frame load (Fx, Fy, Mz; b_hat)
     as the body sees it at every heading (step_deg), each with the `peaks` (k0, 3) added (the swarm pushes
     against the load: -R(psi)^T b), and the peaks alone."""
@@ -75,7 +77,8 @@ def environment_demand(load_world, peaks=(), step_deg: float = 10.0) -> np.ndarr
     return W[np.linalg.norm(W, axis=1) > 0]
 
 
-def suggest_layout(hull, layout: Layout, mask: np.ndarray, tolerate: int, seed: int = 0, demand=None) -> dict:
+def suggest_layout(hull: Hull, layout: Layout, mask: np.ndarray, tolerate: int, seed: int = 0,
+                   demand: np.ndarray | None = None) -> dict:
     """A layout designed for the tugs in `mask` (the others stay), starting from where they are: the new stations
     and the capability before and after (intact and after the worst loss of up to `tolerate` tugs). With
     `demand` (design wrenches, k x 3: e.g. environment_demand) the objective is the demand factor (how many
@@ -126,10 +129,10 @@ class PlacementMixin:
         _link: np.ndarray
         _alarm: dict[str, str]
 
-        def submit(self, cmd) -> Future: ...
+        def submit(self, cmd: Any) -> Future: ...
         def event(self, kind: str, message: str, level: int = 2) -> None: ...
-        def _mask(self, tugs=None, link=None) -> np.ndarray: ...
-        def _layout(self, tugs=None) -> Layout: ...
+        def _mask(self, tugs: Any = None, link: Any = None) -> np.ndarray: ...
+        def _layout(self, tugs: Any = None) -> Layout: ...
         tugset: TugSet
         def _record_scene(self) -> None: ...
         def _internal_fault(self, where: str, e: BaseException) -> None: ...
@@ -150,7 +153,7 @@ class PlacementMixin:
         self._per: tuple | None = None          # (hull, its Perimeter), made once per hull
 
     # Suggestions ------------------------------------------------------------------------------------------
-    def _cmd_SuggestPlacement(self, c: SuggestPlacement):
+    def _cmd_SuggestPlacement(self, c: SuggestPlacement) -> Any:
         if self._suggesting:
             raise Refused(409, "a suggestion is being computed: wait for it")
         mask = self._mask()
@@ -176,7 +179,7 @@ class PlacementMixin:
         self._suggesting = True
         out: Future = Future()
 
-        def work():
+        def work() -> Any:
             r: dict | Exception
             try:
                 r = suggest_layout(hull, layout, mask, k, seed, demand=demand)
@@ -190,7 +193,7 @@ class PlacementMixin:
         threading.Thread(target=work, name="placement-suggest", daemon=True).start()
         return out
 
-    def _install_proposal(self, value) -> dict:
+    def _install_proposal(self, value: Any) -> dict:
         r, tugs, key, source = value
         self._suggesting = False
         if isinstance(r, Exception):
@@ -224,7 +227,7 @@ class PlacementMixin:
                                 f"-> {a['capability_n']:.1f} N){env}; moves tug(s) {_ids(moved) or 'none'}", 2)
         return self._proposal
 
-    def _cmd_ApplyPlacement(self, c: ApplyPlacement):
+    def _cmd_ApplyPlacement(self, c: ApplyPlacement) -> Any:
 
         p = self._proposal
         if p is None or p["id"] != c.proposal:
@@ -252,7 +255,7 @@ class PlacementMixin:
             self.event("placement", f"suggested layout {self._proposal['id']} withdrawn: {why}", 2)
         self._proposal = None
 
-    def _cmd_Install(self, c: Install):
+    def _cmd_Install(self, c: Install) -> Any:
         if c.what == "proposal":
             return self._install_proposal(c.value)
         if c.what == "regrasp":
@@ -263,7 +266,7 @@ class PlacementMixin:
     def _tug_speed(self) -> float:
         return float(self.plant.tug_speed or TUG_SPEED)
 
-    def _regrasp_check(self, lost, had_tolerance: bool, before=None) -> None:
+    def _regrasp_check(self, lost: list[int], had_tolerance: bool, before: Any = None) -> None:
         """After tugs `lost` (their _Tug entries) went LOST this tick: propose a re-grasp if the remaining swarm
         lost closure, or the single-loss tolerance it had while enough tugs remain to have it again."""
         if self._rg is not None or self._rg_pending or not self.plant.can_move_tugs:
@@ -281,7 +284,7 @@ class PlacementMixin:
         speed, seed = self._tug_speed(), int(self.scenario.sensor.seed)
         t0 = self.t
 
-        def work():
+        def work() -> Any:
             r: RegraspPlan | Exception
             try:
                 r = plan_regrasp(hull, layout, mask, t0=t0, speed=speed, seed=seed)
@@ -291,7 +294,7 @@ class PlacementMixin:
 
         threading.Thread(target=work, name="regrasp-plan", daemon=True).start()
 
-    def _install_regrasp(self, value) -> dict | None:
+    def _install_regrasp(self, value: Any) -> dict | None:
         r, tugs, key, why, lost, before = value
         self._rg_pending = False
         if isinstance(r, Exception):
@@ -331,7 +334,7 @@ class PlacementMixin:
                               f"{cap_after:.1f} N. The station in command accepts it.", 4)
         return self._rg
 
-    def _regrasp_from_proposal(self, p: dict, c: ApplyPlacement):
+    def _regrasp_from_proposal(self, p: dict, c: ApplyPlacement) -> Any:
         """Live tugs move to a suggestion as a re-grasp does (accepted by this very command): the suggested
         stations are matched to the tugs keeping their order around the hull (least transit, no tug passes
         another), the movers sent their stations, the barge holds with the rest."""
@@ -368,7 +371,7 @@ class PlacementMixin:
         res = self._cmd_AcceptRegrasp(AcceptRegrasp(plan=self._rg_n, station=c.station, source=c.source))
         return {"applied": p["id"], "regrasp": res, "after": p["after"]}
 
-    def _cmd_AcceptRegrasp(self, c: AcceptRegrasp):
+    def _cmd_AcceptRegrasp(self, c: AcceptRegrasp) -> Any:
 
         rg = self._rg
         if rg is None or rg["id"] != c.plan:
@@ -470,7 +473,7 @@ class PlacementMixin:
         p = per.point(np.array([s]))[0]
         return float(p[0]), float(p[1])
 
-    def _placement_tick(self, status) -> None:
+    def _placement_tick(self, status: Any) -> None:
         """Once a tick (live plants, after the live update): follow the tugs in transit, finish the re-grasp."""
         rg = self._rg
         if rg is not None and rg["state"] in ("moving", "halted"):
@@ -596,7 +599,7 @@ def heat_tolerate(n_available: int, closure: bool = True) -> int:
     return 1 if closure and n_available + 1 >= 6 else 0
 
 
-def heat_of(hull_vertices, tugs) -> dict:
+def heat_of(hull_vertices: Any, tugs: Sequence[Any]) -> dict:
     """The heat map (engine.placement.heat_map) of Snapshot-like tugs on a hull, as a JSON-ready dict: per station
     s_m, points, gain_n (exact), soft_gain_n, with `shown` ("gain" or "soft_gain": what to colour by, the exact
     gain unless it is flat) and `tolerate`. Any thread; a few ms."""

@@ -8,6 +8,7 @@ track is being flown (holding, regulating, on station, e-stop)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -36,7 +37,7 @@ __all__ = [
 ]
 
 
-def area_alarm(autopilot, pose, texts: list, conds: list) -> None:
+def area_alarm(autopilot: Any, pose: Sequence[float], texts: list, conds: list) -> None:
     """Add the "area" alarm to this tick's alarm texts and conditions when the barge's centre is outside the
     operating area shrunk by the hull's reach (e.g. pushed out by current); nothing without an area."""
     chart = autopilot.chart
@@ -50,7 +51,7 @@ def area_alarm(autopilot, pose, texts: list, conds: list) -> None:
         conds.append(Condition("area", "alarm", "position", text))
 
 
-def track_state(mode: str, plan: dict | None, pose) -> dict:
+def track_state(mode: str, plan: dict | None, pose: Sequence[float]) -> dict:
     """{"cross_track_m", "along_track_m"} for a snapshot: the pose against plan's start -> goal while the mode is
     "track" and the plan is a trapezoid with a start; None for both otherwise."""
     if mode != "track" or not plan or plan.get("regulate") or "start" not in plan or "goal" not in plan:
@@ -59,7 +60,7 @@ def track_state(mode: str, plan: dict | None, pose) -> dict:
     return {"cross_track_m": float(cross), "along_track_m": float(along)}
 
 
-def propose_route(loop, x: float, y: float, psi: float) -> dict:
+def propose_route(loop: Any, x: float, y: float, psi: float) -> dict:
     """POST /api/route/plan: a route from the loop's present pose to (x, y, psi rad) around the no-go zones
     (engine.route_plan: shortest path on the visibility graph of the zones inflated by the hull's reach plus
     their margins). Pure reads of immutable state (the last snapshot, the chart, the hull): safe from any thread.
@@ -117,11 +118,12 @@ class RouteAbort(Command):
     pass
 
 
-def _fmt(p) -> str:
+def _fmt(p: Any) -> str:
     return pose_text(*p)
 
 
-def _leg(k: int, prev, goal, duration_s: float, *, speed_mps=None, hold_s: float = 0.0, slowed=False) -> dict:
+def _leg(k: int, prev: Sequence[float], goal: Sequence[float], duration_s: float, *, speed_mps: float | None = None,
+         hold_s: float = 0.0, slowed: bool = False) -> dict:
     """A route's leg k (1-based) from `prev` to `goal` (x, y, psi rad) as GET /api/route lists it."""
     return {"leg": k, "from": {"x": prev[0], "y": prev[1], "psi_deg": math.degrees(prev[2])},
             "to": {"x": goal[0], "y": goal[1], "psi_deg": math.degrees(goal[2])},
@@ -132,7 +134,7 @@ def _leg(k: int, prev, goal, duration_s: float, *, speed_mps=None, hold_s: float
 class _Route:
     """A route under way: its legs (planned at load from rest at each waypoint), the active leg and state."""
 
-    def __init__(self, name: str, start, wps, legs) -> None:
+    def __init__(self, name: str, start: Sequence[float], wps: Sequence[Any], legs: list[dict]) -> None:
         self.name, self.start, self.wps, self.legs = name, tuple(start), tuple(wps), legs
         self.state = "running"
         self.i = 0                  # active leg, 0-based
@@ -140,7 +142,7 @@ class _Route:
         self.plan: dict | None = None   # the loop's plan object while this route flies a leg
         self.single = False             # a plain goal (POST /api/goal): a one-leg route that tells no story of its own
 
-    def leg_from(self, i: int):
+    def leg_from(self, i: int) -> tuple[float, float, float]:
         w = self.start if i == 0 else self.wps[i - 1]
         return (w[0], w[1], w[2]) if isinstance(w, tuple) else (w.x, w.y, w.psi)
 
@@ -172,7 +174,7 @@ class RouteMixin:
             lp.event("route", text, level)
         lp._record("route", lp.t, {"change": change, **(self.route_public(route) or {})})
 
-    def _route_of_goal(self, start, goal, plan: dict, source: str) -> None:
+    def _route_of_goal(self, start: Sequence[float], goal: Sequence[float], plan: dict, source: str) -> None:
         """A goal just planned (SetGoal) is a one-leg route named "goal": GET /api/route follows it, and it can be
         paused, resumed and aborted like any route. A route under way is aborted by it (said so)."""
         old = self._route
@@ -182,13 +184,13 @@ class RouteMixin:
                 self._route_changed("aborted", f"route {old.name!r} aborted on leg {old.i + 1}: a goal from "
                                                f"{source} replaced it", 3)
         start = tuple(float(a) for a in start)
-        leg = _leg(1, start, goal, plan["duration_s"], slowed=plan.get("slowed"))
+        leg = _leg(1, start, goal, plan["duration_s"], slowed=bool(plan.get("slowed")))
         r = _Route("goal", start, (Waypoint(*goal),), [leg])
         r.plan, r.single = plan, True
         self._route = r
         self._route_changed("loaded", None)
 
-    def _route_fly(self, r: _Route, pose) -> None:
+    def _route_fly(self, r: _Route, pose: Sequence[float]) -> None:
         """Plan the active leg from `pose` (where the barge is) to its waypoint and fly it."""
         lp: Any = self
         w = r.wps[r.i]
@@ -207,7 +209,7 @@ class RouteMixin:
         lp.mode, lp.watch.excursion = "hold", None
 
     # commands -------------------------------------------------------------------------------------------
-    def _cmd_LoadRoute(self, c: LoadRoute):
+    def _cmd_LoadRoute(self, c: LoadRoute) -> Any:
         lp: Any = self
         self._route_guard()
         if not c.waypoints:
@@ -244,7 +246,7 @@ class RouteMixin:
             raise Refused(409, "no route under way (POST /api/route first)")
         return r
 
-    def _cmd_RoutePause(self, c: RoutePause):
+    def _cmd_RoutePause(self, c: RoutePause) -> Any:
         lp: Any = self
         self._route_guard()
         r = self._route_active()
@@ -258,7 +260,7 @@ class RouteMixin:
                                       f"by {c.source}: holding")
         return self.route_public()
 
-    def _cmd_RouteResume(self, c: RouteResume):
+    def _cmd_RouteResume(self, c: RouteResume) -> Any:
         lp: Any = self
         self._route_guard()
         r = self._route_active()
@@ -272,7 +274,7 @@ class RouteMixin:
                                        f"where the barge is")
         return self.route_public()
 
-    def _cmd_RouteSkip(self, c: RouteSkip):
+    def _cmd_RouteSkip(self, c: RouteSkip) -> Any:
         lp: Any = self
         self._route_guard()
         r = self._route_active()
@@ -293,7 +295,7 @@ class RouteMixin:
         self._route_changed("skipped", f"route {r.name!r}: skipped to leg {r.i + 1} by {c.source}")
         return self.route_public()
 
-    def _cmd_RouteAbort(self, c: RouteAbort):
+    def _cmd_RouteAbort(self, c: RouteAbort) -> Any:
         r = self._route_active()
         r.state, r.plan = "aborted", None
         lp: Any = self
@@ -379,7 +381,7 @@ class RouteMixin:
 PLAN_PATH_SAMPLES = 121
 
 
-def sample_path(tr, n: int = PLAN_PATH_SAMPLES) -> tuple:
+def sample_path(tr: Any, n: int = PLAN_PATH_SAMPLES) -> tuple:
     """A planned trajectory sampled evenly in time, ((t, x, y, psi), ...), for the dashboard's plot (the
     snapshot's `plan_path`); () without one."""
     if tr is None or tr.axes is None:

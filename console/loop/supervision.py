@@ -16,6 +16,7 @@ raises "never heard since start-up".
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable, Sequence
 from concurrent.futures import Future
 from typing import TYPE_CHECKING, Any
 
@@ -53,8 +54,8 @@ class LiveSupervision:
         _link: np.ndarray
 
         def event(self, kind: str, message: str, level: int = 2) -> None: ...
-        def _mask(self, tugs=None, link=None) -> np.ndarray: ...
-        def _layout(self, tugs=None) -> Layout: ...
+        def _mask(self, tugs: Any = None, link: Any = None) -> np.ndarray: ...
+        def _layout(self, tugs: Any = None) -> Layout: ...
         tugset: TugSet
         def _regrasp_check(self, *a: Any, **k: Any) -> Any: ...
         def _stall_grouping(self) -> bool: ...
@@ -74,7 +75,7 @@ class LiveSupervision:
         self._live_t0: float | None = None       # time.monotonic() of the first live status
         self.startup_grace_s = float(self.plant.startup_grace_s)   # the fleet file's (console.startup_grace_s)
 
-    def _live_conditions(self, tugs) -> list[Condition]:
+    def _live_conditions(self, tugs: Sequence[Any]) -> list[Condition]:
         """The live alarms, one per tug where they name tugs (so a second lost tug is a new alarm)."""
         out = []
         if self.safe:
@@ -112,7 +113,7 @@ class LiveSupervision:
         if self.plant.fixed_tugs:
             raise Refused(409, f"the live fleet's tugs come from its fleet file: {what} them there")
 
-    def _live_update(self, meas) -> None:
+    def _live_update(self, meas: Any) -> None:
         st = meas.tug_status
         prev = self._live_status
         if self._live_t0 is None:
@@ -215,7 +216,7 @@ class LiveSupervision:
         parts = [f"tug{'s' if len(v) > 1 else ''} {', '.join(v)} {why}" for why, v in groups.items()]
         return "; ".join(parts) or "no tug is out of the allocation"
 
-    def _enter_safe(self, faults) -> None:
+    def _enter_safe(self, faults: Any) -> None:
         self.safe = True
         self._safe_zero = self.plant.safe_action == "zero"
         p = self._meas_pose
@@ -227,7 +228,7 @@ class LiveSupervision:
                 f"holding at {pose_text(*p)} with the remaining tugs")
         self.event("safe", f"SAFE STATE: tug(s) {ids_text(faults)} lost and the remaining tugs have no force closure: {what}", 4)
 
-    def _live_alarms(self, tugs) -> list[str]:
+    def _live_alarms(self, tugs: Sequence[Any]) -> list[str]:
         out = []
         if self.safe:
             out.append("SAFE STATE: no force closure after a tug loss: " +
@@ -235,7 +236,7 @@ class LiveSupervision:
                         "holding with the remaining tugs"))
         if self._blind:
             out.append("tracker: no fresh pose, thrust zero")
-        def who(ts) -> str:   # "2 (tug-2), 5 (tug-5)": the ids, names beside them
+        def who(ts: Iterable[Any]) -> str:   # "2 (tug-2), 5 (tug-5)": the ids, names beside them
             return ", ".join(f"{t.id} ({t.name})" if t.name else str(t.id) for t in ts)
         lost = [t for t in tugs if t.link == "LOST"]
         if lost:
@@ -266,13 +267,13 @@ class LiveSupervision:
             return {}
         return {"link": [s.link for s in st], "armed": [bool(s.armed) for s in st], "safe": self.safe}
 
-    def _cmd_ArmAll(self, c: ArmAll):
+    def _cmd_ArmAll(self, c: ArmAll) -> Any:
         return self._arm(True, c.source, indices=None if c.id is None else [self.tugset.index(c.id)])
 
-    def _cmd_DisarmAll(self, c: DisarmAll):
+    def _cmd_DisarmAll(self, c: DisarmAll) -> Any:
         return self._arm(False, c.source, indices=None if c.id is None else [self.tugset.index(c.id)], force=c.force)
 
-    def _arm(self, arm: bool, source: str, indices=None, force: bool = False):
+    def _arm(self, arm: bool, source: str, indices: list[int] | None = None, force: bool = False) -> Any:
         if not self.plant.can_arm:
             raise Refused(409, "arming is for live tugs (tugswarm serve --live FLEET.toml)")
         what = "arm" if arm else ("force disarm" if force else "disarm")
@@ -280,7 +281,7 @@ class LiveSupervision:
                               f"from {source}")
         return self.plant.arm(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
 
-    def _cmd_AcceptTug(self, c: AcceptTug):
+    def _cmd_AcceptTug(self, c: AcceptTug) -> Any:
         i = self.tugset.index(c.id)
         st = self._live_status
         if st is None:

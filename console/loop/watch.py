@@ -17,6 +17,8 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
+
 from engine import wrap_angle as _wrap
 from engine.heading import pose_text
 
@@ -64,7 +66,7 @@ class AlarmWatch:
         self.excursion: str | None = None             # off station again: its text
 
     # Fed once a tick ---------------------------------------------------------------------------------------
-    def saturation(self, tugs: Sequence[Tug], u: Sequence[float], t: float) -> None:
+    def saturation(self, tugs: Sequence[Tug], u: Sequence[float] | np.ndarray, t: float) -> None:
         seen = set()
         for i, tug in enumerate(tugs):
             d = self._sat.get(tug.id)
