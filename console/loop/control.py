@@ -15,6 +15,10 @@ the first accepted command while nobody is); `EStop` is accepted from every stat
 queued in one tick are coalesced to the newest, a drag's SetTug / a slider's SetGains applied once. While the e-stop
 is latched, goals, holds and sim resets are refused (409 "e-stop latched: reset first").
 
+Parts: the loop holds its parts as objects, each with a small face: `commands` (authority.py), `schedule`
+(schedule.py), `recording` (recorder.py), `watch` (watch.py), `publisher` (publish.py), `tugset` (tugs.py). Live
+supervision, placement and re-grasp, the environment, routes and the stall alarm are still mixed into the class.
+
 Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
 reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
 station again beyond twice that, back to track / regulate with a warning), "estop", "safe" (live).
