@@ -43,7 +43,8 @@ class ApiDeps:
     watchdog: Any = None
     command_timeout_s: float = 2.0
     slow_command_timeout_s: float = 10.0
-    #: The one way in for commands (REST and the viewer): built from loop and watchdog unless given.
+    #: The one way in for commands (REST and the viewer): built from loop and watchdog unless given; its watchdog
+    #: is the one `watch()` reports.
     gateway: Any = None
     #: Set when the server shuts down (app.state.end_streams): open state streams end at once.
     stopping: threading.Event = field(default_factory=threading.Event)
@@ -86,9 +87,10 @@ class ApiDeps:
         return res
 
     def watch(self) -> dict:
-        if self.watchdog is None:
+        wd = self.gateway.watchdog   # the gateway's: the one whose verdict refuses commands
+        if wd is None:
             return {"ok": True, "reason": None, "age_s": max(0.0, time.time() - self.loop.snapshot.wall_time)}
-        ws = self.watchdog.status()
+        ws = wd.status()
         return {"ok": ws.ok, "reason": ws.reason, "age_s": ws.age_s}
 
     def state_dict(self) -> dict:

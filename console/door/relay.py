@@ -1,6 +1,6 @@
 """The viewer's front door: viser's client page and websocket served through the API's port, after the checks.
 
-viser (`console.scene.LiveScene`) listens on an internal loopback port and checks nothing itself. This router
+viser (`console.viewer.LiveScene`) listens on an internal loopback port and checks nothing itself. This router
 serves, on the API app:
 
   * GET `/viewer` -> 307 to `/viewer/`; GET `/viewer/`: viser's client page, the `index.html` of the installed
@@ -22,7 +22,7 @@ serves, on the API app:
 
 `auth` is anything with `origin_ok(conn) -> bool`, `viewer_station(conn) -> str | None` and
 `may_watch(conn) -> bool`
-(`console.auth.Auth`); `scene` anything with `port` and `issue_ticket(station) -> str` (a LiveScene).
+(`console.door.auth.Auth`); `scene` anything with `port` and `issue_ticket(station) -> str` (a LiveScene).
 """
 
 from __future__ import annotations
