@@ -13,6 +13,8 @@ from serverutil import TOKEN, running_console, wait_until
 from stationutil import station_headers
 
 from console.loop.clock import WallClock
+from console.loop.watch import estimates_text
+from engine import load_scenario
 
 pytestmark = pytest.mark.browser
 
@@ -233,8 +235,12 @@ def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
         wait_until(lambda: c.get("/api/command").json()["station"] == station, timeout=5)
         page.click(f"{row} button[data-reset-estimates]")
         page.wait_for_selector("#alarm-msg.ok", timeout=3000)
-        est = c.get("/api/state").json()["drag_estimate"]
-        assert abs(est[0] - 4.0) < 0.5, est                          # back near drag_initial (4 N s/m)
+        # Back to drag_initial, as the reset's own event records it (the state read after it races the adaptive
+        # law, which winds Xu up again at once on a busy machine: 4.65 seen beside two CPU burners).
+        initial = estimates_text(load_scenario("paper-sim").controller.drag_initial)
+        resets = [e["message"] for e in c.get("/api/state").json()["events"]
+                  if e["kind"] == "estimate" and f"reset from {station}" in e["message"]]
+        assert resets and resets[-1].endswith(f"-> {initial}"), (resets, initial)
         assert not errors, errors
 
 
