@@ -352,7 +352,7 @@ def serve(a) -> int:
                 api_port=a.api_port, allow_hosts=tuple(getattr(a, "allow_host", None) or ()),
                 foxglove_port=getattr(a, "foxglove", None), allow_remote=a.allow_remote,
                 speed=getattr(a, "speed", 1.0), tls=tls, sessions_file=sessions_path())
-    svc.loop.consequence_margin = getattr(a, "consequence_margin", 0.2)  # console.loop.consequence
+    svc.loop.environment.margin = getattr(a, "consequence_margin", 0.2)  # console.loop.consequence
     try:
         # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,

@@ -16,8 +16,9 @@ queued in one tick are coalesced to the newest, a drag's SetTug / a slider's Set
 is latched, goals, holds and sim resets are refused (409 "e-stop latched: reset first").
 
 Parts: the loop holds its parts as objects, each with a small face: `commands` (authority.py), `schedule`
-(schedule.py), `recording` (recorder.py), `watch` (watch.py), `publisher` (publish.py), `tugset` (tugs.py). Live
-supervision, placement and re-grasp, the environment, routes and the stall alarm are still mixed into the class.
+(schedule.py), `recording` (recorder.py), `watch` (watch.py), `publisher` (publish.py), `tugset` (tugs.py),
+`environment` (environment.py), `stall` (stall.py). Live supervision, placement and re-grasp and routes are
+still mixed into the class.
 
 Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
 reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
@@ -70,7 +71,7 @@ from .commands import (
     SetGoal,
 )
 from .dispatch import handlers
-from .environment import EnvironmentMixin
+from .environment import EnvironmentPart
 from .history import HistoryRing, Sample
 from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
@@ -115,7 +116,7 @@ def _identities(plant: Any, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin, StallAlarm):
+class ControlLoop(LiveSupervision, PlacementMixin, RouteMixin):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -133,7 +134,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self.scenario = scenario
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
-        self._stall_init(self.dt)
+        self.stall = StallAlarm(self, self.dt)   # a frozen loop as a latched alarm (console/loop/stall.py)
         # the thread; `step` looked up per tick, so a wrapped loop.step (a test's slow tick) is the one that runs
         self.schedule = TickSchedule(self.clock, self.dt, step=lambda: self.step(), event=self.event,
                                      fault=self._internal_fault, stall_tick=self.stall.tick)
@@ -150,6 +151,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
         self._events: deque = deque(maxlen=100)
         self.tugset = TugSet(self)                 # SetTug, AddTug, RemoveTug (console/loop/tugs.py)
         self.publisher = SnapshotPublisher(self)   # loop state -> the tick's Snapshot (console/loop/publish.py)
+        self.environment = EnvironmentPart(self)   # current and wind, consequence analysis (environment.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.
@@ -499,7 +501,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
 
     def _tick(self, t_start: float) -> Snapshot:
         self._reset_meas = None
-        self._stall_check()
+        self.stall.check()
         meas = self._read()
         if meas is not None:
             self._meas_pose = meas.pose
@@ -554,7 +556,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, EnvironmentMixin, RouteMixin,
                          snap.wrench_allocated, u, snap.drag_estimate,
                          available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
                          goal=None if self.goal is None else list(self.goal), **self._live_record())
-            self._record_environment(snap)   # console.loop.environment: /environment at 10 Hz
+            self.environment.record(snap)   # /environment at 10 Hz (console/loop/environment.py)
             if had and self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
                 self.publisher.seq -= 1
                 snap = self.publisher.make(tick, u, shown)

@@ -61,7 +61,7 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
         ResetEstimates: loop._cmd_ResetEstimates,
         AckAlarms: loop._cmd_AckAlarms,
         ResetSim: loop._cmd_ResetSim,
-        SetEnvironment: loop._cmd_SetEnvironment,
+        SetEnvironment: loop.environment.set,
         # routes
         LoadRoute: loop._cmd_LoadRoute,
         RoutePause: loop._cmd_RoutePause,
@@ -80,7 +80,7 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
         ArmAll: loop._cmd_ArmAll,
         DisarmAll: loop._cmd_DisarmAll,
         AcceptTug: loop._cmd_AcceptTug,
-        AcceptFleet: loop._cmd_AcceptFleet,
+        AcceptFleet: loop.stall.accept_fleet,
         # recordings
         DeleteRecording: loop.recording.delete,
     }

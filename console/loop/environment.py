@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,7 +19,10 @@ from .alarms import Condition
 from .commands import Refused, SetEnvironment
 from .consequence import CHECK_HZ, ConsequenceMonitor
 
-__all__ = ["EnvironmentMixin", "current_capability_public", "environment_public"]
+if TYPE_CHECKING:
+    from .control import ControlLoop
+
+__all__ = ["EnvironmentPart", "current_capability_public", "environment_public"]
 
 
 def environment_public(controller: Any, pose: Sequence[float]) -> dict | None:
@@ -44,12 +47,28 @@ def current_capability_public(snapshot: Any, B: np.ndarray, u_max: np.ndarray, m
     return out
 
 
-class EnvironmentMixin:
-    """The loop's environment part (mixed into ControlLoop): the sim plant's current and wind (SetEnvironment)
-    and the consequence analysis' conditions (console.loop.consequence), checked at CHECK_HZ."""
+class EnvironmentPart:
+    """The loop's environment part (`loop.environment`): the sim plant's current and wind (SetEnvironment), the
+    consequence analysis' conditions (console.loop.consequence, checked at CHECK_HZ of loop time) and the
+    /environment record. `margin` is the analysis' capability margin (serve --consequence-margin)."""
 
-    def _cmd_SetEnvironment(self, c: SetEnvironment) -> dict:
-        plant: Any = self.plant  # type: ignore[attr-defined]
+    def __init__(self, loop: ControlLoop, margin: float = 0.2) -> None:
+        self._loop = loop
+        self.monitor = ConsequenceMonitor(margin)
+        self._checked_t = -math.inf
+
+    @property
+    def margin(self) -> float:
+        return float(self.monitor.margin)
+
+    @margin.setter
+    def margin(self, m: float) -> None:
+        self.monitor.margin = ConsequenceMonitor(m).margin   # validated as the monitor validates it
+
+    def set(self, c: SetEnvironment) -> dict:
+        """SetEnvironment: the simulated plant's current and wind (refused on a live barge, 409)."""
+        lp = self._loop
+        plant: Any = lp.plant
         if getattr(plant, "kind", None) != "sim" or not hasattr(plant, "scenario"):
             raise Refused(409, "the environment is settable on the simulated plant only (a live barge is in the "
                                "real current)")
@@ -59,26 +78,23 @@ class EnvironmentMixin:
         except ValueError as e:
             raise Refused(422, str(e)) from None
         plant.scenario = plant.scenario.with_(vessel=new)
-        self.event("environment", f"simulated current set to ({new.current[0]:g}, {new.current[1]:g}) m/s, "  # type: ignore[attr-defined]
-                                  f"wind ({new.wind[0]:g}, {new.wind[1]:g}) N, {new.wind[2]:g} N m from {c.source}")
+        lp.event("environment", f"simulated current set to ({new.current[0]:g}, {new.current[1]:g}) m/s, "
+                                f"wind ({new.wind[0]:g}, {new.wind[1]:g}) N, {new.wind[2]:g} N m from {c.source}")
         return {"current": list(new.current), "wind": list(new.wind)}
 
-    def _consequence_conditions(self) -> list:
-        """This tick's consequence conditions (the last check's, re-run every 1 / CHECK_HZ s of loop time)."""
-        mon = self.__dict__.get("_consequence")
-        if mon is None:
-            mon = self.__dict__["_consequence"] = ConsequenceMonitor(getattr(self, "consequence_margin", 0.2))
-            self.__dict__["_consequence_t"] = -math.inf
-        t = float(self.t)  # type: ignore[attr-defined]
-        if t - self.__dict__["_consequence_t"] >= 1.0 / CHECK_HZ or t < self.__dict__["_consequence_t"]:
-            self.__dict__["_consequence_t"] = t
-            ap = self.autopilot  # type: ignore[attr-defined]
+    def conditions(self) -> list[Condition]:
+        """This tick's consequence conditions (the last check's, re-run every 1 / CHECK_HZ s of loop time, and
+        at once after the timeline restarts)."""
+        lp = self._loop
+        mon = self.monitor
+        t = float(lp.t)
+        if t - self._checked_t >= 1.0 / CHECK_HZ or t < self._checked_t:
+            self._checked_t = t
+            ap = lp.autopilot
             ctl = ap.controller
-            ids = [tg.id for tg in self._tugs]  # type: ignore[attr-defined]
-            mon.margin = float(getattr(self, "consequence_margin", mon.margin))  # serve --consequence-margin
             mon.update(ap.layout.B, ap.layout.u_max, ap.mask, ctl.load_estimate, ctl.th_hat,
-                       float(self._meas_pose[2]), ids)  # type: ignore[attr-defined]
-        if getattr(self, "mode", None) == "track":   # station keeping only (see console.loop.consequence)
+                       float(lp._meas_pose[2]), [tg.id for tg in lp._tugs])
+        if lp.mode == "track":   # station keeping only (see console.loop.consequence)
             return []
         st = mon.state
         out = []
@@ -88,19 +104,20 @@ class EnvironmentMixin:
             out.append(Condition("consequence", "warning", "consequence analysis", st.warning))
         return out
 
-    def _record_environment(self, snap: Any) -> None:
+    def record(self, snap: Any) -> None:
         """/environment in the recording at about 10 Hz of loop ticks (the true load too on the sim plant)."""
-        every = max(1, int(round(float(self.rate_hz) / 10.0)))  # type: ignore[attr-defined]
+        lp = self._loop
+        every = max(1, int(round(float(lp.rate_hz) / 10.0)))
         if snap.environment is None or snap.seq % every:
             return
-        plant: Any = self.plant  # type: ignore[attr-defined]
+        plant: Any = lp.plant
         true = None
         if getattr(plant, "kind", None) == "sim" and hasattr(plant, "scenario"):
             true = plant.scenario.vessel.load(float(snap.pose[2]))
-        if self.recorder is None or hasattr(self.recorder, "environment"):  # type: ignore[attr-defined]
-            self._record("environment", snap.t, snap.environment, true)  # type: ignore[attr-defined]
+        if lp.recorder is None or hasattr(lp.recorder, "environment"):
+            lp._record("environment", snap.t, snap.environment, true)
         else:  # a recorder without the channel: the live taps only (a missing method must not stop recording)
-            for tap in self.taps:  # type: ignore[attr-defined]
+            for tap in lp.taps:
                 try:
                     tap.environment(snap.t, snap.environment, true)
                 except Exception:

@@ -145,7 +145,7 @@ class SnapshotPublisher:
         if (ex := lp.watch.excursion) is not None and lp.mode in ("track", "regulate"):
             texts.append(ex)
             conds.append(Condition("excursion", "warning", "position", ex))
-        for cd in lp._consequence_conditions():   # console.loop.environment / consequence (issue 20)
+        for cd in lp.environment.conditions():   # console.loop.environment / consequence (issue 20)
             texts.append(cd.text)
             conds.append(cd)
         for source in lp.condition_sources:

@@ -6,10 +6,10 @@ paused), so a loop or process pause shows as the gap to the previous call. A gap
 periods (and at least STALL_FLOOR_S: a shared 2-core machine pauses a thread for a few hundred ms with nothing
 wrong, the watchdog's floor too) is a stall; the tick that follows takes it (`take()`).
 
-`StallAlarm` (a mixin of ControlLoop, loop thread only) turns a taken stall into a latched alarm, "console
+`StallAlarm` (the loop's part `loop.stall`, loop thread only but its `tick`) turns a taken stall into a latched alarm, "console
 stalled 3.0 s at 12:01:03" (source "console"), with one event; in live mode the links that went LOST while the
 console was frozen (and for STALL_LINK_WINDOW_S after it, while the link's thread catches up) are told once, as
-one group, instead of one LOST story per tug (console/loop/supervision.py asks `_stall_grouping()`), and leave
+one group, instead of one LOST story per tug (console/loop/supervision.py asks `loop.stall.grouping()`), and leave
 the allocation until the operator accepts the fleet back. `AcceptFleet` (POST /api/fleet/accept, the station in
 command) does that in one action: it clears the stall alarm and accepts every tug whose link is back (re-arming
 those that came back disarmed while armed was asked); tugs still LOST stay out, named in the answer.
@@ -25,6 +25,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .commands import AcceptFleet, Refused
+
+if TYPE_CHECKING:
+    from .control import ControlLoop
 
 __all__ = ["STALL_FLOOR_S", "STALL_LINK_WINDOW_S", "STALL_PERIODS", "Stall", "StallAlarm", "StallWatch"]
 
@@ -69,61 +72,62 @@ class StallWatch:
 
 
 class StallAlarm:
-    """ControlLoop's part: the latched stall alarm and AcceptFleet. `_stall_init` from __init__, `_stall_check`
-    once a tick (before the live update)."""
+    """The loop's stall part (`loop.stall`, loop thread only but `tick`): the latched stall alarm, the links
+    lost in its window, and AcceptFleet. `tick(now)` from the schedule's thread (the watch's), `check()` once a
+    tick before the live update."""
 
-    if TYPE_CHECKING:  # the host's (ControlLoop's) state and helpers this part uses
-        from engine import Autopilot
-        autopilot: Autopilot
-        _alarm: dict
-        _live_status: tuple | None
-        _accepted: np.ndarray
-        _link: np.ndarray
-        _tugs: list
+    def __init__(self, loop: ControlLoop, period_s: float) -> None:
+        self._loop = loop
+        self.watch = StallWatch(period_s)
+        self.latched: Stall | None = None   # the longest stall since the last acceptance
+        self._until = -1.0                  # monotonic: LOST links until then are the stall's story
+        self.tugs: set[int] = set()         # indices of the tugs it took out of the allocation
 
-        def event(self, kind: str, message: str, level: int = 2) -> None: ...
-        def _mask(self, tugs: Any = None, link: Any = None) -> np.ndarray: ...
-        def _arm(self, arm: bool, source: str, indices: Any = None) -> Any: ...
+    def tick(self, now: float, wall: float | None = None) -> Stall | None:
+        return self.watch.tick(now, wall)
 
-    def _stall_init(self, period_s: float) -> None:
-        self.stall = StallWatch(period_s)
-        self._stall: Stall | None = None          # the latched one (until AcceptFleet)
-        self._stall_until = -1.0                   # monotonic: LOST links until then are the stall's story
-        self._stall_tugs: set[int] = set()         # indices of the tugs it took out of the allocation
-
-    def _stall_check(self) -> None:
-        s = self.stall.take()
+    def check(self) -> None:
+        s = self.watch.take()
         if s is None:
             return
-        was = self._stall
-        if was is None or s.seconds >= was.seconds:   # latched: the longest stall since the last acceptance
-            self._stall = s
-        self._stall_until = time.monotonic() + STALL_LINK_WINDOW_S
-        self._alarm["stall"] = self._stall_text()
-        self.event("stall", f"{s.text()}: the control loop (or the whole process) was paused; "
-                            f"accept the fleet back (POST /api/fleet/accept) once its links are OK", 4)
+        was = self.latched
+        if was is None or s.seconds >= was.seconds:
+            self.latched = s
+        self._until = time.monotonic() + STALL_LINK_WINDOW_S
+        lp = self._loop
+        lp._alarm["stall"] = self.text()
+        lp.event("stall", f"{s.text()}: the control loop (or the whole process) was paused; "
+                          f"accept the fleet back (POST /api/fleet/accept) once its links are OK", 4)
 
-    def _stall_text(self) -> str:
-        assert self._stall is not None
-        n = len(self._stall_tugs)
-        return self._stall.text() + (f": {n} tug(s) wait for acceptance (POST /api/fleet/accept)" if n else "")
+    def text(self) -> str:
+        assert self.latched is not None
+        n = len(self.tugs)
+        return self.latched.text() + (f": {n} tug(s) wait for acceptance (POST /api/fleet/accept)" if n else "")
 
-    def _stall_grouping(self) -> bool:
+    def grouping(self) -> bool:
         """Live: is a LOST link now part of the stall's story (told once, with the group)?"""
-        return time.monotonic() < self._stall_until
+        return time.monotonic() < self._until
 
-    def _stall_group(self, idx: list[int]) -> None:
+    def quiet(self) -> set[int]:
+        """Indices of the tugs whose story the latched stall alarm tells (none once accepted)."""
+        return self.tugs if self.latched is not None else set()
+
+    def group(self, idx: list[int]) -> None:
         """Live: these tugs' links went LOST in the stall's window: one event for all, the alarm names them."""
-        self._stall_tugs.update(idx)
-        ids = ", ".join(f"{self._tugs[i].id} ({self._tugs[i].name})" for i in idx)
-        self.event("link", f"links LOST while the console was stalled: tug(s) {ids}; out of the allocation "
-                           f"until the fleet is accepted back (POST /api/fleet/accept)", 4)
-        if self._stall is not None:
-            self._alarm["stall"] = self._stall_text()
+        lp = self._loop
+        self.tugs.update(idx)
+        ids = ", ".join(f"{lp._tugs[i].id} ({lp._tugs[i].name})" for i in idx)
+        lp.event("link", f"links LOST while the console was stalled: tug(s) {ids}; out of the allocation "
+                         f"until the fleet is accepted back (POST /api/fleet/accept)", 4)
+        if self.latched is not None:
+            lp._alarm["stall"] = self.text()
 
-    def _cmd_AcceptFleet(self, c: AcceptFleet) -> Any:
-        st = self._live_status
-        was = self._stall
+    def accept_fleet(self, c: AcceptFleet) -> Any:
+        """AcceptFleet: clear the stall alarm, accept back every tug whose link is back (re-arming those that came
+        back disarmed while armed was asked); tugs still LOST stay out, named in the answer."""
+        lp = self._loop
+        st = lp._live_status
+        was = self.latched
         if st is None and was is None:
             raise Refused(409, "nothing to accept: no stall and no live fleet")
         accepted: list[int] = []
@@ -131,32 +135,32 @@ class StallAlarm:
         rearm: list[int] = []
         if st is not None:
             for i, s in enumerate(st):
-                if self._accepted[i]:
+                if lp._accepted[i]:
                     continue
                 if s.link == "LOST":
-                    lost.append(self._tugs[i].id)
+                    lost.append(lp._tugs[i].id)
                     continue
-                self._accepted[i] = True
-                accepted.append(self._tugs[i].id)
+                lp._accepted[i] = True
+                accepted.append(lp._tugs[i].id)
                 if not s.armed and s.want_armed:
                     rearm.append(i)
-            up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & self._accepted
-            if not np.array_equal(up, self._link):
-                self._link = up
-                self.autopilot.set_mask(self._mask())
-        self._stall = None
-        self._stall_tugs = {i for i in self._stall_tugs if not self._accepted[i]} if st is not None else set()
-        self._alarm.pop("stall", None)
+            up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & lp._accepted
+            if not np.array_equal(up, lp._link):
+                lp._link = up
+                lp.autopilot.set_mask(lp._mask())
+        self.latched = None
+        self.tugs = {i for i in self.tugs if not lp._accepted[i]} if st is not None else set()
+        lp._alarm.pop("stall", None)
         what = [] if was is None else [f"the stall alarm ({was.text()}) cleared"]
         if accepted:
             what.append(f"tug(s) {', '.join(map(str, accepted))} accepted back")
         if lost:
             what.append(f"tug(s) {', '.join(map(str, lost))} still LOST")
-        self.event("accept", f"fleet accepted by {c.source}: " + ("; ".join(what) or "nothing was waiting"), 2)
+        lp.event("accept", f"fleet accepted by {c.source}: " + ("; ".join(what) or "nothing was waiting"), 2)
         res = {"stall": None if was is None else was.text(), "accepted": accepted, "still_lost": lost}
         if not rearm:
             return res
-        inner = self._arm(True, c.source, indices=rearm)   # they came back disarmed: arm them again
+        inner = lp._arm(True, c.source, indices=rearm)   # they came back disarmed: arm them again
         out: Future = Future()
         inner.add_done_callback(lambda f: out.set_result(res | {"arm": f.result()["tugs"]}))
         return out

@@ -58,10 +58,8 @@ class LiveSupervision:
         def _layout(self, tugs: Any = None) -> Layout: ...
         tugset: TugSet
         def _regrasp_check(self, *a: Any, **k: Any) -> Any: ...
-        def _stall_grouping(self) -> bool: ...
-        def _stall_group(self, idx: list[int]) -> None: ...
-        _stall_tugs: set[int]
-        _stall: Any
+        from .stall import StallAlarm
+        stall: StallAlarm
 
     def _supervision_init(self, n: int) -> None:
         """Per-tug link status, operator acceptance after a loss, safe state, tracker freshness."""
@@ -83,8 +81,8 @@ class LiveSupervision:
         if self._blind:
             out.append(Condition("tracker", "alarm", "tracker", "no fresh pose from the tracker: thrust zero"))
         want = {s.id: s.want_armed for s in self._live_status or ()}
-        quiet = {self._tugs[i].id for i in self._stall_tugs} if self._stall is not None else set()
-        grouping = self._stall_grouping()
+        quiet = {self._tugs[i].id for i in self.stall.quiet()}
+        grouping = self.stall.grouping()
         for t in tugs:
             who = f"tug {t.id} ({t.name})" if t.name else f"tug {t.id}"
             if t.id in quiet and (t.link != "LOST" or grouping):
@@ -126,7 +124,7 @@ class LiveSupervision:
         lost_now: list[Tug] = []
         faults: list[Tug] = []
         grouped: list[int] = []                   # LOST while the console was stalled: one story for all
-        stalled = self._stall_grouping()
+        stalled = self.stall.grouping()
         for i, s in enumerate(st):
             p = prev[i] if prev is not None else None
             tug = self._tugs[i]
@@ -142,7 +140,7 @@ class LiveSupervision:
                         self._accepted[i] = False
                         faults.append(tug)
                         lost_now.append(tug)
-                elif p.link == "LOST" and i in self._stall_tugs and self._stall is not None:
+                elif p.link == "LOST" and i in self.stall.quiet():
                     pass                          # back after the stall: the stall alarm says it waits
                 elif s.link == "LOST":
                     age = "never heard" if s.heartbeat_age_s is None else f"no heartbeat for {s.heartbeat_age_s:.2f} s"
@@ -170,7 +168,7 @@ class LiveSupervision:
                 faults.append(tug)
                 self.event("fault", f"tug {tid} ({s.name}) disarmed itself: out of the allocation until accepted", 4)
         if grouped:
-            self._stall_group(grouped)
+            self.stall.group(grouped)
         self._live_status = st
         up = np.asarray(meas.tug_available, dtype=bool) & self._accepted
         if not np.array_equal(up, self._link):
