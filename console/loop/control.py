@@ -17,8 +17,8 @@ is latched, goals, holds and sim resets are refused (409 "e-stop latched: reset 
 
 Parts: the loop holds its parts as objects, each with a small face: `commands` (authority.py), `schedule`
 (schedule.py), `recording` (recorder.py), `watch` (watch.py), `publisher` (publish.py), `tugset` (tugs.py),
-`environment` (environment.py), `stall` (stall.py). Live supervision, placement and re-grasp and routes are
-still mixed into the class.
+`environment` (environment.py), `stall` (stall.py), `routes` (route.py). Live supervision and placement and
+re-grasp are still mixed into the class.
 
 Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
 reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
@@ -77,7 +77,7 @@ from .placement import PlacementMixin
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .publish import SnapshotPublisher
 from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
-from .route import RouteMixin, sample_path
+from .route import Routes, sample_path
 from .schedule import TickSchedule
 from .stall import StallAlarm
 from .supervision import LiveSupervision
@@ -116,7 +116,7 @@ def _identities(plant: Any, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin, RouteMixin):
+class ControlLoop(LiveSupervision, PlacementMixin):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -152,6 +152,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, RouteMixin):
         self.tugset = TugSet(self)                 # SetTug, AddTug, RemoveTug (console/loop/tugs.py)
         self.publisher = SnapshotPublisher(self)   # loop state -> the tick's Snapshot (console/loop/publish.py)
         self.environment = EnvironmentPart(self)   # current and wind, consequence analysis (environment.py)
+        self.routes = Routes(self)                 # routes and their legs (console/loop/route.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.
@@ -345,7 +346,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, RouteMixin):
         self.mode = "estop" if self.estop else ("regulate" if c.regulate else "track")
         self.watch.excursion = None
         if not c.regulate:
-            self._route_of_goal(start, goal, plan, c.source)   # a goal is a one-leg route (console.loop.route)
+            self.routes.of_goal(start, goal, plan, c.source)   # a goal is a one-leg route (console.loop.route)
         self.event("goal", f"goal {pose_text(c.x, c.y, c.psi)} from {c.source}: "
                            f"{plan['duration_s']:.1f} s" + (" (slowed for capability)" if plan.get("slowed") else ""))
         return plan
@@ -584,7 +585,7 @@ class ControlLoop(LiveSupervision, PlacementMixin, RouteMixin):
             pose = meas.true_pose if meas.true_pose is not None else meas.pose
             vel = meas.true_velocity if meas.true_velocity is not None else tick.velocity
             self.mode = w.station(self.mode, self.goal, pose, vel, tick.pose_desired)
-        self._route_tick()
+        self.routes.tick()
 
     def _alarms_now(self) -> list[str]:
         return [text for _, text in self._alarms_items()]

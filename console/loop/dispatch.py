@@ -63,11 +63,11 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
         ResetSim: loop._cmd_ResetSim,
         SetEnvironment: loop.environment.set,
         # routes
-        LoadRoute: loop._cmd_LoadRoute,
-        RoutePause: loop._cmd_RoutePause,
-        RouteResume: loop._cmd_RouteResume,
-        RouteSkip: loop._cmd_RouteSkip,
-        RouteAbort: loop._cmd_RouteAbort,
+        LoadRoute: loop.routes.load,
+        RoutePause: loop.routes.pause,
+        RouteResume: loop.routes.resume,
+        RouteSkip: loop.routes.skip,
+        RouteAbort: loop.routes.abort,
         # the tug set and placement
         SetTug: loop.tugset.set_tug,
         AddTug: loop.tugset.add_tug,

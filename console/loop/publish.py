@@ -90,7 +90,7 @@ class SnapshotPublisher:
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=lp._plan_path[1] if lp._plan_path is not None and lp._plan_path[0] is lp.plan else None,
             environment=environment_public(ap.controller, pose),
-            **track_state(lp.mode, lp.plan, pose), route=lp.route_public(),
+            **track_state(lp.mode, lp.plan, pose), route=lp.routes.public(),
         )
 
     def tug(self, i: int, u: Any = None, fb: Any = None) -> TugState:

@@ -1,5 +1,5 @@
 """Routes in the loop (issue 21): the track line's offsets published while tracking, the area alarm, the
-planner's proposal, and the route state machine (RouteMixin: load, pause, resume, skip, abort, the tick).
+planner's proposal, and the route state machine (`Routes`, the loop's part `loop.routes`: load, pause, resume, skip, abort, the tick).
 
 `track_state` is what the loop's snapshot carries of the present plan's straight track line (engine.trajectory
 .track_offsets): the signed cross-track (left of travel positive) and the along-track distance, or None when no
@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,13 +23,16 @@ from engine.zones import area_violation
 from .alarms import Condition
 from .commands import Command, Refused
 
+if TYPE_CHECKING:
+    from .control import ControlLoop
+
 __all__ = [
     "LoadRoute",
     "RouteAbort",
-    "RouteMixin",
-    "RoutePause",
+        "RoutePause",
     "RouteResume",
     "RouteSkip",
+    "Routes",
     "Waypoint",
     "area_alarm",
     "propose_route",
@@ -147,52 +150,54 @@ class _Route:
         return (w[0], w[1], w[2]) if isinstance(w, tuple) else (w.x, w.y, w.psi)
 
 
-class RouteMixin:
-    """The loop's route part (ControlLoop mixes it in): commands `LoadRoute`, `RoutePause`, `RouteResume`,
-    `RouteSkip`, `RouteAbort`, the per-tick `_route_tick` (driven by the loop after its station check) and the
-    public state `route_public`. Every change is an event and a /route record."""
+class Routes:
+    """The loop's route part (`loop.routes`): commands `LoadRoute` (`load`), `RoutePause`, `RouteResume`,
+    `RouteSkip`, `RouteAbort`, a planned goal as a one-leg route (`of_goal`), the per-tick `tick` (driven by the
+    loop after its station check) and the public state `public()`. Every change is an event and a /route record."""
 
-    _route: _Route | None = None
+    def __init__(self, loop: ControlLoop) -> None:
+        self._loop = loop
+        self.route: _Route | None = None   # the present (or last) route; it outlives a sim reset
 
     # helpers --------------------------------------------------------------------------------------------
-    def _route_guard(self) -> None:
-        lp: Any = self
+    def _guard(self) -> None:
+        lp = self._loop
         if lp.estop:
             raise Refused(409, "the e-stop is latched: reset it first")
         if lp.safe:
             raise Refused(409, "safe state: the remaining tugs have no force closure")
-        if getattr(lp, "_blind", False):
+        if lp._blind:
             raise Refused(409, "no fresh pose from the tracker: routes wait until it is back")
-        rg = getattr(lp, "_rg", None)
+        rg = lp._rg
         if rg is not None and rg.get("state") == "moving":
             raise Refused(409, f"re-grasp {rg.get('id')} under way: tugs are moving to new stations")
 
-    def _route_changed(self, change: str, text: str | None, level: int = 2, route: _Route | None = None) -> None:
+    def _changed(self, change: str, text: str | None, level: int = 2, route: _Route | None = None) -> None:
         """An event (unless `text` is None) and a /route record of the change (of `route`: the present one)."""
-        lp: Any = self
+        lp = self._loop
         if text is not None:
             lp.event("route", text, level)
-        lp._record("route", lp.t, {"change": change, **(self.route_public(route) or {})})
+        lp._record("route", lp.t, {"change": change, **(self.public(route) or {})})
 
-    def _route_of_goal(self, start: Sequence[float], goal: Sequence[float], plan: dict, source: str) -> None:
+    def of_goal(self, start: Sequence[float], goal: Sequence[float], plan: dict, source: str) -> None:
         """A goal just planned (SetGoal) is a one-leg route named "goal": GET /api/route follows it, and it can be
         paused, resumed and aborted like any route. A route under way is aborted by it (said so)."""
-        old = self._route
+        old = self.route
         if old is not None and old.state in ("running", "holding", "paused"):
             old.state, old.plan = "aborted", None
             if not old.single:
-                self._route_changed("aborted", f"route {old.name!r} aborted on leg {old.i + 1}: a goal from "
+                self._changed("aborted", f"route {old.name!r} aborted on leg {old.i + 1}: a goal from "
                                                f"{source} replaced it", 3)
         start = tuple(float(a) for a in start)
         leg = _leg(1, start, goal, plan["duration_s"], slowed=bool(plan.get("slowed")))
         r = _Route("goal", start, (Waypoint(*goal),), [leg])
         r.plan, r.single = plan, True
-        self._route = r
-        self._route_changed("loaded", None)
+        self.route = r
+        self._changed("loaded", None)
 
-    def _route_fly(self, r: _Route, pose: Sequence[float]) -> None:
+    def _fly(self, r: _Route, pose: Sequence[float]) -> None:
         """Plan the active leg from `pose` (where the barge is) to its waypoint and fly it."""
-        lp: Any = self
+        lp = self._loop
         w = r.wps[r.i]
         goal = (w.x, w.y, w.psi)
         plan = lp.autopilot.set_goal(lp.t, pose, goal, w.speed_mps).as_dict()
@@ -201,17 +206,17 @@ class RouteMixin:
         lp.mode, lp.watch.excursion = "track", None
         r.plan, r.state = plan, "running"
 
-    def _route_hold(self) -> None:
-        lp: Any = self
+    def _hold(self) -> None:
+        lp = self._loop
         p = lp._meas_pose
         lp.autopilot.regulate(lp.t, p)
         lp.goal, lp.plan = tuple(p), None
         lp.mode, lp.watch.excursion = "hold", None
 
     # commands -------------------------------------------------------------------------------------------
-    def _cmd_LoadRoute(self, c: LoadRoute) -> Any:
-        lp: Any = self
-        self._route_guard()
+    def load(self, c: LoadRoute) -> Any:
+        lp = self._loop
+        self._guard()
         if not c.waypoints:
             raise Refused(422, "waypoints: a route needs at least one waypoint")
         start = tuple(float(a) for a in lp._meas_pose)
@@ -227,134 +232,134 @@ class RouteMixin:
             legs.append(_leg(k, prev, goal, p.duration, speed_mps=w.speed_mps, hold_s=w.hold_s, slowed=p.slowed))
             t_sum += p.duration + w.hold_s
             prev = (goal[0], goal[1], prev[2] + _wrap(goal[2] - prev[2]))
-        old = self._route
+        old = self.route
         r = _Route(c.name or "route", start, c.waypoints, legs)
-        self._route = r
-        self._route_fly(r, start)
+        self.route = r
+        self._fly(r, start)
         if old is not None and old.state in ("running", "holding", "paused"):
             old.state = "aborted"
             if old.single:
-                self._route_changed("aborted", None, route=old)
-        self._route_changed("loaded", f"route {r.name!r} of {len(legs)} legs from {c.source}: "
+                self._changed("aborted", None, route=old)
+        self._changed("loaded", f"route {r.name!r} of {len(legs)} legs from {c.source}: "
                                       f"{sum(g['length_m'] for g in legs):.1f} m, eta {t_sum:.0f} s; leg 1 to "
                                       f"{_fmt((c.waypoints[0].x, c.waypoints[0].y, c.waypoints[0].psi))}")
-        return {**(self.route_public() or {}), "eta_s": t_sum}
+        return {**(self.public() or {}), "eta_s": t_sum}
 
-    def _route_active(self) -> _Route:
-        r = self._route
+    def _active(self) -> _Route:
+        r = self.route
         if r is None or r.state not in ("running", "holding", "paused"):
             raise Refused(409, "no route under way (POST /api/route first)")
         return r
 
-    def _cmd_RoutePause(self, c: RoutePause) -> Any:
-        lp: Any = self
-        self._route_guard()
-        r = self._route_active()
+    def pause(self, c: RoutePause) -> Any:
+        lp = self._loop
+        self._guard()
+        r = self._active()
         if r.state == "paused":
-            return self.route_public()
+            return self.public()
         r.state = "paused"
         r.plan = None
-        self._route_hold()
+        self._hold()
         p = lp._meas_pose
-        self._route_changed("paused", f"route {r.name!r} paused on leg {r.i + 1} at ({p[0]:.1f}, {p[1]:.1f}) m "
+        self._changed("paused", f"route {r.name!r} paused on leg {r.i + 1} at ({p[0]:.1f}, {p[1]:.1f}) m "
                                       f"by {c.source}: holding")
-        return self.route_public()
+        return self.public()
 
-    def _cmd_RouteResume(self, c: RouteResume) -> Any:
-        lp: Any = self
-        self._route_guard()
-        r = self._route_active()
+    def resume(self, c: RouteResume) -> Any:
+        lp = self._loop
+        self._guard()
+        r = self._active()
         if r.state != "paused":
             raise Refused(409, f"the route is {r.state}, not paused")
         try:
-            self._route_fly(r, tuple(lp._meas_pose))
+            self._fly(r, tuple(lp._meas_pose))
         except Unreachable as e:
             raise Refused(422, f"leg {r.i + 1} from here: {e}") from None
-        self._route_changed("resumed", f"route {r.name!r} resumed by {c.source}: leg {r.i + 1} re-planned from "
+        self._changed("resumed", f"route {r.name!r} resumed by {c.source}: leg {r.i + 1} re-planned from "
                                        f"where the barge is")
-        return self.route_public()
+        return self.public()
 
-    def _cmd_RouteSkip(self, c: RouteSkip) -> Any:
-        lp: Any = self
-        self._route_guard()
-        r = self._route_active()
+    def skip(self, c: RouteSkip) -> Any:
+        lp = self._loop
+        self._guard()
+        r = self._active()
         if r.i + 1 >= len(r.wps):
             r.state, r.plan = "done", None
-            self._route_hold()
-            self._route_changed("skipped", f"route {r.name!r}: last leg skipped by {c.source}: done, holding")
-            return self.route_public()
+            self._hold()
+            self._changed("skipped", f"route {r.name!r}: last leg skipped by {c.source}: done, holding")
+            return self.public()
         r.i += 1
         try:
-            self._route_fly(r, tuple(lp._meas_pose))
+            self._fly(r, tuple(lp._meas_pose))
         except Unreachable as e:
             r.state, r.plan = "paused", None
-            self._route_hold()
-            self._route_changed("paused", f"route {r.name!r}: leg {r.i + 1} cannot be flown from here ({e}): "
+            self._hold()
+            self._changed("paused", f"route {r.name!r}: leg {r.i + 1} cannot be flown from here ({e}): "
                                           f"paused", 3)
             raise Refused(422, f"leg {r.i + 1} from here: {e}") from None
-        self._route_changed("skipped", f"route {r.name!r}: skipped to leg {r.i + 1} by {c.source}")
-        return self.route_public()
+        self._changed("skipped", f"route {r.name!r}: skipped to leg {r.i + 1} by {c.source}")
+        return self.public()
 
-    def _cmd_RouteAbort(self, c: RouteAbort) -> Any:
-        r = self._route_active()
+    def abort(self, c: RouteAbort) -> Any:
+        r = self._active()
         r.state, r.plan = "aborted", None
-        lp: Any = self
+        lp = self._loop
         if not lp.estop:
-            self._route_hold()
-        self._route_changed("aborted", f"route {r.name!r} aborted on leg {r.i + 1} by {c.source}: holding", 3)
-        return self.route_public()
+            self._hold()
+        self._changed("aborted", f"route {r.name!r} aborted on leg {r.i + 1} by {c.source}: holding", 3)
+        return self.public()
 
     # the tick -------------------------------------------------------------------------------------------
-    def _route_tick(self) -> None:
+    def tick(self) -> None:
         """Advance the route: a replaced plan (a goal, a hold, an e-stop) ends it; on station at a waypoint it
         holds for hold_s, then flies the next leg; after the last it is done."""
-        r = self._route
+        r = self.route
         if r is None or r.state not in ("running", "holding"):
             return
-        lp: Any = self
+        lp = self._loop
         if lp.estop or lp.safe or (r.state == "running" and lp.plan is not r.plan):
             r.state, r.plan = "aborted", None
             why = "e-stop" if lp.estop else ("safe state" if lp.safe else "the goal was replaced")
             # (a plain goal's end is told by the e-stop, safe-state or hold events themselves)
-            self._route_changed("aborted", None if r.single else f"route {r.name!r} aborted on leg {r.i + 1}: "
+            self._changed("aborted", None if r.single else f"route {r.name!r} aborted on leg {r.i + 1}: "
                                                                  f"{why}", 3)
             return
         if r.state == "running" and lp.mode == "on_station":
             w = r.wps[r.i]
             if w.hold_s > 0:
                 r.state, r.hold_until = "holding", lp.t + w.hold_s
-                self._route_changed("holding", f"route {r.name!r}: waypoint {r.i + 1} reached, holding "
+                self._changed("holding", f"route {r.name!r}: waypoint {r.i + 1} reached, holding "
                                                f"{w.hold_s:g} s")
                 return
-            self._route_next(r)
+            self._next(r)
         elif r.state == "holding" and lp.t >= r.hold_until:
-            self._route_next(r)
+            self._next(r)
 
-    def _route_next(self, r: _Route) -> None:
-        lp: Any = self
+    def _next(self, r: _Route) -> None:
+        lp = self._loop
         if r.i + 1 >= len(r.wps):
             r.state = "done"
-            self._route_changed("done", None if r.single else f"route {r.name!r} done: {len(r.wps)} legs", 2)
+            self._changed("done", None if r.single else f"route {r.name!r} done: {len(r.wps)} legs", 2)
             return
         r.i += 1
         try:
-            self._route_fly(r, tuple(lp._meas_pose))
+            self._fly(r, tuple(lp._meas_pose))
         except Unreachable as e:
             r.state, r.plan = "paused", None
-            self._route_hold()
-            self._route_changed("paused", f"route {r.name!r}: leg {r.i + 1} cannot be flown from here ({e}): "
+            self._hold()
+            self._changed("paused", f"route {r.name!r}: leg {r.i + 1} cannot be flown from here ({e}): "
                                           f"paused", 3)
             return
-        self._route_changed("leg", f"route {r.name!r}: leg {r.i + 1} of {len(r.wps)}")
+        self._changed("leg", f"route {r.name!r}: leg {r.i + 1} of {len(r.wps)}")
 
     # public ---------------------------------------------------------------------------------------------
-    def route_public(self, route: _Route | None = None) -> dict | None:
+    def public(self, route: _Route | None = None) -> dict | None:
         """GET /api/route: name, state, leg (1-based), legs, distance_to_go_m, eta_s (None: no route yet), of the
         present route (or of `route`)."""
-        r = self._route if route is None else route
+        r = self.route if route is None else route
         if r is None:
             return None
-        lp: Any = self
+        lp = self._loop
         pose = lp._snapshot.pose if getattr(lp, "_snapshot", None) is not None else r.start
         if r.state in ("done", "aborted"):
             togo, eta = 0.0, 0.0
