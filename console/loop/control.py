@@ -17,8 +17,8 @@ is latched, goals, holds and sim resets are refused (409 "e-stop latched: reset 
 
 Parts: the loop holds its parts as objects, each with a small face: `commands` (authority.py), `schedule`
 (schedule.py), `recording` (recorder.py), `watch` (watch.py), `publisher` (publish.py), `tugset` (tugs.py),
-`environment` (environment.py), `stall` (stall.py), `routes` (route.py). Live supervision and placement and
-re-grasp are still mixed into the class.
+`environment` (environment.py), `stall` (stall.py), `routes` (route.py), `placement` (placement.py). Live
+supervision is still mixed into the class.
 
 Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
 reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
@@ -73,7 +73,7 @@ from .commands import (
 from .dispatch import handlers
 from .environment import EnvironmentPart
 from .history import HistoryRing, Sample
-from .placement import PlacementMixin
+from .placement import Placement
 from .plant import Measurement, Plant, SimPlant, sim_identities
 from .publish import SnapshotPublisher
 from .recorder import DISK_FULL_RETRY_S, FOLDER_CHECK_S, RECORDER_RETRY_S, RecorderSupervisor, reason_of
@@ -116,7 +116,7 @@ def _identities(plant: Any, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision, PlacementMixin):
+class ControlLoop(LiveSupervision):
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -153,6 +153,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self.publisher = SnapshotPublisher(self)   # loop state -> the tick's Snapshot (console/loop/publish.py)
         self.environment = EnvironmentPart(self)   # current and wind, consequence analysis (environment.py)
         self.routes = Routes(self)                 # routes and their legs (console/loop/route.py)
+        self.placement = Placement(self)           # suggestions and the live re-grasp (console/loop/placement.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.
@@ -247,7 +248,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self._supervision_init(L.n)
         # Watched for the alarm list (issue 13): saturation per tug id, estimates at a bound, on / off station.
         self.watch = AlarmWatch(self.event)     # console/loop/watch.py
-        self._placement_init()
+        self.placement.reset()
 
     def _layout(self, tugs: Sequence[_Tug] | None = None) -> Layout:
         tugs = self._tugs if tugs is None else tugs
@@ -324,8 +325,8 @@ class ControlLoop(LiveSupervision, PlacementMixin):
                                "(POST /api/tugs/{id}/accept) first")
         if self._blind:
             raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
-        if self._rg is not None and self._rg["state"] == "moving":
-            raise Refused(409, f"re-grasp {self._rg['id']} under way: tugs are moving to new stations; the "
+        if (rg := self.placement.rg) is not None and rg["state"] == "moving":
+            raise Refused(409, f"re-grasp {rg['id']} under way: tugs are moving to new stations; the "
                                f"mission resumes when they are on station")
         if self._live_status is not None and not self.autopilot.closure:
             why = self._unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
@@ -516,7 +517,7 @@ class ControlLoop(LiveSupervision, PlacementMixin):
         self._cmds_done = True
         self.commands.run(self._answers)
         try:
-            self._placement_tick(live if live is not None and len(live) == len(self._tugs) else None)
+            self.placement.tick(live if live is not None and len(live) == len(self._tugs) else None)
         except Exception as e:
             self._internal_fault("the re-grasp", e)
         if self._reset_meas is not None:  # a sim reset this tick: go on with the new pose

@@ -1,4 +1,5 @@
-"""The loop's placement part (a mixin of ControlLoop, loop thread only unless said otherwise).
+"""The loop's placement part (`Placement`, composed into ControlLoop as `loop.placement`; loop thread only unless
+said otherwise).
 
 Suggestions: `SuggestPlacement` designs a layout for the tugs in the allocation with engine.placement (on a
 worker thread: a design takes up to a second or two and the loop must keep ticking), starting from where they
@@ -45,6 +46,9 @@ from engine.zones import check_transits, tug_reach
 
 from .commands import LATCHED, AcceptRegrasp, ApplyPlacement, Install, Refused, SuggestPlacement
 from .tugs import Tug
+
+if TYPE_CHECKING:
+    from .control import ControlLoop
 
 ARRIVE_M = 0.02      # a moving tug is on station when it reports a position this close (m) to its station
 ARRIVE_V = 0.01      # ... and a speed below this (m/s): it has stopped there
@@ -106,57 +110,36 @@ def suggest_layout(hull: Hull, layout: Layout, mask: np.ndarray, tolerate: int, 
             "after": after, "length_m": L, "seed": seed}
 
 
-class PlacementMixin:
-    """Suggestions and the live re-grasp; see the module docstring. ControlLoop calls `_placement_init` from
-    `_init_state`, `_placement_tick` once a tick after the live update, and reads `_placement_public()`."""
+class Placement:
+    """The loop's placement part (`loop.placement`): suggestions and the live re-grasp; see the module docstring.
+    The loop calls `reset()` with every new timeline, `tick(status)` once a tick after the live update, and
+    publishes `public()`; supervision calls `regrasp_check` after a loss."""
 
-    if TYPE_CHECKING:  # the host's (ControlLoop's) state and helpers this part uses
-        from engine import Autopilot, Scenario
+    def __init__(self, loop: ControlLoop) -> None:
+        self._loop = loop
+        self.reset()
 
-        from .plant import Plant
-        from .tugs import TugSet
-        scenario: Scenario
-        plant: Plant
-        autopilot: Autopilot
-        t: float
-        estop: bool
-        safe: bool
-        mode: str
-        goal: tuple | None
-        plan: dict | None
-        _meas_pose: tuple
-        _tugs: list
-        _link: np.ndarray
-        _alarm: dict[str, str]
-
-        def submit(self, cmd: Any) -> Future: ...
-        def event(self, kind: str, message: str, level: int = 2) -> None: ...
-        def _mask(self, tugs: Any = None, link: Any = None) -> np.ndarray: ...
-        def _layout(self, tugs: Any = None) -> Layout: ...
-        tugset: TugSet
-        def _record_scene(self) -> None: ...
-        def _internal_fault(self, where: str, e: BaseException) -> None: ...
-
-    def _placement_init(self) -> None:
-        self._proposal: dict | None = None     # the suggestion on show (public dict), or None
+    def reset(self) -> None:
+        self.proposal: dict | None = None     # the suggestion on show (public dict), or None
         self._proposal_key = None               # the layout it was designed from
         self._proposal_n = 0
         self._suggesting = False
-        self._rg: dict | None = None            # the re-grasp proposed or under way, or None
+        self.rg: dict | None = None            # the re-grasp proposed or under way, or None
         self._rg_n = 0
         self._rg_pending = False                # a plan being computed
         self._last_rg: dict | None = None       # the last re-grasp done (shown until the next one)
         self._rg_plan: Any = None
         self._rg_sent: dict = {}
         self._resume: tuple | None = None       # (mode, goal) to resume after a re-grasp
-        self._moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
+        self.moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
         self._per: tuple | None = None          # (hull, its Perimeter), made once per hull
 
     # Suggestions ------------------------------------------------------------------------------------------
-    def _cmd_SuggestPlacement(self, c: SuggestPlacement) -> Any:
+    def suggest(self, c: SuggestPlacement) -> Any:
+        lp = self._loop
         if self._suggesting:
             raise Refused(409, "a suggestion is being computed: wait for it")
-        mask = self._mask()
+        mask = lp._mask()
         n = int(mask.sum())
         k = (1 if n >= 6 else 0) if c.tolerate is None else int(c.tolerate)
         if k < 0 or k > 2:
@@ -168,14 +151,14 @@ class PlacementMixin:
             raise Refused(422, f"objective: capability or demand, got {c.objective!r}")
         demand, design_load = None, None
         if c.objective == "demand":
-            ctl = self.autopilot.controller
+            ctl = lp.autopilot.controller
             if not ctl.bias_on:
                 raise Refused(409, "objective demand designs for the estimated environment, and the load estimate "
                                    "is off (controller.gamma_bias = 0): use objective capability")
             design_load = [float(v) for v in ctl.load_estimate]
             demand = environment_demand(design_load)
-        layout, tugs, key = self._layout(), list(self._tugs), _layout_key(self._tugs, mask)
-        hull, seed = self.scenario.hull, int(self.scenario.sensor.seed)
+        layout, tugs, key = lp._layout(), list(lp._tugs), _layout_key(lp._tugs, mask)
+        hull, seed = lp.scenario.hull, int(lp.scenario.sensor.seed)
         self._suggesting = True
         out: Future = Future()
 
@@ -186,7 +169,7 @@ class PlacementMixin:
                 r["design_load"] = design_load
             except Exception as e:
                 r = e
-            inner = self.submit(Install(what="proposal", value=(r, tugs, key, c.source), station=c.station))
+            inner = lp.submit(Install(what="proposal", value=(r, tugs, key, c.source), station=c.station))
             inner.add_done_callback(lambda f: out.set_exception(f.exception()) if f.exception() is not None
                                     else out.set_result(f.result()))
 
@@ -194,6 +177,7 @@ class PlacementMixin:
         return out
 
     def _install_proposal(self, value: Any) -> dict:
+        lp = self._loop
         r, tugs, key, source = value
         self._suggesting = False
         if isinstance(r, Exception):
@@ -210,11 +194,11 @@ class PlacementMixin:
             if d > 1e-6:
                 moved.append(t)
         b, a = r["before"], r["after"]
-        self._proposal = {"id": self._proposal_n, "t": self.t, "source": source, "tolerate": r["tolerate"],
+        self.proposal = {"id": self._proposal_n, "t": lp.t, "source": source, "tolerate": r["tolerate"],
                           "objective": r.get("objective", "capability"),
                           "design_load": r.get("design_load"),   # world Fx, Fy, Mz designed for (demand)
                           "tugs": out_tugs, "before": b, "after": a, "length_m": r["length_m"],
-                          "applies": "at once (simulated tugs)" if self.plant.kind == "sim" else
+                          "applies": "at once (simulated tugs)" if lp.plant.kind == "sim" else
                           "by moving the tugs along the hull (a re-grasp)"}
         self._proposal_key = key
         what = "capability" if r["tolerate"] == 0 else f"capability after the worst loss of {r['tolerate']}"
@@ -222,40 +206,42 @@ class PlacementMixin:
         if "demand_factor" in a:   # designed for the estimated environment
             env = (f"; designed for the estimated environment: it holds {b['demand_factor']:.2f} -> "
                    f"{a['demand_factor']:.2f} x the present load at any heading")
-        self.event("placement", f"suggested layout {self._proposal_n} (from {source}): {what} "
+        lp.event("placement", f"suggested layout {self._proposal_n} (from {source}): {what} "
                                 f"{b['objective_n']:.1f} N -> {a['objective_n']:.1f} N (intact {b['capability_n']:.1f} "
                                 f"-> {a['capability_n']:.1f} N){env}; moves tug(s) {_ids(moved) or 'none'}", 2)
-        return self._proposal
+        return self.proposal
 
-    def _cmd_ApplyPlacement(self, c: ApplyPlacement) -> Any:
+    def apply(self, c: ApplyPlacement) -> Any:
+        lp = self._loop
 
-        p = self._proposal
+        p = self.proposal
         if p is None or p["id"] != c.proposal:
             raise Refused(409, f"no suggestion {c.proposal} on show" + (
                 f" (the current one is {p['id']})" if p is not None else " (suggest one first)"))
-        if self._proposal_key != _layout_key(self._tugs, self._mask()):
+        if self._proposal_key != _layout_key(lp._tugs, lp._mask()):
             self._drop_proposal("the layout changed since")
             raise Refused(409, f"suggestion {c.proposal} is stale: the layout changed since; suggest again")
-        if self.estop:
+        if lp.estop:
             raise Refused(409, LATCHED)
-        if self._rg is not None:
+        if self.rg is not None:
             raise Refused(409, "a re-grasp is proposed or under way: accept it or let it finish first")
-        if self.plant.kind != "sim":
+        if lp.plant.kind != "sim":
             return self._regrasp_from_proposal(p, c)
-        tugs = list(self._tugs)
+        tugs = list(lp._tugs)
         for g in p["tugs"]:
-            i = self.tugset.index(g["id"])
+            i = lp.tugset.index(g["id"])
             tugs[i] = replace(tugs[i], point=(g["x"], g["y"]), alpha=math.radians(g["alpha_deg"]))
-        self._proposal = None
-        res = self.tugset.commit(tugs, self._link.copy(), False, f"suggested layout {p['id']} applied ({c.source})")
+        self.proposal = None
+        res = lp.tugset.commit(tugs, lp._link.copy(), False, f"suggested layout {p['id']} applied ({c.source})")
         return {"applied": p["id"], "tugs": [t.as_dict() for t in res], "after": p["after"]}
 
     def _drop_proposal(self, why: str) -> None:
-        if self._proposal is not None:
-            self.event("placement", f"suggested layout {self._proposal['id']} withdrawn: {why}", 2)
-        self._proposal = None
+        lp = self._loop
+        if self.proposal is not None:
+            lp.event("placement", f"suggested layout {self.proposal['id']} withdrawn: {why}", 2)
+        self.proposal = None
 
-    def _cmd_Install(self, c: Install) -> Any:
+    def install(self, c: Install) -> Any:
         if c.what == "proposal":
             return self._install_proposal(c.value)
         if c.what == "regrasp":
@@ -264,15 +250,17 @@ class PlacementMixin:
 
     # Re-grasp (live) ---------------------------------------------------------------------------------------
     def _tug_speed(self) -> float:
-        return float(self.plant.tug_speed or TUG_SPEED)
+        lp = self._loop
+        return float(lp.plant.tug_speed or TUG_SPEED)
 
-    def _regrasp_check(self, lost: list[int], had_tolerance: bool, before: Any = None) -> None:
-        """After tugs `lost` (their _Tug entries) went LOST this tick: propose a re-grasp if the remaining swarm
+    def regrasp_check(self, lost: list[Tug], had_tolerance: bool, before: Any = None) -> None:
+        """After tugs `lost` (the loop's Tug entries) went LOST this tick: propose a re-grasp if the remaining swarm
         lost closure, or the single-loss tolerance it had while enough tugs remain to have it again."""
-        if self._rg is not None or self._rg_pending or not self.plant.can_move_tugs:
+        lp = self._loop
+        if self.rg is not None or self._rg_pending or not lp.plant.can_move_tugs:
             return
-        mask = self._mask()
-        B = self._layout().B
+        mask = lp._mask()
+        B = lp._layout().B
         closure = bool(mask.sum() >= 3 and force_closure(B[:, mask]))
         tolerant = closure and _tolerant(B, mask)
         # Lost tolerance only counts when the survivors could tolerate a loss again (6 or more tugs in the plane).
@@ -280,9 +268,9 @@ class PlacementMixin:
             return
         why = "no force closure" if not closure else "no longer tolerates a single loss"
         self._rg_pending = True
-        layout, tugs, hull = self._layout(), list(self._tugs), self.scenario.hull
-        speed, seed = self._tug_speed(), int(self.scenario.sensor.seed)
-        t0 = self.t
+        layout, tugs, hull = lp._layout(), list(lp._tugs), lp.scenario.hull
+        speed, seed = self._tug_speed(), int(lp.scenario.sensor.seed)
+        t0 = lp.t
 
         def work() -> Any:
             r: RegraspPlan | Exception
@@ -290,18 +278,19 @@ class PlacementMixin:
                 r = plan_regrasp(hull, layout, mask, t0=t0, speed=speed, seed=seed)
             except Exception as e:
                 r = e
-            self.submit(Install(what="regrasp", value=(r, tugs, _layout_key(tugs, mask), why, lost, before)))
+            lp.submit(Install(what="regrasp", value=(r, tugs, _layout_key(tugs, mask), why, lost, before)))
 
         threading.Thread(target=work, name="regrasp-plan", daemon=True).start()
 
     def _install_regrasp(self, value: Any) -> dict | None:
+        lp = self._loop
         r, tugs, key, why, lost, before = value
         self._rg_pending = False
         if isinstance(r, Exception):
-            self.event("regrasp", f"no re-grasp after losing tug(s) {_ids(lost)}: {r}", 4)
+            lp.event("regrasp", f"no re-grasp after losing tug(s) {_ids(lost)}: {r}", 4)
             return None
-        if key != _layout_key(self._tugs, self._mask()):
-            self.event("regrasp", "re-grasp plan dropped: the tugs changed while it was computed", 3)
+        if key != _layout_key(lp._tugs, lp._mask()):
+            lp.event("regrasp", "re-grasp plan dropped: the tugs changed while it was computed", 3)
             return None
         # Moving: a transit along the hull, or a contact off the hull's outline that the plan puts on it (d = 0).
         moving = [j for j in range(r.tugs.size) if abs(r.d[j]) > 1e-9 or math.hypot(
@@ -310,9 +299,9 @@ class PlacementMixin:
         pts = [tuple(map(float, r.points[j])) if j in moving else tugs[i].point for j, i in enumerate(r.tugs)]
         als = [float(r.alpha[j]) if j in moving else tugs[i].alpha for j, i in enumerate(r.tugs)]
         B = Layout(np.array(pts), np.array(als), np.array([tugs[i].u_max for i in r.tugs])).B
-        cap_after = inradius(B, [tugs[i].u_max for i in r.tugs], default_length(self.scenario.hull))
+        cap_after = inradius(B, [tugs[i].u_max for i in r.tugs], default_length(lp.scenario.hull))
         self._rg_n += 1
-        self._rg = {"id": self._rg_n, "state": "proposed", "t": self.t, "why": why,
+        self.rg = {"id": self._rg_n, "state": "proposed", "t": lp.t, "why": why,
                     "lost": [t.id for t in lost], "speed_m_s": r.speed, "transit_m": r.transit_m,
                     "duration_s": r.duration, "capability_before_n": r.capability_before,
                     "capability_after_n": cap_after,
@@ -326,24 +315,25 @@ class PlacementMixin:
                     "perimeter_m": r.perimeter, "resume": before}
         self._rg_plan = r
         mv = [tugs[r.tugs[j]] for j in moving]
-        self._alarm["regrasp"] = (f"re-grasp proposed after losing tug(s) {_ids(lost)} ({why}): tug(s) {_ids(mv)} "
+        lp._alarm["regrasp"] = (f"re-grasp proposed after losing tug(s) {_ids(lost)} ({why}): tug(s) {_ids(mv)} "
                                   f"to move; accept it (POST /api/regrasp/accept)")
-        self.event("regrasp", f"re-grasp {self._rg_n} proposed ({why} after losing tug(s) {_ids(lost)}): tug(s) "
+        lp.event("regrasp", f"re-grasp {self._rg_n} proposed ({why} after losing tug(s) {_ids(lost)}): tug(s) "
                               f"{_ids(mv)} move {r.transit_m:.2f} m in all along the hull (longest {r.duration:.1f} s "
                               f"at {r.speed:g} m/s); capability {r.capability_before:.1f} N -> "
                               f"{cap_after:.1f} N. The station in command accepts it.", 4)
-        return self._rg
+        return self.rg
 
     def _regrasp_from_proposal(self, p: dict, c: ApplyPlacement) -> Any:
         """Live tugs move to a suggestion as a re-grasp does (accepted by this very command): the suggested
         stations are matched to the tugs keeping their order around the hull (least transit, no tug passes
         another), the movers sent their stations, the barge holds with the rest."""
-        if not self.plant.can_move_tugs:
-            raise Refused(409, f"the {self.plant.kind} plant cannot move its tugs (no station messages)")
+        lp = self._loop
+        if not lp.plant.can_move_tugs:
+            raise Refused(409, f"the {lp.plant.kind} plant cannot move its tugs (no station messages)")
 
         per = self._perimeter()
-        idx = [self.tugset.index(g["id"]) for g in p["tugs"]]
-        tugs = [self._tugs[i] for i in idx]
+        idx = [lp.tugset.index(g["id"]) for g in p["tugs"]]
+        tugs = [lp._tugs[i] for i in idx]
         u = np.array([t.u_max for t in tugs])
         s0 = per.project(np.array([t.point for t in tugs]))
         gp = np.array([[g["x"], g["y"]] for g in p["tugs"]])
@@ -361,80 +351,84 @@ class PlacementMixin:
                          "y": g["y"], "alpha_deg": g["alpha_deg"], "s0_m": float(s0[j]), "d_m": float(d[j]),
                          "moving": mv, "arrived": not mv, "progress": 0.0 if mv else 1.0, "at_x": t.point[0],
                          "at_y": t.point[1]})
-        self._rg = {"id": self._rg_n, "state": "proposed", "t": self.t, "why": f"suggested layout {p['id']}",
+        self.rg = {"id": self._rg_n, "state": "proposed", "t": lp.t, "why": f"suggested layout {p['id']}",
                     "lost": [], "speed_m_s": self._tug_speed(), "transit_m": float(np.abs(d).sum()),
                     "duration_s": float(np.abs(d).max(initial=0.0) / self._tug_speed()),
                     "capability_before_n": p["before"]["capability_n"],
                     "capability_after_n": p["after"]["capability_n"], "tugs": rows, "perimeter_m": per.length,
-                    "resume": (self.mode, self.goal)}
-        self._proposal = None
-        res = self._cmd_AcceptRegrasp(AcceptRegrasp(plan=self._rg_n, station=c.station, source=c.source))
+                    "resume": (lp.mode, lp.goal)}
+        self.proposal = None
+        res = self.accept_regrasp(AcceptRegrasp(plan=self._rg_n, station=c.station, source=c.source))
         return {"applied": p["id"], "regrasp": res, "after": p["after"]}
 
-    def _cmd_AcceptRegrasp(self, c: AcceptRegrasp) -> Any:
+    def accept_regrasp(self, c: AcceptRegrasp) -> Any:
+        lp = self._loop
 
-        rg = self._rg
+        rg = self.rg
         if rg is None or rg["id"] != c.plan:
             raise Refused(409, f"no re-grasp plan {c.plan} proposed" + (
                 f" (the current one is {rg['id']}, {rg['state']})" if rg is not None else ""))
         if rg["state"] != "proposed":
             return {"id": rg["id"], "state": rg["state"], "changed": False}
-        if self.estop:
+        if lp.estop:
             raise Refused(409, LATCHED)
         self._check_transits(rg)
         rg["state"] = "moving"
-        rg["accepted_t"] = self.t
+        rg["accepted_t"] = lp.t
         rg["accepted_by"] = c.source
         self._rg_sent = {}
-        self._alarm.pop("regrasp", None)
+        lp._alarm.pop("regrasp", None)
         if self._resume is None:   # the mission before the loss (a safe state replaced it by a hold)
-            mode, goal = rg.get("resume") or (self.mode, self.goal)
+            mode, goal = rg.get("resume") or (lp.mode, lp.goal)
             self._resume = (mode, goal) if mode in ("track", "regulate") else None
-        p = self._meas_pose
-        self.autopilot.regulate(self.t, p)          # hold where the barge is with what remains
-        self.goal, self.plan = tuple(p), None
-        if not self.estop:
-            self.mode = "safe" if self.safe else "hold"
+        p = lp._meas_pose
+        lp.autopilot.regulate(lp.t, p)          # hold where the barge is with what remains
+        lp.goal, lp.plan = tuple(p), None
+        if not lp.estop:
+            lp.mode = "safe" if lp.safe else "hold"
         self._regrasp_mask()
         mv = [g for g in rg["tugs"] if g["moving"]]
         self._send_stations(force=True)
-        self.event("regrasp", f"re-grasp {rg['id']} accepted by {c.source}: tug(s) "
+        lp.event("regrasp", f"re-grasp {rg['id']} accepted by {c.source}: tug(s) "
                               f"{', '.join(str(g['id']) for g in mv)} sent to their stations (pushing nothing on "
                               f"the way); holding with the others", 3)
         return {"id": rg["id"], "state": "moving", "changed": True}
 
     def _regrasp_mask(self) -> None:
         """The allocation without the tugs in transit."""
-        rg = self._rg
+        lp = self._loop
+        rg = self.rg
         moving = {g["id"] for g in rg["tugs"] if g["moving"] and not g["arrived"]} \
             if rg is not None and rg["state"] in ("moving", "halted") else set()
-        self._moving_ids = frozenset(moving)
-        m = self._mask()
-        for i, t in enumerate(self._tugs):
+        self.moving_ids = frozenset(moving)
+        m = lp._mask()
+        for i, t in enumerate(lp._tugs):
             if t.id in moving:
                 m[i] = False
-        self.autopilot.set_mask(m)
+        lp.autopilot.set_mask(m)
 
     def _send_stations(self, force: bool = False) -> None:
-        rg = self._rg
+        lp = self._loop
+        rg = self.rg
         assert rg is not None
-        now = self.t
+        now = lp.t
         for g in rg["tugs"]:
             if not g["moving"] or g["arrived"]:
                 continue
             last = self._rg_sent.get(g["id"], -math.inf)
             if force or now - last >= RESEND_S:
                 self._rg_sent[g["id"]] = now
-                x, y = self._transit_point(g, rg["perimeter_m"])
+                x, y = self.transit_point(g, rg["perimeter_m"])
                 try:
-                    self.plant.send_station(self.tugset.index(g["id"]), x, y, math.radians(g["alpha_deg"]))
+                    lp.plant.send_station(lp.tugset.index(g["id"]), x, y, math.radians(g["alpha_deg"]))
                 except Exception as e:
-                    self._internal_fault("sending a re-grasp station", e)
+                    lp._internal_fault("sending a re-grasp station", e)
 
     def _check_transits(self, rg: dict) -> None:
         """Refuse (409) a re-grasp whose transits along the hull would take a tug within a no-go zone's margin
         (engine.zones.check_transits: the barge where it holds now, each mover's arc swept by a tug's reach)."""
-        chart = self.autopilot.chart
+        lp = self._loop
+        chart = lp.autopilot.chart
         if not chart.nogo:
             return
         per = self._perimeter()
@@ -446,19 +440,20 @@ class PlacementMixin:
             s = g["s0_m"] + g["d_m"] * np.linspace(0.0, 1.0, n)
             arcs.append((g["id"], per.point(per.wrap(s))))
         try:
-            check_transits(chart, self._meas_pose, arcs, tug_reach(self.scenario.hull.vertices),
+            check_transits(chart, lp._meas_pose, arcs, tug_reach(lp.scenario.hull.vertices),
                            f"re-grasp {rg['id']}")
         except Unreachable as e:
             raise Refused(409, str(e)) from None
 
     def _perimeter(self) -> Perimeter:
         """The hull's outline by arc length, as the plans measure it (made once)."""
-        hull = self.scenario.hull
+        lp = self._loop
+        hull = lp.scenario.hull
         if self._per is None or self._per[0] is not hull:
             self._per = (hull, Perimeter(Hull(hull.vertices, "hull", recenter=False)))
         return self._per[1]
 
-    def _transit_point(self, g: dict, perimeter_m: float) -> tuple[float, float]:
+    def transit_point(self, g: dict, perimeter_m: float) -> tuple[float, float]:
         """The point to send a moving tug: its station, or while the rest of a longer-way-round transit is over
         0.4 perimeter, a waypoint on the plan's way (engine.placement.transit_target): a tug takes the shorter
         way to any station, which could pass the others."""
@@ -473,20 +468,21 @@ class PlacementMixin:
         p = per.point(np.array([s]))[0]
         return float(p[0]), float(p[1])
 
-    def _placement_tick(self, status: Any) -> None:
+    def tick(self, status: Any) -> None:
         """Once a tick (live plants, after the live update): follow the tugs in transit, finish the re-grasp."""
-        rg = self._rg
+        lp = self._loop
+        rg = self.rg
         if rg is not None and rg["state"] in ("moving", "halted"):
             self._estop_transits(rg)
         if rg is None or rg["state"] != "moving":
-            if self._proposal is not None and self._proposal_key != _layout_key(self._tugs, self._mask()):
+            if self.proposal is not None and self._proposal_key != _layout_key(lp._tugs, lp._mask()):
                 self._drop_proposal("the layout changed")
             return
         done = True
         for g in rg["tugs"]:
             if not g["moving"] or g["arrived"]:
                 continue
-            i = self.tugset.index(g["id"])
+            i = lp.tugset.index(g["id"])
             st = status[i].station if status is not None else None
             if st is not None:
                 g["at_x"], g["at_y"] = float(st[0]), float(st[1])
@@ -502,8 +498,8 @@ class PlacementMixin:
                     g["progress"] = 0.0 if left > ARRIVE_M else 0.99
                 if there:
                     g["arrived"] = True
-                    g["arrived_t"] = self.t
-                    self.event("regrasp", f"tug {self._tugs[i].who} on station "
+                    g["arrived_t"] = lp.t
+                    lp.event("regrasp", f"tug {lp._tugs[i].who} on station "
                                           f"({g['x']:.3f} m, {g['y']:.3f} m, {g['alpha_deg']:.0f} deg)", 2)
                     continue
             done = False
@@ -516,73 +512,75 @@ class PlacementMixin:
     def _estop_transits(self, rg: dict) -> None:
         """The e-stop always wins: tugs in transit are told to stop where they are (their last reported point as
         the station) and the re-grasp is halted; after the reset their real stations are sent again."""
-        if self.estop and rg["state"] == "moving":
+        lp = self._loop
+        if lp.estop and rg["state"] == "moving":
             rg["state"] = "halted"
             for g in rg["tugs"]:
                 if g["moving"] and not g["arrived"]:
                     try:
-                        self.plant.send_station(self.tugset.index(g["id"]), g["at_x"], g["at_y"],
+                        lp.plant.send_station(lp.tugset.index(g["id"]), g["at_x"], g["at_y"],
                                                 math.radians(g["alpha_deg"]))
                     except Exception as e:
-                        self._internal_fault("halting a re-grasp transit", e)
+                        lp._internal_fault("halting a re-grasp transit", e)
             self._resume = None   # after an e-stop the console holds (as its reset does), never the old path
-            self._alarm["regrasp"] = f"re-grasp {rg['id']} halted by the e-stop: tugs stopped where they are"
-            self.event("regrasp", self._alarm["regrasp"], 4)
-        elif not self.estop and rg["state"] == "halted":
+            lp._alarm["regrasp"] = f"re-grasp {rg['id']} halted by the e-stop: tugs stopped where they are"
+            lp.event("regrasp", lp._alarm["regrasp"], 4)
+        elif not lp.estop and rg["state"] == "halted":
             rg["state"] = "moving"
-            self._alarm.pop("regrasp", None)
+            lp._alarm.pop("regrasp", None)
             self._send_stations(force=True)
-            self.event("regrasp", f"re-grasp {rg['id']} resumed after the e-stop reset: stations sent again", 3)
+            lp.event("regrasp", f"re-grasp {rg['id']} resumed after the e-stop reset: stations sent again", 3)
 
     def _finish_regrasp(self) -> None:
-        rg = self._rg
+        lp = self._loop
+        rg = self.rg
         assert rg is not None
-        tugs = list(self._tugs)
+        tugs = list(lp._tugs)
         for g in rg["tugs"]:
-            i = self.tugset.index(g["id"])
+            i = lp.tugset.index(g["id"])
             tugs[i] = replace(tugs[i], point=(g["x"], g["y"]), alpha=math.radians(g["alpha_deg"]))
         rg["state"] = "done"
-        rg["done_t"] = self.t
-        self._rg = None
+        rg["done_t"] = lp.t
+        self.rg = None
         self._last_rg = rg
-        self._moving_ids = frozenset()
-        self._tugs = tugs
-        layout = self._layout()
-        self.autopilot.set_layout(layout, force=True)
-        self.autopilot.set_mask(self._mask())
-        self.plant.set_layout(layout)
-        self._record_scene()
-        msg = f"re-grasp {rg['id']} complete after {self.t - rg['accepted_t']:.1f} s: capability " \
+        self.moving_ids = frozenset()
+        lp._tugs = tugs
+        layout = lp._layout()
+        lp.autopilot.set_layout(layout, force=True)
+        lp.autopilot.set_mask(lp._mask())
+        lp.plant.set_layout(layout)
+        lp._record_scene()
+        msg = f"re-grasp {rg['id']} complete after {lp.t - rg['accepted_t']:.1f} s: capability " \
               f"{rg['capability_after_n']:.1f} N"
-        if self.safe and self.autopilot.closure:
-            self.safe = False
+        if lp.safe and lp.autopilot.closure:
+            lp.safe = False
         mode, goal = self._resume or ("hold", None)
         self._resume = None
-        p = self._meas_pose
+        p = lp._meas_pose
         try:
             if goal is not None and mode == "track":
-                self.plan = self.autopilot.set_goal(self.t, p, goal).as_dict()
-                self.goal, self.mode = tuple(goal), "track"
-                msg += f"; mission resumed, {self.plan['duration_s']:.1f} s to the goal"
+                lp.plan = lp.autopilot.set_goal(lp.t, p, goal).as_dict()
+                lp.goal, lp.mode = tuple(goal), "track"
+                msg += f"; mission resumed, {lp.plan['duration_s']:.1f} s to the goal"
             elif goal is not None and mode == "regulate":
-                self.autopilot.regulate(self.t, goal, start=p)
-                self.goal, self.plan, self.mode = tuple(goal), None, "regulate"
+                lp.autopilot.regulate(lp.t, goal, start=p)
+                lp.goal, lp.plan, lp.mode = tuple(goal), None, "regulate"
                 msg += "; regulating at the goal again"
             else:
-                self.autopilot.regulate(self.t, p)
-                self.goal, self.plan, self.mode = tuple(p), None, "hold"
+                lp.autopilot.regulate(lp.t, p)
+                lp.goal, lp.plan, lp.mode = tuple(p), None, "hold"
                 msg += "; holding"
         except Unreachable as e:
-            self.autopilot.regulate(self.t, p)
-            self.goal, self.plan, self.mode = tuple(p), None, "hold"
+            lp.autopilot.regulate(lp.t, p)
+            lp.goal, lp.plan, lp.mode = tuple(p), None, "hold"
             msg += f"; the goal is refused ({e}): holding"
-        if self.estop:
-            self.mode = "estop"
-        self.event("regrasp", msg, 2)
+        if lp.estop:
+            lp.mode = "estop"
+        lp.event("regrasp", msg, 2)
 
-    def _placement_public(self) -> tuple[dict | None, dict | None]:
-        rg = self._rg if self._rg is not None else self._last_rg
-        return self._proposal, (None if rg is None else {k: (v if k != "tugs" else [dict(g) for g in v])
+    def public(self) -> tuple[dict | None, dict | None]:
+        rg = self.rg if self.rg is not None else self._last_rg
+        return self.proposal, (None if rg is None else {k: (v if k != "tugs" else [dict(g) for g in v])
                                                          for k, v in rg.items()})
 
 

@@ -75,7 +75,7 @@ class SnapshotPublisher:
         book = lp.alarm_book
         book.update(conds, lp.t, time.time())
         margin = ap.closure_margin
-        proposal, regrasp = lp._placement_public()
+        proposal, regrasp = lp.placement.public()
         self.seq += 1
         return Snapshot(
             t=lp.t, pose=tuple(float(a) for a in pose), velocity=tuple(float(a) for a in vel),
@@ -98,7 +98,7 @@ class SnapshotPublisher:
         t = lp._tugs[i]
         th = math.degrees(math.atan2(t.point[1], t.point[0]))
         ui = float(lp._last_u[i]) if u is None and i < len(lp._last_u) else (0.0 if u is None else float(u[i]))
-        avail = bool(t.enabled and lp._link[i]) and t.id not in lp._moving_ids   # in transit: out
+        avail = bool(t.enabled and lp._link[i]) and t.id not in lp.placement.moving_ids   # in transit: out
         st = lp._live_status
         if st is not None and i < len(st):
             s = st[i]

@@ -168,7 +168,7 @@ class Routes:
             raise Refused(409, "safe state: the remaining tugs have no force closure")
         if lp._blind:
             raise Refused(409, "no fresh pose from the tracker: routes wait until it is back")
-        rg = lp._rg
+        rg = lp.placement.rg
         if rg is not None and rg.get("state") == "moving":
             raise Refused(409, f"re-grasp {rg.get('id')} under way: tugs are moving to new stations")
 

@@ -57,9 +57,10 @@ class LiveSupervision:
         def _mask(self, tugs: Any = None, link: Any = None) -> np.ndarray: ...
         def _layout(self, tugs: Any = None) -> Layout: ...
         tugset: TugSet
-        def _regrasp_check(self, *a: Any, **k: Any) -> Any: ...
+        from .placement import Placement
         from .stall import StallAlarm
         stall: StallAlarm
+        placement: Placement
 
     def _supervision_init(self, n: int) -> None:
         """Per-tug link status, operator acceptance after a loss, safe state, tracker freshness."""
@@ -177,7 +178,7 @@ class LiveSupervision:
         if faults and had_closure and not self.autopilot.closure and not self.safe:
             self._enter_safe(faults)
         if lost_now:
-            self._regrasp_check(lost_now, bool(had_tolerance), before)
+            self.placement.regrasp_check(lost_now, bool(had_tolerance), before)
         elif self.safe and self.autopilot.closure:
             self.safe = False
             if self.mode == "safe":

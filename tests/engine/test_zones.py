@@ -155,8 +155,8 @@ def test_the_loop_refuses_a_regrasp_whose_transit_passes_the_zone_naming_tug_and
     loop.step()
     rows = [{"id": t.id, "name": t.name, "moving": t.id == 2, "arrived": t.id != 2, "s0_m": 0.50,
              "d_m": 0.30 if t.id == 2 else 0.0} for t in loop.snapshot.tugs]
-    loop._rg = {"id": 7, "state": "proposed", "tugs": rows}    # a proposal as the loop makes one, by hand
+    loop.placement.rg = {"id": 7, "state": "proposed", "tugs": rows}    # a proposal as the loop makes one, by hand
     r = _refused(loop, AcceptRegrasp(plan=7, station="a"))
     assert r.status == 409
     assert r.reason.startswith("re-grasp 7: tug 2's transit along the hull passes 0.10 m from no-go zone 'pontoon'")
-    assert loop._rg["state"] == "proposed"                     # nothing moved
+    assert loop.placement.rg["state"] == "proposed"                     # nothing moved

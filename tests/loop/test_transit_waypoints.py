@@ -30,10 +30,10 @@ def test_longer_way_gets_a_waypoint_on_the_plans_way_then_the_station(loop_and_p
     P = per.length
     s0, d = 0.1 * P, -0.7 * P                      # backwards round, 0.7 of the hull
     g = _row(per, s0, d, s0)
-    x, y = loop._transit_point(g, P)               # not left yet: a quarter perimeter back
+    x, y = loop.placement.transit_point(g, P)               # not left yet: a quarter perimeter back
     want = per.point([per.wrap(s0 - 0.25 * P)])[0]
     assert (x, y) == pytest.approx(tuple(want), abs=1e-9)
     g = _row(per, s0, d, s0 - 0.35 * P)            # 0.35 P left: its station itself
-    assert loop._transit_point(g, P) == (g["x"], g["y"])
+    assert loop.placement.transit_point(g, P) == (g["x"], g["y"])
     g = _row(per, s0, 0.3 * P, s0)                 # a short transit: the station at once
-    assert loop._transit_point(g, P) == (g["x"], g["y"])
+    assert loop.placement.transit_point(g, P) == (g["x"], g["y"])
