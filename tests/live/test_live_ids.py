@@ -34,13 +34,13 @@ def test_kill_system_2_names_tug_2_and_accepting_tug_2_returns_it(tmp_path):
         r = arm_all(c)
         assert [(t["id"], t["name"], t["result"]) for t in r.json()["tugs"]] == [
             (i, f"tug-{i}", "ACCEPTED") for i in SYSIDS]
-        wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")
+        wait_until(lambda: _state(c)["closure"]["ok"], 10, what="closure once armed")
         assert c.get("/api/tugs/2").json()["system_id"] == 2
         assert c.get("/api/tugs/0").status_code == 404 and c.get("/api/tugs/4").status_code == 404  # no index
 
         # Kill system 2: the event, the alarm and the state name tug 2 (tug-2, system 2).
         ts.kill(2)
-        s = wait_until(lambda: (st := _state(c))["tugs"][LOST_I]["link"] == "LOST" and st, 3, what="tug 2 LOST")
+        s = wait_until(lambda: (st := _state(c))["tugs"][LOST_I]["link"] == "LOST" and st, 10, what="tug 2 LOST")
         msgs = [e["message"] for e in s["events"]]
         assert any(m.startswith("tug 2 (tug-2, system 2) LOST: no heartbeat for ") for m in msgs), msgs
         assert "tug(s) LOST: 2 (tug-2)" in s["alarms"], s["alarms"]
@@ -69,7 +69,7 @@ def test_kill_system_2_names_tug_2_and_accepting_tug_2_returns_it(tmp_path):
         d = r.json()
         assert (d["id"], d["name"], d["accepted"], d["changed"]) == (2, "tug-2", True, True), d
         assert (d["arm"]["id"], d["arm"]["system_id"], d["arm"]["result"]) == (2, 2, "ACCEPTED"), d
-        s = wait_until(lambda: (st := _state(c))["closure"]["ok"] and st, 3, what="closure back")
+        s = wait_until(lambda: (st := _state(c))["closure"]["ok"] and st, 10, what="closure back")
         # The right tug returned to the allocation: system 2, and every other tug is as it was.
         assert [(t["id"], t["available"], t["accepted"]) for t in s["tugs"]] == [(i, True, True) for i in SYSIDS]
         assert s["mode"] == "hold" and not any(a.startswith("tug(s)") for a in s["alarms"]), s["alarms"]

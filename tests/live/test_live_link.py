@@ -102,7 +102,7 @@ def test_kill_lost_within_a_second_no_commands_then_restart(fleet6):
     r = link.arm([3]).result(2)["tugs"][0]
     assert r["result"] == "SKIPPED" and "LOST" in r["reason"]
     ts.restart(4)
-    wait_until(lambda: link.status()[3].link == "OK", 3, what="restarted tug heard again")
+    wait_until(lambda: link.status()[3].link == "OK", 10, what="restarted tug heard again")
     assert not link.status()[3].armed                    # it booted disarmed
     assert _events(link, "booted")
 

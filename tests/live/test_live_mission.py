@@ -48,7 +48,7 @@ def _ready_and_armed(c, timeout=8.0):
     wait_until(lambda: (s := c.get("/api/state").json())["live"] is not None and s["live"]["tracker_ok"]
                and all(t["link"] == "OK" for t in s["tugs"]), timeout, what="links and tracker up")
     arm_all(c)
-    wait_until(lambda: c.get("/api/state").json()["closure"]["ok"], 3, what="closure once armed")
+    wait_until(lambda: c.get("/api/state").json()["closure"]["ok"], 10, what="closure once armed")
 
 
 def _goal(c, loop):

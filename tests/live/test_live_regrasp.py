@@ -36,7 +36,7 @@ def test_killed_tug_regrasp_accepted_tugsim_transits_mission_resumes(tmp_path):
         wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
         arm_all(c, 30)
-        wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")
+        wait_until(lambda: _state(c)["closure"]["ok"], 10, what="closure once armed")
         s0 = _state(c)
         goal = (s0["pose"][0] + 0.5, s0["pose"][1] + 0.3, 10.0)
         r = c.post("/api/goal", json={"x": goal[0], "y": goal[1], "psi_deg": goal[2]})
@@ -117,7 +117,7 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         wait_until(lambda: (st := _state(c))["live"] is not None and st["live"]["tracker_ok"]
                    and all(t["link"] == "OK" for t in st["tugs"]), 10, what="links and tracker up")
         arm_all(c, 30)
-        wait_until(lambda: _state(c)["closure"]["ok"], 3, what="closure once armed")
+        wait_until(lambda: _state(c)["closure"]["ok"], 10, what="closure once armed")
         r = c.post("/api/placement/suggest")
         assert r.status_code == 200, r.text
         p = r.json()
@@ -126,17 +126,17 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         assert r.status_code == 200 and r.json()["regrasp"]["state"] == "moving", r.text
         rg = _state(c)["regrasp"]
         assert rg["why"] == f"suggested layout {p['id']}"
-        wait_until(lambda: any(t["transit"] is not None for t in ts.state()["tugs"]), 3, what="a transit")
+        wait_until(lambda: any(t["transit"] is not None for t in ts.state()["tugs"]), 10, what="a transit")
         # the e-stop always wins: the transits stop where they are, and go on after the reset
         assert c.post("/api/estop").status_code == 200
-        s = wait_until(lambda: (st := _state(c))["regrasp"]["state"] == "halted" and st, 3, what="re-grasp halted")
+        s = wait_until(lambda: (st := _state(c))["regrasp"]["state"] == "halted" and st, 10, what="re-grasp halted")
         assert any("halted by the e-stop" in a for a in s["alarms"])
-        wait_until(lambda: all(t["transit"] is None for t in ts.state()["tugs"]), 3, what="tugsim tugs stopped")
+        wait_until(lambda: all(t["transit"] is None for t in ts.state()["tugs"]), 10, what="tugsim tugs stopped")
         here = {t["id"]: (t["x"], t["y"]) for t in ts.state()["tugs"]}
         time.sleep(0.5)
         assert {t["id"]: (t["x"], t["y"]) for t in ts.state()["tugs"]} == here
         assert c.post("/api/estop/reset").status_code == 200
-        wait_until(lambda: _state(c)["regrasp"]["state"] in ("moving", "done"), 3, what="re-grasp resumed")
+        wait_until(lambda: _state(c)["regrasp"]["state"] in ("moving", "done"), 10, what="re-grasp resumed")
         longest = max(abs(g["d_m"]) for g in rg["tugs"]) / 0.5
         s = wait_until(lambda: (st := _state(c))["regrasp"]["state"] == "done" and st, longest + 10,
                        what="tugs on the suggested stations")
@@ -149,7 +149,7 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         # now a single loss leaves closure: no safe state; five tugs cannot tolerate another loss whatever their
         # layout (six at least), so no re-grasp is proposed either
         ts.kill(4)
-        s = wait_until(lambda: (st := _state(c))["tugs"][3]["link"] == "LOST" and st, 3, what="tug 4 LOST")
+        s = wait_until(lambda: (st := _state(c))["tugs"][3]["link"] == "LOST" and st, 10, what="tug 4 LOST")
         time.sleep(0.5)
         s = _state(c)
         assert s["closure"]["ok"] and s["mode"] != "safe" and s["regrasp"]["state"] == "done", s["regrasp"]

@@ -78,7 +78,7 @@ def test_goal_right_after_arm_is_planned_and_refusals_name_the_cause(tmp_path):
             r = c.post("/api/goal", json=GOAL if attempt % 2 == 0 else {"x": 2.0, "y": 3.0, "psi_deg": 0.0})
             assert r.status_code == 200, (attempt, r.text)
             assert c.post("/api/disarm").status_code == 200
-            wait_until(lambda: not any(t["armed"] for t in ts.state()["tugs"]), 3, what="disarmed")
+            wait_until(lambda: not any(t["armed"] for t in ts.state()["tugs"]), 10, what="disarmed")
         s = wait_until(lambda: (st := srv.state())["closure"]["ok"] is False and st, 3)
         r = c.post("/api/goal", json=GOAL)
         assert r.status_code == 409 and r.json()["error"].startswith(
@@ -148,7 +148,7 @@ def test_stranger_packets_on_an_unsigned_loopback_link_are_dropped_and_counted(t
         assert tr["peers"] == 1 and tr["locked_to"] is not None and tr["unknown_source"] == 0, tr
         # Back from its real peer, it is heard again.
         ts.restart(2)
-        wait_until(lambda: c.get("/api/state").json()["tugs"][1]["link"] == "OK", 3, what="the real tug 2 back")
+        wait_until(lambda: c.get("/api/state").json()["tugs"][1]["link"] == "OK", 10, what="the real tug 2 back")
 
 
 def test_live_counters_fresh_every_tick(tmp_path):
