@@ -13,11 +13,12 @@
                   (each tick as soon as the previous one is done: tests); they pace the loop and time its timers
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command
                   authority, placement suggestions, re-grasp), and `Refused` (HTTP status and reason)
-    placement.py  the loop's placement part: suggestions (ghost layouts), the live re-grasp after a tug is LOST
+    placement.py  the loop's placement part (loop.placement): suggestions (ghost layouts), the live re-grasp after a tug is LOST
                   (plan proposed, accepted by the station in command, tugs sent to their stations, resumed)
-    supervision.py  the loop's live supervision: link states -> the allocation, events and alarms; the safe
+    supervision.py  the loop's live supervision (loop.supervision): link states -> the allocation, events and alarms; the safe
                   state after a loss that breaks closure; the operator's acceptance of a tug back; arming
     route.py      routes (issue 21): the track line's cross/along-track of the snapshot; the route state machine
+                  (loop.routes)
     recorder.py   the recording, supervised (a composed part): failures contained, new files retried, the folder
                   watched, recordings deleted (a command of the station in command)
     tugs.py       the loop's record of a tug (its one id, contact, push direction, limit) and the tug set's commands
@@ -31,11 +32,13 @@
     incident.py   one alarm per incident: a tug loss's consequences folded into its alarm; proposals as prompts
     history.py    the last 10 minutes of the charts' signals, decimated (GET /api/history)
     environment.py  the estimated environment as published (Snapshot.environment), the current-capability
-                  table at the present heading, the sim plant's current and wind (SetEnvironment) (issue 20)
+                  table at the present heading; the loop's part loop.environment: the sim plant's current and
+                  wind (SetEnvironment), the consequence conditions, the /environment record (issue 20)
     consequence.py  the consequence analysis: the worst single loss against the present environment, with
                   hysteresis (warning "consequence", alarm "capability")
     watchdog.py   stall detection from outside the loop: a stalled loop is visible and live tugs go safe
-    stall.py      a pause between two ticks (loop or process frozen) as a latched alarm; the fleet accepted back
+    stall.py      a pause between two ticks (loop or process frozen) as a latched alarm (loop.stall); the fleet
+                  accepted back
 
 Imports engine and console.state only; never the API, the viewer, the CLI or the server wiring
 (tests/test_imports.py).

@@ -17,8 +17,9 @@ is latched, goals, holds and sim resets are refused (409 "e-stop latched: reset 
 
 Parts: the loop holds its parts as objects, each with a small face: `commands` (authority.py), `schedule`
 (schedule.py), `recording` (recorder.py), `watch` (watch.py), `publisher` (publish.py), `tugset` (tugs.py),
-`environment` (environment.py), `stall` (stall.py), `routes` (route.py), `placement` (placement.py). Live
-supervision is still mixed into the class.
+`environment` (environment.py), `stall` (stall.py), `routes` (route.py), `placement` (placement.py),
+`supervision` (supervision.py: the live fleet). The loop itself keeps the mission (goal, hold, e-stop, gains,
+estimates, sim reset) and the tick.
 
 Modes: "hold", "track" (a planned goal), "regulate" (a regulate goal), "on_station" (a track or regulate goal
 reached: the reference at the goal and the barge within STATION_POSITION_M, STATION_HEADING_DEG and at rest; off
@@ -116,7 +117,7 @@ def _identities(plant: Any, n: int) -> list[tuple[int, str]]:
     return [(int(i), str(name)) for i, name in ids]
 
 
-class ControlLoop(LiveSupervision):
+class ControlLoop:
     """Owns plant, autopilot, tug set and modes; see the module docstring for how others reach it."""
 
     def __init__(self, scenario: Scenario, *, rate_hz: float = 50.0, plant: Plant | None = None,
@@ -154,6 +155,7 @@ class ControlLoop(LiveSupervision):
         self.environment = EnvironmentPart(self)   # current and wind, consequence analysis (environment.py)
         self.routes = Routes(self)                 # routes and their legs (console/loop/route.py)
         self.placement = Placement(self)           # suggestions and the live re-grasp (console/loop/placement.py)
+        self.supervision = LiveSupervision(self)   # live links -> allocation, safe state (console/loop/supervision.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.
@@ -245,7 +247,7 @@ class ControlLoop(LiveSupervision):
         self.publisher.closure_alarm = False
         self._link = np.ones(L.n, dtype=bool)
         self._last_u = np.zeros(L.n)
-        self._supervision_init(L.n)
+        self.supervision.reset(L.n)
         # Watched for the alarm list (issue 13): saturation per tug id, estimates at a bound, on / off station.
         self.watch = AlarmWatch(self.event)     # console/loop/watch.py
         self.placement.reset()
@@ -320,16 +322,16 @@ class ControlLoop(LiveSupervision):
         goal = (c.x, c.y, c.psi)
         if self.estop:
             raise Refused(409, LATCHED)
-        if self.safe:
+        if self.supervision.safe:
             raise Refused(409, "safe state: the remaining tugs have no force closure; accept returning tugs "
                                "(POST /api/tugs/{id}/accept) first")
-        if self._blind:
+        if self.supervision.blind:
             raise Refused(409, "no fresh pose from the tracker: goals wait until it is back")
         if (rg := self.placement.rg) is not None and rg["state"] == "moving":
             raise Refused(409, f"re-grasp {rg['id']} under way: tugs are moving to new stations; the "
                                f"mission resumes when they are on station")
-        if self._live_status is not None and not self.autopilot.closure:
-            why = self._unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
+        if self.supervision.status is not None and not self.autopilot.closure:
+            why = self.supervision.unavailable_tugs()   # the real cause first (not armed, LOST, not accepted back)
             self.event("refusal", f"goal {pose_text(c.x, c.y, c.psi)} refused: {why}", 3)
             raise Refused(409, f"{why}: the swarm has no force closure without them")
         try:
@@ -359,7 +361,7 @@ class ControlLoop(LiveSupervision):
         self.autopilot.regulate(self.t, p)
         self.goal, self.plan = tuple(p), None
         if not self.estop:
-            self.mode = "safe" if self.safe else "hold"
+            self.mode = "safe" if self.supervision.safe else "hold"
         self.watch.excursion = None
         self.event("hold", f"hold at {pose_text(*p)} from {c.source}")
         return {"goal": list(p)}
@@ -383,7 +385,7 @@ class ControlLoop(LiveSupervision):
             self.autopilot.regulate(self.t, p)  # resume by holding where we are, never the old path
             if self.autopilot.estimator is not None:
                 self.autopilot.estimator.reset(p)
-            self.goal, self.plan, self.mode = tuple(p), None, "safe" if self.safe else "hold"
+            self.goal, self.plan, self.mode = tuple(p), None, "safe" if self.supervision.safe else "hold"
             self.event("estop", f"e-stop reset from {c.source}: holding position", 2)
         return {"estop": False}
 
@@ -511,7 +513,7 @@ class ControlLoop(LiveSupervision):
         live = meas.tug_status if meas is not None else None
         if live is not None and len(live) == len(self._tugs):
             try:
-                self._live_update(meas)
+                self.supervision.update(meas)
             except Exception as e:
                 self._internal_fault("the live link update", e)
         self._cmds_done = True
@@ -530,7 +532,8 @@ class ControlLoop(LiveSupervision):
         ap = self.autopilot
         n = len(self._tugs)
         tick = None
-        if meas is None or self.estop or self._blind or (self.safe and (self._safe_zero or not ap.mask.any())):
+        sv = self.supervision
+        if meas is None or self.estop or sv.blind or (sv.safe and (sv.safe_zero or not ap.mask.any())):
             u = np.zeros(n)
             if meas is not None and ap.estimator is not None:
                 ap.estimator.update(meas.pose)
@@ -557,7 +560,7 @@ class ControlLoop(LiveSupervision):
             self._record("control", snap.t, snap.pose, snap.pose_desired, snap.velocity, snap.wrench_command,
                          snap.wrench_allocated, u, snap.drag_estimate,
                          available=[bool(a) for a in ap.mask], estop=self.estop, mode=self.mode,
-                         goal=None if self.goal is None else list(self.goal), **self._live_record())
+                         goal=None if self.goal is None else list(self.goal), **self.supervision.record_fields())
             self.environment.record(snap)   # /environment at 10 Hz (console/loop/environment.py)
             if had and self.recorder is None:  # it failed just now: this tick's snapshot carries the alarm already
                 self.publisher.seq -= 1
@@ -582,7 +585,8 @@ class ControlLoop(LiveSupervision):
         w.saturation(self._tugs, u, self.t)
         if tick is not None:   # no adaptation without a control step (e-stop, no pose): the state stays
             w.estimates(self.autopilot.controller, self.t)
-        if self.goal is not None and meas is not None and tick is not None and not self.estop and not self.safe:
+        if (self.goal is not None and meas is not None and tick is not None and not self.estop
+                and not self.supervision.safe):
             pose = meas.true_pose if meas.true_pose is not None else meas.pose
             vel = meas.true_velocity if meas.true_velocity is not None else tick.velocity
             self.mode = w.station(self.mode, self.goal, pose, vel, tick.pose_desired)

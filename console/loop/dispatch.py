@@ -77,9 +77,9 @@ def handlers(loop: Any) -> dict[type[Command], Callable[[Any], Any]]:
         AcceptRegrasp: loop.placement.accept_regrasp,
         Install: loop.placement.install,
         # live fleet
-        ArmAll: loop._cmd_ArmAll,
-        DisarmAll: loop._cmd_DisarmAll,
-        AcceptTug: loop._cmd_AcceptTug,
+        ArmAll: loop.supervision.arm_all,
+        DisarmAll: loop.supervision.disarm_all,
+        AcceptTug: loop.supervision.accept_tug,
         AcceptFleet: loop.stall.accept_fleet,
         # recordings
         DeleteRecording: loop.recording.delete,

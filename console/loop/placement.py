@@ -385,7 +385,7 @@ class Placement:
         lp.autopilot.regulate(lp.t, p)          # hold where the barge is with what remains
         lp.goal, lp.plan = tuple(p), None
         if not lp.estop:
-            lp.mode = "safe" if lp.safe else "hold"
+            lp.mode = "safe" if lp.supervision.safe else "hold"
         self._regrasp_mask()
         mv = [g for g in rg["tugs"] if g["moving"]]
         self._send_stations(force=True)
@@ -552,8 +552,8 @@ class Placement:
         lp._record_scene()
         msg = f"re-grasp {rg['id']} complete after {lp.t - rg['accepted_t']:.1f} s: capability " \
               f"{rg['capability_after_n']:.1f} N"
-        if lp.safe and lp.autopilot.closure:
-            lp.safe = False
+        if lp.supervision.safe and lp.autopilot.closure:
+            lp.supervision.safe = False
         mode, goal = self._resume or ("hold", None)
         self._resume = None
         p = lp._meas_pose

@@ -85,7 +85,7 @@ class SnapshotPublisher:
             alarms=tuple(alarms), plan=lp.plan,
             stats=self.stats(),
             events=tuple(lp._events), hull=tuple(map(tuple, sc.hull.vertices.tolist())), gains=lp._gains(),
-            plant=lp.plant.kind, seq=self.seq, live=lp._live_snapshot(),
+            plant=lp.plant.kind, seq=self.seq, live=lp.supervision.public(),
             command=lp.commands.as_dict(), wall_time=time.time(), proposal=proposal, regrasp=regrasp,
             alarm_list=book.active_dicts(), alarms_unacked=book.unacked, alarms_version=book.version,
             plan_path=lp._plan_path[1] if lp._plan_path is not None and lp._plan_path[0] is lp.plan else None,
@@ -99,12 +99,12 @@ class SnapshotPublisher:
         th = math.degrees(math.atan2(t.point[1], t.point[0]))
         ui = float(lp._last_u[i]) if u is None and i < len(lp._last_u) else (0.0 if u is None else float(u[i]))
         avail = bool(t.enabled and lp._link[i]) and t.id not in lp.placement.moving_ids   # in transit: out
-        st = lp._live_status
+        st = lp.supervision.status
         if st is not None and i < len(st):
             s = st[i]
             return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
                             bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
-                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(lp._accepted[i]), t.name,
+                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(lp.supervision.accepted[i]), t.name,
                             None if fb is None else float(fb[i]))
         link = "sim" if lp.plant.kind == "sim" else ("OK" if lp._link[i] else "LOST")
         return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
@@ -129,9 +129,9 @@ class SnapshotPublisher:
             texts.append("thrust saturated: " + ", ".join(str(tg.id) for tg in sat))
             conds.extend(Condition(f"saturation:{tg.id}", "warning", f"tug {tg.who}",
                                    f"thrust saturated at {tg.u_max:g} N") for tg in sat)
-        if lp._live_status is not None:
-            texts.extend(lp._live_alarms(tugs))
-            conds.extend(lp._live_conditions(tugs))
+        if lp.supervision.status is not None:
+            texts.extend(lp.supervision.alarms(tugs))
+            conds.extend(lp.supervision.conditions(tugs))
         for key, text in lp._alarms_items():
             texts.append(text)
             sev, src = _OWN_ALARMS.get(key, ("alarm", "console"))

@@ -1,5 +1,6 @@
 """Routes in the loop (issue 21): the track line's offsets published while tracking, the area alarm, the
-planner's proposal, and the route state machine (`Routes`, the loop's part `loop.routes`: load, pause, resume, skip, abort, the tick).
+planner's proposal, and the route state machine (`Routes`, the loop's part `loop.routes`: load, pause, resume,
+skip, abort, the tick).
 
 `track_state` is what the loop's snapshot carries of the present plan's straight track line (engine.trajectory
 .track_offsets): the signed cross-track (left of travel positive) and the along-track distance, or None when no
@@ -164,9 +165,9 @@ class Routes:
         lp = self._loop
         if lp.estop:
             raise Refused(409, "the e-stop is latched: reset it first")
-        if lp.safe:
+        if lp.supervision.safe:
             raise Refused(409, "safe state: the remaining tugs have no force closure")
-        if lp._blind:
+        if lp.supervision.blind:
             raise Refused(409, "no fresh pose from the tracker: routes wait until it is back")
         rg = lp.placement.rg
         if rg is not None and rg.get("state") == "moving":
@@ -317,9 +318,9 @@ class Routes:
         if r is None or r.state not in ("running", "holding"):
             return
         lp = self._loop
-        if lp.estop or lp.safe or (r.state == "running" and lp.plan is not r.plan):
+        if lp.estop or lp.supervision.safe or (r.state == "running" and lp.plan is not r.plan):
             r.state, r.plan = "aborted", None
-            why = "e-stop" if lp.estop else ("safe state" if lp.safe else "the goal was replaced")
+            why = "e-stop" if lp.estop else ("safe state" if lp.supervision.safe else "the goal was replaced")
             # (a plain goal's end is told by the e-stop, safe-state or hold events themselves)
             self._changed("aborted", None if r.single else f"route {r.name!r} aborted on leg {r.i + 1}: "
                                                                  f"{why}", 3)

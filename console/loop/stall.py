@@ -126,7 +126,7 @@ class StallAlarm:
         """AcceptFleet: clear the stall alarm, accept back every tug whose link is back (re-arming those that came
         back disarmed while armed was asked); tugs still LOST stay out, named in the answer."""
         lp = self._loop
-        st = lp._live_status
+        st = lp.supervision.status
         was = self.latched
         if st is None and was is None:
             raise Refused(409, "nothing to accept: no stall and no live fleet")
@@ -135,21 +135,21 @@ class StallAlarm:
         rearm: list[int] = []
         if st is not None:
             for i, s in enumerate(st):
-                if lp._accepted[i]:
+                if lp.supervision.accepted[i]:
                     continue
                 if s.link == "LOST":
                     lost.append(lp._tugs[i].id)
                     continue
-                lp._accepted[i] = True
+                lp.supervision.accepted[i] = True
                 accepted.append(lp._tugs[i].id)
                 if not s.armed and s.want_armed:
                     rearm.append(i)
-            up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & lp._accepted
+            up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & lp.supervision.accepted
             if not np.array_equal(up, lp._link):
                 lp._link = up
                 lp.autopilot.set_mask(lp._mask())
         self.latched = None
-        self.tugs = {i for i in self.tugs if not lp._accepted[i]} if st is not None else set()
+        self.tugs = {i for i in self.tugs if not lp.supervision.accepted[i]} if st is not None else set()
         lp._alarm.pop("stall", None)
         what = [] if was is None else [f"the stall alarm ({was.text()}) cleared"]
         if accepted:
@@ -160,7 +160,7 @@ class StallAlarm:
         res = {"stall": None if was is None else was.text(), "accepted": accepted, "still_lost": lost}
         if not rearm:
             return res
-        inner = lp._arm(True, c.source, indices=rearm)   # they came back disarmed: arm them again
+        inner = lp.supervision.arm(True, c.source, indices=rearm)   # they came back disarmed: arm them again
         out: Future = Future()
         inner.add_done_callback(lambda f: out.set_result(res | {"arm": f.result()["tugs"]}))
         return out

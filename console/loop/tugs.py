@@ -111,7 +111,7 @@ class TugSet:
 
     def add_tug(self, c: AddTug) -> Any:
         lp = self.loop
-        lp._fixed_tugs("add")
+        lp.supervision.fixed_tugs("add")
         hull = lp.scenario.hull
         point, th = resolve_contact(hull, c.theta, c.x, c.y, (0.0, 0.0))
         alpha = c.alpha if c.alpha is not None else hull.inward_normal(th)
@@ -122,7 +122,7 @@ class TugSet:
 
     def remove_tug(self, c: RemoveTug) -> dict:
         lp = self.loop
-        lp._fixed_tugs("remove")
+        lp.supervision.fixed_tugs("remove")
         i = self.index(c.id)
         tugs = lp._tugs[:i] + lp._tugs[i + 1:]
         self.commit(tugs, np.delete(lp._link, i), c.force, f"tug {lp._tugs[i].who} removed ({c.source})")

@@ -33,7 +33,7 @@ def test_a_tug_never_heard_raises_no_alarm_in_the_grace_then_one_that_says_so(tm
         assert not [x for x in a["active"] + a["history"]
                     if x["key"].startswith("link:") and x["severity"] == "alarm"], a  # no horn per tug
 
-        svc.loop.startup_grace_s = 0.0  # the grace is over
+        svc.loop.supervision.startup_grace_s = 0.0  # the grace is over
         lost = wait_until(lambda: next((x for x in _alarms(c)["active"] if x["key"] == "link:7"), None), 10,
                           what="the never-heard alarm for tug 7")
         assert lost["severity"] == "alarm" and lost["source"] == "tug 7 (tug-7)"
