@@ -65,3 +65,17 @@ def test_authority_is_skipped_only_by_the_four_open_commands(loop):
     loop.commands.apply(AckAlarms(station="api-b"))          # any signed-in station
     loop.commands.apply(EStop(station="api-b"))              # the e-stop always wins
     assert loop.commands.as_dict()["station"] == "api-a"
+
+
+def test_the_loop_is_a_plain_class_holding_its_parts(loop):
+    """No mixins: every part is an object the loop holds (console/loop/control.py's docstring names them), and
+    each part handles its own commands."""
+    assert ControlLoop.__bases__ == (object,)
+    names = ("commands", "schedule", "recording", "watch", "publisher", "tugset", "environment", "stall", "routes",
+             "placement", "supervision")
+    for name in names:
+        part = getattr(loop, name)
+        assert type(part).__module__.startswith("console.loop."), name
+    owners = {type(h.__self__).__name__ for h in handlers(loop).values()}
+    assert owners == {"ControlLoop", "CommandDesk", "TugSet", "EnvironmentPart", "Routes", "Placement",
+                      "LiveSupervision", "StallAlarm", "RecorderSupervisor"}
