@@ -2,7 +2,10 @@
 
 `console.client` parses every answer into these; the API can declare them as `response_model=` (see the table
 below), so the OpenAPI schema, the server's answers and the client's attributes all come from one place.
-Models allow extra fields: a newer console may add fields without breaking an older client.
+Models allow extra fields: a newer console may add fields without breaking an older client. `Tug`, `Alarm` and
+`LoopStats` are generated from the state's dataclasses (console.state: TugState, Alarm, LoopStats; `model_of`),
+where each field is declared once with its description; `State` names every key `Snapshot.as_dict` serves
+(tests/api/test_response_models.py checks both).
 
 Route -> model (what the API answers with 200):
 
@@ -31,10 +34,15 @@ Units: m, rad (degrees where a name says _deg), s, N, N m.
 
 from __future__ import annotations
 
-from typing import Annotated, Any
+import dataclasses
+import typing
+from typing import TYPE_CHECKING, Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from console.state import Alarm as _AlarmRow
+from console.state import LoopStats as _LoopStats
+from console.state import TugState as _TugState
 from engine.heading import compass_deg
 
 __all__ = [
@@ -89,53 +97,36 @@ class ApiModel(BaseModel):
     model_config = ConfigDict(extra="allow", frozen=True, defer_build=True)
 
 
+def model_of(cls: type, name: str, doc: str | None = None, **extra: Any) -> type[ApiModel]:
+    """The response model of a state dataclass (console.state): its fields, types, defaults and descriptions
+    (`console.state.doc`), declared once there; `extra` adds computed fields (name=(type, Field(...)))."""
+    hints = typing.get_type_hints(cls)
+    spec: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):
+        default = ... if f.default is dataclasses.MISSING else f.default
+        spec[f.name] = (hints[f.name], Field(default, description=f.metadata.get("doc")))
+    m = create_model(name, __base__=ApiModel, __doc__=doc or cls.__doc__, __module__=__name__, **spec, **extra)
+    return m
+
+
+if TYPE_CHECKING:
+    # What a type checker sees: the model with the state type's attributes (the same names and types). (pydantic's
+    # dataclass_transform makes mypy read a model as a non-frozen dataclass, hence the ignores; never run.)
+    class Tug(ApiModel, _TugState): ...  # type: ignore[misc]
+    class Alarm(ApiModel, _AlarmRow): ...  # type: ignore[misc]
+    class LoopStats(ApiModel, _LoopStats): ...  # type: ignore[misc]
+else:
+    Tug = model_of(_TugState, "Tug", "One tug as the loop publishes it (console.state.TugState).")
+    Alarm = model_of(
+        _AlarmRow, "Alarm", "One alarm of the alarm book (console.state.Alarm): *_t in mission time (s; restarts "
+        "after a sim reset), *_wall in POSIX seconds.",
+        active=(bool, Field(description="the condition holds (acknowledged or not)")),
+        acked=(bool, Field(description="somebody acknowledged it")))
+    LoopStats = model_of(_LoopStats, "LoopStats", "The loop's timing (console.state.LoopStats).")
+
+
 class ApiError(ApiModel):
     error: str = Field(description="the reason, one line")
-
-
-class Tug(ApiModel):
-    id: int
-    x: float = Field(description="contact x, m, body frame")
-    y: float = Field(description="contact y, m, body frame")
-    theta_deg: float = Field(description="contact direction from the centroid, degrees")
-    alpha_deg: float = Field(description="push direction, degrees")
-    u_max: float = Field(description="thrust limit, N")
-    thrust: float = Field(description="thrust this tick, N")
-    saturated: bool
-    enabled: bool
-    link: str = Field(description='"sim", or for live tugs "OK" / "STALE" / "LOST"')
-    available: bool = Field(description="enabled and link healthy: in the allocation")
-    system_id: int | None = None
-    armed: bool | None = None
-    mode: str | None = None
-    packet_loss: float | None = None
-    last_ack: str | None = None
-    heartbeat_age_s: float | None = None
-    accepted: bool = True
-    name: str | None = Field(None, description="the tug's name (fleet file, or tug-<id>)")
-    thrust_feedback: float | None = Field(None, description="N: what the plant says the tug applied over the last "
-                                                            "period (simulated tugs: the setpoint; None: unknown)")
-
-
-class Alarm(ApiModel):
-    """One alarm of the alarm book (console.loop.alarms): *_t in mission time (s; restarts after a sim reset),
-    *_wall in POSIX seconds."""
-    id: int
-    key: str = Field(description='what it is about, stable while it lasts: "estop", "saturation:3", ...')
-    severity: str = Field(description='"alarm", "warning" or "info"')
-    source: str = Field(description='what raised it: "tug 3 (tug-3)", "allocation", "recording", ...')
-    text: str
-    state: str = Field(description='"active_unacked", "active_acked", "cleared_unacked" or "cleared"')
-    active: bool
-    acked: bool
-    raised_t: float
-    raised_wall: float
-    cleared_t: float | None = None
-    cleared_wall: float | None = None
-    acked_t: float | None = None
-    acked_wall: float | None = None
-    acked_by: str | None = Field(None, description="the station that acknowledged it")
-    count: int = Field(1, description="times raised while in the active list")
 
 
 class Alarms(ApiModel):
@@ -174,20 +165,6 @@ class History(ApiModel):
 class Closure(ApiModel):
     ok: bool
     margin: float
-
-
-class LoopStats(ApiModel):
-    rate_hz: float
-    ticks: int
-    late_ticks: int
-    tick_ms_p50: float
-    tick_ms_p99: float
-    queue_depth: int
-    missed_ticks: int = 0
-    clock: str = Field("wall", description='the loop\'s clock: "wall" (real time, times `speed`) or "lockstep" '
-                                           '(each tick as soon as the previous one is done: tests)')
-    speed: float | None = Field(1.0, description="mission seconds per second of real time (serve --speed); "
-                                                 "null on the lockstep clock")
 
 
 class Event(ApiModel):

@@ -35,6 +35,8 @@ from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, replace
 
+from console.state.alarm import Alarm
+
 __all__ = [
     "HISTORY_MAX",
     "LEVEL_OF",
@@ -62,37 +64,6 @@ class Condition:
     severity: str
     source: str
     text: str
-
-
-@dataclass(frozen=True)
-class Alarm:
-    id: int
-    key: str
-    severity: str
-    source: str
-    text: str
-    state: str
-    raised_t: float
-    raised_wall: float
-    cleared_t: float | None = None
-    cleared_wall: float | None = None
-    acked_t: float | None = None
-    acked_wall: float | None = None
-    acked_by: str | None = None
-    count: int = 1      # times raised while in the active list (1 = once)
-
-    @property
-    def active(self) -> bool:
-        return self.state in ("active_unacked", "active_acked")
-
-    @property
-    def acked(self) -> bool:
-        return self.state in ("active_acked", "cleared")
-
-    def as_dict(self) -> dict:
-        d = self.__dict__.copy()
-        d["active"], d["acked"] = self.active, self.acked
-        return d
 
 
 class AlarmBook:

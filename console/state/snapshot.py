@@ -4,39 +4,45 @@ the live taps without locks (the loop is their only writer)."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-from engine import effectiveness_matrix
+__all__ = ["IDLE_STATS", "LoopStats", "Snapshot", "TugState", "doc", "tug_arrays"]
 
-__all__ = ["IDLE_STATS", "LoopStats", "Snapshot", "TugState", "tug_arrays"]
+
+def doc(text: str, **kw: Any) -> Any:
+    """A dataclass field with its description (`field(metadata={"doc": text})`): the one place a state field is
+    declared and described; the API's response models are generated from these (console.api.models)."""
+    return field(metadata={"doc": text}, **kw)
 
 
 @dataclass(frozen=True)
 class TugState:
-    id: int
-    x: float
-    y: float
-    theta_deg: float
-    alpha_deg: float
-    u_max: float
-    thrust: float
-    saturated: bool
-    enabled: bool
-    link: str        # "sim", or for live tugs "OK" / "STALE" / "LOST"
-    available: bool  # enabled and link healthy: in the allocation
+    id: int = doc("the tug's one identity (never its index)")
+    x: float = doc("contact x, m, body frame")
+    y: float = doc("contact y, m, body frame")
+    theta_deg: float = doc("contact direction from the centroid, degrees")
+    alpha_deg: float = doc("push direction, degrees")
+    u_max: float = doc("thrust limit, N")
+    thrust: float = doc("thrust this tick, N")
+    saturated: bool = doc("at its thrust limit")
+    enabled: bool = doc("the operator's switch (disabled tugs push nothing)")
+    link: str = doc('"sim", or for live tugs "OK" / "STALE" / "LOST"')
+    available: bool = doc("enabled and link healthy: in the allocation")
     # Live tugs only (None for the simulated plant):
-    system_id: int | None = None
-    armed: bool | None = None
-    mode: str | None = None
-    packet_loss: float | None = None
-    last_ack: str | None = None
-    heartbeat_age_s: float | None = None
-    accepted: bool = True            # False after a loss until the operator accepts the tug back
-    name: str = ""                   # shown beside the id: the fleet file's name, `tug-<id>` for simulated tugs
-    thrust_feedback: float | None = None   # N: what the plant says the tug applied (None: the plant cannot tell)
+    system_id: int | None = doc("live: its MAVLink system id", default=None)
+    armed: bool | None = doc("live: armed", default=None)
+    mode: str | None = doc("live: the autopilot's mode", default=None)
+    packet_loss: float | None = doc("live: fraction of its packets lost", default=None)
+    last_ack: str | None = doc("live: its last COMMAND_ACK", default=None)
+    heartbeat_age_s: float | None = doc("live: seconds since its last heartbeat (None: never heard)", default=None)
+    accepted: bool = doc("False after a loss until the operator accepts the tug back", default=True)
+    name: str = doc("shown beside the id: the fleet file's name, tug-<id> for simulated tugs", default="")
+    thrust_feedback: float | None = doc("N: what the plant says the tug applied over the last period (simulated "
+                                        "tugs: the setpoint; None: the plant cannot tell)", default=None)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -44,15 +50,17 @@ class TugState:
 
 @dataclass(frozen=True)
 class LoopStats:
-    rate_hz: float
-    ticks: int
-    late_ticks: int
-    tick_ms_p50: float
-    tick_ms_p99: float
-    queue_depth: int
-    missed_ticks: int = 0    # periods skipped when the schedule re-anchored (included in late_ticks)
-    clock: str = "wall"      # the loop's clock (console.loop.clock): "wall" or "lockstep"
-    speed: float | None = 1.0  # mission seconds per real second (serve --speed); None: lockstep, unpaced
+    rate_hz: float = doc("the loop's rate, Hz")
+    ticks: int = doc("ticks since the timeline began")
+    late_ticks: int = doc("ticks that started late (missed ones included)")
+    tick_ms_p50: float = doc("median tick time, ms")
+    tick_ms_p99: float = doc("99th percentile tick time, ms")
+    queue_depth: int = doc("commands waiting for the next tick")
+    missed_ticks: int = doc("periods skipped when the schedule re-anchored (included in late_ticks)", default=0)
+    clock: str = doc('the loop\'s clock (console.loop.clock): "wall" (real time, times `speed`) or "lockstep" '
+                     '(each tick as soon as the previous one is done: tests)', default="wall")
+    speed: float | None = doc("mission seconds per second of real time (serve --speed); None on the lockstep "
+                              "clock", default=1.0)
 
     def as_dict(self) -> dict:
         return self.__dict__.copy()
@@ -118,33 +126,46 @@ class Snapshot:
         return cls(**(base | fields))
 
     def as_dict(self) -> dict:
-        return {
-            "t": self.t, "pose": list(self.pose), "velocity": list(self.velocity),
-            "pose_desired": list(self.pose_desired), "goal": None if self.goal is None else list(self.goal),
-            "mode": self.mode, "estop": self.estop,
-            "wrench_command": list(self.wrench_command), "wrench_allocated": list(self.wrench_allocated),
-            "drag_estimate": list(self.drag_estimate), "tugs": [t.as_dict() for t in self.tugs],
-            "closure": {"ok": self.closure, "margin": self.closure_margin},
-            "alarms": list(self.alarms), "plan": self.plan, "loop": self.stats.as_dict(),
-            "gains": self.gains, "plant": self.plant, "seq": self.seq, "events": list(self.events),
-            "hull": [list(p) for p in self.hull], "live": self.live,
-            "command": dict(self.command) if self.command is not None else
-            {"station": None, "previous": None, "since_t": None},
-            "wall_time": self.wall_time,
-            "alarm_list": list(self.alarm_list), "alarms_unacked": self.alarms_unacked,
-            "alarms_version": self.alarms_version, "proposal": self.proposal, "regrasp": self.regrasp,
-            "environment": self.environment,
-            "cross_track_m": self.cross_track_m, "along_track_m": self.along_track_m,
-            "route": self.route,
-        }
+        """The wire form (GET /api/state, the SSE stream), derived from the fields: tuples as lists, tugs and stats
+        as their own dicts; `stats` is sent as "loop", `closure` with `closure_margin` as {"ok", "margin"}, a
+        missing `command` as nobody in command; `plan_path` is left out (GET /api/plan serves it)."""
+        out: dict[str, Any] = {}
+        for f in _WIRE_FIELDS:
+            out[_WIRE_NAMES.get(f, f)] = _wire(getattr(self, f))
+        out["closure"] = {"ok": self.closure, "margin": self.closure_margin}
+        if self.command is None:
+            out["command"] = {"station": None, "previous": None, "since_t": None}
+        return out
 
 
 def tug_arrays(tugs: Sequence[TugState]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(B, u_max, available) of a tug list in its order: the effectiveness matrix of eq (5) from the contacts
     and push directions, each tug's limit (N), and which tugs are in the allocation. The one place a state's
     tugs become the engine's arrays (API capability, viewer, replay)."""
+    # Imported here, not at the top: the state's types load without numerics (the API's models, ctl).
+    import numpy as np
+
+    from engine import effectiveness_matrix
+
     tugs = tuple(tugs)
     pts = np.array([[t.x, t.y] for t in tugs], dtype=float).reshape(-1, 2)
     B = effectiveness_matrix(pts, np.radians([t.alpha_deg for t in tugs]))
     return B, np.array([t.u_max for t in tugs], dtype=float), np.array([t.available for t in tugs], dtype=bool)
 
+
+def _wire(v: Any) -> Any:
+    """A field's JSON-ready value: tuples as lists (of lists: the hull; of dicts: the tugs), the rest as is."""
+    if type(v) is tuple:
+        if v and isinstance(v[0], (tuple, TugState)):
+            return [_wire(x) for x in v]
+        return list(v)
+    if isinstance(v, LoopStats):
+        return v.as_dict()
+    if isinstance(v, TugState):
+        return v.as_dict()
+    return v
+
+
+_NOT_SENT = {"plan_path", "closure_margin"}   # plan_path: GET /api/plan; closure_margin: inside "closure"
+_WIRE_NAMES = {"stats": "loop"}
+_WIRE_FIELDS = tuple(f.name for f in fields(Snapshot) if f.name not in _NOT_SENT)

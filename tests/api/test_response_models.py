@@ -50,3 +50,51 @@ def test_the_exceptions_are_what_they_say(spec):
     assert _success_schema(spec["paths"]["/api/stream"]["get"]) is None
     assert _success_schema(spec["paths"]["/api/recordings/{name}"]["get"]) is None
     assert _success_schema(spec["paths"]["/api/scenario"]["get"])["type"] == "object"
+
+
+@pytest.mark.parametrize(("model", "cls", "computed"), [
+    ("Tug", "TugState", set()), ("LoopStats", "LoopStats", set()), ("Alarm", "Alarm", {"active", "acked"})])
+def test_the_state_types_models_are_generated_from_their_fields(model, cls, computed, spec):
+    """Tug, LoopStats and Alarm are declared once, in console.state: each field's name, type, default and
+    description reach the model and the OpenAPI schema from there (the drift of `name`, str vs str | None, cannot
+    come back)."""
+    import dataclasses
+    import typing
+
+    import console.api.models as m
+    import console.state as st
+
+    M, C = getattr(m, model), getattr(st, cls)
+    hints = typing.get_type_hints(C)
+    fields = dataclasses.fields(C)
+    assert set(M.model_fields) == {f.name for f in fields} | computed
+    for f in fields:
+        mf = M.model_fields[f.name]
+        assert mf.annotation == hints[f.name], f.name
+        assert mf.description == f.metadata["doc"] and f.metadata["doc"], f.name
+        if f.default is dataclasses.MISSING:
+            assert mf.is_required(), f.name
+        else:
+            assert mf.default == f.default, f.name
+    props = spec["components"]["schemas"][model]["properties"]
+    assert {k: v.get("description") for k, v in props.items() if k not in computed} == \
+        {f.name: f.metadata["doc"] for f in fields}
+
+
+def test_the_state_as_served_is_the_snapshots_fields():
+    """Snapshot.as_dict derives from the fields: every field is served (stats as "loop", closure_margin inside
+    "closure"), but the planned path (GET /api/plan), and the State model names each key served."""
+    import dataclasses
+
+    import console.api.models as m
+    from console.state import Snapshot
+
+    loop = ControlLoop(load_scenario("paper-sim"), clock=LockstepClock())
+    loop.step()
+    d = loop.snapshot.as_dict()
+    names = {f.name for f in dataclasses.fields(Snapshot)}
+    assert set(d) == (names - {"plan_path", "closure_margin", "stats"}) | {"loop"}
+    assert d["closure"] == {"ok": loop.snapshot.closure, "margin": loop.snapshot.closure_margin}
+    assert d["tugs"][0] == loop.snapshot.tugs[0].as_dict() and d["hull"][0] == list(loop.snapshot.hull[0])
+    m.State.model_validate(d | {"watchdog": {"ok": True, "age_s": 0.0}})
+    assert set(d) <= set(m.State.model_fields), set(d) - set(m.State.model_fields)
