@@ -46,11 +46,14 @@ driven by r during every transient, load or not, and returns to 0 only after it;
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .ops import SCALAR, Ops
+from .ops import SCALAR, Num, Ops
 from .vessel import _vec
 
 __all__ = [
@@ -64,7 +67,19 @@ __all__ = [
 ]
 
 
-def control_law(pose, nu, pose_d, dpose_d, ddpose_d, mass, kp, kr, th, ops: Ops = SCALAR, bias=None):
+def control_law(
+    pose: Sequence[Num] | np.ndarray,
+    nu: Sequence[Num] | np.ndarray,
+    pose_d: Sequence[Num] | np.ndarray,
+    dpose_d: Sequence[Num] | np.ndarray,
+    ddpose_d: Sequence[Num] | np.ndarray,
+    mass: Sequence[Num] | np.ndarray,
+    kp: Num,
+    kr: Num,
+    th: Sequence[Num] | np.ndarray,
+    ops: Ops = SCALAR,
+    bias: Sequence[Num] | np.ndarray | None = None,
+) -> tuple[tuple[Num, Num, Num], tuple[Num, Num, Num], tuple[Num, Num, Num]]:
     """Eq (14'): (u_net, r, e_p), each three components, for floats (`ops.SCALAR`) or ndarrays of runs
     (`ops.ARRAY`, any parameter a per-run array or a float). `bias`: the world-frame load estimate b_hat
     (three components), subtracted as R(psi)^T b_hat; None: eq (14) of the paper, no term at all."""
@@ -93,7 +108,9 @@ def control_law(pose, nu, pose_d, dpose_d, ddpose_d, mass, kp, kr, th, ops: Ops 
     return (f0, f1, f2), (r0, r1, r2), (ep0, ep1, ep2)
 
 
-def adaptation_law(th, nu, r, gamma, th_max, dt: float, ops: Ops = SCALAR) -> tuple:
+def adaptation_law(th: Sequence[Num] | np.ndarray, nu: Sequence[Num] | np.ndarray, r: Sequence[Num] | np.ndarray,
+                   gamma: Sequence[Num] | np.ndarray, th_max: Sequence[Num] | np.ndarray, dt: float,
+                   ops: Ops = SCALAR) -> tuple:
     """Eq (15) over one control period (explicit Euler); clipping is the projection onto [0, Th_bar].
     Returns the new three components of Th_hat."""
     clip = ops.clip
@@ -102,7 +119,9 @@ def adaptation_law(th, nu, r, gamma, th_max, dt: float, ops: Ops = SCALAR) -> tu
             clip(th[2] - dt * gamma[2] * nu[2] * r[2], 0.0, th_max[2]))
 
 
-def bias_law(b, psi, r, gamma_b, b_max, dt: float, ops: Ops = SCALAR) -> tuple:
+def bias_law(b: Sequence[Num] | np.ndarray, psi: Num, r: Sequence[Num] | np.ndarray,
+             gamma_b: Sequence[Num] | np.ndarray, b_max: Sequence[Num] | np.ndarray, dt: float,
+             ops: Ops = SCALAR) -> tuple:
     """Eq (15b) over one control period (explicit Euler): b_hat += dt Gamma_b R(psi) r, clipped to the box
     [-b_bar, b_bar] (the projection). Returns the new three components of b_hat (world frame)."""
     c, s = ops.cos(psi), ops.sin(psi)
@@ -112,7 +131,7 @@ def bias_law(b, psi, r, gamma_b, b_max, dt: float, ops: Ops = SCALAR) -> tuple:
             clip(b[2] + dt * gamma_b[2] * r[2], -b_max[2], b_max[2]))
 
 
-def load_to_body(load, psi: float) -> tuple[float, float, float]:
+def load_to_body(load: Sequence[float] | np.ndarray, psi: float) -> tuple[float, float, float]:
     """A world-frame load (Fx, Fy, Mz) in the body frame: R(psi)^T load."""
     c, s = math.cos(psi), math.sin(psi)
     return (c * load[0] + s * load[1], -s * load[0] + c * load[1], float(load[2]))
@@ -134,8 +153,9 @@ class AdaptiveController:
     gamma_bias: tuple[float, ...]
     bias_on: bool
 
-    def __init__(self, mass, kp: float, kr: float, drag_initial, drag_max, gamma=(1.0, 1.0, 1.0),
-                 gamma_bias=(0.0, 0.0, 0.0), bias_max=(math.inf, math.inf, math.inf)) -> None:
+    def __init__(self, mass: ArrayLike, kp: float, kr: float, drag_initial: ArrayLike, drag_max: ArrayLike,
+                 gamma: ArrayLike = (1.0, 1.0, 1.0), gamma_bias: ArrayLike = (0.0, 0.0, 0.0),
+                 bias_max: ArrayLike = (math.inf, math.inf, math.inf)) -> None:
         self.mass = _vec("controller.mass", mass, 3, positive=True)
         self.set_gains(kp=kp, kr=kr, gamma=gamma, gamma_bias=gamma_bias)
         self.b_hat = [0.0, 0.0, 0.0]
@@ -147,11 +167,11 @@ class AdaptiveController:
             raise ValueError(f"controller.drag_initial: {list(th0)} must lie within [0, drag_max = {list(self.drag_max)}]")
         self.th_hat = list(th0)
         self._r = (0.0, 0.0, 0.0)
-        self._nu = (0.0, 0.0, 0.0)
+        self._nu: tuple[float, ...] = (0.0, 0.0, 0.0)
         self.projected: tuple[int, int, int] = (0, 0, 0)
 
 
-    def set_bias_max(self, bias_max) -> None:
+    def set_bias_max(self, bias_max: ArrayLike) -> None:
         """The projection bound of b_hat (N, N, N m); the estimate is clipped into a smaller one at once (the
         projection of (15b) keeps |b_hat_i| <= b_bar_i at all times)."""
         bm = np.asarray(bias_max, dtype=float).reshape(-1)
@@ -159,7 +179,8 @@ class AdaptiveController:
             raise ValueError(f"controller.bias_max: expected 3 numbers >= 0, got {bm.tolist()}")
         self.bias_max = tuple(float(a) for a in bm)
         self.b_hat[:] = [min(max(b, -m), m) for b, m in zip(self.b_hat, self.bias_max)]
-    def set_gains(self, kp: float | None = None, kr: float | None = None, gamma=None, gamma_bias=None) -> None:
+    def set_gains(self, kp: float | None = None, kr: float | None = None, gamma: ArrayLike | None = None,
+                  gamma_bias: ArrayLike | None = None) -> None:
         """Change gains (validated; nothing changes if any is bad)."""
         kp_ = self.kp if kp is None else float(kp)
         kr_ = self.kr if kr is None else float(kr)
@@ -171,16 +192,20 @@ class AdaptiveController:
         self.kp, self.kr, self.gamma, self.gamma_bias = kp_, kr_, gm, gb
         self.bias_on = any(gb)
 
-    def reset_estimate(self, drag_initial) -> None:
+    def reset_estimate(self, drag_initial: ArrayLike) -> None:
         th0 = _vec("controller.drag_initial", drag_initial, 3, nonneg=True)
         self.th_hat = [min(a, b) for a, b in zip(th0, self.drag_max)]
         self.projected = (0, 0, 0)
         self.b_hat = [0.0, 0.0, 0.0]
 
-    def control(self, pose, nu, pose_d, dpose_d, ddpose_d) -> tuple[float, float, float]:
+    def control(self, pose: Sequence[float] | np.ndarray, nu: Sequence[float] | np.ndarray,
+                pose_d: Sequence[float] | np.ndarray, dpose_d: Sequence[float] | np.ndarray,
+                ddpose_d: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
         """u_net of eq (14) (body-frame wrench [Fx, Fy, Mz]); remembers r and nu for `adapt`."""
-        f, self._r, self._ep = control_law(pose, nu, pose_d, dpose_d, ddpose_d, self.mass, self.kp, self.kr,
-                                           self.th_hat, bias=self.b_hat if self.bias_on else None)
+        # On floats (ops.SCALAR) the law gives floats.
+        f, self._r, self._ep = cast("tuple[tuple[float, float, float], ...]", control_law(
+            pose, nu, pose_d, dpose_d, ddpose_d, self.mass, self.kp, self.kr, self.th_hat,
+            bias=self.b_hat if self.bias_on else None))
         self._nu = tuple(nu)
         self._psi = pose[2]
         return f
@@ -212,7 +237,8 @@ class AdaptiveController:
         return getattr(self, "_ep", (0.0, 0.0, 0.0))
 
 
-def feedforward_wrench(mass, drag, psi_d, dP_d, ddP_d) -> np.ndarray:
+def feedforward_wrench(mass: ArrayLike, drag: ArrayLike, psi_d: ArrayLike, dP_d: ArrayLike,
+                       ddP_d: ArrayLike) -> np.ndarray:
     """The wrench needed to follow a reference exactly (zero error), eq (19) without the bounds.
 
     u_ff = D nu_d - M S(nu_d) nu_d + M R(psi_d)^T ddP_d with nu_d = R(psi_d)^T dP_d. Vectorized over rows:

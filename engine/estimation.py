@@ -7,16 +7,19 @@ Everything here is deterministic given its seed, and steps at the control period
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .ops import SCALAR, Ops
+from .ops import SCALAR, Num, Ops
 from .vessel import _vec
 
 __all__ = ["PoseSensor", "VelocityEstimator", "measurement_law", "velocity_filter_law"]
 
 
-def measurement_law(pose, noise, noise_std, quantization, ops: Ops = SCALAR) -> tuple:
+def measurement_law(pose: Sequence[Num] | np.ndarray, noise: Sequence[Num] | np.ndarray | None,
+                    noise_std: Sequence[Num] | np.ndarray, quantization: Num, ops: Ops = SCALAR) -> tuple:
     """What the camera reports for the (delayed) true pose: plus noise_std * noise (noise ~ N(0, 1) per
     component, or None for none), x and y quantized to multiples of `quantization` (0: none), heading wrapped.
     Floats (`ops.SCALAR`) or ndarrays of runs (`ops.ARRAY`, quantization per run)."""
@@ -33,7 +36,8 @@ def measurement_law(pose, noise, noise_std, quantization, ops: Ops = SCALAR) -> 
     return x, y, ops.wrap(p)
 
 
-def velocity_filter_law(prev, pose, vw, a, dt: float, ops: Ops = SCALAR) -> tuple:
+def velocity_filter_law(prev: Sequence[Num] | np.ndarray | None, pose: Sequence[Num] | np.ndarray,
+                        vw: Sequence[Num] | np.ndarray, a: Num, dt: float, ops: Ops = SCALAR) -> tuple:
     """One step of Section VI's estimator from the previous and this measured pose: backward difference
     (heading unwrapped), first-order low-pass vw += a (raw - vw), a = dt / (tau + dt), rotated into the body frame
     by the measured heading. Returns (new world-frame vw, body velocity [u, v, r]); `prev` None: no difference
@@ -51,8 +55,8 @@ def velocity_filter_law(prev, pose, vw, a, dt: float, ops: Ops = SCALAR) -> tupl
 class PoseSensor:
     """Pose measurements [x, y, psi]: quantization (m), Gaussian noise (m, m, rad), latency (s, whole ticks)."""
 
-    def __init__(self, dt: float, quantization: float = 0.0, noise_std=(0.0, 0.0, 0.0), latency_s: float = 0.0,
-                 seed: int = 0) -> None:
+    def __init__(self, dt: float, quantization: float = 0.0, noise_std: ArrayLike = (0.0, 0.0, 0.0),
+                 latency_s: float = 0.0, seed: int = 0) -> None:
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"sensor: dt must be positive, got {dt!r}")
         if not (quantization >= 0 and math.isfinite(quantization)):
@@ -71,7 +75,7 @@ class PoseSensor:
     def ideal(self) -> bool:
         return self.delay == 0 and self.quantization == 0.0 and not self._noisy
 
-    def measure(self, pose) -> tuple[float, float, float]:
+    def measure(self, pose: ArrayLike) -> tuple[float, float, float]:
         """Feed the true pose of this tick; returns the measurement the controller sees this tick."""
         n = self._buf.shape[0]
         if self._k == 0:
@@ -98,11 +102,11 @@ class VelocityEstimator:
         self._a = self.dt / (self.tau + self.dt)
         self.reset()
 
-    def reset(self, pose=None) -> None:
+    def reset(self, pose: Iterable[float] | None = None) -> None:
         self._prev = None if pose is None else tuple(float(a) for a in pose)
         self._vw = [0.0, 0.0, 0.0]  # filtered world-frame velocity dP/dt
 
-    def update(self, pose) -> tuple[float, float, float]:
+    def update(self, pose: Sequence[float] | np.ndarray) -> tuple[float, float, float]:
         """Feed this tick's measured pose; returns the estimated body velocity [u, v, r]."""
         x, y, p = pose
         vw, body = velocity_filter_law(self._prev, (x, y, p), self._vw, self._a, self.dt)

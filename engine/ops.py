@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, TypeAlias
 
 import numpy as np
 
-__all__ = ["ARRAY", "SCALAR", "Ops", "fixed_order_sum", "wrap_angle", "wrap_angles"]
+__all__ = ["ARRAY", "SCALAR", "Num", "Ops", "fixed_order_sum", "wrap_angle", "wrap_angles"]
+
+Num: TypeAlias = float | np.ndarray
+"""A float or an ndarray: a component the laws are written over (a float with `SCALAR`: one run; an ndarray of
+runs with `ARRAY`), or what an elementwise function takes or gives (one number, or an array of them)."""
 
 _TWO_PI = 2.0 * math.pi
 
@@ -30,7 +34,7 @@ def wrap_angle(a: float) -> float:
     return a - math.pi
 
 
-def wrap_angles(a):
+def wrap_angles(a: Num) -> np.ndarray:
     """wrap_angle elementwise (ndarray in, ndarray out), bit for bit the same arithmetic."""
     a = np.fmod(a + math.pi, _TWO_PI)
     a = np.where(a <= 0.0, a + _TWO_PI, a)
@@ -50,11 +54,11 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-def _clip_array(x, lo, hi):
+def _clip_array(x: Num, lo: Num, hi: Num) -> np.ndarray:
     return np.where(x < lo, lo, np.where(x > hi, hi, x))
 
 
-def _select(cond, a, b):
+def _select(cond: bool, a: Num, b: Num) -> Num:
     return a if cond else b
 
 

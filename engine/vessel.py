@@ -16,20 +16,23 @@ engine.ops).
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from .ops import SCALAR, Ops, wrap_angle
+from .ops import SCALAR, Num, Ops, wrap_angle
 
 __all__ = ["Vessel", "rk4_step", "rotation", "vessel_rates", "wrap_angle"]
 
-State = tuple[Any, Any, Any, Any, Any, Any]
+State = tuple[Num, Num, Num, Num, Num, Num]
 """Six components (x, y, psi, u, v, r): floats, or ndarrays of runs."""
 
 
-def vessel_rates(x, y, psi, u, v, r, tx, ty, tn, k, ops: Ops = SCALAR) -> State:
+def vessel_rates(x: Num, y: Num, psi: Num, u: Num, v: Num, r: Num, tx: Num, ty: Num, tn: Num, k: Sequence[Num],
+                 ops: Ops = SCALAR) -> State:
     """Eq (1)-(3): (dx, dy, dpsi, du, dv, dr) for the state, the body wrench tau = (tx, ty, tn) and the
     parameters k = (m0, m1, m2, d0, d1, d2, cx, cy, wx, wy, wn, has_current, has_wind) (mass, drag, world
     current, world wind force and moment; the flags False when those are exactly zero, which skips adding exact
@@ -58,7 +61,8 @@ def vessel_rates(x, y, psi, u, v, r, tx, ty, tn, k, ops: Ops = SCALAR) -> State:
     )
 
 
-def rk4_step(state: State | np.ndarray, tau, dt: float, k, ops: Ops = SCALAR) -> State:
+def rk4_step(state: State | np.ndarray, tau: Sequence[Num] | np.ndarray, dt: float, k: Sequence[Num],
+             ops: Ops = SCALAR) -> State:
     """One classical RK4 step of `vessel_rates` with tau held (zero-order hold): state and tau are sequences of
     6 and 3 components (floats, or ndarrays of runs), returns the new 6 components as a tuple."""
     f = vessel_rates
@@ -66,14 +70,15 @@ def rk4_step(state: State | np.ndarray, tau, dt: float, k, ops: Ops = SCALAR) ->
     h = 0.5 * dt
     x, y, psi, u, v, r = state
     k1 = f(x, y, psi, u, v, r, tx, ty, tn, k, ops)
-    s2: State = tuple(a + h * b for a, b in zip(state, k1))
+    s2 = cast(State, tuple(a + h * b for a, b in zip(state, k1)))  # six components in, six out
     k2 = f(*s2, tx, ty, tn, k, ops)
-    s3: State = tuple(a + h * b for a, b in zip(state, k2))
+    s3 = cast(State, tuple(a + h * b for a, b in zip(state, k2)))
     k3 = f(*s3, tx, ty, tn, k, ops)
-    s4: State = tuple(a + dt * b for a, b in zip(state, k3))
+    s4 = cast(State, tuple(a + dt * b for a, b in zip(state, k3)))
     k4 = f(*s4, tx, ty, tn, k, ops)
     w = dt / 6.0
-    return tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4))
+    return cast(State, tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+                             for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4)))
 
 
 def rotation(psi: float) -> np.ndarray:
@@ -82,7 +87,7 @@ def rotation(psi: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _vec(name: str, value, n: int, *, positive: bool = False, nonneg: bool = False) -> tuple[float, ...]:
+def _vec(name: str, value: ArrayLike, n: int, *, positive: bool = False, nonneg: bool = False) -> tuple[float, ...]:
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -124,7 +129,8 @@ class Vessel:
     def D(self) -> np.ndarray:
         return np.diag(self.drag)
 
-    def dynamics(self, pose, nu, tau) -> tuple[np.ndarray, np.ndarray]:
+    def dynamics(self, pose: Iterable[float], nu: Iterable[float],
+                 tau: Iterable[float]) -> tuple[np.ndarray, np.ndarray]:
         """(dP/dt, dnu/dt) for pose [x, y, psi], body velocity nu and body wrench tau = [Fx, Fy, Mz]."""
         x, y, psi = map(float, pose)
         u, v, r = map(float, nu)
@@ -132,7 +138,8 @@ class Vessel:
         d = vessel_rates(x, y, psi, u, v, r, tx, ty, tn, self._k)
         return np.array(d[:3]), np.array(d[3:])
 
-    def step(self, pose, nu, tau, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, pose: Iterable[float], nu: Iterable[float], tau: Iterable[float],
+             dt: float) -> tuple[np.ndarray, np.ndarray]:
         """One classical RK4 step of length dt (s) with tau held constant (zero-order hold)."""
         x = self.step_tuple(tuple(map(float, pose)) + tuple(map(float, nu)), tuple(map(float, tau)), dt)
         return np.array(x[:3]), np.array(x[3:])
