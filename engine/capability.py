@@ -23,9 +23,11 @@ e.g. a yaw moment, could not be answered): its limit counts as 0 in the worst-lo
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .grasp import loss_limits
 from .heading import compass_to_math, math_to_compass
@@ -41,7 +43,7 @@ __all__ = [
 ]
 
 
-def current_wrench_rays(drag, psi: float, directions_deg) -> np.ndarray:
+def current_wrench_rays(drag: Sequence[float] | np.ndarray, psi: float, directions_deg: ArrayLike) -> np.ndarray:
     """The body wrench per unit current speed (k, 3) the swarm must produce to hold against a current setting
     toward each compass direction, the barge at math heading psi (rad): -[X_u cu, Y_v cv, 0]."""
     a = compass_to_math(directions_deg)
@@ -51,7 +53,8 @@ def current_wrench_rays(drag, psi: float, directions_deg) -> np.ndarray:
     return -np.column_stack([drag[0] * cu, drag[1] * cv, np.zeros_like(cu)])
 
 
-def equivalent_current(load, drag, psi: float) -> tuple[float, float]:
+def equivalent_current(load: Sequence[float] | np.ndarray, drag: Sequence[float] | np.ndarray,
+                       psi: float) -> tuple[float, float]:
     """The current (speed m/s, compass direction it sets toward, deg) whose drag at rest is the world-frame load
     (Fx, Fy) at math heading psi: c = R D^-1 R^T F (the inverse of engine.vessel.Vessel.load without wind).
     A zero drag component gives an infinite speed along it (no current could be told from the load)."""
@@ -81,7 +84,7 @@ class CurrentCapability:
 
     def as_dict(self) -> dict:
         """JSON-ready: the public fields (infinite limits, from zero drag, as null)."""
-        def fin(a):
+        def fin(a: ArrayLike) -> list[float | None]:
             return [float(x) if math.isfinite(x) else None for x in np.asarray(a, dtype=float)]
         return {
             "heading_deg": float(self.heading_deg),
@@ -103,13 +106,14 @@ class CurrentCapability:
         j = (i + 1) % d.size
         f = (x - i * step) / step
 
-        def lerp(a):
+        def lerp(a: np.ndarray) -> float:
             return float(a[i] + f * (a[j] - a[i])) if math.isfinite(a[i]) and math.isfinite(a[j]) else float(a[i])
         return lerp(self.limit_mps), lerp(self.limit_worst_loss_mps), int(self.worst_tug_id[i if f < 0.5 else j])
 
 
-def current_capability(B, u_max, drag, heading_deg: float, mask=None, step_deg: float = 10.0,
-                       directions_deg=None) -> CurrentCapability:
+def current_capability(B: ArrayLike, u_max: ArrayLike, drag: ArrayLike, heading_deg: float,
+                       mask: ArrayLike | None = None, step_deg: float = 10.0,
+                       directions_deg: ArrayLike | None = None) -> CurrentCapability:
     """The capability table of layout B (3, N) with thrust limits u_max and availability mask, for the barge at
     compass heading `heading_deg` with drag (X_u, Y_v, ...) (N s/m): directions 0, step_deg, ... < 360, or
     exactly the compass `directions_deg` given (e.g. a campaign's current directions)."""
@@ -146,7 +150,7 @@ def current_capability(B, u_max, drag, heading_deg: float, mask=None, step_deg: 
     return CurrentCapability(hd % 360.0, dirs, intact, worst, tug, per, closed, closure)
 
 
-def environment_report(load, drag, psi: float) -> dict:
+def environment_report(load: Iterable[float], drag: Sequence[float] | np.ndarray, psi: float) -> dict:
     """The environment as an operator reads it (JSON-ready): a world-frame load estimate (Fx, Fy, Mz) (the
     controller's b_hat) at math heading psi (rad), with drag (X_u, Y_v) (the drag estimate):
 

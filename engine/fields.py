@@ -6,14 +6,18 @@ class so callers can tell a bad scenario from a bad fleet.
 
 from __future__ import annotations
 
+import builtins
 import math
 import tomllib
+from collections.abc import Sequence
+from os import PathLike
 from pathlib import Path
+from typing import Any
 
 __all__ = ["FieldReader", "parse_toml", "read_toml_file"]
 
 
-def read_toml_file(path, error: type[Exception], label: str) -> tuple[dict, str]:
+def read_toml_file(path: str | PathLike[str], error: type[Exception], label: str) -> tuple[dict, str]:
     """(parsed data, text) of a TOML file; `error` names `label` when it cannot be read, the path when it
     is not TOML."""
     p = Path(path)
@@ -34,22 +38,22 @@ def parse_toml(text: str, where: str, error: type[Exception]) -> dict:
 class FieldReader:
     """A TOML table being read. `path` is its dotted name in the file, `where` the file (for messages)."""
 
-    def __init__(self, data, path: str, where: str, error: type[Exception] = ValueError) -> None:
+    def __init__(self, data: object, path: str, where: str, error: type[Exception] = ValueError) -> None:
         if not isinstance(data, dict):
             raise error(f"{where}: {path or 'file'}: expected a table")
         self.data, self.path, self.where, self.error = data, path, where, error
         self.used: set = set()
 
-    def name(self, key) -> str:
+    def name(self, key: str) -> str:
         return f"{self.path}.{key}" if self.path else str(key)
 
-    def err(self, key, msg) -> Exception:
+    def err(self, key: str, msg: str) -> Exception:
         return self.error(f"{self.where}: {self.name(key)}: {msg}")
 
-    def has(self, key) -> bool:
+    def has(self, key: str) -> bool:
         return key in self.data
 
-    def get(self, key, default=...):
+    def get(self, key: str, default: object = ...) -> Any:  # a TOML value, of any type (callers check it)
         self.used.add(key)
         if key not in self.data:
             if default is ...:
@@ -57,7 +61,8 @@ class FieldReader:
             return default
         return self.data[key]
 
-    def num(self, key, default=..., *, positive=False, nonneg=False, lo=None, hi=None) -> float:
+    def num(self, key: str, default: object = ..., *, positive: bool = False, nonneg: bool = False,
+            lo: float | None = None, hi: float | None = None) -> float:
         v = self.get(key, default)
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
             raise self.err(key, f"must be a finite number, got {v!r}")
@@ -70,7 +75,7 @@ class FieldReader:
                            else f"must be {f'>= {lo:g}' if lo is not None else f'<= {hi:g}'}, got {v!r}")
         return float(v)
 
-    def int(self, key, default=..., *, lo=None, hi=None) -> int:
+    def int(self, key: str, default: object = ..., *, lo: int | None = None, hi: int | None = None) -> int:
         v = self.get(key, default)
         if isinstance(v, bool) or not isinstance(v, int) or (lo is not None and v < lo) or (hi is not None and v > hi):
             rng = (f" {lo}-{hi}" if lo is not None and hi is not None else
@@ -78,7 +83,8 @@ class FieldReader:
             raise self.err(key, f"must be an integer{rng}, got {v!r}")
         return v
 
-    def vec(self, key, n, default=..., *, positive=False, nonneg=False) -> tuple[float, ...]:
+    def vec(self, key: str, n: builtins.int, default: object = ..., *, positive: bool = False,
+            nonneg: bool = False) -> tuple[float, ...]:
         v = self.get(key, default)
         if not isinstance(v, (list, tuple)) or len(v) != n:
             raise self.err(key, f"expected a list of {n} numbers, got {v!r}")
@@ -93,7 +99,7 @@ class FieldReader:
             out.append(float(a))
         return tuple(out)
 
-    def text(self, key, default=..., choices=None) -> str:
+    def text(self, key: str, default: object = ..., choices: Sequence[str] | None = None) -> str:
         v = self.get(key, default)
         if not isinstance(v, str):
             raise self.err(key, f"must be a string, got {v!r}")
@@ -101,7 +107,9 @@ class FieldReader:
             raise self.err(key, f"must be one of {', '.join(choices)}; got {v!r}")
         return v
 
-    def table(self, key, *, optional=False):
+    # Self, or None when optional and absent: Any, as subclasses (console's campaign and fleet readers) make
+    # sub-tables optional by default, and a required table is used without a None check.
+    def table(self, key: str, *, optional: bool = False) -> Any:
         """A sub-table (None if optional and absent), read with the same error class."""
         if optional and key not in self.data:
             self.used.add(key)

@@ -20,6 +20,9 @@ from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
+from numpy.typing import ArrayLike
+
+from .ops import Num
 
 __all__ = [
     "UTILIZATION_CAP",
@@ -77,7 +80,7 @@ def _directions(step_deg: float) -> tuple[np.ndarray, np.ndarray]:
     return h, d
 
 
-def _as_B(B) -> np.ndarray:
+def _as_B(B: ArrayLike) -> np.ndarray:
     B = np.asarray(B, dtype=float)
     if B.ndim != 2 or B.shape[0] != 3:
         raise ValueError(f"B must have shape (3, N), got {B.shape}")
@@ -86,7 +89,7 @@ def _as_B(B) -> np.ndarray:
     return B
 
 
-def _as_u(u_max, n: int, mask=None) -> np.ndarray:
+def _as_u(u_max: ArrayLike, n: int, mask: ArrayLike | None = None) -> np.ndarray:
     u = np.asarray(u_max, dtype=float)
     u = np.full(n, float(u)) if u.ndim == 0 else np.array(u)
     if u.shape != (n,):
@@ -134,7 +137,7 @@ def _is_solid(P: np.ndarray, best: int, cn: np.ndarray) -> bool:
     return bool(np.max(off, initial=0.0) > _FLAT)
 
 
-def _scaled_min_support(B: np.ndarray, length: float | None) -> float:
+def _scaled_min_support(B: ArrayLike, length: float | None) -> float:
     """min over facet normals of the unit-thrust support in scaled coordinates; -1.0 when rank < 3."""
     B = _as_B(B)
     L = _default_length(B) if length is None else float(length)
@@ -155,7 +158,7 @@ def _scaled_min_support(B: np.ndarray, length: float | None) -> float:
 # closure and bounds
 
 
-def force_closure(B, tol: float = _CLOSURE_TOL) -> bool:
+def force_closure(B: ArrayLike, tol: float = _CLOSURE_TOL) -> bool:
     """True iff the columns of B (3, N) positively span R^3 (rank 3 and some u > 0 with B u = 0).
 
     Decided on the zonotope B [0, 1]^N in scaled coordinates diag(1, 1, 1/L), L = max |B[2]| (m) (1 if that
@@ -164,7 +167,7 @@ def force_closure(B, tol: float = _CLOSURE_TOL) -> bool:
     return _scaled_min_support(B, None) > tol
 
 
-def closure_margin(B, length: float | None = None) -> float:
+def closure_margin(B: ArrayLike, length: float | None = None) -> float:
     """How far a layout is from losing force closure (dimensionless per unit thrust); 0 without closure.
 
     The inradius about the origin of the unit-thrust set diag(1, 1, 1/L) B [0, 1]^N: every wrench with
@@ -175,7 +178,7 @@ def closure_margin(B, length: float | None = None) -> float:
     return m if m > _CLOSURE_TOL else 0.0
 
 
-def wrench_bound(B, u_max) -> float:
+def wrench_bound(B: ArrayLike, u_max: ArrayLike) -> float:
     """The paper's eq (6) bound on |u_net|: min over column pairs (j, k) with B_j x B_k != 0 of
     sum_i u_max_i max(0, n_jk . B_i), n_jk the unit cross product (both orders, so both signs).
 
@@ -207,7 +210,7 @@ class AttainableSet:
     1e-9 of its length (in scaled coordinates); directions within the span are treated exactly.
     """
 
-    def __init__(self, B, u_max, mask=None) -> None:
+    def __init__(self, B: ArrayLike, u_max: ArrayLike, mask: ArrayLike | None = None) -> None:
         B = np.array(_as_B(B))  # a private copy: it is frozen below
         u = _as_u(u_max, B.shape[1], mask)
         active = u > 0.0
@@ -278,7 +281,7 @@ class AttainableSet:
         """Support values h(n) (K,) of `normals`: n . w <= h for every attainable w (units of n . w)."""
         return self._physical()[1]
 
-    def support(self, d):
+    def support(self, d: ArrayLike) -> Num:
         """h(d) = sum_i u_max_i max(0, d . b_i) for a direction (3,) -> float, or directions (k, 3) -> (k,)."""
         d = np.asarray(d, dtype=float)
         h = np.maximum(d @ self.B, 0.0) @ self.u_max
@@ -305,7 +308,7 @@ class AttainableSet:
             r[..., out] = 0.0
         return r
 
-    def max_along(self, d):
+    def max_along(self, d: ArrayLike) -> Num:
         """Largest s >= 0 with s * d in Z, for d (3,) -> float or (k, 3) -> (k,); inf for d = 0.
 
         With unit d this is the largest attainable wrench magnitude in that direction (N or N m).
@@ -314,13 +317,13 @@ class AttainableSet:
         r = self._limit(np.atleast_2d(d))
         return float(r[0]) if d.ndim == 1 else r
 
-    def scale_limit(self, W) -> np.ndarray:
+    def scale_limit(self, W: ArrayLike) -> np.ndarray:
         """For wrenches W (k, 3) (or one, (3,)), the largest s with s * w in Z, shape W.shape[:-1];
         inf for w = 0. w is attainable iff scale_limit(w) >= 1."""
         W = np.asarray(W, dtype=float)
         return self._limit(np.atleast_2d(W)).reshape(W.shape[:-1])
 
-    def contains(self, w, margin: float = 0.0):
+    def contains(self, w: ArrayLike, margin: float = 0.0) -> bool | np.ndarray:
         """w attainable with relative margin in [0, 1): scale_limit(w) >= 1 / (1 - margin), up to 1e-12
         relative so that boundary wrenches count. Returns bool for one wrench (3,), ndarray for (k, 3)."""
         if not 0.0 <= margin < 1.0:
@@ -330,7 +333,7 @@ class AttainableSet:
         return bool(ok[0]) if w.ndim == 1 else ok
 
 
-    def utilization(self, W) -> np.ndarray:
+    def utilization(self, W: ArrayLike) -> np.ndarray:
         """|w| over the capability along w (1 / scale_limit), capped at UTILIZATION_CAP: 0 for w = 0, > 1 for
         an unattainable w. W (k, 3) -> (k,), one (3,) -> float array of shape ()."""
         s = self.scale_limit(W)
@@ -457,7 +460,8 @@ def _curve(headings: np.ndarray, s: np.ndarray, closure: bool) -> CapabilityCurv
     return CapabilityCurve(headings, f, float(s[-2]), float(s[-1]), bool(closure))
 
 
-def capability_curve(B, u_max, mask=None, step_deg: float = 10.0) -> CapabilityCurve:
+def capability_curve(B: ArrayLike, u_max: ArrayLike, mask: ArrayLike | None = None,
+                     step_deg: float = 10.0) -> CapabilityCurve:
     """The capability curve of B (3, N) with thrust limits u_max (N) and an optional availability mask;
     headings 0, step_deg, ... < 360 (deg, body frame)."""
     h, d = _directions(float(step_deg))
@@ -489,7 +493,8 @@ class ConsequenceAnalysis:
         }
 
 
-def loss_limits(B, u_max, W, mask=None) -> tuple[np.ndarray, bool, dict[int, tuple[np.ndarray, bool]]]:
+def loss_limits(B: ArrayLike, u_max: ArrayLike, W: ArrayLike,
+                mask: ArrayLike | None = None) -> tuple[np.ndarray, bool, dict[int, tuple[np.ndarray, bool]]]:
     """Scale limits (`AttainableSet.scale_limit`) of wrench rays W (k, 3) for B (3, N) with thrust limits u_max,
     intact and with each available tug lost in turn: (intact (k,), intact closure, {tug index: (limits (k,),
     closure)}). All losses share the intact facet normals: a loss only subtracts that tug's share from every
@@ -532,7 +537,8 @@ def loss_limits(B, u_max, W, mask=None) -> tuple[np.ndarray, bool, dict[int, tup
     return intact, bool(z.closure), {i: losses[i] for i in sorted(losses)}
 
 
-def consequence_analysis(B, u_max, mask=None, step_deg: float = 10.0) -> ConsequenceAnalysis:
+def consequence_analysis(B: ArrayLike, u_max: ArrayLike, mask: ArrayLike | None = None,
+                         step_deg: float = 10.0) -> ConsequenceAnalysis:
     """Capability curves of B (3, N) intact and with each available tug lost in turn (see ConsequenceAnalysis),
     by `loss_limits` over the curve's directions."""
     hd, d = _directions(float(step_deg))

@@ -11,6 +11,13 @@ loading the numerics.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # annotations only: numpy is imported inside the array forms
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from .ops import Num
 
 __all__ = [
     "compass_deg",
@@ -23,14 +30,14 @@ __all__ = [
 ]
 
 
-def compass_to_math(deg):
+def compass_to_math(deg: ArrayLike) -> Num:
     """Compass degrees (clockwise from north) -> math angle in radians (counter-clockwise from east); arrays
     element-wise."""
     import numpy as np
     return np.radians(90.0 - np.asarray(deg, dtype=float))
 
 
-def math_to_compass(rad):
+def math_to_compass(rad: ArrayLike) -> np.ndarray:
     """Math angle (rad, counter-clockwise from east) -> compass degrees in [0, 360); arrays element-wise."""
     import numpy as np
     d = np.mod(90.0 - np.degrees(np.asarray(rad, dtype=float)), 360.0)

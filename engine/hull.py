@@ -10,14 +10,16 @@ or a body-frame point (x, y).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 __all__ = ["PAPER_LAYOUT", "Hull", "Layout", "default_bias_max", "effectiveness_matrix"]
 
 
-def effectiveness_matrix(points, alpha) -> np.ndarray:
+def effectiveness_matrix(points: ArrayLike, alpha: ArrayLike) -> np.ndarray:
     """B of eq (5), shape (3, N): column i = [cos a_i, sin a_i, -y_i cos a_i + x_i sin a_i]."""
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     a = np.asarray(alpha, dtype=float).reshape(-1)
@@ -30,7 +32,7 @@ def effectiveness_matrix(points, alpha) -> np.ndarray:
 class Hull:
     """A convex hull polygon, stored with its centroid at the origin."""
 
-    def __init__(self, vertices, name: str = "polygon", *, recenter: bool = True) -> None:
+    def __init__(self, vertices: ArrayLike, name: str = "polygon", *, recenter: bool = True) -> None:
         v = np.asarray(vertices, dtype=float)
         if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3:
             raise ValueError("hull.vertices: need at least 3 [x, y] vertices")
@@ -140,16 +142,16 @@ class Hull:
             nx, ny = nx - e[1] / le, ny + e[0] / le  # the left normal of a CCW edge points inward
         return math.atan2(ny, nx)
 
-    def theta_of(self, point) -> float:
+    def theta_of(self, point: Sequence[float] | np.ndarray) -> float:
         """The angle theta of a body-frame point (the inverse of boundary_point for boundary points)."""
         return math.atan2(float(point[1]), float(point[0]))
 
-    def project(self, point) -> tuple[float, np.ndarray]:
+    def project(self, point: Sequence[float] | np.ndarray) -> tuple[float, np.ndarray]:
         """Snap a body-frame point to the boundary along its ray from the centroid: (theta, point)."""
         th = self.theta_of(point)
         return th, self.boundary_point(th)
 
-    def boundary_distance(self, point) -> float:
+    def boundary_distance(self, point: ArrayLike) -> float:
         """Distance (m) from a body-frame point to the hull's boundary (its nearest edge), inside or outside."""
         p = np.asarray(point, dtype=float).reshape(2)
         a = self.vertices
@@ -203,21 +205,24 @@ class Layout:
         return np.arctan2(self.points[:, 1], self.points[:, 0])
 
     @classmethod
-    def polar(cls, r, theta, alpha, u_max) -> Layout:
+    def polar(cls, r: ArrayLike, theta: ArrayLike, alpha: ArrayLike, u_max: ArrayLike) -> Layout:
         """Contacts in the paper's polar form (23): x = r cos theta, y = r sin theta (angles in rad)."""
         r = np.asarray(r, dtype=float)
         th = np.asarray(theta, dtype=float)
-        return cls(np.column_stack([r * np.cos(th), r * np.sin(th)]), alpha, u_max)
+        # Layout.__post_init__ takes any array-likes (a float u_max: every tug's), its fields declare the result
+        return cls(np.column_stack([r * np.cos(th), r * np.sin(th)]), alpha, u_max)  # type: ignore[arg-type]
 
     @classmethod
-    def on_hull(cls, hull: Hull, theta, alpha=None, u_max=1.0) -> Layout:
+    def on_hull(cls, hull: Hull, theta: ArrayLike, alpha: ArrayLike | None = None,
+                u_max: ArrayLike = 1.0) -> Layout:
         """Contacts on the hull boundary at angles theta (rad); alpha defaults to the inward normals."""
         th = np.asarray(theta, dtype=float).reshape(-1)
         pts = np.array([hull.boundary_point(t) for t in th]).reshape(-1, 2)
         al = np.array([hull.inward_normal(t) for t in th]) if alpha is None else np.asarray(alpha, dtype=float)
-        return cls(pts, al, u_max)
+        return cls(pts, al, u_max)  # type: ignore[arg-type]  # a float u_max: every tug's (Layout.__post_init__)
 
-    def replace(self, i: int, *, point=None, alpha=None, u_max=None) -> Layout:
+    def replace(self, i: int, *, point: ArrayLike | None = None, alpha: float | None = None,
+                u_max: float | None = None) -> Layout:
         """A copy with tug i changed."""
         p, a, u = self.points.copy(), self.alpha.copy(), self.u_max.copy()
         if point is not None:
