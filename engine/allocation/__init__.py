@@ -49,7 +49,7 @@ _cache: OrderedDict[bytes, tuple[Allocator, threading.Lock]] = OrderedDict()
 _cache_lock = threading.Lock()
 
 
-def _geometry_key(B, u_max) -> bytes | None:
+def _geometry_key(B: ArrayLike, u_max: float | ArrayLike) -> bytes | None:
     """The bytes of a layout given as float64 arrays (a geometry seen before was validated then)."""
     if not (isinstance(B, np.ndarray) and B.dtype == np.float64 and B.ndim == 2):
         return None

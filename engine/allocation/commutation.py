@@ -13,6 +13,7 @@ from __future__ import annotations
 from itertools import combinations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .base import AllocationError, Allocator, BoolArray, FloatArray
 
@@ -38,7 +39,7 @@ def find_opposing_pairs(B: FloatArray, tol: float = PAIR_TOL) -> list[tuple[int,
     return pairs
 
 
-def commutation_thrusts(f, positive, negative, n: int):
+def commutation_thrusts(f: ArrayLike, positive: ArrayLike, negative: ArrayLike, n: int) -> np.ndarray:
     """Split signed pair forces f into thrusts: f+ to each pair's `positive` tug, f- to its `negative` one.
 
     One allocation: f, positive, negative (3,), returns u (n,). Many (engine.batch): (3, C) each, one column per

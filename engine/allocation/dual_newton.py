@@ -15,9 +15,11 @@ new point match the ones it was computed from, which is exactly optimality.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..ops import fixed_order_sum
 from .base import FloatArray, tikhonov_eps
@@ -139,7 +141,7 @@ class BatchedDualNewton:
     `solve(w)` returns the thrusts (N, R) of the minimum-effort bounded least-squares optimum of every problem,
     or of the problems `cols` only; each problem iterates until its own classes are confirmed."""
 
-    def __init__(self, B, h, eps, max_iter: int = 50) -> None:
+    def __init__(self, B: ArrayLike, h: ArrayLike, eps: ArrayLike, max_iter: int = 50) -> None:
         B = np.asarray(B, dtype=float)  # (3, N, R)
         self.B = [np.ascontiguousarray(B[j]) for j in range(3)]
         self.absB = [np.abs(b) for b in self.B]
@@ -152,7 +154,7 @@ class BatchedDualNewton:
         self.max_iter = int(max_iter)
         self._cache = _FactorCache()
 
-    def set_limits(self, j: int, h) -> None:
+    def set_limits(self, j: int, h: ArrayLike) -> None:
         """Problem j's thrust limits become h (N,) (a tug lost: 0)."""
         self.h[:, j] = h
         self.tol[j] = 1e-10 * self.h[:, j].max()
@@ -182,7 +184,9 @@ class BatchedDualNewton:
         return np.minimum(np.maximum(u, 0.0), h)
 
 
-def _continue(B, A, h, eps, tol, w, mu, t, mu_new, max_iter):
+def _continue(B: Sequence[np.ndarray], A: Sequence[np.ndarray], h: np.ndarray, eps: np.ndarray, tol: np.ndarray,
+              w: np.ndarray, mu: np.ndarray, t: np.ndarray, mu_new: np.ndarray,
+              max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The runs whose first step did not confirm their classes: exact line search, then further
     Newton steps, on compact arrays; a run that does not converge falls back to the single-run method."""
     n = h.shape[1]
@@ -225,7 +229,8 @@ def _continue(B, A, h, eps, tol, w, mu, t, mu_new, max_iter):
     return U, MU, T
 
 
-def allocate_batch(B, W, u_max, mask=None, *, max_iter: int = 50) -> np.ndarray:
+def allocate_batch(B: ArrayLike, W: ArrayLike, u_max: ArrayLike, mask: ArrayLike | None = None, *,
+                   max_iter: int = 50) -> np.ndarray:
     """Solve many independent allocation problems (20)-(21) at once, each min ||B u - w||^2 s.t. 0 <= u <= u_max
     at its minimum-effort optimum (the Tikhonov selection of engine.allocation): B (3, N) shared or (R, 3, N) per
     problem, W (R, 3), u_max scalar, (N,) or (R, N), mask (N,) or (R, N) bool (False: lost). Returns U (R, N)."""
@@ -252,7 +257,9 @@ def allocate_batch(B, W, u_max, mask=None, *, max_iter: int = 50) -> np.ndarray:
     return np.minimum(np.maximum(u, 0.0), h).T
 
 
-def _newton_step(B, A, h, eps, tol, t, w, cache=None):
+def _newton_step(B: Sequence[np.ndarray], A: Sequence[np.ndarray], h: np.ndarray, eps: np.ndarray, tol: np.ndarray,
+                 t: np.ndarray, w: np.ndarray,
+                 cache: _FactorCache | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """One step of the dual Newton method per run (columns) from t = B^T mu: (u, mu_new, t_new, converged).
 
     Converged runs' u already has the saturated-face correction of dual_newton.face_solution."""
@@ -289,7 +296,8 @@ def _newton_step(B, A, h, eps, tol, t, w, cache=None):
     return u, mu_new, t_new, conv
 
 
-def _factor(B, h, eps, free, up) -> tuple[np.ndarray, np.ndarray]:
+def _factor(B: Sequence[np.ndarray], h: np.ndarray, eps: np.ndarray, free: np.ndarray,
+            up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per run, the Cholesky factor (6, R) of B_F B_F^T + eps I and B_U h_U (3, R): the part of the dual
     Newton system that depends only on the tugs' classes."""
     B0, B1, B2 = B
@@ -340,7 +348,8 @@ class _FactorCache:
         self.geo: dict | None = None
         self.geo_ok: np.ndarray | None = None
 
-    def get(self, B, h, eps, free, up):
+    def get(self, B: Sequence[np.ndarray], h: np.ndarray, eps: np.ndarray, free: np.ndarray,
+            up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         cL, cbuh, cfree, cup, dirty, geo_ok = self.L, self.buh, self.free, self.up, self.dirty, self.geo_ok
         if cL is None or cbuh is None or cfree is None or cup is None or dirty is None or geo_ok is None:
             # first call (all of them are set together)
@@ -359,7 +368,8 @@ class _FactorCache:
             geo_ok[j] = False
         return cL, cbuh
 
-    def face(self, B, free, eps, cols):
+    def face(self, B: Sequence[np.ndarray], free: np.ndarray, eps: np.ndarray,
+             cols: np.ndarray) -> dict[str, np.ndarray]:
         """_face_geometry for the runs `cols` (classes as of the last `get`)."""
         N, R = free.shape
         geo_ok = self.geo_ok
@@ -381,7 +391,7 @@ def _pair_index(n: int) -> tuple[np.ndarray, np.ndarray]:
     return np.triu_indices(n, 1)
 
 
-def _face_geometry(B, free, eps) -> dict:
+def _face_geometry(B: Sequence[np.ndarray], free: np.ndarray, eps: np.ndarray) -> dict:
     """The span of each run's free columns B_F, for dual_newton.face_solution without the dual point.
 
     A run needs the face solution only when saturated, and then its free columns span a plane or a line (a
@@ -404,6 +414,7 @@ def _face_geometry(B, free, eps) -> dict:
     best = np.argmax(cc, axis=0)
     cbest = cc[best, ar]
     plane = cbest > 1e-10 * cmax2
+    out: dict[str, np.ndarray]
     out = {"kind": np.where(plane, 2, np.where(cmax2 > 0.0, 1, 0)).astype(np.int8), "e1": np.zeros((3, C)),
            "e2": np.zeros((3, C)), "a": np.zeros((N, C)), "c": np.zeros((N, C)), "g": np.zeros((4, C))}
     q = np.flatnonzero(plane)
@@ -435,7 +446,8 @@ def _face_geometry(B, free, eps) -> dict:
     return out
 
 
-def _face_eval(geo, B, free, r, eps) -> np.ndarray:
+def _face_eval(geo: dict[str, np.ndarray], B: Sequence[np.ndarray], free: np.ndarray, r: np.ndarray,
+               eps: np.ndarray) -> np.ndarray:
     """The free tugs' thrusts argmin ||B_F v - r||^2 + eps ||v||^2 per run (N, C), from _face_geometry."""
     kind, e1, e2, a, c, g = (geo[k] for k in _GEO)
     v = np.zeros(a.shape)
@@ -458,7 +470,8 @@ def _face_eval(geo, B, free, r, eps) -> np.ndarray:
     return v
 
 
-def _line_search_columns(B, w, h, eps, mu, t, d) -> np.ndarray:
+def _line_search_columns(B: Sequence[np.ndarray], w: np.ndarray, h: np.ndarray, eps: np.ndarray, mu: np.ndarray,
+                         t: np.ndarray, d: np.ndarray) -> np.ndarray:
     """dual_newton._line_search per run (columns): the exact minimizer in (0, 1] of phi(mu + a d)."""
     B0, B1, B2 = B
     dl = d[0] * B0 + d[1] * B1 + d[2] * B2
