@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..hull import Hull, Layout
 from .perimeter import _TOL, Perimeter, PlacementError, default_length
@@ -44,8 +45,9 @@ class HeatMap:
                 "u_add_n": self.u_add, "tolerate": self.tolerate, "length_m": self.length, "best": self.best}
 
 
-def heat_map(hull: Hull, layout: Layout, available=None, *, u_add: float | None = None, tolerate: int = 0,
-             length: float | None = None, cone_deg: float = 0.0, step: float | None = None) -> HeatMap:
+def heat_map(hull: Hull, layout: Layout, available: ArrayLike | None = None, *, u_add: float | None = None,
+             tolerate: int = 0, length: float | None = None, cone_deg: float = 0.0,
+             step: float | None = None) -> HeatMap:
     """What one more tug (thrust limit u_add, default the mean of the available tugs') would add to the capability
     (after the worst loss of up to `tolerate` tugs) at every station along the hull: a grid of `step` (m, default
     perimeter / 240) on every edge and every vertex, each with the best push direction allowed there (its cone
@@ -121,7 +123,7 @@ def _soft_gain(G: np.ndarray, u: np.ndarray, C: np.ndarray, ua: float, k: int, t
         hb = h - sk
         ha = hb[:, None] + np.minimum(c, tk[:, None])         # the extra tug's share, unless it is the one lost
 
-    def smin(x, axis):
+    def smin(x: np.ndarray, axis: int) -> np.ndarray:
         m = x.min(axis=axis)
         return m - tau * np.log(np.exp(-(x - np.expand_dims(m, axis)) / tau).sum(axis=axis))
 

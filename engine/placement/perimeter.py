@@ -4,8 +4,10 @@ spacing; the tolerances and default sizes of placement."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..hull import Hull
 
@@ -64,21 +66,21 @@ class Perimeter:
         self.vertex_lo = np.roll(nrm, 1)
         self.vertex_hi = np.roll(nrm, 1) + turn
 
-    def wrap(self, s):
+    def wrap(self, s: ArrayLike) -> np.ndarray:
         return np.mod(s, self.length)
 
-    def locate(self, s) -> tuple[np.ndarray, np.ndarray]:
+    def locate(self, s: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """(edge index, fraction along it) of arc positions s."""
         s = self.wrap(np.asarray(s, dtype=float))
         k = np.clip(np.searchsorted(self.start, s, side="right") - 1, 0, len(self.start) - 1)
         return k, (s - self.start[k]) / self.edge_length[k]
 
-    def point(self, s) -> np.ndarray:
+    def point(self, s: ArrayLike) -> np.ndarray:
         """Body-frame points (..., 2) at arc positions s."""
         k, f = self.locate(s)
         return self.vertices[k] + f[..., None] * self.edges[k]
 
-    def vertex_at(self, s, tol: float = 1e-9):
+    def vertex_at(self, s: float, tol: float = 1e-9) -> int:
         """Index of the vertex at arc position s (scalar), or -1."""
         s = float(self.wrap(s))
         d = np.abs(self.start - s)
@@ -86,7 +88,7 @@ class Perimeter:
         k = int(np.argmin(d))
         return k if d[k] <= tol else -1
 
-    def allowed(self, s, cone: float) -> tuple[float, float]:
+    def allowed(self, s: float, cone: float) -> tuple[float, float]:
         """The allowed push directions (rad, lo <= hi) at arc position s: within `cone` of an inward normal
         (at a vertex, of any direction of its normal cone)."""
         k = self.vertex_at(s)
@@ -96,7 +98,7 @@ class Perimeter:
         n = float(self.normal[int(e)])
         return n - cone, n + cone
 
-    def project(self, points) -> np.ndarray:
+    def project(self, points: ArrayLike) -> np.ndarray:
         """Arc positions of the boundary points nearest to body-frame points (k, 2)."""
         p = np.atleast_2d(np.asarray(points, dtype=float))
         v, e, ln = self.vertices, self.edges, self.edge_length
@@ -106,12 +108,13 @@ class Perimeter:
         k = np.argmin(d, axis=1)
         return self.wrap(self.start[k] + f[np.arange(len(p)), k] * ln[k])
 
-    def arc_distance(self, a, b) -> np.ndarray:
+    def arc_distance(self, a: ArrayLike, b: ArrayLike) -> np.ndarray:
         """Shortest distance along the perimeter between arc positions a and b (broadcast)."""
         d = np.abs(self.wrap(np.asarray(a, dtype=float)) - self.wrap(np.asarray(b, dtype=float)))
         return np.minimum(d, self.length - d)
 
-    def stations(self, step: float, cone: float, n_dir: int | None = None, extra=()) -> tuple[np.ndarray, np.ndarray]:
+    def stations(self, step: float, cone: float, n_dir: int | None = None,
+                 extra: Iterable[tuple[float, float]] = ()) -> tuple[np.ndarray, np.ndarray]:
         """Candidate stations (arc position, push direction): a grid of `step` (m) on every edge plus every vertex
         (with its normal cone fanned out), plus `extra` (s, alpha) pairs. Returns (s (M,), alpha (M,))."""
         S, A = [], []

@@ -3,9 +3,11 @@ N), the demand factor for a design set of wrenches, each after the worst loss of
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..grasp import wrench_bound
 from ..hull import Layout
@@ -15,7 +17,7 @@ from .perimeter import _PAR, _TOL, PlacementError
 # the exact objective
 
 
-def _columns(points, alpha, L: float) -> np.ndarray:
+def _columns(points: ArrayLike, alpha: ArrayLike, L: float) -> np.ndarray:
     """Scaled unit columns (3, M): [cos a, sin a, (x sin a - y cos a) / L]."""
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     a = np.asarray(alpha, dtype=float).reshape(-1)
@@ -52,7 +54,7 @@ def _topk(Q: np.ndarray, k: int) -> np.ndarray:
     return np.partition(Q, Q.shape[-1] - k, axis=-1)[..., -k:].sum(axis=-1)
 
 
-def _values(G: np.ndarray, u: np.ndarray, k: int, W) -> np.ndarray:
+def _values(G: np.ndarray, u: np.ndarray, k: int, W: np.ndarray | None) -> np.ndarray:
     """h_k(n) / omega(n) for every pair normal of G: the per-normal objective."""
     n = _pair_normals(G)
     if n.shape[0] == 0:
@@ -64,7 +66,7 @@ def _values(G: np.ndarray, u: np.ndarray, k: int, W) -> np.ndarray:
         return np.where(om > 0, np.maximum(h, 0.0) / np.where(om > 0, om, 1.0), np.inf)
 
 
-def _design(W, L: float, eps: float = 1e-3) -> np.ndarray:
+def _design(W: ArrayLike, L: float, eps: float = 1e-3) -> np.ndarray:
     """A design set in scaled coordinates, reduced to its convex hull's vertices, plus a ball of eps * max|w|
     (the six axis points scaled): a layout without force closure then scores 0."""
     Ws = np.atleast_2d(np.asarray(W, dtype=float)) * np.array([1.0, 1.0, 1.0 / L])
@@ -81,7 +83,7 @@ def _design(W, L: float, eps: float = 1e-3) -> np.ndarray:
     return Ws
 
 
-def inradius(B, u_max, length: float, tolerate: int = 0) -> float:
+def inradius(B: ArrayLike, u_max: ArrayLike, length: float, tolerate: int = 0) -> float:
     """The capability objective (N): radius of the largest ball about 0 inside diag(1, 1, 1/length) B [0, u]^N,
     after the worst loss of up to `tolerate` tugs (0 without force closure)."""
     B = np.asarray(B, dtype=float)
@@ -93,7 +95,7 @@ def inradius(B, u_max, length: float, tolerate: int = 0) -> float:
     return v if v > _TOL else 0.0
 
 
-def demand_factor(B, u_max, W, length: float, tolerate: int = 0) -> float:
+def demand_factor(B: ArrayLike, u_max: ArrayLike, W: ArrayLike, length: float, tolerate: int = 0) -> float:
     """The largest lam with lam * w attainable for every design wrench w (rows of W, physical units), after the
     worst loss of up to `tolerate` tugs (exact: min_n h(n) / max_w n . w over the facet normals)."""
     B = np.asarray(B, dtype=float)
@@ -107,7 +109,8 @@ def demand_factor(B, u_max, W, length: float, tolerate: int = 0) -> float:
     return float(_values(G, u, tolerate, Ws).min())
 
 
-def design_wrenches(peaks=(), *, drag=(0.0, 0.0, 0.0), current: float = 0.0, wind=(0.0, 0.0, 0.0),
+def design_wrenches(peaks: ArrayLike = (), *, drag: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
+                    current: float = 0.0, wind: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0),
                     step_deg: float = 10.0) -> np.ndarray:
     """A design set (k, 3) of body-frame wrenches: the peak demands `peaks` (k0, 3), the steady load of a
     current of speed `current` (m/s) and of the wind `wind` (body force and moment, rotated with the heading)
@@ -162,7 +165,8 @@ class LayoutQuality:
                 "loss_demand_factor": None if self.loss_demand is None else list(self.loss_demand)}
 
 
-def layout_quality(layout: Layout, length: float, W=None, tolerate: int = 0) -> LayoutQuality:
+def layout_quality(layout: Layout, length: float, W: np.ndarray | Sequence[Sequence[float]] | None = None,
+                   tolerate: int = 0) -> LayoutQuality:
     """The capability, eq (6), the capability (and demand factor) after each single loss, and the worst tug."""
     B, u = layout.B, layout.u_max
     n = layout.n

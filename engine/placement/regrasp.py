@@ -4,9 +4,11 @@ tug passing another (`plan_regrasp`, `RegraspPlan`, `transit_target`, `transit_d
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..hull import Hull, Layout
 from .perimeter import Perimeter, PlacementError, default_length, default_spacing
@@ -54,7 +56,7 @@ class RegraspPlan:
         """(n,) bool: survivor still in transit at t (pushes nothing)."""
         return (np.abs(self.d) > 1e-9) & (t < self.arrival - 1e-12)
 
-    def apply(self, layout: Layout, arrived) -> Layout:
+    def apply(self, layout: Layout, arrived: Sequence[bool] | np.ndarray) -> Layout:
         """`layout` with the survivors flagged in `arrived` (n,) at their new stations."""
         p, a = layout.points.copy(), layout.alpha.copy()
         for j, i in enumerate(self.tugs):
@@ -91,7 +93,8 @@ def transit_done(per: Perimeter, s0: float, d: float, s_now: float) -> float:
     return 0.0 if done > (abs(d) + P) / 2 else done
 
 
-def ordered_transit(per: Perimeter, s0: np.ndarray, s1: np.ndarray, u0: np.ndarray, u1: np.ndarray):
+def ordered_transit(per: Perimeter, s0: np.ndarray, s1: np.ndarray, u0: np.ndarray,
+                    u1: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
     """The order-preserving assignment of start positions s0 to targets s1 with least total arc travel:
     (target index per start, signed displacement per start), or None if no order-preserving assignment
     matches equal thrust limits. Lifting both sequences to the line, every order-preserving assignment is a
@@ -119,7 +122,7 @@ def ordered_transit(per: Perimeter, s0: np.ndarray, s1: np.ndarray, u0: np.ndarr
     return tgt_of, dd
 
 
-def plan_regrasp(hull: Hull, layout: Layout, available, *, t0: float = 0.0, speed: float = 0.5,
+def plan_regrasp(hull: Hull, layout: Layout, available: ArrayLike, *, t0: float = 0.0, speed: float = 0.5,
                  spacing: float | None = None, cone_deg: float = 0.0, length: float | None = None,
                  quality: float = 0.5, seed: int = 0, starts: int = 2, kicks: int = 2, refine: int = 2) -> RegraspPlan:
     """A new layout for the available tugs of `layout`, reached with the least transit.

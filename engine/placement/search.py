@@ -4,9 +4,11 @@ best station among all, then finer grids). Deterministic for a seed."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..hull import Hull, Layout
 from .perimeter import _PAR, _REL, Perimeter, PlacementError, default_length, default_spacing
@@ -55,12 +57,13 @@ class Placement:
 class _Search:
     """Coordinate ascent on stations: each move gives one tug its best station among many (vectorized, exact)."""
 
-    def __init__(self, per: Perimeter, u: np.ndarray, L: float, k: int, W, spacing: float, cone: float) -> None:
+    def __init__(self, per: Perimeter, u: np.ndarray, L: float, k: int, W: np.ndarray | None, spacing: float,
+                 cone: float) -> None:
         self.per, self.u, self.L, self.k, self.W = per, u, L, k, W
         self.spacing, self.cone = spacing, cone
         self.evals = 0
 
-    def cols(self, s, a) -> np.ndarray:
+    def cols(self, s: ArrayLike, a: ArrayLike) -> np.ndarray:
         return _columns(self.per.point(s), a, self.L)
 
     def score(self, G: np.ndarray) -> tuple[float, float]:
@@ -135,7 +138,9 @@ class _Search:
         d = np.minimum(d, self.per.length - d)
         return d.min(axis=1) >= self.spacing - 1e-12
 
-    def ascend(self, s, a, cand_s, cand_a, max_sweeps: int = 40, rng=None, tau: float = 0.0):
+    def ascend(self, s: np.ndarray, a: np.ndarray, cand_s: np.ndarray, cand_a: np.ndarray, max_sweeps: int = 40,
+               rng: np.random.Generator | None = None,
+               tau: float = 0.0) -> tuple[np.ndarray, np.ndarray, tuple[float, float]]:
         """Coordinate ascent from (s, a) over the candidate stations; returns (s, a, (value, tie-break))."""
         s, a = s.copy(), a.copy()
         Cc = self.cols(cand_s, cand_a)
@@ -189,7 +194,8 @@ class _Search:
         return np.concatenate(S), np.concatenate(A)
 
 
-def _random_start(per: Perimeter, n: int, spacing: float, cand_s, cand_a, rng):
+def _random_start(per: Perimeter, n: int, spacing: float, cand_s: np.ndarray, cand_a: np.ndarray,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A random feasible layout drawn from the candidate stations (positions spread with the spacing kept)."""
     free = per.length - n * spacing
     g = rng.dirichlet(np.ones(n)) * free + spacing
@@ -219,10 +225,12 @@ def _spacing_ok(per: Perimeter, s: np.ndarray, spacing: float) -> bool:
     return bool(d.min() >= spacing - 1e-9)
 
 
-def place(hull: Hull, u_max, *, cone_deg: float = 0.0, spacing: float | None = None, objective: str = "capability",
-          demand=None, tolerate: int = 0, length: float | None = None, seed: int = 0, starts: int | None = None,
-          initial=(), step: float | None = None, refine: int = 3, kicks: int | None = None,
-          soften=(0.1,), progress=None) -> Placement:
+def place(hull: Hull, u_max: ArrayLike, *, cone_deg: float = 0.0, spacing: float | None = None,
+          objective: str = "capability", demand: np.ndarray | Sequence[Sequence[float]] | None = None,
+          tolerate: int = 0, length: float | None = None, seed: int = 0, starts: int | None = None,
+          initial: Iterable[Layout | tuple[ArrayLike, ArrayLike]] = (), step: float | None = None, refine: int = 3,
+          kicks: int | None = None, soften: Iterable[float] = (0.1,),
+          progress: Callable[[int, int], object] | None = None) -> Placement:
     """Design a layout of len(u_max) tugs on `hull` (see the module docstring for the objectives).
 
     u_max (N,) or (n_tugs, N as a list): per-tug thrust limits (N); tug i of the result has u_max[i].
@@ -284,7 +292,8 @@ def place(hull: Hull, u_max, *, cone_deg: float = 0.0, spacing: float | None = N
     total = n_starts + len(inits)
     taus = [c * float(np.mean(u)) for c in soften]
 
-    def descend(s, a, cands: tuple[np.ndarray, np.ndarray], schedule):
+    def descend(s: np.ndarray, a: np.ndarray, cands: tuple[np.ndarray, np.ndarray],
+                schedule: Iterable[float]) -> tuple[tuple[float, float], np.ndarray, np.ndarray]:
         for tau in schedule:
             s, a, best = srch.ascend(s, a, *cands, rng=rng, tau=tau)
         s, a, best = srch.ascend(s, a, *cands, rng=rng)
