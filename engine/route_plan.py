@@ -13,15 +13,21 @@ gives it exactly for the inflated polygons. Pure numerics; shapely 2 does the ge
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Point
 
 from .trajectory import Unreachable
 from .zones import Chart, hull_reach
+
+if TYPE_CHECKING:
+    from shapely.geometry.base import BaseGeometry
 
 __all__ = ["RoutePlan", "inflated_obstacles", "plan_route"]
 
@@ -52,7 +58,7 @@ def inflated_obstacles(chart: Chart, reach: float) -> list:
     return [z.geom.buffer((reach + z.margin_m + EPS) * k, quad_segs=QUAD_SEGS) for z in chart.nogo]
 
 
-def _vertices(geom) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _vertices(geom: BaseGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The convex corners of a (multi)polygon's outer rings (only those can be on a shortest path around it),
     with their ring neighbours (previous, next): arrays (k, 2) each. Holes (free space enclosed by obstacles)
     give every corner, with itself as neighbours (no tangency test)."""
@@ -76,7 +82,7 @@ def _vertices(geom) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             np.concatenate(nxt) if nxt else z)
 
 
-def _tangent(P, prv, nxt, i, j) -> np.ndarray:
+def _tangent(P: np.ndarray, prv: np.ndarray, nxt: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:
     """Whether the line P[i] -> P[j] leaves both of P[i]'s ring neighbours on one side (a shortest path bends
     round a corner only along such a line); nodes that are their own neighbours always pass."""
     d = P[j] - P[i]
@@ -86,7 +92,7 @@ def _tangent(P, prv, nxt, i, j) -> np.ndarray:
     return ca * cb >= -1e-12
 
 
-def _area_corners(inner) -> list[tuple[float, float]]:
+def _area_corners(inner: BaseGeometry) -> list[tuple[float, float]]:
     """The reflex corners of the free area's boundary (where a path inside must bend), nudged inside."""
     c = np.asarray(inner.exterior.coords)[:-1]
     ccw = inner.exterior.is_ccw
@@ -102,7 +108,7 @@ def _area_corners(inner) -> list[tuple[float, float]]:
     return pts
 
 
-def _free(pts, tree, inner) -> np.ndarray:
+def _free(pts: ArrayLike, tree: shapely.STRtree | None, inner: BaseGeometry | None) -> np.ndarray:
     """Which points (k, 2) lie inside `inner` (None: anywhere) and in no blocking shape of `tree` (None: none)."""
     pts = np.asarray(pts, dtype=float).reshape(-1, 2)
     geoms = shapely.points(pts)
@@ -112,7 +118,8 @@ def _free(pts, tree, inner) -> np.ndarray:
     return ok
 
 
-def plan_route(chart: Chart, hull_vertices, start, goal) -> RoutePlan:
+def plan_route(chart: Chart, hull_vertices: ArrayLike, start: Sequence[float] | np.ndarray,
+               goal: Sequence[float] | np.ndarray) -> RoutePlan:
     """The shortest centre path start (x, y, ...) -> goal (x, y, ...) clear of every zone by the hull's reach plus
     its margin and inside the area (see the module); Unreachable when the start or goal is not clear or no way
     exists, naming why."""

@@ -27,12 +27,19 @@ Units: x, y in m, psi in rad; velocities m/s and rad/s, accelerations m/s^2 and 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .controller import feedforward_wrench
+from .ops import Num
 from .vessel import wrap_angle
+
+if TYPE_CHECKING:
+    from .grasp import AttainableSet
 
 __all__ = [
     "Plan",
@@ -54,7 +61,7 @@ class Unreachable(ValueError):
     """A goal that no profile can reach with this swarm; the message says why."""
 
 
-def check_workspace(goal, workspace) -> None:
+def check_workspace(goal: Sequence[float] | np.ndarray, workspace: Sequence[float] | None) -> None:
     """Raise Unreachable if goal (x, y, ...) lies outside workspace (xmin, xmax, ymin, ymax) (m); None: no limit."""
     if workspace is None:
         return
@@ -66,7 +73,8 @@ def check_workspace(goal, workspace) -> None:
         )
 
 
-def sample_trapezoids(t, q0, qf, v, a, tb, tf) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def sample_trapezoids(t: ArrayLike, q0: Num, qf: Num, v: Num, a: Num, tb: Num,
+                      tf: Num) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """`Trapezoid.sample` in array form, broadcasting over t and the trapezoids' numbers (engine.batch samples
     one time on many trapezoids, `Trapezoid.sample_array` many times on one): (q, dq, ddq), with the scalar
     form's arithmetic in the same order, so both agree bit for bit."""
@@ -150,7 +158,8 @@ class Trapezoid:
         return sample_trapezoids(t, self.q0, self.qf, self.v, self.a, self.tb, self.tf)
 
 
-def synchronized_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+def synchronized_axes(start: Iterable[float], goal: Sequence[float] | np.ndarray, vmax: Sequence[float] | np.ndarray,
+                      amax: Sequence[float] | np.ndarray) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
     """Three trapezoids (x, y, psi) arriving together: the slowest axis sets the time, the others keep their
     acceleration and cruise slower. The heading goes the short way round."""
     p0 = [float(a) for a in start]
@@ -161,7 +170,8 @@ def synchronized_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tr
     return x, y, p
 
 
-def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+def independent_axes(start: Iterable[float], goal: Sequence[float] | np.ndarray, vmax: Sequence[float] | np.ndarray,
+                     amax: Sequence[float] | np.ndarray) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
     """Three trapezoids (x, y, psi), each with its own V and a as eq (24) writes them: each axis arrives when
     its own profile ends. The heading goes the short way round."""
     p0 = [float(a) for a in start]
@@ -170,7 +180,9 @@ def independent_axes(start, goal, vmax, amax) -> tuple[Trapezoid, Trapezoid, Tra
     return x, y, p
 
 
-def straight_axes(start, goal, vmax, amax, max_speed: float | None = None) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
+def straight_axes(start: Iterable[float], goal: Sequence[float] | np.ndarray, vmax: Sequence[float] | np.ndarray,
+                  amax: Sequence[float] | np.ndarray, max_speed: float | None = None
+                  ) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
     """Three trapezoids (x, y, psi) putting the barge's centre on the straight segment start -> goal (see the
     module): one trapezoid in the distance along it, with the largest speed and acceleration whose x and y
     components stay within vmax[0:2], amax[0:2], carried onto x and y by the direction cosines; the heading on
@@ -196,7 +208,8 @@ def straight_axes(start, goal, vmax, amax, max_speed: float | None = None) -> tu
     return track.scaled(p0[0], pf[0]), track.scaled(p0[1], pf[1]), heading
 
 
-def mission_axes(start, goal, vmax, amax, sync: bool = True,
+def mission_axes(start: Iterable[float], goal: Sequence[float] | np.ndarray, vmax: Sequence[float] | np.ndarray,
+                 amax: Sequence[float] | np.ndarray, sync: bool = True,
                  max_speed: float | None = None) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
     """The axes of a plan as `plan_trajectory` builds them: the straight track line (sync) or eq (24) per axis;
     what a drawing of a plan's dict (start, goal, velocity, acceleration, synchronized, max_speed_mps) rebuilds
@@ -206,7 +219,8 @@ def mission_axes(start, goal, vmax, amax, sync: bool = True,
     return independent_axes(start, goal, vmax, amax)
 
 
-def track_offsets(start, goal, pose) -> tuple[float, float]:
+def track_offsets(start: Sequence[float] | np.ndarray, goal: Sequence[float] | np.ndarray,
+                  pose: Sequence[float] | np.ndarray) -> tuple[float, float]:
     """(along, cross) of pose's (x, y) relative to the track line start -> goal (m): the distance along the
     line from start, and the signed distance off it, positive to the left of the direction of travel. A track
     of zero length (a turn on the spot) has no direction: (0, distance from start)."""
@@ -231,7 +245,7 @@ class Trajectory:
     axes: tuple[Trapezoid, Trapezoid, Trapezoid] | None = None  # None: regulate at goal (dP_d = ddP_d = 0)
 
     @classmethod
-    def hold(cls, pose, t0: float = 0.0) -> Trajectory:
+    def hold(cls, pose: Iterable[float], t0: float = 0.0) -> Trajectory:
         x, y, psi = (float(a) for a in pose)
         p = (x, y, psi)
         return cls(t0, p, p, None)
@@ -252,7 +266,7 @@ class Trajectory:
         x, y, p = (ax.sample(tau) for ax in self.axes)
         return (x[0], y[0], p[0]), (x[1], y[1], p[1]), (x[2], y[2], p[2])
 
-    def sample_array(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def sample_array(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorized: arrays (K, 3) of P_d, dP_d, ddP_d at times t (K,)."""
         t = np.asarray(t, dtype=float)
         if self.axes is None:
@@ -307,14 +321,15 @@ class Plan:
         }
 
 
-def _load_body(load, psi) -> np.ndarray:
+def _load_body(load: Sequence[float] | np.ndarray, psi: np.ndarray) -> np.ndarray:
     """The body-frame wrench (K, 3) that balances a world-frame load (Fx, Fy, Mz) at headings psi (K,):
     -R(psi)^T load."""
     c, s = np.cos(psi), np.sin(psi)
     return -np.column_stack([c * load[0] + s * load[1], -s * load[0] + c * load[1], np.full(len(psi), load[2])])
 
 
-def _utilization(axes, mass, drag, attainable, n_samples: int, load=None) -> float:
+def _utilization(axes: Sequence[Trapezoid], mass: ArrayLike, drag: ArrayLike, attainable: AttainableSet,
+                 n_samples: int, load: np.ndarray | None = None) -> float:
     T = max(ax.tf for ax in axes)
     if T == 0.0:
         if load is None:
@@ -340,21 +355,21 @@ def _utilization(axes, mass, drag, attainable, n_samples: int, load=None) -> flo
 
 
 def plan_trajectory(
-    start,
-    goal,
-    vmax,
-    amax,
+    start: ArrayLike,
+    goal: ArrayLike,
+    vmax: Iterable[float],
+    amax: Iterable[float],
     *,
-    mass,
-    drag,
-    attainable,
+    mass: ArrayLike,
+    drag: ArrayLike,
+    attainable: AttainableSet,
     t0: float = 0.0,
     margin: float = 0.2,
     max_duration: float = 3600.0,
-    workspace=None,
+    workspace: Sequence[float] | None = None,
     n_samples: int = 200,
     sync: bool = True,
-    load=None,
+    load: ArrayLike | None = None,
     max_speed: float | None = None,
 ) -> Plan:
     """Plan start -> goal (poses [x, y, psi], psi in rad) with the trapezoid of eq (24).
@@ -389,7 +404,7 @@ def plan_trajectory(
     if max_speed is not None and not (math.isfinite(max_speed) and max_speed > 0):
         raise Unreachable(f"speed limit must be a positive number of m/s, got {max_speed!r}")
 
-    def axes_for(k: float):
+    def axes_for(k: float) -> tuple[Trapezoid, Trapezoid, Trapezoid]:
         if sync:
             return straight_axes(s, g, [k * v for v in vmax], [k * k * a for a in amax],
                                  None if max_speed is None else k * max_speed)
@@ -431,5 +446,7 @@ def plan_trajectory(
     if max(ax.tf for ax in axes) > max_duration:
         raise Unreachable(f"the profile takes {max(ax.tf for ax in axes):.0f} s, longer than {max_duration:g} s")
     traj = Trajectory(float(t0), tuple(s.tolist()), (float(g[0]), float(g[1]), axes[2].qf), axes)
-    return Plan(traj, tuple(k * v for v in vmax), tuple(k * k * a for a in amax), k, k < 1.0, util, bool(sync),
+    # vmax and amax: three axes' limits (the axes above read three)
+    return Plan(traj, cast("tuple[float, float, float]", tuple(k * v for v in vmax)),
+                cast("tuple[float, float, float]", tuple(k * k * a for a in amax)), k, k < 1.0, util, bool(sync),
                 None if max_speed is None else k * float(max_speed))

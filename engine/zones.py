@@ -22,14 +22,20 @@ Nothing here does I/O or keeps state beyond the frozen Chart.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 import shapely
+from numpy.typing import ArrayLike
 from shapely.geometry import Polygon
 
 from .fields import FieldReader
 from .trajectory import Trajectory, Unreachable
+
+if TYPE_CHECKING:
+    from shapely.geometry.base import BaseGeometry
 
 __all__ = [
     "TUG_REACH_FRACTION",
@@ -53,7 +59,7 @@ __all__ = [
 TUG_REACH_FRACTION = 0.25
 
 
-def _polygon(points, what: str, error: type[Exception]) -> Polygon:
+def _polygon(points: object, what: str, error: type[Exception]) -> Polygon:
     """A valid simple polygon of at least 3 finite [x, y] points, else `error` naming `what`."""
     if not isinstance(points, list) or len(points) < 3:
         raise error(f"{what}: expected a list of at least 3 [x, y] points")
@@ -101,7 +107,7 @@ class Chart:
         g = None if self.area is None else _polygon([list(p) for p in self.area], "area.polygon", ValueError)
         object.__setattr__(self, "area_geom", g)
 
-    def inner(self, reach: float):
+    def inner(self, reach: float) -> BaseGeometry | None:
         """Where the centre may be: the area shrunk by `reach` (m), prepared and kept per reach; None: no area."""
         if self.area_geom is None:
             return None
@@ -123,7 +129,7 @@ class Chart:
                 "nogo": [z.as_dict() for z in self.nogo]}
 
 
-def parse_chart(area, nogo, where: str, error: type[Exception]) -> Chart:
+def parse_chart(area: object, nogo: object, where: str, error: type[Exception]) -> Chart:
     """The chart of a file's `[area]` table and `[[nogo]]` list (None when absent); `error` names the field."""
     area_pts = None
     if area is not None:
@@ -149,13 +155,13 @@ def parse_chart(area, nogo, where: str, error: type[Exception]) -> Chart:
     return Chart(area_pts, tuple(zones))
 
 
-def hull_reach(hull_vertices) -> float:
+def hull_reach(hull_vertices: ArrayLike) -> float:
     """The hull's half-diagonal: the largest distance (m) of a vertex from the body origin (the centre)."""
     v = np.asarray(hull_vertices, dtype=float).reshape(-1, 2)
     return float(np.max(np.hypot(v[:, 0], v[:, 1])))
 
 
-def hull_polygons(hull_vertices, poses) -> np.ndarray:
+def hull_polygons(hull_vertices: ArrayLike, poses: ArrayLike) -> np.ndarray:
     """The hull (body-frame vertices (n, 2)) placed at each pose (K, 3): an array of K shapely Polygons."""
     v = np.asarray(hull_vertices, dtype=float).reshape(-1, 2)
     P = np.asarray(poses, dtype=float).reshape(-1, 3)
@@ -165,7 +171,7 @@ def hull_polygons(hull_vertices, poses) -> np.ndarray:
     return shapely.polygons(np.stack([x, y], axis=-1))
 
 
-def swept_pairs(hull_vertices, poses) -> np.ndarray:
+def swept_pairs(hull_vertices: ArrayLike, poses: ArrayLike) -> np.ndarray:
     """The swept area between consecutive poses: the convex hull of the hull at poses k and k+1, (K-1,) (one
     pose: the hull there)."""
     polys = hull_polygons(hull_vertices, poses)
@@ -181,7 +187,7 @@ def path_samples(length_m: float, turn_rad: float, reach: float) -> int:
     return int(min(max(math.ceil(n) + 1, 2), 4000))
 
 
-def area_violation(chart: Chart, reach: float, xy) -> float:
+def area_violation(chart: Chart, reach: float, xy: Sequence[float] | np.ndarray) -> float:
     """How far (m) the centre at xy (x, y) is beyond the area shrunk by the reach: 0 inside or without an area."""
     inner = chart.inner(reach)
     if inner is None:
@@ -192,7 +198,7 @@ def area_violation(chart: Chart, reach: float, xy) -> float:
     return 0.0 if inner.covers(p) else float(inner.distance(p))
 
 
-def check_path(chart: Chart, hull_vertices, poses, what: str = "the path") -> None:
+def check_path(chart: Chart, hull_vertices: ArrayLike, poses: ArrayLike, what: str = "the path") -> None:
     """Raise Unreachable if poses (K, 3) leave the operating area (the centre within the hull's reach of its
     edge, or outside) or the swept hull comes within a zone's margin: the message names the zone and where."""
     if chart.empty:
@@ -200,7 +206,7 @@ def check_path(chart: Chart, hull_vertices, poses, what: str = "the path") -> No
     P = np.asarray(poses, dtype=float).reshape(-1, 3)
     reach = hull_reach(hull_vertices)
     if chart.area_geom is not None:
-        inner = chart.inner(reach)
+        inner = cast("BaseGeometry", chart.inner(reach))  # not None: the chart has an area
         ok = shapely.covers(inner, shapely.points(P[:, :2])) if not inner.is_empty else np.zeros(len(P), dtype=bool)
         if not np.all(ok):
             k = int(np.argmin(ok))
@@ -219,7 +225,7 @@ def check_path(chart: Chart, hull_vertices, poses, what: str = "the path") -> No
                               f"must stay {z.margin_m:g} m clear)")
 
 
-def check_trajectory(chart: Chart, hull_vertices, trajectory: Trajectory, what: str = "the path", *,
+def check_trajectory(chart: Chart, hull_vertices: ArrayLike, trajectory: Trajectory, what: str = "the path", *,
                      bent: bool = False) -> None:
     """`check_path` on poses sampled along a planned trajectory (`path_samples`; four times finer for a `bent`
     per-axis plan); a hold is checked at its goal. Nothing without a chart."""
@@ -237,12 +243,13 @@ def check_trajectory(chart: Chart, hull_vertices, trajectory: Trajectory, what: 
     check_path(chart, hull_vertices, P, what)
 
 
-def tug_reach(hull_vertices) -> float:
+def tug_reach(hull_vertices: ArrayLike) -> float:
     """A tug's reach beyond the hull's outline (m): TUG_REACH_FRACTION of the hull's half-diagonal."""
     return TUG_REACH_FRACTION * hull_reach(hull_vertices)
 
 
-def check_transits(chart: Chart, pose, transits, reach_m: float, what: str = "the re-grasp") -> None:
+def check_transits(chart: Chart, pose: Iterable[float], transits: Iterable[tuple[object, ArrayLike]], reach_m: float,
+                   what: str = "the re-grasp") -> None:
     """Raise Unreachable if a tug's transit comes within a zone's margin: `transits` [(tug label, (k, 2) body-frame
     points of its path along the hull's outline)], the barge at `pose` (x, y, psi) holding while they move, each
     path swept by the tug's reach `reach_m` beyond the outline. The message names the tug and the zone."""
