@@ -69,7 +69,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> object:  # the named class, function or table of its module
     mod = _LAZY.get(name)
     if mod is None:
         raise AttributeError(f"module 'engine' has no attribute {name!r}")
@@ -78,7 +78,7 @@ def __getattr__(name: str):
     return value
 
 
-def __dir__():
+def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
 
 

@@ -7,9 +7,11 @@ turns one pose measurement into tug thrusts. It does no I/O and keeps no clock: 
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .allocation import Allocator, make_allocator
 from .controller import AdaptiveController
@@ -46,14 +48,14 @@ class Autopilot:
         *,
         dt: float,
         allocator: str = "daqp",
-        vmax=(1.0, 1.0, 0.1),
-        amax=(0.1, 0.1, 0.0175),
+        vmax: Iterable[float] = (1.0, 1.0, 0.1),
+        amax: Iterable[float] = (0.1, 0.1, 0.0175),
         margin: float = 0.2,
-        workspace=None,
+        workspace: Sequence[float] | None = None,
         estimator: VelocityEstimator | None = None,
         sync: bool = True,
         chart: Chart | None = None,
-        hull=None,
+        hull: ArrayLike | None = None,
         bias_from_layout: bool = False,
     ) -> None:
         """`bias_from_layout`: the load estimate's bound is the layout's own (engine.hull.default_bias_max, the
@@ -96,7 +98,7 @@ class Autopilot:
             self.controller.set_bias_max(default_bias_max(layout))
         self._refresh()
 
-    def set_mask(self, mask, *, force: bool = True) -> None:
+    def set_mask(self, mask: ArrayLike, *, force: bool = True) -> None:
         """Set tug availability (True = available). A lost tug must leave the allocation even if closure goes,
         so force defaults to True here; the caller reads `closure` and decides on a safe state."""
         m = np.asarray(mask, dtype=bool).reshape(-1)
@@ -112,7 +114,7 @@ class Autopilot:
         self.allocator, self.allocator_name = alloc, name
 
     # Missions ----------------------------------------------------------------------------------------
-    def plan(self, t: float, pose, goal, max_speed: float | None = None) -> Plan:
+    def plan(self, t: float, pose: ArrayLike, goal: ArrayLike, max_speed: float | None = None) -> Plan:
         """Plan from `pose` (at rest) to `goal` [x, y, psi] without changing anything (raises Unreachable: also
         when the swept hull would leave the operating area or touch a no-go zone, naming it)."""
         plan = plan_trajectory(
@@ -130,12 +132,12 @@ class Autopilot:
         if self.hull is not None:
             check_trajectory(self.chart, self.hull, trajectory, what, bent=not self.sync)
 
-    def set_goal(self, t: float, pose, goal, max_speed: float | None = None) -> Plan:
+    def set_goal(self, t: float, pose: ArrayLike, goal: ArrayLike, max_speed: float | None = None) -> Plan:
         plan = self.plan(t, pose, goal, max_speed)
         self.trajectory = plan.trajectory
         return plan
 
-    def regulate(self, t: float, goal, *, start=None) -> None:
+    def regulate(self, t: float, goal: ArrayLike, *, start: Sequence[float] | np.ndarray | None = None) -> None:
         """Regulate at `goal` (Section VI: dP_d = ddP_d = 0).
 
         With `start` (the pose the barge is at, at rest) the goal is checked against the swarm's capability like
@@ -154,7 +156,7 @@ class Autopilot:
             self.check_regulation(start, g)
         self.trajectory = Trajectory.hold(g, t)
 
-    def regulation_demand(self, pose, goal) -> np.ndarray:
+    def regulation_demand(self, pose: ArrayLike, goal: ArrayLike) -> np.ndarray:
         """The body-frame wrench (14) asks for when regulating at `goal` from `pose` at rest:
         u_net = -(1 + k_r k_p) e_p - R(psi)^T b_hat (nu = 0, dP_d = ddP_d = 0; b_hat the estimated environmental
         load, counted in the demand). No controller state changes."""
@@ -167,7 +169,7 @@ class Autopilot:
         b = ctl.load_estimate
         return -(1.0 + ctl.kr * ctl.kp) * ep - np.array([c * b[0] + s * b[1], -s * b[0] + c * b[1], b[2]])
 
-    def check_regulation(self, pose, goal) -> float:
+    def check_regulation(self, pose: ArrayLike, goal: ArrayLike) -> float:
         """Raise Unreachable unless the regulator's demand at the start lies in the attainable set; returns the
         fraction of capability it needs (1.0 = on the boundary)."""
         if not self.attainable.closure:
@@ -184,7 +186,8 @@ class Autopilot:
         return util
 
     # The step -----------------------------------------------------------------------------------------
-    def tick(self, t: float, pose, velocity=None) -> Tick:
+    def tick(self, t: float, pose: Sequence[float] | np.ndarray,
+             velocity: Sequence[float] | np.ndarray | None = None) -> Tick:
         """One step: estimate (if no velocity is given), control (14), adapt (15), allocate (20)."""
         if velocity is None:
             if self.estimator is None:

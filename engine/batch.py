@@ -30,8 +30,11 @@ Pure numerics: no I/O, threads or clocks.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .allocation import CommutationAllocator, commutation_thrusts
 from .allocation.base import tikhonov_eps
@@ -42,9 +45,13 @@ from .grasp import AttainableSet, AttainableStack, Facets
 from .metrics import RUN_METRICS, MetricsAccumulator, SuccessCriteria, empty_metrics
 from .ops import ARRAY, fixed_order_sum, wrap_angles
 from .scenario import Scenario
-from .trajectory import Unreachable, check_workspace, plan_trajectory, sample_trapezoids
+from .trajectory import Plan, Unreachable, check_workspace, plan_trajectory, sample_trapezoids
 from .vessel import rk4_step
 from .zones import check_trajectory
+
+if TYPE_CHECKING:
+    from .sim import Simulation
+    from .trajectory import Trapezoid
 
 __all__ = [
     "BATCH_ALLOCATORS",
@@ -107,7 +114,7 @@ class _Run:
         self.plan = None
         if m.mode == "track":
             self.plan = _plan(sc, lambda: AttainableSet(self.B, self.u_max))
-            axes = self.plan.trajectory.axes
+            axes = cast("tuple[Trapezoid, Trapezoid, Trapezoid]", self.plan.trajectory.axes)  # planned: not a hold
             self.axes = [(ax.q0, ax.qf, ax.v, ax.a, ax.tb, ax.tf) for ax in axes]
         else:
             check_workspace(m.goal, sc.workspace)
@@ -122,7 +129,7 @@ class _Run:
 _PLANS: dict = {}
 
 
-def _plan(sc: Scenario, attainable):
+def _plan(sc: Scenario, attainable: Callable[[], AttainableSet]) -> Plan:
     c, m = sc.controller, sc.mission
     key = (sc.layout.B.tobytes(), sc.layout.u_max.tobytes(), m.start, m.goal, m.max_velocity,
            m.max_acceleration, m.margin, m.sync, c.mass, c.drag_max, sc.workspace, sc.chart,
@@ -157,8 +164,8 @@ class BatchSimulation:
     `record=True` keeps the whole time series of every run (for tests and replays; memory grows as R x ticks).
     """
 
-    def __init__(self, scenarios, *, allocator: str | None = None, criteria: SuccessCriteria | None = None,
-                 record: bool = False, max_iter: int = 50) -> None:
+    def __init__(self, scenarios: Iterable[Scenario], *, allocator: str | None = None,
+                 criteria: SuccessCriteria | None = None, record: bool = False, max_iter: int = 50) -> None:
         scs = list(scenarios)
         if not scs:
             raise ValueError("BatchSimulation: no scenarios")
@@ -195,7 +202,7 @@ class BatchSimulation:
         if R == 0:
             return
 
-        def col(f, n=3):
+        def col(f: Callable[[_Run], ArrayLike], n: int = 3) -> np.ndarray:
             return np.ascontiguousarray(np.array([f(r) for r in runs], dtype=float).reshape(R, n).T)
 
         # Plant: the parameter tuple of engine.vessel.vessel_rates, one entry per run (zero current or wind terms
@@ -301,7 +308,7 @@ class BatchSimulation:
                 self._closure_lost_at[j] = t
 
     # The step -----------------------------------------------------------------------------------------------
-    def _reference(self, t: float):
+    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(P_d, dP_d, ddP_d), each (3, R), at time t: the trapezoids (24) sampled once per distinct plan."""
         P, dP, ddP = sample_trapezoids(t, *self._tr)
         if self._plan_of is not None:
@@ -334,7 +341,8 @@ class BatchSimulation:
         self._prev = meas.copy()
         return np.array(body)
 
-    def _control(self, pose, nu, pd, dpd, ddpd) -> np.ndarray:
+    def _control(self, pose: np.ndarray, nu: np.ndarray, pd: np.ndarray, dpd: np.ndarray,
+                 ddpd: np.ndarray) -> np.ndarray:
         """u_net of (14), (3, R); also adapts Th_hat by (15)."""
         f, r, _ = control_law(pose, nu, pd, dpd, ddpd, self.cmass, self.kp, self.kr, self.th, ARRAY,
                               bias=self.b if self._any_bias else None)
@@ -387,7 +395,7 @@ class BatchSimulation:
             self.X = Xn
         self.k = k + 1
 
-    def _diverge(self, js, t, Xn) -> None:
+    def _diverge(self, js: np.ndarray, t: float, Xn: np.ndarray) -> None:
         for j in js:
             self.diverged[j] = True
             i = self.index[j]
@@ -411,7 +419,7 @@ class BatchSimulation:
         return u
 
     # Running and results ------------------------------------------------------------------------------------
-    def run(self, on_block=None, block: int = 500) -> list[dict]:
+    def run(self, on_block: Callable[[int, int], object] | None = None, block: int = 500) -> list[dict]:
         """Run every run to its end; on_block(k, max_steps) after each `block` ticks. Returns `results()`."""
         while self.R and self.k <= self.max_steps:
             self.step()
@@ -449,8 +457,9 @@ class BatchSimulation:
 # many scenarios of any rates and sizes
 
 
-def simulate_batch(scenarios, *, allocator: str | None = None, criteria: SuccessCriteria | None = None,
-                   on_block=None) -> list[dict]:
+def simulate_batch(scenarios: Iterable[Scenario], *, allocator: str | None = None,
+                   criteria: SuccessCriteria | None = None,
+                   on_block: Callable[[int, int], object] | None = None) -> list[dict]:
     """Run scenarios (any mix of rates and tug counts) in batches of equal rate and tug count; results in
     input order (see BatchSimulation.results). on_block(done_ticks, total_ticks) reports progress."""
     scs = list(scenarios)
@@ -462,7 +471,9 @@ def simulate_batch(scenarios, *, allocator: str | None = None, criteria: Success
     done = 0
     for ix in groups.values():
         b = BatchSimulation([scs[i] for i in ix], allocator=allocator, criteria=criteria)
-        res = b.run(on_block=None if on_block is None else (lambda k, n, _d=done: on_block(_d + k, total)))
+        # mypy cannot infer a lambda with a bound default (_d) against Callable[[int, int], object]
+        res = b.run(on_block=None if on_block is None
+                    else (lambda k, n, _d=done: on_block(_d + k, total)))  # type: ignore[misc]
         done += b.max_steps + 1
         for i, r in zip(ix, res):
             out[i] = r
@@ -473,7 +484,7 @@ def simulate_batch(scenarios, *, allocator: str | None = None, criteria: Success
 # the same metrics from one run of engine.sim.Simulation
 
 
-def metrics_from_log(sim, criteria: SuccessCriteria | None = None) -> dict:
+def metrics_from_log(sim: Simulation, criteria: SuccessCriteria | None = None) -> dict:
     """RUN_METRICS of a finished `engine.sim.Simulation` (its log), by engine.metrics (the batch's definitions)."""
     m = sim.metrics(criteria)
     return {k: m[k] for k in RUN_METRICS}

@@ -68,11 +68,18 @@ Pure numerics: no I/O.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
+from types import EllipsisType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .ops import wrap_angles
+
+if TYPE_CHECKING:
+    from .trajectory import Plan
 
 __all__ = [
     "ALLOCATION_METRICS",
@@ -169,7 +176,8 @@ class MetricsAccumulator:
         self.util_known = True
         self.last_out = np.full(R, -1, dtype=np.int64)
 
-    def add(self, k0: int, pose, pose_d, w, wa, u, util=None, live=None) -> None:
+    def add(self, k0: int, pose: np.ndarray, pose_d: np.ndarray, w: np.ndarray, wa: np.ndarray, u: np.ndarray,
+            util: np.ndarray | None = None, live: np.ndarray | None = None) -> None:
         """Ticks k0, k0 + 1, ... : pose, pose_d, w (u_net), wa (B u) (K, 3, R), u (K, N, R), util (K, R) or None
         (unknown: the capability figures become NaN), live (K, R) bool or None (False: the run has ended)."""
         track = np.hypot(pose[:, 0] - pose_d[:, 0], pose[:, 1] - pose_d[:, 1])
@@ -221,8 +229,10 @@ class MetricsAccumulator:
             lastout = k0 + K - 1 - np.argmax(out[::-1], axis=0)
             self.last_out = np.where(out.any(axis=0), lastout, self.last_out)
 
-    def results(self, dt: float, final_pose, final_drag, *, closure_lost_at=None, plans=None,
-                steps=None, series: bool = False) -> list[dict]:
+    def results(self, dt: float, final_pose: ArrayLike, final_drag: ArrayLike, *,
+                closure_lost_at: Sequence[float] | np.ndarray | None = None,
+                plans: Sequence[Plan | EllipsisType | None] | None = None, steps: ArrayLike | None = None,
+                series: bool = False) -> list[dict]:
         """Per run: RUN_METRICS (and SERIES_METRICS with `series`). final_pose, final_drag (3, R); closure_lost_at
         (R,) (NaN: never; None: unknown); plans: per run an engine.trajectory.Plan, None (regulating) or ... (not
         known); steps (R,): the last tick index of each run (default: ticks - 1)."""
@@ -273,15 +283,17 @@ class MetricsAccumulator:
         return out
 
 
-def series_metrics(dt: float, pose, pose_desired, wrench_command, wrench_allocated, thrust, drag_estimate, u_max,
-                   goal, *, utilization=None, closure_lost_at=None, plan=..., criteria=None) -> dict:
+def series_metrics(dt: float, pose: ArrayLike, pose_desired: ArrayLike, wrench_command: ArrayLike,
+                   wrench_allocated: ArrayLike, thrust: ArrayLike, drag_estimate: ArrayLike, u_max: ArrayLike,
+                   goal: ArrayLike, *, utilization: ArrayLike | None = None, closure_lost_at: float | None = None,
+                   plan: Plan | EllipsisType | None = ..., criteria: SuccessCriteria | None = None) -> dict:
     """RUN_METRICS and SERIES_METRICS of one run from its series (K, 3) / thrust (K, N); utilization (K,) or
     None (unknown); closure_lost_at (s, NaN never) or None (unknown); plan an engine.trajectory.Plan, None
     (regulating) or ... (unknown)."""
     thrust = np.asarray(thrust, dtype=float)
     K, N = thrust.shape
 
-    def col(a, n: int = 3) -> np.ndarray:
+    def col(a: ArrayLike, n: int = 3) -> np.ndarray:
         return np.asarray(a, dtype=float).reshape(K, n, 1)
 
     acc = MetricsAccumulator(N, 1, np.asarray(u_max, dtype=float).reshape(N, 1),
@@ -294,7 +306,8 @@ def series_metrics(dt: float, pose, pose_desired, wrench_command, wrench_allocat
                        plans=[plan], series=True)[0]
 
 
-def allocation_metrics(dt: float, wrench_command, wrench_allocated, thrust, u_max) -> dict:
+def allocation_metrics(dt: float, wrench_command: ArrayLike, wrench_allocated: ArrayLike, thrust: ArrayLike,
+                       u_max: ArrayLike) -> dict:
     """ALLOCATION_METRICS of a series of commands (K, 3), their allocated wrenches (K, 3) and thrusts (K, N)."""
     W = np.asarray(wrench_command, dtype=float)
     z = np.zeros_like(W)
@@ -310,7 +323,7 @@ def add_deprecated_aliases(d: dict, *, per_tug_saturation: bool = True) -> dict:
     return d
 
 
-def json_ready(d):
+def json_ready(d: object) -> Any:  # JSON-like data of any shape: the same shape back (tuples as lists)
     """d with NaN (unknown / never) as None, recursively: strict JSON."""
     if isinstance(d, dict):
         return {k: json_ready(v) for k, v in d.items()}

@@ -11,6 +11,7 @@ import math
 from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +127,7 @@ class Scenario:
         b = self.controller.bias_max
         return default_bias_max(self.layout) if b is None else b
 
-    def with_(self, **changes) -> Scenario:
+    def with_(self, **changes: Any) -> Scenario:  # each a field's new value, of that field's type
         return replace(self, **changes)
 
     def to_dict(self) -> dict:
@@ -154,7 +155,7 @@ class Scenario:
 class _Table(FieldReader):
     """A scenario table: FieldReader raising ScenarioError."""
 
-    def __init__(self, data, path: str, where: str, error: type[Exception] | None = None) -> None:
+    def __init__(self, data: object, path: str, where: str, error: type[Exception] | None = None) -> None:
         super().__init__(data, path, where, ScenarioError)
 
     _name = FieldReader.name

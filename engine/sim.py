@@ -7,6 +7,7 @@ blocks to an optional callback (the console records and draws progress from it).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,7 @@ from .controller import AdaptiveController
 from .estimation import PoseSensor, VelocityEstimator
 from .grasp import AttainableSet
 from .hull import Layout
-from .metrics import add_deprecated_aliases, series_metrics
+from .metrics import SuccessCriteria, add_deprecated_aliases, series_metrics
 from .placement import PlacementError, RegraspPlan, plan_regrasp
 from .scenario import RegraspConfig, Scenario
 from .trajectory import Trajectory, Unreachable
@@ -26,7 +27,7 @@ from .vessel import wrap_angle
 __all__ = ["Event", "SimLog", "Simulation", "build_autopilot"]
 
 
-def _ids(idx) -> str:
+def _ids(idx: Iterable[int]) -> str:
     """Tug ids (1..N, the scenario's order) of 0-based layout indices, as events name them: "2, 5"."""
     return ", ".join(str(int(i) + 1) for i in idx)
 
@@ -174,7 +175,7 @@ class Simulation:
         self.k = k + 1
 
     # Re-grasp ------------------------------------------------------------------------------------------
-    def _start_regrasp(self, t: float, pose, rc: RegraspConfig) -> None:
+    def _start_regrasp(self, t: float, pose: Sequence[float], rc: RegraspConfig) -> None:
         """Plan new stations for the surviving tugs (re-grasp settings rc); hold the barge where it is with what
         closure remains."""
         ap, sc = self.autopilot, self.scenario
@@ -209,7 +210,7 @@ class Simulation:
             f"{plan.duration:.1f} s at {plan.speed:g} m/s); capability {plan.capability_before:.1f} N -> "
             f"{plan.capability_after:.1f} N; holding with what closure remains")))
 
-    def _advance_regrasp(self, t: float, pose, rg: RegraspPlan) -> None:
+    def _advance_regrasp(self, t: float, pose: Sequence[float], rg: RegraspPlan) -> None:
         """Advance the re-grasp in progress, rg (self._regrasp)."""
         ap = self.autopilot
         arrived = ~rg.moving(t)
@@ -240,7 +241,7 @@ class Simulation:
             except Unreachable as e:
                 self.events.append(Event(t, "regrasp", 4, msg + f"the goal is refused ({e}); holding"))
 
-    def run(self, on_block=None, block: int = 100) -> SimLog:
+    def run(self, on_block: Callable[[int, int], object] | None = None, block: int = 100) -> SimLog:
         """Run to the end; after each `block` ticks call on_block(a, b) with the filled row range [a, b)."""
         a = self.k
         while self.k <= self.steps:
@@ -278,7 +279,7 @@ class Simulation:
                 lost = t0 if math.isnan(lost) else min(lost, t0)
         return lost
 
-    def metrics(self, criteria=None) -> dict:
+    def metrics(self, criteria: SuccessCriteria | None = None) -> dict:
         """RUN_METRICS and SERIES_METRICS of the run so far (engine.metrics; criteria: a SuccessCriteria)."""
         L, sc = self.log, self.scenario
         n = L.n
