@@ -14,7 +14,7 @@ from live_harness import free_udp_ports
 from serverutil import wait_until
 
 os.environ.setdefault("MAVLINK20", "1")
-from console.live.wire import PEER_LOCK_SILENCE_S, STRANGER_PARSE_BURST, Endpoint, mavlink
+from console.live.wire import PEER_LOCK_SILENCE_S, STRANGER_PARSE_BURST, STRANGER_PARSE_PER_S, Endpoint, mavlink
 
 pytestmark = pytest.mark.unit
 
@@ -64,12 +64,15 @@ def test_strangers_are_parsed_at_most_a_burst_then_dropped_by_source(endpoint):
     peer.sendto(hb, addr)
     ep.learn(_first(ep, 200)[0])      # a learnt peer is always parsed; a not-yet-learnt one is a stranger
     n = STRANGER_PARSE_BURST * 2     # (what the socket's buffer holds: the kernel may drop beyond it)
+    t0 = time.monotonic()
     for _ in range(n):
         stranger.sendto(junk, addr)
     peer.sendto(hb, addr)
     _r, seen = _first(ep, 200)
+    elapsed = time.monotonic() - t0
     parsed = sum(1 for x in seen if x.msg.get_srcSystem() == 77)
-    assert parsed <= STRANGER_PARSE_BURST + 5             # (the bucket refills a little while we drain)
+    # The bucket: a burst, then STRANGER_PARSE_PER_S while we drain (however long a busy machine makes that).
+    assert parsed <= STRANGER_PARSE_BURST + STRANGER_PARSE_PER_S * elapsed + 1, (parsed, elapsed)
     dropped = ep.stats["unknown_source"]
     assert dropped > 0 and parsed + dropped <= n, (parsed, dropped)   # the rest dropped unread, by source
     assert ep.locked is None                              # lock_peer is off: nothing connected
