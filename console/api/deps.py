@@ -17,7 +17,7 @@ from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from console.door.auth import Auth
-from console.loop.commands import Refused
+from console.loop.commands import Refused, SuggestPlacement
 from console.loop.gateway import CommandGateway
 
 __all__ = ["ApiDeps", "Unauthorized", "bearer", "error"]
@@ -34,6 +34,14 @@ def error(status: int, reason: str, **extra) -> JSONResponse:
     """Every error is a JSON body `{"error": reason, ...}`."""
     return JSONResponse({"error": reason, **extra}, status_code=status)
 
+
+#: The 504 of slow work the loop started that did not finish within slow_command_timeout_s, by command: the tugs'
+#: COMMAND_ACKs (arming, accepting back), or a layout design that goes on and is shown when done.
+SLOW_WORK_LATE: dict[type | None, str] = {
+    None: "the tugs did not answer in time (see /api/state for their last ACK)",
+    SuggestPlacement: "the layout suggestion is still being designed: it shows as the proposal of GET "
+                      "/api/placement (and /api/state) when done",
+}
 
 @dataclass
 class ApiDeps:
@@ -83,7 +91,7 @@ class ApiDeps:
             try:
                 return await asyncio.wait_for(asyncio.wrap_future(res), self.slow_command_timeout_s)
             except TimeoutError:
-                raise Refused(504, "the tugs did not answer in time (see /api/state for their last ACK)") from None
+                raise Refused(504, SLOW_WORK_LATE.get(type(cmd), SLOW_WORK_LATE[None])) from None
         return res
 
     def watch(self) -> dict:

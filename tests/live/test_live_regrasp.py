@@ -119,8 +119,11 @@ def test_suggested_layout_applied_live_moves_the_tugs(tmp_path):
         arm_all(c, 30)
         wait_until(lambda: _state(c)["closure"]["ok"], 10, what="closure once armed")
         r = c.post("/api/placement/suggest")
-        assert r.status_code == 200, r.text
-        p = r.json()
+        # The answer waits 10 s for the design job (beside two CPU burners it took longer: 504, the job goes on).
+        assert r.status_code in (200, 504), r.text
+        if r.status_code == 504:
+            assert "still being designed" in r.json()["error"], r.text
+        p = wait_until(lambda: c.get("/api/placement").json()["proposal"], timeout=120, what="the suggestion")
         assert p["tolerate"] == 1 and p["after"]["objective_n"] > 0 and p["applies"].startswith("by moving")
         r = c.post("/api/placement/apply", json={"proposal": p["id"]})
         assert r.status_code == 200 and r.json()["regrasp"]["state"] == "moving", r.text
