@@ -4,10 +4,10 @@ suggestion that goes on is not "the tugs did not answer")."""
 
 from __future__ import annotations
 
-import asyncio
 from concurrent.futures import Future
 
 import pytest
+from serverutil import run_async
 
 from console.api.deps import SLOW_WORK_LATE, ApiDeps
 from console.loop.commands import ArmAll, Refused, SuggestPlacement
@@ -30,6 +30,6 @@ class _Gateway:
 def test_late_slow_work_is_a_504_naming_what_is_late(cmd, late):
     deps = ApiDeps(loop=None, auth=None, gateway=_Gateway(), slow_command_timeout_s=0.05)
     with pytest.raises(Refused) as e:
-        asyncio.run(deps.run(cmd))
+        run_async(deps.run(cmd))   # (its own thread: a browser test before it leaves an event loop in this one)
     assert e.value.status == 504 and late in e.value.reason
     assert e.value.reason == SLOW_WORK_LATE.get(type(cmd), SLOW_WORK_LATE[None])

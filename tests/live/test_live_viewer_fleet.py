@@ -23,6 +23,9 @@ def test_viewer_arms_disarms_and_accepts_with_confirmation(tmp_path):
         v = ViserTestClient(f"ws://127.0.0.1:{svc.scene.port}/?ticket={svc.scene.issue_ticket('api')}")
         try:
             v.wait_connected()
+            # Its view is listed once built whole (every button's callback attached): a press before that, as the
+            # button's message arrives, would find no handler yet.
+            wait_until(lambda: svc.scene.views(), 20, what="its view built")
             # Arm all asks first: nothing is armed until the modal's confirmation.
             click(v, v.gui_uuid("Arm all"))
             v.wait_for("GuiModalMessage", lambda m: m.get("title") == "Arm every tug?")
