@@ -43,6 +43,7 @@ SLOW_WORK_LATE: dict[type | None, str] = {
                       "/api/placement (and /api/state) when done",
 }
 
+
 @dataclass
 class ApiDeps:
     loop: Any

@@ -13,10 +13,12 @@
                   (each tick as soon as the previous one is done: tests); they pace the loop and time its timers
     commands.py   the commands other threads may submit (goal, hold, e-stop, gains, tugs, arming, command
                   authority, placement suggestions, re-grasp), and `Refused` (HTTP status and reason)
-    placement.py  the loop's placement part (loop.placement): suggestions (ghost layouts), the live re-grasp after a tug is LOST
-                  (plan proposed, accepted by the station in command, tugs sent to their stations, resumed)
-    supervision.py  the loop's live supervision (loop.supervision): link states -> the allocation, events and alarms; the safe
-                  state after a loss that breaks closure; the operator's acceptance of a tug back; arming
+    placement.py  the loop's placement part (loop.placement): suggestions (ghost layouts), the live re-grasp
+                  after a tug is LOST (plan proposed, accepted by the station in command, tugs sent to their
+                  stations, resumed)
+    supervision.py  the loop's live supervision (loop.supervision): link states -> the allocation, events and
+                  alarms; the safe state after a loss that breaks closure; the operator's acceptance of a tug back;
+                  arming
     route.py      routes (issue 21): the track line's cross/along-track of the snapshot; the route state machine
                   (loop.routes)
     recorder.py   the recording, supervised (a composed part): failures contained, new files retried, the folder

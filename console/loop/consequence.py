@@ -54,11 +54,16 @@ def _dir(deg: float) -> str:
     return f"{int(round(deg)) % 360:03d}"
 
 
+def check_margin(margin: float) -> float:
+    """The consequence margin as a float; ValueError unless in [0, 10)."""
+    if not (math.isfinite(margin) and 0.0 <= margin < 10.0):
+        raise ValueError(f"consequence margin: must be in [0, 10), got {margin!r}")
+    return float(margin)
+
+
 class ConsequenceMonitor:
     def __init__(self, margin: float = DEFAULT_MARGIN) -> None:
-        if not (math.isfinite(margin) and 0.0 <= margin < 10.0):
-            raise ValueError(f"consequence margin: must be in [0, 10), got {margin!r}")
-        self.margin = float(margin)
+        self.margin = check_margin(margin)
         self._warn = False
         self._alarm = False
         self.state = ConsequenceState(None, None, math.inf, math.inf, None)

@@ -155,7 +155,7 @@ class ControlLoop:
         self.environment = EnvironmentPart(self)   # current and wind, consequence analysis (environment.py)
         self.routes = Routes(self)                 # routes and their legs (console/loop/route.py)
         self.placement = Placement(self)           # suggestions and the live re-grasp (console/loop/placement.py)
-        self.supervision = LiveSupervision(self)   # live links -> allocation, safe state (console/loop/supervision.py)
+        self.supervision = LiveSupervision(self)   # live links -> allocation, safe state (supervision.py)
         self.t = 0.0
         self.commands = CommandDesk(event=self.event, now=lambda: self.t)   # commands in (console/loop/authority.py)
         # Faults the loop contains: latched or condition alarms by key -> text.

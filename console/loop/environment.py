@@ -17,7 +17,7 @@ from engine.capability import current_capability, environment_report, math_to_co
 
 from .alarms import Condition
 from .commands import Refused, SetEnvironment
-from .consequence import CHECK_HZ, ConsequenceMonitor
+from .consequence import CHECK_HZ, ConsequenceMonitor, check_margin
 
 if TYPE_CHECKING:
     from .control import ControlLoop
@@ -63,7 +63,7 @@ class EnvironmentPart:
 
     @margin.setter
     def margin(self, m: float) -> None:
-        self.monitor.margin = ConsequenceMonitor(m).margin   # validated as the monitor validates it
+        self.monitor.margin = check_margin(m)
 
     def set(self, c: SetEnvironment) -> dict:
         """SetEnvironment: the simulated plant's current and wind (refused on a live barge, 409)."""

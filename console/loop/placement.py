@@ -120,19 +120,19 @@ class Placement:
         self.reset()
 
     def reset(self) -> None:
-        self.proposal: dict | None = None     # the suggestion on show (public dict), or None
-        self._proposal_key = None               # the layout it was designed from
+        self.proposal: dict | None = None           # the suggestion on show (public dict), or None
+        self._proposal_key = None                   # the layout it was designed from
         self._proposal_n = 0
         self._suggesting = False
-        self.rg: dict | None = None            # the re-grasp proposed or under way, or None
+        self.rg: dict | None = None                 # the re-grasp proposed or under way, or None
         self._rg_n = 0
-        self._rg_pending = False                # a plan being computed
-        self._last_rg: dict | None = None       # the last re-grasp done (shown until the next one)
+        self._rg_pending = False                    # a plan being computed
+        self._last_rg: dict | None = None           # the last re-grasp done (shown until the next one)
         self._rg_plan: Any = None
         self._rg_sent: dict = {}
-        self._resume: tuple | None = None       # (mode, goal) to resume after a re-grasp
-        self.moving_ids: frozenset = frozenset()  # tugs in transit: out of the allocation
-        self._per: tuple | None = None          # (hull, its Perimeter), made once per hull
+        self._resume: tuple | None = None           # (mode, goal) to resume after a re-grasp
+        self.moving_ids: frozenset = frozenset()    # tugs in transit: out of the allocation
+        self._per: tuple | None = None              # (hull, its Perimeter), made once per hull
 
     # Suggestions ------------------------------------------------------------------------------------------
     def suggest(self, c: SuggestPlacement) -> Any:

@@ -104,7 +104,8 @@ class SnapshotPublisher:
             s = st[i]
             return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
                             bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
-                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(lp.supervision.accepted[i]), t.name,
+                            s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(lp.supervision.accepted[i]),
+                            t.name,
                             None if fb is None else float(fb[i]))
         link = "sim" if lp.plant.kind == "sim" else ("OK" if lp._link[i] else "LOST")
         return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,

@@ -22,8 +22,6 @@ from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from .commands import AcceptFleet, Refused
 
 if TYPE_CHECKING:
@@ -144,10 +142,7 @@ class StallAlarm:
                 accepted.append(lp._tugs[i].id)
                 if not s.armed and s.want_armed:
                     rearm.append(i)
-            up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & lp.supervision.accepted
-            if not np.array_equal(up, lp._link):
-                lp._link = up
-                lp.autopilot.set_mask(lp._mask())
+            lp.supervision.readmit()
         self.latched = None
         self.tugs = {i for i in self.tugs if not lp.supervision.accepted[i]} if st is not None else set()
         lp._alarm.pop("stall", None)

@@ -272,6 +272,16 @@ class LiveSupervision:
                               f"from {source}")
         return lp.plant.arm(indices, arm, force=force)  # a Future: the API waits for the tugs' COMMAND_ACKs
 
+    def readmit(self) -> None:
+        """After an acceptance: the allocation is the tugs whose link is up, armed and accepted (from the last
+        status read)."""
+        lp = self._loop
+        assert self.status is not None   # live plants only
+        up = np.array([x.link != "LOST" and x.armed for x in self.status], dtype=bool) & self.accepted
+        if not np.array_equal(up, lp._link):
+            lp._link = up
+            lp.autopilot.set_mask(lp._mask())
+
     def accept_tug(self, c: AcceptTug) -> Any:
         lp = self._loop
         i = lp.tugset.index(c.id)
@@ -286,10 +296,7 @@ class LiveSupervision:
             return {"id": c.id, "name": name, "accepted": True, "changed": False}
         self.accepted[i] = True
         lp.event("accept", f"tug {c.id} ({s.name}) accepted back by {c.source}", 2)
-        up = np.array([x.link != "LOST" and x.armed for x in st], dtype=bool) & self.accepted
-        if not np.array_equal(up, lp._link):
-            lp._link = up
-            lp.autopilot.set_mask(lp._mask())
+        self.readmit()
         res = {"id": c.id, "name": name, "accepted": True, "changed": True, "armed": bool(s.armed)}
         if s.armed or not s.want_armed:
             return res

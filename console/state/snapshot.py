@@ -133,8 +133,8 @@ class Snapshot:
         for f in _WIRE_FIELDS:
             out[_WIRE_NAMES.get(f, f)] = _wire(getattr(self, f))
         out["closure"] = {"ok": self.closure, "margin": self.closure_margin}
-        if self.command is None:
-            out["command"] = {"station": None, "previous": None, "since_t": None}
+        out["command"] = dict(self.command) if self.command is not None else \
+            {"station": None, "previous": None, "since_t": None}
         return out
 
 
@@ -159,9 +159,7 @@ def _wire(v: Any) -> Any:
         if v and isinstance(v[0], (tuple, TugState)):
             return [_wire(x) for x in v]
         return list(v)
-    if isinstance(v, LoopStats):
-        return v.as_dict()
-    if isinstance(v, TugState):
+    if isinstance(v, (TugState, LoopStats)):
         return v.as_dict()
     return v
 
