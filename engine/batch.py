@@ -252,6 +252,7 @@ class BatchSimulation:
         # Allocation: tugs-major (N, R).
         Bs = np.array([r.B for r in runs])  # (R, 3, N)
         self.B = [np.ascontiguousarray(Bs[:, j, :].T) for j in range(3)]
+        self._B3 = np.array(self.B)  # (3, N, R)
         self.u_max = np.ascontiguousarray(np.array([r.u_max for r in runs]).T)
         self.mask = np.ones((N, R), dtype=bool)
         self.h = self.u_max.copy()
@@ -370,10 +371,9 @@ class BatchSimulation:
         pd, dpd, ddpd = self._reference(t)
         w = self._control(meas, vel, pd, dpd, ddpd)
         u = self._allocate(w)
-        B = self.B
-        wa = np.array([fixed_order_sum(B[j] * u) for j in range(3)])
-        live = None if self._uniform else (k <= self.steps)[None, :]
-        self._acc.add(k, pose[None], pd[None], w[None], wa[None], u[None], self._sets.utilization(w)[None], live)
+        wa = fixed_order_sum(self._B3 * u[None], axis=1)  # B u, (3, R)
+        live = None if self._uniform else k <= self.steps
+        self._acc.tick(k, pose, pd, w, wa, u, self._sets.utilization(w), live)
         if self.record:
             L = self.log
             L["pose"][k], L["pose_desired"][k], L["velocity"][k], L["velocity_used"][k] = pose, pd, nu, vel
@@ -386,7 +386,7 @@ class BatchSimulation:
             self.final_th[:, end] = np.array(self.th)[:, end]
             self.final_b[:, end] = np.array(self.b)[:, end]
         if k < self.max_steps:
-            Xn = np.array(rk4_step(X, wa, dt, self._vk, ARRAY))
+            Xn = np.asarray(rk4_step(X, wa, dt, self._vk, ARRAY))
             if not self._uniform:
                 Xn = np.where(k < self.steps, Xn, X)
             bad = ~np.all(np.isfinite(Xn), axis=0)

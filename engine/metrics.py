@@ -154,13 +154,19 @@ def empty_metrics() -> dict:
 class MetricsAccumulator:
     """The reductions of the table above over ticks, for R runs side by side (the last axis).
 
-    Feed blocks of consecutive ticks with `add` (component-major: pose (K, 3, R), thrusts (K, N, R); K = 1 for
-    one tick of a batch, K = all ticks for a whole log), then read `results`. The reductions run along the tick
-    axis per run, so a run's figures do not depend on which other runs share its batch."""
+    Feed blocks of consecutive ticks with `add` (component-major: pose (K, 3, R), thrusts (K, N, R); K = all
+    ticks for a whole log), or one tick at a time with `tick` (buffered, handed to `add` in blocks of `block`
+    ticks: a batch's tick then costs a few copies, not the reductions), then read `results`. The reductions run
+    along the tick axis per run and sums add tick after tick in order (`_running_sum`), so a run's figures do not
+    depend on which other runs share its batch, nor on how its ticks were grouped into blocks."""
 
     def __init__(self, n_tugs: int, R: int, u_max: np.ndarray, goal: np.ndarray,
-                 criteria: SuccessCriteria | None = None) -> None:
+                 criteria: SuccessCriteria | None = None, block: int = 256) -> None:
         self.criteria = criteria or SuccessCriteria()
+        self.n_tugs, self.block = n_tugs, int(block)
+        self._buf: dict[str, np.ndarray] | None = None
+        self._k0 = self._nbuf = 0
+        self._buf_util = self._buf_live = False
         self.u_sat = np.asarray(u_max, dtype=float).reshape(n_tugs, R) * SATURATION
         self.goal = np.asarray(goal, dtype=float).reshape(3, R)
         z = np.zeros(R)
@@ -175,6 +181,43 @@ class MetricsAccumulator:
         self.min_margin = np.full(R, math.inf)
         self.util_known = True
         self.last_out = np.full(R, -1, dtype=np.int64)
+
+    def tick(self, k: int, pose: np.ndarray, pose_d: np.ndarray, w: np.ndarray, wa: np.ndarray, u: np.ndarray,
+             util: np.ndarray | None = None, live: np.ndarray | None = None) -> None:
+        """Tick k of every run (consecutive from the first): pose, pose_d, w, wa (3, R), u (N, R), util (R,) or
+        None, live (R,) or None; as `add` with K = 1, buffered."""
+        b = self._buf
+        if b is None:
+            R = self.ticks.shape[0]
+            K, N = self.block, self.n_tugs
+            b = self._buf = {"pose": np.zeros((K, 3, R)), "pose_d": np.zeros((K, 3, R)), "w": np.zeros((K, 3, R)),
+                             "wa": np.zeros((K, 3, R)), "u": np.zeros((K, N, R)), "util": np.zeros((K, R)),
+                             "live": np.ones((K, R), dtype=bool)}
+        if self._nbuf == 0:
+            self._k0 = k
+        i = self._nbuf
+        b["pose"][i], b["pose_d"][i], b["w"][i], b["wa"][i], b["u"][i] = pose, pose_d, w, wa, u
+        if util is not None:
+            b["util"][i] = util
+            self._buf_util = True
+        if live is not None:
+            b["live"][i] = live
+            self._buf_live = True
+        elif self._buf_live:
+            b["live"][i] = True
+        self._nbuf = i + 1
+        if self._nbuf == self.block:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand the ticks buffered by `tick` to `add` (`results` does it itself)."""
+        n, b = self._nbuf, self._buf
+        if not n or b is None:
+            return
+        self._nbuf = 0
+        self.add(self._k0, b["pose"][:n], b["pose_d"][:n], b["w"][:n], b["wa"][:n], b["u"][:n],
+                 b["util"][:n] if self._buf_util else None, b["live"][:n] if self._buf_live else None)
+        self._buf_util = self._buf_live = False
 
     def add(self, k0: int, pose: np.ndarray, pose_d: np.ndarray, w: np.ndarray, wa: np.ndarray, u: np.ndarray,
             util: np.ndarray | None = None, live: np.ndarray | None = None) -> None:
@@ -206,20 +249,20 @@ class MetricsAccumulator:
         else:
             n_live = K
             self.last_track = track[-1].copy()
-        if K == 1:  # one tick of a batch: the reductions over ticks are the tick itself
+        if K == 1:  # one tick: the reductions over ticks are the tick itself
             top, total = (lambda a: a[0]), (lambda a: a[0])
         else:
-            top, total = (lambda a: a.max(axis=0)), (lambda a: a.sum(axis=0))
+            top, total = (lambda a: a.max(axis=0)), (lambda a: a.sum(axis=0))  # counts and maxima: exact
         self.ticks += n_live
         np.maximum(self.peak_track, top(track), out=self.peak_track)
-        self.sum_track2 += total(track * track)
+        self.sum_track2 = _running_sum(self.sum_track2, track * track)
         np.maximum(self.peak_head, top(head), out=self.peak_head)
         self.sat_ticks += total(sat.any(axis=1))
         self.sat_ticks_tug += total(sat)
-        self.effort += total(u)
+        self.effort = _running_sum(self.effort, u)
         np.maximum(self.peak_thrust, top(u), out=self.peak_thrust)
         np.maximum(self.peak_resid, top(resid), out=self.peak_resid)
-        self.sum_resid2 += total(resid * resid)
+        self.sum_resid2 = _running_sum(self.sum_resid2, resid * resid)
         np.maximum(self.peak_resid_att, top(np.where(att, resid, 0.0)), out=self.peak_resid_att)
         self.att_ticks += total(att)
         np.minimum(self.min_margin, (1.0 - util).min(axis=0), out=self.min_margin)
@@ -236,6 +279,7 @@ class MetricsAccumulator:
         """Per run: RUN_METRICS (and SERIES_METRICS with `series`). final_pose, final_drag (3, R); closure_lost_at
         (R,) (NaN: never; None: unknown); plans: per run an engine.trajectory.Plan, None (regulating) or ... (not
         known); steps (R,): the last tick index of each run (default: ticks - 1)."""
+        self.flush()
         R = self.ticks.shape[0]
         cr = self.criteria
         steps = self.ticks - 1 if steps is None else np.asarray(steps)
@@ -281,6 +325,14 @@ class MetricsAccumulator:
                 )
             out.append(d)
         return out
+
+
+def _running_sum(acc: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """acc + a[0] + a[1] + ... added in that order (a cumulative sum is sequential, where `sum` pairs terms by the
+    array's shape): the same bits whether ticks come one at a time or in blocks, alone or beside other runs."""
+    if a.shape[0] == 1:
+        return acc + a[0]
+    return np.cumsum(np.concatenate([acc[None], a]), axis=0)[-1]
 
 
 def series_metrics(dt: float, pose: ArrayLike, pose_desired: ArrayLike, wrench_command: ArrayLike,

@@ -12,7 +12,7 @@ in the last bit between libm and NumPy).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple, TypeAlias
 
 import numpy as np
@@ -41,9 +41,11 @@ def wrap_angles(a: Num) -> np.ndarray:
     return a - math.pi
 
 
-def fixed_order_sum(x: np.ndarray) -> np.ndarray:
-    """Sum over axis 0 (the tugs) in a fixed order, so a run's sums do not depend on the batch's width (NumPy's
+def fixed_order_sum(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Sum over `axis` (the tugs) in a fixed order, so a run's sums do not depend on the batch's width (NumPy's
     pairwise reductions group by the array's shape)."""
+    if axis:
+        x = np.moveaxis(x, axis, 0)
     acc = x[0].copy()
     for i in range(1, x.shape[0]):
         acc += x[i]
@@ -62,8 +64,19 @@ def _select(cond: bool, a: Num, b: Num) -> Num:
     return a if cond else b
 
 
+def _each(f: Callable[..., Num], *vectors: Sequence[Num]) -> tuple[Num, ...]:
+    return tuple(map(f, *vectors))
+
+
+def _each_array(f: Callable[..., Num], *vectors: Sequence[Num] | np.ndarray) -> np.ndarray:
+    return np.asarray(f(*(np.asarray(v) for v in vectors)))
+
+
 class Ops(NamedTuple):
-    """cos, sin, wrap to (-pi, pi], clip(x, lo, hi), round half to even, select(cond, a, b)."""
+    """cos, sin, wrap to (-pi, pi], clip(x, lo, hi), round half to even, select(cond, a, b), and
+    each(f, *vectors): f applied component by component to vectors of equal length (a tuple back with `SCALAR`;
+    with `ARRAY`, f applied once to the vectors stacked into arrays, the components on axis 0: the same
+    arithmetic, one NumPy call per operation instead of one per component)."""
 
     cos: Callable
     sin: Callable
@@ -71,7 +84,8 @@ class Ops(NamedTuple):
     clip: Callable
     round: Callable
     select: Callable
+    each: Callable
 
 
-SCALAR = Ops(math.cos, math.sin, wrap_angle, _clip, round, _select)
-ARRAY = Ops(np.cos, np.sin, wrap_angles, _clip_array, np.round, np.where)
+SCALAR = Ops(math.cos, math.sin, wrap_angle, _clip, round, _select, _each)
+ARRAY = Ops(np.cos, np.sin, wrap_angles, _clip_array, np.round, np.where, _each_array)

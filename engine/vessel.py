@@ -64,21 +64,22 @@ def vessel_rates(x: Num, y: Num, psi: Num, u: Num, v: Num, r: Num, tx: Num, ty: 
 def rk4_step(state: State | np.ndarray, tau: Sequence[Num] | np.ndarray, dt: float, k: Sequence[Num],
              ops: Ops = SCALAR) -> State:
     """One classical RK4 step of `vessel_rates` with tau held (zero-order hold): state and tau are sequences of
-    6 and 3 components (floats, or ndarrays of runs), returns the new 6 components as a tuple."""
-    f = vessel_rates
+    6 and 3 components (floats, or ndarrays of runs), returns the new 6 components (a tuple of floats; with
+    `ops.ARRAY`, a (6, R) array)."""
+    f, each = vessel_rates, ops.each
     tx, ty, tn = tau
     h = 0.5 * dt
+    w = dt / 6.0
     x, y, psi, u, v, r = state
     k1 = f(x, y, psi, u, v, r, tx, ty, tn, k, ops)
-    s2 = cast(State, tuple(a + h * b for a, b in zip(state, k1)))  # six components in, six out
+    s2: State = each(lambda a, b: a + h * b, state, k1)  # six components in, six out
     k2 = f(*s2, tx, ty, tn, k, ops)
-    s3 = cast(State, tuple(a + h * b for a, b in zip(state, k2)))
+    s3: State = each(lambda a, b: a + h * b, state, k2)
     k3 = f(*s3, tx, ty, tn, k, ops)
-    s4 = cast(State, tuple(a + dt * b for a, b in zip(state, k3)))
+    s4: State = each(lambda a, b: a + dt * b, state, k3)
     k4 = f(*s4, tx, ty, tn, k, ops)
-    w = dt / 6.0
-    return cast(State, tuple(a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-                             for a, b1, b2, b3, b4 in zip(state, k1, k2, k3, k4)))
+    return cast(State, each(lambda a, b1, b2, b3, b4: a + w * (b1 + 2.0 * b2 + 2.0 * b3 + b4),
+                            state, k1, k2, k3, k4))
 
 
 def rotation(psi: float) -> np.ndarray:

@@ -77,6 +77,26 @@ def test_accumulator_in_ticks_or_in_one_block_is_the_same():
                 assert x[k] == pytest.approx(y[k], rel=1e-12, nan_ok=True), k
 
 
+def test_buffered_ticks_give_the_same_bits_as_tick_by_tick_adds():
+    """`tick` buffers and hands blocks to `add`: sums still add tick after tick, so the figures are bit for bit
+    those of adding each tick alone (runs ending at different ticks: the `live` mask; blocks of 7 ticks)."""
+    rng = np.random.default_rng(2)
+    K, N, R = 40, 5, 3
+    pose, pd, w, wa = (rng.normal(0, 1, (K, 3, R)) for _ in range(4))
+    u = rng.uniform(0, 10, (K, N, R))
+    util = rng.uniform(0, 2, (K, R))
+    steps = np.array([39, 22, 30])
+    a = MetricsAccumulator(N, R, np.full((N, R), 9.0), np.zeros((3, R)))
+    b = MetricsAccumulator(N, R, np.full((N, R), 9.0), np.zeros((3, R)), block=7)
+    for k in range(K):
+        live = k <= steps
+        a.add(k, pose[k:k + 1], pd[k:k + 1], w[k:k + 1], wa[k:k + 1], u[k:k + 1], util[k:k + 1], live[None])
+        b.tick(k, pose[k], pd[k], w[k], wa[k], u[k], util[k], live)
+    ra = a.results(0.1, pose[-1], np.ones((3, R)), steps=steps, series=True)
+    rb = b.results(0.1, pose[-1], np.ones((3, R)), steps=steps, series=True)
+    assert ra == rb
+
+
 def test_every_output_has_the_same_names_and_shapes(tmp_path):
     sc = load_scenario("paper-sim")
     sc = sc.with_(mission=MissionConfig(**{**sc.mission.__dict__, "duration": 10.0}))
