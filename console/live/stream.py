@@ -83,14 +83,19 @@ class _StreamEndpoint(_Codec):
         """I/O thread: close a faulted device, reopen a missing one (every reopen_s). Returns the next due time.
         A caller with the descriptor in a selector unregisters it first (when `due`) and registers `sock` after."""
         if self._fault is not None:
-            reason, self._fault = self._fault, None
+            # The fault is taken and the device shut under one lock: a sender between the two (it writes under
+            # the lock) would hit the dying device again and leave a second fault for a device already closed,
+            # counted as a second disconnect (seen on a loaded machine).
             with self._lock:
+                reason, self._fault = self._fault, None
+                was_open = self.sock is not None
                 self._shut()
-            self.stats["disconnects"] += 1
-            self.error = reason
-            self._next_open = now + self.reopen_s
-            self._events.append(("link", 4, f"radio {self.url} disconnected: {reason}"
-                                 + (f"; reopening every {self.reopen_s:g} s" if self.auto_reopen else "")))
+            if was_open:
+                self.stats["disconnects"] += 1
+                self.error = reason
+                self._next_open = now + self.reopen_s
+                self._events.append(("link", 4, f"radio {self.url} disconnected: {reason}"
+                                     + (f"; reopening every {self.reopen_s:g} s" if self.auto_reopen else "")))
         if self._want and self.sock is None and self.auto_reopen and now >= self._next_open:
             self._try_open(now)
         if self.sock is None and self._want and self.auto_reopen:

@@ -247,7 +247,8 @@ def test_interrupt_kill_and_resume_redo_no_finished_run(small, tmp_path):
     assert code == -signal.SIGKILL
     second = _parts_rows(out)
     assert first < second < 24
-    p = subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=120)
+    # The rest of the campaign (up to 20 runs in one worker): a deadline, generous for a loaded machine.
+    p = subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     rep = json.loads(p.stdout)
     assert rep["already_done"] == second and rep["executed"] == 24 - second

@@ -253,7 +253,9 @@ def test_escape_inside_embedded_viewer_latches_estop(tmp_path, browser):
         page.keyboard.press("Escape")
         wait_until(lambda: c.get("/api/state").json()["estop"], timeout=3)
         assert all(t["thrust"] == 0.0 for t in c.get("/api/state").json()["tugs"])
-        page.wait_for_selector("#estop-banner:not([hidden])", timeout=3000)
+        # The banner: a deadline for the page to draw (software WebGL beside it can hold the page's frames for
+        # seconds on a loaded machine), not the e-stop's latency (just asserted through REST).
+        page.wait_for_selector("#estop-banner:not([hidden])", timeout=15_000)
         # It was the dashboard's listener in the iframe (the REST e-stop of this station), not only the viewer's
         # own Escape hotkey (source "viewer"), which skips text inputs:
         assert _estop_sources(c)[-1] == station, _estop_sources(c)

@@ -75,3 +75,27 @@ def test_serial_radios_shared_and_own_unplug_replug(tmp_path):
         sig = _state(c)["live"]["signing"]
         assert sig["accepted"] > 500 and sig["rejected_total"] == 0, sig
         assert all(sum(t["rejected"].values()) == 0 for t in ts.state()["tugs"])
+
+
+def test_a_fault_reported_again_after_the_close_is_one_disconnect(tmp_path):
+    """A radio unplugged while the loop is sending: the I/O thread takes the fault and closes the device under
+    the senders' lock, and a report for a device already closed (what a sender writing in between left behind,
+    seen on a loaded machine as two disconnects for one unplug) counts no second disconnect."""
+    from console.live.stream import PtyEndpoint, SerialEndpoint
+
+    path = str(tmp_path / "radio")
+    far = PtyEndpoint(f"pty:{path}", system_id=1, component_id=1).open()
+    near = SerialEndpoint(f"serial:{path}:921600", system_id=255, component_id=190).open()
+    try:
+        assert near.connected and near.stats["opens"] == 1
+        far.unplug()
+        wait_until(lambda: (near.receive(), near.due(time.monotonic()))[1], 5, what="the read fault noted")
+        near.service(time.monotonic())
+        assert not near.connected and near.sock is None and near.stats["disconnects"] == 1
+        near._broken(OSError(5, "Input/output error"))   # a sender's report of the device just closed
+        near.service(time.monotonic())
+        assert near.stats["disconnects"] == 1
+        assert sum("disconnected" in e[2] for e in near.take_events()) == 1
+    finally:
+        near.close()
+        far.close()
