@@ -56,6 +56,18 @@ def st(name):
     return _stations[name]
 
 
+def suggest(c, headers=None, **params) -> dict:
+    """POST /api/placement/suggest, the suggestion it shows. The answer waits up to the API's 10 s for the design
+    job; a loaded machine may take longer (504 "still being designed", the job goes on): then the proposal of GET
+    /api/placement, once it is there. The time itself is a benchmark's figure (benchmarks/placement.py)."""
+    r = c.post("/api/placement/suggest", params=params, headers=headers, timeout=120)
+    assert r.status_code in (200, 504), r.text
+    if r.status_code == 200:
+        return r.json()
+    assert "still being designed" in r.json()["error"], r.text
+    return wait_until(lambda: c.get("/api/placement").json()["proposal"], timeout=120, what="the suggestion")
+
+
 def test_heat_map_endpoint(console):
     _svc, c, _ = console
     d = c.get("/api/placement").json()
@@ -76,11 +88,7 @@ def test_suggest_apply_with_authority(console):
     assert c.post("/api/command/take", headers=st("a")).status_code == 200
     r = c.post("/api/placement/suggest", headers=st("b"))
     assert r.status_code == 409 and "station a is in command" in r.json()["error"]
-    t0 = time.monotonic()
-    r = c.post("/api/placement/suggest", headers=st("a"))
-    assert r.status_code == 200, r.text
-    p = r.json()
-    assert time.monotonic() - t0 < 10
+    p = suggest(c, st("a"))
     shown = c.get("/api/state").json()["proposal"]
     assert shown["id"] == p["id"] and shown["tolerate"] == 1 and len(shown["tugs"]) == 6
     before = c.get("/api/state").json()["tugs"]
@@ -114,7 +122,7 @@ def test_suggest_apply_with_authority(console):
 
 def test_stale_suggestion_withdrawn(console):
     _svc, c, _ = console
-    p = c.post("/api/placement/suggest", params={"tolerate": 0}).json()
+    p = suggest(c, tolerate=0)
     assert p["tolerate"] == 0
     r = c.put("/api/tugs/2", json={"alpha_deg": 265.0})
     assert r.status_code == 200, r.text

@@ -47,7 +47,8 @@ def test_killed_tug_regrasp_accepted_tugsim_transits_mission_resumes(tmp_path):
         ts.kill(KILL)
 
         # The proposal: an alarm, an event, GET /api/regrasp; the plan is engine.plan_regrasp's for this layout.
-        rg = wait_until(lambda: (g := c.get("/api/regrasp").json())["state"] == "proposed" and g, 5,
+        # (a deadline: the loss is detected within a second; the plan is a worker's job beside the loop)
+        rg = wait_until(lambda: (g := c.get("/api/regrasp").json())["state"] == "proposed" and g, 20,
                         what="re-grasp proposed")
         s = _state(c)
         assert s["mode"] == "safe" and any(a.startswith("re-grasp proposed after losing tug(s) 4") for a in s["alarms"])

@@ -112,8 +112,9 @@ def test_late_client_replay_and_back_to_live_look_at_the_barge(moved, elsewhere)
         assert "t = 6.0 s" in cv.view.status_md.content, cv.view.status_md.content
         n = len(look_ats(c))
         cv.end_replay()
-        la = wait_until(lambda: look_ats(c)[n:] or None, timeout=10)[-1]
-        assert math.hypot(la[0] - x, la[1] - y) < 0.02, la
+        # The camera ends on the live barge (a replayed frame drawn as the replay ended may be told first).
+        wait_until(lambda: (new := look_ats(c)[n:]) and math.hypot(new[-1][0] - x, new[-1][1] - y) < 0.02,
+                   timeout=10, what="the camera back on the live barge")
         # "Centre on barge" (button, through the protocol like a click): after the operator looked away.
         cv.client.camera.look_at = (x + 5.0, y + 5.0, 0.0)
         n = len(look_ats(c))
