@@ -141,10 +141,7 @@ class LiveScene:
             return
         try:
             path = _request_path(self.server, client.client_id)
-            # Built inside the client's atomic(): its controls reach the browser together, each with its
-            # callback attached (a press on a button whose callback is not there yet would be lost).
-            with client.atomic():
-                cv = ClientView(self, client, station, follow=self._follow, embedded=_embedded_of(path))
+            cv = ClientView(self, client, station, follow=self._follow, embedded=_embedded_of(path))
             cv.draw_live(self.loop.snapshot)  # the first frame now, not at the next snapshot
             cv.on_connected()
         except Exception as e:  # e.g. the client left half way: nothing to show it

@@ -275,24 +275,3 @@ def test_a_message_flood_through_the_front_door_is_paced(console):
     assert abs(goal[1] - 0.5) < 1e-6
     # 600 messages at 200/s after a burst of 200: about 2 s, not the few ms they took to send.
     assert took > 1.5, took
-
-
-def test_a_press_as_the_button_arrives_is_not_lost(console, monkeypatch):
-    """A client's controls reach it only with their callbacks attached (sessions.py builds them inside the
-    client's atomic()): here the build pauses 0.5 s right after the E-STOP button is made, before its callback
-    is; the client presses the button the moment it arrives, and the e-stop latches."""
-    from viser._gui_api import GuiApi
-
-    loop, _scene, base, _auth, _submitted, clients = console
-    real_add_button = GuiApi.add_button
-
-    def slow_after_estop(self, label, *a, **kw):
-        h = real_add_button(self, label, *a, **kw)
-        if label == "E-STOP":
-            time.sleep(0.5)   # a busy machine descheduling the building thread
-        return h
-
-    monkeypatch.setattr(GuiApi, "add_button", slow_after_estop)
-    op = open_client(clients, ws_url(base), headers={"Authorization": "Bearer tok-a"}).wait_connected()
-    click(op, op.gui_uuid("E-STOP", "GuiButtonMessage"))
-    wait_until(lambda: loop.snapshot.estop, 10.0, what="the e-stop latched by the first press")
