@@ -42,30 +42,25 @@ def bench_batch(widths: tuple[int, ...] = (1, 8, 64, 512), ticks: int = 400, rep
     from engine import Simulation, load_scenario
     from engine.batch import BatchSimulation
 
-    sim = Simulation(load_scenario("paper-sim"))
-    for _ in range(200):
-        sim.step()
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(ticks):
-            sim.step()
-        ts.append((time.perf_counter() - t0) / ticks)
-    rows = []
-    for w in widths:
-        dur = (200 + ticks * repeats + 10) / 100.0  # paper-sim steps at 100 Hz
-        b = BatchSimulation(_scenarios(w, dur))
+    def per_tick(step) -> float:
+        """Median seconds per call of step over `repeats` timings of `ticks` calls, after 200 to warm up."""
         for _ in range(200):
-            b.step()
-        bt = []
+            step()
+        ts = []
         for _ in range(repeats):
             t0 = time.perf_counter()
             for _ in range(ticks):
-                b.step()
-            bt.append((time.perf_counter() - t0) / ticks)
-        m = float(np.median(bt))
+                step()
+            ts.append((time.perf_counter() - t0) / ticks)
+        return float(np.median(ts))
+
+    single = per_tick(Simulation(load_scenario("paper-sim")).step)
+    rows = []
+    for w in widths:
+        dur = (200 + ticks * repeats + 10) / 100.0  # paper-sim steps at 100 Hz
+        m = per_tick(BatchSimulation(_scenarios(w, dur)).step)
         rows.append({"runs": w, "tick_us": m * 1e6, "run_tick_us": m * 1e6 / w})
-    return {"single_step_us": float(np.median(ts)) * 1e6, "batch": rows}
+    return {"single_step_us": single * 1e6, "batch": rows}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -166,7 +166,7 @@ class MetricsAccumulator:
         self.n_tugs, self.block = n_tugs, int(block)
         self._buf: dict[str, np.ndarray] | None = None
         self._k0 = self._nbuf = 0
-        self._buf_util = self._buf_live = False
+        self._buf_live = False
         self.u_sat = np.asarray(u_max, dtype=float).reshape(n_tugs, R) * SATURATION
         self.goal = np.asarray(goal, dtype=float).reshape(3, R)
         z = np.zeros(R)
@@ -197,9 +197,10 @@ class MetricsAccumulator:
             self._k0 = k
         i = self._nbuf
         b["pose"][i], b["pose_d"][i], b["w"][i], b["wa"][i], b["u"][i] = pose, pose_d, w, wa, u
-        if util is not None:
+        if util is None:
+            self.util_known = False   # as `add` says it (the buffered utilization is then not reported)
+        else:
             b["util"][i] = util
-            self._buf_util = True
         if live is not None:
             b["live"][i] = live
             self._buf_live = True
@@ -216,8 +217,8 @@ class MetricsAccumulator:
             return
         self._nbuf = 0
         self.add(self._k0, b["pose"][:n], b["pose_d"][:n], b["w"][:n], b["wa"][:n], b["u"][:n],
-                 b["util"][:n] if self._buf_util else None, b["live"][:n] if self._buf_live else None)
-        self._buf_util = self._buf_live = False
+                 b["util"][:n] if self.util_known else None, b["live"][:n] if self._buf_live else None)
+        self._buf_live = False
 
     def add(self, k0: int, pose: np.ndarray, pose_d: np.ndarray, w: np.ndarray, wa: np.ndarray, u: np.ndarray,
             util: np.ndarray | None = None, live: np.ndarray | None = None) -> None:
