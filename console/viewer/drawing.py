@@ -134,7 +134,12 @@ class SceneView:
         # filling the screen: about 350 ms a frame; toon about 60 ms; a transparent one about 500 ms). viser's
         # shader grid still costs about 150 ms a frame there (nothing on a GPU); a grid of long fat-line
         # segments would be cheaper but is drawn wrongly where a segment passes behind the camera.
+        # No environment map: viser's default one is turned into a PMREM in the first frame, which on software
+        # WebGL holds the page 8-12 s each time the viewer is opened (2.7 s without it, same machine). A sky/water
+        # hemisphere light gives the fill light the map gave.
         sc.configure_default_lights(True, cast_shadow=False)
+        sc.configure_environment_map(None)
+        sc.add_light_hemisphere("/fill", sky_color=(255, 255, 255), ground_color=(60, 100, 140), intensity=4.0)
         sc.add_mesh_simple("/water", wv, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), color=(25, 80, 140),
                            material="toon3", side="double", cast_shadow=False, receive_shadow=False)
         cell = 1.0 if max(w, h) <= 500 else 10.0

@@ -66,12 +66,14 @@ def test_goal_form_reaches_goal_and_bad_goal_shows_reason(tmp_path, browser, art
         page.fill("#goal-x", "2")
         page.fill("#goal-y", "1")
         page.fill("#goal-hdg", "75")  # compass 075 = psi 15 deg (math)
-        t_sent = c.get("/api/state").json()["t"]   # sim time before the goal (sign-in takes a while, at 10x)
         page.click("#go")
         page.wait_for_selector("#goal-msg.ok", timeout=5000)
         assert "planned" in page.inner_text("#goal-msg")
-        plan = c.get("/api/state").json()["plan"]
-        wait_until(lambda: c.get("/api/state").json()["t"] > t_sent + plan["duration_s"] + 3,
+        st = c.get("/api/state").json()
+        plan = st["plan"]
+        # The goal's own sim time (its event): at 10x, a page slow to send the click costs tens of sim seconds.
+        t_goal = max(e["t"] for e in st["events"] if e["kind"] == "goal")
+        wait_until(lambda: c.get("/api/state").json()["t"] > t_goal + plan["duration_s"] + 3,
                    timeout=plan["duration_s"] + 20)
         s = c.get("/api/state").json()
         assert math.hypot(s["pose"][0] - 2, s["pose"][1] - 1) < 0.02 and abs(math.degrees(s["pose"][2]) - 15) < 1

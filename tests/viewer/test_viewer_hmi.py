@@ -414,10 +414,13 @@ def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
         wait_until(lambda: _centred(frame), 60, 0.25)
         views = [v for v in svc.scene.views() if v.embedded]
         assert views and views[0].authorized
-        page.wait_for_timeout(1500)
-        page.screenshot(path=str(ARTIFACTS / "viewer-embedded-1440x900.png"), full_page=True)
+        # viser draws only while its canvas is on screen: the frame is scrolled into view and given two frames.
         frame_el = page.query_selector("#viewer")
+        frame_el.scroll_into_view_if_needed()
+        frame.evaluate("() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(r)))")
+        page.wait_for_timeout(1500)
         frame_el.screenshot(path=str(ARTIFACTS / "viewer-embedded-frame.png"))
+        page.screenshot(path=str(ARTIFACTS / "viewer-embedded-1440x900.png"), full_page=True)
     finally:
         ctx.close()
         api.stop()
