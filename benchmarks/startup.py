@@ -3,7 +3,8 @@ Reports, never asserts.
 
 Each command runs `--repeat` times in a fresh interpreter (`python -m console.cli ...`, bytecode cached by a first
 run that is not counted); the figures are the median and the best wall time, and the modules it loaded. `ctl
-state` is pointed at a closed port, so it measures start-up, the client and one refused connection.
+state (closed port)` measures start-up, the client and one refused connection; `ctl state (a console running)` asks
+a `tugswarm serve --no-viewer --no-record` started here (start-up, one answer parsed into the state's models).
 """
 
 from __future__ import annotations
@@ -21,12 +22,44 @@ COMMANDS = {
     "tugswarm --version": ["--version"],
     "tugswarm ctl --help": ["ctl", "--help"],
     "tugswarm ctl state (closed port)": ["ctl", "state", "--url", "http://127.0.0.1:9"],
+    "tugswarm ctl state (a console running)": ["ctl", "state", "--url", "{url}"],
 }
+TOKEN = "startup-benchmark-token-0123"
 HEAVY = ("httpx", "pydantic", "rich", "numpy", "scipy")
 
 
-def _once(args: list[str]) -> float:
+def _env() -> dict[str, str]:
     env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["TUGSWARM_TOKEN"] = TOKEN
+    return env
+
+
+def _serve():
+    """A `tugswarm serve` on a free port, answering; (process, url)."""
+    from console.server import free_port
+
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "console.cli", "serve", "--no-viewer", "--no-record", "--api-port",
+                          str(port)], env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"http://127.0.0.1:{port}"
+    import urllib.error
+    import urllib.request
+
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(url + "/api/state", timeout=2):
+                return p, url
+        except urllib.error.HTTPError:   # answering (401 without the token)
+            return p, url
+        except OSError:
+            time.sleep(0.2)
+    p.kill()
+    raise SystemExit(f"tugswarm serve did not answer at {url} within 120 s")
+
+
+def _once(args: list[str]) -> float:
+    env = _env()
     t = time.perf_counter()
     subprocess.run([sys.executable, "-m", "console.cli", *args], capture_output=True, env=env, timeout=60)
     return time.perf_counter() - t
@@ -34,7 +67,7 @@ def _once(args: list[str]) -> float:
 
 def _loaded(args: list[str]) -> list[str]:
     p = subprocess.run([sys.executable, "-X", "importtime", "-m", "console.cli", *args], capture_output=True,
-                       text=True, timeout=60)
+                       text=True, timeout=60, env=_env())
     tops = {line.split("|")[-1].strip().split(".")[0] for line in p.stderr.splitlines() if line.startswith("import time:")}
     return [m for m in HEAVY if m in tops]
 
@@ -47,17 +80,23 @@ def main(argv=None) -> None:
     from console.machine import machine
 
     out = {}
-    for name, args in COMMANDS.items():
-        _once(args)   # writes the bytecode caches
-        ts = [_once(args) for _ in range(a.repeat)]
-        out[name] = {"median_s": statistics.median(ts), "best_s": min(ts), "loads": _loaded(args)}
+    server, url = _serve()
+    try:
+        for name, args in COMMANDS.items():
+            args = [x.replace("{url}", url) for x in args]
+            _once(args)   # writes the bytecode caches
+            ts = [_once(args) for _ in range(a.repeat)]
+            out[name] = {"median_s": statistics.median(ts), "best_s": min(ts), "loads": _loaded(args)}
+    finally:
+        server.terminate()
+        server.wait(30)
     if a.json:
         print(json.dumps({"machine": machine(), "commands": out}, indent=1))
         return
     print(machine())
-    print(f"{'command':36s} {'median':>8s} {'best':>8s}  loads")
+    print(f"{'command':40s} {'median':>8s} {'best':>8s}  loads")
     for name, r in out.items():
-        print(f"{name:36s} {r['median_s']:7.3f}s {r['best_s']:7.3f}s  {', '.join(r['loads']) or '-'}")
+        print(f"{name:40s} {r['median_s']:7.3f}s {r['best_s']:7.3f}s  {', '.join(r['loads']) or '-'}")
 
 
 if __name__ == "__main__":

@@ -10,22 +10,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from console.api.models import (
-    AckResult,
-    Alarms,
-    ArmResult,
-    CommandInfo,
-    EstimatesResult,
-    EStopResult,
-    History,
-    HoldResult,
-    Plan,
-    RecordingInfo,
-    RouteInfo,
-    SessionInfo,
-    State,
-    Tug,
-)
+import console.api.models as models  # a lazy package: each model's module loads when an answer is first parsed
 from engine.heading import psi_of_compass
 
 __all__ = ["ROUTE_ACTIONS", "SSE", "Call"]
@@ -51,49 +36,58 @@ class Call:
         return kw
 
 
-def _many(model) -> Callable[[Any], list]:
-    return lambda body: [model.model_validate(x) for x in body]
+def _one(model: str) -> Callable[[Any], Any]:
+    """The answer parsed into console.api.models' `model` (looked up at the first answer, not at import)."""
+    return lambda body: getattr(models, model).model_validate(body)
+
+
+def _many(model: str) -> Callable[[Any], list]:
+    return lambda body: [getattr(models, model).model_validate(x) for x in body]
+
+
+#: one event of GET /api/stream
+parse_state = _one("State")
 
 
 def state() -> Call:
-    return Call("GET", "/api/state", State.model_validate)
+    return Call("GET", "/api/state", _one("State"))
 
 
 def tugs() -> Call:
-    return Call("GET", "/api/tugs", _many(Tug))
+    return Call("GET", "/api/tugs", _many("Tug"))
 
 
 def command() -> Call:
-    return Call("GET", "/api/command", CommandInfo.model_validate)
+    return Call("GET", "/api/command", _one("CommandInfo"))
 
 
 def session() -> Call:
-    return Call("GET", "/api/session", SessionInfo.model_validate)
+    return Call("GET", "/api/session", _one("SessionInfo"))
 
 
 def recordings() -> Call:
-    return Call("GET", "/api/recordings", _many(RecordingInfo))
+    return Call("GET", "/api/recordings", _many("RecordingInfo"))
 
 
 def alarms() -> Call:
-    return Call("GET", "/api/alarms", Alarms.model_validate)
+    return Call("GET", "/api/alarms", _one("Alarms"))
 
 
 def ack_alarms(ids: Sequence[int] | None) -> Call:
     body = {"all": True} if ids is None else {"ids": [int(i) for i in ids]}
-    return Call("POST", "/api/alarms/ack", AckResult.model_validate, json=body)
+    return Call("POST", "/api/alarms/ack", _one("AckResult"), json=body)
 
 
 def reset_estimates() -> Call:
-    return Call("POST", "/api/estimates/reset", EstimatesResult.model_validate)
+    return Call("POST", "/api/estimates/reset", _one("EstimatesResult"))
 
 
 def history(seconds: float) -> Call:
-    return Call("GET", "/api/history", History.model_validate, params={"seconds": seconds})
+    return Call("GET", "/api/history", _one("History"), params={"seconds": seconds})
 
 
 def take_command() -> Call:
-    return Call("POST", "/api/command/take", CommandInfo.model_validate)
+    return Call("POST", "/api/command/take", _one("CommandInfo"))
 
 
 def goal(x: float, y: float, psi_deg: float, regulate: bool, heading: float | None = None) -> Call:
@@ -102,28 +96,28 @@ def goal(x: float, y: float, psi_deg: float, regulate: bool, heading: float | No
             raise ValueError("give either psi_deg (math angle) or heading (compass), not both")
         psi_deg = math.degrees(psi_of_compass(heading))
     body = {"x": float(x), "y": float(y), "psi_deg": float(psi_deg), "regulate": bool(regulate)}
-    return Call("POST", "/api/goal", Plan.model_validate, json=body)
+    return Call("POST", "/api/goal", _one("Plan"), json=body)
 
 
 def hold() -> Call:
-    return Call("POST", "/api/hold", HoldResult.model_validate)
+    return Call("POST", "/api/hold", _one("HoldResult"))
 
 
 def route(waypoints: Sequence[dict] | None, name: str | None) -> Call:
     if waypoints is None:
-        return Call("GET", "/api/route", RouteInfo.model_validate)
+        return Call("GET", "/api/route", _one("RouteInfo"))
     body: dict[str, Any] = {"waypoints": [dict(w) for w in waypoints]}
     if name is not None:
         body["name"] = name
-    return Call("POST", "/api/route", RouteInfo.model_validate, json=body)
+    return Call("POST", "/api/route", _one("RouteInfo"), json=body)
 
 
 def route_control(action: str) -> Call:
     if action not in ROUTE_ACTIONS:
         raise ValueError(f"route action: pause, resume, skip or abort, got {action!r}")
     if action == "abort":
-        return Call("DELETE", "/api/route", RouteInfo.model_validate)
-    return Call("POST", f"/api/route/{action}", RouteInfo.model_validate)
+        return Call("DELETE", "/api/route", _one("RouteInfo"))
+    return Call("POST", f"/api/route/{action}", _one("RouteInfo"))
 
 
 def route_plan(x: float, y: float, psi_deg: float) -> Call:
@@ -132,15 +126,15 @@ def route_plan(x: float, y: float, psi_deg: float) -> Call:
 
 
 def estop(reset: bool) -> Call:
-    return Call("POST", "/api/estop/reset" if reset else "/api/estop", EStopResult.model_validate)
+    return Call("POST", "/api/estop/reset" if reset else "/api/estop", _one("EStopResult"))
 
 
 def arm() -> Call:
-    return Call("POST", "/api/arm", ArmResult.model_validate)
+    return Call("POST", "/api/arm", _one("ArmResult"))
 
 
 def disarm(force: bool) -> Call:
-    return Call("POST", "/api/disarm", ArmResult.model_validate, params={"force": "true"} if force else None)
+    return Call("POST", "/api/disarm", _one("ArmResult"), params={"force": "true"} if force else None)
 
 
 class SSE:

@@ -26,32 +26,34 @@ import math
 import ssl
 import time
 from collections.abc import AsyncIterator, Iterator, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import httpx
 
 import console.client.calls as calls  # (not `from . import`: the package imports this module lazily)
-from console.api.models import (
-    AckResult,
-    Alarms,
-    ArmResult,
-    CommandInfo,
-    EstimatesResult,
-    EStopResult,
-    History,
-    HoldResult,
-    Plan,
-    RecordingInfo,
-    RouteInfo,
-    SessionInfo,
-    State,
-    Tug,
-)
 from engine.heading import pose_text
 
 from .calls import Call
 from .config import DEFAULT_URL, STATION_HEADER, ConsoleError, default_url, resolve_client_token
 from .config import check_station as _check_station
+
+if TYPE_CHECKING:  # the models load with the first answer (console.client.calls)
+    from console.api.models import (
+        AckResult,
+        Alarms,
+        ArmResult,
+        CommandInfo,
+        EstimatesResult,
+        EStopResult,
+        History,
+        HoldResult,
+        Plan,
+        RecordingInfo,
+        RouteInfo,
+        SessionInfo,
+        State,
+        Tug,
+    )
 
 __all__ = [
     "DEFAULT_URL",
@@ -291,7 +293,7 @@ class Console(_Base):
                     r.read()
                     raise _error_from(r)
                 for d in _parse_sse(r.iter_lines()):
-                    yield State.model_validate(d)
+                    yield calls.parse_state(d)
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
 
@@ -447,7 +449,7 @@ class AsyncConsole(_Base):
                 sse = calls.SSE()
                 async for line in r.aiter_lines():
                     if (d := sse.feed(line)) is not None:
-                        yield State.model_validate(d)
+                        yield calls.parse_state(d)
         except httpx.TransportError as e:
             raise self._unreachable(e) from None
 

@@ -98,3 +98,46 @@ def test_the_state_as_served_is_the_snapshots_fields():
     assert d["tugs"][0] == loop.snapshot.tugs[0].as_dict() and d["hull"][0] == list(loop.snapshot.hull[0])
     m.State.model_validate(d | {"watchdog": {"ok": True, "age_s": 0.0}})
     assert set(d) <= set(m.State.model_fields), set(d) - set(m.State.model_fields)
+
+
+def test_the_models_package_names_each_model_once_and_loads_a_module_when_asked():
+    """console.api.models is one module per resource behind a lazy package: each name has one home module,
+    `__all__` is every name, and importing the package (as `tugswarm ctl` does before any answer) loads neither
+    pydantic nor a model; asking for `State` loads the state's module and nothing of placement or the requests."""
+    import ast
+    import pathlib
+    import subprocess
+    import sys
+
+    import console.api.models as m
+
+    assert sorted(m.__all__) == sorted(m._HOME)
+    pkg = pathlib.Path(m.__file__).parent
+    defined = {}
+    for p in pkg.glob("*.py"):
+        tree = ast.parse(p.read_text())
+        # Tug, Alarm and LoopStats are generated (assigned in the else of `if TYPE_CHECKING:`).
+        nodes = [x for node in tree.body for x in ([node, *node.orelse] if isinstance(node, ast.If) else [node])]
+        for node in nodes:
+            if isinstance(node, (ast.ClassDef, ast.FunctionDef)):
+                names = [node.name]
+            elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+                names = [node.target.id]
+            else:
+                names = [t.id for t in getattr(node, "targets", []) if isinstance(t, ast.Name)]
+            for n in names:
+                if n in m._HOME:
+                    assert n not in defined, f"{n} declared in {defined.get(n)} and {p.stem}"
+                    defined[n] = p.stem
+    assert defined == m._HOME
+    for n, home in m._HOME.items():
+        assert getattr(m, n) is getattr(__import__(f"console.api.models.{home}", fromlist=[n]), n), n
+    code = ("import sys, console.api.models as m, console.client.calls\n"
+            "before = sorted(k for k in sys.modules if k.startswith(('pydantic', 'console.api.models.')))\n"
+            "m.State\n"
+            "after = sorted(k for k in sys.modules if k.startswith('console.api.models.'))\n"
+            "print(before, after)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    before, after = out.stdout.strip().split("] [")
+    assert before == "[", before
+    assert "'console.api.models.state'" in after and "placement" not in after and "requests" not in after, after
