@@ -76,9 +76,12 @@ def test_help_and_usage_errors_load_neither_httpx_nor_the_models(args):
 
 
 def test_ctl_does_not_load_httpxs_own_command_line():
-    mods = _imported("ctl", "state", "--url", "http://127.0.0.1:9")
-    assert {"httpx", "pydantic"} <= mods                       # the client did load
+    full = _modules("ctl", "state", "--url", "http://127.0.0.1:9")
+    mods = {m.split(".")[0] for m in full}
+    assert "httpx" in mods                                     # the client did load
     assert not {"rich", "click", "pygments"} & mods, sorted(mods)
+    # No answer came (a closed port), so no response model was needed: the models load with the first answer.
+    assert not {m for m in full if m == "pydantic" or m.startswith("console.api.models.")}, sorted(full)
 
 
 def test_version_is_read_when_asked():

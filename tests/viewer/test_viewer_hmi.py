@@ -96,8 +96,15 @@ def test_late_client_replay_and_back_to_live_look_at_the_barge(moved, elsewhere)
         # Replay start: the recording's barge, at its own start; back to live: the live barge again.
         n = len(look_ats(c))
         cv.replay(str(rec_path))
-        la = wait_until(lambda: look_ats(c)[n:] or None, timeout=10)[-1]
-        assert math.hypot(la[0] - rec_start[0], la[1] - rec_start[1]) < 0.02, (la, rec_start)
+        # The last look-at told is the recording's barge (a live one told just before the replay began may still
+        # be arriving first on a busy machine; none may follow the replay's).
+        def at_rec(L):
+            return L[-1] if L and math.hypot(L[-1][0] - rec_start[0], L[-1][1] - rec_start[1]) < 0.02 else None
+        try:
+            wait_until(lambda: at_rec(look_ats(c)[n:]), timeout=10)
+        except AssertionError:
+            raise AssertionError(f"look-ats after the replay began: {look_ats(c)[n:]}, recording at {rec_start}") \
+                from None
         # Scrubbing: the camera moves with the replayed barge, and the Status panel shows the replayed state
         # at once (not the live one until some later draw).
         cv.follow.value = True
