@@ -410,7 +410,9 @@ def mouse_drag_arrow(page, name, parent, direction, dist):
     (sx, sy), (ex, ey) = r["start"], r["end"]
     page.mouse.move(sx, sy)
     page.mouse.down()
-    page.mouse.move(ex, ey, steps=15)
+    # Five moves on the way (each waits for a frame: about 0.5 s in software WebGL): the gizmo follows the
+    # pointer's ray, not the sum of the steps, so more steps only cost time.
+    page.mouse.move(ex, ey, steps=5)
     # As a hand does: rest at the end before letting go, so the gizmo (moved on the page's animation frames,
     # slow in software WebGL) has reached the pointer when the release is sent.
     for _ in range(3):
