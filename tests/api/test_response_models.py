@@ -141,3 +141,17 @@ def test_the_models_package_names_each_model_once_and_loads_a_module_when_asked(
     before, after = out.stdout.strip().split("] [")
     assert before == "[", before
     assert "'console.api.models.state'" in after and "placement" not in after and "requests" not in after, after
+
+
+def test_every_model_the_client_names_exists():
+    """console.client.calls names its answers' models by name (resolved at the first answer, so ctl starts
+    without pydantic): each name is one of console.api.models'."""
+    import pathlib
+    import re
+
+    import console.api.models as m
+    import console.client.calls as calls
+
+    named = set(re.findall(r'_(?:one|many)\("(\w+)"\)', pathlib.Path(calls.__file__).read_text()))
+    assert len(named) >= 12, named
+    assert named <= set(m._HOME), named - set(m._HOME)
