@@ -42,7 +42,8 @@ def _one(model: str) -> Callable[[Any], Any]:
 
 
 def _many(model: str) -> Callable[[Any], list]:
-    return lambda body: [getattr(models, model).model_validate(x) for x in body]
+    one = _one(model)
+    return lambda body: [one(x) for x in body]
 
 
 #: one event of GET /api/stream
@@ -50,7 +51,7 @@ parse_state = _one("State")
 
 
 def state() -> Call:
-    return Call("GET", "/api/state", _one("State"))
+    return Call("GET", "/api/state", parse_state)
 
 
 def tugs() -> Call:
