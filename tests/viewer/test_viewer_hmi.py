@@ -74,6 +74,18 @@ def elsewhere(tmp_path_factory):
     return p, tuple(L.pose[0])
 
 
+@pytest.mark.process
+def test_a_client_gets_no_environment_map_and_a_fill_light(moved):
+    """viser's default environment map is turned into a PMREM in a page's first frame: on software WebGL that held
+    the page 10 s each time the viewer opened (2.5 s without it). Every client is told to have none, and gets the
+    hemisphere light that fills in for it."""
+    _loop, scene = moved
+    c, _cv = connect(scene, "api")
+    env = c.wait_for("EnvironmentMapMessage")
+    assert env["hdri_data"] is None, {k: v for k, v in env.items() if k != "hdri_data"}
+    assert any(m.get("name") == "/fill" for m in c.find("HemisphereLightMessage"))
+
+
 # The camera ------------------------------------------------------------------------------------------------
 @pytest.mark.process
 def test_late_client_replay_and_back_to_live_look_at_the_barge(moved, elsewhere):
