@@ -5,6 +5,7 @@ Each command runs `--repeat` times in a fresh interpreter (`python -m console.cl
 run that is not counted); the figures are the median and the best wall time, and the modules it loaded. `ctl
 state (closed port)` measures start-up, the client and one refused connection; `ctl state (a console running)` asks
 a `tugswarm serve --no-viewer --no-record` started here (start-up, one answer parsed into the state's models).
+`tugswarm serve (until it answers)` is that console's own start-up: from its launch to its first HTTP answer.
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ def _env() -> dict[str, str]:
     return env
 
 
+SERVE_ROW = "tugswarm serve (until it answers)"
+
+
 def _serve():
     """A `tugswarm serve` on a free port, answering; (process, url)."""
     from console.server import free_port
@@ -53,7 +57,7 @@ def _serve():
         except urllib.error.HTTPError:   # answering (401 without the token)
             return p, url
         except OSError:
-            time.sleep(0.2)
+            time.sleep(0.05)
     p.kill()
     raise SystemExit(f"tugswarm serve did not answer at {url} within 120 s")
 
@@ -90,6 +94,14 @@ def main(argv=None) -> None:
     finally:
         server.terminate()
         server.wait(30)
+    ts = []
+    for _ in range(a.repeat):
+        t = time.perf_counter()
+        p, _url = _serve()
+        ts.append(time.perf_counter() - t)
+        p.terminate()
+        p.wait(30)
+    out[SERVE_ROW] = {"median_s": statistics.median(ts), "best_s": min(ts), "loads": []}
     if a.json:
         print(json.dumps({"machine": machine(), "commands": out}, indent=1))
         return

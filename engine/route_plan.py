@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 import shapely
 from numpy.typing import ArrayLike
-from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import Point
 
 from .trajectory import Unreachable
@@ -167,6 +166,8 @@ def plan_route(chart: Chart, hull_vertices: ArrayLike, start: Sequence[float] | 
     L = np.hypot(*(P[j] - P[i]).T)
     W[i[ok], j[ok]] = np.maximum(L[ok], 1e-12)
     W = W + W.T
+    from scipy.sparse.csgraph import dijkstra  # here: scipy.sparse is not paid for by every importer
+
     dist, pred = dijkstra(W, directed=False, indices=0, return_predecessors=True)
     if not math.isfinite(dist[1]):
         raise Unreachable("no way around the no-go zones from here to the goal inside the operating area")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import lsq_linear
 
 from .base import Allocator, BoolArray, FloatArray
 
@@ -15,6 +14,8 @@ def bvls_solve(B: FloatArray, w: FloatArray, h: FloatArray, eps: float = 0.0) ->
     the Tikhonov (minimum-effort) solution exactly. Tugs with h_i = 0 are left out
     because lsq_linear wants strictly ordered bounds.
     """
+    from scipy.optimize import lsq_linear  # here, not with the engine: scipy.optimize takes about 0.6 s to import
+
     u = np.zeros(B.shape[1])
     live = np.flatnonzero(h > 0.0)
     if live.size == 0:

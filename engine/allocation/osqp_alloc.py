@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
-import osqp
-import scipy.sparse as sp
 
 from .base import Allocator, BoolArray, FloatArray, tikhonov_eps
 from .dual_newton import dual_point, solve_dual_newton
 
-_OSQP_OK = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE, osqp.SolverStatus.OSQP_MAX_ITER_REACHED}
+if TYPE_CHECKING:
+    import osqp
+# osqp and scipy.sparse are imported where OSQP is first set up (nearly never: see below), not with the engine: a
+# console, a campaign worker or a notebook that imports the allocators does not pay for them (about 0.2 s).
 
 
 class OsqpAllocator(Allocator):
@@ -63,6 +64,9 @@ class OsqpAllocator(Allocator):
     def _ensure_osqp(self) -> osqp.OSQP:
         if self._osqp is not None:
             return self._osqp
+        import osqp
+        import scipy.sparse as sp
+
         B = self._B
         n = B.shape[1]
         P = sp.diags(np.concatenate([np.full(n, self._eps), np.ones(3)]), format="csc")
@@ -109,6 +113,10 @@ class OsqpAllocator(Allocator):
         # OSQP's own iterate may be many calls old when the Newton path answered them.
         solver.warm_start(x=np.concatenate([self._u_last, B @ self._u_last - self._w_last]))
         res = solver.solve(raise_error=False)
-        if res.info.status_val not in _OSQP_OK or not np.isfinite(res.x).all():
+        import osqp
+
+        ok = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+              osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
+        if res.info.status_val not in ok or not np.isfinite(res.x).all():
             return None
         return np.clip(res.x[:n], 0.0, h)

@@ -44,8 +44,22 @@ def test_help_and_ctl_load_no_numerics(args):
     assert {m for m in mods if m.split(".")[0] == "engine"} <= {"engine", "engine.heading"}, sorted(mods)
 
 
-def test_a_command_that_computes_loads_the_engine():
-    assert {"engine", "scipy"} <= _imported("simulate", "--duration", "0.1", "--no-record", "--quiet", "--json")
+def test_a_command_that_computes_loads_the_engine_but_not_scipy():
+    """The engine imports scipy, osqp and the rest where a law needs them (BVLS, OSQP's fallback, the route
+    planner's graph, placement), so a run with the default allocator never loads them."""
+    top = _imported("simulate", "--duration", "0.1", "--no-record", "--quiet", "--json")
+    assert {"engine", "numpy", "mcap"} <= top, sorted(top)
+    assert not {"scipy", "osqp"} & top, sorted(top)
+
+
+def test_the_consoles_modules_load_no_scipy():
+    """`tugswarm serve` builds console.server: importing it (the API, the loop, the viewer) took 0.8 s more when the
+    allocators imported scipy.optimize and osqp at the top, paid by every console that starts."""
+    code = "import sys, console.server; print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"
+    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    top = set(p.stdout.split())
+    assert {"console", "engine", "numpy", "fastapi", "viser"} <= top, p.stderr[-2000:]
+    assert not {"scipy", "osqp"} & top, sorted(top)
 
 
 def test_the_clis_names_are_the_engines():
