@@ -38,13 +38,15 @@ def _env() -> dict[str, str]:
 SERVE_ROW = "tugswarm serve (until it answers)"
 
 
-def _serve():
-    """A `tugswarm serve` on a free port, answering; (process, url)."""
+def _serve(*, viewer: bool = False):
+    """A `tugswarm serve --no-record` (and `--no-viewer` unless `viewer`) on a free port, answering; (process,
+    url)."""
     from console.server import free_port
 
     port = free_port()
-    p = subprocess.Popen([sys.executable, "-m", "console.cli", "serve", "--no-viewer", "--no-record", "--api-port",
-                          str(port)], env=_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen([sys.executable, "-m", "console.cli", "serve", *([] if viewer else ["--no-viewer"]),
+                          "--no-record", "--api-port", str(port)], env=_env(), stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
     import urllib.error
     import urllib.request

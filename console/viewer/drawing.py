@@ -44,6 +44,7 @@ from .style import (
     COL_HULL,
     COL_OUTLINE,
     COL_SAT,
+    COL_WATER,
     DECK_Z,
     GOAL_GIZMO_MIN,
     GOAL_HANDLE_DIRS,
@@ -128,25 +129,24 @@ class SceneView:
         sc = self.scene
         x0, x1, y0, y1 = extent if extent is not None else (-20.0, 20.0, -20.0, 20.0)
         w, h = x1 - x0, y1 - y0
-        wv = np.array([[x0, y0, -0.02], [x1, y0, -0.02], [x1, y1, -0.02], [x0, y1, -0.02]], np.float32)
         # Kept cheap for software WebGL (measured at 1280 x 800 on 2 cores, full frame about 0.6 s -> 0.2 s):
-        # no shadows (a shadow pass every frame the barge moves: 0.3-1 s), toon water (a standard-material plane
-        # filling the screen: about 350 ms a frame; toon about 60 ms; a transparent one about 500 ms). viser's
-        # shader grid still costs about 150 ms a frame there (nothing on a GPU); a grid of long fat-line
-        # segments would be cheaper but is drawn wrongly where a segment passes behind the camera.
+        # no shadows (a shadow pass every frame the barge moves: 0.3-1 s); the water is the grid's own plane colour,
+        # one full-screen pass with the lines (a separate toon-lit water plane under the grid was a second one:
+        # 3.9 -> 5.5 frames/s moving, benchmarks/viewer_frame.py; a standard-material plane cost about 350 ms a
+        # frame, a transparent one about 500 ms). The colour is the one the lit water plane was drawn in. The grid
+        # fades over 20x the water's size, so the water stays opaque to its edges (the lines fade only a little).
+        # A grid of fat-line segments is no cheaper there (0.8 frames/s) and is drawn wrongly behind the camera.
         # No environment map: viser's default one is turned into a PMREM in the first frame, which on software
         # WebGL holds the page 8-12 s each time the viewer is opened (2.7 s without it, same machine). A sky/water
         # hemisphere light gives the fill light the map gave.
         sc.configure_default_lights(True, cast_shadow=False)
         sc.configure_environment_map(None)
         sc.add_light_hemisphere("/fill", sky_color=(255, 255, 255), ground_color=(60, 100, 140), intensity=4.0)
-        sc.add_mesh_simple("/water", wv, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), color=(25, 80, 140),
-                           material="toon3", side="double", cast_shadow=False, receive_shadow=False)
         cell = 1.0 if max(w, h) <= 500 else 10.0
         sc.add_grid("/grid", width=w, height=h, plane="xy", position=((x0 + x1) / 2, (y0 + y1) / 2, -0.01),
                     cell_size=cell, section_size=cell * 10, cell_color=(60, 125, 190), section_color=(140, 200, 240),
-                    cell_thickness=1.2, section_thickness=2.0,
-                    fade_distance=max(w, h) * 2, shadow_opacity=0.0)
+                    cell_thickness=1.2, section_thickness=2.0, plane_color=COL_WATER, plane_opacity=1.0,
+                    fade_distance=max(w, h) * 20, shadow_opacity=0.0)
         if workspace is not None:
             a, b, c, d = workspace
             sc.add_line_segments("/workspace", segments(np.array([[a, c], [b, c], [b, d], [a, d]]), 0.0, True),

@@ -11,6 +11,7 @@ BAR_W = 0.03
 CAP_Z = DECK_Z + 0.01  # capability curves and wrench arrows float just above the deck
 
 COL_HULL = (150, 110, 70)
+COL_WATER = (0, 106, 189)  # as the lit water plane drew it before it became the grid's plane colour
 COL_OUTLINE = (60, 40, 20)
 COL_BOAT = (245, 200, 40)
 COL_GREY = (150, 150, 150)

@@ -226,9 +226,9 @@ def test_undo_restores_the_previous_layout(moved):
         # Then its push direction from the panel.
         cv.tug_sel.value = "3 (tug-3)"
         wait_until(lambda: (scene.update_once() or True) and (cv._sel_key or (0,))[0] == 3, timeout=5)
-        import time
-        time.sleep(0.5)  # the dropdown's own callback (on viser's loop) syncs the slider to tug 3 first
-        cv.tug_alpha.value = -80.0
+        # The slider from the client, as an operator moves it: its message reaches viser's loop after the
+        # dropdown's own callback (scheduled there by the selection above) has synced the slider to tug 3.
+        c.send(message("GuiUpdateMessage", uuid=c.gui_uuid("push direction (deg)"), updates={"value": -80.0}))
         c.send(message("GuiUpdateMessage", uuid=c.gui_uuid("Apply push direction"), updates={"value": True}))
         wait_until(lambda: abs(tug(loop.snapshot, 3).alpha_deg + 80.0) < 1e-6, timeout=5)
         scene.update_once()
