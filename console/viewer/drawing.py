@@ -132,7 +132,7 @@ class SceneView:
         # Kept cheap for software WebGL (measured at 1280 x 800 on 2 cores, full frame about 0.6 s -> 0.2 s):
         # no shadows (a shadow pass every frame the barge moves: 0.3-1 s); the water is the grid's own plane colour,
         # one full-screen pass with the lines (a separate toon-lit water plane under the grid was a second one:
-        # 3.9 -> 5.5 frames/s moving, benchmarks/viewer_frame.py; a standard-material plane cost about 350 ms a
+        # 2.0 -> 2.9 frames/s moving, benchmarks/viewer_frame.py; a standard-material plane cost about 350 ms a
         # frame, a transparent one about 500 ms). The colour is the one the lit water plane was drawn in. The grid
         # fades over 20x the water's size, so the water stays opaque to its edges (the lines fade only a little).
         # A grid of fat-line segments is no cheaper there (0.8 frames/s) and is drawn wrongly behind the camera.

@@ -40,7 +40,9 @@ class BvlsAllocator(Allocator):
     name = "bvls"
 
     def _setup(self) -> None:
-        pass
+        # scipy.optimize is loaded when the allocator is made (a console's start, or a layout change), not in the
+        # first control tick that solves.
+        import scipy.optimize  # noqa: F401
 
     def _solve(self, w: FloatArray, mask: BoolArray | None) -> FloatArray:
         h = self._u_max if mask is None else np.where(mask, self._u_max, 0.0)

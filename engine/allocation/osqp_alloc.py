@@ -11,8 +11,9 @@ from .dual_newton import dual_point, solve_dual_newton
 
 if TYPE_CHECKING:
     import osqp
-# osqp and scipy.sparse are imported where OSQP is first set up (nearly never: see below), not with the engine: a
-# console, a campaign worker or a notebook that imports the allocators does not pay for them (about 0.2 s).
+# osqp and scipy.sparse are imported when an OsqpAllocator is made, not with the engine: a console, a campaign worker
+# or a notebook that imports the allocators but uses another does not pay for them (about 0.2 s). Made, not at the
+# first OSQP solve: that comes when the Newton method fails, in a control tick that must not wait for an import.
 
 
 class OsqpAllocator(Allocator):
@@ -52,6 +53,9 @@ class OsqpAllocator(Allocator):
     )
 
     def _setup(self) -> None:
+        import osqp  # noqa: F401 (loaded here, used by _ensure_osqp and _run_osqp: see the module's note)
+        import scipy.sparse  # noqa: F401
+
         B = self._B
         n = B.shape[1]
         self._eps = tikhonov_eps(B)

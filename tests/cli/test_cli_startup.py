@@ -52,6 +52,19 @@ def test_a_command_that_computes_loads_the_engine_but_not_scipy():
     assert not {"scipy", "osqp"} & top, sorted(top)
 
 
+def test_an_allocator_loads_its_solver_when_made_not_in_its_first_solve():
+    """The lazy imports stay out of the control tick: making an OSQP or BVLS allocator (a console's start, a layout
+    change) loads its solver; OSQP's is otherwise first needed in the tick where the Newton method fails."""
+    code = ("import sys, numpy as np; from engine import make_allocator, PAPER_LAYOUT; import math\n"
+            "B = np.array([[math.cos(math.radians(a)) for *_, a in PAPER_LAYOUT], "
+            "[math.sin(math.radians(a)) for *_, a in PAPER_LAYOUT], [0.0] * 6])\n"
+            "before = {'osqp', 'scipy.sparse', 'scipy.optimize'} & set(sys.modules)\n"
+            "make_allocator('osqp', B, 50.0); osqp = {'osqp', 'scipy.sparse'} <= set(sys.modules)\n"
+            "make_allocator('bvls', B, 50.0); print(sorted(before), osqp, 'scipy.optimize' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert p.stdout.split() == ["[]", "True", "True"], p.stdout + p.stderr[-2000:]
+
+
 def test_the_consoles_modules_load_no_scipy():
     """`tugswarm serve` builds console.server: importing it (the API, the loop, the viewer) took 0.8 s more when the
     allocators imported scipy.optimize and osqp at the top, paid by every console that starts."""
