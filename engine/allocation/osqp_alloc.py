@@ -53,9 +53,11 @@ class OsqpAllocator(Allocator):
     )
 
     def _setup(self) -> None:
-        import osqp  # noqa: F401 (loaded here, used by _ensure_osqp and _run_osqp: see the module's note)
-        import scipy.sparse  # noqa: F401
+        import osqp
+        import scipy.sparse  # noqa: F401 (loaded here for _ensure_osqp: see the module's note)
 
+        self._ok = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
+                    osqp.SolverStatus.OSQP_MAX_ITER_REACHED}
         B = self._B
         n = B.shape[1]
         self._eps = tikhonov_eps(B)
@@ -117,10 +119,6 @@ class OsqpAllocator(Allocator):
         # OSQP's own iterate may be many calls old when the Newton path answered them.
         solver.warm_start(x=np.concatenate([self._u_last, B @ self._u_last - self._w_last]))
         res = solver.solve(raise_error=False)
-        import osqp
-
-        ok = (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE,
-              osqp.SolverStatus.OSQP_MAX_ITER_REACHED)
-        if res.info.status_val not in ok or not np.isfinite(res.x).all():
+        if res.info.status_val not in self._ok or not np.isfinite(res.x).all():
             return None
         return np.clip(res.x[:n], 0.0, h)

@@ -55,9 +55,8 @@ def test_a_command_that_computes_loads_the_engine_but_not_scipy():
 def test_an_allocator_loads_its_solver_when_made_not_in_its_first_solve():
     """The lazy imports stay out of the control tick: making an OSQP or BVLS allocator (a console's start, a layout
     change) loads its solver; OSQP's is otherwise first needed in the tick where the Newton method fails."""
-    code = ("import sys, numpy as np; from engine import make_allocator, PAPER_LAYOUT; import math\n"
-            "B = np.array([[math.cos(math.radians(a)) for *_, a in PAPER_LAYOUT], "
-            "[math.sin(math.radians(a)) for *_, a in PAPER_LAYOUT], [0.0] * 6])\n"
+    code = ("import sys; from engine import load_scenario, make_allocator\n"
+            "B = load_scenario('paper-sim').layout.B\n"
             "before = {'osqp', 'scipy.sparse', 'scipy.optimize'} & set(sys.modules)\n"
             "make_allocator('osqp', B, 50.0); osqp = {'osqp', 'scipy.sparse'} <= set(sys.modules)\n"
             "make_allocator('bvls', B, 50.0); print(sorted(before), osqp, 'scipy.optimize' in sys.modules)")
