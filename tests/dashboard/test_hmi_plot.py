@@ -153,8 +153,15 @@ def test_compass_headings(tmp_path, browser):
                    and abs(c.get("/api/state").json()["velocity"][2]) < 1e-3, timeout=40, interval=0.2)
         psi = math.degrees(c.get("/api/state").json()["pose"][2])
         want = (90 - psi) % 360
-        hdg = page.inner_text("#plot-hdg")
-        assert hdg.startswith("HDG ") and abs(float(hdg[4:].rstrip("°")) - want) <= 0.11, (hdg, want)
+
+        def readout_settled():
+            # the page's stream may be a frame behind the state just read (at 10x, a frame of the turn is 0.2 deg)
+            h = page.inner_text("#plot-hdg")
+            return h.startswith("HDG ") and abs(float(h[4:].rstrip("°")) - want) <= 0.11
+        try:
+            wait_until(readout_settled, timeout=10, interval=0.1)
+        except AssertionError:
+            raise AssertionError((page.inner_text("#plot-hdg"), want)) from None
         # The math angle on hover (the heading readout's tooltip, and the status line's), once the page has drawn
         # the settled pose (its stream may be a frame behind the state just read).
         page.wait_for_function("(document.getElementById('plot-hdg').title || '').includes('ψ = 30.0°')",
