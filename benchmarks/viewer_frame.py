@@ -35,7 +35,7 @@ def _gpu_cpu_s() -> float:
     return float(sum(int(line.split(None, 1)[0]) for line in out if "--type=gpu" in line and "chromium" in line))
 
 
-def measure(url: str, width: int, height: int) -> dict:
+def measure(url: str, width: int, height: int, dpr: float | None = None) -> dict:
     import httpx
     from playwright.sync_api import sync_playwright
 
@@ -47,7 +47,7 @@ def measure(url: str, width: int, height: int) -> dict:
             ctx.request.post(url + "/api/viewer/pass", headers={"X-Tugswarm-CSRF": r.json()["csrf"]})
             pg = ctx.new_page()
             t0 = time.perf_counter()
-            pg.goto(url + "/viewer/")
+            pg.goto(url + "/viewer/" + (f"?fixedDpr={dpr:g}" if dpr else ""))
             pg.wait_for_function("() => window.__viserMutable != null && "
                                  "!document.body.innerText.includes('Connecting...')", timeout=60_000)
             t1 = time.perf_counter()
@@ -64,7 +64,7 @@ def measure(url: str, width: int, height: int) -> dict:
             httpx.post(url + "/api/goal", json={"x": 0.0, "y": 0.0}, headers=h)
         finally:
             b.close()
-    return {"viewport": f"{width}x{height}", "open_s": t1 - t0, "first_frame_s": t2 - t1, "fps_moving": fps,
+    return {"viewport": f"{width}x{height}", "dpr": dpr or "auto", "open_s": t1 - t0, "first_frame_s": t2 - t1, "fps_moving": fps,
             "gpu_process_cores": cores}
 
 
@@ -72,6 +72,9 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.viewer_frame", description=__doc__.splitlines()[0])
     ap.add_argument("--viewport", action="append", metavar="WxH",
                     help="viewport(s) to measure (default: 1280x800 and 640x400)")
+    ap.add_argument("--dpr", action="append", type=float, metavar="X",
+                    help="viser's fixed pixel ratio (?fixedDpr=X, as the dashboard asks on software WebGL); several "
+                         "to compare; default: viser's own adaptive ratio")
     ap.add_argument("--repeat", type=int, default=2, help="measurements per viewport (default 2)")
     ap.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     a = ap.parse_args(argv)
@@ -84,7 +87,8 @@ def main(argv=None) -> None:
     rows = []
     try:
         for w, h in vps:
-            rows += [measure(url, w, h) for _ in range(a.repeat)]
+            for _ in range(a.repeat):
+                rows += [measure(url, w, h, d) for d in (a.dpr or [None])]
     finally:
         server.terminate()
         server.wait(30)
@@ -92,9 +96,9 @@ def main(argv=None) -> None:
         print(json.dumps({"machine": machine(), "rows": rows}, indent=1))
         return
     print(machine())
-    print(f"{'viewport':>10s} {'open':>7s} {'first frame':>12s} {'frames/s moving':>16s} {'GPU process cores':>18s}")
+    print(f"{'viewport':>10s} {'dpr':>5s} {'open':>7s} {'first frame':>12s} {'frames/s moving':>16s} {'GPU process cores':>18s}")
     for r in rows:
-        print(f"{r['viewport']:>10s} {r['open_s']:6.2f}s {r['first_frame_s']:11.2f}s {r['fps_moving']:16.1f} "
+        print(f"{r['viewport']:>10s} {r['dpr']!s:>5s} {r['open_s']:6.2f}s {r['first_frame_s']:11.2f}s {r['fps_moving']:16.1f} "
               f"{r['gpu_process_cores']:18.2f}")
 
 
