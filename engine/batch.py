@@ -199,6 +199,7 @@ class BatchSimulation:
         self.steps = np.array([r.steps for r in runs], dtype=np.int64)
         self.max_steps = int(self.steps.max()) if R else 0
         self._uniform = R == 0 or bool(np.all(self.steps == self.steps[0]))
+        self._ends = set(self.steps.tolist())   # the ticks where some run ends
         if R == 0:
             return
 
@@ -252,7 +253,7 @@ class BatchSimulation:
         # Allocation: tugs-major (N, R).
         Bs = np.array([r.B for r in runs])  # (R, 3, N)
         self.B = [np.ascontiguousarray(Bs[:, j, :].T) for j in range(3)]
-        self._B3 = np.array(self.B)  # (3, N, R)
+        self._BN = np.ascontiguousarray(np.array(self.B).transpose(1, 0, 2))  # (N, 3, R): B u sums over axis 0
         self.u_max = np.ascontiguousarray(np.array([r.u_max for r in runs]).T)
         self.mask = np.ones((N, R), dtype=bool)
         self.h = self.u_max.copy()
@@ -272,6 +273,7 @@ class BatchSimulation:
         # Faults.
         self._fault_i = [0] * R
         self._next_fault = np.array([r.faults[0][0] if r.faults else math.inf for r in runs])
+        self._first_fault = float(self._next_fault.min())   # one float compare per tick until then
         # Capability of the tugs available, per run.
         self._sets = AttainableStack(R)
         for j in range(R):
@@ -301,6 +303,7 @@ class BatchSimulation:
                 self.mask[r.faults[self._fault_i[j]][1], j] = False
                 self._fault_i[j] += 1
             self._next_fault[j] = r.faults[self._fault_i[j]][0] if self._fault_i[j] < len(r.faults) else math.inf
+            self._first_fault = float(self._next_fault.min())
             self.h[:, j] = np.where(self.mask[:, j], self.u_max[:, j], 0.0)
             self._alloc.set_limits(j, self.h[:, j])
             was = self.closure[j]
@@ -358,7 +361,7 @@ class BatchSimulation:
         if k > self.max_steps:
             raise RuntimeError(f"the batch has ended ({self.max_steps} steps)")
         t = k * dt
-        if np.any(self._next_fault <= t + 1e-12):
+        if self._first_fault <= t + 1e-12:
             self._apply_faults(t)
         X = self.X
         pose = np.array([X[0], X[1], wrap_angles(X[2])])
@@ -371,7 +374,7 @@ class BatchSimulation:
         pd, dpd, ddpd = self._reference(t)
         w = self._control(meas, vel, pd, dpd, ddpd)
         u = self._allocate(w)
-        wa = fixed_order_sum(self._B3 * u[None], axis=1)  # B u, (3, R)
+        wa = fixed_order_sum(self._BN * u[:, None])  # B u, (3, R)
         live = None if self._uniform else k <= self.steps
         self._acc.tick(k, pose, pd, w, wa, u, self._sets.utilization(w), live)
         if self.record:
@@ -380,8 +383,8 @@ class BatchSimulation:
             L["wrench_command"][k], L["wrench_allocated"][k], L["thrust"][k] = w, wa, u
             L["drag_estimate"][k], L["available"][k] = self.th, self.mask
             L["load_estimate"][k] = self.b
-        end = self.steps == k
-        if end.any():
+        if k in self._ends:
+            end = self.steps == k
             self.final[:, end] = pose[:, end]
             self.final_th[:, end] = np.array(self.th)[:, end]
             self.final_b[:, end] = np.array(self.b)[:, end]
@@ -389,8 +392,8 @@ class BatchSimulation:
             Xn = np.asarray(rk4_step(X, wa, dt, self._vk, ARRAY))
             if not self._uniform:
                 Xn = np.where(k < self.steps, Xn, X)
-            bad = ~np.all(np.isfinite(Xn), axis=0)
-            if bad.any():
+            if not np.isfinite(Xn).all():
+                bad = ~np.all(np.isfinite(Xn), axis=0)
                 self._diverge(np.flatnonzero(bad & ~self.diverged), t, Xn)
             self.X = Xn
         self.k = k + 1

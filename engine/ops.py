@@ -46,8 +46,10 @@ def fixed_order_sum(x: np.ndarray, axis: int = 0) -> np.ndarray:
     pairwise reductions group by the array's shape)."""
     if axis:
         x = np.moveaxis(x, axis, 0)
-    acc = x[0].copy()
-    for i in range(1, x.shape[0]):
+    if x.shape[0] < 2:
+        return x[0].copy()
+    acc = x[0] + x[1]
+    for i in range(2, x.shape[0]):
         acc += x[i]
     return acc
 
