@@ -164,8 +164,13 @@ class Recorder:
         self._events = 0
         self._bytes = 0
         self._seq = 0
+        self._created = False   # only a file this recorder created is ever removed (never /dev/full, say)
         try:
-            self._file = open(self.path, "wb")  # noqa: SIM115 (open for the recording's life; closed by close())
+            try:
+                self._file = open(self.path, "xb")  # noqa: SIM115 (open for the recording's life; closed by close())
+                self._created = True
+            except FileExistsError:
+                self._file = open(self.path, "wb")  # noqa: SIM115 (an existing file is overwritten, never removed)
             w = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
                        index_types=IndexType.ALL)
             w.start(profile="", library=f"{FORMAT_ID}; {LIBRARY_IDENTIFIER}")
@@ -198,7 +203,7 @@ class Recorder:
                 self._file.close()
             except Exception:
                 pass
-            if hasattr(self, "_file"):   # we created it: a partial header is no recording (disk full)
+            if self._created:   # a partial header is no recording (disk full)
                 with contextlib.suppress(OSError):
                     os.unlink(self.path)
             raise RecordingError(f"cannot write recording to {self.path}: {_one_line(e)}") from None
@@ -328,7 +333,7 @@ class Recorder:
             self._stop.set()
             self._thread.join()
             _live_recorders.discard(self)
-            if self._error is not None and self._ticks == 0:
+            if self._error is not None and self._ticks == 0 and self._created:
                 # It failed before its first tick (the disk was full): nothing worth keeping, an empty file
                 # would only be listed as damaged.
                 with contextlib.suppress(OSError):

@@ -450,6 +450,35 @@ def test_writer_error_raised_by_close_if_unreported(tmp_path):
 def test_disk_full_at_open():
     with pytest.raises(RecordingError, match="/dev/full"):
         Recorder("/dev/full", {})
+    # The device is not the recorder's to remove (as root, an unlink of it succeeds: an earlier recorder took
+    # every path it had opened for its own and removed /dev/full from the machine)
+    assert os.path.exists("/dev/full")
+
+
+class _FullDiskWriter:
+    """mcap's Writer on a disk that fills at the header."""
+
+    def __init__(self, *a, **kw):
+        pass
+
+    def start(self, *a, **kw):
+        raise OSError(28, "No space left on device")
+
+
+@pytest.mark.unit
+def test_a_failed_open_removes_only_a_file_it_created(tmp_path, monkeypatch):
+    import console.recording.writer as writer
+
+    monkeypatch.setattr(writer, "Writer", _FullDiskWriter)
+    new = tmp_path / "new.mcap"
+    with pytest.raises(RecordingError, match="No space left"):
+        Recorder(new, {})
+    assert not new.exists()          # a partial header of its own is no recording
+    old = tmp_path / "old.mcap"
+    old.write_bytes(b"someone else's")
+    with pytest.raises(RecordingError, match="No space left"):
+        Recorder(old, {})
+    assert old.exists()              # overwritten as asked, never removed
 
 
 @pytest.mark.unit
