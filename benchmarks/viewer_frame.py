@@ -9,6 +9,10 @@ its standalone viewer with a viewer pass, as the dashboard does. Figures, per vi
 * `frames/s moving`: animation frames in 5 s while the barge runs to a goal 30 m away (every scene update asks
   for frames, so this is the rate the operator sees);
 * `GPU process cores`: CPU time of chromium's GPU process (where SwiftShader draws) over 10 s of that, per second.
+
+With `--dpr X` the viewer is opened at viser's fixed pixel ratio X (`?fixedDpr=X`): a lower ratio draws more frames
+per second while the scene moves, not fewer cores (measured 2026-12-25 at 1280 x 800: about 6, 10 and 12 frames/s at
+1, 0.75 and 0.5, the GPU process at 1.4-1.6 cores each).
 """
 
 from __future__ import annotations
@@ -73,8 +77,8 @@ def main(argv=None) -> None:
     ap.add_argument("--viewport", action="append", metavar="WxH",
                     help="viewport(s) to measure (default: 1280x800 and 640x400)")
     ap.add_argument("--dpr", action="append", type=float, metavar="X",
-                    help="viser's fixed pixel ratio (?fixedDpr=X, as the dashboard asks on software WebGL); several "
-                         "to compare; default: viser's own adaptive ratio")
+                    help="open the viewer at viser's fixed pixel ratio X (?fixedDpr=X); several to compare; default: "
+                         "viser's own adaptive ratio")
     ap.add_argument("--repeat", type=int, default=2, help="measurements per viewport (default 2)")
     ap.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     a = ap.parse_args(argv)
