@@ -50,8 +50,8 @@ def moved():
     scene = None
     try:
         loop.call(SetGoal(x=2.0, y=1.0, psi=0.0, station="api", source="test"))
-        # holds: near the goal and at rest (passing within 1 cm, it may still swing 2 cm before it settles: a client
-        # that joined then was pointed at the swing, and the pose the tests compare with is read after it)
+        # holds: near the goal and at rest (passing within 1 cm it still moves at 4 cm/s; beside two burners a client
+        # that joined then was pointed 2 cm from the pose the test read later)
         wait_until(lambda: math.hypot(loop.snapshot.pose[0] - 2.0, loop.snapshot.pose[1] - 1.0) < 0.01
                    and math.hypot(*loop.snapshot.velocity[:2]) < 1e-3, timeout=40)
         scene = LiveScene(loop, port=0)
