@@ -253,14 +253,15 @@ class BatchSimulation:
         # Allocation: tugs-major (N, R).
         Bs = np.array([r.B for r in runs])  # (R, 3, N)
         self.B = [np.ascontiguousarray(Bs[:, j, :].T) for j in range(3)]
-        self._BN = np.ascontiguousarray(np.array(self.B).transpose(1, 0, 2))  # (N, 3, R): B u sums over axis 0
+        B3 = np.array(self.B)  # (3, N, R)
+        self._BN = np.ascontiguousarray(B3.transpose(1, 0, 2))  # (N, 3, R): B u sums over axis 0
         self.u_max = np.ascontiguousarray(np.array([r.u_max for r in runs]).T)
         self.mask = np.ones((N, R), dtype=bool)
         self.h = self.u_max.copy()
         self._lsq = np.array([r.method == "lsq" for r in runs])
         self._lsq_cols = np.flatnonzero(self._lsq)
         self._com = np.flatnonzero(~self._lsq)
-        self._alloc = BatchedDualNewton(np.array(self.B), self.h, np.array([r.eps for r in runs]), self.max_iter)
+        self._alloc = BatchedDualNewton(B3, self.h, np.array([r.eps for r in runs]), self.max_iter)
         if self._com.size:
             coms = []
             for i in self._com.tolist():
