@@ -1,4 +1,5 @@
-"""A typed Python client for the console's REST API (httpx): `Console` (sync) and `AsyncConsole` (asyncio).
+"""A typed Python client for the console's REST API: `Console` (sync, on the standard library's http.client:
+console.client.transport) and `AsyncConsole` (asyncio, on httpx).
 
     from console.client import Console
     with Console("http://127.0.0.1:8000", station="tow") as c:     # token: $TUGSWARM_TOKEN (or token=, token_file=,
@@ -28,16 +29,17 @@ import time
 from collections.abc import AsyncIterator, Iterator, Sequence
 from typing import TYPE_CHECKING, Any
 
-import httpx
-
 import console.client.calls as calls  # (not `from . import`: the package imports this module lazily)
 from engine.heading import pose_text
 
 from .calls import Call
 from .config import DEFAULT_URL, STATION_HEADER, ConsoleError, default_url, resolve_client_token
 from .config import check_station as _check_station
+from .transport import HTTP, Response, TransportError, tls_context
 
-if TYPE_CHECKING:  # the models load with the first answer (console.client.calls)
+if TYPE_CHECKING:  # the models load with the first answer (console.client.calls); httpx with AsyncConsole
+    import httpx
+
     from console.api.models import (
         AckResult,
         Alarms,
@@ -89,8 +91,8 @@ class OnStation:
 
 
 def _tls(url: str) -> ssl.SSLContext | bool:
-    """https: verify against certifi's CAs (httpx's default). Plain http needs no CA bundle (loading it is a
-    quarter of `ctl`'s start-up): a context that trusts nobody, so a TLS request from it fails closed."""
+    """AsyncConsole's `verify`. https: verify against certifi's CAs (httpx's default). Plain http needs no CA
+    bundle (loading it is slow): a context that trusts nobody, so a TLS request from it fails closed."""
     return True if url.lower().startswith("https:") else ssl.SSLContext(ssl.PROTOCOL_TLS_CLIENT)
 
 
@@ -126,7 +128,7 @@ def _wait_verdict(s: State, goal, plan: Plan, criteria: OnStation) -> ConsoleErr
     return criteria.reached(s, goal)
 
 
-def _error_from(r: httpx.Response) -> ConsoleError:
+def _error_from(r: httpx.Response | Response) -> ConsoleError:
     try:
         body = r.json()
     except ValueError:
@@ -174,7 +176,7 @@ class _Base:
         return {"headers": {"Authorization": f"Bearer {self.token}"},
                 "json": {"station": self.station, "credential": True}}
 
-    def _signed_in(self, r: httpx.Response) -> None:
+    def _signed_in(self, r: httpx.Response | Response) -> None:
         if r.status_code >= 400:
             raise _error_from(r)
         self._cred = r.json()["credential"]
@@ -182,7 +184,7 @@ class _Base:
     def _auth_header(self) -> dict[str, str]:
         return {"Authorization": f"Bearer {self._cred}"} if self._cred else {}
 
-    def _unreachable(self, e: Exception) -> ConsoleError:
+    def _unreachable(self, e: BaseException) -> ConsoleError:
         return ConsoleError(None, f"cannot reach the console at {self.url}: {type(e).__name__}: {e}".rstrip(": "),
                             kind="unreachable")
 
@@ -199,14 +201,14 @@ class Console(_Base):
     def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
-        self._http = httpx.Client(base_url=self.url, headers=self._headers, timeout=timeout, verify=_tls(self.url))
+        self._http = HTTP(self.url, headers=self._headers, timeout=timeout, context=tls_context(self.url))
 
     def close(self) -> None:
         """Sign the station out (its name is free again) and close the connection."""
         if self._cred:
             try:
                 self._http.delete("/api/session", headers=self._auth_header())
-            except httpx.TransportError:
+            except TransportError:
                 pass
             self._cred = None
         self._http.close()
@@ -215,8 +217,8 @@ class Console(_Base):
         """Sign this client's station in (done by the first call; again after the station ended)."""
         try:
             self._signed_in(self._http.post("/api/session", **self._sign_in_args()))
-        except httpx.TransportError as e:
-            raise self._unreachable(e) from None
+        except TransportError as e:
+            raise self._unreachable(e.cause) from None
 
     def __enter__(self) -> Console:
         return self
@@ -224,7 +226,7 @@ class Console(_Base):
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _request(self, method: str, path: str, **kw) -> httpx.Response:
+    def _request(self, method: str, path: str, **kw) -> Response:
         if self.station is not None and self._cred is None:
             self.sign_in()
         try:
@@ -233,8 +235,8 @@ class Console(_Base):
                 self._cred = None
                 self.sign_in()
                 r = self._http.request(method, path, headers=self._auth_header(), **kw)
-        except httpx.TransportError as e:
-            raise self._unreachable(e) from None
+        except TransportError as e:
+            raise self._unreachable(e.cause) from None
         return r
 
     def _call(self, method: str, path: str, **kw) -> Any:
@@ -288,14 +290,13 @@ class Console(_Base):
         try:
             with self._http.stream("GET", "/api/stream", params={"hz": hz},
                                    headers={"Accept": "text/event-stream"} | self._auth_header(),
-                                   timeout=httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
+                                   read_timeout=max(5.0, 3.0 / hz)) as r:
                 if r.status_code >= 400:
-                    r.read()
                     raise _error_from(r)
                 for d in _parse_sse(r.iter_lines()):
                     yield calls.parse_state(d)
-        except httpx.TransportError as e:
-            raise self._unreachable(e) from None
+        except TransportError as e:
+            raise self._unreachable(e.cause) from None
 
     # Commands -------------------------------------------------------------------------------------------
     def take_command(self) -> CommandInfo:
@@ -367,6 +368,9 @@ class AsyncConsole(_Base):
     def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
+        import httpx  # here: the sync client (and so `tugswarm ctl`) starts without it
+
+        self._httpx = httpx
         self._http = httpx.AsyncClient(base_url=self.url, headers=self._headers, timeout=timeout,
                                        verify=_tls(self.url))
 
@@ -374,7 +378,7 @@ class AsyncConsole(_Base):
         if self._cred:
             try:
                 await self._http.delete("/api/session", headers=self._auth_header())
-            except httpx.TransportError:
+            except self._httpx.TransportError:
                 pass
             self._cred = None
         await self._http.aclose()
@@ -382,7 +386,7 @@ class AsyncConsole(_Base):
     async def sign_in(self) -> None:
         try:
             self._signed_in(await self._http.post("/api/session", **self._sign_in_args()))
-        except httpx.TransportError as e:
+        except self._httpx.TransportError as e:
             raise self._unreachable(e) from None
 
     async def __aenter__(self) -> AsyncConsole:
@@ -400,7 +404,7 @@ class AsyncConsole(_Base):
                 self._cred = None
                 await self.sign_in()
                 r = await self._http.request(method, path, headers=self._auth_header(), **kw)
-        except httpx.TransportError as e:
+        except self._httpx.TransportError as e:
             raise self._unreachable(e) from None
         if r.status_code >= 400:
             raise _error_from(r)
@@ -442,7 +446,7 @@ class AsyncConsole(_Base):
         try:
             async with self._http.stream("GET", "/api/stream", params={"hz": hz},
                                          headers={"Accept": "text/event-stream"} | self._auth_header(),
-                                         timeout=httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
+                                         timeout=self._httpx.Timeout(self.timeout, read=max(5.0, 3.0 / hz))) as r:
                 if r.status_code >= 400:
                     await r.aread()
                     raise _error_from(r)
@@ -450,7 +454,7 @@ class AsyncConsole(_Base):
                 async for line in r.aiter_lines():
                     if (d := sse.feed(line)) is not None:
                         yield calls.parse_state(d)
-        except httpx.TransportError as e:
+        except self._httpx.TransportError as e:
             raise self._unreachable(e) from None
 
     async def take_command(self) -> CommandInfo:

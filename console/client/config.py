@@ -1,5 +1,5 @@
 """What a client of the console needs before it talks to one: the console's URL, the bearer token, the station
-header and `ConsoleError`. Kept apart from the client (console/client/client.py, httpx and the API's models) so
+header and `ConsoleError`. Kept apart from the client (console/client/client.py and the API's models) so
 `tugswarm ctl` parses its arguments, and `--help` answers, without loading either."""
 
 from __future__ import annotations

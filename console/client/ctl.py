@@ -242,10 +242,6 @@ def _goal(c: Console, a) -> int:
 
 def run(a) -> int:
     """Run one parsed `ctl` command; ConsoleError becomes one line on stderr and its exit status."""
-    # httpx imports its own command line (click, rich, pygments: a third of ctl's start-up) unless that import
-    # fails, which httpx handles (its CLI is an optional extra); ctl never runs httpx's CLI.
-    if "httpx" not in sys.modules:
-        sys.modules.setdefault("httpx._main", None)   # type: ignore[arg-type]
     from .client import Console
 
     try:

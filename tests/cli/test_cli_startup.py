@@ -101,11 +101,13 @@ def test_help_and_usage_errors_load_neither_httpx_nor_the_models(args):
     assert not {"httpx", "pydantic", "rich", "importlib_metadata"} & top, sorted(top)
 
 
-def test_ctl_does_not_load_httpxs_own_command_line():
+def test_ctl_talks_http_without_httpx():
+    """The sync client (ctl's) is on the standard library's http.client: neither httpx nor httpcore (nor httpx's
+    own command line: rich, click, pygments) is imported."""
     full = _modules("ctl", "state", "--url", "http://127.0.0.1:9")
     mods = {m.split(".")[0] for m in full}
-    assert "httpx" in mods                                     # the client did load
-    assert not {"rich", "click", "pygments"} & mods, sorted(mods)
+    assert "console.client.transport" in full and "http" in mods  # the client did load
+    assert not {"httpx", "httpcore", "h11", "certifi", "rich", "click", "pygments"} & mods, sorted(mods)
     # No answer came (a closed port), so no response model was needed: the models load with the first answer.
     assert not {m for m in full if m == "pydantic" or m.startswith("console.api.models.")}, sorted(full)
 
