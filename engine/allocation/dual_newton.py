@@ -304,12 +304,15 @@ def _factor(B: Sequence[np.ndarray], h: np.ndarray, eps: np.ndarray, free: np.nd
     f = free.astype(float)
     hu = np.where(up, h, 0.0)
     F0, F1, F2 = B0 * f, B1 * f, B2 * f
-    g00 = fixed_order_sum(F0 * B0) + eps
-    g10 = fixed_order_sum(F1 * B0)
-    g20 = fixed_order_sum(F2 * B0)
-    g11 = fixed_order_sum(F1 * B1) + eps
-    g21 = fixed_order_sum(F2 * B1)
-    g22 = fixed_order_sum(F2 * B2) + eps
+    # The nine sums over the tugs in one fixed-order sum: the same terms in the same order as nine separate ones.
+    g = fixed_order_sum(np.stack([F0 * B0, F1 * B0, F2 * B0, F1 * B1, F2 * B1, F2 * B2, B0 * hu, B1 * hu, B2 * hu],
+                                 axis=1))
+    g00 = g[0] + eps
+    g10 = g[1]
+    g20 = g[2]
+    g11 = g[3] + eps
+    g21 = g[4]
+    g22 = g[5] + eps
     l00 = np.sqrt(g00)
     l10 = g10 / l00
     l20 = g20 / l00
@@ -317,7 +320,7 @@ def _factor(B: Sequence[np.ndarray], h: np.ndarray, eps: np.ndarray, free: np.nd
     l11 = np.sqrt(np.maximum(g11 - l10 * l10, eps))
     l21 = (g21 - l20 * l10) / l11
     l22 = np.sqrt(np.maximum(g22 - l20 * l20 - l21 * l21, eps))
-    return np.array([l00, l10, l20, l11, l21, l22]), np.array([fixed_order_sum(B0 * hu), fixed_order_sum(B1 * hu), fixed_order_sum(B2 * hu)])
+    return np.array([l00, l10, l20, l11, l21, l22]), g[6:]
 
 
 def _chol_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -476,7 +479,7 @@ def _line_search_columns(B: Sequence[np.ndarray], w: np.ndarray, h: np.ndarray, 
     B0, B1, B2 = B
     dl = d[0] * B0 + d[1] * B1 + d[2] * B2
     ut = np.minimum(np.maximum(t, 0.0), h)
-    F = np.array([fixed_order_sum(b * ut) for b in B]) + eps * mu - w
+    F = fixed_order_sum(np.stack([B0 * ut, B1 * ut, B2 * ut], axis=1)) + eps * mu - w
     g0 = d[0] * F[0] + d[1] * F[1] + d[2] * F[2]
     nz = dl != 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
