@@ -61,11 +61,23 @@ def grid_shortest(chart, reach, start, goal, h=0.5):
     X, Y = np.meshgrid(xs, ys, indexing="ij")
     pts = shapely.points(np.column_stack([X.ravel(), Y.ravel()]))
 
+    # Fresh geometries from the coordinates, prepared: GEOS's indexed `dwithin` finds the points within d, and
+    # only those get their distance measured (distance >= d is free, exactly as a distance to every point says).
+    area = Polygon(AREA)
+    edge = area.exterior
+    zones = [(Polygon(z.geom.exterior.coords), reach + z.margin_m) for z in chart.nogo]
+    shapely.prepare([area, edge, *(g for g, _ in zones)])
+
+    def at_least(geom, g, d):
+        near = shapely.dwithin(geom, g, d)
+        k = np.flatnonzero(near)
+        near[k] = shapely.distance(geom, g[k]) < d
+        return ~near
+
     def free(g):
-        ok = shapely.distance(Polygon(AREA).exterior, g) >= reach
-        ok &= shapely.within(g, Polygon(AREA))
-        for z in chart.nogo:
-            ok &= shapely.distance(z.geom, g) >= reach + z.margin_m
+        ok = at_least(edge, g, reach) & shapely.contains(area, g)
+        for zg, d in zones:
+            ok &= at_least(zg, g, d)
         return ok
 
     F = free(pts).reshape(X.shape)
