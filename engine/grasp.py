@@ -43,6 +43,7 @@ _PAR = 1e-9  # sin(angle) at or below which two columns count as parallel
 _FLAT = 1e-9  # relative out-of-plane (out-of-span) component at or below which it counts as zero
 _SNAP = 1e-12  # |n . b| / |b| below which a column counts as lying in the facet plane (makes h exactly 0)
 _CLOSURE_TOL = 1e-9
+_SUPPORT_BLOCK = 1 << 18  # elements of one block of supports (2 MB)
 UTILIZATION_CAP = 100.0  # |w| / capability is capped here (a margin 1 - utilization >= -99, not -inf)
 _RANK_GUARD = 1e-12  # Gram eigenvalue ratio under which a loss is re-solved exactly (possibly flat remainder)
 
@@ -145,13 +146,19 @@ def _scaled_min_support(B: ArrayLike, length: float | None) -> float:
         raise ValueError("length must be > 0")
     Bs = B * np.array([[1.0], [1.0], [1.0 / L]])
     n, best, cn = _half_normals(Bs)
-    P = n @ Bs
-    sp = n @ Bs.sum(axis=1)
-    np.abs(P, out=P)  # one pass over the (K, N) array: h(+-n) = (sum |p| +- sum p) / 2
-    if not _is_solid(P, best, cn):
+    if best < 0 or not _is_solid(np.abs(n[best:best + 1] @ Bs), 0, cn):
         return -1.0
-    sa = P.sum(axis=1)
-    return float(0.5 * min((sa + sp).min(), (sa - sp).min()))
+    sp = n @ Bs.sum(axis=1)
+    # The (K, N) supports in blocks of rows (K = N (N - 1) / 2 normals: 4 GB at once for 1000 tugs); each row's
+    # numbers are the same as computed whole.
+    lo = np.inf
+    rows = max(1, _SUPPORT_BLOCK // max(1, Bs.shape[1]))
+    for a in range(0, n.shape[0], rows):
+        P = n[a:a + rows] @ Bs
+        np.abs(P, out=P)  # h(+-n) = (sum |p| +- sum p) / 2
+        sa, s = P.sum(axis=1), sp[a:a + rows]
+        lo = min(lo, (sa + s).min(), (sa - s).min())
+    return float(0.5 * lo)
 
 
 # ----------------------------------------------------------------------------------------------------------
