@@ -146,19 +146,26 @@ def _scaled_min_support(B: ArrayLike, length: float | None) -> float:
         raise ValueError("length must be > 0")
     Bs = B * np.array([[1.0], [1.0], [1.0 / L]])
     n, best, cn = _half_normals(Bs)
-    if best < 0 or not _is_solid(np.abs(n[best:best + 1] @ Bs), 0, cn):
+    if best < 0:
         return -1.0
     sp = n @ Bs.sum(axis=1)
-    # The (K, N) supports in blocks of rows (K = N (N - 1) / 2 normals: 4 GB at once for 1000 tugs); each row's
-    # numbers are the same as computed whole.
-    lo = np.inf
-    rows = max(1, _SUPPORT_BLOCK // max(1, Bs.shape[1]))
-    for a in range(0, n.shape[0], rows):
-        P = n[a:a + rows] @ Bs
+    # The (K, N) supports in blocks of rows (K = N (N - 1) / 2 normals: 4 GB at once for 1000 tugs), of equal
+    # sizes, never a single row (NumPy takes a one-row product to BLAS's gemv, whose rounding differs).
+    K = n.shape[0]
+    blocks = -(-K * Bs.shape[1] // _SUPPORT_BLOCK)
+    blocks = max(1, min(blocks, K // 2))
+    lo, solid = np.inf, False
+    q, extra = divmod(K, blocks)
+    for i in range(blocks):
+        a = i * q + min(i, extra)
+        b = a + q + (i < extra)
+        P = n[a:b] @ Bs
         np.abs(P, out=P)  # h(+-n) = (sum |p| +- sum p) / 2
-        sa, s = P.sum(axis=1), sp[a:a + rows]
+        if a <= best < b:
+            solid = _is_solid(P, best - a, cn)
+        sa, s = P.sum(axis=1), sp[a:b]
         lo = min(lo, (sa + s).min(), (sa - s).min())
-    return float(0.5 * lo)
+    return float(0.5 * lo) if solid else -1.0
 
 
 # ----------------------------------------------------------------------------------------------------------

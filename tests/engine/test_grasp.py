@@ -98,6 +98,21 @@ def test_force_closure_matches_lp_on_random_layouts():
     assert seen[True] > 40 and seen[False] > 40  # both outcomes exercised
 
 
+def test_supports_in_blocks_are_the_whole_computation(monkeypatch):
+    """The margin's (K, N) supports are computed in blocks of rows (engine.grasp._SUPPORT_BLOCK): any block size
+    gives the same number, bit for bit, and larger fleets (many blocks) agree with the LP on closure."""
+    import engine.grasp as g
+
+    rng = np.random.default_rng(7)
+    layouts = [random_layout(rng, int(rng.integers(3, 60)), k) for k in ("free", "halfplane", "parallel") * 4]
+    whole = [closure_margin(B) for B in layouts]
+    for block in (1, 7, 100):
+        monkeypatch.setattr(g, "_SUPPORT_BLOCK", block)
+        assert [closure_margin(B) for B in layouts] == whole, block
+    for B, m in zip(layouts, whole):
+        assert (m > 0.0) == lp_closure(B)
+
+
 def test_closure_named_layouts():
     assert force_closure(PAPER) and lp_closure(PAPER)
     # Rectangle 2a x 2b, one tug at the middle of each side pushing inward: every push passes through the
