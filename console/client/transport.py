@@ -14,6 +14,7 @@ import json as _json
 import os
 import select
 import ssl
+import threading
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
@@ -85,7 +86,8 @@ class Response:
 
 class HTTP:
     """Requests to one console (`base_url`: scheme, host, port and an optional path prefix) with `headers` on
-    each, over one kept-alive connection; `timeout` (s) bounds the connect and every read."""
+    each, over one kept-alive connection (threads sharing it take turns: one request and its answer at a time;
+    a stream has its own); `timeout` (s) bounds the connect and every read."""
 
     def __init__(self, base_url: str, *, headers: Mapping[str, str], timeout: float,
                  context: ssl.SSLContext | None = None) -> None:
@@ -99,6 +101,7 @@ class HTTP:
         self.timeout = timeout
         self._context = context if context is not None or not self._https else tls_context(base_url)
         self._conn: http.client.HTTPConnection | None = None
+        self._lock = threading.Lock()
 
     def _connect(self, timeout: float) -> http.client.HTTPConnection:
         if self._https:
@@ -136,16 +139,17 @@ class HTTP:
 
     def request(self, method: str, path: str, *, headers: Mapping[str, str] | None = None, json: Any = None,
                 params: Mapping[str, Any] | None = None) -> Response:
-        c = self._kept()
-        try:
-            raw = self._send(c, method, path, headers, json, params)
-            r = Response(raw, raw.read())
-        except (OSError, http.client.HTTPException) as e:
-            c.close()
-            raise TransportError(e) from e
-        if raw.will_close:
-            c.close()
-        return r
+        with self._lock:
+            c = self._kept()
+            try:
+                raw = self._send(c, method, path, headers, json, params)
+                r = Response(raw, raw.read())
+            except (OSError, http.client.HTTPException) as e:
+                c.close()
+                raise TransportError(e) from e
+            if raw.will_close:
+                c.close()
+            return r
 
     def get(self, path: str, **kw: Any) -> Response:
         return self.request("GET", path, **kw)
@@ -175,6 +179,7 @@ class HTTP:
             c.close()
 
     def close(self) -> None:
-        if self._conn is not None:
-            self._conn.close()
-            self._conn = None
+        with self._lock:
+            if self._conn is not None:
+                self._conn.close()
+                self._conn = None

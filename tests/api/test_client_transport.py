@@ -119,6 +119,27 @@ def test_one_connection_kept_alive_and_reopened_once_the_server_closed_it(server
     h.close()
 
 
+def test_threads_sharing_a_client_take_turns(server):
+    h = _http(server)
+    answers, errors = [], []
+
+    def worker(k):
+        try:
+            for i in range(25):
+                answers.append(h.post(f"/t{k}", json={"i": i}).status_code)
+        except Exception as e:   # any failure is the finding
+            errors.append(e)
+
+    threads = [threading.Thread(target=worker, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors and answers == [200] * 100
+    assert len(server.seen) == 100 and len({s["peer"] for s in server.seen}) == 1   # one connection, in turns
+    h.close()
+
+
 def _readable(sock) -> bool:
     import select
 
