@@ -84,6 +84,18 @@ class Response:
             raise TransportError(e) from e
 
 
+def _readable(sock: Any) -> bool:
+    """Something (or the end of file) is waiting on an idle socket; poll, not select: any descriptor number."""
+    try:
+        if hasattr(select, "poll"):
+            p = select.poll()
+            p.register(sock, select.POLLIN)
+            return bool(p.poll(0))
+        return bool(select.select([sock], [], [], 0)[0])
+    except (OSError, ValueError):
+        return True
+
+
 class HTTP:
     """Requests to one console (`base_url`: scheme, host, port and an optional path prefix) with `headers` on
     each, over one kept-alive connection (threads sharing it take turns: one request and its answer at a time;
@@ -112,13 +124,8 @@ class HTTP:
         """The kept connection, opened anew if there is none or the console closed it while it was idle (an idle
         connection with something to read has had its end of file, or unasked bytes: either way not reusable)."""
         c = self._conn
-        if c is not None and c.sock is not None:
-            try:
-                idle_closed = bool(select.select([c.sock], [], [], 0)[0])
-            except (OSError, ValueError):
-                idle_closed = True
-            if idle_closed:
-                c.close()
+        if c is not None and c.sock is not None and _readable(c.sock):
+            c.close()
         if c is None:
             c = self._conn = self._connect(self.timeout)
         return c
