@@ -33,16 +33,17 @@ class TransportError(Exception):
 
 
 def tls_context(url: str) -> ssl.SSLContext | None:
-    """https: verify the console's certificate against $SSL_CERT_FILE, else certifi's CAs (what httpx trusts by
-    default; certifi comes with httpx). Plain http: no TLS at all (None)."""
+    """https: verify the console's certificate as httpx does by default: against $SSL_CERT_FILE, else the
+    directory $SSL_CERT_DIR, else certifi's CAs (certifi comes with httpx). Plain http: no TLS at all (None)."""
     if not url.lower().startswith("https:"):
         return None
-    cafile = os.environ.get("SSL_CERT_FILE")
-    if not cafile:
-        import certifi
+    if os.environ.get("SSL_CERT_FILE"):
+        return ssl.create_default_context(cafile=os.environ["SSL_CERT_FILE"])
+    if os.environ.get("SSL_CERT_DIR"):
+        return ssl.create_default_context(capath=os.environ["SSL_CERT_DIR"])
+    import certifi
 
-        cafile = certifi.where()
-    return ssl.create_default_context(cafile=cafile)
+    return ssl.create_default_context(cafile=certifi.where())
 
 
 class Response:

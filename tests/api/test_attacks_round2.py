@@ -448,8 +448,8 @@ def test_tls_serve_smoke(serve, tmp_path):
         assert r.status_code == 200, r.text
     with pytest.raises(httpx.TransportError):         # plain HTTP is not served on the TLS port
         httpx.get(f"http://127.0.0.1:{s.port}/api/state", timeout=5).raise_for_status()
-    # The sync client (http.client): it verifies the console's certificate ($SSL_CERT_FILE here, else certifi's CAs,
-    # which do not include this self-signed one: it fails closed).
+    # The sync client (http.client): it verifies the console's certificate ($SSL_CERT_FILE here, else
+    # $SSL_CERT_DIR, else certifi's CAs; none of those has this self-signed one: it fails closed).
     from console.client import Console, ConsoleError
 
     with pytest.MonkeyPatch.context() as mp:
@@ -457,6 +457,7 @@ def test_tls_serve_smoke(serve, tmp_path):
         with Console(base, token=TOKEN, station="tls") as k:
             assert k.session().station == "tls" and k.state().plant == "sim"
         mp.delenv("SSL_CERT_FILE")
+        mp.delenv("SSL_CERT_DIR", raising=False)
         with pytest.raises(ConsoleError) as e:
             Console(base, token=TOKEN, timeout=5).state()
         assert e.value.kind == "unreachable" and "CERTIFICATE_VERIFY_FAILED" in e.value.error, e.value.error

@@ -175,7 +175,9 @@ def test_unreachable_is_a_transport_error_with_its_cause():
 
 
 def test_tls_context(monkeypatch, tmp_path):
+    """As httpx's default: $SSL_CERT_FILE, else $SSL_CERT_DIR, else certifi."""
     monkeypatch.delenv("SSL_CERT_FILE", raising=False)
+    monkeypatch.delenv("SSL_CERT_DIR", raising=False)
     assert tls_context("http://127.0.0.1:8000") is None      # plain http: no TLS at all
     ctx = tls_context("HTTPS://console.example:8443")
     assert ctx is not None and ctx.verify_mode == ssl.CERT_REQUIRED and ctx.check_hostname
@@ -185,5 +187,7 @@ def test_tls_context(monkeypatch, tmp_path):
     one = tmp_path / "one.pem"
     pem = Path(certifi.where()).read_text()
     one.write_text(pem[:pem.index("-----END CERTIFICATE-----") + 26])
-    monkeypatch.setenv("SSL_CERT_FILE", str(one))
+    monkeypatch.setenv("SSL_CERT_DIR", str(tmp_path))           # a directory: its certificates load when used
+    assert tls_context("https://x").get_ca_certs() == []
+    monkeypatch.setenv("SSL_CERT_FILE", str(one))             # the file first
     assert len(tls_context("https://x").get_ca_certs()) == 1
