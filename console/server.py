@@ -13,6 +13,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import uvicorn
 
@@ -27,12 +28,14 @@ from console.loop.control import ControlLoop
 from console.loop.gateway import CommandGateway
 from console.loop.watchdog import Watchdog
 from console.recording.foxglove_live import FoxgloveError, FoxgloveLive
-from console.viewer.scene import LiveScene, SceneError
 from engine import ScenarioError, load_scenario
 
 from . import data_dir
 from .door.tokenstore import TokenFileError, load_or_create, read_secret, sessions_path, write_secret
 from .recording import Recorder, RecordingError, default_recording_path
+
+if TYPE_CHECKING:
+    from console.viewer.scene import LiveScene
 
 __all__ = [
     "WEB_DIR",
@@ -231,6 +234,9 @@ def build(scenario, *, rate_hz, host, viewer_port, recordings_dir, record=True, 
                 raise ServeError(str(e)) from None
             loop.taps.append(fox.sink)  # fed with what the recorder gets, from the loop's side, never blocking
         if viewer:
+            # Here, not at the top: viser (a fifth of serve's start-up) loads only for a console with a viewer.
+            from console.viewer.scene import LiveScene, SceneError
+
             try:
                 scene = LiveScene(loop, host="127.0.0.1", port=viewer_port, recordings_dir=recordings_dir,
                                   gateway=gateway)

@@ -29,9 +29,11 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
+import importlib.util
 from pathlib import Path
+from typing import Any
 
-import viser
 import websockets
 from fastapi import APIRouter, Request, WebSocket
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -40,10 +42,21 @@ from websockets.typing import Subprotocol
 
 from .guard import TokenBucket
 
-__all__ = ["VISER_SUBPROTOCOL", "viewer_router", "viser_client_page"]
+__all__ = ["viewer_router", "viser_client_page"]   # and VISER_SUBPROTOCOL (module __getattr__: imports viser)
 
-#: The subprotocol viser's client offers and its server requires (the versions must match).
-VISER_SUBPROTOCOL = f"viser-v{viser.__version__}"
+@functools.cache
+def _subprotocol() -> str:
+    # viser is imported when the viewer is first used, not with the front door: a console without a viewer
+    # (serve --no-viewer) starts without it (a fifth of its start-up).
+    import viser
+
+    return f"viser-v{viser.__version__}"
+
+
+def __getattr__(name: str) -> Any:
+    if name == "VISER_SUBPROTOCOL":   # the subprotocol viser's client offers and its server requires (versions match)
+        return _subprotocol()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 _PAGE_HEADERS = {
     "Cache-Control": "no-cache",
@@ -56,7 +69,10 @@ _PAGE_HEADERS = {
 
 def viser_client_page() -> bytes:
     """The installed viser package's client page (its client build's index.html), read from disk."""
-    p = Path(viser.__file__).resolve().parent / "client" / "build" / "index.html"
+    spec = importlib.util.find_spec("viser")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("viser is not installed; reinstall tugswarm")
+    p = Path(next(iter(spec.submodule_search_locations))).resolve() / "client" / "build" / "index.html"
     try:
         return p.read_bytes()
     except OSError as e:
@@ -106,8 +122,9 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
                                              "the dashboard, which asks for a viewer pass)")
             return
         offered = list(ws.scope.get("subprotocols") or ())
-        if VISER_SUBPROTOCOL not in offered:
-            await ws.close(code=1002, reason=f"the viewer speaks {VISER_SUBPROTOCOL}")
+        proto = _subprotocol()
+        if proto not in offered:
+            await ws.close(code=1002, reason=f"the viewer speaks {proto}")
             return
         if active["n"] >= max_clients:
             await ws.close(code=1013, reason="too many viewer connections")
@@ -121,14 +138,14 @@ def viewer_router(scene, auth, *, prefix: str = "/viewer", max_message_bytes: in
             query = ("?" + "&".join(params)) if params else ""
             try:
                 up = await websockets.connect(f"ws://{upstream_host}:{scene.port}/{query}",
-                                              subprotocols=[Subprotocol(VISER_SUBPROTOCOL)],
+                                              subprotocols=[Subprotocol(proto)],
                                               max_size=max_upstream_bytes, compression=None, open_timeout=10,
                                               ping_interval=None)
             except (TimeoutError, OSError, websockets.InvalidHandshake):
                 await ws.close(code=1011, reason="the viewer is not running")
                 return
             try:
-                await ws.accept(subprotocol=VISER_SUBPROTOCOL)
+                await ws.accept(subprotocol=proto)
                 await _pump(ws, up, max_message_bytes, max_messages_per_s)
             finally:
                 with contextlib.suppress(Exception):

@@ -65,13 +65,14 @@ def test_an_allocator_loads_its_solver_when_made_not_in_its_first_solve():
 
 
 def test_the_consoles_modules_load_no_scipy():
-    """`tugswarm serve` builds console.server: importing it (the API, the loop, the viewer) took 0.8 s more when the
-    allocators imported scipy.optimize and osqp at the top, paid by every console that starts."""
+    """`tugswarm serve` builds console.server: importing it (the API, the loop) took 0.8 s more when the
+    allocators imported scipy.optimize and osqp at the top, paid by every console that starts; viser (a fifth of
+    the start-up) loads only when a console with a viewer is built, so `serve --no-viewer` goes without it."""
     code = "import sys, console.server; print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))"
     p = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
     top = set(p.stdout.split())
-    assert {"console", "engine", "numpy", "fastapi", "viser"} <= top, p.stderr[-2000:]
-    assert not {"scipy", "osqp"} & top, sorted(top)
+    assert {"console", "engine", "numpy", "fastapi"} <= top, p.stderr[-2000:]
+    assert not {"scipy", "osqp", "viser"} & top, sorted(top)
 
 
 def test_the_clis_names_are_the_engines():
