@@ -35,7 +35,7 @@ from engine.heading import pose_text
 from .calls import Call
 from .config import DEFAULT_URL, STATION_HEADER, ConsoleError, default_url, resolve_client_token
 from .config import check_station as _check_station
-from .transport import HTTP, Response, TransportError, tls_context
+from .transport import HTTP, Response, TransportError
 
 if TYPE_CHECKING:  # the models load with the first answer (console.client.calls); httpx with AsyncConsole
     import httpx
@@ -201,7 +201,7 @@ class Console(_Base):
     def __init__(self, url: str | None = None, *, token: str | None = None, token_file=None,
                  station: str | None = None, timeout: float = 10.0) -> None:
         super().__init__(url, token=token, token_file=token_file, station=station, timeout=timeout)
-        self._http = HTTP(self.url, headers=self._headers, timeout=timeout, context=tls_context(self.url))
+        self._http = HTTP(self.url, headers=self._headers, timeout=timeout)   # https: verified (tls_context)
 
     def close(self) -> None:
         """Sign the station out (its name is free again) and close the connection."""

@@ -100,7 +100,8 @@ def _readable(sock: Any) -> bool:
 class HTTP:
     """Requests to one console (`base_url`: scheme, host, port and an optional path prefix) with `headers` on
     each, over one kept-alive connection (threads sharing it take turns: one request and its answer at a time;
-    a stream has its own); `timeout` (s) bounds the connect and every read."""
+    a stream has its own); `timeout` (s) bounds the connect and every read; https is verified with `context`,
+    by default `tls_context(base_url)`."""
 
     def __init__(self, base_url: str, *, headers: Mapping[str, str], timeout: float,
                  context: ssl.SSLContext | None = None) -> None:

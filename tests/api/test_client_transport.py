@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from console.client.transport import HTTP, TransportError, tls_context
+from console.client.transport import HTTP, TransportError, _readable, tls_context
 
 pytestmark = pytest.mark.unit
 
@@ -138,12 +138,6 @@ def test_threads_sharing_a_client_take_turns(server):
     assert not errors and answers == [200] * 100
     assert len(server.seen) == 100 and len({s["peer"] for s in server.seen}) == 1   # one connection, in turns
     h.close()
-
-
-def _readable(sock) -> bool:
-    import select
-
-    return bool(select.select([sock], [], [], 0)[0])
 
 
 def test_stream_lines_and_its_read_timeout(server):
