@@ -1,5 +1,6 @@
 // Tugswarm operator dashboard: live state over /api/stream (server-sent events), commands over the REST API.
 import { drawCharts, initCharts, pushCharts } from "./charts.js";
+import { onFrame } from "./frame.js";
 import { initAlarms, renderAlarms } from "./alarms.js";
 import { PositionPlot, compassText, mathDeg, psiDegFromCompass } from "./plot.js";
 import "./capcurrent.js"; // the Capability panel's limiting-current polar (issue 20)
@@ -687,8 +688,7 @@ async function backOnline() {
   refreshRecordings();
 }
 
-function frame() { drawCharts(); plot.drawIfDirty(); requestAnimationFrame(frame); }
-requestAnimationFrame(frame);
+onFrame(() => { drawCharts(); plot.drawIfDirty(); });   // in the frames something asked for (frame.js)
 // The viewer after the session check: its websocket then carries the cookie at once (no reload needed).
 checkSession().finally(setupViewer);
 refreshRecordings();

@@ -12,6 +12,8 @@
 // The tick labels drawn last are in canvas.dataset.ticks (JSON, per axis), the legend's texts in dataset.legend and
 // the seconds of data held in dataset.span: for tests and for the curious.
 
+import { frameOnResize, requestFrame } from "./frame.js";
+
 const CLIP_RATIO = 3;
 const MAX_WINDOW_S = 600;
 
@@ -45,7 +47,12 @@ export class StripChart {
     this.t = [];
     this.y = series.map(() => []);
     this.dirty = true;
+    frameOnResize(canvas);
   }
+
+  // Marking the chart dirty asks for a frame (frame.js): it is drawn in the next one, and none is drawn idle.
+  get dirty() { return this._dirty; }
+  set dirty(v) { this._dirty = v; if (v) requestFrame(); }
 
   setWindow(seconds) {
     this.window = Math.min(MAX_WINDOW_S, seconds);

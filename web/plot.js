@@ -7,6 +7,7 @@
 // jump as the barge moves; "follow" keeps the barge centred at the operator's zoom; "free" after a drag or wheel.
 
 import { drawEnvironment } from "./environment.js";
+import { frameOnResize, requestFrame } from "./frame.js";
 
 export const TUG_LEN = 0.14, TUG_W = 0.07; // m, the tug boxes of the 3D view (console scene.py BOAT_LEN, BOAT_W)
 export const COLORS = {
@@ -85,7 +86,12 @@ export class PositionPlot {
     this._fitBox = null;
     this._bind();
     this.setMode("fit");
+    frameOnResize(canvas);
   }
+
+  // Marking the plot dirty asks for a frame (frame.js): drawIfDirty draws it then; an idle plot draws nothing.
+  get dirty() { return this._dirty; }
+  set dirty(v) { this._dirty = v; if (v) requestFrame(); }
 
   setMode(m) {
     this.mode = m;
@@ -134,7 +140,8 @@ export class PositionPlot {
   setPath(path) { this.path = path; this.dirty = true; }
   setWorkspace(ws) { this.workspace = ws; this.dirty = true; }
   setChart(area, nogo) { this.area = area || null; this.nogo = nogo || []; this.dirty = true; }
-  /** Redraw only when something changed (a new state, the view, the canvas size): the page calls it per frame. */
+  /** Redraw only when something changed (a new state, the view, the canvas size): the page calls it in each frame asked for
+   * (frame.js: a change marks it dirty, a resize asks for one). */
   drawIfDirty() {
     const c = this.c, dpr = window.devicePixelRatio || 1;
     if (this.dirty || c.width !== Math.round(c.clientWidth * dpr) || c.height !== Math.round(c.clientHeight * dpr)) this.draw();
