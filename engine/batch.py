@@ -65,6 +65,7 @@ __all__ = [
 ]
 
 _NOISE_BLOCK = 256         # sensor noise is drawn per run in blocks of this many ticks
+_REF_BLOCK = 256           # the reference is sampled for this many ticks at once
 
 #: The allocator names a batch understands, and the method each runs as.
 BATCH_ALLOCATORS = {"daqp": "lsq", "osqp": "lsq", "bvls": "lsq", "commutation": "commutation"}
@@ -234,6 +235,8 @@ class BatchSimulation:
         self._plan_of = None if flat.shape[0] == R else inv.reshape(-1)
         ax = flat.reshape(-1, 3, 6) if self._plan_of is not None else ax
         self._tr = tuple(np.ascontiguousarray(ax[:, :, j].T) for j in range(6))  # q0, qf, v, a, tb, tf
+        self._ref_k0 = -_REF_BLOCK  # the first tick of the block sampled in self._ref (none yet)
+        self._ref: tuple[np.ndarray, ...] = ()
         self.goal = col(lambda r: r.sc.mission.goal)
         # Sensor and estimator.
         sens = [r.sc.sensor for r in runs]
@@ -313,13 +316,22 @@ class BatchSimulation:
                 self._closure_lost_at[j] = t
 
     # The step -----------------------------------------------------------------------------------------------
-    def _reference(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(P_d, dP_d, ddP_d), each (3, R), at time t: the trapezoids (24) sampled once per distinct plan."""
-        P, dP, ddP = sample_trapezoids(t, *self._tr)
-        if self._plan_of is not None:
-            i = self._plan_of
-            return P[:, i], dP[:, i], ddP[:, i]
-        return P, dP, ddP
+    def _reference(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(P_d, dP_d, ddP_d), each (3, R), at tick k (t = k dt): the trapezoids (24) sampled once per distinct
+        plan, for _REF_BLOCK ticks at a time (elementwise, so each tick's numbers are those of sampling it alone;
+        one call of ~40 NumPy operations per block instead of per tick)."""
+        k0 = self._ref_k0
+        if not k0 <= k < k0 + _REF_BLOCK:
+            k0 = self._ref_k0 = k
+            t = np.arange(k0, k0 + _REF_BLOCK)[:, None, None] * self.dt   # as k * dt, tick by tick
+            P, dP, ddP = sample_trapezoids(t, *self._tr)                   # (block, 3, P)
+            if self._plan_of is not None:
+                i = self._plan_of
+                P, dP, ddP = P[:, :, i], dP[:, :, i], ddP[:, :, i]
+            self._ref = (P, dP, ddP)
+        P, dP, ddP = self._ref
+        j = k - k0
+        return P[j], dP[j], ddP[j]
 
     def _measure(self, pose: np.ndarray) -> np.ndarray:
         k = self.k
@@ -372,7 +384,7 @@ class BatchSimulation:
         if self._any_est:
             ve = self._estimate(meas)
             vel = np.where(self.est, ve, nu) if not self.est.all() else ve
-        pd, dpd, ddpd = self._reference(t)
+        pd, dpd, ddpd = self._reference(k)
         w = self._control(meas, vel, pd, dpd, ddpd)
         u = self._allocate(w)
         wa = fixed_order_sum(self._BN * u[:, None])  # B u, (3, R)
