@@ -53,7 +53,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .ops import SCALAR, Num, Ops
+from .ops import SCALAR, Num, Ops, Vec
 from .vessel import _vec
 
 __all__ = [
@@ -68,17 +68,17 @@ __all__ = [
 
 
 def control_law(
-    pose: Sequence[Num] | np.ndarray,
-    nu: Sequence[Num] | np.ndarray,
-    pose_d: Sequence[Num] | np.ndarray,
-    dpose_d: Sequence[Num] | np.ndarray,
-    ddpose_d: Sequence[Num] | np.ndarray,
-    mass: Sequence[Num] | np.ndarray,
+    pose: Vec,
+    nu: Vec,
+    pose_d: Vec,
+    dpose_d: Vec,
+    ddpose_d: Vec,
+    mass: Vec,
     kp: Num,
     kr: Num,
-    th: Sequence[Num] | np.ndarray,
+    th: Vec,
     ops: Ops = SCALAR,
-    bias: Sequence[Num] | np.ndarray | None = None,
+    bias: Vec | None = None,
 ) -> tuple[tuple[Num, Num, Num], tuple[Num, Num, Num], tuple[Num, Num, Num]]:
     """Eq (14'): (u_net, r, e_p), each three components, for floats (`ops.SCALAR`) or ndarrays of runs
     (`ops.ARRAY`, any parameter a per-run array or a float). `bias`: the world-frame load estimate b_hat
@@ -108,8 +108,8 @@ def control_law(
     return (f0, f1, f2), (r0, r1, r2), (ep0, ep1, ep2)
 
 
-def adaptation_law(th: Sequence[Num] | np.ndarray, nu: Sequence[Num] | np.ndarray, r: Sequence[Num] | np.ndarray,
-                   gamma: Sequence[Num] | np.ndarray, th_max: Sequence[Num] | np.ndarray, dt: float,
+def adaptation_law(th: Vec, nu: Vec, r: Vec,
+                   gamma: Vec, th_max: Vec, dt: float,
                    ops: Ops = SCALAR) -> tuple:
     """Eq (15) over one control period (explicit Euler); clipping is the projection onto [0, Th_bar].
     Returns the new three components of Th_hat."""
@@ -119,8 +119,8 @@ def adaptation_law(th: Sequence[Num] | np.ndarray, nu: Sequence[Num] | np.ndarra
             clip(th[2] - dt * gamma[2] * nu[2] * r[2], 0.0, th_max[2]))
 
 
-def bias_law(b: Sequence[Num] | np.ndarray, psi: Num, r: Sequence[Num] | np.ndarray,
-             gamma_b: Sequence[Num] | np.ndarray, b_max: Sequence[Num] | np.ndarray, dt: float,
+def bias_law(b: Vec, psi: Num, r: Vec,
+             gamma_b: Vec, b_max: Vec, dt: float,
              ops: Ops = SCALAR) -> tuple:
     """Eq (15b) over one control period (explicit Euler): b_hat += dt Gamma_b R(psi) r, clipped to the box
     [-b_bar, b_bar] (the projection). Returns the new three components of b_hat (world frame)."""

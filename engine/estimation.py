@@ -12,14 +12,14 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .ops import SCALAR, Num, Ops
+from .ops import SCALAR, Num, Ops, Vec
 from .vessel import _vec
 
 __all__ = ["PoseSensor", "VelocityEstimator", "measurement_law", "velocity_filter_law"]
 
 
-def measurement_law(pose: Sequence[Num] | np.ndarray, noise: Sequence[Num] | np.ndarray | None,
-                    noise_std: Sequence[Num] | np.ndarray, quantization: Num, ops: Ops = SCALAR) -> tuple:
+def measurement_law(pose: Vec, noise: Vec | None,
+                    noise_std: Vec, quantization: Num, ops: Ops = SCALAR) -> tuple:
     """What the camera reports for the (delayed) true pose: plus noise_std * noise (noise ~ N(0, 1) per
     component, or None for none), x and y quantized to multiples of `quantization` (0: none), heading wrapped.
     Floats (`ops.SCALAR`) or ndarrays of runs (`ops.ARRAY`, quantization per run)."""
@@ -36,8 +36,8 @@ def measurement_law(pose: Sequence[Num] | np.ndarray, noise: Sequence[Num] | np.
     return x, y, ops.wrap(p)
 
 
-def velocity_filter_law(prev: Sequence[Num] | np.ndarray | None, pose: Sequence[Num] | np.ndarray,
-                        vw: Sequence[Num] | np.ndarray, a: Num, dt: float, ops: Ops = SCALAR) -> tuple:
+def velocity_filter_law(prev: Vec | None, pose: Vec,
+                        vw: Vec, a: Num, dt: float, ops: Ops = SCALAR) -> tuple:
     """One step of Section VI's estimator from the previous and this measured pose: backward difference
     (heading unwrapped), first-order low-pass vw += a (raw - vw), a = dt / (tau + dt), rotated into the body frame
     by the measured heading. Returns (new world-frame vw, body velocity [u, v, r]); `prev` None: no difference

@@ -12,16 +12,27 @@ in the last bit between libm and NumPy).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from typing import NamedTuple, TypeAlias
+from collections.abc import Callable, Iterator, Sequence
+from typing import NamedTuple, Protocol, TypeAlias
 
 import numpy as np
 
-__all__ = ["ARRAY", "SCALAR", "Num", "Ops", "fixed_order_sum", "wrap_angle", "wrap_angles"]
+__all__ = ["ARRAY", "SCALAR", "Num", "Ops", "Vec", "fixed_order_sum", "wrap_angle", "wrap_angles"]
 
 Num: TypeAlias = float | np.ndarray
 """A float or an ndarray: a component the laws are written over (a float with `SCALAR`: one run; an ndarray of
 runs with `ARRAY`), or what an elementwise function takes or gives (one number, or an array of them)."""
+
+
+class Vec(Protocol):
+    """A vector of components the laws unpack (`x, y, psi = pose`): a tuple or list of Nums, or an ndarray with
+    the components on axis 0 (its rows, each a Num). One protocol rather than `Sequence[Num] | np.ndarray`: what
+    the union unpacks to made mypy check every operation of a law over each of its members (ten times longer)."""
+
+    def __len__(self) -> int: ...
+    def __iter__(self) -> Iterator[Num]: ...
+    def __getitem__(self, i: int, /) -> Num: ...
+
 
 _TWO_PI = 2.0 * math.pi
 
@@ -70,7 +81,7 @@ def _each(f: Callable[..., Num], *vectors: Sequence[Num]) -> tuple[Num, ...]:
     return tuple(map(f, *vectors))
 
 
-def _each_array(f: Callable[..., Num], *vectors: Sequence[Num] | np.ndarray) -> np.ndarray:
+def _each_array(f: Callable[..., Num], *vectors: Vec) -> np.ndarray:
     return np.asarray(f(*(np.asarray(v) for v in vectors)))
 
 

@@ -23,7 +23,7 @@ from typing import cast
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .ops import SCALAR, Num, Ops, wrap_angle
+from .ops import SCALAR, Num, Ops, Vec, wrap_angle
 
 __all__ = ["Vessel", "rk4_step", "rotation", "vessel_rates", "wrap_angle"]
 
@@ -61,7 +61,7 @@ def vessel_rates(x: Num, y: Num, psi: Num, u: Num, v: Num, r: Num, tx: Num, ty: 
     )
 
 
-def rk4_step(state: State | np.ndarray, tau: Sequence[Num] | np.ndarray, dt: float, k: Sequence[Num],
+def rk4_step(state: State | np.ndarray, tau: Vec, dt: float, k: Sequence[Num],
              ops: Ops = SCALAR) -> State:
     """One classical RK4 step of `vessel_rates` with tau held (zero-order hold): state and tau are sequences of
     6 and 3 components (floats, or ndarrays of runs), returns the new 6 components (a tuple of floats; with
