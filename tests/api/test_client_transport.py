@@ -21,6 +21,9 @@ pytestmark = pytest.mark.unit
 
 class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"   # keep-alive unless told otherwise
+    # An answer's headers and body go out in two writes: with Nagle's algorithm the body waited for the client's
+    # delayed ACK of the headers, 40 ms per request (uvicorn, like the client, sets TCP_NODELAY).
+    disable_nagle_algorithm = True
 
     def log_message(self, *a):
         pass
