@@ -7,6 +7,7 @@ from importlib import resources
 import pytest
 from serverutil import HARBOUR, running_console, wait_until
 
+from console.loop.clock import WallClock
 from console.recording.reader import Recording
 
 pytestmark = pytest.mark.process
@@ -23,7 +24,9 @@ def harbour(tmp_path):
 
 def test_four_leg_route_with_pause_resume_skip_events_and_recording(tmp_path):
     path = harbour(tmp_path)
-    with running_console(tmp_path, scenario=str(path), rate_hz=50) as (_svc, c, _base):
+    # 10x real time: the route (17 s of sim) in under 2 s; pause and skip still land within their legs (a command
+    # is a few ms of wall time, tens of sim ms), and the sim's numbers do not depend on the clock's pace.
+    with running_console(tmp_path, scenario=str(path), rate_hz=50, clock=WallClock(speed=10)) as (_svc, c, _base):
         assert c.get("/api/route").json()["state"] is None
         # Refused whole, naming the first failing leg and why: leg 2 runs through the quay; leg 1 off the area.
         r = c.post("/api/route", json={"waypoints": [{"x": 2.0, "y": -6.0}, {"x": 9.0, "y": -6.0}]})
