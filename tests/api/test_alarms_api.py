@@ -9,6 +9,7 @@ import pytest
 from serverutil import TOKEN, running_console, wait_until
 from stationutil import station_headers
 
+from console.loop.clock import WallClock
 from engine import load_scenario
 
 pytestmark = pytest.mark.process
@@ -81,8 +82,13 @@ def test_reset_estimates_authority_and_latch(console):
     assert r.status_code == 200 and r.json()["drag_estimate"] == list(sc.controller.drag_initial)
 
 
-def test_history_returns_the_span_asked_for(console):
-    _svc, c, _base = console
+def test_history_returns_the_span_asked_for(tmp_path):
+    # 10x real time: the history's 7 s of mission in under one (it samples mission time, not wall time).
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (_svc, c, _base):
+        _history_returns_the_span_asked_for(c)
+
+
+def _history_returns_the_span_asked_for(c):
     c.post("/api/goal", json={"x": 2.0, "y": 0.0})
     wait_until(lambda: c.get("/api/state").json()["t"] > 7.0, timeout=30)
     h = c.get("/api/history", params={"seconds": 5}).json()

@@ -209,7 +209,8 @@ def test_charts_at_rest_plain_ticks_and_history_on_open(tmp_path, browser, artif
 def test_estimate_at_its_bound_is_reset_from_the_alarm_row(tmp_path, browser):
     """Tugs weakened mid-tow: the drag estimate Xu winds up to its bound (a warning, a softer horn); the alarm
     row's "Reset estimates" is refused to a dashboard not in command and, once it is, puts the estimates back."""
-    with running_console(tmp_path, rate_hz=50, record=False) as (_svc, c, base):
+    # 10x real time: the estimate winds up to its bound in about a second instead of ten.
+    with running_console(tmp_path, rate_hz=50, record=False, clock=WallClock(speed=10)) as (_svc, c, base):
         page, errors = _open(browser, base)
         _sign_in(page)
         page.click("#take-command")
