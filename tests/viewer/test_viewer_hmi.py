@@ -391,8 +391,9 @@ def test_screenshots_standalone_and_embedded_show_the_barge(tmp_path, chromium):
     from console.server import ApiThread, build, close_services
 
     token = "shot-test-token-0123"
+    # 10x real time: the barge reaches (2, 1) in about a second, then holds there for the pictures.
     svc = build(load_scenario("paper-sim"), rate_hz=50, host="127.0.0.1", viewer_port=0, recordings_dir=tmp_path,
-                record=False, viewer=True, token=token)
+                record=False, viewer=True, token=token, clock=WallClock(speed=10))
     api = ApiThread(svc.app)
     ARTIFACTS.mkdir(exist_ok=True)
     ctx = chromium.new_context(viewport={"width": 1440, "height": 900})
