@@ -311,8 +311,7 @@ function render(s) {
     ["loop", `${fmt(s.loop.rate_hz, 0)} Hz, tick p50 ${fmt(s.loop.tick_ms_p50, 2)} ms, p99 ${fmt(s.loop.tick_ms_p99, 2)} ms, late ${s.loop.late_ticks}`],
     ["plant", s.plant],
   ];
-  $("status").innerHTML = st.map(([k, v, title]) =>
-    `<dt>${esc(k)}</dt><dd title="${esc(title ? `${v}: ${title}` : v)}">${esc(v)}</dd>`).join("");
+  renderStatus(st);
   renderFleet(s);
   renderRoute(s);
   renderEvents(s.events || []);
@@ -322,6 +321,19 @@ function render(s) {
   opsRender(s);
   const key = s.tugs.map((t) => `${t.id}:${t.x.toFixed(4)}:${t.y.toFixed(4)}:${t.alpha_deg.toFixed(2)}:${t.u_max}:${t.available}`).join("|");
   if (key !== layoutKey) { layoutKey = key; refreshCapability(); }
+}
+
+// The status list: its rows made once, then only what changed is written (rebuilding the list every message was
+// new nodes, their style and a layout, ten times a second).
+function renderStatus(rows) {
+  const dl = $("status");
+  if (dl.children.length !== 2 * rows.length) dl.replaceChildren(...rows.flatMap(() => [document.createElement("dt"), document.createElement("dd")]));
+  rows.forEach(([k, v, title], i) => {
+    const dt = dl.children[2 * i], dd = dl.children[2 * i + 1], tip = title ? `${v}: ${title}` : v;
+    if (dt.textContent !== k) dt.textContent = k;
+    if (dd.textContent !== v) dd.textContent = v;
+    if (dd.title !== tip) dd.title = tip;
+  });
 }
 
 async function refreshCapability() {
