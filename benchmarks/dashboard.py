@@ -21,30 +21,10 @@ import os
 import sys
 import time
 
-from benchmarks.startup import TOKEN, _serve
+from benchmarks.startup import TOKEN, serving
+from benchmarks.viewer_frame import ARGS, CHROMIUM, chromium_cpu
 
-CHROMIUM = os.environ.get("TUGSWARM_CHROMIUM", "/usr/bin/chromium")
-ARGS = ["--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking"]
 METRICS = ("TaskDuration", "ScriptDuration", "LayoutDuration", "RecalcStyleDuration", "LayoutCount")
-
-
-def _chromium_cpu() -> dict[str, float]:
-    """CPU seconds so far of chromium's processes by kind (renderer, gpu, other), the dead children included."""
-    tick = os.sysconf("SC_CLK_TCK")
-    out: dict[str, float] = {}
-    for pid in filter(str.isdigit, os.listdir("/proc")):
-        try:
-            with open(f"/proc/{pid}/cmdline", "rb") as f:
-                cmd = f.read().decode(errors="replace")
-            with open(f"/proc/{pid}/stat") as f:
-                st = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if "chromium" not in cmd:
-            continue
-        kind = "gpu" if "--type=gpu-process" in cmd else "renderer" if "--type=renderer" in cmd else "other"
-        out[kind] = out.get(kind, 0.0) + sum(int(x) for x in st[11:15]) / tick
-    return out
 
 
 def measure(url: str, seconds: float) -> list[dict]:
@@ -70,9 +50,9 @@ def measure(url: str, seconds: float) -> list[dict]:
                     httpx.post(url + "/api/goal", json={"x": 30.0, "y": 0.0}, headers=h).raise_for_status()
                 time.sleep(2.0)
                 m0 = {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
-                c0, w0 = _chromium_cpu(), time.perf_counter()
+                c0, w0 = chromium_cpu(), time.perf_counter()
                 time.sleep(seconds)
-                c1, w = _chromium_cpu(), time.perf_counter() - w0
+                c1, w = chromium_cpu(), time.perf_counter() - w0
                 m1 = {m["name"]: m["value"] for m in cdp.send("Performance.getMetrics")["metrics"]}
                 d = {k: (m1.get(k, 0.0) - m0.get(k, 0.0)) / w for k in METRICS}
                 rows.append({"case": case, "renderer_cores": (c1.get("renderer", 0) - c0.get("renderer", 0)) / w,
@@ -95,14 +75,10 @@ def main(argv=None) -> None:
         raise SystemExit(f"benchmarks.dashboard needs Chromium at {CHROMIUM} (or $TUGSWARM_CHROMIUM)")
     from console.machine import machine
 
-    server, url = _serve()
     rows = []
-    try:
+    with serving() as url:
         for _ in range(a.repeat):
             rows += measure(url, a.seconds)
-    finally:
-        server.terminate()
-        server.wait(30)
     if a.json:
         print(json.dumps({"machine": machine(), "rows": rows}, indent=1))
         return

@@ -17,6 +17,8 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 COMMANDS = {
     "tugswarm --help": ["--help"],
@@ -64,6 +66,17 @@ def _serve(*, viewer: bool = False):
     raise SystemExit(f"tugswarm serve did not answer at {url} within 120 s")
 
 
+@contextmanager
+def serving(*, viewer: bool = False) -> Iterator[str]:
+    """`_serve` for the span of a with block: yields its URL, stops the process after."""
+    p, url = _serve(viewer=viewer)
+    try:
+        yield url
+    finally:
+        p.terminate()
+        p.wait(30)
+
+
 def _once(args: list[str]) -> float:
     env = _env()
     t = time.perf_counter()
@@ -86,16 +99,12 @@ def main(argv=None) -> None:
     from console.machine import machine
 
     out = {}
-    server, url = _serve()
-    try:
+    with serving() as url:
         for name, args in COMMANDS.items():
             args = [x.replace("{url}", url) for x in args]
             _once(args)   # writes the bytecode caches
             ts = [_once(args) for _ in range(a.repeat)]
             out[name] = {"median_s": statistics.median(ts), "best_s": min(ts), "loads": _loaded(args)}
-    finally:
-        server.terminate()
-        server.wait(30)
     ts = []
     for _ in range(a.repeat):
         t = time.perf_counter()

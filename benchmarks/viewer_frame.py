@@ -20,11 +20,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 import time
 
-from benchmarks.startup import TOKEN, _serve
+from benchmarks.startup import TOKEN, serving
 
 CHROMIUM = os.environ.get("TUGSWARM_CHROMIUM", "/usr/bin/chromium")
 ARGS = ["--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking"]
@@ -33,10 +32,23 @@ COUNT_FRAMES = ("(ms) => new Promise(r => { let n = 0; const t0 = performance.no
                 "if (performance.now() - t0 < ms) requestAnimationFrame(f); else r(n); }; requestAnimationFrame(f); })")
 
 
-def _gpu_cpu_s() -> float:
-    """CPU seconds used so far by chromium GPU processes (ps's cumulative time, 1 s resolution: read over 10 s)."""
-    out = subprocess.run(["ps", "-eo", "times,args"], capture_output=True, text=True).stdout.splitlines()[1:]
-    return float(sum(int(line.split(None, 1)[0]) for line in out if "--type=gpu" in line and "chromium" in line))
+def chromium_cpu() -> dict[str, float]:
+    """CPU seconds so far of chromium's processes by kind (renderer, gpu, other), the dead children included."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out: dict[str, float] = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read().decode(errors="replace")
+            with open(f"/proc/{pid}/stat") as f:
+                st = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if "chromium" not in cmd:
+            continue
+        kind = "gpu" if "--type=gpu-process" in cmd else "renderer" if "--type=renderer" in cmd else "other"
+        out[kind] = out.get(kind, 0.0) + sum(int(x) for x in st[11:15]) / tick
+    return out
 
 
 def measure(url: str, width: int, height: int, dpr: float | None = None) -> dict:
@@ -62,9 +74,9 @@ def measure(url: str, width: int, height: int, dpr: float | None = None) -> dict
             httpx.post(url + "/api/goal", json={"x": 30.0, "y": 0.0}, headers=h).raise_for_status()
             time.sleep(2.0)
             fps = pg.evaluate(COUNT_FRAMES, 5000) / 5.0
-            c0, w0 = _gpu_cpu_s(), time.perf_counter()
+            c0, w0 = chromium_cpu().get("gpu", 0.0), time.perf_counter()
             time.sleep(10.0)
-            cores = (_gpu_cpu_s() - c0) / (time.perf_counter() - w0)
+            cores = (chromium_cpu().get("gpu", 0.0) - c0) / (time.perf_counter() - w0)
             httpx.post(url + "/api/goal", json={"x": 0.0, "y": 0.0}, headers=h)
         finally:
             b.close()
@@ -87,15 +99,11 @@ def main(argv=None) -> None:
     from console.machine import machine
 
     vps = [tuple(int(x) for x in v.split("x")) for v in (a.viewport or ["1280x800", "640x400"])]
-    server, url = _serve(viewer=True)
     rows = []
-    try:
+    with serving(viewer=True) as url:
         for w, h in vps:
             for _ in range(a.repeat):
                 rows += [measure(url, w, h, d) for d in (a.dpr or [None])]
-    finally:
-        server.terminate()
-        server.wait(30)
     if a.json:
         print(json.dumps({"machine": machine(), "rows": rows}, indent=1))
         return
