@@ -114,6 +114,27 @@ def free_port(host: str = "127.0.0.1", *, udp: bool = False, exclude: frozenset[
     raise OSError(f"no free port on {host} in {_TEST_PORTS}")
 
 
+class ConsoleServer(uvicorn.Server):
+    """uvicorn's server that ends the API's open state streams as its shutdown begins: they never end by
+    themselves, so the graceful shutdown would wait out its whole timeout and then cancel them with an ASGI
+    traceback. They flow again when it starts (a server restarted on the same app, as the tests do)."""
+
+    def __init__(self, config: uvicorn.Config) -> None:
+        super().__init__(config)
+        api = getattr(config.app, "api", config.app)   # a FrontDoor keeps the FastAPI app as .api
+        self._streams: threading.Event | None = getattr(getattr(api, "state", None), "streams_stopping", None)
+
+    async def startup(self, sockets: list[socket.socket] | None = None) -> None:
+        if self._streams is not None:
+            self._streams.clear()
+        await super().startup(sockets=sockets)
+
+    async def shutdown(self, sockets: list[socket.socket] | None = None) -> None:
+        if self._streams is not None:
+            self._streams.set()
+        await super().shutdown(sockets=sockets)
+
+
 class ApiThread:
     """An ASGI app under a real uvicorn server in a background thread: `with ApiThread(app) as api: api.base`.
     For tests, benchmarks and hardware-in-the-loop harnesses; `serve` runs uvicorn in its main thread instead."""
@@ -124,8 +145,8 @@ class ApiThread:
 
         self.port = free_port(host) if port is None else port
         self.base = f"http://{host}:{self.port}"
-        self.server = uvicorn.Server(uvicorn_config(app, host, self.port, log_level="warning",
-                                                    timeout_graceful_shutdown=graceful_s))
+        self.server = ConsoleServer(uvicorn_config(app, host, self.port, log_level="warning",
+                                                   timeout_graceful_shutdown=graceful_s))
         self.thread = threading.Thread(target=self.server.run, name="uvicorn", daemon=True)
         self.thread.start()
         t0 = time.monotonic()
@@ -360,7 +381,7 @@ def serve(a) -> int:
                 speed=getattr(a, "speed", 1.0), tls=tls, sessions_file=sessions_path())
     svc.loop.environment.margin = getattr(a, "consequence_margin", 0.2)  # console.loop.consequence
     try:
-        # Open dashboard streams would hold a graceful shutdown forever: give them 2 s.
+        # 2 s for requests under way; open state streams end as the shutdown begins (ConsoleServer).
         cfg = uvicorn_config(svc.app, a.host, a.api_port, log_level="warning", access_log=False,
                              timeout_graceful_shutdown=2,
                              **({"ssl_certfile": cert, "ssl_keyfile": key} if tls else {}))
@@ -369,15 +390,6 @@ def serve(a) -> int:
                 cfg.load()      # reads the certificate and key now: a bad pair is one clear line
         except (OSError, ValueError) as e:   # ssl.SSLError is an OSError
             raise ServeError(f"--tls-cert {cert} / --tls-key {key}: {e}") from None
-        end_streams = svc.app.api.state.end_streams
-
-        class ConsoleServer(uvicorn.Server):
-            # When a shutdown begins (Ctrl-C, SIGTERM), first end the API's open state streams: the graceful
-            # shutdown then has nothing to cancel (no ASGI traceback), and it takes well under its 2 s.
-            def handle_exit(self, sig, frame) -> None:
-                end_streams()
-                super().handle_exit(sig, frame)
-
         server = ConsoleServer(cfg)
         h = f"[{a.host}]" if ":" in a.host else a.host
         plant = "simulated plant" if fleet is None else (

@@ -111,9 +111,9 @@ def create_app(loop, *, token: str | None = None, auth: Auth | None = None, requ
     if web_dir is not None and Path(web_dir).is_dir():
         app.mount("/", StaticFiles(directory=str(web_dir), html=True), name="web")
     app.state.auth = auth
-    # A shutdown (serve's Ctrl-C) ends the open state streams first: they never end by themselves, and uvicorn
-    # would cancel them after its graceful timeout with an ASGI traceback.
-    app.state.end_streams = d.stopping.set
+    # Set by console.server.ConsoleServer as a shutdown begins (serve's Ctrl-C, ApiThread.stop): the open state
+    # streams end at once instead of holding the graceful shutdown.
+    app.state.streams_stopping = d.stopping
     throttle = SignInThrottle()
     sources = getattr(loop, "condition_sources", None)
     if isinstance(sources, list):      # failed sign-ins raise a warning in the loop's alarm list

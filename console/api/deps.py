@@ -55,7 +55,7 @@ class ApiDeps:
     #: The one way in for commands (REST and the viewer): built from loop and watchdog unless given; its watchdog
     #: is the one `watch()` reports.
     gateway: Any = None
-    #: Set when the server shuts down (app.state.end_streams): open state streams end at once.
+    #: Set when the server shuts down (app.state.streams_stopping): open state streams end at once.
     stopping: threading.Event = field(default_factory=threading.Event)
 
     def __post_init__(self) -> None:
