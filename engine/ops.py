@@ -70,7 +70,9 @@ def _clip(x: float, lo: float, hi: float) -> float:
 
 
 def _clip_array(x: Num, lo: Num, hi: Num) -> np.ndarray:
-    return np.where(x < lo, lo, np.where(x > hi, hi, x))
+    # Two ufunc calls (np.where twice took three times as long on a run's few numbers); for lo <= hi the same
+    # numbers as _clip, NaN kept as NaN.
+    return np.minimum(np.maximum(x, lo), hi)
 
 
 def _select(cond: bool, a: Num, b: Num) -> Num:
@@ -101,4 +103,5 @@ class Ops(NamedTuple):
 
 
 SCALAR = Ops(math.cos, math.sin, wrap_angle, _clip, round, _select, _each)
-ARRAY = Ops(np.cos, np.sin, wrap_angles, _clip_array, np.round, np.where, _each_array)
+# np.rint is np.round without its Python wrapper (half to even, as round and np.round).
+ARRAY = Ops(np.cos, np.sin, wrap_angles, _clip_array, np.rint, np.where, _each_array)
