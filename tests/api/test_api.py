@@ -1,6 +1,7 @@
 """The REST API against a real uvicorn server on a free port, with the real control loop behind it."""
 
 import math
+import threading
 import time
 
 import httpx
@@ -9,6 +10,8 @@ import pytest
 from serverutil import TOKEN, running_console, wait_until
 
 from console.loop.clock import LockstepClock
+from console.server import ApiThread, build, close_services
+from engine import load_scenario
 
 pytestmark = pytest.mark.process
 
@@ -207,3 +210,36 @@ def test_scenario_and_openapi(console):
     assert c.get("/api/scenario").json()["name"] == "paper-sim"
     spec = c.get("/openapi.json").json()
     assert "/api/goal" in spec["paths"] and "/api/tugs/{tug_id}" in spec["paths"]
+
+
+def test_stopping_the_server_ends_its_open_state_streams(tmp_path):
+    """A shutdown ends the open state streams (console.server.ConsoleServer, serve's and ApiThread's): each
+    response ends as a stream should, rather than uvicorn waiting out its graceful timeout and then cancelling
+    it mid-stream (the client saw a cut connection, the server logged an ASGI traceback). A server started
+    again on the same app streams again."""
+    svc = build(load_scenario("paper-sim"), rate_hz=50, host="127.0.0.1", viewer_port=0, recordings_dir=tmp_path,
+                record=False, viewer=False, token=TOKEN)
+    try:
+        port = None
+        for _ in range(2):
+            api = ApiThread(svc.app, port=port)
+            port = api.port
+            events: list[str] = []
+            outcome: list = []
+
+            def read(base=api.base, events=events, outcome=outcome):
+                try:
+                    with httpx.stream("GET", base + "/api/stream", timeout=30) as r:
+                        events.extend(line for line in r.iter_lines() if line.startswith("data:"))
+                    outcome.append("ended")
+                except httpx.HTTPError as e:
+                    outcome.append(e)
+
+            th = threading.Thread(target=read, daemon=True)
+            th.start()
+            wait_until(lambda events=events: len(events) >= 3, timeout=20, what="three state events")
+            api.stop(30)
+            th.join(30)
+            assert outcome == ["ended"], outcome
+    finally:
+        close_services(svc)
