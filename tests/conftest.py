@@ -19,6 +19,13 @@ import shutil
 
 import pytest
 
+# One BLAS thread per process, set before anything loads NumPy (the consoles and tools the tests start inherit
+# it): the workers already fill the cores, and OpenBLAS's extra threads spin while they wait for work, taking a
+# core from another worker (beside one busy process, test_osqp_large_n[1000] took 3.1 s with two BLAS threads
+# and 0.6 s with one).
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 CHROMIUM_PATH = os.environ.get("TUGSWARM_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
     "--no-sandbox",
