@@ -121,6 +121,8 @@ class Simulation:
                 f"regulating at ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg)")))
         self._faults = sorted(sc.faults, key=lambda f: f.at_s)
         self._saturated = np.zeros(sc.layout.n, dtype=bool)
+        self._sat_layout: Layout | None = None
+        self._sat_at = np.zeros(0)
         self._lost = np.zeros(sc.layout.n, dtype=bool)
         self.layouts: list[tuple[int, Layout]] = [(0, sc.layout)]  # (first tick, layout) segments
         self.regrasps: list[RegraspPlan] = []  # every re-grasp planned, in order
@@ -165,10 +167,13 @@ class Simulation:
         L.available[k] = ap.mask
         L.load_estimate[k] = ap.controller.b_hat
         L.n = k + 1
-        sat = tick.thrust >= ap.layout.u_max * (1.0 - 1e-9)
-        if np.any(sat & ~self._saturated):
-            idx = np.flatnonzero(sat & ~self._saturated)
-            self.events.append(Event(t, "saturation", 3, f"tug(s) {_ids(idx)} saturated at u_max"))
+        lay = ap.layout
+        if lay is not self._sat_layout:   # the saturation threshold, once per layout (a re-grasp brings a new one)
+            self._sat_layout, self._sat_at = lay, lay.u_max * (1.0 - 1e-9)
+        sat = tick.thrust >= self._sat_at
+        new = sat > self._saturated       # saturated now and not the tick before
+        if new.any():
+            self.events.append(Event(t, "saturation", 3, f"tug(s) {_ids(np.flatnonzero(new))} saturated at u_max"))
         self._saturated = sat
         if k < self.steps:
             self.state = self.scenario.vessel.step_tuple(st, tick.wrench_allocated, dt)
