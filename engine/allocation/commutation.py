@@ -47,8 +47,10 @@ def commutation_thrusts(f: ArrayLike, positive: ArrayLike, negative: ArrayLike, 
     Allocator)."""
     f = np.asarray(f, dtype=float)
     u = np.zeros((n, *f.shape[1:]))
-    np.put_along_axis(u, np.asarray(positive), np.maximum(f, 0.0), axis=0)
-    np.put_along_axis(u, np.asarray(negative), np.maximum(-f, 0.0), axis=0)
+    # Plain fancy indexing (np.put_along_axis builds the same index in Python, several times the cost per tick).
+    cols = () if f.ndim == 1 else (np.arange(f.shape[1]),)
+    u[(np.asarray(positive), *cols)] = np.maximum(f, 0.0)
+    u[(np.asarray(negative), *cols)] = np.maximum(-f, 0.0)
     return u
 
 

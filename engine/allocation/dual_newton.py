@@ -276,7 +276,7 @@ def _newton_step(B: Sequence[np.ndarray], A: Sequence[np.ndarray], h: np.ndarray
     gap = np.abs(u - np.where(free, t_new, np.where(up, h, 0.0)))
     amu = np.abs(mu_new)
     rounding = _ROUNDING * (amu[0] * A[0] + amu[1] * A[1] + amu[2] * A[2])
-    conv = np.all(gap <= tol + rounding, axis=0)
+    conv = (gap <= tol + rounding).all(axis=0)
     big = rounding.max(axis=0) > tol
     if big.any():
         # Saturated: mu ~ residual / eps lost digits in t_F; the free tugs' thrusts come from B_F itself.
