@@ -18,7 +18,7 @@ from .controller import AdaptiveController
 from .estimation import PoseSensor, VelocityEstimator
 from .grasp import AttainableSet
 from .hull import Layout
-from .metrics import SuccessCriteria, add_deprecated_aliases, series_metrics
+from .metrics import SATURATION, SuccessCriteria, add_deprecated_aliases, series_metrics
 from .placement import PlacementError, RegraspPlan, plan_regrasp
 from .scenario import RegraspConfig, Scenario
 from .trajectory import Trajectory, Unreachable
@@ -121,8 +121,9 @@ class Simulation:
                 f"regulating at ({m.goal[0]:g} m, {m.goal[1]:g} m, {math.degrees(m.goal[2]):g} deg)")))
         self._faults = sorted(sc.faults, key=lambda f: f.at_s)
         self._saturated = np.zeros(sc.layout.n, dtype=bool)
-        self._sat_layout: Layout | None = None
-        self._sat_at = np.zeros(0)
+        # The saturation threshold of the layout in force, kept until a re-grasp brings a new one.
+        self._sat_layout = self.autopilot.layout
+        self._sat_at = self._sat_layout.u_max * SATURATION
         self._lost = np.zeros(sc.layout.n, dtype=bool)
         self.layouts: list[tuple[int, Layout]] = [(0, sc.layout)]  # (first tick, layout) segments
         self.regrasps: list[RegraspPlan] = []  # every re-grasp planned, in order
@@ -168,8 +169,8 @@ class Simulation:
         L.load_estimate[k] = ap.controller.b_hat
         L.n = k + 1
         lay = ap.layout
-        if lay is not self._sat_layout:   # the saturation threshold, once per layout (a re-grasp brings a new one)
-            self._sat_layout, self._sat_at = lay, lay.u_max * (1.0 - 1e-9)
+        if lay is not self._sat_layout:
+            self._sat_layout, self._sat_at = lay, lay.u_max * SATURATION
         sat = tick.thrust >= self._sat_at
         new = sat > self._saturated       # saturated now and not the tick before
         if new.any():

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from console.state import LoopStats, Snapshot, TugState
 from engine.heading import pose_text
+from engine.metrics import SATURATION
 
 from .alarms import Condition
 from .environment import environment_public
@@ -103,13 +104,13 @@ class SnapshotPublisher:
         if st is not None and i < len(st):
             s = st[i]
             return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
-                            bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, s.link, avail, s.system_id, s.armed,
+                            bool(ui >= t.u_max * SATURATION), t.enabled, s.link, avail, s.system_id, s.armed,
                             s.mode, s.packet_loss, s.last_ack, s.heartbeat_age_s, bool(lp.supervision.accepted[i]),
                             t.name,
                             None if fb is None else float(fb[i]))
         link = "sim" if lp.plant.kind == "sim" else ("OK" if lp._link[i] else "LOST")
         return TugState(t.id, t.point[0], t.point[1], th, math.degrees(t.alpha), t.u_max, ui,
-                        bool(ui >= t.u_max * (1 - 1e-9)), t.enabled, link, avail, name=t.name,
+                        bool(ui >= t.u_max * SATURATION), t.enabled, link, avail, name=t.name,
                         thrust_feedback=None if fb is None else float(fb[i]))
 
     def conditions(self, closure: bool, tugs: Sequence[TugState]) -> tuple[list[str], list[Condition]]:
