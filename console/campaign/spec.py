@@ -19,7 +19,7 @@ import numpy as np
 from engine import ScenarioError, list_scenarios, parse_scenario
 from engine.fields import FieldReader, read_toml_file
 from engine.metrics import RUN_METRICS, SuccessCriteria
-from engine.placement import PlacementError, place
+from engine.placement import PlacementError, check_swarm_size, place
 
 FORMAT_VERSION = 1  # of the output directory and of the row definitions (part of the fingerprint)
 
@@ -390,13 +390,11 @@ def _apply(base: dict, p: dict, layouts: dict, name: str, description: str) -> d
 _PLACED: dict = {}
 
 
-def _named_layout(name: str, base_sc, seed: int, where: str) -> dict | None:
-    """A layout by name: 'paper' (the built-in paper-sim's [swarm] and [hull]: the paper's layout (23)) or
-    'place:N[:tolerateK]' (designed on the base scenario's hull by engine.placement, capability objective, each
-    tug with the base's mean u_max, seeded by the campaign seed); None for other names."""
+def _layout_size(name: str, where: str) -> tuple[int, int] | None:
+    """(N tugs, tolerate K) of a generated layout's name ('paper' or 'place:N[:tolerateK]', read without designing
+    it: a design can take minutes, and the campaign's other fields are checked first); None for other names."""
     if name == "paper":
-        d = tomllib.loads((resources.files("engine") / "scenarios" / "paper-sim.toml").read_text())
-        return {"swarm": d["swarm"], "hull": d["hull"], "generated": {"name": "paper", "source": "paper-sim"}}
+        return len(_paper()["swarm"]["tugs"]), 0
     if not name.startswith("place:"):
         return None
     bad = CampaignError(f"{where}: layout {name!r}: expected place:N or place:N:tolerateK (N tugs designed on the base "
@@ -404,12 +402,34 @@ def _named_layout(name: str, base_sc, seed: int, where: str) -> dict | None:
     parts = name.split(":")
     if len(parts) not in (2, 3) or not parts[1].isdigit():
         raise bad
-    n = int(parts[1])
     k = 0
     if len(parts) == 3:
         if not (parts[2].startswith("tolerate") and parts[2][8:].isdigit()):
             raise bad
         k = int(parts[2][8:])
+    n = int(parts[1])
+    try:
+        check_swarm_size(n, k)
+    except PlacementError as e:
+        raise CampaignError(f"{where}: layout {name!r}: {e}") from None
+    return n, k
+
+
+def _paper() -> dict:
+    return tomllib.loads((resources.files("engine") / "scenarios" / "paper-sim.toml").read_text())
+
+
+def _named_layout(name: str, base_sc, seed: int, where: str) -> dict | None:
+    """A layout by name: 'paper' (the built-in paper-sim's [swarm] and [hull]: the paper's layout (23)) or
+    'place:N[:tolerateK]' (designed on the base scenario's hull by engine.placement, capability objective, each
+    tug with the base's mean u_max, seeded by the campaign seed); None for other names."""
+    size = _layout_size(name, where)
+    if size is None:
+        return None
+    if name == "paper":
+        d = _paper()
+        return {"swarm": d["swarm"], "hull": d["hull"], "generated": {"name": "paper", "source": "paper-sim"}}
+    n, k = size
     u = float(np.mean(base_sc.layout.u_max))
     key = (tuple(map(tuple, base_sc.hull.vertices.round(12).tolist())), u, n, k, int(seed))
     if key not in _PLACED:
@@ -550,23 +570,15 @@ def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("
 
     lay_vals = values("swarm.layout") or ["base"]
     lay_where = f"{where}: {'layouts' if layout_list is not None else seen.get('swarm.layout', 'fixed') + '.swarm.layout'}"
+    sizes = {}          # generated layouts' tug counts, read from their names: designed once all else is checked
     for v in lay_vals:
         if v != "base" and v not in layouts:
-            gen = _named_layout(v, base_sc, seed, lay_where)
-            if gen is None:
+            size = _layout_size(v, lay_where)
+            if size is None:
                 raise CampaignError(f"{lay_where}: no layout {v!r} (define it as [layouts.{v}], or use 'base', 'paper' "
                                     f"or 'place:N[:tolerateK]'; defined: {', '.join(['base', *layouts])})")
-            trial = copy.deepcopy(base_data)
-            trial["swarm"] = copy.deepcopy(gen["swarm"])
-            if "hull" in gen:
-                trial["hull"] = copy.deepcopy(gen["hull"])
-            trial.pop("faults", None)   # the layout alone (the runs' faults are checked below)
-            try:
-                gen["n"] = parse_scenario(trial, where=f"{lay_where}: {v}").layout.n
-            except ScenarioError as e:
-                raise CampaignError(str(e)) from None
-            layouts[v] = gen
-    n_min = min(base_sc.layout.n if v == "base" else layouts[v]["n"] for v in lay_vals)
+            sizes[v] = size[0]
+    n_min = min(base_sc.layout.n if v == "base" else sizes[v] if v in sizes else layouts[v]["n"] for v in lay_vals)
     fkey = "fault.id" if "fault.id" in seen else "fault.tug"
     tugs = values(fkey)
     if tugs is not None:
@@ -609,6 +621,19 @@ def parse_campaign(data: dict, where: str = "campaign", *, rel_to: Path = Path("
                  chunk, text)
     if c.n_runs > 10_000_000:
         raise CampaignError(f"{where}: the campaign has {c.n_runs} runs; split it (at most 10,000,000)")
+    for v in sizes:     # every field is checked: now the designs
+        gen = _named_layout(v, base_sc, seed, lay_where)
+        assert gen is not None
+        trial = copy.deepcopy(base_data)
+        trial["swarm"] = copy.deepcopy(gen["swarm"])
+        if "hull" in gen:
+            trial["hull"] = copy.deepcopy(gen["hull"])
+        trial.pop("faults", None)   # the layout alone (the runs' faults are checked above)
+        try:
+            gen["n"] = parse_scenario(trial, where=f"{lay_where}: {v}").layout.n
+        except ScenarioError as e:
+            raise CampaignError(str(e)) from None
+        layouts[v] = gen
     return c
 
 

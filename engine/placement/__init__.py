@@ -24,7 +24,7 @@ survive a loss and moves them there along the perimeter with no tug passing anot
 
     perimeter.py  Perimeter (stations by arc length), PlacementError, default sizes
     quality.py    the exact objective (capability, demand, tolerate k), layout_quality
-    search.py     place
+    search.py     place (check_swarm_size: whether N tugs can tolerate K losses, before a search)
     heatmap.py    heat_map: what one more tug would add
     regrasp.py    plan_regrasp, transit_target, transit_done, ordered_transit
 """
@@ -33,7 +33,7 @@ from .heatmap import HeatMap, heat_map
 from .perimeter import Perimeter, PlacementError, default_length, default_spacing, min_tugs
 from .quality import LayoutQuality, demand_factor, design_wrenches, inradius, layout_quality
 from .regrasp import RegraspPlan, ordered_transit, plan_regrasp, transit_done, transit_target
-from .search import Placement, place
+from .search import Placement, check_swarm_size, place
 
 __all__ = [
            "HeatMap",
@@ -42,6 +42,7 @@ __all__ = [
            "Placement",
            "PlacementError",
            "RegraspPlan",
+           "check_swarm_size",
            "default_length",
            "default_spacing",
            "demand_factor",

@@ -225,6 +225,18 @@ def _spacing_ok(per: Perimeter, s: np.ndarray, spacing: float) -> bool:
     return bool(d.min() >= spacing - 1e-9)
 
 
+def check_swarm_size(n: int, tolerate: int = 0) -> int:
+    """`tolerate` as an int, or PlacementError if `n` tugs cannot keep force closure after losing that many (the
+    count alone, before any search: `place` checks it first)."""
+    tolerate = int(tolerate)
+    if tolerate < 0:
+        raise PlacementError(f"tolerate: must be >= 0, got {tolerate}")
+    if 4 + tolerate > n:
+        raise PlacementError(f"{n} tugs cannot have force closure{f' after losing {tolerate}' if tolerate else ''}: "
+                             f"a planar swarm needs at least {4 + tolerate} (4 + tolerate)")
+    return tolerate
+
+
 def place(hull: Hull, u_max: ArrayLike, *, cone_deg: float = 0.0, spacing: float | None = None,
           objective: str = "capability", demand: np.ndarray | Sequence[Sequence[float]] | None = None,
           tolerate: int = 0, length: float | None = None, seed: int = 0, starts: int | None = None,
@@ -246,12 +258,7 @@ def place(hull: Hull, u_max: ArrayLike, *, cone_deg: float = 0.0, spacing: float
     N = u.size
     if not (np.all(np.isfinite(u)) and np.all(u > 0)):
         raise PlacementError(f"u_max: every tug's limit must be a positive finite number, got {u.tolist()}")
-    tolerate = int(tolerate)
-    if tolerate < 0:
-        raise PlacementError(f"tolerate: must be >= 0, got {tolerate}")
-    if 4 + tolerate > N:
-        raise PlacementError(f"{N} tugs cannot have force closure{f' after losing {tolerate}' if tolerate else ''}: "
-                             f"a planar swarm needs at least {4 + tolerate} (4 + tolerate)")
+    tolerate = check_swarm_size(N, tolerate)
     if objective not in ("capability", "demand"):
         raise PlacementError(f"objective: must be capability or demand, got {objective!r}")
     if not (math.isfinite(cone_deg) and 0.0 <= cone_deg < 90.0):

@@ -135,6 +135,25 @@ def test_layout_names_checked(tmp_path, edit, words):
     assert words in str(ei.value) and str(f) in str(ei.value)
 
 
+@pytest.mark.parametrize(("edit", "words"), [
+    (lambda s: s.replace('"fault.id" = [0, 4]', '"fault.id" = [0, 9]'), "tug 9 does not exist"),
+    (lambda s: s.replace('"place:8:tolerate1"', '"place:4:tolerate1"'), "at least 5"),
+    (lambda s: s.replace('"place:8:tolerate1"', '"place:8:tolerate1", "nope"'), "no layout 'nope'"),
+])
+def test_a_bad_campaign_is_refused_before_any_layout_is_designed(tmp_path, monkeypatch, edit, words):
+    """A design can take minutes: the file's mistakes are named first, and nothing is designed."""
+    f = tmp_path / "c.toml"
+    f.write_text(edit(LAYOUTS))
+    monkeypatch.setattr(cc, "_PLACED", {})
+
+    def never(*a, **kw):
+        raise AssertionError("a layout was designed before the campaign's fields were checked")
+    monkeypatch.setattr(cc, "place", never)
+    with pytest.raises(CampaignError) as ei:
+        load_campaign(f)
+    assert words in str(ei.value) and str(f) in str(ei.value)
+
+
 def test_reserved_layout_table_name(tmp_path):
     f = tmp_path / "c.toml"
     f.write_text('name = "x"\nbase = "paper-sim"\n[layouts.paper]\nu_max = 50.0\n')
