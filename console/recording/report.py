@@ -24,7 +24,7 @@ import numpy as np
 from engine.capability import current_capability
 from engine.heading import compass_deg
 from engine.hull import effectiveness_matrix
-from engine.metrics import add_deprecated_aliases, json_ready, series_metrics
+from engine.metrics import SATURATION, add_deprecated_aliases, json_ready, series_metrics
 from engine.trajectory import track_offsets
 
 from .reader import Recording
@@ -442,7 +442,7 @@ def write_report(path: str | Path, out_dir: str | Path | None = None) -> dict:
         ax[i, 0].plot(tt, yy, lw=1.0)
         if u_max.size == n:
             ax[i, 0].axhline(u_max[i], color="r", ls=":", lw=1.0)
-            sat = y >= u_max[i] * (1 - 1e-9)
+            sat = y >= u_max[i] * SATURATION
             if sat.any():
                 ax[i, 0].fill_between(t, 0, u_max[i], where=sat, color="r", alpha=0.2, step="mid")
         ax[i, 0].set_ylabel(f"tug {ids[i]} (N)" if i < len(ids) else f"u{i} (N)")

@@ -20,6 +20,7 @@ import numpy as np
 from console.recording import TOPIC_CONTROL, TOPIC_ROUTE, Recording
 from console.state import Snapshot, TugState, tug_arrays
 from engine import closure_margin, force_closure
+from engine.metrics import SATURATION
 
 __all__ = ["SPEEDS", "ReplaySource", "Replayer"]
 
@@ -109,7 +110,7 @@ class ReplaySource:
             tid = int(tg.get("id", i + 1))
             tugs.append(TugState(tid, float(tg["x"]), float(tg["y"]),
                                  math.degrees(math.atan2(tg["y"], tg["x"])), float(tg["alpha_deg"]), u_max, u,
-                                 bool(u >= u_max * (1 - 1e-9)), bool(tg.get("enabled", True)), "replay",
+                                 bool(u >= u_max * SATURATION), bool(tg.get("enabled", True)), "replay",
                                  bool(avail[i]), name=str(tg.get("name") or f"tug-{tid}")))
         key = tuple((t_.x, t_.y, t_.alpha_deg, t_.available) for t_ in tugs)
         if key not in self._closure_cache:
